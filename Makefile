@@ -1,0 +1,47 @@
+# Two commands do the whole set-up on a fresh machine (python3 >= 3.11, gcc, make):
+#   make derive   # venv + install + derive/generate the default arm (or ARM=...)
+#   make test     # venv + install + check-generated + the whole test suite
+PYTHON ?= python3
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+ARM    ?= arms/tachi_dd3.toml
+DEFAULT_ARM := arms/tachi_dd3.toml
+
+.PHONY: all derive derive-symbolic check-generated test bench identify experiments clean venv
+
+all: derive
+
+$(STAMP): pyproject.toml
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --disable-pip-version-check -e '.[dev]'
+	@touch $@
+
+venv: $(STAMP)
+
+derive: $(STAMP)
+	$(PY) -m derive $(ARM)
+
+derive-symbolic: $(STAMP)
+	$(PY) -m derive --symbolic-params $(ARM)
+
+check-generated: $(STAMP)
+	$(PY) -m derive --check $(DEFAULT_ARM)
+
+test: $(STAMP) check-generated
+	$(PY) -m pytest -q tests
+
+bench: $(STAMP)
+	$(PY) -m pip install -q --disable-pip-version-check -e '.[bench]'
+	$(PY) bench/run.py
+
+identify: $(STAMP)
+	@test -n "$(LOGS)" -a -n "$(OUT)" || { echo "usage: make identify LOGS=<manifest.toml> ARM=<prior.toml> OUT=<arm.toml>" >&2; exit 2; }
+	$(PY) -m derive.identification --logs $(LOGS) --arm $(ARM) --out $(OUT)
+
+experiments: $(STAMP)
+	$(PY) -m pip install -q --disable-pip-version-check -e '.[experiments]'
+	$(PY) -m experiments
+
+clean:
+	rm -rf $(VENV) build *.egg-info .pytest_cache

@@ -1,0 +1,313 @@
+"""Arm file (TOML) loading and validation.
+
+An arm file describes a serial chain of revolute joints. Units are SI: m, kg,
+kg*m^2, rad, N*m, N*m*s/rad, m/s^2. Each `[[joint]]` places its joint frame in
+the parent link's frame (`origin_xyz` in m, `origin_rpy` fixed-axis
+roll-pitch-yaw in rad, the URDF convention) and rotates about `axis`, given in
+the joint frame. The link driven by the joint lives in the joint frame: its
+`com` (m) and its `inertia` tensor about the centre of mass (kg*m^2) are in
+that frame. See README.md, "Arm file schema", for every key.
+
+`load_arm(path)` returns an `Arm` or raises `ArmFileError`, which carries one
+message per problem, each naming the file and the key.
+"""
+from __future__ import annotations
+
+import math
+import re
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+TASK_SPACES = ("cartesian", "cylindrical")
+COULOMB_MODELS = ("sign", "tanh")
+NAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+INERTIA_KEYS = ("ixx", "iyy", "izz", "ixy", "ixz", "iyz")
+
+
+class ArmFileError(Exception):
+    """Invalid arm file. `problems` holds one 'file: key: what is wrong' line each."""
+
+    def __init__(self, problems: list[str]):
+        self.problems = list(problems)
+        super().__init__("\n".join(self.problems))
+
+
+@dataclass(frozen=True)
+class Link:
+    mass: float                       # kg
+    com: tuple[float, float, float]   # m, in the joint (link) frame
+    inertia: tuple[float, ...]        # kg*m^2 about the COM: ixx, iyy, izz, ixy, ixz, iyz
+
+    def inertia_matrix(self) -> tuple[tuple[float, ...], ...]:
+        ixx, iyy, izz, ixy, ixz, iyz = self.inertia
+        return ((ixx, ixy, ixz), (ixy, iyy, iyz), (ixz, iyz, izz))
+
+
+@dataclass(frozen=True)
+class Joint:
+    name: str
+    origin_xyz: tuple[float, float, float]   # m, in the parent link frame
+    origin_rpy: tuple[float, float, float]   # rad, fixed-axis roll, pitch, yaw
+    axis: tuple[float, float, float]         # unit vector in the joint frame
+    viscous_friction: float                  # Dv, N*m*s/rad
+    coulomb_friction: float                  # Cr, N*m
+    rotor_inertia: float                     # kg*m^2, added to I[i][i] (armature)
+    torque_limit: float                      # N*m
+    encoder_counts_per_rev: int | None
+    link: Link
+
+
+@dataclass(frozen=True)
+class Arm:
+    name: str
+    description: str
+    gravity: tuple[float, float, float]      # m/s^2, base frame
+    joints: tuple[Joint, ...]
+    ee_point: tuple[float, float, float]     # m, in the last link frame
+    coulomb_model: str                       # "sign" or "tanh"
+    tanh_velocity: float                     # rad/s
+    task_spaces: tuple[str, ...]
+    manipulability_threshold: float          # units of det(J)
+    damping_max: float                       # lambda_max, units of J
+    source: str = ""                         # file name, for messages and headers
+    sha256: str = ""                         # of the file bytes
+    raw: dict = field(default_factory=dict, compare=False, repr=False)
+
+    @property
+    def n(self) -> int:
+        return len(self.joints)
+
+
+# ---------------------------------------------------------------- schema
+# key -> (kind, required, default)
+_ARM_KEYS = {"name": ("name", True, None), "description": ("str", False, ""),
+             "gravity": ("vec3", False, (0.0, 0.0, -9.81))}
+_JOINT_KEYS = {
+    "name": ("name", True, None),
+    "origin_xyz": ("vec3", True, None),
+    "origin_rpy": ("vec3", False, (0.0, 0.0, 0.0)),
+    "axis": ("vec3", True, None),
+    "viscous_friction": ("nonneg", True, None),
+    "coulomb_friction": ("nonneg", True, None),
+    "rotor_inertia": ("nonneg", False, 0.0),
+    "torque_limit": ("pos", True, None),
+    "encoder_counts_per_rev": ("posint", False, None),
+    "link": ("table", True, None),
+}
+_LINK_KEYS = {"mass": ("pos", True, None), "com": ("vec3", True, None),
+              "inertia": ("table", True, None)}
+_EE_KEYS = {"point": ("vec3", True, None)}
+_FRICTION_KEYS = {"coulomb_model": ("str", False, "sign"), "tanh_velocity": ("pos", False, 0.01)}
+_TASK_KEYS = {"spaces": ("strlist", False, list(TASK_SPACES))}
+_FE_KEYS = {"manipulability_threshold": ("nonneg", False, 1e-3),
+            "damping_max": ("nonneg", False, 0.05)}
+_TOP_KEYS = {"arm": ("table", True, None), "joint": ("tablelist", True, None),
+             "end_effector": ("table", True, None), "friction": ("table", False, {}),
+             "task": ("table", False, {}), "force_estimate": ("table", False, {}),
+             "provenance": ("table", False, {})}
+
+
+class _Checker:
+    def __init__(self, source: str):
+        self.source = source
+        self.problems: list[str] = []
+
+    def err(self, key: str, msg: str) -> None:
+        self.problems.append(f"{self.source}: {key}: {msg}")
+
+    def number(self, key, v):
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            self.err(key, f"must be a number, got {type(v).__name__} {v!r}")
+            return None
+        v = float(v)
+        if not math.isfinite(v):
+            self.err(key, f"must be finite, got {v}")
+            return None
+        return v
+
+    def value(self, key, kind, v):
+        if kind == "str":
+            if not isinstance(v, str):
+                self.err(key, f"must be a string, got {type(v).__name__}")
+                return None
+            return v
+        if kind == "name":
+            if not isinstance(v, str) or not NAME_RE.match(v):
+                self.err(key, f"must be an identifier ([A-Za-z_][A-Za-z0-9_]*), got {v!r}")
+                return None
+            return v
+        if kind in ("pos", "nonneg"):
+            x = self.number(key, v)
+            if x is None:
+                return None
+            if kind == "pos" and x <= 0:
+                self.err(key, f"must be > 0, got {x}")
+                return None
+            if kind == "nonneg" and x < 0:
+                self.err(key, f"must be >= 0, got {x}")
+                return None
+            return x
+        if kind == "posint":
+            if isinstance(v, bool) or not isinstance(v, int) or v <= 0:
+                self.err(key, f"must be a positive integer, got {v!r}")
+                return None
+            return v
+        if kind == "vec3":
+            if not isinstance(v, list) or len(v) != 3:
+                self.err(key, f"must be a list of 3 numbers, got {v!r}")
+                return None
+            xs = [self.number(f"{key}[{i}]", x) for i, x in enumerate(v)]
+            return None if any(x is None for x in xs) else tuple(xs)
+        if kind == "strlist":
+            if not isinstance(v, list) or not all(isinstance(s, str) for s in v):
+                self.err(key, f"must be a list of strings, got {v!r}")
+                return None
+            return list(v)
+        if kind == "table":
+            if not isinstance(v, dict):
+                self.err(key, f"must be a table, got {type(v).__name__}")
+                return None
+            return v
+        if kind == "tablelist":
+            if not isinstance(v, list) or not v or not all(isinstance(t, dict) for t in v):
+                self.err(key, "must be a non-empty array of tables ([[joint]])")
+                return None
+            return v
+        raise AssertionError(kind)
+
+    def table(self, prefix, data, schema):
+        """Check a table against its schema; return dict of converted values (None if bad)."""
+        out = {}
+        for k in data:
+            if k not in schema:
+                self.err(f"{prefix}{k}", f"unknown key (allowed: {', '.join(schema)})")
+        for k, (kind, required, default) in schema.items():
+            if k not in data:
+                if required:
+                    self.err(f"{prefix}{k}", "missing required key")
+                    out[k] = None
+                else:
+                    out[k] = default
+                continue
+            out[k] = self.value(f"{prefix}{k}", kind, data[k])
+        return out
+
+
+def _check_inertia(chk: _Checker, key: str, data) -> tuple[float, ...] | None:
+    if not isinstance(data, dict):
+        chk.err(key, "must be a table {ixx, iyy, izz, ixy, ixz, iyz}")
+        return None
+    for k in data:
+        if k not in INERTIA_KEYS:
+            chk.err(f"{key}.{k}", f"unknown key (allowed: {', '.join(INERTIA_KEYS)})")
+    vals = []
+    for k in INERTIA_KEYS:
+        if k not in data:
+            chk.err(f"{key}.{k}", "missing required key")
+            vals.append(None)
+        else:
+            vals.append(chk.number(f"{key}.{k}", data[k]))
+    if any(v is None for v in vals):
+        return None
+    ixx, iyy, izz, ixy, ixz, iyz = vals
+    # positive definite: leading principal minors (Sylvester)
+    m2 = ixx * iyy - ixy * ixy
+    m3 = (ixx * (iyy * izz - iyz * iyz) - ixy * (ixy * izz - iyz * ixz)
+          + ixz * (ixy * iyz - iyy * ixz))
+    if not (ixx > 0 and m2 > 0 and m3 > 0):
+        chk.err(key, f"inertia tensor is not positive definite (minors {ixx:g}, {m2:g}, {m3:g})")
+        return None
+    # triangle inequality on the principal moments
+    import numpy as np  # local: only needed here
+    ev = np.linalg.eigvalsh(np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]]))
+    a, b, c = (float(x) for x in ev)
+    tol = 1e-12 * (a + b + c)
+    if a + b < c - tol or a + c < b - tol or b + c < a - tol:
+        chk.err(key, f"principal moments {a:g}, {b:g}, {c:g} break the triangle inequality "
+                     "(each must be <= the sum of the other two)")
+        return None
+    return tuple(vals)
+
+
+def parse_arm(data: dict, source: str = "<arm>", sha256: str = "") -> Arm:
+    """Validate an already-parsed TOML document; raise ArmFileError listing every problem."""
+    chk = _Checker(source)
+    top = chk.table("", data, _TOP_KEYS)
+    arm = chk.table("arm.", top["arm"], _ARM_KEYS) if top["arm"] is not None else None
+    joints = []
+    names = set()
+    for i, jd in enumerate(top["joint"] or []):
+        p = f"joint[{i}]."
+        j = chk.table(p, jd, _JOINT_KEYS)
+        link = None
+        if j["link"] is not None:
+            lk = chk.table(p + "link.", j["link"], _LINK_KEYS)
+            inertia = None
+            if lk["inertia"] is not None:
+                inertia = _check_inertia(chk, p + "link.inertia", lk["inertia"])
+            if None not in (lk["mass"], lk["com"], inertia):
+                link = Link(lk["mass"], lk["com"], inertia)
+        if j["axis"] is not None:
+            norm = math.sqrt(sum(a * a for a in j["axis"]))
+            if norm < 1e-9:
+                chk.err(p + "axis", f"must be a non-zero vector, got {list(j['axis'])}")
+                j["axis"] = None
+            else:
+                j["axis"] = tuple(a / norm for a in j["axis"])
+        if j["name"] is not None:
+            if j["name"] in names:
+                chk.err(p + "name", f"duplicate joint name {j['name']!r}")
+            names.add(j["name"])
+        if link is not None and all(v is not None for k, v in j.items()
+                                    if k != "encoder_counts_per_rev"):
+            joints.append(Joint(j["name"], j["origin_xyz"], j["origin_rpy"], j["axis"],
+                                j["viscous_friction"], j["coulomb_friction"],
+                                j["rotor_inertia"], j["torque_limit"],
+                                j["encoder_counts_per_rev"], link))
+    ee = chk.table("end_effector.", top["end_effector"], _EE_KEYS) \
+        if top["end_effector"] is not None else {"point": None}
+    fr = chk.table("friction.", top["friction"], _FRICTION_KEYS) \
+        if top["friction"] is not None else {}
+    if fr.get("coulomb_model") not in (None, *COULOMB_MODELS):
+        chk.err("friction.coulomb_model",
+                f"must be one of {', '.join(COULOMB_MODELS)}, got {fr['coulomb_model']!r}")
+    task = chk.table("task.", top["task"], _TASK_KEYS) if top["task"] is not None else {}
+    spaces = task.get("spaces")
+    if spaces is not None:
+        for s in spaces:
+            if s not in TASK_SPACES:
+                chk.err("task.spaces", f"unknown task space {s!r} (allowed: {', '.join(TASK_SPACES)})")
+        if not spaces:
+            chk.err("task.spaces", "must list at least one task space")
+        if len(set(spaces)) != len(spaces):
+            chk.err("task.spaces", "lists a task space twice")
+    fe = chk.table("force_estimate.", top["force_estimate"], _FE_KEYS) \
+        if top["force_estimate"] is not None else {}
+    if chk.problems:
+        raise ArmFileError(chk.problems)
+    if len(joints) != len(top["joint"]):  # pragma: no cover - every skip records a problem
+        raise ArmFileError([f"{source}: joint: invalid joint table"])
+    return Arm(name=arm["name"], description=arm["description"], gravity=arm["gravity"],
+               joints=tuple(joints), ee_point=ee["point"],
+               coulomb_model=fr["coulomb_model"], tanh_velocity=fr["tanh_velocity"],
+               task_spaces=tuple(spaces), manipulability_threshold=fe["manipulability_threshold"],
+               damping_max=fe["damping_max"], source=source, sha256=sha256, raw=data)
+
+
+def load_arm(path: str | Path) -> Arm:
+    """Read and validate an arm file. Raises ArmFileError (never a bare traceback-worthy error)."""
+    import hashlib
+    path = Path(path)
+    source = str(path)
+    try:
+        blob = path.read_bytes()
+    except OSError as e:
+        raise ArmFileError([f"{source}: cannot read file: {e.strerror or e}"]) from None
+    try:
+        data = tomllib.loads(blob.decode("utf-8"))
+    except UnicodeDecodeError as e:
+        raise ArmFileError([f"{source}: not UTF-8 text: {e}"]) from None
+    except tomllib.TOMLDecodeError as e:
+        raise ArmFileError([f"{source}: TOML syntax error: {e}"]) from None
+    return parse_arm(data, source=source, sha256=hashlib.sha256(blob).hexdigest())

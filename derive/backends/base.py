@@ -1,0 +1,83 @@
+"""Shared printing machinery: turns a `Program` into statements and output expressions.
+
+A value used exactly once is inlined into its user (unless its text would get
+long), everything else becomes a local temporary. Operators whose printed form
+repeats an argument (square, sign) count that argument twice, so inlining never
+duplicates work. Each language backend supplies the operator templates.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ..program import Program
+
+MAX_INLINE = 96   # characters
+
+
+@dataclass
+class Body:
+    unpack: list          # (port name, [element names or None for unused])
+    statements: list      # (temp name, expression text)
+    outputs: list         # per output port, list of expression texts
+
+
+class Printer:
+    """Base printer. Subclasses define `templates` (op -> format) and `literal`."""
+
+    templates: dict = {}
+    twice_args: frozenset = frozenset({"sq", "sign"})
+    zero = "0.0"
+
+    def literal(self, v: float) -> str:
+        r = repr(float(v))
+        if r in ("inf", "-inf", "nan"):
+            raise ValueError(f"non-finite constant {r}")
+        return r
+
+    @staticmethod
+    def input_name(port: str, i: int) -> str:
+        return f"{port}_{i}"
+
+    def body(self, prog: Program) -> Body:
+        nodes = prog.nodes
+        uses = [0] * len(nodes)
+        for nd in nodes:
+            if nd.kind == "op":
+                k = 2 if nd.op in self.twice_args else 1
+                for a in nd.args:
+                    uses[a] += k
+        for port in prog.outputs:
+            for nid in port:
+                if nid is not None:
+                    uses[nid] += 1
+        text: dict[int, str] = {}
+        statements = []
+        used_inputs = {}
+        tcount = 0
+        for nd in nodes:
+            if nd.kind == "input":
+                port = prog.fn.inputs[nd.arg].name
+                name = self.input_name(port, nd.index)
+                used_inputs.setdefault(nd.arg, set()).add(nd.index)
+                text[nd.id] = name
+            elif nd.kind == "const":
+                text[nd.id] = self.literal(nd.value)
+            else:
+                expr = self.templates[nd.op].format(*(text[a] for a in nd.args))
+                if uses[nd.id] == 1 and len(expr) <= MAX_INLINE:
+                    text[nd.id] = expr
+                elif uses[nd.id] == 0:
+                    continue
+                else:
+                    name = f"t{tcount}"
+                    tcount += 1
+                    statements.append((name, expr))
+                    text[nd.id] = name
+        unpack = []
+        for ai, port in enumerate(prog.fn.inputs):
+            idx = used_inputs.get(ai, set())
+            unpack.append((port.name, [self.input_name(port.name, i) if i in idx else None
+                                       for i in range(port.size)]))
+        outputs = [[text[nid] if nid is not None else self.zero for nid in port]
+                   for port in prog.outputs]
+        return Body(unpack=unpack, statements=statements, outputs=outputs)

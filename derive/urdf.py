@@ -1,0 +1,33 @@
+"""URDF export of an arm file (for Pinocchio, MuJoCo, ROS tools and our cross-checks).
+
+Links are named `link_<joint name>`, the tool point is a massless link
+`end_effector` on a fixed joint. Joint limits are set to +-2 pi (the arm file
+has none); `rotor_inertia` is written as a comment because URDF has no
+armature element: Pinocchio's `model.armature` or MuJoCo's `armature` take it.
+"""
+from __future__ import annotations
+
+
+def _f(x: float) -> str:
+    return repr(float(x))
+
+
+def _v(xs) -> str:
+    return " ".join(_f(x) for x in xs)
+
+
+def urdf_text(arm, env, common: dict) -> str:
+    joints = []
+    parent = "base"
+    for j in arm.joints:
+        child = f"link_{j.name}"
+        joints.append({
+            "name": j.name, "parent": parent, "child": child, "xyz": _v(j.origin_xyz),
+            "rpy": _v(j.origin_rpy), "axis": _v(j.axis), "effort": _f(j.torque_limit),
+            "damping": _f(j.viscous_friction), "friction": _f(j.coulomb_friction),
+            "armature": _f(j.rotor_inertia), "com": _v(j.link.com), "mass": _f(j.link.mass),
+            "I": [_f(x) for x in j.link.inertia],
+        })
+        parent = child
+    return env.get_template("urdf/arm.urdf.j2").render(joints=joints, ee=_v(arm.ee_point),
+                                                       **common)
