@@ -35,7 +35,12 @@ class PolyToSX:
                 if e:
                     counts[v] += 1
         best = max(range(nvar), key=lambda v: (counts[v], -v))
-        if counts[best] == 0:           # a constant
+        content = self._content(terms) if len(terms) > 1 else None
+        if content is not None:
+            k, scaled = content
+            out = self._horner(scaled)
+            out = -out if k == -1 else ca.SX(float(k)) * out
+        elif counts[best] == 0:           # a constant
             assert len(terms) == 1
             out = ca.SX(float(terms[0][1]))
         elif len(terms) == 1 and sum(1 for e in terms[0][0] if e) == 1 \
@@ -56,3 +61,22 @@ class PolyToSX:
                 out = self._horner(tuple(sorted(rest))) + out
         self._memo[key] = out
         return out
+
+    @staticmethod
+    def _content(terms):
+        """Factor a common coefficient k out of a sum when the cofactors become small
+        integers (|c/k| <= 16), e.g. 0.35 a - 0.35 b + 0.7 c = 0.35 (a - b + 2 c)."""
+        coeffs = [c for _, c in terms]
+        k = min(coeffs, key=lambda c: (abs(c), c))
+        if all(c < 0 for c in coeffs):
+            k = -abs(k)
+        else:
+            k = abs(k)
+        if k == 1:
+            return None
+        ratios = [c / k for c in coeffs]
+        if not all(r.denominator == 1 and abs(r) <= 16 for r in ratios):
+            if all(c < 0 for c in coeffs):
+                return -1, tuple((m, -c) for m, c in terms)
+            return None
+        return k, tuple((m, r) for (m, _), r in zip(terms, ratios))
