@@ -109,7 +109,7 @@ class ExpressionSet:
         for i in range(n):
             gens += [s[i], c[i]]
         gens += qd + qdd + ([self.p[i] for i in range(self.p.numel())] if self.p is not None else [])
-        self.conv = PolyToSX(gens)
+        self.conv = PolyToSX(gens, n_angles=n)
         cv = self.conv
         self.I = [[cv(model.I[a][b]) for b in range(n)] for a in range(n)]
         self.coriolis = [cv(x) for x in model.coriolis]
