@@ -41,7 +41,7 @@ identify: $(STAMP)
 
 experiments: $(STAMP)
 	$(PY) -m pip install -q --disable-pip-version-check -e '.[experiments]'
-	$(PY) -m experiments
+	$(PY) -m sim.experiments --out experiments_out
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache
