@@ -121,9 +121,10 @@ def render(arm: Arm, arm_file: str, symbolic: bool, timings: dict) -> tuple[dict
     pyfns = [py.function_context(p) for p in progs]
     files[f"{module}.py"] = env.get_template(py.template).render(
         functions=pyfns, math_names=py.used_math([f["body"] for f in pyfns]), **common)
-    cb = CBackend()
+    cb = CBackend(module)
     cfns = [cb.function_context(p) for p in progs]
     ctx = dict(common, functions=cfns, prefix=module, PREFIX=module.upper(),
+               fast_trig=cb.fast_trig,
                guard=f"{module.upper()}_H")
     files[f"{module}.h"] = env.get_template("c/header.h.j2").render(**ctx)
     files[f"{module}.c"] = env.get_template("c/source.c.j2").render(**ctx)

@@ -81,12 +81,12 @@ class Reference:
         self.g = sp.Matrix([sp.diff(self.V, self.q[k]) for k in range(n)])
         self.Dv = [ringval(x) for x in model.Dv]
         self.Cr = [ringval(x) for x in model.Cr]
-        self.viscous = sp.Matrix([self.Dv[i] * self.qd[i] for i in range(n)])
+        self.viscous_expr = sp.Matrix([self.Dv[i] * self.qd[i] for i in range(n)])
         if model.coulomb_model == "tanh":
             vt = model.tanh_velocity
-            self.coulomb = sp.Matrix([self.Cr[i] * sp.tanh(self.qd[i] / vt) for i in range(n)])
+            self.coulomb_expr = sp.Matrix([self.Cr[i] * sp.tanh(self.qd[i] / vt) for i in range(n)])
         elif model.coulomb_model == "sign":
-            self.coulomb = sp.Matrix([self.Cr[i] * sp.sign(self.qd[i]) for i in range(n)])
+            self.coulomb_expr = sp.Matrix([self.Cr[i] * sp.sign(self.qd[i]) for i in range(n)])
         else:  # pragma: no cover - the arm file validation rejects others
             raise ValueError(model.coulomb_model)
         # the Christoffel matrix of the model (for the skew-symmetry check)
@@ -116,8 +116,10 @@ class Reference:
 
     # ------------------------------------------------------------ lambdify
     def _expr(self, key):
-        if key in ("I", "Idot", "Cm", "c", "g", "viscous", "coulomb"):
+        if key in ("I", "Idot", "Cm", "c", "g"):
             return getattr(self, key)
+        if key in ("viscous", "coulomb"):
+            return getattr(self, key + "_expr")
         if key == "T":
             return sp.Matrix([self.T])
         if key == "V":

@@ -19,6 +19,7 @@ class Body:
     unpack: list          # (port name, [element names or None for unused])
     statements: list      # (temp name, expression text)
     outputs: list         # per output port, list of expression texts
+    prelude: list         # backend-specific lines after unpacking (e.g. sincos calls)
 
 
 class Printer:
@@ -38,6 +39,11 @@ class Printer:
     def input_name(port: str, i: int) -> str:
         return f"{port}_{i}"
 
+    def pretreat(self, prog: Program, input_text) -> tuple[dict, list]:
+        """Hook: node id -> variable name for values the backend computes itself, and the
+        lines that compute them. The base printer computes everything inline."""
+        return {}, []
+
     def body(self, prog: Program) -> Body:
         nodes = prog.nodes
         uses = [0] * len(nodes)
@@ -54,8 +60,19 @@ class Printer:
         statements = []
         used_inputs = {}
         tcount = 0
+
+        def input_text(nid):
+            nd = nodes[nid]
+            if nd.kind != "input":
+                return None
+            used_inputs.setdefault(nd.arg, set()).add(nd.index)
+            return self.input_name(prog.fn.inputs[nd.arg].name, nd.index)
+
+        pre, prelude = self.pretreat(prog, input_text)
         for nd in nodes:
-            if nd.kind == "input":
+            if nd.id in pre:
+                text[nd.id] = pre[nd.id]
+            elif nd.kind == "input":
                 port = prog.fn.inputs[nd.arg].name
                 name = self.input_name(port, nd.index)
                 used_inputs.setdefault(nd.arg, set()).add(nd.index)
@@ -80,4 +97,4 @@ class Printer:
                                        for i in range(port.size)]))
         outputs = [[text[nid] if nid is not None else self.zero for nid in port]
                    for port in prog.outputs]
-        return Body(unpack=unpack, statements=statements, outputs=outputs)
+        return Body(unpack=unpack, statements=statements, outputs=outputs, prelude=prelude)

@@ -3,6 +3,10 @@
 Functions take `const double` arrays and write caller-owned output arrays.
 No malloc, no static mutable state: reentrant and safe in a real-time thread.
 Only <math.h> is used (link with -lm).
+
+By default sin/cos of the joint angles go through the file's own `static`
+sincos kernel (Cody-Waite reduction by pi/2 and minimax polynomials; about
+1 ulp, falls back to libm for |x| > 1e5 or NaN); `fast_trig=False` calls libm.
 """
 from __future__ import annotations
 
@@ -24,9 +28,31 @@ class CPrinter(Printer):
         "copysign": "copysign({}, {})", "hypot": "hypot({}, {})",
     }
 
+    def __init__(self, prefix: str = "", fast_trig: bool = True):
+        self.prefix = prefix
+        self.fast_trig = fast_trig
+
     def literal(self, v: float) -> str:
         r = super().literal(v)
         return r if any(ch in r for ch in ".e") else r + ".0"
+
+    def pretreat(self, prog: Program, input_text):
+        """sin/cos of an input become one call of the file's own sincos kernel."""
+        if not self.fast_trig:
+            return {}, []
+        by_arg: dict = {}
+        for nd in prog.nodes:
+            if nd.kind == "op" and nd.op in ("sin", "cos") and input_text(nd.args[0]) is not None:
+                by_arg.setdefault(nd.args[0], {})[nd.op] = nd.id
+        pre, lines = {}, []
+        for arg in sorted(by_arg):
+            x = input_text(arg)
+            sn, cs = f"sin_{x}", f"cos_{x}"
+            for op, nid in by_arg[arg].items():
+                pre[nid] = sn if op == "sin" else cs
+            lines.append(f"double {sn}, {cs};")
+            lines.append(f"{self.prefix}_sincos({x}, &{sn}, &{cs});")
+        return pre, lines
 
 
 class CBackend:
@@ -34,8 +60,9 @@ class CBackend:
     name = "c"
     templates = ("c/header.h.j2", "c/source.c.j2")
 
-    def __init__(self):
-        self.printer = CPrinter()
+    def __init__(self, prefix: str, fast_trig: bool = True):
+        self.printer = CPrinter(prefix, fast_trig)
+        self.fast_trig = fast_trig
 
     def file_names(self, module: str) -> list[str]:
         return [f"{module}.h", f"{module}.c"]

@@ -1,0 +1,128 @@
+"""Write an arm file (the derive/armfile.py TOML schema) with a [provenance] table.
+
+The TOML text is written here (no extra dependency); the result is re-read with
+derive.armfile.load_arm before it replaces the output file, so a written file always
+loads. Writing goes to a temporary file in the output directory, then os.replace: an
+output file is either the complete new one or untouched.
+"""
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from pathlib import Path
+
+from ..armfile import Arm, ArmFileError, parse_arm
+
+
+def _val(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        if not math.isfinite(v):
+            return '"nan"' if math.isnan(v) else ('"inf"' if v > 0 else '"-inf"')
+        r = repr(float(v))
+        return r if ("." in r or "e" in r or "n" in r) else r + ".0"
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n") + '"'
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_val(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{ " + ", ".join(f"{_key(k)} = {_val(x)}" for k, x in v.items()) + " }"
+    if hasattr(v, "item"):      # numpy scalar
+        return _val(v.item())
+    raise TypeError(f"cannot write {type(v).__name__} to TOML")
+
+
+def _key(k: str) -> str:
+    import re
+    return k if re.match(r"^[A-Za-z0-9_-]+$", k) else _val(k)
+
+
+def _table(lines, name, d):
+    """[name] with scalar keys, then sub-tables and arrays of tables."""
+    lines.append(f"[{name}]")
+    subs = []
+    for k, v in d.items():
+        if isinstance(v, dict) and v and any(isinstance(x, (dict, list)) for x in v.values()):
+            subs.append((k, v))
+        elif isinstance(v, list) and v and all(isinstance(x, dict) for x in v):
+            subs.append((k, v))
+        else:
+            lines.append(f"{_key(k)} = {_val(v)}")
+    lines.append("")
+    for k, v in subs:
+        if isinstance(v, dict):
+            _table(lines, f"{name}.{_key(k)}", v)
+        else:
+            for item in v:
+                lines.append(f"[[{name}.{_key(k)}]]")
+                for kk, vv in item.items():
+                    lines.append(f"{_key(kk)} = {_val(vv)}")
+                lines.append("")
+
+
+def arm_toml(prior: Arm, links, name: str | None = None, description: str | None = None,
+             provenance: dict | None = None, header: str = "") -> str:
+    """TOML text: the prior's geometry and settings with `links` = per joint
+    (mass, com, inertia6, Dv, Cr, Ia) from identification.model.theta_links."""
+    L = []
+    for line in header.splitlines():
+        L.append(f"# {line}".rstrip())
+    if header:
+        L.append("")
+    L += ["[arm]", f"name = {_val(name or prior.name)}",
+          f"description = {_val(description if description is not None else prior.description)}",
+          f"gravity = {_val(list(prior.gravity))}", ""]
+    for j, (m, c, ic, dv, cr, ia) in zip(prior.joints, links):
+        L += ["[[joint]]", f"name = {_val(j.name)}", f"origin_xyz = {_val(list(j.origin_xyz))}",
+              f"origin_rpy = {_val(list(j.origin_rpy))}", f"axis = {_val(list(j.axis))}",
+              f"viscous_friction = {_val(float(dv))}", f"coulomb_friction = {_val(float(cr))}",
+              f"rotor_inertia = {_val(float(ia))}", f"torque_limit = {_val(j.torque_limit)}"]
+        if j.encoder_counts_per_rev is not None:
+            L.append(f"encoder_counts_per_rev = {j.encoder_counts_per_rev}")
+        ixx, iyy, izz, ixy, ixz, iyz = (float(x) for x in ic)
+        L += ["", "[joint.link]", f"mass = {_val(float(m))}", f"com = {_val([float(x) for x in c])}",
+              f"inertia = {{ ixx = {_val(ixx)}, iyy = {_val(iyy)}, izz = {_val(izz)}, "
+              f"ixy = {_val(ixy)}, ixz = {_val(ixz)}, iyz = {_val(iyz)} }}", ""]
+    L += ["[end_effector]", f"point = {_val(list(prior.ee_point))}", "",
+          "[friction]", f"coulomb_model = {_val(prior.coulomb_model)}",
+          f"tanh_velocity = {_val(prior.tanh_velocity)}", "",
+          "[task]", f"spaces = {_val(list(prior.task_spaces))}", "",
+          "[force_estimate]", f"manipulability_threshold = {_val(prior.manipulability_threshold)}",
+          f"damping_max = {_val(prior.damping_max)}", ""]
+    if provenance:
+        _table(L, "provenance", provenance)
+    return "\n".join(L).rstrip() + "\n"
+
+
+def check_arm_text(text: str, source: str) -> Arm:
+    import tomllib
+    return parse_arm(tomllib.loads(text), source=source)
+
+
+def write_atomic(path: str | Path, text: str, validate_arm: bool = True) -> None:
+    """Write text to path via a temp file + os.replace; validate as an arm file first."""
+    path = Path(path)
+    if validate_arm:
+        check_arm_text(text, str(path))     # raises ArmFileError, nothing written
+    d = path.parent if str(path.parent) else Path(".")
+    d.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=d)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+
+
+__all__ = ["arm_toml", "write_atomic", "check_arm_text", "ArmFileError"]

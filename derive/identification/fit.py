@@ -1,0 +1,369 @@
+"""Fitting one swing: release/stop detection, closed-form decrement seed, output-error fit.
+
+Model (ratio form, per Ieff; identification.sim):
+    qdd + d qd + c sgn(qd) + a sin(q - qe) + k (q - qs) = 0
+free swing: a, d, c, qe; virtual-spring swing: k, d, c, qs (plus a, qe pinned to a
+reference free swing when the joint has gravity); coast-down: d, c. The initial state
+(q0, v0) at the first fitted sample is always fitted.
+
+Steps: (1) release = first departure from the held angle, the fit starts `skip` s later;
+(2) stop = start of the final rest (the link stays within a few counts of its last
+angle), the resting tail is trimmed; (3) half-cycle extrema -> seed: the decrement
+regression p_{k+1} = -r p_k + (1+r) qe +- (1+r) theta_c (the issue's
+|A_{k+1}| = r|A_k| - (1+r) theta_c, written on the signed extrema) gives r, theta_c and
+qe; the half-periods, corrected for amplitude (T/T0 = 1 + A^2/16 + 11 A^4/3072), give the
+natural frequency; (4) scipy least_squares on the measured angle against the simulated
+one; (5) uncertainties: covariance s^2 (J^T J)^-1 and a moving-block residual bootstrap
+(each replicate refit by chord-Newton steps with the final Jacobian).
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import least_squares
+from scipy.signal import savgol_filter
+
+from .logs import LogError, SwingLog
+from .sim import simulate_fast
+
+ALL = ("a", "k", "d", "c", "qe", "qs", "q0", "v0")
+STEPS_PER_CYCLE = 64
+
+
+@dataclass
+class FitResult:
+    name: str
+    kind: str
+    joint: int
+    free: tuple                      # names of fitted parameters
+    values: dict                     # every model parameter (ALL)
+    sigma: dict                      # covariance 1-sigma, fitted parameters
+    sigma_boot: dict                 # bootstrap 1-sigma, fitted parameters
+    cov: np.ndarray                  # covariance of `free`
+    rms: float                       # rad, fit residual RMS
+    n_half: int                      # half-cycles (extrema) in the fitted span
+    t_release: float
+    t_start: float
+    t_stop: float | None             # start of the final rest, None if still moving
+    t_end: float                     # last fitted sample
+    seed: dict                       # decrement (closed-form) estimates
+    extrema: tuple                   # (times, values) of the half-cycle extrema
+    t: np.ndarray = field(repr=False, default=None)       # fitted times
+    q: np.ndarray = field(repr=False, default=None)       # measured angle there
+    q_fit: np.ndarray = field(repr=False, default=None)   # fitted model angle
+    h: float = 0.0                   # integrator step used
+    fit_seconds: float = 0.0
+    boot_seconds: float = 0.0
+    nfev: int = 0
+
+    def ratio(self, key):
+        return self.values[key], self.sigma.get(key, 0.0)
+
+
+def _noise_band(q, lsb):
+    """Rest-detection band (rad): a few counts, or a few noise sigmas for rad logs."""
+    n = min(len(q), 200)
+    head = q[:max(n, 10)]
+    hf = np.diff(head, 2)
+    sig = 1.4826 * np.median(np.abs(hf - np.median(hf))) / math.sqrt(6) if hf.size else 0.0
+    band = 6 * sig
+    if lsb:
+        band = max(band, 3 * lsb)
+    return max(band, 1e-9, 1e-4 * np.ptp(q))
+
+
+def detect_release(t, q, band):
+    q_h = np.median(q[:max(5, min(20, len(q) // 50))])
+    idx = np.where(np.abs(q - q_h) > band)[0]
+    return int(idx[0]) if idx.size else None
+
+
+def detect_stop(t, q, band, min_rest=0.2):
+    """Index of the first sample of the final rest, or None if the log ends moving."""
+    q_f = np.median(q[-max(5, min(50, len(q) // 50)):])
+    moving = np.where(np.abs(q - q_f) > band)[0]
+    if not moving.size:
+        return 0
+    i = int(moving[-1]) + 1
+    if i >= len(q) or t[-1] - t[i] < min_rest:
+        return None
+    return i
+
+
+def half_cycle_extrema(t, q, band, smooth_n):
+    """Extrema between hysteretic crossings of the mid level: (times, values), center."""
+    if smooth_n >= 5 and len(q) > smooth_n:
+        w = smooth_n | 1
+        qs = savgol_filter(q, w, 2)
+    else:
+        qs = q
+    center = 0.5 * (np.max(qs[-max(len(qs) // 5, 3):]) + np.min(qs[-max(len(qs) // 5, 3):]))
+    center = np.median(qs) if not np.isfinite(center) else center
+    hyst = max(2 * band, 0.02 * np.ptp(qs[-max(len(qs) // 3, 3):]))
+    side = 0
+    cross = []
+    for i, x in enumerate(qs - center):
+        if x > hyst and side <= 0:
+            if side < 0:
+                cross.append(i)
+            side = 1
+        elif x < -hyst and side >= 0:
+            if side > 0:
+                cross.append(i)
+            side = -1
+    ext_t, ext_q = [], []
+    bounds = [0] + cross + [len(q) - 1]
+    for s, e in zip(bounds[:-1], bounds[1:]):
+        seg = qs[s:e + 1] - center
+        if seg.size < 3:
+            continue
+        j = int(np.argmax(np.abs(seg)))
+        if j == 0 or j == seg.size - 1:
+            continue               # partial half-cycle at the start or the end
+        k = s + j
+        # refine on the raw samples with a parabola
+        m = max(2, smooth_n)
+        lo, hi = max(0, k - m), min(len(q), k + m + 1)
+        tt, qq = t[lo:hi] - t[k], q[lo:hi]
+        try:
+            c2, c1, c0 = np.polyfit(tt, qq, 2)
+            if c2 != 0 and abs(-c1 / (2 * c2)) < (tt[-1] - tt[0]):
+                tp = -c1 / (2 * c2)
+                ext_t.append(t[k] + tp)
+                ext_q.append(c0 + c1 * tp + c2 * tp * tp)
+                continue
+        except (np.linalg.LinAlgError, ValueError):
+            pass
+        ext_t.append(t[k])
+        ext_q.append(q[k])
+    return np.array(ext_t), np.array(ext_q), center, len(cross)
+
+
+def decrement_seed(ext_t, ext_q, gravity=True):
+    """Closed-form estimate from successive half-cycle extrema.
+
+    Regress p_{k+1} = -r p_k + beta + gamma (-1)^k: r = viscous amplitude ratio per
+    half-cycle, theta_c = |gamma|/(1+r) (Coulomb band), qe = beta/(1+r).
+    """
+    p = ext_q
+    n = len(p) - 1
+    sgn = (-1.0) ** np.arange(n)
+    A = np.column_stack([-p[:-1], np.ones(n), sgn])
+    coef, *_ = np.linalg.lstsq(A, p[1:], rcond=None)
+    r, beta, gamma = coef
+    r = float(min(max(r, 1e-3), 0.999999))
+    qe = beta / (1 + r)
+    theta_c = abs(gamma) / (1 + r)
+    amp = np.abs(p - qe)
+    halfp = np.diff(ext_t)
+    amid = 0.5 * (amp[:-1] + amp[1:])
+    corr = 1 + amid**2 / 16 + 11 * amid**4 / 3072 if gravity else np.ones_like(amid)
+    wd = math.pi / float(np.mean(halfp / corr))
+    delta = -math.log(r)
+    zeta = delta / math.sqrt(math.pi**2 + delta**2)
+    wn = wd / math.sqrt(1 - zeta**2)
+    return {"stiffness": wn * wn, "d": 2 * zeta * wn, "c": theta_c * wn * wn, "qe": float(qe),
+            "r": r, "theta_c": float(theta_c), "wn": wn}
+
+
+def _local_state(t, q, i, width):
+    lo, hi = i, min(len(q), i + max(width, 4))
+    tt = t[lo:hi] - t[i]
+    c2, c1, c0 = np.polyfit(tt, q[lo:hi], 2)
+    return float(c0), float(c1)
+
+
+def fit_swing(lg: SwingLog, ref: FitResult | None = None, n_boot: int = 50,
+              seed: int = 0) -> FitResult:
+    """Fit one validated log. Raises LogError for logs that cannot be fitted."""
+    t0clock = time.perf_counter()
+    src = lg.source
+    t, q = lg.t, lg.q
+    band = _noise_band(q, lg.lsb)
+    if np.ptp(q) <= 4 * band:
+        raise LogError([f"{src}: no oscillation: the angle moves only {np.ptp(q):.3g} rad "
+                        f"(noise band {band:.3g} rad)"])
+    i_rel = detect_release(t, q, band)
+    if i_rel is None:
+        raise LogError([f"{src}: no oscillation: the link never leaves its initial angle"])
+    i_rel = max(i_rel - 1, 0)
+    t_rel = float(t[i_rel])
+    i_stop = detect_stop(t, q, band)
+    t_stop = float(t[i_stop]) if i_stop is not None else None
+    dt = float(np.median(np.diff(t)))
+    if lg.kind == "coast_down":
+        return _fit_coast(lg, t, q, band, i_rel, i_stop, dt, n_boot, seed, t0clock)
+    i0 = int(np.searchsorted(t, t_rel + lg.skip))
+    i1 = i_stop if i_stop is not None else len(t)
+    if i1 - i0 < 20:
+        raise LogError([f"{src}: no oscillation: only {max(i1 - i0, 0)} samples between "
+                        f"the release (t = {t_rel:g} s) and the stop"])
+    ts, qs_ = t[i0:i1], q[i0:i1]
+    # first pass for the period: crossings with a light smoothing
+    et, eq, center, ncross = half_cycle_extrema(ts, qs_, band, 5)
+    if ncross == 0:
+        raise LogError([f"{src}: overdamped log: the angle goes to rest without crossing "
+                        "its equilibrium (no oscillation to fit)"])
+    if len(et) >= 2:
+        halfp = float(np.median(np.diff(et)))
+        et, eq, center, ncross = half_cycle_extrema(ts, qs_, band, max(5, int(halfp / dt / 8)))
+    if len(et) < 4:
+        raise LogError([f"{src}: fewer than 4 half-cycles: found {len(et)} between the "
+                        f"release and the stop (heavily damped or too short a log); need >= 4"])
+    grav = lg.has_gravity
+    sd = decrement_seed(et, eq, gravity=grav and lg.kind == "free")
+    if sd["r"] < 0.05:
+        raise LogError([f"{src}: overdamped log: successive amplitudes shrink by a factor "
+                        f"{sd['r']:.3g} per half-cycle"])
+    vals = dict(a=0.0, k=0.0, d=sd["d"], c=sd["c"], qe=sd["qe"], qs=sd["qe"], q0=0.0, v0=0.0)
+    prior = {}
+    if lg.kind == "free":
+        vals["a"] = sd["stiffness"]
+        free = ["a", "d", "c", "qe"]
+    else:
+        K = lg.scale["stiffness"]
+        if grav:
+            if ref is None:
+                raise LogError([f"{src}: scale is missing: spring swing needs the fit of its "
+                                "reference free swing"])
+            vals["a"], vals["qe"] = ref.values["a"], ref.values["qe"]
+            qeq = sd["qe"]
+            vals["k"] = max(sd["stiffness"] - vals["a"] * math.cos(qeq - vals["qe"]), 1e-6)
+            sp = lg.scale.get("setpoint")
+            # equilibrium: a sin(qeq - qe) + k (qeq - qs) = 0
+            vals["qs"] = qeq + vals["a"] * math.sin(qeq - vals["qe"]) / vals["k"]
+            if sp is not None and abs(sp - vals["qs"]) < 0.2:
+                vals["qs"] = sp
+            free = ["a", "k", "d", "c", "qe", "qs"]
+            prior = {"a": (ref.values["a"], ref.sigma.get("a", 1e-6)),
+                     "qe": (ref.values["qe"], ref.sigma.get("qe", 1e-6))}
+        else:
+            vals["k"] = sd["stiffness"]
+            vals["qs"] = sd["qe"]
+            free = ["k", "d", "c", "qs"]
+        del K
+    free += ["q0", "v0"]
+    vals["q0"], vals["v0"] = _local_state(ts, qs_, 0, max(4, int(halfp / dt / 10)))
+    wtot = math.sqrt(sd["stiffness"])
+    h = 2 * math.pi / wtot / STEPS_PER_CYCLE
+    res = _solve(lg, ts, qs_, vals, free, prior, h, band)
+    return _finish(lg, res, ts, qs_, vals, free, prior, h, sd, (et, eq), len(et), t_rel,
+                   t_stop, n_boot, seed, t0clock)
+
+
+def _model(vals, free, x, ts, h):
+    v = dict(vals)
+    v.update(zip(free, x))
+    p = (v["a"], v["k"], v["d"], v["c"], v["qe"], v["qs"])
+    return simulate_fast(p, v["q0"], v["v0"], float(ts[0]), ts, h)
+
+
+def _solve(lg, ts, qm, vals, free, prior, h, band):
+    sig0 = max(lg.lsb / math.sqrt(12) if lg.lsb else 0.0, band / 6)
+    x0 = np.array([vals[k] for k in free], float)
+    lb = np.array([0.0 if k in ("a", "k", "d", "c") else -np.inf for k in free])
+    x0 = np.maximum(x0, lb + 1e-12 * (lb == 0))
+
+    def fun(x):
+        r = (_model(vals, free, x, ts, h) - qm) / sig0
+        if prior:
+            r = np.concatenate([r, [(x[free.index(k)] - m) / s for k, (m, s) in prior.items()]])
+        return r
+    scale = np.array([max(abs(vals[k]), 1e-3) if k in ("a", "k", "d", "c") else 0.01
+                      for k in free])
+    res = least_squares(fun, x0, bounds=(lb, np.full(len(free), np.inf)), x_scale=scale,
+                        method="trf", xtol=1e-10, ftol=1e-12, gtol=1e-10, max_nfev=200)
+    res.sig0 = sig0
+    return res
+
+
+def _finish(lg, res, ts, qm, vals, free, prior, h, sd, ext, n_half, t_rel, t_stop, n_boot,
+            seed, t0clock, n_data=None):
+    x = res.x
+    out = dict(vals)
+    out.update(zip(free, (float(v) for v in x)))
+    qf = _model(vals, free, x, ts, h)
+    resid = qf - qm
+    N = len(qm)
+    J = res.jac[:N] * res.sig0          # d q / d x (rad per unit x)
+    Jp = res.jac[N:]                    # prior rows (already per sigma)
+    dof = max(N - len(free), 1)
+    s2 = float(resid @ resid) / dof
+    # information: data rows weighted by 1/s2, prior rows in sigma units
+    info = J.T @ J / s2 + Jp.T @ Jp
+    try:
+        cov = np.linalg.inv(info)
+    except np.linalg.LinAlgError:
+        cov = np.linalg.pinv(info)
+    sig = {k: float(math.sqrt(max(cov[i, i], 0.0))) for i, k in enumerate(free)}
+    t_fit = time.perf_counter() - t0clock
+    tb = time.perf_counter()
+    boot = {}
+    if n_boot and n_boot > 1:
+        rng = np.random.default_rng(seed)
+        L = max(10, int(N / max(n_half, 1) / 2))       # block ~ a quarter period
+        nb = int(math.ceil(N / L))
+        Wd = np.vstack([J / math.sqrt(s2), Jp])
+        pinv = np.linalg.pinv(Wd)
+        reps = []
+        for _ in range(n_boot):
+            starts = rng.integers(0, max(N - L, 1), nb)
+            rstar = np.concatenate([resid[s:s + L] for s in starts])[:N]
+            ystar = qf + rstar - np.mean(rstar)
+            xb = x.copy()
+            for it in range(2):
+                fb = qf if it == 0 else _model(vals, free, xb, ts, h)
+                rr = np.concatenate([(ystar - fb) / math.sqrt(s2),
+                                     -np.array([(xb[free.index(k)] - m) / s
+                                                for k, (m, s) in prior.items()])])
+                xb = xb + pinv @ rr
+            reps.append(xb)
+        reps = np.array(reps)
+        boot = {k: float(np.std(reps[:, i], ddof=1)) for i, k in enumerate(free)}
+    return FitResult(name=lg.name, kind=lg.kind, joint=lg.joint, free=tuple(free), values=out,
+                     sigma=sig, sigma_boot=boot, cov=cov, rms=float(np.sqrt(np.mean(resid**2))),
+                     n_half=n_half, t_release=t_rel, t_start=float(ts[0]), t_stop=t_stop,
+                     t_end=float(ts[-1]), seed=sd, extrema=ext, t=ts, q=qm, q_fit=qf, h=h,
+                     fit_seconds=t_fit, boot_seconds=time.perf_counter() - tb, nfev=res.nfev)
+
+
+def _fit_coast(lg, t, q, band, i_rel, i_stop, dt, n_boot, seed, t0clock):
+    """Coast-down: push, then free deceleration qdd = -d qd - c sgn(qd) to a stop."""
+    src = lg.source
+    i1 = i_stop if i_stop is not None else len(t)
+    seg_t, seg_q = t[i_rel:i1], q[i_rel:i1]
+    if len(seg_t) < 30:
+        raise LogError([f"{src}: no oscillation: coast-down too short ({len(seg_t)} samples)"])
+    w = max(7, int(0.1 / dt) | 1)
+    if w >= len(seg_q):
+        w = (len(seg_q) - 1) | 1
+        w = w if w < len(seg_q) else w - 2
+    v = savgol_filter(seg_q, w, 2, deriv=1, delta=dt)
+    acc = savgol_filter(seg_q, w, 2, deriv=2, delta=dt)
+    # the push ends near the peak speed; start `skip` s after it
+    j = int(np.argmax(np.abs(v)))
+    s = np.sign(v[j])
+    if np.any(s * v[j:] < -3 * band / dt / 10):
+        raise LogError([f"{src}: metadata contradicts itself: kind = 'coast_down' but the "
+                        "joint reverses (it oscillates): use kind = 'free' or 'spring'"])
+    i0 = j + int(round(lg.skip / dt))
+    if i1 - (i_rel + i0) < 20:
+        raise LogError([f"{src}: no oscillation: too little coast-down after the push"])
+    vv, aa = v[i0:], acc[i0:]
+    m = np.abs(vv) > 0.05 * abs(v[j])
+    A = np.column_stack([-vv[m], -s * np.ones(m.sum())])
+    (d0, c0), *_ = np.linalg.lstsq(A, aa[m], rcond=None)
+    d0, c0 = max(d0, 1e-4), max(c0, 1e-4)
+    ts, qm = seg_t[i0:], seg_q[i0:]
+    vals = dict(a=0.0, k=0.0, d=d0, c=c0, qe=0.0, qs=0.0, q0=float(seg_q[i0]), v0=float(v[i0]))
+    free = ["d", "c", "q0", "v0"]
+    h = min(0.05, max(dt, (ts[-1] - ts[0]) / 400))
+    sd = {"d": d0, "c": c0, "stiffness": 0.0, "qe": 0.0, "r": float("nan"),
+          "theta_c": float("nan"), "wn": 0.0}
+    res = _solve(lg, ts, qm, vals, free, {}, h, band)
+    return _finish(lg, res, ts, qm, vals, free, {}, h, sd, (np.array([]), np.array([])), 0,
+                   float(t[i_rel]), float(t[i_stop]) if i_stop is not None else None, n_boot,
+                   seed, t0clock)
