@@ -30,7 +30,7 @@ from .logs import LogError, SwingLog
 from .sim import simulate_fast
 
 ALL = ("a", "k", "d", "c", "qe", "qs", "q0", "v0")
-STEPS_PER_CYCLE = 64
+STEPS_PER_CYCLE = 40
 
 
 @dataclass
@@ -176,7 +176,7 @@ def _local_state(t, q, i, width):
     return float(c0), float(c1)
 
 
-def fit_swing(lg: SwingLog, ref: FitResult | None = None, n_boot: int = 50,
+def fit_swing(lg: SwingLog, ref: FitResult | None = None, n_boot: int = 200,
               seed: int = 0) -> FitResult:
     """Fit one validated log. Raises LogError for logs that cannot be fitted."""
     t0clock = time.perf_counter()
@@ -299,6 +299,10 @@ def _finish(lg, res, ts, qm, vals, free, prior, h, sd, ext, n_half, t_rel, t_sto
     except np.linalg.LinAlgError:
         cov = np.linalg.pinv(info)
     sig = {k: float(math.sqrt(max(cov[i, i], 0.0))) for i, k in enumerate(free)}
+    if lg.lsb:   # the encoder grid's offset from the joint zero is unknown within a count
+        for k in ("qe", "qs", "q0"):
+            if k in sig:
+                sig[k] = math.hypot(sig[k], lg.lsb / math.sqrt(12))
     t_fit = time.perf_counter() - t0clock
     tb = time.perf_counter()
     boot = {}
@@ -312,17 +316,16 @@ def _finish(lg, res, ts, qm, vals, free, prior, h, sd, ext, n_half, t_rel, t_sto
         for _ in range(n_boot):
             starts = rng.integers(0, max(N - L, 1), nb)
             rstar = np.concatenate([resid[s:s + L] for s in starts])[:N]
-            ystar = qf + rstar - np.mean(rstar)
-            xb = x.copy()
-            for it in range(2):
-                fb = qf if it == 0 else _model(vals, free, xb, ts, h)
-                rr = np.concatenate([(ystar - fb) / math.sqrt(s2),
-                                     -np.array([(xb[free.index(k)] - m) / s
-                                                for k, (m, s) in prior.items()])])
-                xb = xb + pinv @ rr
-            reps.append(xb)
+            # replicate data qf + rstar; chord-Newton step with the final Jacobian
+            # (the problem is linear to within the noise at the solution)
+            rr = np.concatenate([rstar / math.sqrt(s2), np.zeros(Jp.shape[0])])
+            reps.append(x + pinv @ rr)
         reps = np.array(reps)
         boot = {k: float(np.std(reps[:, i], ddof=1)) for i, k in enumerate(free)}
+        if lg.lsb:
+            for k in ("qe", "qs", "q0"):
+                if k in boot:
+                    boot[k] = math.hypot(boot[k], lg.lsb / math.sqrt(12))
     return FitResult(name=lg.name, kind=lg.kind, joint=lg.joint, free=tuple(free), values=out,
                      sigma=sig, sigma_boot=boot, cov=cov, rms=float(np.sqrt(np.mean(resid**2))),
                      n_half=n_half, t_release=t_rel, t_start=float(ts[0]), t_stop=t_stop,

@@ -47,22 +47,26 @@ def simulate_fast(p, q0, v0, t0, times, h):
     else:
         sg = 1.0 if v > 0 else -1.0
     csg = c * sg
+    Tap, Qap, Vap = T.append, Q.append, V.append
     while t < t_end and not stuck:
-        hh = min(h, t_end - t)
+        hh = h if t + h <= t_end else t_end - t
+        hh2 = 0.5 * hh
         # RK4 step with the current friction sign
         a1 = -(a * sin(q - qe) + k * (q - qs) + d * v + csg)
-        q2 = q + 0.5 * hh * v; v2 = v + 0.5 * hh * a1
+        q2 = q + hh2 * v; v2 = v + hh2 * a1
         a2 = -(a * sin(q2 - qe) + k * (q2 - qs) + d * v2 + csg)
-        q3 = q + 0.5 * hh * v2; v3 = v + 0.5 * hh * a2
+        q3 = q + hh2 * v2; v3 = v + hh2 * a2
         a3 = -(a * sin(q3 - qe) + k * (q3 - qs) + d * v3 + csg)
         q4 = q + hh * v3; v4 = v + hh * a3
         a4 = -(a * sin(q4 - qe) + k * (q4 - qs) + d * v4 + csg)
-        qn = q + hh / 6 * (v + 2 * v2 + 2 * v3 + v4)
-        vn = v + hh / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
-        if vn * sg > 0 or (vn == 0 and v == 0):
-            t += hh; q, v = qn, vn
-            T.append(t); Q.append(q); V.append(v)
+        vn = v + hh / 6 * (a1 + 2 * (a2 + a3) + a4)
+        if vn * sg > 0:
+            q = q + hh / 6 * (v + 2 * (v2 + v3) + v4)
+            v = vn
+            t += hh
+            Tap(t); Qap(q); Vap(v)
             continue
+        qn = q + hh / 6 * (v + 2 * (v2 + v3) + v4)
         # velocity zero inside the step: Hermite root guess, then Newton on the RK4 sub-step
         an = _acc(qn, vn, sg, a, k, d, c, qe, qs)
         tau = _hermite_root(v, a1, vn, an, hh)
