@@ -84,10 +84,19 @@ def _solve_spd(A, b):
     return x
 
 
-def _det3(A):
-    return (A[0][0] * (A[1][1] * A[2][2] - A[1][2] * A[2][1])
-            - A[0][1] * (A[1][0] * A[2][2] - A[1][2] * A[2][0])
-            + A[0][2] * (A[1][0] * A[2][1] - A[1][1] * A[2][0]))
+def _det_spd(A):
+    """Determinant of a small symmetric matrix by cofactors (exact for any sign)."""
+    n = len(A)
+    if n == 1:
+        return A[0][0]
+    if n == 2:
+        return A[0][0] * A[1][1] - A[0][1] * A[1][0]
+    if n == 3:
+        return (A[0][0] * (A[1][1] * A[2][2] - A[1][2] * A[2][1])
+                - A[0][1] * (A[1][0] * A[2][2] - A[1][2] * A[2][0])
+                + A[0][2] * (A[1][0] * A[2][1] - A[1][1] * A[2][0]))
+    return sum(((-1) ** c) * A[0][c] * _det_spd([row[:c] + row[c + 1:] for row in A[1:]])
+               for c in range(n))
 
 
 class ExpressionSet:
@@ -280,20 +289,31 @@ class ExpressionSet:
             # force estimate: tau_ext = I qdd + Dv qd + C - Ta = J^T Fe
             tau_a = extra("tau", n, "actuator torques Ta, N*m")
             text = [tau_id[i] - tau_a[i] for i in range(n)]
-            A = [[sum((J[r][k] * J[c][k] for k in range(n)), ca.SX(0)) for c in range(3)]
-                 for r in range(3)]
-            detA = _det3(A)
-            w = ca.sqrt(ca.fmax(detA, 0.0))
+            # J^T Fe = tau_ext. n >= 3: least squares Fe = (J J^T)^-1 J tau_ext (exact for
+            # n == 3); n < 3: minimum norm Fe = J (J^T J)^-1 tau_ext. Damped near singularity.
+            if n >= 3:
+                G = [[sum((J[r][k] * J[c][k] for k in range(n)), ca.SX(0)) for c in range(3)]
+                     for r in range(3)]
+            else:
+                G = [[sum((J[r][a] * J[r][b] for r in range(3)), ca.SX(0)) for b in range(n)]
+                     for a in range(n)]
+            detG = _det_spd(G)
+            w = ca.sqrt(ca.fmax(detG, 0.0))
             w0 = m.arm.manipulability_threshold
             lam2 = (m.arm.damping_max ** 2) * (ca.fmax(0.0, 1.0 - w / w0) ** 2) if w0 > 0 \
                 else ca.SX(0.0)
-            Ad = [[A[r][c] + (lam2 if r == c else 0) for c in range(3)] for r in range(3)]
-            Fe = _solve_spd(Ad, _mv(J, text))
+            Gd = [[G[r][c] + (lam2 if r == c else 0) for c in range(len(G))]
+                  for r in range(len(G))]
+            if n >= 3:
+                Fe = _solve_spd(Gd, _mv(J, text))
+            else:
+                Fe = _mv(J, _solve_spd(Gd, text))
             flag = (w < w0) if w0 > 0 else ca.SX(0.0)
             add(f"force_estimate_{sname}",
                 f"External force from eq. 1, Fe = J^-T (I qdd + Dv qd + C - Ta), {sname}; "
-                "damped least squares (J J^T + lambda^2 I) Fe = J tau_ext when the "
-                "manipulability w = sqrt(det J J^T) < w0, lambda^2 = lmax^2 (1 - w/w0)^2.",
+                "damped least squares (J J^T + lambda^2 I) Fe = J tau_ext (n >= 3; for n < 3 "
+                "Fe = J (J^T J + lambda^2 I)^-1 tau_ext), lambda^2 = lmax^2 (1 - w/w0)^2 when "
+                "the manipulability w = sqrt(det J J^T) is below w0, else 0.",
                 ["q", "qd", "qdd", "tau"],
                 [("Fe", Fe, "external force in task coordinates"),
                  ("status", [flag, w], "[damped flag (1.0 or 0.0), manipulability w]")])

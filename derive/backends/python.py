@@ -18,7 +18,7 @@ class PythonPrinter(Printer):
         "sin": "sin({})", "cos": "cos({})", "tan": "tan({})", "atan2": "atan2({}, {})",
         "atan": "atan({})", "asin": "asin({})", "acos": "acos({})", "tanh": "tanh({})",
         "exp": "exp({})", "log": "log({})", "sqrt": "sqrt({})", "fabs": "abs({})",
-        "sign": "(({0} > 0.0) - ({0} < 0.0))", "fmax": "max({}, {})",
+        "sign": "(1.0 if {0} > 0.0 else (-1.0 if {0} < 0.0 else 0.0))", "fmax": "max({}, {})",
         "fmin": "min({}, {})", "lt": "(1.0 if {} < {} else 0.0)",
         "le": "(1.0 if {} <= {} else 0.0)", "if_else_zero": "({1} if {0} else 0.0)",
         "remainder": "remainder({}, {})", "floor": "float(floor({}))", "pow": "({} ** {})",

@@ -120,7 +120,7 @@ void tachi_dd3_jdot_qd_cartesian(const double q[3], const double qd[3], double a
  * 261 operations. */
 void tachi_dd3_impedance_torque_cartesian(const double q[3], const double qd[3], const double qdd[3], const double X0[3], const double Xd0[3], const double Xdd0[3], const double M[9], const double B[9], const double K[9], double tau_out[3]);
 
-/* External force from eq. 1, Fe = J^-T (I qdd + Dv qd + C - Ta), cartesian; damped least squares (J J^T + lambda^2 I) Fe = J tau_ext when the manipulability w = sqrt(det J J^T) < w0, lambda^2 = lmax^2 (1 - w/w0)^2.
+/* External force from eq. 1, Fe = J^-T (I qdd + Dv qd + C - Ta), cartesian; damped least squares (J J^T + lambda^2 I) Fe = J tau_ext (n >= 3; for n < 3 Fe = J (J^T J + lambda^2 I)^-1 tau_ext), lambda^2 = lmax^2 (1 - w/w0)^2 when the manipulability w = sqrt(det J J^T) is below w0, else 0.
  * Inputs: q[3] joint angles, rad; qd[3] joint rates, rad/s; qdd[3] joint accelerations, rad/s^2; tau[3] actuator torques Ta, N*m.
  * Outputs: Fe[3] external force in task coordinates; status[2] [damped flag (1.0 or 0.0), manipulability w].
  * 227 operations. */
@@ -162,7 +162,7 @@ void tachi_dd3_jdot_qd_cylindrical(const double q[3], const double qd[3], double
  * 346 operations. */
 void tachi_dd3_impedance_torque_cylindrical(const double q[3], const double qd[3], const double qdd[3], const double X0[3], const double Xd0[3], const double Xdd0[3], const double M[9], const double B[9], const double K[9], double tau_out[3]);
 
-/* External force from eq. 1, Fe = J^-T (I qdd + Dv qd + C - Ta), cylindrical; damped least squares (J J^T + lambda^2 I) Fe = J tau_ext when the manipulability w = sqrt(det J J^T) < w0, lambda^2 = lmax^2 (1 - w/w0)^2.
+/* External force from eq. 1, Fe = J^-T (I qdd + Dv qd + C - Ta), cylindrical; damped least squares (J J^T + lambda^2 I) Fe = J tau_ext (n >= 3; for n < 3 Fe = J (J^T J + lambda^2 I)^-1 tau_ext), lambda^2 = lmax^2 (1 - w/w0)^2 when the manipulability w = sqrt(det J J^T) is below w0, else 0.
  * Inputs: q[3] joint angles, rad; qd[3] joint rates, rad/s; qdd[3] joint accelerations, rad/s^2; tau[3] actuator torques Ta, N*m.
  * Outputs: Fe[3] external force in task coordinates; status[2] [damped flag (1.0 or 0.0), manipulability w].
  * 254 operations. */
