@@ -60,6 +60,10 @@ class Program:
 
 def lower(fn: GenFunction) -> Program:
     outs = ca.cse(ca.vertcat(*fn.sx_out)) if fn.sx_out else ca.SX(0, 1)
+    declared = {str(v) for x in fn.sx_in for v in ca.symvar(x)}
+    free = sorted({str(v) for v in ca.symvar(outs)} - declared)
+    if free:   # PyDy-style up-front check: every symbol must be a declared input
+        raise ValueError(f"{fn.name}: outputs depend on undeclared symbols {free}")
     f = ca.Function(fn.name, fn.sx_in, [outs], {"live_variables": False})
     nodes: list[Node] = []
     reg: dict[int, int] = {}

@@ -1,0 +1,91 @@
+"""Nothing hard-codes 3 joints: a 2-joint and a 4-joint arm go through the whole pipeline."""
+import importlib.util
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from derive.generate import generate
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _variant(tmp, n):
+    base = (ROOT / "arms" / "tachi_dd3.toml").read_text()
+    i = base.index('[[joint]]\nname = "elbow"')
+    j = base.index("[end_effector]")
+    elbow = base[i:j]
+    if n == 2:
+        text = base[:i] + base[j:]
+        text = text.replace('point = [0.35, 0.0, 0.0]', 'point = [0.4, 0.0, 0.0]')
+    else:
+        wrist = (elbow.replace('name = "elbow"', 'name = "wrist"')
+                 .replace("origin_xyz = [0.4, 0.0, 0.0]", "origin_xyz = [0.35, 0.0, 0.0]")
+                 .replace("axis = [0.0, -1.0, 0.0]", "axis = [1.0, 0.0, 0.0]"))
+        text = base[:j] + wrist + base[j:]
+        text = text.replace('point = [0.35, 0.0, 0.0]', 'point = [0.1, 0.0, 0.05]')
+    text = re.sub(r'name = "tachi_dd3"', f'name = "chain{n}"', text)
+    p = tmp / f"chain{n}.toml"
+    p.write_text(text)
+    res = generate(p, out_root=tmp / "gen", force=True)
+    spec = importlib.util.spec_from_file_location(f"chain{n}", res.out_dir / f"chain{n}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod, res
+
+
+@pytest.fixture(scope="module", params=[2, 4])
+def chain(request, tmp_path_factory):
+    return request.param, *_variant(tmp_path_factory.mktemp(f"chain{request.param}"),
+                                    request.param)
+
+
+def test_generated_sizes(chain):
+    n, mod, _ = chain
+    assert mod.N_JOINTS == n
+    q = [0.3] * n
+    assert len(mod.inertia(q)) == n * n
+    assert len(mod.jacobian_cartesian(q)) == 3 * n
+
+
+def test_inverse_and_forward_dynamics_agree(chain):
+    n, mod, _ = chain
+    rng = np.random.default_rng(n)
+    for _ in range(200):
+        q, qd, qdd = (list(rng.uniform(-2, 2, n)) for _ in range(3))
+        tau = mod.inverse_dynamics(q, qd, qdd)
+        back = mod.forward_dynamics(q, qd, tau)
+        assert np.allclose(back, qdd, rtol=1e-9, atol=1e-9)
+
+
+def test_force_estimate_recovers_external_force(chain):
+    n, mod, _ = chain
+    rng = np.random.default_rng(10 + n)
+    for _ in range(200):
+        q, qd, qdd = (list(rng.uniform(-1.2, 1.2, n)) for _ in range(3))
+        J = np.array(mod.jacobian_cartesian(q)).reshape(3, n)
+        Fe = rng.uniform(-5, 5, 3)
+        if n < 3:                       # only forces in the range of J are observable
+            Fe = J @ np.linalg.solve(J.T @ J, J.T @ Fe)
+        Ta = np.array(mod.inverse_dynamics(q, qd, qdd)) - J.T @ Fe
+        est, status = mod.force_estimate_cartesian(q, qd, qdd, list(Ta))
+        if status[0] == 0.0:
+            assert np.allclose(est, Fe, rtol=1e-8, atol=1e-8)
+
+
+def test_inertia_matches_pinocchio(chain):
+    pin = pytest.importorskip("pinocchio")
+    n, mod, res = chain
+    model = pin.buildModelFromUrdf(str(res.out_dir / f"chain{n}.urdf"))
+    from derive.armfile import load_arm
+    arm = load_arm(res.out_dir.parent.parent / f"chain{n}.toml")
+    model.armature = np.array([j.rotor_inertia for j in arm.joints])
+    data = model.createData()
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        q = rng.uniform(-3, 3, n)
+        M = pin.crba(model, data, q)
+        M = np.triu(M) + np.triu(M, 1).T
+        ours = np.array(mod.inertia(list(q))).reshape(n, n)
+        assert np.allclose(ours, M, rtol=1e-10, atol=1e-10)
