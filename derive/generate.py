@@ -51,13 +51,21 @@ def display_path(path: Path) -> str:
         return p.name
 
 
+# The sources whose change can change generated files (identification, the SymPy
+# reference used by tests and the CLI are deliberately not part of it).
+FINGERPRINT_SOURCES = ("derive/__init__.py", "derive/armfile.py", "derive/trigpoly.py",
+                       "derive/kinematics.py", "derive/dynamics.py", "derive/taskspace.py",
+                       "derive/expressions.py", "derive/sxconvert.py", "derive/program.py",
+                       "derive/generate.py", "derive/urdf.py", "derive/backends/*.py",
+                       "templates/python/*.j2", "templates/c/*.j2", "templates/urdf/*.j2")
+
+
 def generator_fingerprint() -> str:
     h = hashlib.sha256(f"{GENERATOR_NAME} {GENERATOR_VERSION}".encode())
-    for base in (DERIVE, TEMPLATES):
-        for f in sorted(base.rglob("*")):
-            if f.is_file() and f.suffix in (".py", ".j2") and "identification" not in f.parts:
-                h.update(f.relative_to(ROOT).as_posix().encode())
-                h.update(f.read_bytes())
+    files = sorted({f for pat in FINGERPRINT_SOURCES for f in ROOT.glob(pat)})
+    for f in files:
+        h.update(f.relative_to(ROOT).as_posix().encode())
+        h.update(f.read_bytes())
     return h.hexdigest()
 
 
