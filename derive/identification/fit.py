@@ -24,10 +24,31 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.optimize import least_squares
-from scipy.signal import savgol_filter
 
 from .logs import LogError, SwingLog
 from .sim import simulate_fast
+
+def savgol_filter(x, window, order, deriv=0, delta=1.0):
+    """Savitzky-Golay smoothing/derivative (local polynomial fit), polynomial fits at the edges."""
+    x = np.asarray(x, float)
+    w = int(window) | 1
+    if w > len(x):
+        w = len(x) if len(x) % 2 else len(x) - 1
+    half = w // 2
+    z = np.arange(-half, half + 1, dtype=float)
+    V = np.vander(z, order + 1, increasing=True)
+    P = np.linalg.pinv(V)                       # rows: polynomial coefficients
+    coef = P[deriv] * math.factorial(deriv) / delta ** deriv
+    y = np.empty_like(x)
+    y[half:len(x) - half] = np.convolve(x, coef[::-1], mode="valid")
+    for lo, idx in ((0, range(half)), (len(x) - w, range(len(x) - half, len(x)))):
+        c = P @ x[lo:lo + w]
+        for i in idx:
+            zz = i - (lo + half)
+            y[i] = sum(c[k] * math.factorial(k) / math.factorial(k - deriv) * zz ** (k - deriv)
+                       for k in range(deriv, order + 1)) / delta ** deriv
+    return y
+
 
 ALL = ("a", "k", "d", "c", "qe", "qs", "q0", "v0")
 STEPS_PER_CYCLE = 40
@@ -142,7 +163,7 @@ def half_cycle_extrema(t, q, band, smooth_n):
     return np.array(ext_t), np.array(ext_q), center, len(cross)
 
 
-def decrement_seed(ext_t, ext_q, gravity=True):
+def decrement_seed(ext_t, ext_q, gravity=True, period_from=0):
     """Closed-form estimate from successive half-cycle extrema.
 
     Regress p_{k+1} = -r p_k + beta + gamma (-1)^k: r = viscous amplitude ratio per
@@ -158,8 +179,8 @@ def decrement_seed(ext_t, ext_q, gravity=True):
     qe = beta / (1 + r)
     theta_c = abs(gamma) / (1 + r)
     amp = np.abs(p - qe)
-    halfp = np.diff(ext_t)
-    amid = 0.5 * (amp[:-1] + amp[1:])
+    halfp = np.diff(ext_t)[period_from:]
+    amid = (0.5 * (amp[:-1] + amp[1:]))[period_from:]
     corr = 1 + amid**2 / 16 + 11 * amid**4 / 3072 if gravity else np.ones_like(amid)
     wd = math.pi / float(np.mean(halfp / corr))
     delta = -math.log(r)
@@ -210,11 +231,21 @@ def fit_swing(lg: SwingLog, ref: FitResult | None = None, n_boot: int = 200,
     if len(et) >= 2:
         halfp = float(np.median(np.diff(et)))
         et, eq, center, ncross = half_cycle_extrema(ts, qs_, band, max(5, int(halfp / dt / 8)))
-    if len(et) < 4:
-        raise LogError([f"{src}: fewer than 4 half-cycles: found {len(et)} between the "
+    else:
+        halfp = float(ts[-1] - ts[0]) / 2
+    held = i_rel >= 5            # the log shows the link held: the release is an extremum
+    if held:
+        et_all = np.concatenate([[t_rel], et])
+        eq_all = np.concatenate([[float(np.median(q[:i_rel]))], eq])
+    else:
+        et_all, eq_all = et, eq
+    if len(eq_all) < 4:
+        raise LogError([f"{src}: fewer than 4 half-cycles: found {len(eq_all)} between the "
                         f"release and the stop (heavily damped or too short a log); need >= 4"])
     grav = lg.has_gravity
-    sd = decrement_seed(et, eq, gravity=grav and lg.kind == "free")
+    sd = decrement_seed(et_all, eq_all, gravity=grav and lg.kind == "free",
+                        period_from=1 if held and len(et) >= 2 else 0)
+    et, eq = et_all, eq_all
     if sd["r"] < 0.05:
         raise LogError([f"{src}: overdamped log: successive amplitudes shrink by a factor "
                         f"{sd['r']:.3g} per half-cycle"])
@@ -275,7 +306,7 @@ def _solve(lg, ts, qm, vals, free, prior, h, band):
     scale = np.array([max(abs(vals[k]), 1e-3) if k in ("a", "k", "d", "c") else 0.01
                       for k in free])
     res = least_squares(fun, x0, bounds=(lb, np.full(len(free), np.inf)), x_scale=scale,
-                        method="trf", xtol=1e-10, ftol=1e-12, gtol=1e-10, max_nfev=200)
+                        method="trf", xtol=1e-8, ftol=1e-9, gtol=1e-8, max_nfev=100)
     res.sig0 = sig0
     return res
 

@@ -312,10 +312,12 @@ def load_log(arm: Arm, path: Path, man: dict | None = None, man_src: str = "mani
     if kind == "coast_down" and has_g and joint is not None:
         own.append(f"{src}: metadata contradicts itself: kind = 'coast_down' needs a joint "
                    f"without gravity moment, but {jn!r} swings against gravity")
-    if len(own) > n0 or tcol is None:
+    acol = qcol if units == "rad" else (ccol if units == "counts" else None)
+    if tcol is None or acol is None or (units == "counts" and lsb is None):
         return None
-    # data checks
-    ti, ai = cols.index(tcol), cols.index(qcol if units == "rad" else ccol)
+    meta_bad = len(own) > n0
+    # data checks (reported together with any metadata problems)
+    ti, ai = cols.index(tcol), cols.index(acol)
     t, raw = data[:, ti], data[:, ai]
     if len(t) < 10:
         own.append(f"{src}: only {len(t)} samples")
@@ -341,7 +343,7 @@ def load_log(arm: Arm, path: Path, man: dict | None = None, man_src: str = "mani
     if units == "counts":
         if np.any(raw != np.round(raw)):
             own.append(f"{src}: counts column holds non-integer values")
-        q = direction * (raw - zero + 0.5) * lsb
+        q = (direction if direction in (1, -1) else 1) * (raw - (zero if _num(zero) else 0) + 0.5) * lsb
         jumps = np.where(np.abs(np.diff(raw)) > cpr / 2)[0]
         if jumps.size:
             k = jumps[0]
@@ -361,7 +363,7 @@ def load_log(arm: Arm, path: Path, man: dict | None = None, man_src: str = "mani
             own.append(f"{src}: saturated log: the angle is clipped at {clip[0]:.6g} rad "
                        f"({clip[1]} separate flat stretches at the {clip[2]}); the encoder "
                        "or counter saturates")
-    if len(own) > n0:
+    if len(own) > n0 or meta_bad:
         return None
     name = meta.get("name", path.stem)
     return SwingLog(name=str(name), path=path, joint=joint, joint_name=jn, kind=kind,

@@ -1,0 +1,354 @@
+"""Combine the swings of a campaign into the arm file's parameters.
+
+Each fitted swing gives linear equations in the base parameters theta (13 per link,
+identification.model): with u = (cos qe, -sin qe),
+    free swing:     Gs(theta) - a cos(qe) Ieff(theta) = 0,  Gc(theta) + a sin(qe) Ieff(theta) = 0
+    any swing:      Dv_j - d Ieff(theta) = 0,  Cr_j - c Ieff(theta) = 0
+    static torque:  G(theta; q_h) = tau
+    added mass:     the free-swing equations with theta + dtheta (nonhomogeneous)
+    virtual spring: Ieff(theta) = K / k
+Rows are weighted by their standard deviations. The parameters are scaled by
+characteristic sizes from the prior; the SVD of the weighted, scaled matrix gives the
+directions the campaign determines (posterior std below DETERMINED_STD of the scale).
+The solution moves the prior only along those directions (minimum-norm update): the
+undetermined directions keep the prior (CAD) values. Parameters whose unit vector lies
+in the determined subspace are "identified"; the others keep the prior, and
+`suggest` searches candidate swings (joint, locked angles) that would determine them.
+"""
+from __future__ import annotations
+
+import itertools
+import math
+import os
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+
+import numpy as np
+
+from .fit import FitResult, fit_swing
+from .logs import LogError
+from .model import NP, THETA_NAMES, arm_theta, pendulum_constants, swing_regressors, regressors
+from .scale import added_theta
+from .sim import simulate_fast
+
+DETERMINED_STD = 0.05       # a direction is determined when its std < 5% of the parameter scale
+IN_SUBSPACE = 1e-3          # |residual of e_k outside the determined subspace|
+
+
+@dataclass
+class Row:
+    phi: np.ndarray
+    b: float
+    sigma: float
+    what: str
+
+
+@dataclass
+class Solution:
+    theta: np.ndarray
+    cov: np.ndarray
+    prior: np.ndarray
+    scale: np.ndarray
+    status: list            # per parameter: "identified" | "combination" | "prior"
+    sigma: np.ndarray       # per parameter, nan unless identified
+    rank: int
+    n_rows: int
+    names: list             # "joint.param"
+    sv: np.ndarray
+    basis: np.ndarray       # determined directions (scaled coordinates), columns
+
+
+def param_names(arm):
+    return [f"{j.name}.{p}" for j in arm.joints for p in THETA_NAMES]
+
+
+def _fit_one(args):
+    lg, ref, n_boot = args
+    try:
+        return lg.name, fit_swing(lg, ref=ref, n_boot=n_boot), None
+    except LogError as e:
+        return lg.name, None, e.problems
+
+
+def fit_all(campaign, n_boot=200, jobs=None):
+    """Fit every log (2 processes by default); raise LogError with every problem."""
+    jobs = jobs or min(2, os.cpu_count() or 1)
+    first = [lg for lg in campaign.logs if not (lg.kind == "spring" and lg.has_gravity)]
+    second = [lg for lg in campaign.logs if lg not in first]
+    fits, problems = {}, []
+
+    def run(batch):
+        args = [(lg, fits.get(lg.scale.get("reference")), n_boot) for lg in batch]
+        if jobs > 1 and len(args) > 1:
+            import multiprocessing as mp
+            ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
+            with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as ex:
+                res = list(ex.map(_fit_one, args))
+        else:
+            res = [_fit_one(a) for a in args]
+        for name, fit, probs in res:
+            if fit is None:
+                problems.extend(probs)
+            else:
+                fits[name] = fit
+    run(first)
+    if not problems:
+        run(second)
+    if problems:
+        raise LogError(problems)
+    return fits
+
+
+def _ratio_rows(fit, pI, pGs, pGc, dth, jb, Iprior, gravity):
+    rows = []
+    a, qe = fit.values["a"], fit.values["qe"]
+    As, Ac = a * math.cos(qe), -a * math.sin(qe)
+    if gravity and "a" in fit.free and fit.kind == "free":
+        ia, iq = fit.free.index("a"), fit.free.index("qe")
+        C = fit.cov[np.ix_([ia, iq], [ia, iq])].copy()
+        C[1, 1] = max(C[1, 1], fit.sigma["qe"] ** 2)
+        Jm = np.array([[math.cos(qe), -a * math.sin(qe)], [-math.sin(qe), -a * math.cos(qe)]])
+        CA = Jm @ C @ Jm.T
+        for phiG, A, var, tag in ((pGs, As, CA[0, 0], "Gs"), (pGc, Ac, CA[1, 1], "Gc")):
+            phi = phiG - A * pI
+            b = -(phiG @ dth) + A * (pI @ dth)
+            rows.append(Row(phi, b, math.sqrt(var) * Iprior + 1e-12, f"{fit.name}: {tag}"))
+    for key, off, tag in (("d", 10, "Dv"), ("c", 11, "Cr")):
+        if key in fit.free:
+            v, s = fit.values[key], fit.sigma[key]
+            phi = -v * pI.copy()
+            phi[jb + off] += 1.0
+            rows.append(Row(phi, v * (pI @ dth), s * Iprior + 1e-12, f"{fit.name}: {tag}"))
+    return rows
+
+
+def build_rows(arm, campaign, fits, theta0):
+    rows = []
+    names = [j.name for j in arm.joints]
+    for lg in campaign.logs:
+        fit = fits[lg.name]
+        j = lg.joint
+        pI, pGs, pGc = swing_regressors(arm, j, lg.locked)
+        sc = lg.scale or {"method": "none"}
+        dth = np.zeros_like(theta0)
+        if sc["method"] == "added_mass":
+            link = names.index(sc.get("link", names[j]))
+            dth = added_theta(arm, link, sc["mass"], sc["position"])
+        Ip = float(pI @ (theta0 + dth))
+        new = _ratio_rows(fit, pI, pGs, pGc, dth, NP * j, Ip, lg.has_gravity)
+        if sc["method"] == "added_mass":
+            # the mass and position uncertainties enter the nonhomogeneous terms
+            sm, sp = sc.get("sigma_mass", 0.0), sc.get("sigma_position", 0.0)
+            pos = np.asarray(sc["position"], float)
+            for dm, dpos in [(sm, np.zeros(3))] + [(0.0, sp * e) for e in np.eye(3)]:
+                if dm == 0 and not np.any(dpos):
+                    continue
+                d2 = added_theta(arm, link, sc["mass"] + dm, pos + dpos)
+                alt = _ratio_rows(fit, pI, pGs, pGc, d2, NP * j, Ip, lg.has_gravity)
+                for r0, r1 in zip(new, alt):
+                    r0.sigma = math.hypot(r0.sigma, r1.b - r0.b)
+        rows += new
+        if sc["method"] == "static_torque":
+            q = np.zeros(arm.n)
+            for k, v in lg.locked.items():
+                q[k] = v
+            q[j] = sc["angle"]
+            _, pG = regressors(arm, j, q)
+            rows.append(Row(pG, sc["torque"], sc.get("sigma", 0.0) + 1e-9 * abs(sc["torque"]) + 1e-12,
+                            f"{lg.name}: static torque"))
+        if sc["method"] == "virtual_spring":
+            K, sK = sc["stiffness"], sc.get("sigma", 0.0)
+            k, sk = fit.values["k"], fit.sigma["k"]
+            rows.append(Row(pI, K / k, (K / k) * math.hypot(sK / K, sk / k) + 1e-12,
+                            f"{lg.name}: virtual spring"))
+    return rows
+
+
+def param_scale(arm, theta0):
+    s = np.zeros_like(theta0)
+    for i, j in enumerate(arm.joints):
+        b = NP * i
+        m = max(theta0[b], 0.1)
+        L = 0.1 + max(abs(x) for x in j.origin_xyz)
+        s[b] = m
+        s[b + 1:b + 4] = np.maximum(np.abs(theta0[b + 1:b + 4]), m * 0.02)
+        Iscale = max(float(np.max(np.abs(theta0[b + 4:b + 7]))), 1e-4)
+        s[b + 4:b + 7] = np.maximum(np.abs(theta0[b + 4:b + 7]), 0.05 * Iscale)
+        s[b + 7:b + 10] = 0.05 * Iscale
+        s[b + 10] = max(theta0[b + 10], 0.01)
+        s[b + 11] = max(theta0[b + 11], 0.01)
+        s[b + 12] = max(theta0[b + 12], 1e-3)
+        del L
+    return s
+
+
+def solve(arm, rows, theta0) -> Solution:
+    S = param_scale(arm, theta0)
+    names = param_names(arm)
+    P = len(theta0)
+    if not rows:
+        return Solution(theta0.copy(), np.zeros((P, P)), theta0, S, ["prior"] * P,
+                        np.full(P, np.nan), 0, 0, names, np.zeros(0), np.zeros((P, 0)))
+    A = np.array([r.phi / r.sigma for r in rows]) * S
+    b = np.array([r.b / r.sigma for r in rows])
+    U, sv, Vt = np.linalg.svd(A, full_matrices=False)
+    r = int(np.sum(sv > 1.0 / DETERMINED_STD))
+    Ur, sr, Vr = U[:, :r], sv[:r], Vt[:r].T
+    x0 = theta0 / S
+    dx = Vr @ ((Ur.T @ (b - A @ x0)) / sr)
+    theta = (x0 + dx) * S
+    Cx = (Vr / sr ** 2) @ Vr.T
+    cov = Cx * np.outer(S, S)
+    status, sig = [], np.full(P, np.nan)
+    for k in range(P):
+        e = np.zeros(P); e[k] = 1.0
+        inside = np.linalg.norm(Vr.T @ e) if r else 0.0
+        out = math.sqrt(max(1 - inside ** 2, 0.0))
+        if out < IN_SUBSPACE:
+            status.append("identified")
+            sig[k] = math.sqrt(max(cov[k, k], 0.0))
+        elif inside > 0.05:
+            status.append("combination")
+        else:
+            status.append("prior")
+    return Solution(theta, cov, theta0, S, status, sig, r, len(rows), names, sv, Vr)
+
+
+def candidate_rows(arm, theta0, joint, locked, sigma_rel=1e-4):
+    """Rows a new swing (free, or virtual spring if no gravity) would add, from the prior."""
+    pI, pGs, pGc = swing_regressors(arm, joint, locked)
+    I = pI @ theta0
+    Gs, Gc = pGs @ theta0, pGc @ theta0
+    rows = []
+    if math.hypot(Gs, Gc) > 1e-9:
+        a = math.hypot(Gs, Gc) / I
+        qe = math.atan2(-Gc, Gs)
+        As, Ac = a * math.cos(qe), -a * math.sin(qe)
+        rows.append(Row(pGs - As * pI, 0.0, sigma_rel * a * I, "Gs"))
+        rows.append(Row(pGc - Ac * pI, 0.0, sigma_rel * a * I, "Gc"))
+    else:
+        rows.append(Row(pI, I, sigma_rel * I, "spring"))
+    b = NP * joint
+    for off in (10, 11):
+        v = theta0[b + off] / I
+        phi = -v * pI.copy()
+        phi[b + off] += 1.0
+        rows.append(Row(phi, 0.0, max(sigma_rel * v * I, 1e-6), "friction"))
+    return rows
+
+
+def suggest(arm, rows, theta0, sol, max_suggestions=4):
+    """Greedy search of extra swings that determine parameters the campaign leaves at the prior."""
+    grid = (-math.pi / 2, -math.pi / 4, 0.0, math.pi / 4, math.pi / 2)
+    cands = []
+    for j in range(arm.n):
+        others = [k for k in range(arm.n) if k != j]
+        for angles in itertools.product(grid, repeat=len(others)):
+            # proximal angles only rotate the gravity direction: vary them only if they matter
+            locked = dict(zip(others, angles))
+            cands.append((j, locked))
+    # remove duplicates that give identical rows
+    uniq, seen = [], set()
+    for j, lk in cands:
+        rr = candidate_rows(arm, theta0, j, lk)
+        key = tuple(np.round(np.concatenate([r.phi / np.linalg.norm(r.phi) for r in rr
+                                             if np.linalg.norm(r.phi) > 0]), 6))
+        if key in seen:
+            continue
+        seen.add(key)
+        uniq.append((j, lk, rr))
+    def identified(sl):
+        return {name for name, _, _, st, _ in arm_table(arm, sl) if st == "identified"}
+    cur = list(rows)
+    base = solve(arm, cur, theta0)
+    have = identified(base)
+    rank = base.rank
+    out = []
+    for _ in range(max_suggestions):
+        best = None
+        for j, lk, rr in uniq:
+            s = solve(arm, cur + rr, theta0)
+            if s.rank <= rank:
+                continue
+            new = identified(s) - have
+            score = (len(new), s.rank)
+            if best is None or score > best[0]:
+                best = (score, j, lk, rr, new, s.rank)
+        if best is None:
+            break
+        _, j, lk, rr, new, r_new = best
+        cur += rr
+        have |= new
+        out.append({"joint": arm.joints[j].name,
+                    "kind": "free" if len(rr) == 4 else "spring",
+                    "locked": {arm.joints[k].name: v for k, v in lk.items()},
+                    "rank_gain": r_new - rank,
+                    "determines": sorted(new)})
+        rank = r_new
+    every = solve(arm, rows + [r for _, _, rr in uniq for r in rr], theta0)
+    never = [name for name, _, _, st, _ in arm_table(arm, every) if st != "identified"]
+    return out, never
+
+
+def validate(arm, campaign, fits, theta):
+    """Re-simulate every log with the identified model; angle RMS error per log (rad)."""
+    names = [j.name for j in arm.joints]
+    out = {}
+    for lg in campaign.logs:
+        fit = fits[lg.name]
+        sc = lg.scale or {}
+        th = theta.copy()
+        if sc.get("method") == "added_mass":
+            th = th + added_theta(arm, names.index(sc.get("link", names[lg.joint])), sc["mass"],
+                                  sc["position"])
+        I, Gm, qe = pendulum_constants(arm, lg.joint, lg.locked, th)
+        b = NP * lg.joint
+        K = sc.get("stiffness", 0.0) if lg.kind == "spring" else 0.0
+        qs = fit.values["qs"]
+        if Gm < 1e-9:
+            Gm, qe = 0.0, 0.0
+        p = (Gm / I, K / I, th[b + 10] / I, th[b + 11] / I, qe, qs)
+        qsim = simulate_fast(p, fit.values["q0"], fit.values["v0"], float(fit.t[0]), fit.t, fit.h)
+        out[lg.name] = float(np.sqrt(np.mean((qsim - fit.q) ** 2)))
+    return out
+
+
+ARM_QUANTITIES = ("mass", "com.x", "com.y", "com.z", "inertia.ixx", "inertia.iyy", "inertia.izz",
+                  "inertia.ixy", "inertia.ixz", "inertia.iyz", "viscous_friction",
+                  "coulomb_friction", "rotor_inertia")
+
+
+def arm_values(theta):
+    from .model import theta_links
+    out = []
+    for (m, c, ic, dv, cr, ia) in theta_links(theta):
+        out += [m, *c, *ic, dv, cr, ia]
+    return np.array(out, float)
+
+
+def arm_table(arm, sol: Solution):
+    """Per arm-file quantity: (name, value, sigma, status, prior value), first-order propagation."""
+    v = arm_values(sol.theta)
+    v0 = arm_values(sol.prior)
+    P = len(sol.theta)
+    J = np.zeros((P, P))
+    for k in range(P):
+        h = 1e-6 * sol.scale[k]
+        e = np.zeros(P); e[k] = h
+        J[:, k] = (arm_values(sol.theta + e) - arm_values(sol.theta - e)) / (2 * h)
+    C = J @ sol.cov @ J.T
+    rows = []
+    for i, jt in enumerate(arm.joints):
+        for q, name in enumerate(ARM_QUANTITIES):
+            k = NP * i + q
+            g = J[k] * sol.scale                 # gradient in scaled coordinates
+            ng = np.linalg.norm(g)
+            if ng == 0:
+                st = "prior"
+            else:
+                inside = np.linalg.norm(sol.basis.T @ (g / ng)) if sol.rank else 0.0
+                out = math.sqrt(max(1 - inside ** 2, 0.0))
+                st = "identified" if out < IN_SUBSPACE else ("combination" if inside > 0.05 else "prior")
+            s = math.sqrt(max(C[k, k], 0.0)) if st == "identified" else float("nan")
+            rows.append((f"{jt.name}.{name}", float(v[k]), s, st, float(v0[k])))
+    return rows
