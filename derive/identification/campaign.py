@@ -329,7 +329,10 @@ def arm_values(theta):
 def arm_table(arm, sol: Solution):
     """Per arm-file quantity: (name, value, sigma, status, prior value), first-order propagation."""
     v = arm_values(sol.theta)
-    v0 = arm_values(sol.prior)
+    # the prior's own numbers (not round-tripped through barycentric parameters)
+    v0 = np.array([x for j in arm.joints for x in (j.link.mass, *j.link.com, *j.link.inertia,
+                                                   j.viscous_friction, j.coulomb_friction,
+                                                   j.rotor_inertia)], float)
     P = len(sol.theta)
     J = np.zeros((P, P))
     for k in range(P):
@@ -350,5 +353,19 @@ def arm_table(arm, sol: Solution):
                 out = math.sqrt(max(1 - inside ** 2, 0.0))
                 st = "identified" if out < IN_SUBSPACE else ("combination" if inside > 0.05 else "prior")
             s = math.sqrt(max(C[k, k], 0.0)) if st == "identified" else float("nan")
-            rows.append((f"{jt.name}.{name}", float(v[k]), s, st, float(v0[k])))
+            # a value the campaign does not determine keeps the prior exactly (the round
+            # trip through barycentric parameters would otherwise leave ~1e-17 noise)
+            val = float(v0[k]) if st == "prior" else float(v[k])
+            rows.append((f"{jt.name}.{name}", val, s, st, float(v0[k])))
     return rows
+
+
+def table_links(table, n_joints: int):
+    """Per joint (mass, com, inertia6, Dv, Cr, Ia), from arm_table rows (prior-snapped)."""
+    vals = [r[1] for r in table]
+    nq = len(ARM_QUANTITIES)
+    out = []
+    for i in range(n_joints):
+        t = vals[nq * i:nq * (i + 1)]
+        out.append((t[0], tuple(t[1:4]), tuple(t[4:10]), t[10], t[11], t[12]))
+    return out

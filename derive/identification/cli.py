@@ -48,7 +48,8 @@ def identify(args) -> int:
         return _problems_exit([f"{args.logs}: scale is missing: no log gives an absolute scale "
                                "(static_torque, added_mass or virtual_spring); a free swing only "
                                "gives G/Ieff, Dv/Ieff and Cr/Ieff, so absolute inertias are refused"])
-    from .campaign import (arm_table, build_rows, fit_all, solve, suggest, validate)
+    from .campaign import (arm_table, build_rows, fit_all, solve, suggest, table_links,
+                           validate)
     from .model import arm_theta, theta_links
     from .scale import ScaleError, per_swing_absolute
     from .armwrite import arm_toml, write_atomic
@@ -66,7 +67,7 @@ def identify(args) -> int:
     sol = solve(prior, rows, theta0)
     table = arm_table(prior, sol)
     sugg, never = suggest(prior, rows, theta0, sol) if not args.no_suggest else ([], [])
-    links = theta_links(sol.theta)
+    links = table_links(table, prior.n)
     val = validate(prior, camp, fits, sol.theta)
 
     # ---------------------------------------------------------------- report
