@@ -43,10 +43,12 @@ def module_name(arm: Arm, symbolic: bool) -> str:
 
 
 def display_path(path: Path) -> str:
-    """The arm file's name as written in headers: relative to the cwd when inside it."""
+    """The arm file's name as written in headers: relative to the repository root when
+    inside it, else the bare file name. Never depends on the cwd, so regeneration (and
+    `--check`) gives the same bytes wherever it is run from."""
     p = Path(path).resolve()
     try:
-        return p.relative_to(Path.cwd().resolve()).as_posix()
+        return p.relative_to(ROOT.resolve()).as_posix()
     except ValueError:
         return p.name
 

@@ -1,0 +1,216 @@
+"""Shared fixtures for the pipeline verification tests.
+
+Fixture names start with `gen_` (other test modules share this conftest).
+Everything here is lazy: code is generated and compiled only for the
+variants a test asks for, once per session, into a session tmp dir:
+
+  gen_builds.get("tachi_dd3")      the default arm, parameters baked in
+  gen_builds.get("offset_dd3")     the second example arm
+  gen_builds.get("tachi_dd3_sym")  the default arm, --symbolic-params
+
+Each `GenBuild` holds the generated files, the generated Python module
+(imported by path), the generated C compiled with the strict flags into a
+shared library and called through ctypes, and the function signatures parsed
+from the generated header.
+"""
+from __future__ import annotations
+
+import ctypes
+import importlib.util
+import re
+import shutil
+import subprocess
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+GEN_ARMS = {"tachi_dd3": ROOT / "arms" / "tachi_dd3.toml",
+            "offset_dd3": ROOT / "arms" / "offset_dd3.toml"}
+# variant -> (arm key, symbolic)
+GEN_VARIANTS = {"tachi_dd3": ("tachi_dd3", False), "offset_dd3": ("offset_dd3", False),
+                "tachi_dd3_sym": ("tachi_dd3", True)}
+GEN_CFLAGS = ["-std=c99", "-O2", "-Wall", "-Wextra", "-pedantic", "-Werror"]
+
+_SIG_RE = re.compile(r"^void (\w+)\((.*)\);$", re.M)
+_PARAM_RE = re.compile(r"^(const )?double (\w+)\[(\d+)\]$")
+
+
+@dataclass
+class Signature:
+    name: str                        # generated name without the module prefix
+    inputs: list                     # [(name, size)]
+    outputs: list                    # [(name, size)], names without the _out suffix
+
+
+def parse_header(text: str, prefix: str) -> dict:
+    """Function signatures from a generated C header: name -> Signature."""
+    sigs = {}
+    for m in _SIG_RE.finditer(text):
+        cname, params = m.group(1), m.group(2)
+        assert cname.startswith(prefix + "_"), cname
+        ins, outs = [], []
+        for par in params.split(", "):
+            pm = _PARAM_RE.match(par.strip())
+            assert pm, f"unexpected parameter {par!r} in {cname}"
+            const, pname, size = pm.group(1), pm.group(2), int(pm.group(3))
+            if const:
+                ins.append((pname, size))
+            else:
+                assert pname.endswith("_out"), pname
+                outs.append((pname[:-4], size))
+        name = cname[len(prefix) + 1:]
+        sigs[name] = Signature(name, ins, outs)
+    return sigs
+
+
+def compile_shared(c_file: Path, out: Path, extra=()) -> subprocess.CompletedProcess:
+    cc = shutil.which("gcc") or shutil.which("cc")
+    if cc is None:
+        pytest.skip("no C compiler (gcc) on PATH")
+    return subprocess.run([cc, *GEN_CFLAGS, "-shared", "-fPIC", *extra, "-o", str(out),
+                           str(c_file), "-lm"], capture_output=True, text=True)
+
+
+class CFunction:
+    """A generated C function called through ctypes on batches of states."""
+
+    def __init__(self, lib, prefix: str, sig: Signature):
+        self.sig = sig
+        self.f = getattr(lib, f"{prefix}_{sig.name}")
+        self.f.restype = None
+        self.f.argtypes = [ctypes.c_void_p] * (len(sig.inputs) + len(sig.outputs))
+
+    def batch(self, inputs: dict) -> list:
+        arrs = [np.ascontiguousarray(inputs[n], dtype=np.float64).reshape(-1, size)
+                for n, size in self.sig.inputs]
+        N = arrs[0].shape[0]
+        outs = [np.full((N, size), np.nan) for _, size in self.sig.outputs]
+        bufs = arrs + outs
+        base = [a.ctypes.data for a in bufs]
+        step = [a.shape[1] * 8 for a in bufs]
+        f = self.f
+        for i in range(N):
+            f(*[b + i * s for b, s in zip(base, step)])
+        return outs
+
+    def __call__(self, *args):
+        """One state: plain sequences in, list (or tuple of lists) out."""
+        ins = {n: np.asarray(a, dtype=float)[None, :] for (n, _), a in zip(self.sig.inputs, args)}
+        outs = [o[0].tolist() for o in self.batch(ins)]
+        return outs[0] if len(outs) == 1 else tuple(outs)
+
+
+@dataclass
+class GenBuild:
+    variant: str
+    arm_path: Path
+    symbolic: bool
+    module: str
+    out_dir: Path
+    result: object                   # derive.generate.Result
+    py: object                       # the generated Python module
+    lib: object                      # ctypes.CDLL of the compiled C
+    sigs: dict                       # name -> Signature
+    c: dict = field(default_factory=dict)   # name -> CFunction
+
+    @property
+    def file(self):
+        return {p.name: p for p in self.out_dir.iterdir()}
+
+    def py_batch(self, name: str, inputs: dict) -> list:
+        """Call the generated Python function on a batch (plain lists in, floats out)."""
+        sig = self.sigs[name]
+        fn = getattr(self.py, name)
+        lists = [np.asarray(inputs[n], dtype=float).reshape(-1, size).tolist()
+                 for n, size in sig.inputs]
+        N = len(lists[0])
+        outs = [np.full((N, size), np.nan) for _, size in sig.outputs]
+        single = len(sig.outputs) == 1
+        for i in range(N):
+            r = fn(*[lst[i] for lst in lists])
+            if single:
+                r = (r,)
+            for o, v in zip(outs, r):
+                o[i] = v
+        return outs
+
+    def c_batch(self, name: str, inputs: dict) -> list:
+        return self.c[name].batch(inputs)
+
+    @property
+    def default_parameters(self):
+        return np.asarray(self.py.DEFAULT_PARAMETERS, dtype=float) if self.symbolic else None
+
+
+def import_by_path(name: str, path: Path):
+    spec = importlib.util.spec_from_file_location(name, path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+class GenBuilds:
+    """Lazy, per-session cache of generated + compiled variants."""
+
+    def __init__(self, root: Path):
+        self.root = root
+        self._cache = {}
+
+    def get(self, variant: str) -> GenBuild:
+        if variant not in self._cache:
+            self._cache[variant] = self._build(variant)
+        return self._cache[variant]
+
+    def _build(self, variant: str) -> GenBuild:
+        from derive.generate import generate
+        arm_key, symbolic = GEN_VARIANTS[variant]
+        arm_path = GEN_ARMS[arm_key]
+        out_root = self.root / "out"
+        res = generate(arm_path, out_root=out_root, symbolic=symbolic, force=True)
+        module = res.module
+        out_dir = Path(res.out_dir)
+        py = import_by_path(f"_gen_{module}", out_dir / f"{module}.py")
+        lib_path = self.root / "lib" / f"lib{module}.so"
+        lib_path.parent.mkdir(parents=True, exist_ok=True)
+        r = compile_shared(out_dir / f"{module}.c", lib_path)
+        if r.returncode != 0:
+            pytest.fail(f"generated C for {variant} does not compile with {GEN_CFLAGS}:\n"
+                        f"{r.stderr}")
+        lib = ctypes.CDLL(str(lib_path))
+        sigs = parse_header((out_dir / f"{module}.h").read_text(), module)
+        b = GenBuild(variant, arm_path, symbolic, module, out_dir, res, py, lib, sigs)
+        b.c = {name: CFunction(lib, module, sig) for name, sig in sigs.items()}
+        return b
+
+
+@pytest.fixture(scope="session")
+def gen_root(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("gen")
+
+
+@pytest.fixture(scope="session")
+def gen_builds(gen_root) -> GenBuilds:
+    return GenBuilds(gen_root)
+
+
+@pytest.fixture(scope="session")
+def gen_reference():
+    """reference(arm_key, symbolic=False) -> derive.reference.Reference, cached."""
+    from derive.reference import reference_for_arm
+
+    def get(arm_key: str, symbolic: bool = False):
+        return reference_for_arm(GEN_ARMS[arm_key], symbolic)
+    return get
+
+
+@pytest.fixture(scope="session")
+def gen_python() -> str:
+    """The interpreter to run CLI subprocesses with (the one running the tests)."""
+    return sys.executable
