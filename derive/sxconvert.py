@@ -104,6 +104,12 @@ class PolyToSX:
         hit = self._memo.get(key)
         if hit is not None:
             return hit
+        if all(c < 0 for _, c in terms):
+            # sign-canonical: -P is built as NEG(P), so 0.35*t and -0.35*t share one
+            # product and CasADi folds the NEG into the enclosing add/sub or product
+            out = -self._horner(tuple((m, -c) for m, c in terms))
+            self._memo[key] = out
+            return out
         nvar = len(terms[0][0])
         counts = [0] * nvar
         for monom, _ in terms:

@@ -44,8 +44,13 @@ class Printer:
         lines that compute them. The base printer computes everything inline."""
         return {}, []
 
+    def fuse(self, nd, nodes, text, inlined) -> str | None:
+        """Hook: a fused form of `nd` (e.g. fused multiply-add), or None."""
+        return None
+
     def body(self, prog: Program) -> Body:
         nodes = prog.nodes
+        inlined: set = set()
         uses = [0] * len(nodes)
         for nd in nodes:
             if nd.kind == "op":
@@ -80,9 +85,11 @@ class Printer:
             elif nd.kind == "const":
                 text[nd.id] = self.literal(nd.value)
             else:
-                expr = self.templates[nd.op].format(*(text[a] for a in nd.args))
+                expr = (self.fuse(nd, nodes, text, inlined)
+                        or self.templates[nd.op].format(*(text[a] for a in nd.args)))
                 if uses[nd.id] == 1 and len(expr) <= MAX_INLINE:
                     text[nd.id] = expr
+                    inlined.add(nd.id)
                 elif uses[nd.id] == 0:
                     continue
                 else:

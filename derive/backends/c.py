@@ -7,6 +7,9 @@ Only <math.h> is used (link with -lm).
 By default sin/cos of the joint angles go through the file's own `static`
 sincos kernel (Cody-Waite reduction by pi/2 and minimax polynomials; about
 1 ulp, falls back to libm for |x| > 1e5 or NaN); `fast_trig=False` calls libm.
+Products feeding a sum are written PREFIX_FMA(a, b, c), which is fma() when
+<math.h> defines FP_FAST_FMA (a target with hardware FMA, e.g. -march=native)
+and exactly a*b + c otherwise, so a plain -O2 build is unchanged.
 """
 from __future__ import annotations
 
@@ -28,9 +31,37 @@ class CPrinter(Printer):
         "copysign": "copysign({}, {})", "hypot": "hypot({}, {})",
     }
 
-    def __init__(self, prefix: str = "", fast_trig: bool = True):
+    def __init__(self, prefix: str = "", fast_trig: bool = True, fma: bool = True):
         self.prefix = prefix
         self.fast_trig = fast_trig
+        self.fma = fma
+
+    def fuse(self, nd, nodes, text, inlined):
+        """a*b + c and a*b - c as PREFIX_FMA(a, b, c): fma() where the target has a fast
+        one (FP_FAST_FMA, e.g. -march=native on x86-64), else the plain expression."""
+        if not self.fma or nd.op not in ("add", "sub"):
+            return None
+        x, y = nd.args
+
+        def mul(i):
+            n = nodes[i]
+            return n.args if (n.kind == "op" and n.op == "mul" and i in inlined) else None
+        macro = f"{self.prefix.upper()}_FMA"
+        if nd.op == "add":
+            if mul(y):
+                a, b = mul(y)
+                return f"{macro}({text[a]}, {text[b]}, {text[x]})"
+            if mul(x):
+                a, b = mul(x)
+                return f"{macro}({text[a]}, {text[b]}, {text[y]})"
+        else:
+            if mul(x):
+                a, b = mul(x)
+                return f"{macro}({text[a]}, {text[b]}, (-{text[y]}))"
+            if mul(y):
+                a, b = mul(y)
+                return f"{macro}((-{text[a]}), {text[b]}, {text[x]})"
+        return None
 
     def literal(self, v: float) -> str:
         r = super().literal(v)

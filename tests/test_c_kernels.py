@@ -1,4 +1,4 @@
-"""The generated C's own sincos kernel against libm (through Python's math)."""
+"""The generated C's own kernels: sincos against libm, and the FMA build against the plain one."""
 import ctypes
 import math
 import random
@@ -59,3 +59,40 @@ def test_out_of_range_defers_to_libm(kernel, x):
         assert s == math.sin(x) and c == math.cos(x)
     else:
         assert math.isnan(s) and math.isnan(c)
+
+
+def _build(tmp, flags):
+    lib = tmp / ("lib_" + "_".join(f.strip("-").replace("=", "") for f in flags) + ".so")
+    subprocess.run(["gcc", "-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror", "-shared",
+                    "-fPIC", *flags, str(GEN / "tachi_dd3.c"), "-o", str(lib), "-lm"],
+                   check=True)
+    return ctypes.CDLL(str(lib))
+
+
+def test_fma_build_agrees_with_plain_build(tmp_path):
+    """-march=native defines FP_FAST_FMA on FMA hardware: TACHI_DD3_FMA becomes fma()."""
+    probe = subprocess.run(["gcc", "-march=native", "-dM", "-E", "-x", "c", "-include",
+                            "math.h", "-"], input="", capture_output=True, text=True)
+    if "FP_FAST_FMA " not in probe.stdout:
+        pytest.skip("this CPU has no fast FMA: the FMA path cannot be built here")
+    plain = _build(tmp_path, ["-O2"])
+    fused = _build(tmp_path, ["-O3", "-march=native"])
+    D = ctypes.c_double
+    arr = lambda xs: (D * len(xs))(*xs)   # noqa: E731
+    rng = random.Random(3)
+    worst = 0.0
+    for _ in range(2000):
+        q, qd, qdd = ([rng.uniform(-3, 3) for _ in range(3)] for _ in range(3))
+        X0, Xd0, Xdd0 = ([rng.uniform(-1, 1) for _ in range(3)] for _ in range(3))
+        M, B, K = ([rng.uniform(-1, 1) * s for _ in range(9)] for s in (2, 50, 500))
+        outs = []
+        for lib in (plain, fused):
+            tau = (D * 3)()
+            lib.tachi_dd3_impedance_torque_cartesian(arr(q), arr(qd), arr(qdd), arr(X0),
+                                                    arr(Xd0), arr(Xdd0), arr(M), arr(B),
+                                                    arr(K), tau)
+            outs.append(list(tau))
+        scale = 1.0 + max(abs(x) for x in outs[0])
+        worst = max(worst, max(abs(a - b) for a, b in zip(*outs)) / scale)
+    assert worst > 0.0, "the -march=native build gave identical bits: fma() was not used"
+    assert worst < 1e-12, worst
