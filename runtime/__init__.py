@@ -1,0 +1,18 @@
+"""Lean runtime for sensorless impedance control (Tachi, Sakaki & Arai 1990).
+
+Everything under `runtime/` that runs in the control path imports only the
+Python standard library and the generated arm module (loaded by path with
+`runtime.model.load_generated`). No numpy, scipy or sympy.
+
+Modules:
+    model       load_generated(): import generated/<arm>/<arm>.py by path
+    estimation  encoder velocity/acceleration estimators (paper Appendix, eqs. A-1, A-2)
+    controller  ImpedanceController: estimators + eq. 8 + safety + force estimate
+    tuning      target-impedance design and contact stability (paper section II.B)
+    loop        fixed-rate loop runner, hardware-interface protocol, timing statistics
+    sim         a simulated arm with an encoder model (fake hardware for tests and demos)
+    cstep       renders the C99 control step from templates/runtime/*.j2 (build time only)
+"""
+from .errors import RuntimeConfigError, ModelLoadError  # noqa: F401
+
+__all__ = ["RuntimeConfigError", "ModelLoadError"]

@@ -1,0 +1,286 @@
+"""Joint angle, velocity and acceleration from encoder readings (paper, Appendix).
+
+Two velocity estimators feed the same filter chain:
+
+* ``"difference"`` -- eq. A-1, the conventional baseline:
+  ``v = (theta_n - theta_{n-1}) / T``.
+* ``"pulse_interval"`` -- eq. A-2: the angle per pulse divided by the time between
+  pulses, measured by time-stamping encoder edges with a free-running clock
+  (``f_clock``, 1 MHz by default, as in the paper).
+
+Input, per sample: the sample time in clock ticks ``now_ticks`` and, per joint, the
+signed cumulative ``count`` and the clock tick ``edge_ticks`` of the most recent encoder
+edge (any direction). Ticks and counts are integers; the driver unwraps hardware
+counters so that they never go backwards.
+
+Pulse-interval rules (identical in the generated C step):
+
+* Edge position. An edge that enters count ``c`` moving in direction ``d`` (+1/-1)
+  lies on the boundary ``c - d/2`` (in counts). Velocity is the displacement between
+  the latest edge and the previous reference edge divided by their time difference.
+  With one edge per sample this is exactly eq. A-2 (``angle_per_count / interval``);
+  with several edges per sample it is their average (no figure cancelling either way).
+* Direction reversal. The first edge after a reversal re-crosses the boundary of the
+  previous edge, so its displacement is ``|dn| - 1`` counts: a one-count reversal
+  gives exactly 0, never a spurious full-speed value of the wrong sign.
+* Dither (edges seen but the count is unchanged): the direction of the last edge is
+  unknown, so the estimate is 0 and the reference is re-anchored.
+* Startup / after a re-anchor: the estimate is 0 until the first edge. On that
+  edge the guaranteed displacement is ``|dn| - 1`` counts since the anchor time
+  (the shaft started somewhere inside a count), which gives a lower-bound speed
+  (0 for a single edge); from the next edge on, full eq. A-2.
+* No pulse in a sampling period. While the next edge is not yet due
+  (elapsed time since the last edge <= the last interval) the estimate is held:
+  at a constant low speed with fewer pulses than samples it is still exact. Once
+  the edge is overdue, the estimate decays exponentially, ``|v| <- |v| exp(-T/decay_tau)``
+  per sample, and is never larger than the physical bound ``angle_per_count / elapsed``
+  (had the shaft kept up that speed, another edge would have arrived). Both factors
+  are positive, so the decay never flips the sign. Below 1e-12 rad/s it flushes to 0.
+
+Filters: a 2nd-order Butterworth low-pass (bilinear transform, pre-warped; its
+coefficients equal ``scipy.signal.butter(2, fc, fs=fs)``) filters the raw velocity;
+the joint acceleration is the difference of successive raw velocities over ``T``,
+filtered by its own Butterworth low-pass (``accel_cutoff``; with equal cut-offs this
+equals the difference of the filtered velocity). ``T`` is the nominal period.
+
+Faults (codes in runtime.faults) are returned, not raised: the controller latches them.
+"""
+from __future__ import annotations
+
+import math
+
+from .errors import RuntimeConfigError
+from .faults import (FAULT_CLOCK_BACKWARDS, FAULT_COUNT_WITHOUT_EDGE, FAULT_EDGE_BACKWARDS,
+                     FAULT_EDGE_IN_FUTURE, FAULT_ENCODER_JUMP, FAULT_NONE)
+
+METHODS = ("pulse_interval", "difference")
+V_FLUSH = 1e-12  # rad/s: decayed estimates below this become exactly 0
+
+
+def butter2_lowpass(fc: float, fs: float) -> tuple:
+    """2nd-order Butterworth low-pass (b0, b1, b2, a1, a2) with a0 = 1, pure Python.
+
+    Analog prototype wc^2 / (s^2 + sqrt(2) wc s + wc^2), pre-warped so the -3 dB point is
+    exactly fc, mapped with the bilinear transform s = 2 fs (z - 1) / (z + 1). With
+    k = tan(pi fc / fs): b0 = k^2 / n, b1 = 2 b0, b2 = b0, a1 = 2 (k^2 - 1) / n,
+    a2 = (1 - sqrt(2) k + k^2) / n, n = 1 + sqrt(2) k + k^2.
+    """
+    if not (isinstance(fs, (int, float)) and math.isfinite(fs) and fs > 0):
+        raise RuntimeConfigError(f"sample rate fs must be a positive number, got {fs!r}")
+    if not (isinstance(fc, (int, float)) and math.isfinite(fc) and 0 < fc < fs / 2):
+        raise RuntimeConfigError(
+            f"low-pass cut-off must satisfy 0 < fc < fs/2 = {fs / 2:g} Hz, got {fc!r}")
+    k = math.tan(math.pi * fc / fs)
+    r2 = math.sqrt(2.0)
+    n = 1.0 + r2 * k + k * k
+    b0 = k * k / n
+    return (b0, 2.0 * b0, b0, 2.0 * (k * k - 1.0) / n, (1.0 - r2 * k + k * k) / n)
+
+
+class Biquad:
+    """Direct form II transposed biquad, zero initial state."""
+    __slots__ = ("b0", "b1", "b2", "a1", "a2", "z1", "z2")
+
+    def __init__(self, coeffs):
+        self.b0, self.b1, self.b2, self.a1, self.a2 = coeffs
+        self.z1 = 0.0
+        self.z2 = 0.0
+
+    def reset(self):
+        self.z1 = 0.0
+        self.z2 = 0.0
+
+    def __call__(self, x: float) -> float:
+        y = self.b0 * x + self.z1
+        self.z1 = self.b1 * x - self.a1 * y + self.z2
+        self.z2 = self.b2 * x - self.a2 * y
+        return y
+
+
+def _positive(name, value):
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
+            or value <= 0:
+        raise RuntimeConfigError(f"{name} must be a positive finite number, got {value!r}")
+    return float(value)
+
+
+class JointEstimator:
+    """Angle, velocity and acceleration of n joints from encoder readings.
+
+    Parameters
+    ----------
+    counts_per_rev : sequence of int, one per joint (e.g. the generated module's
+        ENCODER_COUNTS_PER_REV, which comes from the arm file).
+    period : nominal sampling period T, s.
+    method : "pulse_interval" (eq. A-2, default) or "difference" (eq. A-1).
+    f_clock : edge time-stamp clock, Hz (1 MHz default).
+    velocity_cutoff, accel_cutoff : Butterworth cut-offs, Hz (< 1/(2T)).
+    decay_tau : time constant of the decay when a pulse is overdue, s.
+    max_speed : rad/s; a larger count change in one period is an encoder fault.
+    offsets : rad added to count * angle_per_count (joint zero), per joint.
+
+    After `update()` the lists `q`, `qd`, `qdd` (and `v_raw`) hold the estimates;
+    they are preallocated and updated in place.
+    """
+
+    def __init__(self, counts_per_rev, period, method="pulse_interval", f_clock=1e6,
+                 velocity_cutoff=40.0, accel_cutoff=20.0, decay_tau=0.01, max_speed=50.0,
+                 offsets=None):
+        if method not in METHODS:
+            raise RuntimeConfigError(f"estimator method must be one of {METHODS}, got {method!r}")
+        self.method = method
+        try:
+            cpr = [int(c) for c in counts_per_rev]
+        except (TypeError, ValueError):
+            raise RuntimeConfigError(
+                f"counts_per_rev must be a sequence of positive integers, got {counts_per_rev!r}"
+            ) from None
+        if not cpr or any(c <= 0 for c in cpr) or any(
+                isinstance(c, float) and c != int(c) for c in counts_per_rev):
+            raise RuntimeConfigError(
+                f"counts_per_rev must be positive integers (set encoder_counts_per_rev in the arm "
+                f"file or the configuration), got {list(counts_per_rev)!r}")
+        self.n = n = len(cpr)
+        self.counts_per_rev = tuple(cpr)
+        self.period = T = _positive("period", period)
+        self.f_clock = _positive("f_clock", f_clock)
+        self.decay_tau = _positive("decay_tau", decay_tau)
+        self.max_speed = _positive("max_speed", max_speed)
+        fs = 1.0 / T
+        self.velocity_coeffs = butter2_lowpass(velocity_cutoff, fs)
+        self.accel_coeffs = butter2_lowpass(accel_cutoff, fs)
+        self.velocity_cutoff = float(velocity_cutoff)
+        self.accel_cutoff = float(accel_cutoff)
+        offs = [0.0] * n if offsets is None else [float(o) for o in offsets]
+        if len(offs) != n or not all(math.isfinite(o) for o in offs):
+            raise RuntimeConfigError(f"offsets must be {n} finite angles, got {offsets!r}")
+        self.offsets = offs
+        self.angle_per_count = [2.0 * math.pi / c for c in cpr]
+        # derived constants (the C step computes the same expressions)
+        self.decay = math.exp(-T / self.decay_tau)
+        self.apc_fclock = [a * self.f_clock for a in self.angle_per_count]
+        self.half_apc_fclock = [0.5 * a * self.f_clock for a in self.angle_per_count]
+        self.apc_over_T = [a / T for a in self.angle_per_count]
+        self.max_counts = [int(math.ceil(self.max_speed * T / a)) + 1 for a in self.angle_per_count]
+        self.inv_T = 1.0 / T
+        # state
+        self.q = [0.0] * n
+        self.qd = [0.0] * n
+        self.qdd = [0.0] * n
+        self.v_raw = [0.0] * n
+        self._vfilt = [Biquad(self.velocity_coeffs) for _ in range(n)]
+        self._afilt = [Biquad(self.accel_coeffs) for _ in range(n)]
+        self._count_prev = [0] * n
+        self._edge_prev = [0] * n
+        self._ref_valid = [False] * n
+        self._ref_e2 = [0] * n
+        self._ref_ticks = [0] * n
+        self._anchor_count = [0] * n
+        self._anchor_ticks = [0] * n
+        self._interval = [0.0] * n
+        self._v_prev = [0.0] * n
+        self.fault_joint = -1
+        self.reset()
+
+    def reset(self):
+        """Back to the startup state: the next update() only records the readings."""
+        self.started = False
+        self._now_prev = 0
+        self.fault_joint = -1
+        for i in range(self.n):
+            self.q[i] = self.qd[i] = self.qdd[i] = self.v_raw[i] = self._v_prev[i] = 0.0
+            self._vfilt[i].reset()
+            self._afilt[i].reset()
+            self._ref_valid[i] = False
+            self._interval[i] = 0.0
+
+    def update(self, now_ticks, counts, edge_ticks) -> int:
+        """Process one sample. Returns a fault code (0 = ok); on a fault the state is stale."""
+        n = self.n
+        if not self.started:
+            for i in range(n):
+                c = counts[i]
+                self._count_prev[i] = c
+                self._edge_prev[i] = edge_ticks[i]
+                self._ref_valid[i] = False
+                self._anchor_count[i] = c
+                self._anchor_ticks[i] = now_ticks
+                self._interval[i] = 0.0
+                self.q[i] = c * self.angle_per_count[i] + self.offsets[i]
+            self._now_prev = now_ticks
+            self.started = True
+            return FAULT_NONE
+        if now_ticks < self._now_prev:
+            self.fault_joint = -1
+            return FAULT_CLOCK_BACKWARDS
+        self._now_prev = now_ticks
+        pulse = self.method == "pulse_interval"
+        decay = self.decay
+        for i in range(n):
+            c = counts[i]
+            e = edge_ticks[i]
+            dn = c - self._count_prev[i]
+            if dn > self.max_counts[i] or dn < -self.max_counts[i]:
+                self.fault_joint = i
+                return FAULT_ENCODER_JUMP
+            if not pulse:
+                v = dn * self.apc_over_T[i]
+                self._count_prev[i] = c
+            elif e != self._edge_prev[i]:
+                if e < self._edge_prev[i]:
+                    self.fault_joint = i
+                    return FAULT_EDGE_BACKWARDS
+                if e > now_ticks:
+                    self.fault_joint = i
+                    return FAULT_EDGE_IN_FUTURE
+                if dn == 0:
+                    # dither: edges came and went, direction of the last one unknown
+                    v = 0.0
+                    self._ref_valid[i] = False
+                    self._anchor_count[i] = c
+                    self._anchor_ticks[i] = e
+                    self._interval[i] = 0.0
+                else:
+                    d = 1 if dn > 0 else -1
+                    e2 = 2 * c - d
+                    if self._ref_valid[i]:
+                        dt = e - self._ref_ticks[i]
+                        de2 = e2 - self._ref_e2[i]
+                        v = de2 * self.half_apc_fclock[i] / dt
+                        self._interval[i] = (2.0 * dt / (de2 if de2 > 0 else -de2)) if de2 != 0 \
+                            else float(dt)
+                    else:
+                        am = (dn if dn > 0 else -dn) - 1
+                        dta = e - self._anchor_ticks[i]
+                        if am > 0 and dta > 0:
+                            v = d * am * self.apc_fclock[i] / dta
+                            self._interval[i] = dta / am
+                        else:
+                            v = 0.0
+                            self._interval[i] = 0.0
+                    self._ref_valid[i] = True
+                    self._ref_e2[i] = e2
+                    self._ref_ticks[i] = e
+                self._count_prev[i] = c
+                self._edge_prev[i] = e
+            else:
+                if dn != 0:
+                    self.fault_joint = i
+                    return FAULT_COUNT_WITHOUT_EDGE
+                v = self.v_raw[i]
+                if v != 0.0 and self._ref_valid[i]:
+                    elapsed = now_ticks - self._ref_ticks[i]
+                    if elapsed > self._interval[i]:
+                        bound = self.apc_fclock[i] / elapsed
+                        m = (v if v > 0.0 else -v) * decay
+                        if m > bound:
+                            m = bound
+                        if m < V_FLUSH:
+                            m = 0.0
+                        v = m if v > 0.0 else -m
+            self.v_raw[i] = v
+            self.q[i] = c * self.angle_per_count[i] + self.offsets[i]
+            self.qd[i] = self._vfilt[i](v)
+            self.qdd[i] = self._afilt[i]((v - self._v_prev[i]) * self.inv_T)
+            self._v_prev[i] = v
+        return FAULT_NONE

@@ -1,0 +1,29 @@
+"""Fault codes shared by the Python and C control steps (same numbers in both)."""
+
+FAULT_NONE = 0
+FAULT_INPUT_NONFINITE = 1       # a NaN or infinite time, count or edge time stamp
+FAULT_CLOCK_BACKWARDS = 2       # the sample clock (ticks) went backwards
+FAULT_EDGE_BACKWARDS = 3        # an edge time stamp went backwards
+FAULT_EDGE_IN_FUTURE = 4        # an edge time stamp later than the sample time
+FAULT_COUNT_WITHOUT_EDGE = 5    # the count changed but the edge time stamp did not
+FAULT_ENCODER_JUMP = 6          # more counts in one period than max_speed allows
+FAULT_REFERENCE_NONFINITE = 7   # the reference trajectory returned NaN/inf
+FAULT_TORQUE_NONFINITE = 8      # eq. 8 or the force estimate produced NaN/inf
+FAULT_EXTERNAL = 9              # raised by the loop or the user (trip())
+
+FAULT_MESSAGES = {
+    FAULT_NONE: "no fault",
+    FAULT_INPUT_NONFINITE: "non-finite input (NaN or inf in time, counts or edge time stamps)",
+    FAULT_CLOCK_BACKWARDS: "sample clock went backwards",
+    FAULT_EDGE_BACKWARDS: "encoder edge time stamp went backwards",
+    FAULT_EDGE_IN_FUTURE: "encoder edge time stamp is later than the sample time",
+    FAULT_COUNT_WITHOUT_EDGE: "encoder count changed without a new edge time stamp",
+    FAULT_ENCODER_JUMP: "encoder count jumped by more than max_speed allows in one period",
+    FAULT_REFERENCE_NONFINITE: "reference trajectory returned a non-finite value",
+    FAULT_TORQUE_NONFINITE: "eq. 8 torque or force estimate is non-finite",
+    FAULT_EXTERNAL: "tripped externally",
+}
+
+
+def fault_message(code: int) -> str:
+    return FAULT_MESSAGES.get(code, f"unknown fault {code}")

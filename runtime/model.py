@@ -1,0 +1,84 @@
+"""Load the generated arm module by path (no package install, no sys.path edits).
+
+    >>> from runtime.model import load_generated
+    >>> arm = load_generated("tachi_dd3")           # generated/tachi_dd3/tachi_dd3.py
+    >>> arm = load_generated("generated/tachi_dd3")  # a directory
+    >>> arm = load_generated("/path/to/x/x.py")      # a file
+
+The module is imported with importlib under the private name
+`_runtime_generated_<arm>` and cached per resolved file path.
+"""
+from __future__ import annotations
+
+import importlib.util
+import os
+import sys
+
+from .errors import ModelLoadError
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+GENERATED = os.path.join(ROOT, "generated")
+
+REQUIRED_CONSTANTS = ("ARM_NAME", "N_JOINTS", "TORQUE_LIMITS", "ENCODER_COUNTS_PER_REV",
+                      "TASK_SPACES", "JOINT_NAMES")
+REQUIRED_PER_SPACE = ("impedance_torque_", "force_estimate_", "fk_", "jacobian_",
+                      "forward_dynamics_")
+
+_cache: dict = {}
+
+
+def resolve_module_path(arm_name_or_dir) -> str:
+    """The path of the generated .py file for an arm name, a directory or a file."""
+    s = os.fspath(arm_name_or_dir)
+    if s.endswith(".py"):
+        path = s
+    elif os.path.isdir(s):
+        d = os.path.abspath(s)
+        path = os.path.join(d, os.path.basename(d.rstrip(os.sep)) + ".py")
+    elif os.sep not in s and "/" not in s:
+        path = os.path.join(GENERATED, s, s + ".py")
+    else:
+        path = s
+    if not os.path.isfile(path):
+        raise ModelLoadError(
+            f"generated arm module not found: {path} (from {s!r}); run `make derive ARM=arms/<arm>.toml` "
+            "or pass the directory holding <arm>.py")
+    return os.path.abspath(path)
+
+
+def load_generated(arm_name_or_dir):
+    """Import the generated module of an arm and check its API. Raises ModelLoadError."""
+    path = resolve_module_path(arm_name_or_dir)
+    mod = _cache.get(path)
+    if mod is not None:
+        return mod
+    name = "_runtime_generated_" + os.path.splitext(os.path.basename(path))[0]
+    spec = importlib.util.spec_from_file_location(name, path)
+    if spec is None or spec.loader is None:
+        raise ModelLoadError(f"cannot import {path}")
+    mod = importlib.util.module_from_spec(spec)
+    try:
+        spec.loader.exec_module(mod)
+    except Exception as e:  # a broken generated file: report it plainly
+        raise ModelLoadError(f"importing {path} failed: {type(e).__name__}: {e}") from e
+    missing = [c for c in REQUIRED_CONSTANTS if not hasattr(mod, c)]
+    for space in getattr(mod, "TASK_SPACES", ()):
+        missing += [p + space for p in REQUIRED_PER_SPACE if not hasattr(mod, p + space)]
+    if missing:
+        raise ModelLoadError(f"{path} is not a generated arm module (missing: {', '.join(missing)})")
+    if getattr(mod, "SYMBOLIC_PARAMETERS", False):
+        raise ModelLoadError(f"{path} was generated with --symbolic-params; the runtime needs "
+                             "baked-in parameters (regenerate without --symbolic-params)")
+    sys.modules.setdefault(name, mod)
+    _cache[path] = mod
+    return mod
+
+
+def space_functions(mod, space: str):
+    """(impedance_torque, force_estimate, fk, jacobian) for a task space of the module."""
+    if space not in mod.TASK_SPACES:
+        from .errors import RuntimeConfigError
+        raise RuntimeConfigError(f"task space {space!r} is not generated for arm {mod.ARM_NAME} "
+                                 f"(available: {', '.join(mod.TASK_SPACES)})")
+    return (getattr(mod, "impedance_torque_" + space), getattr(mod, "force_estimate_" + space),
+            getattr(mod, "fk_" + space), getattr(mod, "jacobian_" + space))
