@@ -17,6 +17,9 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=None, help="output root (default: <repo>/generated)")
     ap.add_argument("--symbolic-params", action="store_true",
                     help="keep inertial and friction parameters as a runtime vector p")
+    ap.add_argument("--c-route", choices=("printer", "casadi"), default="printer",
+                    help="C code route: our SX printer (default, fastest) or CasADi's "
+                         "C code generator behind the same API")
     ap.add_argument("--force", action="store_true", help="regenerate even if up to date")
     ap.add_argument("--check", action="store_true",
                     help="regenerate in memory and compare with the files on disk")
@@ -28,7 +31,8 @@ def main(argv=None) -> int:
     out = args.out or (ROOT / "generated")
     try:
         res = generate(args.arm, out_root=out, symbolic=args.symbolic_params,
-                       force=args.force or args.check, write=not args.check)
+                       force=args.force or args.check, write=not args.check,
+                       c_route=args.c_route)
     except ArmFileError as e:
         for line in e.problems:
             print(f"error: {line}", file=sys.stderr)

@@ -59,7 +59,8 @@ FINGERPRINT_SOURCES = ("derive/__init__.py", "derive/armfile.py", "derive/trigpo
                        "derive/kinematics.py", "derive/dynamics.py", "derive/taskspace.py",
                        "derive/expressions.py", "derive/sxconvert.py", "derive/program.py",
                        "derive/generate.py", "derive/urdf.py", "derive/backends/*.py",
-                       "templates/python/*.j2", "templates/c/*.j2", "templates/urdf/*.j2")
+                       "templates/python/*.j2", "templates/c/*.j2", "templates/urdf/*.j2",
+                       "templates/runtime/*.j2", "runtime/cstep.py", "runtime/faults.py")
 
 
 def generator_fingerprint() -> str:
@@ -71,10 +72,12 @@ def generator_fingerprint() -> str:
     return h.hexdigest()
 
 
-def input_fingerprint(arm: Arm, symbolic: bool) -> str:
+def input_fingerprint(arm: Arm, symbolic: bool, c_route: str = "printer") -> str:
     h = hashlib.sha256()
     h.update(arm.sha256.encode())
-    h.update(json.dumps({"symbolic": symbolic}, sort_keys=True).encode())
+    opts = {"symbolic": symbolic} if c_route == "printer" else {"symbolic": symbolic,
+                                                                  "c_route": c_route}
+    h.update(json.dumps(opts, sort_keys=True).encode())
     h.update(generator_fingerprint().encode())
     return h.hexdigest()
 
@@ -96,7 +99,11 @@ def up_to_date(out_dir: Path, fingerprint: str) -> bool:
     return True
 
 
-def render(arm: Arm, arm_file: str, symbolic: bool, timings: dict) -> tuple[dict, dict]:
+C_ROUTES = ("printer", "casadi")
+
+
+def render(arm: Arm, arm_file: str, symbolic: bool, timings: dict,
+           c_route: str = "printer") -> tuple[dict, dict]:
     """Derive and render all files in memory. Returns (files, op counts)."""
     import jinja2
 
@@ -137,8 +144,21 @@ def render(arm: Arm, arm_file: str, symbolic: bool, timings: dict) -> tuple[dict
                fast_trig=cb.fast_trig,
                guard=f"{module.upper()}_H")
     files[f"{module}.h"] = env.get_template("c/header.h.j2").render(**ctx)
-    files[f"{module}.c"] = env.get_template("c/source.c.j2").render(**ctx)
+    if c_route == "casadi":
+        from .backends.casadi_c import CasadiCBackend
+        files[f"{module}.c"] = CasadiCBackend(module).source(progs, env, ctx)
+    else:
+        files[f"{module}.c"] = env.get_template("c/source.c.j2").render(**ctx)
     files[f"{module}.urdf"] = urdf_text(arm, env, common)
+    if not symbolic and all(j.encoder_counts_per_rev for j in arm.joints):
+        # the whole control step (estimator, eq. 8, safety) in C, from templates/runtime
+        from runtime.cstep import render_step_from_meta
+        files[f"{module}_step.h"], files[f"{module}_step.c"] = render_step_from_meta(
+            module, arm.n, [j.torque_limit for j in arm.joints],
+            [j.encoder_counts_per_rev for j in arm.joints], arm.task_spaces,
+            provenance={"generator": GENERATOR_NAME, "version": GENERATOR_VERSION,
+                        "arm_file": arm_file, "sha256": arm.sha256,
+                        "ops": {p.fn.name: p.n_ops for p in progs}})
     timings["codegen"] = time.perf_counter() - t
     ops = {p.fn.name: p.n_ops for p in progs}
     return files, ops
@@ -151,21 +171,25 @@ def check_files(files: dict, module: str, timings: dict) -> None:
     cc = shutil.which(os.environ.get("CC", "gcc")) or shutil.which("cc")
     if cc:
         with tempfile.TemporaryDirectory() as d:
-            for name in (f"{module}.h", f"{module}.c"):
-                Path(d, name).write_text(files[name])
-            r = subprocess.run([cc, *C_FLAGS, "-c", f"{module}.c", "-o", f"{module}.o"],
-                               cwd=d, capture_output=True, text=True)
-            if r.returncode != 0:
-                raise RuntimeError(f"generated C does not compile cleanly:\n{r.stderr}")
+            for name, text in files.items():
+                if name.endswith((".h", ".c")):
+                    Path(d, name).write_text(text)
+            for src in sorted(n for n in files if n.endswith(".c")):
+                r = subprocess.run([cc, *C_FLAGS, "-c", src, "-o", src[:-2] + ".o"],
+                                   cwd=d, capture_output=True, text=True)
+                if r.returncode != 0:
+                    raise RuntimeError(f"generated {src} does not compile cleanly:\n{r.stderr}")
     timings["compile_check"] = time.perf_counter() - t
 
 
 def manifest_text(arm: Arm, arm_file: str, module: str, symbolic: bool, fingerprint: str,
-                  files: dict, ops: dict) -> str:
+                  files: dict, ops: dict, c_route: str = "printer") -> str:
     data = {
         "generator": GENERATOR_NAME, "version": GENERATOR_VERSION, "module": module,
         "arm": arm.name, "arm_file": arm_file, "arm_sha256": arm.sha256,
-        "options": {"symbolic": symbolic}, "fingerprint": fingerprint,
+        "options": ({"symbolic": symbolic} if c_route == "printer"
+                    else {"symbolic": symbolic, "c_route": c_route}),
+        "fingerprint": fingerprint,
         "ops": ops, "files": {k: hashlib.sha256(v.encode()).hexdigest()
                               for k, v in sorted(files.items())},
     }
@@ -200,22 +224,28 @@ def write_atomically(out_dir: Path, files: dict) -> None:
 
 
 def generate(arm_path: str | Path, out_root: str | Path = ROOT / "generated",
-             symbolic: bool = False, force: bool = False, write: bool = True) -> Result:
-    """Regenerate code for one arm file. Raises ArmFileError or RuntimeError."""
+             symbolic: bool = False, force: bool = False, write: bool = True,
+             c_route: str = "printer") -> Result:
+    """Regenerate code for one arm file. Raises ArmFileError or RuntimeError.
+
+    c_route: "printer" (default: the SX program printed through templates/c) or
+    "casadi" (CasADi's C code generator behind the same API; see backends.casadi_c)."""
+    if c_route not in C_ROUTES:
+        raise ValueError(f"c_route must be one of {C_ROUTES}, got {c_route!r}")
     timings: dict = {}
     t = time.perf_counter()
     arm = load_arm(arm_path)
     arm_file = display_path(Path(arm_path))
     module = module_name(arm, symbolic)
     out_dir = Path(out_root) / module
-    fingerprint = input_fingerprint(arm, symbolic)
+    fingerprint = input_fingerprint(arm, symbolic, c_route)
     timings["load"] = time.perf_counter() - t
     if write and not force and up_to_date(out_dir, fingerprint):
         return Result(module, out_dir, True, timings=timings)
-    files, ops = render(arm, arm_file, symbolic, timings)
+    files, ops = render(arm, arm_file, symbolic, timings, c_route)
     check_files(files, module, timings)
     files["manifest.json"] = manifest_text(arm, arm_file, module, symbolic, fingerprint,
-                                           files, ops)
+                                           files, ops, c_route)
     if write:
         t = time.perf_counter()
         write_atomically(out_dir, files)

@@ -112,9 +112,6 @@ class ImpedanceController:
             else arm
         mod = self.model
         self.n = n = mod.N_JOINTS
-        if mod.N_JOINTS != 3:
-            raise RuntimeConfigError(f"the runtime supports 3-joint arms (3 task axes); "
-                                     f"{mod.ARM_NAME} has {mod.N_JOINTS}")
         self.space = space
         self._imp, self._fe, self._fk, self._jac = space_functions(mod, space)
         if counts_per_rev is None:

@@ -29,23 +29,26 @@ def _fault_list():
     return [(k, v) for k, v in vars(_faults).items() if k.startswith("FAULT_") and isinstance(v, int)]
 
 
-def render_step_from_meta(module, n_joints, torque_limits, counts_per_rev, task_spaces):
-    """(header, source) of <module>_step.h / .c for the given generated-module metadata."""
+def render_step_from_meta(module, n_joints, torque_limits, counts_per_rev, task_spaces,
+                          provenance=None):
+    """(header, source) of <module>_step.h / .c for the given generated-module metadata.
+
+    provenance: optional dict with generator, version, arm_file, sha256 and ops (function
+    name -> op count of the generated model), written into the file headers."""
     try:
         import jinja2
     except ImportError:  # pragma: no cover - jinja2 is a build dependency
         raise RuntimeConfigError("rendering the C step needs jinja2 (pip install jinja2)") from None
     if any(c is None for c in counts_per_rev):
         raise RuntimeConfigError(f"{module}: every joint needs encoder_counts_per_rev for the C step")
-    if int(n_joints) != 3:
-        raise RuntimeConfigError(f"{module}: the C step supports 3-joint arms, got {n_joints}")
     env = jinja2.Environment(loader=jinja2.FileSystemLoader(TEMPLATES), undefined=jinja2.StrictUndefined,
                              keep_trailing_newline=True, autoescape=False)
     ctx = {"module": module, "prefix": module, "PREFIX": module.upper(), "n": int(n_joints),
            "guard": f"{module.upper()}_STEP_H",
            "torque_limits": [repr(float(x)) for x in torque_limits],
            "counts_per_rev": [f"{int(c)}LL" for c in counts_per_rev],
-           "spaces": list(task_spaces), "faults": _fault_list()}
+           "spaces": list(task_spaces), "faults": _fault_list(),
+           "provenance": provenance}
     return (env.get_template("step.h.j2").render(**ctx), env.get_template("step.c.j2").render(**ctx))
 
 
@@ -92,48 +95,58 @@ def compile_shared(arm_module_dir, out_dir, opt="-O2", cc=None):
 
 
 # ----------------------------------------------------------------------------- ctypes binding
-N = 3
+_CONFIGS = {}
 
 
-class StepConfig(ctypes.Structure):
-    _fields_ = [("period", ctypes.c_double), ("f_clock", ctypes.c_double),
-                ("velocity_cutoff", ctypes.c_double), ("accel_cutoff", ctypes.c_double),
-                ("decay_tau", ctypes.c_double), ("max_speed", ctypes.c_double),
-                ("torque_rate_limit", ctypes.c_double), ("blend_time", ctypes.c_double),
-                ("torque_limits", ctypes.c_double * N), ("offsets", ctypes.c_double * N),
-                ("counts_per_rev", ctypes.c_longlong * N), ("method", ctypes.c_int),
-                ("space", ctypes.c_int), ("accel_feedback", ctypes.c_int)]
+def step_config_struct(n):
+    """The ctypes layout of <module>_step_config for an n-joint arm."""
+    if n not in _CONFIGS:
+        _CONFIGS[n] = type(f"StepConfig{n}", (ctypes.Structure,), {"_fields_": [
+            ("period", ctypes.c_double), ("f_clock", ctypes.c_double),
+            ("velocity_cutoff", ctypes.c_double), ("accel_cutoff", ctypes.c_double),
+            ("decay_tau", ctypes.c_double), ("max_speed", ctypes.c_double),
+            ("torque_rate_limit", ctypes.c_double), ("blend_time", ctypes.c_double),
+            ("torque_limits", ctypes.c_double * n), ("offsets", ctypes.c_double * n),
+            ("counts_per_rev", ctypes.c_longlong * n), ("method", ctypes.c_int),
+            ("space", ctypes.c_int), ("accel_feedback", ctypes.c_int)]})
+    return _CONFIGS[n]
+
+
+StepConfig = step_config_struct(3)
 
 
 class CStep:
     """ctypes wrapper around a compiled <module>_step library (tests and benchmarks)."""
 
-    def __init__(self, so_path, module, spaces=("cartesian", "cylindrical")):
+    def __init__(self, so_path, module, spaces=("cartesian", "cylindrical"), n=3):
         lib = ctypes.CDLL(so_path)
-        self.lib, self.p = lib, module
+        self.lib, self.p, self.n = lib, module, n
+        N = n
         self.spaces = tuple(spaces)
         f = lambda name: getattr(lib, f"{module}_{name}")
         f("step_config_size").restype = ctypes.c_size_t
         f("step_state_size").restype = ctypes.c_size_t
-        if f("step_config_size")() != ctypes.sizeof(StepConfig):
+        Config = step_config_struct(n)
+        if f("step_config_size")() != ctypes.sizeof(Config):
             raise RuntimeError("C step config layout does not match runtime.cstep.StepConfig")
         self.state = ctypes.create_string_buffer(f("step_state_size")())
-        self.cfg = StepConfig()
+        self.cfg = Config()
         f("step_config_default")(ctypes.byref(self.cfg))
         D3, D9, L3 = ctypes.c_double * 3, ctypes.c_double * 9, ctypes.c_longlong * N
+        DN = ctypes.c_double * N
         self.D3, self.D9, self.L3 = D3, D9, L3
         self._step = f("step")
         self._step.restype = ctypes.c_int
-        self._step.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_longlong, L3, L3, D3, D3, D3, D3, D3]
+        self._step.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_longlong, L3, L3, D3, D3, D3, DN, D3]
         self._init = f("step_init")
         self._init.restype = ctypes.c_int
         self._set = f("step_set_impedance")
         self._reset = f("step_reset")
         self._get = f("step_get")
-        self.tau, self.Fe = D3(), D3()
+        self.tau, self.Fe = DN(), D3()
         self.counts, self.edges = L3(), L3()
         self.X0, self.Xd0, self.Xdd0 = D3(), D3(), D3()
-        self.q, self.qd, self.qdd, self.status = D3(), D3(), D3(), (ctypes.c_double * 6)()
+        self.q, self.qd, self.qdd, self.status = DN(), DN(), DN(), (ctypes.c_double * 6)()
 
     def configure(self, M, B, K, space="cartesian", method="pulse_interval", **kw):
         c = self.cfg
@@ -159,7 +172,7 @@ class CStep:
         self._reset(self.state)
 
     def step(self, t, now, counts, edges, X0, Xd0, Xdd0):
-        for i in range(N):
+        for i in range(self.n):
             self.counts[i] = counts[i]
             self.edges[i] = edges[i]
         for i in range(3):

@@ -89,3 +89,42 @@ def test_inertia_matches_pinocchio(chain):
         M = np.triu(M) + np.triu(M, 1).T
         ours = np.array(mod.inertia(list(q))).reshape(n, n)
         assert np.allclose(ours, M, rtol=1e-10, atol=1e-10)
+
+
+def test_runtime_and_c_step_on_other_chain_lengths(chain, tmp_path):
+    """The Python controller closes the loop on a simulated n-joint arm; the generated C
+    step, fed the same readings and references, returns the same torques (1e-9)."""
+    import shutil
+    if shutil.which("gcc") is None:
+        pytest.skip("needs gcc")
+    from runtime.controller import ImpedanceController
+    from runtime.cstep import CStep, compile_shared
+    from runtime.loop import EncoderReading, VirtualClock
+    from runtime.sim import SimulatedArm
+    from runtime.trajectory import Sine
+    n, mod, res = chain
+    so = compile_shared(str(res.out_dir), str(tmp_path), opt="-O2")
+    q0 = [0.2, 0.6, -1.0, 0.3][:n]
+    X = mod.fk_cartesian(q0)
+    T = 0.0035
+    py = ImpedanceController(mod, M=[1.0, 1.0, 1.0], K=[300.0, 300.0, 300.0],
+                             trajectory=Sine(X, [0.02, 0.02, 0.02], [1.0, 0.7, 1.3]), period=T)
+    c = CStep(so, mod.ARM_NAME, n=n)
+    c.configure(py.M, py.B, py.K, space="cartesian", method="pulse_interval", period=T,
+                torque_rate_limit=py.torque_rate_limit or 0.0, torque_limits=py.torque_limits)
+    clk = VirtualClock()
+    sim = SimulatedArm(mod, q0, period=T, clock=clk)
+    rd = EncoderReading(n)
+    moved = 0.0
+    for k in range(300):
+        clk.advance(T)
+        sim.read(rd)
+        tau, Fe = py.step(rd.t, rd.now_ticks, rd.counts, rd.edge_ticks)
+        code, ctau, cFe = c.step(rd.t, rd.now_ticks, rd.counts, rd.edge_ticks,
+                                 py.X0, py.Xd0, py.Xdd0)
+        assert code == py.fault == 0
+        np.testing.assert_allclose(ctau, tau, rtol=1e-9, atol=1e-9, err_msg=f"step {k}")
+        np.testing.assert_allclose(cFe, Fe, rtol=1e-9, atol=1e-9, err_msg=f"step {k}")
+        moved = max(moved, max(abs(x) for x in tau))
+        sim.write(tau)
+    assert moved > 0.1          # the loop really commanded torque

@@ -48,7 +48,7 @@ def test_generate_is_deterministic_across_hash_seeds(tmp_path, gen_python):
     a, b = (tree_bytes(tmp_path / s / "tachi_dd3") for s in procs)
     assert a == b
     assert set(a) == {"tachi_dd3.py", "tachi_dd3.h", "tachi_dd3.c", "tachi_dd3.urdf",
-                      "manifest.json"}
+                      "tachi_dd3_step.h", "tachi_dd3_step.c", "manifest.json"}
 
 
 # ------------------------------------------------------------------ headers
@@ -61,9 +61,16 @@ def test_headers(gen_builds, variant):
     assert manifest["arm_sha256"] == sha and manifest["version"] == GENERATOR_VERSION
     ops = manifest["ops"]
     total = sum(ops.values())
-    assert set(manifest["files"]) == {f"{b.module}{ext}" for ext in (".py", ".h", ".c", ".urdf")}
+    expected = {f"{b.module}{ext}" for ext in (".py", ".h", ".c", ".urdf")}
+    if not manifest["options"]["symbolic"]:      # the C control step comes with baked arms
+        expected |= {f"{b.module}_step.h", f"{b.module}_step.c"}
+    assert set(manifest["files"]) == expected
     for name, digest in manifest["files"].items():
         assert hashlib.sha256((b.out_dir / name).read_bytes()).hexdigest() == digest, name
+    for name in sorted(expected - {f"{b.module}{ext}" for ext in (".py", ".h", ".c", ".urdf")}):
+        head = "\n".join((b.out_dir / name).read_text().splitlines()[:6])
+        assert "DO NOT EDIT" in head and GENERATOR_VERSION in head and sha in head, name
+        assert f"impedance_torque_cartesian {ops['impedance_torque_cartesian']}" in head, name
     for ext in (".py", ".h", ".c", ".urdf"):
         text = (b.out_dir / f"{b.module}{ext}").read_text()
         head = "\n".join(text.splitlines()[:8])
