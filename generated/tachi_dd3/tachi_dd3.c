@@ -43,6 +43,9 @@ static inline void tachi_dd3_sincos(double x, double *s, double *c)
 }
 
 const double tachi_dd3_torque_limits[3] = {80.0, 60.0, 30.0};
+const double tachi_dd3_viscous_friction[3] = {1.2, 0.9, 0.5};
+const double tachi_dd3_coulomb_friction[3] = {0.6, 0.5, 0.3};
+const double tachi_dd3_rotor_inertia[3] = {0.012, 0.008, 0.004};
 
 /* inertia: 21 ops */
 void tachi_dd3_inertia(const double q[3], double I_out[9])

@@ -39,8 +39,12 @@ extern "C" {
 
 #define TACHI_DD3_N_JOINTS 3
 
-/* Joint torque limits, N*m. */
+/* Joint torque limits (N*m), viscous friction Dv (N*m*s/rad), Coulomb friction Cr (N*m)
+ * and rotor inertia (kg*m^2), from the arm file. */
 extern const double tachi_dd3_torque_limits[3];
+extern const double tachi_dd3_viscous_friction[3];
+extern const double tachi_dd3_coulomb_friction[3];
+extern const double tachi_dd3_rotor_inertia[3];
 
 /* Joint-space inertia matrix I(q), n x n row-major, kg*m^2.
  * Inputs: q[3] joint angles, rad.

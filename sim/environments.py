@@ -1,0 +1,310 @@
+"""Environments: world-frame forces on the end-effector point (they enter the arm as J^T Fe).
+
+Every environment has
+
+* ``initial_state() -> list``            its own state (empty for static ones),
+* ``force(t, p, v, s) -> (F, sdot)``     F: force ON the end-effector, world cartesian, N;
+                                          sdot: time derivative of its state,
+* ``energy(p, s) -> float``              energy stored in it (springs, pendulum), J,
+
+with p, v the end-effector position (m) and velocity (m/s).  Contacts are unilateral
+(they push, never pull): the normal force is clipped at zero, so a damper cannot glue
+the end-effector to a surface.  Damping is linear (``b * penetration rate``) or, with
+``hunt_crossley=True``, ``F = k d^n + lam d^n d'`` (Hunt & Crossley 1975), which starts
+from zero force at first touch.
+
+Several environments can be combined with :class:`Combined`.
+"""
+from __future__ import annotations
+
+import math
+
+
+def _contact_force(k, b, d, dd, hunt_crossley=False, exponent=1.0):
+    """Normal contact force magnitude (>= 0) for penetration d >= 0 and its rate dd."""
+    if d <= 0.0:
+        return 0.0
+    if hunt_crossley:
+        dn = d ** exponent
+        f = k * dn + b * dn * dd
+    else:
+        f = k * d + b * dd
+    return f if f > 0.0 else 0.0
+
+
+class Free:
+    """No contact (free space)."""
+
+    def initial_state(self):
+        return []
+
+    def force(self, t, p, v, s):
+        return (0.0, 0.0, 0.0), []
+
+    def energy(self, p, s):
+        return 0.0
+
+
+class PlanarSurface:
+    """Spring-damper half-space: contact where (p - point) . normal < 0.
+
+    normal: unit outward normal of the surface (points out of the material, towards the
+    arm).  k: N/m, b: N*s/m (or lam with hunt_crossley, N*s/m^(n+1)).  The force is along
+    the normal; the surface is frictionless."""
+
+    def __init__(self, point, normal, k, b=0.0, hunt_crossley=False, exponent=1.5):
+        nn = math.sqrt(sum(c * c for c in normal))
+        self.n = [c / nn for c in normal]
+        self.point = [float(c) for c in point]
+        self.k, self.b = float(k), float(b)
+        self.hc, self.exp = bool(hunt_crossley), float(exponent)
+
+    def initial_state(self):
+        return []
+
+    def penetration(self, p):
+        return -sum((p[i] - self.point[i]) * self.n[i] for i in range(3))
+
+    def force(self, t, p, v, s):
+        d = self.penetration(p)
+        if d <= 0.0:
+            return (0.0, 0.0, 0.0), []
+        dd = -sum(v[i] * self.n[i] for i in range(3))
+        f = _contact_force(self.k, self.b, d, dd, self.hc, self.exp)
+        n = self.n
+        return (f * n[0], f * n[1], f * n[2]), []
+
+    def energy(self, p, s):
+        d = self.penetration(p)
+        if d <= 0.0:
+            return 0.0
+        if self.hc:
+            return self.k * d ** (self.exp + 1.0) / (self.exp + 1.0)
+        return 0.5 * self.k * d * d
+
+
+class CylinderWall:
+    """The inside of a vertical cylinder of radius R about the base z axis (axis 1).
+
+    The end-effector, a sphere of radius ``tip_radius`` centred on the tool point, is in
+    contact when r + tip_radius > R (r: distance of the tool point from the axis);
+    the force pushes it back towards the axis.  k, b, hunt_crossley: as PlanarSurface."""
+
+    def __init__(self, R, k, b=0.0, tip_radius=0.0, hunt_crossley=False, exponent=1.5):
+        self.R, self.k, self.b = float(R), float(k), float(b)
+        self.tip = float(tip_radius)
+        self.hc, self.exp = bool(hunt_crossley), float(exponent)
+
+    def initial_state(self):
+        return []
+
+    def force(self, t, p, v, s):
+        r = math.hypot(p[0], p[1])
+        d = r + self.tip - self.R
+        if d <= 0.0 or r == 0.0:
+            return (0.0, 0.0, 0.0), []
+        er = (p[0] / r, p[1] / r)
+        dd = v[0] * er[0] + v[1] * er[1]
+        f = _contact_force(self.k, self.b, d, dd, self.hc, self.exp)
+        return (-f * er[0], -f * er[1], 0.0), []
+
+    def energy(self, p, s):
+        d = math.hypot(p[0], p[1]) + self.tip - self.R
+        if d <= 0.0:
+            return 0.0
+        if self.hc:
+            return self.k * d ** (self.exp + 1.0) / (self.exp + 1.0)
+        return 0.5 * self.k * d * d
+
+
+class Ball:
+    """A fixed (rigid, very stiff) ball of radius ``radius`` centred at ``center``.
+
+    Contact when |p - center| < radius + tip_radius; force along the line of centres.
+    Model a steel ball with a large k (1e5 N/m and up) and a little damping."""
+
+    def __init__(self, center, radius, k=1e5, b=50.0, tip_radius=0.0, hunt_crossley=False,
+                 exponent=1.5):
+        self.c = [float(x) for x in center]
+        self.rho = float(radius)
+        self.k, self.b = float(k), float(b)
+        self.tip = float(tip_radius)
+        self.hc, self.exp = bool(hunt_crossley), float(exponent)
+
+    def initial_state(self):
+        return []
+
+    def force(self, t, p, v, s):
+        dx = [p[i] - self.c[i] for i in range(3)]
+        dist = math.sqrt(dx[0] * dx[0] + dx[1] * dx[1] + dx[2] * dx[2])
+        d = self.rho + self.tip - dist
+        if d <= 0.0 or dist == 0.0:
+            return (0.0, 0.0, 0.0), []
+        n = [c / dist for c in dx]
+        dd = -(v[0] * n[0] + v[1] * n[1] + v[2] * n[2])
+        f = _contact_force(self.k, self.b, d, dd, self.hc, self.exp)
+        return (f * n[0], f * n[1], f * n[2]), []
+
+    def energy(self, p, s):
+        dist = math.dist(p, self.c)
+        d = self.rho + self.tip - dist
+        if d <= 0.0:
+            return 0.0
+        if self.hc:
+            return self.k * d ** (self.exp + 1.0) / (self.exp + 1.0)
+        return 0.5 * self.k * d * d
+
+    @classmethod
+    def on_cylinder(cls, R, phi, z, radius, **kw):
+        """A ball resting on the inside of the cylinder wall of radius R at angle phi and
+        height z (its centre is at distance R - radius from the axis)."""
+        rc = R - radius
+        return cls((rc * math.cos(phi), rc * math.sin(phi), z), radius, **kw)
+
+
+class Pendulum:
+    """A free pendulum swinging in the vertical plane through ``pivot`` along ``direction``.
+
+    A point mass ``mass`` (kg) on a massless rod of length ``length`` (m), plus a bob
+    moment of inertia ``bob_inertia`` (kg*m^2) about the pivot, pivot friction
+    ``pivot_damping`` (N*m*s/rad).  State s = [angle, rate]; angle 0 hangs straight down,
+    positive swings the bob towards +direction.  A soft ball (the paper's tennis ball) of
+    radius ``ball_radius`` is on the bob: the end-effector (sphere of radius tip_radius)
+    touches it through a spring-damper (k, b; Hunt-Crossley optional)."""
+
+    def __init__(self, pivot, length=0.5, mass=0.5, direction=(1.0, 0.0, 0.0), bob_inertia=0.0,
+                 pivot_damping=0.0, ball_radius=0.033, k=5e3, b=5.0, tip_radius=0.0,
+                 hunt_crossley=False, exponent=1.5, g=9.81, angle0=0.0):
+        self.pivot = [float(x) for x in pivot]
+        dn = math.sqrt(sum(c * c for c in direction))
+        self.u = [c / dn for c in direction]
+        self.L, self.m = float(length), float(mass)
+        self.Ip = self.m * self.L ** 2 + float(bob_inertia)
+        self.cp = float(pivot_damping)
+        self.rho = float(ball_radius) + float(tip_radius)
+        self.k, self.b = float(k), float(b)
+        self.hc, self.exp = bool(hunt_crossley), float(exponent)
+        self.g = float(g)
+        self.angle0 = float(angle0)
+
+    def initial_state(self):
+        return [self.angle0, 0.0]
+
+    def bob(self, s):
+        th = s[0]
+        S, C = math.sin(th), math.cos(th)
+        u, L = self.u, self.L
+        pos = [self.pivot[i] + L * S * u[i] for i in range(3)]
+        pos[2] -= L * C
+        tangent = [C * u[i] for i in range(3)]
+        tangent[2] += S
+        return pos, tangent
+
+    def force(self, t, p, v, s):
+        th, om = s
+        pos, tan = self.bob(s)
+        vb = [self.L * om * tan[i] for i in range(3)]
+        dx = [p[i] - pos[i] for i in range(3)]
+        dist = math.sqrt(dx[0] * dx[0] + dx[1] * dx[1] + dx[2] * dx[2])
+        d = self.rho - dist
+        f = 0.0
+        n = (0.0, 0.0, 0.0)
+        if d > 0.0 and dist > 0.0:
+            n = [c / dist for c in dx]                     # from bob to end-effector
+            dd = -sum((v[i] - vb[i]) * n[i] for i in range(3))
+            f = _contact_force(self.k, self.b, d, dd, self.hc, self.exp)
+        F = (f * n[0], f * n[1], f * n[2])                   # on the end-effector
+        # torque on the pendulum from -F at the bob
+        tq = -self.L * sum(F[i] * tan[i] for i in range(3))
+        alpha = (tq - self.m * self.g * self.L * math.sin(th) - self.cp * om) / self.Ip
+        return F, [om, alpha]
+
+    def energy(self, p, s):
+        th, om = s
+        E = 0.5 * self.Ip * om * om + self.m * self.g * self.L * (1.0 - math.cos(th))
+        pos, _ = self.bob(s)
+        d = self.rho - math.dist(p, pos)
+        if d > 0.0:
+            E += (self.k * d ** (self.exp + 1.0) / (self.exp + 1.0)) if self.hc else 0.5 * self.k * d * d
+        return E
+
+    def momentum(self, s):
+        """Linear momentum of the bob along its path, kg*m/s (= I_p omega / L)."""
+        return self.Ip * s[1] / self.L
+
+
+class Hand:
+    """A human hand modelled as a soft spring-damper dragged along a path.
+
+    The hand's contact point follows ``path(t) -> (position, velocity)`` (world, m, m/s).
+    It pushes the end-effector with F = k (h - p) + b (hv - v) along the hand's push
+    direction ``direction`` only when that component is positive (a hand pushes, it does
+    not pull), and with the full vector when ``bilateral=True`` (a grip)."""
+
+    def __init__(self, path, k=2000.0, b=5.0, direction=None, bilateral=False):
+        self.path = path
+        self.k, self.b = float(k), float(b)
+        if direction is not None:
+            dn = math.sqrt(sum(c * c for c in direction))
+            direction = [c / dn for c in direction]
+        self.u = direction
+        self.bilateral = bool(bilateral)
+
+    def initial_state(self):
+        return []
+
+    def force(self, t, p, v, s):
+        h, hv = self.path(t)
+        k, b = self.k, self.b
+        if self.bilateral or self.u is None:
+            return (k * (h[0] - p[0]) + b * (hv[0] - v[0]), k * (h[1] - p[1]) + b * (hv[1] - v[1]),
+                    k * (h[2] - p[2]) + b * (hv[2] - v[2])), []
+        u = self.u
+        gap = (h[0] - p[0]) * u[0] + (h[1] - p[1]) * u[1] + (h[2] - p[2]) * u[2]
+        if gap <= 0.0:
+            return (0.0, 0.0, 0.0), []
+        fn = k * gap + b * ((hv[0] - v[0]) * u[0] + (hv[1] - v[1]) * u[1] + (hv[2] - v[2]) * u[2])
+        if fn <= 0.0:
+            return (0.0, 0.0, 0.0), []
+        return (fn * u[0], fn * u[1], fn * u[2]), []
+
+    def energy(self, p, s):
+        return 0.0          # the hand is an active energy source; not counted
+
+
+class Combined:
+    """Several environments acting at once (forces add, states are concatenated)."""
+
+    def __init__(self, *envs):
+        self.envs = envs
+        self.sizes = [len(e.initial_state()) for e in envs]
+
+    def initial_state(self):
+        out = []
+        for e in self.envs:
+            out += list(e.initial_state())
+        return out
+
+    def _split(self, s):
+        i = 0
+        for n in self.sizes:
+            yield s[i:i + n]
+            i += n
+
+    def force(self, t, p, v, s):
+        F = [0.0, 0.0, 0.0]
+        sd = []
+        for e, si in zip(self.envs, self._split(s)):
+            f, d = e.force(t, p, v, si)
+            F[0] += f[0]
+            F[1] += f[1]
+            F[2] += f[2]
+            sd += list(d)
+        return tuple(F), sd
+
+    def energy(self, p, s):
+        return sum(e.energy(p, si) for e, si in zip(self.envs, self._split(s)))
+
+    def parts(self, t, p, v, s):
+        """Force of each environment separately (for plots)."""
+        return [e.force(t, p, v, si)[0] for e, si in zip(self.envs, self._split(s))]

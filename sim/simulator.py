@@ -1,0 +1,328 @@
+"""Closed-loop simulation of a direct-drive arm, an environment and the runtime controller.
+
+The *true* arm is integrated with the generated forward dynamics (eq. 1 solved for qdd):
+
+    qdd = I(q)^-1 (Ta + J(q)^T Fe - Dv qd - C(q, qd))      (forward_dynamics_cartesian)
+
+where ``Fe`` is the world-frame cartesian force the environment applies at the
+end-effector point.  Integration is fixed-step classical RK4 with step ``dt``
+(default 0.1 ms, 35 sub-steps per 3.5 ms control period); the environment's own states
+(a pendulum, ...) are integrated in the same RK4 state vector.  ``tests/test_sim_core.py``
+shows the step has converged (halving it changes a free swing and a stiff contact by far
+less than the quantities the experiments measure).
+
+The controller runs at its own period ``controller.period``.  At each control instant
+``t_k = k T`` the encoder model (:mod:`sim.encoder`) is sampled and the controller's
+``step(t, now_ticks, counts, edge_ticks)`` -- the runtime's ImpedanceController
+interface -- returns the joint torques, which are held constant (zero-order hold) over
+``[t_k + delay, t_{k+1} + delay)`` and clipped at the arm's torque limits (the
+amplifier).  ``compute_delay`` (s, default 0) models computation time.
+
+Any object with ``period`` and ``step(t, now_ticks, counts, edge_ticks) -> (tau, Fe)``
+can be the controller (tests use a trivial one); the experiments use
+``runtime.controller.ImpedanceController``.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .encoder import EncoderModel
+
+
+def load_arm_module(arm="tachi_dd3"):
+    """The generated module for an arm name / directory / .py (runtime.model loader)."""
+    if hasattr(arm, "forward_dynamics_cartesian"):
+        return arm
+    from runtime.model import load_generated
+    return load_generated(arm)
+
+
+def _matvec3(J, v):
+    return [J[0] * v[0] + J[1] * v[1] + J[2] * v[2],
+            J[3] * v[0] + J[4] * v[1] + J[5] * v[2],
+            J[6] * v[0] + J[7] * v[1] + J[8] * v[2]]
+
+
+@dataclass
+class SimResult:
+    """Recorded trajectories (numpy arrays; fine = every integration step)."""
+    t: np.ndarray            # (N,) fine time, s
+    q: np.ndarray            # (N, 3) true joint angles, rad
+    qd: np.ndarray           # (N, 3) true joint rates, rad/s
+    qdd: np.ndarray          # (N, 3) true joint accelerations, rad/s^2
+    x: np.ndarray            # (N, 3) end-effector position, world cartesian, m
+    v: np.ndarray            # (N, 3) end-effector velocity, m/s
+    F: np.ndarray            # (N, 3) true contact force on the end-effector, world, N
+    s: np.ndarray            # (N, ns) environment states
+    energy: np.ndarray       # (N,) arm kinetic + potential + environment stored energy, J
+    tau_applied: np.ndarray  # (N, 3) torque acting on the arm (after amplifier clipping), N*m
+    tc: np.ndarray           # (K,) control instants, s
+    tau: np.ndarray          # (K, 3) controller output torques, N*m
+    Fe_est: np.ndarray       # (K, 3) controller force estimate (controller's task space)
+    X0: np.ndarray           # (K, 3) controller reference (controller's task space), or nan
+    q_est: np.ndarray        # (K, 3) controller's angle estimates (nan if not exposed)
+    qd_est: np.ndarray       # (K, 3)
+    qdd_est: np.ndarray      # (K, 3)
+    fault: int = 0           # controller fault code at the end (0 = none)
+    diverged: bool = False   # the state became non-finite or left the physical range
+    info: dict = field(default_factory=dict)
+
+    def at_ctrl(self, a):
+        """Fine-grid array `a` sampled at the control instants (nearest earlier sample)."""
+        idx = np.searchsorted(self.t, self.tc - 1e-12)
+        idx = np.clip(idx, 0, len(self.t) - 1)
+        return a[idx]
+
+
+class Simulator:
+    """Arm + environment + encoders + controller in the loop.
+
+    arm: generated module of the TRUE arm (or a name for runtime.model.load_generated).
+    controller: runtime ImpedanceController (or anything with period and step()).
+    environment: sim.environments object or None (free space).
+    encoder: EncoderModel; default: the arm's counts per revolution on a 1 MHz clock.
+    dt: integration step, s (rounded down so that it divides the control period).
+    q0, qd0: initial true state.
+    torque_limits: amplifier clipping (default: the arm file's limits; None to disable
+        pass math.inf values).
+    compute_delay: s between the sample and the torque output (0 <= delay < period).
+    record_every: keep one fine sample every this many integration steps.
+    coulomb: "smooth" (default) replaces the true arm's Coulomb term Cr sgn(qd) by
+        Cr tanh(qd / coulomb_velocity): the discontinuous sign makes any fixed-step
+        integrator chatter at rest and the resting pose depend on the step; "sign" keeps
+        the generated model exactly.  The controller's model is not affected.
+    coulomb_velocity: rad/s, the tanh width (5e-3 default, far below the speeds of the
+        experiments; stable with RK4 at dt = 0.1 ms for this arm).
+    """
+
+    def __init__(self, arm, controller, environment=None, encoder=None, dt=1e-4,
+                 q0=(0.0, 0.0, 0.0), qd0=(0.0, 0.0, 0.0), torque_limits="arm",
+                 compute_delay=0.0, record_every=1, divergence_speed=100.0,
+                 coulomb="smooth", coulomb_velocity=5e-3):
+        self.arm = load_arm_module(arm)
+        self.ctrl = controller
+        self.env = environment
+        self.n = self.arm.N_JOINTS
+        if encoder is None:
+            encoder = EncoderModel(self.arm.ENCODER_COUNTS_PER_REV)
+        self.enc = encoder
+        self.period = float(controller.period)
+        self.nsub = max(1, int(math.ceil(self.period / dt - 1e-9)))
+        self.dt = self.period / self.nsub
+        if not 0.0 <= compute_delay < self.period:
+            raise ValueError("compute_delay must be in [0, period)")
+        self.delay_steps = int(round(compute_delay / self.dt))
+        if torque_limits == "arm":
+            torque_limits = self.arm.TORQUE_LIMITS
+        self.tlim = [math.inf] * self.n if torque_limits is None else [float(x) for x in torque_limits]
+        self.q0 = [float(x) for x in q0]
+        self.qd0 = [float(x) for x in qd0]
+        self.record_every = int(record_every)
+        self.divergence_speed = float(divergence_speed)
+        self.external_torque = None     # optional f(t, q, qd) -> joint torque (disturbance)
+        if coulomb not in ("smooth", "sign"):
+            raise ValueError(f"coulomb must be 'smooth' or 'sign', got {coulomb!r}")
+        self.coulomb = coulomb
+        self.coulomb_velocity = float(coulomb_velocity)
+        # Cr per joint from the generated friction(qd) = Dv qd + Cr sgn(qd)
+        f1 = self.arm.friction([1.0] * self.n)
+        f2 = self.arm.friction([2.0] * self.n)
+        self.Cr = [2.0 * a - b for a, b in zip(f1, f2)]
+
+    # ------------------------------------------------------------------ dynamics
+    def _ee(self, q, qd):
+        arm = self.arm
+        p = arm.fk_cartesian(q)
+        J = arm.jacobian_cartesian(q)
+        return p, _matvec3(J, qd)
+
+    def _deriv(self, t, q, qd, s, tau):
+        p, v = self._ee(q, qd)
+        if self.env is not None:
+            F, sd = self.env.force(t, p, v, s)
+            F = (float(F[0]), float(F[1]), float(F[2]))
+        else:
+            F, sd = (0.0, 0.0, 0.0), []
+        if self.external_torque is not None:
+            tx = self.external_torque(t, q, qd)
+            tau = [tau[i] + tx[i] for i in range(self.n)]
+        if self.coulomb == "smooth":
+            # add back the generated Cr sgn(qd), subtract the smooth Cr tanh(qd / v)
+            cv = self.coulomb_velocity
+            tau = [tau[i] + self.Cr[i] * (float((qd[i] > 0.0) - (qd[i] < 0.0))
+                                          - math.tanh(qd[i] / cv)) for i in range(self.n)]
+        qdd = self.arm.forward_dynamics_cartesian(q, qd, tau, F)
+        return qdd, sd, F, p, v
+
+    def _rk4(self, t, q, qd, s, tau, h):
+        n = self.n
+        ns = len(s)
+        a1, s1, F, p, v = self._deriv(t, q, qd, s, tau)
+        qa = [q[i] + 0.5 * h * qd[i] for i in range(n)]
+        va = [qd[i] + 0.5 * h * a1[i] for i in range(n)]
+        sa = [s[j] + 0.5 * h * s1[j] for j in range(ns)]
+        a2, s2, _, _, _ = self._deriv(t + 0.5 * h, qa, va, sa, tau)
+        qb = [q[i] + 0.5 * h * va[i] for i in range(n)]
+        vb = [qd[i] + 0.5 * h * a2[i] for i in range(n)]
+        sb = [s[j] + 0.5 * h * s2[j] for j in range(ns)]
+        a3, s3, _, _, _ = self._deriv(t + 0.5 * h, qb, vb, sb, tau)
+        qc = [q[i] + h * vb[i] for i in range(n)]
+        vc = [qd[i] + h * a3[i] for i in range(n)]
+        sc = [s[j] + h * s3[j] for j in range(ns)]
+        a4, s4, _, _, _ = self._deriv(t + h, qc, vc, sc, tau)
+        h6 = h / 6.0
+        qn = [q[i] + h6 * (qd[i] + 2.0 * va[i] + 2.0 * vb[i] + vc[i]) for i in range(n)]
+        vn = [qd[i] + h6 * (a1[i] + 2.0 * a2[i] + 2.0 * a3[i] + a4[i]) for i in range(n)]
+        sn = [s[j] + h6 * (s1[j] + 2.0 * s2[j] + 2.0 * s3[j] + s4[j]) for j in range(ns)]
+        return qn, vn, sn
+
+    def energy(self, q, qd, s):
+        T, V = self.arm.energy(q, qd)
+        E = T + V
+        if self.env is not None and hasattr(self.env, "energy"):
+            p, _ = self._ee(q, qd)
+            E += self.env.energy(p, s)
+        return E
+
+    # ------------------------------------------------------------------ run
+    def run(self, t_end: float, progress=None, stop_on_divergence=True) -> SimResult:
+        """Simulate [0, t_end]. `progress(t)` is called once per control step if given."""
+        n = self.n
+        q, qd = list(self.q0), list(self.qd0)
+        s = list(self.env.initial_state()) if self.env is not None else []
+        ns = len(s)
+        self.enc.reset(q, 0.0)
+        if hasattr(self.ctrl, "reset") and getattr(self.ctrl, "steps", 0):
+            self.ctrl.reset()
+        nsteps = int(round(t_end / self.period))
+        h = self.dt
+        rec = {k: [] for k in ("t", "q", "qd", "qdd", "x", "v", "F", "s", "E", "ta")}
+        crec = {k: [] for k in ("tc", "tau", "Fe", "X0", "qe", "qde", "qdde")}
+        tau_now = [0.0] * n                  # torque acting on the arm
+        pending = None                       # torque waiting for the compute delay
+        est = getattr(self.ctrl, "estimator", None)
+        nan3 = [math.nan] * 3
+        diverged = False
+        t = 0.0
+        k_fine = 0
+
+        def record(t, q, qd, s, tau):
+            qdd, _, F, p, v = self._deriv(t, q, qd, s, tau)
+            rec["t"].append(t)
+            rec["q"].append(q)
+            rec["qd"].append(qd)
+            rec["qdd"].append(qdd)
+            rec["x"].append(p)
+            rec["v"].append(v)
+            rec["F"].append(list(F))
+            rec["s"].append(s)
+            rec["E"].append(self.energy(q, qd, s))
+            rec["ta"].append(list(tau))
+
+        for k in range(nsteps):
+            t = k * self.period
+            # --- control instant: sample the encoders, run the controller
+            readings = self.enc.read(t)
+            now = readings[0].sample_tick
+            counts = [r.count for r in readings]
+            edges = [r.last_edge_tick if r.last_edge_tick is not None else -1 for r in readings]
+            out_tau, out_Fe = self.ctrl.step(t, now, counts, edges)
+            cmd = [max(-self.tlim[i], min(self.tlim[i], float(out_tau[i]))) for i in range(n)]
+            crec["tc"].append(t)
+            crec["tau"].append(list(out_tau))
+            crec["Fe"].append(list(out_Fe))
+            X0 = getattr(self.ctrl, "X0", None)
+            crec["X0"].append(list(X0) if X0 is not None else nan3)
+            if est is not None:
+                crec["qe"].append(list(est.q))
+                crec["qde"].append(list(est.qd))
+                crec["qdde"].append(list(est.qdd))
+            if self.delay_steps == 0:
+                tau_now = cmd
+            else:
+                pending = cmd
+            if progress is not None:
+                progress(t)
+            # --- integrate over the period
+            for j in range(self.nsub):
+                if pending is not None and j == self.delay_steps:
+                    tau_now, pending = pending, None
+                if k_fine % self.record_every == 0:
+                    record(t, q, qd, s, tau_now)
+                qn, vn, sn = self._rk4(t, q, qd, s, tau_now, h)
+                tn = t + h
+                self.enc.advance(t, q, tn, qn)
+                q, qd, s, t = qn, vn, sn, tn
+                k_fine += 1
+            if not all(math.isfinite(x) for x in q + qd) or \
+                    max(abs(x) for x in qd) > self.divergence_speed:
+                diverged = True
+                if stop_on_divergence:
+                    break
+        if not diverged:
+            record(t, q, qd, s, tau_now)
+        A = lambda key, w=None: (np.asarray(rec[key], dtype=float) if rec[key]
+                                 else np.zeros((0, w or 3)))
+        K = len(crec["tc"])
+        C = lambda key: (np.asarray(crec[key], dtype=float) if crec[key]
+                         else np.full((K, 3), np.nan))
+        S = np.asarray(rec["s"], dtype=float).reshape(len(rec["t"]), ns)
+        return SimResult(t=np.asarray(rec["t"]), q=A("q"), qd=A("qd"), qdd=A("qdd"), x=A("x"),
+                         v=A("v"), F=A("F"), s=S, energy=np.asarray(rec["E"]),
+                         tau_applied=A("ta"), tc=np.asarray(crec["tc"]), tau=C("tau"),
+                         Fe_est=C("Fe"), X0=C("X0"), q_est=C("qe"), qd_est=C("qde"),
+                         qdd_est=C("qdde"), fault=int(getattr(self.ctrl, "fault", 0) or 0),
+                         diverged=diverged, info={"dt": self.dt, "period": self.period})
+
+
+# ---------------------------------------------------------------------- helpers
+def ik_cartesian(arm, x, q_guess=(0.0, 0.6, -1.2), iters=50):
+    """Joint angles putting the end-effector at world point x (Newton on fk_cartesian)."""
+    q = np.array(q_guess, dtype=float)
+    x = np.asarray(x, dtype=float)
+    for _ in range(iters):
+        e = x - np.asarray(arm.fk_cartesian(list(q)))
+        if np.linalg.norm(e) < 1e-13:
+            break
+        J = np.asarray(arm.jacobian_cartesian(list(q))).reshape(3, 3)
+        q = q + np.linalg.solve(J, e)
+    if np.linalg.norm(x - np.asarray(arm.fk_cartesian(list(q)))) > 1e-9:
+        raise ValueError(f"ik_cartesian did not converge for {x}")
+    return [float(v) for v in q]
+
+
+def cart_to_cyl(x):
+    """World cartesian point(s) -> cylindrical (r, phi, z) about the base z axis."""
+    x = np.asarray(x, dtype=float)
+    r = np.hypot(x[..., 0], x[..., 1])
+    return np.stack([r, np.arctan2(x[..., 1], x[..., 0]), x[..., 2]], axis=-1)
+
+
+def cyl_to_cart(c):
+    c = np.asarray(c, dtype=float)
+    return np.stack([c[..., 0] * np.cos(c[..., 1]), c[..., 0] * np.sin(c[..., 1]), c[..., 2]],
+                    axis=-1)
+
+
+def force_cart_to_cyl(x, F):
+    """World force(s) F at point(s) x -> generalized cylindrical force (F_r, tau_phi, F_z).
+
+    tau_phi = r F_t (N*m) is the moment about the base axis, the generalized force
+    conjugate to phi (what force_estimate_cylindrical returns)."""
+    x = np.asarray(x, dtype=float)
+    F = np.asarray(F, dtype=float)
+    r = np.hypot(x[..., 0], x[..., 1])
+    c, s = x[..., 0] / r, x[..., 1] / r
+    Fr = c * F[..., 0] + s * F[..., 1]
+    Ft = -s * F[..., 0] + c * F[..., 1]
+    return np.stack([Fr, r * Ft, F[..., 2]], axis=-1)
+
+
+def task_space_inertia(arm, q, space="cartesian"):
+    """Apparent (operational-space) inertia Lambda = (J I^-1 J^T)^-1 of the arm at q."""
+    I = np.asarray(arm.inertia(list(q))).reshape(3, 3)
+    J = np.asarray(getattr(arm, "jacobian_" + space)(list(q))).reshape(3, 3)
+    return np.linalg.inv(J @ np.linalg.solve(I, J.T))

@@ -1,0 +1,162 @@
+"""The paper's experiments, short version (`python -m sim.experiments --fast`), with the
+pass criteria of issue 4.  Each experiment runs once per session (module fixture)."""
+from __future__ import annotations
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+from sim import experiments as E
+
+
+@pytest.fixture(scope="module")
+def out(tmp_path_factory):
+    return str(tmp_path_factory.mktemp("experiments"))
+
+
+@pytest.fixture(scope="module")
+def compliance(out):
+    return E.exp_compliance(out, fast=True)
+
+
+@pytest.fixture(scope="module")
+def estimation(out):
+    return E.exp_estimation(out, fast=True)
+
+
+@pytest.fixture(scope="module")
+def collision(out):
+    return E.exp_collision(out, fast=True)
+
+
+@pytest.fixture(scope="module")
+def surface(out):
+    return E.exp_surface(out, fast=True)
+
+
+@pytest.fixture(scope="module")
+def stability(out):
+    return E.exp_stability(out, fast=True, workers=2)
+
+
+def _png_ok(path):
+    assert os.path.isfile(path), path
+    with open(path, "rb") as f:
+        assert f.read(8) == b"\x89PNG\r\n\x1a\n"
+    assert 20_000 < os.path.getsize(path) < 200_000     # small enough for docs/figures/
+
+
+# ----------------------------------------------------------------------------- 1
+def test_compliance_slope_within_2pct_of_K_on_each_axis(compliance):
+    for name, a in compliance["axes"].items():
+        assert abs(a["slope_rel_error"]) < 0.02, (name, a["slope_N_per_m"], a["K"])
+        # the push really displaced the tool ~3 cm and produced the matching force
+        assert 0.025 < a["max_displacement_m"] < 0.035
+        assert a["max_force_N"] == pytest.approx(a["K"] * a["max_displacement_m"], rel=0.1)
+    assert compliance["pass"]["stable"]
+    _png_ok(compliance["figure"])
+
+
+def test_compliance_force_estimate_tracks_true_force(compliance):
+    e = compliance["estimate_rms_error_N"]
+    # the estimate's RMS error is a small fraction of the peak force, and it is not 0
+    # (quantization, filtering and friction make it imperfect)
+    assert 0.0 < e["norm_in_contact"] < 0.1 * e["peak_true_force_N"]
+    for a in compliance["axes"].values():
+        assert abs(a["slope_of_estimated_force_N_per_m"] / a["K"] - 1.0) < 0.05
+
+
+# ----------------------------------------------------------------------------- 4
+def test_estimation_pulse_interval_beats_differencing(estimation):
+    cs = estimation["cases"]
+    for cpr in (163840, 8192):
+        pi, df = cs[f"pulse_interval_{cpr}cpr"], cs[f"difference_{cpr}cpr"]
+        assert pi["rms_accel_after_lag_rad_s2"] < df["rms_accel_after_lag_rad_s2"]
+        assert pi["rms_velocity_after_lag_rad_s"] <= df["rms_velocity_after_lag_rad_s"] * 1.001
+        # angle: both read the same counter, error within one count
+        assert pi["rms_angle_rad"] < 2 * np.pi / cpr
+    coarse_pi, coarse_df = cs["pulse_interval_8192cpr"], cs["difference_8192cpr"]
+    assert coarse_pi["rms_accel_after_lag_rad_s2"] < 0.5 * coarse_df["rms_accel_after_lag_rad_s2"]
+    # errors are small against the signal (peak 1.57 rad/s, 4.9 rad/s^2)
+    assert coarse_pi["rms_velocity_after_lag_rad_s"] < 0.02 * coarse_pi["peak_velocity_rad_s"]
+    _png_ok(estimation["figure"])
+
+
+# ----------------------------------------------------------------------------- 3
+def test_collision_low_impedance_smaller_swing_and_peak_force(collision):
+    lo = collision["cases"]["low_impedance_feedback_on"]
+    hi = collision["cases"]["actual_inertia_feedback_off"]
+    for o in (lo, hi):
+        assert o["contacts"] >= 1 and not o["diverged"] and o["fault"] == 0
+        assert o["speed_at_hit_m_s"] == pytest.approx(E.COLLISION["V"], rel=0.05)
+    assert lo["swing_deg"] < hi["swing_deg"]
+    assert lo["peak_force_N"] < hi["peak_force_N"]
+    assert lo["momentum_after_first_contact"] < hi["momentum_after_first_contact"]
+    # momentum vs M x V: recorded, and of the right order (between M V and 2 m_eff V)
+    assert lo["M_times_V"] < lo["momentum_after_first_contact"] < 2 * lo["arm_apparent_mass_x_kg"] * E.COLLISION["V"]
+    _png_ok(collision["figure"])
+
+
+def test_collision_peak_force_monotonic_in_M(collision):
+    pk = [o["peak_force_N"] for o in collision["sweep"]]
+    Ms = [o["M"] for o in collision["sweep"]]
+    assert Ms == sorted(Ms) and len(Ms) >= 3
+    assert all(b > a for a, b in zip(pk, pk[1:])), pk
+    mom = [o["momentum_after_first_contact"] for o in collision["sweep"]]
+    assert all(b > a for a, b in zip(mom, mom[1:])), mom
+
+
+# ----------------------------------------------------------------------------- 2
+def test_surface_following_normal_force_and_contact(surface):
+    assert surface["normal_force_max_rel_deviation_away_from_ball"] <= 0.15
+    assert surface["longest_contact_loss_away_s"] <= 0.020
+    assert surface["pass"]["ball_touched"]
+    # the tool had to climb: lifted by about the ball's diameter
+    assert surface["max_lift_over_ball_m"] > 1.5 * E.SURFACE["ball_radius"]
+    assert surface["peak_force_on_ball_N"] > surface["expected_normal_force_N"]
+    _png_ok(surface["figure"])
+
+
+def test_surface_following_ball_passed_stably(surface):
+    assert surface["pass"]["ball_passed_stably"]
+    assert not surface["diverged"] and surface["fault"] == 0
+    assert surface["final_phi_error_rad"] < 0.01
+
+
+# ----------------------------------------------------------------------------- 5
+def test_stability_map_complete_and_classified(stability):
+    cells = stability["cells"]
+    assert len(cells) == len(stability["k_env"]) * len(stability["periods"]) * 2
+    # a soft environment is stable for both targets and every period
+    assert all(c["stable"] for c in cells if c["k_env"] <= 1e2)
+    # and stable cells really hold the commanded contact force (no oscillation, no loss)
+    for c in cells:
+        if c["stable"] and not c["diverged"]:
+            assert c["contact_losses_late"] < 2
+            assert c["F_mean_late"] == pytest.approx(c["F_ss"], rel=0.2)
+    s = stability["summary"]
+    assert set(s) == {"default", "retuned"}
+    assert isinstance(stability["claim_retuning_keeps_stiff_contact_stable"]["holds_everywhere"], bool)
+    _png_ok(stability["figure"])
+
+
+def test_stability_passivity_bound_uses_runtime_tuning():
+    from runtime import tuning
+    # the overlay is runtime.tuning.passivity_check on the whole-system gains
+    M, B, K = E._target_for("default", 1e4)
+    assert B == pytest.approx(tuning.critical_damping(M, K)[0])
+    ok = tuning.passivity_check(K + 1e4, B + E.STAB["b_env"], 1e-3, None, warn=False).passive
+    assert E._passive_whole_system(1e4, 1e-3, "default") == ok
+    Mr, Br, Kr = E._target_for("retuned", 1e4)
+    assert Br == pytest.approx(2 * np.sqrt(M * (K + 1e4)) - E.STAB["b_env"])
+
+
+# ----------------------------------------------------------------------------- driver
+def test_cli_writes_results_json(tmp_path):
+    rc = E.main(["--out", str(tmp_path), "--fast", "--only", "4"])
+    data = json.loads((tmp_path / "results.json").read_text())
+    assert rc == 0 and data["all_pass"] is True
+    assert "4_estimation" in data["experiments"]
+    assert (tmp_path / "figA1_estimation.png").is_file()
