@@ -8,7 +8,7 @@ STAMP  := $(VENV)/.installed
 ARM    ?= arms/tachi_dd3.toml
 DEFAULT_ARM := arms/tachi_dd3.toml
 
-.PHONY: all derive derive-symbolic check-generated test bench identify experiments clean venv
+.PHONY: all derive derive-symbolic check-generated test bench bench-identification identify experiments clean venv
 
 all: derive
 
@@ -34,6 +34,10 @@ test: $(STAMP) check-generated
 bench: $(STAMP)
 	$(PY) -m pip install -q --disable-pip-version-check -e '.[bench]'
 	$(PY) bench/run.py
+	$(PY) bench/runtime_step.py
+
+bench-identification: $(STAMP)
+	$(PY) bench/identification.py --seeds 10
 
 identify: $(STAMP)
 	@test -n "$(LOGS)" -a -n "$(OUT)" || { echo "usage: make identify LOGS=<manifest.toml> ARM=<prior.toml> OUT=<arm.toml>" >&2; exit 2; }

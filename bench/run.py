@@ -291,17 +291,26 @@ C_OPTS = {"O2": ["-O2"], "O3_native": ["-O3", "-march=native"],
           "O3_native_fma": ["-O3", "-march=native", "-ffp-contract=fast"]}
 
 
-def build_generated_c(module_dir: Path, module: str, n: int, build: Path) -> dict:
+def build_generated_c(module_dir: Path, module: str, n: int, build: Path,
+                      opts: dict = C_OPTS, tag: str = "") -> dict:
     exes = {}
-    for key, opt in C_OPTS.items():
-        exe = build / f"bench_generated_{module}_{key}"
+    for key, opt in opts.items():
+        exe = build / f"bench_generated_{module}_{tag}{key}"
         cmd = ["gcc", "-std=c99", *opt, "-Wall", "-Wextra", f"-DNJ={n}",
                f"-DARM_PREFIX={module}_", f'-DARM_HEADER="{module}.h"', f"-I{module_dir}",
                f"-I{HARNESS}", str(HARNESS / "bench_generated.c"), str(HARNESS / "noop.c"),
                str(module_dir / f"{module}.c"), "-lm", "-o", str(exe)]
         run(cmd)
-        exes[key] = {"exe": exe, "flags": " ".join(opt)}
+        exes[tag + key] = {"exe": exe, "flags": " ".join(opt)}
     return exes
+
+
+def build_casadi_route(arm_path: Path, module: str, n: int, build: Path) -> dict:
+    """The alternative C route (python -m derive --c-route casadi): CasADi's own C code
+    generator behind the same API, so the same harness times it."""
+    from derive.generate import generate
+    res = generate(arm_path, out_root=build / "casadi_route", force=True, c_route="casadi")
+    return build_generated_c(res.out_dir, module, n, build, {"O2": ["-O2"]}, tag="casadi_")
 
 
 def cmeel_prefix() -> Path | None:
@@ -803,13 +812,20 @@ def write_report(R: dict, out: Path) -> None:
         f"{cell(C['O2'].get('noop'))} ns at -O2, included in every figure. {pin_note}")
     add("")
     add("| function | ours -O2 | ours -O3 -march=native | ours, same + -ffp-contract=fast | "
-        "Pinocchio C++ | Pinocchio / ours -O2 | Pinocchio / ours -O3n |")
-    add("| --- | --- | --- | --- | --- | --- | --- |")
+        "CasADi C route -O2 | Pinocchio C++ | Pinocchio / ours -O2 | Pinocchio / ours -O3n | "
+        "CasADi C / ours -O2 |")
+    add("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for f in C_FUNCS:
         o2, o3, pc = C["O2"].get(f), C["O3_native"].get(f), C.get("pinocchio", {}).get(f)
         o3f = C.get("O3_native_fma", {}).get(f)
-        add(f"| {LABELS[f]} | {cell(o2)} | {cell(o3)} | {cell(o3f)} | {cell(pc)} | "
-            f"{rcell(ratio(pc, o2))} | {rcell(ratio(pc, o3))} |")
+        cs = C.get("casadi_O2", {}).get(f)
+        add(f"| {LABELS[f]} | {cell(o2)} | {cell(o3)} | {cell(o3f)} | {cell(cs)} | {cell(pc)} | "
+            f"{rcell(ratio(pc, o2))} | {rcell(ratio(pc, o3))} | {rcell(ratio(cs, o2))} |")
+    add("")
+    add("The CasADi C route is `python -m derive --c-route casadi`: CasADi's own C code "
+        "generator for the same SX graphs, behind the same API (same harness). The default "
+        "route prints the SX program through templates/c with its own sincos kernel and "
+        "FMA-ready products; the last column is the ratio between the two routes.")
     add("")
 
     P = R["python"]
@@ -1088,6 +1104,7 @@ def main(argv=None) -> int:
     # -- generated C: build, check
     log("building the generated-C harness (-O2, -O3 -march=native)")
     cexe = build_generated_c(module_dir, module, n, work)
+    cexe.update(build_casadi_route(arm_path, module, n, work))
     for key, e in cexe.items():
         chk = work / f"check_{key}.bin"
         run([str(e["exe"]), "check", str(sfile), str(nstates), str(chk)])
