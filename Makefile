@@ -35,6 +35,7 @@ bench: $(STAMP)
 	$(PY) -m pip install -q --disable-pip-version-check -e '.[bench]'
 	$(PY) bench/run.py
 	$(PY) bench/runtime_step.py
+	$(PY) bench/loop_timing.py
 
 bench-identification: $(STAMP)
 	$(PY) bench/identification.py --seeds 10
