@@ -286,6 +286,40 @@ def retune_critical(M, K, Mo, Bo, Ko, B_min=0.0):
     return Retune(list(Mf), B, list(Kf), feasible, roots, notes)
 
 
+def retune_sampled(M, K, Mo, Bo, Ko, T, beta=0.25, B_min=0.0):
+    """Eq. 27* with the control period in mind (our extension, see docs/runtime.md).
+
+    Eq. 27* (retune_critical) critically damps the whole system with
+    B = 2 sqrt(M'' K'') - B'. Against a stiff object that damping is large, and a loop
+    sampled at period T renders it on a velocity estimated from encoder edges, i.e. late by
+    the zero-order hold plus the estimator lag. A damper b acting with a delay of about T on
+    a mass m is only stable for b T / m below a number of order one (b T / m < 2 for a
+    pure zero-order hold; less with filtering). Experiment 5 shows the retuned contact
+    chattering exactly where b T / M'' exceeds about 0.3. This variant keeps M and K, takes
+    B from eq. 27*, and caps it at beta M''_i / T per axis: the whole system is then
+    critically damped where the sampling rate allows it and as damped as the sampling rate
+    allows elsewhere (feasible=False and a note for the capped axes)."""
+    n, (Mf, Kf) = _mats(M, K, names=("M", "K"))
+    if not (isinstance(T, (int, float)) and T > 0 and math.isfinite(T)):
+        raise RuntimeConfigError(f"control period T must be a positive number of s, got {T!r}")
+    if not (isinstance(beta, (int, float)) and 0 < beta <= 2):
+        raise RuntimeConfigError(f"beta = B T / M'' must be in (0, 2], got {beta!r}")
+    rt = retune_critical(Mf, Kf, Mo, Bo, Ko, B_min=B_min)
+    mo, bo, ko = (_diag_object(nm, X, n) for nm, X in (("M'", Mo), ("B'", Bo), ("K'", Ko)))
+    B = list(rt.B)
+    notes = list(rt.notes)
+    feasible = rt.feasible
+    for i in range(n):
+        cap = beta * (Mf[n * i + i] + mo[i]) / T
+        if B[n * i + i] > cap:
+            notes.append(f"axis {i}: B = {B[n * i + i]:.6g} capped at beta M''/T = {cap:.6g} "
+                         f"(period {T:g} s): under-damped, but stable under sampling")
+            B[n * i + i] = max(cap, B_min)
+            feasible = False
+    roots = characteristic_roots(*combined(Mf, B, Kf, mo, bo, ko))
+    return Retune(list(Mf), B, list(Kf), feasible, roots, notes)
+
+
 def retune_for_root(M, Mo, Bo, Ko, s, K_min=0.0, B_min=0.0):
     """Eqs. 27*-28*: keep the target M, put the whole system's double root at s < 0 per axis
     (a scalar or n values): K_i = s_i^2 M''_i - K'_i, B_i = -2 s_i M''_i - B'_i.

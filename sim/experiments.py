@@ -735,14 +735,21 @@ def exp_surface(out, fast=False, mismatch_pct=0.0, cfg=SURFACE):
 STAB = dict(M=0.3, K=1000.0, b_env=10.0, d0=0.02, settle_window=0.3)
 
 
-def _target_for(variant, k_env, cfg=STAB):
-    """(M, B, K) on the contact axis for the default or the retuned target impedance."""
+VARIANTS = ("default", "retuned", "sampled")
+
+
+def _target_for(variant, k_env, period=None, cfg=STAB):
+    """(M, B, K) on the contact axis for the default, the eq. 27* retuned, or the
+    period-aware retuned (runtime.tuning.retune_sampled) target impedance."""
     from runtime import tuning
     M, K = cfg["M"], cfg["K"]
     if variant == "default":
         B = tuning.critical_damping(M, K)[0]
-    else:   # eq. 27* (runtime.tuning.retune_critical): whole system critically damped
+    elif variant == "retuned":   # eq. 27* (runtime.tuning.retune_critical)
         rt = tuning.retune_critical(M, K, 0.0, cfg["b_env"], k_env)
+        B = rt.B[0]
+    else:                        # eq. 27* with B capped by the sampling rate
+        rt = tuning.retune_sampled(M, K, 0.0, cfg["b_env"], k_env, period)
         B = rt.B[0]
     return M, B, K
 
@@ -753,7 +760,7 @@ def _stab_run(args):
     from runtime.trajectory import MinimumJerk
     c = STAB
     arm = true_arm()
-    M, B, K = _target_for(variant, k_env)
+    M, B, K = _target_for(variant, k_env, period)
     x_s = X_HOME[0]
     start = list(X_HOME)
     end = [x_s + c["d0"], X_HOME[1], X_HOME[2]]
@@ -815,7 +822,7 @@ def _passive_whole_system(k_env, period, variant):
     """runtime.tuning.passivity_check applied to the whole-system gains of eq. 19
     (K'' = K + K', B'' = B + B'), with the rule of thumb B'' > K'' T/2 (b unknown)."""
     from runtime import tuning
-    M, B, K = _target_for(variant, k_env)
+    M, B, K = _target_for(variant, k_env, period)
     return tuning.passivity_check(K + k_env, B + STAB["b_env"], period, None, warn=False).passive
 
 
@@ -825,7 +832,7 @@ def exp_stability(out, fast=False, workers=2):
     ks = [1e2, 1e4, 1e5] if fast else list(np.logspace(2, 5, 7))
     Ts = [1.0e-3, 3.5e-3] if fast else [0.5e-3, 1.0e-3, 2.0e-3, 3.5e-3]
     duration = 0.6 if fast else 1.0
-    jobs = [(v, float(k), T, duration) for v in ("default", "retuned") for k in ks for T in Ts]
+    jobs = [(v, float(k), T, duration) for v in VARIANTS for k in ks for T in Ts]
     cells = []
     t0 = time.time()
     if workers > 1:
@@ -874,11 +881,15 @@ def exp_stability(out, fast=False, workers=2):
         return sum(c["stable"] for c in sel), len(sel)
     res["summary"] = {v: {"stable_cells": count(v, 0)[0], "cells": count(v, 0)[1],
                           "stable_stiff_cells_k_ge_1e4": count(v, 1e4)[0],
-                          "stiff_cells_k_ge_1e4": count(v, 1e4)[1]} for v in ("default", "retuned")}
+                          "stiff_cells_k_ge_1e4": count(v, 1e4)[1]} for v in VARIANTS}
     sd, sr = res["summary"]["default"], res["summary"]["retuned"]
     res["claim_retuning_keeps_stiff_contact_stable"] = {
         "holds_everywhere": sr["stable_stiff_cells_k_ge_1e4"] == sr["stiff_cells_k_ge_1e4"],
         "retuned_at_least_as_stable_as_default": sr["stable_stiff_cells_k_ge_1e4"] >= sd["stable_stiff_cells_k_ge_1e4"]}
+    ss = res["summary"]["sampled"]
+    res["claim_period_aware_retuning_keeps_stiff_contact_stable"] = {
+        "holds_everywhere": ss["stable_stiff_cells_k_ge_1e4"] == ss["stiff_cells_k_ge_1e4"],
+        "at_least_as_stable_as_default": ss["stable_stiff_cells_k_ge_1e4"] >= sd["stable_stiff_cells_k_ge_1e4"]}
     # passivity agreement
     agree = [c["stable"] == _passive_whole_system(c["k_env"], c["period"], c["variant"]) for c in cells]
     res["passivity_rule_agrees_with_simulation_fraction"] = float(np.mean(agree))
@@ -886,10 +897,10 @@ def exp_stability(out, fast=False, workers=2):
                    "soft_contact_stable": all(c["stable"] for c in cells if c["k_env"] <= 1e2)}
     # ---- figure
     plt = _plt()
-    fig, axs = plt.subplots(1, 2, figsize=(12, 4.4), sharey=True)
+    fig, axs = plt.subplots(1, 3, figsize=(16, 4.6), sharey=True)
     kk = np.logspace(1.8, 5.2, 200)
     TT = np.linspace(0.3e-3, 3.8e-3, 120)
-    for ax, v in zip(axs, ("default", "retuned")):
+    for ax, v in zip(axs, VARIANTS):
         P = np.array([[_passive_whole_system(k, T, v) for k in kk] for T in TT], dtype=float)
         ax.contourf(kk, 1e3 * TT, P, levels=[-0.5, 0.5, 1.5], colors=["#f4d6d6", "#dcefdc"], alpha=0.6)
         cs = ax.contour(kk, 1e3 * TT, P, levels=[0.5], colors="k", linewidths=1.2)
@@ -900,9 +911,10 @@ def exp_stability(out, fast=False, workers=2):
                     color="tab:green" if c["stable"] else "tab:red", ms=9, mew=2.5)
         ax.set_xscale("log")
         ax.set_xlabel("environment stiffness K' [N/m]")
-        M, B, K = _target_for(v, 1e4)
-        ttl = ("default target: M = %g kg, K = %g N/m, B = %.1f N s/m (eq. 13)" % (M, K, B) if v == "default"
-               else "retuned target (eqs. 27*-28, runtime.tuning): B = 2 sqrt(M(K+K')) - B'")
+        M, B, K = _target_for(v, 1e4, 3.5e-3)
+        ttl = {"default": "default target: M = %g kg, K = %g N/m, B = %.1f N s/m (eq. 13)" % (M, K, B),
+               "retuned": "retuned (eq. 27*, retune_critical):\nB = 2 sqrt(M(K+K')) - B'",
+               "sampled": "period-aware retune (retune_sampled):\nB = min(2 sqrt(M(K+K')) - B', 0.25 M/T)"}[v]
         ax.set_title(ttl, fontsize=9)
         ax.plot([], [], "o", color="tab:green", label="simulated: stable")
         ax.plot([], [], "x", color="tab:red", mew=2.5, label="simulated: unstable")

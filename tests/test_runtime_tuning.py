@@ -195,3 +195,23 @@ def test_bad_input_messages():
         tuning.critical_damping([1.0, 1.0, 1.0], "stiff")
     with pytest.raises(RuntimeConfigError, match="period"):
         tuning.passivity_check([1.0], [1.0], 0.0)
+
+
+def test_retune_sampled_caps_damping_by_the_sampling_rate():
+    """retune_sampled equals eq. 27* where beta M''/T allows it, and caps B elsewhere."""
+    from runtime import tuning
+    M, K, Bo = 0.3, 1000.0, 10.0
+    # soft object, fast loop: the eq. 27* damping is below the cap -> identical
+    a = tuning.retune_critical(M, K, 0.0, Bo, 100.0)
+    b = tuning.retune_sampled(M, K, 0.0, Bo, 100.0, 0.5e-3)
+    assert b.B == a.B and b.feasible and not b.notes
+    assert tuning.is_critically_damped(*tuning.combined(b.M, b.B, b.K, 0.0, Bo, 100.0))
+    # stiff object, slow loop: capped at beta M''/T, still stable (negative real parts)
+    T, beta = 3.5e-3, 0.25
+    c = tuning.retune_sampled(M, K, 0.0, Bo, 1e5, T, beta=beta)
+    crit = tuning.retune_critical(M, K, 0.0, Bo, 1e5).B[0]
+    assert c.B[0] == pytest.approx(beta * M / T) and c.B[0] < crit
+    assert not c.feasible and "capped" in c.notes[0]
+    assert all(r.real < 0 for r in c.roots)
+    with pytest.raises(Exception):
+        tuning.retune_sampled(M, K, 0.0, Bo, 1e5, 0.0)

@@ -128,7 +128,7 @@ def test_surface_following_ball_passed_stably(surface):
 # ----------------------------------------------------------------------------- 5
 def test_stability_map_complete_and_classified(stability):
     cells = stability["cells"]
-    assert len(cells) == len(stability["k_env"]) * len(stability["periods"]) * 2
+    assert len(cells) == len(stability["k_env"]) * len(stability["periods"]) * 3
     # a soft environment is stable for both targets and every period
     assert all(c["stable"] for c in cells if c["k_env"] <= 1e2)
     # and stable cells really hold the commanded contact force (no oscillation, no loss)
@@ -137,8 +137,10 @@ def test_stability_map_complete_and_classified(stability):
             assert c["contact_losses_late"] < 2
             assert c["F_mean_late"] == pytest.approx(c["F_ss"], rel=0.2)
     s = stability["summary"]
-    assert set(s) == {"default", "retuned"}
+    assert set(s) == {"default", "retuned", "sampled"}
     assert isinstance(stability["claim_retuning_keeps_stiff_contact_stable"]["holds_everywhere"], bool)
+    # the period-aware retune holds every stiff contact of the (coarse) map
+    assert stability["claim_period_aware_retuning_keeps_stiff_contact_stable"]["holds_everywhere"]
     _png_ok(stability["figure"])
 
 
