@@ -40,6 +40,11 @@ def main(argv=None) -> int:
     except RuntimeError as e:
         print(f"error: {args.arm}: {e}", file=sys.stderr)
         return 3
+    except OSError as e:
+        where = e.filename or out
+        print(f"error: {where}: cannot write the generated files: {e.strerror or e}",
+              file=sys.stderr)
+        return 2
     if args.check:
         diffs = compare(res)
         for d in diffs:
