@@ -708,30 +708,21 @@ def time_make_derive(reps: int) -> dict | None:
 
 # ------------------------------------------------------------------ the control step hook
 def control_step_hook() -> dict:
-    """HOOK for issue 6's "whole control step" (not measured by this script yet).
-
-    The runtime is being written concurrently: it generates its C step from Python
-    (runtime/cstep.py) and has its own step benchmark (bench/runtime_step.py). Until that
-    API settles, this only reports what exists. To fold it in: build the C step with
-    runtime.cstep, add a `w_step` entry to harness/bench_generated.c that reads the same
-    ring buffer, and a row in write_report()."""
-    rt = ROOT / "runtime"
-    found = []
-    if rt.is_dir():
-        for h in sorted(list(rt.rglob("*.h")) + list(rt.rglob("*.c"))):
-            if re.search(r"\b\w*_step\s*\(", h.read_text(errors="replace")):
-                found.append(h.relative_to(ROOT).as_posix())
-        if (rt / "cstep.py").exists():
-            found.append("runtime/cstep.py")
-    other = (BENCH / "runtime_step.py").exists()
-    if found or other:
-        status = ("not measured in this run: the runtime's C step ("
-                  + (", ".join(found) if found else "not found") + ") is benchmarked "
-                  "separately by `bench/runtime_step.py` (the runtime's own script)"
-                  if other else "not measured in this run: the runtime's C step ("
-                  + ", ".join(found) + ") is not wired into the harness yet")
-        return {"status": status, "files": found}
-    return {"status": "not measured: runtime/ has no C control step yet", "files": []}
+    """The whole control step is measured by bench/runtime_step.py (run right after this
+    script by `make bench`, same machine): its C step (generated/<arm>/<arm>_step.c, built
+    from templates/runtime) and its Python step, beside a Pinocchio-based Python step.
+    This reports the figures of its last run from bench/runtime_results.md."""
+    res = BENCH / "runtime_results.md"
+    if not res.exists():
+        return {"status": "not measured yet: run `python bench/runtime_step.py`", "files": []}
+    rows = [ln for ln in res.read_text().splitlines()
+            if ln.startswith("| pure Python") or ln.startswith("| generated C")
+            or ln.startswith("| Pinocchio")]
+    return {"status": "measured by `bench/runtime_step.py` (part of `make bench`), see "
+                      "[runtime_results.md](runtime_results.md):\n\n"
+                      "| step | time per step | target | share of the paper's 3.5 ms period |\n"
+                      "|---|---|---|---|\n" + "\n".join(rows),
+            "files": ["generated/tachi_dd3/tachi_dd3_step.c", "runtime/controller.py"]}
 
 
 # ------------------------------------------------------------------ report
@@ -911,8 +902,7 @@ def write_report(R: dict, out: Path) -> None:
     add("## Whole control step")
     add("")
     cs = R["control_step"]
-    add(f"{cs['status']}. Hook: `control_step_hook()` in `bench/run.py`; when runtime/ lands "
-        "its C step, add a `w_step` entry to `bench/harness/bench_generated.c`.")
+    add(cs["status"])
     add("")
     add("## Where targets are missed, and why")
     add("")
@@ -953,9 +943,10 @@ def analysis(R: dict) -> list[str]:
             "impedance law itself, with full runtime 3x3 M, B and K, and 15 more are J^T f. "
             f"For scale: libm sin and cos of the three angles cost {fmt(trig)} ns "
             f"through the same harness (`trig_floor` in results.json), the harness itself "
-            f"{fmt(noop)} ns. -O3 -march=native alone gives {fmt(t3)} ns: under -std=c99 gcc "
-            "does not contract a*b+c into FMAs; with -ffp-contract=fast it is "
-            f"{fmt(tf)} ns. The remaining time is arithmetic on long dependent chains "
+            f"{fmt(noop)} ns. -O3 -march=native gives {fmt(t3)} ns: the generated C writes its "
+            "products-into-sums as PREFIX_FMA(a, b, c), which becomes fma() when the target "
+            "has fast FMA (FP_FAST_FMA), while a plain x86-64 -O2 build has no FMA; letting gcc "
+            f"contract everything else too (-ffp-contract=fast) gives {fmt(tf)} ns. The remaining time is arithmetic on long dependent chains "
             "(nested Horner products), so fewer operations is the lever. Absolute "
             f"nanoseconds move with the load on this shared 2-core machine (this run: "
             f"{cell(C['O2'].get(tau))} ns, load average at start "
