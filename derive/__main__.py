@@ -21,21 +21,26 @@ def main(argv=None) -> int:
                     help="C code route: our SX printer (default, fastest) or CasADi's "
                          "C code generator behind the same API")
     ap.add_argument("--force", action="store_true", help="regenerate even if up to date")
+    ap.add_argument("--replace", action="store_true",
+                    help="overwrite generated/<name>/ even if another arm file generated it")
     ap.add_argument("--check", action="store_true",
                     help="regenerate in memory and compare with the files on disk")
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args(argv)
 
     from .armfile import ArmFileError
-    from .generate import ROOT, compare, generate
+    from .generate import ROOT, OverwriteError, compare, generate
     out = args.out or (ROOT / "generated")
     try:
         res = generate(args.arm, out_root=out, symbolic=args.symbolic_params,
                        force=args.force or args.check, write=not args.check,
-                       c_route=args.c_route)
+                       c_route=args.c_route, replace_other=args.replace)
     except ArmFileError as e:
         for line in e.problems:
             print(f"error: {line}", file=sys.stderr)
+        return 2
+    except OverwriteError as e:
+        print(f"error: {args.arm}: {e}", file=sys.stderr)
         return 2
     except RuntimeError as e:
         print(f"error: {args.arm}: {e}", file=sys.stderr)
@@ -65,6 +70,8 @@ def main(argv=None) -> int:
             key = [k for k in res.ops if k.startswith("impedance_torque")]
             for k in key:
                 print(f"derive:   {k}: {res.ops[k]} ops")
+            for note in res.notes:
+                print(f"derive: note: {note}")
     return 0
 
 

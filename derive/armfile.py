@@ -13,8 +13,10 @@ message per problem, each naming the file and the key.
 """
 from __future__ import annotations
 
+import keyword
 import math
 import re
+import sys
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -135,6 +137,10 @@ class _Checker:
         if kind == "name":
             if not isinstance(v, str) or not NAME_RE.match(v):
                 self.err(key, f"must be an identifier ([A-Za-z_][A-Za-z0-9_]*), got {v!r}")
+                return None
+            if key == "arm.name" and (keyword.iskeyword(v) or v in sys.stdlib_module_names):
+                self.err(key, f"{v!r} is a Python keyword or standard-library module name; the "
+                              "generated module is imported by this name, pick another")
                 return None
             return v
         if kind in ("pos", "nonneg"):

@@ -28,6 +28,10 @@ DERIVE = ROOT / "derive"
 C_FLAGS = ["-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror"]
 
 
+class OverwriteError(Exception):
+    """generated/<module>/ holds code generated from a different arm file."""
+
+
 @dataclass
 class Result:
     module: str
@@ -36,6 +40,7 @@ class Result:
     files: dict = field(default_factory=dict)        # name -> text (empty when skipped)
     timings: dict = field(default_factory=dict)      # stage -> seconds
     ops: dict = field(default_factory=dict)          # function -> op count
+    notes: list = field(default_factory=list)        # things the user should know
 
 
 def module_name(arm: Arm, symbolic: bool) -> str:
@@ -44,13 +49,13 @@ def module_name(arm: Arm, symbolic: bool) -> str:
 
 def display_path(path: Path) -> str:
     """The arm file's name as written in headers: relative to the repository root when
-    inside it, else the bare file name. Never depends on the cwd, so regeneration (and
+    inside it, else its absolute path. Never depends on the cwd, so regeneration (and
     `--check`) gives the same bytes wherever it is run from."""
     p = Path(path).resolve()
     try:
         return p.relative_to(ROOT.resolve()).as_posix()
     except ValueError:
-        return p.name
+        return p.as_posix()
 
 
 # The sources whose change can change generated files (identification, the SymPy
@@ -225,7 +230,7 @@ def write_atomically(out_dir: Path, files: dict) -> None:
 
 def generate(arm_path: str | Path, out_root: str | Path = ROOT / "generated",
              symbolic: bool = False, force: bool = False, write: bool = True,
-             c_route: str = "printer") -> Result:
+             c_route: str = "printer", replace_other: bool = False) -> Result:
     """Regenerate code for one arm file. Raises ArmFileError or RuntimeError.
 
     c_route: "printer" (default: the SX program printed through templates/c) or
@@ -240,6 +245,17 @@ def generate(arm_path: str | Path, out_root: str | Path = ROOT / "generated",
     out_dir = Path(out_root) / module
     fingerprint = input_fingerprint(arm, symbolic, c_route)
     timings["load"] = time.perf_counter() - t
+    if write and not replace_other:
+        try:
+            prev = json.loads((out_dir / "manifest.json").read_text()).get("arm_file")
+        except (OSError, ValueError):
+            prev = None
+        if prev is not None and prev != arm_file:
+            raise OverwriteError(
+                f"{out_dir} holds code generated from {prev}, and {arm_file} has the same "
+                f"[arm] name {arm.name!r}; give the new arm its own name in [arm] name "
+                "(the output folder and every symbol are named after it), or pass "
+                "--replace to overwrite it")
     if write and not force and up_to_date(out_dir, fingerprint):
         return Result(module, out_dir, True, timings=timings)
     files, ops = render(arm, arm_file, symbolic, timings, c_route)
@@ -250,7 +266,14 @@ def generate(arm_path: str | Path, out_root: str | Path = ROOT / "generated",
         t = time.perf_counter()
         write_atomically(out_dir, files)
         timings["write"] = time.perf_counter() - t
-    return Result(module, out_dir, False, files=files, timings=timings, ops=ops)
+    notes = []
+    missing = [j.name for j in arm.joints if not j.encoder_counts_per_rev]
+    if symbolic:
+        notes.append("no C control step for a symbolic-parameter build")
+    elif missing:
+        notes.append("no C control step (<arm>_step.c): joint(s) " + ", ".join(missing)
+                     + " have no encoder_counts_per_rev")
+    return Result(module, out_dir, False, files=files, timings=timings, ops=ops, notes=notes)
 
 
 def compare(result: Result) -> list[str]:

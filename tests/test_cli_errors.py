@@ -25,3 +25,40 @@ def test_output_root_that_is_a_file(tmp_path):
 def test_unknown_option_is_a_usage_error():
     r = _run(ARM, "--c-route", "fortran")
     assert r.returncode == 2 and "invalid choice" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_same_arm_name_from_another_file_is_refused(tmp_path):
+    """A copy of the default arm that keeps [arm] name must not overwrite its code."""
+    out = tmp_path / "gen"
+    assert _run(ARM, "--out", str(out)).returncode == 0
+    before = {p.name: p.read_bytes() for p in (out / "tachi_dd3").iterdir()}
+    copy = tmp_path / "my_arm.toml"
+    copy.write_text((ROOT / "arms" / "tachi_dd3.toml").read_text().replace(
+        "mass = 1.8", "mass = 2.2"))
+    r = _run(str(copy), "--out", str(out))
+    assert r.returncode == 2 and "[arm] name" in r.stderr and "--replace" in r.stderr
+    assert "Traceback" not in r.stderr
+    assert {p.name: p.read_bytes() for p in (out / "tachi_dd3").iterdir()} == before
+    r = _run(str(copy), "--out", str(out), "--replace")
+    assert r.returncode == 0, r.stderr
+    assert (out / "tachi_dd3" / "tachi_dd3.py").read_bytes() != before["tachi_dd3.py"]
+
+
+def test_module_names_that_would_shadow_python_are_refused(tmp_path):
+    for bad in ("math", "for", "json"):
+        p = tmp_path / f"{bad}.toml"
+        p.write_text((ROOT / "arms" / "tachi_dd3.toml").read_text().replace(
+            'name = "tachi_dd3"', f'name = "{bad}"'))
+        r = _run(str(p), "--out", str(tmp_path / "gen"))
+        assert r.returncode == 2 and "arm.name" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_missing_encoder_counts_is_explained(tmp_path):
+    text = (ROOT / "arms" / "tachi_dd3.toml").read_text()
+    text = text.replace("encoder_counts_per_rev = 163840\n", "", 1)
+    p = tmp_path / "no_enc.toml"
+    p.write_text(text.replace('name = "tachi_dd3"', 'name = "no_enc"'))
+    r = _run(str(p), "--out", str(tmp_path / "gen"))
+    assert r.returncode == 0, r.stderr
+    assert "no C control step" in r.stdout and "waist" in r.stdout
+    assert not (tmp_path / "gen" / "no_enc" / "no_enc_step.c").exists()

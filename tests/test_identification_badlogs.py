@@ -120,7 +120,7 @@ def test_time_not_monotonic(tmp_path):
     cols["t"][100], cols["t"][101] = cols["t"][101], cols["t"][100]
     _rewrite(tmp_path, "good", cols)
     meta["scale"] = SCALE
-    expect_fail(tmp_path, [meta], "good.csv", "time is not monotonic")
+    expect_fail(tmp_path, [meta], "good.csv", "time is not strictly increasing")
 
 
 def test_missing_column(tmp_path):
@@ -231,10 +231,40 @@ def test_real_process_bad_log_exit_2(tmp_path):
     man = manifest(tmp_path, [meta])
     r = run_process("--logs", man, "--arm", pendulum_file(tmp_path), "--out", tmp_path / "o.toml")
     assert r.returncode == 2 and "Traceback" not in r.stderr
-    assert "good.csv: time is not monotonic" in r.stderr
+    assert "good.csv: time is not strictly increasing" in r.stderr
     assert not (tmp_path / "o.toml").exists()
 
 
 def test_usage_error_exit_2(tmp_path):
     r = run_process("--logs", "x.toml")
     assert r.returncode == 2 and "Traceback" not in r.stderr and "--arm" in r.stderr
+
+
+def test_truncated_last_row(tmp_path):
+    """A log cut off mid-row (no final newline) is refused, not fitted."""
+    meta, _, _ = good_log(tmp_path)
+    meta["scale"] = SCALE
+    p = tmp_path / "good.csv"
+    text = p.read_text()
+    p.write_text(text[:len(text) - 4])          # drop the end of the last row and the newline
+    expect_fail(tmp_path, [meta], "good.csv", "truncated")
+
+
+def test_output_file_mode_name_and_folder(tmp_path):
+    import os
+    import stat
+    meta, _, _ = good_log(tmp_path)
+    meta["scale"] = SCALE
+    arm = pendulum_file(tmp_path)
+    man = manifest(tmp_path, [meta])
+    out = tmp_path / "my_pendulum.toml"
+    r = run_cli("--logs", man, "--arm", arm, "--out", out, "--boot", "20", "--no-suggest")
+    assert r.returncode == 0, r.stderr
+    umask = os.umask(0)
+    os.umask(umask)
+    assert stat.S_IMODE(out.stat().st_mode) == 0o666 & ~umask
+    from derive.armfile import load_arm
+    assert load_arm(out).name == "my_pendulum"      # its own module, not the prior's
+    r = run_cli("--logs", man, "--arm", arm, "--out", tmp_path / "nope" / "x.toml")
+    assert r.returncode == 2 and "does not exist" in r.stderr and "Traceback" not in r.stderr
+    assert not (tmp_path / "nope").exists()

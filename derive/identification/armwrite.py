@@ -109,9 +109,13 @@ def write_atomic(path: str | Path, text: str, validate_arm: bool = True) -> None
     if validate_arm:
         check_arm_text(text, str(path))     # raises ArmFileError, nothing written
     d = path.parent if str(path.parent) else Path(".")
-    d.mkdir(parents=True, exist_ok=True)
+    if not d.is_dir():
+        raise OSError(2, "the output folder does not exist", str(d))
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=d)
     try:
+        umask = os.umask(0)
+        os.umask(umask)
+        os.fchmod(fd, 0o666 & ~umask)       # an ordinary file, not mkstemp's 0600
         with os.fdopen(fd, "w", encoding="utf-8") as f:
             f.write(text)
             f.flush()

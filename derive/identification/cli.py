@@ -27,6 +27,20 @@ def _fmt(v, s=None):
     return f"{v:.6g} ± {s:.2g}"
 
 
+def _arm_name(explicit, out, prior_name):
+    """The identified arm's [arm] name: --name, else the output file's stem when it is a
+    usable module name, else '<prior>_identified'."""
+    import keyword
+    import re
+    import sys
+    if explicit:
+        return explicit
+    stem = Path(out).stem
+    ok = (re.match(r"^[A-Za-z_][A-Za-z0-9_]*$", stem) and not keyword.iskeyword(stem)
+          and stem not in sys.stdlib_module_names and stem != prior_name)
+    return stem if ok else f"{prior_name}_identified"
+
+
 def _problems_exit(lines):
     for ln in lines:
         print(f"error: {ln}", file=sys.stderr)
@@ -155,7 +169,8 @@ def identify(args) -> int:
         prov["log"].append(ent)
     header = (f"Identified by derive.identification from {args.logs}\n"
               f"prior: {args.arm}; see [provenance] for logs, date and uncertainties.")
-    text = arm_toml(prior, links, provenance=prov, header=header)
+    text = arm_toml(prior, links, name=_arm_name(args.name, args.out, prior.name),
+                    provenance=prov, header=header)
     try:
         write_atomic(args.out, text)
     except ArmFileError as e:
@@ -205,6 +220,10 @@ def main(argv=None) -> int:
     p.add_argument("--logs", required=True, help="campaign manifest (TOML)")
     p.add_argument("--arm", required=True, help="prior arm file (CAD values)")
     p.add_argument("--out", required=True, help="identified arm file to write")
+    p.add_argument("--name", default=None,
+                   help="[arm] name of the identified arm (default: the output file's stem, "
+                        "so `make derive ARM=OUT` writes generated/<stem>/ and leaves the "
+                        "prior's generated code alone)")
     p.add_argument("--plots", help="directory for one PNG per log")
     p.add_argument("--boot", type=int, default=200, help="bootstrap replicates per swing")
     p.add_argument("--jobs", type=int, default=None, help="worker processes (default 2)")

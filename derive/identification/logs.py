@@ -109,6 +109,12 @@ def read_csv(path: Path) -> tuple[dict, list[str], np.ndarray, list[str]]:
         return {}, [], np.zeros((0, 0)), [f"{src}: cannot read file: {e.strerror or e}"]
     except UnicodeDecodeError:
         return {}, [], np.zeros((0, 0)), [f"{src}: not UTF-8 text"]
+    if text and not text.endswith("\n"):
+        last = text.splitlines()[-1]
+        problems.append(f"{src}: line {text.count(chr(10)) + 1}: the file ends without a "
+                        f"newline after {last[:40]!r}: the log looks truncated (a partial last "
+                        "row would bias the fit); complete or remove that row")
+        return {}, [], np.zeros((0, 0)), problems
     meta_lines, cols, rows = [], None, []
     bad_rows = []
     for lineno, line in enumerate(text.splitlines(), 1):
@@ -325,12 +331,12 @@ def load_log(arm: Arm, path: Path, man: dict | None = None, man_src: str = "mani
     bad = np.where(~np.isfinite(t) | ~np.isfinite(raw))[0]
     if bad.size:
         own.append(f"{src}: NaN or infinite value in {bad.size} row(s), first at data row "
-                   f"{bad[0] + 1} (t = {t[bad[0]]!r})")
+                   f"{bad[0] + 1} (t = {float(t[bad[0]])!r})")
         return None
     dt = np.diff(t)
     nm = np.where(dt <= 0)[0]
     if nm.size:
-        own.append(f"{src}: time is not monotonic: t goes from {t[nm[0]]:g} to "
+        own.append(f"{src}: time is not strictly increasing: t goes from {t[nm[0]]:g} to "
                    f"{t[nm[0] + 1]:g} s at data row {nm[0] + 2} ({nm.size} such steps)")
         return None
     sr = meta.get("sample_rate")
