@@ -94,6 +94,11 @@ class ImpedanceController:
         estimator: "pulse_interval" (eq. A-2) or "difference" (eq. A-1); f_clock, cutoffs,
             decay_tau, max_speed, offsets, counts_per_rev: see runtime.estimation.
         accel_feedback: False omits the qdd term of eq. 8.
+        allow_self_motion: with more joints than task axes (n > 3), eq. 8 with acceleration
+            feedback cancels the arm's own inertia in the null space of J: the self-motion
+            keeps no inertia, stiffness or damping and the lagged acceleration estimate makes
+            it diverge. Such a controller is refused unless accel_feedback=False or this is
+            True (for a user who adds a null-space task of their own).
         torque_limits: per joint, N*m (default: the arm file's limits).
         torque_rate_limit: N*m/s (None: no rate limit).
         blend_time: s over which set_impedance() changes are blended (0: immediate).
@@ -107,7 +112,8 @@ class ImpedanceController:
                  f_clock=1e6, velocity_cutoff=40.0, accel_cutoff=20.0, decay_tau=0.01,
                  max_speed=50.0, offsets=None, counts_per_rev=None, accel_feedback=True,
                  torque_limits=None, torque_rate_limit=DEFAULT_RATE_LIMIT,
-                 blend_time=DEFAULT_BLEND_TIME, physical_damping=None, warn_passivity=True):
+                 blend_time=DEFAULT_BLEND_TIME, physical_damping=None, warn_passivity=True,
+                 allow_self_motion=False):
         self.model = load_generated(arm) if isinstance(arm, (str, bytes)) or hasattr(arm, "__fspath__") \
             else arm
         mod = self.model
@@ -145,6 +151,12 @@ class ImpedanceController:
             raise RuntimeConfigError(f"blend_time must be >= 0 s, got {blend_time!r}")
         self.blend_time = float(blend_time)
         self.accel_feedback = bool(accel_feedback)
+        if n > 3 and self.accel_feedback and not allow_self_motion:
+            raise RuntimeConfigError(
+                f"{mod.ARM_NAME} has {n} joints for 3 task axes: with acceleration feedback "
+                "eq. 8 cancels the arm's inertia in the null space of J, and the self-motion "
+                "diverges through the lagged acceleration estimate. Use accel_feedback=False, "
+                "or allow_self_motion=True if you add a null-space task yourself")
         self.warn_passivity = warn_passivity
         self.physical_damping = physical_damping
         # gains
@@ -177,6 +189,7 @@ class ImpedanceController:
         self.saturated = 0        # bit i: joint i hit its torque limit this step
         self.rate_limited = 0     # bit i: joint i was rate limited this step
         self.steps = 0
+        self._applied = False      # Fe is meaningful once a torque has been applied
 
     # ----------------------------------------------------------------- configuration
     def _check_gains(self, M, B, K):
@@ -222,6 +235,9 @@ class ImpedanceController:
     def trip(self, code=FAULT_EXTERNAL, joint=-1):
         """Latch a fault: zero torque until reset()."""
         self.fault = code
+        self._applied = False
+        self.saturated = 0
+        self.rate_limited = 0
         self.fault_joint = joint
         for i in range(self.n):
             self.tau[i] = 0.0
@@ -233,6 +249,7 @@ class ImpedanceController:
         """Clear a latched fault and restart the estimators (next step re-initialises)."""
         self.fault = FAULT_NONE
         self.fault_joint = -1
+        self._applied = False
         self.estimator.reset()
         for i in range(self.n):
             self.tau[i] = 0.0
@@ -301,6 +318,10 @@ class ImpedanceController:
         # 6. force estimate from the torque applied during the last period
         tau = self.tau
         self._fe(q, qd, qdd, tau, self.Fe, self.fe_status)
+        if not self._applied:
+            # no torque applied yet (start, reset): gravity would read as an external force
+            Fe0 = self.Fe
+            Fe0[0] = Fe0[1] = Fe0[2] = 0.0
         # 7. saturation and rate limit
         dmax = self._dmax
         lims = self.torque_limits
@@ -334,4 +355,5 @@ class ImpedanceController:
             return self._result
         self.saturated = sat
         self.rate_limited = rl
+        self._applied = True
         return self._result

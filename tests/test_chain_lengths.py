@@ -107,11 +107,14 @@ def test_runtime_and_c_step_on_other_chain_lengths(chain, tmp_path):
     q0 = [0.2, 0.6, -1.0, 0.3][:n]
     X = mod.fk_cartesian(q0)
     T = 0.0035
+    fb = n <= 3            # redundant arms: acceleration feedback is refused (self-motion)
     py = ImpedanceController(mod, M=[1.0, 1.0, 1.0], K=[300.0, 300.0, 300.0],
-                             trajectory=Sine(X, [0.02, 0.02, 0.02], [1.0, 0.7, 1.3]), period=T)
+                             trajectory=Sine(X, [0.02, 0.02, 0.02], [1.0, 0.7, 1.3]), period=T,
+                             accel_feedback=fb)
     c = CStep(so, mod.ARM_NAME, n=n)
     c.configure(py.M, py.B, py.K, space="cartesian", method="pulse_interval", period=T,
-                torque_rate_limit=py.torque_rate_limit or 0.0, torque_limits=py.torque_limits)
+                torque_rate_limit=py.torque_rate_limit or 0.0, torque_limits=py.torque_limits,
+                accel_feedback=int(fb))
     clk = VirtualClock()
     sim = SimulatedArm(mod, q0, period=T, clock=clk)
     rd = EncoderReading(n)
@@ -128,3 +131,23 @@ def test_runtime_and_c_step_on_other_chain_lengths(chain, tmp_path):
         moved = max(moved, max(abs(x) for x in tau))
         sim.write(tau)
     assert moved > 0.1          # the loop really commanded torque
+
+
+def test_redundant_arm_refuses_acceleration_feedback(chain, tmp_path):
+    """n > 3: eq. 8 with acceleration feedback leaves the self-motion without inertia."""
+    n, mod, res = chain
+    if n <= 3:
+        pytest.skip("not redundant")
+    from runtime.controller import ImpedanceController
+    from runtime.cstep import CStep, compile_shared
+    from runtime.errors import RuntimeConfigError
+    with pytest.raises(RuntimeConfigError, match="null space"):
+        ImpedanceController(mod, M=1.0, K=300.0, X_hold=mod.fk_cartesian([0.1] * n))
+    ok = ImpedanceController(mod, M=1.0, K=300.0, X_hold=mod.fk_cartesian([0.1] * n),
+                             allow_self_motion=True)
+    assert ok.accel_feedback
+    so = compile_shared(str(res.out_dir), str(tmp_path), opt="-O2")
+    c = CStep(so, mod.ARM_NAME, n=n)
+    with pytest.raises(RuntimeConfigError):
+        c.configure(ok.M, ok.B, ok.K, accel_feedback=1, torque_limits=ok.torque_limits)
+    c.configure(ok.M, ok.B, ok.K, accel_feedback=0, torque_limits=ok.torque_limits)

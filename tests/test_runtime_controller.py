@@ -271,3 +271,19 @@ def test_control_path_runs_without_site_packages():
     r = subprocess.run([sys.executable, "-S", "-c", code], capture_output=True, text=True, timeout=60)
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == "ok 0 3"
+
+
+def test_force_estimate_is_zero_until_a_torque_was_applied():
+    """At start (and after reset) no torque has acted yet: gravity must not read as a force."""
+    from runtime.controller import ImpedanceController
+    c = ImpedanceController("tachi_dd3", K=300.0)
+    tau, Fe = c.step(0.0, 0, [0, 0, 0], [-1] * 3)
+    assert max(abs(x) for x in tau) > 1.0          # it does command gravity compensation
+    assert Fe == [0.0, 0.0, 0.0]
+    tau, Fe = c.step(0.0035, 3500, [0, 0, 0], [-1] * 3)
+    assert max(abs(x) for x in Fe) < 1e-6          # at rest, compensated: no external force
+    c.trip()
+    assert c.saturated == 0 and c.rate_limited == 0
+    c.reset()
+    tau, Fe = c.step(0.007, 7000, [0, 0, 0], [-1] * 3)
+    assert Fe == [0.0, 0.0, 0.0]

@@ -63,6 +63,7 @@ void tachi_dd3_step_reset(tachi_dd3_step_state *s)
     s->fault = TACHI_DD3_FAULT_NONE;
     s->fault_joint = -1;
     s->started = 0;
+    s->applied = 0;
     s->now_prev = 0;
     for (i = 0; i < N_; ++i) {
         s->q[i] = s->qd[i] = s->qdd[i] = s->v_raw[i] = s->v_prev[i] = 0.0;
@@ -77,6 +78,9 @@ void tachi_dd3_step_trip(tachi_dd3_step_state *s, int code)
 {
     int i;
     s->fault = code;
+    s->applied = 0;
+    s->saturated = 0;
+    s->rate_limited = 0;
     for (i = 0; i < N_; ++i) {
         s->tau[i] = 0.0;
         s->tau_cmd[i] = 0.0;
@@ -364,6 +368,12 @@ int tachi_dd3_step(tachi_dd3_step_state *s, double t, long long now_ticks,
     default:
         break;
     }
+    if (!s->applied) {
+        /* no torque applied yet: gravity etc. would read as an external force */
+        for (i = 0; i < 3; ++i) {
+            s->Fe[i] = 0.0;
+        }
+    }
     /* 7. saturation and rate limit, 8. finite check */
     for (i = 0; i < N_; ++i) {
         double x = s->tau_cmd[i], lim = s->torque_limits[i], p, d;
@@ -399,6 +409,7 @@ int tachi_dd3_step(tachi_dd3_step_state *s, double t, long long now_ticks,
     }
     s->saturated = sat;
     s->rate_limited = rl;
+    s->applied = 1;
     out_copy(s, tau_out, Fe_out);
     return TACHI_DD3_FAULT_NONE;
 }

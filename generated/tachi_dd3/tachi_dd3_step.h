@@ -70,6 +70,7 @@ typedef struct {
     int method, space, accel_feedback;
     /* estimator state */
     int started;
+    int applied;              /* a torque has been output since start/reset: Fe is valid */
     long long now_prev;
     long long count_prev[3], edge_prev[3], ref_e2[3], ref_ticks[3];
     long long anchor_count[3], anchor_ticks[3];
