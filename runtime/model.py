@@ -28,7 +28,10 @@ _cache: dict = {}
 
 
 def resolve_module_path(arm_name_or_dir) -> str:
-    """The path of the generated .py file for an arm name, a directory or a file."""
+    """The path of the generated .py file for an arm name, a directory or a file.
+
+    A bare arm name is looked up as ./generated/<name>/<name>.py in the working directory,
+    then in the generated/ folder of the checkout this package lives in."""
     s = os.fspath(arm_name_or_dir)
     if s.endswith(".py"):
         path = s
@@ -36,7 +39,10 @@ def resolve_module_path(arm_name_or_dir) -> str:
         d = os.path.abspath(s)
         path = os.path.join(d, os.path.basename(d.rstrip(os.sep)) + ".py")
     elif os.sep not in s and "/" not in s:
-        path = os.path.join(GENERATED, s, s + ".py")
+        # an arm name: ./generated/<name>/ of the working directory first (the user's own
+        # checkout or project), then the generated/ folder next to this package
+        local = os.path.join(os.getcwd(), "generated", s, s + ".py")
+        path = local if os.path.isfile(local) else os.path.join(GENERATED, s, s + ".py")
     else:
         path = s
     if not os.path.isfile(path):
