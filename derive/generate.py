@@ -250,7 +250,12 @@ def generate(arm_path: str | Path, out_root: str | Path = ROOT / "generated",
             prev = json.loads((out_dir / "manifest.json").read_text()).get("arm_file")
         except (OSError, ValueError):
             prev = None
+        other = None
         if prev is not None and prev != arm_file:
+            cand = Path(prev) if Path(prev).is_absolute() else ROOT / prev
+            if cand.is_file() and cand.resolve() != Path(arm_path).resolve():
+                other = cand          # another arm file that still exists owns the folder
+        if other is not None:
             raise OverwriteError(
                 f"{out_dir} holds code generated from {prev}, and {arm_file} has the same "
                 f"[arm] name {arm.name!r}; give the new arm its own name in [arm] name "

@@ -724,7 +724,7 @@ def exp_surface(out, fast=False, mismatch_pct=0.0, cfg=SURFACE):
                  f"normal force within {100 * dev.max():.1f} % away from it")
     ax.legend(loc="upper left", fontsize=7, ncol=2)
     fig.suptitle(f"Experiment 2 (paper Figs. 5-6): surface following on a cylinder wall (R = {c['R']} m) "
-                 f"in cylindrical coordinates, steel ball (radius {1e3 * c['ball_radius']:.0f} mm) in the path; "
+                 f"in cylindrical coordinates, steel ball (radius {1e3 * c['ball_radius']:g} mm) in the path; "
                  f"K_r = {Kr:g} N/m, K_t = {c['Kt']:g} N/m, T = {PERIOD * 1e3:g} ms", fontsize=10)
     fig.tight_layout()
     res["figure"] = _save(fig, out, "fig6_surface.png")
