@@ -133,11 +133,14 @@ def test_runtime_and_c_step_on_other_chain_lengths(chain, tmp_path):
     assert moved > 0.1          # the loop really commanded torque
 
 
-def test_redundant_arm_refuses_acceleration_feedback(chain, tmp_path):
+@pytest.fixture(scope="module")
+def chain4(tmp_path_factory):
+    return 4, *_variant(tmp_path_factory.mktemp("chain4r"), 4)
+
+
+def test_redundant_arm_refuses_acceleration_feedback(chain4, tmp_path):
     """n > 3: eq. 8 with acceleration feedback leaves the self-motion without inertia."""
-    n, mod, res = chain
-    if n <= 3:
-        pytest.skip("not redundant")
+    n, mod, res = chain4
     from runtime.controller import ImpedanceController
     from runtime.cstep import CStep, compile_shared
     from runtime.errors import RuntimeConfigError
