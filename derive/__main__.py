@@ -50,6 +50,8 @@ def main(argv=None) -> int:
         print(f"error: {where}: cannot write the generated files: {e.strerror or e}",
               file=sys.stderr)
         return 2
+    for w in getattr(res, "warnings", ()):
+        print(f"warning: {w}", file=sys.stderr)
     if args.check:
         diffs = compare(res)
         for d in diffs:

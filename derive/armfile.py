@@ -13,6 +13,7 @@ message per problem, each naming the file and the key.
 """
 from __future__ import annotations
 
+import difflib
 import keyword
 import math
 import re
@@ -72,6 +73,7 @@ class Arm:
     task_spaces: tuple[str, ...]
     manipulability_threshold: float          # units of det(J)
     damping_max: float                       # lambda_max, units of J
+    warnings: tuple = ()                     # plausibility notes (likely unit mistakes)
     source: str = ""                         # file name, for messages and headers
     sha256: str = ""                         # of the file bytes
     raw: dict = field(default_factory=dict, compare=False, repr=False)
@@ -114,8 +116,12 @@ class _Checker:
     def __init__(self, source: str):
         self.source = source
         self.problems: list[str] = []
+        self.joint_names: dict[int, str] = {}
 
     def err(self, key: str, msg: str) -> None:
+        m = re.match(r"^joint\[(\d+)\]", key)
+        if m and int(m.group(1)) in self.joint_names:
+            msg = f"{msg} (joint {self.joint_names[int(m.group(1))]!r})"
         self.problems.append(f"{self.source}: {key}: {msg}")
 
     def number(self, key, v):
@@ -187,7 +193,9 @@ class _Checker:
         out = {}
         for k in data:
             if k not in schema:
-                self.err(f"{prefix}{k}", f"unknown key (allowed: {', '.join(schema)})")
+                near = difflib.get_close_matches(str(k), list(schema), n=1)
+                hint = f"did you mean {near[0]!r}? " if near else ""
+                self.err(f"{prefix}{k}", f"unknown key ({hint}allowed: {', '.join(schema)})")
         for k, (kind, required, default) in schema.items():
             if k not in data:
                 if required:
@@ -206,7 +214,9 @@ def _check_inertia(chk: _Checker, key: str, data) -> tuple[float, ...] | None:
         return None
     for k in data:
         if k not in INERTIA_KEYS:
-            chk.err(f"{key}.{k}", f"unknown key (allowed: {', '.join(INERTIA_KEYS)})")
+            near = difflib.get_close_matches(str(k), list(INERTIA_KEYS), n=1)
+            hint = f"did you mean {near[0]!r}? " if near else ""
+            chk.err(f"{key}.{k}", f"unknown key ({hint}allowed: {', '.join(INERTIA_KEYS)})")
     vals = []
     for k in INERTIA_KEYS:
         if k not in data:
@@ -244,7 +254,10 @@ def parse_arm(data: dict, source: str = "<arm>", sha256: str = "") -> Arm:
     joints = []
     names = set()
     for i, jd in enumerate(top["joint"] or []):
+        jn = jd.get("name") if isinstance(jd, dict) else None
         p = f"joint[{i}]."
+        if isinstance(jn, str):
+            chk.joint_names[i] = jn
         j = chk.table(p, jd, _JOINT_KEYS)
         link = None
         if j["link"] is not None:
@@ -298,7 +311,32 @@ def parse_arm(data: dict, source: str = "<arm>", sha256: str = "") -> Arm:
                joints=tuple(joints), ee_point=ee["point"],
                coulomb_model=fr["coulomb_model"], tanh_velocity=fr["tanh_velocity"],
                task_spaces=tuple(spaces), manipulability_threshold=fe["manipulability_threshold"],
-               damping_max=fe["damping_max"], source=source, sha256=sha256, raw=data)
+               damping_max=fe["damping_max"], source=source, sha256=sha256, raw=data,
+               warnings=tuple(_plausibility(source, arm["gravity"], joints, ee["point"])))
+
+
+def _plausibility(source, gravity, joints, ee_point):
+    """Values that are valid but unlikely in SI units (mm for m, g for kg, ...): warnings."""
+    out = []
+    g = math.sqrt(sum(x * x for x in gravity))
+    if g and not 0.5 < g < 30.0:
+        out.append(f"{source}: arm.gravity: magnitude {g:g} m/s^2 is far from 9.81 "
+                   "(units are SI: m/s^2)")
+    for i, j in enumerate(joints):
+        p = f"joint[{i}]"
+        for key, vec in (("origin_xyz", j.origin_xyz), ("link.com", j.link.com)):
+            d = math.sqrt(sum(x * x for x in vec))
+            if d > 10.0:
+                out.append(f"{source}: {p}.{key}: {d:g} m from its frame origin "
+                           f"(joint {j.name!r}; units are SI: m, not mm)")
+        if j.link.mass > 1000.0:
+            out.append(f"{source}: {p}.link.mass: {j.link.mass:g} kg (units are SI: kg, not g)")
+        if any(abs(x) > 1e3 for x in j.origin_rpy):
+            out.append(f"{source}: {p}.origin_rpy: angles are in rad, got {list(j.origin_rpy)}")
+    if math.sqrt(sum(x * x for x in ee_point)) > 10.0:
+        out.append(f"{source}: end_effector.point: more than 10 m from the last joint "
+                   "(units are SI: m)")
+    return out
 
 
 def load_arm(path: str | Path) -> Arm:

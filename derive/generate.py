@@ -41,6 +41,7 @@ class Result:
     timings: dict = field(default_factory=dict)      # stage -> seconds
     ops: dict = field(default_factory=dict)          # function -> op count
     notes: list = field(default_factory=list)        # things the user should know
+    warnings: tuple = ()                             # arm-file plausibility warnings
 
 
 def module_name(arm: Arm, symbolic: bool) -> str:
@@ -262,7 +263,7 @@ def generate(arm_path: str | Path, out_root: str | Path = ROOT / "generated",
                 "(the output folder and every symbol are named after it), or pass "
                 "--replace to overwrite it")
     if write and not force and up_to_date(out_dir, fingerprint):
-        return Result(module, out_dir, True, timings=timings)
+        return Result(module, out_dir, True, timings=timings, warnings=arm.warnings)
     files, ops = render(arm, arm_file, symbolic, timings, c_route)
     check_files(files, module, timings)
     files["manifest.json"] = manifest_text(arm, arm_file, module, symbolic, fingerprint,
@@ -278,7 +279,8 @@ def generate(arm_path: str | Path, out_root: str | Path = ROOT / "generated",
     elif missing:
         notes.append("no C control step (<arm>_step.c): joint(s) " + ", ".join(missing)
                      + " have no encoder_counts_per_rev")
-    return Result(module, out_dir, False, files=files, timings=timings, ops=ops, notes=notes)
+    return Result(module, out_dir, False, files=files, timings=timings, ops=ops, notes=notes,
+                  warnings=arm.warnings)
 
 
 def compare(result: Result) -> list[str]:

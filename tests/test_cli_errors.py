@@ -62,3 +62,28 @@ def test_missing_encoder_counts_is_explained(tmp_path):
     assert r.returncode == 0, r.stderr
     assert "no C control step" in r.stdout and "waist" in r.stdout
     assert not (tmp_path / "gen" / "no_enc" / "no_enc_step.c").exists()
+
+
+def test_typo_hint_and_joint_name_in_messages(tmp_path):
+    p = tmp_path / "typo.toml"
+    p.write_text((ROOT / "arms" / "tachi_dd3.toml").read_text().replace(
+        'name = "tachi_dd3"', 'name = "typo"').replace("mass = 1.8", "mas = 1.8"))
+    r = _run(str(p), "--out", str(tmp_path / "gen"))
+    assert r.returncode == 2
+    assert "joint[2].link.mas: unknown key (did you mean 'mass'?" in r.stderr
+    assert "(joint 'elbow')" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_unit_mistakes_are_warned_about(tmp_path):
+    """Valid but implausible in SI units (mm for m, mm/s^2 for m/s^2): a warning, not an error."""
+    p = tmp_path / "mm.toml"
+    p.write_text((ROOT / "arms" / "tachi_dd3.toml").read_text()
+                 .replace('name = "tachi_dd3"', 'name = "mm_arm"')
+                 .replace("origin_xyz = [0.4, 0.0, 0.0]", "origin_xyz = [400.0, 0.0, 0.0]")
+                 .replace("gravity = [0.0, 0.0, -9.81]", "gravity = [0.0, 0.0, -9810.0]"))
+    r = _run(str(p), "--out", str(tmp_path / "gen"))
+    assert r.returncode == 0, r.stderr
+    assert "warning:" in r.stderr and "arm.gravity" in r.stderr and "9810" in r.stderr
+    assert "joint[2].origin_xyz" in r.stderr and "not mm" in r.stderr
+    r = _run(ARM, "--out", str(tmp_path / "gen2"))
+    assert "warning" not in r.stderr            # the example arm is plausible
