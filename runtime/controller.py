@@ -267,13 +267,15 @@ class ImpedanceController:
         self.steps += 1
         # 1. inputs: x - x is nan for nan and inf, 0 for finite numbers (ints included)
         bad = t - t != 0.0 or now_ticks - now_ticks != 0
+        bad_joint = -1
         if not bad:
             for i in range(n):
                 if counts[i] - counts[i] != 0 or edge_ticks[i] - edge_ticks[i] != 0:
                     bad = True
+                    bad_joint = i       # (in C counts are integers: only t can be bad)
                     break
         if bad:
-            self.trip(FAULT_INPUT_NONFINITE)
+            self.trip(FAULT_INPUT_NONFINITE, bad_joint)
             return self._result
         # 2. estimation
         est = self.estimator

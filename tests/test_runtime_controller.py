@@ -287,3 +287,11 @@ def test_force_estimate_is_zero_until_a_torque_was_applied():
     c.reset()
     tau, Fe = c.step(0.007, 7000, [0, 0, 0], [-1] * 3)
     assert Fe == [0.0, 0.0, 0.0]
+
+
+def test_non_finite_count_names_the_joint():
+    from runtime.controller import ImpedanceController
+    c = ImpedanceController("tachi_dd3", K=300.0)
+    tau, Fe = c.step(0.0, 0, [0, float("nan"), 0], [-1] * 3)
+    assert c.fault and tau == [0.0, 0.0, 0.0]
+    assert "joint 1: shoulder" in c.fault_message
