@@ -81,6 +81,9 @@ def identify(args) -> int:
     sol = solve(prior, rows, theta0)
     table = arm_table(prior, sol)
     sugg, never = suggest(prior, rows, theta0, sol) if not args.no_suggest else ([], [])
+    # a value this campaign did identify (e.g. through an added-mass swing) is not "never"
+    identified_now = {n for n, _, _, st, _ in table if st == "identified"}
+    never = [n for n in never if n not in identified_now]
     links = table_links(table, prior.n)
     val = validate(prior, camp, fits, sol.theta)
 
