@@ -897,7 +897,7 @@ def exp_stability(out, fast=False, workers=2):
                    "soft_contact_stable": all(c["stable"] for c in cells if c["k_env"] <= 1e2)}
     # ---- figure
     plt = _plt()
-    fig, axs = plt.subplots(1, 3, figsize=(16, 4.6), sharey=True)
+    fig, axs = plt.subplots(1, 3, figsize=(16, 5.0), sharey=True)
     kk = np.logspace(1.8, 5.2, 200)
     TT = np.linspace(0.3e-3, 3.8e-3, 120)
     for ax, v in zip(axs, VARIANTS):
@@ -920,6 +920,7 @@ def exp_stability(out, fast=False, workers=2):
         ax.plot([], [], "x", color="tab:red", mew=2.5, label="simulated: unstable")
         ax.plot([], [], "k-", label="passivity bound B'' = K'' T/2 (whole system)")
         ax.fill_between([], [], color="#dcefdc", label="bound satisfied")
+        ax.fill_between([], [], color="#f4d6d6", label="bound violated")
         ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.15), ncol=2, fontsize=8)
         ax.set_ylim(0.3, 3.8)
     axs[0].set_ylabel("control period T [ms]")
