@@ -25,7 +25,7 @@ import casadi as ca
 
 from .dynamics import Model
 from .sxconvert import PolyToSX
-from .taskspace import cylinder_frame
+from .taskspace import ANGULAR_COMPONENTS, cylinder_frame
 
 
 @dataclass
@@ -123,7 +123,7 @@ class ExpressionSet:
         self.I = [[cv(model.I[a][b]) for b in range(n)] for a in range(n)]
         self.coriolis = [cv(x) for x in model.coriolis]
         self.gravity = [cv(x) for x in model.gravity]
-        self.Dv = [cv(R.R(x)) if not hasattr(x, "terms") else cv(x) for x in model.Dv]
+        self.Dv = [cv(x) for x in model.Dv]
         self.Cr = [cv(x) for x in model.Cr]
         if model.coulomb_model == "tanh":
             vt = model.tanh_velocity
@@ -155,7 +155,7 @@ class ExpressionSet:
         Jdc = [[cv(x) for x in row] for row in Jdp]
         adc = [cv(x) for x in Jdqd_p]
         if name == "cartesian":
-            out = (Lc, Jc, Jdc, adc, ())
+            out = (Lc, Jc, Jdc, adc, ANGULAR_COMPONENTS[name])
         elif name == "cylindrical":
             out = self._cylindrical(Lc, Jc, Jdc, adc)
         else:
@@ -197,7 +197,7 @@ class ExpressionSet:
             ca.substitute(dDPhi_Y, Y, Pdv), ca.vertcat(P, Pd), ca.vertcat(Pv, Pdv))
         Jr = [[J[r, k] for k in range(n)] for r in range(3)]
         Jdr = [[Jdot[r, k] for k in range(n)] for r in range(3)]
-        return (L, Jr, Jdr, [ad[i] for i in range(3)], (1,))
+        return (L, Jr, Jdr, [ad[i] for i in range(3)], ANGULAR_COMPONENTS["cylindrical"])
 
     # ------------------------------------------------------------ functions
     def _ports_in(self, names):

@@ -94,8 +94,6 @@ def lower(fn: GenFunction) -> Program:
                 raise NotImplementedError(f"{fn.name}: CasADi op {op} has no printer")
             name, arity, cat = OPS[op]
             args = tuple(reg[i] for i in ins[:arity])
-            if op == ca.OP_CONSTPOW:
-                name = "pow"
             nid = len(nodes)
             nodes.append(Node(nid, "op", op=name, args=args))
             reg[res[0]] = nid

@@ -53,8 +53,6 @@ class TrigRing:
         self._G = [self.s[i] ** 2 + self.c[i] ** 2 - 1 for i in range(n)]
 
     # -- arithmetic helpers --------------------------------------------------------
-    def const(self, x) -> object:
-        return self.R(x)
 
     def num(self, x: float):
         return self.R(exact(x))
@@ -64,9 +62,6 @@ class TrigRing:
         if not hasattr(p, "rem"):
             return self.R(p)
         return p.rem(self._G)
-
-    def mul(self, a, b):
-        return self.reduce(a * b)
 
     def dot(self, u, v):
         return self.reduce(sum((a * b for a, b in zip(u, v)), self.R(0)))
@@ -82,25 +77,12 @@ class TrigRing:
     def transpose(A):
         return [list(r) for r in zip(*A)]
 
-    def cross(self, a, b):
-        return [self.reduce(a[1] * b[2] - a[2] * b[1]), self.reduce(a[2] * b[0] - a[0] * b[2]),
-                self.reduce(a[0] * b[1] - a[1] * b[0])]
-
     def diff_q(self, p, i: int):
         """Partial derivative by the joint angle q_i: d/dq s_i = c_i, d/dq c_i = -s_i."""
         s, c = self.s[i], self.c[i]
         return self.reduce(p.diff(s) * c - p.diff(c) * s)
 
-    def diff(self, p, g):
-        """Partial derivative by a plain generator (qd_i, qdd_i or a parameter)."""
-        return p.diff(g)
 
-    def time_derivative(self, p):
-        """d/dt along the motion: sum_i dp/dq_i qd_i + dp/dqd_i qdd_i."""
-        out = self.R(0)
-        for i in range(self.n):
-            out += self.diff_q(p, i) * self.qd[i] + p.diff(self.qd[i]) * self.qdd[i]
-        return self.reduce(out)
 
     @staticmethod
     def constant_value(p) -> float:

@@ -50,6 +50,19 @@ def as_matrix(name, value, n=None):
     return _finite(name, out, value), m
 
 
+def as_vector(name, v, n, broadcast=False):
+    """n finite floats from a sequence (or, with broadcast, a scalar repeated n times)."""
+    if broadcast and isinstance(v, (int, float)) and not isinstance(v, bool):
+        v = [v] * n
+    try:
+        out = [float(x) for x in v]
+    except (TypeError, ValueError):
+        raise RuntimeConfigError(f"{name} must be {n} numbers, got {v!r}") from None
+    if len(out) != n or not all(math.isfinite(x) for x in out):
+        raise RuntimeConfigError(f"{name} must be {n} finite numbers, got {v!r}")
+    return out
+
+
 def _finite(name, out, value):
     if not all(math.isfinite(x) for x in out):
         raise RuntimeConfigError(f"{name} must be finite, got {value!r}")

@@ -10,16 +10,11 @@ from __future__ import annotations
 import math
 
 from .errors import RuntimeConfigError
+from .linalg import as_vector
 
 
 def _vec(name, v, n=3):
-    try:
-        out = [float(x) for x in v]
-    except (TypeError, ValueError):
-        raise RuntimeConfigError(f"{name} must be {n} numbers, got {v!r}") from None
-    if len(out) != n or not all(math.isfinite(x) for x in out):
-        raise RuntimeConfigError(f"{name} must be {n} finite numbers, got {v!r}")
-    return out
+    return as_vector(name, v, n)
 
 
 class Constant:

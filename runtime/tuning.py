@@ -57,15 +57,7 @@ def _mats(M, *others, names=None):
 
 
 def _vec(name, v, n):
-    if isinstance(v, (int, float)) and not isinstance(v, bool):
-        v = [v] * n if n > 1 else [v]
-    try:
-        out = [float(x) for x in v]
-    except (TypeError, ValueError):
-        raise RuntimeConfigError(f"{name} must be {n} numbers, got {v!r}") from None
-    if len(out) != n or not all(math.isfinite(x) for x in out):
-        raise RuntimeConfigError(f"{name} must be {n} finite numbers, got {v!r}")
-    return out
+    return la.as_vector(name, v, n, broadcast=True)
 
 
 def _check_spd(name, A, n):
