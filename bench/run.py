@@ -275,8 +275,8 @@ def op_counts(module_dir: Path, module: str) -> dict:
 def generated_up_to_date(arm_path: Path, module_dir: Path) -> bool | None:
     try:
         from derive.armfile import load_arm
-        from derive.generate import input_fingerprint
-        fp = input_fingerprint(load_arm(arm_path), False)
+        from derive.generate import input_fingerprint, options
+        fp = input_fingerprint(load_arm(arm_path), options(False))
         man = json.loads((module_dir / "manifest.json").read_text())
         return man.get("fingerprint") == fp
     except Exception:  # noqa: BLE001 - informative only
@@ -527,10 +527,9 @@ def casadi_functions(arm_path: Path) -> tuple[dict, float]:
     import casadi as ca
 
     from derive.armfile import load_arm
-    from derive.dynamics import derive_model
     from derive.expressions import ExpressionSet
     t = time.perf_counter()
-    es = ExpressionSet(derive_model(load_arm(arm_path)))
+    es = ExpressionSet(load_arm(arm_path), "closed")
     fns = {}
     for gf in es.functions():
         if gf.name in C_FUNCS:

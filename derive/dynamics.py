@@ -21,6 +21,48 @@ from .armfile import Arm
 from .kinematics import Kinematics, forward_kinematics
 from .trigpoly import TrigRing
 
+# Term budget of the closed form: the expansion of I(q) is abandoned (ClosedFormTooLarge)
+# once its entries hold more monomials than this. The paper's arm needs 14, the UR5 537;
+# general geometry grows combinatorially (thousands at 3 joints with skew axes). The
+# check counts terms, not seconds, so the decision (and the generated code) is the same
+# on every machine.
+MAX_INERTIA_TERMS = 3000
+
+
+class ClosedFormTooLarge(Exception):
+    """The closed-form expansion would exceed its term budget."""
+
+
+# Geometry gate for `--formulation auto`: the expansion multiplies out every change of
+# axis direction along the chain. Perpendicular changes keep the polynomials sparse
+# (sin and cos of pi/2 are 0 and 1), changes by a general angle do not.
+MAX_AXIS_CHANGES = 3          # consecutive joint axes that are not parallel
+MAX_SKEW_CHANGES = 1          # ... of which neither parallel nor perpendicular
+_PAR_TOL = 1e-9
+
+
+def closed_form_outlook(arm: Arm) -> str | None:
+    """None when the closed form is worth trying, else why not (one short sentence).
+    Decided from the geometry alone, before any expansion starts."""
+    from .kinematics import rpy_matrix
+    changes = skew = 0
+    for prev, j in zip(arm.joints, arm.joints[1:]):
+        R = rpy_matrix(j.origin_rpy)
+        a = [sum(R[r][k] * j.axis[k] for k in range(3)) for r in range(3)]   # parent frame
+        cosang = abs(sum(x * y for x, y in zip(a, prev.axis)))
+        if cosang < 1.0 - _PAR_TOL:
+            changes += 1
+            if cosang > _PAR_TOL:
+                skew += 1
+    if changes > MAX_AXIS_CHANGES:
+        return (f"{changes} changes of axis direction along the chain (closed form tried "
+                f"up to {MAX_AXIS_CHANGES})")
+    if skew > MAX_SKEW_CHANGES:
+        return (f"{skew} axis changes by a general (not right) angle (closed form tried "
+                f"up to {MAX_SKEW_CHANGES})")
+    return None
+
+
 PARAMS_PER_LINK = ("m", "cx", "cy", "cz", "ixx", "iyy", "izz", "ixy", "ixz", "iyz",
                    "Dv", "Cr", "Ia")
 
@@ -57,7 +99,9 @@ class Model:
                 for k in range(n)]
 
 
-def derive_model(arm: Arm, symbolic: bool = False) -> Model:
+def derive_model(arm: Arm, symbolic: bool = False, max_terms: int | None = None) -> Model:
+    """The closed-form model. With `max_terms`, raise ClosedFormTooLarge as soon as the
+    inertia matrix holds more monomials than that (checked as it is accumulated)."""
     n = arm.n
     names, values = [], []
     if symbolic:
@@ -98,6 +142,11 @@ def derive_model(arm: Arm, symbolic: bool = False) -> Model:
                 lin = T.dot([Jv[r][a] for r in range(3)], [Jv[r][b] for r in range(3)])
                 rot = T.dot([Jw[r][a] for r in range(3)], [IcJw[r][b] for r in range(3)])
                 I[a][b] = T.reduce(I[a][b] + m * lin + rot)
+                if max_terms is not None:
+                    size = sum(len(I[r][k]) for r in range(n) for k in range(r, n))
+                    if size > max_terms:
+                        raise ClosedFormTooLarge(
+                            f"closed form of I(q) exceeds {max_terms} terms at joint {i}")
         I[i][i] = T.reduce(I[i][i] + ia)
         V = T.reduce(V - m * T.dot(gvec, pc))
     for a in range(n):

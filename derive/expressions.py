@@ -23,8 +23,7 @@ from dataclasses import dataclass, field
 
 import casadi as ca
 
-from .dynamics import Model
-from .sxconvert import PolyToSX
+from .dynamics import PARAMS_PER_LINK
 from .taskspace import ANGULAR_COMPONENTS, cylinder_frame
 
 
@@ -46,7 +45,9 @@ class GenFunction:
 
 
 def _vec(xs) -> ca.SX:
-    return ca.vertcat(*xs) if xs else ca.SX(0, 1)
+    """A column SX of scalars (SX or float constants)."""
+    return ca.vertcat(*[x if isinstance(x, ca.SX) else ca.SX(x) for x in xs]) if xs \
+        else ca.SX(0, 1)
 
 
 def _mat(flat, rows, cols):
@@ -99,105 +100,136 @@ def _det_spd(A):
                for c in range(n))
 
 
-class ExpressionSet:
-    """Builds the generated functions of one model."""
+def parameter_table(arm, symbolic: bool):
+    """(names, values) of the runtime parameter vector p: 13 per link (PARAMS_PER_LINK)."""
+    if not symbolic:
+        return [], []
+    names, values = [], []
+    for i, j in enumerate(arm.joints):
+        lk = j.link
+        names += [f"{p}_{i}" for p in PARAMS_PER_LINK]
+        values += [lk.mass, *lk.com, *lk.inertia, j.viscous_friction, j.coulomb_friction,
+                   j.rotor_inertia]
+    return names, values
 
-    def __init__(self, model: Model):
-        self.model = model
-        n = self.n = model.n
-        R = model.ring
+
+FORMULATIONS = ("closed", "recursive")
+
+
+class ExpressionSet:
+    """Builds the generated functions of one arm with one formulation.
+
+    A formulation (closedform.ClosedForm or recursive.Recursive) supplies, as SX in the
+    joint symbols: inertia() (n x n), bias(use_qd, use_qdd, gravity, tool_force) =
+    I qdd + c + g - J^T F with F a base-frame force on the tool point, energy() = (T, V),
+    tool_motion(use_qdd) = base-frame tool position, velocity and classical acceleration,
+    jacobian() and jdot() (3 x n, base frame), and the friction parameters Dv, Cr.
+    Everything else (task spaces, eq. 8, force estimate, forward dynamics) is built here,
+    identically for both.
+    """
+
+    def __init__(self, arm, formulation: str = "closed", symbolic: bool = False, model=None):
+        if formulation not in FORMULATIONS:
+            raise ValueError(f"formulation must be one of {FORMULATIONS}, got {formulation!r}")
+        self.arm = arm
+        self.formulation = formulation
+        n = self.n = arm.n
+        self.param_names, self.param_values = parameter_table(arm, symbolic)
         self.q = ca.SX.sym("q", n)
         self.qd = ca.SX.sym("qd", n)
         self.qdd = ca.SX.sym("qdd", n)
-        self.p = ca.SX.sym("p", len(model.params)) if model.params else None
+        self.p = ca.SX.sym("p", len(self.param_names)) if symbolic else None
         q, qd, qdd = ([self.q[i] for i in range(n)], [self.qd[i] for i in range(n)],
                       [self.qdd[i] for i in range(n)])
-        s = [ca.sin(x) for x in q]
-        c = [ca.cos(x) for x in q]
-        gens = []
-        for i in range(n):
-            gens += [s[i], c[i]]
-        gens += qd + qdd + ([self.p[i] for i in range(self.p.numel())] if self.p is not None else [])
-        self.conv = PolyToSX(gens, n_angles=n)
-        cv = self.conv
-        self.I = [[cv(model.I[a][b]) for b in range(n)] for a in range(n)]
-        self.coriolis = [cv(x) for x in model.coriolis]
-        self.gravity = [cv(x) for x in model.gravity]
-        self.Dv = [cv(x) for x in model.Dv]
-        self.Cr = [cv(x) for x in model.Cr]
-        if model.coulomb_model == "tanh":
-            vt = model.tanh_velocity
+        pl = [self.p[i] for i in range(self.p.numel())] if symbolic else None
+        if formulation == "closed":
+            from .closedform import ClosedForm
+            from .dynamics import derive_model
+            model = model if model is not None else derive_model(arm, symbolic=symbolic)
+            self.f = ClosedForm(model, q, qd, qdd, pl)
+        else:
+            from .recursive import Recursive
+            self.f = Recursive(arm, q, qd, qdd, pl)
+        f = self.f
+        self.Dv = [ca.SX(x) if isinstance(x, (int, float)) else x for x in f.Dv]
+        self.Cr = [ca.SX(x) if isinstance(x, (int, float)) else x for x in f.Cr]
+        if arm.coulomb_model == "tanh":
+            vt = arm.tanh_velocity
             self.coulomb = [self.Cr[i] * ca.tanh(qd[i] * (1.0 / vt)) for i in range(n)]
         else:
             self.coulomb = [self.Cr[i] * ca.sign(qd[i]) for i in range(n)]
         self.viscous = [self.Dv[i] * qd[i] for i in range(n)]
-        self.kinetic = cv(model.kinetic)
-        self.potential = cv(model.potential)
-        # inverse dynamics I qdd + c + g as one polynomial: one Horner pass
-        self.id_poly = [cv(R.reduce(sum((model.I[k][j] * R.qdd[j] for j in range(n)), R.R(0))
-                                    + model.coriolis[k] + model.gravity[k])) for k in range(n)]
         self._spaces = {}
 
     # ------------------------------------------------------------ task spaces
     def space(self, name: str):
-        """(L, J rows, Jdot rows, Jdot*qd) as SX for a task space."""
+        """Task map of a space: (X(P), D(P), Ddot(P, V)) as callables on base-frame point
+        P and velocity V (lists of SX), with D = dX/dP and Ddot its time derivative; or None
+        for cartesian (the identity)."""
+        if name == "cartesian":
+            return None
+        if name != "cylindrical":
+            raise ValueError(name)
         if name in self._spaces:
             return self._spaces[name]
-        m, n, cv = self.model, self.n, self.conv
-        R = m.ring
-        pe = m.kin.ee
-        Jp = [[R.diff_q(pe[r], k) for k in range(n)] for r in range(3)]
-        Jdp = [[R.reduce(sum((R.diff_q(Jp[r][k], l) * R.qd[l] for l in range(n)), R.R(0)))
-                for k in range(n)] for r in range(3)]
-        Jdqd_p = [R.reduce(sum((Jdp[r][k] * R.qd[k] for k in range(n)), R.R(0))) for r in range(3)]
-        Lc = [cv(x) for x in pe]
-        Jc = [[cv(x) for x in row] for row in Jp]
-        Jdc = [[cv(x) for x in row] for row in Jdp]
-        adc = [cv(x) for x in Jdqd_p]
-        if name == "cartesian":
-            out = (Lc, Jc, Jdc, adc, ANGULAR_COMPONENTS[name])
-        elif name == "cylindrical":
-            out = self._cylindrical(Lc, Jc, Jdc, adc)
-        else:
-            raise ValueError(name)
-        self._spaces[name] = out
-        return out
-
-    def _cylindrical(self, Lc, Jc, Jdc, adc):
-        """Compose X = Phi(p) with p the cartesian point: J = DPhi J_p,
-        Jdot = DPhi Jdot_p + (d/dt DPhi) J_p, Jdot qd likewise."""
-        n = self.n
-        e1, e2, a, o = cylinder_frame(self.model)
+        e1, e2, a, o = cylinder_frame(self.arm)
         P = ca.SX.sym("P", 3)
-        Pd = ca.SX.sym("Pd", 3)
+        V = ca.SX.sym("V", 3)
         d = [P[i] - o[i] for i in range(3)]
         u = sum(e1[i] * d[i] for i in range(3))
         v = sum(e2[i] * d[i] for i in range(3))
         w = sum(a[i] * d[i] for i in range(3))
         phi = ca.vertcat(ca.sqrt(u * u + v * v), ca.atan2(v, u), w)
         DPhi = ca.jacobian(phi, P)                      # 3x3
-        # d/dt(DPhi) Y = jacobian(DPhi Y, P) Pd for any fixed vector Y
         Y = ca.SX.sym("Y", 3)
-        dDPhi_Y = ca.mtimes(ca.jacobian(ca.mtimes(DPhi, Y), P), Pd)   # (d/dt DPhi) Y
-        qd = [self.qd[i] for i in range(n)]
-        Pv = _vec(Lc)
-        Pdv = _vec(_mv(Jc, qd))
-        L = [ca.substitute(phi[i], P, Pv) for i in range(3)]
-        DPhi_s = ca.substitute(DPhi, P, Pv)
-        Jcm = ca.vertcat(*[ca.horzcat(*row) for row in Jc])
-        Jdm = ca.vertcat(*[ca.horzcat(*row) for row in Jdc])
-        J = ca.mtimes(DPhi_s, Jcm)
-        # (d/dt DPhi) J_p column by column
-        cols = []
-        for k in range(n):
-            cols.append(ca.substitute(ca.substitute(dDPhi_Y, Y, Jcm[:, k]), ca.vertcat(P, Pd),
-                                      ca.vertcat(Pv, Pdv)))
-        Jdot = ca.mtimes(DPhi_s, Jdm) + ca.horzcat(*cols)
-        ad = ca.mtimes(DPhi_s, _vec(adc)) + ca.substitute(
-            ca.substitute(dDPhi_Y, Y, Pdv), ca.vertcat(P, Pd), ca.vertcat(Pv, Pdv))
-        Jr = [[J[r, k] for k in range(n)] for r in range(3)]
-        Jdr = [[Jdot[r, k] for k in range(n)] for r in range(3)]
-        return (L, Jr, Jdr, [ad[i] for i in range(3)], ANGULAR_COMPONENTS["cylindrical"])
+        dDPhi_Y = ca.mtimes(ca.jacobian(ca.mtimes(DPhi, Y), P), V)   # (d/dt DPhi) Y
+
+        def at(expr, Pv, Vv=None, Yv=None):
+            e = ca.substitute(expr, P, ca.vertcat(*Pv))
+            if Vv is not None:
+                e = ca.substitute(e, V, ca.vertcat(*Vv))
+            if Yv is not None:
+                e = ca.substitute(e, Y, ca.vertcat(*Yv))
+            return e
+        out = (lambda Pv: [at(phi, Pv)[i] for i in range(3)],
+               lambda Pv: [[at(DPhi, Pv)[r, c] for c in range(3)] for r in range(3)],
+               lambda Pv, Vv, Yv: [at(dDPhi_Y, Pv, Vv, Yv)[i] for i in range(3)])
+        self._spaces[name] = out
+        return out
+
+    def task(self, name: str, use_qdd: bool = True):
+        """(X, Xd, Xdd, D) of the tool in a task space; D (3x3, None for cartesian) maps a
+        task force f to the base-frame tool force D^T f."""
+        L, v, acc = self.f.tool_motion(use_qdd)
+        tm = self.space(name)
+        if tm is None:
+            return L, v, acc, None
+        X, D, Ddot = tm
+        Dm = D(L)
+        return X(L), _mv(Dm, v), [x + y for x, y in zip(_mv(Dm, acc), Ddot(L, v, v))], Dm
+
+    def task_jacobian(self, name: str):
+        """J_S = D J_p (3 x n rows)."""
+        J = self.f.jacobian()
+        tm = self.space(name)
+        if tm is None:
+            return J
+        Dm = tm[1](self.f.tool_motion(False)[0])
+        return [[sum((Dm[r][k] * J[k][c] for k in range(3)), ca.SX(0)) for c in range(self.n)]
+                for r in range(3)]
+
+    def task_jdot(self, name: str):
+        """d/dt J_S = D Jdot_p + Ddot J_p (3 x n rows)."""
+        Jd = self.f.jdot()
+        tm = self.space(name)
+        if tm is None:
+            return Jd
+        J = self.f.jacobian()
+        L, v, _ = self.f.tool_motion(False)
+        Dm = tm[1](L)
+        cols = [tm[2](L, v, [J[r][c] for r in range(3)]) for c in range(self.n)]
+        return [[sum((Dm[r][k] * Jd[k][c] for k in range(3)), ca.SX(0)) + cols[c][r]
+                 for c in range(self.n)] for r in range(3)]
 
     # ------------------------------------------------------------ functions
     def _ports_in(self, names):
@@ -221,8 +253,8 @@ class ExpressionSet:
         return sx, ports
 
     def functions(self) -> list[GenFunction]:
-        m, n = self.model, self.n
-        q, qd = [self.q[i] for i in range(n)], [self.qd[i] for i in range(n)]
+        m, n, F = self.arm, self.n, self.f
+        qd = [self.qd[i] for i in range(n)]
         qdd = [self.qdd[i] for i in range(n)]
         self._extra = {}
         fns = []
@@ -237,16 +269,19 @@ class ExpressionSet:
             v = self._extra[name][0]
             return [v[i] for i in range(size)]
 
-        C = [self.coriolis[i] + self.gravity[i] + self.coulomb[i] for i in range(n)]
-        tau_id = [self.id_poly[i] + self.viscous[i] + self.coulomb[i] for i in range(n)]
+        fric = [self.viscous[i] + self.coulomb[i] for i in range(n)]
+        nonlin = F.bias(True, False, True)
+        C = [nonlin[i] + self.coulomb[i] for i in range(n)]
+        tau_id = [x + y for x, y in zip(F.bias(True, True, True), fric)]
+        Imat = F.inertia()
         add("inertia", "Joint-space inertia matrix I(q), n x n row-major, kg*m^2.",
-            ["q"], [("I", [x for row in self.I for x in row], "inertia matrix, row-major")])
+            ["q"], [("I", [x for row in Imat for x in row], "inertia matrix, row-major")])
         add("coriolis", "Coriolis/centrifugal torques c(q, qd), N*m.", ["q", "qd"],
-            [("c", self.coriolis, "Coriolis/centrifugal torques")])
+            [("c", F.bias(True, False, False), "Coriolis/centrifugal torques")])
         add("gravity", "Gravity torques g(q) = dV/dq, N*m.", ["q"],
-            [("g", self.gravity, "gravity torques")])
+            [("g", F.bias(False, False, True), "gravity torques")])
         add("friction", "Joint friction Dv qd + Cr sgn(qd) (or tanh model), N*m.", ["qd"],
-            [("f", [self.viscous[i] + self.coulomb[i] for i in range(n)], "friction torques")])
+            [("f", fric, "friction torques")])
         add("nonlinear", "The paper's C(q, qd) = c + g + Cr sgn(qd), N*m (Dv qd not included).",
             ["q", "qd"], [("C", C, "nonlinear torques")])
         add("inverse_dynamics", "Eq. 1 left side: I qdd + Dv qd + C(q, qd), N*m.",
@@ -254,38 +289,42 @@ class ExpressionSet:
         tau = extra("tau", n, "joint torques (actuator + external), N*m")
         rhs = [tau[i] - self.viscous[i] - C[i] for i in range(n)]
         add("forward_dynamics", "qdd = I^-1 (tau - Dv qd - C), rad/s^2.", ["q", "qd", "tau"],
-            [("qdd", _solve_spd(self.I, rhs), "joint accelerations")])
+            [("qdd", _solve_spd(Imat, rhs), "joint accelerations")])
         add("energy", "Kinetic and potential energy [T, V], J (V = 0 at base height).",
-            ["q", "qd"], [("E", [self.kinetic, self.potential], "[T, V]")])
+            ["q", "qd"], [("E", list(F.energy()), "[T, V]")])
 
-        for sname in m.arm.task_spaces:
-            L, J, Jd, ad, angular = self.space(sname)
+        for sname in m.task_spaces:
+            angular = ANGULAR_COMPONENTS[sname]
+            L, Xd, Xdd, D = self.task(sname)
+            J = self.task_jacobian(sname)
             add(f"fk_{sname}", f"Task coordinates X = L(q), {sname}.", ["q"], [("X", L, "X")])
             add(f"jacobian_{sname}", f"Jacobian J = dL/dq, {sname}, 3 x n row-major.", ["q"],
                 [("J", [x for row in J for x in row], "J")])
             add(f"jdot_{sname}", f"Time derivative of J, {sname}, 3 x n row-major.",
-                ["q", "qd"], [("Jdot", [x for row in Jd for x in row], "Jdot")])
+                ["q", "qd"], [("Jdot", [x for row in self.task_jdot(sname) for x in row],
+                               "Jdot")])
             add(f"jdot_qd_{sname}", f"Jdot*qd, {sname} (Xdd = J qdd + Jdot qd).", ["q", "qd"],
-                [("a", ad, "Jdot qd")])
+                [("a", self.task(sname, use_qdd=False)[2], "Jdot qd")])
             X0 = extra("X0", 3, "reference X0")
             Xd0 = extra("Xd0", 3, "reference velocity")
             Xdd0 = extra("Xdd0", 3, "reference acceleration")
             Mm = _mat(extra("M", 9, "target inertia, row-major 3x3"), 3, 3)
             Bm = _mat(extra("B", 9, "target damping, row-major 3x3"), 3, 3)
             Km = _mat(extra("K", 9, "target stiffness, row-major 3x3"), 3, 3)
-            Xdd = [a + b for a, b in zip(_mv(J, qdd), ad)]
-            Xd = _mv(J, qd)
             e = [L[i] - X0[i] for i in range(3)]
             for i in angular:
                 e[i] = ca.remainder(e[i], 2 * math.pi)
             f = [a + b + c for a, b, c in zip(_mv(Mm, [Xdd[i] - Xdd0[i] for i in range(3)]),
                                               _mv(Bm, [Xd[i] - Xd0[i] for i in range(3)]),
                                               _mv(Km, e))]
-            Jtf = _mtv(J, f)
+            # J_S^T f = J_p^T (D^T f): the task force acts on the tool point (eq. 8's
+            # J^T term enters the backward pass of the recursive formulation)
+            Fb = f if D is None else _mtv(D, f)
+            tau_imp = [x + y for x, y in zip(F.bias(True, True, True, tool_force=Fb), fric)]
             add(f"impedance_torque_{sname}",
                 f"Eq. 8 actuator torque Ta, N*m, for the target impedance in {sname} coordinates.",
                 ["q", "qd", "qdd", "X0", "Xd0", "Xdd0", "M", "B", "K"],
-                [("tau", [tau_id[i] - Jtf[i] for i in range(n)], "actuator torques")])
+                [("tau", tau_imp, "actuator torques")])
             # force estimate: tau_ext = I qdd + Dv qd + C - Ta = J^T Fe
             tau_a = extra("tau", n, "actuator torques Ta, N*m")
             text = [tau_id[i] - tau_a[i] for i in range(n)]
@@ -299,8 +338,8 @@ class ExpressionSet:
                      for a in range(n)]
             detG = _det_spd(G)
             w = ca.sqrt(ca.fmax(detG, 0.0))
-            w0 = m.arm.manipulability_threshold
-            lam2 = (m.arm.damping_max ** 2) * (ca.fmax(0.0, 1.0 - w / w0) ** 2) if w0 > 0 \
+            w0 = m.manipulability_threshold
+            lam2 = (m.damping_max ** 2) * (ca.fmax(0.0, 1.0 - w / w0) ** 2) if w0 > 0 \
                 else ca.SX(0.0)
             Gd = [[G[r][c] + (lam2 if r == c else 0) for c in range(len(G))]
                   for r in range(len(G))]
@@ -323,5 +362,5 @@ class ExpressionSet:
             rhs2 = [tau_t[i] + JtF[i] - self.viscous[i] - C[i] for i in range(n)]
             add(f"forward_dynamics_{sname}",
                 f"qdd = I^-1 (Ta + J^T Fe - Dv qd - C), {sname} Fe, rad/s^2.",
-                ["q", "qd", "tau", "Fe"], [("qdd", _solve_spd(self.I, rhs2), "accelerations")])
+                ["q", "qd", "tau", "Fe"], [("qdd", _solve_spd(Imat, rhs2), "accelerations")])
         return fns

@@ -8,7 +8,7 @@ off, so every instruction writes its own value). The result is a list of
 from __future__ import annotations
 
 from collections import Counter
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import casadi as ca
 
@@ -52,6 +52,8 @@ class Program:
     nodes: list             # every value, in evaluation order
     outputs: list           # per output port: list of node ids (None = structural zero)
     ops: Counter            # category -> count
+    formulation: str = ""   # "closed" or "recursive": which model the graph came from
+    alternatives: dict = field(default_factory=dict)   # formulation -> op count
 
     @property
     def n_ops(self) -> int:

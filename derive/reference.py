@@ -98,7 +98,7 @@ class Reference:
             if name == "cartesian":
                 L = pe
             elif name == "cylindrical":
-                e1, e2, a, o = cylinder_frame(model)
+                e1, e2, a, o = cylinder_frame(model.arm)
                 d = [pe[i] - o[i] for i in range(3)]
                 u = sum(e1[i] * d[i] for i in range(3))
                 v = sum(e2[i] * d[i] for i in range(3))

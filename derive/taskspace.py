@@ -19,11 +19,13 @@ import math
 ANGULAR_COMPONENTS = {"cartesian": (), "cylindrical": (1,)}
 
 
-def cylinder_frame(model):
-    """(e1, e2, a, o) as float triples: the cylindrical frame in base coordinates."""
-    cv = model.ring.constant_value               # joint 1's axis and origin are constant
-    a = [cv(x) for x in model.kin.z[0]]
-    o = [cv(x) for x in model.kin.o[0]]
+def cylinder_frame(arm):
+    """(e1, e2, a, o) as float triples: the cylindrical frame in base coordinates, from
+    joint 1's axis and origin (constant: they precede the first joint angle)."""
+    from .kinematics import rpy_matrix
+    R = rpy_matrix(arm.joints[0].origin_rpy)
+    a = [sum(R[r][k] * arm.joints[0].axis[k] for k in range(3)) for r in range(3)]
+    o = [float(x) for x in arm.joints[0].origin_xyz]
     ref = [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0]
     d = sum(r * x for r, x in zip(ref, a))
     e1 = [r - x * d for r, x in zip(ref, a)]

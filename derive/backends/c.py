@@ -17,6 +17,17 @@ from ..program import Program
 from .base import Printer
 
 
+def _neg(t: str) -> str:
+    """The text of -t: a negative literal loses its sign ("--0.5" is not C), else (-t)."""
+    if t.startswith("-"):
+        try:
+            float(t)
+            return t[1:]
+        except ValueError:
+            pass
+    return f"(-{t})"
+
+
 class CPrinter(Printer):
     templates = {
         "add": "({} + {})", "sub": "({} - {})", "mul": "({} * {})", "div": "({} / {})",
@@ -57,10 +68,10 @@ class CPrinter(Printer):
         else:
             if mul(x):
                 a, b = mul(x)
-                return f"{macro}({text[a]}, {text[b]}, (-{text[y]}))"
+                return f"{macro}({text[a]}, {text[b]}, {_neg(text[y])})"
             if mul(y):
                 a, b = mul(y)
-                return f"{macro}((-{text[a]}), {text[b]}, {text[x]})"
+                return f"{macro}({_neg(text[a])}, {text[b]}, {text[x]})"
         return None
 
     def literal(self, v: float) -> str:
@@ -101,4 +112,5 @@ class CBackend:
     def function_context(self, prog: Program) -> dict:
         fn = prog.fn
         return {"name": fn.name, "doc": fn.doc, "inputs": fn.inputs, "outputs": fn.outputs,
-                "body": self.printer.body(prog), "ops": prog.ops, "n_ops": prog.n_ops}
+                "body": self.printer.body(prog), "ops": prog.ops, "n_ops": prog.n_ops,
+                "formulation": prog.formulation, "alternatives": prog.alternatives}

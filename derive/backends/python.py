@@ -44,7 +44,8 @@ class PythonBackend:
         fn = prog.fn
         outs = [(p.name, p.size) for p in fn.outputs]
         return {"name": fn.name, "doc": fn.doc, "inputs": fn.inputs, "outputs": fn.outputs,
-                "body": body, "ops": prog.ops, "n_ops": prog.n_ops, "multi": len(outs) > 1}
+                "body": body, "ops": prog.ops, "n_ops": prog.n_ops,
+                "formulation": prog.formulation, "alternatives": prog.alternatives, "multi": len(outs) > 1}
 
     def used_math(self, bodies) -> list[str]:
         names = set()

@@ -1,0 +1,421 @@
+"""Recursive (Newton-Euler) formulation of the chain's model, built directly as CasADi SX.
+
+The closed form (dynamics.py) expands every quantity into trigonometric polynomials; its
+size grows combinatorially with the number of non-parallel axes. This formulation grows
+linearly with the number of joints, as customised symbolic Newton-Euler generators do
+(Khalil's SYMORO, ROBOTRAN):
+
+* Constant transforms are folded. Each joint's axis is rotated onto the local z axis by a
+  constant rotation A_i (A_i e_z = axis); the link's COM and inertia, the next joint's
+  origin and the tool point are re-expressed in that "folded" frame once, at generation
+  time. The joint rotation is then Rz(q_i): 4 products per vector, and the constant
+  parent->joint rotation Rc_i = A_{i-1}^T Rpy_i A_i is a plain float matrix in which
+  entries within 1e-11 of 0 or +-1 are snapped (URDF's pi/2 written with 12 digits gives
+  cos = 5e-12) so that signed permutations cost nothing.
+* Constants are Python floats and every product or sum goes through `_mul`/`_add`, which
+  fold constants and never multiply by 0 or +-1.
+* sin/cos of each joint angle appear once (CasADi's CSE merges them; the C printer then
+  calls its sincos kernel once per joint).
+
+Frames and conventions: link i's folded frame has its origin at joint i's origin and z
+along joint i's axis. E_i = Rc_i Rz(q_i) takes folded-frame-i coordinates to folded-frame-
+(i-1) coordinates (frame -1 is the base). p_i (m) is joint i's origin in frame i-1. Per
+link: mass m (kg), first moment h = m c (kg m, about the frame origin), rotational inertia
+Io about the frame origin (kg m^2, 3x3 nested lists), all in the folded frame.
+Forward pass quantities are in each link's own frame; the tool's position, velocity and
+classical acceleration are returned in the base frame.
+
+Functions provided (see `Recursive`): inertia (composite rigid body), RNEA with an optional
+external force at the tool (eq. 8's J^T f term enters in the backward pass), energy, and
+the tool's kinematics, Jacobian (from axes and origins) and Jdot (forward-mode AD).
+"""
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+
+from .kinematics import rpy_matrix
+
+SNAP = 1e-11
+
+
+# ------------------------------------------------------------ scalar algebra with folding
+def _is_num(x) -> bool:
+    return isinstance(x, (int, float))
+
+
+def _add(a, b):
+    if _is_num(a) and _is_num(b):
+        return float(a + b)
+    if _is_num(a) and a == 0:
+        return b
+    if _is_num(b) and b == 0:
+        return a
+    return a + b
+
+
+def _sub(a, b):
+    if _is_num(a) and _is_num(b):
+        return float(a - b)
+    if _is_num(b) and b == 0:
+        return a
+    if _is_num(a) and a == 0:
+        return -b
+    return a - b
+
+
+def _mul(a, b):
+    if _is_num(a) and _is_num(b):
+        return float(a * b)
+    if _is_num(a):
+        a, b = b, a
+    if _is_num(b):
+        if b == 0:
+            return 0.0
+        if b == 1:
+            return a
+        if b == -1:
+            return -a
+    return a * b
+
+
+def _sum(xs):
+    out = 0.0
+    for x in xs:
+        out = _add(out, x)
+    return out
+
+
+def _dot(u, v):
+    return _sum(_mul(a, b) for a, b in zip(u, v))
+
+
+def _vadd(u, v):
+    return [_add(a, b) for a, b in zip(u, v)]
+
+
+def _vsub(u, v):
+    return [_sub(a, b) for a, b in zip(u, v)]
+
+
+def _vscale(k, u):
+    return [_mul(k, a) for a in u]
+
+
+def _cross(a, b):
+    return [_sub(_mul(a[1], b[2]), _mul(a[2], b[1])),
+            _sub(_mul(a[2], b[0]), _mul(a[0], b[2])),
+            _sub(_mul(a[0], b[1]), _mul(a[1], b[0]))]
+
+
+def _mv(A, x):
+    return [_dot(row, x) for row in A]
+
+
+def _mtv(A, x):
+    return [_dot([A[r][c] for r in range(3)], x) for c in range(3)]
+
+
+def _mm(A, B):
+    return [[_dot(A[r], [B[k][c] for k in range(3)]) for c in range(3)] for r in range(3)]
+
+
+def _transpose(A):
+    return [[A[c][r] for c in range(3)] for r in range(3)]
+
+
+def _snap(x: float) -> float:
+    for t in (0.0, 1.0, -1.0):
+        if abs(x - t) < SNAP:
+            return t
+    return x
+
+
+def _axis_frame(axis) -> list:
+    """A constant rotation A with A e_z = axis (unit). Signed permutations for axes along
+    a coordinate axis; otherwise the rotation about e_z x axis by the angle between them."""
+    a = [float(v) for v in axis]
+    for k in range(3):
+        if abs(abs(a[k]) - 1.0) < SNAP:
+            s = 1.0 if a[k] > 0 else -1.0
+            if k == 2:
+                return [[1.0, 0.0, 0.0], [0.0, s, 0.0], [0.0, 0.0, s]]
+            if k == 0:    # x' = -s z... columns: A e_x, A e_y, A e_z = s e_x
+                return [[0.0, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, 0.0]]
+            return [[1.0, 0.0, 0.0], [0.0, 0.0, s], [0.0, -s, 0.0]]
+    # Rodrigues: rotate e_z onto a about k = e_z x a / |e_z x a|
+    kx, ky = -a[1], a[0]
+    sn = math.hypot(kx, ky)
+    cs = a[2]
+    kx, ky = kx / sn, ky / sn
+    K = [[0.0, 0.0, ky], [0.0, 0.0, -kx], [-ky, kx, 0.0]]
+    K2 = [[sum(K[r][m] * K[m][c] for m in range(3)) for c in range(3)] for r in range(3)]
+    return [[(1.0 if r == c else 0.0) + sn * K[r][c] + (1.0 - cs) * K2[r][c] for c in range(3)]
+            for r in range(3)]
+
+
+def _fmm(A, B):
+    return [[sum(A[r][k] * B[k][c] for k in range(3)) for c in range(3)] for r in range(3)]
+
+
+def _fmtv(A, x):
+    return [sum(A[r][c] * x[r] for r in range(3)) for c in range(3)]
+
+
+class Link:
+    """Inertial parameters of one link in its folded frame (floats or SX)."""
+
+    def __init__(self, m, h, Io):
+        self.m, self.h, self.Io = m, h, Io
+
+
+class Recursive:
+    """The recursive model of one arm, as SX in the given joint symbols.
+
+    `q`, `qd`, `qdd` are lists of SX scalars; `params` is None (values from the arm file,
+    folded as floats) or a list of SX scalars, 13 per link in dynamics.PARAMS_PER_LINK order.
+    Same interface as closedform.ClosedForm (see expressions.Formulation).
+    """
+
+    name = "recursive"
+
+    def __init__(self, arm, q, qd, qdd, params=None):
+        self.arm = arm
+        n = self.n = arm.n
+        self.q, self.qd, self.qdd = list(q), list(qd), list(qdd)
+        self.s = [ca.sin(x) for x in q]
+        self.c = [ca.cos(x) for x in q]
+        A = [_axis_frame(j.axis) for j in arm.joints]
+        self.Rc, self.p = [], []
+        prevT = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]     # A_{i-1}^T
+        for i, j in enumerate(arm.joints):
+            Rc = _fmm(_fmm(prevT, rpy_matrix(j.origin_rpy)), A[i])
+            self.Rc.append([[_snap(x) for x in row] for row in Rc])
+            self.p.append([_snap(sum(prevT[r][k] * j.origin_xyz[k] for k in range(3)))
+                           for r in range(3)])
+            prevT = _transpose(A[i])
+        self.ee = [_snap(x) for x in _fmtv(A[-1], arm.ee_point)]
+        self.gravity = [float(x) for x in arm.gravity]
+        self.links, self.Dv, self.Cr, self.Ia = [], [], [], []
+        for i, j in enumerate(arm.joints):
+            lk = j.link
+            if params is None:
+                m, cx, cy, cz, ixx, iyy, izz, ixy, ixz, iyz = (
+                    lk.mass, *lk.com, *lk.inertia)
+                dv, cr, ia = j.viscous_friction, j.coulomb_friction, j.rotor_inertia
+            else:
+                (m, cx, cy, cz, ixx, iyy, izz, ixy, ixz, iyz, dv, cr, ia) = \
+                    params[13 * i:13 * i + 13]
+            self.Dv.append(dv)
+            self.Cr.append(cr)
+            self.Ia.append(ia)
+            At = _transpose(A[i])
+            c = _mv(At, [cx, cy, cz])                            # COM in the folded frame
+            Ic = _mm(_mm(At, [[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]]), A[i])
+            Ic = [[_snap(x) if _is_num(x) else x for x in row] for row in Ic]
+            c = [_snap(x) if _is_num(x) else x for x in c]
+            h = _vscale(m, c)
+            # Io = Ic + m (|c|^2 E - c c^T)
+            Io = [[_add(Ic[r][k], _mul(m, _sub(_dot(c, c) if r == k else 0.0,
+                                                 _mul(c[r], c[k]))))
+                   for k in range(3)] for r in range(3)]
+            self.links.append(Link(m, h, Io))
+
+    # ------------------------------------------------------------ rotations
+    def rot_up(self, i, x):
+        """E_i x: a vector of frame i in frame i-1 coordinates."""
+        s, c = self.s[i], self.c[i]
+        y = [_sub(_mul(c, x[0]), _mul(s, x[1])), _add(_mul(s, x[0]), _mul(c, x[1])), x[2]]
+        return _mv(self.Rc[i], y)
+
+    def rot_down(self, i, x):
+        """E_i^T x: a vector of frame i-1 in frame i coordinates."""
+        s, c = self.s[i], self.c[i]
+        y = _mtv(self.Rc[i], x)
+        return [_add(_mul(c, y[0]), _mul(s, y[1])), _sub(_mul(c, y[1]), _mul(s, y[0])), y[2]]
+
+    def base_rotations(self):
+        """R_0i (3x3, folded frame i -> base) for every link."""
+        if not hasattr(self, "_R0"):
+            R, out = None, []
+            for i in range(self.n):
+                s, c = self.s[i], self.c[i]
+                Rc = self.Rc[i] if R is None else _mm(R, self.Rc[i])
+                # Rc Rz(q): columns c*Rc[:,0] + s*Rc[:,1], -s*Rc[:,0] + c*Rc[:,1], Rc[:,2]
+                R = [[_add(_mul(c, row[0]), _mul(s, row[1])),
+                      _sub(_mul(c, row[1]), _mul(s, row[0])), row[2]] for row in Rc]
+                out.append(R)
+            self._R0 = out
+        return self._R0
+
+    def origins(self):
+        """Joint origins o_i in the base frame, and the tool point."""
+        R0 = self.base_rotations()
+        o = [list(self.p[0])]
+        for i in range(1, self.n):
+            o.append(_vadd(o[-1], _mv(R0[i - 1], self.p[i])))
+        tool = _vadd(o[-1], _mv(R0[-1], self.ee))
+        return o, tool
+
+    # ------------------------------------------------------------ forward pass
+    def forward(self, qd, qdd, gravity: bool):
+        """Per link (w, dw, v, a): angular velocity/acceleration and the linear velocity and
+        classical acceleration of the frame origin, in the link frame. With `gravity`,
+        a includes the fictitious base acceleration -g. qd or qdd may be None (zero)."""
+        n = self.n
+        z = [0.0, 0.0, 0.0]
+        w, dw, v = z, z, z
+        a = [-g for g in self.gravity] if gravity else z
+        out = []
+        for i in range(n):
+            pi = self.p[i]
+            v_in = _vadd(v, _cross(w, pi))
+            a_in = _vadd(a, _vadd(_cross(dw, pi), _cross(w, _cross(w, pi))))
+            wr = self.rot_down(i, w)
+            qdi = 0.0 if qd is None else qd[i]
+            qddi = 0.0 if qdd is None else qdd[i]
+            w = [wr[0], wr[1], _add(wr[2], qdi)]
+            dwr = self.rot_down(i, dw)
+            # dw_i = E^T dw + (E^T w) x (qd e_z) + qdd e_z
+            dw = [_add(dwr[0], _mul(wr[1], qdi)), _sub(dwr[1], _mul(wr[0], qdi)),
+                  _add(dwr[2], qddi)]
+            v = self.rot_down(i, v_in)
+            a = self.rot_down(i, a_in)
+            out.append((w, dw, v, a))
+        return out
+
+    def tool_motion(self, use_qdd: bool):
+        """Tool point position, velocity and classical acceleration (J qdd + Jdot qd, or
+        Jdot qd without use_qdd), base frame."""
+        fw = self.forward(self.qd, self.qdd if use_qdd else None, gravity=False)
+        R = self.base_rotations()[-1]
+        _, L = self.origins()
+        w, dw, v, a = fw[-1]
+        e = self.ee
+        vt = _mv(R, _vadd(v, _cross(w, e)))
+        at = _mv(R, _vadd(a, _vadd(_cross(dw, e), _cross(w, _cross(w, e)))))
+        return L, vt, at
+
+    # ------------------------------------------------------------ backward pass
+    def bias(self, use_qd: bool, use_qdd: bool, gravity: bool, tool_force=None):
+        """I qdd + c + g - J^T F (terms switched by the flags), N*m."""
+        return self.rnea(self.qd if use_qd else None, self.qdd if use_qdd else None,
+                         gravity, tool_force)
+
+    def rnea(self, qd, qdd, gravity=True, tool_force=None):
+        """I qdd + c + g (gravity=True) - J^T F for a base-frame force F on the tool point,
+        N*m. Rotor inertia enters as Ia qdd. qd, qdd: lists or None (zero)."""
+        fw = self.forward(qd, qdd, gravity)
+        n = self.n
+        f = n_ = None
+        tau = [None] * n
+        for i in reversed(range(n)):
+            lk = self.links[i]
+            w, dw, v, a = fw[i]
+            # force on the link: m a_c = m a + dw x h + w x (w x h)
+            F = _vadd(_vscale(lk.m, a), _vadd(_cross(dw, lk.h), _cross(w, _cross(w, lk.h))))
+            # moment about the origin: Io dw + w x Io w + h x a
+            N = _vadd(_vadd(_mv(lk.Io, dw), _cross(w, _mv(lk.Io, w))), _cross(lk.h, a))
+            if i == n - 1 and tool_force is not None:
+                Fl = _mtv(self.base_rotations()[-1], tool_force)
+                F = _vsub(F, Fl)
+                N = _vsub(N, _cross(self.ee, Fl))
+            if f is not None:
+                fu = self.rot_up(i + 1, f)
+                F = _vadd(F, fu)
+                N = _vadd(N, _vadd(self.rot_up(i + 1, n_), _cross(self.p[i + 1], fu)))
+            f, n_ = F, N
+            qddi = 0.0 if qdd is None else qdd[i]
+            tau[i] = _add(N[2], _mul(self.Ia[i], qddi))
+        return tau
+
+    # ------------------------------------------------------------ composite rigid body
+    def inertia(self):
+        """I(q), n x n nested lists (rotor inertia on the diagonal), kg*m^2."""
+        n = self.n
+        comp = [None] * n
+        for i in reversed(range(n)):
+            lk = self.links[i]
+            m, h, Io = lk.m, list(lk.h), [list(r) for r in lk.Io]
+            if i + 1 < n:
+                cm, ch, cI = comp[i + 1]
+                hr = self.rot_up(i + 1, ch)
+                Ir = self._rot_sym_up(i + 1, cI)
+                pp = self.p[i + 1]
+                m = _add(m, cm)
+                h = _vadd(h, _vadd(hr, _vscale(cm, pp)))
+                # Io += Ir + cm (|p|^2 E - p p^T) + 2 (p . hr) E - p hr^T - hr p^T
+                p2 = _dot(pp, pp)
+                ph = _dot(pp, hr)
+                for r in range(3):
+                    for k in range(r, 3):
+                        t = _sub(_mul(cm, _sub(p2 if r == k else 0.0, _mul(pp[r], pp[k]))),
+                                 _add(_mul(pp[r], hr[k]), _mul(hr[r], pp[k])))
+                        if r == k:
+                            t = _add(t, _mul(2.0, ph))
+                        Io[r][k] = _add(Io[r][k], _add(Ir[r][k], t))
+                        Io[k][r] = Io[r][k]
+            comp[i] = (m, h, Io)
+        H = [[0.0] * n for _ in range(n)]
+        for j in range(n):
+            m, h, Io = comp[j]
+            f = [_mul(-1.0, h[1]), h[0], 0.0]           # e_z x h
+            nn = [Io[0][2], Io[1][2], Io[2][2]]
+            H[j][j] = _add(nn[2], self.Ia[j])
+            for i in range(j - 1, -1, -1):
+                fu = self.rot_up(i + 1, f)
+                nn = _vadd(self.rot_up(i + 1, nn), _cross(self.p[i + 1], fu))
+                f = fu
+                H[i][j] = H[j][i] = nn[2]
+        return H
+
+    def _rot_sym_up(self, i, S):
+        """E_i S E_i^T for a symmetric S (nested lists)."""
+        cols = [self.rot_up(i, [S[0][k], S[1][k], S[2][k]]) for k in range(3)]   # E S
+        ES = [[cols[k][r] for k in range(3)] for r in range(3)]
+        out = [[None] * 3 for _ in range(3)]
+        for r in range(3):
+            row = self.rot_up(i, ES[r])            # (E S E^T)[r, :] = E (E S)[r, :]^T
+            for k in range(3):
+                out[r][k] = row[k]
+        for r in range(3):
+            for k in range(r):
+                out[r][k] = out[k][r]
+        return out
+
+    # ------------------------------------------------------------ energy
+    def energy(self):
+        """(T, V) in J; V = -sum m g . p_com (zero at base height for g along -z)."""
+        qd = self.qd
+        fw = self.forward(qd, None, gravity=False)
+        T = 0.0
+        for i, (w, _, v, _) in enumerate(fw):
+            lk = self.links[i]
+            t = _add(_add(_mul(lk.m, _dot(v, v)), _mul(2.0, _dot(v, _cross(w, lk.h)))),
+                     _dot(w, _mv(lk.Io, w)))
+            t = _add(t, _mul(self.Ia[i], _mul(qd[i], qd[i])))
+            T = _add(T, t)
+        T = _mul(0.5, T)
+        R0 = self.base_rotations()
+        o, _ = self.origins()
+        V = 0.0
+        for i, lk in enumerate(self.links):
+            moment = _vadd(_vscale(lk.m, o[i]), _mv(R0[i], lk.h))
+            V = _sub(V, _dot(self.gravity, moment))
+        return T, V
+
+    # ------------------------------------------------------------ tool Jacobian
+    def jacobian(self):
+        """Positional Jacobian of the tool point, base frame, 3 x n nested lists."""
+        R0 = self.base_rotations()
+        o, L = self.origins()
+        cols = [_cross([R0[k][r][2] for r in range(3)], _vsub(L, o[k])) for k in range(self.n)]
+        return [[cols[k][r] for k in range(self.n)] for r in range(3)]
+
+    def jdot(self):
+        """d/dt J (3 x n nested lists) by forward-mode AD of J along qd."""
+        J = self.jacobian()
+        flat = ca.vertcat(*[ca.SX(x) if _is_num(x) else x for row in J for x in row])
+        d = ca.jtimes(flat, ca.vertcat(*self.q), ca.vertcat(*self.qd))
+        return [[d[r * self.n + k] for k in range(self.n)] for r in range(3)]
