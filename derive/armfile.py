@@ -6,7 +6,9 @@ the parent link's frame (`origin_xyz` in m, `origin_rpy` fixed-axis
 roll-pitch-yaw in rad, the URDF convention) and rotates about `axis`, given in
 the joint frame. The link driven by the joint lives in the joint frame: its
 `com` (m) and its `inertia` tensor about the centre of mass (kg*m^2) are in
-that frame. See README.md, "Arm file schema", for every key.
+that frame. See README.md, "Arm file schema", for every key. An arm file may
+instead name a URDF (`[arm] urdf`, `tip`) and override its friction, rotor
+inertia, encoder counts and torque limits per joint (derive/urdf_import.py).
 
 `load_arm(path)` returns an `Arm` or raises `ArmFileError`, which carries one
 message per problem, each naming the file and the key.
@@ -75,8 +77,10 @@ class Arm:
     damping_max: float                       # lambda_max, units of J
     warnings: tuple = ()                     # plausibility notes (likely unit mistakes)
     source: str = ""                         # file name, for messages and headers
-    sha256: str = ""                         # of the file bytes
+    sha256: str = ""                         # of the file bytes (and of its URDF's, if any)
     raw: dict = field(default_factory=dict, compare=False, repr=False)
+    urdf_source: str = ""                    # the URDF the chain was imported from, if any
+    notes: tuple = field(default=(), compare=False)   # URDF import: merged, locked, renamed
 
     @property
     def n(self) -> int:
@@ -339,11 +343,20 @@ def _plausibility(source, gravity, joints, ee_point):
     return out
 
 
-def load_arm(path: str | Path) -> Arm:
-    """Read and validate an arm file. Raises ArmFileError (never a bare traceback-worthy error)."""
+def load_arm(path: str | Path, tip: str | None = None, name: str | None = None) -> Arm:
+    """Read and validate an arm file, or a URDF (`*.urdf`: the chain root -> `tip`, arm
+    `name` default the robot name; see derive.urdf_import). An arm file with
+    `[arm] urdf = ...` completes that URDF. Raises ArmFileError (never a bare
+    traceback-worthy error)."""
     import hashlib
     path = Path(path)
     source = str(path)
+    if path.suffix.lower() == ".urdf":
+        from .urdf_import import load_urdf_arm
+        return load_urdf_arm(path, tip, name)
+    if tip is not None or name is not None:
+        raise ArmFileError([f"{source}: --tip and --name apply to a URDF input; an arm file "
+                            "names its URDF's tip in [arm] tip and its name in [arm] name"])
     try:
         blob = path.read_bytes()
     except OSError as e:
@@ -354,4 +367,7 @@ def load_arm(path: str | Path) -> Arm:
         raise ArmFileError([f"{source}: not UTF-8 text: {e}"]) from None
     except tomllib.TOMLDecodeError as e:
         raise ArmFileError([f"{source}: TOML syntax error: {e}"]) from None
+    if isinstance(data.get("arm"), dict) and "urdf" in data["arm"]:
+        from .urdf_import import load_overlay_arm
+        return load_overlay_arm(data, blob, source)
     return parse_arm(data, source=source, sha256=hashlib.sha256(blob).hexdigest())
