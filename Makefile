@@ -1,5 +1,5 @@
 # Two commands do the whole set-up on a fresh machine (python3 >= 3.11, gcc, make):
-#   make derive   # venv + install + derive/generate the default arm (or ARM=...)
+#   make derive   # venv + install + derive/generate the default arm (or ARM=..., a URDF with TIP=link)
 #   make test     # venv + install + check-generated + the whole test suite
 PYTHON ?= python3
 VENV   := .venv
@@ -20,10 +20,10 @@ $(STAMP): pyproject.toml
 venv: $(STAMP)
 
 derive: $(STAMP)
-	$(PY) -m derive $(ARM)
+	$(PY) -m derive $(ARM)$(if $(TIP), --tip $(TIP))
 
 derive-symbolic: $(STAMP)
-	$(PY) -m derive --symbolic-params $(ARM)
+	$(PY) -m derive --symbolic-params $(ARM)$(if $(TIP), --tip $(TIP))
 
 check-generated: $(STAMP)
 	$(PY) -m derive --check $(DEFAULT_ARM)

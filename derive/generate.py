@@ -64,7 +64,8 @@ def display_path(path: Path) -> str:
 FINGERPRINT_SOURCES = ("derive/__init__.py", "derive/armfile.py", "derive/trigpoly.py",
                        "derive/kinematics.py", "derive/dynamics.py", "derive/taskspace.py",
                        "derive/expressions.py", "derive/sxconvert.py", "derive/program.py",
-                       "derive/generate.py", "derive/urdf.py", "derive/backends/*.py",
+                       "derive/generate.py", "derive/urdf.py", "derive/urdf_import.py",
+                       "derive/backends/*.py",
                        "templates/python/*.j2", "templates/c/*.j2", "templates/urdf/*.j2",
                        "templates/runtime/*.j2", "runtime/cstep.py", "runtime/faults.py")
 
@@ -231,16 +232,18 @@ def write_atomically(out_dir: Path, files: dict) -> None:
 
 def generate(arm_path: str | Path, out_root: str | Path = ROOT / "generated",
              symbolic: bool = False, force: bool = False, write: bool = True,
-             c_route: str = "printer", replace_other: bool = False) -> Result:
+             c_route: str = "printer", replace_other: bool = False,
+             tip: str | None = None, name: str | None = None) -> Result:
     """Regenerate code for one arm file. Raises ArmFileError or RuntimeError.
 
     c_route: "printer" (default: the SX program printed through templates/c) or
-    "casadi" (CasADi's C code generator behind the same API; see backends.casadi_c)."""
+    "casadi" (CasADi's C code generator behind the same API; see backends.casadi_c).
+    tip, name: for a URDF arm_path (see derive.urdf_import)."""
     if c_route not in C_ROUTES:
         raise ValueError(f"c_route must be one of {C_ROUTES}, got {c_route!r}")
     timings: dict = {}
     t = time.perf_counter()
-    arm = load_arm(arm_path)
+    arm = load_arm(arm_path, tip=tip, name=name)
     arm_file = display_path(Path(arm_path))
     module = module_name(arm, symbolic)
     out_dir = Path(out_root) / module
@@ -272,7 +275,7 @@ def generate(arm_path: str | Path, out_root: str | Path = ROOT / "generated",
         t = time.perf_counter()
         write_atomically(out_dir, files)
         timings["write"] = time.perf_counter() - t
-    notes = []
+    notes = list(arm.notes)
     missing = [j.name for j in arm.joints if not j.encoder_counts_per_rev]
     if symbolic:
         notes.append("no C control step for a symbolic-parameter build")
