@@ -30,6 +30,11 @@ def main(argv=None) -> int:
     ap.add_argument("--c-route", choices=("printer", "casadi"), default="printer",
                     help="C code route: our SX printer (default, fastest) or CasADi's "
                          "C code generator behind the same API")
+    ap.add_argument("--formulation", choices=("auto", "closed", "recursive"), default="auto",
+                    help="model formulation: auto (default; per function the cheaper of the "
+                         "two by op count, the closed form only where its geometry and term "
+                         "budget allow), closed (trigonometric-polynomial Lagrange) or "
+                         "recursive (Newton-Euler, linear in the number of joints)")
     ap.add_argument("--force", action="store_true", help="regenerate even if up to date")
     ap.add_argument("--replace", action="store_true",
                     help="overwrite generated/<name>/ even if another arm file generated it")
@@ -47,7 +52,8 @@ def main(argv=None) -> int:
         res = generate(args.arm, out_root=out, symbolic=args.symbolic_params,
                        force=args.force or args.check, write=not args.check,
                        c_route=args.c_route, replace_other=args.replace,
-                       tip=args.tip, name=args.name)
+                       tip=args.tip, name=args.name, formulation=args.formulation,
+                       progress=None if args.quiet else _progress)
     except ArmFileError as e:
         for line in e.problems:
             print(f"error: {line}", file=sys.stderr)
@@ -88,6 +94,10 @@ def main(argv=None) -> int:
             for note in res.notes:
                 print(f"derive: note: {note}")
     return 0
+
+
+def _progress(line: str) -> None:
+    print(f"derive: {line}", file=sys.stderr, flush=True)
 
 
 def _write_arm(args) -> int:

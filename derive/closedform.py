@@ -81,7 +81,7 @@ class ClosedForm:
     def energy(self):
         return self.conv(self.model.kinetic), self.conv(self.model.potential)
 
-    def tool_motion(self, use_qdd: bool):
+    def tool_motion(self, use_qdd: bool, gravity_pass: bool = False):
         v = _mv(self._J, self.qd)
         a = list(self._Jdqd)
         if use_qdd:

@@ -25,8 +25,9 @@ from .trigpoly import TrigRing
 # once its entries hold more monomials than this. The paper's arm needs 14, the UR5 537;
 # general geometry grows combinatorially (thousands at 3 joints with skew axes). The
 # check counts terms, not seconds, so the decision (and the generated code) is the same
-# on every machine.
-MAX_INERTIA_TERMS = 3000
+# on every machine. At 1000, no random right-angle arm of 5 to 12 joints that passes the
+# geometry gate spends more than 2.6 s in the closed form before it is kept or stopped.
+MAX_INERTIA_TERMS = 1000
 
 
 class ClosedFormTooLarge(Exception):

@@ -197,10 +197,11 @@ class ExpressionSet:
         self._spaces[name] = out
         return out
 
-    def task(self, name: str, use_qdd: bool = True):
+    def task(self, name: str, use_qdd: bool = True, gravity_pass: bool = False):
         """(X, Xd, Xdd, D) of the tool in a task space; D (3x3, None for cartesian) maps a
-        task force f to the base-frame tool force D^T f."""
-        L, v, acc = self.f.tool_motion(use_qdd)
+        task force f to the base-frame tool force D^T f. `gravity_pass`: share the forward
+        pass of the inverse dynamics (for eq. 8)."""
+        L, v, acc = self.f.tool_motion(use_qdd, gravity_pass)
         tm = self.space(name)
         if tm is None:
             return L, v, acc, None
@@ -295,7 +296,7 @@ class ExpressionSet:
 
         for sname in m.task_spaces:
             angular = ANGULAR_COMPONENTS[sname]
-            L, Xd, Xdd, D = self.task(sname)
+            L, Xd, Xdd, D = self.task(sname, gravity_pass=True)
             J = self.task_jacobian(sname)
             add(f"fk_{sname}", f"Task coordinates X = L(q), {sname}.", ["q"], [("X", L, "X")])
             add(f"jacobian_{sname}", f"Jacobian J = dL/dq, {sname}, 3 x n row-major.", ["q"],

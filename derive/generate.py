@@ -79,11 +79,20 @@ def generator_fingerprint() -> str:
     return h.hexdigest()
 
 
-def input_fingerprint(arm: Arm, symbolic: bool, c_route: str = "printer") -> str:
+def options(symbolic: bool, c_route: str = "printer", formulation: str = "auto") -> dict:
+    """The generation options as recorded in the manifest (defaults other than
+    `symbolic` left out, so older manifests keep their fingerprint)."""
+    opts = {"symbolic": symbolic}
+    if c_route != "printer":
+        opts["c_route"] = c_route
+    if formulation != "auto":
+        opts["formulation"] = formulation
+    return opts
+
+
+def input_fingerprint(arm: Arm, opts: dict) -> str:
     h = hashlib.sha256()
     h.update(arm.sha256.encode())
-    opts = {"symbolic": symbolic} if c_route == "printer" else {"symbolic": symbolic,
-                                                                  "c_route": c_route}
     h.update(json.dumps(opts, sort_keys=True).encode())
     h.update(generator_fingerprint().encode())
     return h.hexdigest()
@@ -109,27 +118,110 @@ def up_to_date(out_dir: Path, fingerprint: str) -> bool:
 C_ROUTES = ("printer", "casadi")
 
 
+FORMULATIONS = ("auto", "closed", "recursive")
+
+
+class _Stage:
+    """Times one stage into `timings`; when it runs for more than a second, `progress`
+    (a callable taking a line, or None) hears that it started and how long it took."""
+
+    def __init__(self, name: str, timings: dict, progress=None):
+        self.name, self.timings, self.progress = name, timings, progress
+        self.timer = None
+        self.announced = False
+
+    def _announce(self):
+        self.announced = True
+        self.progress(f"{self.name} ...")
+
+    def __enter__(self):
+        self.t0 = time.perf_counter()
+        if self.progress is not None:
+            import threading
+            self.timer = threading.Timer(1.0, self._announce)
+            self.timer.daemon = True
+            self.timer.start()
+        return self
+
+    def __exit__(self, *exc):
+        dt = time.perf_counter() - self.t0
+        self.timings[self.name] = self.timings.get(self.name, 0.0) + dt
+        if self.timer is not None:
+            self.timer.cancel()
+            if self.announced and exc[0] is None:
+                self.progress(f"{self.name} done in {dt:.1f} s")
+        return False
+
+
+def build_programs(arm: Arm, symbolic: bool, formulation: str, timings: dict,
+                   progress=None, notes: list | None = None):
+    """Lowered programs of every generated function, each from the formulation that
+    costs fewer operations (`auto`; ties go to the closed form), or from the one asked
+    for. Returns (programs, ops by formulation: {function: {formulation: n_ops}}, params).
+
+    `auto` only tries the closed form when its geometry gate (dynamics.closed_form_outlook)
+    passes and stops it at dynamics.MAX_INERTIA_TERMS; both decisions count terms and
+    axes, never seconds, so the choice is the same on every machine."""
+    from .dynamics import MAX_INERTIA_TERMS, ClosedFormTooLarge, closed_form_outlook, \
+        derive_model
+    from .expressions import ExpressionSet
+    from .program import lower
+
+    if formulation not in FORMULATIONS:
+        raise ValueError(f"formulation must be one of {FORMULATIONS}, got {formulation!r}")
+    notes = notes if notes is not None else []
+    candidates = {}
+    if formulation in ("auto", "closed"):
+        why = closed_form_outlook(arm) if formulation == "auto" else None
+        if why is not None:
+            notes.append(f"closed form not tried: {why}; using the recursive formulation")
+        else:
+            try:
+                with _Stage("model (closed form)", timings, progress):
+                    model = derive_model(arm, symbolic=symbolic,
+                                         max_terms=MAX_INERTIA_TERMS
+                                         if formulation == "auto" else None)
+                    fns = ExpressionSet(arm, "closed", symbolic, model=model).functions()
+                with _Stage("cse (closed form)", timings, progress):
+                    candidates["closed"] = [lower(f) for f in fns]
+            except ClosedFormTooLarge as e:
+                notes.append(f"closed form stopped: {e}; using the recursive formulation")
+    if formulation in ("auto", "recursive"):
+        with _Stage("model (recursive)", timings, progress):
+            es = ExpressionSet(arm, "recursive", symbolic)
+            fns = es.functions()
+        with _Stage("cse (recursive)", timings, progress):
+            candidates["recursive"] = [lower(f) for f in fns]
+    names = [p.fn.name for p in next(iter(candidates.values()))]
+    by_name = {k: {p.fn.name: p for p in progs} for k, progs in candidates.items()}
+    chosen, table = [], {}
+    for name in names:
+        opts = [(by_name[k][name].n_ops, i, k) for i, k in enumerate(("closed", "recursive"))
+                if k in by_name]
+        _, _, best = min(opts)
+        prog = by_name[best][name]
+        prog.formulation = best
+        chosen.append(prog)
+        table[name] = {k: by_name[k][name].n_ops for _, _, k in opts}
+    from .expressions import parameter_table
+    return chosen, table, parameter_table(arm, symbolic)
+
+
 def render(arm: Arm, arm_file: str, symbolic: bool, timings: dict,
-           c_route: str = "printer") -> tuple[dict, dict]:
+           c_route: str = "printer", formulation: str = "auto", progress=None,
+           notes: list | None = None) -> tuple[dict, dict]:
     """Derive and render all files in memory. Returns (files, op counts)."""
     import jinja2
 
     from .backends.c import CBackend
     from .backends.python import PythonBackend
-    from .dynamics import derive_model
-    from .expressions import ExpressionSet
-    from .program import lower
     from .urdf import urdf_text
 
-    t = time.perf_counter()
-    model = derive_model(arm, symbolic=symbolic)
-    es = ExpressionSet(model)
-    fns = es.functions()
-    timings["model"] = time.perf_counter() - t
-
-    t = time.perf_counter()
-    progs = [lower(f) for f in fns]
-    timings["cse"] = time.perf_counter() - t
+    progs, op_table, (param_names, param_values) = build_programs(
+        arm, symbolic, formulation, timings, progress, notes)
+    formulations = sorted({k for v in op_table.values() for k in v})
+    for p in progs:
+        p.alternatives = op_table[p.fn.name]
 
     t = time.perf_counter()
     env = jinja2.Environment(loader=jinja2.FileSystemLoader(str(TEMPLATES)),
@@ -138,8 +230,9 @@ def render(arm: Arm, arm_file: str, symbolic: bool, timings: dict,
     module = module_name(arm, symbolic)
     common = {"generator": GENERATOR_NAME, "version": GENERATOR_VERSION, "arm": arm,
               "arm_file": arm_file, "n": arm.n, "symbolic": symbolic, "module": module,
-              "param_names": model.params, "param_values": model.param_values,
-              "total_ops": sum(p.n_ops for p in progs)}
+              "param_names": param_names, "param_values": param_values,
+              "total_ops": sum(p.n_ops for p in progs), "formulation": formulation,
+              "formulations": formulations}
     files = {}
     py = PythonBackend()
     pyfns = [py.function_context(p) for p in progs]
@@ -173,7 +266,6 @@ def render(arm: Arm, arm_file: str, symbolic: bool, timings: dict,
 
 def check_files(files: dict, module: str, timings: dict) -> None:
     """Compile-check the rendered code; raise RuntimeError with the compiler's words."""
-    t = time.perf_counter()
     compile(files[f"{module}.py"], f"{module}.py", "exec")
     cc = shutil.which(os.environ.get("CC", "gcc")) or shutil.which("cc")
     if cc:
@@ -186,16 +278,14 @@ def check_files(files: dict, module: str, timings: dict) -> None:
                                    cwd=d, capture_output=True, text=True)
                 if r.returncode != 0:
                     raise RuntimeError(f"generated {src} does not compile cleanly:\n{r.stderr}")
-    timings["compile_check"] = time.perf_counter() - t
 
 
-def manifest_text(arm: Arm, arm_file: str, module: str, symbolic: bool, fingerprint: str,
-                  files: dict, ops: dict, c_route: str = "printer") -> str:
+def manifest_text(arm: Arm, arm_file: str, module: str, opts: dict, fingerprint: str,
+                  files: dict, ops: dict) -> str:
     data = {
         "generator": GENERATOR_NAME, "version": GENERATOR_VERSION, "module": module,
         "arm": arm.name, "arm_file": arm_file, "arm_sha256": arm.sha256,
-        "options": ({"symbolic": symbolic} if c_route == "printer"
-                    else {"symbolic": symbolic, "c_route": c_route}),
+        "options": opts,
         "fingerprint": fingerprint,
         "ops": ops, "files": {k: hashlib.sha256(v.encode()).hexdigest()
                               for k, v in sorted(files.items())},
@@ -233,21 +323,28 @@ def write_atomically(out_dir: Path, files: dict) -> None:
 def generate(arm_path: str | Path, out_root: str | Path = ROOT / "generated",
              symbolic: bool = False, force: bool = False, write: bool = True,
              c_route: str = "printer", replace_other: bool = False,
-             tip: str | None = None, name: str | None = None) -> Result:
+             tip: str | None = None, name: str | None = None,
+             formulation: str = "auto", progress=None) -> Result:
     """Regenerate code for one arm file. Raises ArmFileError or RuntimeError.
 
     c_route: "printer" (default: the SX program printed through templates/c) or
     "casadi" (CasADi's C code generator behind the same API; see backends.casadi_c).
-    tip, name: for a URDF arm_path (see derive.urdf_import)."""
+    tip, name: for a URDF arm_path (see derive.urdf_import).
+    formulation: "auto" (default: per function the cheaper of the closed form and the
+    recursive formulation), "closed" or "recursive" (see build_programs).
+    progress: a callable taking one line, told of stages that run longer than a second."""
     if c_route not in C_ROUTES:
         raise ValueError(f"c_route must be one of {C_ROUTES}, got {c_route!r}")
+    if formulation not in FORMULATIONS:
+        raise ValueError(f"formulation must be one of {FORMULATIONS}, got {formulation!r}")
     timings: dict = {}
     t = time.perf_counter()
     arm = load_arm(arm_path, tip=tip, name=name)
     arm_file = display_path(Path(arm_path))
     module = module_name(arm, symbolic)
     out_dir = Path(out_root) / module
-    fingerprint = input_fingerprint(arm, symbolic, c_route)
+    opts = options(symbolic, c_route, formulation)
+    fingerprint = input_fingerprint(arm, opts)
     timings["load"] = time.perf_counter() - t
     if write and not replace_other:
         try:
@@ -267,15 +364,16 @@ def generate(arm_path: str | Path, out_root: str | Path = ROOT / "generated",
                 "--replace to overwrite it")
     if write and not force and up_to_date(out_dir, fingerprint):
         return Result(module, out_dir, True, timings=timings, warnings=arm.warnings)
-    files, ops = render(arm, arm_file, symbolic, timings, c_route)
-    check_files(files, module, timings)
-    files["manifest.json"] = manifest_text(arm, arm_file, module, symbolic, fingerprint,
-                                           files, ops, c_route)
+    notes = list(arm.notes)
+    files, ops = render(arm, arm_file, symbolic, timings, c_route, formulation, progress, notes)
+    with _Stage("compile check", timings, progress):
+        check_files(files, module, timings)
+    files["manifest.json"] = manifest_text(arm, arm_file, module, opts, fingerprint,
+                                           files, ops)
     if write:
         t = time.perf_counter()
         write_atomically(out_dir, files)
         timings["write"] = time.perf_counter() - t
-    notes = list(arm.notes)
     missing = [j.name for j in arm.joints if not j.encoder_counts_per_rev]
     if symbolic:
         notes.append("no C control step for a symbolic-parameter build")

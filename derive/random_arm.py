@@ -30,17 +30,30 @@ def _inertia(rng, mass: float) -> dict:
             "ixy": float(Ic[0, 1]), "ixz": float(Ic[0, 2]), "iyz": float(Ic[1, 2])}
 
 
+_AXES = ([1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0],
+         [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0])
+
+
 def random_arm_data(rng: np.random.Generator, n: int, name: str | None = None,
-                    coulomb_model: str | None = None) -> dict:
-    """An arm-file dict for an n-joint random arm (SI units)."""
+                    coulomb_model: str | None = None, right_angles: bool = False) -> dict:
+    """An arm-file dict for an n-joint random arm (SI units).
+
+    right_angles: axes along +-x, +-y, +-z and origin_rpy in multiples of pi/2 (industrial
+    arms such as the UR5 and the Panda), with everything else still random."""
     joints = []
     for i in range(n):
         mass = float(rng.uniform(0.5, 6.0))
+        if right_angles:
+            rpy = [float(x) for x in rng.integers(-2, 3, 3) * (math.pi / 2)]
+            axis = list(_AXES[int(rng.integers(6))])
+        else:
+            rpy = [float(x) for x in rng.uniform(-math.pi, math.pi, 3)]
+            axis = _unit(rng)
         joints.append({
             "name": f"j{i}",
             "origin_xyz": [float(x) for x in rng.uniform(-0.3, 0.3, 3)],
-            "origin_rpy": [float(x) for x in rng.uniform(-math.pi, math.pi, 3)],
-            "axis": _unit(rng),
+            "origin_rpy": rpy,
+            "axis": axis,
             "viscous_friction": float(rng.uniform(0.0, 2.0)),
             "coulomb_friction": float(rng.uniform(0.0, 1.0)),
             "rotor_inertia": float(rng.uniform(0.0, 0.05)),

@@ -179,6 +179,7 @@ class Recursive:
     """
 
     name = "recursive"
+    vector_chain = True     # tool quantities rotated joint by joint, not by R_0n
 
     def __init__(self, arm, q, qd, qdd, params=None):
         self.arm = arm
@@ -285,17 +286,42 @@ class Recursive:
             out.append((w, dw, v, a))
         return out
 
-    def tool_motion(self, use_qdd: bool):
+    def tool_motion(self, use_qdd: bool, gravity_pass: bool = False):
         """Tool point position, velocity and classical acceleration (J qdd + Jdot qd, or
-        Jdot qd without use_qdd), base frame."""
-        fw = self.forward(self.qd, self.qdd if use_qdd else None, gravity=False)
-        R = self.base_rotations()[-1]
-        _, L = self.origins()
+        Jdot qd without use_qdd), base frame. With `gravity_pass` the acceleration is
+        taken from the forward pass that includes -g (the one RNEA uses) and g is added
+        back in the base frame, so eq. 8 runs one forward pass, not two."""
+        fw = self.forward(self.qd, self.qdd if use_qdd else None, gravity=gravity_pass)
         w, dw, v, a = fw[-1]
         e = self.ee
-        vt = _mv(R, _vadd(v, _cross(w, e)))
-        at = _mv(R, _vadd(a, _vadd(_cross(dw, e), _cross(w, _cross(w, e)))))
+        vl = _vadd(v, _cross(w, e))
+        al = _vadd(a, _vadd(_cross(dw, e), _cross(w, _cross(w, e))))
+        if self.vector_chain:
+            L, vt, at = self.to_base(self.ee, True), self.to_base(vl), self.to_base(al)
+        else:
+            R = self.base_rotations()[-1]
+            _, L = self.origins()
+            vt, at = _mv(R, vl), _mv(R, al)
+        if gravity_pass:
+            at = _vadd(at, self.gravity)
         return L, vt, at
+
+    def to_base(self, x, point: bool = False):
+        """A vector (or, with `point`, a point) of the last link frame in base coordinates,
+        rotated up joint by joint: x <- p_i + E_i x (points) or E_i x (vectors)."""
+        for i in reversed(range(self.n)):
+            x = self.rot_up(i, x)
+            if point:
+                x = _vadd(x, self.p[i])
+        return x
+
+    def to_tool(self, F):
+        """A base-frame vector in last-link coordinates (E_{n-1}^T ... E_0^T F)."""
+        if not self.vector_chain:
+            return _mtv(self.base_rotations()[-1], F)
+        for i in range(self.n):
+            F = self.rot_down(i, F)
+        return F
 
     # ------------------------------------------------------------ backward pass
     def bias(self, use_qd: bool, use_qdd: bool, gravity: bool, tool_force=None):
@@ -318,7 +344,7 @@ class Recursive:
             # moment about the origin: Io dw + w x Io w + h x a
             N = _vadd(_vadd(_mv(lk.Io, dw), _cross(w, _mv(lk.Io, w))), _cross(lk.h, a))
             if i == n - 1 and tool_force is not None:
-                Fl = _mtv(self.base_rotations()[-1], tool_force)
+                Fl = self.to_tool(tool_force)
                 F = _vsub(F, Fl)
                 N = _vsub(N, _cross(self.ee, Fl))
             if f is not None:
@@ -371,17 +397,26 @@ class Recursive:
         return H
 
     def _rot_sym_up(self, i, S):
-        """E_i S E_i^T for a symmetric S (nested lists)."""
-        cols = [self.rot_up(i, [S[0][k], S[1][k], S[2][k]]) for k in range(3)]   # E S
-        ES = [[cols[k][r] for k in range(3)] for r in range(3)]
+        """E_i S E_i^T for a symmetric S (nested lists): Rz(q) S Rz(q)^T by the double
+        angle (xx, xy, yy turn by 2q: 6 products instead of 16), then the constant Rc."""
+        s, c = self.s[i], self.c[i]
+        s2 = _mul(2.0, _mul(s, c))
+        c2 = _sub(_mul(c, c), _mul(s, s))
+        a = _mul(0.5, _add(S[0][0], S[1][1]))
+        d = _mul(0.5, _sub(S[0][0], S[1][1]))
+        b = S[0][1]
+        xx = _add(a, _sub(_mul(d, c2), _mul(b, s2)))
+        yy = _sub(_add(S[0][0], S[1][1]), xx)
+        xy = _add(_mul(d, s2), _mul(b, c2))
+        xz = _sub(_mul(c, S[0][2]), _mul(s, S[1][2]))
+        yz = _add(_mul(s, S[0][2]), _mul(c, S[1][2]))
+        T = [[xx, xy, xz], [xy, yy, yz], [xz, yz, S[2][2]]]
+        Rc = self.Rc[i]
+        RT = [_mv(Rc, [T[0][k], T[1][k], T[2][k]]) for k in range(3)]     # columns of Rc T
         out = [[None] * 3 for _ in range(3)]
         for r in range(3):
-            row = self.rot_up(i, ES[r])            # (E S E^T)[r, :] = E (E S)[r, :]^T
-            for k in range(3):
-                out[r][k] = row[k]
-        for r in range(3):
-            for k in range(r):
-                out[r][k] = out[k][r]
+            for k in range(r, 3):
+                out[r][k] = out[k][r] = _dot(Rc[k], [RT[m][r] for m in range(3)])
         return out
 
     # ------------------------------------------------------------ energy
