@@ -10,8 +10,9 @@ linearly with the number of joints, as customised symbolic Newton-Euler generato
   origin and the tool point are re-expressed in that "folded" frame once, at generation
   time. The joint rotation is then Rz(q_i): 4 products per vector, and the constant
   parent->joint rotation Rc_i = A_{i-1}^T Rpy_i A_i is a plain float matrix in which
-  entries within 1e-11 of 0 or +-1 are snapped (URDF's pi/2 written with 12 digits gives
-  cos = 5e-12) so that signed permutations cost nothing.
+  entries within 1e-14 of 0 or +-1 (the rounding of cos(pi/2) = 6e-17 and its products)
+  are snapped, so that signed permutations cost nothing. Nothing larger is snapped: a
+  URDF that writes pi/2 as 1.57079632679 (cos = 5e-12) keeps that geometry exactly.
 * Constants are Python floats and every product or sum goes through `_mul`/`_add`, which
   fold constants and never multiply by 0 or +-1.
 * sin/cos of each joint angle appear once (CasADi's CSE merges them; the C printer then
@@ -37,7 +38,7 @@ import casadi as ca
 
 from .kinematics import rpy_matrix
 
-SNAP = 1e-11
+SNAP = 1e-14
 
 
 # ------------------------------------------------------------ scalar algebra with folding

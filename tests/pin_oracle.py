@@ -49,7 +49,7 @@ class PinOracle:
         return self.Dv * qd + coul, coul
 
     def inertia(self, q):
-        M = pin.crba(self.model, self.data, q).copy()
+        M = np.asarray(pin.crba(self.model, self.data, q)).reshape(self.n, self.n).copy()
         return np.triu(M) + np.triu(M, 1).T
 
     def tool(self, q, qd, qdd):
@@ -60,10 +60,11 @@ class PinOracle:
         L = d.oMf[f].translation.copy()
         v = pin.getFrameVelocity(m, d, f, LWA).linear.copy()
         a = pin.getFrameClassicalAcceleration(m, d, f, LWA).linear.copy()
-        J = pin.computeFrameJacobian(m, d, q, f, LWA)[:3].copy()
+        J = np.asarray(pin.computeFrameJacobian(m, d, q, f, LWA)).reshape(6, self.n)[:3].copy()
         pin.computeJointJacobiansTimeVariation(m, d, q, qd)
         pin.updateFramePlacements(m, d)
-        Jd = pin.getFrameJacobianTimeVariation(m, d, f, LWA)[:3].copy()   # d/dt J_LWA
+        Jd = np.asarray(pin.getFrameJacobianTimeVariation(m, d, f, LWA)).reshape(
+            6, self.n)[:3].copy()                                     # d/dt J_LWA
         return L, v, a, J, Jd
 
     def cyl_map(self, P, V):
@@ -137,15 +138,42 @@ class PinOracle:
             f = M @ (Xdd - args["Xdd0"]) + B @ (Xd - args["Xd0"]) + K @ e
             return [pin.rnea(m, d, q, qd, qdd) + fr - J.T @ f]
         if base == "force_estimate":
-            text = pin.rnea(m, d, q, qd, qdd) + fr - args["tau"]
-            n = self.n
-            G = J @ J.T if n >= 3 else J.T @ J
-            w = math.sqrt(max(np.linalg.det(G), 0.0))
-            w0, lmax = self.arm.manipulability_threshold, self.arm.damping_max
-            lam2 = lmax ** 2 * max(0.0, 1.0 - w / w0) ** 2 if w0 > 0 else 0.0
-            Gd = G + lam2 * np.eye(len(G))
-            Fe = np.linalg.solve(Gd, J @ text) if n >= 3 else J @ np.linalg.solve(Gd, text)
-            return [Fe, np.array([1.0 if w < w0 else 0.0, w])]
+            Gd, rhs, J, w = self._force_system(space, args, J, fr)
+            sol = np.linalg.solve(Gd, rhs)
+            Fe = sol if self.n >= 3 else J @ sol
+            return [Fe, np.array([1.0 if w < self.arm.manipulability_threshold else 0.0, w])]
         if base == "forward_dynamics":
             return [pin.aba(m, d, q, qd, args["tau"] + J.T @ args["Fe"] - fr)]
         raise KeyError(name)
+
+    def _force_system(self, space, args, J, fr):
+        """The damped normal equations of the force estimate: (Gd, rhs, J, w)."""
+        m, d = self.model, self.data
+        text = pin.rnea(m, d, args["q"], args["qd"], args["qdd"]) + fr - args["tau"]
+        G = J @ J.T if self.n >= 3 else J.T @ J
+        w = math.sqrt(max(np.linalg.det(G), 0.0))
+        w0, lmax = self.arm.manipulability_threshold, self.arm.damping_max
+        lam2 = lmax ** 2 * max(0.0, 1.0 - w / w0) ** 2 if w0 > 0 else 0.0
+        Gd = G + lam2 * np.eye(len(G))
+        return Gd, (J @ text if self.n >= 3 else text), J, w
+
+    def _force_inputs(self, name, args):
+        space = "cylindrical" if name.endswith("_cylindrical") else "cartesian"
+        J = self.task(space, args["q"], args["qd"], args["qdd"])[3]
+        return self._force_system(space, args, J, self.friction(args["qd"])[0])
+
+    def force_conditioning(self, name, args) -> float:
+        """Condition number of the damped normal matrix of a force estimate."""
+        return float(np.linalg.cond(self._force_inputs(name, args)[0]))
+
+    def force_residual(self, name, args, Fe) -> float:
+        """Scaled residual of a force estimate `Fe` in the damped normal equations
+        (n >= 3: Gd Fe = J tau_ext); for n < 3, Fe must lie in range(J) with
+        Gd x = tau_ext for Fe = J x (checked through the least-squares x)."""
+        Gd, rhs, J, _ = self._force_inputs(name, args)
+        if self.n >= 3:
+            r = Gd @ Fe - rhs
+        else:
+            x = np.linalg.lstsq(J, Fe, rcond=None)[0]
+            r = Gd @ x - rhs
+        return float(np.max(np.abs(r)) / (1.0 + np.max(np.abs(rhs))))

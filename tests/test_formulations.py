@@ -1,0 +1,231 @@
+"""Both formulations (closed form and recursive Newton-Euler) against Pinocchio.
+
+Every generated function, in Python and in C (compiled with the strict flags), is checked
+at 500 random states per arm against tests/pin_oracle.py, to 1e-9 scaled
+(|ours - pin| / (1 + |pin|)):
+
+* random arms with general geometry (derive.random_arm: arbitrary unit axes, all three
+  origin_rpy angles, off-axis COMs, full inertia tensors, rotor inertia, both Coulomb
+  models, non-default gravity), n = 1..7, recursive formulation;
+* the closed form on the random arms it can expand: general geometry for n = 1, 2 and
+  right-angle geometry (axes and rpy on multiples of pi/2) for n = 3..5;
+* the UR5 and the Panda imported from their URDFs (`auto`, so a mix of both
+  formulations), with Pinocchio on the ORIGINAL URDF (Panda fingers locked at 0);
+* closed form and recursive formulation agree with each other on both example arms.
+
+Pinocchio is imported unconditionally: without it these tests fail, they never skip.
+"""
+from __future__ import annotations
+
+import ctypes
+import zlib
+
+import casadi as ca
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from conftest import CFunction, compile_shared, import_by_path, parse_header
+from derive.armfile import load_arm
+from derive.expressions import ExpressionSet
+from derive.generate import ROOT, generate
+from derive.random_arm import random_arm
+from derive.urdf_import import resolved_arm_text
+from pin_oracle import PinOracle, model_from_arm_urdf
+
+N_STATES = 500
+TOL = 1e-9
+ROBOTS = ROOT / "tests" / "data" / "robots"
+
+# case id -> (builder, formulation)
+CASES = {f"recursive_general_{n}": (("general", n), "recursive") for n in range(1, 8)}
+CASES.update({f"closed_general_{n}": (("general", n), "closed") for n in (1, 2)})
+CASES.update({f"closed_right_{n}": (("right", n), "closed") for n in (3, 4, 5)})
+CASES.update({"ur5c": (("urdf", "ur5"), "closed"), "ur5": (("urdf", "ur5"), "auto"), "panda": (("urdf", "panda"), "auto")})
+URDFS = {"ur5": (ROBOTS / "ur5_robot.urdf", "tool0", ()),
+         "panda": (ROBOTS / "panda.urdf", "panda_hand_tcp",
+                   ("panda_finger_joint1", "panda_finger_joint2"))}
+
+
+def _random(kind: str, n: int):
+    right = kind == "right"
+    return random_arm(np.random.default_rng(7000 + 10 * n + right), n,
+                      name=f"{kind}{n}", right_angles=right)
+
+
+class Built:
+    """Generated code of one case, loaded in Python and C, with its Pinocchio oracle."""
+
+    def __init__(self, case: str, root):
+        (kind, arg), formulation = CASES[case]
+        root.mkdir(parents=True, exist_ok=True)
+        if kind == "urdf":
+            path, tip, locked = URDFS[arg]
+            arm = load_arm(path, tip=tip)
+            res = generate(path, out_root=root, tip=tip, formulation=formulation, force=True)
+            model = pin.buildModelFromUrdf(str(path))
+            if locked:
+                model = pin.buildReducedModel(model, [model.getJointId(j) for j in locked],
+                                              pin.neutral(model))
+            model.armature = np.array([j.rotor_inertia for j in arm.joints])
+            model.gravity.linear = np.array(arm.gravity)
+            fid = model.getFrameId(tip)
+        else:
+            arm = _random(kind, arg)
+            path = root / f"{arm.name}.toml"
+            path.write_text(resolved_arm_text(arm))
+            arm = load_arm(path)
+            res = generate(path, out_root=root, formulation=formulation, force=True)
+            model, fid = model_from_arm_urdf(res.files[f"{arm.name}.urdf"], arm)
+        self.arm, self.res = arm, res
+        self.oracle = PinOracle(model, fid, arm)
+        out = res.out_dir
+        self.py = import_by_path(f"_form_{case}", out / f"{res.module}.py")
+        lib = root / f"lib{res.module}.so"
+        r = compile_shared(out / f"{res.module}.c", lib)
+        assert r.returncode == 0, f"generated C does not compile cleanly:\n{r.stderr}"
+        self.lib = ctypes.CDLL(str(lib))
+        self.sigs = parse_header((out / f"{res.module}.h").read_text(), res.module)
+        self.c = {k: CFunction(self.lib, res.module, s) for k, s in self.sigs.items()}
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory):
+    cache = {}
+    root = tmp_path_factory.mktemp("formulations")
+
+    def get(case):
+        if case not in cache:
+            cache[case] = Built(case, root / case)
+        return cache[case]
+    return get
+
+
+def _spd(rng, lo, hi):
+    A = rng.normal(size=(3, 3))
+    return (A @ A.T * (hi - lo) / 3 + lo * np.eye(3)).ravel()
+
+
+def _inputs(rng, sig, n, N):
+    gen = {"q": lambda: rng.uniform(-np.pi, np.pi, n), "qd": lambda: rng.uniform(-2, 2, n),
+           "qdd": lambda: rng.uniform(-5, 5, n), "tau": lambda: rng.uniform(-20, 20, n),
+           "X0": lambda: rng.normal(0, 0.3, 3), "Xd0": lambda: rng.normal(0, 0.5, 3),
+           "Xdd0": lambda: rng.normal(0, 2, 3), "M": lambda: _spd(rng, 0.5, 3),
+           "B": lambda: _spd(rng, 5, 50), "K": lambda: _spd(rng, 50, 800),
+           "Fe": lambda: rng.normal(0, 10, 3)}
+    return {name: np.array([gen[name]() for _ in range(N)]) for name, _ in sig.inputs}
+
+
+def _close(got, want, what, scale=None):
+    """Scaled difference <= TOL (times `scale`, per state, when given)."""
+    got, want = np.asarray(got, dtype=float), np.asarray(want, dtype=float)
+    err = np.abs(got - want) / (1.0 + np.abs(want))
+    if scale is not None:
+        err = err / scale.reshape((-1,) + (1,) * (err.ndim - 1))
+    worst = np.unravel_index(np.argmax(err), err.shape)
+    assert err.max() <= TOL, (f"{what}: max scaled difference {err.max():.3g} at state "
+                              f"{worst[0]} (got {got[worst]!r}, Pinocchio {want[worst]!r})")
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_every_function_matches_pinocchio(built, case):
+    b = built(case)
+    n = b.arm.n
+    rng = np.random.default_rng(zlib.crc32(case.encode()))
+    assert set(b.sigs) >= {"inertia", "impedance_torque_cartesian", "forward_dynamics"}
+    for name, sig in sorted(b.sigs.items()):
+        ins = _inputs(rng, sig, n, N_STATES)
+        want = [np.array([b.oracle.call(name, {k: v[i] for k, v in ins.items()})[o]
+                          for i in range(N_STATES)]) for o in range(len(sig.outputs))]
+        got_c = b.c[name].batch(ins)
+        fn = getattr(b.py, name)
+        lists = [ins[k].tolist() for k, _ in sig.inputs]
+        got_py = [fn(*[lst[i] for lst in lists]) for i in range(N_STATES)]
+        if len(sig.outputs) == 1:
+            got_py = [got_py]
+        else:
+            got_py = [[r[o] for r in got_py] for o in range(len(sig.outputs))]
+        scale = np.ones(N_STATES)
+        if name.startswith("force_estimate"):
+            # a least-squares solve amplifies the rounding of tau_ext by
+            # kappa(J) = sqrt(kappa(J J^T)): the forward
+            # tolerance grows with kappa(J) / 10, and so does that of the residual of the
+            # normal equations
+            scale = np.array([max(1.0, np.sqrt(b.oracle.force_conditioning(
+                name, {k: v[i] for k, v in ins.items()})) / 10) for i in range(N_STATES)])
+            for got, lang in ((np.asarray(got_c[0]), "C"),
+                              (np.asarray(got_py[0], dtype=float), "Python")):
+                res = np.array([b.oracle.force_residual(name, {k: v[i] for k, v in
+                                                              ins.items()}, got[i])
+                                for i in range(N_STATES)]) / scale
+                assert res.max() <= TOL, f"{case}: {lang} {name} residual {res.max():.3g}"
+        for o, (oname, _) in enumerate(sig.outputs):
+            _close(got_c[o], want[o], f"{case}: C {name}.{oname}", scale)
+            _close(got_py[o], want[o], f"{case}: Python {name}.{oname}", scale)
+
+
+def test_the_formulation_in_the_header_is_the_one_asked_for(built):
+    for case in ("recursive_general_3", "closed_right_3"):
+        b = built(case)
+        want = CASES[case][1]
+        header = (b.res.out_dir / f"{b.res.module}.h").read_text()
+        assert f"formulation={want}" in header
+        assert all(f"{want}" in line for line in header.splitlines() if " ops (" in line)
+
+
+def test_auto_mixes_formulations_for_the_ur5(built):
+    """The UR5 passes the closed form's gate; auto keeps the cheaper of each function."""
+    b = built("ur5")
+    text = (b.res.out_dir / f"{b.res.module}.h").read_text()
+    rows = [line for line in text.splitlines() if " ops (" in line]
+    assert any("), closed" in r for r in rows) and any("), recursive" in r for r in rows)
+    for r in rows:     # the chosen count is the smaller one
+        chosen = int(r.split(" ops (")[0].split()[-1])
+        alt = int(r.rsplit(": ", 1)[1].rstrip(")"))
+        assert chosen <= alt, r
+
+
+@pytest.mark.parametrize("arm_file", ["tachi_dd3", "offset_dd3"])
+def test_closed_and_recursive_agree_on_the_example_arms(arm_file):
+    arm = load_arm(ROOT / "arms" / f"{arm_file}.toml")
+    fc = {f.name: f for f in ExpressionSet(arm, "closed").functions()}
+    fr = {f.name: f for f in ExpressionSet(arm, "recursive").functions()}
+    assert fc.keys() == fr.keys()
+    rng = np.random.default_rng(5)
+    for name in fc:
+        a = ca.Function("a", fc[name].sx_in, fc[name].sx_out)
+        b = ca.Function("b", fr[name].sx_in, fr[name].sx_out)
+        for _ in range(100):
+            x = [rng.normal(size=s.numel()) for s in fc[name].sx_in]
+            ra, rb = a.call(x), b.call(x)
+            for u, v in zip(ra, rb):
+                u, v = np.array(u), np.array(v)
+                assert np.all(np.abs(u - v) <= 1e-10 * (1 + np.abs(v))), name
+
+
+def test_symbolic_parameters_in_the_recursive_formulation(tmp_path):
+    """--symbolic-params with the recursive formulation: p = DEFAULT_PARAMETERS gives the
+    baked build, and a changed p gives the baked build of the changed arm."""
+    arm = _random("general", 3)
+    path = tmp_path / "sym3.toml"
+    path.write_text(resolved_arm_text(arm).replace(f'name = "{arm.name}"', 'name = "sym3"'))
+    sym = generate(path, out_root=tmp_path, symbolic=True, formulation="recursive", force=True)
+    base = generate(path, out_root=tmp_path, formulation="recursive", force=True)
+    ps = import_by_path("_sym3p", sym.out_dir / f"{sym.module}.py")
+    pb = import_by_path("_sym3b", base.out_dir / f"{base.module}.py")
+    heavier = arm.joints[1].link.mass * 1.5
+    text = path.read_text().replace(f"mass = {arm.joints[1].link.mass!r}",
+                                    f"mass = {heavier!r}", 1)
+    path2 = tmp_path / "sym3h.toml"
+    path2.write_text(text.replace('name = "sym3"', 'name = "sym3h"'))
+    ph = import_by_path("_sym3h", generate(path2, out_root=tmp_path, formulation="recursive",
+                                           force=True).out_dir / "sym3h.py")
+    p = list(ps.DEFAULT_PARAMETERS)
+    p2 = list(p)
+    p2[13 * 1 + 0] = heavier
+    rng = np.random.default_rng(9)
+    for _ in range(50):
+        q, qd, qdd = (rng.normal(size=3).tolist() for _ in range(3))
+        np.testing.assert_allclose(ps.inverse_dynamics(q, qd, qdd, p),
+                                   pb.inverse_dynamics(q, qd, qdd), rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(ps.inertia(q, p2), ph.inertia(q), rtol=1e-12, atol=1e-12)
