@@ -63,11 +63,12 @@ def display_path(path: Path) -> str:
 # reference used by tests and the CLI are deliberately not part of it).
 FINGERPRINT_SOURCES = ("derive/__init__.py", "derive/armfile.py", "derive/trigpoly.py",
                        "derive/kinematics.py", "derive/dynamics.py", "derive/taskspace.py",
-                       "derive/expressions.py", "derive/sxconvert.py", "derive/program.py",
+                       "derive/closedform.py", "derive/recursive.py", "derive/expressions.py", "derive/sxconvert.py", "derive/program.py",
                        "derive/generate.py", "derive/urdf.py", "derive/urdf_import.py",
                        "derive/backends/*.py",
                        "templates/python/*.j2", "templates/c/*.j2", "templates/urdf/*.j2",
-                       "templates/runtime/*.j2", "runtime/cstep.py", "runtime/faults.py")
+                       "templates/runtime/*.j2", "runtime/__init__.py", "runtime/cstep.py",
+                       "runtime/errors.py", "runtime/faults.py", "runtime/model.py")
 
 
 def generator_fingerprint() -> str:

@@ -234,3 +234,22 @@ def test_check_fails_after_editing_a_copy(gen_python, tmp_path, edit):
 def test_check_does_not_depend_on_the_cwd(gen_python, tmp_path):
     r = run_check(gen_python, str(DEFAULT_ARM), "--out", str(ROOT / "generated"), cwd=tmp_path)
     assert r.returncode == 0, r.stderr
+
+
+def test_fingerprint_covers_every_module_generation_uses(gen_python, tmp_path):
+    """A module that shapes the generated files but is left out of FINGERPRINT_SOURCES
+    would let `make derive` skip a needed regeneration: generate in a fresh process and
+    check every derive/runtime module it loaded is fingerprinted."""
+    code = ("import sys, json; from derive.generate import generate; "
+            f"generate({str(DEFAULT_ARM)!r}, out_root={str(tmp_path)!r}, force=True); "
+            "print(json.dumps(sorted(m.__file__ for m in list(sys.modules.values()) "
+            "if getattr(m, '__file__', None))))")
+    r = subprocess.run([gen_python, "-c", code], cwd=ROOT, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    from derive.generate import FINGERPRINT_SOURCES
+    covered = {p.resolve() for pat in FINGERPRINT_SOURCES for p in ROOT.glob(pat)}
+    used = {Path(f).resolve() for f in json.loads(r.stdout.splitlines()[-1])}
+    ours = {f for f in used if f.is_relative_to(ROOT / "derive") or
+            f.is_relative_to(ROOT / "runtime")}
+    missing = sorted(str(f.relative_to(ROOT)) for f in ours - covered)
+    assert not missing, f"modules used by generation but not fingerprinted: {missing}"
