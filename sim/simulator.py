@@ -40,32 +40,32 @@ def load_arm_module(arm="tachi_dd3"):
     return load_generated(arm)
 
 
-def _matvec3(J, v):
-    return [J[0] * v[0] + J[1] * v[1] + J[2] * v[2],
-            J[3] * v[0] + J[4] * v[1] + J[5] * v[2],
-            J[6] * v[0] + J[7] * v[1] + J[8] * v[2]]
+def _matvec(J, v):
+    """J v for a flat row-major 3 x n J."""
+    n = len(v)
+    return [sum(J[n * r + k] * v[k] for k in range(n)) for r in range(3)]
 
 
 @dataclass
 class SimResult:
     """Recorded trajectories (numpy arrays; fine = every integration step)."""
     t: np.ndarray            # (N,) fine time, s
-    q: np.ndarray            # (N, 3) true joint angles, rad
-    qd: np.ndarray           # (N, 3) true joint rates, rad/s
-    qdd: np.ndarray          # (N, 3) true joint accelerations, rad/s^2
+    q: np.ndarray            # (N, n) true joint angles, rad
+    qd: np.ndarray           # (N, n) true joint rates, rad/s
+    qdd: np.ndarray          # (N, n) true joint accelerations, rad/s^2
     x: np.ndarray            # (N, 3) end-effector position, world cartesian, m
     v: np.ndarray            # (N, 3) end-effector velocity, m/s
     F: np.ndarray            # (N, 3) true contact force on the end-effector, world, N
     s: np.ndarray            # (N, ns) environment states
     energy: np.ndarray       # (N,) arm kinetic + potential + environment stored energy, J
-    tau_applied: np.ndarray  # (N, 3) torque acting on the arm (after amplifier clipping), N*m
+    tau_applied: np.ndarray  # (N, n) torque acting on the arm (after amplifier clipping), N*m
     tc: np.ndarray           # (K,) control instants, s
-    tau: np.ndarray          # (K, 3) controller output torques, N*m
+    tau: np.ndarray          # (K, n) controller output torques, N*m
     Fe_est: np.ndarray       # (K, 3) controller force estimate (controller's task space)
     X0: np.ndarray           # (K, 3) controller reference (controller's task space), or nan
-    q_est: np.ndarray        # (K, 3) controller's angle estimates (nan if not exposed)
-    qd_est: np.ndarray       # (K, 3)
-    qdd_est: np.ndarray      # (K, 3)
+    q_est: np.ndarray        # (K, n) controller's angle estimates (nan if not exposed)
+    qd_est: np.ndarray       # (K, n)
+    qdd_est: np.ndarray      # (K, n)
     fault: int = 0           # controller fault code at the end (0 = none)
     diverged: bool = False   # the state became non-finite or left the physical range
     info: dict = field(default_factory=dict)
@@ -85,7 +85,7 @@ class Simulator:
     environment: sim.environments object or None (free space).
     encoder: EncoderModel; default: the arm's counts per revolution on a 1 MHz clock.
     dt: integration step, s (rounded down so that it divides the control period).
-    q0, qd0: initial true state.
+    q0, qd0: initial true state (default: zeros, one per joint).
     torque_limits: amplifier clipping (default: the arm file's limits; None to disable
         pass math.inf values).
     compute_delay: s between the sample and the torque output (0 <= delay < period).
@@ -99,7 +99,7 @@ class Simulator:
     """
 
     def __init__(self, arm, controller, environment=None, encoder=None, dt=1e-4,
-                 q0=(0.0, 0.0, 0.0), qd0=(0.0, 0.0, 0.0), torque_limits="arm",
+                 q0=None, qd0=None, torque_limits="arm",
                  compute_delay=0.0, record_every=1, divergence_speed=100.0,
                  coulomb="smooth", coulomb_velocity=5e-3):
         self.arm = load_arm_module(arm)
@@ -118,8 +118,10 @@ class Simulator:
         if torque_limits == "arm":
             torque_limits = self.arm.TORQUE_LIMITS
         self.tlim = [math.inf] * self.n if torque_limits is None else [float(x) for x in torque_limits]
-        self.q0 = [float(x) for x in q0]
-        self.qd0 = [float(x) for x in qd0]
+        self.q0 = [0.0] * self.n if q0 is None else [float(x) for x in q0]
+        self.qd0 = [0.0] * self.n if qd0 is None else [float(x) for x in qd0]
+        if len(self.q0) != self.n or len(self.qd0) != self.n:
+            raise ValueError(f"q0 and qd0 need {self.n} values (one per joint)")
         self.record_every = int(record_every)
         self.divergence_speed = float(divergence_speed)
         self.external_torque = None     # optional f(t, q, qd) -> joint torque (disturbance)
@@ -137,7 +139,7 @@ class Simulator:
         arm = self.arm
         p = arm.fk_cartesian(q)
         J = arm.jacobian_cartesian(q)
-        return p, _matvec3(J, qd)
+        return p, _matvec(J, qd)
 
     def _deriv(self, t, q, qd, s, tau):
         p, v = self._ee(q, qd)
@@ -280,15 +282,17 @@ class Simulator:
 
 # ---------------------------------------------------------------------- helpers
 def ik_cartesian(arm, x, q_guess=(0.0, 0.6, -1.2), iters=50):
-    """Joint angles putting the end-effector at world point x (Newton on fk_cartesian)."""
+    """Joint angles putting the end-effector at world point x (Newton on fk_cartesian;
+    for n != 3 joints the minimum-norm step, so q stays near q_guess)."""
     q = np.array(q_guess, dtype=float)
+    n = len(q)
     x = np.asarray(x, dtype=float)
     for _ in range(iters):
         e = x - np.asarray(arm.fk_cartesian(list(q)))
         if np.linalg.norm(e) < 1e-13:
             break
-        J = np.asarray(arm.jacobian_cartesian(list(q))).reshape(3, 3)
-        q = q + np.linalg.solve(J, e)
+        J = np.asarray(arm.jacobian_cartesian(list(q))).reshape(3, n)
+        q = q + (np.linalg.solve(J, e) if n == 3 else np.linalg.lstsq(J, e, rcond=None)[0])
     if np.linalg.norm(x - np.asarray(arm.fk_cartesian(list(q)))) > 1e-9:
         raise ValueError(f"ik_cartesian did not converge for {x}")
     return [float(v) for v in q]
@@ -323,6 +327,7 @@ def force_cart_to_cyl(x, F):
 
 def task_space_inertia(arm, q, space="cartesian"):
     """Apparent (operational-space) inertia Lambda = (J I^-1 J^T)^-1 of the arm at q."""
-    I = np.asarray(arm.inertia(list(q))).reshape(3, 3)
-    J = np.asarray(getattr(arm, "jacobian_" + space)(list(q))).reshape(3, 3)
+    n = len(q)
+    I = np.asarray(arm.inertia(list(q))).reshape(n, n)
+    J = np.asarray(getattr(arm, "jacobian_" + space)(list(q))).reshape(3, n)
     return np.linalg.inv(J @ np.linalg.solve(I, J.T))
