@@ -128,7 +128,8 @@ class ExpressionSet:
     identically for both.
     """
 
-    def __init__(self, arm, formulation: str = "closed", symbolic: bool = False, model=None):
+    def __init__(self, arm, formulation: str = "closed", symbolic: bool = False, model=None,
+                 dh: bool = True):
         if formulation not in FORMULATIONS:
             raise ValueError(f"formulation must be one of {FORMULATIONS}, got {formulation!r}")
         self.arm = arm
@@ -149,7 +150,7 @@ class ExpressionSet:
             self.f = ClosedForm(model, q, qd, qdd, pl)
         else:
             from .recursive import Recursive
-            self.f = Recursive(arm, q, qd, qdd, pl)
+            self.f = Recursive(arm, q, qd, qdd, pl, dh=dh)
         f = self.f
         self.Dv = [ca.SX(x) if isinstance(x, (int, float)) else x for x in f.Dv]
         self.Cr = [ca.SX(x) if isinstance(x, (int, float)) else x for x in f.Cr]

@@ -189,8 +189,14 @@ def build_programs(arm: Arm, symbolic: bool, formulation: str, timings: dict,
                 notes.append(f"closed form stopped: {e}; using the recursive formulation")
     if formulation in ("auto", "recursive"):
         with _Stage("model (recursive)", timings, progress):
-            es = ExpressionSet(arm, "recursive", symbolic)
-            fns = es.functions()
+            # the folding of constant rotations (recursive.Recursive, dh): the one whose
+            # eq. 8 costs fewer operations (ties to the DH-like folding)
+            key = f"impedance_torque_{arm.task_spaces[0]}"
+            trial = {}
+            for dh in (True, False):
+                fns = ExpressionSet(arm, "recursive", symbolic, dh=dh).functions()
+                trial[dh] = (lower(next(f for f in fns if f.name == key)).n_ops, fns)
+            fns = trial[min((True, False), key=lambda d: (trial[d][0], not d))][1]
         with _Stage("cse (recursive)", timings, progress):
             candidates["recursive"] = [lower(f) for f in fns]
     names = [p.fn.name for p in next(iter(candidates.values()))]

@@ -164,6 +164,37 @@ def _fmtv(A, x):
     return [sum(A[r][c] * x[r] for r in range(3)) for c in range(3)]
 
 
+def _rz(t: float) -> list:
+    c, s = math.cos(t), math.sin(t)
+    return [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
+
+
+def _is_signed_permutation(R) -> bool:
+    return all(abs(x) < SNAP or abs(abs(x) - 1.0) < SNAP for row in R for x in row)
+
+
+def _dh_offsets(Rc) -> tuple[list, list]:
+    """(beta, gamma) per joint: with A_i <- A_i Rz(beta_i) and the joint angle q_i + gamma_i,
+    Rz(-beta_{i-1}) Rc_i Rz(beta_i - gamma_i) = Rx(alpha_i) for every joint i >= 1 whose
+    Rc_i = Rz(theta1) Rx(alpha) Rz(theta2) (ZXZ angles) is not a signed permutation;
+    signed permutations and the base joint's rotation are kept (they cost nothing, or
+    touch only base-frame outputs)."""
+    n = len(Rc)
+    beta, theta2 = [0.0] * n, [0.0] * n
+    for i in range(1, n):
+        R = Rc[i]
+        if _is_signed_permutation(R):
+            continue
+        sa = math.hypot(R[0][2], R[1][2])
+        if sa < 1e-12:             # parallel axes: Rz(theta1) or Rz(theta1) Rx(pi)
+            beta[i - 1] = math.atan2(R[1][0], R[0][0])
+        else:
+            beta[i - 1] = math.atan2(R[0][2], -R[1][2])
+            theta2[i] = math.atan2(R[2][0], R[2][1])
+    gamma = [beta[i] + theta2[i] for i in range(n)]
+    return beta, [0.0 if abs(math.remainder(g, 2 * math.pi)) < SNAP else g for g in gamma]
+
+
 class Link:
     """Inertial parameters of one link in its folded frame (floats or SX)."""
 
@@ -182,21 +213,37 @@ class Recursive:
     name = "recursive"
     vector_chain = True     # tool quantities rotated joint by joint, not by R_0n
 
-    def __init__(self, arm, q, qd, qdd, params=None):
+    def __init__(self, arm, q, qd, qdd, params=None, dh: bool = True):
         self.arm = arm
         n = self.n = arm.n
         self.q, self.qd, self.qdd = list(q), list(qd), list(qdd)
-        self.s = [ca.sin(x) for x in q]
-        self.c = [ca.cos(x) for x in q]
         A = [_axis_frame(j.axis) for j in arm.joints]
-        self.Rc, self.p = [], []
+        # DH-like folding (dh=True): turn each link frame about its own z (A_i <- A_i
+        # Rz(beta_i)) and offset the joint angle (q_i + gamma_i) so that every constant
+        # rotation that is not a signed permutation becomes Rx(alpha): 4 products per vector
+        # instead of 9. The turned frames can spread a link's sparse inertia over more
+        # entries, so the generator keeps whichever folding costs fewer operations.
+        beta, gamma = (_dh_offsets(self._constant_rotations(arm, A)) if dh
+                       else ([0.0] * n, [0.0] * n))
+        A = [_fmm(A[i], _rz(beta[i])) for i in range(n)]
+        Rc = self._constant_rotations(arm, A)
+        self.Rc = [[[_snap(x) for x in row] for row in _fmm(Rc[i], _rz(-gamma[i]))]
+                   for i in range(n)]
+        self.p = []
         prevT = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]     # A_{i-1}^T
         for i, j in enumerate(arm.joints):
-            Rc = _fmm(_fmm(prevT, rpy_matrix(j.origin_rpy)), A[i])
-            self.Rc.append([[_snap(x) for x in row] for row in Rc])
             self.p.append([_snap(sum(prevT[r][k] * j.origin_xyz[k] for k in range(3)))
                            for r in range(3)])
             prevT = _transpose(A[i])
+        self.gamma = gamma
+        self.s, self.c = [], []
+        for x, g in zip(q, gamma):
+            s, c = ca.sin(x), ca.cos(x)
+            if g:          # sin, cos of q + gamma from those of q (the C kernel's sincos)
+                cg, sg = _snap(math.cos(g)), _snap(math.sin(g))
+                s, c = _add(_mul(cg, s), _mul(sg, c)), _sub(_mul(cg, c), _mul(sg, s))
+            self.s.append(s)
+            self.c.append(c)
         self.ee = [_snap(x) for x in _fmtv(A[-1], arm.ee_point)]
         self.gravity = [float(x) for x in arm.gravity]
         self.links, self.Dv, self.Cr, self.Ia = [], [], [], []
@@ -223,6 +270,15 @@ class Recursive:
                                                  _mul(c[r], c[k]))))
                    for k in range(3)] for r in range(3)]
             self.links.append(Link(m, h, Io))
+
+    @staticmethod
+    def _constant_rotations(arm, A):
+        """Rc_i = A_{i-1}^T Rpy_i A_i (A_{-1} = identity), floats, unsnapped."""
+        out, prevT = [], [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+        for i, j in enumerate(arm.joints):
+            out.append(_fmm(_fmm(prevT, rpy_matrix(j.origin_rpy)), A[i]))
+            prevT = _transpose(A[i])
+        return out
 
     # ------------------------------------------------------------ rotations
     def rot_up(self, i, x):
