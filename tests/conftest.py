@@ -72,8 +72,8 @@ def parse_header(text: str, prefix: str) -> dict:
 
 def compile_shared(c_file: Path, out: Path, extra=()) -> subprocess.CompletedProcess:
     cc = shutil.which("gcc") or shutil.which("cc")
-    if cc is None:
-        pytest.skip("no C compiler (gcc) on PATH")
+    if cc is None:      # gcc is a prerequisite (README): its absence is a failure
+        pytest.fail("no C compiler (gcc) on PATH: the generated C cannot be checked")
     return subprocess.run([cc, *GEN_CFLAGS, "-shared", "-fPIC", *extra, "-o", str(out),
                            str(c_file), "-lm"], capture_output=True, text=True)
 

@@ -9,7 +9,8 @@ import pytest
 
 from derive.generate import ROOT, generate
 
-pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
+if shutil.which("gcc") is None:      # a prerequisite (README): fail, never skip
+    raise RuntimeError("tests/test_c_routes.py needs gcc on PATH")
 FLAGS = ["-std=c99", "-O2", "-Wall", "-Wextra", "-pedantic", "-Werror", "-shared", "-fPIC"]
 
 

@@ -75,7 +75,7 @@ def test_force_estimate_recovers_external_force(chain):
 
 
 def test_inertia_matches_pinocchio(chain):
-    pin = pytest.importorskip("pinocchio")
+    import pinocchio as pin     # dev extra: a missing Pinocchio fails, never skips
     n, mod, res = chain
     model = pin.buildModelFromUrdf(str(res.out_dir / f"chain{n}.urdf"))
     from derive.armfile import load_arm
@@ -94,9 +94,6 @@ def test_inertia_matches_pinocchio(chain):
 def test_runtime_and_c_step_on_other_chain_lengths(chain, tmp_path):
     """The Python controller closes the loop on a simulated n-joint arm; the generated C
     step, fed the same readings and references, returns the same torques (1e-9)."""
-    import shutil
-    if shutil.which("gcc") is None:
-        pytest.skip("needs gcc")
     from runtime.controller import ImpedanceController
     from runtime.cstep import CStep, compile_shared
     from runtime.loop import EncoderReading, VirtualClock

@@ -8,12 +8,10 @@ frame's classical acceleration at qdd = 0).
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin  # dev extra: a missing Pinocchio fails the suite, never skips it
 import pytest
 
 from derive.armfile import load_arm
-
-pin = pytest.importorskip("pinocchio", reason="pinocchio (pip package `pin`, dev extra) "
-                                              "is not importable")
 
 ARMS = ["tachi_dd3", "offset_dd3"]
 N = 200
