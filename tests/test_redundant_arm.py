@@ -6,6 +6,8 @@ run by the runtime controller in the simulator, and by the generated C control s
   on a 1 MHz edge clock) holds the tool at a Cartesian stiffness target: it settles on the
   target, a 12 N push moves it by F / K, and the sensorless force estimate reads the push.
 * The generated C step of the 7-joint arm matches the Python controller step for step.
+* The bare URDF (no encoder resolution in it) runs in the runtime and the simulator once
+  they are given the counts per revolution.
 """
 from __future__ import annotations
 
@@ -114,3 +116,22 @@ def test_c_step_of_the_7_joint_arm_matches_python(panda, tmp_path):
             worst = max(worst, max(abs(x - y) for x, y in zip(a, b)))
         sim.write(tau)
     assert math.isfinite(worst) and max(abs(x) for x in py.tau) > 0.1
+
+
+def test_the_bare_panda_urdf_runs_in_the_runtime_and_simulator(tmp_path):
+    """`make derive ARM=tests/data/robots/panda.urdf TIP=panda_hand_tcp`: the URDF has no
+    encoder resolution, so the runtime and the simulator are told it; then they run."""
+    from sim.encoder import EncoderModel
+    res = generate(ROOT / "tests" / "data" / "robots" / "panda.urdf", out_root=tmp_path,
+                   tip="panda_hand_tcp", force=True)
+    mod = load_generated(str(res.out_dir))
+    assert mod.ENCODER_COUNTS_PER_REV == (None,) * 7
+    with pytest.raises(Exception, match="encoder_counts_per_rev"):
+        ImpedanceController(mod, accel_feedback=False)
+    cpr = [131072] * 7
+    X0 = mod.fk_cartesian(Q_READY)
+    ctrl = ImpedanceController(mod, M=2.0, K=K_TASK, X_hold=X0, accel_feedback=False,
+                               counts_per_rev=cpr, period=0.002)
+    r = Simulator(mod, ctrl, encoder=EncoderModel(cpr), q0=Q_READY, record_every=20).run(0.6)
+    assert not r.diverged and r.fault == 0
+    assert np.abs(r.x[-1] - np.array(X0)).max() < 1e-3
