@@ -129,11 +129,14 @@ class ExpressionSet:
     """
 
     def __init__(self, arm, formulation: str = "closed", symbolic: bool = False, model=None,
-                 dh: bool = True):
+                 dh: bool = True, aba: bool = False):
         if formulation not in FORMULATIONS:
             raise ValueError(f"formulation must be one of {FORMULATIONS}, got {formulation!r}")
         self.arm = arm
         self.formulation = formulation
+        # forward dynamics by the articulated-body algorithm (recursive formulation only)
+        # instead of the LDL^T solve of I(q)
+        self.aba = aba and formulation == "recursive"
         n = self.n = arm.n
         self.param_names, self.param_values = parameter_table(arm, symbolic)
         self.q = ca.SX.sym("q", n)
@@ -289,9 +292,8 @@ class ExpressionSet:
         add("inverse_dynamics", "Eq. 1 left side: I qdd + Dv qd + C(q, qd), N*m.",
             ["q", "qd", "qdd"], [("tau", tau_id, "joint torques")])
         tau = extra("tau", n, "joint torques (actuator + external), N*m")
-        rhs = [tau[i] - self.viscous[i] - C[i] for i in range(n)]
         add("forward_dynamics", "qdd = I^-1 (tau - Dv qd - C), rad/s^2.", ["q", "qd", "tau"],
-            [("qdd", _solve_spd(Imat, rhs), "joint accelerations")])
+            [("qdd", self._forward(Imat, tau, C, fric), "joint accelerations")])
         add("energy", "Kinetic and potential energy [T, V], J (V = 0 at base height).",
             ["q", "qd"], [("E", list(F.energy()), "[T, V]")])
 
@@ -359,10 +361,21 @@ class ExpressionSet:
                 [("Fe", Fe, "external force in task coordinates"),
                  ("status", [flag, w], "[damped flag (1.0 or 0.0), manipulability w]")])
             Fe_in = extra("Fe", 3, "external task force")
-            JtF = _mtv(J, Fe_in)
             tau_t = extra("tau", n, "actuator torques Ta, N*m")
-            rhs2 = [tau_t[i] + JtF[i] - self.viscous[i] - C[i] for i in range(n)]
             add(f"forward_dynamics_{sname}",
                 f"qdd = I^-1 (Ta + J^T Fe - Dv qd - C), {sname} Fe, rad/s^2.",
-                ["q", "qd", "tau", "Fe"], [("qdd", _solve_spd(Imat, rhs2), "accelerations")])
+                ["q", "qd", "tau", "Fe"],
+                [("qdd", self._forward(Imat, tau_t, C, fric, J=J, Fe=Fe_in, D=D),
+                  "accelerations")])
         return fns
+
+    def _forward(self, Imat, tau, C, fric, J=None, Fe=None, D=None):
+        """qdd = I^-1 (tau + J^T Fe - Dv qd - C): the articulated-body algorithm with the
+        task force on the tool point (D^T Fe in the base frame), or LDL^T of I(q)."""
+        n = self.n
+        if self.aba:
+            F = None if Fe is None else (Fe if D is None else _mtv(D, Fe))
+            return self.f.forward_dynamics([tau[i] - fric[i] for i in range(n)], F)
+        JtF = _mtv(J, Fe) if Fe is not None else [0.0] * n
+        rhs = [tau[i] + JtF[i] - self.viscous[i] - C[i] for i in range(n)]
+        return _solve_spd(Imat, rhs)

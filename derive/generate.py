@@ -167,6 +167,7 @@ def build_programs(arm: Arm, symbolic: bool, formulation: str, timings: dict,
         derive_model
     from .expressions import ExpressionSet
     from .program import lower
+    from .recursive import ABA_MIN_JOINTS, dh_folding_applies
 
     if formulation not in FORMULATIONS:
         raise ValueError(f"formulation must be one of {FORMULATIONS}, got {formulation!r}")
@@ -189,16 +190,32 @@ def build_programs(arm: Arm, symbolic: bool, formulation: str, timings: dict,
                 notes.append(f"closed form stopped: {e}; using the recursive formulation")
     if formulation in ("auto", "recursive"):
         with _Stage("model (recursive)", timings, progress):
-            # the folding of constant rotations (recursive.Recursive, dh): the one whose
-            # eq. 8 costs fewer operations (ties to the DH-like folding)
-            key = f"impedance_torque_{arm.task_spaces[0]}"
-            trial = {}
-            for dh in (True, False):
-                fns = ExpressionSet(arm, "recursive", symbolic, dh=dh).functions()
-                trial[dh] = (lower(next(f for f in fns if f.name == key)).n_ops, fns)
-            fns = trial[min((True, False), key=lambda d: (trial[d][0], not d))][1]
+            # the folding of constant rotations (recursive.Recursive, dh): where it changes
+            # anything, the one whose eq. 8 costs fewer operations (ties to the DH-like one)
+            fns = ExpressionSet(arm, "recursive", symbolic, dh=True).functions()
+            dh = True
+            if dh_folding_applies(arm):
+                key = f"impedance_torque_{arm.task_spaces[0]}"
+                plain = ExpressionSet(arm, "recursive", symbolic, dh=False).functions()
+                cost = [lower(next(f for f in fs if f.name == key)).n_ops for fs in (fns, plain)]
+                if cost[1] < cost[0]:
+                    fns, dh = plain, False
+            # forward dynamics: LDL^T of the CRBA result or the articulated-body algorithm,
+            # per function the one with fewer operations; ABA is only tried from
+            # ABA_MIN_JOINTS joints (below that it has cost more on every arm we measured)
+            aba = {}
+            if arm.n >= ABA_MIN_JOINTS:
+                aba = {f.name: f for f in ExpressionSet(arm, "recursive", symbolic, dh=dh,
+                                                        aba=True).functions()
+                       if f.name.startswith("forward_dynamics")}
         with _Stage("cse (recursive)", timings, progress):
-            candidates["recursive"] = [lower(f) for f in fns]
+            progs = [lower(f) for f in fns]
+            for i, p in enumerate(progs):
+                if p.fn.name in aba:
+                    alt = lower(aba[p.fn.name])
+                    if alt.n_ops < p.n_ops:
+                        progs[i] = alt
+            candidates["recursive"] = progs
     names = [p.fn.name for p in next(iter(candidates.values()))]
     by_name = {k: {p.fn.name: p for p in progs} for k, progs in candidates.items()}
     chosen, table = [], {}

@@ -173,6 +173,21 @@ def _is_signed_permutation(R) -> bool:
     return all(abs(x) < SNAP or abs(abs(x) - 1.0) < SNAP for row in R for x in row)
 
 
+# The articulated-body algorithm is generated (and compared with LDL^T of the CRBA result)
+# from this many joints: below it, CRBA + LDL^T cost fewer operations on every arm measured
+# (tachi_dd3 193 vs 221, UR5 904 vs 1121, Panda 1563 vs 1722, random 7 joints 2717 vs 3351,
+# random 10 joints 4916 vs 5150; random 12 joints 6737 vs 6360).
+ABA_MIN_JOINTS = 8
+
+
+def dh_folding_applies(arm) -> bool:
+    """Whether the DH-like folding changes anything: some constant rotation between joint
+    frames (after the axis folding) is not a signed permutation."""
+    A = [_axis_frame(j.axis) for j in arm.joints]
+    return any(not _is_signed_permutation(R)
+               for R in Recursive._constant_rotations(arm, A)[1:])
+
+
 def _dh_offsets(Rc) -> tuple[list, list]:
     """(beta, gamma) per joint: with A_i <- A_i Rz(beta_i) and the joint angle q_i + gamma_i,
     Rz(-beta_{i-1}) Rc_i Rz(beta_i - gamma_i) = Rx(alpha_i) for every joint i >= 1 whose
@@ -412,6 +427,108 @@ class Recursive:
             qddi = 0.0 if qdd is None else qdd[i]
             tau[i] = _add(N[2], _mul(self.Ia[i], qddi))
         return tau
+
+    # ------------------------------------------------------------ articulated body
+    def _inertia_up(self, i, S):
+        """A symmetric spatial (6x6, angular-linear blocks) inertia of frame i in frame i-1:
+        Tf R S R^T Tf^T with R = diag(E_i, E_i) and Tf = [[1, [p_i]], [0, 1]]."""
+        blk = [[[S[3 * r + a][3 * c + b] for b in range(3)] for a in range(3)]
+               for r in range(2) for c in range(2)]
+        A, B, C = blk[0], blk[1], blk[3]                      # S = [[A, B], [B^T, C]]
+        A = self._rot_sym_up(i, A)
+        C = self._rot_sym_up(i, C)
+        EB = [self.rot_up(i, [B[0][k], B[1][k], B[2][k]]) for k in range(3)]   # cols of E B
+        B = [[None] * 3 for _ in range(3)]
+        for r in range(3):
+            row = self.rot_up(i, [EB[k][r] for k in range(3)])                # (E B E^T)[r]
+            for k in range(3):
+                B[r][k] = row[k]
+        p = self.p[i]
+        # [[1, P], [0, 1]] [[A, B], [B^T, C]] [[1, 0], [P^T, 1]], P = [p]x, P^T = -P
+        PC = [_cross(p, [C[0][k], C[1][k], C[2][k]]) for k in range(3)]     # cols of P C
+        PBt = [_cross(p, [B[k][0], B[k][1], B[k][2]]) for k in range(3)]    # cols of P B^T
+        B2 = [[_add(B[r][k], PC[k][r]) for k in range(3)] for r in range(3)]   # B + P C
+        # A2 = A + P B^T + B2 P^T with B2 = B + P C; row r of B2 P^T is p x B2[r, :]
+        B2Pt = [[None] * 3 for _ in range(3)]
+        for r in range(3):
+            v = _cross(p, B2[r])
+            for k in range(3):
+                B2Pt[r][k] = v[k]
+        A2 = [[None] * 3 for _ in range(3)]
+        for r in range(3):
+            for k in range(r, 3):
+                A2[r][k] = A2[k][r] = _add(A[r][k], _add(PBt[k][r], B2Pt[r][k]))
+        out = [[0.0] * 6 for _ in range(6)]
+        for r in range(3):
+            for k in range(3):
+                out[r][k] = A2[r][k]
+                out[r][3 + k] = B2[r][k]
+                out[3 + k][r] = B2[r][k]
+                out[3 + r][3 + k] = C[r][k]
+        return out
+
+    def forward_dynamics(self, tau, tool_force=None):
+        """qdd = I^-1 (tau - c - g + J^T F) by the articulated-body algorithm (Featherstone),
+        rad/s^2. tau: joint torques after friction (N*m); F: base-frame force on the tool
+        point. Spatial vectors (angular; linear) at each link frame's origin, link frame."""
+        n = self.n
+        fw = self.forward(self.qd, None, gravity=False)
+        IA, pA, cc = [None] * n, [None] * n, [None] * n
+        for i in range(n):
+            lk = self.links[i]
+            w, _, v, _ = fw[i]
+            Io, h, m = lk.Io, lk.h, lk.m
+            # rigid-body spatial inertia [[Io, [h]x], [[h]x^T, m 1]]
+            H = [[0.0, _mul(-1.0, h[2]), h[1]], [h[2], 0.0, _mul(-1.0, h[0])],
+                 [_mul(-1.0, h[1]), h[0], 0.0]]
+            IA[i] = [[Io[r][0], Io[r][1], Io[r][2], H[r][0], H[r][1], H[r][2]]
+                     for r in range(3)] + \
+                    [[H[0][r], H[1][r], H[2][r]] + [m if k == r else 0.0 for k in range(3)]
+                     for r in range(3)]
+            # bias force v x* (I v): I v = (Io w + h x v, m v - h x w)
+            Iw = _vadd(_mv(Io, w), _cross(h, v))
+            Iv = _vsub(_vscale(m, v), _cross(h, w))
+            pA[i] = _vadd(_cross(w, Iw), _cross(v, Iv)) + _cross(w, Iv)
+            if i == n - 1 and tool_force is not None:
+                Fl = self.to_tool(tool_force)
+                nl = _cross(self.ee, Fl)
+                pA[i] = _vsub(pA[i][:3], nl) + _vsub(pA[i][3:], Fl)
+            qdi = self.qd[i]
+            # velocity-product acceleration c = v x (e_z qd): (w x e_z qd, v x e_z qd)
+            cc[i] = [_mul(w[1], qdi), _mul(-1.0, _mul(w[0], qdi)), 0.0,
+                     _mul(v[1], qdi), _mul(-1.0, _mul(v[0], qdi)), 0.0]
+        U, D, u = [None] * n, [None] * n, [None] * n
+        for i in reversed(range(n)):
+            I6 = IA[i]
+            U[i] = [I6[r][2] for r in range(6)]
+            D[i] = _add(I6[2][2], self.Ia[i])
+            u[i] = _sub(tau[i], pA[i][2])
+            if i == 0:
+                break
+            invD = 1.0 / D[i]
+            Ud = [_mul(x, invD) for x in U[i]]
+            Ia = [[_sub(I6[r][k], _mul(Ud[r], U[i][k])) for k in range(6)] for r in range(6)]
+            for r in range(6):
+                for k in range(r):
+                    Ia[r][k] = Ia[k][r]
+            pa = [_add(pA[i][r], _add(_dot(Ia[r], cc[i]), _mul(Ud[r], u[i])))
+                  for r in range(6)]
+            up = self._inertia_up(i, Ia)
+            IA[i - 1] = [[_add(IA[i - 1][r][k], up[r][k]) for k in range(6)]
+                         for r in range(6)]
+            fu = self.rot_up(i, pa[3:])
+            nu = _vadd(self.rot_up(i, pa[:3]), _cross(self.p[i], fu))
+            pA[i - 1] = _vadd(pA[i - 1][:3], nu) + _vadd(pA[i - 1][3:], fu)
+        qdd = [None] * n
+        a = [0.0, 0.0, 0.0] + [-g for g in self.gravity]
+        for i in range(n):
+            w_in, v_in = a[:3], a[3:]
+            ai = self.rot_down(i, w_in) + self.rot_down(i, _vadd(v_in, _cross(w_in, self.p[i])))
+            ai = [_add(x, y) for x, y in zip(ai, cc[i])]
+            qdd[i] = _mul(_sub(u[i], _dot(U[i], ai)), 1.0 / D[i])
+            ai[2] = _add(ai[2], qdd[i])
+            a = ai
+        return qdd
 
     # ------------------------------------------------------------ composite rigid body
     def inertia(self):

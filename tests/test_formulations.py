@@ -229,3 +229,30 @@ def test_symbolic_parameters_in_the_recursive_formulation(tmp_path):
         np.testing.assert_allclose(ps.inverse_dynamics(q, qd, qdd, p),
                                    pb.inverse_dynamics(q, qd, qdd), rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(ps.inertia(q, p2), ph.inertia(q), rtol=1e-12, atol=1e-12)
+
+
+def test_articulated_body_algorithm_matches_pinocchio_aba():
+    """The ABA variant of the recursive forward dynamics (generated from ABA_MIN_JOINTS
+    joints, where it can cost fewer operations than LDL^T of the CRBA result) against
+    Pinocchio's aba on random arms below and above that size, with a tool force."""
+    from derive.recursive import ABA_MIN_JOINTS
+    for n in (3, ABA_MIN_JOINTS + 1):
+        arm = _random("general", n)
+        fns = {f.name: f for f in ExpressionSet(arm, "recursive", aba=True).functions()}
+        f = ca.Function("fd", fns["forward_dynamics_cartesian"].sx_in,
+                        fns["forward_dynamics_cartesian"].sx_out)
+        import tempfile
+        from pathlib import Path
+        with tempfile.TemporaryDirectory() as d:
+            path = Path(d) / f"{arm.name}.toml"
+            path.write_text(resolved_arm_text(arm))
+            res = generate(path, out_root=d, force=True, write=False)
+        model, fid = model_from_arm_urdf(res.files[f"{arm.name}.urdf"], arm)
+        oracle = PinOracle(model, fid, arm)
+        rng = np.random.default_rng(n)
+        for _ in range(100):
+            args = {"q": rng.uniform(-3, 3, n), "qd": rng.uniform(-2, 2, n),
+                    "tau": rng.uniform(-20, 20, n), "Fe": rng.normal(0, 10, 3)}
+            want = oracle.call("forward_dynamics_cartesian", args)[0]
+            got = np.array(f(args["q"], args["qd"], args["tau"], args["Fe"])).ravel()
+            _close(got, want, f"ABA forward dynamics, {n} joints")
