@@ -18,15 +18,111 @@ import shutil
 import subprocess
 
 from .errors import RuntimeConfigError
+from . import errors as _errors
 from . import faults as _faults
 from .model import ROOT, load_generated, resolve_module_path
 
 TEMPLATES = os.path.join(ROOT, "templates", "runtime")
 C_FLAGS = ["-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror"]
 
+# ----------------------------------------------------------------------------- field tables
+# One table per struct shared with the caller: the template writes the C struct from it and
+# step_config_struct() / step_status_struct() build the ctypes layout from it, so the two
+# cannot drift apart. (name, C type, per joint, comment); config defaults come from
+# runtime.errors.CONFIG_DEFAULTS (the Python keyword defaults).
+CONFIG_FIELDS = (
+    ("period", "double", False, "s, control period (paper: 0.0035)"),
+    ("f_clock", "double", False, "Hz, edge time-stamp clock (1e6)"),
+    ("velocity_cutoff", "double", False, "Hz, 0 < fc < 1/(2 period)"),
+    ("accel_cutoff", "double", False, "Hz, 0 < fc < 1/(2 period)"),
+    ("decay_tau", "double", False, "s, decay of an overdue pulse-interval estimate"),
+    ("max_speed", "double", False, "rad/s, larger count jumps are faults"),
+    ("torque_rate_limit", "double", False, "N*m/s, > 0; HUGE_VAL (inf) = no limit"),
+    ("blend_time", "double", False, "s, gain blending; 0 = immediate"),
+    ("torque_limits", "double", True, "N*m, finite, > 0"),
+    ("offsets", "double", True, "rad, q = count * angle_per_count + offset"),
+    ("counts_per_rev", "long long", True, "encoder counts per revolution, 1 .. 2^53"),
+    ("method", "int", False, "METHOD_PULSE_INTERVAL or METHOD_DIFFERENCE"),
+    ("space", "int", False, "SPACE_*"),
+    ("accel_feedback", "int", False, "0: the qdd term of eq. 8 is omitted"),
+    ("allow_self_motion", "int", False, "more than 3 joints: 1 accepts accel_feedback"),
+)
+
+# (name, C type, expression in <arm>_step_get over the state s, comment)
+STATUS_FIELDS = (
+    ("fault", "int", "s->fault", "latched fault code (FAULT_*), 0 = none"),
+    ("fault_joint", "int", "s->fault_joint", "joint of a per-joint fault, else -1"),
+    ("damped", "int", "s->fe_status[0] != 0.0", "1: the force estimate's damping is active"),
+    ("manipulability", "double", "s->fe_status[1]", "w of the force estimate (units of det J)"),
+    ("saturated", "unsigned long long", "s->saturated", "bit i: joint i at its torque limit"),
+    ("rate_limited", "unsigned long long", "s->rate_limited", "bit i: joint i rate limited"),
+    ("steps", "long long", "s->steps", "steps since init"),
+)
+
+_CTYPES = {"double": ctypes.c_double, "long long": ctypes.c_longlong, "int": ctypes.c_int,
+           "unsigned long long": ctypes.c_ulonglong}
+C_RULE_KINDS = ("period", "finite_positive", "finite_nonnegative", "cutoff", "counts",
+                "max_speed", "rate", "limits", "offsets", "method", "space", "self_motion",
+                "positive_definite", "positive_semidefinite")
+
 
 def _fault_list():
     return [(k, v) for k, v in vars(_faults).items() if k.startswith("FAULT_") and isinstance(v, int)]
+
+
+def _c_string(text):
+    return text.replace("\\", "\\\\").replace('"', '\\"')
+
+
+def _c_literal(ctype, value):
+    if ctype == "double":
+        return repr(float(value))
+    if ctype == "long long":
+        return f"{int(value)}LL"
+    return str(int(value))
+
+
+def _render_context(module, n, torque_limits, counts_per_rev, task_spaces, provenance):
+    PREFIX = module.upper()
+    d = _errors.CONFIG_DEFAULTS
+    defaults = dict(d, method=0 if d["method"] == "pulse_interval" else 1,
+                    accel_feedback=int(d["accel_feedback"]),
+                    allow_self_motion=int(d["allow_self_motion"]), space=0)
+    per_joint_default = {"torque_limits": "default_limits[i]", "offsets": "0.0",
+                         "counts_per_rev": "default_counts[i]"}
+    config_fields = []
+    for name, ctype, per_joint, comment in CONFIG_FIELDS:
+        decl = f"{ctype} {name}[{n}];" if per_joint else f"{ctype} {name};"
+        default = per_joint_default[name] if per_joint else _c_literal(ctype, defaults[name])
+        config_fields.append({"name": name, "ctype": ctype, "per_joint": per_joint,
+                              "decl": decl.ljust(27) + " ",
+                              "comment": comment, "default": default})
+    status_fields = [{"name": name, "ctype": ctype, "expr": expr, "comment": comment,
+                      "decl": f"{ctype} {name};".ljust(27) + " "}
+                     for name, ctype, expr, comment in STATUS_FIELDS]
+    rules = []
+    for code, name, kind, rule in _errors.CONFIG_RULES:
+        if kind not in C_RULE_KINDS:
+            raise RuntimeConfigError(f"configuration rule {name}: kind {kind!r} has no C check")
+        rules.append({"code": code, "name": name, "kind": kind, "rule": rule,
+                      "macro": f"{PREFIX}_CONFIG_{name.upper()}",
+                      "message": _c_string(_errors.config_rule_message(code))})
+    gain_names = {r[1] for r in _errors.GAIN_RULES}
+    return {"module": module, "prefix": module, "PREFIX": PREFIX, "n": int(n),
+            "guard": f"{PREFIX}_STEP_H",
+            "torque_limits": [repr(float(x)) for x in torque_limits],
+            "counts_per_rev": [f"{int(c)}LL" for c in counts_per_rev],
+            "spaces": list(task_spaces), "faults": _fault_list(),
+            "fault_messages": [(k, v, _c_string(_faults.fault_message(v))) for k, v in _fault_list()],
+            "config_fields": config_fields, "status_fields": status_fields, "rules": rules,
+            "config_rules": [r for r in rules if r["name"] not in gain_names],
+            "gain_rules": [r for r in rules if r["name"] in gain_names],
+            "input_limit": f"{_faults.INPUT_LIMIT}LL",
+            "period_min": repr(float(_errors.PERIOD_MIN)),
+            "counts_max": f"{int(_errors.COUNTS_PER_REV_MAX)}LL",
+            "max_jump": repr(float(_errors.MAX_JUMP_COUNTS)),
+            "psd_tolerance": repr(float(_errors.PSD_TOLERANCE)),
+            "provenance": provenance}
 
 
 def render_step_from_meta(module, n_joints, torque_limits, counts_per_rev, task_spaces,
@@ -43,12 +139,7 @@ def render_step_from_meta(module, n_joints, torque_limits, counts_per_rev, task_
         raise RuntimeConfigError(f"{module}: every joint needs encoder_counts_per_rev for the C step")
     env = jinja2.Environment(loader=jinja2.FileSystemLoader(TEMPLATES), undefined=jinja2.StrictUndefined,
                              keep_trailing_newline=True, autoescape=False)
-    ctx = {"module": module, "prefix": module, "PREFIX": module.upper(), "n": int(n_joints),
-           "guard": f"{module.upper()}_STEP_H",
-           "torque_limits": [repr(float(x)) for x in torque_limits],
-           "counts_per_rev": [f"{int(c)}LL" for c in counts_per_rev],
-           "spaces": list(task_spaces), "faults": _fault_list(),
-           "provenance": provenance}
+    ctx = _render_context(module, n_joints, torque_limits, counts_per_rev, task_spaces, provenance)
     return (env.get_template("step.h.j2").render(**ctx), env.get_template("step.c.j2").render(**ctx))
 
 
@@ -99,17 +190,20 @@ _CONFIGS = {}
 
 
 def step_config_struct(n):
-    """The ctypes layout of <module>_step_config for an n-joint arm."""
+    """The ctypes layout of <module>_step_config for an n-joint arm (from CONFIG_FIELDS)."""
     if n not in _CONFIGS:
         _CONFIGS[n] = type(f"StepConfig{n}", (ctypes.Structure,), {"_fields_": [
-            ("period", ctypes.c_double), ("f_clock", ctypes.c_double),
-            ("velocity_cutoff", ctypes.c_double), ("accel_cutoff", ctypes.c_double),
-            ("decay_tau", ctypes.c_double), ("max_speed", ctypes.c_double),
-            ("torque_rate_limit", ctypes.c_double), ("blend_time", ctypes.c_double),
-            ("torque_limits", ctypes.c_double * n), ("offsets", ctypes.c_double * n),
-            ("counts_per_rev", ctypes.c_longlong * n), ("method", ctypes.c_int),
-            ("space", ctypes.c_int), ("accel_feedback", ctypes.c_int)]})
+            (name, _CTYPES[ctype] * n if per_joint else _CTYPES[ctype])
+            for name, ctype, per_joint, _ in CONFIG_FIELDS]})
     return _CONFIGS[n]
+
+
+class StepStatus(ctypes.Structure):
+    """The ctypes layout of <module>_step_status (from STATUS_FIELDS)."""
+    _fields_ = [(name, _CTYPES[ctype]) for name, ctype, _, _ in STATUS_FIELDS]
+
+    def as_dict(self):
+        return {name: getattr(self, name) for name, *_ in STATUS_FIELDS}
 
 
 StepConfig = step_config_struct(3)
@@ -124,11 +218,13 @@ class CStep:
         N = n
         self.spaces = tuple(spaces)
         f = lambda name: getattr(lib, f"{module}_{name}")
-        f("step_config_size").restype = ctypes.c_size_t
-        f("step_state_size").restype = ctypes.c_size_t
+        for name in ("step_config_size", "step_state_size", "step_status_size"):
+            f(name).restype = ctypes.c_size_t
         Config = step_config_struct(n)
         if f("step_config_size")() != ctypes.sizeof(Config):
-            raise RuntimeError("C step config layout does not match runtime.cstep.StepConfig")
+            raise RuntimeError("C step config layout does not match runtime.cstep.CONFIG_FIELDS")
+        if f("step_status_size")() != ctypes.sizeof(StepStatus):
+            raise RuntimeError("C step status layout does not match runtime.cstep.STATUS_FIELDS")
         self.state = ctypes.create_string_buffer(f("step_state_size")())
         self.cfg = Config()
         f("step_config_default")(ctypes.byref(self.cfg))
@@ -141,14 +237,39 @@ class CStep:
         self._init = f("step_init")
         self._init.restype = ctypes.c_int
         self._set = f("step_set_impedance")
+        self._set.restype = ctypes.c_int
         self._reset = f("step_reset")
+        self._trip = f("step_trip")
+        self._trip.argtypes = [ctypes.c_void_p, ctypes.c_int]
         self._get = f("step_get")
+        for name in ("step_config_message", "step_fault_message"):
+            f(name).restype = ctypes.c_char_p
+            f(name).argtypes = [ctypes.c_int]
+        self._config_message = f("step_config_message")
+        self._fault_message = f("step_fault_message")
         self.tau, self.Fe = DN(), D3()
         self.counts, self.edges = L3(), L3()
         self.X0, self.Xd0, self.Xdd0 = D3(), D3(), D3()
-        self.q, self.qd, self.qdd, self.status = DN(), DN(), DN(), (ctypes.c_double * 6)()
+        self.q, self.qd, self.qdd, self.status = DN(), DN(), DN(), StepStatus()
+
+    def config_message(self, code):
+        return self._config_message(code).decode()
+
+    def fault_message(self, code):
+        return self._fault_message(code).decode()
+
+    def default_config(self):
+        c = step_config_struct(self.n)()
+        getattr(self.lib, f"{self.p}_step_config_default")(ctypes.byref(c))
+        return c
+
+    def init(self, cfg, M, B, K):
+        """<module>_step_init with a config struct: the return code (0 = valid)."""
+        return self._init(self.state, ctypes.byref(cfg), self.D9(*M), self.D9(*B), self.D9(*K))
 
     def configure(self, M, B, K, space="cartesian", method="pulse_interval", **kw):
+        """Set the config from keyword values (Python names and units; torque_rate_limit
+        None = inf) and init; raises RuntimeConfigError(code) with the C step's message."""
         c = self.cfg
         getattr(self.lib, f"{self.p}_step_config_default")(ctypes.byref(c))
         for k, v in kw.items():
@@ -157,19 +278,29 @@ class CStep:
                 for i, x in enumerate(v):
                     arr[i] = x
             elif k == "torque_rate_limit" and v is None:
-                c.torque_rate_limit = 0.0
+                c.torque_rate_limit = float("inf")
             else:
                 setattr(c, k, v)
-        c.space = self.spaces.index(space)
-        c.method = 0 if method == "pulse_interval" else 1
-        if self._init(self.state, ctypes.byref(c), self.D9(*M), self.D9(*B), self.D9(*K)) != 0:
-            raise RuntimeConfigError("invalid C step configuration")
+        if isinstance(space, str):
+            space = self.spaces.index(space) if space in self.spaces else -1
+        if isinstance(method, str):
+            method = {"pulse_interval": 0, "difference": 1}.get(method, -1)
+        c.space, c.method = space, method
+        rc = self.init(c, M, B, K)
+        if rc != 0:
+            raise RuntimeConfigError(f"invalid C step configuration: {self.config_message(rc)}", rc)
 
     def set_impedance(self, M, B, K):
-        self._set(self.state, self.D9(*M), self.D9(*B), self.D9(*K))
+        """<module>_step_set_impedance; raises RuntimeConfigError(code) when it refuses."""
+        rc = self._set(self.state, self.D9(*M), self.D9(*B), self.D9(*K))
+        if rc != 0:
+            raise RuntimeConfigError(f"invalid gains: {self.config_message(rc)}", rc)
 
     def reset(self):
         self._reset(self.state)
+
+    def trip(self, code):
+        self._trip(self.state, code)
 
     def step(self, t, now, counts, edges, X0, Xd0, Xdd0):
         for i in range(self.n):
@@ -182,5 +313,8 @@ class CStep:
         return code, list(self.tau), list(self.Fe)
 
     def estimates(self):
-        self._get(self.state, self.q, self.qd, self.qdd, self.status)
-        return list(self.q), list(self.qd), list(self.qdd), list(self.status)
+        """(q, qd, qdd, status): lists and a StepStatus with named fields."""
+        self._get(self.state, self.q, self.qd, self.qdd, ctypes.byref(self.status))
+        st = StepStatus()
+        ctypes.memmove(ctypes.byref(st), ctypes.byref(self.status), ctypes.sizeof(StepStatus))
+        return list(self.q), list(self.qd), list(self.qdd), st

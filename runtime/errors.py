@@ -1,8 +1,78 @@
-"""Exception types of the runtime. User-input problems raise these with a clear message."""
+"""Exception types of the runtime and the configuration rules of the control step.
+
+`CONFIG_RULES` is the one table of configuration rules. The Python controller
+(runtime/config.py) and the generated C step (templates/runtime/step.c.j2, rendered by
+runtime/cstep.py) both check them in this order and report the first rule broken by its
+code: `RuntimeConfigError.code` in Python, the return value of `<arm>_step_init` and
+`<arm>_step_set_impedance` in C (`<ARM>_CONFIG_<NAME>`; 0 = valid). Each kind has one
+implementation per language; tests/test_safety_runtime.py feeds the same table of invalid
+configurations to both and a property test fuzzes configurations through both.
+"""
+
+# Numbers used by the rules (also written into the C step).
+PERIOD_MIN = 1e-9               # s; the control period must be >= this (1 / period is finite)
+COUNTS_PER_REV_MAX = 2 ** 53    # counts per revolution: integers up to 2^53 (exact in double)
+MAX_JUMP_COUNTS = 2.0 ** 52     # max_speed * period in counts must not exceed this
+PSD_TOLERANCE = 1e-12           # semidefinite: scaled principal minors >= -PSD_TOLERANCE
+
+# (code, name, kind, rule). `name` is the configuration field (or gain) the rule is about;
+# `kind` selects the check (one implementation in runtime/config.py, one in step.c.j2);
+# `rule` completes "<name> must be ...". Codes are the C return values.
+CONFIG_RULES = (
+    (1, "period", "period", "a finite number of seconds >= 1e-9"),
+    (2, "f_clock", "finite_positive", "a finite number of Hz > 0"),
+    (3, "velocity_cutoff", "cutoff", "a finite cut-off in Hz with 0 < fc < 1 / (2 period)"),
+    (4, "accel_cutoff", "cutoff", "a finite cut-off in Hz with 0 < fc < 1 / (2 period)"),
+    (5, "decay_tau", "finite_positive", "a finite number of seconds > 0"),
+    (6, "counts_per_rev", "counts", "an integer in 1 .. 2^53 for every joint"),
+    (7, "max_speed", "max_speed",
+     "a finite number of rad/s > 0 with max_speed * period <= 2^52 counts for every joint"),
+    (8, "torque_rate_limit", "rate", "a number of N*m/s > 0 (+inf, None in Python: no limit)"),
+    (9, "blend_time", "finite_nonnegative", "a finite number of seconds >= 0"),
+    (10, "torque_limits", "limits", "a finite number of N*m > 0 for every joint"),
+    (11, "offsets", "offsets", "a finite angle in rad for every joint"),
+    (12, "method", "method", "pulse_interval (0) or difference (1)"),
+    (13, "space", "space", "a task space the arm was generated for"),
+    (14, "accel_feedback", "self_motion",
+     "off on an arm with more than 3 joints, unless allow_self_motion (eq. 8 with "
+     "acceleration feedback cancels the arm's inertia in the null space of J)"),
+    (15, "M", "positive_definite", "finite, with a positive definite symmetric part"),
+    (16, "K", "positive_definite", "finite, with a positive definite symmetric part"),
+    (17, "B", "positive_semidefinite", "finite, with a positive semidefinite symmetric part"),
+)
+
+# Defaults (Python keyword defaults and the C step's <arm>_step_config_default). The torque
+# limits and counts per revolution default to the arm file's, offsets to 0, space to the
+# first generated task space.
+CONFIG_DEFAULTS = {"period": 0.0035, "f_clock": 1e6, "velocity_cutoff": 40.0,
+                   "accel_cutoff": 20.0, "decay_tau": 0.01, "max_speed": 50.0,
+                   "torque_rate_limit": 5000.0, "blend_time": 0.1, "method": "pulse_interval",
+                   "accel_feedback": True, "allow_self_motion": False}
+
+CONFIG_OK = 0
+CONFIG_CODES = {name: code for code, name, _, _ in CONFIG_RULES}
+GAIN_RULES = tuple(r for r in CONFIG_RULES if r[1] in ("M", "K", "B"))   # M, K, B
+
+
+def config_rule_message(code: int) -> str:
+    """'<name> must be <rule>' for a rule code ('' for 0)."""
+    for c, name, _, rule in CONFIG_RULES:
+        if c == code:
+            return f"{name} must be {rule}"
+    return "" if code == CONFIG_OK else f"unknown configuration error {code}"
 
 
 class RuntimeConfigError(ValueError):
-    """An invalid configuration value (gain, period, cut-off, ...). The message names it."""
+    """An invalid configuration value (gain, period, cut-off, ...). The message names it.
+
+    `code` is the CONFIG_RULES code of the rule broken (the C step returns the same number
+    for the same configuration), 0 for checks that exist only in Python (trajectory,
+    physical damping, loop settings); `rule` is the rule's name or None."""
+
+    def __init__(self, message, code=0):
+        super().__init__(message)
+        self.code = code
+        self.rule = next((name for c, name, _, _ in CONFIG_RULES if c == code), None)
 
 
 class ModelLoadError(RuntimeError):

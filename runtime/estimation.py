@@ -49,11 +49,11 @@ from __future__ import annotations
 
 import math
 
-from .errors import RuntimeConfigError
+from .config import METHODS, check_config
+from .errors import CONFIG_RULES, RuntimeConfigError
 from .faults import (FAULT_CLOCK_BACKWARDS, FAULT_COUNT_WITHOUT_EDGE, FAULT_EDGE_BACKWARDS,
                      FAULT_EDGE_IN_FUTURE, FAULT_ENCODER_JUMP, FAULT_NONE)
 
-METHODS = ("pulse_interval", "difference")
 V_FLUSH = 1e-12  # rad/s: decayed estimates below this become exactly 0
 
 
@@ -97,11 +97,16 @@ class Biquad:
         return y
 
 
-def _positive(name, value):
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
-            or value <= 0:
-        raise RuntimeConfigError(f"{name} must be a positive finite number, got {value!r}")
-    return float(value)
+_ESTIMATOR_RULES = tuple(r for r in CONFIG_RULES if r[1] in (
+    "period", "f_clock", "velocity_cutoff", "accel_cutoff", "decay_tau", "counts_per_rev",
+    "max_speed", "offsets", "method"))
+
+
+def _length(values):
+    try:
+        return len(values)
+    except TypeError:
+        return 0
 
 
 class JointEstimator:
@@ -126,35 +131,29 @@ class JointEstimator:
     def __init__(self, counts_per_rev, period, method="pulse_interval", f_clock=1e6,
                  velocity_cutoff=40.0, accel_cutoff=20.0, decay_tau=0.01, max_speed=50.0,
                  offsets=None):
-        if method not in METHODS:
-            raise RuntimeConfigError(f"estimator method must be one of {METHODS}, got {method!r}")
+        # the configuration rules of runtime.errors.CONFIG_RULES that concern the estimator
+        cfg = check_config({"period": period, "f_clock": f_clock, "velocity_cutoff": velocity_cutoff,
+                            "accel_cutoff": accel_cutoff, "decay_tau": decay_tau,
+                            "counts_per_rev": counts_per_rev, "max_speed": max_speed,
+                            "offsets": offsets, "method": method},
+                           n=_length(counts_per_rev), spaces=(), rules=_ESTIMATOR_RULES)
+        if not cfg["counts_per_rev"]:
+            raise RuntimeConfigError("counts_per_rev must be a non-empty sequence, one per joint",
+                                     CONFIG_RULES[5][0])
         self.method = method
-        try:
-            cpr = [int(c) for c in counts_per_rev]
-        except (TypeError, ValueError):
-            raise RuntimeConfigError(
-                f"counts_per_rev must be a sequence of positive integers, got {counts_per_rev!r}"
-            ) from None
-        if not cpr or any(c <= 0 for c in cpr) or any(
-                isinstance(c, float) and c != int(c) for c in counts_per_rev):
-            raise RuntimeConfigError(
-                f"counts_per_rev must be positive integers (set encoder_counts_per_rev in the arm "
-                f"file or the configuration), got {list(counts_per_rev)!r}")
+        cpr = cfg["counts_per_rev"]
         self.n = n = len(cpr)
         self.counts_per_rev = tuple(cpr)
-        self.period = T = _positive("period", period)
-        self.f_clock = _positive("f_clock", f_clock)
-        self.decay_tau = _positive("decay_tau", decay_tau)
-        self.max_speed = _positive("max_speed", max_speed)
+        self.period = T = cfg["period"]
+        self.f_clock = cfg["f_clock"]
+        self.decay_tau = cfg["decay_tau"]
+        self.max_speed = cfg["max_speed"]
         fs = 1.0 / T
-        self.velocity_coeffs = butter2_lowpass(velocity_cutoff, fs)
-        self.accel_coeffs = butter2_lowpass(accel_cutoff, fs)
-        self.velocity_cutoff = float(velocity_cutoff)
-        self.accel_cutoff = float(accel_cutoff)
-        offs = [0.0] * n if offsets is None else [float(o) for o in offsets]
-        if len(offs) != n or not all(math.isfinite(o) for o in offs):
-            raise RuntimeConfigError(f"offsets must be {n} finite angles, got {offsets!r}")
-        self.offsets = offs
+        self.velocity_coeffs = butter2_lowpass(cfg["velocity_cutoff"], fs)
+        self.accel_coeffs = butter2_lowpass(cfg["accel_cutoff"], fs)
+        self.velocity_cutoff = cfg["velocity_cutoff"]
+        self.accel_cutoff = cfg["accel_cutoff"]
+        self.offsets = cfg["offsets"]
         self.angle_per_count = [2.0 * math.pi / c for c in cpr]
         # derived constants (the C step computes the same expressions)
         self.decay = math.exp(-T / self.decay_tau)
@@ -254,7 +253,7 @@ class JointEstimator:
                         dta = e - self._anchor_ticks[i]
                         if am > 0 and dta > 0:
                             v = d * am * self.apc_fclock[i] / dta
-                            self._interval[i] = dta / am
+                            self._interval[i] = float(dta) / am     # as in C
                         else:
                             v = 0.0
                             self._interval[i] = 0.0
@@ -270,7 +269,7 @@ class JointEstimator:
                 v = self.v_raw[i]
                 if v != 0.0 and self._ref_valid[i]:
                     elapsed = now_ticks - self._ref_ticks[i]
-                    if elapsed > self._interval[i]:
+                    if float(elapsed) > self._interval[i]:     # compared as a double, as in C
                         bound = self.apc_fclock[i] / elapsed
                         m = (v if v > 0.0 else -v) * decay
                         if m > bound:

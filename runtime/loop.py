@@ -16,16 +16,24 @@ step is read -> controller.step -> write. It records the step duration (read to 
 the actual release-to-release period, and the missed deadlines (a step that ends after
 the next release time; the schedule then re-phases instead of bursting to catch up).
 
+Every exit from `run()`, normal or not (an exception in the driver's read() or write(),
+in step(), in on_step, or Ctrl-C), writes zero torque (the documented safe value) once and
+latches a fault naming the cause (FAULT_LOOP_STOPPED, FAULT_LOOP_EXCEPTION); an exception
+is then re-raised.
+
 `VirtualClock` makes runs deterministic in tests: sleeping advances it.
 """
 from __future__ import annotations
 
 import math
+import signal
+import threading
 import time
 from array import array
 from typing import Protocol
 
 from .errors import RuntimeConfigError
+from .faults import FAULT_LOOP_EXCEPTION, FAULT_LOOP_STOPPED
 
 
 class EncoderReading:
@@ -137,8 +145,19 @@ class LoopRunner:
             if not callable(getattr(hardware, name, None)):
                 raise RuntimeConfigError(f"hardware must implement {name}() (see runtime.loop.HardwareInterface)")
         self.reading = EncoderReading(controller.n)
+        self.reading_n = controller.n
+        self.stats = None
 
     def run(self, steps=None, duration=None) -> TimingStats:
+        """Run `steps` steps (or `duration` seconds). Returns the TimingStats (also kept
+        in `self.stats`, for a run that ended by an exception too).
+
+        Every exit, normal or not, writes zero torque to the hardware exactly once and
+        latches a fault in the controller naming the cause: FAULT_LOOP_STOPPED when the
+        steps are done, FAULT_LOOP_EXCEPTION when the driver's read() or write(), step(),
+        on_step, the clock or Ctrl-C (KeyboardInterrupt) raised; the exception is then
+        re-raised. Ctrl-C during that final write is held back until it is done. Call
+        controller.reset() before running again."""
         if steps is None:
             if duration is None:
                 raise RuntimeConfigError("run() needs steps= or duration=")
@@ -152,32 +171,117 @@ class LoopRunner:
         hw, ctrl, rd, on_step = self.hardware, self.controller, self.reading, self.on_step
         missed = 0
         faults = 0
-        release = clock()
-        last_start = None
-        for k in range(steps):
-            # wait for the release time: sleep coarse, spin fine
-            while True:
-                now = clock()
-                rem = release - now
-                if rem <= 0:
-                    break
-                if rem > spin:
-                    sleep(rem - spin)
-            start = clock()
-            if last_start is not None:
-                periods[k - 1] = start - last_start
-            last_start = start
-            hw.read(rd)
-            tau, Fe = ctrl.step(rd.t, rd.now_ticks, rd.counts, rd.edge_ticks)
-            hw.write(tau)
-            end = clock()
-            durations[k] = end - start
-            if ctrl.fault:
-                faults += 1
-            if on_step is not None:
-                on_step(k, rd, tau, Fe)
-            release += period
-            if end > release:
-                missed += 1
-                release = end + (period - (end - release) % period)  # re-phase on the grid
-        return TimingStats(period, durations, periods, missed, faults, steps)
+        done = 0
+        k = 0
+        where = "clock()"
+        self.stats = TimingStats(period, durations, periods, missed, faults, done)
+        try:
+            release = clock()
+            last_start = None
+            for k in range(steps):
+                # wait for the release time: sleep coarse, spin fine
+                where = "the wait for the release time"
+                while True:
+                    now = clock()
+                    rem = release - now
+                    if rem <= 0:
+                        break
+                    if rem > spin:
+                        sleep(rem - spin)
+                start = clock()
+                if last_start is not None:
+                    periods[k - 1] = start - last_start
+                last_start = start
+                where = "hardware.read()"
+                hw.read(rd)
+                where = "controller.step()"
+                tau, Fe = ctrl.step(rd.t, rd.now_ticks, rd.counts, rd.edge_ticks)
+                where = "hardware.write()"
+                hw.write(tau)
+                end = clock()
+                durations[k] = end - start
+                if ctrl.fault:
+                    faults += 1
+                if on_step is not None:
+                    where = "on_step()"
+                    on_step(k, rd, tau, Fe)
+                done = k + 1
+                release += period
+                if end > release:
+                    missed += 1
+                    release = end + (period - (end - release) % period)  # re-phase on the grid
+        except BaseException as e:
+            self.stats = TimingStats(period, durations, periods, missed, faults, done)
+            cause = "Ctrl-C" if isinstance(e, KeyboardInterrupt) else "an exception"
+            self._safe_stop(FAULT_LOOP_EXCEPTION,
+                            f"{cause} in {where} at step {k}: {type(e).__name__}: {e}", e)
+            raise
+        self.stats = TimingStats(period, durations, periods, missed, faults, done)
+        self._safe_stop(FAULT_LOOP_STOPPED, f"run() completed {done} steps", None)
+        return self.stats
+
+    def _safe_stop(self, code, detail, exc):
+        """Latch `code` in the controller and write zero torque once. With `exc` (the
+        exception ending the loop) a failure here is added to its notes; on a normal exit
+        it is raised (after the zero write was attempted)."""
+        ctrl = self.controller
+        errors = []
+        hold = _HeldSigint()
+        with hold:
+            try:
+                prior = ""
+                if getattr(ctrl, "fault", 0) and code == FAULT_LOOP_EXCEPTION:
+                    prior = f"; the controller had latched: {getattr(ctrl, 'fault_message', ctrl.fault)}"
+                trip = getattr(ctrl, "trip", None)
+                if trip is not None:
+                    try:
+                        trip(code, -1, detail + prior)
+                    except TypeError:           # a controller with a plain trip(code)
+                        trip(code)
+            except Exception as e:              # a broken controller
+                errors.append(e)
+            try:
+                self.hardware.write([0.0] * self.reading_n)
+            except Exception as e:
+                errors.append(e)
+        for e in errors:
+            if exc is not None:
+                exc.add_note(f"while stopping the loop safely: {type(e).__name__}: {e}")
+        if hold.held and exc is not None:
+            exc.add_note("a further Ctrl-C arrived while zero torque was written; it was held back")
+        if errors and exc is None:
+            raise errors[0]
+        hold.redeliver(exc is None)
+
+
+class _HeldSigint:
+    """Hold back SIGINT (Ctrl-C) inside the block, in the main thread (elsewhere: no-op).
+    redeliver(True) raises the held signal again through the previous handler."""
+
+    def __init__(self):
+        self.held = False
+        self._old = None
+        self._active = False
+
+    def _hold(self, signum, frame):
+        self.held = True
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            try:
+                self._old = signal.signal(signal.SIGINT, self._hold)
+                self._active = True
+            except (ValueError, OSError, TypeError):
+                self._active = False
+        return self
+
+    def __exit__(self, *exc_info):
+        if self._active:
+            signal.signal(signal.SIGINT, self._old if self._old is not None else signal.SIG_DFL)
+            self._active = False
+        return False
+
+    def redeliver(self, now):
+        if self.held and now:
+            self.held = False
+            signal.raise_signal(signal.SIGINT)

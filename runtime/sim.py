@@ -77,7 +77,8 @@ class SimulatedArm:
     """A rigid-body simulation of the generated arm with encoders (fake hardware).
 
     read(reading) and write(tau) follow runtime.loop.HardwareInterface. The simulation
-    time is advanced to `clock()` on every read (or explicitly with advance_to)."""
+    starts at `clock()` (0 without a clock) and is advanced to `clock()` on every read (or
+    explicitly with advance_to)."""
 
     def __init__(self, model, q0, qd0=None, period=0.0035, substeps=8, f_clock=1e6, space="cartesian",
                  contact=None, clock=None, counts_per_rev=None):
@@ -86,18 +87,38 @@ class SimulatedArm:
         self.q = [float(x) for x in q0]
         self.qd = [0.0] * n if qd0 is None else [float(x) for x in qd0]
         self.tau = [0.0] * n
-        self.t = 0.0
+        # the simulation starts at the clock's current time (a real clock such as
+        # time.perf_counter reads hours, not 0), else at 0
+        self.t = 0.0 if clock is None else float(clock())
         self.h = period / substeps
         self.f_clock = f_clock
         self.fd = getattr(model, "forward_dynamics_" + space)
         self.fk = getattr(model, "fk_" + space)
         self.jac = getattr(model, "jacobian_" + space)
         self.contact = contact
-        self.clock = clock
+        self._clock = clock
+        self._advanced = False
         cpr = model.ENCODER_COUNTS_PER_REV if counts_per_rev is None else counts_per_rev
-        self.encoders = [Encoder(c, f_clock, self.q[i], 0.0) for i, c in enumerate(cpr)]
+        self.encoders = [Encoder(c, f_clock, self.q[i], self.t) for i, c in enumerate(cpr)]
         self.Fe = [0.0, 0.0, 0.0]
         self.writes = 0
+
+    @property
+    def clock(self):
+        return self._clock
+
+    @clock.setter
+    def clock(self, clock):
+        """Setting a clock on a simulation that has not advanced yet starts it at the
+        clock's current time (as passing it to the constructor does)."""
+        self._clock = clock
+        if clock is not None and not self._advanced:
+            self._rebase(float(clock()))
+
+    def _rebase(self, t0):
+        self.t = t0
+        for e in self.encoders:
+            e.t = t0
 
     def _force(self, t, q, qd):
         if self.contact is None:
@@ -113,6 +134,7 @@ class SimulatedArm:
 
     def advance_to(self, t_end):
         n = self.n
+        self._advanced = True
         while self.t < t_end - 1e-15:
             h = min(self.h, t_end - self.t)
             t, q, v = self.t, self.q, self.qd

@@ -40,7 +40,10 @@ def closed_loop(T=0.0035, duration=1.0, force=(0.0, 0.0, 0.0), t_force=0.3, X0=N
         log["Fe"].append(list(Fe))
         log["tau"].append(list(tau))
 
-    LoopRunner(c, sim, clock=clk, on_step=on_step).run(duration=duration)
+    stats = LoopRunner(c, sim, clock=clk, on_step=on_step).run(duration=duration)
+    # the loop ends by writing zero torque once and latching FAULT_LOOP_STOPPED
+    assert c.fault == faults.FAULT_LOOP_STOPPED and sim.tau == [0.0] * 3
+    c.fault_steps = stats.faults            # steps that ran faulted (0 for a clean run)
     return c, {k: np.array(v) for k, v in log.items()}
 
 
@@ -52,7 +55,7 @@ def test_compliance_static_displacement_and_sensorless_force():
     F = np.array([30.0, 0.0, -20.0])
     K = 400.0
     c, log = closed_loop(force=F, duration=1.2, M=1.0, K=K)
-    assert c.fault == 0
+    assert c.fault_steps == 0
     tail = log["t"] > 1.0
     dX = log["X"][tail].mean(axis=0) - X_0
     np.testing.assert_allclose(dX, F / K, atol=0.004)
@@ -86,7 +89,7 @@ def test_acceleration_feedback_sets_apparent_inertia():
     for fb in (True, False):
         c, log = closed_loop(T=0.001, force=F, t_force=0.2, duration=0.26, M=M, K=1.0, B=0.5,
                              accel_feedback=fb, velocity_cutoff=100.0, accel_cutoff=60.0)
-        assert c.fault == 0
+        assert c.fault_steps == 0
         k0 = np.searchsorted(log["t"], 0.22)   # after the estimator's ~20 ms transient
         k1 = np.searchsorted(log["t"], 0.25)
         res[fb] = (log["Xd"][k1, 2] - log["Xd"][k0, 2]) / (log["t"][k1] - log["t"][k0])
@@ -102,9 +105,9 @@ def test_cylindrical_space_compliance():
     sim = SimulatedArm(ARM, Q0, period=0.0035, clock=clk)
     c = ImpedanceController(ARM, space="cylindrical", M=[1.0, 0.3, 1.0], K=[300.0, 600.0, 300.0],
                             trajectory=Constant([Xc[0] + 0.01, Xc[1] - 0.02, Xc[2]]))
-    LoopRunner(c, sim, clock=clk).run(duration=1.5)
+    stats = LoopRunner(c, sim, clock=clk).run(duration=1.5)
     X = ARM.fk_cylindrical(sim.q)
-    assert c.fault == 0
+    assert stats.faults == 0 and c.fault == faults.FAULT_LOOP_STOPPED
     assert X == pytest.approx([Xc[0] + 0.01, Xc[1] - 0.02, Xc[2]], abs=2e-3)
 
 

@@ -1,6 +1,5 @@
 """The generated C control step: compiles warning-free and matches the Python step to 1e-9."""
 import math
-import shutil
 
 import numpy as np
 import pytest
@@ -13,7 +12,7 @@ from runtime.model import load_generated
 from runtime.sim import SimulatedArm
 from runtime.trajectory import MinimumJerk, Sine
 
-pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
+from runtime_test_support import require_gcc
 
 ARM = load_generated("tachi_dd3")
 Q0 = [0.2, 0.6, -1.2]
@@ -21,6 +20,7 @@ Q0 = [0.2, 0.6, -1.2]
 
 @pytest.fixture(scope="module")
 def lib(tmp_path_factory):
+    require_gcc()
     d = tmp_path_factory.mktemp("cstep")
     return compile_shared("tachi_dd3", str(d), opt="-O2")
 
@@ -82,7 +82,8 @@ def compare(lib, space, method, T=0.0035, accel_feedback=True, steps=400, inject
                            ("qd", py.estimator.qd, qd), ("qdd", py.estimator.qdd, qdd)):
             np.testing.assert_allclose(b, a, rtol=1e-9, atol=1e-9, err_msg=f"{name} at step {k}")
             worst[name] = max(worst[name], max(abs(x - y) for x, y in zip(a, b)))
-        assert int(status[4]) == py.saturated and int(status[5]) == py.rate_limited
+        assert status.saturated == py.saturated and status.rate_limited == py.rate_limited
+        assert status.fault == py.fault and status.fault_joint == py.fault_joint
         events["sat"] |= py.saturated
         events["rl"] |= py.rate_limited
         events["faults"] += py.fault != 0
@@ -116,7 +117,7 @@ def test_c_step_matches_python_at_fast_period_with_saturation(lib):
 def test_c_step_faults_and_config_validation(lib):
     c = CStep(lib, "tachi_dd3")
     eye = flat3([1.0, 1.0, 1.0])
-    with pytest.raises(Exception, match="invalid"):
+    with pytest.raises(Exception, match="velocity_cutoff"):
         c.configure(eye, eye, eye, velocity_cutoff=1000.0)    # above Nyquist at 3.5 ms
     c.configure(eye, flat3([20.0] * 3), flat3([100.0] * 3))
     X = ARM.fk_cartesian(Q0)
@@ -124,7 +125,7 @@ def test_c_step_faults_and_config_validation(lib):
     assert c.step(0.0, 0, [1, 2, 3], [-1, -1, -1], X, z, z)[0] == 0
     code, tau, Fe = c.step(0.0035, 3500, [1, 2, 3], [-1, -1, 9000], X, z, z)
     assert code == faults.FAULT_EDGE_IN_FUTURE and tau == [0.0, 0.0, 0.0]
-    assert c.estimates()[3][1] == 2.0                            # the elbow
+    assert c.estimates()[3].fault_joint == 2                     # the elbow
     assert c.step(0.007, 7000, [1, 2, 3], [-1, -1, -1], X, z, z)[0] == faults.FAULT_EDGE_IN_FUTURE
     c.reset()
     assert c.step(0.0105, 10500, [1, 2, 3], [-1, -1, -1], [math.nan, 0, 0], z, z)[0] == \

@@ -5,6 +5,7 @@ import pytest
 
 from runtime.controller import ImpedanceController
 from runtime.errors import RuntimeConfigError
+from runtime.faults import FAULT_LOOP_STOPPED
 from runtime.loop import LoopRunner, TimingStats, VirtualClock
 from runtime.model import load_generated
 from runtime.sim import SimulatedArm
@@ -24,12 +25,13 @@ def test_virtual_clock_run_is_exactly_periodic():
     clk = VirtualClock()
     sim, ctrl = make(0.0035, clk)
     stats = LoopRunner(ctrl, sim, clock=clk).run(steps=100)
-    assert stats.steps == 100 and sim.writes == 100
+    assert stats.steps == 100 and sim.writes == 101      # 100 steps + the final zero torque
     assert stats.missed == 0 and stats.faults == 0
     rms, mx = stats.jitter
     assert mx < 1e-12
     assert sim.t == pytest.approx(99 * 0.0035)
-    assert ctrl.fault == 0
+    assert ctrl.fault == FAULT_LOOP_STOPPED and "completed 100 steps" in ctrl.fault_message
+    assert sim.tau == [0.0, 0.0, 0.0]
 
 
 class SlowHardware:
@@ -75,7 +77,7 @@ def test_real_clock_run_records_statistics(T, steps):
     sim.read = read
     stats = LoopRunner(ctrl, sim, period=T).run(steps=steps)
     s = stats.summary()
-    assert s["steps"] == steps and sim.writes == steps
+    assert s["steps"] == steps and sim.writes == steps + 1
     assert 0 < s["step_p50_s"] <= s["step_p99_s"] <= s["step_max_s"]
     assert s["jitter_rms_s"] >= 0 and s["missed_deadlines"] >= 0
     assert isinstance(stats, TimingStats)

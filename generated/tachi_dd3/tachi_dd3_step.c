@@ -14,16 +14,20 @@
 #define N_ 3
 #define PI_ 3.141592653589793
 #define V_FLUSH_ 1e-12
+#define LIM_ TACHI_DD3_STEP_INPUT_LIMIT
+#define PERIOD_MIN_ 1e-09
+#define COUNTS_MAX_ 9007199254740992LL
+#define MAX_JUMP_ 4503599627370496.0
+#define PSD_TOL_ 1e-12
 
 static const double default_limits[N_] = { 80.0, 60.0, 30.0 };
 static const long long default_counts[N_] = { 163840LL, 163840LL, 163840LL };
 
-static int butter2(double fc, double fs, double c[5])
+/* 2nd-order Butterworth low-pass, as runtime.estimation.butter2_lowpass (the cut-off rules
+ * 0 < fc < fs / 2 hold when this is called). */
+static void butter2(double fc, double fs, double c[5])
 {
     double k, r2, n, b0;
-    if (!(fs > 0.0) || !(fc > 0.0) || !(fc < fs / 2.0)) {
-        return -1;
-    }
     k = tan(PI_ * fc / fs);
     r2 = sqrt(2.0);
     n = 1.0 + r2 * k + k * k;
@@ -33,28 +37,164 @@ static int butter2(double fc, double fs, double c[5])
     c[2] = b0;
     c[3] = 2.0 * (k * k - 1.0) / n;
     c[4] = (1.0 - r2 * k + k * k) / n;
-    return 0;
+}
+
+/* Whether the symmetric part of the row-major 3x3 A is positive definite (strict) or
+ * semidefinite: runtime.config.definite, operation for operation. Every entry must be
+ * finite; the symmetric part is scaled by its largest |entry|; definite: the leading
+ * principal minors are > 0; semidefinite: all seven principal minors are >= -PSD_TOL_. */
+static int definite(const double A[9], int strict)
+{
+    double s[9], scale = 0.0, a, b, c, d, e, f, m_ad, det, tol;
+    int r, k;
+    for (k = 0; k < 9; ++k) {
+        if (!(A[k] - A[k] == 0.0)) {
+            return 0;
+        }
+    }
+    for (r = 0; r < 3; ++r) {
+        for (k = 0; k < 3; ++k) {
+            s[3 * r + k] = 0.5 * A[3 * r + k] + 0.5 * A[3 * k + r];
+        }
+    }
+    for (k = 0; k < 9; ++k) {
+        double ax = fabs(s[k]);
+        if (ax > scale) {
+            scale = ax;
+        }
+    }
+    if (scale == 0.0) {
+        return !strict;
+    }
+    a = s[0] / scale;
+    b = s[1] / scale;
+    c = s[2] / scale;
+    d = s[4] / scale;
+    e = s[5] / scale;
+    f = s[8] / scale;
+    m_ad = a * d - b * b;
+    det = a * (d * f - e * e) - b * (b * f - e * c) + c * (b * e - d * c);
+    if (strict) {
+        return a > 0.0 && m_ad > 0.0 && det > 0.0;
+    }
+    tol = -PSD_TOL_;
+    return a >= tol && d >= tol && f >= tol && m_ad >= tol && a * f - c * c >= tol
+        && d * f - e * e >= tol && det >= tol;
+}
+
+/* The configuration rules (runtime/errors.py CONFIG_RULES) in table order: the code of the
+ * first one broken, or TACHI_DD3_CONFIG_OK. */
+static int check_config(const tachi_dd3_step_config *cfg)
+{
+    int i;
+    double a;
+    /* 1: period must be a finite number of seconds >= 1e-9 */
+    if (!(isfinite(cfg->period) && cfg->period >= PERIOD_MIN_)) {
+        return TACHI_DD3_CONFIG_PERIOD;
+    }
+    /* 2: f_clock must be a finite number of Hz > 0 */
+    if (!(isfinite(cfg->f_clock) && cfg->f_clock > 0.0)) {
+        return TACHI_DD3_CONFIG_F_CLOCK;
+    }
+    /* 3: velocity_cutoff must be a finite cut-off in Hz with 0 < fc < 1 / (2 period) */
+    if (!(isfinite(cfg->velocity_cutoff) && cfg->velocity_cutoff > 0.0
+          && cfg->velocity_cutoff < (1.0 / cfg->period) / 2.0)) {
+        return TACHI_DD3_CONFIG_VELOCITY_CUTOFF;
+    }
+    /* 4: accel_cutoff must be a finite cut-off in Hz with 0 < fc < 1 / (2 period) */
+    if (!(isfinite(cfg->accel_cutoff) && cfg->accel_cutoff > 0.0
+          && cfg->accel_cutoff < (1.0 / cfg->period) / 2.0)) {
+        return TACHI_DD3_CONFIG_ACCEL_CUTOFF;
+    }
+    /* 5: decay_tau must be a finite number of seconds > 0 */
+    if (!(isfinite(cfg->decay_tau) && cfg->decay_tau > 0.0)) {
+        return TACHI_DD3_CONFIG_DECAY_TAU;
+    }
+    /* 6: counts_per_rev must be an integer in 1 .. 2^53 for every joint */
+    for (i = 0; i < N_; ++i) {
+        if (!(cfg->counts_per_rev[i] >= 1 && cfg->counts_per_rev[i] <= COUNTS_MAX_)) {
+            return TACHI_DD3_CONFIG_COUNTS_PER_REV;
+        }
+    }
+    /* 7: max_speed must be a finite number of rad/s > 0 with max_speed * period <= 2^52 counts for every joint */
+    if (!(isfinite(cfg->max_speed) && cfg->max_speed > 0.0)) {
+        return TACHI_DD3_CONFIG_MAX_SPEED;
+    }
+    for (i = 0; i < N_; ++i) {
+        a = 2.0 * PI_ / (double)cfg->counts_per_rev[i];
+        if (!(cfg->max_speed * cfg->period / a <= MAX_JUMP_)) {
+            return TACHI_DD3_CONFIG_MAX_SPEED;
+        }
+    }
+    /* 8: torque_rate_limit must be a number of N*m/s > 0 (+inf, None in Python: no limit) */
+    if (!(cfg->torque_rate_limit > 0.0)) {
+        return TACHI_DD3_CONFIG_TORQUE_RATE_LIMIT;
+    }
+    /* 9: blend_time must be a finite number of seconds >= 0 */
+    if (!(isfinite(cfg->blend_time) && cfg->blend_time >= 0.0)) {
+        return TACHI_DD3_CONFIG_BLEND_TIME;
+    }
+    /* 10: torque_limits must be a finite number of N*m > 0 for every joint */
+    for (i = 0; i < N_; ++i) {
+        if (!(isfinite(cfg->torque_limits[i]) && cfg->torque_limits[i] > 0.0)) {
+            return TACHI_DD3_CONFIG_TORQUE_LIMITS;
+        }
+    }
+    /* 11: offsets must be a finite angle in rad for every joint */
+    for (i = 0; i < N_; ++i) {
+        if (!isfinite(cfg->offsets[i])) {
+            return TACHI_DD3_CONFIG_OFFSETS;
+        }
+    }
+    /* 12: method must be pulse_interval (0) or difference (1) */
+    if (cfg->method != TACHI_DD3_METHOD_PULSE_INTERVAL && cfg->method != TACHI_DD3_METHOD_DIFFERENCE) {
+        return TACHI_DD3_CONFIG_METHOD;
+    }
+    /* 13: space must be a task space the arm was generated for */
+    if (cfg->space < 0 || cfg->space >= 2) {
+        return TACHI_DD3_CONFIG_SPACE;
+    }
+    /* 14: accel_feedback must be off on an arm with more than 3 joints, unless allow_self_motion (eq. 8 with acceleration feedback cancels the arm's inertia in the null space of J) */
+    /* (holds: 3 joints) */
+    (void)a;
+    return TACHI_DD3_CONFIG_OK;
+}
+
+/* The gain rules in table order. */
+static int check_gains(const double M[9], const double B[9], const double K[9])
+{
+    if (!definite(M, 1)) {
+        return TACHI_DD3_CONFIG_M;    /* M must be finite, with a positive definite symmetric part */
+    }
+    if (!definite(K, 1)) {
+        return TACHI_DD3_CONFIG_K;    /* K must be finite, with a positive definite symmetric part */
+    }
+    if (!definite(B, 0)) {
+        return TACHI_DD3_CONFIG_B;    /* B must be finite, with a positive semidefinite symmetric part */
+    }
+    return TACHI_DD3_CONFIG_OK;
 }
 
 void tachi_dd3_step_config_default(tachi_dd3_step_config *cfg)
 {
     int i;
     cfg->period = 0.0035;
-    cfg->f_clock = 1e6;
+    cfg->f_clock = 1000000.0;
     cfg->velocity_cutoff = 40.0;
     cfg->accel_cutoff = 20.0;
     cfg->decay_tau = 0.01;
     cfg->max_speed = 50.0;
     cfg->torque_rate_limit = 5000.0;
     cfg->blend_time = 0.1;
+    cfg->method = 0;
+    cfg->space = 0;
+    cfg->accel_feedback = 1;
+    cfg->allow_self_motion = 0;
     for (i = 0; i < N_; ++i) {
         cfg->torque_limits[i] = default_limits[i];
         cfg->offsets[i] = 0.0;
         cfg->counts_per_rev[i] = default_counts[i];
     }
-    cfg->method = TACHI_DD3_METHOD_PULSE_INTERVAL;
-    cfg->space = 0;
-    cfg->accel_feedback = 1;
 }
 
 void tachi_dd3_step_reset(tachi_dd3_step_state *s)
@@ -74,10 +214,11 @@ void tachi_dd3_step_reset(tachi_dd3_step_state *s)
     }
 }
 
-void tachi_dd3_step_trip(tachi_dd3_step_state *s, int code)
+static void latch(tachi_dd3_step_state *s, int code, int joint)
 {
     int i;
     s->fault = code;
+    s->fault_joint = joint;
     s->applied = 0;
     s->saturated = 0;
     s->rate_limited = 0;
@@ -90,38 +231,42 @@ void tachi_dd3_step_trip(tachi_dd3_step_state *s, int code)
     }
 }
 
+void tachi_dd3_step_trip(tachi_dd3_step_state *s, int code)
+{
+    latch(s, code > 0 ? code : TACHI_DD3_FAULT_EXTERNAL, -1);
+}
+
 int tachi_dd3_step_init(tachi_dd3_step_state *s, const tachi_dd3_step_config *cfg,
                            const double M[9], const double B[9], const double K[9])
 {
-    int i;
-    double T = cfg->period;
-    if (!(T > 0.0) || !isfinite(T) || !(cfg->f_clock > 0.0) || !(cfg->decay_tau > 0.0)
-        || !(cfg->max_speed > 0.0) || !(cfg->blend_time >= 0.0) || !(cfg->torque_rate_limit >= 0.0)
-        || cfg->method < 0 || cfg->method > 1 || cfg->space < 0 || cfg->space >= 2) {
-        return -1;
+    int i, rc;
+    double T;
+    rc = check_config(cfg);
+    if (rc == TACHI_DD3_CONFIG_OK) {
+        rc = check_gains(M, B, K);
     }
-    if (butter2(cfg->velocity_cutoff, 1.0 / T, s->bv) != 0 || butter2(cfg->accel_cutoff, 1.0 / T, s->ba) != 0) {
-        return -1;
+    if (rc != TACHI_DD3_CONFIG_OK) {
+        return rc;
     }
+    T = cfg->period;
+    butter2(cfg->velocity_cutoff, 1.0 / T, s->bv);
+    butter2(cfg->accel_cutoff, 1.0 / T, s->ba);
     s->T = T;
     s->inv_T = 1.0 / T;
     s->decay = exp(-T / cfg->decay_tau);
-    s->dmax = cfg->torque_rate_limit > 0.0 ? cfg->torque_rate_limit * T : HUGE_VAL;
+    s->dmax = cfg->torque_rate_limit * T;     /* inf: no rate limit */
     s->blend_time = cfg->blend_time;
     s->method = cfg->method;
     s->space = cfg->space;
     s->accel_feedback = cfg->accel_feedback != 0;
     for (i = 0; i < N_; ++i) {
         double a;
-        if (cfg->counts_per_rev[i] <= 0 || !(cfg->torque_limits[i] > 0.0) || !isfinite(cfg->offsets[i])) {
-            return -1;
-        }
         a = 2.0 * PI_ / (double)cfg->counts_per_rev[i];
         s->apc[i] = a;
         s->apc_fclock[i] = a * cfg->f_clock;
         s->half_apc_fclock[i] = 0.5 * a * cfg->f_clock;
         s->apc_over_T[i] = a / T;
-        s->max_counts[i] = (long long)ceil(cfg->max_speed * T / a) + 1;
+        s->max_counts[i] = (long long)ceil(cfg->max_speed * T / a) + 1;   /* <= 2^52 + 1 */
         s->offsets[i] = cfg->offsets[i];
         s->torque_limits[i] = cfg->torque_limits[i];
     }
@@ -144,13 +289,17 @@ int tachi_dd3_step_init(tachi_dd3_step_state *s, const tachi_dd3_step_config *cf
         s->tau_cmd[i] = 0.0;
     }
     tachi_dd3_step_reset(s);
-    return 0;
+    return TACHI_DD3_CONFIG_OK;
 }
 
-void tachi_dd3_step_set_impedance(tachi_dd3_step_state *s, const double M[9], const double B[9],
-                                     const double K[9])
+int tachi_dd3_step_set_impedance(tachi_dd3_step_state *s, const double M[9], const double B[9],
+                                    const double K[9])
 {
+    int rc = check_gains(M, B, K);
     int k;
+    if (rc != TACHI_DD3_CONFIG_OK) {
+        return rc;
+    }
     for (k = 0; k < 9; ++k) {
         s->M_from[k] = s->M[k];
         s->B_from[k] = s->B[k];
@@ -169,6 +318,7 @@ void tachi_dd3_step_set_impedance(tachi_dd3_step_state *s, const double M[9], co
     } else {
         s->blend_pending = 1;
     }
+    return TACHI_DD3_CONFIG_OK;
 }
 
 /* Estimator update; returns a fault code and sets s->fault_joint. */
@@ -303,31 +453,43 @@ int tachi_dd3_step(tachi_dd3_step_state *s, double t, long long now_ticks,
                       double tau_out[N_], double Fe_out[3])
 {
     static const double zeros[N_] = { 0.0 };
-    int i, code, sat = 0, rl = 0;
+    int i, code;
+    unsigned long long sat = 0, rl = 0;
     if (s->fault) {
         out_copy(s, tau_out, Fe_out);
         return s->fault;
     }
     s->steps += 1;
-    /* 1. inputs (counts and ticks are integers, always finite) */
+    /* 1. inputs: t finite; counts and ticks within +-LIM_, so that every difference the
+     * estimator forms fits a long long (no overflow whatever the caller passes) */
     if (!isfinite(t)) {
-        s->fault_joint = -1;
-        tachi_dd3_step_trip(s, TACHI_DD3_FAULT_INPUT_NONFINITE);
+        latch(s, TACHI_DD3_FAULT_INPUT_NONFINITE, -1);
         out_copy(s, tau_out, Fe_out);
         return s->fault;
+    }
+    if (now_ticks > LIM_ || now_ticks < -LIM_) {
+        latch(s, TACHI_DD3_FAULT_INPUT_RANGE, -1);
+        out_copy(s, tau_out, Fe_out);
+        return s->fault;
+    }
+    for (i = 0; i < N_; ++i) {
+        if (counts[i] > LIM_ || counts[i] < -LIM_ || edge_ticks[i] > LIM_ || edge_ticks[i] < -LIM_) {
+            latch(s, TACHI_DD3_FAULT_INPUT_RANGE, i);
+            out_copy(s, tau_out, Fe_out);
+            return s->fault;
+        }
     }
     /* 2. estimation */
     code = estimate(s, now_ticks, counts, edge_ticks);
     if (code) {
-        tachi_dd3_step_trip(s, code);
+        latch(s, code, s->fault_joint);
         out_copy(s, tau_out, Fe_out);
         return s->fault;
     }
     /* 3. reference */
     for (i = 0; i < 3; ++i) {
         if (!isfinite(X0[i]) || !isfinite(Xd0[i]) || !isfinite(Xdd0[i])) {
-            s->fault_joint = -1;
-            tachi_dd3_step_trip(s, TACHI_DD3_FAULT_REFERENCE_NONFINITE);
+            latch(s, TACHI_DD3_FAULT_REFERENCE_NONFINITE, -1);
             out_copy(s, tau_out, Fe_out);
             return s->fault;
         }
@@ -378,32 +540,30 @@ int tachi_dd3_step(tachi_dd3_step_state *s, double t, long long now_ticks,
     for (i = 0; i < N_; ++i) {
         double x = s->tau_cmd[i], lim = s->torque_limits[i], p, d;
         if (!isfinite(x)) {
-            s->fault_joint = -1;
-            tachi_dd3_step_trip(s, TACHI_DD3_FAULT_TORQUE_NONFINITE);
+            latch(s, TACHI_DD3_FAULT_TORQUE_NONFINITE, -1);
             out_copy(s, tau_out, Fe_out);
             return s->fault;
         }
         if (x > lim) {
             x = lim;
-            sat |= 1 << i;
+            sat |= 1ULL << i;
         } else if (x < -lim) {
             x = -lim;
-            sat |= 1 << i;
+            sat |= 1ULL << i;
         }
         p = s->tau[i];
         d = x - p;
         if (d > s->dmax) {
             x = p + s->dmax;
-            rl |= 1 << i;
+            rl |= 1ULL << i;
         } else if (d < -s->dmax) {
             x = p - s->dmax;
-            rl |= 1 << i;
+            rl |= 1ULL << i;
         }
         s->tau[i] = x;
     }
     if (!isfinite(s->Fe[0]) || !isfinite(s->Fe[1]) || !isfinite(s->Fe[2])) {
-        s->fault_joint = -1;
-        tachi_dd3_step_trip(s, TACHI_DD3_FAULT_TORQUE_NONFINITE);
+        latch(s, TACHI_DD3_FAULT_TORQUE_NONFINITE, -1);
         out_copy(s, tau_out, Fe_out);
         return s->fault;
     }
@@ -415,7 +575,7 @@ int tachi_dd3_step(tachi_dd3_step_state *s, double t, long long now_ticks,
 }
 
 void tachi_dd3_step_get(const tachi_dd3_step_state *s, double q[N_], double qd[N_],
-                           double qdd[N_], double status[6])
+                           double qdd[N_], tachi_dd3_step_status *status)
 {
     int i;
     for (i = 0; i < N_; ++i) {
@@ -423,12 +583,93 @@ void tachi_dd3_step_get(const tachi_dd3_step_state *s, double q[N_], double qd[N
         qd[i] = s->qd[i];
         qdd[i] = s->qdd[i];
     }
-    status[0] = (double)s->fault;
-    status[1] = (double)s->fault_joint;
-    status[2] = s->fe_status[0];
-    status[3] = s->fe_status[1];
-    status[4] = (double)s->saturated;
-    status[5] = (double)s->rate_limited;
+    status->fault = s->fault;
+    status->fault_joint = s->fault_joint;
+    status->damped = s->fe_status[0] != 0.0;
+    status->manipulability = s->fe_status[1];
+    status->saturated = s->saturated;
+    status->rate_limited = s->rate_limited;
+    status->steps = s->steps;
+}
+
+const char *tachi_dd3_step_config_message(int code)
+{
+    switch (code) {
+    case TACHI_DD3_CONFIG_OK:
+        return "valid configuration";
+    case TACHI_DD3_CONFIG_PERIOD:
+        return "period must be a finite number of seconds >= 1e-9";
+    case TACHI_DD3_CONFIG_F_CLOCK:
+        return "f_clock must be a finite number of Hz > 0";
+    case TACHI_DD3_CONFIG_VELOCITY_CUTOFF:
+        return "velocity_cutoff must be a finite cut-off in Hz with 0 < fc < 1 / (2 period)";
+    case TACHI_DD3_CONFIG_ACCEL_CUTOFF:
+        return "accel_cutoff must be a finite cut-off in Hz with 0 < fc < 1 / (2 period)";
+    case TACHI_DD3_CONFIG_DECAY_TAU:
+        return "decay_tau must be a finite number of seconds > 0";
+    case TACHI_DD3_CONFIG_COUNTS_PER_REV:
+        return "counts_per_rev must be an integer in 1 .. 2^53 for every joint";
+    case TACHI_DD3_CONFIG_MAX_SPEED:
+        return "max_speed must be a finite number of rad/s > 0 with max_speed * period <= 2^52 counts for every joint";
+    case TACHI_DD3_CONFIG_TORQUE_RATE_LIMIT:
+        return "torque_rate_limit must be a number of N*m/s > 0 (+inf, None in Python: no limit)";
+    case TACHI_DD3_CONFIG_BLEND_TIME:
+        return "blend_time must be a finite number of seconds >= 0";
+    case TACHI_DD3_CONFIG_TORQUE_LIMITS:
+        return "torque_limits must be a finite number of N*m > 0 for every joint";
+    case TACHI_DD3_CONFIG_OFFSETS:
+        return "offsets must be a finite angle in rad for every joint";
+    case TACHI_DD3_CONFIG_METHOD:
+        return "method must be pulse_interval (0) or difference (1)";
+    case TACHI_DD3_CONFIG_SPACE:
+        return "space must be a task space the arm was generated for";
+    case TACHI_DD3_CONFIG_ACCEL_FEEDBACK:
+        return "accel_feedback must be off on an arm with more than 3 joints, unless allow_self_motion (eq. 8 with acceleration feedback cancels the arm's inertia in the null space of J)";
+    case TACHI_DD3_CONFIG_M:
+        return "M must be finite, with a positive definite symmetric part";
+    case TACHI_DD3_CONFIG_K:
+        return "K must be finite, with a positive definite symmetric part";
+    case TACHI_DD3_CONFIG_B:
+        return "B must be finite, with a positive semidefinite symmetric part";
+    default:
+        return "unknown configuration error";
+    }
+}
+
+const char *tachi_dd3_step_fault_message(int code)
+{
+    switch (code) {
+    case TACHI_DD3_FAULT_NONE:
+        return "no fault";
+    case TACHI_DD3_FAULT_INPUT_NONFINITE:
+        return "non-finite input (NaN or inf in time, counts or edge time stamps)";
+    case TACHI_DD3_FAULT_CLOCK_BACKWARDS:
+        return "sample clock went backwards";
+    case TACHI_DD3_FAULT_EDGE_BACKWARDS:
+        return "encoder edge time stamp went backwards";
+    case TACHI_DD3_FAULT_EDGE_IN_FUTURE:
+        return "encoder edge time stamp is later than the sample time";
+    case TACHI_DD3_FAULT_COUNT_WITHOUT_EDGE:
+        return "encoder count changed without a new edge time stamp";
+    case TACHI_DD3_FAULT_ENCODER_JUMP:
+        return "encoder count jumped by more than max_speed allows in one period";
+    case TACHI_DD3_FAULT_REFERENCE_NONFINITE:
+        return "reference trajectory returned a non-finite value";
+    case TACHI_DD3_FAULT_TORQUE_NONFINITE:
+        return "eq. 8 torque or force estimate is non-finite";
+    case TACHI_DD3_FAULT_EXTERNAL:
+        return "tripped externally";
+    case TACHI_DD3_FAULT_INPUT_RANGE:
+        return "input out of range (a count or clock tick beyond +-(2^62 - 1))";
+    case TACHI_DD3_FAULT_INPUT_INVALID:
+        return "invalid input (wrong number of values, a non-integer count or tick, or a time that is not a number)";
+    case TACHI_DD3_FAULT_LOOP_STOPPED:
+        return "control loop ended; zero torque written";
+    case TACHI_DD3_FAULT_LOOP_EXCEPTION:
+        return "control loop stopped by an exception; zero torque written";
+    default:
+        return "unknown fault";
+    }
 }
 
 size_t tachi_dd3_step_state_size(void)
@@ -439,4 +680,9 @@ size_t tachi_dd3_step_state_size(void)
 size_t tachi_dd3_step_config_size(void)
 {
     return sizeof(tachi_dd3_step_config);
+}
+
+size_t tachi_dd3_step_status_size(void)
+{
+    return sizeof(tachi_dd3_step_status);
 }

@@ -10,11 +10,13 @@
  * tachi_dd3_step_state. Link with tachi_dd3.c and -lm.
  *
  * Usage:
- *   tachi_dd3_step_config cfg; tachi_dd3_step_state st;
+ *   tachi_dd3_step_config cfg; tachi_dd3_step_state st; tachi_dd3_step_status status;
  *   tachi_dd3_step_config_default(&cfg);   -- then adjust cfg fields
- *   if (tachi_dd3_step_init(&st, &cfg, M, B, K) != 0) -- invalid configuration
+ *   rc = tachi_dd3_step_init(&st, &cfg, M, B, K);
+ *   if (rc != TACHI_DD3_CONFIG_OK) -- invalid: tachi_dd3_step_config_message(rc) says why
  *   every period: fault = tachi_dd3_step(&st, t, now_ticks, counts, edge_ticks,
  *                                       X0, Xd0, Xdd0, tau, Fe);
+ *                 tachi_dd3_step_get(&st, q, qd, qdd, &status);   -- optional
  */
 #ifndef TACHI_DD3_STEP_H
 #define TACHI_DD3_STEP_H
@@ -42,24 +44,86 @@ extern "C" {
 #define TACHI_DD3_FAULT_REFERENCE_NONFINITE 7
 #define TACHI_DD3_FAULT_TORQUE_NONFINITE 8
 #define TACHI_DD3_FAULT_EXTERNAL 9
+#define TACHI_DD3_FAULT_INPUT_RANGE 10
+#define TACHI_DD3_FAULT_INPUT_INVALID 11
+#define TACHI_DD3_FAULT_LOOP_STOPPED 12
+#define TACHI_DD3_FAULT_LOOP_EXCEPTION 13
 
+/* Counts, now_ticks and edge_ticks must lie within +-TACHI_DD3_STEP_INPUT_LIMIT
+ * (2^62 - 1); others latch TACHI_DD3_FAULT_INPUT_RANGE. */
+#define TACHI_DD3_STEP_INPUT_LIMIT 4611686018427387903LL
+
+/* Configuration rules (runtime/errors.py CONFIG_RULES, the same table the Python controller
+ * applies): _step_init and _step_set_impedance check them in this order and return the code
+ * of the first rule broken, TACHI_DD3_CONFIG_OK (0) when all hold.
+ *   1 TACHI_DD3_CONFIG_PERIOD: period must be a finite number of seconds >= 1e-9
+ *   2 TACHI_DD3_CONFIG_F_CLOCK: f_clock must be a finite number of Hz > 0
+ *   3 TACHI_DD3_CONFIG_VELOCITY_CUTOFF: velocity_cutoff must be a finite cut-off in Hz with 0 < fc < 1 / (2 period)
+ *   4 TACHI_DD3_CONFIG_ACCEL_CUTOFF: accel_cutoff must be a finite cut-off in Hz with 0 < fc < 1 / (2 period)
+ *   5 TACHI_DD3_CONFIG_DECAY_TAU: decay_tau must be a finite number of seconds > 0
+ *   6 TACHI_DD3_CONFIG_COUNTS_PER_REV: counts_per_rev must be an integer in 1 .. 2^53 for every joint
+ *   7 TACHI_DD3_CONFIG_MAX_SPEED: max_speed must be a finite number of rad/s > 0 with max_speed * period <= 2^52 counts for every joint
+ *   8 TACHI_DD3_CONFIG_TORQUE_RATE_LIMIT: torque_rate_limit must be a number of N*m/s > 0 (+inf, None in Python: no limit)
+ *   9 TACHI_DD3_CONFIG_BLEND_TIME: blend_time must be a finite number of seconds >= 0
+ *   10 TACHI_DD3_CONFIG_TORQUE_LIMITS: torque_limits must be a finite number of N*m > 0 for every joint
+ *   11 TACHI_DD3_CONFIG_OFFSETS: offsets must be a finite angle in rad for every joint
+ *   12 TACHI_DD3_CONFIG_METHOD: method must be pulse_interval (0) or difference (1)
+ *   13 TACHI_DD3_CONFIG_SPACE: space must be a task space the arm was generated for
+ *   14 TACHI_DD3_CONFIG_ACCEL_FEEDBACK: accel_feedback must be off on an arm with more than 3 joints, unless allow_self_motion (eq. 8 with acceleration feedback cancels the arm's inertia in the null space of J)
+ *   15 TACHI_DD3_CONFIG_M: M must be finite, with a positive definite symmetric part
+ *   16 TACHI_DD3_CONFIG_K: K must be finite, with a positive definite symmetric part
+ *   17 TACHI_DD3_CONFIG_B: B must be finite, with a positive semidefinite symmetric part
+ */
+#define TACHI_DD3_CONFIG_OK 0
+#define TACHI_DD3_CONFIG_PERIOD 1
+#define TACHI_DD3_CONFIG_F_CLOCK 2
+#define TACHI_DD3_CONFIG_VELOCITY_CUTOFF 3
+#define TACHI_DD3_CONFIG_ACCEL_CUTOFF 4
+#define TACHI_DD3_CONFIG_DECAY_TAU 5
+#define TACHI_DD3_CONFIG_COUNTS_PER_REV 6
+#define TACHI_DD3_CONFIG_MAX_SPEED 7
+#define TACHI_DD3_CONFIG_TORQUE_RATE_LIMIT 8
+#define TACHI_DD3_CONFIG_BLEND_TIME 9
+#define TACHI_DD3_CONFIG_TORQUE_LIMITS 10
+#define TACHI_DD3_CONFIG_OFFSETS 11
+#define TACHI_DD3_CONFIG_METHOD 12
+#define TACHI_DD3_CONFIG_SPACE 13
+#define TACHI_DD3_CONFIG_ACCEL_FEEDBACK 14
+#define TACHI_DD3_CONFIG_M 15
+#define TACHI_DD3_CONFIG_K 16
+#define TACHI_DD3_CONFIG_B 17
+
+/* Generated from the field table runtime.cstep.CONFIG_FIELDS (the ctypes layout too). */
 typedef struct {
-    double period;              /* s (paper: 0.0035) */
-    double f_clock;             /* edge time-stamp clock, Hz (1e6) */
-    double velocity_cutoff;     /* Hz, < 1/(2 period) */
-    double accel_cutoff;        /* Hz, < 1/(2 period) */
+    double period;              /* s, control period (paper: 0.0035) */
+    double f_clock;             /* Hz, edge time-stamp clock (1e6) */
+    double velocity_cutoff;     /* Hz, 0 < fc < 1/(2 period) */
+    double accel_cutoff;        /* Hz, 0 < fc < 1/(2 period) */
     double decay_tau;           /* s, decay of an overdue pulse-interval estimate */
     double max_speed;           /* rad/s, larger count jumps are faults */
-    double torque_rate_limit;   /* N*m/s; 0 = none */
+    double torque_rate_limit;   /* N*m/s, > 0; HUGE_VAL (inf) = no limit */
     double blend_time;          /* s, gain blending; 0 = immediate */
-    double torque_limits[3];   /* N*m */
-    double offsets[3];         /* rad, q = count * angle_per_count + offset */
-    long long counts_per_rev[3];
-    int method;                 /* TACHI_DD3_METHOD_* */
-    int space;                  /* TACHI_DD3_SPACE_* */
+    double torque_limits[3];    /* N*m, finite, > 0 */
+    double offsets[3];          /* rad, q = count * angle_per_count + offset */
+    long long counts_per_rev[3]; /* encoder counts per revolution, 1 .. 2^53 */
+    int method;                 /* METHOD_PULSE_INTERVAL or METHOD_DIFFERENCE */
+    int space;                  /* SPACE_* */
     int accel_feedback;         /* 0: the qdd term of eq. 8 is omitted */
+    int allow_self_motion;      /* more than 3 joints: 1 accepts accel_feedback */
 } tachi_dd3_step_config;
 
+/* Generated from runtime.cstep.STATUS_FIELDS; filled by tachi_dd3_step_get. */
+typedef struct {
+    int fault;                  /* latched fault code (FAULT_*), 0 = none */
+    int fault_joint;            /* joint of a per-joint fault, else -1 */
+    int damped;                 /* 1: the force estimate's damping is active */
+    double manipulability;      /* w of the force estimate (units of det J) */
+    unsigned long long saturated; /* bit i: joint i at its torque limit */
+    unsigned long long rate_limited; /* bit i: joint i rate limited */
+    long long steps;            /* steps since init */
+} tachi_dd3_step_status;
+
+/* The state: caller-owned, opaque (use the functions below). */
 typedef struct {
     /* derived constants */
     double T, inv_T, decay, dmax, blend_time;
@@ -83,44 +147,54 @@ typedef struct {
     int blend_pending, blending;
     double blend_t0;
     double tau[3], tau_cmd[3], Fe[3], fe_status[2];
-    int fault, fault_joint, saturated, rate_limited;
+    int fault, fault_joint;
+    unsigned long long saturated, rate_limited;
     long long steps;
 } tachi_dd3_step_state;
 
 /* Defaults: the paper's 3.5 ms, 1 MHz clock, the arm file's limits and counts. */
 void tachi_dd3_step_config_default(tachi_dd3_step_config *cfg);
 
-/* Validate cfg, derive the constants, set the gains and reset. Returns 0, or -1 for an
- * invalid configuration (non-positive period/clock/tau/speed, cut-off >= Nyquist, ...). */
+/* Check cfg and the gains (the rules above, in order), derive the constants, set the gains
+ * and reset. Returns TACHI_DD3_CONFIG_OK (0), or the code of the first rule broken; s is
+ * left untouched then. */
 int tachi_dd3_step_init(tachi_dd3_step_state *s, const tachi_dd3_step_config *cfg,
                            const double M[9], const double B[9], const double K[9]);
 
-/* New target impedance, blended over blend_time from the next step. */
-void tachi_dd3_step_set_impedance(tachi_dd3_step_state *s, const double M[9], const double B[9],
-                                     const double K[9]);
+/* New target impedance, blended over blend_time from the next step. Returns
+ * TACHI_DD3_CONFIG_OK, or TACHI_DD3_CONFIG_M / _K / _B (checked in that order); nothing
+ * changes then. */
+int tachi_dd3_step_set_impedance(tachi_dd3_step_state *s, const double M[9], const double B[9],
+                                    const double K[9]);
 
 /* Clear a latched fault and restart the estimators. */
 void tachi_dd3_step_reset(tachi_dd3_step_state *s);
 
-/* Latch a fault (zero torque until reset). */
+/* Latch a fault (zero torque until reset). A code <= 0 (0 in particular) latches
+ * TACHI_DD3_FAULT_EXTERNAL: this never clears a fault. */
 void tachi_dd3_step_trip(tachi_dd3_step_state *s, int code);
 
 /* One control step. Inputs: t (s), now_ticks (clock ticks at the sample), per joint the
- * signed count and the tick of the latest edge, the reference X0, Xd0, Xdd0 (task space).
+ * signed count and the tick of its latest edge, the reference X0, Xd0, Xdd0 (task space).
  * Outputs: tau_out[3] joint torques (0 while faulted), Fe_out[3] force estimate.
- * Returns the latched fault code (0 = ok). */
+ * Returns the latched fault code (0 = ok). Every input is handled: a non-finite t or
+ * reference, or a count or tick beyond TACHI_DD3_STEP_INPUT_LIMIT, latches a fault. */
 int tachi_dd3_step(tachi_dd3_step_state *s, double t, long long now_ticks,
                       const long long counts[3], const long long edge_ticks[3],
                       const double X0[3], const double Xd0[3], const double Xdd0[3],
                       double tau_out[3], double Fe_out[3]);
 
-/* q, qd, qdd estimates; status = [fault, fault_joint, damped flag, manipulability,
- * saturated bits, rate-limited bits]. */
+/* q, qd, qdd estimates and the status (fault, joint, force-estimate damping, saturation). */
 void tachi_dd3_step_get(const tachi_dd3_step_state *s, double q[3], double qd[3],
-                           double qdd[3], double status[6]);
+                           double qdd[3], tachi_dd3_step_status *status);
+
+/* Text of a configuration rule code ("period must be ...") and of a fault code. */
+const char *tachi_dd3_step_config_message(int code);
+const char *tachi_dd3_step_fault_message(int code);
 
 size_t tachi_dd3_step_state_size(void);
 size_t tachi_dd3_step_config_size(void);
+size_t tachi_dd3_step_status_size(void);
 
 #ifdef __cplusplus
 }
