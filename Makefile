@@ -19,21 +19,23 @@ $(STAMP): pyproject.toml
 
 venv: $(STAMP)
 
+# Paths are quoted, so ARM="my arms/a b.toml" works (a path with " or $ does not).
+# GENERATED=DIR writes DIR/<arm>/ instead of generated/<arm>/.
 derive: $(STAMP)
-	$(PY) -m derive $(ARM)$(if $(TIP), --tip $(TIP))
+	"$(PY)" -m derive "$(ARM)"$(if $(TIP), --tip "$(TIP)")$(if $(GENERATED), --out "$(GENERATED)")
 
 derive-symbolic: $(STAMP)
-	$(PY) -m derive --symbolic-params $(ARM)$(if $(TIP), --tip $(TIP))
+	"$(PY)" -m derive --symbolic-params "$(ARM)"$(if $(TIP), --tip "$(TIP)")$(if $(GENERATED), --out "$(GENERATED)")
 
 check-generated: $(STAMP)
-	$(PY) -m derive --check $(DEFAULT_ARM)
+	"$(PY)" -m derive --check "$(DEFAULT_ARM)"
 
 test: $(STAMP) check-generated
 	$(PY) -m pytest -q tests
 
 bench: $(STAMP)
-	$(PY) -m pip install -q --disable-pip-version-check -e '.[bench]'
-	$(PY) bench/run.py
+	$(PY) -m pip install -q --disable-pip-version-check -e '.[bench]' 'matplotlib>=3.7'
+	$(PY) bench/run.py    # bench/results.md, results.json, scaling.png (tachi_dd3, UR5, Panda, n = 1..12)
 	$(PY) bench/runtime_step.py
 	$(PY) bench/loop_timing.py
 
@@ -42,7 +44,7 @@ bench-identification: $(STAMP)
 
 identify: $(STAMP)
 	@test -n "$(LOGS)" -a -n "$(OUT)" || { echo "usage: make identify LOGS=<manifest.toml> ARM=<prior.toml> OUT=<arm.toml>" >&2; exit 2; }
-	$(PY) -m derive.identification --logs $(LOGS) --arm $(ARM) --out $(OUT)
+	"$(PY)" -m derive.identification --logs "$(LOGS)" --arm "$(ARM)" --out "$(OUT)"
 
 experiments: $(STAMP)
 	$(PY) -m pip install -q --disable-pip-version-check -e '.[experiments]'

@@ -5,7 +5,8 @@ ARM_FILE may be a URDF (`python -m derive robot.urdf --tip LINK [--name NAME]`);
 
 Exit codes: 0 success (or up to date), 1 `--check` found differences,
 2 invalid input (arm file problems; one line each, no traceback),
-3 the generated code failed its compile check.
+3 the generated code failed its compile check, 130 interrupted (Ctrl-C; nothing is
+left half-written: generated/<arm>/ is only ever replaced whole).
 """
 from __future__ import annotations
 
@@ -14,6 +15,14 @@ import sys
 
 
 def main(argv=None) -> int:
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:
+        print("derive: interrupted", file=sys.stderr)
+        return 130
+
+
+def _main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m derive",
                                  description="Derive an arm's model and generate Python and C.")
     ap.add_argument("arm", help="arm file (TOML), e.g. arms/tachi_dd3.toml, or a URDF (*.urdf)")
@@ -43,7 +52,7 @@ def main(argv=None) -> int:
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args(argv)
 
-    from .armfile import ArmFileError
+    from .armfile import ArmFileError, one_line
     from .generate import ROOT, OverwriteError, compare, generate
     out = args.out or (ROOT / "generated")
     if args.write_arm:
@@ -59,14 +68,14 @@ def main(argv=None) -> int:
             print(f"error: {line}", file=sys.stderr)
         return 2
     except OverwriteError as e:
-        print(f"error: {args.arm}: {e}", file=sys.stderr)
+        print(one_line(f"error: {args.arm}: {e}"), file=sys.stderr)
         return 2
     except RuntimeError as e:
         print(f"error: {args.arm}: {e}", file=sys.stderr)
         return 3
     except OSError as e:
         where = e.filename or out
-        print(f"error: {where}: cannot write the generated files: {e.strerror or e}",
+        print(one_line(f"error: {where}: cannot write the generated files: {e.strerror or e}"),
               file=sys.stderr)
         return 2
     for w in getattr(res, "warnings", ()):
@@ -103,7 +112,7 @@ def _progress(line: str) -> None:
 def _write_arm(args) -> int:
     """--write-arm: the resolved arm file, validated, written atomically."""
     from . import GENERATOR_NAME, GENERATOR_VERSION
-    from .armfile import ArmFileError, load_arm
+    from .armfile import ArmFileError, load_arm, one_line
     from .generate import display_path
     from .identification.armwrite import write_atomic
     from .urdf_import import resolved_arm_text
@@ -125,8 +134,8 @@ def _write_arm(args) -> int:
             print(f"error: {line}", file=sys.stderr)
         return 2
     except OSError as e:
-        print(f"error: {e.filename or args.write_arm}: cannot write: {e.strerror or e}",
-              file=sys.stderr)
+        print(one_line(f"error: {e.filename or args.write_arm}: cannot write: "
+                       f"{e.strerror or e}"), file=sys.stderr)
         return 2
     for w in arm.warnings:
         print(f"warning: {w}", file=sys.stderr)
@@ -138,4 +147,8 @@ def _write_arm(args) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    try:
+        sys.exit(main())
+    except KeyboardInterrupt:         # a second Ctrl-C while the first is handled
+        print("derive: interrupted", file=sys.stderr)
+        sys.exit(130)

@@ -26,16 +26,28 @@ from pathlib import Path
 
 TASK_SPACES = ("cartesian", "cylindrical")
 COULOMB_MODELS = ("sign", "tanh")
-NAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+NAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*\Z")    # \Z: no trailing newline
 INERTIA_KEYS = ("ixx", "iyy", "izz", "ixy", "ixz", "iyz")
+# Every number's magnitude is at most MAX_MAGNITUDE (SI units): far beyond any arm, and
+# small enough that the products the model forms (m l^2, g m l, inertia minors, ...)
+# stay finite in double precision. Encoder counts are at most MAX_COUNTS (exact in a
+# double and in the C step's long long).
+MAX_MAGNITUDE = 1e12
+MAX_COUNTS = 2 ** 53
 
 
 class ArmFileError(Exception):
     """Invalid arm file. `problems` holds one 'file: key: what is wrong' line each."""
 
     def __init__(self, problems: list[str]):
-        self.problems = list(problems)
+        self.problems = [one_line(p) for p in problems]
         super().__init__("\n".join(self.problems))
+
+
+def one_line(text: str) -> str:
+    """text with every non-printable character (newlines, controls, ...) escaped, so a
+    problem is one line however odd the file name or key it quotes."""
+    return "".join(ch if ch.isprintable() else repr(ch)[1:-1] for ch in str(text))
 
 
 @dataclass(frozen=True)
@@ -116,6 +128,15 @@ _TOP_KEYS = {"arm": ("table", True, None), "joint": ("tablelist", True, None),
              "provenance": ("table", False, {})}
 
 
+def _short(v, limit: int = 60) -> str:
+    """repr(v) for a message, cut to `limit` characters (a 400-digit number stays one short
+    line)."""
+    if isinstance(v, int) and not isinstance(v, bool) and abs(v) >= 10 ** limit:
+        return f"an integer of {len(str(abs(v)))} digits"
+    r = repr(v)
+    return r if len(r) <= limit else r[:limit - 3] + "..."
+
+
 class _Checker:
     def __init__(self, source: str):
         self.source = source
@@ -130,13 +151,20 @@ class _Checker:
 
     def number(self, key, v):
         if isinstance(v, bool) or not isinstance(v, (int, float)):
-            self.err(key, f"must be a number, got {type(v).__name__} {v!r}")
+            self.err(key, f"must be a number, got {type(v).__name__} {_short(v)}")
             return None
-        v = float(v)
-        if not math.isfinite(v):
-            self.err(key, f"must be finite, got {v}")
+        try:
+            x = float(v)
+        except OverflowError:           # an integer beyond the double range
+            x = math.inf if v > 0 else -math.inf
+        if math.isnan(x) or (math.isinf(x) and isinstance(v, float)):
+            self.err(key, f"must be finite, got {x}")
             return None
-        return v
+        if not abs(x) <= MAX_MAGNITUDE:
+            self.err(key, f"must be at most {MAX_MAGNITUDE:g} in magnitude (SI units; larger "
+                          f"values overflow double precision in the model), got {_short(v)}")
+            return None
+        return x
 
     def value(self, key, kind, v):
         if kind == "str":
@@ -146,7 +174,7 @@ class _Checker:
             return v
         if kind == "name":
             if not isinstance(v, str) or not NAME_RE.match(v):
-                self.err(key, f"must be an identifier ([A-Za-z_][A-Za-z0-9_]*), got {v!r}")
+                self.err(key, f"must be an identifier ([A-Za-z_][A-Za-z0-9_]*), got {_short(v)}")
                 return None
             if key == "arm.name" and (keyword.iskeyword(v) or v in sys.stdlib_module_names):
                 self.err(key, f"{v!r} is a Python keyword or standard-library module name; the "
@@ -166,18 +194,21 @@ class _Checker:
             return x
         if kind == "posint":
             if isinstance(v, bool) or not isinstance(v, int) or v <= 0:
-                self.err(key, f"must be a positive integer, got {v!r}")
+                self.err(key, f"must be a positive integer, got {_short(v)}")
+                return None
+            if v > MAX_COUNTS:
+                self.err(key, f"must be at most 2^53 = {MAX_COUNTS}, got {_short(v)}")
                 return None
             return v
         if kind == "vec3":
             if not isinstance(v, list) or len(v) != 3:
-                self.err(key, f"must be a list of 3 numbers, got {v!r}")
+                self.err(key, f"must be a list of 3 numbers, got {_short(v)}")
                 return None
             xs = [self.number(f"{key}[{i}]", x) for i, x in enumerate(v)]
             return None if any(x is None for x in xs) else tuple(xs)
         if kind == "strlist":
             if not isinstance(v, list) or not all(isinstance(s, str) for s in v):
-                self.err(key, f"must be a list of strings, got {v!r}")
+                self.err(key, f"must be a list of strings, got {_short(v)}")
                 return None
             return list(v)
         if kind == "table":
@@ -210,6 +241,20 @@ class _Checker:
                 continue
             out[k] = self.value(f"{prefix}{k}", kind, data[k])
         return out
+
+
+def unit_vector(v) -> tuple[float, ...]:
+    """v / |v|, iterated to a fixed point (at most a few ulp away from one division), so
+    that normalising the result again changes nothing: an arm file written from an Arm
+    (--write-arm, identification) loads to the identical axes."""
+    v = [float(x) for x in v]
+    for _ in range(4):
+        n = math.sqrt(sum(x * x for x in v))
+        w = [x / n for x in v]
+        if w == v:
+            break
+        v = w
+    return tuple(v)
 
 
 def _check_inertia(chk: _Checker, key: str, data) -> tuple[float, ...] | None:
@@ -277,7 +322,7 @@ def parse_arm(data: dict, source: str = "<arm>", sha256: str = "") -> Arm:
                 chk.err(p + "axis", f"must be a non-zero vector, got {list(j['axis'])}")
                 j["axis"] = None
             else:
-                j["axis"] = tuple(a / norm for a in j["axis"])
+                j["axis"] = unit_vector(j["axis"])
         if j["name"] is not None:
             if j["name"] in names:
                 chk.err(p + "name", f"duplicate joint name {j['name']!r}")
@@ -362,7 +407,7 @@ def load_arm(path: str | Path, tip: str | None = None, name: str | None = None) 
     except OSError as e:
         raise ArmFileError([f"{source}: cannot read file: {e.strerror or e}"]) from None
     try:
-        data = tomllib.loads(blob.decode("utf-8"))
+        data = tomllib.loads(blob.decode("utf-8-sig"))     # a byte-order mark is fine
     except UnicodeDecodeError as e:
         raise ArmFileError([f"{source}: not UTF-8 text: {e}"]) from None
     except tomllib.TOMLDecodeError as e:

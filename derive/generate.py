@@ -2,8 +2,10 @@
 
 `generate()` renders every backend into memory, checks the result (the C
 compiles warning-free, the Python compiles), and only then replaces
-generated/<module>/ in one swap, so a failed run never leaves half-regenerated
-code. A manifest.json records the fingerprint of the inputs (arm file bytes,
+generated/<module>/ atomically (one rename, or one renameat2 exchange; see
+write_atomically), so a failed run never leaves half-regenerated code. Free text
+(the description, the arm file's path) is escaped for each file it lands in
+(backends/escape.py). A manifest.json records the fingerprint of the inputs (arm file bytes,
 options, generator version and the generator's own sources and templates);
 when it matches, nothing is redone (acados-style).
 """
@@ -14,13 +16,14 @@ import json
 import os
 import shutil
 import subprocess
+import sys
 import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from . import GENERATOR_NAME, GENERATOR_VERSION
-from .armfile import Arm, load_arm
+from .armfile import Arm, ArmFileError, load_arm
 
 ROOT = Path(__file__).resolve().parent.parent
 TEMPLATES = ROOT / "templates"
@@ -238,6 +241,8 @@ def render(arm: Arm, arm_file: str, symbolic: bool, timings: dict,
     import jinja2
 
     from .backends.c import CBackend
+    from .backends.escape import FILTERS as ESCAPE_FILTERS
+    from .backends.escape import c_comment
     from .backends.python import PythonBackend
     from .urdf import urdf_text
 
@@ -251,6 +256,7 @@ def render(arm: Arm, arm_file: str, symbolic: bool, timings: dict,
     env = jinja2.Environment(loader=jinja2.FileSystemLoader(str(TEMPLATES)),
                              undefined=jinja2.StrictUndefined, keep_trailing_newline=True,
                              trim_blocks=False, lstrip_blocks=False, autoescape=False)
+    env.filters.update(ESCAPE_FILTERS)      # free text: escaped for the file it lands in
     module = module_name(arm, symbolic)
     common = {"generator": GENERATOR_NAME, "version": GENERATOR_VERSION, "arm": arm,
               "arm_file": arm_file, "n": arm.n, "symbolic": symbolic, "module": module,
@@ -281,7 +287,7 @@ def render(arm: Arm, arm_file: str, symbolic: bool, timings: dict,
             module, arm.n, [j.torque_limit for j in arm.joints],
             [j.encoder_counts_per_rev for j in arm.joints], arm.task_spaces,
             provenance={"generator": GENERATOR_NAME, "version": GENERATOR_VERSION,
-                        "arm_file": arm_file, "sha256": arm.sha256,
+                        "arm_file": c_comment(arm_file), "sha256": arm.sha256,
                         "ops": {p.fn.name: p.n_ops for p in progs}})
     timings["codegen"] = time.perf_counter() - t
     ops = {p.fn.name: p.n_ops for p in progs}
@@ -317,8 +323,50 @@ def manifest_text(arm: Arm, arm_file: str, module: str, opts: dict, fingerprint:
     return json.dumps(data, indent=2, sort_keys=True) + "\n"
 
 
+_RENAME_EXCHANGE = 2      # linux/fs.h
+_AT_FDCWD = -100
+_renameat2 = None         # the libc function, False when this system has none
+
+
+def exchange(a: Path, b: Path) -> bool:
+    """Atomically swap the directory entries a and b (Linux renameat2 RENAME_EXCHANGE):
+    every lookup of either path sees one of the two complete folders, never none.
+    Returns False, having done nothing, where the exchange is not available (not Linux,
+    glibc < 2.28, kernel < 3.15, or a filesystem without it); raises OSError otherwise."""
+    global _renameat2
+    if _renameat2 is None:
+        _renameat2 = False
+        if sys.platform.startswith("linux"):
+            import ctypes
+            try:
+                fn = ctypes.CDLL(None, use_errno=True).renameat2
+                fn.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p,
+                               ctypes.c_uint]
+                fn.restype = ctypes.c_int
+                _renameat2 = fn
+            except (AttributeError, OSError):
+                pass
+    if not _renameat2:
+        return False
+    import ctypes
+    import errno
+    if _renameat2(_AT_FDCWD, os.fsencode(a), _AT_FDCWD, os.fsencode(b), _RENAME_EXCHANGE) == 0:
+        return True
+    err = ctypes.get_errno()
+    if err in (errno.ENOSYS, errno.EINVAL, errno.ENOTSUP, errno.EOPNOTSUPP):
+        return False
+    raise OSError(err, os.strerror(err), str(b))
+
+
 def write_atomically(out_dir: Path, files: dict) -> None:
-    """Replace out_dir by a directory holding exactly `files`, in one rename."""
+    """Replace out_dir by a directory holding exactly `files`, atomically.
+
+    The files are written to a new folder beside out_dir, which then takes out_dir's
+    place: by one rename when out_dir does not exist yet, else by one atomic exchange
+    (renameat2 RENAME_EXCHANGE), after which the old folder is removed. A reader polling
+    out_dir/<file> always finds the complete old or the complete new file. Where the
+    exchange is not available, two renames (out_dir aside, the new one in) leave a gap of
+    microseconds in which out_dir is missing."""
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.new-", dir=out_dir.parent))
     os.chmod(tmp, 0o755)
@@ -326,19 +374,21 @@ def write_atomically(out_dir: Path, files: dict) -> None:
         for name, text in files.items():
             with open(tmp / name, "w", encoding="utf-8", newline="\n") as fh:
                 fh.write(text)
-        old = None
-        if out_dir.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.old-", dir=out_dir.parent))
-            old.rmdir()
-            os.replace(out_dir, old)
+        if not os.path.lexists(out_dir):
+            os.rename(tmp, out_dir)               # nothing to replace: one rename
+            return
+        if out_dir.is_dir() and not out_dir.is_symlink() and exchange(tmp, out_dir):
+            shutil.rmtree(tmp, ignore_errors=True)  # tmp now holds the old folder
+            return
+        old = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.old-", dir=out_dir.parent))
+        old.rmdir()
+        os.replace(out_dir, old)
         try:
             os.replace(tmp, out_dir)
-        except OSError:
-            if old is not None:
-                os.replace(old, out_dir)
+        except BaseException:                     # also Ctrl-C: put the old folder back
+            os.replace(old, out_dir)
             raise
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
+        shutil.rmtree(old, ignore_errors=True)
     finally:
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)
@@ -389,7 +439,13 @@ def generate(arm_path: str | Path, out_root: str | Path = ROOT / "generated",
     if write and not force and up_to_date(out_dir, fingerprint):
         return Result(module, out_dir, True, timings=timings, warnings=arm.warnings)
     notes = list(arm.notes)
-    files, ops = render(arm, arm_file, symbolic, timings, c_route, formulation, progress, notes)
+    from .backends.base import NonFiniteConstant
+    try:
+        files, ops = render(arm, arm_file, symbolic, timings, c_route, formulation, progress,
+                            notes)
+    except (NonFiniteConstant, OverflowError, FloatingPointError) as e:
+        raise ArmFileError([f"{arm.source}: the model's constants overflow double precision "
+                            f"({e}); the arm file's values are far outside SI ranges"]) from None
     with _Stage("compile check", timings, progress):
         check_files(files, module, timings)
     files["manifest.json"] = manifest_text(arm, arm_file, module, opts, fingerprint,

@@ -36,7 +36,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .armfile import _JOINT_KEYS, INERTIA_KEYS, Arm, ArmFileError, _Checker, parse_arm
+from .armfile import (_JOINT_KEYS, INERTIA_KEYS, MAX_MAGNITUDE, Arm, ArmFileError, _Checker,
+                      _short, parse_arm)
 
 MOVING = ("revolute", "continuous")
 JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed", "floating", "planar")
@@ -215,7 +216,12 @@ class _Urdf:
             xs = []
         if len(xs) != n or not all(math.isfinite(x) for x in xs):
             what = f"{n} numbers" if n > 1 else "a number"
-            self.err(where, f"<{_local(e.tag)} {attr}={text!r}> must be {what}")
+            self.err(where, f"<{_local(e.tag)} {attr}={_short(text)}> must be {what}")
+            return None
+        if not all(abs(x) <= MAX_MAGNITUDE for x in xs):
+            self.err(where, f"<{_local(e.tag)} {attr}={_short(text)}>: every value must be at "
+                            f"most {MAX_MAGNITUDE:g} in magnitude (SI units; larger values "
+                            "overflow double precision in the model)")
             return None
         return xs if n > 1 else xs[0]
 

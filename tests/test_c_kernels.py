@@ -1,6 +1,11 @@
-"""The generated C's own kernels: sincos against libm, and the FMA build against the plain one."""
+"""The generated C's own kernels: sincos against libm, and the FMA build against the plain one.
+
+The sincos kernel is built with the plain flags and with the flags that break its
+rounding trick (reassociation: -ffast-math, -Ofast, -fassociative-math; excess precision:
+-mfpmath=387 on x86-64, FLT_EVAL_METHOD = 2); each build must match libm."""
 import ctypes
 import math
+import platform
 import random
 import subprocess
 from pathlib import Path
@@ -10,25 +15,58 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 GEN = ROOT / "generated" / "tachi_dd3"
 
+X86_64 = platform.machine() in ("x86_64", "AMD64")
+KERNEL_FLAGS = {
+    "O2": ["-O2"],
+    "fast-math": ["-O2", "-ffast-math"],
+    "Ofast": ["-Ofast"],
+    "associative-math": ["-O2", "-fassociative-math", "-fno-signed-zeros", "-fno-trapping-math"],
+    "x87": ["-O2", "-mfpmath=387"],
+}
 
-@pytest.fixture(scope="module")
-def kernel(tmp_path_factory):
+
+# The libraries are called in a child process: a shared object built with -ffast-math
+# or -Ofast brings gcc's crtfastmath, which sets flush-to-zero for the whole process that
+# loads it (and would break every later test that needs subnormal floats).
+CHILD_SINCOS = """
+import ctypes, sys
+so = ctypes.CDLL(sys.argv[1])
+so.wrap_sincos.argtypes = [ctypes.c_double, ctypes.POINTER(ctypes.c_double),
+                           ctypes.POINTER(ctypes.c_double)]
+s, c = ctypes.c_double(), ctypes.c_double()
+out = []
+for h in sys.stdin.read().split():
+    so.wrap_sincos(float.fromhex(h), ctypes.byref(s), ctypes.byref(c))
+    out.append(s.value.hex() + " " + c.value.hex())
+print("\\n".join(out))
+"""
+
+
+def in_child(script, lib, stdin=""):
+    import sys
+    r = subprocess.run([sys.executable, "-c", script, str(lib)], input=stdin,
+                       capture_output=True, text=True, check=True)
+    return r.stdout
+
+
+@pytest.fixture(scope="module", params=sorted(KERNEL_FLAGS))
+def kernel(request, tmp_path_factory):
+    """sincos of many x at once: kernel([x, ...]) -> [(s, c), ...], in a child process."""
+    if request.param == "x87" and not X86_64:
+        pytest.skip("-mfpmath=387 (excess precision) is an x86-64 option")
     d = tmp_path_factory.mktemp("sincos")
     src = d / "wrap.c"
     src.write_text('#include "tachi_dd3.c"\n'
                    "void wrap_sincos(double x, double *s, double *c)"
                    " { tachi_dd3_sincos(x, s, c); }\n")
     lib = d / "libwrap.so"
-    subprocess.run(["gcc", "-std=c99", "-O2", "-Wall", "-Wextra", "-pedantic", "-Werror",
-                    "-shared", "-fPIC", f"-I{GEN}", str(src), "-o", str(lib), "-lm"], check=True)
-    so = ctypes.CDLL(str(lib))
-    so.wrap_sincos.argtypes = [ctypes.c_double, ctypes.POINTER(ctypes.c_double),
-                               ctypes.POINTER(ctypes.c_double)]
-    s, c = ctypes.c_double(), ctypes.c_double()
+    subprocess.run(["gcc", "-std=c99", *KERNEL_FLAGS[request.param], "-Wall", "-Wextra",
+                    "-pedantic", "-Werror", "-shared", "-fPIC", f"-I{GEN}", str(src), "-o",
+                    str(lib), "-lm"], check=True)
 
-    def f(x):
-        so.wrap_sincos(x, ctypes.byref(s), ctypes.byref(c))
-        return s.value, c.value
+    def f(xs):
+        out = in_child(CHILD_SINCOS, lib, " ".join(float(x).hex() for x in xs))
+        return [tuple(float.fromhex(v) for v in ln.split()) for ln in out.splitlines()]
     return f
 
 
@@ -38,8 +76,7 @@ def test_matches_libm_to_2ulp(kernel):
     xs += [rng.uniform(-1e5, 1e5) for _ in range(5000)]
     xs += [k * math.pi / 4 for k in range(-40, 41)] + [0.0, -0.0, 1e-300, -1e-8]
     worst = 0.0
-    for x in xs:
-        s, c = kernel(x)
+    for x, (s, c) in zip(xs, kernel(xs)):
         es, ec = math.sin(x), math.cos(x)
         # error in units of the last place of 1.0 (absolute), the scale of |sin|, |cos| <= 1
         worst = max(worst, abs(s - es) / 2.0 ** -52, abs(c - ec) / 2.0 ** -52)
@@ -47,14 +84,14 @@ def test_matches_libm_to_2ulp(kernel):
 
 
 def test_tiny_arguments_are_exact(kernel):
-    for x in (0.0, 1e-300, -1e-20, 1e-9):
-        s, c = kernel(x)
+    xs = (0.0, 1e-300, -1e-20, 1e-9)
+    for x, (s, c) in zip(xs, kernel(xs)):
         assert s == x and c == 1.0
 
 
 @pytest.mark.parametrize("x", [math.nan, math.inf, -math.inf, 1e6, -3.5e7, 1e300])
 def test_out_of_range_defers_to_libm(kernel, x):
-    s, c = kernel(x)
+    (s, c), = kernel([x])
     if math.isfinite(x):
         assert s == math.sin(x) and c == math.cos(x)
     else:
@@ -96,3 +133,52 @@ def test_fma_build_agrees_with_plain_build(tmp_path):
         worst = max(worst, max(abs(a - b) for a, b in zip(*outs)) / scale)
     assert worst > 0.0, "the -march=native build gave identical bits: fma() was not used"
     assert worst < 1e-12, worst
+
+
+CHILD_TORQUES = """
+import ctypes, random, sys
+lib = ctypes.CDLL(sys.argv[1])
+D = ctypes.c_double
+arr = lambda xs: (D * len(xs))(*xs)
+rng = random.Random(5)
+for _ in range(500):
+    q = [rng.uniform(-50, 50) for _ in range(3)]       # many quadrants
+    qd, qdd = ([rng.uniform(-3, 3) for _ in range(3)] for _ in range(2))
+    X0, Xd0, Xdd0 = ([rng.uniform(-1, 1) for _ in range(3)] for _ in range(3))
+    M, B, K = ([rng.uniform(-1, 1) * s for _ in range(9)] for s in (2, 50, 500))
+    tau = (D * 3)()
+    lib.tachi_dd3_impedance_torque_cartesian(arr(q), arr(qd), arr(qdd), arr(X0), arr(Xd0),
+                                            arr(Xdd0), arr(M), arr(B), arr(K), tau)
+    print(" ".join(x.hex() for x in tau))
+"""
+
+
+def _build_lib(tmp, flags):
+    lib = tmp / ("lib_" + "_".join(f.strip("-").replace("=", "") for f in flags) + ".so")
+    subprocess.run(["gcc", "-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror", "-shared",
+                    "-fPIC", *flags, str(GEN / "tachi_dd3.c"), "-o", str(lib), "-lm"],
+                   check=True)
+    return lib
+
+
+def _torques(lib):
+    return [[float.fromhex(v) for v in ln.split()]
+            for ln in in_child(CHILD_TORQUES, lib).splitlines()]
+
+
+@pytest.mark.parametrize("flags", [["-Ofast"], ["-O2", "-ffast-math"]], ids=" ".join)
+def test_fast_math_build_agrees_with_plain_build(tmp_path, flags):
+    """The whole eq. 8 torque built with -Ofast / -ffast-math: the same torques as -O2
+    (to the rounding reassociation allows), in every quadrant of the joint angles."""
+    plain = _torques(_build_lib(tmp_path, ["-O2"]))
+    fast = _torques(_build_lib(tmp_path, flags))
+    assert len(plain) == len(fast) == 500
+    worst = max(abs(a - b) / (1.0 + max(abs(x) for x in ta))
+                for ta, tb in zip(plain, fast) for a, b in zip(ta, tb))
+    assert worst < 1e-9, worst
+
+
+def test_fast_math_library_does_not_leak_into_this_process():
+    """Subnormals still work here (no test loaded a -ffast-math library in-process)."""
+    tiny = 5e-324
+    assert tiny > 0.0 and tiny / 2 == 0.0 and 2.2250738585072014e-308 / 2 > 0.0

@@ -225,8 +225,10 @@ def test_rpy_round_trip_near_gimbal_lock(pitch):
 
 # ---------------------------------------------------------------- round trip
 def exported_urdf(arm) -> str:
+    from derive.backends.escape import FILTERS
     env = jinja2.Environment(loader=jinja2.FileSystemLoader(str(TEMPLATES)),
                              undefined=jinja2.StrictUndefined, keep_trailing_newline=True)
+    env.filters.update(FILTERS)
     common = {"generator": GENERATOR_NAME, "version": GENERATOR_VERSION, "arm": arm,
               "arm_file": arm.source}
     return urdf_text(arm, env, common)
@@ -357,7 +359,7 @@ def test_makefile_passes_the_tip():
         pytest.skip("no make")
     r = subprocess.run(["make", "-n", "derive", "ARM=robot.urdf", "TIP=tool0"], cwd=ROOT,
                        capture_output=True, text=True)
-    assert "-m derive robot.urdf --tip tool0" in r.stdout, r.stdout + r.stderr
+    assert '-m derive "robot.urdf" --tip "tool0"' in r.stdout, r.stdout + r.stderr
     r = subprocess.run(["make", "-n", "derive"], cwd=ROOT, capture_output=True, text=True)
     assert "--tip" not in r.stdout
 

@@ -14,6 +14,10 @@ from ..program import Program
 MAX_INLINE = 96   # characters
 
 
+class NonFiniteConstant(ValueError):
+    """A constant of the program is inf or NaN: the arm's values overflow double precision."""
+
+
 @dataclass
 class Body:
     unpack: list          # (port name, [element names or None for unused])
@@ -32,7 +36,7 @@ class Printer:
     def literal(self, v: float) -> str:
         r = repr(float(v))
         if r in ("inf", "-inf", "nan"):
-            raise ValueError(f"non-finite constant {r}")
+            raise NonFiniteConstant(f"non-finite constant {r}")
         return r
 
     @staticmethod

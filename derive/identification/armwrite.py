@@ -26,19 +26,48 @@ def _val(v) -> str:
         r = repr(float(v))
         return r if ("." in r or "e" in r or "n" in r) else r + ".0"
     if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n") + '"'
+        return '"' + "".join(_str_char(ch) for ch in v) + '"'
     if isinstance(v, (list, tuple)):
         return "[" + ", ".join(_val(x) for x in v) + "]"
     if isinstance(v, dict):
         return "{ " + ", ".join(f"{_key(k)} = {_val(x)}" for k, x in v.items()) + " }"
     if hasattr(v, "item"):      # numpy scalar
         return _val(v.item())
+    import datetime as _dt
+    if isinstance(v, (_dt.datetime, _dt.date, _dt.time)):   # TOML's own date-times
+        return v.isoformat()
     raise TypeError(f"cannot write {type(v).__name__} to TOML")
+
+
+def _str_char(ch: str) -> str:
+    """One character inside a TOML basic string: quote, backslash and the control
+    characters TOML forbids escaped; a lone surrogate (no Unicode scalar value, so not
+    representable in TOML) becomes U+FFFD."""
+    o = ord(ch)
+    if ch == '"':
+        return '\\"'
+    if ch == "\\":
+        return "\\\\"
+    if ch == "\n":
+        return "\\n"
+    if o < 0x20 and ch != "\t" or o == 0x7F:
+        return f"\\u{o:04X}"
+    if 0xD800 <= o <= 0xDFFF:
+        return "\ufffd"
+    return ch
+
+
+def _comment(line: str) -> str:
+    """Text for a TOML comment: control characters (other than tab) and surrogates, which
+    TOML forbids there, written as escapes."""
+    return "".join(ch if not (ord(ch) < 0x20 and ch != "\t" or ord(ch) == 0x7F
+                              or 0xD800 <= ord(ch) <= 0xDFFF) else f"\\u{ord(ch):04X}"
+                   for ch in line)
 
 
 def _key(k: str) -> str:
     import re
-    return k if re.match(r"^[A-Za-z0-9_-]+$", k) else _val(k)
+    return k if re.match(r"^[A-Za-z0-9_-]+\Z", k) else _val(k)
 
 
 def _table(lines, name, d):
@@ -70,7 +99,7 @@ def arm_toml(prior: Arm, links, name: str | None = None, description: str | None
     (mass, com, inertia6, Dv, Cr, Ia) from identification.model.theta_links."""
     L = []
     for line in header.splitlines():
-        L.append(f"# {line}".rstrip())
+        L.append(f"# {_comment(line)}".rstrip())
     if header:
         L.append("")
     L += ["[arm]", f"name = {_val(name or prior.name)}",

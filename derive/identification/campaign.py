@@ -369,3 +369,106 @@ def table_links(table, n_joints: int):
         t = vals[nq * i:nq * (i + 1)]
         out.append((t[0], tuple(t[1:4]), tuple(t[4:10]), t[10], t[11], t[12]))
     return out
+
+
+# ---------------------------------------------------------------- metadata against physics
+PRIOR_COM_ERROR = 0.01          # m: plausible error of the prior's centre of mass ...
+PRIOR_COM_REL_ERROR = 0.10      # ... plus this fraction of its lever arm about the axis
+MIN_QE_TOLERANCE = math.radians(10.0)
+IEFF_RATIO_LIMIT = 5.0          # absolute Ieff vs the prior's: beyond this factor, refused
+
+
+def _wrap(x):
+    return (x + math.pi) % (2 * math.pi) - math.pi
+
+
+def qe_tolerance(arm, joint, theta, Gm):
+    """The plausible error (rad) of the prior's equilibrium angle: a centre of mass off by
+    PRIOR_COM_ERROR + PRIOR_COM_REL_ERROR x its lever arm, seen from the axis."""
+    g = float(np.linalg.norm(arm.gravity))
+    M = sum(float(theta[NP * i]) for i in range(joint, arm.n))
+    r = Gm / (g * M) if g > 0 and M > 0 else 0.0
+    tol = math.atan2(PRIOR_COM_ERROR + PRIOR_COM_REL_ERROR * r, r)
+    return max(tol, MIN_QE_TOLERANCE)
+
+
+def prior_mismatches(arm, campaign, fits) -> list[str]:
+    """Metadata that contradicts the physics the prior arm file predicts (one line each,
+    naming the likely cause): the fitted equilibrium of every swing with gravity against
+    the prior's at the locked angles, and the sign of a static torque against the prior's
+    gravity moment at its angle."""
+    theta0 = arm_theta(arm)
+    names = [j.name for j in arm.joints]
+    out = []
+    for lg in campaign.logs:
+        fit = fits.get(lg.name)
+        if fit is None or not lg.has_gravity or "qe" not in fit.free:
+            continue
+        th = theta0
+        sc = lg.scale or {}
+        if sc.get("method") == "added_mass":
+            th = theta0 + added_theta(arm, names.index(sc.get("link", names[lg.joint])),
+                                      sc["mass"], sc["position"])
+        _, Gm0, qe0 = pendulum_constants(arm, lg.joint, lg.locked, th)
+        if Gm0 <= 0:
+            continue
+        tol = qe_tolerance(arm, lg.joint, th, Gm0) + 3 * fit.sigma.get("qe", 0.0)
+        qe = fit.values["qe"]
+        d = _wrap(qe - qe0)
+        where = (f"{lg.source}: q_eq = {qe:.4f} rad from the fit, but the prior arm file puts "
+                 f"the equilibrium of {lg.joint_name!r} at {_wrap(qe0):.4f} rad at these locked "
+                 f"angles (off by {math.degrees(d):+.1f} deg; the prior's plausible error is "
+                 f"{math.degrees(tol):.0f} deg)")
+        if abs(d) > tol:
+            counts = lg.units == "counts"
+            if abs(_wrap(qe + qe0)) <= tol:
+                cause = ("the fitted equilibrium is the mirror image of the predicted one: the "
+                         "angle's sign is reversed; check `direction` (+1/-1) of the log"
+                         if counts else "the fitted equilibrium is the mirror image of the "
+                         "predicted one: the angle's sign is reversed in the log")
+                cause += f", or the sign of joint {lg.joint_name!r}'s axis in the prior arm file"
+            elif counts and lg.lsb:
+                z = lg.meta.get("zero_counts", 0)
+                direction = lg.meta.get("direction", 1)
+                n = int(round(-d / lg.lsb * direction))
+                cause = (f"a constant angle offset: zero_counts = {z} looks {abs(n)} counts too "
+                         f"{'large' if n > 0 else 'small'} (zero_counts = {z - n} would agree "
+                         "with the prior), or the locked angles are wrong")
+            else:
+                cause = ("a constant angle offset: the log's q = 0 is not the arm file's zero "
+                         "pose, or the locked angles are wrong")
+            out.append(f"{where}: likely cause: {cause}")
+        if sc.get("method") == "static_torque":
+            pred = Gm0 * math.sin(sc["angle"] - qe0)
+            if abs(math.sin(sc["angle"] - qe0)) > 0.2 and pred * sc["torque"] < 0:
+                out.append(f"{lg.source}: scale.torque = {sc['torque']:g} N m, but the prior arm "
+                           f"file predicts a gravity moment of {pred:+.4g} N m at angle "
+                           f"{sc['angle']:g} rad (opposite sign): likely cause: the torque's "
+                           "sign convention (it is the holding torque, = G(q_h)), the log's "
+                           f"`direction`, or the sign of joint {lg.joint_name!r}'s axis")
+    return out
+
+
+def ieff_mismatches(arm, campaign, absolute) -> list[str]:
+    """Absolute Ieff of each scaled swing against the prior's at its locked angles:
+    negative, or more than IEFF_RATIO_LIMIT times off, names the likely causes."""
+    theta0 = arm_theta(arm)
+    names = [j.name for j in arm.joints]
+    out = []
+    for lg in campaign.logs:
+        a = absolute.get(lg.name)
+        if a is None:
+            continue
+        th = theta0
+        sc = lg.scale or {}
+        if sc.get("method") == "added_mass":
+            th = theta0 + added_theta(arm, names.index(sc.get("link", names[lg.joint])),
+                                      sc["mass"], sc["position"])
+        I0, _, _ = pendulum_constants(arm, lg.joint, lg.locked, th)
+        I = a["I"]
+        if I <= 0 or not (1 / IEFF_RATIO_LIMIT <= I / I0 <= IEFF_RATIO_LIMIT):
+            what = "negative" if I <= 0 else f"{I / I0:.3g} x the prior's"
+            out.append(f"{lg.source}: Ieff = {I:.4g} kg m^2 from {a['method']} is {what} "
+                       f"({I0:.4g} kg m^2): likely cause: the scale measurement (units, sign), "
+                       "the log's `direction` or zero_counts, or the axis sign in the prior")
+    return out

@@ -3,7 +3,11 @@
 Prints the per-swing ratios and absolute values and the arm-parameter table with
 uncertainties, writes OUT.toml (an arm file with [provenance]) atomically, and PNG plots
 with --plots DIR. Bad input: one line per problem on stderr, exit code 2, no output
-file. `python -m derive.identification make-examples [--out logs/examples]` regenerates
+file (checked before any work: the output is not the prior, the manifest or a log; the
+plots folder can be written). Refused unless overridden: a fit whose RMS is far above
+what a perfect model leaves (--accept-poor-fits), a swing whose equilibrium, torque sign
+or Ieff contradicts the prior arm file (--accept-prior-mismatch).
+`python -m derive.identification make-examples [--out logs/examples]` regenerates
 the example campaign.
 """
 from __future__ import annotations
@@ -36,19 +40,77 @@ def _arm_name(explicit, out, prior_name):
     if explicit:
         return explicit
     stem = Path(out).stem
-    ok = (re.match(r"^[A-Za-z_][A-Za-z0-9_]*$", stem) and not keyword.iskeyword(stem)
+    ok = (re.match(r"^[A-Za-z_][A-Za-z0-9_]*\Z", stem) and not keyword.iskeyword(stem)
           and stem not in sys.stdlib_module_names and stem != prior_name)
     return stem if ok else f"{prior_name}_identified"
 
 
 def _problems_exit(lines):
+    from ..armfile import one_line
     for ln in lines:
-        print(f"error: {ln}", file=sys.stderr)
+        print(f"error: {one_line(ln)}", file=sys.stderr)
     return 2
+
+
+def _same_file(a, b) -> bool:
+    a, b = Path(a), Path(b)
+    try:
+        if a.resolve() == b.resolve():
+            return True
+        return a.exists() and b.exists() and a.samefile(b)
+    except (OSError, ValueError):
+        return False
+
+
+def _plots_problem(path) -> str | None:
+    """Why --plots PATH cannot take the plots (checked before any work), or None."""
+    d = Path(path)
+    if d.exists() and not d.is_dir():
+        return f"{d}: --plots: not a folder"
+    probe = d
+    while not probe.exists():
+        if probe.parent == probe:
+            break
+        probe = probe.parent
+    if not probe.is_dir():
+        return f"{d}: --plots: {probe} is not a folder"
+    import tempfile
+    try:
+        with tempfile.TemporaryFile(dir=probe):
+            pass
+    except OSError as e:
+        return f"{d}: --plots: cannot write in {probe}: {e.strerror or e}"
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError:
+        return f"{d}: --plots needs matplotlib (pip install matplotlib)"
+    return None
+
+
+def _preflight(args) -> list[str]:
+    """Problems with the command line found before any work."""
+    out = []
+    for what, other in (("--arm", args.arm), ("--logs", args.logs)):
+        if _same_file(args.out, other):
+            out.append(f"{args.out}: --out is the same file as {what} {other}; write the "
+                       "identified arm file to a new file (the prior stays as it is)")
+    parent = Path(args.out).parent
+    if Path(args.out).is_dir():
+        out.append(f"{args.out}: --out is a folder; give the arm file to write")
+    elif not parent.is_dir():
+        out.append(f"{parent}: cannot write {args.out}: the output folder does not exist")
+    if args.plots:
+        p = _plots_problem(args.plots)
+        if p:
+            out.append(p)
+    return out
 
 
 def identify(args) -> int:
     t0 = time.perf_counter()
+    pre = _preflight(args)
+    if pre:
+        return _problems_exit(pre)
     try:
         prior = load_arm(args.arm)
     except ArmFileError as e:
@@ -58,31 +120,58 @@ def identify(args) -> int:
         camp = load_campaign(args.logs, prior)
     except LogError as e:
         return _problems_exit(e.problems)
+    clash = [f"{args.out}: --out is the log file of {lg.name!r}; write the identified arm "
+             "file to a new file" for lg in camp.logs if _same_file(args.out, lg.path)]
+    if clash:
+        return _problems_exit(clash)
     if not any((lg.scale or {}).get("method", "none") != "none" for lg in camp.logs):
         return _problems_exit([f"{args.logs}: scale is missing: no log gives an absolute scale "
                                "(static_torque, added_mass or virtual_spring); a free swing only "
                                "gives G/Ieff, Dv/Ieff and Cr/Ieff, so absolute inertias are refused"])
-    from .campaign import (arm_table, build_rows, fit_all, solve, suggest, table_links,
-                           validate)
-    from .model import arm_theta, theta_links
+    from .campaign import (arm_table, build_rows, fit_all, ieff_mismatches, prior_mismatches,
+                           solve, suggest, table_links, validate)
+    from .fit import POOR_FIT_RATIO
+    from .model import arm_theta
     from .scale import ScaleError, per_swing_absolute
-    from .armwrite import arm_toml, write_atomic
+    from .armwrite import arm_toml, check_arm_text, write_atomic
     try:
         fits = fit_all(camp, n_boot=args.boot, jobs=args.jobs)
     except LogError as e:
         return _problems_exit(e.problems)
     t_fit = time.perf_counter() - t0
+    # fits far above what a perfect model leaves, and metadata against the prior's physics
+    poor = [lg for lg in camp.logs if not fits[lg.name].reliable]
+    poor_lines = [f"{lg.source}: the fit is unreliable: its RMS {fits[lg.name].rms * 1e3:.4g} "
+                  f"mrad is {fits[lg.name].rms_ratio:.3g} x the {fits[lg.name].expected_rms * 1e3:.3g}"
+                  f" mrad a perfect model leaves (quantisation floor or the log's noise; limit "
+                  f"{POOR_FIT_RATIO:g} x): look for disturbances, glitches or wrong metadata "
+                  "(kind, locked angles), or pass --accept-poor-fits to write the result "
+                  "marked as unreliable" for lg in poor]
+    mismatch = prior_mismatches(prior, camp, fits)
+    refused = ([] if args.accept_poor_fits else poor_lines) + \
+        ([] if args.accept_prior_mismatch else
+         [m + " (--accept-prior-mismatch to go on)" for m in mismatch])
+    if refused:
+        return _problems_exit(refused)
     try:
         absolute = per_swing_absolute(prior, camp, fits)
     except ScaleError as e:
         return _problems_exit([str(e)])
+    ieff_bad = ieff_mismatches(prior, camp, absolute)
+    if ieff_bad and not args.accept_prior_mismatch:
+        return _problems_exit([m + " (--accept-prior-mismatch to go on)" for m in ieff_bad])
+    mismatch += ieff_bad
+    for m in mismatch:
+        print(f"warning: {m}", file=sys.stderr)
     theta0 = arm_theta(prior)
     rows = build_rows(prior, camp, fits, theta0)
     sol = solve(prior, rows, theta0)
     table = arm_table(prior, sol)
+    if poor:
+        table = _mark_poor(prior, camp, fits, rows, table, theta0, {lg.name for lg in poor})
     sugg, never = suggest(prior, rows, theta0, sol) if not args.no_suggest else ([], [])
     # a value this campaign did identify (e.g. through an added-mass swing) is not "never"
-    identified_now = {n for n, _, _, st, _ in table if st == "identified"}
+    identified_now = {n for n, _, _, st, _ in table if st in ("identified", "poor-fit")}
     never = [n for n in never if n not in identified_now]
     links = table_links(table, prior.n)
     val = validate(prior, camp, fits, sol.theta)
@@ -98,10 +187,18 @@ def identify(args) -> int:
             if k in ("q0", "v0"):
                 continue
             label = {"a": "G/I", "k": "K/I", "d": "Dv/I", "c": "Cr/I", "qe": "q_eq", "qs": "q_set"}[k]
+            sb = f"{f.sigma_boot[k]:9.2g}" if k in f.sigma_boot else f"{'-':>9s}"
             print(f"{lg.name:18s} {lg.joint_name:9s} {lg.kind:10s} {label:6s} {f.values[k]:12.6g} "
-                  f"{f.sigma[k]:9.2g} {f.sigma_boot.get(k, float('nan')):9.2g}")
-        print(f"{'':18s} half-cycles {f.n_half}, fit RMS {f.rms * 1e3:.3g} mrad, validation RMS "
+                  f"{f.sigma[k]:9.2g} {sb}")
+        print(f"{'':18s} half-cycles {f.n_half}, fit RMS {f.rms * 1e3:.3g} mrad "
+              f"({f.rms_ratio:.2g} x the expected {f.expected_rms * 1e3:.3g} mrad"
+              f"{'' if f.reliable else ': UNRELIABLE'}), validation RMS "
               f"{val[lg.name] * 1e3:.3g} mrad, fit {f.fit_seconds:.2f} s")
+        if f.outliers:
+            pts = ", ".join(f"t = {t_:g} s ({d_ * 1e3:+.4g} mrad)" for t_, d_ in f.outliers[:5])
+            more = f" and {len(f.outliers) - 5} more" if len(f.outliers) > 5 else ""
+            print(f"{'':18s} outliers removed before the fit ({len(f.outliers)} sample(s) far "
+                  f"off their neighbours): {pts}{more}")
     print("\nabsolute per swing (needs a scale; 'no scale' = refused):")
     for lg in camp.logs:
         a = absolute.get(lg.name)
@@ -120,6 +217,10 @@ def identify(args) -> int:
         print(f"{name:30s} {v:13.6g} {ss} {v0:11.5g}  {st}")
     kept = [n for n, _, _, st, _ in table if st == "prior"]
     comb = [n for n, _, _, st, _ in table if st == "combination"]
+    poor_q = [n for n, _, _, st, _ in table if st == "poor-fit"]
+    if poor_q:
+        print("\nUNRELIABLE (--accept-poor-fits): these values depend on the unreliable fit(s) "
+              + ", ".join(lg.name for lg in poor) + ": " + ", ".join(poor_q))
     if comb:
         print("\nonly in combinations (the correction is split minimum-norm about the prior): "
               + ", ".join(comb))
@@ -135,7 +236,8 @@ def identify(args) -> int:
               "combinations only): " + ", ".join(never))
 
     # ---------------------------------------------------------------- arm file
-    unc = {n: float(s) for n, _, s, st, _ in table if st == "identified"}
+    unc = {n: float(s) for n, _, s, st, _ in table
+           if st in ("identified", "poor-fit") and np.isfinite(s)}
     prov = {
         "tool": "derive.identification (pendulum-swing identification, issue 5)",
         "date": _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat(),
@@ -147,6 +249,8 @@ def identify(args) -> int:
         "rank": sol.rank, "equations": sol.n_rows,
         "identified": [n for n, _, _, st, _ in table if st == "identified"],
         "combinations": comb, "kept_from_prior": kept,
+        "unreliable_fits": [lg.name for lg in poor], "poor_fit": poor_q,
+        "prior_mismatch": mismatch,
         "suggestions": [f"{s_['kind']} swing of {s_['joint']} with "
                         + ", ".join(f"{k} = {v:.6g}" for k, v in s_["locked"].items())
                         + f" -> +{s_['rank_gain']} combination(s)"
@@ -160,36 +264,51 @@ def identify(args) -> int:
         f = fits[lg.name]
         ent = {"name": lg.name, "file": str(lg.path), "sha256": lg.sha256, "joint": lg.joint_name,
                "kind": lg.kind, "scale": (lg.scale or {}).get("method", "none"),
-               "fit_rms_rad": f.rms, "validation_rms_rad": val[lg.name], "half_cycles": f.n_half}
+               "fit_rms_rad": f.rms, "expected_rms_rad": f.expected_rms,
+               "reliable": f.reliable, "validation_rms_rad": val[lg.name],
+               "half_cycles": f.n_half}
+        if f.outliers:
+            ent["outliers_removed"] = [[t_, d_] for t_, d_ in f.outliers]   # [t s, offset rad]
         for k in f.free:
             if k not in ("q0", "v0"):
                 ent[k] = f.values[k]
                 ent["sigma_" + k] = f.sigma[k]
-                ent["sigma_boot_" + k] = f.sigma_boot.get(k, float("nan"))
+                if k in f.sigma_boot:
+                    ent["sigma_boot_" + k] = f.sigma_boot[k]
         if lg.name in absolute:
             ent["Ieff"] = absolute[lg.name]["I"]
             ent["sigma_Ieff"] = absolute[lg.name]["sI"]
         prov["log"].append(ent)
     header = (f"Identified by derive.identification from {args.logs}\n"
               f"prior: {args.arm}; see [provenance] for logs, date and uncertainties.")
+    if poor:
+        header += ("\nUNRELIABLE: written with --accept-poor-fits; the values listed in "
+                   "[provenance] poor_fit depend on the unreliable fits " +
+                   ", ".join(lg.name for lg in poor) + ".")
     text = arm_toml(prior, links, name=_arm_name(args.name, args.out, prior.name),
                     provenance=prov, header=header)
     try:
-        write_atomic(args.out, text)
+        check_arm_text(text, str(args.out))
     except ArmFileError as e:
         return _problems_exit([f"{args.out}: the identified parameters do not form a valid arm "
                                "file (not written): " + p.split(": ", 1)[-1] for p in e.problems]
                               + ["hint: add swings that determine these links (see the "
                                  "suggestions above) or check the logs' metadata"])
-    except OSError as e:
-        return _problems_exit([f"{args.out}: cannot write: {e.strerror or e}"])
-    if args.plots:
+    if args.plots:                    # before the arm file: a failure leaves no output file
         from .plots import plot_fit
         d = Path(args.plots)
-        d.mkdir(parents=True, exist_ok=True)
-        for lg in camp.logs:
-            plot_fit(fits[lg.name], d / f"{lg.name}.png",
-                     title=f"{lg.name}: {lg.joint_name} {lg.kind}")
+        try:
+            d.mkdir(parents=True, exist_ok=True)
+            for lg in camp.logs:
+                plot_fit(fits[lg.name], d / f"{lg.name}.png",
+                         title=f"{lg.name}: {lg.joint_name} {lg.kind}")
+        except OSError as e:
+            return _problems_exit([f"{e.filename or d}: --plots: cannot write: "
+                                   f"{e.strerror or e}"])
+    try:
+        write_atomic(args.out, text, validate_arm=False)
+    except OSError as e:
+        return _problems_exit([f"{e.filename or args.out}: cannot write: {e.strerror or e}"])
     print(f"\nwrote {args.out} (fits {t_fit:.2f} s, total {time.perf_counter() - t0:.2f} s)"
           + (f"; plots in {args.plots}" if args.plots else ""))
     print(f"next: make derive ARM={args.out}")
@@ -198,8 +317,7 @@ def identify(args) -> int:
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message):
-        print(f"error: {message}", file=sys.stderr)
-        print(f"usage: {self.format_usage().strip()}", file=sys.stderr)
+        print(f"error: {message} (usage: {self.prog} --help)", file=sys.stderr)
         raise SystemExit(2)
 
 
@@ -228,11 +346,55 @@ def main(argv=None) -> int:
                         "so `make derive ARM=OUT` writes generated/<stem>/ and leaves the "
                         "prior's generated code alone)")
     p.add_argument("--plots", help="directory for one PNG per log")
-    p.add_argument("--boot", type=int, default=200, help="bootstrap replicates per swing")
-    p.add_argument("--jobs", type=int, default=None, help="worker processes (default 2)")
+    p.add_argument("--boot", type=_boot_count, default=200,
+                   help="bootstrap replicates per swing (0: no bootstrap, else >= 2)")
+    p.add_argument("--jobs", type=_positive_int, default=None,
+                   help="worker processes (default 2)")
     p.add_argument("--no-suggest", action="store_true", help="skip the suggestion search")
-    a = p.parse_args(argv)
+    p.add_argument("--accept-poor-fits", action="store_true",
+                   help="write the result even when a fit's RMS is more than "
+                        "5 x what a perfect model leaves; the values that depend on it are "
+                        "marked 'poor-fit'")
+    p.add_argument("--accept-prior-mismatch", action="store_true",
+                   help="go on (with warnings) when a swing's equilibrium, torque sign or "
+                        "Ieff contradicts the prior arm file")
     try:
+        a = p.parse_args(argv)
         return identify(a)
     except KeyboardInterrupt:
+        print("identification: interrupted", file=sys.stderr)
         return 130
+
+
+def _boot_count(text):
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
+    if n < 0 or n == 1:
+        raise argparse.ArgumentTypeError(f"must be 0 (no bootstrap) or at least 2, got {n}")
+    return n
+
+
+def _positive_int(text):
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {n}")
+    return n
+
+
+def _mark_poor(prior, camp, fits, rows, table, theta0, poor_names):
+    """Table rows whose value or status would differ without the unreliable fits' rows get
+    the status 'poor-fit' (when they were identified or a combination)."""
+    from .campaign import arm_table, solve
+    keep = [r for r in rows if r.what.split(": ", 1)[0] not in poor_names]
+    alt = arm_table(prior, solve(prior, keep, theta0))
+    out = []
+    for (n, v, s, st, v0), (_, va, _, sta, _) in zip(table, alt):
+        moved = abs(v - va) > 1e-9 * max(abs(v), abs(va), 1e-12) or st != sta
+        out.append((n, v, s, "poor-fit" if moved and st in ("identified", "combination") else st,
+                    v0))
+    return out

@@ -6,7 +6,9 @@ free swing: a, d, c, qe; virtual-spring swing: k, d, c, qs (plus a, qe pinned to
 reference free swing when the joint has gravity); coast-down: d, c. The initial state
 (q0, v0) at the first fitted sample is always fitted.
 
-Steps: (1) release = first departure from the held angle, the fit starts `skip` s later;
+Steps: (0) outliers = isolated samples far off the cubic through their four neighbours
+(encoder glitches), removed before anything else (at most 1% of the samples);
+(1) release = first departure from the held angle, the fit starts `skip` s later;
 (2) stop = start of the final rest (the link stays within a few counts of its last
 angle), the resting tail is trimmed; (3) half-cycle extrema -> seed: the decrement
 regression p_{k+1} = -r p_k + (1+r) qe +- (1+r) theta_c (the issue's
@@ -14,7 +16,10 @@ regression p_{k+1} = -r p_k + (1+r) qe +- (1+r) theta_c (the issue's
 qe; the half-periods, corrected for amplitude (T/T0 = 1 + A^2/16 + 11 A^4/3072), give the
 natural frequency; (4) scipy least_squares on the measured angle against the simulated
 one; (5) uncertainties: covariance s^2 (J^T J)^-1 and a moving-block residual bootstrap
-(each replicate refit by chord-Newton steps with the final Jacobian).
+(each replicate refit by chord-Newton steps with the final Jacobian); (6) reliability:
+the fit RMS against the RMS a perfect model would leave (the quantisation floor
+LSB/sqrt(12), or the log's own white-noise level if larger); above POOR_FIT_RATIO times
+that the fit is `reliable = False`.
 """
 from __future__ import annotations
 
@@ -52,6 +57,69 @@ def savgol_filter(x, window, order, deriv=0, delta=1.0):
 
 ALL = ("a", "k", "d", "c", "qe", "qs", "q0", "v0")
 STEPS_PER_CYCLE = 40
+POOR_FIT_RATIO = 5.0          # fit RMS / expected RMS above which a fit is unreliable
+OUTLIER_THRESHOLD = 10.0      # |sample - cubic through its neighbours| / robust scale
+MAX_OUTLIER_FRACTION = 0.01   # more outliers than this: not glitches, nothing is removed
+_NEIGHBOUR_GAIN = math.sqrt(1 + (1 + 16 + 16 + 1) / 36)   # noise gain of that difference
+
+
+def _neighbour_residual(x):
+    """x_i minus the cubic through x_{i-2}, x_{i-1}, x_{i+1}, x_{i+2} (uniform sampling);
+    the two samples at each end against the cubic extrapolated from the next four."""
+    e = np.zeros(len(x))
+    if len(x) < 9:
+        return e
+    e[2:-2] = x[2:-2] - (-x[:-4] + 4 * x[1:-3] + 4 * x[3:-1] - x[4:]) / 6
+    for i, (a, b, c, d) in ((0, (1, 2, 3, 4)), (1, (2, 3, 4, 5)), (-1, (-2, -3, -4, -5)),
+                            (-2, (-3, -4, -5, -6))):
+        e[i] = (x[i] - (4 * x[a] - 6 * x[b] + 4 * x[c] - x[d])) / 6   # gain ~ that of the rest
+    return e
+
+
+def noise_level(q) -> float:
+    """White-noise std (rad) seen in q: robust scale of the neighbour residual."""
+    e = _neighbour_residual(np.asarray(q, float))[2:-2]
+    if e.size == 0:
+        return 0.0
+    return float(1.4826 * np.median(np.abs(e - np.median(e))) / _NEIGHBOUR_GAIN)
+
+
+def expected_rms(q, lsb) -> float:
+    """The residual RMS (rad) a perfect model would leave on q: the quantisation floor
+    LSB/sqrt(12) of an encoder, or the white noise of the log if that is larger."""
+    return max(lsb / math.sqrt(12) if lsb else 0.0, noise_level(q),
+               1e-7 * float(np.ptp(q)) if len(q) else 0.0, 1e-12)
+
+
+def find_outliers(t, q, lsb):
+    """Indices of isolated glitch samples (a sample far off the cubic through its four
+    neighbours, the largest such within +-2 samples), found iteratively. Returns
+    (indices, deviations in rad); empty when there are more than MAX_OUTLIER_FRACTION of
+    them (then they are not glitches: the fit and its RMS check see them)."""
+    x = np.asarray(q, float).copy()
+    n = len(x)
+    found = {}
+    if n < 9:
+        return np.zeros(0, int), np.zeros(0)
+    scale0 = max((lsb / math.sqrt(12)) * _NEIGHBOUR_GAIN if lsb else 0.0,
+                 1e-6 * float(np.ptp(x)), 1e-12)
+    for _ in range(8):
+        e = _neighbour_residual(x)
+        core = e[2:-2]
+        sig = 1.4826 * float(np.median(np.abs(core - np.median(core))))
+        thr = OUTLIER_THRESHOLD * max(sig, scale0)
+        a = np.abs(e)
+        big = np.where(a > thr)[0]
+        new = [i for i in big if a[i] >= a[max(0, i - 2):i + 3].max()]
+        if not new:
+            break
+        for i in new:
+            found.setdefault(int(i), float(e[i]))
+            x[i] -= e[i] * (6.0 if i in (0, 1, n - 1, n - 2) else 1.0)
+        if len(found) > MAX_OUTLIER_FRACTION * n:
+            return np.zeros(0, int), np.zeros(0)
+    idx = np.array(sorted(found), int)
+    return idx, np.array([found[i] for i in idx])
 
 
 @dataclass
@@ -79,6 +147,16 @@ class FitResult:
     fit_seconds: float = 0.0
     boot_seconds: float = 0.0
     nfev: int = 0
+    expected_rms: float = 0.0        # rad, what a perfect model would leave (expected_rms)
+    outliers: tuple = ()             # ((t, deviation rad), ...) samples removed before the fit
+
+    @property
+    def rms_ratio(self) -> float:
+        return self.rms / self.expected_rms if self.expected_rms > 0 else float("inf")
+
+    @property
+    def reliable(self) -> bool:
+        return self.rms_ratio <= POOR_FIT_RATIO
 
     def ratio(self, key):
         return self.values[key], self.sigma.get(key, 0.0)
@@ -203,6 +281,19 @@ def fit_swing(lg: SwingLog, ref: FitResult | None = None, n_boot: int = 200,
     t0clock = time.perf_counter()
     src = lg.source
     t, q = lg.t, lg.q
+    oi, od = find_outliers(t, q, lg.lsb)
+    outliers = tuple((float(t[i]), float(d)) for i, d in zip(oi, od))
+    if oi.size:
+        keep = np.ones(len(t), bool)
+        keep[oi] = False
+        t, q = t[keep], q[keep]
+    res = _fit_swing(lg, t, q, ref, n_boot, seed, t0clock)
+    res.outliers = outliers
+    return res
+
+
+def _fit_swing(lg, t, q, ref, n_boot, seed, t0clock):
+    src = lg.source
     band = _noise_band(q, lg.lsb)
     if np.ptp(q) <= 4 * band:
         raise LogError([f"{src}: no oscillation: the angle moves only {np.ptp(q):.3g} rad "
@@ -361,7 +452,8 @@ def _finish(lg, res, ts, qm, vals, free, prior, h, sd, ext, n_half, t_rel, t_sto
                      sigma=sig, sigma_boot=boot, cov=cov, rms=float(np.sqrt(np.mean(resid**2))),
                      n_half=n_half, t_release=t_rel, t_start=float(ts[0]), t_stop=t_stop,
                      t_end=float(ts[-1]), seed=sd, extrema=ext, t=ts, q=qm, q_fit=qf, h=h,
-                     fit_seconds=t_fit, boot_seconds=time.perf_counter() - tb, nfev=res.nfev)
+                     fit_seconds=t_fit, boot_seconds=time.perf_counter() - tb, nfev=res.nfev,
+                     expected_rms=expected_rms(qm, lg.lsb))
 
 
 def _fit_coast(lg, t, q, band, i_rel, i_stop, dt, n_boot, seed, t0clock):

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..armfile import Arm
+from ..armfile import Arm, _short, one_line
 from .model import joint_has_gravity
 
 KINDS = ("free", "spring", "coast_down")
@@ -55,7 +55,7 @@ class LogError(Exception):
     """Bad log or manifest. `problems`: one 'file: what is wrong' line each."""
 
     def __init__(self, problems: list[str]):
-        self.problems = list(problems)
+        self.problems = [one_line(p) for p in problems]
         super().__init__("\n".join(self.problems))
 
 
@@ -75,6 +75,7 @@ class SwingLog:
     has_gravity: bool
     sha256: str
     meta: dict = field(default_factory=dict)
+    units: str = "rad"      # of the log's angle column: "rad" or "counts"
 
     @property
     def source(self) -> str:
@@ -95,8 +96,22 @@ class Campaign:
         raise KeyError(name)
 
 
+MAX_MAGNITUDE = 1e12      # like the arm file: larger metadata numbers are refused
+MAX_COUNTS = 2 ** 53
+
+
 def _num(v):
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(float(v))
+    """A finite number of sane magnitude (an integer too large for a double is not)."""
+    if not isinstance(v, (int, float)) or isinstance(v, bool):
+        return False
+    try:
+        return abs(float(v)) <= MAX_MAGNITUDE
+    except OverflowError:
+        return False
+
+
+def _counts_ok(cpr):
+    return not isinstance(cpr, bool) and isinstance(cpr, int) and 1 < cpr <= MAX_COUNTS
 
 
 def read_csv(path: Path) -> tuple[dict, list[str], np.ndarray, list[str]]:
@@ -104,7 +119,7 @@ def read_csv(path: Path) -> tuple[dict, list[str], np.ndarray, list[str]]:
     src = str(path)
     problems: list[str] = []
     try:
-        text = path.read_text(encoding="utf-8")
+        text = path.read_text(encoding="utf-8-sig")     # Excel's "CSV UTF-8" writes a BOM
     except OSError as e:
         return {}, [], np.zeros((0, 0)), [f"{src}: cannot read file: {e.strerror or e}"]
     except UnicodeDecodeError:
@@ -157,8 +172,8 @@ def _merge(src_m: str, src_f: str, man: dict, head: dict, problems: list) -> dic
     out = dict(man)
     for k, v in head.items():
         if k in out and out[k] != v:
-            problems.append(f"{src_f}: metadata contradicts itself: {k} = {v!r} in the file "
-                            f"header but {out[k]!r} in {src_m}")
+            problems.append(f"{src_f}: metadata contradicts itself: {k} = {_short(v)} in the file "
+                            f"header but {_short(out[k])} in {src_m}")
         out[k] = v
     return out
 
@@ -167,11 +182,11 @@ def _check_scale(src, sc, kind, has_gravity, problems):
     if sc is None:
         sc = {"method": "none"}
     if not isinstance(sc, dict):
-        problems.append(f"{src}: scale: must be a table {{method = ...}}, got {sc!r}")
+        problems.append(f"{src}: scale: must be a table {{method = ...}}, got {_short(sc)}")
         return None
     m = sc.get("method")
     if m not in SCALE_METHODS:
-        problems.append(f"{src}: scale.method: must be one of {', '.join(SCALE_METHODS)}, got {m!r}")
+        problems.append(f"{src}: scale.method: must be one of {', '.join(SCALE_METHODS)}, got {_short(m)}")
         return None
     ok = True
     for k in sc:
@@ -186,11 +201,11 @@ def _check_scale(src, sc, kind, has_gravity, problems):
     for k in ("torque", "angle", "sigma", "mass", "stiffness", "setpoint", "sigma_mass",
               "sigma_position"):
         if k in sc and not _num(sc[k]):
-            problems.append(f"{src}: scale.{k}: must be a finite number, got {sc[k]!r}")
+            problems.append(f"{src}: scale.{k}: must be a finite number (|x| <= 1e12), got {_short(sc[k])}")
             ok = False
     if "position" in sc and not (isinstance(sc["position"], list) and len(sc["position"]) == 3
                                  and all(_num(x) for x in sc["position"])):
-        problems.append(f"{src}: scale.position: must be [x, y, z] in m, got {sc['position']!r}")
+        problems.append(f"{src}: scale.position: must be [x, y, z] in m, got {_short(sc['position'])}")
         ok = False
     for k in ("mass", "stiffness"):
         if k in sc and _num(sc[k]) and sc[k] <= 0:
@@ -228,8 +243,17 @@ def _check_scale(src, sc, kind, has_gravity, problems):
 
 def load_log(arm: Arm, path: Path, man: dict | None = None, man_src: str = "manifest",
              problems: list | None = None) -> SwingLog | None:
-    """Read and validate one log (CSV + metadata). Appends problems; returns None if bad."""
+    """Read and validate one log (CSV + metadata). Appends problems (one line each);
+    returns None if bad."""
     own = [] if problems is None else problems
+    n0 = len(own)
+    try:
+        return _load_log(arm, path, man, man_src, own)
+    finally:
+        own[n0:] = [one_line(p) for p in own[n0:]]
+
+
+def _load_log(arm, path, man, man_src, own):
     n0 = len(own)
     src = str(path)
     head, cols, data, probs = read_csv(path)
@@ -244,17 +268,17 @@ def load_log(arm: Arm, path: Path, man: dict | None = None, man_src: str = "mani
     if jn is None:
         own.append(f"{src}: metadata: missing 'joint' (one of {', '.join(names)})")
     elif jn not in names:
-        own.append(f"{src}: joint: {jn!r} is not a joint of arm {arm.name!r} "
+        own.append(f"{src}: joint: {_short(jn)} is not a joint of arm {arm.name!r} "
                    f"({', '.join(names)})")
     else:
         joint = names.index(jn)
     kind = meta.get("kind", "free")
     if kind not in KINDS:
-        own.append(f"{src}: kind: must be one of {', '.join(KINDS)}, got {kind!r}")
+        own.append(f"{src}: kind: must be one of {', '.join(KINDS)}, got {_short(kind)}")
     locked = {}
     lk = meta.get("locked", {})
     if not isinstance(lk, dict):
-        own.append(f"{src}: locked: must be a table {{joint = angle_rad, ...}}, got {lk!r}")
+        own.append(f"{src}: locked: must be a table {{joint = angle_rad, ...}}, got {_short(lk)}")
         lk = {}
     for k, v in lk.items():
         if k not in names:
@@ -263,7 +287,7 @@ def load_log(arm: Arm, path: Path, man: dict | None = None, man_src: str = "mani
             own.append(f"{src}: metadata contradicts itself: joint {k!r} swings but is "
                        "also listed in 'locked'")
         elif not _num(v):
-            own.append(f"{src}: locked.{k}: must be a finite angle in rad, got {v!r}")
+            own.append(f"{src}: locked.{k}: must be a finite angle in rad, got {_short(v)}")
         else:
             locked[names.index(k)] = float(v)
     if joint is not None:
@@ -279,7 +303,7 @@ def load_log(arm: Arm, path: Path, man: dict | None = None, man_src: str = "mani
     if units is None:
         units = "counts" if ccol and not qcol else "rad"
     if units not in ("rad", "counts"):
-        own.append(f"{src}: units: must be 'rad' or 'counts', got {units!r}")
+        own.append(f"{src}: units: must be 'rad' or 'counts', got {_short(units)}")
     if cols and tcol is None:
         own.append(f"{src}: missing column 't' (time, s); found columns: {', '.join(cols)}")
     if cols and units == "rad" and qcol is None:
@@ -295,24 +319,26 @@ def load_log(arm: Arm, path: Path, man: dict | None = None, man_src: str = "mani
     if units == "counts":
         if cpr is None:
             own.append(f"{src}: counts_per_rev: missing (needed to convert counts to rad)")
-        elif isinstance(cpr, bool) or not isinstance(cpr, int) or cpr <= 1:
-            own.append(f"{src}: counts_per_rev: must be an integer > 1, got {cpr!r}")
+        elif not _counts_ok(cpr):
+            own.append(f"{src}: counts_per_rev: must be an integer > 1 and <= 2^53, got "
+                       f"{_short(cpr)}")
         else:
             lsb = 2 * math.pi / cpr
     elif cpr is not None:
-        if isinstance(cpr, bool) or not isinstance(cpr, int) or cpr <= 1:
-            own.append(f"{src}: counts_per_rev: must be an integer > 1, got {cpr!r}")
+        if not _counts_ok(cpr):
+            own.append(f"{src}: counts_per_rev: must be an integer > 1 and <= 2^53, got "
+                       f"{_short(cpr)}")
         else:
             lsb = 2 * math.pi / cpr   # rad logs from an encoder: quantum known
     direction = meta.get("direction", 1)
     if direction not in (1, -1):
-        own.append(f"{src}: direction: must be 1 or -1, got {direction!r}")
+        own.append(f"{src}: direction: must be 1 or -1, got {_short(direction)}")
     zero = meta.get("zero_counts", 0)
     if not _num(zero):
-        own.append(f"{src}: zero_counts: must be a number, got {zero!r}")
+        own.append(f"{src}: zero_counts: must be a number (|x| <= 1e12), got {_short(zero)}")
     skip = meta.get("skip", 0.1)
     if not _num(skip) or skip < 0:
-        own.append(f"{src}: skip: must be a number of seconds >= 0, got {skip!r}")
+        own.append(f"{src}: skip: must be a number of seconds >= 0, got {_short(skip)}")
     has_g = joint_has_gravity(arm, joint, locked) if joint is not None else True
     scale = _check_scale(src, meta.get("scale"), kind, has_g, own)
     if kind == "coast_down" and has_g and joint is not None:
@@ -342,8 +368,8 @@ def load_log(arm: Arm, path: Path, man: dict | None = None, man_src: str = "mani
     sr = meta.get("sample_rate")
     if sr is not None:
         if not _num(sr) or sr <= 0:
-            own.append(f"{src}: sample_rate: must be > 0 Hz, got {sr!r}")
-        elif abs(1.0 / np.median(dt) / sr - 1) > 0.01:
+            own.append(f"{src}: sample_rate: must be > 0 Hz, got {_short(sr)}")
+        elif abs(float(np.median(dt)) * sr - 1) > 0.01 * float(np.median(dt)) * sr:
             own.append(f"{src}: metadata contradicts itself: sample_rate = {sr} Hz but the "
                        f"time column has {1.0 / np.median(dt):.6g} Hz")
     if units == "counts":
@@ -375,7 +401,7 @@ def load_log(arm: Arm, path: Path, man: dict | None = None, man_src: str = "mani
     return SwingLog(name=str(name), path=path, joint=joint, joint_name=jn, kind=kind,
                     locked=locked, t=t, q=q, lsb=lsb, skip=float(skip),
                     scale=scale, has_gravity=has_g,
-                    sha256=hashlib.sha256(path.read_bytes()).hexdigest(), meta=meta)
+                    sha256=hashlib.sha256(path.read_bytes()).hexdigest(), meta=meta, units=units)
 
 
 def _clipped(q):
@@ -408,7 +434,7 @@ def load_campaign(manifest: str | Path, arm: Arm) -> Campaign:
     path = Path(manifest)
     src = str(path)
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        data = tomllib.loads(path.read_text(encoding="utf-8-sig"))
     except OSError as e:
         raise LogError([f"{src}: cannot read manifest: {e.strerror or e}"]) from None
     except UnicodeDecodeError:
@@ -424,7 +450,7 @@ def load_campaign(manifest: str | Path, arm: Arm) -> Campaign:
         problems.append(f"{src}: campaign: must be a table")
         camp = {}
     if "arm" in camp and camp["arm"] != arm.name:
-        problems.append(f"{src}: campaign.arm: the logs are for arm {camp['arm']!r} but the "
+        problems.append(f"{src}: campaign.arm: the logs are for arm {_short(camp['arm'])} but the "
                         f"prior arm file is {arm.name!r}")
     entries = data.get("log")
     if not isinstance(entries, list) or not entries or not all(isinstance(e, dict) for e in entries):
@@ -453,11 +479,11 @@ def load_campaign(manifest: str | Path, arm: Arm) -> Campaign:
         key = "base" if "base" in lg.scale else "reference"
         other = names.get(ref)
         if other is None:
-            problems.append(f"{lg.source}: scale.{key}: no log named {ref!r} in {src}")
+            problems.append(f"{lg.source}: scale.{key}: no log named {_short(ref)} in {src}")
             continue
         if other is lg or other.joint != lg.joint or other.kind != "free" or any(
                 abs(other.locked[k] - v) > 1e-6 for k, v in lg.locked.items()):
-            problems.append(f"{lg.source}: metadata contradicts itself: scale.{key} = {ref!r} "
+            problems.append(f"{lg.source}: metadata contradicts itself: scale.{key} = {_short(ref)} "
                             "must name a free swing of the same joint at the same locked angles")
     if problems:
         raise LogError(problems)

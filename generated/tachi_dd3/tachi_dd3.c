@@ -3,6 +3,7 @@
  * Operation count: 2314 ops in 22 functions (see tachi_dd3.h)
  * Regenerate with: make derive ARM=arms/tachi_dd3.toml
  */
+#include <float.h>
 #include <math.h>
 #include "tachi_dd3.h"
 
@@ -16,14 +17,31 @@
  * a 53-bit part (Cody-Waite) so r is exact to ~1e-21 for |x| <= 1e5, |r| <= pi/4;
  * then minimax polynomials on [-pi/4, pi/4] (the coefficients published with
  * fdlibm's kernel_sin / kernel_cos, Sun Microsystems, freely distributable).
- * About 1 ulp. NaN, infinity and |x| > 1e5 defer to libm. Pure: no state. */
+ * About 1 ulp. NaN, infinity and |x| > 1e5 defer to libm. Pure: no state.
+ *
+ * k is rounded by adding and subtracting 1.5 * 2^52, which needs IEEE double
+ * evaluation without reassociation. Builds that allow reassociation (-ffast-math,
+ * -Ofast, -fassociative-math, -funsafe-math-optimizations) would fold it and the
+ * two-part reduction away (wrong quadrant): they call libm. Builds with excess
+ * precision (FLT_EVAL_METHOD != 0, e.g. x87) round with nearbyint() instead. */
+#if defined(__FAST_MATH__) || defined(__ASSOCIATIVE_MATH__)
+#define TACHI_DD3_SINCOS_LIBM 1
+#elif !defined(FLT_EVAL_METHOD) || FLT_EVAL_METHOD != 0
+#define TACHI_DD3_ROUND(x) nearbyint(x)
+#else
+#define TACHI_DD3_ROUND(x) (((x) + 0x1.8p52) - 0x1.8p52)
+#endif
 static inline void tachi_dd3_sincos(double x, double *s, double *c)
 {
+#if defined(TACHI_DD3_SINCOS_LIBM)
+    *s = sin(x);
+    *c = cos(x);
+#else
     if (!(fabs(x) <= 1.0e5)) {
         *s = sin(x);
         *c = cos(x);
     } else {
-        const double kf = (x * 6.36619772367581382433e-01 + 0x1.8p52) - 0x1.8p52;
+        const double kf = TACHI_DD3_ROUND(x * 6.36619772367581382433e-01);
         const double r = (x - kf * 1.57079632673412561417e+00) - kf * 6.07710050650619224932e-11;
         const double z = r * r;
         const double sr = r + r * z * (-1.66666666666666324348e-01 + z * (8.33333333332248946124e-03
@@ -40,6 +58,7 @@ static inline void tachi_dd3_sincos(double x, double *s, double *c)
         default: *s = -cr; *c = sr; break;
         }
     }
+#endif
 }
 
 const double tachi_dd3_torque_limits[3] = {80.0, 60.0, 30.0};
