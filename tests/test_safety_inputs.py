@@ -424,3 +424,15 @@ def test_make_derive_with_spaces_in_the_path(tmp_path):
     regen = [ln for ln in (gen / "spaced" / "spaced.py").read_text().splitlines()
              if ln.startswith("# Regenerate with:")]
     assert regen == [f"# Regenerate with: make derive ARM='{p}'"], regen
+
+
+def test_fallback_without_exchange_still_replaces_whole(tmp_path, monkeypatch):
+    """Where renameat2 is unavailable (exchange() -> False): the documented two renames,
+    the new content in place, nothing left over."""
+    import derive.generate as g
+    monkeypatch.setattr(g, "exchange", lambda a, b: False)
+    out = tmp_path / "arm"
+    write_atomically(out, {"x.txt": "1\n"})
+    write_atomically(out, {"y.txt": "2\n"})
+    assert [p.name for p in out.iterdir()] == ["y.txt"] and (out / "y.txt").read_text() == "2\n"
+    assert [p.name for p in tmp_path.iterdir()] == ["arm"]
