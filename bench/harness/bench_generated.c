@@ -4,9 +4,10 @@
  *       evaluate every benchmarked function once per state and write the outputs
  *       (doubles, function-major, in the order of the table below) for the
  *       agreement checks;
- *   bench_generated time STATES.bin NSTATES CALLS REPEATS
- *       for each repeat and each function, time CALLS calls cycling through the
- *       ring of NSTATES states; print "name repeat ns_per_call" lines.
+ *   bench_generated time STATES.bin NSTATES CALLS REPEATS [NAME...]
+ *       for each repeat and each function (or only the NAMEd ones), time CALLS calls
+ *       cycling through the ring of NSTATES states; print "name repeat ns_per_call"
+ *       lines.
  *
  * Compile: gcc -std=c99 <opt> -DNJ=3 -DARM_PREFIX=tachi_dd3_ -DARM_HEADER='"tachi_dd3.h"'
  *          bench_generated.c noop.c <arm>.c -lm
@@ -83,6 +84,17 @@ static const struct entry table[] = {
 };
 #define NTABLE ((int)(sizeof table / sizeof table[0]))
 
+static int selected(const char *name, int argc, char **argv)
+{
+    int i;
+    if (argc <= 6)
+        return 1;
+    for (i = 6; i < argc; i++)
+        if (strcmp(argv[i], name) == 0)
+            return 1;
+    return 0;
+}
+
 static double now_ns(void)
 {
     struct timespec ts;
@@ -139,15 +151,17 @@ int main(int argc, char **argv)
     }
     calls = atol(argv[4]);
     repeats = atol(argv[5]);
-    /* warm-up: every function once around the ring */
+    /* warm-up: every timed function once around the ring */
     for (f = 0; f < NTABLE; f++)
-        for (k = 0; k < nstates; k++) {
+        for (k = 0; selected(table[f].name, argc, argv) && k < nstates; k++) {
             table[f].fn(states + STATE_LEN * k, out);
             sink += out[0];
         }
     for (r = 0; r < repeats; r++)
         for (f = 0; f < NTABLE; f++) {
             const wrap_fn fn = table[f].fn;
+            if (!selected(table[f].name, argc, argv))
+                continue;
             const int last = table[f].nout - 1;
             const long mask = nstates - 1;
             double t0 = now_ns(), t1;
