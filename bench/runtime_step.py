@@ -151,6 +151,7 @@ def check_pinocchio_agrees(data):
 
 
 C_HARNESS = r"""
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <time.h>
@@ -171,7 +172,7 @@ int main(void) {
     }
     fclose(f);
     tachi_dd3_step_config_default(&cfg);
-    cfg.torque_rate_limit = 0.0;
+    cfg.torque_rate_limit = HUGE_VAL;   /* no rate limit (0 is refused, rule 8) */
     for (r = 0; r < reps; ++r) {
         double t0, t1;
         if (tachi_dd3_step_init(&st, &cfg, M, B, K) != 0) return 3;
