@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from .armfile import (_JOINT_KEYS, INERTIA_KEYS, MAX_MAGNITUDE, Arm, ArmFileError, _Checker,
-                      _short, parse_arm)
+                      _short, parse_arm, unit_vector)
 
 MOVING = ("revolute", "continuous")
 JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed", "floating", "planar")
@@ -93,18 +93,6 @@ def transform(xyz, rpy) -> np.ndarray:
     T[:3, :3] = rpy_matrix(*rpy)
     T[:3, 3] = xyz
     return T
-
-
-def unit(v) -> tuple[float, float, float]:
-    """v / |v|, iterated to a fixed point so that renormalising (parse_arm) changes nothing."""
-    v = [float(x) for x in v]
-    for _ in range(4):
-        n = math.sqrt(sum(x * x for x in v))
-        w = [x / n for x in v]
-        if w == v:
-            break
-        v = w
-    return tuple(v)
 
 
 # ---------------------------------------------------------------- parsing
@@ -515,7 +503,7 @@ def import_urdf(path, tip: str | None, name: str | None = None, overrides: dict 
         ov = by_ident.get(s, {})
         jd = {"name": s, "origin_xyz": [float(x) for x in To[:3, 3]],
               "origin_rpy": list(matrix_rpy(To[:3, :3])),
-              "axis": list(unit(axis)) if axis else [1.0, 0.0, 0.0],
+              "axis": list(unit_vector(axis)) if axis else [1.0, 0.0, 0.0],
               "viscous_friction": float(dv or 0.0), "coulomb_friction": float(cr or 0.0)}
         if "torque_limit" not in ov:
             if effort is None:
