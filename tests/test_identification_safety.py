@@ -19,7 +19,6 @@ import math
 import os
 import time
 import tomllib
-import types
 from pathlib import Path
 
 import numpy as np
@@ -28,20 +27,10 @@ import pytest
 from derive.identification.armwrite import _val
 from derive.identification.generator import SwingSpec, generate, write_csv
 from derive.identification.pendulum import PENDULUM_TOML, pendulum_arm
+from test_identification_badlogs import run_cli    # in-process CLI run, one helper
 
 SCALE = {"method": "static_torque", "torque": 4.905, "angle": 0.0, "sigma": 0.02}
 CPR = 65536
-
-
-def run_cli(*args):
-    from derive.identification.cli import main
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        try:
-            rc = main([str(a) for a in args] + ["--jobs", "1"])
-        except SystemExit as e:
-            rc = e.code
-    return types.SimpleNamespace(returncode=rc, stdout=out.getvalue(), stderr=err.getvalue())
 
 
 def setup(tmp_path, edit=None, meta_edit=None, axis="[0.0, -1.0, 0.0]", scale=SCALE,

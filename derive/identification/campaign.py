@@ -297,10 +297,7 @@ def validate(arm, campaign, fits, theta):
     for lg in campaign.logs:
         fit = fits[lg.name]
         sc = lg.scale or {}
-        th = theta.copy()
-        if sc.get("method") == "added_mass":
-            th = th + added_theta(arm, names.index(sc.get("link", names[lg.joint])), sc["mass"],
-                                  sc["position"])
+        th = _prior_theta(arm, names, theta, lg)
         I, Gm, qe = pendulum_constants(arm, lg.joint, lg.locked, th)
         b = NP * lg.joint
         K = sc.get("stiffness", 0.0) if lg.kind == "spring" else 0.0
@@ -392,6 +389,16 @@ def qe_tolerance(arm, joint, theta, Gm):
     return max(tol, MIN_QE_TOLERANCE)
 
 
+def _prior_theta(arm, names, theta0, lg):
+    """The parameter vector theta0 as the log's swing sees it: with the added mass when
+    the log's scale is `added_mass` (a new array then; theta0 itself otherwise)."""
+    sc = lg.scale or {}
+    if sc.get("method") != "added_mass":
+        return theta0
+    return theta0 + added_theta(arm, names.index(sc.get("link", names[lg.joint])),
+                                sc["mass"], sc["position"])
+
+
 def prior_mismatches(arm, campaign, fits) -> list[str]:
     """Metadata that contradicts the physics the prior arm file predicts (one line each,
     naming the likely cause): the fitted equilibrium of every swing with gravity against
@@ -404,11 +411,8 @@ def prior_mismatches(arm, campaign, fits) -> list[str]:
         fit = fits.get(lg.name)
         if fit is None or not lg.has_gravity or "qe" not in fit.free:
             continue
-        th = theta0
         sc = lg.scale or {}
-        if sc.get("method") == "added_mass":
-            th = theta0 + added_theta(arm, names.index(sc.get("link", names[lg.joint])),
-                                      sc["mass"], sc["position"])
+        th = _prior_theta(arm, names, theta0, lg)
         _, Gm0, qe0 = pendulum_constants(arm, lg.joint, lg.locked, th)
         if Gm0 <= 0:
             continue
@@ -459,11 +463,7 @@ def ieff_mismatches(arm, campaign, absolute) -> list[str]:
         a = absolute.get(lg.name)
         if a is None:
             continue
-        th = theta0
-        sc = lg.scale or {}
-        if sc.get("method") == "added_mass":
-            th = theta0 + added_theta(arm, names.index(sc.get("link", names[lg.joint])),
-                                      sc["mass"], sc["position"])
+        th = _prior_theta(arm, names, theta0, lg)
         I0, _, _ = pendulum_constants(arm, lg.joint, lg.locked, th)
         I = a["I"]
         if I <= 0 or not (1 / IEFF_RATIO_LIMIT <= I / I0 <= IEFF_RATIO_LIMIT):
