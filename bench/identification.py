@@ -23,7 +23,7 @@ sys.path.insert(0, str(ROOT))
 
 from derive.armfile import load_arm  # noqa: E402
 from derive.identification.fit import fit_swing, savgol_filter  # noqa: E402
-from derive.identification.generator import SwingSpec, generate, write_csv  # noqa: E402
+from derive.identification.synthetic_logs import SwingSpec, generate, write_csv  # noqa: E402
 from derive.identification.logs import load_log, load_campaign  # noqa: E402
 from derive.identification.pendulum import pendulum_arm  # noqa: E402
 from derive.identification import scale as S  # noqa: E402

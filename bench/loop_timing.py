@@ -22,7 +22,7 @@ sys.path.insert(0, str(ROOT))
 from runtime.controller import ImpedanceController  # noqa: E402
 from runtime.loop import LoopRunner  # noqa: E402
 from runtime.model import load_generated  # noqa: E402
-from runtime.sim import edges_from_function  # noqa: E402
+from runtime.fake_hardware import edges_from_function  # noqa: E402
 
 PERIODS = (3.5e-3, 1e-3, 2.5e-4, 1e-4)
 

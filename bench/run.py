@@ -60,6 +60,7 @@ ROOT = Path(__file__).resolve().parent.parent
 BENCH = ROOT / "bench"
 HARNESS = BENCH / "harness"
 sys.path.insert(0, str(ROOT))
+sys.path.insert(1, str(ROOT / "tests"))  # codegen_reference: the SymPy code-generation check
 
 import numpy as np  # noqa: E402
 
@@ -749,11 +750,11 @@ def casadi_functions(arm, ops: dict) -> tuple[dict, float, dict]:
 
 
 def _sympy_parts_from_reference(model):
-    """SymPy expressions of I, c, g, friction, L, J, Jdot*qd from derive.reference (the
+    """SymPy expressions of I, c, g, friction, L, J, Jdot*qd from codegen_reference (the
     test suite's independent SymPy model: Coriolis and derivatives by SymPy
     differentiation), or None when that module is not there."""
     try:
-        from derive.reference import Reference
+        from codegen_reference import Reference
     except ImportError:
         return None
     ref = Reference(model)
@@ -765,7 +766,7 @@ def _sympy_parts_from_reference(model):
             "coulomb": list(ref.coulomb_expr), "L": list(sp_["L"]),
             "J": [[sp_["J"][r, k] for k in range(n)] for r in range(3)],
             "a": list(sp_["Jdqd"]),
-            "source": "derive.reference.Reference: SymPy expressions, Coriolis and "
+            "source": "codegen_reference.Reference: SymPy expressions, Coriolis and "
                       "derivatives by SymPy differentiation"}
 
 
@@ -796,7 +797,7 @@ def _sympy_parts_from_model(model):
 
 def sympy_functions(arm) -> tuple[dict, str, float]:
     """SymPy lambdify (math module, cse=True) of eq. 8 and of its parts, scalar in and
-    out like the generated Python. The SymPy expressions come from derive.reference
+    out like the generated Python. The SymPy expressions come from codegen_reference
     when it exists (else from the polynomial model); eq. 8 is composed in the same
     factored form as the generator's:
         Ta = I qdd + Dv qd + c + g + Cr sgn(qd) - J^T [M (J qdd + Jdot qd - Xdd0) + B (J qd - Xd0) + K (L - X0)]

@@ -44,7 +44,7 @@ APC = [2 * math.pi / c for c in ARM.ENCODER_COUNTS_PER_REV]
 
 def readings(n):
     """n varying samples: each joint swings sinusoidally (0.05-0.2 rad, 0.3-0.7 Hz)."""
-    from runtime.sim import edges_from_function
+    from runtime.fake_hardware import edges_from_function
     cols = []
     for i, (A, f) in enumerate(((0.2, 0.3), (0.1, 0.5), (0.05, 0.7))):
         w = 2 * math.pi * f
@@ -221,7 +221,7 @@ def estimator_table():
     """Pulse interval vs difference, same Butterworth, at the difference chain's lag."""
     import numpy as np
     from runtime.estimation import JointEstimator
-    from runtime.sim import edges_from_function
+    from runtime.fake_hardware import edges_from_function
     cpr = ARM.ENCODER_COUNTS_PER_REV[0]
     apc = 2 * math.pi / cpr
     rows = []

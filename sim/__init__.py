@@ -12,5 +12,5 @@ Modules:
 
 numpy, scipy and matplotlib are fine here: this is an offline tool, not the control path.
 """
-from .encoder import EncoderModel, EncoderReading  # noqa: F401
+from .encoder import EncoderModel, EncoderSnapshot  # noqa: F401
 from .simulator import Simulator, SimResult  # noqa: F401

@@ -10,7 +10,7 @@ What a real encoder board hands the control computer at a sample instant, per jo
 The simulator calls :meth:`EncoderModel.advance` once per integration sub-step with the
 true angles at both ends; edges are placed where the (linearly interpolated) angle
 crosses a quantization level, then floored onto the clock.  A sample (:meth:`read`)
-returns an :class:`EncoderReading` per joint.
+returns an :class:`EncoderSnapshot` per joint.
 
 Optional noise (all off by default, reproducible through ``seed``):
 
@@ -31,7 +31,7 @@ TWO_PI = 2.0 * math.pi
 
 
 @dataclass
-class EncoderReading:
+class EncoderSnapshot:
     """One joint's encoder data at a sample instant (all times in clock ticks)."""
     count: int                    # signed counter value
     sample_tick: int              # clock value when the sample was taken
@@ -165,7 +165,7 @@ class EncoderModel:
         tick = self.tick_of(t)
         out = []
         for i, js in enumerate(self.joints):
-            out.append(EncoderReading(js.count, tick, js.pending_ticks, js.pending_dirs,
+            out.append(EncoderSnapshot(js.count, tick, js.pending_ticks, js.pending_dirs,
                                       js.last_tick, js.prev_tick, js.last_dir,
                                       self.delta[i], self.clock_hz))
             js.pending_ticks, js.pending_dirs = [], []

@@ -202,8 +202,8 @@ def gen_builds(gen_root) -> GenBuilds:
 
 @pytest.fixture(scope="session")
 def gen_reference():
-    """reference(arm_key, symbolic=False) -> derive.reference.Reference, cached."""
-    from derive.reference import reference_for_arm
+    """reference(arm_key, symbolic=False) -> codegen_reference.Reference, cached."""
+    from codegen_reference import reference_for_arm
 
     def get(arm_key: str, symbolic: bool = False):
         return reference_for_arm(GEN_ARMS[arm_key], symbolic)

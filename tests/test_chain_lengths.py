@@ -97,7 +97,7 @@ def test_runtime_and_c_step_on_other_chain_lengths(chain, tmp_path):
     from runtime.controller import ImpedanceController
     from runtime.cstep import CStep, compile_shared
     from runtime.loop import EncoderReading, VirtualClock
-    from runtime.sim import SimulatedArm
+    from runtime.fake_hardware import SimulatedArm
     from runtime.trajectory import Sine
     n, mod, res = chain
     so = compile_shared(str(res.out_dir), str(tmp_path), opt="-O2")

@@ -16,7 +16,7 @@ import pytest
 
 from derive.armfile import parse_arm
 from derive.dynamics import PARAMS_PER_LINK
-from derive.reference import random_inputs, reference_for
+from codegen_reference import random_inputs, reference_for
 
 TOL = 1e-10
 N_STATES = 1000

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from derive.identification.generator import SwingSpec, generate, write_csv
+from derive.identification.synthetic_logs import SwingSpec, generate, write_csv
 from derive.identification.pendulum import PENDULUM_TOML
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -116,7 +116,7 @@ def test_no_scale_rows_leave_scale_undetermined():
 
 
 def test_examples_regenerate_deterministically(tmp_path):
-    from derive.identification.generator import make_examples
+    from derive.identification.synthetic_logs import make_examples
     make_examples(tmp_path, PRIOR)
     names = sorted(p.name for p in EX.iterdir() if p.suffix in (".csv", ".toml"))
     assert names == sorted(p.name for p in tmp_path.iterdir())

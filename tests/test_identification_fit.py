@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from derive.identification.fit import decrement_seed, fit_swing
-from derive.identification.generator import SwingSpec, generate, write_csv
+from derive.identification.synthetic_logs import SwingSpec, generate, write_csv
 from derive.identification.logs import load_log
 from derive.identification.pendulum import pendulum_arm
 

@@ -9,7 +9,7 @@ from derive.armfile import load_arm
 from derive.dynamics import derive_model
 from derive.identification.model import (arm_theta, regressors, theta_links, joint_has_gravity,
                                          pendulum_constants)
-from derive.identification.sim import simulate_fast, simulate_reference
+from derive.identification.swing_model import simulate_fast, simulate_reference
 
 ROOT = Path(__file__).resolve().parents[1]
 ARMS = [ROOT / "arms/tachi_dd3.toml", ROOT / "arms/offset_dd3.toml"]

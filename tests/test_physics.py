@@ -9,7 +9,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from derive.armfile import load_arm
-from derive.reference import random_inputs, reference_for, wrap_angle
+from codegen_reference import random_inputs, reference_for, wrap_angle
 
 ROOT = Path(__file__).resolve().parent.parent
 ARMS = ["tachi_dd3", "offset_dd3"]

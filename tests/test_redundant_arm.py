@@ -21,7 +21,7 @@ from runtime.controller import ImpedanceController
 from runtime.cstep import CStep, compile_shared
 from runtime.loop import EncoderReading, VirtualClock
 from runtime.model import load_generated
-from runtime.sim import SimulatedArm
+from runtime.fake_hardware import SimulatedArm
 from runtime.trajectory import MinimumJerk
 from sim.simulator import Simulator
 

@@ -13,7 +13,7 @@ from runtime.controller import ImpedanceController
 from runtime.errors import ModelLoadError, RuntimeConfigError
 from runtime.loop import LoopRunner, VirtualClock
 from runtime.model import load_generated
-from runtime.sim import SimulatedArm
+from runtime.fake_hardware import SimulatedArm
 from runtime.trajectory import Constant, MinimumJerk
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -264,7 +264,7 @@ def test_control_path_runs_without_site_packages():
     code = (
         "import sys; sys.path.insert(0, %r)\n"
         "from runtime.controller import ImpedanceController\n"
-        "from runtime import loop, tuning, estimation, sim, trajectory\n"
+        "from runtime import loop, tuning, estimation, fake_hardware, trajectory\n"
         "c = ImpedanceController('tachi_dd3', M=1.0, K=300.0)\n"
         "c.step(0.0, 0, [100, 200, 300], [-1, -1, -1])\n"
         "tau, Fe = c.step(0.0035, 3500, [101, 200, 300], [3000, -1, -1])\n"

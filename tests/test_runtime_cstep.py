@@ -9,7 +9,7 @@ from runtime.controller import ImpedanceController
 from runtime.cstep import CStep, compile_shared, render_step
 from runtime.loop import EncoderReading, VirtualClock
 from runtime.model import load_generated
-from runtime.sim import SimulatedArm
+from runtime.fake_hardware import SimulatedArm
 from runtime.trajectory import MinimumJerk, Sine
 
 from runtime_test_support import require_gcc

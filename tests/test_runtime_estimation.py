@@ -9,7 +9,7 @@ from runtime.errors import RuntimeConfigError
 from runtime.estimation import JointEstimator, butter2_lowpass
 from runtime.faults import (FAULT_CLOCK_BACKWARDS, FAULT_COUNT_WITHOUT_EDGE, FAULT_EDGE_BACKWARDS,
                             FAULT_EDGE_IN_FUTURE, FAULT_ENCODER_JUMP, FAULT_NONE)
-from runtime.sim import edges_from_function
+from runtime.fake_hardware import edges_from_function
 
 T = 0.0035
 CPR = 163840

@@ -8,7 +8,7 @@ from runtime.errors import RuntimeConfigError
 from runtime.faults import FAULT_LOOP_STOPPED
 from runtime.loop import LoopRunner, TimingStats, VirtualClock
 from runtime.model import load_generated
-from runtime.sim import SimulatedArm
+from runtime.fake_hardware import SimulatedArm
 
 ARM = load_generated("tachi_dd3")
 Q0 = [0.2, 0.6, -1.2]

@@ -24,7 +24,7 @@ from runtime.cstep import CStep, compile_shared, render_step
 from runtime.errors import CONFIG_CODES, CONFIG_RULES, RuntimeConfigError
 from runtime.loop import EncoderReading, LoopRunner, VirtualClock
 from runtime.model import load_generated
-from runtime.sim import SimulatedArm
+from runtime.fake_hardware import SimulatedArm
 from runtime_test_support import c_config, require_gcc
 
 ARM = load_generated("tachi_dd3")

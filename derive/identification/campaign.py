@@ -29,7 +29,7 @@ from .fit import FitResult, fit_swing
 from .logs import LogError
 from .model import NP, THETA_NAMES, arm_theta, pendulum_constants, swing_regressors, regressors
 from .scale import added_theta
-from .sim import simulate_fast
+from .swing_model import simulate_fast
 
 DETERMINED_STD = 0.05       # a direction is determined when its std < 5% of the parameter scale
 IN_SUBSPACE = 1e-3          # |residual of e_k outside the determined subspace|

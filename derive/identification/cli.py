@@ -329,7 +329,7 @@ def main(argv=None) -> int:
         p.add_argument("--out", default="logs/examples")
         p.add_argument("--prior", default="arms/tachi_dd3.toml")
         a = p.parse_args(argv[1:])
-        from .generator import make_examples
+        from .synthetic_logs import make_examples
         try:
             files = make_examples(a.out, a.prior)
         except ArmFileError as e:

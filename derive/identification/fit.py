@@ -1,6 +1,6 @@
 """Fitting one swing: release/stop detection, closed-form decrement seed, output-error fit.
 
-Model (ratio form, per Ieff; identification.sim):
+Model (ratio form, per Ieff; identification.swing_model):
     qdd + d qd + c sgn(qd) + a sin(q - qe) + k (q - qs) = 0
 free swing: a, d, c, qe; virtual-spring swing: k, d, c, qs (plus a, qe pinned to a
 reference free swing when the joint has gravity); coast-down: d, c. The initial state
@@ -31,7 +31,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from .logs import LogError, SwingLog
-from .sim import simulate_fast
+from .swing_model import simulate_fast
 
 def savgol_filter(x, window, order, deriv=0, delta=1.0):
     """Savitzky-Golay smoothing/derivative (local polynomial fit), polynomial fits at the edges."""

@@ -1,6 +1,6 @@
 """Swing-log generator: simulate a swing of one joint of an arm file and write the log.
 
-Physics: the one-joint model of identification.sim with the arm's exact Ieff and
+Physics: the one-joint model of identification.swing_model with the arm's exact Ieff and
 gravity moment at the locked configuration (identification.model), viscous and
 Coulomb friction from the arm file, optional stiction (breakaway = stiction * Cr),
 an optional virtual spring (a P-only loop of stiffness K about a setpoint) and an
@@ -23,7 +23,7 @@ import numpy as np
 
 from ..armfile import Arm
 from .model import NP, arm_theta, pendulum_constants
-from .sim import simulate_reference
+from .swing_model import simulate_reference
 
 
 @dataclass

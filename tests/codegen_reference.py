@@ -1,7 +1,13 @@
-"""Independent SymPy reference of the model, for the test suite.
+"""Code-generation check: the model re-composed in SymPy, for the test suite.
 
-Everything the generated code computes is recomposed here by a different route,
-so that the tests compare two independent constructions:
+This is NOT an independent model. It takes I(q), V(q) and the kinematics from
+the model under test (`derive.dynamics`), so it proves that the CasADi lowering,
+the CSE and the printers reproduce that model, not that the model is right.
+What checks the model against physics is elsewhere: tests/pin_oracle.py
+(Pinocchio), tests/test_textbook_oracles.py (planar 2R and n-link pendulum
+from textbook formulas) and the energy/finite-difference tests.
+
+Everything the generated code computes is recomposed here by a different route:
 
 * I(q) and V(q) are taken from the exact polynomial model (`Model.I`,
   `Model.potential`) and turned into SymPy expressions of sin/cos(q_i);
@@ -37,8 +43,8 @@ from pathlib import Path
 import numpy as np
 import sympy as sp
 
-from .dynamics import Model, derive_model
-from .taskspace import ANGULAR_COMPONENTS, cylinder_frame
+from derive.dynamics import Model, derive_model
+from derive.taskspace import ANGULAR_COMPONENTS, cylinder_frame
 
 TWO_PI = 2.0 * math.pi
 
@@ -350,7 +356,7 @@ def _mv(A, x):
 
 @functools.lru_cache(maxsize=None)
 def _reference_cached(path: str, sha256: str, symbolic: bool) -> Reference:
-    from .armfile import load_arm
+    from derive.armfile import load_arm
     return Reference(derive_model(load_arm(path), symbolic=symbolic))
 
 
