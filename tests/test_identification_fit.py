@@ -33,9 +33,11 @@ def test_20s_12bit_accuracy(tmp_path, seed):
     assert rel(fit, truth, "d") < 2 * 0.005
     assert rel(fit, truth, "c") < 2 * 0.005
     assert fit.n_half >= 4 and fit.rms < 2 * math.pi / 4096
-    # uncertainties reported, covariance and bootstrap agree to a factor 2
+    # uncertainties reported: the white-residual covariance and the bootstrap agree to a
+    # factor 2; the honest sigma (autocorrelation, mismatch, integrator) is never below it
     for k in ("a", "d", "c", "qe"):
-        assert 0 < fit.sigma[k] and 0.5 < fit.sigma_boot[k] / fit.sigma[k] < 2
+        assert 0 < fit.sigma_white[k] and 0.5 < fit.sigma_boot[k] / fit.sigma_white[k] < 2
+        assert fit.sigma[k] >= fit.sigma_white[k] * (1 - 1e-12)
     # the closed-form decrement seed is much cruder than the output-error fit
     assert abs(fit.seed["stiffness"] / truth["a"] - 1) < 0.01
 

@@ -56,7 +56,7 @@ def savgol_filter(x, window, order, deriv=0, delta=1.0):
 
 
 ALL = ("a", "k", "d", "c", "qe", "qs", "q0", "v0")
-STEPS_PER_CYCLE = 40
+STEPS_PER_CYCLE = 80
 POOR_FIT_RATIO = 5.0          # fit RMS / expected RMS above which a fit is unreliable
 OUTLIER_THRESHOLD = 10.0      # |sample - cubic through its neighbours| / robust scale
 MAX_OUTLIER_FRACTION = 0.01   # more outliers than this: not glitches, nothing is removed
@@ -131,7 +131,7 @@ class FitResult:
     values: dict                     # every model parameter (ALL)
     sigma: dict                      # covariance 1-sigma, fitted parameters
     sigma_boot: dict                 # bootstrap 1-sigma, fitted parameters
-    cov: np.ndarray                  # covariance of `free`
+    cov: np.ndarray                  # covariance of `free` (honest: honest_covariance)
     rms: float                       # rad, fit residual RMS
     n_half: int                      # half-cycles (extrema) in the fitted span
     t_release: float
@@ -149,6 +149,9 @@ class FitResult:
     nfev: int = 0
     expected_rms: float = 0.0        # rad, what a perfect model would leave (expected_rms)
     outliers: tuple = ()             # ((t, deviation rad), ...) samples removed before the fit
+    sigma_white: dict = field(default_factory=dict)   # s^2 (J^T J)^-1 alone (white residual)
+    n_eff: float = 0.0               # effective sample size (residual autocorrelation)
+    mismatch: dict = field(default_factory=dict)      # 1-sigma model-mismatch term (split halves)
 
     @property
     def rms_ratio(self) -> float:
@@ -273,6 +276,99 @@ def _local_state(t, q, i, width):
     tt = t[lo:hi] - t[i]
     c2, c1, c0 = np.polyfit(tt, q[lo:hi], 2)
     return float(c0), float(c1)
+
+
+INTEGRATOR_REL = 2 * (2 * math.pi / STEPS_PER_CYCLE) ** 4 / 120   # RK4 frequency error on a
+
+
+def _inv(M):
+    try:
+        return np.linalg.inv(M)
+    except np.linalg.LinAlgError:
+        return np.linalg.pinv(M)
+
+
+def _hac_meat(S, L):
+    """Newey-West (Bartlett) long-run covariance of the score rows S (N x P), lags < L."""
+    G = S.T @ S
+    for l in range(1, L):
+        w = 1.0 - l / L
+        C = S[l:].T @ S[:-l]
+        G += w * (C + C.T)
+    return G
+
+
+def bandwidth(resid, n_half):
+    """Lag window (samples) of the residual: where its autocorrelation first falls below
+    0.05, at least a few samples and at most a quarter period (a N / n_half / 2 samples)."""
+    N = len(resid)
+    r = resid - resid.mean()
+    f = np.fft.rfft(r, 2 * N)
+    ac = np.fft.irfft(f * np.conj(f))[:N]
+    ac = ac / ac[0] if ac[0] > 0 else ac
+    cap = max(10, int(N / max(n_half, 1) / 2))
+    below = np.where(ac[:cap] < 0.05)[0]
+    first = int(below[0]) if below.size else cap
+    return max(4, min(cap, 3 * first)), float(1 + 2 * np.sum(np.clip(ac[1:first + 1], 0, None)))
+
+
+def honest_covariance(J, Jp, resid, s2, cov_white, n_half, free, vals, h, kind):
+    """Covariance of the fitted parameters that covers what the residual really holds.
+
+    1. Autocorrelation (quantisation with a slowly sweeping grid, timing jitter, friction
+       that the model lacks all leave correlated residuals): a Newey-West sandwich
+       (J'J)^-1 J' Omega J (J'J)^-1 with a Bartlett window as long as the residual stays
+       correlated (`bandwidth`); never below the white-noise covariance.
+    2. Model mismatch (soft or Stribeck friction, creep): the fit is repeated on the first
+       and on the second half of the samples by one Gauss-Newton step from the solution,
+       with the final Jacobian. A correct model gives two estimates that agree within their
+       own noise; the excess of their difference d over that noise is a systematic term,
+       added as the rank-one covariance (d/2)(d/2)^T scaled by the excess.
+    3. The fitter's fixed-step RK4 (STEPS_PER_CYCLE per period) biases the frequency by
+       about (w h)^4/120: INTEGRATOR_REL x a is added to the variance of a (and k).
+    Returns {"cov", "n_eff", "mismatch" (1-sigma per parameter)}.
+    """
+    N, P = J.shape
+    A = J.T @ J + s2 * (Jp.T @ Jp)
+    Ainv = _inv(A)
+    L, n_eff_factor = bandwidth(resid, n_half)
+    S = J * resid[:, None]
+    meat = _hac_meat(S, L) + s2 * (Jp.T @ Jp) * s2
+    cov_hac = Ainv @ meat @ Ainv
+    cov = cov_white.copy()
+    dvar = np.diag(cov_hac) > np.diag(cov_white)
+    if np.any(dvar):
+        cov = np.where(np.outer(dvar, dvar), cov_hac, cov)
+        cov = 0.5 * (cov + cov.T)
+        w, V = np.linalg.eigh(cov)
+        cov = (V * np.maximum(w, 0)) @ V.T
+        for i in range(P):
+            cov[i, i] = max(cov[i, i], cov_white[i, i])
+    mm = {k: 0.0 for k in free}
+    if N >= 40 and n_half >= 2:
+        half = N // 2
+        est, var = [], []
+        for sl in (slice(0, half), slice(half, N)):
+            Jh, rh = J[sl], resid[sl]
+            Ah = Jh.T @ Jh + s2 * (Jp.T @ Jp)
+            Ahi = _inv(Ah)
+            est.append(-Ahi @ (Jh.T @ rh))
+            Lh = max(4, min(L, len(rh) // 4))
+            var.append(np.diag(Ahi @ (_hac_meat(Jh * rh[:, None], Lh)
+                                      + s2 * s2 * (Jp.T @ Jp)) @ Ahi))
+        d = est[0] - est[1]
+        noise = var[0] + var[1]
+        excess = np.maximum(d * d - noise, 0.0)
+        delta = 0.5 * np.sign(d) * np.sqrt(excess)
+        ok = np.isfinite(delta)
+        delta = np.where(ok, delta, 0.0)
+        cov = cov + np.outer(delta, delta)
+        mm = {k: float(abs(delta[i])) for i, k in enumerate(free)}
+    for k in ("a", "k"):
+        if k in free and kind != "coast_down":
+            i = free.index(k)
+            cov[i, i] += (INTEGRATOR_REL * vals[k]) ** 2
+    return {"cov": cov, "n_eff": N / max(n_eff_factor, 1.0), "mismatch": mm}
 
 
 def fit_swing(lg: SwingLog, ref: FitResult | None = None, n_boot: int = 200,
@@ -416,15 +512,16 @@ def _finish(lg, res, ts, qm, vals, free, prior, h, sd, ext, n_half, t_rel, t_sto
     s2 = float(resid @ resid) / dof
     # information: data rows weighted by 1/s2, prior rows in sigma units
     info = J.T @ J / s2 + Jp.T @ Jp
-    try:
-        cov = np.linalg.inv(info)
-    except np.linalg.LinAlgError:
-        cov = np.linalg.pinv(info)
+    cov_white = _inv(info)
+    unc = honest_covariance(J, Jp, resid, s2, cov_white, n_half, free, out, h, lg.kind)
+    cov = unc["cov"]
     sig = {k: float(math.sqrt(max(cov[i, i], 0.0))) for i, k in enumerate(free)}
+    sig_white = {k: float(math.sqrt(max(cov_white[i, i], 0.0))) for i, k in enumerate(free)}
     if lg.lsb:   # the encoder grid's offset from the joint zero is unknown within a count
         for k in ("qe", "qs", "q0"):
             if k in sig:
                 sig[k] = math.hypot(sig[k], lg.lsb / math.sqrt(12))
+                sig_white[k] = math.hypot(sig_white[k], lg.lsb / math.sqrt(12))
     t_fit = time.perf_counter() - t0clock
     tb = time.perf_counter()
     boot = {}
@@ -449,7 +546,8 @@ def _finish(lg, res, ts, qm, vals, free, prior, h, sd, ext, n_half, t_rel, t_sto
                 if k in boot:
                     boot[k] = math.hypot(boot[k], lg.lsb / math.sqrt(12))
     return FitResult(name=lg.name, kind=lg.kind, joint=lg.joint, free=tuple(free), values=out,
-                     sigma=sig, sigma_boot=boot, cov=cov, rms=float(np.sqrt(np.mean(resid**2))),
+                     sigma=sig, sigma_boot=boot, cov=cov, sigma_white=sig_white,
+                     n_eff=unc["n_eff"], mismatch=unc["mismatch"], rms=float(np.sqrt(np.mean(resid**2))),
                      n_half=n_half, t_release=t_rel, t_start=float(ts[0]), t_stop=t_stop,
                      t_end=float(ts[-1]), seed=sd, extrema=ext, t=ts, q=qm, q_fit=qf, h=h,
                      fit_seconds=t_fit, boot_seconds=time.perf_counter() - tb, nfev=res.nfev,

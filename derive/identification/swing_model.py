@@ -12,6 +12,11 @@ reverses with the Coulomb sign flipped.
 hundred steps per log), each velocity zero located to machine precision and stepped
 onto exactly, with cubic-Hermite dense output at the sample times. `simulate_reference`
 is the generator's: scipy solve_ivp (DOP853, tight tolerances) with velocity-zero events.
+`simulate_smooth` is the generator's model-mismatch case: the same equation with the sign
+function replaced by a smooth friction law (the fitter does not know it), so the link creeps
+near rest instead of sticking:
+    tanh:     c tanh(v / vs)
+    stribeck: tanh(v / vs) (c + (cs - c) exp(-(v / vst)^2))     (cs >= c breakaway level)
 """
 from __future__ import annotations
 
@@ -221,3 +226,37 @@ def simulate_reference(p, q0, v0, t0, t_end, cs=None, u=None, u_end=None, rtol=1
                 q[m], v[m] = yy[0], yy[1]
         return q, v
     return dense, t_stop
+
+
+def smooth_friction(v, c, law="tanh", vs=1e-3, cs=None, vst=0.05):
+    """Friction acceleration (per Ieff, rad/s^2) of a smooth law at speed v (rad/s)."""
+    s = math.tanh(v / vs)
+    if law == "tanh":
+        return c * s
+    if law == "stribeck":
+        cs = c if cs is None else max(cs, c)
+        return s * (c + (cs - c) * math.exp(-(v / vst) ** 2))
+    raise ValueError(f"unknown friction law {law!r} (tanh, stribeck)")
+
+
+def simulate_smooth(p, q0, v0, t0, t_end, law="tanh", vs=1e-3, cs=None, vst=0.05, u=None,
+                    u_end=None, rtol=1e-10):
+    """solve_ivp (LSODA, dense) simulation with a smooth friction law; returns (dense, None)
+    like simulate_reference (there is no exact stop: the link creeps)."""
+    a, k, d, c, qe, qs = p
+    uu = u if u is not None else (lambda tt: 0.0)
+    u_end = t0 if u is None else u_end
+
+    def rhs(tt, y):
+        q, v = y
+        acc = -(a * math.sin(q - qe) + k * (q - qs) + d * v
+                + smooth_friction(v, c, law, vs, cs, vst))
+        return [v, acc + (uu(tt) if tt < u_end else 0.0)]
+    sol = solve_ivp(rhs, (t0, t_end), [q0, v0], method="LSODA", rtol=rtol, atol=1e-12,
+                    dense_output=True, max_step=0.01)
+
+    def dense(times):
+        times = np.asarray(times, float)
+        y = sol.sol(np.clip(times, t0, t_end))
+        return y[0], y[1]
+    return dense, None

@@ -4,7 +4,10 @@ Physics: the one-joint model of identification.swing_model with the arm's exact 
 gravity moment at the locked configuration (identification.model), viscous and
 Coulomb friction from the arm file, optional stiction (breakaway = stiction * Cr),
 an optional virtual spring (a P-only loop of stiffness K about a setpoint) and an
-optional point mass added to a link. Measurement: the link is held, then released
+optional point mass added to a link. Model-mismatch cases (the fitter assumes ideal
+Coulomb + viscous): `friction = "tanh"` (soft Coulomb: the link creeps near rest) or
+`"stribeck"` (breakaway `stiction` x Cr decaying to Cr above `stribeck_velocity`, also
+smooth at zero), timing jitter (`jitter`), any `counts_per_rev` (12-bit 4096, 16-bit 65536). Measurement: the link is held, then released
 with a short half-sine acceleration transient; the encoder quantizes with a random
 grid phase, samples are taken at jittered instants but stamped with the nominal time,
 and white angle noise is added before quantization. A coast-down log of a joint
@@ -23,7 +26,7 @@ import numpy as np
 
 from ..armfile import Arm
 from .model import NP, arm_theta, pendulum_constants
-from .swing_model import simulate_reference
+from .swing_model import simulate_reference, simulate_smooth
 
 
 @dataclass
@@ -47,6 +50,10 @@ class SwingSpec:
     coast_speed: float = 1.5           # rad/s peak speed of a coast-down push
     push_time: float = 0.3             # s
     seed: int = 0
+    friction: str = "coulomb"          # coulomb (the fitter's model) | tanh | stribeck (mismatch)
+    creep_velocity: float = 2e-3       # rad/s: tanh/stribeck smoothing speed (creep near rest)
+    stribeck_velocity: float = 0.05    # rad/s: Stribeck decay speed (stribeck: breakaway =
+                                       # stiction * Cr at rest, Cr at speed)
     wrap: bool = False                 # counts modulo counts_per_rev (saturating counter test)
     zero_counts: int | None = None     # default: a quarter revolution
 
@@ -113,8 +120,13 @@ def generate(arm: Arm, spec: SwingSpec):
         u = lambda t: A * math.sin(math.pi * (t - t_rel) / T) if t_rel <= t <= t_rel + T else 0.0
         u_end = t_rel + T
     # hold until release: no motion; then free dynamics (with the transient)
-    dense, t_stop = simulate_reference(p, q0, 0.0, t_rel, t_end, cs=spec.stiction * c,
-                                       u=u, u_end=u_end)
+    if spec.friction == "coulomb":
+        dense, t_stop = simulate_reference(p, q0, 0.0, t_rel, t_end, cs=spec.stiction * c,
+                                           u=u, u_end=u_end)
+    else:
+        dense, t_stop = simulate_smooth(p, q0, 0.0, t_rel, t_end, law=spec.friction,
+                                        vs=spec.creep_velocity, cs=spec.stiction * c,
+                                        vst=spec.stribeck_velocity, u=u, u_end=u_end)
     n = int(round(spec.duration * spec.rate + spec.hold * spec.rate))
     t_nom = np.arange(n) / spec.rate
     t_act = t_nom + rng.normal(0.0, spec.jitter, n) if spec.jitter > 0 else t_nom
