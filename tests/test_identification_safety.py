@@ -108,8 +108,9 @@ def test_poor_fit_refused_unless_accepted_then_marked(tmp_path):
     assert "UNRELIABLE" in r.stdout
     prov = provenance(out)
     assert prov["unreliable_fits"] == ["swing"] and prov["log"][0]["reliable"] is False
-    assert "j.viscous_friction" in prov["poor_fit"] and "j.viscous_friction" not in \
-        prov["identified"]
+    # the disturbance widens the honest friction sigma beyond "determined": the inertia
+    # (fixed by the static torque and G/I) is what depends on the unreliable fit here
+    assert "j.inertia.iyy" in prov["poor_fit"] and "j.inertia.iyy" not in prov["identified"]
     assert prov["log"][0]["fit_rms_rad"] > 5 * prov["log"][0]["expected_rms_rad"]
     assert "UNRELIABLE" in out.read_text().split("[arm]")[0]          # in the header
 
@@ -229,13 +230,19 @@ def test_zero_counts_off_by_22_5_deg(tmp_path):
     import re
     z = int(re.search(r"\(zero_counts = (\d+) would agree", r.stderr).group(1))
     assert abs(z - CPR // 4) <= 1, z           # the original zero, to within the grid phase
-    # --accept-prior-mismatch: a warning instead; here the rotated centre of mass then
-    # gives an inertia that is not positive definite, which the arm-file check refuses
+    # --accept-prior-mismatch: a warning instead; the rotated centre of mass would give an
+    # inertia that is not positive definite: the consistent solve keeps the arm file valid
+    # by moving what the swing does not determine, and says so
     r = run_cli("--logs", man, "--arm", arm, "--out", out, "--boot", "0", "--no-suggest",
                 "--accept-prior-mismatch")
     warn = [ln for ln in r.stderr.splitlines() if "q_eq" in ln]
     assert len(warn) == 1 and warn[0].startswith("warning: ") and "zero_counts" in warn[0]
-    assert r.returncode == 2 and "not positive definite" in r.stderr and not out.exists()
+    assert r.returncode == 0, r.stderr
+    from derive.armfile import load_arm
+    load_arm(out)                                   # a valid arm file
+    prov = provenance(out)
+    assert prov["adjusted_for_consistency"], prov
+    assert "adjusted for physical consistency" in r.stdout
 
 
 def test_accept_prior_mismatch_records_it(tmp_path):

@@ -32,6 +32,7 @@ from .scale import added_theta
 from .swing_model import simulate_fast
 
 DETERMINED_STD = 0.05       # a direction is determined when its std < 5% of the parameter scale
+PRIOR_REL_SIGMA = 0.3       # the prior's (CAD) 1-sigma, relative to the parameter scale
 IN_SUBSPACE = 1e-3          # |residual of e_k outside the determined subspace|
 
 
@@ -56,6 +57,17 @@ class Solution:
     names: list             # "joint.param"
     sv: np.ndarray
     basis: np.ndarray       # determined directions (scaled coordinates), columns
+    consistency: dict | None = None   # set by make_consistent when it moved links
+    theta_free: np.ndarray | None = None   # the solution before make_consistent
+
+    def cov_with_prior(self, rel=None):
+        """Covariance that also holds the prior's uncertainty (rel x the parameter scale,
+        PRIOR_REL_SIGMA by default) along the directions no swing determines."""
+        rel = PRIOR_REL_SIGMA if rel is None else rel
+        P = len(self.theta)
+        B = self.basis if self.rank else np.zeros((P, 0))
+        Pn = np.eye(P) - B @ B.T
+        return self.cov + rel ** 2 * Pn * np.outer(self.scale, self.scale)
 
 
 def param_names(arm):
@@ -214,6 +226,139 @@ def solve(arm, rows, theta0) -> Solution:
     return Solution(theta, cov, theta0, S, status, sig, r, len(rows), names, sv, Vr)
 
 
+# ---------------------------------------------------------------- physical consistency
+CONSISTENCY_MARGIN = 1e-3   # J(theta) >= this x J(prior): a strict, printable margin
+
+
+def pseudo_inertia(th13):
+    """4x4 pseudo-inertia J = [[Sigma, h], [h^T, m]] of one link's base parameters
+    (Sigma = tr(I_o)/2 1 - I_o, I_o about the link-frame origin, h = m c). J > 0 exactly
+    when m > 0 and the inertia about the COM is positive definite and satisfies the
+    triangle inequality (Wensing, Kim & Slotine 2017)."""
+    m, hx, hy, hz, ixx, iyy, izz, ixy, ixz, iyz = th13[:10]
+    Io = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+    J = np.zeros((4, 4))
+    J[:3, :3] = 0.5 * np.trace(Io) * np.eye(3) - Io
+    J[:3, 3] = J[3, :3] = (hx, hy, hz)
+    J[3, 3] = m
+    return J
+
+
+def _from_pseudo(J):
+    S = J[:3, :3]
+    Io = np.trace(S) * np.eye(3) - S
+    return [J[3, 3], *J[:3, 3], Io[0, 0], Io[1, 1], Io[2, 2], Io[0, 1], Io[0, 2], Io[1, 2]]
+
+
+def inconsistent_links(arm, theta, J0=None):
+    """Indices of links whose parameters are not physically consistent: pseudo-inertia not
+    positive definite (mass, inertia, triangle inequality), or Dv, Cr, Ia < 0."""
+    bad = []
+    for i in range(arm.n):
+        t = theta[NP * i:NP * (i + 1)]
+        J = pseudo_inertia(t)
+        if J0 is not None:
+            J = J - CONSISTENCY_MARGIN * J0[i]
+        if np.linalg.eigvalsh(J)[0] <= 0 or min(t[10], t[11], t[12]) < 0:
+            bad.append(i)
+    return bad
+
+
+def _pseudo_basis():
+    """E_k (4x4) with J = sum_k theta_k E_k over the 10 inertial base parameters."""
+    E = []
+    for k in range(10):
+        t = np.zeros(10)
+        t[k] = 1.0
+        E.append(pseudo_inertia(t))
+    return np.array(E)
+
+
+def make_consistent(arm, rows, sol: Solution, eps=1e-4) -> tuple[Solution, list]:
+    """The nearest physically consistent parameters to the campaign's solution, in the
+    campaign's own information metric.
+
+    Minimises (x - x_sol)^T (A^T A + eps 1) (x - x_sol) in the scaled coordinates
+    x = theta / scale (A: the weighted, scaled equations), so that determined combinations
+    stay where the swings put them and the directions no swing determines move only as far
+    as consistency needs, subject to, per link,
+        J(theta) >= CONSISTENCY_MARGIN J(prior)   (pseudo-inertia: mass > 0, inertia
+                                                   positive definite, triangle inequality)
+        Dv, Cr, Ia >= 0.
+    The eigenvalue constraint is written on J_prior^-1/2 J J_prior^-1/2 (dimensionless);
+    the problem is whitened (u = R (x - x_sol), R^T R = A^T A + eps 1) and solved by
+    scipy SLSQP with analytic gradients. Returns (solution, indices of links moved); the
+    solution is unchanged when it is consistent already."""
+    from scipy.optimize import minimize
+    J0 = [pseudo_inertia(sol.prior[NP * i:NP * (i + 1)]) for i in range(arm.n)]
+    bad = inconsistent_links(arm, sol.theta, J0)
+    if not bad:
+        return sol, []
+    S = sol.scale
+    P = len(S)
+    A = (np.array([r.phi / r.sigma for r in rows]) * S) if rows else np.zeros((0, P))
+    # whitening: x = x_sol + Rinv u, |u|^2 = (x - x_sol)^T (A^T A + eps 1) (x - x_sol)
+    _, sv, Vt = np.linalg.svd(A, full_matrices=True) if rows else (None, np.zeros(0), np.eye(P))
+    lam = np.zeros(P)
+    lam[:len(sv)] = sv ** 2
+    Rinv = Vt.T / np.sqrt(lam + eps)
+    xu = sol.theta / S
+    E = _pseudo_basis()
+    W = []
+    for i in range(arm.n):
+        w, V = np.linalg.eigh(J0[i])
+        W.append((V / np.sqrt(w)) @ V.T)   # J0^-1/2
+    cons = []
+    for i in range(arm.n):
+        b = NP * i
+        Ei = np.array([W[i] @ E[k] @ W[i] for k in range(10)])
+
+        def g(u, b=b, Ei=Ei):
+            th = (xu + Rinv @ u) * S
+            M = np.tensordot(th[b:b + 10], Ei, 1)
+            return np.array([np.linalg.eigvalsh(M)[0] - CONSISTENCY_MARGIN])
+
+        def dg(u, b=b, Ei=Ei):
+            th = (xu + Rinv @ u) * S
+            M = np.tensordot(th[b:b + 10], Ei, 1)
+            w, V = np.linalg.eigh(M)
+            v = V[:, 0]
+            grad_th = np.zeros(P)
+            grad_th[b:b + 10] = [v @ Ei[k] @ v for k in range(10)]
+            return ((grad_th * S) @ Rinv)[None, :]
+        cons.append({"type": "ineq", "fun": g, "jac": dg})
+        for off in (10, 11, 12):
+            k = b + off
+            cons.append({"type": "ineq", "fun": lambda u, k=k: np.array([xu[k] + Rinv[k] @ u]),
+                         "jac": lambda u, k=k: Rinv[k][None, :]})
+    res = minimize(lambda u: float(u @ u), np.zeros(P), jac=lambda u: 2 * u, method="SLSQP",
+                   constraints=cons, options={"maxiter": 500, "ftol": 1e-14})
+    theta = (xu + Rinv @ res.x) * S
+    # exact feasibility: a last tiny step along the margin if SLSQP stopped a hair outside
+    for i in range(arm.n):
+        b = NP * i
+        theta[b + 10:b + 13] = np.maximum(theta[b + 10:b + 13], 0.0)
+        M = W[i] @ pseudo_inertia(theta[b:b + NP]) @ W[i]
+        lo = np.linalg.eigvalsh(M)[0]
+        if lo < CONSISTENCY_MARGIN:
+            # blend toward the prior, which satisfies the constraint with room to spare
+            for t in np.linspace(0.0, 1.0, 101)[1:]:
+                th = (1 - t) * theta[b:b + NP] + t * sol.prior[b:b + NP]
+                if np.linalg.eigvalsh(W[i] @ pseudo_inertia(th) @ W[i])[0] >= CONSISTENCY_MARGIN:
+                    theta[b:b + 10] = th[:10]
+                    break
+    moved = [i for i in range(arm.n)
+             if np.any(np.abs(theta[NP * i:NP * (i + 1)] - sol.theta[NP * i:NP * (i + 1)])
+                       > 1e-9 * S[NP * i:NP * (i + 1)])]
+    out = Solution(theta, sol.cov, sol.prior, sol.scale, sol.status, sol.sigma, sol.rank,
+                   sol.n_rows, sol.names, sol.sv, sol.basis, theta_free=sol.theta.copy())
+    dx = theta / S - xu
+    out.consistency = {"links": [arm.joints[i].name for i in bad],
+                       "moved": [arm.joints[i].name for i in moved],
+                       "data_chi2": float(np.sum((A @ dx) ** 2)), "converged": bool(res.success)}
+    return out, moved
+
+
 def candidate_rows(arm, theta0, joint, locked, sigma_rel=1e-4):
     """Rows a new swing (free, or virtual spring if no gravity) would add, from the prior."""
     pI, pGs, pGc = swing_regressors(arm, joint, locked)
@@ -326,6 +471,7 @@ def arm_values(theta):
 def arm_table(arm, sol: Solution):
     """Per arm-file quantity: (name, value, sigma, status, prior value), first-order propagation."""
     v = arm_values(sol.theta)
+    vf = v if sol.theta_free is None else arm_values(sol.theta_free)
     # the prior's own numbers (not round-tripped through barycentric parameters)
     v0 = np.array([x for j in arm.joints for x in (j.link.mass, *j.link.com, *j.link.inertia,
                                                    j.viscous_friction, j.coulomb_friction,
@@ -351,8 +497,16 @@ def arm_table(arm, sol: Solution):
                 st = "identified" if out < IN_SUBSPACE else ("combination" if inside > 0.05 else "prior")
             s = math.sqrt(max(C[k, k], 0.0)) if st == "identified" else float("nan")
             # a value the campaign does not determine keeps the prior exactly (the round
-            # trip through barycentric parameters would otherwise leave ~1e-17 noise)
-            val = float(v0[k]) if st == "prior" else float(v[k])
+            # trip through barycentric parameters would otherwise leave ~1e-17 noise),
+            # unless physical consistency moved it ("adjusted")
+            if st == "prior":
+                if abs(v[k] - vf[k]) > 1e-9 * max(abs(v0[k]), abs(v[k]), 1e-12):
+                    st = "adjusted"
+                    val = float(v[k])
+                else:
+                    val = float(v0[k])
+            else:
+                val = float(v[k])
             rows.append((f"{jt.name}.{name}", val, s, st, float(v0[k])))
     return rows
 

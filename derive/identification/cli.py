@@ -128,8 +128,8 @@ def identify(args) -> int:
         return _problems_exit([f"{args.logs}: scale is missing: no log gives an absolute scale "
                                "(static_torque, added_mass or virtual_spring); a free swing only "
                                "gives G/Ieff, Dv/Ieff and Cr/Ieff, so absolute inertias are refused"])
-    from .campaign import (arm_table, build_rows, fit_all, ieff_mismatches, prior_mismatches,
-                           solve, suggest, table_links, validate)
+    from .campaign import (arm_table, build_rows, fit_all, ieff_mismatches, make_consistent,
+                           prior_mismatches, solve, suggest, table_links, validate)
     from .fit import POOR_FIT_RATIO
     from .model import arm_theta
     from .scale import ScaleError, per_swing_absolute
@@ -165,7 +165,7 @@ def identify(args) -> int:
         print(f"warning: {m}", file=sys.stderr)
     theta0 = arm_theta(prior)
     rows = build_rows(prior, camp, fits, theta0)
-    sol = solve(prior, rows, theta0)
+    sol, _moved = make_consistent(prior, rows, solve(prior, rows, theta0))
     table = arm_table(prior, sol)
     if poor:
         table = _mark_poor(prior, camp, fits, rows, table, theta0, {lg.name for lg in poor})
@@ -178,8 +178,9 @@ def identify(args) -> int:
 
     # ---------------------------------------------------------------- report
     print(f"campaign {camp.name}: {len(camp.logs)} logs, prior {args.arm}")
-    print("\nper swing (ratios per Ieff; sigma: covariance / bootstrap):")
-    hdr = f"{'log':18s} {'joint':9s} {'kind':10s} {'param':6s} {'value':>12s} {'sig_cov':>9s} {'sig_boot':>9s}"
+    print("\nper swing (ratios per Ieff; sigma: honest (residual correlation, model mismatch, "
+          "integrator) / white-residual covariance / bootstrap):")
+    hdr = f"{'log':18s} {'joint':9s} {'kind':10s} {'param':6s} {'value':>12s} {'sigma':>9s} {'sig_white':>9s} {'sig_boot':>9s}"
     print(hdr)
     for lg in camp.logs:
         f = fits[lg.name]
@@ -189,7 +190,7 @@ def identify(args) -> int:
             label = {"a": "G/I", "k": "K/I", "d": "Dv/I", "c": "Cr/I", "qe": "q_eq", "qs": "q_set"}[k]
             sb = f"{f.sigma_boot[k]:9.2g}" if k in f.sigma_boot else f"{'-':>9s}"
             print(f"{lg.name:18s} {lg.joint_name:9s} {lg.kind:10s} {label:6s} {f.values[k]:12.6g} "
-                  f"{f.sigma[k]:9.2g} {sb}")
+                  f"{f.sigma[k]:9.2g} {f.sigma_white.get(k, float('nan')):9.2g} {sb}")
         print(f"{'':18s} half-cycles {f.n_half}, fit RMS {f.rms * 1e3:.3g} mrad "
               f"({f.rms_ratio:.2g} x the expected {f.expected_rms * 1e3:.3g} mrad"
               f"{'' if f.reliable else ': UNRELIABLE'}), validation RMS "
@@ -221,6 +222,11 @@ def identify(args) -> int:
     if poor_q:
         print("\nUNRELIABLE (--accept-poor-fits): these values depend on the unreliable fit(s) "
               + ", ".join(lg.name for lg in poor) + ": " + ", ".join(poor_q))
+    adjusted = [n for n, _, _, st, _ in table if st == "adjusted"]
+    if adjusted:
+        print("\nadjusted for physical consistency (not determined by the swings; moved from "
+              "the prior only as far as mass > 0, a positive-definite inertia with the "
+              "triangle inequality and friction >= 0 need): " + ", ".join(adjusted))
     if comb:
         print("\nonly in combinations (the correction is split minimum-norm about the prior): "
               + ", ".join(comb))
@@ -248,7 +254,7 @@ def identify(args) -> int:
                   "squares on base parameters, minimum-norm update of the prior",
         "rank": sol.rank, "equations": sol.n_rows,
         "identified": [n for n, _, _, st, _ in table if st == "identified"],
-        "combinations": comb, "kept_from_prior": kept,
+        "combinations": comb, "kept_from_prior": kept, "adjusted_for_consistency": adjusted,
         "unreliable_fits": [lg.name for lg in poor], "poor_fit": poor_q,
         "prior_mismatch": mismatch,
         "suggestions": [f"{s_['kind']} swing of {s_['joint']} with "
@@ -278,6 +284,7 @@ def identify(args) -> int:
         if lg.name in absolute:
             ent["Ieff"] = absolute[lg.name]["I"]
             ent["sigma_Ieff"] = absolute[lg.name]["sI"]
+        ent.update(arm_file_ieff(prior, lg, sol))
         prov["log"].append(ent)
     header = (f"Identified by derive.identification from {args.logs}\n"
               f"prior: {args.arm}; see [provenance] for logs, date and uncertainties.")
@@ -384,6 +391,26 @@ def _positive_int(text):
     if n < 1:
         raise argparse.ArgumentTypeError(f"must be at least 1, got {n}")
     return n
+
+
+def arm_file_ieff(arm, lg, sol) -> dict:
+    """Ieff this swing sees with the written arm file's parameters (plus the log's known
+    added mass) and the gravity moment Gm, with 1-sigmas from the campaign covariance plus
+    the prior's PRIOR_REL_SIGMA along the directions the campaign does not determine."""
+    from .campaign import _prior_theta
+    from .model import swing_regressors
+    names = [j.name for j in arm.joints]
+    th = _prior_theta(arm, names, sol.theta, lg)
+    pI, pGs, pGc = swing_regressors(arm, lg.joint, lg.locked)
+    C = sol.cov_with_prior()
+    out = {"Ieff_arm": float(pI @ th), "sigma_Ieff_arm": float(math.sqrt(max(pI @ C @ pI, 0)))}
+    if lg.has_gravity:
+        Gs, Gc = pGs @ th, pGc @ th
+        Gm = math.hypot(Gs, Gc)
+        if Gm > 0:
+            g = (Gs * pGs + Gc * pGc) / Gm
+            out.update(Gm_arm=float(Gm), sigma_Gm_arm=float(math.sqrt(max(g @ C @ g, 0))))
+    return out
 
 
 def _mark_poor(prior, camp, fits, rows, table, theta0, poor_names):

@@ -184,15 +184,54 @@ def detect_release(t, q, band):
 
 
 def detect_stop(t, q, band, min_rest=0.2):
-    """Index of the first sample of the final rest, or None if the log ends moving."""
+    """Index of the first sample of the final rest, or None if the log ends moving.
+
+    The rest is the final stretch within `band` of the last angle, or, when the joint
+    creeps instead of sticking (soft friction: it keeps drifting slowly toward its
+    equilibrium), the final stretch without a reversal in which the smoothed speed stays
+    below CREEP_FRACTION of the peak speed, whichever starts first. A stretch shorter than
+    `min_rest` is not a rest (the speed is small at every turning point too)."""
     q_f = np.median(q[-max(5, min(50, len(q) // 50)):])
     moving = np.where(np.abs(q - q_f) > band)[0]
     if not moving.size:
         return 0
     i = int(moving[-1]) + 1
     if i >= len(q) or t[-1] - t[i] < min_rest:
-        return None
+        i = None
+    j = _creep_start(t, q, band, min_rest)
+    if j is not None and (i is None or j < i):
+        return j
     return i
+
+
+CREEP_FRACTION = 0.01
+
+
+def _creep_start(t, q, band, min_rest):
+    """Start of a final slow, reversal-free creep (see detect_stop), or None."""
+    if len(q) < 50:
+        return None
+    dt = float(np.median(np.diff(t)))
+    w = max(5, int(0.05 / dt) | 1)
+    if w >= len(q):
+        return None
+    v = savgol_filter(q, w, 2, deriv=1, delta=dt)
+    vmax = float(np.max(np.abs(v)))
+    if vmax <= 0:
+        return None
+    slow = np.abs(v) < max(CREEP_FRACTION * vmax, 2 * band / max(t[-1] - t[0], dt))
+    if not slow[-1]:
+        return None
+    fast = np.where(~slow)[0]
+    k = int(fast[-1]) + 1 if fast.size else 0
+    # no reversal in the stretch (a real swing reverses; creep goes one way), beyond noise
+    seg = q[k:]
+    if seg.size < 2 or t[-1] - t[k] < min_rest:
+        return None
+    dq = seg - seg[0]
+    if np.max(dq) > 2 * band and np.min(dq) < -2 * band:
+        return None
+    return k
 
 
 def half_cycle_extrema(t, q, band, smooth_n):
@@ -278,6 +317,7 @@ def _local_state(t, q, i, width):
     return float(c0), float(c1)
 
 
+SPLIT_TIE = 0.02
 INTEGRATOR_REL = 2 * (2 * math.pi / STEPS_PER_CYCLE) ** 4 / 120   # RK4 frequency error on a
 
 
@@ -320,7 +360,8 @@ def honest_covariance(J, Jp, resid, s2, cov_white, n_half, free, vals, h, kind):
        (J'J)^-1 J' Omega J (J'J)^-1 with a Bartlett window as long as the residual stays
        correlated (`bandwidth`); never below the white-noise covariance.
     2. Model mismatch (soft or Stribeck friction, creep): the fit is repeated on the first
-       and on the second half of the samples by one Gauss-Newton step from the solution,
+       and on the second half of the information (early, large swings against late, small
+       ones) by one Gauss-Newton step from the solution,
        with the final Jacobian. A correct model gives two estimates that agree within their
        own noise; the excess of their difference d over that noise is a systematic term,
        added as the rank-one covariance (d/2)(d/2)^T scaled by the excess.
@@ -346,11 +387,17 @@ def honest_covariance(J, Jp, resid, s2, cov_white, n_half, free, vals, h, kind):
             cov[i, i] = max(cov[i, i], cov_white[i, i])
     mm = {k: 0.0 for k in free}
     if N >= 40 and n_half >= 2:
-        half = N // 2
+        # split where each half holds half of the information (the late, small-amplitude
+        # part of a swing carries little), so that both halves determine the parameters
+        Jn = J / np.maximum(np.sqrt(np.sum(J * J, axis=0)), 1e-300)
+        cum = np.cumsum(np.sum(Jn * Jn, axis=1))
+        half = int(np.clip(np.searchsorted(cum, 0.5 * cum[-1]), 20, N - 20))
         est, var = [], []
         for sl in (slice(0, half), slice(half, N)):
             Jh, rh = J[sl], resid[sl]
-            Ah = Jh.T @ Jh + s2 * (Jp.T @ Jp)
+            # a light tie (SPLIT_TIE x the other half's information) keeps a half that
+            # alone leaves a direction undetermined from inventing a difference there
+            Ah = Jh.T @ Jh + SPLIT_TIE * (J.T @ J) + s2 * (Jp.T @ Jp)
             Ahi = _inv(Ah)
             est.append(-Ahi @ (Jh.T @ rh))
             Lh = max(4, min(L, len(rh) // 4))

@@ -290,3 +290,121 @@ def make_examples(out_dir: str | Path, prior_path: str | Path = "arms/tachi_dd3.
     (out / "campaign.toml").write_text("\n".join(man), encoding="utf-8")
     (out / "truth_swings.toml").write_text("\n".join(truth_lines), encoding="utf-8")
     return written
+
+
+# ----------------------------------------------------------------- coverage campaigns
+MISMATCH_CASES = {
+    # name: SwingSpec overrides (the fitter always assumes ideal Coulomb + viscous)
+    "standard": {},
+    "creep": {"friction": "tanh", "creep_velocity": 5e-3},
+    "stribeck": {"friction": "stribeck", "stiction": 1.2, "stribeck_velocity": 0.05,
+                 "creep_velocity": 2e-3},
+    "jitter": {"jitter": 200e-6},
+}
+
+
+def perturbed_prior(truth: Arm, rel: float = 0.3, seed: int = 0, rel_mass: float = 0.05):
+    """A CAD-like prior: every link inertia value, rotor inertia, Dv and Cr of `truth`
+    off by +-rel (random signs), masses and COMs off by +-rel_mass; redrawn until it is a
+    valid arm file (a thin link's triangle inequality). Returns (Arm, TOML text)."""
+    from .armwrite import arm_toml, check_arm_text
+    from ..armfile import ArmFileError
+    rng = np.random.default_rng(seed)
+    for _ in range(200):
+        links = []
+        for j in truth.joints:
+            lk = j.link
+            f = lambda: 1 + rel * rng.choice((-1.0, 1.0))
+            fm = lambda: 1 + rel_mass * rng.choice((-1.0, 1.0))
+            links.append((lk.mass * fm(), tuple(x * fm() for x in lk.com),
+                          tuple(x * f() for x in lk.inertia), j.viscous_friction * f(),
+                          j.coulomb_friction * f(), j.rotor_inertia * f()))
+        text = arm_toml(truth, links, name=truth.name,
+                        description=f"prior: truth with inertias and friction off by "
+                                    f"+-{rel:.0%} (seed {seed})")
+        try:
+            return check_arm_text(text, "<prior>"), text
+        except ArmFileError:
+            continue
+    raise RuntimeError("no valid perturbed prior found")
+
+
+def target_specs(cpr=4096, rate=500.0, duration=20.0, seed=0, case="standard"):
+    """The issue-13 target campaign: 7 swings of tachi_dd3 (a static-torque elbow, an
+    added-mass shoulder pair, two waist virtual springs), as (name, spec, scale)."""
+    over = MISMATCH_CASES[case]
+    base = dict(rate=rate, duration=duration, counts_per_rev=cpr, noise=0.0, **over)
+    hp = math.pi / 2
+    rng = np.random.default_rng(10_000 + seed)
+    amp = lambda lo, hi: float(rng.uniform(lo, hi))
+    S = [("elbow_s0", SwingSpec("elbow", {"waist": 0.0, "shoulder": 0.0},
+                                amplitude=amp(0.25, 0.5), **base),
+          {"method": "static_torque", "angle": 0.0, "rel_sigma": 0.003}),
+         ("elbow_s90", SwingSpec("elbow", {"waist": 0.0, "shoulder": hp},
+                                 amplitude=amp(0.25, 0.5), **base), None),
+         ("shoulder_e0", SwingSpec("shoulder", {"waist": 0.0, "elbow": 0.0},
+                                   amplitude=amp(0.25, 0.5), **base), None),
+         ("shoulder_e0_mass", SwingSpec("shoulder", {"waist": 0.0, "elbow": 0.0},
+                                        amplitude=amp(0.25, 0.5),
+                                        added_mass={"mass": 1.0, "position": [0.3, 0.0, 0.0],
+                                                    "link": "elbow"}, **base),
+          {"method": "added_mass", "base": "shoulder_e0"}),
+         ("shoulder_e90", SwingSpec("shoulder", {"waist": 0.0, "elbow": hp},
+                                    amplitude=amp(0.25, 0.5), **base), None),
+         ("waist_spring_ext", SwingSpec("waist", {"shoulder": 0.0, "elbow": 0.0},
+                                        kind="spring", stiffness=40.0, setpoint=0.0,
+                                        amplitude=amp(0.2, 0.4), **base),
+          {"method": "virtual_spring", "rel_sigma": 0.003}),
+         ("waist_spring_up", SwingSpec("waist", {"shoulder": hp, "elbow": 0.0},
+                                       kind="spring", stiffness=5.0, setpoint=0.0,
+                                       amplitude=amp(0.2, 0.4), **base),
+          {"method": "virtual_spring", "rel_sigma": 0.003})]
+    return [(n, replace(sp, seed=1000 * seed + i), sc) for i, (n, sp, sc) in enumerate(S)]
+
+
+def write_campaign(truth: Arm, specs, out_dir: str | Path, seed: int = 0) -> tuple[Path, dict]:
+    """Write the logs and manifest of `specs` (from target_specs) simulated on `truth`; the
+    scale measurements get random errors drawn from their stated sigmas. Returns
+    (manifest path, {log name: true ratios and constants})."""
+    from .armwrite import _val
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    rng = np.random.default_rng(20_000 + seed)
+    names = [j.name for j in truth.joints]
+    man = ["[campaign]", 'name = "target"', f"arm = {_val(truth.name)}", ""]
+    truths = {}
+    for name, spec, scale in specs:
+        cols, meta, tr = generate(truth, spec)
+        write_csv(out / f"{name}.csv", cols)
+        truths[name] = tr
+        man += ["[[log]]", f"name = {_val(name)}", f"file = {_val(name + '.csv')}"]
+        for k in ("joint", "kind", "units", "counts_per_rev", "zero_counts"):
+            if k in meta:
+                man.append(f"{k} = {_val(meta[k])}")
+        man.append(f"locked = {_val(meta['locked'])}")
+        if scale:
+            sc = {"method": scale["method"]}
+            if scale["method"] == "static_torque":
+                jj = names.index(spec.joint)
+                lk = {names.index(k): v for k, v in spec.locked.items()}
+                _, Gm, qe = pendulum_constants(truth, jj, lk)
+                tau = Gm * math.sin(scale["angle"] - qe)
+                st = abs(tau) * scale["rel_sigma"]
+                sc.update(torque=float(tau + rng.normal(0, st)), angle=scale["angle"],
+                          sigma=float(st))
+            elif scale["method"] == "added_mass":
+                am = spec.added_mass
+                sm, sp = 0.002, 0.001
+                sc.update(mass=float(am["mass"] + rng.normal(0, sm)),
+                          position=[float(x + rng.normal(0, sp)) for x in am["position"]],
+                          link=am["link"], base=scale["base"], sigma_mass=sm,
+                          sigma_position=sp)
+            elif scale["method"] == "virtual_spring":
+                sK = spec.stiffness * scale["rel_sigma"]
+                sc.update(stiffness=float(spec.stiffness + rng.normal(0, sK)), sigma=float(sK),
+                          setpoint=spec.setpoint)
+            man.append(f"scale = {_val(sc)}")
+        man.append("")
+    p = out / "campaign.toml"
+    p.write_text("\n".join(man), encoding="utf-8")
+    return p, truths
