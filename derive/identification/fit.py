@@ -318,7 +318,9 @@ def _local_state(t, q, i, width):
 
 
 SPLIT_TIE = 0.02
-INTEGRATOR_REL = 2 * (2 * math.pi / STEPS_PER_CYCLE) ** 4 / 120   # RK4 frequency error on a
+# relative 1-sigma floor of a (and k): the RK4 frequency error 2 (w h)^4 / 120 (6e-7 at 80
+# steps per period) plus the cubic-Hermite output, 1.5e-6 in all (the coverage bench)
+INTEGRATOR_REL = max(2 * (2 * math.pi / STEPS_PER_CYCLE) ** 4 / 120, 1.5e-6)
 
 
 def _inv(M):
@@ -363,10 +365,11 @@ def honest_covariance(J, Jp, resid, s2, cov_white, n_half, free, vals, h, kind):
        and on the second half of the information (early, large swings against late, small
        ones) by one Gauss-Newton step from the solution,
        with the final Jacobian. A correct model gives two estimates that agree within their
-       own noise; the excess of their difference d over that noise is a systematic term,
-       added as the rank-one covariance (d/2)(d/2)^T scaled by the excess.
-    3. The fitter's fixed-step RK4 (STEPS_PER_CYCLE per period) biases the frequency by
-       about (w h)^4/120: INTEGRATOR_REL x a is added to the variance of a (and k).
+       own noise; the excess e of their difference d over that noise is a systematic term,
+       added as the rank-one covariance e e^T (the whole disagreement, not half of it: the
+       truth of an amplitude-dependent friction can lie beyond both halves).
+    3. The fitter's fixed-step RK4 (STEPS_PER_CYCLE per period) and its Hermite output
+       bias the frequency slightly: INTEGRATOR_REL x a is added to the sigma of a (and k).
     Returns {"cov", "n_eff", "mismatch" (1-sigma per parameter)}.
     """
     N, P = J.shape
@@ -406,7 +409,7 @@ def honest_covariance(J, Jp, resid, s2, cov_white, n_half, free, vals, h, kind):
         d = est[0] - est[1]
         noise = var[0] + var[1]
         excess = np.maximum(d * d - noise, 0.0)
-        delta = 0.5 * np.sign(d) * np.sqrt(excess)
+        delta = np.sign(d) * np.sqrt(excess)
         ok = np.isfinite(delta)
         delta = np.where(ok, delta, 0.0)
         cov = cov + np.outer(delta, delta)
