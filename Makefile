@@ -41,9 +41,11 @@ bench: $(STAMP)
 
 bench-identification: $(STAMP)
 	$(PY) bench/identification.py --seeds 10
+	$(PY) bench/identification_coverage.py --seeds 4
 
+# ARM has a default for derive; identify needs it given explicitly (the prior is the user's).
 identify: $(STAMP)
-	@test -n "$(LOGS)" -a -n "$(OUT)" || { echo "usage: make identify LOGS=<manifest.toml> ARM=<prior.toml> OUT=<arm.toml>" >&2; exit 2; }
+	@test -n "$(LOGS)" -a -n "$(OUT)" -a "$(origin ARM)" != "file" || { echo "usage: make identify LOGS=<manifest.toml> ARM=<prior.toml> OUT=<arm.toml>" >&2; exit 2; }
 	"$(PY)" -m derive.identification --logs "$(LOGS)" --arm "$(ARM)" --out "$(OUT)"
 
 experiments: $(STAMP)

@@ -130,10 +130,10 @@ def test_missing_column(tmp_path):
     expect_fail(tmp_path, [meta], "good.csv", "missing column 't'", out_exists=True)
 
 
-def test_fewer_than_4_half_cycles(tmp_path):
+def test_too_few_half_cycles(tmp_path):
     meta, _, _ = good_log(tmp_path, duration=1.2)
     meta["scale"] = SCALE
-    expect_fail(tmp_path, [meta], "good.csv", "fewer than 4 half-cycles")
+    expect_fail(tmp_path, [meta], "good.csv", "too few half-cycles", "need >= 3")
 
 
 def test_overdamped(tmp_path):

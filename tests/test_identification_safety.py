@@ -92,9 +92,33 @@ def test_one_sample_glitch_is_removed_and_reported(tmp_path):
     assert ent["fit_rms_rad"] < 2 * ent["expected_rms_rad"] < 2 * 2 * math.pi / CPR
 
 
-def disturbance(cols):
+def disturbance(cols, size=40, freq=7.3):
+    """A vibration the model lacks: size counts at freq Hz."""
     t = cols["t"]
-    cols["counts"] = cols["counts"] + np.round(10 * np.sin(2 * np.pi * 0.37 * t)).astype(int)
+    cols["counts"] = cols["counts"] + np.round(size * np.sin(2 * np.pi * freq * t)).astype(int)
+
+
+def test_fit_above_quantisation_floor_is_flagged(tmp_path):
+    """A 10-count disturbance (RMS ~25 x the floor): written, with a warning naming the log,
+    the RMS ratio, and sigmas that grow with the residual (not refused)."""
+    arm, man = setup(tmp_path, edit=lambda c: disturbance(c, 10, 0.37))
+    out = tmp_path / "out.toml"
+    r = run_cli("--logs", man, "--arm", arm, "--out", out, "--boot", "0", "--no-suggest")
+    assert r.returncode == 0, r.stderr
+    warn = [ln for ln in r.stderr.splitlines() if "a perfect model leaves" in ln]
+    assert len(warn) == 1 and warn[0].startswith("warning: ") and "swing.csv" in warn[0]
+    prov = provenance(out)
+    assert prov["flagged_fits"] == ["swing"] and prov["log"][0]["reliable"] is True
+    ent = prov["log"][0]
+    assert ent["fit_rms_rad"] > 5 * ent["expected_rms_rad"]
+    # the honest sigma follows the residual: far above the white-residual covariance
+    (tmp_path / "clean").mkdir()
+    arm2, man2 = setup(tmp_path / "clean")
+    r2 = run_cli("--logs", man2, "--arm", arm2, "--out", tmp_path / "clean.toml", "--boot", "0",
+                 "--no-suggest")
+    assert r2.returncode == 0 and "a perfect model leaves" not in r2.stderr, r2.stderr
+    clean = provenance(tmp_path / "clean.toml")["log"][0]
+    assert ent["sigma_a"] > 5 * clean["sigma_a"]
 
 
 def test_poor_fit_refused_unless_accepted_then_marked(tmp_path):

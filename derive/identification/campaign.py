@@ -82,15 +82,26 @@ def _fit_one(args):
         return lg.name, None, e.problems
 
 
-def fit_all(campaign, n_boot=200, jobs=None):
-    """Fit every log (2 processes by default); raise LogError with every problem."""
+def fit_all(campaign, n_boot=200, jobs=None, keep_going=False):
+    """Fit every log (2 processes by default).
+
+    keep_going=False: raise LogError with every problem. keep_going=True: return
+    (fits, failed) with failed = {log name: [problem lines]}; a spring swing whose
+    reference free swing could not be fit fails too (it needs that fit)."""
     jobs = jobs or min(2, os.cpu_count() or 1)
     first = [lg for lg in campaign.logs if not (lg.kind == "spring" and lg.has_gravity)]
     second = [lg for lg in campaign.logs if lg not in first]
-    fits, problems = {}, []
+    fits, failed = {}, {}
 
     def run(batch):
-        args = [(lg, fits.get(lg.scale.get("reference")), n_boot) for lg in batch]
+        args = []
+        for lg in batch:
+            ref_name = lg.scale.get("reference")
+            if ref_name is not None and ref_name in failed:
+                failed[lg.name] = [f"{lg.source}: its reference free swing {ref_name!r} could "
+                                   "not be fit (the spring fit needs its G/I and q_eq)"]
+                continue
+            args.append((lg, fits.get(ref_name), n_boot))
         if jobs > 1 and len(args) > 1:
             import multiprocessing as mp
             ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
@@ -100,15 +111,61 @@ def fit_all(campaign, n_boot=200, jobs=None):
             res = [_fit_one(a) for a in args]
         for name, fit, probs in res:
             if fit is None:
-                problems.extend(probs)
+                failed[name] = probs
             else:
                 fits[name] = fit
     run(first)
-    if not problems:
+    if keep_going or not failed:
         run(second)
-    if problems:
-        raise LogError(problems)
+    if keep_going:
+        return fits, failed
+    if failed:
+        raise LogError([p for probs in failed.values() for p in probs])
     return fits
+
+
+def left_out_consequences(arm, campaign, fits, failed, theta0) -> list[str]:
+    """Arm-file quantities that the left-out logs would have determined and that the
+    remaining ones do not: the campaign's status with, for each failed log, the rows a
+    fit at the prior's values would have given, against the status without them."""
+    if not failed:
+        return []
+    kept = [lg for lg in campaign.logs if lg.name in fits]
+    sub = _SubCampaign(campaign, kept)
+    rows = build_rows(arm, sub, fits, theta0)
+    extra = []
+    for lg in campaign.logs:
+        if lg.name in failed:
+            extra += candidate_rows(arm, _prior_theta(arm, [j.name for j in arm.joints],
+                                                      theta0, lg), lg.joint, lg.locked)
+    with_ = {n for n, _, _, st, _ in arm_table(arm, solve(arm, rows + extra, theta0))
+             if st == "identified"}
+    without = {n for n, _, _, st, _ in arm_table(arm, solve(arm, rows, theta0))
+               if st == "identified"}
+    return sorted(with_ - without, key=lambda n: [q for q in param_names_arm(arm)].index(n)
+                  if n in param_names_arm(arm) else 0)
+
+
+def param_names_arm(arm):
+    return [f"{j.name}.{q}" for j in arm.joints for q in ARM_QUANTITIES]
+
+
+class _SubCampaign:
+    """A campaign view with only some of its logs (the ones that could be fit)."""
+    def __init__(self, campaign, logs):
+        self.name, self.path, self.meta = campaign.name, campaign.path, campaign.meta
+        self.logs = list(logs)
+
+    def by_name(self, name):
+        for lg in self.logs:
+            if lg.name == name:
+                return lg
+        raise KeyError(name)
+
+
+def without_failed(campaign, fits):
+    """The campaign restricted to the logs that were fit."""
+    return _SubCampaign(campaign, [lg for lg in campaign.logs if lg.name in fits])
 
 
 def _ratio_rows(fit, pI, pGs, pGc, dth, jb, Iprior, gravity):

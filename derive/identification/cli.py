@@ -129,16 +129,43 @@ def identify(args) -> int:
                                "(static_torque, added_mass or virtual_spring); a free swing only "
                                "gives G/Ieff, Dv/Ieff and Cr/Ieff, so absolute inertias are refused"])
     from .campaign import (arm_table, build_rows, fit_all, ieff_mismatches, make_consistent,
-                           prior_mismatches, solve, suggest, table_links, validate)
-    from .fit import POOR_FIT_RATIO
+                           left_out_consequences, prior_mismatches, solve, suggest,
+                           table_links, validate, without_failed)
+    from .fit import POOR_FIT_RATIO, WARN_FIT_RATIO
     from .model import arm_theta
     from .scale import ScaleError, per_swing_absolute
     from .armwrite import arm_toml, check_arm_text, write_atomic
-    try:
-        fits = fit_all(camp, n_boot=args.boot, jobs=args.jobs)
-    except LogError as e:
-        return _problems_exit(e.problems)
+    fits, failed = fit_all(camp, n_boot=args.boot, jobs=args.jobs, keep_going=True)
     t_fit = time.perf_counter() - t0
+    full_camp = camp
+    camp = without_failed(camp, fits)
+    lost = []
+    if failed:
+        # a log that cannot be fit is left out and the campaign goes on, unless nothing
+        # that gives an absolute scale is left
+        scaled = [lg for lg in camp.logs if (lg.scale or {}).get("method", "none") != "none"]
+        if not camp.logs or not scaled:
+            why = ("no log could be fit" if not camp.logs else
+                   "no log that gives an absolute scale could be fit")
+            return _problems_exit([p for probs in failed.values() for p in probs]
+                                  + [f"{args.logs}: {why}: nothing to identify"])
+        lost = left_out_consequences(prior, full_camp, fits, failed, arm_theta(prior))
+        for name, probs in failed.items():
+            for p_ in probs:
+                print(f"warning: left out of the campaign: {p_}", file=sys.stderr)
+        print(f"warning: {args.logs}: {len(failed)} log(s) left out ("
+              + ", ".join(failed) + "); " + ("no longer determined without them: "
+                                             + ", ".join(lost) if lost else
+                                             "the other logs determine the same quantities"),
+              file=sys.stderr)
+    flagged = [lg for lg in camp.logs
+               if fits[lg.name].reliable and fits[lg.name].rms_ratio > WARN_FIT_RATIO]
+    for lg in flagged:
+        f = fits[lg.name]
+        print(f"warning: {lg.source}: fit RMS {f.rms * 1e3:.3g} mrad is {f.rms_ratio:.3g} x the "
+              f"{f.expected_rms * 1e3:.3g} mrad a perfect model leaves (quantisation floor or "
+              "the log's noise): friction or a disturbance the Coulomb + viscous model lacks; "
+              "its sigmas include the model mismatch", file=sys.stderr)
     # fits far above what a perfect model leaves, and metadata against the prior's physics
     poor = [lg for lg in camp.logs if not fits[lg.name].reliable]
     poor_lines = [f"{lg.source}: the fit is unreliable: its RMS {fits[lg.name].rms * 1e3:.4g} "
@@ -256,6 +283,10 @@ def identify(args) -> int:
         "identified": [n for n, _, _, st, _ in table if st == "identified"],
         "combinations": comb, "kept_from_prior": kept, "adjusted_for_consistency": adjusted,
         "unreliable_fits": [lg.name for lg in poor], "poor_fit": poor_q,
+        "left_out": [f"{n}: " + "; ".join(p_.split(": ", 1)[-1] for p_ in pr)
+                     for n, pr in failed.items()],
+        "undetermined_after_left_out": lost,
+        "flagged_fits": [lg.name for lg in flagged],
         "prior_mismatch": mismatch,
         "suggestions": [f"{s_['kind']} swing of {s_['joint']} with "
                         + ", ".join(f"{k} = {v:.6g}" for k, v in s_["locked"].items())
@@ -272,7 +303,8 @@ def identify(args) -> int:
                "kind": lg.kind, "scale": (lg.scale or {}).get("method", "none"),
                "fit_rms_rad": f.rms, "expected_rms_rad": f.expected_rms,
                "reliable": f.reliable, "validation_rms_rad": val[lg.name],
-               "half_cycles": f.n_half}
+               "half_cycles": f.n_half, "fit_seconds": round(f.fit_seconds, 4),
+               "effective_samples": round(f.n_eff, 1)}
         if f.outliers:
             ent["outliers_removed"] = [[t_, d_] for t_, d_ in f.outliers]   # [t s, offset rad]
         for k in f.free:

@@ -57,7 +57,11 @@ def savgol_filter(x, window, order, deriv=0, delta=1.0):
 
 ALL = ("a", "k", "d", "c", "qe", "qs", "q0", "v0")
 STEPS_PER_CYCLE = 80
-POOR_FIT_RATIO = 5.0          # fit RMS / expected RMS above which a fit is unreliable
+MIN_EXTREMA = 3               # half-cycle extrema (incl. the held release) for a fit
+MAX_REL_SIGMA_STIFFNESS = 0.05   # an informative fit: sigma(G/I or K/I) / value below this,
+MAX_REL_SIGMA_DAMPING = 0.5      # ... and Dv/I or Cr/I determined to this
+WARN_FIT_RATIO = 5.0          # fit RMS / expected RMS above which a fit is flagged (warning)
+POOR_FIT_RATIO = 50.0         # ... above which it is unreliable (refused unless accepted)
 OUTLIER_THRESHOLD = 10.0      # |sample - cubic through its neighbours| / robust scale
 MAX_OUTLIER_FRACTION = 0.01   # more outliers than this: not glitches, nothing is removed
 _NEIGHBOUR_GAIN = math.sqrt(1 + (1 + 16 + 16 + 1) / 36)   # noise gain of that difference
@@ -283,7 +287,7 @@ def half_cycle_extrema(t, q, band, smooth_n):
     return np.array(ext_t), np.array(ext_q), center, len(cross)
 
 
-def decrement_seed(ext_t, ext_q, gravity=True, period_from=0):
+def decrement_seed(ext_t, ext_q, gravity=True, period_from=0, center=None):
     """Closed-form estimate from successive half-cycle extrema.
 
     Regress p_{k+1} = -r p_k + beta + gamma (-1)^k: r = viscous amplitude ratio per
@@ -291,13 +295,22 @@ def decrement_seed(ext_t, ext_q, gravity=True, period_from=0):
     """
     p = ext_q
     n = len(p) - 1
-    sgn = (-1.0) ** np.arange(n)
-    A = np.column_stack([-p[:-1], np.ones(n), sgn])
-    coef, *_ = np.linalg.lstsq(A, p[1:], rcond=None)
-    r, beta, gamma = coef
-    r = float(min(max(r, 1e-3), 0.999999))
-    qe = beta / (1 + r)
-    theta_c = abs(gamma) / (1 + r)
+    if n >= 3:
+        sgn = (-1.0) ** np.arange(n)
+        A = np.column_stack([-p[:-1], np.ones(n), sgn])
+        coef, *_ = np.linalg.lstsq(A, p[1:], rcond=None)
+        r, beta, gamma = coef
+        r = float(min(max(r, 1e-3), 0.999999))
+        qe = beta / (1 + r)
+        theta_c = abs(gamma) / (1 + r)
+    else:
+        # 2-3 extrema (heavily damped): too few for the three-term regression; take the
+        # equilibrium from the crossings' mid level and put all the decay in viscous
+        # friction (the output-error fit then splits it)
+        qe = float(center if center is not None else np.mean(p))
+        amp = np.abs(p - qe)
+        r = float(min(max((amp[-1] / amp[0]) ** (1.0 / n), 1e-3), 0.999999))
+        theta_c = 0.0
     amp = np.abs(p - qe)
     halfp = np.diff(ext_t)[period_from:]
     amid = (0.5 * (amp[:-1] + amp[1:]))[period_from:]
@@ -476,12 +489,14 @@ def _fit_swing(lg, t, q, ref, n_boot, seed, t0clock):
         eq_all = np.concatenate([[float(np.median(q[:i_rel]))], eq])
     else:
         et_all, eq_all = et, eq
-    if len(eq_all) < 4:
-        raise LogError([f"{src}: fewer than 4 half-cycles: found {len(eq_all)} between the "
-                        f"release and the stop (heavily damped or too short a log); need >= 4"])
+    if len(eq_all) < MIN_EXTREMA:
+        raise LogError([f"{src}: too few half-cycles: found {len(eq_all)} extrema (the held "
+                        f"release angle counts as one) between the release and the stop "
+                        f"(heavily damped or too short a log); need >= {MIN_EXTREMA}"])
     grav = lg.has_gravity
     sd = decrement_seed(et_all, eq_all, gravity=grav and lg.kind == "free",
-                        period_from=1 if held and len(et) >= 2 else 0)
+                        period_from=1 if held and len(et) >= 2 and len(eq_all) >= 4 else 0,
+                        center=center)
     et, eq = et_all, eq_all
     if sd["r"] < 0.05:
         raise LogError([f"{src}: overdamped log: successive amplitudes shrink by a factor "
@@ -518,8 +533,25 @@ def _fit_swing(lg, t, q, ref, n_boot, seed, t0clock):
     wtot = math.sqrt(sd["stiffness"])
     h = 2 * math.pi / wtot / STEPS_PER_CYCLE
     res = _solve(lg, ts, qs_, vals, free, prior, h, band)
-    return _finish(lg, res, ts, qs_, vals, free, prior, h, sd, (et, eq), len(et), t_rel,
+    fit = _finish(lg, res, ts, qs_, vals, free, prior, h, sd, (et, eq), len(et), t_rel,
                    t_stop, n_boot, seed, t0clock)
+    _check_informative(lg, fit)
+    return fit
+
+
+def _check_informative(lg, fit):
+    """Refuse a fit that leaves the stiffness or both friction ratios undetermined (a
+    heavily damped swing with 2-3 half-cycles passes when its information suffices; its
+    sigmas are correspondingly larger)."""
+    stiff = "a" if lg.kind == "free" else "k"
+    rel = {k: fit.sigma[k] / max(abs(fit.values[k]), 1e-300) for k in (stiff, "d", "c")}
+    if rel[stiff] > MAX_REL_SIGMA_STIFFNESS or min(rel["d"], rel["c"]) > MAX_REL_SIGMA_DAMPING:
+        label = {"a": "G/I", "k": "K/I"}[stiff]
+        raise LogError([f"{lg.source}: not informative: {fit.n_half} extrema leave {label} "
+                        f"to {100 * rel[stiff]:.3g} % and Dv/I, Cr/I to {100 * rel['d']:.3g} %, "
+                        f"{100 * rel['c']:.3g} % (1 sigma; need {label} within "
+                        f"{100 * MAX_REL_SIGMA_STIFFNESS:g} % and Dv/I or Cr/I within "
+                        f"{100 * MAX_REL_SIGMA_DAMPING:g} %): log a longer or less damped swing"])
 
 
 def _model(vals, free, x, ts, h):

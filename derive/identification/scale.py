@@ -124,6 +124,8 @@ def per_swing_absolute(arm, campaign, fits) -> dict:
             elif m == "virtual_spring":
                 direct[lg.name] = (*from_virtual_spring(fit, sc), "virtual spring")
             elif m == "added_mass":
+                if sc["base"] not in fits:
+                    continue        # base swing left out: the campaign rows still use it
                 base = fits[sc["base"]]
                 I, sI = from_added_mass(arm, base, fit, sc, lg.joint, lg.locked)
                 direct[sc["base"]] = (I, sI, "added mass")
