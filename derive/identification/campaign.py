@@ -21,7 +21,7 @@ import itertools
 import math
 import os
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -40,8 +40,9 @@ IN_SUBSPACE = 1e-3          # |residual of e_k outside the determined subspace|
 class Row:
     phi: np.ndarray
     b: float
-    sigma: float
+    sigma: float            # independent (per-row) 1-sigma of b
     what: str
+    sens: dict = field(default_factory=dict)   # shared measurement -> change of b at +1 sigma
 
 
 @dataclass
@@ -206,16 +207,19 @@ def build_rows(arm, campaign, fits, theta0):
         Ip = float(pI @ (theta0 + dth))
         new = _ratio_rows(fit, pI, pGs, pGc, dth, NP * j, Ip, lg.has_gravity)
         if sc["method"] == "added_mass":
-            # the mass and position uncertainties enter the nonhomogeneous terms
+            # the mass and position uncertainties enter the nonhomogeneous terms of all
+            # of this log's rows at once (correlated): kept apart as shared measurements
+            # and propagated through the solution (solve), not added to each row's sigma
             sm, sp = sc.get("sigma_mass", 0.0), sc.get("sigma_position", 0.0)
             pos = np.asarray(sc["position"], float)
-            for dm, dpos in [(sm, np.zeros(3))] + [(0.0, sp * e) for e in np.eye(3)]:
+            for tag, dm, dpos in [("mass", sm, np.zeros(3))] + [
+                    (f"position[{i}]", 0.0, sp * e) for i, e in enumerate(np.eye(3))]:
                 if dm == 0 and not np.any(dpos):
                     continue
                 d2 = added_theta(arm, link, sc["mass"] + dm, pos + dpos)
                 alt = _ratio_rows(fit, pI, pGs, pGc, d2, NP * j, Ip, lg.has_gravity)
                 for r0, r1 in zip(new, alt):
-                    r0.sigma = math.hypot(r0.sigma, r1.b - r0.b)
+                    r0.sens[f"{lg.name}: scale.{tag}"] = r1.b - r0.b
         rows += new
         if sc["method"] == "static_torque":
             q = np.zeros(arm.n)
@@ -267,6 +271,11 @@ def solve(arm, rows, theta0) -> Solution:
     dx = Vr @ ((Ur.T @ (b - A @ x0)) / sr)
     theta = (x0 + dx) * S
     Cx = (Vr / sr ** 2) @ Vr.T
+    # shared measurements (an added mass and its position): their effect on the solution
+    for key in sorted({k for r_ in rows for k in r_.sens}):
+        db = np.array([r_.sens.get(key, 0.0) / r_.sigma for r_ in rows])
+        dxn = Vr @ ((Ur.T @ db) / sr)
+        Cx = Cx + np.outer(dxn, dxn)
     cov = Cx * np.outer(S, S)
     status, sig = [], np.full(P, np.nan)
     for k in range(P):

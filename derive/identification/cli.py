@@ -435,7 +435,18 @@ def arm_file_ieff(arm, lg, sol) -> dict:
     th = _prior_theta(arm, names, sol.theta, lg)
     pI, pGs, pGc = swing_regressors(arm, lg.joint, lg.locked)
     C = sol.cov_with_prior()
-    out = {"Ieff_arm": float(pI @ th), "sigma_Ieff_arm": float(math.sqrt(max(pI @ C @ pI, 0)))}
+    var_I = float(pI @ C @ pI)
+    sc = lg.scale or {}
+    if sc.get("method") == "added_mass":     # the mass and its position, as measured
+        from .scale import added_theta
+        link = names.index(sc.get("link", names[lg.joint]))
+        pos = np.asarray(sc["position"], float)
+        d0 = pI @ added_theta(arm, link, sc["mass"], pos)
+        sm, sp = sc.get("sigma_mass", 0.0), sc.get("sigma_position", 0.0)
+        var_I += (pI @ added_theta(arm, link, sc["mass"] + sm, pos) - d0) ** 2
+        for e in np.eye(3):
+            var_I += (pI @ added_theta(arm, link, sc["mass"], pos + sp * e) - d0) ** 2
+    out = {"Ieff_arm": float(pI @ th), "sigma_Ieff_arm": float(math.sqrt(max(var_I, 0)))}
     if lg.has_gravity:
         Gs, Gc = pGs @ th, pGc @ th
         Gm = math.hypot(Gs, Gc)
