@@ -344,18 +344,17 @@ def make_consistent(arm, rows, sol: Solution, eps=1e-4) -> tuple[Solution, list]
     """The nearest physically consistent parameters to the campaign's solution, in the
     campaign's own information metric.
 
-    Minimises (x - x_sol)^T (A^T A + eps 1) (x - x_sol) in the scaled coordinates
-    x = theta / scale (A: the weighted, scaled equations), so that determined combinations
-    stay where the swings put them and the directions no swing determines move only as far
-    as consistency needs, subject to, per link,
-        J(theta) >= CONSISTENCY_MARGIN J(prior)   (pseudo-inertia: mass > 0, inertia
-                                                   positive definite, triangle inequality)
-        Dv, Cr, Ia >= 0.
-    The eigenvalue constraint is written on J_prior^-1/2 J J_prior^-1/2 (dimensionless);
-    the problem is whitened (u = R (x - x_sol), R^T R = A^T A + eps 1) and solved by
-    scipy SLSQP with analytic gradients. Returns (solution, indices of links moved); the
-    solution is unchanged when it is consistent already."""
-    from scipy.optimize import minimize
+    Minimises |R (x - x_sol)|^2 with R^T R = A^T A + eps 1, in the scaled coordinates
+    x = theta / scale (A: the weighted, scaled equations of the swings), so that the
+    combinations the swings determine stay where they put them and the directions no swing
+    determines move only as far as consistency needs. Each inconsistent link is
+    parametrised so that it cannot be anything but consistent: the log-Cholesky factor L of
+    its pseudo-inertia, J = L L^T + CONSISTENCY_MARGIN J_prior (mass > 0, inertia positive
+    definite with the triangle inequality, for any L), and Dv, Cr, Ia = s^2 >= 0; scipy
+    least_squares (trf) with the analytic Jacobian. The other links are not touched.
+    Returns (solution, indices of links moved); the solution is unchanged when it is
+    consistent already."""
+    from scipy.optimize import least_squares
     J0 = [pseudo_inertia(sol.prior[NP * i:NP * (i + 1)]) for i in range(arm.n)]
     bad = inconsistent_links(arm, sol.theta, J0)
     if not bad:
@@ -363,56 +362,62 @@ def make_consistent(arm, rows, sol: Solution, eps=1e-4) -> tuple[Solution, list]
     S = sol.scale
     P = len(S)
     A = (np.array([r.phi / r.sigma for r in rows]) * S) if rows else np.zeros((0, P))
-    # whitening: x = x_sol + Rinv u, |u|^2 = (x - x_sol)^T (A^T A + eps 1) (x - x_sol)
     _, sv, Vt = np.linalg.svd(A, full_matrices=True) if rows else (None, np.zeros(0), np.eye(P))
     lam = np.zeros(P)
     lam[:len(sv)] = sv ** 2
-    Rinv = Vt.T / np.sqrt(lam + eps)
+    R = np.sqrt(lam + eps)[:, None] * Vt        # R^T R = A^T A + eps 1
     xu = sol.theta / S
-    E = _pseudo_basis()
-    W = []
-    for i in range(arm.n):
-        w, V = np.linalg.eigh(J0[i])
-        W.append((V / np.sqrt(w)) @ V.T)   # J0^-1/2
-    cons = []
-    for i in range(arm.n):
-        b = NP * i
-        Ei = np.array([W[i] @ E[k] @ W[i] for k in range(10)])
+    tril = np.tril_indices(4)
+    diag_pos = [k for k, (r_, c_) in enumerate(zip(*tril)) if r_ == c_]
+    E = _pseudo_basis().reshape(10, 16)          # J = theta_10 . E
+    Einv = np.linalg.pinv(E)                     # theta_10 = vec(J) . Einv
 
-        def g(u, b=b, Ei=Ei):
-            th = (xu + Rinv @ u) * S
-            M = np.tensordot(th[b:b + 10], Ei, 1)
-            return np.array([np.linalg.eigvalsh(M)[0] - CONSISTENCY_MARGIN])
+    def unpack(phi):
+        th = sol.theta.copy()
+        dth = np.zeros((P, len(phi)))
+        for n, i in enumerate(bad):
+            p = phi[13 * n:13 * (n + 1)]
+            b = NP * i
+            L = np.zeros((4, 4))
+            L[tril] = p[:10]
+            dl = np.diag(L).copy()
+            L[np.diag_indices(4)] = np.exp(dl)
+            J = L @ L.T + CONSISTENCY_MARGIN * J0[i]
+            th[b:b + 10] = J.reshape(16) @ Einv
+            for k, (r_, c_) in enumerate(zip(*tril)):
+                Ek = np.zeros((4, 4))
+                Ek[r_, c_] = L[r_, c_] if r_ == c_ else 1.0     # d L / d p_k
+                dJ = Ek @ L.T + L @ Ek.T
+                dth[b:b + 10, 13 * n + k] = dJ.reshape(16) @ Einv
+            th[b + 10:b + 13] = p[10:13] ** 2
+            for m in range(3):
+                dth[b + 10 + m, 13 * n + 10 + m] = 2 * p[10 + m]
+        return th, dth
 
-        def dg(u, b=b, Ei=Ei):
-            th = (xu + Rinv @ u) * S
-            M = np.tensordot(th[b:b + 10], Ei, 1)
-            w, V = np.linalg.eigh(M)
-            v = V[:, 0]
-            grad_th = np.zeros(P)
-            grad_th[b:b + 10] = [v @ Ei[k] @ v for k in range(10)]
-            return ((grad_th * S) @ Rinv)[None, :]
-        cons.append({"type": "ineq", "fun": g, "jac": dg})
-        for off in (10, 11, 12):
-            k = b + off
-            cons.append({"type": "ineq", "fun": lambda u, k=k: np.array([xu[k] + Rinv[k] @ u]),
-                         "jac": lambda u, k=k: Rinv[k][None, :]})
-    res = minimize(lambda u: float(u @ u), np.zeros(P), jac=lambda u: 2 * u, method="SLSQP",
-                   constraints=cons, options={"maxiter": 500, "ftol": 1e-14})
-    theta = (xu + Rinv @ res.x) * S
-    # exact feasibility: a last tiny step along the margin if SLSQP stopped a hair outside
-    for i in range(arm.n):
-        b = NP * i
-        theta[b + 10:b + 13] = np.maximum(theta[b + 10:b + 13], 0.0)
-        M = W[i] @ pseudo_inertia(theta[b:b + NP]) @ W[i]
-        lo = np.linalg.eigvalsh(M)[0]
-        if lo < CONSISTENCY_MARGIN:
-            # blend toward the prior, which satisfies the constraint with room to spare
-            for t in np.linspace(0.0, 1.0, 101)[1:]:
-                th = (1 - t) * theta[b:b + NP] + t * sol.prior[b:b + NP]
-                if np.linalg.eigvalsh(W[i] @ pseudo_inertia(th) @ W[i])[0] >= CONSISTENCY_MARGIN:
-                    theta[b:b + 10] = th[:10]
-                    break
+    def pack():
+        phi = np.zeros(13 * len(bad))
+        for n, i in enumerate(bad):
+            b = NP * i
+            J = pseudo_inertia(sol.theta[b:b + NP]) - CONSISTENCY_MARGIN * J0[i]
+            w, V = np.linalg.eigh(0.5 * (J + J.T))
+            J = (V * np.maximum(w, 1e-6 * max(w[-1], 1e-300))) @ V.T
+            L = np.linalg.cholesky(J)
+            L[np.diag_indices(4)] = np.log(np.diag(L))
+            phi[13 * n:13 * n + 10] = L[tril]
+            phi[13 * n + 10:13 * n + 13] = np.sqrt(np.maximum(sol.theta[b + 10:b + 13], 0.0))
+        return phi
+
+    def fun(phi):
+        th, _ = unpack(phi)
+        return R @ (th / S - xu)
+
+    def jac(phi):
+        _, dth = unpack(phi)
+        return R @ (dth / S[:, None])
+    res = least_squares(fun, pack(), jac=jac, method="trf", xtol=1e-15, ftol=1e-15,
+                        gtol=1e-15, max_nfev=500)
+    theta, _ = unpack(res.x)
+    del diag_pos
     moved = [i for i in range(arm.n)
              if np.any(np.abs(theta[NP * i:NP * (i + 1)] - sol.theta[NP * i:NP * (i + 1)])
                        > 1e-9 * S[NP * i:NP * (i + 1)])]
@@ -421,7 +426,7 @@ def make_consistent(arm, rows, sol: Solution, eps=1e-4) -> tuple[Solution, list]
     dx = theta / S - xu
     out.consistency = {"links": [arm.joints[i].name for i in bad],
                        "moved": [arm.joints[i].name for i in moved],
-                       "data_chi2": float(np.sum((A @ dx) ** 2)), "converged": bool(res.success)}
+                       "data_chi2": float(np.sum((A @ dx) ** 2)), "nfev": int(res.nfev)}
     return out, moved
 
 
