@@ -59,18 +59,80 @@ def test_round_trip_loads_and_matches_truth(identified):
     assert len(list((identified[2] / "plots").glob("*.png"))) == 9
 
 
+def _rot(axis, q):
+    """Rodrigues' rotation about a unit axis (written here, independent of the package)."""
+    x, y, z = axis
+    K = np.array([[0, -z, y], [z, 0, -x], [-y, x, 0]], float)
+    return np.eye(3) + math.sin(q) * K + (1 - math.cos(q)) * K @ K
+
+
+def textbook_ieff(arm, joint, q, added=None):
+    """Inertia about joint `joint`'s axis at the joint angles q, by the parallel-axis
+    theorem: sum over the links beyond it of u^T R Ic R^T u + m |r_perp|^2, plus the
+    joint's rotor inertia. `added` = (link index, mass, position in its frame): a point
+    mass. Kinematics from the arm file's origins and axes (origin_rpy must be zero)."""
+    R, p, frames = np.eye(3), np.zeros(3), []
+    for j, qj in zip(arm.joints, q):
+        assert tuple(j.origin_rpy) == (0.0, 0.0, 0.0)
+        p = p + R @ np.asarray(j.origin_xyz, float)
+        u = R @ np.asarray(j.axis, float)
+        R = R @ _rot(j.axis, qj)
+        frames.append((R.copy(), p.copy(), u))
+    _, o, u = frames[joint]
+    total = arm.joints[joint].rotor_inertia
+    for i in range(joint, arm.n):
+        Ri, oi, _ = frames[i]
+        lk = arm.joints[i].link
+        ixx, iyy, izz, ixy, ixz, iyz = lk.inertia
+        Ic = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+        r = oi + Ri @ np.asarray(lk.com, float) - o
+        total += u @ Ri @ Ic @ Ri.T @ u + lk.mass * (r @ r - (r @ u) ** 2)
+        if added and added[0] == i:
+            r = oi + Ri @ np.asarray(added[2], float) - o
+            total += added[1] * (r @ r - (r @ u) ** 2)
+    return float(total)
+
+
 def test_per_swing_absolute_inertia(identified):
+    """Per-swing absolute Ieff against the truth arm by the textbook parallel-axis formula
+    (not the package's own pendulum_constants, which made truth_swings.toml)."""
     _, stdout, _ = identified
-    truth = tomllib.loads((EX / "truth_swings.toml").read_text())
+    truth = load_arm(EX / "truth_arm.toml")
+    camp = tomllib.loads((EX / "campaign.toml").read_text())
+    names = [j.name for j in truth.joints]
+    from derive.identification.synthetic_logs import example_specs
+    specs = {n: sp for n, sp, _ in example_specs()}
     lines = [ln for ln in stdout.splitlines() if "Ieff " in ln]
     seen = 0
     for ln in lines:
         name = ln.split()[0]
+        entry = next(e for e in camp["log"] if e["name"] == name)
+        q = [entry["locked"].get(n, 0.0) for n in names]
+        am = specs[name].added_mass            # the generator's true mass, not the manifest's
+        added = (names.index(am["link"]), am["mass"], am["position"]) if am else None
+        It = textbook_ieff(truth, names.index(entry["joint"]), q, added)
         I = float(ln.split("Ieff ")[1].split()[0])
-        assert I == pytest.approx(truth[name]["Ieff"], rel=0.02), ln
+        assert I == pytest.approx(It, rel=0.02), ln
         seen += 1
     assert seen >= 7
     assert "shoulder_e90       no scale" in stdout
+
+
+def test_textbook_ieff_agrees_with_truth_swings():
+    """The generator's truth_swings.toml Ieff (pendulum_constants) against the textbook
+    formula: an independent check of the identification model's Ieff."""
+    truth = load_arm(EX / "truth_arm.toml")
+    tsw = tomllib.loads((EX / "truth_swings.toml").read_text())
+    camp = tomllib.loads((EX / "campaign.toml").read_text())
+    names = [j.name for j in truth.joints]
+    from derive.identification.synthetic_logs import example_specs
+    specs = {n: sp for n, sp, _ in example_specs()}
+    for e in camp["log"]:
+        am = specs[e["name"]].added_mass
+        added = (names.index(am["link"]), am["mass"], am["position"]) if am else None
+        q = [e["locked"].get(n, 0.0) for n in names]
+        It = textbook_ieff(truth, names.index(e["joint"]), q, added)
+        assert tsw[e["name"]]["Ieff"] == pytest.approx(It, rel=1e-12), e["name"]
 
 
 def test_rank_analysis_elbow_only(identified):
