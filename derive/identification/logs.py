@@ -254,6 +254,7 @@ def load_log(arm: Arm, path: Path, man: dict | None = None, man_src: str = "mani
 
 
 def _load_log(arm, path, man, man_src, own):
+    """Metadata, columns and data checks in turn; every problem is reported together."""
     n0 = len(own)
     src = str(path)
     head, cols, data, probs = read_csv(path)
@@ -262,19 +263,52 @@ def _load_log(arm, path, man, man_src, own):
     for k in meta:
         if k not in META_KEYS:
             own.append(f"{src}: unknown metadata key {k!r} (allowed: {', '.join(META_KEYS)})")
+    joint, jn = _meta_joint(arm, meta, src, own)
+    kind = meta.get("kind", "free")
+    if kind not in KINDS:
+        own.append(f"{src}: kind: must be one of {', '.join(KINDS)}, got {_short(kind)}")
+    locked = _meta_locked(arm, meta, joint, jn, src, own)
+    tcol, acol, units, cpr, lsb = _meta_columns(meta, cols, src, own)
+    direction, zero, skip = _meta_encoder(meta, src, own)
+    has_g = joint_has_gravity(arm, joint, locked) if joint is not None else True
+    scale = _check_scale(src, meta.get("scale"), kind, has_g, own)
+    if kind == "coast_down" and has_g and joint is not None:
+        own.append(f"{src}: metadata contradicts itself: kind = 'coast_down' needs a joint "
+                   f"without gravity moment, but {jn!r} swings against gravity")
+    if tcol is None or acol is None or (units == "counts" and lsb is None):
+        return None
+    meta_bad = len(own) > n0
+    # data checks (reported together with any metadata problems)
+    t, raw = data[:, cols.index(tcol)], data[:, cols.index(acol)]
+    if not _check_samples(t, raw, meta, src, own):
+        return None
+    q = _angle(t, raw, units, direction, zero, lsb, cpr, src, own)
+    if len(own) > n0 or meta_bad:
+        return None
+    name = meta.get("name", path.stem)
+    return SwingLog(name=str(name), path=path, joint=joint, joint_name=jn, kind=kind,
+                    locked=locked, t=t, q=q, lsb=lsb, skip=float(skip),
+                    scale=scale, has_gravity=has_g,
+                    sha256=hashlib.sha256(path.read_bytes()).hexdigest(), meta=meta, units=units)
+
+
+def _meta_joint(arm, meta, src, own):
+    """(index, name) of the swinging joint, (None, name) when it is missing or unknown."""
     names = [j.name for j in arm.joints]
     jn = meta.get("joint")
-    joint = None
     if jn is None:
         own.append(f"{src}: metadata: missing 'joint' (one of {', '.join(names)})")
     elif jn not in names:
         own.append(f"{src}: joint: {_short(jn)} is not a joint of arm {arm.name!r} "
                    f"({', '.join(names)})")
     else:
-        joint = names.index(jn)
-    kind = meta.get("kind", "free")
-    if kind not in KINDS:
-        own.append(f"{src}: kind: must be one of {', '.join(KINDS)}, got {_short(kind)}")
+        return names.index(jn), jn
+    return None, jn
+
+
+def _meta_locked(arm, meta, joint, jn, src, own) -> dict:
+    """{joint index: angle rad} of every other joint, from `locked`."""
+    names = [j.name for j in arm.joints]
     locked = {}
     lk = meta.get("locked", {})
     if not isinstance(lk, dict):
@@ -295,7 +329,11 @@ def _load_log(arm, path, man, man_src, own):
         if missing:
             own.append(f"{src}: locked: missing angle for {', '.join(missing)} (every other "
                        "joint's locked angle is needed)")
-    # columns and units
+    return locked
+
+
+def _meta_columns(meta, cols, src, own):
+    """(time column, angle column, units, counts_per_rev, LSB rad or None)."""
     tcol = next((c for c in ("t", "time", "t_s") if c in cols), None)
     qcol = next((c for c in ("q", "q_rad", "angle") if c in cols), None)
     ccol = "counts" if "counts" in cols else None
@@ -316,20 +354,20 @@ def _load_log(arm, path, man, man_src, own):
                    f"column{what}; found columns: {', '.join(cols)}")
     cpr = meta.get("counts_per_rev")
     lsb = None
-    if units == "counts":
-        if cpr is None:
-            own.append(f"{src}: counts_per_rev: missing (needed to convert counts to rad)")
-        elif not _counts_ok(cpr):
-            own.append(f"{src}: counts_per_rev: must be an integer > 1 and <= 2^53, got "
-                       f"{_short(cpr)}")
-        else:
-            lsb = 2 * math.pi / cpr
+    if units == "counts" and cpr is None:
+        own.append(f"{src}: counts_per_rev: missing (needed to convert counts to rad)")
     elif cpr is not None:
         if not _counts_ok(cpr):
             own.append(f"{src}: counts_per_rev: must be an integer > 1 and <= 2^53, got "
                        f"{_short(cpr)}")
         else:
-            lsb = 2 * math.pi / cpr   # rad logs from an encoder: quantum known
+            lsb = 2 * math.pi / cpr   # (a rad log from an encoder: its quantum is known)
+    acol = qcol if units == "rad" else (ccol if units == "counts" else None)
+    return tcol, acol, units, cpr, lsb
+
+
+def _meta_encoder(meta, src, own):
+    """(direction, zero_counts, skip s), each checked."""
     direction = meta.get("direction", 1)
     if direction not in (1, -1):
         own.append(f"{src}: direction: must be 1 or -1, got {_short(direction)}")
@@ -339,32 +377,26 @@ def _load_log(arm, path, man, man_src, own):
     skip = meta.get("skip", 0.1)
     if not _num(skip) or skip < 0:
         own.append(f"{src}: skip: must be a number of seconds >= 0, got {_short(skip)}")
-    has_g = joint_has_gravity(arm, joint, locked) if joint is not None else True
-    scale = _check_scale(src, meta.get("scale"), kind, has_g, own)
-    if kind == "coast_down" and has_g and joint is not None:
-        own.append(f"{src}: metadata contradicts itself: kind = 'coast_down' needs a joint "
-                   f"without gravity moment, but {jn!r} swings against gravity")
-    acol = qcol if units == "rad" else (ccol if units == "counts" else None)
-    if tcol is None or acol is None or (units == "counts" and lsb is None):
-        return None
-    meta_bad = len(own) > n0
-    # data checks (reported together with any metadata problems)
-    ti, ai = cols.index(tcol), cols.index(acol)
-    t, raw = data[:, ti], data[:, ai]
+    return direction, zero, skip
+
+
+def _check_samples(t, raw, meta, src, own) -> bool:
+    """Enough finite samples at strictly increasing times (and the stated sample_rate);
+    False when the data cannot be used at all."""
     if len(t) < 10:
         own.append(f"{src}: only {len(t)} samples")
-        return None
+        return False
     bad = np.where(~np.isfinite(t) | ~np.isfinite(raw))[0]
     if bad.size:
         own.append(f"{src}: NaN or infinite value in {bad.size} row(s), first at data row "
                    f"{bad[0] + 1} (t = {float(t[bad[0]])!r})")
-        return None
+        return False
     dt = np.diff(t)
     nm = np.where(dt <= 0)[0]
     if nm.size:
         own.append(f"{src}: time is not strictly increasing: t goes from {t[nm[0]]:g} to "
                    f"{t[nm[0] + 1]:g} s at data row {nm[0] + 2} ({nm.size} such steps)")
-        return None
+        return False
     sr = meta.get("sample_rate")
     if sr is not None:
         if not _num(sr) or sr <= 0:
@@ -372,10 +404,17 @@ def _load_log(arm, path, man, man_src, own):
         elif abs(float(np.median(dt)) * sr - 1) > 0.01 * float(np.median(dt)) * sr:
             own.append(f"{src}: metadata contradicts itself: sample_rate = {sr} Hz but the "
                        f"time column has {1.0 / np.median(dt):.6g} Hz")
+    return True
+
+
+def _angle(t, raw, units, direction, zero, lsb, cpr, src, own):
+    """The joint angle (rad) from the raw column; a wrapping or clipped (saturated)
+    encoder is reported."""
     if units == "counts":
         if np.any(raw != np.round(raw)):
             own.append(f"{src}: counts column holds non-integer values")
-        q = (direction if direction in (1, -1) else 1) * (raw - (zero if _num(zero) else 0) + 0.5) * lsb
+        q = (direction if direction in (1, -1) else 1) * (raw - (zero if _num(zero) else 0)
+                                                          + 0.5) * lsb
         jumps = np.where(np.abs(np.diff(raw)) > cpr / 2)[0]
         if jumps.size:
             k = jumps[0]
@@ -395,13 +434,7 @@ def _load_log(arm, path, man, man_src, own):
             own.append(f"{src}: saturated log: the angle is clipped at {clip[0]:.6g} rad "
                        f"({clip[1]} separate flat stretches at the {clip[2]}); the encoder "
                        "or counter saturates")
-    if len(own) > n0 or meta_bad:
-        return None
-    name = meta.get("name", path.stem)
-    return SwingLog(name=str(name), path=path, joint=joint, joint_name=jn, kind=kind,
-                    locked=locked, t=t, q=q, lsb=lsb, skip=float(skip),
-                    scale=scale, has_gravity=has_g,
-                    sha256=hashlib.sha256(path.read_bytes()).hexdigest(), meta=meta, units=units)
+    return q
 
 
 def _clipped(q):
