@@ -63,7 +63,8 @@ def run_campaign(tmp, cpr, case, seed, boot=0, jobs=2):
         return recs, info
     doc = tomllib.loads(out.read_text())
     prov = doc["provenance"]
-    info["fit_seconds"] = []
+    info["fit_seconds"] = [ent["fit_seconds"] for ent in prov["log"]]
+    info["adjusted"] = bool(prov.get("adjusted_for_consistency"))
     for ent in prov["log"]:
         tr = truths[ent["name"]]
         for k in ("a", "d", "c", "k"):
@@ -111,6 +112,45 @@ def table(rows, title):
     return L + [""]
 
 
+def targets(per_case, infos):
+    """The issue's targets table: standard friction against soft friction (creep)."""
+    groups = {"standard friction": "standard", "soft friction (creep)": "creep"}
+    L = ["### Issue 13 targets (4096 and 65536 counts/rev pooled)", "",
+         "| quantity | standard friction | soft friction (creep) |", "| --- | --- | --- |"]
+    cells = {}
+    for label, case in groups.items():
+        rows = {}
+        for (cpr, c), r in per_case.items():
+            if c != case:
+                continue
+            for q, (mx, md, cov, n) in r.items():
+                a = rows.setdefault(q, [0.0, 0.0, 0])
+                a[0] = max(a[0], mx)
+                a[1] += cov * n
+                a[2] += n
+        cells[label] = rows
+    def fmt(rows, qs):
+        return ", ".join(f"{100 * rows[q][0]:.2g} %" for q in qs if q in rows)
+    per = ["per-swing G/I", "per-swing Dv/I", "per-swing Cr/I"]
+    ab = ["arm file Ieff", "arm file Dv", "arm file Cr"]
+    L.append("| max per-swing error G/I, Dv/I, Cr/I | "
+             + " | ".join(fmt(cells[g], per) for g in groups) + " |")
+    L.append("| max absolute error Ieff, Dv, Cr (arm file) | "
+             + " | ".join(fmt(cells[g], ab) for g in groups) + " |")
+    def cov(rows):
+        k = sum(v[1] for v in rows.values())
+        n = sum(v[2] for v in rows.values())
+        return f"{100 * k / max(n, 1):.0f} % of {n}"
+    L.append("| truth within the stated 2 sigma (all quantities) | "
+             + " | ".join(cov(cells[g]) for g in groups) + " |")
+    w = {g: [i[3] for i in infos if i[1] == c] for g, c in groups.items()}
+    L.append("| arm file written | " + " | ".join(
+        f"{sum(x['written'] for x in w[g])} of {len(w[g])}"
+        + (f" ({sum(bool(x['warnings']) for x in w[g])} with warnings)" if w[g] else "")
+        for g in groups) + " |")
+    return L + [""]
+
+
 def main_bench(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=4)
@@ -145,6 +185,11 @@ def main_bench(argv=None):
          "stated 2 sigma.", "",
          f"Arm file written: {written} of {n} campaigns. Campaign wall time (fit + solve + "
          f"write, 2 processes): median {np.median(walls):.2f} s, max {max(walls):.2f} s.", ""]
+    fit_s = [x for i in infos for x in i[3].get("fit_seconds", [])]
+    L += [f"Per-log fit time (one process of two busy): median {np.median(fit_s):.2f} s, "
+          f"max {max(fit_s):.2f} s over {len(fit_s)} logs. Campaigns in which the consistent "
+          f"solve had to move a link: {sum(i[3].get('adjusted', False) for i in infos)}.", ""]
+    L += targets(per_case, infos)
     L += table(summarise(allrecs), f"All cases ({n} campaigns)")
     for (cpr, case), rows in per_case.items():
         L += table(rows, f"{case}, {cpr} counts/rev ({a.seeds} campaigns)")

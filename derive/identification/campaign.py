@@ -255,6 +255,24 @@ def param_scale(arm, theta0):
     return s
 
 
+def weighted_system(rows, S):
+    """(A, b) of the equations whitened by their full covariance: each row's own sigma plus
+    the shared measurements (an added mass and its position enter all rows of its log:
+    C_b = diag(sigma^2) + sum_n s_n s_n^T, s_n = the change of b at +1 sigma of n);
+    A = L^-1 Phi diag(S), b = L^-1 b with C_b = L L^T (generalised least squares)."""
+    Phi = np.array([r.phi for r in rows]) * S
+    bb = np.array([r.b for r in rows])
+    sig = np.array([r.sigma for r in rows])
+    keys = sorted({k for r in rows for k in r.sens})
+    if not keys:
+        return Phi / sig[:, None], bb / sig
+    from scipy.linalg import cholesky, solve_triangular
+    Sn = np.array([[r.sens.get(k, 0.0) for k in keys] for r in rows])
+    C = np.diag(sig ** 2) + Sn @ Sn.T
+    L = cholesky(C, lower=True)
+    return solve_triangular(L, Phi, lower=True), solve_triangular(L, bb, lower=True)
+
+
 def solve(arm, rows, theta0) -> Solution:
     S = param_scale(arm, theta0)
     names = param_names(arm)
@@ -262,8 +280,7 @@ def solve(arm, rows, theta0) -> Solution:
     if not rows:
         return Solution(theta0.copy(), np.zeros((P, P)), theta0, S, ["prior"] * P,
                         np.full(P, np.nan), 0, 0, names, np.zeros(0), np.zeros((P, 0)))
-    A = np.array([r.phi / r.sigma for r in rows]) * S
-    b = np.array([r.b / r.sigma for r in rows])
+    A, b = weighted_system(rows, S)
     U, sv, Vt = np.linalg.svd(A, full_matrices=False)
     r = int(np.sum(sv > 1.0 / DETERMINED_STD))
     Ur, sr, Vr = U[:, :r], sv[:r], Vt[:r].T
@@ -271,11 +288,6 @@ def solve(arm, rows, theta0) -> Solution:
     dx = Vr @ ((Ur.T @ (b - A @ x0)) / sr)
     theta = (x0 + dx) * S
     Cx = (Vr / sr ** 2) @ Vr.T
-    # shared measurements (an added mass and its position): their effect on the solution
-    for key in sorted({k for r_ in rows for k in r_.sens}):
-        db = np.array([r_.sens.get(key, 0.0) / r_.sigma for r_ in rows])
-        dxn = Vr @ ((Ur.T @ db) / sr)
-        Cx = Cx + np.outer(dxn, dxn)
     cov = Cx * np.outer(S, S)
     status, sig = [], np.full(P, np.nan)
     for k in range(P):
@@ -361,7 +373,7 @@ def make_consistent(arm, rows, sol: Solution, eps=1e-4) -> tuple[Solution, list]
         return sol, []
     S = sol.scale
     P = len(S)
-    A = (np.array([r.phi / r.sigma for r in rows]) * S) if rows else np.zeros((0, P))
+    A = weighted_system(rows, S)[0] if rows else np.zeros((0, P))
     _, sv, Vt = np.linalg.svd(A, full_matrices=True) if rows else (None, np.zeros(0), np.eye(P))
     lam = np.zeros(P)
     lam[:len(sv)] = sv ** 2
@@ -414,8 +426,8 @@ def make_consistent(arm, rows, sol: Solution, eps=1e-4) -> tuple[Solution, list]
     def jac(phi):
         _, dth = unpack(phi)
         return R @ (dth / S[:, None])
-    res = least_squares(fun, pack(), jac=jac, method="trf", xtol=1e-15, ftol=1e-15,
-                        gtol=1e-15, max_nfev=500)
+    res = least_squares(fun, pack(), jac=jac, method="trf", xtol=1e-12, ftol=1e-12,
+                        gtol=1e-12, max_nfev=300)
     theta, _ = unpack(res.x)
     del diag_pos
     moved = [i for i in range(arm.n)

@@ -56,7 +56,7 @@ def savgol_filter(x, window, order, deriv=0, delta=1.0):
 
 
 ALL = ("a", "k", "d", "c", "qe", "qs", "q0", "v0")
-STEPS_PER_CYCLE = 80
+STEPS_PER_CYCLE = 64
 MIN_EXTREMA = 3               # half-cycle extrema (incl. the held release) for a fit
 MAX_REL_SIGMA_STIFFNESS = 0.05   # an informative fit: sigma(G/I or K/I) / value below this,
 MAX_REL_SIGMA_DAMPING = 0.5      # ... and Dv/I or Cr/I determined to this
@@ -331,7 +331,7 @@ def _local_state(t, q, i, width):
 
 
 SPLIT_TIE = 0.02
-# relative 1-sigma floor of a (and k): the RK4 frequency error 2 (w h)^4 / 120 (6e-7 at 80
+# relative 1-sigma floor of a (and k): the RK4 frequency error 2 (w h)^4 / 120 (1.5e-6 at 64
 # steps per period) plus the cubic-Hermite output, 1.5e-6 in all (the coverage bench)
 INTEGRATOR_REL = max(2 * (2 * math.pi / STEPS_PER_CYCLE) ** 4 / 120, 1.5e-6)
 
