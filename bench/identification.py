@@ -83,7 +83,7 @@ def fmt_case(res, bounds):
     bl = [f"{k}: bound {b}% -> {sum(e <= b for e in errs['fit'][k])}/{n} within"
           for k, b in zip("adc", bounds) if b]
     L += ["", "Issue bound (output-error fit): " + "; ".join(bl) + ".",
-          "True value within 2 sigma (covariance): " +
+          "True value within the stated 2 sigma (residual correlation, mismatch, integrator): " +
           ", ".join(f"{k} {within[k]}/{n}" for k in "adc") + ".",
           f"Fit time per log (incl. 200-replicate bootstrap): median {np.median(times):.2f} s, "
           f"max {np.max(times):.2f} s (fit alone: median {np.median(fits_only):.2f} s).", ""]
