@@ -337,12 +337,10 @@ def op_counts(module_dir: Path, module: str) -> dict:
 
 
 def generated_up_to_date(arm_path: Path, module_dir: Path) -> bool | None:
+    """Whether the committed files equal a fresh regeneration (what `derive --check` does)."""
     try:
-        from derive.armfile import load_arm
-        from derive.generate import input_fingerprint, options
-        fp = input_fingerprint(load_arm(arm_path), options(False))
-        man = json.loads((module_dir / "manifest.json").read_text())
-        return man.get("fingerprint") == fp
+        from derive.generate import compare, generate
+        return not compare(generate(arm_path, module_dir.parent, write=False))
     except Exception:  # noqa: BLE001 - informative only
         return None
 

@@ -5,9 +5,11 @@ compiles warning-free, the Python compiles), and only then replaces
 generated/<module>/ atomically (one rename, or one renameat2 exchange; see
 write_atomically), so a failed run never leaves half-regenerated code. Free text
 (the description, the arm file's path) is escaped for each file it lands in
-(backends/escape.py). A manifest.json records the fingerprint of the inputs (arm file bytes,
-options, generator version and the generator's own sources and templates);
-when it matches, nothing is redone (acados-style).
+(backends/escape.py). manifest.json is the machine-readable interface (functions, ports,
+sizes, units, op counts, file hashes). A `.fingerprint` stamp beside it records the
+inputs (arm file bytes, options, generator version, the generator's own sources and
+templates); when it matches and no file changed, nothing is redone (acados-style).
+`--check` compares the artefacts themselves, never the stamp.
 """
 from __future__ import annotations
 
@@ -102,13 +104,20 @@ def input_fingerprint(arm: Arm, opts: dict) -> str:
     return h.hexdigest()
 
 
+#: The stamp file that records the input fingerprint of a generated folder. It only
+#: decides whether `derive` may skip regeneration; it is not committed and `--check` ignores
+#: it (a docstring edit in a generator source changes the fingerprint, not the artefacts).
+STAMP = ".fingerprint"
+
+
 def up_to_date(out_dir: Path, fingerprint: str) -> bool:
-    man = out_dir / "manifest.json"
+    """True when out_dir was generated from these inputs and no file has changed since."""
     try:
-        data = json.loads(man.read_text())
+        stamp = (out_dir / STAMP).read_text().strip()
+        data = json.loads((out_dir / "manifest.json").read_text())
     except (OSError, ValueError):
         return False
-    if data.get("fingerprint") != fingerprint:
+    if stamp != fingerprint:
         return False
     for name, digest in data.get("files", {}).items():
         try:
@@ -236,8 +245,8 @@ def build_programs(arm: Arm, symbolic: bool, formulation: str, timings: dict,
 
 def render(arm: Arm, arm_file: str, symbolic: bool, timings: dict,
            c_route: str = "printer", formulation: str = "auto", progress=None,
-           notes: list | None = None) -> tuple[dict, dict]:
-    """Derive and render all files in memory. Returns (files, op counts)."""
+           notes: list | None = None) -> tuple[dict, dict, dict]:
+    """Derive and render all files in memory. Returns (files, op counts, interface)."""
     import jinja2
 
     from .backends.c import CBackend
@@ -291,7 +300,7 @@ def render(arm: Arm, arm_file: str, symbolic: bool, timings: dict,
                         "ops": {p.fn.name: p.n_ops for p in progs}})
     timings["codegen"] = time.perf_counter() - t
     ops = {p.fn.name: p.n_ops for p in progs}
-    return files, ops
+    return files, ops, interface(progs)
 
 
 def check_files(files: dict, module: str, timings: dict) -> None:
@@ -310,13 +319,54 @@ def check_files(files: dict, module: str, timings: dict) -> None:
                     raise RuntimeError(f"generated {src} does not compile cleanly:\n{r.stderr}")
 
 
-def manifest_text(arm: Arm, arm_file: str, module: str, opts: dict, fingerprint: str,
-                  files: dict, ops: dict) -> str:
+#: SI unit of each port, by port name (task-space ports: per space, see _port_unit)
+PORT_UNITS = {"q": "rad", "qd": "rad/s", "qdd": "rad/s^2", "tau": "N*m", "I": "kg*m^2",
+              "c": "N*m", "g": "N*m", "f": "N*m", "C": "N*m", "E": "J", "p": "SI (per entry)",
+              "status": "1", "J": "task unit/rad", "Jdot": "task unit/(rad*s)"}
+_TASK_UNITS = {"cartesian": ("m", "m", "m"), "cylindrical": ("m", "rad", "m")}
+_TASK_PORTS = {"X": "{}", "X0": "{}", "L": "{}", "Xd0": "{}/s", "Xdd0": "{}/s^2",
+               "a": "{}/s^2", "Fe": "N", "M": "kg", "B": "N*s/m", "K": "N/m"}
+
+
+def _port_unit(name: str, space: str | None) -> str:
+    """The unit of a port; task-space ports list one unit per component (cylindrical
+    coordinates are r [m], phi [rad], z [m]; gains in rad-based units for phi)."""
+    if name in PORT_UNITS:
+        return PORT_UNITS[name]
+    if space in _TASK_UNITS and name in _TASK_PORTS:
+        fmt = _TASK_PORTS[name]
+        return ", ".join(fmt.format(u) for u in _TASK_UNITS[space]) if "{}" in fmt else fmt
+    return ""
+
+
+def interface(progs) -> dict:
+    """The machine-readable interface of the generated functions: for each function its
+    ports (name, size, unit, meaning) in call order, op count and formulation. Matrices are
+    row-major; all values SI."""
+    out = {}
+    for p in progs:
+        fn = p.fn
+        space = next((s for s in _TASK_UNITS if fn.name.endswith("_" + s)), None)
+        ports = lambda ps: [{"name": x.name, "size": x.size, "unit": _port_unit(x.name, space),
+                             "doc": x.doc} for x in ps]
+        out[fn.name] = {"doc": fn.doc, "inputs": ports(fn.inputs), "outputs": ports(fn.outputs),
+                        "ops": p.n_ops, "formulation": getattr(p, "formulation", None),
+                        "space": space}
+    return out
+
+
+def manifest_text(arm: Arm, arm_file: str, module: str, opts: dict, files: dict, ops: dict,
+                  functions: dict | None = None) -> str:
+    """manifest.json: what was generated, from which inputs, and the interface (read by the
+    tests, the bench and the C-step binding instead of parsing generated text). The source
+    fingerprint is not in it (see STAMP), so it changes only when an artefact changes."""
     data = {
         "generator": GENERATOR_NAME, "version": GENERATOR_VERSION, "module": module,
         "arm": arm.name, "arm_file": arm_file, "arm_sha256": arm.sha256,
-        "options": opts,
-        "fingerprint": fingerprint,
+        "options": opts, "n_joints": arm.n, "task_spaces": list(arm.task_spaces),
+        "joints": [{"name": j.name, "torque_limit": j.torque_limit,
+                    "encoder_counts_per_rev": j.encoder_counts_per_rev} for j in arm.joints],
+        "functions": functions or {},
         "ops": ops, "files": {k: hashlib.sha256(v.encode()).hexdigest()
                               for k, v in sorted(files.items())},
     }
@@ -441,18 +491,17 @@ def generate(arm_path: str | Path, out_root: str | Path = ROOT / "generated",
     notes = list(arm.notes)
     from .backends.base import NonFiniteConstant
     try:
-        files, ops = render(arm, arm_file, symbolic, timings, c_route, formulation, progress,
-                            notes)
+        files, ops, functions = render(arm, arm_file, symbolic, timings, c_route, formulation,
+                                       progress, notes)
     except (NonFiniteConstant, OverflowError, FloatingPointError) as e:
         raise ArmFileError([f"{arm.source}: the model's constants overflow double precision "
                             f"({e}); the arm file's values are far outside SI ranges"]) from None
     with _Stage("compile check", timings, progress):
         check_files(files, module, timings)
-    files["manifest.json"] = manifest_text(arm, arm_file, module, opts, fingerprint,
-                                           files, ops)
+    files["manifest.json"] = manifest_text(arm, arm_file, module, opts, files, ops, functions)
     if write:
         t = time.perf_counter()
-        write_atomically(out_dir, files)
+        write_atomically(out_dir, dict(files, **{STAMP: fingerprint + "\n"}))
         timings["write"] = time.perf_counter() - t
     missing = [j.name for j in arm.joints if not j.encoder_counts_per_rev]
     if symbolic:
@@ -467,7 +516,8 @@ def generate(arm_path: str | Path, out_root: str | Path = ROOT / "generated",
 def compare(result: Result) -> list[str]:
     """Differences between a fresh (unwritten) result and the files on disk."""
     diffs = []
-    on_disk = {p.name for p in result.out_dir.glob("*")} if result.out_dir.exists() else set()
+    on_disk = ({p.name for p in result.out_dir.glob("*") if not p.name.startswith(".")}
+               if result.out_dir.exists() else set())
     for name, text in sorted(result.files.items()):
         path = result.out_dir / name
         if not path.exists():

@@ -20,7 +20,9 @@ VARIANTS = ["tachi_dd3", "offset_dd3", "tachi_dd3_sym"]
 
 
 def tree_bytes(d: Path) -> dict:
-    return {p.name: p.read_bytes() for p in sorted(d.iterdir()) if p.is_file()}
+    """The artefacts of a generated folder (the .fingerprint stamp is not one)."""
+    return {p.name: p.read_bytes() for p in sorted(d.iterdir())
+            if p.is_file() and not p.name.startswith(".")}
 
 
 # ------------------------------------------------------------------ determinism
@@ -229,6 +231,46 @@ def test_check_fails_after_editing_a_copy(gen_python, tmp_path, edit):
     assert r.returncode == 1, (r.returncode, r.stderr)
     assert "check-generated:" in r.stderr and "Traceback" not in r.stderr
     assert tree_bytes(out / "tachi_dd3") == before, "--check must not write"
+
+
+def test_check_compares_artefacts_not_the_source_fingerprint(monkeypatch):
+    """A docstring edit in a generator source changes the fingerprint (so `derive` does
+    not skip) but no artefact: `--check` must still pass, and the manifest must not
+    carry the fingerprint."""
+    from derive import generate as gen
+    committed = ROOT / "generated" / "tachi_dd3"
+    assert "fingerprint" not in json.loads((committed / "manifest.json").read_text())
+    fresh = gen.generate(DEFAULT_ARM, ROOT / "generated", write=False)
+    assert gen.compare(fresh) == []
+    monkeypatch.setattr(gen, "generator_fingerprint", lambda: "a docstring was edited")
+    edited = gen.generate(DEFAULT_ARM, ROOT / "generated", write=False)
+    assert gen.compare(edited) == [], "a source-only change must not fail --check"
+    fp = gen.input_fingerprint(gen.load_arm(DEFAULT_ARM), gen.options(False))
+    assert not gen.up_to_date(committed, fp), "but it must not skip a regeneration"
+
+
+def test_manifest_is_the_machine_readable_interface(gen_builds):
+    """manifest.json lists every generated function with its ports in call order, their
+    sizes and units, and its op count; the generated Python's signatures agree."""
+    import ast
+    b = gen_builds.get("tachi_dd3")
+    man = json.loads((b.out_dir / "manifest.json").read_text())
+    tree = ast.parse((b.out_dir / f"{b.module}.py").read_text())
+    sigs = {f.name: [a.arg for a in f.args.args] for f in tree.body
+            if isinstance(f, ast.FunctionDef) and not f.name.startswith("_")}
+    assert set(man["functions"]) == set(sigs) == set(man["ops"])
+    for name, fn in man["functions"].items():
+        assert [p["name"] for p in fn["inputs"]] == sigs[name][:len(fn["inputs"])], name
+        assert fn["ops"] == man["ops"][name] and fn["formulation"] in ("closed", "recursive")
+        for p in fn["inputs"] + fn["outputs"]:
+            assert p["size"] >= 1 and p["unit"], (name, p)
+    eq8 = man["functions"]["impedance_torque_cylindrical"]
+    assert [p["unit"] for p in eq8["inputs"]][:4] == ["rad", "rad/s", "rad/s^2", "m, rad, m"]
+    assert eq8["outputs"] == [{"name": "tau", "size": 3, "unit": "N*m",
+                               "doc": eq8["outputs"][0]["doc"]}]
+    from derive.armfile import load_arm
+    assert man["n_joints"] == 3 and [j["torque_limit"] for j in man["joints"]] == \
+        [j.torque_limit for j in load_arm(b.arm_path).joints]
 
 
 def test_check_does_not_depend_on_the_cwd(gen_python, tmp_path):
