@@ -33,7 +33,8 @@ def _main(argv=None) -> int:
     ap.add_argument("--write-arm", default=None, metavar="OUT.toml",
                     help="write the fully resolved arm file (explicit geometry, inertia, "
                          "friction) and stop")
-    ap.add_argument("--out", default=None, help="output root (default: <repo>/generated)")
+    ap.add_argument("--out", default=None, help="output root (default: generated/ of the checkout, or ./generated "
+                         "when installed)")
     ap.add_argument("--symbolic-params", action="store_true",
                     help="keep inertial and friction parameters as a runtime vector p")
     ap.add_argument("--c-route", choices=("printer", "casadi"), default="printer",
@@ -53,8 +54,8 @@ def _main(argv=None) -> int:
     args = ap.parse_args(argv)
 
     from .armfile import ArmFileError, one_line
-    from .generate import ROOT, OverwriteError, compare, generate
-    out = args.out or (ROOT / "generated")
+    from .generate import OverwriteError, compare, default_out_root, generate
+    out = args.out or default_out_root()
     if args.write_arm:
         return _write_arm(args)
     try:

@@ -14,6 +14,7 @@ templates); when it matches and no file changed, nothing is redone (acados-style
 from __future__ import annotations
 
 import hashlib
+import importlib.resources
 import json
 import os
 import shutil
@@ -27,9 +28,23 @@ from pathlib import Path
 from . import GENERATOR_NAME, GENERATOR_VERSION
 from .armfile import Arm, ArmFileError, load_arm
 
+#: The folder holding the derive/ package: the checkout, or site-packages after a plain
+#: `pip install .` (then the default output folder is ./generated, see default_out_root).
 ROOT = Path(__file__).resolve().parent.parent
-TEMPLATES = ROOT / "templates"
+#: The jinja2 templates, package data of `derive` (derive/templates links to the
+#: checkout's top-level templates/ folder; a wheel carries a copy).
+TEMPLATES = Path(str(importlib.resources.files("derive") / "templates"))
 DERIVE = ROOT / "derive"
+
+
+def in_checkout() -> bool:
+    """True when derive/ runs from a source checkout (not from an installed wheel)."""
+    return (ROOT / "pyproject.toml").is_file() and (ROOT / "templates").is_dir()
+
+
+def default_out_root() -> Path:
+    """generated/ of the checkout, or ./generated in the working directory when installed."""
+    return ROOT / "generated" if in_checkout() else Path.cwd() / "generated"
 C_FLAGS = ["-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror"]
 
 
@@ -76,11 +91,24 @@ FINGERPRINT_SOURCES = ("derive/__init__.py", "derive/armfile.py", "derive/trigpo
                        "runtime/errors.py", "runtime/faults.py", "runtime/model.py")
 
 
+def fingerprint_files() -> list[tuple[str, Path]]:
+    """(name, path) of every source in FINGERPRINT_SOURCES, sorted by name; templates are
+    found in TEMPLATES, so an installed package fingerprints the same names."""
+    found = {}
+    for pat in FINGERPRINT_SOURCES:
+        base, rel = (TEMPLATES, pat.removeprefix("templates/")) \
+            if pat.startswith("templates/") else (ROOT, pat)
+        for f in base.glob(rel):
+            name = ("templates/" + f.relative_to(base).as_posix()) if base is TEMPLATES \
+                else f.relative_to(ROOT).as_posix()
+            found[name] = f
+    return sorted(found.items())
+
+
 def generator_fingerprint() -> str:
     h = hashlib.sha256(f"{GENERATOR_NAME} {GENERATOR_VERSION}".encode())
-    files = sorted({f for pat in FINGERPRINT_SOURCES for f in ROOT.glob(pat)})
-    for f in files:
-        h.update(f.relative_to(ROOT).as_posix().encode())
+    for name, f in fingerprint_files():
+        h.update(name.encode())
         h.update(f.read_bytes())
     return h.hexdigest()
 
@@ -303,20 +331,23 @@ def render(arm: Arm, arm_file: str, symbolic: bool, timings: dict,
     return files, ops, interface(progs)
 
 
-def check_files(files: dict, module: str, timings: dict) -> None:
-    """Compile-check the rendered code; raise RuntimeError with the compiler's words."""
+def check_files(files: dict, module: str, timings: dict) -> bool:
+    """Compile-check the rendered code; raise RuntimeError with the compiler's words.
+    Returns False when no C compiler was found (the C was then not checked)."""
     compile(files[f"{module}.py"], f"{module}.py", "exec")
     cc = shutil.which(os.environ.get("CC", "gcc")) or shutil.which("cc")
-    if cc:
-        with tempfile.TemporaryDirectory() as d:
-            for name, text in files.items():
-                if name.endswith((".h", ".c")):
-                    Path(d, name).write_text(text)
-            for src in sorted(n for n in files if n.endswith(".c")):
-                r = subprocess.run([cc, *C_FLAGS, "-c", src, "-o", src[:-2] + ".o"],
-                                   cwd=d, capture_output=True, text=True)
-                if r.returncode != 0:
-                    raise RuntimeError(f"generated {src} does not compile cleanly:\n{r.stderr}")
+    if not cc:
+        return False
+    with tempfile.TemporaryDirectory() as d:
+        for name, text in files.items():
+            if name.endswith((".h", ".c")):
+                Path(d, name).write_text(text)
+        for src in sorted(n for n in files if n.endswith(".c")):
+            r = subprocess.run([cc, *C_FLAGS, "-c", src, "-o", src[:-2] + ".o"],
+                               cwd=d, capture_output=True, text=True)
+            if r.returncode != 0:
+                raise RuntimeError(f"generated {src} does not compile cleanly:\n{r.stderr}")
+    return True
 
 
 #: SI unit of each port, by port name (task-space ports: per space, see _port_unit)
@@ -444,7 +475,7 @@ def write_atomically(out_dir: Path, files: dict) -> None:
             shutil.rmtree(tmp, ignore_errors=True)
 
 
-def generate(arm_path: str | Path, out_root: str | Path = ROOT / "generated",
+def generate(arm_path: str | Path, out_root: str | Path | None = None,
              symbolic: bool = False, force: bool = False, write: bool = True,
              c_route: str = "printer", replace_other: bool = False,
              tip: str | None = None, name: str | None = None,
@@ -463,6 +494,7 @@ def generate(arm_path: str | Path, out_root: str | Path = ROOT / "generated",
         raise ValueError(f"formulation must be one of {FORMULATIONS}, got {formulation!r}")
     timings: dict = {}
     t = time.perf_counter()
+    out_root = default_out_root() if out_root is None else out_root
     arm = load_arm(arm_path, tip=tip, name=name)
     arm_file = display_path(Path(arm_path))
     module = module_name(arm, symbolic)
@@ -488,7 +520,7 @@ def generate(arm_path: str | Path, out_root: str | Path = ROOT / "generated",
                 "--replace to overwrite it")
     if write and not force and up_to_date(out_dir, fingerprint):
         return Result(module, out_dir, True, timings=timings, warnings=arm.warnings)
-    notes = list(arm.notes)
+    notes, warnings = list(arm.notes), tuple(arm.warnings)
     from .backends.base import NonFiniteConstant
     try:
         files, ops, functions = render(arm, arm_file, symbolic, timings, c_route, formulation,
@@ -497,7 +529,9 @@ def generate(arm_path: str | Path, out_root: str | Path = ROOT / "generated",
         raise ArmFileError([f"{arm.source}: the model's constants overflow double precision "
                             f"({e}); the arm file's values are far outside SI ranges"]) from None
     with _Stage("compile check", timings, progress):
-        check_files(files, module, timings)
+        if not check_files(files, module, timings):
+            warnings = (*warnings, "no C compiler found (CC, gcc or cc on PATH): the "
+                        "generated C was not compile-checked")
     files["manifest.json"] = manifest_text(arm, arm_file, module, opts, files, ops, functions)
     if write:
         t = time.perf_counter()
@@ -510,7 +544,7 @@ def generate(arm_path: str | Path, out_root: str | Path = ROOT / "generated",
         notes.append("no C control step (<arm>_step.c): joint(s) " + ", ".join(missing)
                      + " have no encoder_counts_per_rev")
     return Result(module, out_dir, False, files=files, timings=timings, ops=ops, notes=notes,
-                  warnings=arm.warnings)
+                  warnings=warnings)
 
 
 def compare(result: Result) -> list[str]:

@@ -24,13 +24,17 @@ _ZERO_TOL = 1e-14
 
 
 def exact(x: float):
-    """A float from the arm file as an exact rational; |x| < 1e-14 becomes 0, near-integers exact."""
+    """A float from the arm file as an exact rational; |x| < 1e-14 becomes 0, near-integers exact.
+
+    The rational is the shortest decimal that round-trips to x (Fraction(repr(x))), i.e. the
+    number as the arm file writes it: 0.4 * 0.576 is then exactly 0.2304, where the binary
+    value of each factor would print as 0.23040000000000002."""
     if abs(x) < _ZERO_TOL:
         return QQ(0)
     r = round(x)
     if abs(x - r) <= _ZERO_TOL * max(1.0, abs(x)):
         return QQ(int(r))
-    f = Fraction(x)
+    f = Fraction(repr(float(x)))
     return QQ(f.numerator, f.denominator)
 
 

@@ -22,7 +22,9 @@ from . import errors as _errors
 from . import faults as _faults
 from .model import ROOT, load_generated, resolve_module_path
 
-TEMPLATES = os.path.join(ROOT, "templates", "runtime")
+# the templates ship as package data of derive (build time only; see derive.generate)
+TEMPLATES = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                         "derive", "templates", "runtime")
 C_FLAGS = ["-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror"]
 
 # ----------------------------------------------------------------------------- field tables
