@@ -62,6 +62,7 @@ def test_inverse_and_forward_dynamics_agree(chain):
 def test_force_estimate_recovers_external_force(chain):
     n, mod, _ = chain
     rng = np.random.default_rng(10 + n)
+    undamped = 0
     for _ in range(200):
         q, qd, qdd = (list(rng.uniform(-1.2, 1.2, n)) for _ in range(3))
         J = np.array(mod.jacobian_cartesian(q)).reshape(3, n)
@@ -70,8 +71,12 @@ def test_force_estimate_recovers_external_force(chain):
             Fe = J @ np.linalg.solve(J.T @ J, J.T @ Fe)
         Ta = np.array(mod.inverse_dynamics(q, qd, qdd)) - J.T @ Fe
         est, status = mod.force_estimate_cartesian(q, qd, qdd, list(Ta))
+        assert np.all(np.isfinite(est))
         if status[0] == 0.0:
+            undamped += 1
             assert np.allclose(est, Fe, rtol=1e-8, atol=1e-8)
+    # the check above must have run: most random states are far from a singularity
+    assert undamped >= 150, f"only {undamped} of 200 states were undamped"
 
 
 def test_inertia_matches_pinocchio(chain):

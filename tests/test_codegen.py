@@ -101,7 +101,9 @@ def test_c_compiles_strictly(gen_builds, variant, tmp_path):
     """gcc -std=c99 -Wall -Wextra -pedantic -Werror (the shared library of conftest is
     built with the same flags); also as an object file with -O0 and with -O3."""
     b = gen_builds.get(variant)
-    assert b.lib is not None
+    manifest = json.loads((b.out_dir / "manifest.json").read_text())
+    missing = [f for f in manifest["functions"] if not hasattr(b.lib, f"{b.module}_{f}")]
+    assert not missing, f"the shared library does not export {missing}"
     cc = shutil.which("gcc")
     for opt in ("-O0", "-O3"):
         r = subprocess.run([cc, "-std=c99", opt, "-Wall", "-Wextra", "-pedantic", "-Werror",
