@@ -370,6 +370,9 @@ def _port_unit(name: str, space: str | None) -> str:
     return ""
 
 
+OP_KINDS = ("add", "mul", "div", "trig", "sqrt", "other")
+
+
 def interface(progs) -> dict:
     """The machine-readable interface of the generated functions: for each function its
     ports (name, size, unit, meaning) in call order, op count and formulation. Matrices are
@@ -381,7 +384,9 @@ def interface(progs) -> dict:
         ports = lambda ps: [{"name": x.name, "size": x.size, "unit": _port_unit(x.name, space),
                              "doc": x.doc} for x in ps]
         out[fn.name] = {"doc": fn.doc, "inputs": ports(fn.inputs), "outputs": ports(fn.outputs),
-                        "ops": p.n_ops, "formulation": getattr(p, "formulation", None),
+                        "ops": p.n_ops, "op_breakdown": {k: p.ops.get(k, 0) for k in OP_KINDS},
+                        "formulation": getattr(p, "formulation", None),
+                        "alternatives": dict(sorted(getattr(p, "alternatives", {}).items())),
                         "space": space}
     return out
 
