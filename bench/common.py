@@ -41,10 +41,10 @@ LABELS = {
     "forward_dynamics_cartesian": "forward dynamics qdd (with Fe)",
     "impedance_torque_cylindrical": "eq. 8 torque Ta (cylindrical)",
 }
-# issue 6, default arm
+# first-phase targets, default arm
 TARGETS6 = {"tau_c_ns": 50.0, "tau_c_ratio": 12.0, "tau_py_us": 4.0, "tau_py_ratio": 2.5,
             "tau_ops": 450, "derive_cold_s": 5.0, "derive_nochange_s": 0.5}
-# issue 9, per arm: eq. 8 C / Pinocchio C++ ratio (at -O2) and op count, Python /
+# recursive-formulation targets, per arm: eq. 8 C / Pinocchio C++ ratio (at -O2) and op count, Python /
 # Pinocchio-Python ratio, cold derive, generated .c size (KB = 1024 bytes) and gcc -O2 -c
 TARGETS9 = {
     "tachi_dd3": {"c_ratio": 16.0, "ops": 259, "py_ratio": 4.5, "derive_s": 1.0},

@@ -167,7 +167,7 @@ def write_report(R: dict, out: Path) -> None:
     add = L.append
     m, v = R["machine"], R["versions"]
     A = R["arms"]
-    add("# Benchmarks against peers (issues 6 and 9)")
+    add("# Benchmarks against peers (first-phase and recursive-formulation targets)")
     add("")
     add(f"**Regenerate this file, `results.json` and `scaling.png` with one command: "
         f"`{COMMAND}`** (it installs the `bench` extra, then runs `.venv/bin/python "
@@ -206,9 +206,9 @@ def write_report(R: dict, out: Path) -> None:
         "table gives the median of the per-repeat ratios too).")
     add("")
 
-    # --- issue 9 targets
+    # --- recursive-formulation targets
     T9 = R["targets9"]
-    add("## Targets (issue 9), measured in this run")
+    add("## Targets (recursive formulation), measured in this run")
     add("")
     add("| arm | eq. 8 in C vs Pinocchio C++ | eq. 8 in Python vs Pinocchio-Python | "
         "cold derive | generated .c / gcc -O2 |")
@@ -239,10 +239,10 @@ def write_report(R: dict, out: Path) -> None:
         f"{p['derive_runs']}. Reasons for every miss: [below](#where-targets-are-missed-and-why).")
     add("")
 
-    # --- issue 6 targets
+    # --- first-phase targets
     T6 = R["targets6"]
     if T6:
-        add("## Targets (issue 6, default arm tachi_dd3)")
+        add("## Targets (first phase, default arm tachi_dd3)")
         add("")
         add("| what | target | measured | result |")
         add("| --- | --- | --- | --- |")

@@ -16,7 +16,7 @@ One run measures, side by side and from the same inputs:
 * a scaling table over random general-geometry arms, n = 1..12 (fixed seeds): cold derive,
   eq. 8 ops, .c size, C ns per call of eq. 8 beside Pinocchio C++ on the URDF the generator
   exports; drawn in scaling.png;
-* the targets of issue 9 (and those of issue 6 that still apply) with pass / miss.
+* the recursive-formulation targets (and the first-phase ones that still apply) with pass / miss.
 
 Order of work, so that nothing timed overlaps anything else this script starts:
 
@@ -593,10 +593,10 @@ def main(argv=None) -> int:
     log(f"wrote {out / 'results.md'} and {out / 'results.json'} in {R['wall_s']:.0f} s")
     for row in R["targets9"]:
         for k, x in row["checks"].items():
-            log(f"  issue 9, {row['arm']}, {k}: {x['measured']} (target {x['target']}): "
+            log(f"  target, {row['arm']}, {k}: {x['measured']} (target {x['target']}): "
                 f"{'pass' if x['pass'] else 'MISS' if x['pass'] is False else 'n/a'}")
     for t in R["targets6"]:
-        log(f"  issue 6, {t['what']}: {t['measured']} (target {t['target']}): "
+        log(f"  first-phase target, {t['what']}: {t['measured']} (target {t['target']}): "
             f"{'pass' if t['pass'] else 'MISS' if t['pass'] is False else 'n/a'}")
     return 0
 

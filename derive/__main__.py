@@ -115,7 +115,7 @@ def _write_arm(args) -> int:
     from . import GENERATOR_NAME, GENERATOR_VERSION
     from .armfile import ArmFileError, load_arm, one_line
     from .generate import display_path
-    from .identification.armwrite import write_atomic
+    from .armwrite import write_atomic
     from .urdf_import import resolved_arm_text
     try:
         arm = load_arm(args.arm, tip=args.tip, name=args.name)

@@ -276,23 +276,31 @@ def _check_inertia(chk: _Checker, key: str, data) -> tuple[float, ...] | None:
     if any(v is None for v in vals):
         return None
     ixx, iyy, izz, ixy, ixz, iyz = vals
-    # positive definite: leading principal minors (Sylvester)
-    m2 = ixx * iyy - ixy * ixy
-    m3 = (ixx * (iyy * izz - iyz * iyz) - ixy * (ixy * izz - iyz * ixz)
-          + ixz * (ixy * iyz - iyy * ixz))
-    if not (ixx > 0 and m2 > 0 and m3 > 0):
-        chk.err(key, f"inertia tensor is not positive definite (minors {ixx:g}, {m2:g}, {m3:g})")
-        return None
-    # triangle inequality on the principal moments
-    import numpy as np  # local: only needed here
-    ev = np.linalg.eigvalsh(np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]]))
-    a, b, c = (float(x) for x in ev)
-    tol = 1e-12 * (a + b + c)
-    if a + b < c - tol or a + c < b - tol or b + c < a - tol:
-        chk.err(key, f"principal moments {a:g}, {b:g}, {c:g} break the triangle inequality "
-                     "(each must be <= the sum of the other two)")
+    why = inertia_problem([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+    if why is not None:
+        chk.err(key, f"inertia tensor {why}")
         return None
     return tuple(vals)
+
+
+def inertia_problem(I, definite: bool = True) -> str | None:
+    """Why a 3x3 inertia tensor (rows, kg*m^2, any frame) is not physical, or None: it must
+    be positive definite (semi-definite when `definite` is False, e.g. a point mass) and its
+    principal moments must satisfy the triangle inequality. The one check of arm files,
+    URDF links and identified links."""
+    import numpy as np  # local: only needed here
+    A = np.asarray(I, dtype=float)
+    if A.shape != (3, 3) or not np.all(np.isfinite(A)):
+        return "must be 3 x 3 and finite"
+    a, b, c = (float(x) for x in np.linalg.eigvalsh(0.5 * (A + A.T)))
+    tol = 1e-12 * max(abs(a) + abs(b) + abs(c), 1e-300)
+    if a < -tol or (definite and a <= tol):
+        kind = "positive definite" if definite else "positive semi-definite"
+        return f"is not {kind} (principal moments {a:g}, {b:g}, {c:g})"
+    if a + b < c - tol:
+        return (f"principal moments {a:g}, {b:g}, {c:g} break the triangle inequality "
+                "(each must be <= the sum of the other two)")
+    return None
 
 
 def parse_arm(data: dict, source: str = "<arm>", sha256: str = "") -> Arm:
@@ -416,3 +424,13 @@ def load_arm(path: str | Path, tip: str | None = None, name: str | None = None) 
         from .urdf_import import load_overlay_arm
         return load_overlay_arm(data, blob, source)
     return parse_arm(data, source=source, sha256=hashlib.sha256(blob).hexdigest())
+
+
+def rpy_matrix(rpy) -> list[list[float]]:
+    """Rotation Rz(yaw) * Ry(pitch) * Rx(roll), as floats (row-major)."""
+    r, p, y = rpy
+    cr, sr, cp, sp_, cy, sy = (math.cos(r), math.sin(r), math.cos(p), math.sin(p),
+                               math.cos(y), math.sin(y))
+    return [[cy * cp, cy * sp_ * sr - sy * cr, cy * sp_ * cr + sy * sr],
+            [sy * cp, sy * sp_ * sr + cy * cr, sy * sp_ * cr - cy * sr],
+            [-sp_, cp * sr, cp * cr]]

@@ -85,8 +85,9 @@ def _solve_spd(A, b):
     return x
 
 
-def _det_spd(A):
-    """Determinant of a small symmetric matrix by cofactors (exact for any sign)."""
+def _det(A):
+    """Determinant of a small square matrix (list of rows) by cofactor expansion; used on
+    the Gram matrix J J^T, which is only semi-definite (singular at a singularity)."""
     n = len(A)
     if n == 1:
         return A[0][0]
@@ -96,7 +97,7 @@ def _det_spd(A):
         return (A[0][0] * (A[1][1] * A[2][2] - A[1][2] * A[2][1])
                 - A[0][1] * (A[1][0] * A[2][2] - A[1][2] * A[2][0])
                 + A[0][2] * (A[1][0] * A[2][1] - A[1][1] * A[2][0]))
-    return sum(((-1) ** c) * A[0][c] * _det_spd([row[:c] + row[c + 1:] for row in A[1:]])
+    return sum(((-1) ** c) * A[0][c] * _det([row[:c] + row[c + 1:] for row in A[1:]])
                for c in range(n))
 
 
@@ -340,7 +341,7 @@ class ExpressionSet:
             else:
                 G = [[sum((J[r][a] * J[r][b] for r in range(3)), ca.SX(0)) for b in range(n)]
                      for a in range(n)]
-            detG = _det_spd(G)
+            detG = _det(G)
             w = ca.sqrt(ca.fmax(detG, 0.0))
             w0 = m.manipulability_threshold
             lam2 = (m.damping_max ** 2) * (ca.fmax(0.0, 1.0 - w / w0) ** 2) if w0 > 0 \

@@ -12,18 +12,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .armfile import Arm
+from .armfile import Arm, rpy_matrix  # noqa: F401 (rpy_matrix: re-exported)
 from .trigpoly import TrigRing
-
-
-def rpy_matrix(rpy) -> list[list[float]]:
-    """Rotation Rz(yaw) * Ry(pitch) * Rx(roll), as floats (row-major)."""
-    r, p, y = rpy
-    cr, sr, cp, sp_, cy, sy = (math.cos(r), math.sin(r), math.cos(p), math.sin(p),
-                               math.cos(y), math.sin(y))
-    return [[cy * cp, cy * sp_ * sr - sy * cr, cy * sp_ * cr + sy * sr],
-            [sy * cp, sy * sp_ * sr + cy * cr, sy * sp_ * cr - cy * sr],
-            [-sp_, cp * sr, cp * cr]]
 
 
 def axis_rotation(T: TrigRing, axis, i: int):

@@ -1,4 +1,4 @@
-"""URDF import: the serial chain root -> tip of a URDF as an arm-file dict (issue 10).
+"""URDF import: the serial chain root -> tip of a URDF as an arm-file dict.
 
 `urdf_to_arm_data(path, tip)` parses the URDF (xml.etree, no mesh is read) and
 returns the dict `tomllib` would give for the equivalent arm file, plus notes.
@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from .armfile import (_JOINT_KEYS, INERTIA_KEYS, MAX_MAGNITUDE, Arm, ArmFileError, _Checker,
-                      _short, parse_arm, unit_vector)
+                      _short, inertia_problem, parse_arm, unit_vector)
 
 MOVING = ("revolute", "continuous")
 JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed", "floating", "planar")
@@ -257,16 +257,9 @@ class _Urdf:
 
 
 def _inertia_ok(u: _Urdf, where: str, I: np.ndarray, definite: bool, what="<inertia>") -> bool:
-    ev = np.linalg.eigvalsh(I)
-    a, b, c = (float(x) for x in ev)
-    tol = 1e-12 * max(abs(a) + abs(b) + abs(c), 1e-300)
-    if a < -tol or (definite and a <= tol):
-        kind = "positive definite" if definite else "positive semi-definite"
-        u.err(where, f"{what} is not {kind} (principal moments {a:g}, {b:g}, {c:g})")
-        return False
-    if a + b < c - tol:
-        u.err(where, f"{what} principal moments {a:g}, {b:g}, {c:g} break the triangle "
-                     "inequality (each must be <= the sum of the other two)")
+    why = inertia_problem(I, definite)
+    if why is not None:
+        u.err(where, f"{what} {why}")
         return False
     return True
 
@@ -658,7 +651,7 @@ def load_overlay_arm(data: dict, blob: bytes, source: str) -> Arm:
 # ---------------------------------------------------------------- resolved arm file
 def resolved_arm_text(arm: Arm, header: str = "") -> str:
     """The fully resolved arm file (explicit geometry, inertia, friction) for `arm`."""
-    from .identification.armwrite import arm_toml
+    from .armwrite import arm_toml
     links = [(j.link.mass, j.link.com, j.link.inertia, j.viscous_friction, j.coulomb_friction,
               j.rotor_inertia) for j in arm.joints]
     prov = arm.raw.get("provenance") if isinstance(arm.raw, dict) else None

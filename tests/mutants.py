@@ -36,7 +36,7 @@ MUTANTS = {
         "I[a][b] = T.reduce(I[a][b] + m * lin + (rot if a == b else zero))",
         "closed form: rotational term dropped from the off-diagonal inertia"),
     "rpy_pitch": (
-        "derive/kinematics.py",
+        "derive/armfile.py",
         "math.cos(p), math.sin(p),",
         "math.cos(p), -math.sin(p),",
         "origin_rpy: pitch rotation with the wrong sign (both formulations)"),

@@ -97,7 +97,7 @@ def test_smoke_scaling_path(smoke):
 def test_smoke_target_tables(smoke):
     out, res = smoke
     md = (out / "results.md").read_text()
-    assert "## Targets (issue 9)" in md and "## Targets (issue 6" in md
+    assert "## Targets (recursive formulation)" in md and "## Targets (first phase" in md
     assert "make bench" in md.splitlines()[2]           # the one command, at the top
     rows = {r["arm"]: r["checks"] for r in res["targets9"]}
     assert set(rows["tachi_dd3"]) == {"c_ratio", "ops", "py_ratio", "derive_s"}

@@ -42,7 +42,7 @@ def pendulum_file(tmp_path, dv=0.0497, cr=0.02485):
 
 
 def manifest(tmp_path, entries, name="campaign.toml"):
-    from derive.identification.armwrite import _val
+    from derive.armwrite import _val
     lines = ["[campaign]", 'name = "t"', ""]
     for e in entries:
         lines.append("[[log]]")

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from derive.identification.armwrite import _val
+from derive.armwrite import _val
 from derive.identification.synthetic_logs import SwingSpec, generate, write_csv
 from derive.identification.pendulum import PENDULUM_TOML, pendulum_arm
 from test_identification_badlogs import run_cli    # in-process CLI run, one helper

@@ -21,7 +21,7 @@ from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 from derive.armfile import Arm, ArmFileError, load_arm, parse_arm
-from derive.identification.armwrite import _val
+from derive.armwrite import _val
 
 ROOT = Path(__file__).resolve().parent.parent
 GOOD_TEXT = (ROOT / "arms" / "tachi_dd3.toml").read_text()

@@ -1,4 +1,4 @@
-"""Hostile and extreme inputs to `python -m derive` (issue 12, items 5, 7, 8, 9, 12 and the
+"""Hostile and extreme inputs to `python -m derive` (items 5, 7, 8, 9, 12 of the safety review and the
 CLI's Ctrl-C and Makefile quoting).
 
 * free text (the description, the arm file's path, URDF robot and link names) reaches
@@ -55,7 +55,7 @@ HOSTILE_DIRS = ['x*', '"""q\\ --> ??/ $(touch PWNED)', "a b 'c'\nnl\r*"]
 
 
 def toml_str(s: str) -> str:
-    from derive.identification.armwrite import _val
+    from derive.armwrite import _val
     return _val(s)
 
 

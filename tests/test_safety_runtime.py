@@ -1,4 +1,4 @@
-"""Safety of the runtime (issue 12, "Runtime and C step").
+"""Safety of the runtime (the safety review, "Runtime and C step").
 
 * LoopRunner: every exit from run() -- a driver raising in read() or write(), step(), the
   on_step callback, Ctrl-C, and the normal end -- writes zero torque once, latches a fault

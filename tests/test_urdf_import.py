@@ -1,4 +1,4 @@
-"""URDF import (issue 10): a URDF's chain root -> tip used directly as an arm file.
+"""URDF import: a URDF's chain root -> tip used directly as an arm file.
 
 The reference is always Pinocchio loading the ORIGINAL URDF (fixed joints merged
 by Pinocchio itself, off-chain joints locked at 0 with buildReducedModel):

@@ -133,7 +133,7 @@ def identify(args) -> int:
     from .fit import POOR_FIT_RATIO
     from .model import arm_theta
     from .scale import ScaleError, per_swing_absolute
-    from .armwrite import arm_toml, check_arm_text, write_atomic
+    from ..armwrite import arm_toml, check_arm_text, write_atomic
     try:
         fits = fit_all(camp, n_boot=args.boot, jobs=args.jobs)
     except LogError as e:

@@ -23,7 +23,7 @@ import math
 import numpy as np
 
 from ..armfile import Arm
-from ..kinematics import rpy_matrix
+from ..armfile import rpy_matrix
 
 THETA_NAMES = ("m", "hx", "hy", "hz", "Ixx", "Iyy", "Izz", "Ixy", "Ixz", "Iyz", "Dv", "Cr", "Ia")
 NP = len(THETA_NAMES)

@@ -144,7 +144,7 @@ def generate(arm: Arm, spec: SwingSpec):
 
 
 def write_csv(path: str | Path, cols: dict, header: dict | None = None) -> None:
-    from .armwrite import _val
+    from ..armwrite import _val
     path = Path(path)
     lines = []
     for k, v in (header or {}).items():
@@ -171,7 +171,7 @@ def example_truth_arm(prior: Arm) -> Arm:
     """The 'real' arm behind logs/examples: the prior (CAD) arm with masses, COMs and
     inertias perturbed by a fixed pattern, and the low friction of a direct-drive arm."""
     from .model import theta_links
-    from .armwrite import arm_toml, check_arm_text
+    from ..armwrite import arm_toml, check_arm_text
     links = []
     fac_m = (1.04, 0.94, 1.07)
     fac_c = (1.0, 1.08, 0.93)
@@ -223,7 +223,7 @@ def make_examples(out_dir: str | Path, prior_path: str | Path = "arms/tachi_dd3.
                   rate=200.0, duration=15.0) -> list[Path]:
     """Regenerate the example campaign deterministically (fixed seeds)."""
     from ..armfile import load_arm
-    from .armwrite import _val
+    from ..armwrite import _val
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     prior = load_arm(prior_path)

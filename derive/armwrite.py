@@ -12,7 +12,7 @@ import os
 import tempfile
 from pathlib import Path
 
-from ..armfile import Arm, ArmFileError, parse_arm
+from .armfile import Arm, ArmFileError, parse_arm
 
 
 def _val(v) -> str:
