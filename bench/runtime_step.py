@@ -8,7 +8,7 @@ the finite checks. Inputs vary every step (synthetic constant-acceleration encod
 on all joints, a moving reference). All three variants run in the same process/run:
 
 * python:    runtime.controller.ImpedanceController.step (generated tachi_dd3.py)
-* c:         the generated C step (runtime.cstep), timed by a C harness built with -O2
+* c:         the generated C step (generated/<arm>/<arm>_step.c), timed by a C harness built with -O2
 * pinocchio: the same estimator and safety code, with eq. 8 and the force estimate built
              from Pinocchio (crba, rnea, frame Jacobian, classical acceleration) + numpy,
              on generated/tachi_dd3/tachi_dd3.urdf (armature and friction from the arm file).
@@ -30,9 +30,10 @@ import time
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
+sys.path.insert(0, os.path.join(ROOT, "tests"))   # the C step's ctypes binding (test support)
 
 from runtime.controller import ImpedanceController  # noqa: E402
-from runtime.cstep import compile_shared, write_step  # noqa: E402
+from cstep_binding import compile_shared, write_step  # noqa: E402
 from runtime.model import load_generated  # noqa: E402
 from runtime.trajectory import MinimumJerk  # noqa: E402
 

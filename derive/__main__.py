@@ -44,6 +44,10 @@ def _main(argv=None) -> int:
                          "two by op count, the closed form only where its geometry and term "
                          "budget allow), closed (trigonometric-polynomial Lagrange) or "
                          "recursive (Newton-Euler, linear in the number of joints)")
+    ap.add_argument("--c-scalar", choices=("double", "float"), default="double",
+                    help="scalar type of all generated C (<ARM>_REAL): double (default) or "
+                         "float (sinf/cosf/sqrtf, f literals, for single-precision FPUs such "
+                         "as the Cortex-M4F; recorded in the manifest and the headers)")
     ap.add_argument("--force", action="store_true", help="regenerate even if up to date")
     ap.add_argument("--replace", action="store_true",
                     help="overwrite generated/<name>/ even if another arm file generated it")
@@ -53,7 +57,7 @@ def _main(argv=None) -> int:
     args = ap.parse_args(argv)
 
     from .armfile import ArmFileError, one_line
-    from .generate import ROOT, OverwriteError, compare, generate
+    from .generate import ROOT, OptionError, OverwriteError, compare, generate
     out = args.out or (ROOT / "generated")
     if args.write_arm:
         return _write_arm(args)
@@ -62,12 +66,15 @@ def _main(argv=None) -> int:
                        force=args.force or args.check, write=not args.check,
                        c_route=args.c_route, replace_other=args.replace,
                        tip=args.tip, name=args.name, formulation=args.formulation,
-                       progress=None if args.quiet else _progress)
+                       progress=None if args.quiet else _progress, c_scalar=args.c_scalar)
     except ArmFileError as e:
         for line in e.problems:
             print(f"error: {line}", file=sys.stderr)
         return 2
     except OverwriteError as e:
+        print(one_line(f"error: {args.arm}: {e}"), file=sys.stderr)
+        return 2
+    except OptionError as e:      # an option combination the generator refuses
         print(one_line(f"error: {args.arm}: {e}"), file=sys.stderr)
         return 2
     except RuntimeError as e:

@@ -28,7 +28,11 @@ from .armfile import Arm, ArmFileError, load_arm
 ROOT = Path(__file__).resolve().parent.parent
 TEMPLATES = ROOT / "templates"
 DERIVE = ROOT / "derive"
-C_FLAGS = ["-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror"]
+from .backends.cflags import C_FLAGS, C_FLOAT_FLAGS  # the one definition of the flags
+
+
+class OptionError(ValueError):
+    """Generation options that do not go together (e.g. --c-route casadi --c-scalar float)."""
 
 
 class OverwriteError(Exception):
@@ -70,8 +74,8 @@ FINGERPRINT_SOURCES = ("derive/__init__.py", "derive/armfile.py", "derive/trigpo
                        "derive/generate.py", "derive/urdf.py", "derive/urdf_import.py",
                        "derive/backends/*.py",
                        "templates/python/*.j2", "templates/c/*.j2", "templates/urdf/*.j2",
-                       "templates/runtime/*.j2", "runtime/__init__.py", "runtime/cstep.py",
-                       "runtime/errors.py", "runtime/faults.py", "runtime/model.py")
+                       "templates/runtime/*.j2", "runtime/__init__.py", "runtime/errors.py",
+                       "runtime/faults.py")
 
 
 def generator_fingerprint() -> str:
@@ -83,10 +87,13 @@ def generator_fingerprint() -> str:
     return h.hexdigest()
 
 
-def options(symbolic: bool, c_route: str = "printer", formulation: str = "auto") -> dict:
+def options(symbolic: bool, c_route: str = "printer", formulation: str = "auto",
+            c_scalar: str = "double") -> dict:
     """The generation options as recorded in the manifest (defaults other than
     `symbolic` left out, so older manifests keep their fingerprint)."""
     opts = {"symbolic": symbolic}
+    if c_scalar != "double":
+        opts["c_scalar"] = c_scalar
     if c_route != "printer":
         opts["c_route"] = c_route
     if formulation != "auto":
@@ -120,6 +127,7 @@ def up_to_date(out_dir: Path, fingerprint: str) -> bool:
 
 
 C_ROUTES = ("printer", "casadi")
+C_SCALARS = ("double", "float")
 
 
 FORMULATIONS = ("auto", "closed", "recursive")
@@ -236,11 +244,14 @@ def build_programs(arm: Arm, symbolic: bool, formulation: str, timings: dict,
 
 def render(arm: Arm, arm_file: str, symbolic: bool, timings: dict,
            c_route: str = "printer", formulation: str = "auto", progress=None,
-           notes: list | None = None) -> tuple[dict, dict]:
-    """Derive and render all files in memory. Returns (files, op counts)."""
+           notes: list | None = None, c_scalar: str = "double") -> tuple[dict, dict]:
+    """Derive and render all files in memory. Returns (files, op counts).
+
+    c_scalar: the C scalar type, "double" or "float" (<PREFIX>_REAL in every C file)."""
     import jinja2
 
     from .backends.c import CBackend
+    from .backends.cstep import StepMeta, render_step
     from .backends.escape import FILTERS as ESCAPE_FILTERS
     from .backends.escape import c_comment
     from .backends.python import PythonBackend
@@ -268,34 +279,37 @@ def render(arm: Arm, arm_file: str, symbolic: bool, timings: dict,
     pyfns = [py.function_context(p) for p in progs]
     files[f"{module}.py"] = env.get_template(py.template).render(
         functions=pyfns, math_names=py.used_math([f["body"] for f in pyfns]), **common)
-    cb = CBackend(module)
+    cb = CBackend(module, scalar=c_scalar)
     cfns = [cb.function_context(p) for p in progs]
+    cenv = env.overlay()
+    cenv.filters["c_lit"] = cb.literal
     ctx = dict(common, functions=cfns, prefix=module, PREFIX=module.upper(),
-               fast_trig=cb.fast_trig,
+               fast_trig=cb.fast_trig, scalar=c_scalar,
                guard=f"{module.upper()}_H")
-    files[f"{module}.h"] = env.get_template("c/header.h.j2").render(**ctx)
+    files[f"{module}.h"] = cenv.get_template("c/header.h.j2").render(**ctx)
     if c_route == "casadi":
         from .backends.casadi_c import CasadiCBackend
-        files[f"{module}.c"] = CasadiCBackend(module).source(progs, env, ctx)
+        files[f"{module}.c"] = CasadiCBackend(module).source(progs, cenv, ctx)
     else:
-        files[f"{module}.c"] = env.get_template("c/source.c.j2").render(**ctx)
+        files[f"{module}.c"] = cenv.get_template("c/source.c.j2").render(**ctx)
     files[f"{module}.urdf"] = urdf_text(arm, env, common)
     if not symbolic and all(j.encoder_counts_per_rev for j in arm.joints):
-        # the whole control step (estimator, eq. 8, safety) in C, from templates/runtime
-        from runtime.cstep import render_step_from_meta
-        files[f"{module}_step.h"], files[f"{module}_step.c"] = render_step_from_meta(
-            module, arm.n, [j.torque_limit for j in arm.joints],
-            [j.encoder_counts_per_rev for j in arm.joints], arm.task_spaces,
-            provenance={"generator": GENERATOR_NAME, "version": GENERATOR_VERSION,
-                        "arm_file": c_comment(arm_file), "sha256": arm.sha256,
-                        "ops": {p.fn.name: p.n_ops for p in progs}})
+        # the whole control step (estimator, eq. 8, safety) in C (backends/cstep.py)
+        meta = StepMeta(module, arm.n, [j.torque_limit for j in arm.joints],
+                        [j.encoder_counts_per_rev for j in arm.joints], list(arm.task_spaces),
+                        scalar=c_scalar,
+                        provenance={"generator": GENERATOR_NAME, "version": GENERATOR_VERSION,
+                                    "arm_file": c_comment(arm_file), "sha256": arm.sha256,
+                                    "ops": {p.fn.name: p.n_ops for p in progs}})
+        files[f"{module}_step.h"], files[f"{module}_step.c"] = render_step(cenv, meta)
     timings["codegen"] = time.perf_counter() - t
     ops = {p.fn.name: p.n_ops for p in progs}
     return files, ops
 
 
-def check_files(files: dict, module: str, timings: dict) -> None:
-    """Compile-check the rendered code; raise RuntimeError with the compiler's words."""
+def check_files(files: dict, module: str, timings: dict, c_scalar: str = "double") -> None:
+    """Compile-check the rendered code; raise RuntimeError with the compiler's words.
+    A float build is also checked with -Wdouble-promotion (no implicit double)."""
     compile(files[f"{module}.py"], f"{module}.py", "exec")
     cc = shutil.which(os.environ.get("CC", "gcc")) or shutil.which("cc")
     if cc:
@@ -304,7 +318,8 @@ def check_files(files: dict, module: str, timings: dict) -> None:
                 if name.endswith((".h", ".c")):
                     Path(d, name).write_text(text)
             for src in sorted(n for n in files if n.endswith(".c")):
-                r = subprocess.run([cc, *C_FLAGS, "-c", src, "-o", src[:-2] + ".o"],
+                flags = C_FLAGS + (C_FLOAT_FLAGS if c_scalar == "float" else [])
+                r = subprocess.run([cc, *flags, "-c", src, "-o", src[:-2] + ".o"],
                                    cwd=d, capture_output=True, text=True)
                 if r.returncode != 0:
                     raise RuntimeError(f"generated {src} does not compile cleanly:\n{r.stderr}")
@@ -398,7 +413,7 @@ def generate(arm_path: str | Path, out_root: str | Path = ROOT / "generated",
              symbolic: bool = False, force: bool = False, write: bool = True,
              c_route: str = "printer", replace_other: bool = False,
              tip: str | None = None, name: str | None = None,
-             formulation: str = "auto", progress=None) -> Result:
+             formulation: str = "auto", progress=None, c_scalar: str = "double") -> Result:
     """Regenerate code for one arm file. Raises ArmFileError or RuntimeError.
 
     c_route: "printer" (default: the SX program printed through templates/c) or
@@ -406,9 +421,17 @@ def generate(arm_path: str | Path, out_root: str | Path = ROOT / "generated",
     tip, name: for a URDF arm_path (see derive.urdf_import).
     formulation: "auto" (default: per function the cheaper of the closed form and the
     recursive formulation), "closed" or "recursive" (see build_programs).
-    progress: a callable taking one line, told of stages that run longer than a second."""
+    progress: a callable taking one line, told of stages that run longer than a second.
+    c_scalar: "double" (default) or "float": the scalar type <PREFIX>_REAL of all generated
+    C (float: sinf/cosf/sqrtf, f literals, a float sincos kernel; for single-precision
+    FPUs such as the Cortex-M4F). The Python module is double either way."""
     if c_route not in C_ROUTES:
         raise ValueError(f"c_route must be one of {C_ROUTES}, got {c_route!r}")
+    if c_scalar not in C_SCALARS:
+        raise ValueError(f"c_scalar must be one of {C_SCALARS}, got {c_scalar!r}")
+    if c_scalar != "double" and c_route == "casadi":
+        raise OptionError("--c-scalar float needs the printer route (--c-route printer): "
+                          "CasADi's generated C is double only")
     if formulation not in FORMULATIONS:
         raise ValueError(f"formulation must be one of {FORMULATIONS}, got {formulation!r}")
     timings: dict = {}
@@ -417,7 +440,7 @@ def generate(arm_path: str | Path, out_root: str | Path = ROOT / "generated",
     arm_file = display_path(Path(arm_path))
     module = module_name(arm, symbolic)
     out_dir = Path(out_root) / module
-    opts = options(symbolic, c_route, formulation)
+    opts = options(symbolic, c_route, formulation, c_scalar)
     fingerprint = input_fingerprint(arm, opts)
     timings["load"] = time.perf_counter() - t
     if write and not replace_other:
@@ -442,12 +465,12 @@ def generate(arm_path: str | Path, out_root: str | Path = ROOT / "generated",
     from .backends.base import NonFiniteConstant
     try:
         files, ops = render(arm, arm_file, symbolic, timings, c_route, formulation, progress,
-                            notes)
+                            notes, c_scalar)
     except (NonFiniteConstant, OverflowError, FloatingPointError) as e:
         raise ArmFileError([f"{arm.source}: the model's constants overflow double precision "
                             f"({e}); the arm file's values are far outside SI ranges"]) from None
     with _Stage("compile check", timings, progress):
-        check_files(files, module, timings)
+        check_files(files, module, timings, c_scalar)
     files["manifest.json"] = manifest_text(arm, arm_file, module, opts, fingerprint,
                                            files, ops)
     if write:

@@ -11,7 +11,6 @@ Modules:
     tuning      target-impedance design and contact stability (paper section II.B)
     loop        fixed-rate loop runner, hardware-interface protocol, timing statistics
     sim         a simulated arm with an encoder model (fake hardware for tests and demos)
-    cstep       renders the C99 control step from templates/runtime/*.j2 (build time only)
     errors      RuntimeConfigError and CONFIG_RULES, the configuration rules shared with C
     config      the Python checks of CONFIG_RULES
     faults      fault codes shared with C

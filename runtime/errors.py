@@ -2,7 +2,7 @@
 
 `CONFIG_RULES` is the one table of configuration rules. The Python controller
 (runtime/config.py) and the generated C step (templates/runtime/step.c.j2, rendered by
-runtime/cstep.py) both check them in this order and report the first rule broken by its
+derive/backends/cstep.py) both check them in this order and report the first rule broken by its
 code: `RuntimeConfigError.code` in Python, the return value of `<arm>_step_init` and
 `<arm>_step_set_impedance` in C (`<ARM>_CONFIG_<NAME>`; 0 = valid). Each kind has one
 implementation per language; tests/test_safety_runtime.py feeds the same table of invalid

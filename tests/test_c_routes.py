@@ -37,7 +37,7 @@ def _signatures(header_text):
     for m in re.finditer(r"void offset_dd3_(\w+)\(([^)]*)\);", header_text):
         ports = []
         for part in m.group(2).split(","):
-            pm = re.search(r"(const )?double (\w+)\[(\d+)\]", part)
+            pm = re.search(r"(const )?(?:double|[A-Z0-9_]+_REAL) (\w+)\[(\d+)\]", part)
             ports.append((pm.group(2), int(pm.group(3)), pm.group(1) is None))
         sigs[m.group(1)] = ports
     return sigs

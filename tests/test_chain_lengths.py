@@ -95,7 +95,7 @@ def test_runtime_and_c_step_on_other_chain_lengths(chain, tmp_path):
     """The Python controller closes the loop on a simulated n-joint arm; the generated C
     step, fed the same readings and references, returns the same torques (1e-9)."""
     from runtime.controller import ImpedanceController
-    from runtime.cstep import CStep, compile_shared
+    from cstep_binding import CStep, compile_shared
     from runtime.loop import EncoderReading, VirtualClock
     from runtime.fake_hardware import SimulatedArm
     from runtime.trajectory import Sine
@@ -139,7 +139,7 @@ def test_redundant_arm_refuses_acceleration_feedback(chain4, tmp_path):
     """n > 3: eq. 8 with acceleration feedback leaves the self-motion without inertia."""
     n, mod, res = chain4
     from runtime.controller import ImpedanceController
-    from runtime.cstep import CStep, compile_shared
+    from cstep_binding import CStep, compile_shared
     from runtime.errors import RuntimeConfigError
     with pytest.raises(RuntimeConfigError, match="null space"):
         ImpedanceController(mod, M=1.0, K=300.0, X_hold=mod.fk_cartesian([0.1] * n))

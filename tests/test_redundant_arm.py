@@ -18,7 +18,7 @@ import pytest
 
 from derive.generate import ROOT, generate
 from runtime.controller import ImpedanceController
-from runtime.cstep import CStep, compile_shared
+from cstep_binding import CStep, compile_shared
 from runtime.loop import EncoderReading, VirtualClock
 from runtime.model import load_generated
 from runtime.fake_hardware import SimulatedArm

@@ -6,7 +6,7 @@ import pytest
 
 from runtime import faults
 from runtime.controller import ImpedanceController
-from runtime.cstep import CStep, compile_shared, render_step
+from cstep_binding import CStep, compile_shared, step_sources
 from runtime.loop import EncoderReading, VirtualClock
 from runtime.model import load_generated
 from runtime.fake_hardware import SimulatedArm
@@ -25,9 +25,9 @@ def lib(tmp_path_factory):
     return compile_shared("tachi_dd3", str(d), opt="-O2")
 
 
-def test_render_is_deterministic_and_names_the_arm():
-    h1, c1 = render_step("tachi_dd3")
-    h2, c2 = render_step("generated/tachi_dd3")
+def test_step_names_the_arm_and_allocates_nothing():
+    h1, c1 = step_sources("tachi_dd3")
+    h2, c2 = step_sources("generated/tachi_dd3")      # by name or by directory
     assert (h1, c1) == (h2, c2)
     assert "tachi_dd3_impedance_torque_cylindrical" in c1 and "malloc" not in c1
     assert "#define TACHI_DD3_FAULT_ENCODER_JUMP 6" in h1

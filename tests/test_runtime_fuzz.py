@@ -26,7 +26,7 @@ from hypothesis import strategies as st
 from runtime import faults
 from runtime.config import gain_matrix
 from runtime.controller import ImpedanceController
-from runtime.cstep import CONFIG_FIELDS, CStep, compile_shared, write_step
+from cstep_binding import CONFIG_FIELDS, CStep, compile_shared, write_step
 from runtime.errors import CONFIG_RULES, RuntimeConfigError
 from runtime.model import load_generated
 from runtime_test_support import c_config, require_gcc

@@ -20,7 +20,7 @@ import pytest
 from runtime import faults
 from runtime.config import gain_matrix
 from runtime.controller import ImpedanceController
-from runtime.cstep import CStep, compile_shared, render_step
+from cstep_binding import CStep, compile_shared, step_sources
 from runtime.errors import CONFIG_CODES, CONFIG_RULES, RuntimeConfigError
 from runtime.loop import EncoderReading, LoopRunner, VirtualClock
 from runtime.model import load_generated
@@ -269,7 +269,7 @@ def test_rule_table_is_complete_and_ordered():
     codes = [r[0] for r in CONFIG_RULES]
     assert codes == list(range(1, len(CONFIG_RULES) + 1))
     assert {r for r, _ in INVALID} == {r[1] for r in CONFIG_RULES} - {"accel_feedback"}
-    h = render_step("tachi_dd3")[0]
+    h = step_sources("tachi_dd3")[0]
     for code, name, _, _ in CONFIG_RULES:
         assert f"#define TACHI_DD3_CONFIG_{name.upper()} {code}\n" in h
 

@@ -13,15 +13,54 @@ and exactly a*b + c otherwise, so a plain -O2 build is unchanged.
 """
 from __future__ import annotations
 
+import math
+import struct
+
 from ..program import Program
-from .base import Printer
+from .base import NonFiniteConstant, Printer
+from .ops import c_suffix, c_templates
+
+
+FLT_MAX = 3.4028234663852886e38
+
+
+def _f32(v: float) -> float:
+    """v rounded to the nearest IEEE single (inf beyond FLT_MAX's rounding range)."""
+    try:
+        return struct.unpack("<f", struct.pack("<f", v))[0]
+    except OverflowError:
+        return math.copysign(math.inf, v)
+
+
+def c_literal(v: float, scalar: str = "double") -> str:
+    """A C literal of v: repr (shortest round trip) for double; for float the shortest
+    decimal that reads back as the float nearest to v, with an `f` suffix."""
+    v = float(v)
+    if not math.isfinite(v):
+        raise NonFiniteConstant(f"non-finite constant {v!r}")
+    if c_suffix(scalar) == "":
+        r = repr(v)
+        return r if any(ch in r for ch in ".e") else r + ".0"
+    f = _f32(v)
+    if not math.isfinite(f):
+        raise NonFiniteConstant(f"constant {v!r} overflows single precision")
+    for digits in range(1, 10):
+        r = f"{f:.{digits}g}"
+        if _f32(float(r)) == f:
+            break
+    if not any(ch in r for ch in ".en"):
+        r += ".0"
+    elif "e" in r and "." not in r.split("e")[0]:
+        m, e = r.split("e")
+        r = f"{m}.0e{e}"
+    return r + "f"
 
 
 def _neg(t: str) -> str:
     """The text of -t: a negative literal loses its sign ("--0.5" is not C), else (-t)."""
     if t.startswith("-"):
         try:
-            float(t)
+            float(t.rstrip("f"))
             return t[1:]
         except ValueError:
             pass
@@ -29,23 +68,17 @@ def _neg(t: str) -> str:
 
 
 class CPrinter(Printer):
-    templates = {
-        "add": "({} + {})", "sub": "({} - {})", "mul": "({} * {})", "div": "({} / {})",
-        "neg": "(-{})", "sq": "({0} * {0})", "twice": "(2.0 * {})", "inv": "(1.0 / {})",
-        "sin": "sin({})", "cos": "cos({})", "tan": "tan({})", "atan2": "atan2({}, {})",
-        "atan": "atan({})", "asin": "asin({})", "acos": "acos({})", "tanh": "tanh({})",
-        "exp": "exp({})", "log": "log({})", "sqrt": "sqrt({})", "fabs": "fabs({})",
-        "sign": "((double)(({0} > 0.0) - ({0} < 0.0)))", "fmax": "fmax({}, {})",
-        "fmin": "fmin({}, {})", "lt": "(({} < {}) ? 1.0 : 0.0)",
-        "le": "(({} <= {}) ? 1.0 : 0.0)", "if_else_zero": "(({0} != 0.0) ? {1} : 0.0)",
-        "remainder": "remainder({}, {})", "floor": "floor({})", "pow": "pow({}, {})",
-        "copysign": "copysign({}, {})", "hypot": "hypot({}, {})",
-    }
+    """Prints for one C scalar type (`double` or `float`): float uses the `f` functions of
+    <math.h>, `f`-suffixed literals and `float` locals, so nothing promotes to double."""
 
-    def __init__(self, prefix: str = "", fast_trig: bool = True, fma: bool = True):
+    def __init__(self, prefix: str = "", fast_trig: bool = True, fma: bool = True,
+                 scalar: str = "double"):
         self.prefix = prefix
         self.fast_trig = fast_trig
         self.fma = fma
+        self.scalar = scalar
+        self.templates = c_templates(scalar)
+        self.zero = c_literal(0.0, scalar)
 
     def fuse(self, nd, nodes, text, inlined):
         """a*b + c and a*b - c as PREFIX_FMA(a, b, c): fma() where the target has a fast
@@ -75,8 +108,7 @@ class CPrinter(Printer):
         return None
 
     def literal(self, v: float) -> str:
-        r = super().literal(v)
-        return r if any(ch in r for ch in ".e") else r + ".0"
+        return c_literal(v, self.scalar)
 
     def pretreat(self, prog: Program, input_text):
         """sin/cos of an input become one call of the file's own sincos kernel."""
@@ -92,7 +124,7 @@ class CPrinter(Printer):
             sn, cs = f"sin_{x}", f"cos_{x}"
             for op, nid in by_arg[arg].items():
                 pre[nid] = sn if op == "sin" else cs
-            lines.append(f"double {sn}, {cs};")
+            lines.append(f"{self.prefix.upper()}_REAL {sn}, {cs};")
             lines.append(f"{self.prefix}_sincos({x}, &{sn}, &{cs});")
         return pre, lines
 
@@ -102,9 +134,14 @@ class CBackend:
     name = "c"
     templates = ("c/header.h.j2", "c/source.c.j2")
 
-    def __init__(self, prefix: str, fast_trig: bool = True):
-        self.printer = CPrinter(prefix, fast_trig)
+    def __init__(self, prefix: str, fast_trig: bool = True, scalar: str = "double"):
+        self.printer = CPrinter(prefix, fast_trig, scalar=scalar)
         self.fast_trig = fast_trig
+        self.scalar = scalar
+
+    def literal(self, v: float) -> str:
+        """A constant of the file's scalar type (the `c_lit` template filter)."""
+        return c_literal(v, self.scalar)
 
     def file_names(self, module: str) -> list[str]:
         return [f"{module}.h", f"{module}.c"]

@@ -9,23 +9,12 @@ from __future__ import annotations
 
 from ..program import Program
 from .base import Printer
+from .ops import PY_MATH_NAMES, python_templates
 
 
 class PythonPrinter(Printer):
-    templates = {
-        "add": "({} + {})", "sub": "({} - {})", "mul": "({} * {})", "div": "({} / {})",
-        "neg": "(-{})", "sq": "({0} * {0})", "twice": "(2.0 * {})", "inv": "(1.0 / {})",
-        "sin": "sin({})", "cos": "cos({})", "tan": "tan({})", "atan2": "atan2({}, {})",
-        "atan": "atan({})", "asin": "asin({})", "acos": "acos({})", "tanh": "tanh({})",
-        "exp": "exp({})", "log": "log({})", "sqrt": "sqrt({})", "fabs": "abs({})",
-        "sign": "(1.0 if {0} > 0.0 else (-1.0 if {0} < 0.0 else 0.0))", "fmax": "max({}, {})",
-        "fmin": "min({}, {})", "lt": "(1.0 if {} < {} else 0.0)",
-        "le": "(1.0 if {} <= {} else 0.0)", "if_else_zero": "({1} if {0} else 0.0)",
-        "remainder": "remainder({}, {})", "floor": "float(floor({}))", "pow": "({} ** {})",
-        "copysign": "copysign({}, {})", "hypot": "hypot({}, {})",
-    }
-    math_names = ("sin", "cos", "tan", "atan2", "atan", "asin", "acos", "tanh", "exp", "log",
-                  "sqrt", "remainder", "floor", "copysign", "hypot")
+    templates = python_templates()
+    math_names = PY_MATH_NAMES
 
 
 class PythonBackend:

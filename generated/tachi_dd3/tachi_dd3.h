@@ -27,6 +27,7 @@
  * Regenerate with: make derive ARM=arms/tachi_dd3.toml
  *
  * Tachi-Sakaki-Arai 3-DOF vertically articulated direct-drive arm (representative parameters)
+ * Scalar: TACHI_DD3_REAL = double (--c-scalar double).
  * C99. SI units. Matrices are flat row-major arrays (M[3*r + c], J[3*r + c]).
  * Reentrant: no allocation, no static mutable state. Link with -lm.
  */
@@ -37,146 +38,151 @@
 extern "C" {
 #endif
 
+/* The scalar type of every argument and constant, chosen at generation time
+ * (python -m derive --c-scalar double|float); TACHI_DD3_REAL_IS_FLOAT says which. */
+typedef double TACHI_DD3_REAL;
+#define TACHI_DD3_REAL_IS_FLOAT 0
+
 #define TACHI_DD3_N_JOINTS 3
 
 /* Joint torque limits (N*m), viscous friction Dv (N*m*s/rad), Coulomb friction Cr (N*m)
  * and rotor inertia (kg*m^2), from the arm file. */
-extern const double tachi_dd3_torque_limits[3];
-extern const double tachi_dd3_viscous_friction[3];
-extern const double tachi_dd3_coulomb_friction[3];
-extern const double tachi_dd3_rotor_inertia[3];
+extern const TACHI_DD3_REAL tachi_dd3_torque_limits[3];
+extern const TACHI_DD3_REAL tachi_dd3_viscous_friction[3];
+extern const TACHI_DD3_REAL tachi_dd3_coulomb_friction[3];
+extern const TACHI_DD3_REAL tachi_dd3_rotor_inertia[3];
 
 /* Joint-space inertia matrix I(q), n x n row-major, kg*m^2.
  * Inputs: q[3] joint angles, rad.
  * Outputs: I[9] inertia matrix, row-major.
  * 21 operations. */
-void tachi_dd3_inertia(const double q[3], double I_out[9]);
+void tachi_dd3_inertia(const TACHI_DD3_REAL q[3], TACHI_DD3_REAL I_out[9]);
 
 /* Coriolis/centrifugal torques c(q, qd), N*m.
  * Inputs: q[3] joint angles, rad; qd[3] joint rates, rad/s.
  * Outputs: c[3] Coriolis/centrifugal torques.
  * 57 operations. */
-void tachi_dd3_coriolis(const double q[3], const double qd[3], double c_out[3]);
+void tachi_dd3_coriolis(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], TACHI_DD3_REAL c_out[3]);
 
 /* Gravity torques g(q) = dV/dq, N*m.
  * Inputs: q[3] joint angles, rad.
  * Outputs: g[3] gravity torques.
  * 10 operations. */
-void tachi_dd3_gravity(const double q[3], double g_out[3]);
+void tachi_dd3_gravity(const TACHI_DD3_REAL q[3], TACHI_DD3_REAL g_out[3]);
 
 /* Joint friction Dv qd + Cr sgn(qd) (or tanh model), N*m.
  * Inputs: qd[3] joint rates, rad/s.
  * Outputs: f[3] friction torques.
  * 12 operations. */
-void tachi_dd3_friction(const double qd[3], double f_out[3]);
+void tachi_dd3_friction(const TACHI_DD3_REAL qd[3], TACHI_DD3_REAL f_out[3]);
 
 /* The paper's C(q, qd) = c + g + Cr sgn(qd), N*m (Dv qd not included).
  * Inputs: q[3] joint angles, rad; qd[3] joint rates, rad/s.
  * Outputs: C[3] nonlinear torques.
  * 74 operations. */
-void tachi_dd3_nonlinear(const double q[3], const double qd[3], double C_out[3]);
+void tachi_dd3_nonlinear(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], TACHI_DD3_REAL C_out[3]);
 
 /* Eq. 1 left side: I qdd + Dv qd + C(q, qd), N*m.
  * Inputs: q[3] joint angles, rad; qd[3] joint rates, rad/s; qdd[3] joint accelerations, rad/s^2.
  * Outputs: tau[3] joint torques.
  * 105 operations. */
-void tachi_dd3_inverse_dynamics(const double q[3], const double qd[3], const double qdd[3], double tau_out[3]);
+void tachi_dd3_inverse_dynamics(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], const TACHI_DD3_REAL qdd[3], TACHI_DD3_REAL tau_out[3]);
 
 /* qdd = I^-1 (tau - Dv qd - C), rad/s^2.
  * Inputs: q[3] joint angles, rad; qd[3] joint rates, rad/s; tau[3] joint torques (actuator + external), N*m.
  * Outputs: qdd[3] joint accelerations.
  * 105 operations. */
-void tachi_dd3_forward_dynamics(const double q[3], const double qd[3], const double tau[3], double qdd_out[3]);
+void tachi_dd3_forward_dynamics(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], const TACHI_DD3_REAL tau[3], TACHI_DD3_REAL qdd_out[3]);
 
 /* Kinetic and potential energy [T, V], J (V = 0 at base height).
  * Inputs: q[3] joint angles, rad; qd[3] joint rates, rad/s.
  * Outputs: E[2] [T, V].
  * 38 operations. */
-void tachi_dd3_energy(const double q[3], const double qd[3], double E_out[2]);
+void tachi_dd3_energy(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], TACHI_DD3_REAL E_out[2]);
 
 /* Task coordinates X = L(q), cartesian.
  * Inputs: q[3] joint angles, rad.
  * Outputs: X[3] X.
  * 18 operations. */
-void tachi_dd3_fk_cartesian(const double q[3], double X_out[3]);
+void tachi_dd3_fk_cartesian(const TACHI_DD3_REAL q[3], TACHI_DD3_REAL X_out[3]);
 
 /* Jacobian J = dL/dq, cartesian, 3 x n row-major.
  * Inputs: q[3] joint angles, rad.
  * Outputs: J[9] J.
  * 29 operations. */
-void tachi_dd3_jacobian_cartesian(const double q[3], double J_out[9]);
+void tachi_dd3_jacobian_cartesian(const TACHI_DD3_REAL q[3], TACHI_DD3_REAL J_out[9]);
 
 /* Time derivative of J, cartesian, 3 x n row-major.
  * Inputs: q[3] joint angles, rad; qd[3] joint rates, rad/s.
  * Outputs: Jdot[9] Jdot.
  * 56 operations. */
-void tachi_dd3_jdot_cartesian(const double q[3], const double qd[3], double Jdot_out[9]);
+void tachi_dd3_jdot_cartesian(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], TACHI_DD3_REAL Jdot_out[9]);
 
 /* Jdot*qd, cartesian (Xdd = J qdd + Jdot qd).
  * Inputs: q[3] joint angles, rad; qd[3] joint rates, rad/s.
  * Outputs: a[3] Jdot qd.
  * 50 operations. */
-void tachi_dd3_jdot_qd_cartesian(const double q[3], const double qd[3], double a_out[3]);
+void tachi_dd3_jdot_qd_cartesian(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], TACHI_DD3_REAL a_out[3]);
 
 /* Eq. 8 actuator torque Ta, N*m, for the target impedance in cartesian coordinates.
  * Inputs: q[3] joint angles, rad; qd[3] joint rates, rad/s; qdd[3] joint accelerations, rad/s^2; X0[3] reference X0; Xd0[3] reference velocity; Xdd0[3] reference acceleration; M[9] target inertia, row-major 3x3; B[9] target damping, row-major 3x3; K[9] target stiffness, row-major 3x3.
  * Outputs: tau[3] actuator torques.
  * 259 operations. */
-void tachi_dd3_impedance_torque_cartesian(const double q[3], const double qd[3], const double qdd[3], const double X0[3], const double Xd0[3], const double Xdd0[3], const double M[9], const double B[9], const double K[9], double tau_out[3]);
+void tachi_dd3_impedance_torque_cartesian(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], const TACHI_DD3_REAL qdd[3], const TACHI_DD3_REAL X0[3], const TACHI_DD3_REAL Xd0[3], const TACHI_DD3_REAL Xdd0[3], const TACHI_DD3_REAL M[9], const TACHI_DD3_REAL B[9], const TACHI_DD3_REAL K[9], TACHI_DD3_REAL tau_out[3]);
 
 /* External force from eq. 1, Fe = J^-T (I qdd + Dv qd + C - Ta), cartesian; damped least squares (J J^T + lambda^2 I) Fe = J tau_ext (n >= 3; for n < 3 Fe = J (J^T J + lambda^2 I)^-1 tau_ext), lambda^2 = lmax^2 (1 - w/w0)^2 when the manipulability w = sqrt(det J J^T) is below w0, else 0.
  * Inputs: q[3] joint angles, rad; qd[3] joint rates, rad/s; qdd[3] joint accelerations, rad/s^2; tau[3] actuator torques Ta, N*m.
  * Outputs: Fe[3] external force in task coordinates; status[2] [damped flag (1.0 or 0.0), manipulability w].
  * 226 operations. */
-void tachi_dd3_force_estimate_cartesian(const double q[3], const double qd[3], const double qdd[3], const double tau[3], double Fe_out[3], double status_out[2]);
+void tachi_dd3_force_estimate_cartesian(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], const TACHI_DD3_REAL qdd[3], const TACHI_DD3_REAL tau[3], TACHI_DD3_REAL Fe_out[3], TACHI_DD3_REAL status_out[2]);
 
 /* qdd = I^-1 (Ta + J^T Fe - Dv qd - C), cartesian Fe, rad/s^2.
  * Inputs: q[3] joint angles, rad; qd[3] joint rates, rad/s; tau[3] actuator torques Ta, N*m; Fe[3] external task force.
  * Outputs: qdd[3] accelerations.
  * 135 operations. */
-void tachi_dd3_forward_dynamics_cartesian(const double q[3], const double qd[3], const double tau[3], const double Fe[3], double qdd_out[3]);
+void tachi_dd3_forward_dynamics_cartesian(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], const TACHI_DD3_REAL tau[3], const TACHI_DD3_REAL Fe[3], TACHI_DD3_REAL qdd_out[3]);
 
 /* Task coordinates X = L(q), cylindrical.
  * Inputs: q[3] joint angles, rad.
  * Outputs: X[3] X.
  * 23 operations. */
-void tachi_dd3_fk_cylindrical(const double q[3], double X_out[3]);
+void tachi_dd3_fk_cylindrical(const TACHI_DD3_REAL q[3], TACHI_DD3_REAL X_out[3]);
 
 /* Jacobian J = dL/dq, cylindrical, 3 x n row-major.
  * Inputs: q[3] joint angles, rad.
  * Outputs: J[9] J.
  * 53 operations. */
-void tachi_dd3_jacobian_cylindrical(const double q[3], double J_out[9]);
+void tachi_dd3_jacobian_cylindrical(const TACHI_DD3_REAL q[3], TACHI_DD3_REAL J_out[9]);
 
 /* Time derivative of J, cylindrical, 3 x n row-major.
  * Inputs: q[3] joint angles, rad; qd[3] joint rates, rad/s.
  * Outputs: Jdot[9] Jdot.
  * 177 operations. */
-void tachi_dd3_jdot_cylindrical(const double q[3], const double qd[3], double Jdot_out[9]);
+void tachi_dd3_jdot_cylindrical(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], TACHI_DD3_REAL Jdot_out[9]);
 
 /* Jdot*qd, cylindrical (Xdd = J qdd + Jdot qd).
  * Inputs: q[3] joint angles, rad; qd[3] joint rates, rad/s.
  * Outputs: a[3] Jdot qd.
  * 124 operations. */
-void tachi_dd3_jdot_qd_cylindrical(const double q[3], const double qd[3], double a_out[3]);
+void tachi_dd3_jdot_qd_cylindrical(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], TACHI_DD3_REAL a_out[3]);
 
 /* Eq. 8 actuator torque Ta, N*m, for the target impedance in cylindrical coordinates.
  * Inputs: q[3] joint angles, rad; qd[3] joint rates, rad/s; qdd[3] joint accelerations, rad/s^2; X0[3] reference X0; Xd0[3] reference velocity; Xdd0[3] reference acceleration; M[9] target inertia, row-major 3x3; B[9] target damping, row-major 3x3; K[9] target stiffness, row-major 3x3.
  * Outputs: tau[3] actuator torques.
  * 328 operations. */
-void tachi_dd3_impedance_torque_cylindrical(const double q[3], const double qd[3], const double qdd[3], const double X0[3], const double Xd0[3], const double Xdd0[3], const double M[9], const double B[9], const double K[9], double tau_out[3]);
+void tachi_dd3_impedance_torque_cylindrical(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], const TACHI_DD3_REAL qdd[3], const TACHI_DD3_REAL X0[3], const TACHI_DD3_REAL Xd0[3], const TACHI_DD3_REAL Xdd0[3], const TACHI_DD3_REAL M[9], const TACHI_DD3_REAL B[9], const TACHI_DD3_REAL K[9], TACHI_DD3_REAL tau_out[3]);
 
 /* External force from eq. 1, Fe = J^-T (I qdd + Dv qd + C - Ta), cylindrical; damped least squares (J J^T + lambda^2 I) Fe = J tau_ext (n >= 3; for n < 3 Fe = J (J^T J + lambda^2 I)^-1 tau_ext), lambda^2 = lmax^2 (1 - w/w0)^2 when the manipulability w = sqrt(det J J^T) is below w0, else 0.
  * Inputs: q[3] joint angles, rad; qd[3] joint rates, rad/s; qdd[3] joint accelerations, rad/s^2; tau[3] actuator torques Ta, N*m.
  * Outputs: Fe[3] external force in task coordinates; status[2] [damped flag (1.0 or 0.0), manipulability w].
  * 252 operations. */
-void tachi_dd3_force_estimate_cylindrical(const double q[3], const double qd[3], const double qdd[3], const double tau[3], double Fe_out[3], double status_out[2]);
+void tachi_dd3_force_estimate_cylindrical(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], const TACHI_DD3_REAL qdd[3], const TACHI_DD3_REAL tau[3], TACHI_DD3_REAL Fe_out[3], TACHI_DD3_REAL status_out[2]);
 
 /* qdd = I^-1 (Ta + J^T Fe - Dv qd - C), cylindrical Fe, rad/s^2.
  * Inputs: q[3] joint angles, rad; qd[3] joint rates, rad/s; tau[3] actuator torques Ta, N*m; Fe[3] external task force.
  * Outputs: qdd[3] accelerations.
  * 162 operations. */
-void tachi_dd3_forward_dynamics_cylindrical(const double q[3], const double qd[3], const double tau[3], const double Fe[3], double qdd_out[3]);
+void tachi_dd3_forward_dynamics_cylindrical(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], const TACHI_DD3_REAL tau[3], const TACHI_DD3_REAL Fe[3], TACHI_DD3_REAL qdd_out[3]);
 
 #ifdef __cplusplus
 }

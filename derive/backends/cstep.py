@@ -1,0 +1,159 @@
+"""C backend of the control step: <module>_step.h / <module>_step.c from templates/runtime.
+
+The step (encoder estimators, eq. 8, force estimate, saturation, rate limit, gain blending,
+fault latch) mirrors runtime/controller.py operation for operation. Its behaviour is a
+contract with the Python runtime: the fault codes (runtime/faults.py) and the configuration
+rules (runtime/errors.py CONFIG_RULES) are read from those two data-only modules, so C and
+Python cannot drift apart. Nothing else of the runtime is used, and no generated file is
+read back: the generator passes the arm's metadata (`StepMeta`) from what it has in memory.
+
+CONFIG_FIELDS and STATUS_FIELDS are the layouts of the structs shared with the caller; the
+template writes the C structs from them and tests/cstep_binding.py builds ctypes layouts
+from the same tables. Type "real" is <PREFIX>_REAL, the scalar chosen by --c-scalar.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from .c import c_literal
+from .ops import c_suffix
+
+# (name, C type, per joint, comment); config defaults come from runtime.errors.CONFIG_DEFAULTS
+CONFIG_FIELDS = (
+    ("period", "real", False, "s, control period (paper: 0.0035)"),
+    ("f_clock", "real", False, "Hz, edge time-stamp clock (1e6)"),
+    ("velocity_cutoff", "real", False, "Hz, 0 < fc < 1/(2 period)"),
+    ("accel_cutoff", "real", False, "Hz, 0 < fc < 1/(2 period)"),
+    ("decay_tau", "real", False, "s, decay of an overdue pulse-interval estimate"),
+    ("max_speed", "real", False, "rad/s, larger count jumps are faults"),
+    ("torque_rate_limit", "real", False, "N*m/s, > 0; HUGE_VAL (inf) = no limit"),
+    ("blend_time", "real", False, "s, gain blending; 0 = immediate"),
+    ("torque_limits", "real", True, "N*m, finite, > 0"),
+    ("offsets", "real", True, "rad, q = count * angle_per_count + offset"),
+    ("counts_per_rev", "long long", True, "encoder counts per revolution, 1 .. 2^53"),
+    ("method", "int", False, "METHOD_PULSE_INTERVAL or METHOD_DIFFERENCE"),
+    ("space", "int", False, "SPACE_*"),
+    ("accel_feedback", "int", False, "0: the qdd term of eq. 8 is omitted"),
+    ("allow_self_motion", "int", False, "more than 3 joints: 1 accepts accel_feedback"),
+)
+
+# (name, C type, expression in <arm>_step_get over the state s, comment)
+STATUS_FIELDS = (
+    ("fault", "int", "s->fault", "latched fault code (FAULT_*), 0 = none"),
+    ("fault_joint", "int", "s->fault_joint", "joint of a per-joint fault, else -1"),
+    ("damped", "int", "s->fe_damped", "1: the force estimate's damping is active"),
+    ("manipulability", "real", "s->fe_manipulability", "w of the force estimate (units of det J)"),
+    ("saturated", "unsigned long long", "s->saturated", "bit i: joint i at its torque limit"),
+    ("rate_limited", "unsigned long long", "s->rate_limited", "bit i: joint i rate limited"),
+    ("steps", "long long", "s->steps", "steps since init"),
+)
+
+C_RULE_KINDS = ("period", "finite_positive", "finite_nonnegative", "cutoff", "counts",
+                "max_speed", "rate", "limits", "offsets", "method", "space", "self_motion",
+                "positive_definite", "positive_semidefinite")
+
+# float: the scaled principal minors of a semidefinite gain carry rounding of ~1e-7, so the
+# float step accepts minors >= -1e-6 (the double step: runtime.errors.PSD_TOLERANCE)
+FLOAT_PSD_TOLERANCE = 1e-6
+
+
+@dataclass
+class StepMeta:
+    """What the step needs to know about the generated model (from the expression set)."""
+    module: str
+    n: int
+    torque_limits: list
+    counts_per_rev: list
+    task_spaces: list
+    scalar: str = "double"
+    provenance: dict = field(default_factory=dict)   # generator, version, arm_file, sha256, ops, abi
+
+
+class StepRenderError(ValueError):
+    """The arm cannot have a C step (a joint without encoder_counts_per_rev, ...)."""
+
+
+def _contract():
+    """The runtime's data-only contract tables: fault codes and configuration rules."""
+    from runtime import errors, faults
+    return errors, faults
+
+
+def _c_string(text):
+    return text.replace("\\", "\\\\").replace('"', '\\"')
+
+
+def _ctype(ctype, PREFIX):
+    return f"{PREFIX}_REAL" if ctype == "real" else ctype
+
+
+def _default_literal(ctype, value, scalar):
+    if ctype == "real":
+        return c_literal(value, scalar)
+    if ctype == "long long":
+        return f"{int(value)}LL"
+    return str(int(value))
+
+
+def render_context(meta: StepMeta) -> dict:
+    errors, faults = _contract()
+    if any(c is None for c in meta.counts_per_rev):
+        raise StepRenderError(f"{meta.module}: every joint needs encoder_counts_per_rev "
+                              "for the C step")
+    module, n, scalar = meta.module, int(meta.n), meta.scalar
+    PREFIX = module.upper()
+    lit = lambda v: c_literal(v, scalar)   # noqa: E731
+    d = errors.CONFIG_DEFAULTS
+    defaults = dict(d, method=0 if d["method"] == "pulse_interval" else 1,
+                    accel_feedback=int(d["accel_feedback"]),
+                    allow_self_motion=int(d["allow_self_motion"]), space=0)
+    per_joint_default = {"torque_limits": "default_limits[i]", "offsets": lit(0.0),
+                         "counts_per_rev": "default_counts[i]"}
+    config_fields = []
+    for name, ctype, per_joint, comment in CONFIG_FIELDS:
+        ct = _ctype(ctype, PREFIX)
+        decl = f"{ct} {name}[{n}];" if per_joint else f"{ct} {name};"
+        default = (per_joint_default[name] if per_joint
+                   else _default_literal(ctype, defaults[name], scalar))
+        config_fields.append({"name": name, "ctype": ct, "per_joint": per_joint,
+                              "decl": decl.ljust(27) + " ", "comment": comment,
+                              "default": default})
+    status_fields = [{"name": name, "ctype": _ctype(ctype, PREFIX), "expr": expr,
+                      "comment": comment,
+                      "decl": f"{_ctype(ctype, PREFIX)} {name};".ljust(27) + " "}
+                     for name, ctype, expr, comment in STATUS_FIELDS]
+    rules = []
+    for code, name, kind, rule in errors.CONFIG_RULES:
+        if kind not in C_RULE_KINDS:
+            raise StepRenderError(f"configuration rule {name}: kind {kind!r} has no C check")
+        rules.append({"code": code, "name": name, "kind": kind, "rule": rule,
+                      "macro": f"{PREFIX}_CONFIG_{name.upper()}",
+                      "message": _c_string(errors.config_rule_message(code))})
+    gain_names = {r[1] for r in errors.GAIN_RULES}
+    fault_list = [(k, v) for k, v in vars(faults).items()
+                  if k.startswith("FAULT_") and isinstance(v, int)]
+    psd = errors.PSD_TOLERANCE if scalar == "double" else FLOAT_PSD_TOLERANCE
+    return {"module": module, "prefix": module, "PREFIX": PREFIX, "n": n,
+            "guard": f"{PREFIX}_STEP_H", "scalar": scalar, "R": f"{PREFIX}_REAL",
+            "f": c_suffix(scalar), "lit": lit,
+            "torque_limits": [lit(x) for x in meta.torque_limits],
+            "counts_per_rev": [f"{int(c)}LL" for c in meta.counts_per_rev],
+            "spaces": list(meta.task_spaces), "faults": fault_list,
+            "fault_messages": [(k, v, _c_string(faults.fault_message(v))) for k, v in fault_list],
+            "config_fields": config_fields, "status_fields": status_fields, "rules": rules,
+            "config_rules": [r for r in rules if r["name"] not in gain_names],
+            "gain_rules": [r for r in rules if r["name"] in gain_names],
+            "input_limit": f"{faults.INPUT_LIMIT}LL",
+            "period_min": lit(errors.PERIOD_MIN),
+            "counts_max": f"{int(errors.COUNTS_PER_REV_MAX)}LL",
+            "max_jump": lit(errors.MAX_JUMP_COUNTS),
+            "psd_tolerance": lit(psd),
+            "provenance": meta.provenance}
+
+
+def render_step(env, meta: StepMeta) -> tuple[str, str]:
+    """(header, source) of <module>_step.h / .c, rendered with the generator's jinja2
+    environment (templates/ as its root)."""
+    ctx = render_context(meta)
+    return (env.get_template("runtime/step.h.j2").render(**ctx),
+            env.get_template("runtime/step.c.j2").render(**ctx))
