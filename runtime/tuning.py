@@ -18,6 +18,9 @@ Contact with an object (M', B', K') moving as X1(t) (eqs. 15-22)
                                  whole system                                    eqs. 27-28
     error_zeroing_force          F_a of eq. 29
 Discrete time
+    loop_delay(T, fc, tc)        filter group delay + compute delay + T
+    delay_damping_limit(m, T, fc, tc)  B_max = (pi/2 - margin) m / loop delay (ref. 24)
+    retune_sampled(...)          eq. 27* capped at delay_damping_limit
     passivity_check(K, B, T, b)  Colgate & Schenkel: b > K T/2 + |B|, as a warning
 
 Interpretation of eq. 27. As printed, (M'^-1 B')^2 = 4 M'^-1 K' constrains only the
@@ -278,35 +281,104 @@ def retune_critical(M, K, Mo, Bo, Ko, B_min=0.0):
     return Retune(list(Mf), B, list(Kf), feasible, roots, notes)
 
 
-def retune_sampled(M, K, Mo, Bo, Ko, T, beta=0.25, B_min=0.0):
-    """Eq. 27* with the control period in mind (our extension, see docs/runtime.md).
+# ----------------------------------------------------------------------------- loop delay
+DEFAULT_PHASE_MARGIN = math.pi / 6.0     # rad (30 deg) kept in reserve by delay_damping_limit
 
-    Eq. 27* (retune_critical) critically damps the whole system with
-    B = 2 sqrt(M'' K'') - B'. Against a stiff object that damping is large, and a loop
-    sampled at period T renders it on a velocity estimated from encoder edges, i.e. late by
-    the zero-order hold plus the estimator lag. A damper b acting with a delay of about T on
-    a mass m is only stable for b T / m below a number of order one (b T / m < 2 for a
-    pure zero-order hold; less with filtering). Experiment 5 shows the retuned contact
-    chattering exactly where b T / M'' exceeds about 0.3. This variant keeps M and K, takes
-    B from eq. 27*, and caps it at beta M''_i / T per axis: the whole system is then
-    critically damped where the sampling rate allows it and as damped as the sampling rate
-    allows elsewhere (feasible=False and a note for the capped axes)."""
+
+def butterworth2_group_delay(cutoff_hz):
+    """Low-frequency group delay of a 2nd-order Butterworth low-pass, s: sqrt(2) / (2 pi fc).
+
+    (H(s) = wc^2 / (s^2 + sqrt(2) wc s + wc^2): -d(phase)/dw at w = 0 is sqrt(2)/wc.)
+    5.63 ms at 40 Hz. math.inf (no filter) gives 0."""
+    fc = float(cutoff_hz)
+    if not fc > 0:
+        raise RuntimeConfigError(f"filter cut-off must be a positive number of Hz, got {cutoff_hz!r}")
+    return 0.0 if math.isinf(fc) else math.sqrt(2.0) / (2.0 * math.pi * fc)
+
+
+def loop_delay(period, velocity_cutoff, compute_delay=None):
+    """Total delay of the damping path of a sampled impedance loop, s:
+
+        tau = tau_filter + tau_compute + T
+
+    tau_filter: the velocity filter's group delay (butterworth2_group_delay(velocity_cutoff);
+    math.inf = unfiltered); tau_compute: sample-to-torque delay (default one period T, a
+    one-sample actuation delay as on the paper's hardware; 0 if the torque is written at the
+    sample instant); T: half a period because the pulse-interval velocity is the mean over
+    the last period, plus half a period of zero-order hold."""
+    T = float(period)
+    if not (T > 0 and math.isfinite(T)):
+        raise RuntimeConfigError(f"control period T must be a positive number of s, got {period!r}")
+    tc = T if compute_delay is None else float(compute_delay)
+    if not (tc >= 0 and math.isfinite(tc)):
+        raise RuntimeConfigError(f"compute delay must be a number of s >= 0, got {compute_delay!r}")
+    return butterworth2_group_delay(velocity_cutoff) + tc + T
+
+
+def delay_damping_limit(mass, period, velocity_cutoff, compute_delay=None,
+                        phase_margin=DEFAULT_PHASE_MARGIN):
+    """Largest damping B (N*s/m, or N*m*s/rad for a rotational axis) that a loop with the total
+    delay ``tau = loop_delay(period, velocity_cutoff, compute_delay)`` can render on an
+    inertia ``mass`` (kg or kg*m^2) with the given phase margin (rad):
+
+        B_max = (pi/2 - phase_margin) * mass / tau
+
+    Derivation (docs/runtime.md, "Damping through a delayed velocity estimate"): a damper acting
+    on an inertia m through a delay tau, m v' = -B v(t - tau), has the loop gain
+    B e^{-s tau} / (m s): crossover at w = B/m, phase -pi/2 - w tau, so it is stable iff
+    B tau / m < pi/2 (the exact boundary of s + a e^{-s tau} = 0), whatever stiffness sits in
+    parallel. This is the paper's own caveat (ref. 24, Lawrence): unbounded damping cannot be
+    realised through a delayed velocity estimate.
+
+    mass: the inertia the delayed damping force acts on at the crossover frequency B/m: the
+    arm's own apparent inertia along the axis (1 / (Lambda^-1)_ii, Lambda = (J I^-1 J^T)^-1)
+    plus the object's M'. It is not the target M: above the acceleration filter's cut-off the
+    qdd feedback of eq. 8 is attenuated and the arm shows its own inertia. A scalar or a list
+    (one bound per axis, then a list is returned)."""
+    if not (isinstance(phase_margin, (int, float)) and 0 <= phase_margin < math.pi / 2):
+        raise RuntimeConfigError(f"phase_margin must be in [0, pi/2) rad, got {phase_margin!r}")
+    tau = loop_delay(period, velocity_cutoff, compute_delay)
+    budget = math.pi / 2.0 - phase_margin
+
+    def one(m):
+        m = float(m)
+        if not (m > 0 and math.isfinite(m)):
+            raise RuntimeConfigError(f"mass must be a positive number (kg), got {m!r}")
+        return budget * m / tau
+
+    if isinstance(mass, (list, tuple)):
+        return [one(m) for m in mass]
+    return one(mass)
+
+
+def retune_sampled(M, K, Mo, Bo, Ko, T, arm_mass, velocity_cutoff, compute_delay=None,
+                   phase_margin=DEFAULT_PHASE_MARGIN, B_min=0.0):
+    """Eq. 27* bounded by the loop delay (our extension, see docs/runtime.md).
+
+    Eq. 27* (retune_critical) critically damps the whole system with B = 2 sqrt(M'' K'') - B'.
+    Against a stiff object that damping is large, and the loop renders it through a velocity
+    estimate that is late by the filter group delay, the compute delay and about one period.
+    This variant keeps M and K, takes B from eq. 27* and caps it per axis at
+    delay_damping_limit(arm_mass_i + M'_i, T, velocity_cutoff, compute_delay, phase_margin):
+    critically damped where the loop delay allows it, as damped as it allows elsewhere
+    (feasible=False and a note for the capped axes).
+
+    arm_mass: the arm's own apparent inertia per axis (kg; scalar = every axis), see
+    delay_damping_limit."""
     n, (Mf, Kf) = _mats(M, K, names=("M", "K"))
-    if not (isinstance(T, (int, float)) and T > 0 and math.isfinite(T)):
-        raise RuntimeConfigError(f"control period T must be a positive number of s, got {T!r}")
-    if not (isinstance(beta, (int, float)) and 0 < beta <= 2):
-        raise RuntimeConfigError(f"beta = B T / M'' must be in (0, 2], got {beta!r}")
     rt = retune_critical(Mf, Kf, Mo, Bo, Ko, B_min=B_min)
     mo, bo, ko = (_diag_object(nm, X, n) for nm, X in (("M'", Mo), ("B'", Bo), ("K'", Ko)))
+    am = _vec("arm_mass", arm_mass, n)
+    caps = delay_damping_limit([am[i] + mo[i] for i in range(n)], T, velocity_cutoff,
+                               compute_delay, phase_margin)
     B = list(rt.B)
     notes = list(rt.notes)
     feasible = rt.feasible
     for i in range(n):
-        cap = beta * (Mf[n * i + i] + mo[i]) / T
-        if B[n * i + i] > cap:
-            notes.append(f"axis {i}: B = {B[n * i + i]:.6g} capped at beta M''/T = {cap:.6g} "
-                         f"(period {T:g} s): under-damped, but stable under sampling")
-            B[n * i + i] = max(cap, B_min)
+        if B[n * i + i] > caps[i]:
+            notes.append(f"axis {i}: B = {B[n * i + i]:.6g} capped at the loop-delay limit "
+                         f"{caps[i]:.6g} (period {T:g} s): under-damped, but stable with the delay")
+            B[n * i + i] = max(caps[i], B_min)
             feasible = False
     roots = characteristic_roots(*combined(Mf, B, Kf, mo, bo, ko))
     return Retune(list(Mf), B, list(Kf), feasible, roots, notes)

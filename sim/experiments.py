@@ -736,6 +736,7 @@ STAB = dict(M=0.3, K=1000.0, b_env=10.0, d0=0.02, settle_window=0.3)
 
 
 VARIANTS = ("default", "retuned", "sampled")
+ARM_MASS_X = 0.929     # kg: the arm's apparent inertia along x at X_HOME, 1/(Lambda^-1)_xx
 
 
 def _target_for(variant, k_env, period=None, cfg=STAB):
@@ -749,7 +750,7 @@ def _target_for(variant, k_env, period=None, cfg=STAB):
         rt = tuning.retune_critical(M, K, 0.0, cfg["b_env"], k_env)
         B = rt.B[0]
     else:                        # eq. 27* with B capped by the sampling rate
-        rt = tuning.retune_sampled(M, K, 0.0, cfg["b_env"], k_env, period)
+        rt = tuning.retune_sampled(M, K, 0.0, cfg["b_env"], k_env, period, ARM_MASS_X, 40.0, 0.0)
         B = rt.B[0]
     return M, B, K
 

@@ -197,21 +197,69 @@ def test_bad_input_messages():
         tuning.passivity_check([1.0], [1.0], 0.0)
 
 
-def test_retune_sampled_caps_damping_by_the_sampling_rate():
-    """retune_sampled equals eq. 27* where beta M''/T allows it, and caps B elsewhere."""
-    from runtime import tuning
-    M, K, Bo = 0.3, 1000.0, 10.0
-    # soft object, fast loop: the eq. 27* damping is below the cap -> identical
-    a = tuning.retune_critical(M, K, 0.0, Bo, 100.0)
-    b = tuning.retune_sampled(M, K, 0.0, Bo, 100.0, 0.5e-3)
-    assert b.B == a.B and b.feasible and not b.notes
-    assert tuning.is_critically_damped(*tuning.combined(b.M, b.B, b.K, 0.0, Bo, 100.0))
-    # stiff object, slow loop: capped at beta M''/T, still stable (negative real parts)
-    T, beta = 3.5e-3, 0.25
-    c = tuning.retune_sampled(M, K, 0.0, Bo, 1e5, T, beta=beta)
-    crit = tuning.retune_critical(M, K, 0.0, Bo, 1e5).B[0]
-    assert c.B[0] == pytest.approx(beta * M / T) and c.B[0] < crit
+def test_butterworth_group_delay_against_scipy():
+    """The filter delay of loop_delay is the DC group delay of scipy's analog Butterworth."""
+    from scipy import signal
+    for fc in (20.0, 40.0, 142.9):
+        b, a = signal.butter(2, 2 * math.pi * fc, analog=True)
+        w = np.array([1e-3 * 2 * math.pi * fc, 2e-3 * 2 * math.pi * fc])
+        _, h = signal.freqs(b, a, worN=w)
+        gd = -(np.unwrap(np.angle(h))[1] - np.unwrap(np.angle(h))[0]) / (w[1] - w[0])
+        assert tuning.butterworth2_group_delay(fc) == pytest.approx(gd, rel=1e-4)
+    assert tuning.butterworth2_group_delay(40.0) == pytest.approx(5.627e-3, rel=1e-3)
+    assert tuning.loop_delay(3.5e-3, math.inf) == pytest.approx(7e-3)      # default tc = T
+    assert tuning.loop_delay(3.5e-3, math.inf, 0.0) == pytest.approx(3.5e-3)
+
+
+def _delayed_damper_grows(a_tau, tau=1.0, steps_per_tau=200, n_tau=400):
+    """Euler simulation of v' = -a v(t - tau) (a = B/m), independent of tuning: True if the
+    envelope grows."""
+    h = tau / steps_per_tau
+    d = steps_per_tau
+    a = a_tau / tau
+    v = np.zeros(d * n_tau + d + 1)
+    v[: d + 1] = 1.0
+    for k in range(d, len(v) - 1):
+        v[k + 1] = v[k] - h * a * v[k - d]
+    third = len(v) // 3
+    return np.abs(v[-third:]).max() > np.abs(v[third:2 * third]).max()
+
+
+def test_delay_damping_limit_is_the_delayed_damper_boundary():
+    """With no phase margin the limit is the exact stability boundary B tau / m = pi/2 of
+    m v' = -B v(t - tau), checked by simulating the delay equation; the default margin
+    (30 deg) leaves B tau / m = pi/3."""
+    m, T, fc, tc = 0.93, 3.5e-3, 40.0, 3.5e-3
+    tau = tuning.loop_delay(T, fc, tc)
+    b0 = tuning.delay_damping_limit(m, T, fc, tc, phase_margin=0.0)
+    assert b0 * tau / m == pytest.approx(math.pi / 2)
+    assert not _delayed_damper_grows(0.97 * b0 * tau / m)
+    assert _delayed_damper_grows(1.03 * b0 * tau / m)
+    assert tuning.delay_damping_limit(m, T, fc, tc) * tau / m == pytest.approx(math.pi / 3)
+    assert tuning.delay_damping_limit([m, 2 * m], T, fc, tc) == pytest.approx(
+        [math.pi / 3 * m / tau, 2 * math.pi / 3 * m / tau])
+    with pytest.raises(RuntimeConfigError, match="mass"):
+        tuning.delay_damping_limit(-1.0, T, fc)
+    with pytest.raises(RuntimeConfigError, match="period"):
+        tuning.delay_damping_limit(m, 0.0, fc)
+    with pytest.raises(RuntimeConfigError, match="cut-off"):
+        tuning.delay_damping_limit(m, T, 0.0)
+
+
+def test_retune_sampled_caps_damping_at_the_delay_limit():
+    """retune_sampled equals eq. 27* where the loop-delay limit allows it, and caps B there
+    elsewhere (numbers computed by hand: 2 sqrt(0.3 * 1100) - 10 = 26.33 N s/m below the
+    0.5 ms limit; against 1e5 N/m eq. 27* asks 2 sqrt(0.3 * 101000) - 10 = 338.1 N s/m)."""
+    M, K, Bo, m_arm = 0.3, 1000.0, 10.0, 0.93
+    a = tuning.retune_sampled(M, K, 0.0, Bo, 100.0, 0.5e-3, m_arm, 0.25 / 0.5e-3)
+    assert a.B[0] == pytest.approx(2 * math.sqrt(0.3 * 1100.0) - 10.0)
+    assert a.feasible and not a.notes
+    T, fc = 3.5e-3, 40.0
+    c = tuning.retune_sampled(M, K, 0.0, Bo, 1e5, T, m_arm, fc)
+    tau = math.sqrt(2) / (2 * math.pi * fc) + 2 * T
+    assert c.B[0] == pytest.approx((math.pi / 3) * m_arm / tau)
+    assert c.B[0] < 2 * math.sqrt(0.3 * 101000.0) - 10.0
     assert not c.feasible and "capped" in c.notes[0]
     assert all(r.real < 0 for r in c.roots)
-    with pytest.raises(Exception):
-        tuning.retune_sampled(M, K, 0.0, Bo, 1e5, 0.0)
+    with pytest.raises(RuntimeConfigError, match="period"):
+        tuning.retune_sampled(M, K, 0.0, Bo, 1e5, 0.0, m_arm, fc)
