@@ -16,7 +16,11 @@ The controller runs at its own period ``controller.period``.  At each control in
 ``step(t, now_ticks, counts, edge_ticks)`` -- the runtime's ImpedanceController
 interface -- returns the joint torques, which are held constant (zero-order hold) over
 ``[t_k + delay, t_{k+1} + delay)`` and clipped at the arm's torque limits (the
-amplifier).  ``compute_delay`` (s, default 0) models computation time.
+amplifier).  ``compute_delay`` (s) is the sample-to-torque delay: by default one control
+period (``"one_sample"``: the torque computed from the sample at t_k is written at t_{k+1},
+as on the paper's hardware, where a step's computation fills the period); 0 writes it at the
+sample instant (the idealised loop); any value in [0, 4 T] (rounded to the integration step).
+The RK4 step and the encoder model are runtime.fake_hardware's (one implementation).
 
 Any object with ``period`` and ``step(t, now_ticks, counts, edge_ticks) -> (tau, Fe)``
 can be the controller (tests use a trivial one); the experiments use
@@ -29,7 +33,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .encoder import EncoderModel
+from runtime.fake_hardware import EncoderModel, rk4_step
 
 
 def load_arm_module(arm="tachi_dd3"):
@@ -88,7 +92,8 @@ class Simulator:
     q0, qd0: initial true state (default: zeros, one per joint).
     torque_limits: amplifier clipping (default: the arm file's limits; None to disable
         pass math.inf values).
-    compute_delay: s between the sample and the torque output (0 <= delay < period).
+    compute_delay: s between the sample and the torque output, 0 <= delay <= 4 periods, or
+        "one_sample" (default) = one period (see the module doc).
     record_every: keep one fine sample every this many integration steps.
     coulomb: "smooth" (default) replaces the true arm's Coulomb term Cr sgn(qd) by
         Cr tanh(qd / coulomb_velocity): the discontinuous sign makes any fixed-step
@@ -100,7 +105,7 @@ class Simulator:
 
     def __init__(self, arm, controller, environment=None, encoder=None, dt=1e-4,
                  q0=None, qd0=None, torque_limits="arm",
-                 compute_delay=0.0, record_every=1, divergence_speed=100.0,
+                 compute_delay="one_sample", record_every=1, divergence_speed=100.0,
                  coulomb="smooth", coulomb_velocity=5e-3):
         self.arm = load_arm_module(arm)
         self.ctrl = controller
@@ -112,8 +117,12 @@ class Simulator:
         self.period = float(controller.period)
         self.nsub = max(1, int(math.ceil(self.period / dt - 1e-9)))
         self.dt = self.period / self.nsub
-        if not 0.0 <= compute_delay < self.period:
-            raise ValueError("compute_delay must be in [0, period)")
+        if compute_delay == "one_sample":
+            compute_delay = self.period
+        if not (isinstance(compute_delay, (int, float)) and 0.0 <= compute_delay <= 4 * self.period + 1e-15):
+            raise ValueError(f"compute_delay must be 'one_sample' or a number of s in [0, 4 T], "
+                             f"got {compute_delay!r}")
+        self.compute_delay = float(compute_delay)
         self.delay_steps = int(round(compute_delay / self.dt))
         if torque_limits == "arm":
             torque_limits = self.arm.TORQUE_LIMITS
@@ -160,26 +169,10 @@ class Simulator:
         return qdd, sd, F, p, v
 
     def _rk4(self, t, q, qd, s, tau, h):
-        n = self.n
-        ns = len(s)
-        a1, s1, F, p, v = self._deriv(t, q, qd, s, tau)
-        qa = [q[i] + 0.5 * h * qd[i] for i in range(n)]
-        va = [qd[i] + 0.5 * h * a1[i] for i in range(n)]
-        sa = [s[j] + 0.5 * h * s1[j] for j in range(ns)]
-        a2, s2, _, _, _ = self._deriv(t + 0.5 * h, qa, va, sa, tau)
-        qb = [q[i] + 0.5 * h * va[i] for i in range(n)]
-        vb = [qd[i] + 0.5 * h * a2[i] for i in range(n)]
-        sb = [s[j] + 0.5 * h * s2[j] for j in range(ns)]
-        a3, s3, _, _, _ = self._deriv(t + 0.5 * h, qb, vb, sb, tau)
-        qc = [q[i] + h * vb[i] for i in range(n)]
-        vc = [qd[i] + h * a3[i] for i in range(n)]
-        sc = [s[j] + h * s3[j] for j in range(ns)]
-        a4, s4, _, _, _ = self._deriv(t + h, qc, vc, sc, tau)
-        h6 = h / 6.0
-        qn = [q[i] + h6 * (qd[i] + 2.0 * va[i] + 2.0 * vb[i] + vc[i]) for i in range(n)]
-        vn = [qd[i] + h6 * (a1[i] + 2.0 * a2[i] + 2.0 * a3[i] + a4[i]) for i in range(n)]
-        sn = [s[j] + h6 * (s1[j] + 2.0 * s2[j] + 2.0 * s3[j] + s4[j]) for j in range(ns)]
-        return qn, vn, sn
+        def deriv(tt, qq, vv, ss):
+            qdd, sd, _, _, _ = self._deriv(tt, qq, vv, ss, tau)
+            return qdd, sd
+        return rk4_step(deriv, t, q, qd, s, h)
 
     def energy(self, q, qd, s):
         T, V = self.arm.energy(q, qd)
@@ -204,7 +197,7 @@ class Simulator:
         rec = {k: [] for k in ("t", "q", "qd", "qdd", "x", "v", "F", "s", "E", "ta")}
         crec = {k: [] for k in ("tc", "tau", "Fe", "X0", "qe", "qde", "qdde")}
         tau_now = [0.0] * n                  # torque acting on the arm
-        pending = None                       # torque waiting for the compute delay
+        pending = []                         # (fine step index, torque) waiting for the delay
         est = getattr(self.ctrl, "estimator", None)
         nan3 = [math.nan] * 3
         diverged = False
@@ -245,13 +238,13 @@ class Simulator:
             if self.delay_steps == 0:
                 tau_now = cmd
             else:
-                pending = cmd
+                pending.append((k_fine + self.delay_steps, cmd))
             if progress is not None:
                 progress(t)
             # --- integrate over the period
             for j in range(self.nsub):
-                if pending is not None and j == self.delay_steps:
-                    tau_now, pending = pending, None
+                while pending and pending[0][0] <= k_fine:
+                    tau_now = pending.pop(0)[1]
                 if k_fine % self.record_every == 0:
                     record(t, q, qd, s, tau_now)
                 qn, vn, sn = self._rk4(t, q, qd, s, tau_now, h)
@@ -277,7 +270,8 @@ class Simulator:
                          tau_applied=A("ta"), tc=np.asarray(crec["tc"]), tau=C("tau"),
                          Fe_est=C("Fe"), X0=C("X0"), q_est=C("qe"), qd_est=C("qde"),
                          qdd_est=C("qdde"), fault=int(getattr(self.ctrl, "fault", 0) or 0),
-                         diverged=diverged, info={"dt": self.dt, "period": self.period})
+                         diverged=diverged, info={"dt": self.dt, "period": self.period,
+                                                      "compute_delay": self.compute_delay})
 
 
 # ---------------------------------------------------------------------- helpers

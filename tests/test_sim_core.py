@@ -110,7 +110,8 @@ def test_rk4_step_has_converged_stiff_contact():
     wall = envs.PlanarSurface([X_HOME[0] + 0.002, 0, 0], [-1.0, 0, 0], k=1e5, b=20.0)
     F = {}
     for nsub in (20, 35, 70):             # dt = 0.175, 0.1 and 0.05 ms
-        r = Simulator(ARM, ConstantTorque(tau), wall, dt=0.0035 / nsub, q0=q0).run(0.14)
+        r = Simulator(ARM, ConstantTorque(tau), wall, dt=0.0035 / nsub, q0=q0,
+                      compute_delay=0.0).run(0.14)
         F[nsub] = r.F[:, 0]
     peak = np.max(np.abs(F[70]))
     assert peak > 40.0                    # it did hit the wall hard (and bounced)
@@ -119,6 +120,31 @@ def test_rk4_step_has_converged_stiff_contact():
     assert e1 < 1e-2 * peak
     assert abs(np.max(np.abs(F[35])) - peak) < 2e-3 * peak
     assert e2 > e1                        # (low order: the contact onset is a kink)
+
+
+def test_compute_delay_holds_each_torque_from_sample_plus_delay():
+    """The torque computed at sample t_k acts on [t_k + delay, t_{k+1} + delay): with the
+    default one-sample delay the first period sees zero torque; 0.5 T shifts it half a period;
+    3 T three periods. A controller that outputs the step number shows which one acts."""
+    class Counter:
+        period = 0.0035
+
+        def __init__(self):
+            self.k = 0
+
+        def step(self, t, now, counts, edges):
+            self.k += 1
+            return [float(self.k), 0.0, 0.0], [0.0, 0.0, 0.0]
+
+    q0 = ik_cartesian(ARM, X_HOME)
+    for delay, expect in (("one_sample", [0, 0, 1, 1, 2, 2]), (0.0, [1, 1, 2, 2, 3, 3]),
+                          (0.00175, [0, 1, 1, 2, 2, 3]), (3 * 0.0035, [0, 0, 0, 0, 0, 0])):
+        r = Simulator(ARM, Counter(), q0=q0, dt=0.0035 / 2, compute_delay=delay,
+                      torque_limits=None).run(3 * 0.0035)
+        assert r.tau_applied[:6, 0].tolist() == expect, delay
+        assert r.info["compute_delay"] == pytest.approx(0.0035 if delay == "one_sample" else delay)
+    with pytest.raises(ValueError, match="compute_delay"):
+        Simulator(ARM, Counter(), q0=q0, compute_delay=5 * 0.0035)
 
 
 def test_contact_force_enters_as_J_transpose_Fe():
@@ -130,7 +156,7 @@ def test_contact_force_enters_as_J_transpose_Fe():
     hand = envs.Hand(lambda t: ([X_HOME[i] + F[i] / 1000.0 for i in range(3)], [0, 0, 0]),
                      k=1000.0, b=0.0, bilateral=True)
     tau = ARM.gravity(q0)
-    r = Simulator(ARM, ConstantTorque(tau), hand, q0=q0).run(0.0035)
+    r = Simulator(ARM, ConstantTorque(tau), hand, q0=q0, compute_delay=0.0).run(0.0035)
     J = np.asarray(ARM.jacobian_cartesian(q0)).reshape(3, 3)
     I = np.asarray(ARM.inertia(q0)).reshape(3, 3)
     np.testing.assert_allclose(r.F[0], F, rtol=1e-9, atol=1e-9)
