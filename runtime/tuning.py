@@ -19,7 +19,7 @@ Contact with an object (M', B', K') moving as X1(t) (eqs. 15-22)
     error_zeroing_force          F_a of eq. 29
 Discrete time
     loop_delay(T, fc, tc)        filter group delay + compute delay + T
-    delay_damping_limit(m, T, fc, tc)  B_max = (pi/2 - margin) m / loop delay (ref. 24)
+    delay_damping_limit(m,T,fc,..)  largest B through the loop delay (ref. 24)
     retune_sampled(...)          eq. 27* capped at delay_damping_limit
     passivity_check(K, B, T, b)  Colgate & Schenkel: b > K T/2 + |B|, as a warning
 
@@ -315,51 +315,109 @@ def loop_delay(period, velocity_cutoff, compute_delay=None):
     return butterworth2_group_delay(velocity_cutoff) + tc + T
 
 
-def delay_damping_limit(mass, period, velocity_cutoff, compute_delay=None,
-                        phase_margin=DEFAULT_PHASE_MARGIN):
-    """Largest damping B (N*s/m, or N*m*s/rad for a rotational axis) that a loop with the total
-    delay ``tau = loop_delay(period, velocity_cutoff, compute_delay)`` can render on an
-    inertia ``mass`` (kg or kg*m^2) with the given phase margin (rad):
+def _delayed_damper_crossing(m, b, k, tau):
+    """Smallest delayed damping B at which m s^2 + b s + B s e^{-s tau} + k = 0 has a root on
+    the imaginary axis (see delay_damping_limit). At a crossing s = j w:
+        B cos(w tau) = -b,   B sin(w tau) = (m w^2 - k) / w,
+    so B(w) = sqrt(b^2 + (m w - k/w)^2) where w tau = phi(w) + 2 pi n, phi(w) the angle of
+    (-b, m w - k/w) in (pi/2, 3 pi/2). Each branch n has one root (w tau rises, phi falls);
+    found by bisection in log w."""
+    def phi(w):
+        a = math.atan2(m * w - k / w, -b)
+        return a if a > 0 else a + 2.0 * math.pi
 
-        B_max = (pi/2 - phase_margin) * mass / tau
+    best = math.inf
+    for n in range(200):
+        def g(w):
+            return w * tau - phi(w) - 2.0 * math.pi * n
+        lo = (2.0 * math.pi * n + 0.5 * math.pi) / tau * (1 - 1e-12)
+        lo = max(lo, 1e-9)
+        hi = (2.0 * math.pi * n + 1.5 * math.pi) / tau * (1 + 1e-12)
+        if g(lo) > 0:
+            lo = 1e-9
+        for _ in range(60):
+            mid = math.sqrt(lo * hi)
+            if g(mid) > 0:
+                hi = mid
+            else:
+                lo = mid
+        w = math.sqrt(lo * hi)
+        best = min(best, math.hypot(b, m * w - k / w))
+        w_next = (2.0 * math.pi * (n + 1) + 0.5 * math.pi) / tau
+        if m * w_next - k / w_next > best:      # every later branch needs more damping
+            break
+    return best
 
-    Derivation (docs/runtime.md, "Damping through a delayed velocity estimate"): a damper acting
-    on an inertia m through a delay tau, m v' = -B v(t - tau), has the loop gain
-    B e^{-s tau} / (m s): crossover at w = B/m, phase -pi/2 - w tau, so it is stable iff
-    B tau / m < pi/2 (the exact boundary of s + a e^{-s tau} = 0), whatever stiffness sits in
-    parallel. This is the paper's own caveat (ref. 24, Lawrence): unbounded damping cannot be
-    realised through a delayed velocity estimate.
 
-    mass: the inertia the delayed damping force acts on at the crossover frequency B/m: the
-    arm's own apparent inertia along the axis (1 / (Lambda^-1)_ii, Lambda = (J I^-1 J^T)^-1)
-    plus the object's M'. It is not the target M: above the acceleration filter's cut-off the
-    qdd feedback of eq. 8 is attenuated and the arm shows its own inertia. A scalar or a list
-    (one bound per axis, then a list is returned)."""
+def delay_damping_limit(mass, period, velocity_cutoff, compute_delay=None, stiffness=0.0,
+                        damping=0.0, phase_margin=DEFAULT_PHASE_MARGIN):
+    """Largest damping B (N*s/m, or N*m*s/rad for a rotational axis) a sampled impedance loop
+    can render through its delayed velocity estimate before the contact goes unstable.
+
+    Model (docs/runtime.md, "Damping through a delayed velocity estimate"): per axis, the
+    inertia ``mass`` on the whole-system stiffness ``stiffness`` (K'' = K + K', N/m) with the
+    undelayed physical damping ``damping`` (b, e.g. the object's B'), and the rendered damper
+    B acting through the total loop delay tau = loop_delay(period, velocity_cutoff,
+    compute_delay):
+
+        m x'' + b x' + B x'(t - tau) + K'' x = 0
+
+    It is stable at B = 0 and B_max is the smallest B at which a root reaches the imaginary
+    axis (_delayed_damper_crossing). In free space (K'' = b = 0) this is the classical
+    B tau / m = pi/2 (crossover B/m, phase -pi/2 - w tau); with b > 0 no B <= b destabilises;
+    against a stiff object whose contact resonance w_n = sqrt(K''/m) has w_n tau > pi/2 the
+    delayed damper is negative damping at w_n and B_max falls towards b. This is the paper's
+    own caveat (ref. 24, Lawrence): unbounded damping cannot be realised through a delayed
+    velocity estimate.
+
+    phase_margin (rad): the limit holds for every delay from tau to tau (pi/2)/(pi/2 - phase_margin)
+    (the minimum over 17 delays in that range: against a stiff object the crossing B is not
+    monotonic in the delay, stability switches); in free space B tau / m = pi/2 - phase_margin
+    (pi/3 at the default 30 deg).
+
+    mass: the inertia the delayed damping force acts on at the crossing frequency: the arm's
+    own apparent inertia along the axis (1 / (Lambda^-1)_ii, Lambda = (J I^-1 J^T)^-1) plus
+    the object's M'. It is not the target M: above the acceleration filter's cut-off the qdd
+    feedback of eq. 8 is attenuated and the arm shows its own inertia. A scalar, or a list
+    (then stiffness and damping may be lists too, and a list is returned)."""
     if not (isinstance(phase_margin, (int, float)) and 0 <= phase_margin < math.pi / 2):
         raise RuntimeConfigError(f"phase_margin must be in [0, pi/2) rad, got {phase_margin!r}")
     tau = loop_delay(period, velocity_cutoff, compute_delay)
-    budget = math.pi / 2.0 - phase_margin
+    tau_eff = tau * (math.pi / 2.0) / (math.pi / 2.0 - phase_margin)
+    taus = [tau + (tau_eff - tau) * j / 16.0 for j in range(17)] if tau_eff > tau else [tau]
 
-    def one(m):
-        m = float(m)
+    def one(m, k, b):
+        m, k, b = float(m), float(k), float(b)
         if not (m > 0 and math.isfinite(m)):
             raise RuntimeConfigError(f"mass must be a positive number (kg), got {m!r}")
-        return budget * m / tau
+        if not (k >= 0 and math.isfinite(k)):
+            raise RuntimeConfigError(f"stiffness must be a number >= 0 (N/m), got {k!r}")
+        if not (b >= 0 and math.isfinite(b)):
+            raise RuntimeConfigError(f"damping must be a number >= 0 (N s/m), got {b!r}")
+        return min(_delayed_damper_crossing(m, b, k, x) for x in taus)
 
     if isinstance(mass, (list, tuple)):
-        return [one(m) for m in mass]
-    return one(mass)
+        n = len(mass)
+        ks = stiffness if isinstance(stiffness, (list, tuple)) else [stiffness] * n
+        bs = damping if isinstance(damping, (list, tuple)) else [damping] * n
+        if len(ks) != n or len(bs) != n:
+            raise RuntimeConfigError(f"stiffness and damping need {n} values (one per mass)")
+        return [one(m, k, b) for m, k, b in zip(mass, ks, bs)]
+    return one(mass, stiffness, damping)
 
 
 def retune_sampled(M, K, Mo, Bo, Ko, T, arm_mass, velocity_cutoff, compute_delay=None,
-                   phase_margin=DEFAULT_PHASE_MARGIN, B_min=0.0):
+                   phase_margin=DEFAULT_PHASE_MARGIN, B_min=0.0, contact_resonance=True):
     """Eq. 27* bounded by the loop delay (our extension, see docs/runtime.md).
 
     Eq. 27* (retune_critical) critically damps the whole system with B = 2 sqrt(M'' K'') - B'.
     Against a stiff object that damping is large, and the loop renders it through a velocity
     estimate that is late by the filter group delay, the compute delay and about one period.
     This variant keeps M and K, takes B from eq. 27* and caps it per axis at
-    delay_damping_limit(arm_mass_i + M'_i, T, velocity_cutoff, compute_delay, phase_margin):
+    delay_damping_limit(arm_mass_i + M'_i, T, velocity_cutoff, compute_delay, phase_margin=...)
+    (the free-space form, B tau / m'' <= pi/2 - phase_margin: experiment 5 shows that it
+    separates the damping-driven instabilities of eq. 27*; the stiffness-aware form of
+    delay_damping_limit is more conservative than the simulation, see docs/runtime.md):
     critically damped where the loop delay allows it, as damped as it allows elsewhere
     (feasible=False and a note for the capped axes).
 
@@ -369,8 +427,10 @@ def retune_sampled(M, K, Mo, Bo, Ko, T, arm_mass, velocity_cutoff, compute_delay
     rt = retune_critical(Mf, Kf, Mo, Bo, Ko, B_min=B_min)
     mo, bo, ko = (_diag_object(nm, X, n) for nm, X in (("M'", Mo), ("B'", Bo), ("K'", Ko)))
     am = _vec("arm_mass", arm_mass, n)
+    k2 = [Kf[n * i + i] + ko[i] for i in range(n)] if contact_resonance else [0.0] * n
+    b2 = [bo[i] for i in range(n)] if contact_resonance else [0.0] * n
     caps = delay_damping_limit([am[i] + mo[i] for i in range(n)], T, velocity_cutoff,
-                               compute_delay, phase_margin)
+                               compute_delay, k2, b2, phase_margin)
     B = list(rt.B)
     notes = list(rt.notes)
     feasible = rt.feasible

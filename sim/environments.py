@@ -308,3 +308,25 @@ class Combined:
     def parts(self, t, p, v, s):
         """Force of each environment separately (for plots)."""
         return [e.force(t, p, v, si)[0] for e, si in zip(self.envs, self._split(s))]
+
+
+class ForceSignal:
+    """A prescribed external force on the tool, independent of the motion: F(t) = f(t) u.
+
+    f: callable t -> N (e.g. a multisine); direction: unit vector u (world). Used to measure
+    the rendered impedance Z(jw) = F / X (sim.exp_impedance)."""
+
+    def __init__(self, f, direction=(1.0, 0.0, 0.0)):
+        nn = math.sqrt(sum(c * c for c in direction))
+        self.u = [c / nn for c in direction]
+        self.f = f
+
+    def initial_state(self):
+        return []
+
+    def force(self, t, p, v, s):
+        a = self.f(t)
+        return (a * self.u[0], a * self.u[1], a * self.u[2]), []
+
+    def energy(self, p, s):
+        return 0.0

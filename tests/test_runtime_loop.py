@@ -1,6 +1,7 @@
 """Fixed-rate loop runner, hardware protocol and timing statistics."""
 import math
 
+import numpy as np
 import pytest
 
 from runtime.controller import ImpedanceController
@@ -79,8 +80,18 @@ def test_real_clock_run_records_statistics(T, steps):
     s = stats.summary()
     assert s["steps"] == steps and sim.writes == steps + 1
     assert 0 < s["step_p50_s"] <= s["step_p99_s"] <= s["step_max_s"]
-    assert s["jitter_rms_s"] >= 0 and s["missed_deadlines"] >= 0
-    assert isinstance(stats, TimingStats)
+    # the statistics recomputed independently (numpy) from the recorded samples
+    d = np.asarray(stats.durations[:steps])
+    p = np.asarray(stats.periods[:steps - 1])
+    assert len(p) == steps - 1 and np.all(p > 0)
+    assert s["step_max_s"] == d.max()
+    assert d.min() <= s["step_p50_s"] <= d.max()
+    assert s["jitter_rms_s"] == pytest.approx(np.sqrt(np.mean((p - T) ** 2)), rel=1e-12)
+    assert s["jitter_max_s"] == pytest.approx(np.abs(p - T).max(), rel=1e-12)
+    # a step longer than a period always misses its deadline, and every miss but the last
+    # step's delays the next release (a period longer than T)
+    assert int(np.sum(d > T)) <= s["missed_deadlines"] <= int(np.sum(p > T)) + 1
+    assert isinstance(stats, TimingStats) and s["period_s"] == T
 
 
 def test_loop_configuration_errors():
@@ -91,4 +102,6 @@ def test_loop_configuration_errors():
         LoopRunner(ctrl, sim, period=-1)
     with pytest.raises(RuntimeConfigError, match="steps"):
         LoopRunner(ctrl, sim).run()
-    assert math.isfinite(LoopRunner(ctrl, sim, clock=VirtualClock()).period)
+    # the period defaults to the controller's, and an explicit one wins
+    assert LoopRunner(ctrl, sim, clock=VirtualClock()).period == ctrl.period == 0.0035
+    assert LoopRunner(ctrl, sim, period=0.001, clock=VirtualClock()).period == 0.001

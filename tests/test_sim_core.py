@@ -203,8 +203,25 @@ def test_cylinder_wall_and_ball_push_along_normals():
 def test_mismatch_scales_dynamic_parameters(tmp_path):
     from sim.mismatch import perturbed_arm, perturbed_toml
     from sim.mismatch import DEFAULT_ARM
-    text = perturbed_toml(DEFAULT_ARM.read_text(), 10.0)
-    assert "mass = 6.6" in text and "mass = 3.85" in text
+    import tomllib
+    src = DEFAULT_ARM.read_text()
+    text = perturbed_toml(src, 10.0)
+    a, b = tomllib.loads(src), tomllib.loads(text)
+    for ja, jb in zip(a["joint"], b["joint"]):
+        for k in ("viscous_friction", "coulomb_friction", "rotor_inertia"):
+            assert jb[k] == pytest.approx(1.1 * ja[k], rel=1e-15)
+        assert jb["link"]["mass"] == pytest.approx(1.1 * ja["link"]["mass"], rel=1e-15)
+        assert jb["link"]["com"] == ja["link"]["com"] and jb["origin_xyz"] == ja["origin_xyz"]
+        for k, v in ja["link"]["inertia"].items():
+            assert jb["link"]["inertia"][k] == pytest.approx(1.1 * v, rel=1e-15, abs=0.0)
+        assert jb["torque_limit"] == ja["torque_limit"]
+    alt = tomllib.loads(perturbed_toml(src, 10.0, "alternating"))
+    assert alt["joint"][1]["link"]["mass"] == pytest.approx(0.9 * a["joint"][1]["link"]["mass"])
+    from derive.armfile import ArmFileError
+    with pytest.raises(ArmFileError):
+        perturbed_toml(src.replace("mass = 6.0", "mass = -6.0"), 10.0, filename="bad.toml")
+    with pytest.raises(ValueError, match="pattern"):
+        perturbed_toml(src, 10.0, "random")
     mod = perturbed_arm(10.0, cache_dir=tmp_path)
     q = [0.1, 0.6, -1.3]
     np.testing.assert_allclose(mod.inertia(q), np.asarray(ARM.inertia(q)) * 1.1, rtol=1e-12)

@@ -3,12 +3,15 @@ pass criteria of issue 4.  Each experiment runs once per session (module fixture
 from __future__ import annotations
 
 import json
+import math
 import os
 
 import numpy as np
 import pytest
 
 from sim import experiments as E
+from sim.exp_collision import COLLISION
+from sim.exp_surface import SURFACE
 
 
 @pytest.fixture(scope="module")
@@ -34,6 +37,11 @@ def collision(out):
 @pytest.fixture(scope="module")
 def surface(out):
     return E.exp_surface(out, fast=True)
+
+
+@pytest.fixture(scope="module")
+def impedance(out):
+    return E.exp_impedance(out, fast=True)
 
 
 @pytest.fixture(scope="module")
@@ -90,12 +98,12 @@ def test_collision_low_impedance_smaller_swing_and_peak_force(collision):
     hi = collision["cases"]["actual_inertia_feedback_off"]
     for o in (lo, hi):
         assert o["contacts"] >= 1 and not o["diverged"] and o["fault"] == 0
-        assert o["speed_at_hit_m_s"] == pytest.approx(E.COLLISION["V"], rel=0.05)
+        assert o["speed_at_hit_m_s"] == pytest.approx(COLLISION["V"], rel=0.05)
     assert lo["swing_deg"] < hi["swing_deg"]
     assert lo["peak_force_N"] < hi["peak_force_N"]
     assert lo["momentum_after_first_contact"] < hi["momentum_after_first_contact"]
     # momentum vs M x V: recorded, and of the right order (between M V and 2 m_eff V)
-    assert lo["M_times_V"] < lo["momentum_after_first_contact"] < 2 * lo["arm_apparent_mass_x_kg"] * E.COLLISION["V"]
+    assert lo["M_times_V"] < lo["momentum_after_first_contact"] < 2 * lo["arm_apparent_mass_x_kg"] * COLLISION["V"]
     _png_ok(collision["figure"])
 
 
@@ -114,7 +122,7 @@ def test_surface_following_normal_force_and_contact(surface):
     assert surface["longest_contact_loss_away_s"] <= 0.020
     assert surface["pass"]["ball_touched"]
     # the tool had to climb: lifted by about the ball's diameter
-    assert surface["max_lift_over_ball_m"] > 1.5 * E.SURFACE["ball_radius"]
+    assert surface["max_lift_over_ball_m"] > 1.5 * SURFACE["ball_radius"]
     assert surface["peak_force_on_ball_N"] > surface["expected_normal_force_N"]
     _png_ok(surface["figure"])
 
@@ -125,34 +133,79 @@ def test_surface_following_ball_passed_stably(surface):
     assert surface["final_phi_error_rad"] < 0.01
 
 
+# ----------------------------------------------------------------------------- 2 (Fig. 6 claim)
+def test_surface_force_on_obstacle_follows_K_times_deviation(surface):
+    """Fig. 6's claim: during the ball contact the contact force is K (X - X0)."""
+    cl = surface["fig6_claim_force_proportional_to_deviation"]
+    assert cl["samples"] > 10
+    assert cl["F_r"]["rms_error_rel_to_peak"] < 0.25
+    assert cl["F_r"]["correlation"] > 0.5
+    assert cl["F_r"]["peak_true"] > surface["expected_normal_force_N"]
+
+
 # ----------------------------------------------------------------------------- 5
 def test_stability_map_complete_and_classified(stability):
+    from sim import exp_stability as S
     cells = stability["cells"]
-    assert len(cells) == len(stability["k_env"]) * len(stability["periods"]) * 3
-    # a soft environment is stable for both targets and every period
+    assert len(cells) == len(stability["k_env"]) * len(stability["periods"]) * 5
+    # a soft environment is stable for every target, setting and period
     assert all(c["stable"] for c in cells if c["k_env"] <= 1e2)
-    # and stable cells really hold the commanded contact force (no oscillation, no loss)
+    # stable cells really hold the commanded contact force (no oscillation, no loss)
     for c in cells:
-        if c["stable"] and not c["diverged"]:
+        if c["stable"]:
             assert c["contact_losses_late"] < 2
             assert c["F_mean_late"] == pytest.approx(c["F_ss"], rel=0.2)
-    s = stability["summary"]
-    assert set(s) == {"default", "retuned", "sampled"}
-    assert isinstance(stability["claim_retuning_keeps_stiff_contact_stable"]["holds_everywhere"], bool)
-    # the period-aware retune holds every stiff contact of the (coarse) map
-    assert stability["claim_period_aware_retuning_keeps_stiff_contact_stable"]["holds_everywhere"]
+    by = {(c["variant"], c["setting"], c["k_env"], c["period"]): c for c in cells}
+    # eq. 27* against 1e5 N/m at 3.5 ms: B = 2 sqrt(0.3 * 101000) - 10 = 338.1 N s/m chatters
+    # under both loop settings (the issue's finding, and the paper's caveat, ref. 24)
+    for st in S.LOOP_SETTINGS:
+        c = by[("retuned", st, 1e5, 3.5e-3)]
+        assert c["B"] == pytest.approx(338.12, abs=0.01)
+        assert not c["stable"] and not c["within_delay_limit"]
+    # capped at the loop-delay limit, the former settings hold every cell
+    assert all(c["stable"] for c in cells if c["variant"] == "bounded" and c["setting"] == "fixed40_no_delay")
+    # the cap never adds damping, and leaves soft contacts at eq. 27*
+    for (v, st, k, T), c in by.items():
+        if v == "bounded":
+            r = by[("retuned", st, k, T)]
+            assert c["B"] <= r["B"] + 1e-9
+            if k <= 1e2:
+                assert c["B"] == pytest.approx(r["B"])
+    assert stability["pass"]["bounded_at_least_as_stable_as_retuned"]
     _png_ok(stability["figure"])
 
 
-def test_stability_passivity_bound_uses_runtime_tuning():
-    from runtime import tuning
-    # the overlay is runtime.tuning.passivity_check on the whole-system gains
-    M, B, K = E._target_for("default", 1e4)
-    assert B == pytest.approx(tuning.critical_damping(M, K)[0])
-    ok = tuning.passivity_check(K + 1e4, B + E.STAB["b_env"], 1e-3, None, warn=False).passive
-    assert E._passive_whole_system(1e4, 1e-3, "default") == ok
-    Mr, Br, Kr = E._target_for("retuned", 1e4)
-    assert Br == pytest.approx(2 * np.sqrt(M * (K + 1e4)) - E.STAB["b_env"])
+def test_stability_targets_and_loop_settings_known_values():
+    from sim import exp_stability as S
+    M, B, K = S._target_for("default", 1e4, 1e-3)
+    assert (M, K) == (0.3, 1000.0) and B == pytest.approx(2 * math.sqrt(300.0))        # 34.64
+    assert S._target_for("retuned", 1e4, 1e-3)[1] == pytest.approx(104.88, abs=0.01)   # eq. 27*
+    fv, fa, cd = S.loop_of("nyquist_one_sample", 3.5e-3)
+    assert (fv, fa, cd) == (pytest.approx(71.43, abs=0.01), pytest.approx(35.71, abs=0.01), 3.5e-3)
+    assert S.loop_of("fixed40_no_delay", 1e-3) == (40.0, 20.0, 0.0)
+    # the arm's apparent mass along x from its forward dynamics: a 1 N push at rest
+    # (gravity compensated) accelerates the tool by 1/m along x
+    arm = S.true_arm()
+    from sim.simulator import ik_cartesian
+    q = ik_cartesian(arm, S.X_HOME, S.Q_GUESS)
+    qdd = arm.forward_dynamics_cartesian(q, [0.0] * 3, arm.gravity(q), [1.0, 0.0, 0.0])
+    J = np.asarray(arm.jacobian_cartesian(q)).reshape(3, 3)
+    assert S.arm_mass_x(arm) == pytest.approx(1.0 / (J @ np.asarray(qdd))[0], rel=1e-9)
+
+
+# ----------------------------------------------------------------------------- 6
+def test_rendered_impedance(impedance):
+    """Z(jw): the static stiffness is the target's K = 200 N/m; with acceleration feedback off
+    the tool shows the arm's own inertia; with it on (3.5 ms, 80/60 Hz) the 3-20 Hz band is far
+    heavier than the target M = 0.3 kg (why the pendulum gets about 3 x M V)."""
+    st = impedance["settings"]
+    for r in st.values():
+        assert not r["diverged"] and r["fault"] == 0
+        assert r["K_rendered_low"] == pytest.approx(200.0, rel=0.1)
+    off = st["feedback_off_3.5ms"]
+    assert off["M_rendered"] == pytest.approx(impedance["arm_mass_x_kg"], rel=0.3)
+    assert st["collision_3.5ms"]["M_rendered"] > 2 * impedance["target"]["M"]
+    _png_ok(impedance["figure"])
 
 
 # ----------------------------------------------------------------------------- driver
@@ -162,3 +215,13 @@ def test_cli_writes_results_json(tmp_path):
     assert rc == 0 and data["all_pass"] is True
     assert "4_estimation" in data["experiments"]
     assert (tmp_path / "figA1_estimation.png").is_file()
+
+
+def test_cli_runs_one_experiment_by_name_and_refuses_bad_options(tmp_path, capsys):
+    with pytest.raises(SystemExit) as e:
+        E.main(["--out", str(tmp_path), "--only", "nonsense"])
+    assert e.value.code == 2 and "unknown experiment" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        E.main(["--out", str(tmp_path), "--fast", "--results", str(tmp_path / "r.json")])
+    assert not (tmp_path / "r.json").exists()
+    assert E._ids("estimation,5") == {"4", "5"}
