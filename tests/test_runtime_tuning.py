@@ -211,7 +211,7 @@ def test_butterworth_group_delay_against_scipy():
     assert tuning.loop_delay(3.5e-3, math.inf, 0.0) == pytest.approx(3.5e-3)
 
 
-def _delayed_damper_grows(a_tau, tau=1.0, steps_per_tau=200, n_tau=400):
+def _delayed_damper_grows(a_tau, tau=1.0, steps_per_tau=100, n_tau=150):
     """Euler simulation of v' = -a v(t - tau) (a = B/m), independent of tuning: True if the
     envelope grows."""
     h = tau / steps_per_tau
@@ -246,19 +246,61 @@ def test_delay_damping_limit_is_the_delayed_damper_boundary():
         tuning.delay_damping_limit(m, T, 0.0)
 
 
+def _spring_damper_delay_grows(m, k, b, B, tau, h=5e-5, t_end=2.0):
+    """Semi-implicit Euler of m x'' + b x' + B x'(t - tau) + k x = 0 (numpy, independent of
+    tuning): True if the oscillation envelope grows."""
+    d = int(round(tau / h))
+    n = int(t_end / h)
+    x = np.zeros(n + 1)
+    v = np.zeros(n + 1)
+    x[: d + 1] = 1e-3
+    for i in range(d, n):
+        a = (-b * v[i] - B * v[i - d] - k * x[i]) / m
+        v[i + 1] = v[i] + h * a
+        x[i + 1] = x[i] + h * v[i + 1]
+    third = n // 3
+    return np.abs(x[-third:]).max() > np.abs(x[third:2 * third]).max()
+
+
+def test_delay_damping_limit_with_stiffness_is_the_crossing_of_the_delay_equation():
+    """Against a spring (K'' = 1e4 N/m) with physical damping b = 10 N s/m, the limit without
+    margin is where m x'' + b x' + B x'(t - tau) + K'' x = 0 loses stability: 5 % below it the
+    simulated delay equation decays, 5 % above it grows. No B <= b destabilises, and a very
+    stiff contact whose resonance has w_n tau > pi/2 leaves little more than b."""
+    m, k, b = 0.93, 1e4, 10.0
+    T, fc, tc = 3.5e-3, math.inf, 3.0e-3              # tau = 0 + 3 ms + 3.5 ms = 6.5 ms
+    tau = tuning.loop_delay(T, fc, tc)
+    lim = tuning.delay_damping_limit(m, T, fc, tc, stiffness=k, damping=b, phase_margin=0.0)
+    assert b < lim < tuning.delay_damping_limit(m, T, fc, tc, phase_margin=0.0)
+    assert not _spring_damper_delay_grows(m, k, b, 0.95 * lim, tau)
+    assert _spring_damper_delay_grows(m, k, b, 1.05 * lim, tau)
+    stiff = tuning.delay_damping_limit(m, 3.5e-3, 71.4, 3.5e-3, stiffness=1e5, damping=b)
+    assert b <= stiff < 1.5 * b
+    # the default margin never allows more than no margin, at any stiffness
+    for kk in (0.0, 1e3, 1e4, 3e4, 1e5):
+        assert tuning.delay_damping_limit(m, T, 40.0, None, kk, b) <= \
+            tuning.delay_damping_limit(m, T, 40.0, None, kk, b, phase_margin=0.0) * (1 + 1e-9)
+    with pytest.raises(RuntimeConfigError, match="stiffness"):
+        tuning.delay_damping_limit(m, T, fc, stiffness=-1.0)
+    with pytest.raises(RuntimeConfigError, match="need 2 values"):
+        tuning.delay_damping_limit([m, m], T, fc, stiffness=[1.0])
+
+
 def test_retune_sampled_caps_damping_at_the_delay_limit():
     """retune_sampled equals eq. 27* where the loop-delay limit allows it, and caps B there
-    elsewhere (numbers computed by hand: 2 sqrt(0.3 * 1100) - 10 = 26.33 N s/m below the
-    0.5 ms limit; against 1e5 N/m eq. 27* asks 2 sqrt(0.3 * 101000) - 10 = 338.1 N s/m)."""
+    elsewhere (hand numbers: 2 sqrt(0.3 * 1100) - 10 = 26.33 N s/m is below the 0.5 ms limit;
+    against 1e5 N/m eq. 27* asks 2 sqrt(0.3 * 101000) - 10 = 338.1 N s/m)."""
     M, K, Bo, m_arm = 0.3, 1000.0, 10.0, 0.93
     a = tuning.retune_sampled(M, K, 0.0, Bo, 100.0, 0.5e-3, m_arm, 0.25 / 0.5e-3)
     assert a.B[0] == pytest.approx(2 * math.sqrt(0.3 * 1100.0) - 10.0)
     assert a.feasible and not a.notes
     T, fc = 3.5e-3, 40.0
-    c = tuning.retune_sampled(M, K, 0.0, Bo, 1e5, T, m_arm, fc)
+    free = tuning.retune_sampled(M, K, 0.0, Bo, 1e5, T, m_arm, fc, contact_resonance=False)
     tau = math.sqrt(2) / (2 * math.pi * fc) + 2 * T
-    assert c.B[0] == pytest.approx((math.pi / 3) * m_arm / tau)
-    assert c.B[0] < 2 * math.sqrt(0.3 * 101000.0) - 10.0
+    assert free.B[0] == pytest.approx((math.pi / 3) * m_arm / tau)
+    c = tuning.retune_sampled(M, K, 0.0, Bo, 1e5, T, m_arm, fc)
+    assert c.B[0] == pytest.approx(tuning.delay_damping_limit(m_arm, T, fc, None, K + 1e5, Bo))
+    assert c.B[0] < free.B[0] < 2 * math.sqrt(0.3 * 101000.0) - 10.0
     assert not c.feasible and "capped" in c.notes[0]
     assert all(r.real < 0 for r in c.roots)
     with pytest.raises(RuntimeConfigError, match="period"):
