@@ -3,7 +3,7 @@
 ``perturbed_arm(pct)`` parses the arm file (tomllib + derive.armfile.parse_arm), scales every
 dynamic parameter of every link by (1 + pct/100) -- link mass, the inertia tensor about the
 centre of mass, viscous friction Dv, Coulomb friction Cr and rotor inertia -- writes the
-result with the identification's arm-file writer (derive.identification.armwrite.arm_toml,
+result with the arm-file writer (derive.armwrite.arm_toml,
 which re-reads what it writes), generates the code for it with the normal pipeline
 (derive.generate, about 1 s) into a cache directory, and returns the loaded module.
 Geometry (link lengths, centre-of-mass positions, the tool point) is unchanged: that is what a
@@ -34,7 +34,7 @@ def perturbed_toml(source: str, pct: float, pattern: str = "uniform", name_suffi
     source: arm-file TOML text. Raises derive.armfile.ArmFileError (naming `filename`) for
     an invalid arm file, ValueError for a bad pattern or a factor that is not positive."""
     from derive.armfile import parse_arm
-    from derive.identification.armwrite import arm_toml, check_arm_text
+    from derive.armwrite import arm_toml, check_arm_text
     if pattern not in ("uniform", "alternating"):
         raise ValueError(f"pattern must be 'uniform' or 'alternating', got {pattern!r}")
     arm = parse_arm(tomllib.loads(source), source=filename)
@@ -65,7 +65,7 @@ def perturbed_arm(pct: float, pattern: str = "uniform", arm_file=DEFAULT_ARM, ca
     base = Path(cache_dir) if cache_dir else Path(tempfile.gettempdir()) / "tachi_sim_mismatch"
     base.mkdir(parents=True, exist_ok=True)
     toml = base / f"arm{suffix}.toml"
-    from derive.identification.armwrite import write_atomic
+    from derive.armwrite import write_atomic
     write_atomic(toml, text)
     from derive.generate import generate
     res = generate(toml, out_root=base, force=False)
