@@ -42,7 +42,6 @@ import argparse
 import datetime as _dt
 import json
 import os
-import re
 import shutil
 import sys
 import tempfile
@@ -125,9 +124,8 @@ class ArmBench:
         self.obj_o2 = ctx["work"] / f"{spec.key}_O2.o"
         R["gcc_O2_c_s"] = time_gcc_c(c_file, self.obj_o2, ctx["derive_runs"])
         R["ops"] = op_counts(self.code_dir, self.module)
-        head = (self.code_dir / f"{self.module}.py").read_text()[:400]
-        m = re.search(r"Operation count: (\d+) ops in (\d+) functions", head)
-        R["ops_all"] = {"total": int(m.group(1)), "functions": int(m.group(2))} if m else None
+        R["ops_all"] = {"total": sum(o["total"] for o in R["ops"].values()),
+                        "functions": len(R["ops"])}
 
     # B: builds and agreement checks (the Pinocchio C++ build may run in the background)
     def check_phase(self, pin):

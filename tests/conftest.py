@@ -49,8 +49,19 @@ class Signature:
     outputs: list                    # [(name, size)], names without the _out suffix
 
 
+def signatures(out_dir: Path) -> dict:
+    """Function signatures from the generated folder's manifest.json (the generator's
+    machine-readable interface): name -> Signature, ports in call order."""
+    import json
+    man = json.loads((Path(out_dir) / "manifest.json").read_text())
+    return {name: Signature(name, [(p["name"], p["size"]) for p in fn["inputs"]],
+                            [(p["name"], p["size"]) for p in fn["outputs"]])
+            for name, fn in man["functions"].items()}
+
+
 def parse_header(text: str, prefix: str) -> dict:
-    """Function signatures from a generated C header: name -> Signature."""
+    """Function signatures declared in a generated C header: name -> Signature (only to
+    check the header against manifest.json)."""
     sigs = {}
     for m in _SIG_RE.finditer(text):
         cname, params = m.group(1), m.group(2)
@@ -184,7 +195,7 @@ class GenBuilds:
             pytest.fail(f"generated C for {variant} does not compile with {GEN_CFLAGS}:\n"
                         f"{r.stderr}")
         lib = ctypes.CDLL(str(lib_path))
-        sigs = parse_header((out_dir / f"{module}.h").read_text(), module)
+        sigs = signatures(out_dir)
         b = GenBuild(variant, arm_path, symbolic, module, out_dir, res, py, lib, sigs)
         b.c = {name: CFunction(lib, module, sig) for name, sig in sigs.items()}
         return b

@@ -297,3 +297,15 @@ def test_fingerprint_covers_every_module_generation_uses(gen_python, tmp_path):
             f.is_relative_to(ROOT / "runtime")}
     missing = sorted(str(f.relative_to(ROOT)) for f in ours - covered)
     assert not missing, f"modules used by generation but not fingerprinted: {missing}"
+
+
+def test_missing_c_compiler_is_a_warning_not_silence(gen_python, tmp_path):
+    """Without a C compiler the code is still written, and derive says the C was not
+    compile-checked (stderr), rather than skipping the check silently."""
+    env = dict(os.environ, PATH=str(tmp_path / "nothing-here"), CC="no-such-cc")
+    r = subprocess.run([gen_python, "-m", "derive", str(DEFAULT_ARM), "--out",
+                        str(tmp_path / "out")], cwd=ROOT, env=env, capture_output=True,
+                       text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert "warning: no C compiler found" in r.stderr and "not compile-checked" in r.stderr
+    assert (tmp_path / "out" / "tachi_dd3" / "tachi_dd3.c").is_file()

@@ -25,7 +25,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from conftest import CFunction, compile_shared, import_by_path, parse_header
+from conftest import CFunction, compile_shared, import_by_path, signatures
 from derive.armfile import load_arm
 from derive.expressions import ExpressionSet
 from derive.generate import ROOT, generate
@@ -85,7 +85,7 @@ class Built:
         r = compile_shared(out / f"{res.module}.c", lib)
         assert r.returncode == 0, f"generated C does not compile cleanly:\n{r.stderr}"
         self.lib = ctypes.CDLL(str(lib))
-        self.sigs = parse_header((out / f"{res.module}.h").read_text(), res.module)
+        self.sigs = signatures(res.out_dir)
         self.c = {k: CFunction(self.lib, res.module, s) for k, s in self.sigs.items()}
 
 

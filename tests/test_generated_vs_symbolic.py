@@ -90,7 +90,10 @@ def test_python_and_c_expose_the_same_functions(gen_builds, gen_reference, varia
     tree = ast.parse((b.out_dir / f"{b.module}.py").read_text())
     py_fns = {n.name for n in tree.body if isinstance(n, ast.FunctionDef)
               and not n.name.startswith("_")}
-    assert py_fns == set(b.sigs), "generated Python and C headers list different functions"
+    assert py_fns == set(b.sigs), "generated Python and manifest.json list different functions"
+    from conftest import parse_header
+    header = parse_header((b.out_dir / f"{b.module}.h").read_text(), b.module)
+    assert header == b.sigs, "the C header declares other signatures than manifest.json lists"
     ref = gen_reference(b.variant.removesuffix("_sym"))
     assert set(ref.function_names()) == set(b.sigs), \
         "the reference does not cover exactly the generated functions"
