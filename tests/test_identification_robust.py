@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from derive.armfile import load_arm
-from derive.identification.armwrite import arm_toml, check_arm_text
+from derive.armwrite import arm_toml, check_arm_text
 from derive.identification.campaign import (build_rows, fit_all, inconsistent_links,
                                             make_consistent, pseudo_inertia, solve)
 from derive.identification.fit import fit_swing

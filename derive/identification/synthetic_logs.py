@@ -156,7 +156,7 @@ def generate(arm: Arm, spec: SwingSpec):
 
 
 def write_csv(path: str | Path, cols: dict, header: dict | None = None) -> None:
-    from .armwrite import _val
+    from ..armwrite import _val
     path = Path(path)
     lines = []
     for k, v in (header or {}).items():
@@ -183,7 +183,7 @@ def example_truth_arm(prior: Arm) -> Arm:
     """The 'real' arm behind logs/examples: the prior (CAD) arm with masses, COMs and
     inertias perturbed by a fixed pattern, and the low friction of a direct-drive arm."""
     from .model import theta_links
-    from .armwrite import arm_toml, check_arm_text
+    from ..armwrite import arm_toml, check_arm_text
     links = []
     fac_m = (1.04, 0.94, 1.07)
     fac_c = (1.0, 1.08, 0.93)
@@ -235,7 +235,7 @@ def make_examples(out_dir: str | Path, prior_path: str | Path = "arms/tachi_dd3.
                   rate=200.0, duration=15.0) -> list[Path]:
     """Regenerate the example campaign deterministically (fixed seeds)."""
     from ..armfile import load_arm
-    from .armwrite import _val
+    from ..armwrite import _val
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     prior = load_arm(prior_path)
@@ -307,7 +307,7 @@ def perturbed_prior(truth: Arm, rel: float = 0.3, seed: int = 0, rel_mass: float
     """A CAD-like prior: every link inertia value, rotor inertia, Dv and Cr of `truth`
     off by +-rel (random signs), masses and COMs off by +-rel_mass; redrawn until it is a
     valid arm file (a thin link's triangle inequality). Returns (Arm, TOML text)."""
-    from .armwrite import arm_toml, check_arm_text
+    from ..armwrite import arm_toml, check_arm_text
     from ..armfile import ArmFileError
     rng = np.random.default_rng(seed)
     for _ in range(200):
@@ -366,7 +366,7 @@ def write_campaign(truth: Arm, specs, out_dir: str | Path, seed: int = 0) -> tup
     """Write the logs and manifest of `specs` (from target_specs) simulated on `truth`; the
     scale measurements get random errors drawn from their stated sigmas. Returns
     (manifest path, {log name: true ratios and constants})."""
-    from .armwrite import _val
+    from ..armwrite import _val
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(20_000 + seed)
