@@ -331,8 +331,10 @@ def identify(args) -> int:
     except ArmFileError as e:
         return _problems_exit([f"{args.out}: the identified parameters do not form a valid arm "
                                "file (not written): " + p.split(": ", 1)[-1] for p in e.problems]
-                              + ["hint: add swings that determine these links (see the "
-                                 "suggestions above) or check the logs' metadata"])
+                              + ["hint: the consistent solve keeps every link a valid rigid "
+                                 "body, so what breaks here comes from values the swings "
+                                 "determine: check the logs' metadata (locked angles, "
+                                 "direction, zero_counts) and the scale measurements"])
     if args.plots:                    # before the arm file: a failure leaves no output file
         from .plots import plot_fit
         d = Path(args.plots)
