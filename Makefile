@@ -48,7 +48,8 @@ identify: $(STAMP)
 
 experiments: $(STAMP)
 	$(PY) -m pip install -q --disable-pip-version-check -e '.[experiments]'
-	$(PY) -m sim.experiments --out experiments_out
+	$(PY) -m sim.experiments --out experiments_out --results docs/results.json   # about 6 min
+	cp experiments_out/*.png docs/figures/
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache

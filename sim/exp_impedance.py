@@ -83,7 +83,7 @@ def _measure(args):
     M, K = TARGET["M"], TARGET["K"]
     B = tuning.critical_damping(M, K)[0]
     window = 2.0 if fast else 10.0
-    settle = 1.0
+    settle = 0.6 if fast else 1.0
     f = tones(window, f_lo=0.5 if fast else 0.1, n=10 if fast else 24)
     w = 2 * np.pi * f
     amp = np.clip(D_TONE * np.abs(target_Z(w, M, B, K)), *F_TONE)
@@ -207,7 +207,7 @@ def _figure(out, res, runs, m_arm):
     fig.suptitle(f"Experiment 6: rendered impedance along x, target M = {M} kg, K = {K:g} N/m, "
                  f"critical damping; multisine force, {1e3 * D_TONE:g} mm per tone within {F_TONE[0]:g}-{F_TONE[1]:g} N", fontsize=10)
     fig.tight_layout()
-    return plots.save(fig, out, "fig_impedance.png")
+    return plots.save(fig, out, "fig_impedance.png", dpi=90)
 
 
 if __name__ == "__main__":

@@ -148,8 +148,8 @@ def exp_stability(out, fast=False, workers=2):
     """Stability map: environment stiffness x control period, three targets, two loop settings."""
     from runtime import tuning
     log("[5] stability map ...")
-    ks = [1e2, 1e5] if fast else [float(k) for k in np.logspace(2, 5, 7)]
-    Ts = [1.0e-3, 3.5e-3] if fast else [0.5e-3, 1.0e-3, 2.0e-3, 3.5e-3]
+    ks = [1e2, float(10 ** 4.5), 1e5] if fast else [float(k) for k in np.logspace(2, 5, 7)]
+    Ts = [3.5e-3] if fast else [0.5e-3, 1.0e-3, 2.0e-3, 3.5e-3]
     duration = 0.6 if fast else 1.0
     combos = [(v, DEFAULT_SETTING) for v in VARIANTS] + \
              [("retuned", "fixed40_no_delay"), ("bounded", "fixed40_no_delay")]
@@ -182,19 +182,19 @@ def exp_stability(out, fast=False, workers=2):
                    "bounded_at_least_as_stable_as_retuned": all(
                        res["summary"][f"bounded/{s}"]["stable_cells"] >= res["summary"][f"retuned/{s}"]["stable_cells"]
                        for s in LOOP_SETTINGS)}
-    res["figure"] = _figure(out, res, combos, ks, Ts, m_arm)
+    res["figure"] = _figure(out, res, combos, ks, Ts, m_arm, grid=(15, 10) if fast else (45, 30))
     log(f"    summary: {res['summary']}")
     log(f"    separation: {res['separation']}")
     return res
 
 
-def _figure(out, res, combos, ks, Ts, m_arm):
+def _figure(out, res, combos, ks, Ts, m_arm, grid=(45, 30)):
     from runtime import tuning
     plt = plots.pyplot()
     cells = res["cells"]
     fig, axs = plt.subplots(2, 3, figsize=(16, 9.5))
-    kk = np.logspace(1.8, 5.2, 45)
-    TT = np.linspace(0.3e-3, 3.8e-3, 30)
+    kk = np.logspace(1.8, 5.2, grid[0])
+    TT = np.linspace(0.3e-3, 3.8e-3, grid[1])
     panels = list(combos)
     for ax, (v, s) in zip(axs.flat, panels):
         P = np.array([[float(_target_for(v, k, T, s, m_arm)[1]

@@ -194,7 +194,7 @@ def exp_surface(out, fast=False, mismatch_pct=0.0, cfg=SURFACE, compute_delay=0.
                  f"in cylindrical coordinates, steel ball (radius {1e3 * c['ball_radius']:g} mm) in the path; "
                  f"K_r = {Kr:g} N/m, K_t = {c['Kt']:g} N/m, T = {PERIOD * 1e3:g} ms", fontsize=10)
     fig.tight_layout()
-    res["figure"] = plots.save(fig, out, "fig6_surface.png")
+    res["figure"] = plots.save(fig, out, "fig6_surface.png", dpi=90)
     return res
 
 

@@ -95,6 +95,13 @@ QUOTES = (
      "{:.2f} kg", 1),
     ("arm_mass_x", "6_rendered_impedance", ("arm_mass_x_kg",), "{:.2f} kg", 1),
 )
+README_QUOTES = {"compliance_slope_x", "compliance_slope_z", "compliance_estimate_rms",
+                 "estimation_velocity_rms_pulse", "estimation_velocity_rms_difference",
+                 "estimation_accel_rms_pulse", "estimation_accel_rms_difference",
+                 "collision_peak_on", "collision_peak_off", "collision_swing_on", "collision_swing_off",
+                 "collision_momentum_ratio", "surface_max_deviation", "surface_peak_ball",
+                 "surface_fig6_radial_rms", "surface_one_sample_peak_ball", "impedance_M_collision",
+                 "impedance_M_nyquist_0.5ms", "arm_mass_x"}
 STAB_QUOTES = ("default/nyquist_one_sample", "retuned/nyquist_one_sample", "bounded/nyquist_one_sample",
                "retuned/fixed40_no_delay", "bounded/fixed40_no_delay")
 
@@ -115,7 +122,8 @@ def quoted_numbers(results):
             continue
         v = _get(ex[e], path)
         q[key] = {"text": fmt.format(v * scale), "value": v, "experiment": e, "path": list(path),
-                  "format": fmt, "scale": scale, "docs": list(DOCS)}
+                  "format": fmt, "scale": scale,
+                  "docs": list(DOCS) if key in README_QUOTES else ["docs/experiments.md"]}
     if "5_stability_map" in ex:
         sm = ex["5_stability_map"]["summary"]
         for name in STAB_QUOTES:
@@ -123,7 +131,8 @@ def quoted_numbers(results):
             q["stability_" + name.replace("/", "_")] = {
                 "text": f"{s['stable_cells']}/{s['cells']}", "value": s["stable_cells"],
                 "experiment": "5_stability_map", "path": ["summary", name, "stable_cells"],
-                "format": "{}/" + str(s["cells"]), "scale": 1, "docs": list(DOCS)}
+                "format": "{}/" + str(s["cells"]), "scale": 1,
+                "docs": ["docs/experiments.md"] if name.startswith("default") else list(DOCS)}
     return q
 
 
@@ -151,6 +160,19 @@ def _write_json(path, obj):
         json.dump(_jsonable(obj), f, indent=1, sort_keys=False)
         f.write("\n")
     os.replace(tmp, path)
+
+
+FIGURE_DIR = "docs/figures"     # where `make experiments` copies the PNGs
+
+
+def _figures_renamed(x, folder):
+    """A copy of the results with every "figure" path pointing into `folder` (the committed copy)."""
+    if isinstance(x, dict):
+        return {k: (f"{folder}/{os.path.basename(v)}" if k == "figure" and isinstance(v, str)
+                    else _figures_renamed(v, folder)) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_figures_renamed(v, folder) for v in x]
+    return x
 
 
 def run_all(out, fast=False, only=None, mismatch_pct=0.0, workers=2, results_path=None):
@@ -192,7 +214,7 @@ def run_all(out, fast=False, only=None, mismatch_pct=0.0, workers=2, results_pat
     path = os.path.join(out, "results.json")
     _write_json(path, results)
     if results_path:
-        _write_json(results_path, results)
+        _write_json(results_path, _figures_renamed(results, FIGURE_DIR))
     log(f"wrote {path}{' and ' + results_path if results_path else ''} ({results['wall_time_s']:.0f} s); "
         f"all pass criteria met: {results['all_pass']}")
     return results

@@ -156,11 +156,11 @@ def test_stability_map_complete_and_classified(stability):
             assert c["contact_losses_late"] < 2
             assert c["F_mean_late"] == pytest.approx(c["F_ss"], rel=0.2)
     by = {(c["variant"], c["setting"], c["k_env"], c["period"]): c for c in cells}
-    # eq. 27* against 1e5 N/m at 3.5 ms: B = 2 sqrt(0.3 * 101000) - 10 = 338.1 N s/m chatters
+    # eq. 27* against 1e5 N/m at 3.5 ms: B = 2 sqrt(0.3 * 101000) - 10 = 338.14 N s/m chatters
     # under both loop settings (the finding, and the paper's caveat, ref. 24)
     for st in S.LOOP_SETTINGS:
         c = by[("retuned", st, 1e5, 3.5e-3)]
-        assert c["B"] == pytest.approx(338.12, abs=0.01)
+        assert c["B"] == pytest.approx(338.14, abs=0.01)
         assert not c["stable"] and not c["within_delay_limit"]
     # capped at the loop-delay limit, the former settings hold every cell
     assert all(c["stable"] for c in cells if c["variant"] == "bounded" and c["setting"] == "fixed40_no_delay")
@@ -179,7 +179,7 @@ def test_stability_targets_and_loop_settings_known_values():
     from sim import exp_stability as S
     M, B, K = S._target_for("default", 1e4, 1e-3)
     assert (M, K) == (0.3, 1000.0) and B == pytest.approx(2 * math.sqrt(300.0))        # 34.64
-    assert S._target_for("retuned", 1e4, 1e-3)[1] == pytest.approx(104.88, abs=0.01)   # eq. 27*
+    assert S._target_for("retuned", 1e4, 1e-3)[1] == pytest.approx(104.89, abs=0.01)   # eq. 27*
     fv, fa, cd = S.loop_of("nyquist_one_sample", 3.5e-3)
     assert (fv, fa, cd) == (pytest.approx(71.43, abs=0.01), pytest.approx(35.71, abs=0.01), 3.5e-3)
     assert S.loop_of("fixed40_no_delay", 1e-3) == (40.0, 20.0, 0.0)
