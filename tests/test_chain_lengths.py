@@ -62,6 +62,7 @@ def test_inverse_and_forward_dynamics_agree(chain):
 def test_force_estimate_recovers_external_force(chain):
     n, mod, _ = chain
     rng = np.random.default_rng(10 + n)
+    undamped = 0
     for _ in range(200):
         q, qd, qdd = (list(rng.uniform(-1.2, 1.2, n)) for _ in range(3))
         J = np.array(mod.jacobian_cartesian(q)).reshape(3, n)
@@ -70,8 +71,12 @@ def test_force_estimate_recovers_external_force(chain):
             Fe = J @ np.linalg.solve(J.T @ J, J.T @ Fe)
         Ta = np.array(mod.inverse_dynamics(q, qd, qdd)) - J.T @ Fe
         est, status = mod.force_estimate_cartesian(q, qd, qdd, list(Ta))
+        assert np.all(np.isfinite(est))
         if status[0] == 0.0:
+            undamped += 1
             assert np.allclose(est, Fe, rtol=1e-8, atol=1e-8)
+    # the check above must have run: most random states are far from a singularity
+    assert undamped >= 150, f"only {undamped} of 200 states were undamped"
 
 
 def test_inertia_matches_pinocchio(chain):
@@ -95,7 +100,7 @@ def test_runtime_and_c_step_on_other_chain_lengths(chain, tmp_path):
     """The Python controller closes the loop on a simulated n-joint arm; the generated C
     step, fed the same readings and references, returns the same torques (1e-9)."""
     from runtime.controller import ImpedanceController
-    from runtime.cstep import CStep, compile_shared
+    from cstep_binding import CStep, compile_shared
     from runtime.loop import EncoderReading, VirtualClock
     from runtime.fake_hardware import SimulatedArm
     from runtime.trajectory import Sine
@@ -139,7 +144,7 @@ def test_redundant_arm_refuses_acceleration_feedback(chain4, tmp_path):
     """n > 3: eq. 8 with acceleration feedback leaves the self-motion without inertia."""
     n, mod, res = chain4
     from runtime.controller import ImpedanceController
-    from runtime.cstep import CStep, compile_shared
+    from cstep_binding import CStep, compile_shared
     from runtime.errors import RuntimeConfigError
     with pytest.raises(RuntimeConfigError, match="null space"):
         ImpedanceController(mod, M=1.0, K=300.0, X_hold=mod.fk_cartesian([0.1] * n))
