@@ -1,7 +1,7 @@
 """Accuracy / speed benchmark of pendulum-swing identification on generator logs (known truth).
 
 Run:  python bench/identification.py [--seeds N] [--out bench/identification_results.md]
-Cases (issue 5): 12-bit encoder, 500 Hz, 20 s, 0.3 rad; a 4 s log (two cycles); 80 deg;
+Cases: 12-bit encoder, 500 Hz, 20 s, 0.3 rad; a 4 s log (two cycles); 80 deg;
 absolute Ieff given a scale measurement with 0.5% error (static torque, added mass, virtual
 spring); a whole campaign (logs/examples) on 2 processes. Compared: the output-error fit,
 the closed-form decrement seed alone, and least squares on numerical derivatives.

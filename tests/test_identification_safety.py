@@ -1,4 +1,4 @@
-"""Identification against bad data and contradictory metadata (issue 12, items 10-13).
+"""Identification against bad data and contradictory metadata (items 10-13 of the safety review).
 
 * a one-sample encoder glitch is found and removed (and reported), and a fit whose RMS
   stays far above what a perfect model leaves is refused unless --accept-poor-fits,

@@ -1,4 +1,4 @@
-"""Simulator core: encoder model, RK4 convergence, environments, model mismatch (issue 4)."""
+"""Simulator core: encoder model, RK4 convergence, environments, model mismatch."""
 from __future__ import annotations
 
 import math

@@ -1,5 +1,5 @@
 """The paper's experiments, short version (`python -m sim.experiments --fast`), with the
-pass criteria of issue 4.  Each experiment runs once per session (module fixture)."""
+pass criteria of the simulation phase.  Each experiment runs once per session (module fixture)."""
 from __future__ import annotations
 
 import json

@@ -272,7 +272,7 @@ def identify(args) -> int:
     unc = {n: float(s) for n, _, s, st, _ in table
            if st in ("identified", "poor-fit") and np.isfinite(s)}
     prov = {
-        "tool": "derive.identification (pendulum-swing identification, issue 5)",
+        "tool": "derive.identification (pendulum-swing identification)",
         "date": _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat(),
         "prior": str(args.arm), "prior_sha256": prior.sha256,
         "manifest": str(args.logs),

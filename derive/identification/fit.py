@@ -29,30 +29,20 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.optimize import least_squares
+from scipy.signal import savgol_filter as _scipy_savgol
 
 from .logs import LogError, SwingLog
 from .swing_model import simulate_fast
 
+
 def savgol_filter(x, window, order, deriv=0, delta=1.0):
-    """Savitzky-Golay smoothing/derivative (local polynomial fit), polynomial fits at the edges."""
+    """Savitzky-Golay smoothing/derivative (scipy.signal.savgol_filter, mode "interp":
+    polynomial fits at the edges), with the window made odd and clamped to the data."""
     x = np.asarray(x, float)
     w = int(window) | 1
     if w > len(x):
         w = len(x) if len(x) % 2 else len(x) - 1
-    half = w // 2
-    z = np.arange(-half, half + 1, dtype=float)
-    V = np.vander(z, order + 1, increasing=True)
-    P = np.linalg.pinv(V)                       # rows: polynomial coefficients
-    coef = P[deriv] * math.factorial(deriv) / delta ** deriv
-    y = np.empty_like(x)
-    y[half:len(x) - half] = np.convolve(x, coef[::-1], mode="valid")
-    for lo, idx in ((0, range(half)), (len(x) - w, range(len(x) - half, len(x)))):
-        c = P @ x[lo:lo + w]
-        for i in idx:
-            zz = i - (lo + half)
-            y[i] = sum(c[k] * math.factorial(k) / math.factorial(k - deriv) * zz ** (k - deriv)
-                       for k in range(deriv, order + 1)) / delta ** deriv
-    return y
+    return _scipy_savgol(x, w, order, deriv=deriv, delta=delta, mode="interp")
 
 
 ALL = ("a", "k", "d", "c", "qe", "qs", "q0", "v0")
