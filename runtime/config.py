@@ -17,7 +17,8 @@ import numbers
 from .errors import (CONFIG_CODES, CONFIG_RULES, COUNTS_PER_REV_MAX, GAIN_RULES, MAX_JUMP_COUNTS,
                      PERIOD_MIN, PSD_TOLERANCE, RuntimeConfigError)
 
-METHODS = ("pulse_interval", "difference")
+METHODS = ("pulse_interval", "difference", "single_interval")   # C: 0, 1, 2
+MODES = ("impedance", "error_zeroing")                          # C: 0, 1
 
 
 def real(x):
@@ -225,6 +226,19 @@ def _k_method(code, name, rule, v, cfg, ctx):
     return v
 
 
+def _k_mode(code, name, rule, v, cfg, ctx):
+    if v not in MODES:
+        raise RuntimeConfigError(f"mode must be one of {MODES}, got {v!r}", code)
+    return v
+
+
+def _k_below_on(code, name, rule, v, cfg, ctx):
+    x = real(v)
+    if x is None or not (math.isfinite(x) and x > 0.0 and x < cfg["contact_on"]):
+        _fail(code, name, rule, v, f" (contact_on = {cfg['contact_on']!r})")
+    return x
+
+
 def _k_space(code, name, rule, v, cfg, ctx):
     spaces = tuple(ctx["spaces"])
     if not isinstance(v, str) or v not in spaces:
@@ -265,7 +279,8 @@ def _k_definite(strict):
 KINDS = {"period": _k_period, "finite_positive": _k_finite_positive,
          "finite_nonnegative": _k_finite_nonnegative, "cutoff": _k_cutoff, "counts": _k_counts,
          "max_speed": _k_max_speed, "rate": _k_rate, "limits": _k_limits, "offsets": _k_offsets,
-         "method": _k_method, "space": _k_space, "self_motion": _k_self_motion,
+         "method": _k_method, "mode": _k_mode, "below_contact_on": _k_below_on,
+         "space": _k_space, "self_motion": _k_self_motion,
          "positive_definite": _k_definite(True), "positive_semidefinite": _k_definite(False)}
 
 assert {k for _, _, k, _ in CONFIG_RULES} == set(KINDS)
@@ -277,7 +292,8 @@ def check_config(values, *, n, spaces, arm_name="arm", rules=CONFIG_RULES):
     inf, B None -> critical damping). `values` maps rule names to values, plus
     `allow_self_motion`. Raises RuntimeConfigError with the first broken rule's code."""
     ctx = {"n": int(n), "spaces": tuple(spaces), "arm_name": arm_name}
-    cfg = {"allow_self_motion": bool(values.get("allow_self_motion", False))}
+    cfg = {"allow_self_motion": bool(values.get("allow_self_motion", False)),
+           "force_alignment": bool(values.get("force_alignment", True))}
     for code, name, kind, rule in rules:
         cfg[name] = KINDS[kind](code, name, rule, values.get(name), cfg, ctx)
     return cfg

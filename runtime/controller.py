@@ -10,16 +10,29 @@ One `step()` does, in this order (the generated C step does the same):
 3. the reference X0(t), Xd0(t), Xdd0(t) from the trajectory (non-finite latches);
 4. gain blending: after `set_impedance()`, M, B and K move linearly from their current to
    their new values over `blend_time` seconds, starting at the next step;
-5. eq. 8: the generated ``impedance_torque_<space>(q, qd, qdd, X0, Xd0, Xdd0, M, B, K)``;
-   with ``accel_feedback=False`` it gets qdd = 0, i.e. the (I - J^T M J) qdd term is
-   omitted and the arm keeps its own inertia (the paper's collision comparison);
-6. the sensorless external-force estimate ("reaction force"): the generated
-   ``force_estimate_<space>(q, qd, qdd, tau_applied)``, where tau_applied is the torque
-   applied during the period that just ended (it caused the measured motion);
-7. saturation at the arm's torque limits, then the torque-rate limit
+5. the sensorless external-force estimate ("reaction force"): the generated
+   ``force_estimate_<space>(q, qd, qdd, tau_a)``, where tau_a is the torque applied during
+   the period that just ended (it caused the measured motion). With ``force_alignment``
+   (default) tau_a first passes the acceleration filter, so that it carries the same lag
+   as the filtered qdd it is balanced against (item 7 of issue 11: without it the
+   estimate compares this period's torque with an acceleration about 14 ms old);
+6. contact detection from the force estimate (runtime.unified.ContactDetector: threshold
+   and hysteresis per task axis); with ``unified`` the online strategy of the paper
+   (runtime.unified.UnifiedStrategy: object impedance estimate, bounded eq. 27*
+   retune through set_impedance, free-space target on release);
+7. the torque: eq. 8, the generated
+   ``impedance_torque_<space>(q, qd, qdd, X0, Xd0, Xdd0, M, B, K)``; with
+   ``accel_feedback=False`` it gets qdd = 0, i.e. the (I - J^T M J) qdd term is omitted
+   and the arm keeps its own inertia (the paper's collision comparison). With
+   ``mode="error_zeroing"`` (eq. 29, a known object M', B', K' at X1(t)) and while the
+   detector reports contact, J^T [M' (Xdd - Xdd1) + B' (Xd - Xd1) + K' (X - X1)] is added
+   (X = fk(q), Xd = J qd, Xdd = J qdd + Jdot qd): it cancels the object's reaction of
+   eq. 15, so e = X - X0 obeys eq. 10 and converges to 0 in contact;
+8. saturation at the arm's torque limits, then the torque-rate limit
    |tau_k - tau_{k-1}| <= torque_rate_limit * T;
-8. a non-finite torque or force latches FAULT_TORQUE_NONFINITE (also a division by zero
-   or a math domain error inside the generated functions, where C gets inf or NaN).
+9. a non-finite torque or force latches FAULT_TORQUE_NONFINITE (also a division by zero
+   or a math domain error inside the generated functions, where C gets inf or NaN); a
+   non-finite object estimate FAULT_ESTIMATE_NONFINITE.
 
 The configuration is checked against the rule table runtime.errors.CONFIG_RULES
 (runtime/config.py) in the C step's order; a broken rule raises RuntimeConfigError whose
@@ -41,10 +54,16 @@ import numbers
 from . import tuning
 from .config import check_config, check_gains, gain_matrix, real
 from .errors import CONFIG_CODES, CONFIG_DEFAULTS as _D, RuntimeConfigError
-from .estimation import JointEstimator
-from .faults import (FAULT_EXTERNAL, FAULT_INPUT_INVALID, FAULT_INPUT_NONFINITE, FAULT_INPUT_RANGE,
-                     FAULT_NONE, FAULT_REFERENCE_NONFINITE, FAULT_TORQUE_NONFINITE, INPUT_LIMIT,
+from .estimation import Biquad, JointEstimator
+from .faults import (FAULT_ESTIMATE_NONFINITE, FAULT_EXTERNAL, FAULT_INPUT_INVALID,
+                     FAULT_INPUT_NONFINITE, FAULT_INPUT_RANGE, FAULT_NONE,
+                     FAULT_REFERENCE_NONFINITE, FAULT_TORQUE_NONFINITE, INPUT_LIMIT,
                      fault_message)
+from .unified import ContactDetector, EstimateNonFinite, UnifiedStrategy, unified_config
+
+
+class _ObjectReferenceFault(ArithmeticError):
+    """The object trajectory X1(t) of eq. 29 returned a non-finite value."""
 from .model import load_generated, space_functions
 from .trajectory import Constant
 
@@ -72,8 +91,10 @@ class ImpedanceController:
         trajectory: object with evaluate(t, X0, Xd0, Xdd0); default holds `X_hold` (or the
             first measured pose when X_hold is None).
         period: control period T, s (0.0035 default; 1e-4 and below are fine).
-        estimator: "pulse_interval" (eq. A-2) or "difference" (eq. A-1); f_clock, cutoffs,
-            decay_tau, max_speed, offsets, counts_per_rev: see runtime.estimation.
+        estimator: "pulse_interval" (eq. A-2 over the sample), "single_interval" (eq. A-2,
+            the latest pulse interval; step() then needs prev_edge_ticks) or "difference"
+            (eq. A-1); f_clock, cutoffs, decay_tau, max_speed, offsets, counts_per_rev: see
+            runtime.estimation.
         accel_feedback: False omits the qdd term of eq. 8.
         allow_self_motion: with more joints than task axes (n > 3), eq. 8 with acceleration
             feedback cancels the arm's own inertia in the null space of J: the self-motion
@@ -86,6 +107,18 @@ class ImpedanceController:
         physical_damping: per-axis physical damping b for the discrete-time passivity
             warning (see tuning.passivity_check); None checks the rule of thumb
             B > K T / 2 documented there.
+        force_alignment: filter the applied torque with the acceleration filter before the
+            force estimate (True, default) or use it raw (False, the former behaviour).
+        contact_on, contact_off, release_time: the contact detector (N, N, s): contact on an
+            axis starts at |Fe_i| > contact_on and ends after |Fe_i| < contact_off held for
+            release_time. `contact` (per axis) is its state.
+        mode: "impedance" (eq. 8) or "error_zeroing" (eq. 29 with the known object
+            object_impedance = (M', B', K') (each a scalar, 3 diagonal values, 9 or 3x3) at
+            object_trajectory (an object with evaluate(t, X1, Xd1, Xdd1), or a constant
+            position X1), applied on the axes in contact).
+        unified: None, True or a dict of runtime.unified settings: run the paper's unified
+            strategy online (the free-space target M, B, K must be diagonal; `unified` is
+            then the runtime.unified.UnifiedStrategy).
     """
 
     def __init__(self, arm="tachi_dd3", *, space="cartesian", M=1.0, B=None, K=100.0,
@@ -96,7 +129,11 @@ class ImpedanceController:
                  counts_per_rev=None, accel_feedback=_D["accel_feedback"], torque_limits=None,
                  torque_rate_limit=DEFAULT_RATE_LIMIT, blend_time=DEFAULT_BLEND_TIME,
                  physical_damping=None, warn_passivity=True,
-                 allow_self_motion=_D["allow_self_motion"]):
+                 allow_self_motion=_D["allow_self_motion"],
+                 force_alignment=_D["force_alignment"], contact_on=_D["contact_on"],
+                 contact_off=_D["contact_off"], release_time=_D["release_time"],
+                 mode="impedance", object_impedance=None, object_trajectory=None,
+                 unified=None):
         self.model = load_generated(arm) if isinstance(arm, (str, bytes)) or hasattr(arm, "__fspath__") \
             else arm
         mod = self.model
@@ -111,6 +148,8 @@ class ImpedanceController:
              "torque_limits": mod.TORQUE_LIMITS if torque_limits is None else torque_limits,
              "offsets": offsets, "method": estimator, "space": space,
              "accel_feedback": accel_feedback, "allow_self_motion": allow_self_motion,
+             "force_alignment": force_alignment, "contact_on": contact_on,
+             "contact_off": contact_off, "release_time": release_time, "mode": mode,
              "M": M, "K": K, "B": B},
             n=n, spaces=mod.TASK_SPACES, arm_name=mod.ARM_NAME)
         self.config = cfg
@@ -165,6 +204,46 @@ class ImpedanceController:
         self.rate_limited = 0     # bit i: joint i was rate limited this step
         self.steps = 0
         self._applied = False      # Fe is meaningful once a torque has been applied
+        self._prev_edges = [-1] * n
+        self.needs_prev_edges = cfg["method"] == "single_interval"
+        # force-estimate alignment: the applied torque through the acceleration filter
+        self.force_alignment = cfg["force_alignment"]
+        self._tau_filters = [Biquad(self.estimator.accel_coeffs) for _ in range(n)]
+        self._tau_f = [0.0] * n
+        self._tau_primed = False
+        # contact detection (both modes, and the unified strategy)
+        self.detector = ContactDetector(self.period, cfg["contact_on"], cfg["contact_off"],
+                                        cfg["release_time"])
+        self.contact = self.detector.contact
+        # task-space motion of the tool (eq. 29 and the unified strategy)
+        self.X = [0.0] * 3
+        self.Xd = [0.0] * 3
+        self.Xd_raw = [0.0] * 3
+        self.Xdd = [0.0] * 3
+        self._J = [0.0] * (3 * n)
+        self._jdqd = [0.0] * 3
+        self._Fo = [0.0] * 3
+        self._jdot_qd = getattr(mod, "jdot_qd_" + space)
+        # eq. 29
+        self.mode = cfg["mode"]
+        self.object_M = self.object_B = self.object_K = None
+        self.X1 = [0.0] * 3
+        self.Xd1 = [0.0] * 3
+        self.Xdd1 = [0.0] * 3
+        self.object_trajectory = None
+        if self.mode == "error_zeroing":
+            self.set_object(object_impedance, object_trajectory)
+        elif object_impedance is not None or object_trajectory is not None:
+            raise RuntimeConfigError("object_impedance / object_trajectory are used only with "
+                                     "mode='error_zeroing'", CONFIG_CODES["mode"])
+        # the unified strategy
+        self.unified = None
+        self._mass_buf = None
+        if unified is not None and unified is not False:
+            self.unified = UnifiedStrategy(self, unified_config(unified, self.period),
+                                           self.estimator.accel_coeffs)
+            self._I = [0.0] * (n * n)
+            self._Y = [0.0] * (3 * n)
 
     # ----------------------------------------------------------------- configuration
     def _passivity(self, Kf, Bf):
@@ -198,6 +277,62 @@ class ImpedanceController:
         else:
             self._blend_pending = True
 
+    def set_object(self, impedance, trajectory):
+        """The known object of eq. 29: impedance = (M', B', K') (each a scalar, 3 diagonal
+        values, 9 row-major or 3x3; M', K' positive semidefinite... any finite values are
+        accepted, the object is the user's model), trajectory: evaluate(t, X1, Xd1, Xdd1)
+        or a constant position X1 (m, in the controller's task space)."""
+        code = CONFIG_CODES["mode"]
+        if impedance is None or trajectory is None:
+            raise RuntimeConfigError("mode='error_zeroing' (eq. 29) needs object_impedance="
+                                     "(M', B', K') and object_trajectory= (or a position X1)", code)
+        try:
+            Mo, Bo, Ko = impedance
+        except (TypeError, ValueError):
+            raise RuntimeConfigError(f"object_impedance must be (M', B', K'), got {impedance!r}",
+                                     code) from None
+        mats = []
+        for name, v in (("M'", Mo), ("B'", Bo), ("K'", Ko)):
+            A = gain_matrix(name, v, code)
+            if not all(math.isfinite(x) for x in A):
+                raise RuntimeConfigError(f"object {name} must be finite, got {v!r}", code)
+            mats.append(A)
+        if not hasattr(trajectory, "evaluate"):
+            trajectory = Constant(trajectory)
+        self.object_M, self.object_B, self.object_K = mats
+        self.object_trajectory = trajectory
+
+    def _arm_mass(self, i):
+        """The arm's apparent inertia along task axis i at the current pose, kg:
+        1 / (J I^-1 J^T)_ii (in-place Cholesky of I into preallocated buffers)."""
+        n = self.n
+        I, Y, J = self._I, self._Y, self._J
+        self.model.inertia(self.estimator.q, I)
+        # Cholesky I = L L^T in place (lower triangle)
+        for j in range(n):
+            d = I[n * j + j]
+            for k in range(j):
+                d -= I[n * j + k] * I[n * j + k]
+            if not d > 0.0:
+                return math.inf
+            d = math.sqrt(d)
+            I[n * j + j] = d
+            for r in range(j + 1, n):
+                x = I[n * r + j]
+                for k in range(j):
+                    x -= I[n * r + k] * I[n * j + k]
+                I[n * r + j] = x / d
+        # y = L^-1 J_i^T; (J I^-1 J^T)_ii = |y|^2
+        acc = 0.0
+        for r in range(n):
+            x = J[n * i + r]
+            for k in range(r):
+                x -= I[n * r + k] * Y[k]
+            x /= I[n * r + r]
+            Y[r] = x
+            acc += x * x
+        return 1.0 / acc if acc > 0.0 else math.inf
+
     @property
     def fault_message(self) -> str:
         msg = fault_message(self.fault)
@@ -215,6 +350,7 @@ class ImpedanceController:
             code = FAULT_EXTERNAL
         self.fault = code
         self._applied = False
+        self._tau_primed = False
         self.saturated = 0
         self.rate_limited = 0
         self.fault_joint = joint
@@ -231,14 +367,26 @@ class ImpedanceController:
         self.fault_joint = -1
         self.fault_detail = ""
         self._applied = False
+        self._tau_primed = False
         self.estimator.reset()
         for i in range(self.n):
             self.tau[i] = 0.0
+            self._tau_filters[i].reset()
+        self.detector.reset()
+        if self.unified is not None:
+            self.unified.reset()
+            M, B, K = self.unified.gains()          # the free-space target, at once
+            for k in range(9):
+                self.M[k] = self._M_to[k] = M[k]
+                self.B[k] = self._B_to[k] = B[k]
+                self.K[k] = self._K_to[k] = K[k]
+            self._blending = self._blend_pending = False
 
     # ----------------------------------------------------------------- inputs
-    def _check_inputs(self, t, now_ticks, counts, edge_ticks):
+    def _check_inputs(self, t, now_ticks, counts, edge_ticks, prev_edge_ticks=None):
         """The slow path of the input check: (code, joint, detail, t, now). Fills the
-        validated counts and edge ticks on success. Never raises."""
+        validated counts and edge ticks (and previous edge ticks when the estimator needs
+        them) on success. Never raises."""
         n = self.n
         if isinstance(t, bool) or not isinstance(t, numbers.Real):
             return FAULT_INPUT_INVALID, -1, f"t = {_short(t)} is not a real number", 0.0, 0
@@ -253,7 +401,13 @@ class ImpedanceController:
         code, now, why = _tick(now_ticks)
         if code:
             return code, -1, f"now_ticks = {_short(now_ticks)} {why}", 0.0, 0
-        for name, seq in (("counts", counts), ("edge_ticks", edge_ticks)):
+        seqs = [("counts", counts, self._counts), ("edge_ticks", edge_ticks, self._edges)]
+        if self.needs_prev_edges:
+            if prev_edge_ticks is None:
+                return (FAULT_INPUT_INVALID, -1, "the single_interval estimator needs "
+                        "prev_edge_ticks (the edge before the latest, per joint)", 0.0, 0)
+            seqs.append(("prev_edge_ticks", prev_edge_ticks, self._prev_edges))
+        for name, seq, _ in seqs:
             try:
                 m = len(seq)
             except Exception:
@@ -261,9 +415,8 @@ class ImpedanceController:
             if m != n:
                 return (FAULT_INPUT_INVALID, -1,
                         f"{name} has {m} values for {n} joints", 0.0, 0)
-        cb, eb = self._counts, self._edges
         for i in range(n):
-            for name, seq, buf in (("counts", counts, cb), ("edge_ticks", edge_ticks, eb)):
+            for name, seq, buf in seqs:
                 try:
                     v = seq[i]
                 except Exception as e:
@@ -276,13 +429,14 @@ class ImpedanceController:
         return FAULT_NONE, -1, "", x, now
 
     # ----------------------------------------------------------------- the step
-    def step(self, t, now_ticks, counts, edge_ticks):
+    def step(self, t, now_ticks, counts, edge_ticks, prev_edge_ticks=None):
         """One control step. Returns (tau, Fe): preallocated lists, updated in place.
 
         t: time, s (for the reference and the gain blending); now_ticks: the sample time in
         edge-clock ticks; counts, edge_ticks: per joint, the signed encoder count and the
-        tick of its latest edge. Ticks and counts are integers (or integral floats) within
-        +-faults.INPUT_LIMIT. Invalid input never raises: it latches a fault (zero torque)
+        tick of its latest edge; prev_edge_ticks: the tick of the edge before that (read
+        only by the "single_interval" estimator, which needs it). Ticks and counts are
+        integers (or integral floats) within +-faults.INPUT_LIMIT. Invalid input never raises: it latches a fault (zero torque)
         whose fault_message names the value."""
         if self.fault:
             return self._result
@@ -308,15 +462,31 @@ class ImpedanceController:
                             break
             except Exception:
                 ok = False
+        if ok and self.needs_prev_edges:
+            pb = self._prev_edges
+            try:
+                if prev_edge_ticks is None or len(prev_edge_ticks) != n:
+                    ok = False
+                else:
+                    for i in range(n):
+                        p = prev_edge_ticks[i]
+                        if type(p) is int and -lim <= p <= lim:
+                            pb[i] = p
+                        else:
+                            ok = False
+                            break
+            except Exception:
+                ok = False
         if not ok:
-            code, joint, detail, t, now_ticks = self._check_inputs(t, now_ticks, counts, edge_ticks)
+            code, joint, detail, t, now_ticks = self._check_inputs(t, now_ticks, counts, edge_ticks,
+                                                                   prev_edge_ticks)
             if code:
                 self.trip(code, joint, detail)
                 return self._result
         # 2. estimation
         est = self.estimator
         first = not est.started
-        code = est.update(now_ticks, cb, eb)
+        code = est.update(now_ticks, cb, eb, self._prev_edges)
         if code:
             self.trip(code, est.fault_joint)
             return self._result
@@ -350,21 +520,52 @@ class ImpedanceController:
                 M[k] = Mf[k] + a * (Mt[k] - Mf[k])
                 B[k] = Bf[k] + a * (Bt[k] - Bf[k])
                 K[k] = Kf[k] + a * (Kt[k] - Kf[k])
-        # 5. eq. 8 and 6. the force estimate from the torque applied during the last period
-        # (Python raises where C returns inf/nan: a division by zero at a singular pose)
+        # 5. the force estimate from the torque applied during the last period (aligned:
+        # through the acceleration filter). Python raises where C returns inf/nan: a
+        # division by zero at a singular pose.
         tau = self.tau
+        Fe = self.Fe
+        ta = tau
+        if self.force_alignment:
+            ta = self._tau_f
+            tf = self._tau_filters
+            if self._applied and not self._tau_primed:
+                # the first applied torque: start the filters in its steady state (before
+                # it the estimate was 0 and the arm held; there is no step to filter)
+                for i in range(n):
+                    tf[i].prime(tau[i])
+                self._tau_primed = True
+            for i in range(n):
+                ta[i] = tf[i](tau[i])
+        unified = self.unified
+        ez = self.mode == "error_zeroing"
         try:
+            self._fe(q, qd, qdd, ta, Fe, self.fe_status)
+            if not self._applied:
+                # no torque applied yet (start, reset): gravity would read as an external force
+                Fe[0] = Fe[1] = Fe[2] = 0.0
+            # 6. contact detection and the unified strategy
+            self.detector.update(Fe)
+            if unified is not None or ez:
+                self._task_motion(q, qd, qdd)
+            if unified is not None:
+                if unified.update(self.X, self.Xd_raw, self.Xdd, Fe, self._arm_mass):
+                    self.set_impedance(*unified.gains())
+            # 7. eq. 8 (+ eq. 29's object term on the axes in contact)
             cmd = self._imp(q, qd, qdd if self.accel_feedback else self._zeros,
                             X0, Xd0, Xdd0, self.M, self.B, self.K, self._tau_cmd)
-            self._fe(q, qd, qdd, tau, self.Fe, self.fe_status)
+            if ez:
+                self._error_zeroing(t, cmd)
+        except EstimateNonFinite as e:
+            self.trip(FAULT_ESTIMATE_NONFINITE, -1, str(e))
+            return self._result
+        except _ObjectReferenceFault as e:
+            self.trip(FAULT_REFERENCE_NONFINITE, -1, str(e))
+            return self._result
         except (ArithmeticError, ValueError) as e:
             self.trip(FAULT_TORQUE_NONFINITE, -1, f"{type(e).__name__}: {e}")
             return self._result
-        if not self._applied:
-            # no torque applied yet (start, reset): gravity would read as an external force
-            Fe0 = self.Fe
-            Fe0[0] = Fe0[1] = Fe0[2] = 0.0
-        # 7. saturation and rate limit
+        # 8. saturation and rate limit
         dmax = self._dmax
         lims = self.torque_limits
         sat = 0
@@ -399,6 +600,49 @@ class ImpedanceController:
         self.rate_limited = rl
         self._applied = True
         return self._result
+
+    # ----------------------------------------------------------------- task-space motion
+    def _task_motion(self, q, qd, qdd):
+        """X = fk(q), Xd = J qd, Xd_raw = J v_raw, Xdd = J qdd + Jdot qd (in place)."""
+        n = self.n
+        J = self._J
+        self._fk(q, self.X)
+        self._jac(q, J)
+        self._jdot_qd(q, qd, self._jdqd)
+        v = self.estimator.v_raw
+        for r in range(3):
+            a = b = c = 0.0
+            for k in range(n):
+                j = J[n * r + k]
+                a += j * qd[k]
+                b += j * v[k]
+                c += j * qdd[k]
+            self.Xd[r] = a
+            self.Xd_raw[r] = b
+            self.Xdd[r] = c + self._jdqd[r]
+
+    def _error_zeroing(self, t, cmd):
+        """Eq. 29: add J^T [M' (Xdd - Xdd1) + B' (Xd - Xd1) + K' (X - X1)] on the axes in
+        contact (the others get no object term)."""
+        X1, Xd1, Xdd1 = self.X1, self.Xd1, self.Xdd1
+        self.object_trajectory.evaluate(t, X1, Xd1, Xdd1)
+        for i in range(3):
+            if X1[i] - X1[i] != 0.0 or Xd1[i] - Xd1[i] != 0.0 or Xdd1[i] - Xdd1[i] != 0.0:
+                raise _ObjectReferenceFault("the object trajectory X1(t) returned a non-finite value")
+        Mo, Bo, Ko, Fo, X, Xd, Xdd = (self.object_M, self.object_B, self.object_K, self._Fo,
+                                      self.X, self.Xd, self.Xdd)
+        contact = self.detector.contact
+        for r in range(3):
+            f = 0.0
+            if contact[r]:
+                for k in range(3):
+                    f += (Mo[3 * r + k] * (Xdd[k] - Xdd1[k]) + Bo[3 * r + k] * (Xd[k] - Xd1[k])
+                          + Ko[3 * r + k] * (X[k] - X1[k]))
+            Fo[r] = f
+        n = self.n
+        J = self._J
+        for k in range(n):
+            cmd[k] += J[k] * Fo[0] + J[n + k] * Fo[1] + J[2 * n + k] * Fo[2]
 
 
 def _short(x, limit=40):

@@ -31,14 +31,19 @@ CONFIG_RULES = (
     (9, "blend_time", "finite_nonnegative", "a finite number of seconds >= 0"),
     (10, "torque_limits", "limits", "a finite number of N*m > 0 for every joint"),
     (11, "offsets", "offsets", "a finite angle in rad for every joint"),
-    (12, "method", "method", "pulse_interval (0) or difference (1)"),
+    (12, "method", "method", "pulse_interval (0), difference (1) or single_interval (2)"),
     (13, "space", "space", "a task space the arm was generated for"),
     (14, "accel_feedback", "self_motion",
      "off on an arm with more than 3 joints, unless allow_self_motion (eq. 8 with "
      "acceleration feedback cancels the arm's inertia in the null space of J)"),
-    (15, "M", "positive_definite", "finite, with a positive definite symmetric part"),
-    (16, "K", "positive_definite", "finite, with a positive definite symmetric part"),
-    (17, "B", "positive_semidefinite", "finite, with a positive semidefinite symmetric part"),
+    (15, "contact_on", "finite_positive", "a finite force in N > 0"),
+    (16, "contact_off", "below_contact_on",
+     "a finite force in N with 0 < contact_off < contact_on (hysteresis)"),
+    (17, "release_time", "finite_nonnegative", "a finite number of seconds >= 0"),
+    (18, "mode", "mode", "impedance (0, eq. 8) or error_zeroing (1, eq. 29)"),
+    (19, "M", "positive_definite", "finite, with a positive definite symmetric part"),
+    (20, "K", "positive_definite", "finite, with a positive definite symmetric part"),
+    (21, "B", "positive_semidefinite", "finite, with a positive semidefinite symmetric part"),
 )
 
 # Defaults (Python keyword defaults and the C step's <arm>_step_config_default). The torque
@@ -47,7 +52,9 @@ CONFIG_RULES = (
 CONFIG_DEFAULTS = {"period": 0.0035, "f_clock": 1e6, "velocity_cutoff": 40.0,
                    "accel_cutoff": 20.0, "decay_tau": 0.01, "max_speed": 50.0,
                    "torque_rate_limit": 5000.0, "blend_time": 0.1, "method": "pulse_interval",
-                   "accel_feedback": True, "allow_self_motion": False}
+                   "accel_feedback": True, "allow_self_motion": False,
+                   "force_alignment": True, "contact_on": 2.0, "contact_off": 1.0,
+                   "release_time": 0.05, "mode": "impedance"}
 
 CONFIG_OK = 0
 CONFIG_CODES = {name: code for code, name, _, _ in CONFIG_RULES}

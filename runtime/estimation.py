@@ -1,17 +1,33 @@
 """Joint angle, velocity and acceleration from encoder readings (paper, Appendix).
 
-Two velocity estimators feed the same filter chain:
+Three velocity estimators feed the same filter chain:
 
 * ``"difference"`` -- eq. A-1, the conventional baseline:
   ``v = (theta_n - theta_{n-1}) / T``.
 * ``"pulse_interval"`` -- eq. A-2: the angle per pulse divided by the time between
   pulses, measured by time-stamping encoder edges with a free-running clock
-  (``f_clock``, 1 MHz by default, as in the paper).
+  (``f_clock``, 1 MHz by default, as in the paper). The displacement between the latest
+  edge and the previous reference edge over their time difference: with several edges in
+  one sample, their average speed (the default).
+* ``"single_interval"`` -- eq. A-2 literally: ``v = angle_per_count / (T_n - T_{n-1})``
+  with ``T_n`` the latest edge and ``T_{n-1}`` the edge before it, both from the driver
+  (``prev_edge_ticks``). Only the latest pulse interval counts, so at speed it lags less
+  than the sample average (half an interval instead of about half a sample), at the price
+  of the full edge-timing noise of one interval.
 
 Input, per sample: the sample time in clock ticks ``now_ticks`` and, per joint, the
 signed cumulative ``count`` and the clock tick ``edge_ticks`` of the most recent encoder
-edge (any direction). Ticks and counts are integers; the driver unwraps hardware
-counters so that they never go backwards.
+edge (any direction); for ``"single_interval"`` also ``prev_edge_ticks``, the tick of the
+edge before that one (-1 or any negative value: none yet). Ticks and counts are integers;
+the driver unwraps hardware counters so that they never go backwards.
+
+Single-interval rules (identical in the generated C step): on a new edge with count change
+``dn``, ``d = sign(dn)``; ``dn == 0`` (dither) gives 0; a direction different from the last
+edge's (a reversal: the interval spans the turn) gives 0; no previous edge (negative) gives
+0; otherwise ``v = d * angle_per_count * f_clock / max(T_n - T_{n-1}, 1 tick)``. A previous
+edge later than the latest one is FAULT_EDGE_BACKWARDS. With ``|dn| >= 2`` both edges are
+taken to be in direction ``d``. Between edges the hold/decay rule below applies with the
+interval ``T_n - T_{n-1}``.
 
 Pulse-interval rules (identical in the generated C step):
 
@@ -90,6 +106,11 @@ class Biquad:
         self.z1 = 0.0
         self.z2 = 0.0
 
+    def prime(self, x: float):
+        """The steady state for a constant input x (a unity-DC-gain filter then outputs x)."""
+        self.z1 = x * (1.0 - self.b0)
+        self.z2 = x * (self.b2 - self.a2)
+
     def __call__(self, x: float) -> float:
         y = self.b0 * x + self.z1
         self.z1 = self.b1 * x - self.a1 * y + self.z2
@@ -117,7 +138,9 @@ class JointEstimator:
     counts_per_rev : sequence of int, one per joint (e.g. the generated module's
         ENCODER_COUNTS_PER_REV, which comes from the arm file).
     period : nominal sampling period T, s.
-    method : "pulse_interval" (eq. A-2, default) or "difference" (eq. A-1).
+    method : "pulse_interval" (eq. A-2 averaged over the sample, default),
+        "single_interval" (eq. A-2, the latest pulse interval alone; needs prev_edge_ticks)
+        or "difference" (eq. A-1).
     f_clock : edge time-stamp clock, Hz (1 MHz default).
     velocity_cutoff, accel_cutoff : Butterworth cut-offs, Hz (< 1/(2T)).
     decay_tau : time constant of the decay when a pulse is overdue, s.
@@ -178,6 +201,7 @@ class JointEstimator:
         self._anchor_ticks = [0] * n
         self._interval = [0.0] * n
         self._v_prev = [0.0] * n
+        self._dir = [0] * n               # direction of the last edge (single_interval)
         self.fault_joint = -1
         self.reset()
 
@@ -192,9 +216,13 @@ class JointEstimator:
             self._afilt[i].reset()
             self._ref_valid[i] = False
             self._interval[i] = 0.0
+            self._dir[i] = 0
 
-    def update(self, now_ticks, counts, edge_ticks) -> int:
-        """Process one sample. Returns a fault code (0 = ok); on a fault the state is stale."""
+    def update(self, now_ticks, counts, edge_ticks, prev_edge_ticks=None) -> int:
+        """Process one sample. Returns a fault code (0 = ok); on a fault the state is stale.
+
+        prev_edge_ticks (per joint, the edge before the latest) is read only by the
+        "single_interval" method, which needs it."""
         n = self.n
         if not self.started:
             for i in range(n):
@@ -213,7 +241,9 @@ class JointEstimator:
             self.fault_joint = -1
             return FAULT_CLOCK_BACKWARDS
         self._now_prev = now_ticks
-        pulse = self.method == "pulse_interval"
+        method = self.method
+        pulse = method != "difference"
+        single = method == "single_interval"
         decay = self.decay
         for i in range(n):
             c = counts[i]
@@ -239,6 +269,25 @@ class JointEstimator:
                     self._anchor_count[i] = c
                     self._anchor_ticks[i] = e
                     self._interval[i] = 0.0
+                    self._dir[i] = 0
+                elif single:
+                    d = 1 if dn > 0 else -1
+                    ep = prev_edge_ticks[i]
+                    if ep > e:
+                        self.fault_joint = i
+                        return FAULT_EDGE_BACKWARDS
+                    if ep < 0 or d != self._dir[i]:
+                        v = 0.0                   # no previous edge, or a reversal
+                        self._interval[i] = 0.0
+                    else:
+                        dt = e - ep
+                        if dt < 1:
+                            dt = 1
+                        v = d * self.apc_fclock[i] / dt
+                        self._interval[i] = float(dt)
+                    self._dir[i] = d
+                    self._ref_valid[i] = True
+                    self._ref_ticks[i] = e
                 else:
                     d = 1 if dn > 0 else -1
                     e2 = 2 * c - d

@@ -18,6 +18,7 @@ FAULT_INPUT_RANGE = 10          # a count or tick outside +-INPUT_LIMIT (or a ti
 FAULT_INPUT_INVALID = 11        # Python only: wrong number of values, a fractional count, not a number
 FAULT_LOOP_STOPPED = 12         # runtime.loop: run() returned; zero torque was written
 FAULT_LOOP_EXCEPTION = 13       # runtime.loop: an exception (or Ctrl-C) ended the loop
+FAULT_ESTIMATE_NONFINITE = 14   # the unified strategy's object estimate became NaN/inf
 
 # Counts, now_ticks and edge_ticks must lie in [-INPUT_LIMIT, INPUT_LIMIT]: then every
 # difference the estimator forms fits a signed 64-bit integer (the C step's long long).
@@ -39,6 +40,7 @@ FAULT_MESSAGES = {
                          "or a time that is not a number)",
     FAULT_LOOP_STOPPED: "control loop ended; zero torque written",
     FAULT_LOOP_EXCEPTION: "control loop stopped by an exception; zero torque written",
+    FAULT_ESTIMATE_NONFINITE: "object impedance estimate (unified strategy) is non-finite",
 }
 
 

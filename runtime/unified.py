@@ -1,0 +1,375 @@
+"""The paper's "unified but compact" strategy online (section II.B, eqs. 18-28), per task axis.
+
+Three parts, each an object with explicit, preallocated state (nothing is allocated per step;
+the generated C step has the same state in its struct and does the same operations):
+
+* ``ContactDetector`` -- contact from the sensorless force estimate, per axis, with a
+  threshold and hysteresis: contact starts when |Fe_i| > ``contact_on`` and ends when
+  |Fe_i| < ``contact_off`` (< contact_on) has held for ``release_time`` seconds. The
+  controller owns it (also used by the eq. 29 mode) and updates it before this strategy.
+* ``ObjectEstimator`` -- a recursive least-squares estimate of the object's diagonal impedance
+  M'_i, B'_i, K'_i (eq. 15 per axis) from the estimated motion of the tool, which in contact
+  is the unified motion (Xe, Xde, Xdde) of eq. 18, and the force estimate Fe_i:
+
+      Fe_i = -M'_i Xdd_i - B'_i Xd_i - K'_i (X_i - Xc_i) + c_i,
+
+  Xc_i the (filtered) position where contact was detected and c_i = K'_i (X1_i - Xc_i) the
+  offset of the object's rest position X1_i (so X1_i = Xc_i + c_i / K'_i). This is eqs.
+  23-26 in least-squares form: eq. 26 divides the target's force by the distance from X1,
+  which needs X1; the regression finds X1 with the rest, over every sample since contact.
+  Regressor alignment: the force estimate carries the acceleration filter's lag (the
+  qdd of eq. 1 is filtered, and so is tau with ``force_alignment``), so X and Xd (the raw
+  velocity estimate, J v_raw) pass the same filter before they enter the regression; Xdd
+  is J qdd + Jdot qd from the filtered qdd. Exponential forgetting ``forgetting`` per step
+  (memory ~ T / (1 - forgetting)); while a diagonal entry of P exceeds its prior (no
+  excitation along it) the step does not forget, so P cannot wind up at rest.
+  Confidence: ``k_rel_sd`` = sqrt(P_KK s^2) / |K'|, the relative standard deviation of
+  K', with s^2 an exponentially weighted mean of the squared prediction errors.
+* ``retune_axis`` -- eqs. 27*-28* (runtime.tuning: the whole system critically damped)
+  bounded by the loop-delay limit ``runtime.tuning.delay_damping_limit``: keep K (so the
+  commanded contact force does not change) and M, set B = 2 sqrt(M'' K'') - B'; where that
+  B exceeds B_max, lower the target M until the whole system is critically damped at
+  B = B_max, M = (B_max + B')^2 / (4 K'') - M' (not below ``M_min``; then B = B_max and the
+  axis is flagged not critical).
+
+``UnifiedStrategy`` ties them to an ImpedanceController (runtime.controller): the controller
+calls ``update()`` once per step after the force estimate; a confident estimate that differs
+from the last one applied by more than ``retune_change`` (relative, K') retunes the axis through
+the controller's gain blending (set_impedance); the release of an axis returns it to the
+free-space target. The free-space target must be diagonal (the strategy is per axis).
+Standard library only (control path).
+"""
+from __future__ import annotations
+
+import math
+
+from .errors import RuntimeConfigError
+
+NP = 4                       # parameters per axis: M', B', K', c
+# prior standard deviations of (M' kg, B' N*s/m, K' N/m, c N): P0 = diag(sd^2)
+DEFAULT_PRIOR_SD = (5.0, 300.0, 1e5, 50.0)
+
+UNIFIED_DEFAULTS = {"forgetting": 0.999, "confidence": 0.05, "min_samples": 20,
+                    "retune_change": 0.1, "M_min": 0.05, "B_min": 0.0,
+                    "compute_delay": None, "phase_margin": None,
+                    "prior_sd": DEFAULT_PRIOR_SD}
+
+
+class EstimateNonFinite(ArithmeticError):
+    """The object estimate became NaN or inf (the controller latches FAULT_ESTIMATE_NONFINITE)."""
+
+
+def unified_config(values, period):
+    """Check and normalise the unified-strategy settings (a dict; missing keys default to
+    UNIFIED_DEFAULTS). compute_delay None -> one period (a one-sample actuation delay);
+    phase_margin None -> runtime.tuning.DEFAULT_PHASE_MARGIN. Raises RuntimeConfigError
+    naming the key."""
+    from . import tuning
+    if values is True:
+        values = {}
+    if not isinstance(values, dict):
+        raise RuntimeConfigError(f"unified must be True or a dict of settings, got {values!r}")
+    unknown = set(values) - set(UNIFIED_DEFAULTS)
+    if unknown:
+        raise RuntimeConfigError(f"unified: unknown setting(s) {sorted(unknown)} "
+                                 f"(known: {sorted(UNIFIED_DEFAULTS)})")
+    cfg = dict(UNIFIED_DEFAULTS, **values)
+
+    def num(key, lo, lo_open=False, hi=math.inf, hi_open=False):
+        v = cfg[key]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
+                or (v <= lo if lo_open else v < lo) or (v >= hi if hi_open else v > hi):
+            raise RuntimeConfigError(f"unified: {key} must be a finite number in "
+                                     f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}, "
+                                     f"got {v!r}")
+        cfg[key] = float(v)
+
+    num("forgetting", 0.0, lo_open=True, hi=1.0)
+    num("confidence", 0.0, lo_open=True)
+    num("retune_change", 0.0)
+    num("M_min", 0.0, lo_open=True)
+    num("B_min", 0.0)
+    ms = cfg["min_samples"]
+    if isinstance(ms, bool) or not isinstance(ms, int) or ms < NP:
+        raise RuntimeConfigError(f"unified: min_samples must be an integer >= {NP}, got {ms!r}")
+    if cfg["compute_delay"] is None:
+        cfg["compute_delay"] = float(period)
+    num("compute_delay", 0.0)
+    if cfg["phase_margin"] is None:
+        cfg["phase_margin"] = tuning.DEFAULT_PHASE_MARGIN
+    num("phase_margin", 0.0, hi=math.pi / 2, hi_open=True)
+    sd = cfg["prior_sd"]
+    try:
+        sd = [float(x) for x in sd]
+    except (TypeError, ValueError):
+        sd = []
+    if len(sd) != NP or not all(math.isfinite(x) and x > 0 for x in sd):
+        raise RuntimeConfigError(f"unified: prior_sd must be {NP} positive numbers "
+                                 f"(M' kg, B' N*s/m, K' N/m, c N), got {cfg['prior_sd']!r}")
+    cfg["prior_sd"] = tuple(sd)
+    return cfg
+
+
+class ContactDetector:
+    """Per-axis contact from |Fe_i| with hysteresis and a release time (see module doc).
+
+    update(Fe) returns a bit mask of events: bit i: axis i started contact (``started``) or
+    ended it (``released``); ``contact[i]`` is the state."""
+
+    def __init__(self, period, contact_on, contact_off, release_time, n=3):
+        self.n = n
+        self.on = float(contact_on)
+        self.off = float(contact_off)
+        self.release_steps = int(math.ceil(release_time / period - 1e-9))
+        self.contact = [False] * n
+        self._below = [0] * n
+        self.started = 0
+        self.released = 0
+
+    def reset(self):
+        for i in range(self.n):
+            self.contact[i] = False
+            self._below[i] = 0
+        self.started = self.released = 0
+
+    def update(self, Fe):
+        started = released = 0
+        for i in range(self.n):
+            f = Fe[i] if Fe[i] >= 0.0 else -Fe[i]
+            if not self.contact[i]:
+                if f > self.on:
+                    self.contact[i] = True
+                    self._below[i] = 0
+                    started |= 1 << i
+            elif f < self.off:
+                self._below[i] += 1
+                if self._below[i] >= self.release_steps:
+                    self.contact[i] = False
+                    self._below[i] = 0
+                    released |= 1 << i
+            else:
+                self._below[i] = 0
+        self.started = started
+        self.released = released
+        return started | released
+
+
+class ObjectEstimator:
+    """Recursive least squares of (M'_i, B'_i, K'_i, c_i) per axis (see module doc).
+
+    Inputs per step (``update``): the filtered regressors X_f (m), Xd_f (m/s), Xdd (m/s^2)
+    and the force estimate Fe (N) for one axis. ``theta[i]`` = [M', B', K', c], ``P[i]`` the
+    flat row-major 4x4 covariance, ``s2[i]`` the mean squared prediction error (N^2),
+    ``samples[i]`` the count since the last ``start(i, Xc)``."""
+
+    def __init__(self, forgetting, prior_sd, n=3):
+        self.n = n
+        self.lam = float(forgetting)
+        self.P0 = [float(s) * float(s) for s in prior_sd]
+        self.theta = [[0.0] * NP for _ in range(n)]
+        self.P = [[0.0] * (NP * NP) for _ in range(n)]
+        self.s2 = [0.0] * n
+        self.samples = [0] * n
+        self.Xc = [0.0] * n
+        self._phi = [0.0] * NP
+        self._Pphi = [0.0] * NP
+        for i in range(n):
+            self.start(i, 0.0)
+            self.samples[i] = 0
+
+    def start(self, i, Xc):
+        """Restart axis i at contact position Xc (m): prior mean 0, covariance P0."""
+        th, P = self.theta[i], self.P[i]
+        for j in range(NP):
+            th[j] = 0.0
+            for k in range(NP):
+                P[NP * j + k] = self.P0[j] if j == k else 0.0
+        self.s2[i] = 0.0
+        self.samples[i] = 0
+        self.Xc[i] = Xc
+
+    def update(self, i, Xf, Xdf, Xdd, Fe):
+        """One RLS step on axis i. Returns the a-priori prediction error (N)."""
+        phi, Pphi, th, P = self._phi, self._Pphi, self.theta[i], self.P[i]
+        phi[0] = -Xdd
+        phi[1] = -Xdf
+        phi[2] = -(Xf - self.Xc[i])
+        phi[3] = 1.0
+        e = Fe - (phi[0] * th[0] + phi[1] * th[1] + phi[2] * th[2] + phi[3] * th[3])
+        lam = self.lam
+        for j in range(NP):
+            if P[NP * j + j] > self.P0[j]:
+                lam = 1.0                   # no excitation along j: do not forget (no wind-up)
+        den = lam
+        for j in range(NP):
+            acc = 0.0
+            for k in range(NP):
+                acc += P[NP * j + k] * phi[k]
+            Pphi[j] = acc
+            den += phi[j] * acc
+        for j in range(NP):
+            th[j] += Pphi[j] * e / den
+        inv_lam = 1.0 / lam
+        for j in range(NP):
+            for k in range(j, NP):
+                v = (P[NP * j + k] - Pphi[j] * Pphi[k] / den) * inv_lam
+                P[NP * j + k] = v
+                P[NP * k + j] = v
+        if self.samples[i] == 0:
+            self.s2[i] = e * e
+        else:
+            self.s2[i] = self.lam * self.s2[i] + (1.0 - self.lam) * e * e
+        self.samples[i] += 1
+        return e
+
+    def k_rel_sd(self, i):
+        """Relative standard deviation of K'_i (inf while K'_i <= 0)."""
+        k = self.theta[i][2]
+        if not k > 0.0:
+            return math.inf
+        return math.sqrt(self.P[i][NP * 2 + 2] * self.s2[i]) / k
+
+    def contact_position(self, i):
+        """X1_i = Xc_i + c_i / K'_i, the object's rest position (m; nan while K'_i <= 0)."""
+        k = self.theta[i][2]
+        return self.Xc[i] + self.theta[i][3] / k if k > 0.0 else math.nan
+
+
+def retune_axis(M_free, K_free, m_obj, b_obj, k_obj, B_max, M_min, B_min):
+    """(M, B, critical) for one axis: eq. 27* bounded by B_max (see module doc).
+    The object's M', B' are taken >= 0; K' must be > 0."""
+    m_obj = m_obj if m_obj > 0.0 else 0.0
+    b_obj = b_obj if b_obj > 0.0 else 0.0
+    k2 = K_free + k_obj
+    b = 2.0 * math.sqrt((M_free + m_obj) * k2) - b_obj
+    if b <= B_max:
+        return M_free, (b if b > B_min else B_min), True
+    m = (B_max + b_obj) * (B_max + b_obj) / (4.0 * k2) - m_obj
+    if m >= M_min:
+        return m, B_max, True
+    return M_min, B_max, False
+
+
+class UnifiedStrategy:
+    """Contact detection, object estimate and bounded retune for an ImpedanceController.
+
+    Created by the controller (``unified=`` argument); state per axis in preallocated lists.
+    After each ``update()``: ``contact`` (per axis), ``estimate`` (the estimator's theta),
+    ``k_rel_sd`` (per axis), ``retuned`` (per axis: the gains in use come from a retune),
+    ``B_max`` (per axis, the delay bound at the last retune) and ``retunes`` (count)."""
+
+    def __init__(self, ctrl, cfg, accel_coeffs):
+        from . import estimation, linalg as la, tuning
+        self.cfg = cfg
+        self.ctrl = ctrl
+        T = ctrl.period
+        for name, A in (("M", ctrl.M), ("B", ctrl.B), ("K", ctrl.K)):
+            if not la.is_diagonal(A, 3):
+                raise RuntimeConfigError(f"unified strategy: the free-space target {name} must be "
+                                         f"diagonal (the strategy works per task axis), got {A}")
+        self.M_free = [ctrl.M[0], ctrl.M[4], ctrl.M[8]]
+        self.B_free = [ctrl.B[0], ctrl.B[4], ctrl.B[8]]
+        self.K_free = [ctrl.K[0], ctrl.K[4], ctrl.K[8]]
+        self.detector = ctrl.detector          # the controller's (updated by the controller)
+        self.estimator = ObjectEstimator(cfg["forgetting"], cfg["prior_sd"])
+        self._fx = [estimation.Biquad(accel_coeffs) for _ in range(3)]
+        self._fv = [estimation.Biquad(accel_coeffs) for _ in range(3)]
+        self.Xf = [0.0] * 3
+        self.Xdf = [0.0] * 3
+        self.k_rel_sd = [math.inf] * 3
+        self.retuned = [False] * 3
+        self.critical = [False] * 3
+        self.k_applied = [0.0] * 3
+        self.B_max = [math.inf] * 3
+        self.M_use = list(self.M_free)
+        self.B_use = list(self.B_free)
+        self._M9 = [0.0] * 9
+        self._B9 = [0.0] * 9
+        self._K9 = [0.0] * 9
+        # the delay bound: budget / loop delay (tuning.delay_damping_limit = budget m / tau)
+        self.loop_delay = tuning.loop_delay(T, ctrl.estimator.velocity_cutoff, cfg["compute_delay"])
+        self.budget = math.pi / 2.0 - cfg["phase_margin"]
+        self.retunes = 0
+        self._primed = False
+
+    @property
+    def contact(self):
+        return self.detector.contact
+
+    @property
+    def estimate(self):
+        return self.estimator.theta
+
+    def reset(self):
+        for i in range(3):
+            self._fx[i].reset()
+            self._fv[i].reset()
+            self.estimator.start(i, 0.0)
+            self.k_rel_sd[i] = math.inf
+            self.retuned[i] = self.critical[i] = False
+            self.k_applied[i] = 0.0
+            self.M_use[i] = self.M_free[i]
+            self.B_use[i] = self.B_free[i]
+        self._primed = False
+
+    def update(self, X, Xd_raw, Xdd, Fe, arm_mass):
+        """One step. X, Xd_raw, Xdd: task-space position, raw velocity, acceleration of the
+        tool; Fe the force estimate; arm_mass(i) -> the arm's apparent inertia along axis i
+        (called only when an axis is retuned). Returns True when the gains must change
+        (then the new targets are in gains())."""
+        est, det = self.estimator, self.detector
+        if not self._primed:
+            for i in range(3):   # start the filters at the current pose (no step transient)
+                self._fx[i].prime(X[i])
+            self._primed = True
+        for i in range(3):
+            self.Xf[i] = self._fx[i](X[i])
+            self.Xdf[i] = self._fv[i](Xd_raw[i])
+        change = False
+        cfg = self.cfg
+        for i in range(3):
+            bit = 1 << i
+            if det.started & bit:
+                est.start(i, self.Xf[i])
+            if det.released & bit:
+                if self.retuned[i]:
+                    self.M_use[i], self.B_use[i] = self.M_free[i], self.B_free[i]
+                    change = True
+                self.retuned[i] = self.critical[i] = False
+                self.k_applied[i] = 0.0
+                self.k_rel_sd[i] = math.inf
+            if not det.contact[i]:
+                continue
+            est.update(i, self.Xf[i], self.Xdf[i], Xdd[i], Fe[i])
+            sd = est.k_rel_sd(i)
+            self.k_rel_sd[i] = sd
+            if est.samples[i] < cfg["min_samples"] or not sd < cfg["confidence"]:
+                continue
+            th = est.theta[i]
+            k = th[2]
+            if self.retuned[i] and abs(k - self.k_applied[i]) <= cfg["retune_change"] * self.k_applied[i]:
+                continue
+            m_obj = th[0] if th[0] > 0.0 else 0.0
+            Bmax = self.budget * (arm_mass(i) + m_obj) / self.loop_delay
+            self.B_max[i] = Bmax
+            M, B, crit = retune_axis(self.M_free[i], self.K_free[i], th[0], th[1], k, Bmax,
+                                     cfg["M_min"], cfg["B_min"])
+            self.M_use[i], self.B_use[i], self.critical[i] = M, B, crit
+            self.retuned[i] = True
+            self.k_applied[i] = k
+            self.retunes += 1
+            change = True
+        for i in range(3):
+            if not (est.theta[i][0] - est.theta[i][0] == 0.0 and est.s2[i] - est.s2[i] == 0.0
+                    and est.theta[i][2] - est.theta[i][2] == 0.0):
+                raise EstimateNonFinite(f"object estimate of axis {i} is not finite")
+        return change
+
+    def gains(self):
+        """(M, B, K) flat 3x3 of the gains the strategy asks for (preallocated lists)."""
+        M9, B9, K9 = self._M9, self._B9, self._K9
+        for i in range(3):
+            M9[4 * i] = self.M_use[i]
+            B9[4 * i] = self.B_use[i]
+            K9[4 * i] = self.K_free[i]
+        return M9, B9, K9
