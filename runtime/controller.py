@@ -109,9 +109,10 @@ class ImpedanceController:
             B > K T / 2 documented there.
         force_alignment: filter the applied torque with the acceleration filter before the
             force estimate (True, default) or use it raw (False, the former behaviour).
-        contact_on, contact_off, release_time: the contact detector (N, N, s): contact on an
-            axis starts at |Fe_i| > contact_on and ends after |Fe_i| < contact_off held for
-            release_time. `contact` (per axis) is its state.
+        contact_on, contact_off, onset_time, release_time: the contact detector (N, N, s,
+            s): contact on an axis starts when |Fe_i| > contact_on held for onset_time and
+            ends when |Fe_i| < contact_off held for release_time. `contact` (per axis) is its
+            state.
         mode: "impedance" (eq. 8) or "error_zeroing" (eq. 29 with the known object
             object_impedance = (M', B', K') (each a scalar, 3 diagonal values, 9 or 3x3) at
             object_trajectory (an object with evaluate(t, X1, Xd1, Xdd1), or a constant
@@ -131,7 +132,8 @@ class ImpedanceController:
                  physical_damping=None, warn_passivity=True,
                  allow_self_motion=_D["allow_self_motion"],
                  force_alignment=_D["force_alignment"], contact_on=_D["contact_on"],
-                 contact_off=_D["contact_off"], release_time=_D["release_time"],
+                 contact_off=_D["contact_off"], onset_time=_D["onset_time"],
+                 release_time=_D["release_time"],
                  mode="impedance", object_impedance=None, object_trajectory=None,
                  unified=None):
         self.model = load_generated(arm) if isinstance(arm, (str, bytes)) or hasattr(arm, "__fspath__") \
@@ -149,7 +151,8 @@ class ImpedanceController:
              "offsets": offsets, "method": estimator, "space": space,
              "accel_feedback": accel_feedback, "allow_self_motion": allow_self_motion,
              "force_alignment": force_alignment, "contact_on": contact_on,
-             "contact_off": contact_off, "release_time": release_time, "mode": mode,
+             "contact_off": contact_off, "onset_time": onset_time,
+             "release_time": release_time, "mode": mode,
              "M": M, "K": K, "B": B},
             n=n, spaces=mod.TASK_SPACES, arm_name=mod.ARM_NAME)
         self.config = cfg
@@ -213,7 +216,7 @@ class ImpedanceController:
         self._tau_primed = False
         # contact detection (both modes, and the unified strategy)
         self.detector = ContactDetector(self.period, cfg["contact_on"], cfg["contact_off"],
-                                        cfg["release_time"])
+                                        cfg["onset_time"], cfg["release_time"])
         self.contact = self.detector.contact
         # task-space motion of the tool (eq. 29 and the unified strategy)
         self.X = [0.0] * 3

@@ -39,11 +39,12 @@ CONFIG_RULES = (
     (15, "contact_on", "finite_positive", "a finite force in N > 0"),
     (16, "contact_off", "below_contact_on",
      "a finite force in N with 0 < contact_off < contact_on (hysteresis)"),
-    (17, "release_time", "finite_nonnegative", "a finite number of seconds >= 0"),
-    (18, "mode", "mode", "impedance (0, eq. 8) or error_zeroing (1, eq. 29)"),
-    (19, "M", "positive_definite", "finite, with a positive definite symmetric part"),
-    (20, "K", "positive_definite", "finite, with a positive definite symmetric part"),
-    (21, "B", "positive_semidefinite", "finite, with a positive semidefinite symmetric part"),
+    (17, "onset_time", "finite_nonnegative", "a finite number of seconds >= 0"),
+    (18, "release_time", "finite_nonnegative", "a finite number of seconds >= 0"),
+    (19, "mode", "mode", "impedance (0, eq. 8) or error_zeroing (1, eq. 29)"),
+    (20, "M", "positive_definite", "finite, with a positive definite symmetric part"),
+    (21, "K", "positive_definite", "finite, with a positive definite symmetric part"),
+    (22, "B", "positive_semidefinite", "finite, with a positive semidefinite symmetric part"),
 )
 
 # Defaults (Python keyword defaults and the C step's <arm>_step_config_default). The torque
@@ -53,8 +54,8 @@ CONFIG_DEFAULTS = {"period": 0.0035, "f_clock": 1e6, "velocity_cutoff": 40.0,
                    "accel_cutoff": 20.0, "decay_tau": 0.01, "max_speed": 50.0,
                    "torque_rate_limit": 5000.0, "blend_time": 0.1, "method": "pulse_interval",
                    "accel_feedback": True, "allow_self_motion": False,
-                   "force_alignment": True, "contact_on": 2.0, "contact_off": 1.0,
-                   "release_time": 0.05, "mode": "impedance"}
+                   "force_alignment": True, "contact_on": 2.5, "contact_off": 1.25,
+                   "onset_time": 0.01, "release_time": 0.05, "mode": "impedance"}
 
 CONFIG_OK = 0
 CONFIG_CODES = {name: code for code, name, _, _ in CONFIG_RULES}

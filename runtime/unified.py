@@ -4,8 +4,10 @@ Three parts, each an object with explicit, preallocated state (nothing is alloca
 the generated C step has the same state in its struct and does the same operations):
 
 * ``ContactDetector`` -- contact from the sensorless force estimate, per axis, with a
-  threshold and hysteresis: contact starts when |Fe_i| > ``contact_on`` and ends when
-  |Fe_i| < ``contact_off`` (< contact_on) has held for ``release_time`` seconds. The
+  threshold and hysteresis: contact starts when |Fe_i| > ``contact_on`` has held for
+  ``onset_time`` seconds (a Coulomb-friction sign flip at a slow joint gives spikes of the
+  estimate of a few N lasting a sample or two) and ends when |Fe_i| < ``contact_off``
+  (< contact_on) has held for ``release_time`` seconds. Times are rounded up to samples. The
   controller owns it (also used by the eq. 29 mode) and updates it before this strategy.
 * ``ObjectEstimator`` -- a recursive least-squares estimate of the object's diagonal impedance
   M'_i, B'_i, K'_i (eq. 15 per axis) from the estimated motion of the tool, which in contact
@@ -16,7 +18,14 @@ the generated C step has the same state in its struct and does the same operatio
   Xc_i the (filtered) position where contact was detected and c_i = K'_i (X1_i - Xc_i) the
   offset of the object's rest position X1_i (so X1_i = Xc_i + c_i / K'_i). This is eqs.
   23-26 in least-squares form: eq. 26 divides the target's force by the distance from X1,
-  which needs X1; the regression finds X1 with the rest, over every sample since contact.
+  which needs X1; the regression finds X1 with the rest, over the samples of a window of
+  ``window`` seconds from the contact's detection (then the estimate is held until the
+  release: at rest the sensorless force estimate drifts within the Coulomb-friction band
+  while the position does not move, and further samples would only bias K').
+  Two RLS stages per step (one joint 4-parameter regression confuses B' Xd with the offset
+  c: while the tool presses in at a nearly constant speed, Xd and 1 are collinear, and the
+  estimate of K' collapses): stage 1 fits K'_i and c_i to Fe_i (the quasi-static contact),
+  stage 2 fits M'_i and B'_i to what stage 1 leaves; P is block diagonal (2x2 + 2x2).
   Regressor alignment: the force estimate carries the acceleration filter's lag (the
   qdd of eq. 1 is filtered, and so is tau with ``force_alignment``), so X and Xd (the raw
   velocity estimate, J v_raw) pass the same filter before they enter the regression; Xdd
@@ -24,7 +33,10 @@ the generated C step has the same state in its struct and does the same operatio
   (memory ~ T / (1 - forgetting)); while a diagonal entry of P exceeds its prior (no
   excitation along it) the step does not forget, so P cannot wind up at rest.
   Confidence: ``k_rel_sd`` = sqrt(P_KK s^2) / |K'|, the relative standard deviation of
-  K', with s^2 an exponentially weighted mean of the squared prediction errors.
+  K', with s^2 an exponentially weighted mean of the squared prediction errors; the retune
+  waits for ``b_rel_sd`` = k_rel_sd K' / (2 (K + K')) < ``confidence``, the relative
+  standard deviation of the damping it would set (B ~ sqrt(K + K')): a soft object is
+  retuned on a rough K' (it changes B little), a stiff one only on a good K'.
 * ``retune_axis`` -- eqs. 27*-28* (runtime.tuning: the whole system critically damped)
   bounded by the loop-delay limit ``runtime.tuning.delay_damping_limit``: keep K (so the
   commanded contact force does not change) and M, set B = 2 sqrt(M'' K'') - B'; where that
@@ -34,7 +46,7 @@ the generated C step has the same state in its struct and does the same operatio
 
 ``UnifiedStrategy`` ties them to an ImpedanceController (runtime.controller): the controller
 calls ``update()`` once per step after the force estimate; a confident estimate that differs
-from the last one applied by more than ``retune_change`` (relative, K') retunes the axis through
+from the gains applied by more than ``retune_change`` (relative, M or B) retunes the axis through
 the controller's gain blending (set_impedance); the release of an axis returns it to the
 free-space target. The free-space target must be diagonal (the strategy is per axis).
 Standard library only (control path).
@@ -49,7 +61,7 @@ NP = 4                       # parameters per axis: M', B', K', c
 # prior standard deviations of (M' kg, B' N*s/m, K' N/m, c N): P0 = diag(sd^2)
 DEFAULT_PRIOR_SD = (5.0, 300.0, 1e5, 50.0)
 
-UNIFIED_DEFAULTS = {"forgetting": 0.999, "confidence": 0.05, "min_samples": 20,
+UNIFIED_DEFAULTS = {"window": 1.0, "forgetting": 0.999, "confidence": 0.05, "min_samples": 20,
                     "retune_change": 0.1, "M_min": 0.05, "B_min": 0.0,
                     "compute_delay": None, "phase_margin": None,
                     "prior_sd": DEFAULT_PRIOR_SD}
@@ -84,6 +96,7 @@ def unified_config(values, period):
                                      f"got {v!r}")
         cfg[key] = float(v)
 
+    num("window", 0.0, lo_open=True, hi=math.inf)
     num("forgetting", 0.0, lo_open=True, hi=1.0)
     num("confidence", 0.0, lo_open=True)
     num("retune_change", 0.0)
@@ -116,12 +129,14 @@ class ContactDetector:
     update(Fe) returns a bit mask of events: bit i: axis i started contact (``started``) or
     ended it (``released``); ``contact[i]`` is the state."""
 
-    def __init__(self, period, contact_on, contact_off, release_time, n=3):
+    def __init__(self, period, contact_on, contact_off, onset_time, release_time, n=3):
         self.n = n
         self.on = float(contact_on)
         self.off = float(contact_off)
-        self.release_steps = int(math.ceil(release_time / period - 1e-9))
+        self.onset_steps = max(1, int(math.ceil(onset_time / period - 1e-9)))
+        self.release_steps = max(1, int(math.ceil(release_time / period - 1e-9)))
         self.contact = [False] * n
+        self._above = [0] * n
         self._below = [0] * n
         self.started = 0
         self.released = 0
@@ -129,7 +144,7 @@ class ContactDetector:
     def reset(self):
         for i in range(self.n):
             self.contact[i] = False
-            self._below[i] = 0
+            self._above[i] = self._below[i] = 0
         self.started = self.released = 0
 
     def update(self, Fe):
@@ -138,14 +153,18 @@ class ContactDetector:
             f = Fe[i] if Fe[i] >= 0.0 else -Fe[i]
             if not self.contact[i]:
                 if f > self.on:
-                    self.contact[i] = True
-                    self._below[i] = 0
-                    started |= 1 << i
+                    self._above[i] += 1
+                    if self._above[i] >= self.onset_steps:
+                        self.contact[i] = True
+                        self._above[i] = self._below[i] = 0
+                        started |= 1 << i
+                else:
+                    self._above[i] = 0
             elif f < self.off:
                 self._below[i] += 1
                 if self._below[i] >= self.release_steps:
                     self.contact[i] = False
-                    self._below[i] = 0
+                    self._above[i] = self._below[i] = 0
                     released |= 1 << i
             else:
                 self._below[i] = 0
@@ -159,7 +178,7 @@ class ObjectEstimator:
 
     Inputs per step (``update``): the filtered regressors X_f (m), Xd_f (m/s), Xdd (m/s^2)
     and the force estimate Fe (N) for one axis. ``theta[i]`` = [M', B', K', c], ``P[i]`` the
-    flat row-major 4x4 covariance, ``s2[i]`` the mean squared prediction error (N^2),
+    flat row-major 4x4 covariance (block diagonal: (M', B') and (K', c)), ``s2[i]`` the mean squared prediction error (N^2),
     ``samples[i]`` the count since the last ``start(i, Xc)``."""
 
     def __init__(self, forgetting, prior_sd, n=3):
@@ -172,7 +191,6 @@ class ObjectEstimator:
         self.samples = [0] * n
         self.Xc = [0.0] * n
         self._phi = [0.0] * NP
-        self._Pphi = [0.0] * NP
         for i in range(n):
             self.start(i, 0.0)
             self.samples[i] = 0
@@ -189,38 +207,45 @@ class ObjectEstimator:
         self.Xc[i] = Xc
 
     def update(self, i, Xf, Xdf, Xdd, Fe):
-        """One RLS step on axis i. Returns the a-priori prediction error (N)."""
-        phi, Pphi, th, P = self._phi, self._Pphi, self.theta[i], self.P[i]
+        """One step on axis i: two RLS stages (see class doc). Returns the a-priori
+        prediction error of the full model (N)."""
+        phi, th, P = self._phi, self.theta[i], self.P[i]
         phi[0] = -Xdd
         phi[1] = -Xdf
         phi[2] = -(Xf - self.Xc[i])
         phi[3] = 1.0
         e = Fe - (phi[0] * th[0] + phi[1] * th[1] + phi[2] * th[2] + phi[3] * th[3])
-        lam = self.lam
-        for j in range(NP):
-            if P[NP * j + j] > self.P0[j]:
-                lam = 1.0                   # no excitation along j: do not forget (no wind-up)
-        den = lam
-        for j in range(NP):
-            acc = 0.0
-            for k in range(NP):
-                acc += P[NP * j + k] * phi[k]
-            Pphi[j] = acc
-            den += phi[j] * acc
-        for j in range(NP):
-            th[j] += Pphi[j] * e / den
-        inv_lam = 1.0 / lam
-        for j in range(NP):
-            for k in range(j, NP):
-                v = (P[NP * j + k] - Pphi[j] * Pphi[k] / den) * inv_lam
-                P[NP * j + k] = v
-                P[NP * k + j] = v
+        # stage 1: K', c on Fe (quasi-static); stage 2: M', B' on the stage-1 residual
+        e1 = Fe - (phi[2] * th[2] + phi[3] * th[3])
+        self._rls2(P, th, phi, 2, e1)
+        e2 = Fe - (phi[2] * th[2] + phi[3] * th[3]) - (phi[0] * th[0] + phi[1] * th[1])
+        self._rls2(P, th, phi, 0, e2)
         if self.samples[i] == 0:
             self.s2[i] = e * e
         else:
             self.s2[i] = self.lam * self.s2[i] + (1.0 - self.lam) * e * e
         self.samples[i] += 1
         return e
+
+    def _rls2(self, P, th, phi, a, e):
+        """RLS on the 2x2 block (a, a+1) of P with regressors phi[a], phi[a+1] and a-priori
+        error e; forgetting self.lam unless a diagonal entry exceeds its prior."""
+        b = a + 1
+        lam = self.lam
+        if P[NP * a + a] > self.P0[a] or P[NP * b + b] > self.P0[b]:
+            lam = 1.0                       # no excitation: do not forget (no wind-up)
+        paa, pab, pbb = P[NP * a + a], P[NP * a + b], P[NP * b + b]
+        ua = paa * phi[a] + pab * phi[b]
+        ub = pab * phi[a] + pbb * phi[b]
+        den = lam + phi[a] * ua + phi[b] * ub
+        th[a] += ua * e / den
+        th[b] += ub * e / den
+        inv_lam = 1.0 / lam
+        P[NP * a + a] = (paa - ua * ua / den) * inv_lam
+        v = (pab - ua * ub / den) * inv_lam
+        P[NP * a + b] = v
+        P[NP * b + a] = v
+        P[NP * b + b] = (pbb - ub * ub / den) * inv_lam
 
     def k_rel_sd(self, i):
         """Relative standard deviation of K'_i (inf while K'_i <= 0)."""
@@ -277,6 +302,8 @@ class UnifiedStrategy:
         self.Xf = [0.0] * 3
         self.Xdf = [0.0] * 3
         self.k_rel_sd = [math.inf] * 3
+        self.b_rel_sd = [math.inf] * 3
+        self.object_used = [[0.0, 0.0, 0.0] for _ in range(3)]   # (M', B', K') of the last retune
         self.retuned = [False] * 3
         self.critical = [False] * 3
         self.k_applied = [0.0] * 3
@@ -290,6 +317,7 @@ class UnifiedStrategy:
         self.loop_delay = tuning.loop_delay(T, ctrl.estimator.velocity_cutoff, cfg["compute_delay"])
         self.budget = math.pi / 2.0 - cfg["phase_margin"]
         self.retunes = 0
+        self.window_steps = int(math.ceil(cfg["window"] / T - 1e-9))
         self._primed = False
 
     @property
@@ -305,7 +333,7 @@ class UnifiedStrategy:
             self._fx[i].reset()
             self._fv[i].reset()
             self.estimator.start(i, 0.0)
-            self.k_rel_sd[i] = math.inf
+            self.k_rel_sd[i] = self.b_rel_sd[i] = math.inf
             self.retuned[i] = self.critical[i] = False
             self.k_applied[i] = 0.0
             self.M_use[i] = self.M_free[i]
@@ -337,23 +365,38 @@ class UnifiedStrategy:
                     change = True
                 self.retuned[i] = self.critical[i] = False
                 self.k_applied[i] = 0.0
-                self.k_rel_sd[i] = math.inf
-            if not det.contact[i]:
-                continue
+                self.k_rel_sd[i] = self.b_rel_sd[i] = math.inf
+            if not det.contact[i] or est.samples[i] >= self.window_steps:
+                continue                  # no contact, or the window since contact is closed
             est.update(i, self.Xf[i], self.Xdf[i], Xdd[i], Fe[i])
             sd = est.k_rel_sd(i)
             self.k_rel_sd[i] = sd
-            if est.samples[i] < cfg["min_samples"] or not sd < cfg["confidence"]:
-                continue
             th = est.theta[i]
             k = th[2]
-            if self.retuned[i] and abs(k - self.k_applied[i]) <= cfg["retune_change"] * self.k_applied[i]:
+            # confidence of the gains a retune would set: B ~ sqrt(K + K'), so
+            # sd(B) / B = sd(K') / (2 (K + K'))
+            bsd = 0.5 * sd * k / (self.K_free[i] + k) if k > 0.0 else math.inf
+            self.b_rel_sd[i] = bsd
+            if est.samples[i] < cfg["min_samples"] or not bsd < cfg["confidence"]:
                 continue
-            m_obj = th[0] if th[0] > 0.0 else 0.0
+            # M' and B' enter at their lower 2-sigma bounds (>= 0): the regression sees
+            # little of them (quasi-static contact) and an overestimated B' would take
+            # damping away; the delay bound uses the same M'
+            P = est.P[i]
+            m_obj = th[0] - 2.0 * math.sqrt(P[0] * est.s2[i])
+            b_obj = th[1] - 2.0 * math.sqrt(P[NP + 1] * est.s2[i])
+            m_obj = m_obj if m_obj > 0.0 else 0.0
+            b_obj = b_obj if b_obj > 0.0 else 0.0
+            self.object_used[i][0], self.object_used[i][1], self.object_used[i][2] = m_obj, b_obj, k
             Bmax = self.budget * (arm_mass(i) + m_obj) / self.loop_delay
-            self.B_max[i] = Bmax
-            M, B, crit = retune_axis(self.M_free[i], self.K_free[i], th[0], th[1], k, Bmax,
+            M, B, crit = retune_axis(self.M_free[i], self.K_free[i], m_obj, b_obj, k, Bmax,
                                      cfg["M_min"], cfg["B_min"])
+            if self.retuned[i]:
+                tol = cfg["retune_change"]
+                if abs(B - self.B_use[i]) <= tol * self.B_use[i] and \
+                        abs(M - self.M_use[i]) <= tol * self.M_use[i]:
+                    continue
+            self.B_max[i] = Bmax
             self.M_use[i], self.B_use[i], self.critical[i] = M, B, crit
             self.retuned[i] = True
             self.k_applied[i] = k
