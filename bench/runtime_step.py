@@ -179,7 +179,7 @@ int main(void) {
         if (tachi_dd3_step_init(&st, &cfg, M, B, K) != 0) return 3;
         t0 = now_s();
         for (k = 0; k < NS; ++k) {
-            if (tachi_dd3_step(&st, ts[k], ticks[k], counts[k], edges[k], X0[k], Xd0, Xdd0, tau, Fe)) return 4;
+            if (tachi_dd3_step(&st, ts[k], ticks[k], counts[k], edges[k], NULL, X0[k], Xd0, Xdd0, tau, Fe)) return 4;
             sink += tau[0] + Fe[2];
         }
         t1 = now_s();

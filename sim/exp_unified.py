@@ -25,7 +25,6 @@ loses contact on the stiff object.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import sys
@@ -34,8 +33,8 @@ import warnings
 import numpy as np
 
 from . import environments as envs
-from .experiments import (ARM_NAME, PERIOD, Q_GUESS, Profile1D, _jsonable, _log, _plt, _save,
-                          make_controller, true_arm)
+from .plots import pyplot as _plt, save as _save
+from .scenario import PERIOD, Q_GUESS, Profile1D, log as _log, make_controller, true_arm
 from .simulator import Simulator, ik_cartesian
 
 X_START = (0.55, 0.0, 0.30)       # m, tool at rest in free space
@@ -55,6 +54,7 @@ OBJECTS = {                        # name: (K' N/m, B' N*s/m, M' kg)
 }
 K_CONTACT = 2e6                    # N/m, tool-block contact of the objects with mass
 IMPACT_WINDOW = 0.05               # s after the first touch: the collision (see _analyse)
+CONTACT_ON, CONTACT_OFF = 1.5, 0.75  # N, the contact detector (runtime default 2.5, 1.25)
 
 
 class SpringMassObject:
@@ -138,6 +138,7 @@ def _run(obj, strategy, fast=False):
     if strategy == "unified":
         kw["unified"] = {}
     ctrl = make_controller(arm, space="cartesian", M=gains["M"], B=gains["B"], K=gains["K"],
+                           contact_on=CONTACT_ON, contact_off=CONTACT_OFF,
                            trajectory=back, blend_time=0.02, **kw)
     env = _environment(obj)
     dt = 1e-4 if OBJECTS[obj][2] > 0 else 3.5e-4
@@ -334,8 +335,8 @@ def main(argv=None):
     a = ap.parse_args(argv)
     os.makedirs(a.out, exist_ok=True)
     r = exp_unified(a.out, fast=a.fast)
-    with open(os.path.join(a.out, "results_unified.json"), "w") as f:
-        json.dump(_jsonable(r), f, indent=1)
+    from .experiments import _write_json
+    _write_json(os.path.join(a.out, "results_unified.json"), r)
     ok = all(r["pass"].values())
     _log(f"pass: {r['pass']}")
     return 0 if ok else 1

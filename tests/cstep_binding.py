@@ -157,7 +157,13 @@ class CStep:
         self.D3, self.D9, self.L3 = D3, D9, L3
         self._step = f("step")
         self._step.restype = ctypes.c_int
-        self._step.argtypes = [ctypes.c_void_p, R, ctypes.c_longlong, L3, L3, D3, D3, D3, DN, D3]
+        self._step.argtypes = [ctypes.c_void_p, R, ctypes.c_longlong, L3, L3, ctypes.c_void_p,
+                               D3, D3, D3, DN, D3]
+        self._set_object = f("step_set_object")
+        self._set_object.restype = ctypes.c_int
+        self._contact = f("step_contact")
+        self._contact.restype = ctypes.c_int
+        self._contact.argtypes = [ctypes.c_void_p, ctypes.c_int]
         self._init = f("step_init")
         self._init.restype = ctypes.c_int
         self._set = f("step_set_impedance")
@@ -172,7 +178,7 @@ class CStep:
         self._config_message = f("step_config_message")
         self._fault_message = f("step_fault_message")
         self.tau, self.Fe = DN(), D3()
-        self.counts, self.edges = L3(), L3()
+        self.counts, self.edges, self.prev_edges = L3(), L3(), L3()
         self.X0, self.Xd0, self.Xdd0 = D3(), D3(), D3()
         self.q, self.qd, self.qdd, self.status = DN(), DN(), DN(), StepStatus()
 
@@ -191,7 +197,8 @@ class CStep:
         """<module>_step_init with a config struct: the return code (0 = valid)."""
         return self._init(self.state, ctypes.byref(cfg), self.D9(*M), self.D9(*B), self.D9(*K))
 
-    def configure(self, M, B, K, space="cartesian", method="pulse_interval", **kw):
+    def configure(self, M, B, K, space="cartesian", method="pulse_interval", mode="impedance",
+                  **kw):
         """Set the config from keyword values (Python names and units; torque_rate_limit
         None = inf) and init; raises RuntimeConfigError(code) with the C step's message."""
         c = self.cfg
@@ -208,8 +215,10 @@ class CStep:
         if isinstance(space, str):
             space = self.spaces.index(space) if space in self.spaces else -1
         if isinstance(method, str):
-            method = {"pulse_interval": 0, "difference": 1}.get(method, -1)
-        c.space, c.method = space, method
+            method = {"pulse_interval": 0, "difference": 1, "single_interval": 2}.get(method, -1)
+        if isinstance(mode, str):
+            mode = {"impedance": 0, "error_zeroing": 1}.get(mode, -1)
+        c.space, c.method, c.mode = space, method, mode
         rc = self.init(c, M, B, K)
         if rc != 0:
             raise RuntimeConfigError(f"invalid C step configuration: {self.config_message(rc)}", rc)
@@ -226,14 +235,28 @@ class CStep:
     def trip(self, code):
         self._trip(self.state, code)
 
-    def step(self, t, now, counts, edges, X0, Xd0, Xdd0):
+    def set_object(self, Mo, Bo, Ko, X1, Xd1=(0.0, 0.0, 0.0), Xdd1=(0.0, 0.0, 0.0)):
+        """<module>_step_set_object (eq. 29); raises RuntimeConfigError when it refuses."""
+        rc = self._set_object(self.state, self.D9(*Mo), self.D9(*Bo), self.D9(*Ko), self.D3(*X1),
+                              self.D3(*Xd1), self.D3(*Xdd1))
+        if rc != 0:
+            raise RuntimeConfigError(f"invalid object: {self.config_message(rc)}", rc)
+
+    def contact(self):
+        """The contact detector's state per task axis (list of 3 ints)."""
+        return [self._contact(self.state, i) for i in range(3)]
+
+    def step(self, t, now, counts, edges, X0, Xd0, Xdd0, prev_edges=None):
         for i in range(self.n):
             self.counts[i] = counts[i]
             self.edges[i] = edges[i]
+            if prev_edges is not None:
+                self.prev_edges[i] = prev_edges[i]
         for i in range(3):
             self.X0[i], self.Xd0[i], self.Xdd0[i] = X0[i], Xd0[i], Xdd0[i]
-        code = self._step(self.state, t, now, self.counts, self.edges, self.X0, self.Xd0, self.Xdd0,
-                          self.tau, self.Fe)
+        pe = ctypes.cast(self.prev_edges, ctypes.c_void_p) if prev_edges is not None else None
+        code = self._step(self.state, t, now, self.counts, self.edges, pe, self.X0, self.Xd0,
+                          self.Xdd0, self.tau, self.Fe)
         return code, list(self.tau), list(self.Fe)
 
     def estimates(self):

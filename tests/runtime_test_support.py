@@ -17,7 +17,7 @@ def require_gcc():
     return cc
 
 
-METHOD_CODES = {"pulse_interval": 0, "difference": 1}
+METHOD_CODES = {"pulse_interval": 0, "difference": 1, "single_interval": 2}
 
 
 def c_config(step, cfg):
@@ -27,7 +27,7 @@ def c_config(step, cfg):
     from runtime.config import gain_matrix
     s = step.default_config()
     for k in ("period", "f_clock", "velocity_cutoff", "accel_cutoff", "decay_tau", "max_speed",
-              "blend_time"):
+              "blend_time", "contact_on", "contact_off", "onset_time", "release_time"):
         if k in cfg:
             setattr(s, k, cfg[k])
     if "torque_rate_limit" in cfg:
@@ -42,5 +42,7 @@ def c_config(step, cfg):
     s.space = step.spaces.index(sp) if sp in step.spaces else len(step.spaces)
     s.accel_feedback = int(bool(cfg.get("accel_feedback", True)))
     s.allow_self_motion = int(bool(cfg.get("allow_self_motion", False)))
+    s.force_alignment = int(bool(cfg.get("force_alignment", True)))
+    s.mode = {"impedance": 0, "error_zeroing": 1}.get(cfg.get("mode", "impedance"), 7)
     gains = [gain_matrix(g, cfg[g]) for g in ("M", "B", "K")]
     return s, gains

@@ -24,6 +24,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from runtime import faults
+from runtime.errors import CONFIG_DEFAULTS
 from runtime.config import gain_matrix
 from runtime.controller import ImpedanceController
 from cstep_binding import CONFIG_FIELDS, CStep, compile_shared, write_step
@@ -326,7 +327,7 @@ int main(int argc, char **argv)
             for (i = 0; i < 3; ++i) Xd0[i] = d();
             for (i = 0; i < 3; ++i) Xdd0[i] = d();
             if (!ready) { printf("-\n"); continue; }
-            i = %(m)s_step(&st, t, now, counts, edges, X0, Xd0, Xdd0, tau, Fe);
+            i = %(m)s_step(&st, t, now, counts, edges, NULL, X0, Xd0, Xdd0, tau, Fe);
             %(m)s_step_get(&st, q, qd, qdd, &status);
             printf("S %%d %%d %%llu", i, status.fault_joint, status.saturated);
             for (i = 0; i < N_; ++i) printf(" %%a", tau[i]);
@@ -466,10 +467,14 @@ def trace_text(cmds):
                     vals.append(str(int(p["accel_feedback"])))
                 elif f == "allow_self_motion":
                     vals.append("0")
+                elif f == "force_alignment":
+                    vals.append(str(int(p.get("force_alignment", True))))
+                elif f == "mode":
+                    vals.append("0")
                 elif f in ("torque_limits", "offsets", "counts_per_rev"):
                     vals += [_num(x) for x in p[f]]
                 else:
-                    vals.append(_num(float(p[f])))
+                    vals.append(_num(float(p.get(f, CONFIG_DEFAULTS[f]))))
             vals += [_num(float(x)) for g in ("M", "B", "K") for x in p[g]]
             lines.append("C " + " ".join(vals))
         elif kind == "S":

@@ -204,6 +204,11 @@ INVALID = [
     ("torque_limits", dict(torque_limits=[math.nan, 60.0, 30.0])),
     ("offsets", dict(offsets=[0.0, math.inf, 0.0])), ("offsets", dict(offsets=[math.nan, 0.0, 0.0])),
     ("method", dict(estimator="kalman")), ("space", dict(space="polar")),
+    ("contact_on", dict(contact_on=0.0)), ("contact_on", dict(contact_on=math.inf)),
+    ("contact_off", dict(contact_off=3.0)), ("contact_off", dict(contact_off=2.5)),
+    ("contact_off", dict(contact_off=-1.0)), ("contact_off", dict(contact_off=math.nan)),
+    ("onset_time", dict(onset_time=-0.01)), ("release_time", dict(release_time=math.inf)),
+    ("mode", dict(mode="hybrid")),
     ("M", dict(M=0.0)), ("M", dict(M=-1.0)), ("M", dict(M=[1.0, -1.0, 1.0])),
     ("M", dict(M=INDEFINITE)), ("M", dict(M=math.inf)), ("M", dict(M=[1.0, math.nan, 1.0])),
     ("K", dict(K=-300.0)), ("K", dict(K=0.0)), ("K", dict(K=[300.0, 300.0, 0.0])),
@@ -218,7 +223,9 @@ INVALID = [
 ACCEPTED = [dict(torque_rate_limit=None), dict(torque_rate_limit=math.inf), dict(blend_time=0.0),
             dict(B=0.0), dict(B=[40.0, 0.0, 40.0]), dict(offsets=[1e6, -1e6, 3.0]),
             dict(max_speed=1e5), dict(period=1e-9, velocity_cutoff=4e7, accel_cutoff=1e7),
-            dict(estimator="difference", space="cylindrical"), dict(accel_feedback=False)]
+            dict(estimator="difference", space="cylindrical"), dict(accel_feedback=False),
+            dict(estimator="single_interval"), dict(onset_time=0.0, release_time=0.0),
+            dict(contact_on=10.0, contact_off=9.999), dict(force_alignment=False)]
 
 
 def python_code(cfg):

@@ -31,10 +31,16 @@ CONFIG_FIELDS = (
     ("torque_limits", "real", True, "N*m, finite, > 0"),
     ("offsets", "real", True, "rad, q = count * angle_per_count + offset"),
     ("counts_per_rev", "long long", True, "encoder counts per revolution, 1 .. 2^53"),
-    ("method", "int", False, "METHOD_PULSE_INTERVAL or METHOD_DIFFERENCE"),
+    ("method", "int", False, "METHOD_PULSE_INTERVAL, _DIFFERENCE or _SINGLE_INTERVAL"),
     ("space", "int", False, "SPACE_*"),
     ("accel_feedback", "int", False, "0: the qdd term of eq. 8 is omitted"),
     ("allow_self_motion", "int", False, "more than 3 joints: 1 accepts accel_feedback"),
+    ("force_alignment", "int", False, "1: tau through the acceleration filter for Fe"),
+    ("contact_on", "real", False, "N, contact starts above this |Fe_i|"),
+    ("contact_off", "real", False, "N, contact ends below this |Fe_i| (< contact_on)"),
+    ("onset_time", "real", False, "s, |Fe_i| > contact_on this long starts contact"),
+    ("release_time", "real", False, "s, |Fe_i| < contact_off this long ends contact"),
+    ("mode", "int", False, "MODE_IMPEDANCE (eq. 8) or MODE_ERROR_ZEROING (eq. 29)"),
 )
 
 # (name, C type, expression in <arm>_step_get over the state s, comment)
@@ -50,7 +56,9 @@ STATUS_FIELDS = (
 
 C_RULE_KINDS = ("period", "finite_positive", "finite_nonnegative", "cutoff", "counts",
                 "max_speed", "rate", "limits", "offsets", "method", "space", "self_motion",
-                "positive_definite", "positive_semidefinite")
+                "below_contact_on", "mode", "positive_definite", "positive_semidefinite")
+METHOD_CODES = {"pulse_interval": 0, "difference": 1, "single_interval": 2}
+MODE_CODES = {"impedance": 0, "error_zeroing": 1}
 
 # float: the scaled principal minors of a semidefinite gain carry rounding of ~1e-7, so the
 # float step accepts minors >= -1e-6 (the double step: runtime.errors.PSD_TOLERANCE)
@@ -104,8 +112,9 @@ def render_context(meta: StepMeta) -> dict:
     PREFIX = module.upper()
     lit = lambda v: c_literal(v, scalar)   # noqa: E731
     d = errors.CONFIG_DEFAULTS
-    defaults = dict(d, method=0 if d["method"] == "pulse_interval" else 1,
+    defaults = dict(d, method=METHOD_CODES[d["method"]], mode=MODE_CODES[d["mode"]],
                     accel_feedback=int(d["accel_feedback"]),
+                    force_alignment=int(d["force_alignment"]),
                     allow_self_motion=int(d["allow_self_motion"]), space=0)
     per_joint_default = {"torque_limits": "default_limits[i]", "offsets": lit(0.0),
                          "counts_per_rev": "default_counts[i]"}

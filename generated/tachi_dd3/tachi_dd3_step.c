@@ -147,8 +147,9 @@ static int check_config(const tachi_dd3_step_config *cfg)
             return TACHI_DD3_CONFIG_OFFSETS;
         }
     }
-    /* 12: method must be pulse_interval (0) or difference (1) */
-    if (cfg->method != TACHI_DD3_METHOD_PULSE_INTERVAL && cfg->method != TACHI_DD3_METHOD_DIFFERENCE) {
+    /* 12: method must be pulse_interval (0), difference (1) or single_interval (2) */
+    if (cfg->method != TACHI_DD3_METHOD_PULSE_INTERVAL && cfg->method != TACHI_DD3_METHOD_DIFFERENCE
+        && cfg->method != TACHI_DD3_METHOD_SINGLE_INTERVAL) {
         return TACHI_DD3_CONFIG_METHOD;
     }
     /* 13: space must be a task space the arm was generated for */
@@ -157,6 +158,27 @@ static int check_config(const tachi_dd3_step_config *cfg)
     }
     /* 14: accel_feedback must be off on an arm with more than 3 joints, unless allow_self_motion (eq. 8 with acceleration feedback cancels the arm's inertia in the null space of J) */
     /* (holds: 3 joints) */
+    /* 15: contact_on must be a finite force in N > 0 */
+    if (!(isfinite(cfg->contact_on) && cfg->contact_on > 0.0)) {
+        return TACHI_DD3_CONFIG_CONTACT_ON;
+    }
+    /* 16: contact_off must be a finite force in N with 0 < contact_off < contact_on (hysteresis) */
+    if (!(isfinite(cfg->contact_off) && cfg->contact_off > 0.0
+          && cfg->contact_off < cfg->contact_on)) {
+        return TACHI_DD3_CONFIG_CONTACT_OFF;
+    }
+    /* 17: onset_time must be a finite number of seconds >= 0 */
+    if (!(isfinite(cfg->onset_time) && cfg->onset_time >= 0.0)) {
+        return TACHI_DD3_CONFIG_ONSET_TIME;
+    }
+    /* 18: release_time must be a finite number of seconds >= 0 */
+    if (!(isfinite(cfg->release_time) && cfg->release_time >= 0.0)) {
+        return TACHI_DD3_CONFIG_RELEASE_TIME;
+    }
+    /* 19: mode must be impedance (0, eq. 8) or error_zeroing (1, eq. 29) */
+    if (cfg->mode != TACHI_DD3_MODE_IMPEDANCE && cfg->mode != TACHI_DD3_MODE_ERROR_ZEROING) {
+        return TACHI_DD3_CONFIG_MODE;
+    }
     (void)a;
     return TACHI_DD3_CONFIG_OK;
 }
@@ -191,6 +213,12 @@ void tachi_dd3_step_config_default(tachi_dd3_step_config *cfg)
     cfg->space = 0;
     cfg->accel_feedback = 1;
     cfg->allow_self_motion = 0;
+    cfg->force_alignment = 1;
+    cfg->contact_on = 2.5;
+    cfg->contact_off = 1.25;
+    cfg->onset_time = 0.01;
+    cfg->release_time = 0.05;
+    cfg->mode = 0;
     for (i = 0; i < N_; ++i) {
         cfg->torque_limits[i] = default_limits[i];
         cfg->offsets[i] = 0.0;
@@ -210,8 +238,14 @@ void tachi_dd3_step_reset(tachi_dd3_step_state *s)
         s->q[i] = s->qd[i] = s->qdd[i] = s->v_raw[i] = s->v_prev[i] = 0.0;
         s->zv1[i] = s->zv2[i] = s->za1[i] = s->za2[i] = 0.0;
         s->ref_valid[i] = 0;
+        s->dir[i] = 0;
         s->interval[i] = 0.0;
         s->tau[i] = 0.0;
+        s->zt1[i] = s->zt2[i] = 0.0;
+    }
+    s->tau_primed = 0;
+    for (i = 0; i < 3; ++i) {
+        s->contact[i] = s->above[i] = s->below[i] = 0;
     }
 }
 
@@ -221,6 +255,7 @@ static void latch(tachi_dd3_step_state *s, int code, int joint)
     s->fault = code;
     s->fault_joint = joint;
     s->applied = 0;
+    s->tau_primed = 0;
     s->saturated = 0;
     s->rate_limited = 0;
     for (i = 0; i < N_; ++i) {
@@ -260,6 +295,25 @@ int tachi_dd3_step_init(tachi_dd3_step_state *s, const tachi_dd3_step_config *cf
     s->method = cfg->method;
     s->space = cfg->space;
     s->accel_feedback = cfg->accel_feedback != 0;
+    s->force_alignment = cfg->force_alignment != 0;
+    s->mode = cfg->mode;
+    s->contact_on = cfg->contact_on;
+    s->contact_off = cfg->contact_off;
+    /* times in samples, rounded up, at least 1 (runtime.unified.ContactDetector) */
+    s->onset_steps = (int)ceil(cfg->onset_time / T - 1e-9);
+    s->release_steps = (int)ceil(cfg->release_time / T - 1e-9);
+    if (s->onset_steps < 1) {
+        s->onset_steps = 1;
+    }
+    if (s->release_steps < 1) {
+        s->release_steps = 1;
+    }
+    for (i = 0; i < 9; ++i) {
+        s->Mo[i] = s->Bo[i] = s->Ko[i] = 0.0;
+    }
+    for (i = 0; i < 3; ++i) {
+        s->X1[i] = s->Xd1[i] = s->Xdd1[i] = 0.0;
+    }
     for (i = 0; i < N_; ++i) {
         TACHI_DD3_REAL a;
         a = 2.0 * PI_ / (TACHI_DD3_REAL)cfg->counts_per_rev[i];
@@ -294,6 +348,39 @@ int tachi_dd3_step_init(tachi_dd3_step_state *s, const tachi_dd3_step_config *cf
     return TACHI_DD3_CONFIG_OK;
 }
 
+int tachi_dd3_step_set_object(tachi_dd3_step_state *s, const TACHI_DD3_REAL Mo[9], const TACHI_DD3_REAL Bo[9],
+                                 const TACHI_DD3_REAL Ko[9], const TACHI_DD3_REAL X1[3], const TACHI_DD3_REAL Xd1[3],
+                                 const TACHI_DD3_REAL Xdd1[3])
+{
+    int k;
+    for (k = 0; k < 9; ++k) {
+        if (!isfinite(Mo[k]) || !isfinite(Bo[k]) || !isfinite(Ko[k])) {
+            return TACHI_DD3_CONFIG_MODE;
+        }
+    }
+    for (k = 0; k < 3; ++k) {
+        if (!isfinite(X1[k]) || !isfinite(Xd1[k]) || !isfinite(Xdd1[k])) {
+            return TACHI_DD3_CONFIG_MODE;
+        }
+    }
+    for (k = 0; k < 9; ++k) {
+        s->Mo[k] = Mo[k];
+        s->Bo[k] = Bo[k];
+        s->Ko[k] = Ko[k];
+    }
+    for (k = 0; k < 3; ++k) {
+        s->X1[k] = X1[k];
+        s->Xd1[k] = Xd1[k];
+        s->Xdd1[k] = Xdd1[k];
+    }
+    return TACHI_DD3_CONFIG_OK;
+}
+
+int tachi_dd3_step_contact(const tachi_dd3_step_state *s, int i)
+{
+    return i >= 0 && i < 3 ? s->contact[i] : 0;
+}
+
 int tachi_dd3_step_set_impedance(tachi_dd3_step_state *s, const TACHI_DD3_REAL M[9], const TACHI_DD3_REAL B[9],
                                     const TACHI_DD3_REAL K[9])
 {
@@ -325,7 +412,7 @@ int tachi_dd3_step_set_impedance(tachi_dd3_step_state *s, const TACHI_DD3_REAL M
 
 /* Estimator update; returns a fault code and sets s->fault_joint. */
 static int estimate(tachi_dd3_step_state *s, long long now, const long long counts[N_],
-                    const long long edges[N_])
+                    const long long edges[N_], const long long prev_edges[N_])
 {
     int i;
     if (!s->started) {
@@ -375,6 +462,29 @@ static int estimate(tachi_dd3_step_state *s, long long now, const long long coun
                 s->anchor_count[i] = c;
                 s->anchor_ticks[i] = e;
                 s->interval[i] = 0.0;
+                s->dir[i] = 0;
+            } else if (s->method == TACHI_DD3_METHOD_SINGLE_INTERVAL) {
+                /* eq. A-2 literally: the latest pulse interval alone */
+                int d = dn > 0 ? 1 : -1;
+                long long ep = prev_edges[i];
+                if (ep > e) {
+                    s->fault_joint = i;
+                    return TACHI_DD3_FAULT_EDGE_BACKWARDS;
+                }
+                if (ep < 0 || d != s->dir[i]) {
+                    v = 0.0;           /* no previous edge, or a reversal */
+                    s->interval[i] = 0.0;
+                } else {
+                    long long dt = e - ep;
+                    if (dt < 1) {
+                        dt = 1;
+                    }
+                    v = (TACHI_DD3_REAL)d * s->apc_fclock[i] / (TACHI_DD3_REAL)dt;
+                    s->interval[i] = (TACHI_DD3_REAL)dt;
+                }
+                s->dir[i] = d;
+                s->ref_valid[i] = 1;
+                s->ref_ticks[i] = e;
             } else {
                 long long d = dn > 0 ? 1 : -1;
                 long long e2 = 2 * c - d;
@@ -451,6 +561,7 @@ static void out_copy(const tachi_dd3_step_state *s, TACHI_DD3_REAL tau_out[N_], 
 
 int tachi_dd3_step(tachi_dd3_step_state *s, TACHI_DD3_REAL t, long long now_ticks,
                       const long long counts[N_], const long long edge_ticks[N_],
+                      const long long prev_edge_ticks[N_],
                       const TACHI_DD3_REAL X0[3], const TACHI_DD3_REAL Xd0[3], const TACHI_DD3_REAL Xdd0[3],
                       TACHI_DD3_REAL tau_out[N_], TACHI_DD3_REAL Fe_out[3])
 {
@@ -475,15 +586,22 @@ int tachi_dd3_step(tachi_dd3_step_state *s, TACHI_DD3_REAL t, long long now_tick
         out_copy(s, tau_out, Fe_out);
         return s->fault;
     }
+    if (s->method == TACHI_DD3_METHOD_SINGLE_INTERVAL && prev_edge_ticks == NULL) {
+        latch(s, TACHI_DD3_FAULT_INPUT_INVALID, -1);
+        out_copy(s, tau_out, Fe_out);
+        return s->fault;
+    }
     for (i = 0; i < N_; ++i) {
-        if (counts[i] > LIM_ || counts[i] < -LIM_ || edge_ticks[i] > LIM_ || edge_ticks[i] < -LIM_) {
+        if (counts[i] > LIM_ || counts[i] < -LIM_ || edge_ticks[i] > LIM_ || edge_ticks[i] < -LIM_
+            || (s->method == TACHI_DD3_METHOD_SINGLE_INTERVAL
+                && (prev_edge_ticks[i] > LIM_ || prev_edge_ticks[i] < -LIM_))) {
             latch(s, TACHI_DD3_FAULT_INPUT_RANGE, i);
             out_copy(s, tau_out, Fe_out);
             return s->fault;
         }
     }
     /* 2. estimation */
-    code = estimate(s, now_ticks, counts, edge_ticks);
+    code = estimate(s, now_ticks, counts, edge_ticks, prev_edge_ticks);
     if (code) {
         latch(s, code, s->fault_joint);
         out_copy(s, tau_out, Fe_out);
@@ -518,17 +636,32 @@ int tachi_dd3_step(tachi_dd3_step_state *s, TACHI_DD3_REAL t, long long now_tick
             s->K[k] = s->K_from[k] + a * (s->K_to[k] - s->K_from[k]);
         }
     }
-    /* 5. eq. 8 and 6. force estimate from the torque applied during the last period */
+    /* 5. force estimate from the torque applied during the last period, aligned: through
+     * the acceleration filter (force_alignment; primed with the first applied torque) */
+    if (s->force_alignment) {
+        if (s->applied && !s->tau_primed) {
+            for (i = 0; i < N_; ++i) {
+                s->zt1[i] = s->tau[i] * (1.0 - s->ba[0]);
+                s->zt2[i] = s->tau[i] * (s->ba[2] - s->ba[4]);
+            }
+            s->tau_primed = 1;
+        }
+        for (i = 0; i < N_; ++i) {
+            TACHI_DD3_REAL x = s->tau[i];
+            TACHI_DD3_REAL y = s->ba[0] * x + s->zt1[i];
+            s->zt1[i] = s->ba[1] * x - s->ba[3] * y + s->zt2[i];
+            s->zt2[i] = s->ba[2] * x - s->ba[4] * y;
+            s->tau_f[i] = y;
+        }
+    }
     switch (s->space) {
     case TACHI_DD3_SPACE_CARTESIAN:
-        tachi_dd3_impedance_torque_cartesian(s->q, s->qd, s->accel_feedback ? s->qdd : zeros, X0, Xd0, Xdd0,
-                                    s->M, s->B, s->K, s->tau_cmd);
-        tachi_dd3_force_estimate_cartesian(s->q, s->qd, s->qdd, s->tau, s->Fe, fe_status);
+        tachi_dd3_force_estimate_cartesian(s->q, s->qd, s->qdd, s->force_alignment ? s->tau_f : s->tau,
+                                    s->Fe, fe_status);
         break;
     case TACHI_DD3_SPACE_CYLINDRICAL:
-        tachi_dd3_impedance_torque_cylindrical(s->q, s->qd, s->accel_feedback ? s->qdd : zeros, X0, Xd0, Xdd0,
-                                    s->M, s->B, s->K, s->tau_cmd);
-        tachi_dd3_force_estimate_cylindrical(s->q, s->qd, s->qdd, s->tau, s->Fe, fe_status);
+        tachi_dd3_force_estimate_cylindrical(s->q, s->qd, s->qdd, s->force_alignment ? s->tau_f : s->tau,
+                                    s->Fe, fe_status);
         break;
     default:
         break;
@@ -539,6 +672,79 @@ int tachi_dd3_step(tachi_dd3_step_state *s, TACHI_DD3_REAL t, long long now_tick
         /* no torque applied yet: gravity etc. would read as an external force */
         for (i = 0; i < 3; ++i) {
             s->Fe[i] = 0.0;
+        }
+    }
+    /* 6. contact detection per task axis: threshold, hysteresis, onset and release times */
+    for (i = 0; i < 3; ++i) {
+        TACHI_DD3_REAL fa = s->Fe[i] >= 0.0 ? s->Fe[i] : -s->Fe[i];
+        if (!s->contact[i]) {
+            if (fa > s->contact_on) {
+                s->above[i] += 1;
+                if (s->above[i] >= s->onset_steps) {
+                    s->contact[i] = 1;
+                    s->above[i] = s->below[i] = 0;
+                }
+            } else {
+                s->above[i] = 0;
+            }
+        } else if (fa < s->contact_off) {
+            s->below[i] += 1;
+            if (s->below[i] >= s->release_steps) {
+                s->contact[i] = 0;
+                s->above[i] = s->below[i] = 0;
+            }
+        } else {
+            s->below[i] = 0;
+        }
+    }
+    /* 7. eq. 8, plus eq. 29's object term on the axes in contact */
+    switch (s->space) {
+    case TACHI_DD3_SPACE_CARTESIAN:
+        tachi_dd3_impedance_torque_cartesian(s->q, s->qd, s->accel_feedback ? s->qdd : zeros, X0, Xd0, Xdd0,
+                                    s->M, s->B, s->K, s->tau_cmd);
+        if (s->mode == TACHI_DD3_MODE_ERROR_ZEROING) {
+            tachi_dd3_fk_cartesian(s->q, s->X);
+            tachi_dd3_jacobian_cartesian(s->q, s->J);
+            tachi_dd3_jdot_qd_cartesian(s->q, s->qd, s->jdqd);
+        }
+        break;
+    case TACHI_DD3_SPACE_CYLINDRICAL:
+        tachi_dd3_impedance_torque_cylindrical(s->q, s->qd, s->accel_feedback ? s->qdd : zeros, X0, Xd0, Xdd0,
+                                    s->M, s->B, s->K, s->tau_cmd);
+        if (s->mode == TACHI_DD3_MODE_ERROR_ZEROING) {
+            tachi_dd3_fk_cylindrical(s->q, s->X);
+            tachi_dd3_jacobian_cylindrical(s->q, s->J);
+            tachi_dd3_jdot_qd_cylindrical(s->q, s->qd, s->jdqd);
+        }
+        break;
+    default:
+        break;
+    }
+    if (s->mode == TACHI_DD3_MODE_ERROR_ZEROING) {
+        TACHI_DD3_REAL Fo[3];
+        int r, k;
+        for (r = 0; r < 3; ++r) {
+            TACHI_DD3_REAL a = 0.0, c = 0.0;
+            for (k = 0; k < N_; ++k) {
+                TACHI_DD3_REAL j = s->J[N_ * r + k];
+                a += j * s->qd[k];
+                c += j * s->qdd[k];
+            }
+            s->Xd[r] = a;
+            s->Xdd[r] = c + s->jdqd[r];
+        }
+        for (r = 0; r < 3; ++r) {
+            TACHI_DD3_REAL fo = 0.0;
+            if (s->contact[r]) {
+                for (k = 0; k < 3; ++k) {
+                    fo += (s->Mo[3 * r + k] * (s->Xdd[k] - s->Xdd1[k]) + s->Bo[3 * r + k] * (s->Xd[k] - s->Xd1[k])
+                           + s->Ko[3 * r + k] * (s->X[k] - s->X1[k]));
+                }
+            }
+            Fo[r] = fo;
+        }
+        for (k = 0; k < N_; ++k) {
+            s->tau_cmd[k] += s->J[k] * Fo[0] + s->J[N_ + k] * Fo[1] + s->J[2 * N_ + k] * Fo[2];
         }
     }
     /* 7. saturation and rate limit, 8. finite check */
@@ -625,11 +831,21 @@ const char *tachi_dd3_step_config_message(int code)
     case TACHI_DD3_CONFIG_OFFSETS:
         return "offsets must be a finite angle in rad for every joint";
     case TACHI_DD3_CONFIG_METHOD:
-        return "method must be pulse_interval (0) or difference (1)";
+        return "method must be pulse_interval (0), difference (1) or single_interval (2)";
     case TACHI_DD3_CONFIG_SPACE:
         return "space must be a task space the arm was generated for";
     case TACHI_DD3_CONFIG_ACCEL_FEEDBACK:
         return "accel_feedback must be off on an arm with more than 3 joints, unless allow_self_motion (eq. 8 with acceleration feedback cancels the arm's inertia in the null space of J)";
+    case TACHI_DD3_CONFIG_CONTACT_ON:
+        return "contact_on must be a finite force in N > 0";
+    case TACHI_DD3_CONFIG_CONTACT_OFF:
+        return "contact_off must be a finite force in N with 0 < contact_off < contact_on (hysteresis)";
+    case TACHI_DD3_CONFIG_ONSET_TIME:
+        return "onset_time must be a finite number of seconds >= 0";
+    case TACHI_DD3_CONFIG_RELEASE_TIME:
+        return "release_time must be a finite number of seconds >= 0";
+    case TACHI_DD3_CONFIG_MODE:
+        return "mode must be impedance (0, eq. 8) or error_zeroing (1, eq. 29)";
     case TACHI_DD3_CONFIG_M:
         return "M must be finite, with a positive definite symmetric part";
     case TACHI_DD3_CONFIG_K:
@@ -672,6 +888,8 @@ const char *tachi_dd3_step_fault_message(int code)
         return "control loop ended; zero torque written";
     case TACHI_DD3_FAULT_LOOP_EXCEPTION:
         return "control loop stopped by an exception; zero torque written";
+    case TACHI_DD3_FAULT_ESTIMATE_NONFINITE:
+        return "object impedance estimate (unified strategy) is non-finite";
     default:
         return "unknown fault";
     }

@@ -16,7 +16,7 @@
  *   rc = tachi_dd3_step_init(&st, &cfg, M, B, K);
  *   if (rc != TACHI_DD3_CONFIG_OK) -- invalid: tachi_dd3_step_config_message(rc) says why
  *   every period: fault = tachi_dd3_step(&st, t, now_ticks, counts, edge_ticks,
- *                                       X0, Xd0, Xdd0, tau, Fe);
+ *                                       prev_edge_ticks, X0, Xd0, Xdd0, tau, Fe);
  *                 tachi_dd3_step_get(&st, q, qd, qdd, &status);   -- optional
  */
 #ifndef TACHI_DD3_STEP_H
@@ -35,6 +35,9 @@ extern "C" {
 #define TACHI_DD3_SPACE_CYLINDRICAL 1
 #define TACHI_DD3_METHOD_PULSE_INTERVAL 0
 #define TACHI_DD3_METHOD_DIFFERENCE 1
+#define TACHI_DD3_METHOD_SINGLE_INTERVAL 2
+#define TACHI_DD3_MODE_IMPEDANCE 0
+#define TACHI_DD3_MODE_ERROR_ZEROING 1
 
 /* Fault codes (same numbers as runtime/faults.py). */
 #define TACHI_DD3_FAULT_NONE 0
@@ -51,6 +54,7 @@ extern "C" {
 #define TACHI_DD3_FAULT_INPUT_INVALID 11
 #define TACHI_DD3_FAULT_LOOP_STOPPED 12
 #define TACHI_DD3_FAULT_LOOP_EXCEPTION 13
+#define TACHI_DD3_FAULT_ESTIMATE_NONFINITE 14
 
 /* Counts, now_ticks and edge_ticks must lie within +-TACHI_DD3_STEP_INPUT_LIMIT
  * (2^62 - 1); others latch TACHI_DD3_FAULT_INPUT_RANGE. */
@@ -70,12 +74,17 @@ extern "C" {
  *   9 TACHI_DD3_CONFIG_BLEND_TIME: blend_time must be a finite number of seconds >= 0
  *   10 TACHI_DD3_CONFIG_TORQUE_LIMITS: torque_limits must be a finite number of N*m > 0 for every joint
  *   11 TACHI_DD3_CONFIG_OFFSETS: offsets must be a finite angle in rad for every joint
- *   12 TACHI_DD3_CONFIG_METHOD: method must be pulse_interval (0) or difference (1)
+ *   12 TACHI_DD3_CONFIG_METHOD: method must be pulse_interval (0), difference (1) or single_interval (2)
  *   13 TACHI_DD3_CONFIG_SPACE: space must be a task space the arm was generated for
  *   14 TACHI_DD3_CONFIG_ACCEL_FEEDBACK: accel_feedback must be off on an arm with more than 3 joints, unless allow_self_motion (eq. 8 with acceleration feedback cancels the arm's inertia in the null space of J)
- *   15 TACHI_DD3_CONFIG_M: M must be finite, with a positive definite symmetric part
- *   16 TACHI_DD3_CONFIG_K: K must be finite, with a positive definite symmetric part
- *   17 TACHI_DD3_CONFIG_B: B must be finite, with a positive semidefinite symmetric part
+ *   15 TACHI_DD3_CONFIG_CONTACT_ON: contact_on must be a finite force in N > 0
+ *   16 TACHI_DD3_CONFIG_CONTACT_OFF: contact_off must be a finite force in N with 0 < contact_off < contact_on (hysteresis)
+ *   17 TACHI_DD3_CONFIG_ONSET_TIME: onset_time must be a finite number of seconds >= 0
+ *   18 TACHI_DD3_CONFIG_RELEASE_TIME: release_time must be a finite number of seconds >= 0
+ *   19 TACHI_DD3_CONFIG_MODE: mode must be impedance (0, eq. 8) or error_zeroing (1, eq. 29)
+ *   20 TACHI_DD3_CONFIG_M: M must be finite, with a positive definite symmetric part
+ *   21 TACHI_DD3_CONFIG_K: K must be finite, with a positive definite symmetric part
+ *   22 TACHI_DD3_CONFIG_B: B must be finite, with a positive semidefinite symmetric part
  */
 #define TACHI_DD3_CONFIG_OK 0
 #define TACHI_DD3_CONFIG_PERIOD 1
@@ -92,9 +101,14 @@ extern "C" {
 #define TACHI_DD3_CONFIG_METHOD 12
 #define TACHI_DD3_CONFIG_SPACE 13
 #define TACHI_DD3_CONFIG_ACCEL_FEEDBACK 14
-#define TACHI_DD3_CONFIG_M 15
-#define TACHI_DD3_CONFIG_K 16
-#define TACHI_DD3_CONFIG_B 17
+#define TACHI_DD3_CONFIG_CONTACT_ON 15
+#define TACHI_DD3_CONFIG_CONTACT_OFF 16
+#define TACHI_DD3_CONFIG_ONSET_TIME 17
+#define TACHI_DD3_CONFIG_RELEASE_TIME 18
+#define TACHI_DD3_CONFIG_MODE 19
+#define TACHI_DD3_CONFIG_M 20
+#define TACHI_DD3_CONFIG_K 21
+#define TACHI_DD3_CONFIG_B 22
 
 /* Generated from the field table derive.backends.cstep.CONFIG_FIELDS (the ctypes layout too). */
 typedef struct {
@@ -109,10 +123,16 @@ typedef struct {
     TACHI_DD3_REAL torque_limits[3]; /* N*m, finite, > 0 */
     TACHI_DD3_REAL offsets[3];  /* rad, q = count * angle_per_count + offset */
     long long counts_per_rev[3]; /* encoder counts per revolution, 1 .. 2^53 */
-    int method;                 /* METHOD_PULSE_INTERVAL or METHOD_DIFFERENCE */
+    int method;                 /* METHOD_PULSE_INTERVAL, _DIFFERENCE or _SINGLE_INTERVAL */
     int space;                  /* SPACE_* */
     int accel_feedback;         /* 0: the qdd term of eq. 8 is omitted */
     int allow_self_motion;      /* more than 3 joints: 1 accepts accel_feedback */
+    int force_alignment;        /* 1: tau through the acceleration filter for Fe */
+    TACHI_DD3_REAL contact_on;  /* N, contact starts above this |Fe_i| */
+    TACHI_DD3_REAL contact_off; /* N, contact ends below this |Fe_i| (< contact_on) */
+    TACHI_DD3_REAL onset_time;  /* s, |Fe_i| > contact_on this long starts contact */
+    TACHI_DD3_REAL release_time; /* s, |Fe_i| < contact_off this long ends contact */
+    int mode;                   /* MODE_IMPEDANCE (eq. 8) or MODE_ERROR_ZEROING (eq. 29) */
 } tachi_dd3_step_config;
 
 /* Generated from derive.backends.cstep.STATUS_FIELDS; filled by tachi_dd3_step_get. */
@@ -134,14 +154,14 @@ typedef struct {
     TACHI_DD3_REAL offsets[3], torque_limits[3];
     TACHI_DD3_REAL bv[5], ba[5];        /* b0 b1 b2 a1 a2 of the two Butterworth low-passes */
     long long max_counts[3];
-    int method, space, accel_feedback;
+    int method, space, accel_feedback, force_alignment, mode;
     /* estimator state */
     int started;
     int applied;              /* a torque has been output since start/reset: Fe is valid */
     long long now_prev;
     long long count_prev[3], edge_prev[3], ref_e2[3], ref_ticks[3];
     long long anchor_count[3], anchor_ticks[3];
-    int ref_valid[3];
+    int ref_valid[3], dir[3];
     TACHI_DD3_REAL interval[3], v_raw[3], v_prev[3];
     TACHI_DD3_REAL zv1[3], zv2[3], za1[3], za2[3];
     TACHI_DD3_REAL q[3], qd[3], qdd[3];
@@ -151,6 +171,16 @@ typedef struct {
     TACHI_DD3_REAL blend_t0;
     TACHI_DD3_REAL tau[3], tau_cmd[3], Fe[3], fe_manipulability;
     int fe_damped;
+    /* force-estimate alignment: the applied torque through the acceleration filter */
+    TACHI_DD3_REAL zt1[3], zt2[3], tau_f[3];
+    int tau_primed;
+    /* contact detector (per task axis) */
+    TACHI_DD3_REAL contact_on, contact_off;
+    int onset_steps, release_steps;
+    int contact[3], above[3], below[3];
+    /* eq. 29: the known object (set by _step_set_object) and the tool's task-space motion */
+    TACHI_DD3_REAL Mo[9], Bo[9], Ko[9], X1[3], Xd1[3], Xdd1[3];
+    TACHI_DD3_REAL X[3], Xd[3], Xdd[3], J[9], jdqd[3];
     int fault, fault_joint;
     unsigned long long saturated, rate_limited;
     long long steps;
@@ -171,6 +201,17 @@ int tachi_dd3_step_init(tachi_dd3_step_state *s, const tachi_dd3_step_config *cf
 int tachi_dd3_step_set_impedance(tachi_dd3_step_state *s, const TACHI_DD3_REAL M[9], const TACHI_DD3_REAL B[9],
                                     const TACHI_DD3_REAL K[9]);
 
+/* The known object of eq. 29 (mode MODE_ERROR_ZEROING): impedance M', B', K' (row-major
+ * 3x3) and its motion X1, Xd1, Xdd1 (call again when the object moves). Until it is called
+ * the object is zero (eq. 29 then equals eq. 8). Returns TACHI_DD3_CONFIG_OK, or
+ * TACHI_DD3_CONFIG_MODE for a non-finite value (nothing changes then). */
+int tachi_dd3_step_set_object(tachi_dd3_step_state *s, const TACHI_DD3_REAL Mo[9], const TACHI_DD3_REAL Bo[9],
+                                 const TACHI_DD3_REAL Ko[9], const TACHI_DD3_REAL X1[3], const TACHI_DD3_REAL Xd1[3],
+                                 const TACHI_DD3_REAL Xdd1[3]);
+
+/* Contact state of task axis i (0..2) from the force-estimate detector: 1 in contact. */
+int tachi_dd3_step_contact(const tachi_dd3_step_state *s, int i);
+
 /* Clear a latched fault and restart the estimators. */
 void tachi_dd3_step_reset(tachi_dd3_step_state *s);
 
@@ -179,12 +220,15 @@ void tachi_dd3_step_reset(tachi_dd3_step_state *s);
 void tachi_dd3_step_trip(tachi_dd3_step_state *s, int code);
 
 /* One control step. Inputs: t (s), now_ticks (clock ticks at the sample), per joint the
- * signed count and the tick of its latest edge, the reference X0, Xd0, Xdd0 (task space).
+ * signed count, the tick of its latest edge and the tick of the edge before it
+ * (prev_edge_ticks, read only by METHOD_SINGLE_INTERVAL; NULL is fine otherwise, and
+ * latches FAULT_INPUT_INVALID with it), the reference X0, Xd0, Xdd0 (task space).
  * Outputs: tau_out[3] joint torques (0 while faulted), Fe_out[3] force estimate.
  * Returns the latched fault code (0 = ok). Every input is handled: a non-finite t or
  * reference, or a count or tick beyond TACHI_DD3_STEP_INPUT_LIMIT, latches a fault. */
 int tachi_dd3_step(tachi_dd3_step_state *s, TACHI_DD3_REAL t, long long now_ticks,
                       const long long counts[3], const long long edge_ticks[3],
+                      const long long prev_edge_ticks[3],
                       const TACHI_DD3_REAL X0[3], const TACHI_DD3_REAL Xd0[3], const TACHI_DD3_REAL Xdd0[3],
                       TACHI_DD3_REAL tau_out[3], TACHI_DD3_REAL Fe_out[3]);
 
