@@ -322,6 +322,9 @@ class SimulatedArm:
             reading.counts[i] = snaps[i].count
             e = snaps[i].last_edge_tick
             reading.edge_ticks[i] = -1 if e is None else e
+            if hasattr(reading, "prev_edge_ticks"):
+                p = snaps[i].prev_edge_tick
+                reading.prev_edge_ticks[i] = -1 if p is None else p
 
     def write(self, tau):
         for i in range(self.n):

@@ -6,6 +6,8 @@ A real driver implements `HardwareInterface`:
         def read(self, reading: EncoderReading) -> None:
             # fill reading.t (s), reading.now_ticks (edge-clock ticks at the sample),
             # reading.counts[i] and reading.edge_ticks[i] (ints, unwrapped, per joint)
+            # and reading.prev_edge_ticks[i] (the edge before the latest; -1: none), which
+            # the "single_interval" estimator (eq. A-2 literally) needs
         def write(self, tau) -> None:
             # send the joint torques (N*m) to the amplifiers
 
@@ -37,14 +39,16 @@ from .faults import FAULT_LOOP_EXCEPTION, FAULT_LOOP_STOPPED
 
 
 class EncoderReading:
-    """Preallocated per-sample input of the controller."""
-    __slots__ = ("t", "now_ticks", "counts", "edge_ticks")
+    """Preallocated per-sample input of the controller: t (s), now_ticks, and per joint the
+    count, the tick of the latest edge and of the edge before it (-1: none yet)."""
+    __slots__ = ("t", "now_ticks", "counts", "edge_ticks", "prev_edge_ticks")
 
     def __init__(self, n):
         self.t = 0.0
         self.now_ticks = 0
         self.counts = [0] * n
         self.edge_ticks = [-1] * n
+        self.prev_edge_ticks = [-1] * n
 
 
 class HardwareInterface(Protocol):
@@ -195,7 +199,7 @@ class LoopRunner:
                 where = "hardware.read()"
                 hw.read(rd)
                 where = "controller.step()"
-                tau, Fe = ctrl.step(rd.t, rd.now_ticks, rd.counts, rd.edge_ticks)
+                tau, Fe = ctrl.step(rd.t, rd.now_ticks, rd.counts, rd.edge_ticks, rd.prev_edge_ticks)
                 where = "hardware.write()"
                 hw.write(tau)
                 end = clock()

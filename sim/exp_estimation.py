@@ -16,7 +16,7 @@ from .simulator import (Simulator, cart_to_cyl, force_cart_to_cyl, ik_cartesian,
                         task_space_inertia)
 
 def _estimate_sine(method, cpr, period, A, f, duration, theta_c=0.3, sub=35, seed=0,
-                   jitter_s=0.0, velocity_cutoff=40.0, accel_cutoff=20.0):
+                   jitter_s=0.0, velocity_cutoff=40.0, accel_cutoff=20.0, return_raw=False):
     """Feed a sinusoidally rotating joint through the encoder model into the runtime's
     JointEstimator. Returns t, truth (theta, omega, alpha), estimates (q, qd, qdd)."""
     from runtime.estimation import JointEstimator
@@ -29,20 +29,59 @@ def _estimate_sine(method, cpr, period, A, f, duration, theta_c=0.3, sub=35, see
     n = int(round(duration / period))
     h = period / sub
     T, tru, out = [], [], []
+    raw = []
     for k in range(n):
         t = k * period
         r = enc.read(t)[0]
         code = est.update(r.sample_tick, [r.count],
-                          [r.last_edge_tick if r.last_edge_tick is not None else -1])
+                          [r.last_edge_tick if r.last_edge_tick is not None else -1],
+                          [r.prev_edge_tick if r.prev_edge_tick is not None else -1])
         if code:
             raise RuntimeError(f"estimator fault {code} at t = {t}")
         T.append(t)
         tru.append((th(t), A * w * math.sin(w * t), A * w * w * math.cos(w * t)))
         out.append((est.q[0], est.qd[0], est.qdd[0]))
+        raw.append(est.v_raw[0])
         for j in range(sub):
             ta, tb = t + j * h, t + (j + 1) * h
             enc.advance(ta, [th(ta)], tb, [th(tb)])
+    if return_raw:
+        return np.asarray(T), np.asarray(tru), np.asarray(out), np.asarray(raw)
     return np.asarray(T), np.asarray(tru), np.asarray(out)
+
+
+def _fine_lag(t, est, omega, max_lag=0.03, step=1e-5):
+    """The delay tau (s, resolution `step`) minimising the RMS of est(t) - omega(t - tau),
+    omega the analytic velocity; and that RMS."""
+    best = (0.0, math.inf)
+    for tau in np.arange(0.0, max_lag, step):
+        e = rms(est - omega(t - tau))
+        if e < best[1]:
+            best = (float(tau), e)
+    return best
+
+
+def single_interval_comparison(fast=False, cprs=(8192,), A=0.5, f=0.5):
+    """Issue 11 item 2: eq. A-2 literally (the latest pulse interval, "single_interval")
+    against the sample average ("pulse_interval"): lag of the raw and of the filtered
+    velocity estimate, fitted against the analytic velocity at 10 us resolution."""
+    duration, skip = (2.5 if fast else 6.0), 0.5
+    w = 2.0 * math.pi * f
+    omega = lambda t: A * w * np.sin(w * t)      # noqa: E731
+    out = {}
+    for cpr in cprs:
+        for method in ("pulse_interval", "single_interval"):
+            t, tru, est, raw = _estimate_sine(method, cpr, PERIOD, A, f, duration, return_raw=True)
+            m = t >= skip
+            lr, er = _fine_lag(t[m], raw[m], omega)
+            lf, ef = _fine_lag(t[m], est[m, 1], omega)
+            out[f"{method}_{cpr}cpr"] = {"raw_velocity_lag_s": lr, "raw_velocity_rms_after_lag": er,
+                                         "velocity_lag_s": lf, "velocity_rms_after_lag": ef}
+        a, b = out[f"pulse_interval_{cpr}cpr"], out[f"single_interval_{cpr}cpr"]
+        out[f"lag_difference_{cpr}cpr"] = {
+            "raw_s": a["raw_velocity_lag_s"] - b["raw_velocity_lag_s"],
+            "filtered_s": a["velocity_lag_s"] - b["velocity_lag_s"]}
+    return out
 
 
 
@@ -89,6 +128,12 @@ def exp_estimation(out, fast=False):
             "method": method, "counts_per_rev": cprs[1], "edge_jitter_s": 2e-6,
             "rms_velocity_after_lag_rad_s": best_lag(t[m], tru[m, 1], est[m, 1], PERIOD)[1],
             "rms_accel_after_lag_rad_s2": best_lag(t[m], tru[m, 2], est[m, 2], PERIOD)[1]}
+    # eq. A-2 literally (latest pulse interval) vs the sample average: the lag difference
+    res["single_interval_vs_average"] = single_interval_comparison(fast, cprs=tuple(cprs))
+    for cpr in cprs:
+        d = res["single_interval_vs_average"][f"lag_difference_{cpr}cpr"]
+        log(f"    single_interval vs pulse_interval, {cpr} cpr: lag shorter by "
+            f"{1e3 * d['raw_s']:.2f} ms raw, {1e3 * d['filtered_s']:.2f} ms filtered")
     cs = res["cases"]
     res["pass"] = {
         f"pulse_interval_better_velocity_{cpr}cpr":

@@ -224,7 +224,11 @@ class Simulator:
             now = readings[0].sample_tick
             counts = [r.count for r in readings]
             edges = [r.last_edge_tick if r.last_edge_tick is not None else -1 for r in readings]
-            out_tau, out_Fe = self.ctrl.step(t, now, counts, edges)
+            if getattr(self.ctrl, "needs_prev_edges", False):    # the single_interval estimator
+                prev = [r.prev_edge_tick if r.prev_edge_tick is not None else -1 for r in readings]
+                out_tau, out_Fe = self.ctrl.step(t, now, counts, edges, prev)
+            else:
+                out_tau, out_Fe = self.ctrl.step(t, now, counts, edges)
             cmd = [max(-self.tlim[i], min(self.tlim[i], float(out_tau[i]))) for i in range(n)]
             crec["tc"].append(t)
             crec["tau"].append(list(out_tau))

@@ -38,7 +38,8 @@ def flat3(v):
 
 
 def compare(lib, space, method, T=0.0035, accel_feedback=True, steps=400, inject_nan=None,
-            retune_at=None, rate=2000.0, limits=None):
+            retune_at=None, rate=2000.0, limits=None, mode="impedance", obj=None,
+            force_alignment=True):
     """Close the loop with the Python controller on the simulated arm; replay the same
     readings and references into the C step; return the max differences."""
     if space == "cartesian":
@@ -50,18 +51,24 @@ def compare(lib, space, method, T=0.0035, accel_feedback=True, steps=400, inject
     M, K = [1.0, 0.8, 1.2], [300.0, 200.0, 400.0]
     if space == "cylindrical":
         M, K = [1.0, 0.3, 1.0], [300.0, 600.0, 300.0]
+    kw = {}
+    if mode == "error_zeroing":
+        kw = dict(object_impedance=obj[:3], object_trajectory=obj[3])
     py = ImpedanceController(ARM, space=space, M=M, K=K, trajectory=traj, period=T,
                              estimator=method, accel_feedback=accel_feedback, torque_rate_limit=rate,
-                             torque_limits=limits)
+                             torque_limits=limits, mode=mode, force_alignment=force_alignment, **kw)
     c = CStep(lib, "tachi_dd3")
     c.configure(py.M, py.B, py.K, space=space, method=method, period=T, accel_feedback=int(accel_feedback),
-                torque_rate_limit=rate, torque_limits=py.torque_limits)
+                torque_rate_limit=rate, torque_limits=py.torque_limits, mode=mode,
+                force_alignment=int(force_alignment))
+    if mode == "error_zeroing":
+        c.set_object(py.object_M, py.object_B, py.object_K, list(obj[3]))
     clk = VirtualClock()
     sim = SimulatedArm(ARM, Q0, period=T, clock=clk,
                        contact=lambda t, X_, Xd: (0.0, 0.0, -15.0) if t > 0.4 else (0.0, 0.0, 0.0))
     rd = EncoderReading(3)
     worst = {"tau": 0.0, "Fe": 0.0, "q": 0.0, "qd": 0.0, "qdd": 0.0}
-    events = {"sat": 0, "rl": 0, "faults": 0}
+    events = {"sat": 0, "rl": 0, "faults": 0, "contact": 0}
     for k in range(steps):
         clk.advance(T)
         sim.read(rd)
@@ -74,9 +81,12 @@ def compare(lib, space, method, T=0.0035, accel_feedback=True, steps=400, inject
         if inject_nan is not None and k == inject_nan + 10:
             py.reset()
             c.reset()
-        tau, Fe = py.step(t, rd.now_ticks, rd.counts, rd.edge_ticks)
-        code, ctau, cFe = c.step(t, rd.now_ticks, rd.counts, rd.edge_ticks, py.X0, py.Xd0, py.Xdd0)
+        tau, Fe = py.step(t, rd.now_ticks, rd.counts, rd.edge_ticks, rd.prev_edge_ticks)
+        code, ctau, cFe = c.step(t, rd.now_ticks, rd.counts, rd.edge_ticks, py.X0, py.Xd0, py.Xdd0,
+                                 rd.prev_edge_ticks)
         assert code == py.fault
+        assert c.contact() == [int(x) for x in py.contact]
+        events["contact"] += sum(py.contact)
         q, qd, qdd, status = c.estimates()
         for name, a, b in (("tau", tau, ctau), ("Fe", Fe, cFe), ("q", py.estimator.q, q),
                            ("qd", py.estimator.qd, qd), ("qdd", py.estimator.qdd, qdd)):
@@ -93,11 +103,25 @@ def compare(lib, space, method, T=0.0035, accel_feedback=True, steps=400, inject
 
 @pytest.mark.parametrize("space,method,fb", [("cartesian", "pulse_interval", True),
                                              ("cartesian", "difference", True),
+                                             ("cartesian", "single_interval", True),
                                              ("cylindrical", "pulse_interval", True),
                                              ("cartesian", "pulse_interval", False)])
 def test_c_step_matches_python(lib, space, method, fb):
     worst, events = compare(lib, space, method, accel_feedback=fb, retune_at=150)
     assert events["rl"]          # the start-up ramp exercises the rate limiter
+    assert max(worst.values()) < 1e-9
+
+
+def test_c_step_matches_python_in_eq29_mode_and_without_alignment(lib):
+    """Eq. 29 (error zeroing) with an object on z: the contact detector switches the object
+    term on when the -15 N push arrives; C and Python agree step by step."""
+    X = ARM.fk_cartesian(Q0)
+    obj = ([0.2, 0.1, 0.3], [5.0, 2.0, 8.0], [200.0, 300.0, 400.0], [X[0], X[1], X[2] - 0.01])
+    worst, events = compare(lib, "cartesian", "pulse_interval", mode="error_zeroing", obj=obj,
+                            retune_at=150)
+    assert events["contact"] > 50       # the object term was active
+    assert max(worst.values()) < 1e-9
+    worst, events = compare(lib, "cartesian", "single_interval", force_alignment=False)
     assert max(worst.values()) < 1e-9
 
 
