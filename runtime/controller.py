@@ -24,8 +24,10 @@ One `step()` does, in this order (the generated C step does the same):
    ``impedance_torque_<space>(q, qd, qdd, X0, Xd0, Xdd0, M, B, K)``; with
    ``accel_feedback=False`` it gets qdd = 0, i.e. the (I - J^T M J) qdd term is omitted
    and the arm keeps its own inertia (the paper's collision comparison). With
-   ``mode="error_zeroing"`` (eq. 29, a known object M', B', K' at X1(t)) and while the
-   detector reports contact, J^T [M' (Xdd - Xdd1) + B' (Xd - Xd1) + K' (X - X1)] is added
+   ``mode="error_zeroing"`` (eq. 29, a known object M', B', K' at X1(t)), on the axes where
+   the detector reports contact and the measured reaction agrees with the object's model
+   (|Fe_i + term_i| <= 0.5 |term_i| + contact_on),
+   J^T [M' (Xdd - Xdd1) + B' (Xd - Xd1) + K' (X - X1)] is added
    (X = fk(q), Xd = J qd, Xdd = J qdd + Jdot qd): it cancels the object's reaction of
    eq. 15, so e = X - X0 obeys eq. 10 and converges to 0 in contact;
 8. saturation at the arm's torque limits, then the torque-rate limit
@@ -625,8 +627,11 @@ class ImpedanceController:
             self.Xdd[r] = c + self._jdqd[r]
 
     def _error_zeroing(self, t, cmd):
-        """Eq. 29: add J^T [M' (Xdd - Xdd1) + B' (Xd - Xd1) + K' (X - X1)] on the axes in
-        contact (the others get no object term)."""
+        """Eq. 29: add F_o = J^T [M' (Xdd - Xdd1) + B' (Xd - Xd1) + K' (X - X1)] on the axes
+        in contact where the measured reaction agrees with the object's model (eq. 15:
+        Fe = -F_o): |Fe_i + F_o,i| <= 0.5 |F_o,i| + contact_on. Elsewhere the tool is not in
+        that object, and the term would be a negative spring pulling the arm away from a
+        surface it does not touch (a false contact at start-up runs away otherwise)."""
         X1, Xd1, Xdd1 = self.X1, self.Xd1, self.Xdd1
         self.object_trajectory.evaluate(t, X1, Xd1, Xdd1)
         for i in range(3):
@@ -635,12 +640,18 @@ class ImpedanceController:
         Mo, Bo, Ko, Fo, X, Xd, Xdd = (self.object_M, self.object_B, self.object_K, self._Fo,
                                       self.X, self.Xd, self.Xdd)
         contact = self.detector.contact
+        on = self.detector.on
+        Fe = self.Fe
         for r in range(3):
             f = 0.0
             if contact[r]:
                 for k in range(3):
                     f += (Mo[3 * r + k] * (Xdd[k] - Xdd1[k]) + Bo[3 * r + k] * (Xd[k] - Xd1[k])
                           + Ko[3 * r + k] * (X[k] - X1[k]))
+                d = Fe[r] + f
+                af = f if f >= 0.0 else -f
+                if not (d if d >= 0.0 else -d) <= 0.5 * af + on:
+                    f = 0.0       # the measured reaction is not this object's: not in it
             Fo[r] = f
         n = self.n
         J = self._J

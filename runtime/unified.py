@@ -387,7 +387,6 @@ class UnifiedStrategy:
             b_obj = th[1] - 2.0 * math.sqrt(P[NP + 1] * est.s2[i])
             m_obj = m_obj if m_obj > 0.0 else 0.0
             b_obj = b_obj if b_obj > 0.0 else 0.0
-            self.object_used[i][0], self.object_used[i][1], self.object_used[i][2] = m_obj, b_obj, k
             Bmax = self.budget * (arm_mass(i) + m_obj) / self.loop_delay
             M, B, crit = retune_axis(self.M_free[i], self.K_free[i], m_obj, b_obj, k, Bmax,
                                      cfg["M_min"], cfg["B_min"])
@@ -397,6 +396,7 @@ class UnifiedStrategy:
                         abs(M - self.M_use[i]) <= tol * self.M_use[i]:
                     continue
             self.B_max[i] = Bmax
+            self.object_used[i][0], self.object_used[i][1], self.object_used[i][2] = m_obj, b_obj, k
             self.M_use[i], self.B_use[i], self.critical[i] = M, B, crit
             self.retuned[i] = True
             self.k_applied[i] = k

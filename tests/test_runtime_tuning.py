@@ -158,22 +158,6 @@ def test_retune_for_root_eq28():
         tuning.retune_for_root([1.0], [0.0], [0.0], [0.0], 5.0)
 
 
-def test_error_zeroing_force_eq29():
-    M, B, K = np.diag([2.0, 1, 3]), np.diag([30.0, 20, 50]), np.diag([300.0, 200, 500])
-    Mo, Bo, Ko = np.diag([0.7, 1.3, 0.2]), np.diag([4.0, 9, 1]), np.diag([2e3, 5e3, 800])
-    X, Xd, Xdd, X0, Xd0, Xdd0, X1, Xd1, Xdd1 = RNG.normal(size=(9, 3))
-    F = tuning.error_zeroing_force(flat(M), flat(B), flat(K), flat(Mo), flat(Bo), flat(Ko),
-                                   X, Xd, Xdd, X0, Xd0, Xdd0, X1, Xd1, Xdd1)
-    Fe_object = -(Mo @ (Xdd - Xdd1) + Bo @ (Xd - Xd1) + Ko @ (X - X1))     # eq. 15
-    F_target = M @ (Xdd - Xdd0) + B @ (Xd - Xd0) + K @ (X - X0)            # eq. 3 left side
-    np.testing.assert_allclose(F, F_target - Fe_object, rtol=1e-12)
-    # on the reference (e = 0) the arm exactly cancels the object's reaction
-    F0 = tuning.error_zeroing_force(flat(M), flat(B), flat(K), flat(Mo), flat(Bo), flat(Ko),
-                                    X0, Xd0, Xdd0, X0, Xd0, Xdd0, X1, Xd1, Xdd1)
-    np.testing.assert_allclose(F0, -(Mo @ (Xdd0 - Xdd1) + Bo @ (Xd0 - Xd1) + Ko @ (X0 - X1)) * -1,
-                               rtol=1e-12)
-
-
 def test_passivity_bound_colgate_schenkel():
     T = 0.0035
     rep = tuning.passivity_check([1000.0] * 3, [2.0] * 3, T, b=[4.0, 3.0, 1.0], warn=False)

@@ -740,6 +740,13 @@ int tachi_dd3_step(tachi_dd3_step_state *s, TACHI_DD3_REAL t, long long now_tick
                     fo += (s->Mo[3 * r + k] * (s->Xdd[k] - s->Xdd1[k]) + s->Bo[3 * r + k] * (s->Xd[k] - s->Xd1[k])
                            + s->Ko[3 * r + k] * (s->X[k] - s->X1[k]));
                 }
+                {
+                    TACHI_DD3_REAL d = s->Fe[r] + fo;
+                    TACHI_DD3_REAL af = fo >= 0.0 ? fo : -fo;
+                    if (!((d >= 0.0 ? d : -d) <= 0.5 * af + s->contact_on)) {
+                        fo = 0.0;     /* the measured reaction is not this object's */
+                    }
+                }
             }
             Fo[r] = fo;
         }
