@@ -40,9 +40,8 @@ the generated C step has the same state in its struct and does the same operatio
 * ``retune_axis`` -- eqs. 27*-28* (runtime.tuning: the whole system critically damped)
   bounded by the loop-delay limit ``runtime.tuning.delay_damping_limit``: keep K (so the
   commanded contact force does not change) and M, set B = 2 sqrt(M'' K'') - B'; where that
-  B exceeds B_max, lower the target M until the whole system is critically damped at
-  B = B_max, M = (B_max + B')^2 / (4 K'') - M' (not below ``M_min``; then B = B_max and the
-  axis is flagged not critical).
+  B exceeds B_max, B = B_max and the axis is flagged not critical (the most damping the
+  delayed velocity estimate can render; ref. 24).
 
 ``UnifiedStrategy`` ties them to an ImpedanceController (runtime.controller): the controller
 calls ``update()`` once per step after the force estimate; a confident estimate that differs
@@ -62,13 +61,20 @@ NP = 4                       # parameters per axis: M', B', K', c
 DEFAULT_PRIOR_SD = (5.0, 300.0, 1e5, 50.0)
 
 UNIFIED_DEFAULTS = {"window": 1.0, "forgetting": 0.999, "confidence": 0.05, "min_samples": 20,
-                    "retune_change": 0.1, "M_min": 0.05, "B_min": 0.0,
+                    "retune_change": 0.1, "B_min": 0.0,
                     "compute_delay": None, "phase_margin": None,
                     "prior_sd": DEFAULT_PRIOR_SD}
 
 
 class EstimateNonFinite(ArithmeticError):
     """The object estimate became NaN or inf (the controller latches FAULT_ESTIMATE_NONFINITE)."""
+
+
+# The strategy's phase margin for the delay bound: 60 deg, not tuning's 30 deg. Experiment 7
+# on the 3e4 N/m object: at the 30 deg bound (B = 104 N*s/m) the held contact force
+# limit-cycles with 39 % overshoot, at 45 deg (78) 27 %, at 60 deg (52) 17 %, the fixed safe
+# target (80) 19 %; the soft and medium objects meet every criterion at 60 deg.
+DEFAULT_PHASE_MARGIN = math.pi / 3.0
 
 
 def unified_config(values, period):
@@ -100,7 +106,6 @@ def unified_config(values, period):
     num("forgetting", 0.0, lo_open=True, hi=1.0)
     num("confidence", 0.0, lo_open=True)
     num("retune_change", 0.0)
-    num("M_min", 0.0, lo_open=True)
     num("B_min", 0.0)
     ms = cfg["min_samples"]
     if isinstance(ms, bool) or not isinstance(ms, int) or ms < NP:
@@ -109,7 +114,7 @@ def unified_config(values, period):
         cfg["compute_delay"] = float(period)
     num("compute_delay", 0.0)
     if cfg["phase_margin"] is None:
-        cfg["phase_margin"] = tuning.DEFAULT_PHASE_MARGIN
+        cfg["phase_margin"] = DEFAULT_PHASE_MARGIN
     num("phase_margin", 0.0, hi=math.pi / 2, hi_open=True)
     sd = cfg["prior_sd"]
     try:
@@ -260,19 +265,20 @@ class ObjectEstimator:
         return self.Xc[i] + self.theta[i][3] / k if k > 0.0 else math.nan
 
 
-def retune_axis(M_free, K_free, m_obj, b_obj, k_obj, B_max, M_min, B_min):
+def retune_axis(M_free, K_free, m_obj, b_obj, k_obj, B_max, B_min):
     """(M, B, critical) for one axis: eq. 27* bounded by B_max (see module doc).
-    The object's M', B' are taken >= 0; K' must be > 0."""
+    The object's M', B' are taken >= 0; K' must be > 0. Above the bound B = B_max and M is
+    kept: lowering the target M to make (M + M', B_max, K + K') critical on paper raises the
+    acceleration-feedback gain 1 - M / Lambda towards 1, and through the lagged qdd estimate
+    the contact rings more, not less (experiment 7 measured it: 37 % overshoot at M = 0.11 kg
+    against 19 % for the unchanged safe target on the 3e4 N/m object)."""
     m_obj = m_obj if m_obj > 0.0 else 0.0
     b_obj = b_obj if b_obj > 0.0 else 0.0
     k2 = K_free + k_obj
     b = 2.0 * math.sqrt((M_free + m_obj) * k2) - b_obj
     if b <= B_max:
         return M_free, (b if b > B_min else B_min), True
-    m = (B_max + b_obj) * (B_max + b_obj) / (4.0 * k2) - m_obj
-    if m >= M_min:
-        return m, B_max, True
-    return M_min, B_max, False
+    return M_free, (B_max if B_max > B_min else B_min), False
 
 
 class UnifiedStrategy:
@@ -389,7 +395,7 @@ class UnifiedStrategy:
             b_obj = b_obj if b_obj > 0.0 else 0.0
             Bmax = self.budget * (arm_mass(i) + m_obj) / self.loop_delay
             M, B, crit = retune_axis(self.M_free[i], self.K_free[i], m_obj, b_obj, k, Bmax,
-                                     cfg["M_min"], cfg["B_min"])
+                                     cfg["B_min"])
             if self.retuned[i]:
                 tol = cfg["retune_change"]
                 if abs(B - self.B_use[i]) <= tol * self.B_use[i] and \

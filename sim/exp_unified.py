@@ -1,4 +1,4 @@
-"""Experiment 6: the paper's unified strategy online (section II.B, eqs. 18-28; issue 11 item 3).
+"""Experiment 7: the paper's unified strategy online (section II.B, eqs. 18-28; issue 11 item 3).
 
 The arm starts with a target impedance that is safe for any object (eq. 22: small M,
 relatively large B, within the loop-delay bound), moves its reference X0 along +x into an
@@ -19,7 +19,7 @@ held in the object; the whole system (true object, final gains) critically dampe
 delay bound allows it (damping ratio 0.9..1.1), else at the bound. ``aggressive`` diverges or
 loses contact on the stiff object.
 
-``python -m sim.exp_unified --out DIR [--fast]``; also registered as experiment 6 of
+``python -m sim.exp_unified --out DIR [--fast]``; also registered as experiment 7 of
 ``python -m sim.experiments``.
 """
 from __future__ import annotations
@@ -255,7 +255,7 @@ def _passes(r):
 
 def exp_unified(out, fast=False, objects=None, strategies=("unified", "safe", "aggressive")):
     """Run the experiment; returns the results dict (figure written to `out`)."""
-    _log("[6] unified strategy online (eqs. 18-28) ...")
+    _log("[7] unified strategy online (eqs. 18-28) ...")
     warnings.simplefilter("ignore", category=UserWarning)
     objects = list(OBJECTS) if objects is None else list(objects)
     runs, series = {}, {}
@@ -321,7 +321,7 @@ def _figure(out, series, runs, objects):
     axs[2, 0].set_ylabel("target B [N s/m]")
     axs[0, 0].legend(fontsize=7, loc="upper left")
     axs[1, 0].legend(fontsize=7, loc="lower right")
-    fig.suptitle("Experiment 6: unified strategy online: safe target, contact detection, "
+    fig.suptitle("Experiment 7: unified strategy online: safe target, contact detection, "
                  "RLS estimate of the object, eq. 27* retune bounded by the loop delay", fontsize=10)
     fig.tight_layout()
     return _save(fig, out, "fig_unified.png", dpi=80)

@@ -14,6 +14,7 @@ experiment alone: ``--only ID`` or ``python -m sim.exp_<name> --out DIR``.
 2. surface following (Figs. 5-6) sim.exp_surface
 5. stability map                 sim.exp_stability
 6. rendered impedance Z(jw)      sim.exp_impedance
+7. unified strategy online       sim.exp_unified
 
 The controller in the loop is the runtime's ``runtime.controller.ImpedanceController``; the
 tuning is ``runtime.tuning``; shared set-up in sim.scenario, measures in sim.criteria, figure
@@ -39,6 +40,7 @@ from .exp_estimation import exp_estimation
 from .exp_impedance import exp_impedance
 from .exp_stability import exp_stability
 from .exp_surface import exp_surface
+from .exp_unified import exp_unified
 from .scenario import ARM_NAME, PERIOD, log
 
 # ============================================================================ driver
@@ -49,8 +51,9 @@ EXPERIMENTS = {
     "2": ("surface_following", exp_surface),
     "5": ("stability_map", exp_stability),
     "6": ("rendered_impedance", exp_impedance),
+    "7": ("unified_strategy", exp_unified),
 }
-ORDER = ("1", "4", "3", "2", "5", "6")
+ORDER = ("1", "4", "3", "2", "5", "6", "7")
 DOCS = ("README.md", "docs/experiments.md")
 
 # Numbers the docs quote: (key, experiment key in results, path inside it, format, scale).

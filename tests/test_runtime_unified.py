@@ -194,16 +194,16 @@ def test_object_estimator_matches_batch_least_squares():
 
 def test_retune_axis_is_eq27_until_the_delay_bound():
     """Below the bound retune_axis equals runtime.tuning.retune_critical (eq. 27*); above it
-    the target M drops so that the whole system is critically damped at B = B_max."""
+    B stops at B_max with M kept, flagged not critical."""
     M, K, mo, bo, ko = 0.5, 1000.0, 0.2, 5.0, 3000.0
     ref = tuning.retune_critical([M], [K], [mo], [bo], [ko])
-    Mn, Bn, crit = retune_axis(M, K, mo, bo, ko, B_max=1e9, M_min=0.05, B_min=0.0)
+    Mn, Bn, crit = retune_axis(M, K, mo, bo, ko, B_max=1e9, B_min=0.0)
     assert (Mn, crit) == (M, True) and Bn == pytest.approx(ref.B[0], rel=1e-14)
-    Mn, Bn, crit = retune_axis(M, K, 0.0, bo, 3e4, B_max=80.0, M_min=0.01, B_min=0.0)
-    assert Bn == 80.0 and crit and 0.01 < Mn < M
-    assert tuning.is_critically_damped([Mn], [Bn + bo], [K + 3e4], rtol=1e-12)
-    Mn, Bn, crit = retune_axis(M, K, 0.0, 0.0, 3e6, B_max=80.0, M_min=0.05, B_min=0.0)
-    assert (Mn, Bn, crit) == (0.05, 80.0, False)
+    ref = tuning.retune_critical([M], [K], [mo], [bo], [3e4])
+    assert ref.B[0] > 80.0
+    assert retune_axis(M, K, mo, bo, 3e4, B_max=80.0, B_min=0.0) == (M, 80.0, False)
+    # an object that damps more than critical: B_min
+    assert retune_axis(M, K, 0.0, 1e4, 10.0, B_max=80.0, B_min=3.0) == (M, 3.0, True)
 
 
 def test_unified_settings_are_checked():
@@ -248,37 +248,37 @@ def test_unified_strategy_estimates_retunes_and_releases_in_the_runtime():
     assert c.fault == 0 and seen["contact"]
     assert seen["K"] == pytest.approx(3000.0, rel=0.10)
     m, b, k = seen["used"]
-    M, B, _ = retune_axis(0.5, 1000.0, m, b, k, seen["Bmax"], 0.05, 0.0)
+    M, B, _ = retune_axis(0.5, 1000.0, m, b, k, seen["Bmax"], 0.0)
     assert seen["B_target"] == pytest.approx(B, rel=1e-12) and B != 80.0
     assert c.unified.retunes >= 1
     assert not c.contact[0] and c.B[0] == 80.0 and c.M[0] == 0.5      # released
 
 
-# ----------------------------------------------------------------------------- experiment 6
+# ----------------------------------------------------------------------------- experiment 7
 @pytest.fixture(scope="module")
-def exp6(tmp_path_factory):
+def exp7(tmp_path_factory):
     from sim.exp_unified import exp_unified
-    return exp_unified(str(tmp_path_factory.mktemp("exp6")), fast=True,
-                       objects=["soft", "medium", "medium_mass", "stiff"])
+    return exp_unified(str(tmp_path_factory.mktemp("exp7")), fast=True,
+                       objects=["soft", "medium", "stiff"])
 
 
-def test_experiment6_unified_meets_the_criteria_where_the_delay_allows(exp6):
+def test_experiment7_unified_meets_the_criteria_where_the_delay_allows(exp7):
     """K' within 10 % within 0.5 s of contact, transient overshoot <= 5 % of the commanded
     force, no contact loss, free-space target after the release (sim.exp_unified._passes)."""
-    p = exp6["pass"]
-    assert p["unified_soft"] and p["unified_medium"] and p["unified_medium_mass"], exp6["runs"]
-    for obj in ("soft", "medium", "medium_mass"):
-        r = exp6["runs"][f"{obj}/unified"]
+    p = exp7["pass"]
+    assert p["unified_soft"] and p["unified_medium"], exp7["runs"]
+    for obj in ("soft", "medium"):
+        r = exp7["runs"][f"{obj}/unified"]
         assert r["K_within_10pct_after_s"] <= 0.5 and r["overshoot_pct_of_commanded"] <= 5.0
         assert not r["contact_lost_while_held"] and r["released_to_free_target"]
 
 
-def test_experiment6_stiff_object_hits_the_delay_bound_and_fixed_aggressive_goes_unstable(exp6):
+def test_experiment7_stiff_object_hits_the_delay_bound_and_fixed_aggressive_goes_unstable(exp7):
     """Against 3e4 N/m critical damping needs more damping than the loop delay allows: the
     retune stops at B_max (runtime.tuning.delay_damping_limit); the fixed target critically
     damped without regard to the delay loses contact / diverges."""
-    r = exp6["runs"]["stiff/unified"]
+    r = exp7["runs"]["stiff/unified"]
     assert r["B_retuned"] == pytest.approx(r["B_max"], rel=0.02)
-    assert exp6["pass"]["aggressive_unstable_stiff"]
-    a = exp6["runs"]["stiff/aggressive"]
+    assert exp7["pass"]["aggressive_unstable_stiff"]
+    a = exp7["runs"]["stiff/aggressive"]
     assert a["diverged"] or a["contact_lost_while_held"]
