@@ -242,6 +242,36 @@ class CStep:
         if rc != 0:
             raise RuntimeConfigError(f"invalid object: {self.config_message(rc)}", rc)
 
+    def set_unified(self, **settings):
+        """<module>_step_set_unified with runtime.unified's names (compute_delay None = one
+        period); returns the C return code (0 ok, 1 invalid settings, 2 non-diagonal)."""
+        R = self.D3._type_
+        class U(ctypes.Structure):
+            _fields_ = [("window", R), ("forgetting", R), ("confidence", R),
+                        ("min_samples", ctypes.c_int), ("retune_change", R), ("B_min", R),
+                        ("compute_delay", R), ("phase_margin", R), ("prior_sd", R * 4)]
+        u = U()
+        getattr(self.lib, f"{self.p}_step_unified_default")(ctypes.byref(u))
+        for k, v in settings.items():
+            if k == "prior_sd":
+                for i, x in enumerate(v):
+                    u.prior_sd[i] = x
+            elif k == "compute_delay" and v is None:
+                u.compute_delay = -1.0
+            else:
+                setattr(u, k, v)
+        self._unified = u
+        return getattr(self.lib, f"{self.p}_step_set_unified")(self.state, ctypes.byref(u))
+
+    def object_estimate(self, i):
+        """(theta[4], (k_rel_sd, b_rel_sd), retuned) of task axis i."""
+        R = self.D3._type_
+        th, sd = (R * 4)(), (R * 2)()
+        f = getattr(self.lib, f"{self.p}_step_object")
+        f.restype = ctypes.c_int
+        r = f(self.state, i, th, sd)
+        return list(th), list(sd), r
+
     def contact(self):
         """The contact detector's state per task axis (list of 3 ints)."""
         return [self._contact(self.state, i) for i in range(3)]

@@ -39,7 +39,7 @@ def flat3(v):
 
 def compare(lib, space, method, T=0.0035, accel_feedback=True, steps=400, inject_nan=None,
             retune_at=None, rate=2000.0, limits=None, mode="impedance", obj=None,
-            force_alignment=True):
+            force_alignment=True, unified=None):
     """Close the loop with the Python controller on the simulated arm; replay the same
     readings and references into the C step; return the max differences."""
     if space == "cartesian":
@@ -56,13 +56,16 @@ def compare(lib, space, method, T=0.0035, accel_feedback=True, steps=400, inject
         kw = dict(object_impedance=obj[:3], object_trajectory=obj[3])
     py = ImpedanceController(ARM, space=space, M=M, K=K, trajectory=traj, period=T,
                              estimator=method, accel_feedback=accel_feedback, torque_rate_limit=rate,
-                             torque_limits=limits, mode=mode, force_alignment=force_alignment, **kw)
+                             torque_limits=limits, mode=mode, force_alignment=force_alignment,
+                             unified=unified, **kw)
     c = CStep(lib, "tachi_dd3")
     c.configure(py.M, py.B, py.K, space=space, method=method, period=T, accel_feedback=int(accel_feedback),
                 torque_rate_limit=rate, torque_limits=py.torque_limits, mode=mode,
                 force_alignment=int(force_alignment))
     if mode == "error_zeroing":
         c.set_object(py.object_M, py.object_B, py.object_K, list(obj[3]))
+    if unified is not None:
+        assert c.set_unified(**unified) == 0
     clk = VirtualClock()
     sim = SimulatedArm(ARM, Q0, period=T, clock=clk,
                        contact=lambda t, X_, Xd: (0.0, 0.0, -15.0) if t > 0.4 else (0.0, 0.0, 0.0))
@@ -87,6 +90,13 @@ def compare(lib, space, method, T=0.0035, accel_feedback=True, steps=400, inject
         assert code == py.fault
         assert c.contact() == [int(x) for x in py.contact]
         events["contact"] += sum(py.contact)
+        if unified is not None:
+            for i in range(3):
+                th, sd, rt = c.object_estimate(i)
+                np.testing.assert_allclose(th, py.unified.estimate[i], rtol=1e-9, atol=1e-9,
+                                           err_msg=f"object estimate {i} at step {k}")
+                assert rt == py.unified.retuned[i]
+            events["retunes"] = py.unified.retunes
         q, qd, qdd, status = c.estimates()
         for name, a, b in (("tau", tau, ctau), ("Fe", Fe, cFe), ("q", py.estimator.q, q),
                            ("qd", py.estimator.qd, qd), ("qdd", py.estimator.qdd, qdd)):
@@ -122,6 +132,19 @@ def test_c_step_matches_python_in_eq29_mode_and_without_alignment(lib):
     assert events["contact"] > 50       # the object term was active
     assert max(worst.values()) < 1e-9
     worst, events = compare(lib, "cartesian", "single_interval", force_alignment=False)
+    assert max(worst.values()) < 1e-9
+
+
+def test_c_step_matches_python_with_the_unified_strategy(lib):
+    """The unified strategy in C (runtime/unified.py operation for operation): the -15 N push
+    on z is detected, estimated and retuned alike; the fault/reset path restores the
+    free-space target in both."""
+    worst, events = compare(lib, "cartesian", "pulse_interval", unified={"confidence": 0.5},
+                            steps=500)
+    assert events["contact"] > 50 and events["retunes"] >= 1
+    assert max(worst.values()) < 1e-9
+    worst, events = compare(lib, "cartesian", "pulse_interval", unified={"confidence": 0.5},
+                            steps=500, inject_nan=300)
     assert max(worst.values()) < 1e-9
 
 

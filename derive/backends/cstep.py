@@ -157,7 +157,18 @@ def render_context(meta: StepMeta) -> dict:
             "counts_max": f"{int(errors.COUNTS_PER_REV_MAX)}LL",
             "max_jump": lit(errors.MAX_JUMP_COUNTS),
             "psd_tolerance": lit(psd),
+            "unified_defaults": _unified_defaults(),
             "provenance": meta.provenance}
+
+
+def _unified_defaults():
+    """runtime.unified's default settings (data only; phase_margin None -> its default)."""
+    from types import SimpleNamespace
+    from runtime import unified
+    d = dict(unified.UNIFIED_DEFAULTS)
+    if d["phase_margin"] is None:
+        d["phase_margin"] = unified.DEFAULT_PHASE_MARGIN
+    return SimpleNamespace(**d)
 
 
 def render_step(env, meta: StepMeta) -> tuple[str, str]:

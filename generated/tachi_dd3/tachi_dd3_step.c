@@ -83,6 +83,9 @@ static int definite(const TACHI_DD3_REAL A[9], int strict)
         && d * f - e * e >= tol && det >= tol;
 }
 
+static void u_reset(tachi_dd3_step_state *s);
+static void u_gains(tachi_dd3_step_state *s);
+
 /* The configuration rules (runtime/errors.py CONFIG_RULES) in table order: the code of the
  * first one broken, or TACHI_DD3_CONFIG_OK. */
 static int check_config(const tachi_dd3_step_config *cfg)
@@ -247,6 +250,18 @@ void tachi_dd3_step_reset(tachi_dd3_step_state *s)
     for (i = 0; i < 3; ++i) {
         s->contact[i] = s->above[i] = s->below[i] = 0;
     }
+    s->started_bits = s->released_bits = 0;
+    if (s->unified) {
+        /* the free-space target, at once (no blending) */
+        u_reset(s);
+        u_gains(s);
+        for (i = 0; i < 9; ++i) {
+            s->M[i] = s->M_to[i] = s->u_M9[i];
+            s->B[i] = s->B_to[i] = s->u_B9[i];
+            s->K[i] = s->K_to[i] = s->u_K9[i];
+        }
+        s->blending = s->blend_pending = 0;
+    }
 }
 
 static void latch(tachi_dd3_step_state *s, int code, int joint)
@@ -297,6 +312,8 @@ int tachi_dd3_step_init(tachi_dd3_step_state *s, const tachi_dd3_step_config *cf
     s->accel_feedback = cfg->accel_feedback != 0;
     s->force_alignment = cfg->force_alignment != 0;
     s->mode = cfg->mode;
+    s->velocity_cutoff = cfg->velocity_cutoff;
+    s->unified = 0;
     s->contact_on = cfg->contact_on;
     s->contact_off = cfg->contact_off;
     /* times in samples, rounded up, at least 1 (runtime.unified.ContactDetector) */
@@ -374,6 +391,320 @@ int tachi_dd3_step_set_object(tachi_dd3_step_state *s, const TACHI_DD3_REAL Mo[9
         s->Xdd1[k] = Xdd1[k];
     }
     return TACHI_DD3_CONFIG_OK;
+}
+
+/* ---- the unified strategy (runtime/unified.py, operation for operation) ---- */
+static void u_start(tachi_dd3_step_state *s, int i, TACHI_DD3_REAL Xc)
+{
+    int j, k;
+    for (j = 0; j < 4; ++j) {
+        s->u_theta[4 * i + j] = 0.0;
+        for (k = 0; k < 4; ++k) {
+            s->u_P[16 * i + 4 * j + k] = j == k ? s->u_P0[j] : 0.0;
+        }
+    }
+    s->u_s2[i] = 0.0;
+    s->u_samples[i] = 0;
+    s->u_Xc[i] = Xc;
+}
+
+static void u_rls2(tachi_dd3_step_state *s, int i, const TACHI_DD3_REAL phi[4], int a, TACHI_DD3_REAL e)
+{
+    TACHI_DD3_REAL *P = s->u_P + 16 * i, *th = s->u_theta + 4 * i;
+    int b = a + 1;
+    TACHI_DD3_REAL lam = s->u_lam, paa, pab, pbb, ua, ub, den, inv_lam, v;
+    if (P[4 * a + a] > s->u_P0[a] || P[4 * b + b] > s->u_P0[b]) {
+        lam = 1.0;                /* no excitation: do not forget (no wind-up) */
+    }
+    paa = P[4 * a + a];
+    pab = P[4 * a + b];
+    pbb = P[4 * b + b];
+    ua = paa * phi[a] + pab * phi[b];
+    ub = pab * phi[a] + pbb * phi[b];
+    den = lam + phi[a] * ua + phi[b] * ub;
+    th[a] += ua * e / den;
+    th[b] += ub * e / den;
+    inv_lam = 1.0 / lam;
+    P[4 * a + a] = (paa - ua * ua / den) * inv_lam;
+    v = (pab - ua * ub / den) * inv_lam;
+    P[4 * a + b] = v;
+    P[4 * b + a] = v;
+    P[4 * b + b] = (pbb - ub * ub / den) * inv_lam;
+}
+
+static void u_update(tachi_dd3_step_state *s, int i, TACHI_DD3_REAL Xf, TACHI_DD3_REAL Xdf, TACHI_DD3_REAL Xdd, TACHI_DD3_REAL Fe)
+{
+    TACHI_DD3_REAL phi[4], e, e1, e2;
+    const TACHI_DD3_REAL *th = s->u_theta + 4 * i;
+    phi[0] = -Xdd;
+    phi[1] = -Xdf;
+    phi[2] = -(Xf - s->u_Xc[i]);
+    phi[3] = 1.0;
+    e = Fe - (phi[0] * th[0] + phi[1] * th[1] + phi[2] * th[2] + phi[3] * th[3]);
+    e1 = Fe - (phi[2] * th[2] + phi[3] * th[3]);
+    u_rls2(s, i, phi, 2, e1);
+    e2 = Fe - (phi[2] * th[2] + phi[3] * th[3]) - (phi[0] * th[0] + phi[1] * th[1]);
+    u_rls2(s, i, phi, 0, e2);
+    if (s->u_samples[i] == 0) {
+        s->u_s2[i] = e * e;
+    } else {
+        s->u_s2[i] = s->u_lam * s->u_s2[i] + (1.0 - s->u_lam) * e * e;
+    }
+    s->u_samples[i] += 1;
+}
+
+static TACHI_DD3_REAL u_k_rel_sd(const tachi_dd3_step_state *s, int i)
+{
+    TACHI_DD3_REAL k = s->u_theta[4 * i + 2];
+    if (!(k > 0.0)) {
+        return INFINITY;
+    }
+    return sqrt(s->u_P[16 * i + 10] * s->u_s2[i]) / k;
+}
+
+/* The arm's apparent inertia along task axis i: 1 / (J I^-1 J^T)_ii (Cholesky in place). */
+static TACHI_DD3_REAL u_arm_mass(tachi_dd3_step_state *s, int i)
+{
+    TACHI_DD3_REAL *I = s->u_I, *Y = s->u_Y, acc = 0.0;
+    int j, k, r;
+    tachi_dd3_inertia(s->q, I);
+    for (j = 0; j < N_; ++j) {
+        TACHI_DD3_REAL d = I[N_ * j + j];
+        for (k = 0; k < j; ++k) {
+            d -= I[N_ * j + k] * I[N_ * j + k];
+        }
+        if (!(d > 0.0)) {
+            return INFINITY;
+        }
+        d = sqrt(d);
+        I[N_ * j + j] = d;
+        for (r = j + 1; r < N_; ++r) {
+            TACHI_DD3_REAL x = I[N_ * r + j];
+            for (k = 0; k < j; ++k) {
+                x -= I[N_ * r + k] * I[N_ * j + k];
+            }
+            I[N_ * r + j] = x / d;
+        }
+    }
+    for (r = 0; r < N_; ++r) {
+        TACHI_DD3_REAL x = s->J[N_ * i + r];
+        for (k = 0; k < r; ++k) {
+            x -= I[N_ * r + k] * Y[k];
+        }
+        x /= I[N_ * r + r];
+        Y[r] = x;
+        acc += x * x;
+    }
+    return acc > 0.0 ? 1.0 / acc : INFINITY;
+}
+
+/* runtime.unified.retune_axis */
+static int u_retune_axis(TACHI_DD3_REAL M_free, TACHI_DD3_REAL K_free, TACHI_DD3_REAL m_obj, TACHI_DD3_REAL b_obj, TACHI_DD3_REAL k_obj,
+                         TACHI_DD3_REAL B_max, TACHI_DD3_REAL B_min, TACHI_DD3_REAL *M, TACHI_DD3_REAL *B)
+{
+    TACHI_DD3_REAL k2, b;
+    m_obj = m_obj > 0.0 ? m_obj : 0.0;
+    b_obj = b_obj > 0.0 ? b_obj : 0.0;
+    k2 = K_free + k_obj;
+    b = 2.0 * sqrt((M_free + m_obj) * k2) - b_obj;
+    *M = M_free;
+    if (b <= B_max) {
+        *B = b > B_min ? b : B_min;
+        return 1;
+    }
+    *B = B_max > B_min ? B_max : B_min;
+    return 0;
+}
+
+static void u_reset(tachi_dd3_step_state *s)
+{
+    int i;
+    for (i = 0; i < 3; ++i) {
+        s->u_zx1[i] = s->u_zx2[i] = s->u_zv1[i] = s->u_zv2[i] = 0.0;
+        u_start(s, i, 0.0);
+        s->u_k_rel_sd[i] = s->u_b_rel_sd[i] = INFINITY;
+        s->u_retuned[i] = s->u_critical[i] = 0;
+        s->u_k_applied[i] = 0.0;
+        s->u_M_use[i] = s->u_M_free[i];
+        s->u_B_use[i] = s->u_B_free[i];
+    }
+    s->u_primed = 0;
+}
+
+static void u_gains(tachi_dd3_step_state *s)
+{
+    int i;
+    for (i = 0; i < 3; ++i) {
+        s->u_M9[4 * i] = s->u_M_use[i];
+        s->u_B9[4 * i] = s->u_B_use[i];
+        s->u_K9[4 * i] = s->u_K_free[i];
+    }
+}
+
+/* UnifiedStrategy.update: returns 1 when the gains change, -1 for a non-finite estimate. */
+static int u_step(tachi_dd3_step_state *s)
+{
+    int i, change = 0;
+    if (!s->u_primed) {
+        for (i = 0; i < 3; ++i) {
+            s->u_zx1[i] = s->X[i] * (1.0 - s->ba[0]);
+            s->u_zx2[i] = s->X[i] * (s->ba[2] - s->ba[4]);
+        }
+        s->u_primed = 1;
+    }
+    for (i = 0; i < 3; ++i) {
+        TACHI_DD3_REAL x = s->X[i], y;
+        y = s->ba[0] * x + s->u_zx1[i];
+        s->u_zx1[i] = s->ba[1] * x - s->ba[3] * y + s->u_zx2[i];
+        s->u_zx2[i] = s->ba[2] * x - s->ba[4] * y;
+        s->Xf[i] = y;
+        x = s->Xd_raw[i];
+        y = s->ba[0] * x + s->u_zv1[i];
+        s->u_zv1[i] = s->ba[1] * x - s->ba[3] * y + s->u_zv2[i];
+        s->u_zv2[i] = s->ba[2] * x - s->ba[4] * y;
+        s->Xdf[i] = y;
+    }
+    for (i = 0; i < 3; ++i) {
+        int bit = 1 << i;
+        TACHI_DD3_REAL sd, k, bsd, m_obj, b_obj, Bmax, M, B;
+        const TACHI_DD3_REAL *th = s->u_theta + 4 * i, *P = s->u_P + 16 * i;
+        int crit;
+        if (s->started_bits & bit) {
+            u_start(s, i, s->Xf[i]);
+        }
+        if (s->released_bits & bit) {
+            if (s->u_retuned[i]) {
+                s->u_M_use[i] = s->u_M_free[i];
+                s->u_B_use[i] = s->u_B_free[i];
+                change = 1;
+            }
+            s->u_retuned[i] = s->u_critical[i] = 0;
+            s->u_k_applied[i] = 0.0;
+            s->u_k_rel_sd[i] = s->u_b_rel_sd[i] = INFINITY;
+        }
+        if (!s->contact[i] || s->u_samples[i] >= s->u_window_steps) {
+            continue;
+        }
+        u_update(s, i, s->Xf[i], s->Xdf[i], s->Xdd[i], s->Fe[i]);
+        sd = u_k_rel_sd(s, i);
+        s->u_k_rel_sd[i] = sd;
+        k = th[2];
+        bsd = k > 0.0 ? 0.5 * sd * k / (s->u_K_free[i] + k) : INFINITY;
+        s->u_b_rel_sd[i] = bsd;
+        if (s->u_samples[i] < s->u_min_samples || !(bsd < s->u_confidence)) {
+            continue;
+        }
+        m_obj = th[0] - 2.0 * sqrt(P[0] * s->u_s2[i]);
+        b_obj = th[1] - 2.0 * sqrt(P[4 + 1] * s->u_s2[i]);
+        m_obj = m_obj > 0.0 ? m_obj : 0.0;
+        b_obj = b_obj > 0.0 ? b_obj : 0.0;
+        Bmax = s->u_budget * (u_arm_mass(s, i) + m_obj) / s->u_loop_delay;
+        crit = u_retune_axis(s->u_M_free[i], s->u_K_free[i], m_obj, b_obj, k, Bmax, s->u_B_min, &M, &B);
+        if (s->u_retuned[i]) {
+            TACHI_DD3_REAL dB = B - s->u_B_use[i], dM = M - s->u_M_use[i];
+            if ((dB >= 0.0 ? dB : -dB) <= s->u_change * s->u_B_use[i]
+                && (dM >= 0.0 ? dM : -dM) <= s->u_change * s->u_M_use[i]) {
+                continue;
+            }
+        }
+        s->u_B_max[i] = Bmax;
+        s->u_object_used[3 * i] = m_obj;
+        s->u_object_used[3 * i + 1] = b_obj;
+        s->u_object_used[3 * i + 2] = k;
+        s->u_M_use[i] = M;
+        s->u_B_use[i] = B;
+        s->u_critical[i] = crit;
+        s->u_retuned[i] = 1;
+        s->u_k_applied[i] = k;
+        s->u_retunes += 1;
+        change = 1;
+    }
+    for (i = 0; i < 3; ++i) {
+        if (!isfinite(s->u_theta[4 * i]) || !isfinite(s->u_s2[i]) || !isfinite(s->u_theta[4 * i + 2])) {
+            return -1;
+        }
+    }
+    return change;
+}
+
+void tachi_dd3_step_unified_default(tachi_dd3_step_unified *u)
+{
+    u->window = 1.0;
+    u->forgetting = 0.999;
+    u->confidence = 0.05;
+    u->min_samples = 20;
+    u->retune_change = 0.1;
+    u->B_min = 0.0;
+    u->compute_delay = -1.0;     /* < 0: one period */
+    u->phase_margin = 1.0471975511965976;
+    u->prior_sd[0] = 5.0;
+    u->prior_sd[1] = 300.0;
+    u->prior_sd[2] = 100000.0;
+    u->prior_sd[3] = 50.0;
+}
+
+int tachi_dd3_step_set_unified(tachi_dd3_step_state *s, const tachi_dd3_step_unified *u)
+{
+    int i, j;
+    TACHI_DD3_REAL tc;
+    if (!(isfinite(u->window) && u->window > 0.0) || !(u->forgetting > 0.0 && u->forgetting <= 1.0)
+        || !(isfinite(u->confidence) && u->confidence > 0.0) || u->min_samples < 4
+        || !(isfinite(u->retune_change) && u->retune_change >= 0.0)
+        || !(isfinite(u->B_min) && u->B_min >= 0.0)
+        || !(isfinite(u->phase_margin) && u->phase_margin >= 0.0 && u->phase_margin < PI_ / 2.0)
+        || !(u->compute_delay < 0.0 || isfinite(u->compute_delay))) {
+        return 1;
+    }
+    for (j = 0; j < 4; ++j) {
+        if (!(isfinite(u->prior_sd[j]) && u->prior_sd[j] > 0.0)) {
+            return 1;
+        }
+    }
+    for (i = 0; i < 9; ++i) {
+        if (i % 4 != 0 && (s->M[i] != 0.0 || s->B[i] != 0.0 || s->K[i] != 0.0)) {
+            return 2;
+        }
+    }
+    tc = u->compute_delay < 0.0 ? s->T : u->compute_delay;
+    s->u_lam = u->forgetting;
+    s->u_confidence = u->confidence;
+    s->u_min_samples = u->min_samples;
+    s->u_change = u->retune_change;
+    s->u_B_min = u->B_min;
+    s->u_loop_delay = sqrt(2.0) / (2.0 * PI_ * s->velocity_cutoff) + tc + s->T;
+    s->u_budget = PI_ / 2.0 - u->phase_margin;
+    s->u_window_steps = (int)ceil(u->window / s->T - 1e-9);
+    for (j = 0; j < 4; ++j) {
+        s->u_P0[j] = u->prior_sd[j] * u->prior_sd[j];
+    }
+    for (i = 0; i < 9; ++i) {
+        s->u_M9[i] = s->u_B9[i] = s->u_K9[i] = 0.0;
+    }
+    for (i = 0; i < 3; ++i) {
+        s->u_M_free[i] = s->M[4 * i];
+        s->u_B_free[i] = s->B[4 * i];
+        s->u_K_free[i] = s->K[4 * i];
+        s->u_B_max[i] = INFINITY;
+        s->u_object_used[3 * i] = s->u_object_used[3 * i + 1] = s->u_object_used[3 * i + 2] = 0.0;
+    }
+    s->u_retunes = 0;
+    u_reset(s);
+    s->unified = 1;
+    return 0;
+}
+
+int tachi_dd3_step_object(const tachi_dd3_step_state *s, int i, TACHI_DD3_REAL theta[4], TACHI_DD3_REAL sd[2])
+{
+    int j;
+    if (i < 0 || i > 2) {
+        return 0;
+    }
+    for (j = 0; j < 4; ++j) {
+        theta[j] = s->u_theta[4 * i + j];
+    }
+    sd[0] = s->u_k_rel_sd[i];
+    sd[1] = s->u_b_rel_sd[i];
+    return s->u_retuned[i];
 }
 
 int tachi_dd3_step_contact(const tachi_dd3_step_state *s, int i)
@@ -675,6 +1006,7 @@ int tachi_dd3_step(tachi_dd3_step_state *s, TACHI_DD3_REAL t, long long now_tick
         }
     }
     /* 6. contact detection per task axis: threshold, hysteresis, onset and release times */
+    s->started_bits = s->released_bits = 0;
     for (i = 0; i < 3; ++i) {
         TACHI_DD3_REAL fa = s->Fe[i] >= 0.0 ? s->Fe[i] : -s->Fe[i];
         if (!s->contact[i]) {
@@ -683,6 +1015,7 @@ int tachi_dd3_step(tachi_dd3_step_state *s, TACHI_DD3_REAL t, long long now_tick
                 if (s->above[i] >= s->onset_steps) {
                     s->contact[i] = 1;
                     s->above[i] = s->below[i] = 0;
+                    s->started_bits |= 1 << i;
                 }
             } else {
                 s->above[i] = 0;
@@ -692,9 +1025,52 @@ int tachi_dd3_step(tachi_dd3_step_state *s, TACHI_DD3_REAL t, long long now_tick
             if (s->below[i] >= s->release_steps) {
                 s->contact[i] = 0;
                 s->above[i] = s->below[i] = 0;
+                s->released_bits |= 1 << i;
             }
         } else {
             s->below[i] = 0;
+        }
+    }
+    /* the tool's task-space motion (eq. 29, the unified strategy) */
+    if (s->mode == TACHI_DD3_MODE_ERROR_ZEROING || s->unified) {
+        int r, k;
+        switch (s->space) {
+        case TACHI_DD3_SPACE_CARTESIAN:
+            tachi_dd3_fk_cartesian(s->q, s->X);
+            tachi_dd3_jacobian_cartesian(s->q, s->J);
+            tachi_dd3_jdot_qd_cartesian(s->q, s->qd, s->jdqd);
+            break;
+        case TACHI_DD3_SPACE_CYLINDRICAL:
+            tachi_dd3_fk_cylindrical(s->q, s->X);
+            tachi_dd3_jacobian_cylindrical(s->q, s->J);
+            tachi_dd3_jdot_qd_cylindrical(s->q, s->qd, s->jdqd);
+            break;
+        default:
+            break;
+        }
+        for (r = 0; r < 3; ++r) {
+            TACHI_DD3_REAL a = 0.0, b = 0.0, c = 0.0;
+            for (k = 0; k < N_; ++k) {
+                TACHI_DD3_REAL j = s->J[N_ * r + k];
+                a += j * s->qd[k];
+                b += j * s->v_raw[k];
+                c += j * s->qdd[k];
+            }
+            s->Xd[r] = a;
+            s->Xd_raw[r] = b;
+            s->Xdd[r] = c + s->jdqd[r];
+        }
+    }
+    if (s->unified) {
+        int rc = u_step(s);
+        if (rc < 0) {
+            latch(s, TACHI_DD3_FAULT_ESTIMATE_NONFINITE, -1);
+            out_copy(s, tau_out, Fe_out);
+            return s->fault;
+        }
+        if (rc > 0) {
+            u_gains(s);
+            (void)tachi_dd3_step_set_impedance(s, s->u_M9, s->u_B9, s->u_K9);
         }
     }
     /* 7. eq. 8, plus eq. 29's object term on the axes in contact */
@@ -702,20 +1078,10 @@ int tachi_dd3_step(tachi_dd3_step_state *s, TACHI_DD3_REAL t, long long now_tick
     case TACHI_DD3_SPACE_CARTESIAN:
         tachi_dd3_impedance_torque_cartesian(s->q, s->qd, s->accel_feedback ? s->qdd : zeros, X0, Xd0, Xdd0,
                                     s->M, s->B, s->K, s->tau_cmd);
-        if (s->mode == TACHI_DD3_MODE_ERROR_ZEROING) {
-            tachi_dd3_fk_cartesian(s->q, s->X);
-            tachi_dd3_jacobian_cartesian(s->q, s->J);
-            tachi_dd3_jdot_qd_cartesian(s->q, s->qd, s->jdqd);
-        }
         break;
     case TACHI_DD3_SPACE_CYLINDRICAL:
         tachi_dd3_impedance_torque_cylindrical(s->q, s->qd, s->accel_feedback ? s->qdd : zeros, X0, Xd0, Xdd0,
                                     s->M, s->B, s->K, s->tau_cmd);
-        if (s->mode == TACHI_DD3_MODE_ERROR_ZEROING) {
-            tachi_dd3_fk_cylindrical(s->q, s->X);
-            tachi_dd3_jacobian_cylindrical(s->q, s->J);
-            tachi_dd3_jdot_qd_cylindrical(s->q, s->qd, s->jdqd);
-        }
         break;
     default:
         break;
@@ -723,16 +1089,6 @@ int tachi_dd3_step(tachi_dd3_step_state *s, TACHI_DD3_REAL t, long long now_tick
     if (s->mode == TACHI_DD3_MODE_ERROR_ZEROING) {
         TACHI_DD3_REAL Fo[3];
         int r, k;
-        for (r = 0; r < 3; ++r) {
-            TACHI_DD3_REAL a = 0.0, c = 0.0;
-            for (k = 0; k < N_; ++k) {
-                TACHI_DD3_REAL j = s->J[N_ * r + k];
-                a += j * s->qd[k];
-                c += j * s->qdd[k];
-            }
-            s->Xd[r] = a;
-            s->Xdd[r] = c + s->jdqd[r];
-        }
         for (r = 0; r < 3; ++r) {
             TACHI_DD3_REAL fo = 0.0;
             if (s->contact[r]) {

@@ -135,6 +135,19 @@ typedef struct {
     int mode;                   /* MODE_IMPEDANCE (eq. 8) or MODE_ERROR_ZEROING (eq. 29) */
 } tachi_dd3_step_config;
 
+/* Settings of the unified strategy (runtime.unified.UNIFIED_DEFAULTS; tachi_dd3_step_unified_default). */
+typedef struct {
+    TACHI_DD3_REAL window;            /* s of estimation after the contact's detection (> 0) */
+    TACHI_DD3_REAL forgetting;        /* RLS forgetting factor per step, (0, 1] */
+    TACHI_DD3_REAL confidence;        /* retune when sd(B) / B of the retune is below this (> 0) */
+    int min_samples;           /* samples before a retune (>= 4) */
+    TACHI_DD3_REAL retune_change;     /* re-apply when M or B moves by more than this (relative, >= 0) */
+    TACHI_DD3_REAL B_min;             /* N*s/m, >= 0 */
+    TACHI_DD3_REAL compute_delay;     /* s, sample-to-torque delay of the loop (>= 0) */
+    TACHI_DD3_REAL phase_margin;      /* rad, [0, pi/2) */
+    TACHI_DD3_REAL prior_sd[4];       /* M' kg, B' N*s/m, K' N/m, c N (> 0) */
+} tachi_dd3_step_unified;
+
 /* Generated from derive.backends.cstep.STATUS_FIELDS; filled by tachi_dd3_step_get. */
 typedef struct {
     int fault;                  /* latched fault code (FAULT_*), 0 = none */
@@ -181,6 +194,16 @@ typedef struct {
     /* eq. 29: the known object (set by _step_set_object) and the tool's task-space motion */
     TACHI_DD3_REAL Mo[9], Bo[9], Ko[9], X1[3], Xd1[3], Xdd1[3];
     TACHI_DD3_REAL X[3], Xd[3], Xdd[3], J[9], jdqd[3];
+    int started_bits, released_bits;
+    /* the unified strategy (runtime/unified.py), per task axis */
+    int unified, u_primed, u_min_samples, u_window_steps, u_retunes;
+    TACHI_DD3_REAL velocity_cutoff, u_lam, u_confidence, u_change, u_B_min, u_loop_delay, u_budget, u_P0[4];
+    TACHI_DD3_REAL u_zx1[3], u_zx2[3], u_zv1[3], u_zv2[3], Xf[3], Xdf[3], Xd_raw[3];
+    TACHI_DD3_REAL u_theta[12], u_P[48], u_s2[3], u_Xc[3];
+    int u_samples[3], u_retuned[3], u_critical[3];
+    TACHI_DD3_REAL u_M_free[3], u_B_free[3], u_K_free[3], u_M_use[3], u_B_use[3];
+    TACHI_DD3_REAL u_k_rel_sd[3], u_b_rel_sd[3], u_k_applied[3], u_B_max[3], u_object_used[9];
+    TACHI_DD3_REAL u_I[9], u_Y[3], u_M9[9], u_B9[9], u_K9[9];
     int fault, fault_joint;
     unsigned long long saturated, rate_limited;
     long long steps;
@@ -208,6 +231,19 @@ int tachi_dd3_step_set_impedance(tachi_dd3_step_state *s, const TACHI_DD3_REAL M
 int tachi_dd3_step_set_object(tachi_dd3_step_state *s, const TACHI_DD3_REAL Mo[9], const TACHI_DD3_REAL Bo[9],
                                  const TACHI_DD3_REAL Ko[9], const TACHI_DD3_REAL X1[3], const TACHI_DD3_REAL Xd1[3],
                                  const TACHI_DD3_REAL Xdd1[3]);
+
+/* Defaults of the unified strategy's settings. */
+void tachi_dd3_step_unified_default(tachi_dd3_step_unified *u);
+
+/* Run the paper's unified strategy (runtime/unified.py) from now on, with the current target
+ * as the free-space target (it must be diagonal). Returns 0; 1 for invalid settings, 2 for a
+ * target that is not diagonal (nothing changes then). A non-finite object estimate latches
+ * FAULT_ESTIMATE_NONFINITE. */
+int tachi_dd3_step_set_unified(tachi_dd3_step_state *s, const tachi_dd3_step_unified *u);
+
+/* The object estimate of axis i: theta[4] = M', B', K', c; sd[2] = k_rel_sd, b_rel_sd;
+ * returns 1 while the axis runs on retuned gains. */
+int tachi_dd3_step_object(const tachi_dd3_step_state *s, int i, TACHI_DD3_REAL theta[4], TACHI_DD3_REAL sd[2]);
 
 /* Contact state of task axis i (0..2) from the force-estimate detector: 1 in contact. */
 int tachi_dd3_step_contact(const tachi_dd3_step_state *s, int i);
