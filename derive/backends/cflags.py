@@ -8,7 +8,8 @@ warning set is stated once:
 * C_FLOAT_FLAGS: added for a --c-scalar float build: no implicit float -> double
   promotion anywhere (-Wdouble-promotion);
 * CORTEX_M4F_FLAGS: the Cortex-M4F target of `make embedded` (single-precision FPU,
-  hard-float ABI, -O2).
+  hard-float ABI, -O2; -fno-math-errno: the generated code never reads errno, so sqrtf and
+  fabsf become single FPU instructions instead of libm calls with errno wrappers).
 """
 from __future__ import annotations
 
@@ -19,7 +20,7 @@ C_WARNINGS = ["-Wall", "-Wextra", "-pedantic", "-Werror"]
 C_FLAGS = C_STD + C_WARNINGS
 C_FLOAT_FLAGS = ["-Wdouble-promotion"]
 CORTEX_M4F_FLAGS = ["-mcpu=cortex-m4", "-mthumb", "-mfloat-abi=hard", "-mfpu=fpv4-sp-d16",
-                    "-O2"]
+                    "-O2", "-fno-math-errno"]
 
 SETS = {"c": C_FLAGS, "float": C_FLAGS + C_FLOAT_FLAGS, "warnings": C_WARNINGS,
         "cortex-m4f": CORTEX_M4F_FLAGS}

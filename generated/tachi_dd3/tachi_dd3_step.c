@@ -26,6 +26,7 @@ static const long long default_counts[N_] = { 163840LL, 163840LL, 163840LL };
 
 /* 2nd-order Butterworth low-pass, as runtime.estimation.butter2_lowpass (the cut-off rules
  * 0 < fc < fs / 2 hold when this is called). */
+
 static void butter2(TACHI_DD3_REAL fc, TACHI_DD3_REAL fs, TACHI_DD3_REAL c[5])
 {
     TACHI_DD3_REAL k, r2, n, b0;
@@ -81,6 +82,25 @@ static int definite(const TACHI_DD3_REAL A[9], int strict)
     tol = -PSD_TOL_;
     return a >= tol && d >= tol && f >= tol && m_ad >= tol && a * f - c * c >= tol
         && d * f - e * e >= tol && det >= tol;
+}
+
+/* Whether task space sp is compiled in: TACHI_DD3_STEP_NO_<SPACE> leaves a space (and
+ * the model functions only it calls) out of the build, e.g. to save flash on a
+ * microcontroller; a configuration naming it is then refused like an unknown space. */
+static int space_built(int sp)
+{
+    switch (sp) {
+#if !defined(TACHI_DD3_STEP_NO_CARTESIAN)
+    case TACHI_DD3_SPACE_CARTESIAN:
+        return 1;
+#endif
+#if !defined(TACHI_DD3_STEP_NO_CYLINDRICAL)
+    case TACHI_DD3_SPACE_CYLINDRICAL:
+        return 1;
+#endif
+    default:
+        return 0;
+    }
 }
 
 /* The configuration rules (runtime/errors.py CONFIG_RULES) in table order: the code of the
@@ -152,7 +172,7 @@ static int check_config(const tachi_dd3_step_config *cfg)
         return TACHI_DD3_CONFIG_METHOD;
     }
     /* 13: space must be a task space the arm was generated for */
-    if (cfg->space < 0 || cfg->space >= 2) {
+    if (!space_built(cfg->space)) {
         return TACHI_DD3_CONFIG_SPACE;
     }
     /* 14: accel_feedback must be off on an arm with more than 3 joints, unless allow_self_motion (eq. 8 with acceleration feedback cancels the arm's inertia in the null space of J) */
@@ -195,6 +215,9 @@ void tachi_dd3_step_config_default(tachi_dd3_step_config *cfg)
         cfg->torque_limits[i] = default_limits[i];
         cfg->offsets[i] = 0.0;
         cfg->counts_per_rev[i] = default_counts[i];
+    }
+    while (cfg->space < 1 && !space_built(cfg->space)) {
+        ++cfg->space;       /* the first task space compiled in */
     }
 }
 
@@ -520,16 +543,20 @@ int tachi_dd3_step(tachi_dd3_step_state *s, TACHI_DD3_REAL t, long long now_tick
     }
     /* 5. eq. 8 and 6. force estimate from the torque applied during the last period */
     switch (s->space) {
+#if !defined(TACHI_DD3_STEP_NO_CARTESIAN)
     case TACHI_DD3_SPACE_CARTESIAN:
         tachi_dd3_impedance_torque_cartesian(s->q, s->qd, s->accel_feedback ? s->qdd : zeros, X0, Xd0, Xdd0,
                                     s->M, s->B, s->K, s->tau_cmd);
         tachi_dd3_force_estimate_cartesian(s->q, s->qd, s->qdd, s->tau, s->Fe, fe_status);
         break;
+#endif
+#if !defined(TACHI_DD3_STEP_NO_CYLINDRICAL)
     case TACHI_DD3_SPACE_CYLINDRICAL:
         tachi_dd3_impedance_torque_cylindrical(s->q, s->qd, s->accel_feedback ? s->qdd : zeros, X0, Xd0, Xdd0,
                                     s->M, s->B, s->K, s->tau_cmd);
         tachi_dd3_force_estimate_cylindrical(s->q, s->qd, s->qdd, s->tau, s->Fe, fe_status);
         break;
+#endif
     default:
         break;
     }

@@ -33,6 +33,9 @@ extern "C" {
 #define TACHI_DD3_STEP_N 3
 #define TACHI_DD3_SPACE_CARTESIAN 0
 #define TACHI_DD3_SPACE_CYLINDRICAL 1
+/* Define TACHI_DD3_STEP_NO_<SPACE> (e.g. -DTACHI_DD3_STEP_NO_CYLINDRICAL) when
+ * compiling tachi_dd3_step.c to leave a task space out (less flash); _step_init then
+ * refuses it with TACHI_DD3_CONFIG_SPACE. */
 #define TACHI_DD3_METHOD_PULSE_INTERVAL 0
 #define TACHI_DD3_METHOD_DIFFERENCE 1
 
