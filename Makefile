@@ -8,7 +8,7 @@ STAMP  := $(VENV)/.installed
 ARM    ?= arms/tachi_dd3.toml
 DEFAULT_ARM := arms/tachi_dd3.toml
 
-.PHONY: all derive derive-symbolic check-generated test bench bench-identification identify experiments clean venv
+.PHONY: all derive derive-symbolic check-generated test bench bench-identification identify experiments embedded clean venv
 
 all: derive
 
@@ -49,6 +49,13 @@ identify: $(STAMP)
 experiments: $(STAMP)
 	$(PY) -m pip install -q --disable-pip-version-check -e '.[experiments]'
 	$(PY) -m sim.experiments --out experiments_out
+
+# The float control step on a Cortex-M4F: installs gcc-arm-none-eabi, libnewlib-arm-none-eabi
+# and qemu-system-arm when missing (fails, never skips, if it cannot), cross-compiles, runs the
+# golden trace on QEMU mps2-an386 and writes embedded/results.md (see README, "Embedded").
+embedded: $(STAMP)
+	bash embedded/install_tools.sh
+	$(PY) embedded/run.py
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache

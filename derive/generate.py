@@ -284,9 +284,13 @@ def render(arm: Arm, arm_file: str, symbolic: bool, timings: dict,
     cenv = env.overlay()
     cenv.filters["c_lit"] = cb.literal
     ctx = dict(common, functions=cfns, prefix=module, PREFIX=module.upper(),
-               fast_trig=cb.fast_trig, scalar=c_scalar,
+               fast_trig=cb.fast_trig, scalar=c_scalar, c_route=c_route,
                guard=f"{module.upper()}_H")
-    files[f"{module}.h"] = cenv.get_template("c/header.h.j2").render(**ctx)
+    header = cenv.get_template("c/header.h.j2").render(**ctx)
+    # the generation identity: the first 32 bits of the header's sha256 (placeholder in)
+    abi = "0x" + hashlib.sha256(header.encode()).hexdigest()[:8] + "UL"
+    files[f"{module}.h"] = header.replace("@ABI@", abi)
+    ctx["abi"] = abi
     if c_route == "casadi":
         from .backends.casadi_c import CasadiCBackend
         files[f"{module}.c"] = CasadiCBackend(module).source(progs, cenv, ctx)
@@ -300,7 +304,7 @@ def render(arm: Arm, arm_file: str, symbolic: bool, timings: dict,
                         scalar=c_scalar,
                         provenance={"generator": GENERATOR_NAME, "version": GENERATOR_VERSION,
                                     "arm_file": c_comment(arm_file), "sha256": arm.sha256,
-                                    "ops": {p.fn.name: p.n_ops for p in progs}})
+                                    "ops": {p.fn.name: p.n_ops for p in progs}, "abi": abi})
         files[f"{module}_step.h"], files[f"{module}_step.c"] = render_step(cenv, meta)
     timings["codegen"] = time.perf_counter() - t
     ops = {p.fn.name: p.n_ops for p in progs}

@@ -39,7 +39,7 @@ GEN_VARIANTS = {"tachi_dd3": ("tachi_dd3", False), "offset_dd3": ("offset_dd3", 
 GEN_CFLAGS = ["-std=c99", "-O2", "-Wall", "-Wextra", "-pedantic", "-Werror"]
 
 _SIG_RE = re.compile(r"^void (\w+)\((.*)\);$", re.M)
-_PARAM_RE = re.compile(r"^(const )?(?:double|[A-Z0-9_]+_REAL) (\w+)\[(\d+)\]$")
+_PARAM_RE = re.compile(r"^(const )?(?:double|[A-Z0-9_]+_REAL) (\w+)\[(?:[A-Z0-9_]+_AT_LEAST\()?(\d+)\)?\]$")
 
 
 @dataclass

@@ -34,10 +34,10 @@ def routes(tmp_path_factory):
 def _signatures(header_text):
     """name -> list of (port, size, is_output) parsed from the generated header."""
     sigs = {}
-    for m in re.finditer(r"void offset_dd3_(\w+)\(([^)]*)\);", header_text):
+    for m in re.finditer(r"^void offset_dd3_(\w+)\((.*)\);$", header_text, re.M):
         ports = []
         for part in m.group(2).split(","):
-            pm = re.search(r"(const )?(?:double|[A-Z0-9_]+_REAL) (\w+)\[(\d+)\]", part)
+            pm = re.search(r"(const )?(?:double|[A-Z0-9_]+_REAL) (\w+)\[(?:[A-Z0-9_]+_AT_LEAST\()?(\d+)\)?\]", part)
             ports.append((pm.group(2), int(pm.group(3)), pm.group(1) is None))
         sigs[m.group(1)] = ports
     return sigs

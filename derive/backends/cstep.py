@@ -148,7 +148,7 @@ def render_context(meta: StepMeta) -> dict:
             "counts_max": f"{int(errors.COUNTS_PER_REV_MAX)}LL",
             "max_jump": lit(errors.MAX_JUMP_COUNTS),
             "psd_tolerance": lit(psd),
-            "provenance": meta.provenance}
+            "abi": meta.provenance.get("abi", "0x0UL"), "provenance": meta.provenance}
 
 
 def render_step(env, meta: StepMeta) -> tuple[str, str]:

@@ -7,6 +7,10 @@
 #include <math.h>
 #include "tachi_dd3.h"
 
+#if TACHI_DD3_ABI != 0x12c694e6UL
+#error "tachi_dd3.c and tachi_dd3.h come from different generations: regenerate both (python -m derive)"
+#endif
+
 /* Fused multiply-add where the target has a fast one (FP_FAST_FMA), else a*b + c. */
 #if defined(FP_FAST_FMA)
 #define TACHI_DD3_FMA(a, b, c) fma((a), (b), (c))
@@ -67,7 +71,7 @@ const TACHI_DD3_REAL tachi_dd3_coulomb_friction[3] = {0.6, 0.5, 0.3};
 const TACHI_DD3_REAL tachi_dd3_rotor_inertia[3] = {0.012, 0.008, 0.004};
 
 /* inertia: 21 ops */
-void tachi_dd3_inertia(const TACHI_DD3_REAL q[3], TACHI_DD3_REAL I_out[9])
+void tachi_dd3_inertia(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL I_out[TACHI_DD3_AT_LEAST(9)])
 {
     const TACHI_DD3_REAL q_1 = q[1];
     const TACHI_DD3_REAL q_2 = q[2];
@@ -90,7 +94,7 @@ void tachi_dd3_inertia(const TACHI_DD3_REAL q[3], TACHI_DD3_REAL I_out[9])
 }
 
 /* coriolis: 57 ops */
-void tachi_dd3_coriolis(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], TACHI_DD3_REAL c_out[3])
+void tachi_dd3_coriolis(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL c_out[TACHI_DD3_AT_LEAST(3)])
 {
     const TACHI_DD3_REAL q_1 = q[1];
     const TACHI_DD3_REAL q_2 = q[2];
@@ -116,7 +120,7 @@ void tachi_dd3_coriolis(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], T
 }
 
 /* gravity: 10 ops */
-void tachi_dd3_gravity(const TACHI_DD3_REAL q[3], TACHI_DD3_REAL g_out[3])
+void tachi_dd3_gravity(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL g_out[TACHI_DD3_AT_LEAST(3)])
 {
     const TACHI_DD3_REAL q_1 = q[1];
     const TACHI_DD3_REAL q_2 = q[2];
@@ -131,7 +135,7 @@ void tachi_dd3_gravity(const TACHI_DD3_REAL q[3], TACHI_DD3_REAL g_out[3])
 }
 
 /* friction: 12 ops */
-void tachi_dd3_friction(const TACHI_DD3_REAL qd[3], TACHI_DD3_REAL f_out[3])
+void tachi_dd3_friction(const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL f_out[TACHI_DD3_AT_LEAST(3)])
 {
     const TACHI_DD3_REAL qd_0 = qd[0];
     const TACHI_DD3_REAL qd_1 = qd[1];
@@ -142,7 +146,7 @@ void tachi_dd3_friction(const TACHI_DD3_REAL qd[3], TACHI_DD3_REAL f_out[3])
 }
 
 /* nonlinear: 74 ops */
-void tachi_dd3_nonlinear(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], TACHI_DD3_REAL C_out[3])
+void tachi_dd3_nonlinear(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL C_out[TACHI_DD3_AT_LEAST(3)])
 {
     const TACHI_DD3_REAL q_1 = q[1];
     const TACHI_DD3_REAL q_2 = q[2];
@@ -171,7 +175,7 @@ void tachi_dd3_nonlinear(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], 
 }
 
 /* inverse_dynamics: 105 ops */
-void tachi_dd3_inverse_dynamics(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], const TACHI_DD3_REAL qdd[3], TACHI_DD3_REAL tau_out[3])
+void tachi_dd3_inverse_dynamics(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qdd[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL tau_out[TACHI_DD3_AT_LEAST(3)])
 {
     const TACHI_DD3_REAL q_1 = q[1];
     const TACHI_DD3_REAL q_2 = q[2];
@@ -209,7 +213,7 @@ void tachi_dd3_inverse_dynamics(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL 
 }
 
 /* forward_dynamics: 105 ops */
-void tachi_dd3_forward_dynamics(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], const TACHI_DD3_REAL tau[3], TACHI_DD3_REAL qdd_out[3])
+void tachi_dd3_forward_dynamics(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL tau[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL qdd_out[TACHI_DD3_AT_LEAST(3)])
 {
     const TACHI_DD3_REAL q_1 = q[1];
     const TACHI_DD3_REAL q_2 = q[2];
@@ -249,7 +253,7 @@ void tachi_dd3_forward_dynamics(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL 
 }
 
 /* energy: 38 ops */
-void tachi_dd3_energy(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], TACHI_DD3_REAL E_out[2])
+void tachi_dd3_energy(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL E_out[TACHI_DD3_AT_LEAST(2)])
 {
     const TACHI_DD3_REAL q_1 = q[1];
     const TACHI_DD3_REAL q_2 = q[2];
@@ -269,7 +273,7 @@ void tachi_dd3_energy(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], TAC
 }
 
 /* fk_cartesian: 18 ops */
-void tachi_dd3_fk_cartesian(const TACHI_DD3_REAL q[3], TACHI_DD3_REAL X_out[3])
+void tachi_dd3_fk_cartesian(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL X_out[TACHI_DD3_AT_LEAST(3)])
 {
     const TACHI_DD3_REAL q_0 = q[0];
     const TACHI_DD3_REAL q_1 = q[1];
@@ -289,7 +293,7 @@ void tachi_dd3_fk_cartesian(const TACHI_DD3_REAL q[3], TACHI_DD3_REAL X_out[3])
 }
 
 /* jacobian_cartesian: 29 ops */
-void tachi_dd3_jacobian_cartesian(const TACHI_DD3_REAL q[3], TACHI_DD3_REAL J_out[9])
+void tachi_dd3_jacobian_cartesian(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL J_out[TACHI_DD3_AT_LEAST(9)])
 {
     const TACHI_DD3_REAL q_0 = q[0];
     const TACHI_DD3_REAL q_1 = q[1];
@@ -316,7 +320,7 @@ void tachi_dd3_jacobian_cartesian(const TACHI_DD3_REAL q[3], TACHI_DD3_REAL J_ou
 }
 
 /* jdot_cartesian: 56 ops */
-void tachi_dd3_jdot_cartesian(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], TACHI_DD3_REAL Jdot_out[9])
+void tachi_dd3_jdot_cartesian(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL Jdot_out[TACHI_DD3_AT_LEAST(9)])
 {
     const TACHI_DD3_REAL q_0 = q[0];
     const TACHI_DD3_REAL q_1 = q[1];
@@ -355,7 +359,7 @@ void tachi_dd3_jdot_cartesian(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd
 }
 
 /* jdot_qd_cartesian: 50 ops */
-void tachi_dd3_jdot_qd_cartesian(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], TACHI_DD3_REAL a_out[3])
+void tachi_dd3_jdot_qd_cartesian(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL a_out[TACHI_DD3_AT_LEAST(3)])
 {
     const TACHI_DD3_REAL q_0 = q[0];
     const TACHI_DD3_REAL q_1 = q[1];
@@ -384,7 +388,7 @@ void tachi_dd3_jdot_qd_cartesian(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL
 }
 
 /* impedance_torque_cartesian: 259 ops */
-void tachi_dd3_impedance_torque_cartesian(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], const TACHI_DD3_REAL qdd[3], const TACHI_DD3_REAL X0[3], const TACHI_DD3_REAL Xd0[3], const TACHI_DD3_REAL Xdd0[3], const TACHI_DD3_REAL M[9], const TACHI_DD3_REAL B[9], const TACHI_DD3_REAL K[9], TACHI_DD3_REAL tau_out[3])
+void tachi_dd3_impedance_torque_cartesian(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qdd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL X0[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL Xd0[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL Xdd0[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL M[TACHI_DD3_AT_LEAST(9)], const TACHI_DD3_REAL B[TACHI_DD3_AT_LEAST(9)], const TACHI_DD3_REAL K[TACHI_DD3_AT_LEAST(9)], TACHI_DD3_REAL tau_out[TACHI_DD3_AT_LEAST(3)])
 {
     const TACHI_DD3_REAL q_0 = q[0];
     const TACHI_DD3_REAL q_1 = q[1];
@@ -497,7 +501,7 @@ void tachi_dd3_impedance_torque_cartesian(const TACHI_DD3_REAL q[3], const TACHI
 }
 
 /* force_estimate_cartesian: 226 ops */
-void tachi_dd3_force_estimate_cartesian(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], const TACHI_DD3_REAL qdd[3], const TACHI_DD3_REAL tau[3], TACHI_DD3_REAL Fe_out[3], TACHI_DD3_REAL status_out[2])
+void tachi_dd3_force_estimate_cartesian(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qdd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL tau[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL Fe_out[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL status_out[TACHI_DD3_AT_LEAST(2)])
 {
     const TACHI_DD3_REAL q_0 = q[0];
     const TACHI_DD3_REAL q_1 = q[1];
@@ -577,7 +581,7 @@ void tachi_dd3_force_estimate_cartesian(const TACHI_DD3_REAL q[3], const TACHI_D
 }
 
 /* forward_dynamics_cartesian: 135 ops */
-void tachi_dd3_forward_dynamics_cartesian(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], const TACHI_DD3_REAL tau[3], const TACHI_DD3_REAL Fe[3], TACHI_DD3_REAL qdd_out[3])
+void tachi_dd3_forward_dynamics_cartesian(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL tau[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL Fe[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL qdd_out[TACHI_DD3_AT_LEAST(3)])
 {
     const TACHI_DD3_REAL q_0 = q[0];
     const TACHI_DD3_REAL q_1 = q[1];
@@ -629,7 +633,7 @@ void tachi_dd3_forward_dynamics_cartesian(const TACHI_DD3_REAL q[3], const TACHI
 }
 
 /* fk_cylindrical: 23 ops */
-void tachi_dd3_fk_cylindrical(const TACHI_DD3_REAL q[3], TACHI_DD3_REAL X_out[3])
+void tachi_dd3_fk_cylindrical(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL X_out[TACHI_DD3_AT_LEAST(3)])
 {
     const TACHI_DD3_REAL q_0 = q[0];
     const TACHI_DD3_REAL q_1 = q[1];
@@ -651,7 +655,7 @@ void tachi_dd3_fk_cylindrical(const TACHI_DD3_REAL q[3], TACHI_DD3_REAL X_out[3]
 }
 
 /* jacobian_cylindrical: 53 ops */
-void tachi_dd3_jacobian_cylindrical(const TACHI_DD3_REAL q[3], TACHI_DD3_REAL J_out[9])
+void tachi_dd3_jacobian_cylindrical(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL J_out[TACHI_DD3_AT_LEAST(9)])
 {
     const TACHI_DD3_REAL q_0 = q[0];
     const TACHI_DD3_REAL q_1 = q[1];
@@ -692,7 +696,7 @@ void tachi_dd3_jacobian_cylindrical(const TACHI_DD3_REAL q[3], TACHI_DD3_REAL J_
 }
 
 /* jdot_cylindrical: 177 ops */
-void tachi_dd3_jdot_cylindrical(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], TACHI_DD3_REAL Jdot_out[9])
+void tachi_dd3_jdot_cylindrical(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL Jdot_out[TACHI_DD3_AT_LEAST(9)])
 {
     const TACHI_DD3_REAL q_0 = q[0];
     const TACHI_DD3_REAL q_1 = q[1];
@@ -775,7 +779,7 @@ void tachi_dd3_jdot_cylindrical(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL 
 }
 
 /* jdot_qd_cylindrical: 124 ops */
-void tachi_dd3_jdot_qd_cylindrical(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], TACHI_DD3_REAL a_out[3])
+void tachi_dd3_jdot_qd_cylindrical(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL a_out[TACHI_DD3_AT_LEAST(3)])
 {
     const TACHI_DD3_REAL q_0 = q[0];
     const TACHI_DD3_REAL q_1 = q[1];
@@ -829,7 +833,7 @@ void tachi_dd3_jdot_qd_cylindrical(const TACHI_DD3_REAL q[3], const TACHI_DD3_RE
 }
 
 /* impedance_torque_cylindrical: 328 ops */
-void tachi_dd3_impedance_torque_cylindrical(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], const TACHI_DD3_REAL qdd[3], const TACHI_DD3_REAL X0[3], const TACHI_DD3_REAL Xd0[3], const TACHI_DD3_REAL Xdd0[3], const TACHI_DD3_REAL M[9], const TACHI_DD3_REAL B[9], const TACHI_DD3_REAL K[9], TACHI_DD3_REAL tau_out[3])
+void tachi_dd3_impedance_torque_cylindrical(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qdd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL X0[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL Xd0[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL Xdd0[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL M[TACHI_DD3_AT_LEAST(9)], const TACHI_DD3_REAL B[TACHI_DD3_AT_LEAST(9)], const TACHI_DD3_REAL K[TACHI_DD3_AT_LEAST(9)], TACHI_DD3_REAL tau_out[TACHI_DD3_AT_LEAST(3)])
 {
     const TACHI_DD3_REAL q_0 = q[0];
     const TACHI_DD3_REAL q_1 = q[1];
@@ -964,7 +968,7 @@ void tachi_dd3_impedance_torque_cylindrical(const TACHI_DD3_REAL q[3], const TAC
 }
 
 /* force_estimate_cylindrical: 252 ops */
-void tachi_dd3_force_estimate_cylindrical(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], const TACHI_DD3_REAL qdd[3], const TACHI_DD3_REAL tau[3], TACHI_DD3_REAL Fe_out[3], TACHI_DD3_REAL status_out[2])
+void tachi_dd3_force_estimate_cylindrical(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qdd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL tau[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL Fe_out[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL status_out[TACHI_DD3_AT_LEAST(2)])
 {
     const TACHI_DD3_REAL q_0 = q[0];
     const TACHI_DD3_REAL q_1 = q[1];
@@ -1058,7 +1062,7 @@ void tachi_dd3_force_estimate_cylindrical(const TACHI_DD3_REAL q[3], const TACHI
 }
 
 /* forward_dynamics_cylindrical: 162 ops */
-void tachi_dd3_forward_dynamics_cylindrical(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], const TACHI_DD3_REAL tau[3], const TACHI_DD3_REAL Fe[3], TACHI_DD3_REAL qdd_out[3])
+void tachi_dd3_forward_dynamics_cylindrical(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL tau[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL Fe[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL qdd_out[TACHI_DD3_AT_LEAST(3)])
 {
     const TACHI_DD3_REAL q_0 = q[0];
     const TACHI_DD3_REAL q_1 = q[1];

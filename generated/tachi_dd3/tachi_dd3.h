@@ -43,6 +43,24 @@ extern "C" {
 typedef double TACHI_DD3_REAL;
 #define TACHI_DD3_REAL_IS_FLOAT 0
 
+/* Generation identity: tachi_dd3_step.c (and tachi_dd3.c) refuse to compile
+ * against a header of another generation (TACHI_DD3_ABI is the first 32 bits of the
+ * sha256 of this header with this line's value left out). */
+#define TACHI_DD3_GENERATOR_VERSION "0.1.0"
+#define TACHI_DD3_ARM_SHA256 "af674f82e816ce20cd650ad30c3cda45d9ef8a17694bf2619609eca24db39cc8"
+#define TACHI_DD3_ABI 0x12c694e6UL
+
+/* Array parameters state their length: `[static n]` in C99 (the caller passes at least n
+ * elements, never NULL), plain `[n]` for C++ and MSVC.
+ * Aliasing: every function reads all of its inputs before it writes its first output, so
+ * an output may be the same array as an input (in-place use, e.g. tau_out = qdd); two
+ * outputs of one call must not overlap. Inputs may alias each other. */
+#if defined(__cplusplus) || defined(_MSC_VER)
+#define TACHI_DD3_AT_LEAST(n) n
+#else
+#define TACHI_DD3_AT_LEAST(n) static n
+#endif
+
 #define TACHI_DD3_N_JOINTS 3
 
 /* Joint torque limits (N*m), viscous friction Dv (N*m*s/rad), Coulomb friction Cr (N*m)
@@ -56,133 +74,133 @@ extern const TACHI_DD3_REAL tachi_dd3_rotor_inertia[3];
  * Inputs: q[3] joint angles, rad.
  * Outputs: I[9] inertia matrix, row-major.
  * 21 operations. */
-void tachi_dd3_inertia(const TACHI_DD3_REAL q[3], TACHI_DD3_REAL I_out[9]);
+void tachi_dd3_inertia(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL I_out[TACHI_DD3_AT_LEAST(9)]);
 
 /* Coriolis/centrifugal torques c(q, qd), N*m.
  * Inputs: q[3] joint angles, rad; qd[3] joint rates, rad/s.
  * Outputs: c[3] Coriolis/centrifugal torques.
  * 57 operations. */
-void tachi_dd3_coriolis(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], TACHI_DD3_REAL c_out[3]);
+void tachi_dd3_coriolis(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL c_out[TACHI_DD3_AT_LEAST(3)]);
 
 /* Gravity torques g(q) = dV/dq, N*m.
  * Inputs: q[3] joint angles, rad.
  * Outputs: g[3] gravity torques.
  * 10 operations. */
-void tachi_dd3_gravity(const TACHI_DD3_REAL q[3], TACHI_DD3_REAL g_out[3]);
+void tachi_dd3_gravity(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL g_out[TACHI_DD3_AT_LEAST(3)]);
 
 /* Joint friction Dv qd + Cr sgn(qd) (or tanh model), N*m.
  * Inputs: qd[3] joint rates, rad/s.
  * Outputs: f[3] friction torques.
  * 12 operations. */
-void tachi_dd3_friction(const TACHI_DD3_REAL qd[3], TACHI_DD3_REAL f_out[3]);
+void tachi_dd3_friction(const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL f_out[TACHI_DD3_AT_LEAST(3)]);
 
 /* The paper's C(q, qd) = c + g + Cr sgn(qd), N*m (Dv qd not included).
  * Inputs: q[3] joint angles, rad; qd[3] joint rates, rad/s.
  * Outputs: C[3] nonlinear torques.
  * 74 operations. */
-void tachi_dd3_nonlinear(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], TACHI_DD3_REAL C_out[3]);
+void tachi_dd3_nonlinear(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL C_out[TACHI_DD3_AT_LEAST(3)]);
 
 /* Eq. 1 left side: I qdd + Dv qd + C(q, qd), N*m.
  * Inputs: q[3] joint angles, rad; qd[3] joint rates, rad/s; qdd[3] joint accelerations, rad/s^2.
  * Outputs: tau[3] joint torques.
  * 105 operations. */
-void tachi_dd3_inverse_dynamics(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], const TACHI_DD3_REAL qdd[3], TACHI_DD3_REAL tau_out[3]);
+void tachi_dd3_inverse_dynamics(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qdd[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL tau_out[TACHI_DD3_AT_LEAST(3)]);
 
 /* qdd = I^-1 (tau - Dv qd - C), rad/s^2.
  * Inputs: q[3] joint angles, rad; qd[3] joint rates, rad/s; tau[3] joint torques (actuator + external), N*m.
  * Outputs: qdd[3] joint accelerations.
  * 105 operations. */
-void tachi_dd3_forward_dynamics(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], const TACHI_DD3_REAL tau[3], TACHI_DD3_REAL qdd_out[3]);
+void tachi_dd3_forward_dynamics(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL tau[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL qdd_out[TACHI_DD3_AT_LEAST(3)]);
 
 /* Kinetic and potential energy [T, V], J (V = 0 at base height).
  * Inputs: q[3] joint angles, rad; qd[3] joint rates, rad/s.
  * Outputs: E[2] [T, V].
  * 38 operations. */
-void tachi_dd3_energy(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], TACHI_DD3_REAL E_out[2]);
+void tachi_dd3_energy(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL E_out[TACHI_DD3_AT_LEAST(2)]);
 
 /* Task coordinates X = L(q), cartesian.
  * Inputs: q[3] joint angles, rad.
  * Outputs: X[3] X.
  * 18 operations. */
-void tachi_dd3_fk_cartesian(const TACHI_DD3_REAL q[3], TACHI_DD3_REAL X_out[3]);
+void tachi_dd3_fk_cartesian(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL X_out[TACHI_DD3_AT_LEAST(3)]);
 
 /* Jacobian J = dL/dq, cartesian, 3 x n row-major.
  * Inputs: q[3] joint angles, rad.
  * Outputs: J[9] J.
  * 29 operations. */
-void tachi_dd3_jacobian_cartesian(const TACHI_DD3_REAL q[3], TACHI_DD3_REAL J_out[9]);
+void tachi_dd3_jacobian_cartesian(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL J_out[TACHI_DD3_AT_LEAST(9)]);
 
 /* Time derivative of J, cartesian, 3 x n row-major.
  * Inputs: q[3] joint angles, rad; qd[3] joint rates, rad/s.
  * Outputs: Jdot[9] Jdot.
  * 56 operations. */
-void tachi_dd3_jdot_cartesian(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], TACHI_DD3_REAL Jdot_out[9]);
+void tachi_dd3_jdot_cartesian(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL Jdot_out[TACHI_DD3_AT_LEAST(9)]);
 
 /* Jdot*qd, cartesian (Xdd = J qdd + Jdot qd).
  * Inputs: q[3] joint angles, rad; qd[3] joint rates, rad/s.
  * Outputs: a[3] Jdot qd.
  * 50 operations. */
-void tachi_dd3_jdot_qd_cartesian(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], TACHI_DD3_REAL a_out[3]);
+void tachi_dd3_jdot_qd_cartesian(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL a_out[TACHI_DD3_AT_LEAST(3)]);
 
 /* Eq. 8 actuator torque Ta, N*m, for the target impedance in cartesian coordinates.
  * Inputs: q[3] joint angles, rad; qd[3] joint rates, rad/s; qdd[3] joint accelerations, rad/s^2; X0[3] reference X0; Xd0[3] reference velocity; Xdd0[3] reference acceleration; M[9] target inertia, row-major 3x3; B[9] target damping, row-major 3x3; K[9] target stiffness, row-major 3x3.
  * Outputs: tau[3] actuator torques.
  * 259 operations. */
-void tachi_dd3_impedance_torque_cartesian(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], const TACHI_DD3_REAL qdd[3], const TACHI_DD3_REAL X0[3], const TACHI_DD3_REAL Xd0[3], const TACHI_DD3_REAL Xdd0[3], const TACHI_DD3_REAL M[9], const TACHI_DD3_REAL B[9], const TACHI_DD3_REAL K[9], TACHI_DD3_REAL tau_out[3]);
+void tachi_dd3_impedance_torque_cartesian(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qdd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL X0[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL Xd0[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL Xdd0[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL M[TACHI_DD3_AT_LEAST(9)], const TACHI_DD3_REAL B[TACHI_DD3_AT_LEAST(9)], const TACHI_DD3_REAL K[TACHI_DD3_AT_LEAST(9)], TACHI_DD3_REAL tau_out[TACHI_DD3_AT_LEAST(3)]);
 
 /* External force from eq. 1, Fe = J^-T (I qdd + Dv qd + C - Ta), cartesian; damped least squares (J J^T + lambda^2 I) Fe = J tau_ext (n >= 3; for n < 3 Fe = J (J^T J + lambda^2 I)^-1 tau_ext), lambda^2 = lmax^2 (1 - w/w0)^2 when the manipulability w = sqrt(det J J^T) is below w0, else 0.
  * Inputs: q[3] joint angles, rad; qd[3] joint rates, rad/s; qdd[3] joint accelerations, rad/s^2; tau[3] actuator torques Ta, N*m.
  * Outputs: Fe[3] external force in task coordinates; status[2] [damped flag (1.0 or 0.0), manipulability w].
  * 226 operations. */
-void tachi_dd3_force_estimate_cartesian(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], const TACHI_DD3_REAL qdd[3], const TACHI_DD3_REAL tau[3], TACHI_DD3_REAL Fe_out[3], TACHI_DD3_REAL status_out[2]);
+void tachi_dd3_force_estimate_cartesian(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qdd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL tau[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL Fe_out[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL status_out[TACHI_DD3_AT_LEAST(2)]);
 
 /* qdd = I^-1 (Ta + J^T Fe - Dv qd - C), cartesian Fe, rad/s^2.
  * Inputs: q[3] joint angles, rad; qd[3] joint rates, rad/s; tau[3] actuator torques Ta, N*m; Fe[3] external task force.
  * Outputs: qdd[3] accelerations.
  * 135 operations. */
-void tachi_dd3_forward_dynamics_cartesian(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], const TACHI_DD3_REAL tau[3], const TACHI_DD3_REAL Fe[3], TACHI_DD3_REAL qdd_out[3]);
+void tachi_dd3_forward_dynamics_cartesian(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL tau[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL Fe[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL qdd_out[TACHI_DD3_AT_LEAST(3)]);
 
 /* Task coordinates X = L(q), cylindrical.
  * Inputs: q[3] joint angles, rad.
  * Outputs: X[3] X.
  * 23 operations. */
-void tachi_dd3_fk_cylindrical(const TACHI_DD3_REAL q[3], TACHI_DD3_REAL X_out[3]);
+void tachi_dd3_fk_cylindrical(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL X_out[TACHI_DD3_AT_LEAST(3)]);
 
 /* Jacobian J = dL/dq, cylindrical, 3 x n row-major.
  * Inputs: q[3] joint angles, rad.
  * Outputs: J[9] J.
  * 53 operations. */
-void tachi_dd3_jacobian_cylindrical(const TACHI_DD3_REAL q[3], TACHI_DD3_REAL J_out[9]);
+void tachi_dd3_jacobian_cylindrical(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL J_out[TACHI_DD3_AT_LEAST(9)]);
 
 /* Time derivative of J, cylindrical, 3 x n row-major.
  * Inputs: q[3] joint angles, rad; qd[3] joint rates, rad/s.
  * Outputs: Jdot[9] Jdot.
  * 177 operations. */
-void tachi_dd3_jdot_cylindrical(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], TACHI_DD3_REAL Jdot_out[9]);
+void tachi_dd3_jdot_cylindrical(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL Jdot_out[TACHI_DD3_AT_LEAST(9)]);
 
 /* Jdot*qd, cylindrical (Xdd = J qdd + Jdot qd).
  * Inputs: q[3] joint angles, rad; qd[3] joint rates, rad/s.
  * Outputs: a[3] Jdot qd.
  * 124 operations. */
-void tachi_dd3_jdot_qd_cylindrical(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], TACHI_DD3_REAL a_out[3]);
+void tachi_dd3_jdot_qd_cylindrical(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL a_out[TACHI_DD3_AT_LEAST(3)]);
 
 /* Eq. 8 actuator torque Ta, N*m, for the target impedance in cylindrical coordinates.
  * Inputs: q[3] joint angles, rad; qd[3] joint rates, rad/s; qdd[3] joint accelerations, rad/s^2; X0[3] reference X0; Xd0[3] reference velocity; Xdd0[3] reference acceleration; M[9] target inertia, row-major 3x3; B[9] target damping, row-major 3x3; K[9] target stiffness, row-major 3x3.
  * Outputs: tau[3] actuator torques.
  * 328 operations. */
-void tachi_dd3_impedance_torque_cylindrical(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], const TACHI_DD3_REAL qdd[3], const TACHI_DD3_REAL X0[3], const TACHI_DD3_REAL Xd0[3], const TACHI_DD3_REAL Xdd0[3], const TACHI_DD3_REAL M[9], const TACHI_DD3_REAL B[9], const TACHI_DD3_REAL K[9], TACHI_DD3_REAL tau_out[3]);
+void tachi_dd3_impedance_torque_cylindrical(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qdd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL X0[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL Xd0[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL Xdd0[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL M[TACHI_DD3_AT_LEAST(9)], const TACHI_DD3_REAL B[TACHI_DD3_AT_LEAST(9)], const TACHI_DD3_REAL K[TACHI_DD3_AT_LEAST(9)], TACHI_DD3_REAL tau_out[TACHI_DD3_AT_LEAST(3)]);
 
 /* External force from eq. 1, Fe = J^-T (I qdd + Dv qd + C - Ta), cylindrical; damped least squares (J J^T + lambda^2 I) Fe = J tau_ext (n >= 3; for n < 3 Fe = J (J^T J + lambda^2 I)^-1 tau_ext), lambda^2 = lmax^2 (1 - w/w0)^2 when the manipulability w = sqrt(det J J^T) is below w0, else 0.
  * Inputs: q[3] joint angles, rad; qd[3] joint rates, rad/s; qdd[3] joint accelerations, rad/s^2; tau[3] actuator torques Ta, N*m.
  * Outputs: Fe[3] external force in task coordinates; status[2] [damped flag (1.0 or 0.0), manipulability w].
  * 252 operations. */
-void tachi_dd3_force_estimate_cylindrical(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], const TACHI_DD3_REAL qdd[3], const TACHI_DD3_REAL tau[3], TACHI_DD3_REAL Fe_out[3], TACHI_DD3_REAL status_out[2]);
+void tachi_dd3_force_estimate_cylindrical(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qdd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL tau[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL Fe_out[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL status_out[TACHI_DD3_AT_LEAST(2)]);
 
 /* qdd = I^-1 (Ta + J^T Fe - Dv qd - C), cylindrical Fe, rad/s^2.
  * Inputs: q[3] joint angles, rad; qd[3] joint rates, rad/s; tau[3] actuator torques Ta, N*m; Fe[3] external task force.
  * Outputs: qdd[3] accelerations.
  * 162 operations. */
-void tachi_dd3_forward_dynamics_cylindrical(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], const TACHI_DD3_REAL tau[3], const TACHI_DD3_REAL Fe[3], TACHI_DD3_REAL qdd_out[3]);
+void tachi_dd3_forward_dynamics_cylindrical(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL tau[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL Fe[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL qdd_out[TACHI_DD3_AT_LEAST(3)]);
 
 #ifdef __cplusplus
 }

@@ -12,6 +12,10 @@
 
 #include <math.h>
 
+#if !defined(TACHI_DD3_ABI) || TACHI_DD3_ABI != TACHI_DD3_STEP_ABI
+#error "tachi_dd3_step.c and tachi_dd3.h come from different generations: regenerate both (python -m derive)"
+#endif
+
 #define N_ 3
 #define PI_ 3.141592653589793
 #define V_FLUSH_ 1e-12
@@ -261,7 +265,8 @@ void tachi_dd3_step_trip(tachi_dd3_step_state *s, int code)
 }
 
 int tachi_dd3_step_init(tachi_dd3_step_state *s, const tachi_dd3_step_config *cfg,
-                           const TACHI_DD3_REAL M[9], const TACHI_DD3_REAL B[9], const TACHI_DD3_REAL K[9])
+                           const TACHI_DD3_REAL M[TACHI_DD3_AT_LEAST(9)], const TACHI_DD3_REAL B[TACHI_DD3_AT_LEAST(9)],
+                           const TACHI_DD3_REAL K[TACHI_DD3_AT_LEAST(9)])
 {
     int i, rc;
     TACHI_DD3_REAL T;
@@ -317,8 +322,8 @@ int tachi_dd3_step_init(tachi_dd3_step_state *s, const tachi_dd3_step_config *cf
     return TACHI_DD3_CONFIG_OK;
 }
 
-int tachi_dd3_step_set_impedance(tachi_dd3_step_state *s, const TACHI_DD3_REAL M[9], const TACHI_DD3_REAL B[9],
-                                    const TACHI_DD3_REAL K[9])
+int tachi_dd3_step_set_impedance(tachi_dd3_step_state *s, const TACHI_DD3_REAL M[TACHI_DD3_AT_LEAST(9)],
+                                    const TACHI_DD3_REAL B[TACHI_DD3_AT_LEAST(9)], const TACHI_DD3_REAL K[TACHI_DD3_AT_LEAST(9)])
 {
     int rc = check_gains(M, B, K);
     int k;
@@ -473,9 +478,11 @@ static void out_copy(const tachi_dd3_step_state *s, TACHI_DD3_REAL tau_out[N_], 
 }
 
 int tachi_dd3_step(tachi_dd3_step_state *s, TACHI_DD3_REAL t, long long now_ticks,
-                      const long long counts[N_], const long long edge_ticks[N_],
-                      const TACHI_DD3_REAL X0[3], const TACHI_DD3_REAL Xd0[3], const TACHI_DD3_REAL Xdd0[3],
-                      TACHI_DD3_REAL tau_out[N_], TACHI_DD3_REAL Fe_out[3])
+                      const long long counts[TACHI_DD3_AT_LEAST(3)],
+                      const long long edge_ticks[TACHI_DD3_AT_LEAST(3)],
+                      const TACHI_DD3_REAL X0[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL Xd0[TACHI_DD3_AT_LEAST(3)],
+                      const TACHI_DD3_REAL Xdd0[TACHI_DD3_AT_LEAST(3)],
+                      TACHI_DD3_REAL tau_out[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL Fe_out[TACHI_DD3_AT_LEAST(3)])
 {
     static const TACHI_DD3_REAL zeros[N_] = { 0.0 };
     TACHI_DD3_REAL fe_status[2] = { 0.0, 0.0 };
@@ -606,8 +613,9 @@ int tachi_dd3_step(tachi_dd3_step_state *s, TACHI_DD3_REAL t, long long now_tick
     return TACHI_DD3_FAULT_NONE;
 }
 
-void tachi_dd3_step_get(const tachi_dd3_step_state *s, TACHI_DD3_REAL q[N_], TACHI_DD3_REAL qd[N_],
-                           TACHI_DD3_REAL qdd[N_], tachi_dd3_step_status *status)
+void tachi_dd3_step_get(const tachi_dd3_step_state *s, TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)],
+                           TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL qdd[TACHI_DD3_AT_LEAST(3)],
+                           tachi_dd3_step_status *status)
 {
     int i;
     for (i = 0; i < N_; ++i) {

@@ -31,6 +31,11 @@ extern "C" {
 #endif
 
 #define TACHI_DD3_STEP_N 3
+/* The generation this step belongs to: tachi_dd3_step.c does not compile against a
+ * tachi_dd3.h of another generation (see TACHI_DD3_ABI there). */
+#define TACHI_DD3_STEP_ABI 0x12c694e6UL
+/* Aliasing: the step's arrays must not overlap the state, and tau_out and Fe_out must
+ * not overlap each other; inputs may alias each other. */
 #define TACHI_DD3_SPACE_CARTESIAN 0
 #define TACHI_DD3_SPACE_CYLINDRICAL 1
 /* Define TACHI_DD3_STEP_NO_<SPACE> (e.g. -DTACHI_DD3_STEP_NO_CYLINDRICAL) when
@@ -166,13 +171,14 @@ void tachi_dd3_step_config_default(tachi_dd3_step_config *cfg);
  * and reset. Returns TACHI_DD3_CONFIG_OK (0), or the code of the first rule broken; s is
  * left untouched then. */
 int tachi_dd3_step_init(tachi_dd3_step_state *s, const tachi_dd3_step_config *cfg,
-                           const TACHI_DD3_REAL M[9], const TACHI_DD3_REAL B[9], const TACHI_DD3_REAL K[9]);
+                           const TACHI_DD3_REAL M[TACHI_DD3_AT_LEAST(9)], const TACHI_DD3_REAL B[TACHI_DD3_AT_LEAST(9)],
+                           const TACHI_DD3_REAL K[TACHI_DD3_AT_LEAST(9)]);
 
 /* New target impedance, blended over blend_time from the next step. Returns
  * TACHI_DD3_CONFIG_OK, or TACHI_DD3_CONFIG_M / _K / _B (checked in that order); nothing
  * changes then. */
-int tachi_dd3_step_set_impedance(tachi_dd3_step_state *s, const TACHI_DD3_REAL M[9], const TACHI_DD3_REAL B[9],
-                                    const TACHI_DD3_REAL K[9]);
+int tachi_dd3_step_set_impedance(tachi_dd3_step_state *s, const TACHI_DD3_REAL M[TACHI_DD3_AT_LEAST(9)],
+                                    const TACHI_DD3_REAL B[TACHI_DD3_AT_LEAST(9)], const TACHI_DD3_REAL K[TACHI_DD3_AT_LEAST(9)]);
 
 /* Clear a latched fault and restart the estimators. */
 void tachi_dd3_step_reset(tachi_dd3_step_state *s);
@@ -187,13 +193,16 @@ void tachi_dd3_step_trip(tachi_dd3_step_state *s, int code);
  * Returns the latched fault code (0 = ok). Every input is handled: a non-finite t or
  * reference, or a count or tick beyond TACHI_DD3_STEP_INPUT_LIMIT, latches a fault. */
 int tachi_dd3_step(tachi_dd3_step_state *s, TACHI_DD3_REAL t, long long now_ticks,
-                      const long long counts[3], const long long edge_ticks[3],
-                      const TACHI_DD3_REAL X0[3], const TACHI_DD3_REAL Xd0[3], const TACHI_DD3_REAL Xdd0[3],
-                      TACHI_DD3_REAL tau_out[3], TACHI_DD3_REAL Fe_out[3]);
+                      const long long counts[TACHI_DD3_AT_LEAST(3)],
+                      const long long edge_ticks[TACHI_DD3_AT_LEAST(3)],
+                      const TACHI_DD3_REAL X0[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL Xd0[TACHI_DD3_AT_LEAST(3)],
+                      const TACHI_DD3_REAL Xdd0[TACHI_DD3_AT_LEAST(3)],
+                      TACHI_DD3_REAL tau_out[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL Fe_out[TACHI_DD3_AT_LEAST(3)]);
 
 /* q, qd, qdd estimates and the status (fault, joint, force-estimate damping, saturation). */
-void tachi_dd3_step_get(const tachi_dd3_step_state *s, TACHI_DD3_REAL q[3], TACHI_DD3_REAL qd[3],
-                           TACHI_DD3_REAL qdd[3], tachi_dd3_step_status *status);
+void tachi_dd3_step_get(const tachi_dd3_step_state *s, TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)],
+                           TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL qdd[TACHI_DD3_AT_LEAST(3)],
+                           tachi_dd3_step_status *status);
 
 /* Text of a configuration rule code ("period must be ...") and of a fault code. */
 const char *tachi_dd3_step_config_message(int code);

@@ -1,0 +1,165 @@
+"""The --c-scalar float build: no double anywhere, the float sincos kernel's error bound,
+agreement with the double Python step over the golden trace (contact, fault latch, reset,
+retune), the integer tick path over long runs, the generation (ABI) check and the task
+spaces compiled out. The same trace runs on an emulated Cortex-M4F in `make embedded`."""
+from __future__ import annotations
+
+import json
+import math
+import re
+import struct
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from cstep_binding import CStep, compile_shared
+from derive.backends.cflags import C_FLAGS, C_FLOAT_FLAGS
+from runtime import faults
+from runtime_test_support import require_gcc
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "embedded"))
+import golden_trace  # noqa: E402
+
+TOLERANCE = 1e-4          # of the torque limit (embedded/run.py TORQUE_TOLERANCE)
+
+
+@pytest.fixture(scope="module")
+def float_build(tmp_path_factory):
+    from derive.generate import generate
+    require_gcc()
+    out = tmp_path_factory.mktemp("float")
+    res = generate(ROOT / "arms" / "tachi_dd3.toml", out_root=out, c_scalar="float")
+    return res.out_dir
+
+
+@pytest.fixture(scope="module")
+def float_lib(float_build, tmp_path_factory):
+    return compile_shared(str(float_build), str(tmp_path_factory.mktemp("flib")), opt="-O2")
+
+
+@pytest.fixture(scope="module")
+def trace():
+    return golden_trace.make_trace()
+
+
+def _code_lines(text):
+    """The C text without comments and string literals."""
+    text = re.sub(r"/\*.*?\*/", "", text, flags=re.S)
+    return re.sub(r'"(\\.|[^"\\])*"', '""', text)
+
+
+def test_float_build_has_no_double(float_build):
+    man = json.loads((float_build / "manifest.json").read_text())
+    assert man["options"]["c_scalar"] == "float"
+    h = (float_build / "tachi_dd3.h").read_text()
+    assert "typedef float TACHI_DD3_REAL;" in h and "#define TACHI_DD3_REAL_IS_FLOAT 1" in h
+    for name in ("tachi_dd3.c", "tachi_dd3.h", "tachi_dd3_step.c", "tachi_dd3_step.h"):
+        code = _code_lines((float_build / name).read_text())
+        assert not re.search(r"\bdouble\b", code), name
+        assert not re.search(r"\b(sin|cos|sqrt|tan|exp|fabs|atan2|fmax)\(", code), name
+        # every floating literal carries the f suffix (nothing promotes to double)
+        bare = re.findall(r"(?<![\w.])\d+\.\d*(?:[eE][-+]?\d+)?(?![\w.])", code)
+        assert not bare, (name, bare[:5])
+    # -Wdouble-promotion (and -Wfloat-conversion) clean
+    for src in ("tachi_dd3.c", "tachi_dd3_step.c"):
+        r = subprocess.run(["gcc", *C_FLAGS, *C_FLOAT_FLAGS, "-Wfloat-conversion", "-O2",
+                            "-fsyntax-only", src], cwd=float_build, capture_output=True,
+                           text=True)
+        assert r.returncode == 0, r.stderr
+
+
+def replay(lib, tr, tick_offset=0, scalar="float"):
+    """The trace's inputs through a compiled C step; per step (code, tau, Fe)."""
+    c = CStep(lib, tr["arm"], scalar=scalar)
+    M, B, K = tr["gains0"]
+    c.configure(M, B, K, space="cartesian", method="pulse_interval", period=tr["period"])
+    out = []
+    for r in tr["rows"]:
+        if r["event"] == golden_trace.EVENT_RESET:
+            c.reset()
+        elif r["event"] == golden_trace.EVENT_GAINS:
+            c.set_impedance(*tr["gains1"])
+        edges = [e + tick_offset if e >= 0 else e for e in r["edges"]]
+        out.append(c.step(r["t"], r["now"] + tick_offset, r["counts"], edges, r["X0"],
+                          r["Xd0"], r["Xdd0"]))
+    return out
+
+
+def test_float_step_agrees_with_double_python_over_the_golden_trace(float_lib, trace):
+    c = golden_trace.compare(trace, replay(float_lib, trace))
+    assert c["contact_steps"] > 500 and c["fault_steps"] >= 30
+    assert c["fault_mismatch"] == 0
+    assert c["tau_rel_limit"] <= TOLERANCE, c
+    assert c["Fe_abs"] < 0.05, c                  # N, of forces up to ~90 N
+    # not vacuous: the float step is not bit-identical to the double one
+    assert c["tau_rel_limit"] > 0.0
+
+
+@pytest.mark.parametrize("offset", [2 ** 32 + 1, 2 ** 40, 2 ** 53 + 1, 2 ** 61])
+def test_integer_tick_path_over_long_runs(float_lib, trace, offset):
+    """Ticks far from 0 (2^32 + 1: past a 32-bit counter; 2^40 ticks of 1 MHz: 12.7 days;
+    2^53 + 1: past a double's integers; 2^61: 73,000 years) give bit-identical outputs:
+    only integer tick differences ever reach floating point. Converting absolute ticks to
+    float instead would lose the period (checked below)."""
+    base = replay(float_lib, trace)
+    shifted = replay(float_lib, trace, tick_offset=offset)
+    assert shifted == base
+    f32 = lambda x: struct.unpack("<f", struct.pack("<f", float(x)))[0]  # noqa: E731
+    assert f32(offset + 3500) - f32(offset) != 3500     # the hazard the integer path avoids
+
+
+def test_float_sincos_kernel_error_bound(float_build, tmp_path):
+    exe = tmp_path / "chk"
+    r = subprocess.run(["gcc", *C_FLAGS, "-O2", '-DMODEL_C="tachi_dd3.c"',
+                        "-DSINCOS=tachi_dd3_sincos", "-I", str(float_build),
+                        str(ROOT / "embedded" / "sincosf_check.c"), "-o", str(exe), "-lm"],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    near = json.loads(subprocess.run([str(exe), "9.5367431640625e-07", "3.14159265", "61"],
+                                     capture_output=True, text=True, check=True).stdout)
+    far = json.loads(subprocess.run([str(exe), "3.14159265", "8192", "61"],
+                                    capture_output=True, text=True, check=True).stdout)
+    assert near["count"] > 2_000_000 and far["count"] > 1_000_000
+    assert near["sin_ulp"] <= 1.6 and near["cos_ulp"] <= 1.6, near     # |x| <= pi
+    assert max(far["sin_abs"], far["cos_abs"]) <= 1e-7, far             # |x| <= 8192
+
+
+def test_generation_check_refuses_mixed_files(float_build, tmp_path):
+    """<arm>_step.c of the float generation against the double generation's header."""
+    d = tmp_path / "mix"
+    d.mkdir()
+    (d / "tachi_dd3.h").write_text((ROOT / "generated" / "tachi_dd3" / "tachi_dd3.h").read_text())
+    for name in ("tachi_dd3_step.h", "tachi_dd3_step.c"):
+        (d / name).write_text((float_build / name).read_text())
+    r = subprocess.run(["gcc", *C_FLAGS, "-fsyntax-only", "tachi_dd3_step.c"], cwd=d,
+                       capture_output=True, text=True)
+    assert r.returncode != 0 and "different generations" in r.stderr
+    r = subprocess.run(["gcc", *C_FLAGS, "-fsyntax-only", "tachi_dd3_step.c"],
+                       cwd=float_build, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+
+
+def test_task_space_compiled_out(float_build, tmp_path):
+    """-DTACHI_DD3_STEP_NO_CYLINDRICAL: the default config picks cartesian, a config naming
+    the cylindrical space is refused with CONFIG_SPACE, and the object is smaller."""
+    so = tmp_path / "libone.so"
+    r = subprocess.run(["gcc", *C_FLAGS, *C_FLOAT_FLAGS, "-O2", "-fPIC", "-shared",
+                        "-DTACHI_DD3_STEP_NO_CYLINDRICAL", "-o", str(so),
+                        "tachi_dd3_step.c", "tachi_dd3.c", "-lm"], cwd=float_build,
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    c = CStep(str(so), "tachi_dd3", scalar="float")
+    assert c.default_config().space == 0
+    eye = [1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0]
+    from runtime.errors import CONFIG_CODES, RuntimeConfigError
+    with pytest.raises(RuntimeConfigError) as e:
+        c.configure(eye, eye, eye, space="cylindrical")
+    assert e.value.code == CONFIG_CODES["space"]
+    c.configure(eye, eye, eye, space="cartesian")
+    assert c.step(0.0, 0, [0, 0, 0], [-1, -1, -1], [0.6, 0.1, 0.3], [0] * 3, [0] * 3)[0] == \
+        faults.FAULT_NONE
+    assert math.isfinite(c.step(0.0035, 3500, [0, 0, 0], [-1, -1, -1], [0.6, 0.1, 0.3],
+                                [0] * 3, [0] * 3)[1][0])
