@@ -34,6 +34,7 @@ sys.path.insert(0, os.path.join(ROOT, "tests"))   # the C step's ctypes binding 
 
 from runtime.controller import ImpedanceController  # noqa: E402
 from cstep_binding import compile_shared, write_step  # noqa: E402
+from derive.backends.cflags import C_FLAGS  # noqa: E402  (the one definition)
 from runtime.model import load_generated  # noqa: E402
 from runtime.trajectory import MinimumJerk  # noqa: E402
 
@@ -208,7 +209,7 @@ def time_c(data, reps=15, opt="-O2"):
         src = C_HARNESS
         with open(os.path.join(d, "bench.c"), "w") as f:
             f.write(src % {"n": len(data), "reps": reps})
-        cmd = ["gcc", "-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror", opt, "-D_POSIX_C_SOURCE=199309L",
+        cmd = ["gcc", *C_FLAGS, opt, "-D_POSIX_C_SOURCE=199309L",
                "-o", "bench", "bench.c", "tachi_dd3_step.c", "tachi_dd3.c", "-lm"]
         subprocess.run(cmd, cwd=d, check=True)
         r = subprocess.run(["./bench"], cwd=d, check=True, capture_output=True, text=True)

@@ -31,14 +31,16 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from derive.backends.cflags import C_FLAGS  # noqa: E402  (the one definition)
+
 GEN_ARMS = {"tachi_dd3": ROOT / "arms" / "tachi_dd3.toml",
             "offset_dd3": ROOT / "arms" / "offset_dd3.toml"}
 # variant -> (arm key, symbolic)
 GEN_VARIANTS = {"tachi_dd3": ("tachi_dd3", False), "offset_dd3": ("offset_dd3", False),
                 "tachi_dd3_sym": ("tachi_dd3", True)}
-GEN_CFLAGS = ["-std=c99", "-O2", "-Wall", "-Wextra", "-pedantic", "-Werror"]
+GEN_CFLAGS = [*C_FLAGS, "-O2"]      # the one definition: derive/backends/cflags.py
 
-_SIG_RE = re.compile(r"^void (\w+)\((.*)\);$", re.M)
+_SIG_RE = re.compile(r"^(?:void|int) (\w+)\((.*)\);$", re.M)
 _PARAM_RE = re.compile(r"^(const )?(?:double|[A-Z0-9_]+_REAL) (\w+)\[(?:[A-Z0-9_]+_AT_LEAST\()?(\d+)\)?\]$")
 
 

@@ -163,3 +163,62 @@ def test_task_space_compiled_out(float_build, tmp_path):
         faults.FAULT_NONE
     assert math.isfinite(c.step(0.0035, 3500, [0, 0, 0], [-1, -1, -1], [0.6, 0.1, 0.3],
                                 [0] * 3, [0] * 3)[1][0])
+
+
+def _fd(lib, prefix, name):
+    import ctypes
+    f = getattr(lib, f"{prefix}_{name}")
+    f.restype = ctypes.c_int
+    return f
+
+
+def _arr(vals):
+    import ctypes
+    return (ctypes.c_double * len(vals))(*vals)
+
+
+def test_forward_dynamics_returns_an_error_code_for_a_failed_factorisation(gen_builds):
+    """0 over physical states; FD_NOT_POSITIVE when I(q) is not positive definite (the
+    inertial parameters of a --symbolic-params build negated) and for the cylindrical
+    form on the axis (r = 0) by construction (not exercised here)."""
+    import numpy as np
+    b = gen_builds.get("tachi_dd3_sym")
+    fd = _fd(b.lib, b.module, "forward_dynamics")
+    p = list(b.default_parameters)
+    h = (b.out_dir / f"{b.module}.h").read_text()
+    assert f"#define {b.module.upper()}_FD_NOT_POSITIVE 1" in h
+    assert f"int {b.module}_forward_dynamics(" in h
+    rng = np.random.default_rng(3)
+    qdd = _arr([0.0] * 3)
+    for _ in range(50):
+        q, qd, tau = (rng.uniform(-3, 3, 3).tolist() for _ in range(3))
+        assert fd(_arr(q), _arr(qd), _arr(tau), _arr(p), qdd) == 0
+        ref = b.py.forward_dynamics(q, qd, tau, p)
+        np.testing.assert_allclose(list(qdd), ref, rtol=1e-12, atol=1e-12)
+    names = list(b.py.PARAMETER_NAMES)
+    bad = [-x if not n.startswith(("Dv", "Cr", "fv", "fc")) else x for n, x in zip(names, p)]
+    codes = {fd(_arr(rng.uniform(-3, 3, 3).tolist()), _arr([0.0] * 3), _arr([1.0] * 3),
+                _arr(bad), qdd) for _ in range(20)}
+    assert 1 in codes, (names, codes)
+
+
+def test_outputs_may_alias_inputs(gen_builds):
+    """The documented in-place guarantee: forward_dynamics(q, qd, tau, qdd_out = tau) and
+    inverse_dynamics(q, qd, qdd, tau_out = q) give the results of separate arrays."""
+    import numpy as np
+    b = gen_builds.get("tachi_dd3")
+    fd = _fd(b.lib, b.module, "forward_dynamics")
+    inv = getattr(b.lib, f"{b.module}_inverse_dynamics")
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        q, qd, tau = (rng.uniform(-2, 2, 3).tolist() for _ in range(3))
+        sep = _arr([0.0] * 3)
+        assert fd(_arr(q), _arr(qd), _arr(tau), sep) == 0
+        t = _arr(tau)
+        assert fd(_arr(q), _arr(qd), t, t) == 0
+        assert list(t) == list(sep)
+        out = _arr([0.0] * 3)
+        inv(_arr(q), _arr(qd), _arr(tau), out)
+        qa = _arr(q)
+        inv(qa, _arr(qd), _arr(tau), qa)
+        assert list(qa) == list(out)

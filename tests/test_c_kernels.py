@@ -12,6 +12,8 @@ from pathlib import Path
 
 import pytest
 
+from derive.backends.cflags import C_FLAGS  # the one definition of the warning flags
+
 ROOT = Path(__file__).resolve().parent.parent
 GEN = ROOT / "generated" / "tachi_dd3"
 
@@ -60,8 +62,8 @@ def kernel(request, tmp_path_factory):
                    "void wrap_sincos(double x, double *s, double *c)"
                    " { tachi_dd3_sincos(x, s, c); }\n")
     lib = d / "libwrap.so"
-    subprocess.run(["gcc", "-std=c99", *KERNEL_FLAGS[request.param], "-Wall", "-Wextra",
-                    "-pedantic", "-Werror", "-shared", "-fPIC", f"-I{GEN}", str(src), "-o",
+    subprocess.run(["gcc", *C_FLAGS, *KERNEL_FLAGS[request.param], "-shared", "-fPIC",
+                    f"-I{GEN}", str(src), "-o",
                     str(lib), "-lm"], check=True)
 
     def f(xs):
@@ -100,7 +102,7 @@ def test_out_of_range_defers_to_libm(kernel, x):
 
 def _build(tmp, flags):
     lib = tmp / ("lib_" + "_".join(f.strip("-").replace("=", "") for f in flags) + ".so")
-    subprocess.run(["gcc", "-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror", "-shared",
+    subprocess.run(["gcc", *C_FLAGS, "-shared",
                     "-fPIC", *flags, str(GEN / "tachi_dd3.c"), "-o", str(lib), "-lm"],
                    check=True)
     return ctypes.CDLL(str(lib))
@@ -155,7 +157,7 @@ for _ in range(500):
 
 def _build_lib(tmp, flags):
     lib = tmp / ("lib_" + "_".join(f.strip("-").replace("=", "") for f in flags) + ".so")
-    subprocess.run(["gcc", "-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror", "-shared",
+    subprocess.run(["gcc", *C_FLAGS, "-shared",
                     "-fPIC", *flags, str(GEN / "tachi_dd3.c"), "-o", str(lib), "-lm"],
                    check=True)
     return lib

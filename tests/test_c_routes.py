@@ -8,10 +8,11 @@ import subprocess
 import pytest
 
 from derive.generate import ROOT, generate
+from derive.backends.cflags import C_FLAGS  # the one definition of the warning flags
 
 if shutil.which("gcc") is None:      # a prerequisite (README): fail, never skip
     raise RuntimeError("tests/test_c_routes.py needs gcc on PATH")
-FLAGS = ["-std=c99", "-O2", "-Wall", "-Wextra", "-pedantic", "-Werror", "-shared", "-fPIC"]
+FLAGS = [*C_FLAGS, "-O2", "-shared", "-fPIC"]
 
 
 def _lib(out_dir, module):
@@ -34,7 +35,7 @@ def routes(tmp_path_factory):
 def _signatures(header_text):
     """name -> list of (port, size, is_output) parsed from the generated header."""
     sigs = {}
-    for m in re.finditer(r"^void offset_dd3_(\w+)\((.*)\);$", header_text, re.M):
+    for m in re.finditer(r"^(?:void|int) offset_dd3_(\w+)\((.*)\);$", header_text, re.M):
         ports = []
         for part in m.group(2).split(","):
             pm = re.search(r"(const )?(?:double|[A-Z0-9_]+_REAL) (\w+)\[(?:[A-Z0-9_]+_AT_LEAST\()?(\d+)\)?\]", part)

@@ -13,6 +13,7 @@ import pytest
 
 from derive import GENERATOR_VERSION
 from derive.generate import generate
+from derive.backends.cflags import C_FLAGS  # the one definition of the warning flags
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_ARM = ROOT / "arms" / "tachi_dd3.toml"
@@ -102,13 +103,13 @@ def test_c_compiles_strictly(gen_builds, variant, tmp_path):
     assert b.lib is not None
     cc = shutil.which("gcc")
     for opt in ("-O0", "-O3"):
-        r = subprocess.run([cc, "-std=c99", opt, "-Wall", "-Wextra", "-pedantic", "-Werror",
+        r = subprocess.run([cc, *C_FLAGS, opt,
                             "-c", str(b.out_dir / f"{b.module}.c"), "-o",
                             str(tmp_path / f"x{opt}.o")], capture_output=True, text=True)
         assert r.returncode == 0, r.stderr
     # the header is self-contained and C++-clean enough to include from a C file alone
     (tmp_path / "use.c").write_text(f'#include "{b.module}.h"\nint main(void) {{ return 0; }}\n')
-    r = subprocess.run([cc, "-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror",
+    r = subprocess.run([cc, *C_FLAGS,
                         "-I", str(b.out_dir), "-c", str(tmp_path / "use.c"), "-o",
                         str(tmp_path / "use.o")], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr

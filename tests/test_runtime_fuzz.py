@@ -30,6 +30,7 @@ from cstep_binding import CONFIG_FIELDS, CStep, compile_shared, write_step
 from runtime.errors import CONFIG_RULES, RuntimeConfigError
 from runtime.model import load_generated
 from runtime_test_support import c_config, require_gcc
+from derive.backends.cflags import C_FLAGS  # the one definition of the warning flags
 
 ARM = load_generated("tachi_dd3")
 N = ARM.N_JOINTS
@@ -572,7 +573,7 @@ def test_sanitizer_build_replays_a_fuzzed_trace(tmp_path):
     (d / "driver.c").write_text(DRIVER % {"m": "tachi_dd3", "M": "TACHI_DD3",
                                           "read_config": read_config_c("tachi_dd3")})
     exe = d / "driver"
-    r = subprocess.run([cc, "-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror", *SAN, "-o",
+    r = subprocess.run([cc, *C_FLAGS, *SAN, "-o",
                         str(exe), "driver.c", "tachi_dd3_step.c", "tachi_dd3.c", "-lm"],
                        cwd=d, capture_output=True, text=True)
     assert r.returncode == 0, r.stderr

@@ -31,6 +31,7 @@ import pytest
 
 from derive.armfile import ArmFileError, load_arm
 from derive.generate import ROOT, display_path, generate, write_atomically
+from derive.backends.cflags import C_FLAGS  # the one definition of the warning flags
 
 GOOD = (ROOT / "arms" / "tachi_dd3.toml").read_text()
 DESCRIPTION_LINE = ('description = "Tachi-Sakaki-Arai 3-DOF vertically articulated direct-drive '
@@ -107,7 +108,7 @@ def check_generated_tree(out: Path, module: str, description: str, arm_path: Pat
     # the arm's own symbols
     for src in sorted(out.glob("*.c")):
         obj = tmp_path / (src.stem + ".o")
-        r = subprocess.run(["gcc", "-std=c99", "-O1", "-Wall", "-Wextra", "-pedantic", "-Werror",
+        r = subprocess.run(["gcc", *C_FLAGS, "-O1",
                             "-c", str(src), "-o", str(obj)], capture_output=True, text=True)
         assert r.returncode == 0, r.stderr
         syms = nm_defined(obj)
@@ -115,7 +116,7 @@ def check_generated_tree(out: Path, module: str, description: str, arm_path: Pat
     use = tmp_path / "use.c"
     use.write_text(f'#include "{module}.h"\nint main(void) {{ return {module.upper()}_N_JOINTS'
                    " > 0 ? 0 : 1; }\n")
-    r = subprocess.run(["gcc", "-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror", "-I",
+    r = subprocess.run(["gcc", *C_FLAGS, "-I",
                         str(out), "-c", str(use), "-o", str(tmp_path / "use.o")],
                        capture_output=True, text=True)
     assert r.returncode == 0, r.stderr

@@ -24,6 +24,7 @@ class Body:
     statements: list      # (temp name, expression text)
     outputs: list         # per output port, list of expression texts
     prelude: list         # backend-specific lines after unpacking (e.g. sincos calls)
+    checks: list = None   # with check_divisors: the text of every non-constant divisor
 
 
 class Printer:
@@ -52,8 +53,17 @@ class Printer:
         """Hook: a fused form of `nd` (e.g. fused multiply-add), or None."""
         return None
 
-    def body(self, prog: Program) -> Body:
+    def body(self, prog: Program, check_divisors: bool = False) -> Body:
+        """check_divisors: also list the non-constant divisors (each one a named value, not
+        inlined) so that the caller can report a non-positive one (a failed factorisation)."""
         nodes = prog.nodes
+        divisors = set()
+        if check_divisors:
+            for nd in nodes:
+                if nd.kind == "op" and nd.op in ("div", "inv"):
+                    d = nd.args[1] if nd.op == "div" else nd.args[0]
+                    if nodes[d].kind != "const":
+                        divisors.add(d)
         inlined: set = set()
         uses = [0] * len(nodes)
         for nd in nodes:
@@ -91,7 +101,7 @@ class Printer:
             else:
                 expr = (self.fuse(nd, nodes, text, inlined)
                         or self.templates[nd.op].format(*(text[a] for a in nd.args)))
-                if uses[nd.id] == 1 and len(expr) <= MAX_INLINE:
+                if uses[nd.id] == 1 and len(expr) <= MAX_INLINE and nd.id not in divisors:
                     text[nd.id] = expr
                     inlined.add(nd.id)
                 elif uses[nd.id] == 0:
@@ -108,4 +118,6 @@ class Printer:
                                        for i in range(port.size)]))
         outputs = [[text[nid] if nid is not None else self.zero for nid in port]
                    for port in prog.outputs]
-        return Body(unpack=unpack, statements=statements, outputs=outputs, prelude=prelude)
+        checks = [text[d] for d in sorted(divisors)]
+        return Body(unpack=unpack, statements=statements, outputs=outputs, prelude=prelude,
+                    checks=checks)

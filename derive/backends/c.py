@@ -147,7 +147,13 @@ class CBackend:
         return [f"{module}.h", f"{module}.c"]
 
     def function_context(self, prog: Program) -> dict:
+        """Template context of one function. The forward dynamics return an error code:
+        <PREFIX>_FD_NOT_POSITIVE when a divisor (a pivot of the LDL^T factorisation of I(q)
+        or of the articulated-body recursion, or the cylindrical radius) is not > 0."""
         fn = prog.fn
+        checked = fn.name.startswith("forward_dynamics")
+        body = self.printer.body(prog, check_divisors=checked)
         return {"name": fn.name, "doc": fn.doc, "inputs": fn.inputs, "outputs": fn.outputs,
-                "body": self.printer.body(prog), "ops": prog.ops, "n_ops": prog.n_ops,
+                "returns_code": checked, "checks": body.checks or [],
+                "body": body, "ops": prog.ops, "n_ops": prog.n_ops,
                 "formulation": prog.formulation, "alternatives": prog.alternatives}

@@ -33,6 +33,7 @@ class CasadiCBackend:
             cg.add(F)
             wrappers.append({"name": fn.name, "cname": cname, "inputs": fn.inputs,
                              "outputs": fn.outputs, "sz_w": max(1, F.sz_w()),
-                             "sz_iw": max(1, F.sz_iw()), "n_ops": p.n_ops, "ops": p.ops})
+                             "sz_iw": max(1, F.sz_iw()), "n_ops": p.n_ops, "ops": p.ops,
+                             "returns_code": fn.name.startswith("forward_dynamics")})
         return env.get_template("c/casadi_source.c.j2").render(
             casadi_code=cg.dump(), wrappers=wrappers, **ctx)

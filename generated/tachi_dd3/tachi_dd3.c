@@ -7,7 +7,7 @@
 #include <math.h>
 #include "tachi_dd3.h"
 
-#if TACHI_DD3_ABI != 0x12c694e6UL
+#if TACHI_DD3_ABI != 0x99b522fcUL
 #error "tachi_dd3.c and tachi_dd3.h come from different generations: regenerate both (python -m derive)"
 #endif
 
@@ -213,7 +213,7 @@ void tachi_dd3_inverse_dynamics(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], c
 }
 
 /* forward_dynamics: 105 ops */
-void tachi_dd3_forward_dynamics(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL tau[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL qdd_out[TACHI_DD3_AT_LEAST(3)])
+int tachi_dd3_forward_dynamics(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL tau[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL qdd_out[TACHI_DD3_AT_LEAST(3)])
 {
     const TACHI_DD3_REAL q_1 = q[1];
     const TACHI_DD3_REAL q_2 = q[2];
@@ -246,10 +246,13 @@ void tachi_dd3_forward_dynamics(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], c
     const TACHI_DD3_REAL t16 = (TACHI_DD3_FMA(0.11520000000000001, cos_q_2, 0.06608) / t15);
     const TACHI_DD3_REAL t17 = TACHI_DD3_FMA(cos_q_1, TACHI_DD3_FMA(t1, (0.11520000000000001 + t8), (-(0.06458 * sin_q_1))), (-(sin_q_2 * t6)));
     const TACHI_DD3_REAL t18 = TACHI_DD3_FMA(0.3, ((double)((qd_2 > 0.0) - (qd_2 < 0.0))), (TACHI_DD3_FMA(qd_0, (qd_0 * t17), (sin_q_2 * (qd_1 * (0.11520000000000001 * qd_1)))) + t12));
-    const TACHI_DD3_REAL t19 = (TACHI_DD3_FMA((-t16), t14, (TACHI_DD3_FMA((-0.5), qd_2, tau_2) - t18)) / TACHI_DD3_FMA((-(t16 * t16)), t15, 0.07008));
+    const TACHI_DD3_REAL t19 = TACHI_DD3_FMA((-(t16 * t16)), t15, 0.07008);
+    const TACHI_DD3_REAL t20 = (TACHI_DD3_FMA((-t16), t14, (TACHI_DD3_FMA((-0.5), qd_2, tau_2) - t18)) / t19);
     qdd_out[0] = (t5 / t10);
-    qdd_out[1] = TACHI_DD3_FMA((-t16), t19, (t14 / t15));
-    qdd_out[2] = t19;
+    qdd_out[1] = TACHI_DD3_FMA((-t16), t20, (t14 / t15));
+    qdd_out[2] = t20;
+    return (t10 > 0.0 && t15 > 0.0 && t19 > 0.0)
+        ? TACHI_DD3_FD_OK : TACHI_DD3_FD_NOT_POSITIVE;
 }
 
 /* energy: 38 ops */
@@ -581,7 +584,7 @@ void tachi_dd3_force_estimate_cartesian(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAS
 }
 
 /* forward_dynamics_cartesian: 135 ops */
-void tachi_dd3_forward_dynamics_cartesian(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL tau[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL Fe[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL qdd_out[TACHI_DD3_AT_LEAST(3)])
+int tachi_dd3_forward_dynamics_cartesian(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL tau[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL Fe[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL qdd_out[TACHI_DD3_AT_LEAST(3)])
 {
     const TACHI_DD3_REAL q_0 = q[0];
     const TACHI_DD3_REAL q_1 = q[1];
@@ -626,10 +629,13 @@ void tachi_dd3_forward_dynamics_cartesian(const TACHI_DD3_REAL q[TACHI_DD3_AT_LE
     const TACHI_DD3_REAL t22 = (tau_2 + TACHI_DD3_FMA(t1, Fe_2, (-TACHI_DD3_FMA((sin_q_0 * t13), Fe_1, ((cos_q_0 * t13) * Fe_0)))));
     const TACHI_DD3_REAL t23 = TACHI_DD3_FMA(cos_q_1, TACHI_DD3_FMA(t5, (0.11520000000000001 + t10), (-(0.06458 * sin_q_1))), (-(sin_q_2 * t9)));
     const TACHI_DD3_REAL t24 = TACHI_DD3_FMA(0.3, ((double)((qd_2 > 0.0) - (qd_2 < 0.0))), (TACHI_DD3_FMA(qd_0, (qd_0 * t23), (sin_q_2 * (qd_1 * (0.11520000000000001 * qd_1)))) + t17));
-    const TACHI_DD3_REAL t25 = (TACHI_DD3_FMA((-t21), t19, (TACHI_DD3_FMA((-0.5), qd_2, t22) - t24)) / TACHI_DD3_FMA((-(t21 * t21)), t20, 0.07008));
+    const TACHI_DD3_REAL t25 = TACHI_DD3_FMA((-(t21 * t21)), t20, 0.07008);
+    const TACHI_DD3_REAL t26 = (TACHI_DD3_FMA((-t21), t19, (TACHI_DD3_FMA((-0.5), qd_2, t22) - t24)) / t25);
     qdd_out[0] = ((t3 - TACHI_DD3_FMA(0.6, ((double)((qd_0 > 0.0) - (qd_0 < 0.0))), (qd_0 * t8))) / t12);
-    qdd_out[1] = TACHI_DD3_FMA((-t21), t25, (t19 / t20));
-    qdd_out[2] = t25;
+    qdd_out[1] = TACHI_DD3_FMA((-t21), t26, (t19 / t20));
+    qdd_out[2] = t26;
+    return (t12 > 0.0 && t20 > 0.0 && t25 > 0.0)
+        ? TACHI_DD3_FD_OK : TACHI_DD3_FD_NOT_POSITIVE;
 }
 
 /* fk_cylindrical: 23 ops */
@@ -1062,7 +1068,7 @@ void tachi_dd3_force_estimate_cylindrical(const TACHI_DD3_REAL q[TACHI_DD3_AT_LE
 }
 
 /* forward_dynamics_cylindrical: 162 ops */
-void tachi_dd3_forward_dynamics_cylindrical(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL tau[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL Fe[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL qdd_out[TACHI_DD3_AT_LEAST(3)])
+int tachi_dd3_forward_dynamics_cylindrical(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL tau[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL Fe[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL qdd_out[TACHI_DD3_AT_LEAST(3)])
 {
     const TACHI_DD3_REAL q_0 = q[0];
     const TACHI_DD3_REAL q_1 = q[1];
@@ -1123,9 +1129,12 @@ void tachi_dd3_forward_dynamics_cylindrical(const TACHI_DD3_REAL q[TACHI_DD3_AT_
     const TACHI_DD3_REAL t38 = TACHI_DD3_FMA(cos_q_1, TACHI_DD3_FMA(t15, (0.11520000000000001 + t21), (-(0.06458 * sin_q_1))), (-(sin_q_2 * t20)));
     const TACHI_DD3_REAL t39 = TACHI_DD3_FMA(0.3, ((double)((qd_2 > 0.0) - (qd_2 < 0.0))), (TACHI_DD3_FMA(qd_0, (qd_0 * t38), (sin_q_2 * (qd_1 * (0.11520000000000001 * qd_1)))) + t30));
     const TACHI_DD3_REAL t40 = TACHI_DD3_FMA((-t34), t32, (TACHI_DD3_FMA((-0.5), qd_2, (tau_2 + TACHI_DD3_FMA(t1, Fe_2, t37))) - t39));
-    const TACHI_DD3_REAL t41 = (t40 / TACHI_DD3_FMA((-(t34 * t34)), t33, 0.07008));
+    const TACHI_DD3_REAL t41 = TACHI_DD3_FMA((-(t34 * t34)), t33, 0.07008);
+    const TACHI_DD3_REAL t42 = (t40 / t41);
     qdd_out[0] = (t19 / t23);
-    qdd_out[1] = TACHI_DD3_FMA((-t34), t41, (t32 / t33));
-    qdd_out[2] = t41;
+    qdd_out[1] = TACHI_DD3_FMA((-t34), t42, (t32 / t33));
+    qdd_out[2] = t42;
+    return (t7 > 0.0 && t10 > 0.0 && t23 > 0.0 && t33 > 0.0 && t41 > 0.0)
+        ? TACHI_DD3_FD_OK : TACHI_DD3_FD_NOT_POSITIVE;
 }
 

@@ -48,7 +48,7 @@ typedef double TACHI_DD3_REAL;
  * sha256 of this header with this line's value left out). */
 #define TACHI_DD3_GENERATOR_VERSION "0.1.0"
 #define TACHI_DD3_ARM_SHA256 "af674f82e816ce20cd650ad30c3cda45d9ef8a17694bf2619609eca24db39cc8"
-#define TACHI_DD3_ABI 0x12c694e6UL
+#define TACHI_DD3_ABI 0x99b522fcUL
 
 /* Array parameters state their length: `[static n]` in C99 (the caller passes at least n
  * elements, never NULL), plain `[n]` for C++ and MSVC.
@@ -60,6 +60,14 @@ typedef double TACHI_DD3_REAL;
 #else
 #define TACHI_DD3_AT_LEAST(n) static n
 #endif
+
+/* Return codes of the forward dynamics (the functions that can fail): NOT_POSITIVE when a
+ * pivot of the factorisation of I(q) (LDL^T, or the articulated-body recursion) is not
+ * > 0 -- I(q) is not positive definite, e.g. identified parameters that are not
+ * physical -- or a task-space divisor is (the cylindrical radius on the axis); qdd_out
+ * is then not meaningful. */
+#define TACHI_DD3_FD_OK 0
+#define TACHI_DD3_FD_NOT_POSITIVE 1
 
 #define TACHI_DD3_N_JOINTS 3
 
@@ -109,8 +117,8 @@ void tachi_dd3_inverse_dynamics(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], c
 /* qdd = I^-1 (tau - Dv qd - C), rad/s^2.
  * Inputs: q[3] joint angles, rad; qd[3] joint rates, rad/s; tau[3] joint torques (actuator + external), N*m.
  * Outputs: qdd[3] joint accelerations.
- * 105 operations. */
-void tachi_dd3_forward_dynamics(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL tau[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL qdd_out[TACHI_DD3_AT_LEAST(3)]);
+ * 105 operations. Returns TACHI_DD3_FD_OK, or TACHI_DD3_FD_NOT_POSITIVE (above). */
+int tachi_dd3_forward_dynamics(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL tau[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL qdd_out[TACHI_DD3_AT_LEAST(3)]);
 
 /* Kinetic and potential energy [T, V], J (V = 0 at base height).
  * Inputs: q[3] joint angles, rad; qd[3] joint rates, rad/s.
@@ -157,8 +165,8 @@ void tachi_dd3_force_estimate_cartesian(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAS
 /* qdd = I^-1 (Ta + J^T Fe - Dv qd - C), cartesian Fe, rad/s^2.
  * Inputs: q[3] joint angles, rad; qd[3] joint rates, rad/s; tau[3] actuator torques Ta, N*m; Fe[3] external task force.
  * Outputs: qdd[3] accelerations.
- * 135 operations. */
-void tachi_dd3_forward_dynamics_cartesian(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL tau[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL Fe[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL qdd_out[TACHI_DD3_AT_LEAST(3)]);
+ * 135 operations. Returns TACHI_DD3_FD_OK, or TACHI_DD3_FD_NOT_POSITIVE (above). */
+int tachi_dd3_forward_dynamics_cartesian(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL tau[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL Fe[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL qdd_out[TACHI_DD3_AT_LEAST(3)]);
 
 /* Task coordinates X = L(q), cylindrical.
  * Inputs: q[3] joint angles, rad.
@@ -199,8 +207,8 @@ void tachi_dd3_force_estimate_cylindrical(const TACHI_DD3_REAL q[TACHI_DD3_AT_LE
 /* qdd = I^-1 (Ta + J^T Fe - Dv qd - C), cylindrical Fe, rad/s^2.
  * Inputs: q[3] joint angles, rad; qd[3] joint rates, rad/s; tau[3] actuator torques Ta, N*m; Fe[3] external task force.
  * Outputs: qdd[3] accelerations.
- * 162 operations. */
-void tachi_dd3_forward_dynamics_cylindrical(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL tau[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL Fe[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL qdd_out[TACHI_DD3_AT_LEAST(3)]);
+ * 162 operations. Returns TACHI_DD3_FD_OK, or TACHI_DD3_FD_NOT_POSITIVE (above). */
+int tachi_dd3_forward_dynamics_cylindrical(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL tau[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL Fe[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL qdd_out[TACHI_DD3_AT_LEAST(3)]);
 
 #ifdef __cplusplus
 }

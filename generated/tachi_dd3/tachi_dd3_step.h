@@ -33,7 +33,7 @@ extern "C" {
 #define TACHI_DD3_STEP_N 3
 /* The generation this step belongs to: tachi_dd3_step.c does not compile against a
  * tachi_dd3.h of another generation (see TACHI_DD3_ABI there). */
-#define TACHI_DD3_STEP_ABI 0x12c694e6UL
+#define TACHI_DD3_STEP_ABI 0x99b522fcUL
 /* Aliasing: the step's arrays must not overlap the state, and tau_out and Fe_out must
  * not overlap each other; inputs may alias each other. */
 #define TACHI_DD3_SPACE_CARTESIAN 0
@@ -187,7 +187,9 @@ void tachi_dd3_step_reset(tachi_dd3_step_state *s);
  * TACHI_DD3_FAULT_EXTERNAL: this never clears a fault. */
 void tachi_dd3_step_trip(tachi_dd3_step_state *s, int code);
 
-/* One control step. Inputs: t (s), now_ticks (clock ticks at the sample), per joint the
+/* One control step. Inputs: t (s; only differences of t are used, for gain blending: in
+ * a float build pass a time that stays small, float resolves 1 ms up to 8192 s), now_ticks
+ * (clock ticks at the sample; integer arithmetic only, any value within the limit), per joint the
  * signed count and the tick of its latest edge, the reference X0, Xd0, Xdd0 (task space).
  * Outputs: tau_out[3] joint torques (0 while faulted), Fe_out[3] force estimate.
  * Returns the latched fault code (0 = ok). Every input is handled: a non-finite t or
