@@ -33,7 +33,8 @@ def _main(argv=None) -> int:
     ap.add_argument("--write-arm", default=None, metavar="OUT.toml",
                     help="write the fully resolved arm file (explicit geometry, inertia, "
                          "friction) and stop")
-    ap.add_argument("--out", default=None, help="output root (default: <repo>/generated)")
+    ap.add_argument("--out", default=None, help="output root (default: generated/ of the checkout, or ./generated "
+                         "when installed)")
     ap.add_argument("--symbolic-params", action="store_true",
                     help="keep inertial and friction parameters as a runtime vector p")
     ap.add_argument("--c-route", choices=("printer", "casadi"), default="printer",
@@ -57,8 +58,8 @@ def _main(argv=None) -> int:
     args = ap.parse_args(argv)
 
     from .armfile import ArmFileError, one_line
-    from .generate import ROOT, OptionError, OverwriteError, compare, generate
-    out = args.out or (ROOT / "generated")
+    from .generate import OptionError, OverwriteError, compare, default_out_root, generate
+    out = args.out or default_out_root()
     if args.write_arm:
         return _write_arm(args)
     try:
@@ -121,7 +122,7 @@ def _write_arm(args) -> int:
     from . import GENERATOR_NAME, GENERATOR_VERSION
     from .armfile import ArmFileError, load_arm, one_line
     from .generate import display_path
-    from .identification.armwrite import write_atomic
+    from .armwrite import write_atomic
     from .urdf_import import resolved_arm_text
     try:
         arm = load_arm(args.arm, tip=args.tip, name=args.name)

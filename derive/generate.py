@@ -5,13 +5,16 @@ compiles warning-free, the Python compiles), and only then replaces
 generated/<module>/ atomically (one rename, or one renameat2 exchange; see
 write_atomically), so a failed run never leaves half-regenerated code. Free text
 (the description, the arm file's path) is escaped for each file it lands in
-(backends/escape.py). A manifest.json records the fingerprint of the inputs (arm file bytes,
-options, generator version and the generator's own sources and templates);
-when it matches, nothing is redone (acados-style).
+(backends/escape.py). manifest.json is the machine-readable interface (functions, ports,
+sizes, units, op counts, file hashes). A `.fingerprint` stamp beside it records the
+inputs (arm file bytes, options, generator version, the generator's own sources and
+templates); when it matches and no file changed, nothing is redone (acados-style).
+`--check` compares the artefacts themselves, never the stamp.
 """
 from __future__ import annotations
 
 import hashlib
+import importlib.resources
 import json
 import os
 import shutil
@@ -25,10 +28,26 @@ from pathlib import Path
 from . import GENERATOR_NAME, GENERATOR_VERSION
 from .armfile import Arm, ArmFileError, load_arm
 
+#: The folder holding the derive/ package: the checkout, or site-packages after a plain
+#: `pip install .` (then the default output folder is ./generated, see default_out_root).
 ROOT = Path(__file__).resolve().parent.parent
-TEMPLATES = ROOT / "templates"
+#: The jinja2 templates, package data of `derive` (derive/templates links to the
+#: checkout's top-level templates/ folder; a wheel carries a copy).
+TEMPLATES = Path(str(importlib.resources.files("derive") / "templates"))
 DERIVE = ROOT / "derive"
-from .backends.cflags import C_FLAGS, C_FLOAT_FLAGS  # the one definition of the flags
+
+
+def in_checkout() -> bool:
+    """True when derive/ runs from a source checkout (not from an installed wheel)."""
+    return (ROOT / "pyproject.toml").is_file() and (ROOT / "templates").is_dir()
+
+
+def default_out_root() -> Path:
+    """generated/ of the checkout, or ./generated in the working directory when installed."""
+    return ROOT / "generated" if in_checkout() else Path.cwd() / "generated"
+
+
+from .backends.cflags import C_FLAGS, C_FLOAT_FLAGS  # noqa: E402 (the one definition of the flags)
 
 
 class OptionError(ValueError):
@@ -78,11 +97,24 @@ FINGERPRINT_SOURCES = ("derive/__init__.py", "derive/armfile.py", "derive/trigpo
                        "runtime/faults.py")
 
 
+def fingerprint_files() -> list[tuple[str, Path]]:
+    """(name, path) of every source in FINGERPRINT_SOURCES, sorted by name; templates are
+    found in TEMPLATES, so an installed package fingerprints the same names."""
+    found = {}
+    for pat in FINGERPRINT_SOURCES:
+        base, rel = (TEMPLATES, pat.removeprefix("templates/")) \
+            if pat.startswith("templates/") else (ROOT, pat)
+        for f in base.glob(rel):
+            name = ("templates/" + f.relative_to(base).as_posix()) if base is TEMPLATES \
+                else f.relative_to(ROOT).as_posix()
+            found[name] = f
+    return sorted(found.items())
+
+
 def generator_fingerprint() -> str:
     h = hashlib.sha256(f"{GENERATOR_NAME} {GENERATOR_VERSION}".encode())
-    files = sorted({f for pat in FINGERPRINT_SOURCES for f in ROOT.glob(pat)})
-    for f in files:
-        h.update(f.relative_to(ROOT).as_posix().encode())
+    for name, f in fingerprint_files():
+        h.update(name.encode())
         h.update(f.read_bytes())
     return h.hexdigest()
 
@@ -109,13 +141,20 @@ def input_fingerprint(arm: Arm, opts: dict) -> str:
     return h.hexdigest()
 
 
+#: The stamp file that records the input fingerprint of a generated folder. It only
+#: decides whether `derive` may skip regeneration; it is not committed and `--check` ignores
+#: it (a docstring edit in a generator source changes the fingerprint, not the artefacts).
+STAMP = ".fingerprint"
+
+
 def up_to_date(out_dir: Path, fingerprint: str) -> bool:
-    man = out_dir / "manifest.json"
+    """True when out_dir was generated from these inputs and no file has changed since."""
     try:
-        data = json.loads(man.read_text())
+        stamp = (out_dir / STAMP).read_text().strip()
+        data = json.loads((out_dir / "manifest.json").read_text())
     except (OSError, ValueError):
         return False
-    if data.get("fingerprint") != fingerprint:
+    if stamp != fingerprint:
         return False
     for name, digest in data.get("files", {}).items():
         try:
@@ -244,8 +283,8 @@ def build_programs(arm: Arm, symbolic: bool, formulation: str, timings: dict,
 
 def render(arm: Arm, arm_file: str, symbolic: bool, timings: dict,
            c_route: str = "printer", formulation: str = "auto", progress=None,
-           notes: list | None = None, c_scalar: str = "double") -> tuple[dict, dict]:
-    """Derive and render all files in memory. Returns (files, op counts).
+           notes: list | None = None, c_scalar: str = "double") -> tuple[dict, dict, dict]:
+    """Derive and render all files in memory. Returns (files, op counts, interface).
 
     c_scalar: the C scalar type, "double" or "float" (<PREFIX>_REAL in every C file)."""
     import jinja2
@@ -308,34 +347,87 @@ def render(arm: Arm, arm_file: str, symbolic: bool, timings: dict,
         files[f"{module}_step.h"], files[f"{module}_step.c"] = render_step(cenv, meta)
     timings["codegen"] = time.perf_counter() - t
     ops = {p.fn.name: p.n_ops for p in progs}
-    return files, ops
+    return files, ops, interface(progs)
 
 
-def check_files(files: dict, module: str, timings: dict, c_scalar: str = "double") -> None:
+def check_files(files: dict, module: str, timings: dict, c_scalar: str = "double") -> bool:
     """Compile-check the rendered code; raise RuntimeError with the compiler's words.
-    A float build is also checked with -Wdouble-promotion (no implicit double)."""
+    A float build is also checked with -Wdouble-promotion (no implicit double). Returns
+    False when no C compiler was found (the C was then not checked)."""
     compile(files[f"{module}.py"], f"{module}.py", "exec")
     cc = shutil.which(os.environ.get("CC", "gcc")) or shutil.which("cc")
-    if cc:
-        with tempfile.TemporaryDirectory() as d:
-            for name, text in files.items():
-                if name.endswith((".h", ".c")):
-                    Path(d, name).write_text(text)
-            for src in sorted(n for n in files if n.endswith(".c")):
-                flags = C_FLAGS + (C_FLOAT_FLAGS if c_scalar == "float" else [])
-                r = subprocess.run([cc, *flags, "-c", src, "-o", src[:-2] + ".o"],
-                                   cwd=d, capture_output=True, text=True)
-                if r.returncode != 0:
-                    raise RuntimeError(f"generated {src} does not compile cleanly:\n{r.stderr}")
+    if not cc:
+        return False
+    with tempfile.TemporaryDirectory() as d:
+        for name, text in files.items():
+            if name.endswith((".h", ".c")):
+                Path(d, name).write_text(text)
+        for src in sorted(n for n in files if n.endswith(".c")):
+            flags = C_FLAGS + (C_FLOAT_FLAGS if c_scalar == "float" else [])
+            r = subprocess.run([cc, *flags, "-c", src, "-o", src[:-2] + ".o"],
+                               cwd=d, capture_output=True, text=True)
+            if r.returncode != 0:
+                raise RuntimeError(f"generated {src} does not compile cleanly:\n{r.stderr}")
+    return True
 
 
-def manifest_text(arm: Arm, arm_file: str, module: str, opts: dict, fingerprint: str,
-                  files: dict, ops: dict) -> str:
+#: SI unit of each port, by port name (task-space ports: per space, see _port_unit)
+PORT_UNITS = {"q": "rad", "qd": "rad/s", "qdd": "rad/s^2", "tau": "N*m", "I": "kg*m^2",
+              "c": "N*m", "g": "N*m", "f": "N*m", "C": "N*m", "E": "J", "p": "SI (per entry)",
+              "status": "1", "J": "task unit/rad", "Jdot": "task unit/(rad*s)"}
+_TASK_UNITS = {"cartesian": ("m", "m", "m"), "cylindrical": ("m", "rad", "m")}
+_TASK_PORTS = {"X": "{}", "X0": "{}", "L": "{}", "Xd0": "{}/s", "Xdd0": "{}/s^2",
+               "a": "{}/s^2", "Fe": "N", "M": "kg", "B": "N*s/m", "K": "N/m"}
+
+
+def _port_unit(name: str, space: str | None) -> str:
+    """The unit of a port; task-space ports list one unit per component (cylindrical
+    coordinates are r [m], phi [rad], z [m]; gains in rad-based units for phi)."""
+    if name in PORT_UNITS:
+        return PORT_UNITS[name]
+    if space in _TASK_UNITS and name in _TASK_PORTS:
+        fmt = _TASK_PORTS[name]
+        return ", ".join(fmt.format(u) for u in _TASK_UNITS[space]) if "{}" in fmt else fmt
+    return ""
+
+
+OP_KINDS = ("add", "mul", "div", "trig", "sqrt", "other")
+
+
+def interface(progs) -> dict:
+    """The machine-readable interface of the generated functions: for each function its
+    ports (name, size, unit, meaning) in call order, op count and formulation. Matrices are
+    row-major; all values SI."""
+    out = {}
+    for p in progs:
+        fn = p.fn
+        space = next((s for s in _TASK_UNITS if fn.name.endswith("_" + s)), None)
+        ports = lambda ps: [{"name": x.name, "size": x.size, "unit": _port_unit(x.name, space),
+                             "doc": x.doc} for x in ps]
+        out[fn.name] = {"doc": fn.doc, "inputs": ports(fn.inputs), "outputs": ports(fn.outputs),
+                        "ops": p.n_ops, "op_breakdown": {k: p.ops.get(k, 0) for k in OP_KINDS},
+                        "formulation": getattr(p, "formulation", None),
+                        "alternatives": dict(sorted(getattr(p, "alternatives", {}).items())),
+                        "space": space,
+                        # C return value: the forward dynamics report a failed factorisation
+                        "c_returns": "int <PREFIX>_FD_*" if fn.name.startswith("forward_dynamics")
+                        else "void"}
+    return out
+
+
+def manifest_text(arm: Arm, arm_file: str, module: str, opts: dict, files: dict, ops: dict,
+                  functions: dict | None = None) -> str:
+    """manifest.json: what was generated, from which inputs, and the interface (read by the
+    tests, the bench and the C-step binding instead of parsing generated text). The source
+    fingerprint is not in it (see STAMP), so it changes only when an artefact changes."""
     data = {
         "generator": GENERATOR_NAME, "version": GENERATOR_VERSION, "module": module,
         "arm": arm.name, "arm_file": arm_file, "arm_sha256": arm.sha256,
-        "options": opts,
-        "fingerprint": fingerprint,
+        "options": opts, "n_joints": arm.n, "task_spaces": list(arm.task_spaces),
+        "c_scalar": opts.get("c_scalar", "double"),
+        "joints": [{"name": j.name, "torque_limit": j.torque_limit,
+                    "encoder_counts_per_rev": j.encoder_counts_per_rev} for j in arm.joints],
+        "functions": functions or {},
         "ops": ops, "files": {k: hashlib.sha256(v.encode()).hexdigest()
                               for k, v in sorted(files.items())},
     }
@@ -413,7 +505,7 @@ def write_atomically(out_dir: Path, files: dict) -> None:
             shutil.rmtree(tmp, ignore_errors=True)
 
 
-def generate(arm_path: str | Path, out_root: str | Path = ROOT / "generated",
+def generate(arm_path: str | Path, out_root: str | Path | None = None,
              symbolic: bool = False, force: bool = False, write: bool = True,
              c_route: str = "printer", replace_other: bool = False,
              tip: str | None = None, name: str | None = None,
@@ -440,6 +532,7 @@ def generate(arm_path: str | Path, out_root: str | Path = ROOT / "generated",
         raise ValueError(f"formulation must be one of {FORMULATIONS}, got {formulation!r}")
     timings: dict = {}
     t = time.perf_counter()
+    out_root = default_out_root() if out_root is None else out_root
     arm = load_arm(arm_path, tip=tip, name=name)
     arm_file = display_path(Path(arm_path))
     module = module_name(arm, symbolic)
@@ -465,21 +558,22 @@ def generate(arm_path: str | Path, out_root: str | Path = ROOT / "generated",
                 "--replace to overwrite it")
     if write and not force and up_to_date(out_dir, fingerprint):
         return Result(module, out_dir, True, timings=timings, warnings=arm.warnings)
-    notes = list(arm.notes)
+    notes, warnings = list(arm.notes), tuple(arm.warnings)
     from .backends.base import NonFiniteConstant
     try:
-        files, ops = render(arm, arm_file, symbolic, timings, c_route, formulation, progress,
-                            notes, c_scalar)
+        files, ops, functions = render(arm, arm_file, symbolic, timings, c_route, formulation,
+                                       progress, notes, c_scalar)
     except (NonFiniteConstant, OverflowError, FloatingPointError) as e:
         raise ArmFileError([f"{arm.source}: the model's constants overflow double precision "
                             f"({e}); the arm file's values are far outside SI ranges"]) from None
     with _Stage("compile check", timings, progress):
-        check_files(files, module, timings, c_scalar)
-    files["manifest.json"] = manifest_text(arm, arm_file, module, opts, fingerprint,
-                                           files, ops)
+        if not check_files(files, module, timings, c_scalar):
+            warnings = (*warnings, "no C compiler found (CC, gcc or cc on PATH): the "
+                        "generated C was not compile-checked")
+    files["manifest.json"] = manifest_text(arm, arm_file, module, opts, files, ops, functions)
     if write:
         t = time.perf_counter()
-        write_atomically(out_dir, files)
+        write_atomically(out_dir, dict(files, **{STAMP: fingerprint + "\n"}))
         timings["write"] = time.perf_counter() - t
     missing = [j.name for j in arm.joints if not j.encoder_counts_per_rev]
     if symbolic:
@@ -488,13 +582,14 @@ def generate(arm_path: str | Path, out_root: str | Path = ROOT / "generated",
         notes.append("no C control step (<arm>_step.c): joint(s) " + ", ".join(missing)
                      + " have no encoder_counts_per_rev")
     return Result(module, out_dir, False, files=files, timings=timings, ops=ops, notes=notes,
-                  warnings=arm.warnings)
+                  warnings=warnings)
 
 
 def compare(result: Result) -> list[str]:
     """Differences between a fresh (unwritten) result and the files on disk."""
     diffs = []
-    on_disk = {p.name for p in result.out_dir.glob("*")} if result.out_dir.exists() else set()
+    on_disk = ({p.name for p in result.out_dir.glob("*") if not p.name.startswith(".")}
+               if result.out_dir.exists() else set())
     for name, text in sorted(result.files.items()):
         path = result.out_dir / name
         if not path.exists():
