@@ -57,6 +57,13 @@ CONFIG_DEFAULTS = {"period": 0.0035, "f_clock": 1e6, "velocity_cutoff": 40.0,
                    "force_alignment": True, "contact_on": 2.5, "contact_off": 1.25,
                    "onset_time": 0.01, "release_time": 0.05, "mode": "impedance"}
 
+# Settings of the unified strategy (runtime.unified; the C step's <arm>_step_unified_default).
+# phase_margin None: UNIFIED_PHASE_MARGIN; compute_delay None: one control period.
+UNIFIED_DEFAULTS = {"window": 1.0, "forgetting": 0.999, "confidence": 0.05, "min_samples": 20,
+                    "retune_change": 0.1, "B_min": 0.0, "compute_delay": None,
+                    "phase_margin": None, "prior_sd": (5.0, 300.0, 1e5, 50.0)}
+UNIFIED_PHASE_MARGIN = 1.0471975511965976   # rad, pi / 3 (runtime.unified explains why)
+
 CONFIG_OK = 0
 CONFIG_CODES = {name: code for code, name, _, _ in CONFIG_RULES}
 GAIN_RULES = tuple(r for r in CONFIG_RULES if r[1] in ("M", "K", "B"))   # M, K, B

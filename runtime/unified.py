@@ -54,16 +54,13 @@ from __future__ import annotations
 
 import math
 
-from .errors import RuntimeConfigError
+from .errors import UNIFIED_DEFAULTS as _UNIFIED_DEFAULTS, UNIFIED_PHASE_MARGIN, RuntimeConfigError
 
 NP = 4                       # parameters per axis: M', B', K', c
 # prior standard deviations of (M' kg, B' N*s/m, K' N/m, c N): P0 = diag(sd^2)
-DEFAULT_PRIOR_SD = (5.0, 300.0, 1e5, 50.0)
+DEFAULT_PRIOR_SD = _UNIFIED_DEFAULTS["prior_sd"]
 
-UNIFIED_DEFAULTS = {"window": 1.0, "forgetting": 0.999, "confidence": 0.05, "min_samples": 20,
-                    "retune_change": 0.1, "B_min": 0.0,
-                    "compute_delay": None, "phase_margin": None,
-                    "prior_sd": DEFAULT_PRIOR_SD}
+UNIFIED_DEFAULTS = _UNIFIED_DEFAULTS     # the data lives in runtime.errors (shared with the C step)
 
 
 class EstimateNonFinite(ArithmeticError):
@@ -74,7 +71,8 @@ class EstimateNonFinite(ArithmeticError):
 # on the 3e4 N/m object: at the 30 deg bound (B = 104 N*s/m) the held contact force
 # limit-cycles with 39 % overshoot, at 45 deg (78) 27 %, at 60 deg (52) 17 %, the fixed safe
 # target (80) 19 %; the soft and medium objects meet every criterion at 60 deg.
-DEFAULT_PHASE_MARGIN = math.pi / 3.0
+DEFAULT_PHASE_MARGIN = UNIFIED_PHASE_MARGIN
+assert DEFAULT_PHASE_MARGIN == math.pi / 3.0
 
 
 def unified_config(values, period):

@@ -158,16 +158,17 @@ def render_context(meta: StepMeta) -> dict:
             "max_jump": lit(errors.MAX_JUMP_COUNTS),
             "psd_tolerance": lit(psd),
             "unified_defaults": _unified_defaults(),
-            "provenance": meta.provenance}
+            "abi": meta.provenance.get("abi", "0x0UL"), "provenance": meta.provenance}
 
 
 def _unified_defaults():
-    """runtime.unified's default settings (data only; phase_margin None -> its default)."""
+    """The unified strategy's default settings (runtime.errors.UNIFIED_DEFAULTS, data only;
+    phase_margin None -> UNIFIED_PHASE_MARGIN)."""
     from types import SimpleNamespace
-    from runtime import unified
-    d = dict(unified.UNIFIED_DEFAULTS)
+    errors, _ = _contract()
+    d = dict(errors.UNIFIED_DEFAULTS)
     if d["phase_margin"] is None:
-        d["phase_margin"] = unified.DEFAULT_PHASE_MARGIN
+        d["phase_margin"] = errors.UNIFIED_PHASE_MARGIN
     return SimpleNamespace(**d)
 
 

@@ -7,6 +7,10 @@
 #include <math.h>
 #include "tachi_dd3.h"
 
+#if TACHI_DD3_ABI != 0x99b522fcUL
+#error "tachi_dd3.c and tachi_dd3.h come from different generations: regenerate both (python -m derive)"
+#endif
+
 /* Fused multiply-add where the target has a fast one (FP_FAST_FMA), else a*b + c. */
 #if defined(FP_FAST_FMA)
 #define TACHI_DD3_FMA(a, b, c) fma((a), (b), (c))
@@ -67,7 +71,7 @@ const TACHI_DD3_REAL tachi_dd3_coulomb_friction[3] = {0.6, 0.5, 0.3};
 const TACHI_DD3_REAL tachi_dd3_rotor_inertia[3] = {0.012, 0.008, 0.004};
 
 /* inertia: 21 ops */
-void tachi_dd3_inertia(const TACHI_DD3_REAL q[3], TACHI_DD3_REAL I_out[9])
+void tachi_dd3_inertia(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL I_out[TACHI_DD3_AT_LEAST(9)])
 {
     const TACHI_DD3_REAL q_1 = q[1];
     const TACHI_DD3_REAL q_2 = q[2];
@@ -90,7 +94,7 @@ void tachi_dd3_inertia(const TACHI_DD3_REAL q[3], TACHI_DD3_REAL I_out[9])
 }
 
 /* coriolis: 57 ops */
-void tachi_dd3_coriolis(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], TACHI_DD3_REAL c_out[3])
+void tachi_dd3_coriolis(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL c_out[TACHI_DD3_AT_LEAST(3)])
 {
     const TACHI_DD3_REAL q_1 = q[1];
     const TACHI_DD3_REAL q_2 = q[2];
@@ -116,7 +120,7 @@ void tachi_dd3_coriolis(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], T
 }
 
 /* gravity: 10 ops */
-void tachi_dd3_gravity(const TACHI_DD3_REAL q[3], TACHI_DD3_REAL g_out[3])
+void tachi_dd3_gravity(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL g_out[TACHI_DD3_AT_LEAST(3)])
 {
     const TACHI_DD3_REAL q_1 = q[1];
     const TACHI_DD3_REAL q_2 = q[2];
@@ -131,7 +135,7 @@ void tachi_dd3_gravity(const TACHI_DD3_REAL q[3], TACHI_DD3_REAL g_out[3])
 }
 
 /* friction: 12 ops */
-void tachi_dd3_friction(const TACHI_DD3_REAL qd[3], TACHI_DD3_REAL f_out[3])
+void tachi_dd3_friction(const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL f_out[TACHI_DD3_AT_LEAST(3)])
 {
     const TACHI_DD3_REAL qd_0 = qd[0];
     const TACHI_DD3_REAL qd_1 = qd[1];
@@ -142,7 +146,7 @@ void tachi_dd3_friction(const TACHI_DD3_REAL qd[3], TACHI_DD3_REAL f_out[3])
 }
 
 /* nonlinear: 74 ops */
-void tachi_dd3_nonlinear(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], TACHI_DD3_REAL C_out[3])
+void tachi_dd3_nonlinear(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL C_out[TACHI_DD3_AT_LEAST(3)])
 {
     const TACHI_DD3_REAL q_1 = q[1];
     const TACHI_DD3_REAL q_2 = q[2];
@@ -171,7 +175,7 @@ void tachi_dd3_nonlinear(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], 
 }
 
 /* inverse_dynamics: 105 ops */
-void tachi_dd3_inverse_dynamics(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], const TACHI_DD3_REAL qdd[3], TACHI_DD3_REAL tau_out[3])
+void tachi_dd3_inverse_dynamics(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qdd[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL tau_out[TACHI_DD3_AT_LEAST(3)])
 {
     const TACHI_DD3_REAL q_1 = q[1];
     const TACHI_DD3_REAL q_2 = q[2];
@@ -209,7 +213,7 @@ void tachi_dd3_inverse_dynamics(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL 
 }
 
 /* forward_dynamics: 105 ops */
-void tachi_dd3_forward_dynamics(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], const TACHI_DD3_REAL tau[3], TACHI_DD3_REAL qdd_out[3])
+int tachi_dd3_forward_dynamics(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL tau[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL qdd_out[TACHI_DD3_AT_LEAST(3)])
 {
     const TACHI_DD3_REAL q_1 = q[1];
     const TACHI_DD3_REAL q_2 = q[2];
@@ -242,14 +246,17 @@ void tachi_dd3_forward_dynamics(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL 
     const TACHI_DD3_REAL t16 = (TACHI_DD3_FMA(0.1152, cos_q_2, 0.06608) / t15);
     const TACHI_DD3_REAL t17 = TACHI_DD3_FMA(cos_q_1, TACHI_DD3_FMA(t1, (0.1152 + t8), (-(0.06458 * sin_q_1))), (-(sin_q_2 * t6)));
     const TACHI_DD3_REAL t18 = TACHI_DD3_FMA(0.3, ((double)((qd_2 > 0.0) - (qd_2 < 0.0))), (TACHI_DD3_FMA(qd_0, (qd_0 * t17), (sin_q_2 * (qd_1 * (0.1152 * qd_1)))) + t12));
-    const TACHI_DD3_REAL t19 = (TACHI_DD3_FMA((-t16), t14, (TACHI_DD3_FMA((-0.5), qd_2, tau_2) - t18)) / TACHI_DD3_FMA((-(t16 * t16)), t15, 0.07008));
+    const TACHI_DD3_REAL t19 = TACHI_DD3_FMA((-(t16 * t16)), t15, 0.07008);
+    const TACHI_DD3_REAL t20 = (TACHI_DD3_FMA((-t16), t14, (TACHI_DD3_FMA((-0.5), qd_2, tau_2) - t18)) / t19);
     qdd_out[0] = (t5 / t10);
-    qdd_out[1] = TACHI_DD3_FMA((-t16), t19, (t14 / t15));
-    qdd_out[2] = t19;
+    qdd_out[1] = TACHI_DD3_FMA((-t16), t20, (t14 / t15));
+    qdd_out[2] = t20;
+    return (t10 > 0.0 && t15 > 0.0 && t19 > 0.0)
+        ? TACHI_DD3_FD_OK : TACHI_DD3_FD_NOT_POSITIVE;
 }
 
 /* energy: 38 ops */
-void tachi_dd3_energy(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], TACHI_DD3_REAL E_out[2])
+void tachi_dd3_energy(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL E_out[TACHI_DD3_AT_LEAST(2)])
 {
     const TACHI_DD3_REAL q_1 = q[1];
     const TACHI_DD3_REAL q_2 = q[2];
@@ -269,7 +276,7 @@ void tachi_dd3_energy(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], TAC
 }
 
 /* fk_cartesian: 18 ops */
-void tachi_dd3_fk_cartesian(const TACHI_DD3_REAL q[3], TACHI_DD3_REAL X_out[3])
+void tachi_dd3_fk_cartesian(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL X_out[TACHI_DD3_AT_LEAST(3)])
 {
     const TACHI_DD3_REAL q_0 = q[0];
     const TACHI_DD3_REAL q_1 = q[1];
@@ -289,7 +296,7 @@ void tachi_dd3_fk_cartesian(const TACHI_DD3_REAL q[3], TACHI_DD3_REAL X_out[3])
 }
 
 /* jacobian_cartesian: 29 ops */
-void tachi_dd3_jacobian_cartesian(const TACHI_DD3_REAL q[3], TACHI_DD3_REAL J_out[9])
+void tachi_dd3_jacobian_cartesian(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL J_out[TACHI_DD3_AT_LEAST(9)])
 {
     const TACHI_DD3_REAL q_0 = q[0];
     const TACHI_DD3_REAL q_1 = q[1];
@@ -316,7 +323,7 @@ void tachi_dd3_jacobian_cartesian(const TACHI_DD3_REAL q[3], TACHI_DD3_REAL J_ou
 }
 
 /* jdot_cartesian: 56 ops */
-void tachi_dd3_jdot_cartesian(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], TACHI_DD3_REAL Jdot_out[9])
+void tachi_dd3_jdot_cartesian(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL Jdot_out[TACHI_DD3_AT_LEAST(9)])
 {
     const TACHI_DD3_REAL q_0 = q[0];
     const TACHI_DD3_REAL q_1 = q[1];
@@ -355,7 +362,7 @@ void tachi_dd3_jdot_cartesian(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd
 }
 
 /* jdot_qd_cartesian: 50 ops */
-void tachi_dd3_jdot_qd_cartesian(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], TACHI_DD3_REAL a_out[3])
+void tachi_dd3_jdot_qd_cartesian(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL a_out[TACHI_DD3_AT_LEAST(3)])
 {
     const TACHI_DD3_REAL q_0 = q[0];
     const TACHI_DD3_REAL q_1 = q[1];
@@ -384,7 +391,7 @@ void tachi_dd3_jdot_qd_cartesian(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL
 }
 
 /* impedance_torque_cartesian: 259 ops */
-void tachi_dd3_impedance_torque_cartesian(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], const TACHI_DD3_REAL qdd[3], const TACHI_DD3_REAL X0[3], const TACHI_DD3_REAL Xd0[3], const TACHI_DD3_REAL Xdd0[3], const TACHI_DD3_REAL M[9], const TACHI_DD3_REAL B[9], const TACHI_DD3_REAL K[9], TACHI_DD3_REAL tau_out[3])
+void tachi_dd3_impedance_torque_cartesian(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qdd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL X0[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL Xd0[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL Xdd0[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL M[TACHI_DD3_AT_LEAST(9)], const TACHI_DD3_REAL B[TACHI_DD3_AT_LEAST(9)], const TACHI_DD3_REAL K[TACHI_DD3_AT_LEAST(9)], TACHI_DD3_REAL tau_out[TACHI_DD3_AT_LEAST(3)])
 {
     const TACHI_DD3_REAL q_0 = q[0];
     const TACHI_DD3_REAL q_1 = q[1];
@@ -496,7 +503,7 @@ void tachi_dd3_impedance_torque_cartesian(const TACHI_DD3_REAL q[3], const TACHI
 }
 
 /* force_estimate_cartesian: 226 ops */
-void tachi_dd3_force_estimate_cartesian(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], const TACHI_DD3_REAL qdd[3], const TACHI_DD3_REAL tau[3], TACHI_DD3_REAL Fe_out[3], TACHI_DD3_REAL status_out[2])
+void tachi_dd3_force_estimate_cartesian(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qdd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL tau[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL Fe_out[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL status_out[TACHI_DD3_AT_LEAST(2)])
 {
     const TACHI_DD3_REAL q_0 = q[0];
     const TACHI_DD3_REAL q_1 = q[1];
@@ -576,7 +583,7 @@ void tachi_dd3_force_estimate_cartesian(const TACHI_DD3_REAL q[3], const TACHI_D
 }
 
 /* forward_dynamics_cartesian: 135 ops */
-void tachi_dd3_forward_dynamics_cartesian(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], const TACHI_DD3_REAL tau[3], const TACHI_DD3_REAL Fe[3], TACHI_DD3_REAL qdd_out[3])
+int tachi_dd3_forward_dynamics_cartesian(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL tau[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL Fe[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL qdd_out[TACHI_DD3_AT_LEAST(3)])
 {
     const TACHI_DD3_REAL q_0 = q[0];
     const TACHI_DD3_REAL q_1 = q[1];
@@ -621,14 +628,17 @@ void tachi_dd3_forward_dynamics_cartesian(const TACHI_DD3_REAL q[3], const TACHI
     const TACHI_DD3_REAL t22 = (tau_2 + TACHI_DD3_FMA(t1, Fe_2, (-TACHI_DD3_FMA((sin_q_0 * t13), Fe_1, ((cos_q_0 * t13) * Fe_0)))));
     const TACHI_DD3_REAL t23 = TACHI_DD3_FMA(cos_q_1, TACHI_DD3_FMA(t5, (0.1152 + t10), (-(0.06458 * sin_q_1))), (-(sin_q_2 * t9)));
     const TACHI_DD3_REAL t24 = TACHI_DD3_FMA(0.3, ((double)((qd_2 > 0.0) - (qd_2 < 0.0))), (TACHI_DD3_FMA(qd_0, (qd_0 * t23), (sin_q_2 * (qd_1 * (0.1152 * qd_1)))) + t17));
-    const TACHI_DD3_REAL t25 = (TACHI_DD3_FMA((-t21), t19, (TACHI_DD3_FMA((-0.5), qd_2, t22) - t24)) / TACHI_DD3_FMA((-(t21 * t21)), t20, 0.07008));
+    const TACHI_DD3_REAL t25 = TACHI_DD3_FMA((-(t21 * t21)), t20, 0.07008);
+    const TACHI_DD3_REAL t26 = (TACHI_DD3_FMA((-t21), t19, (TACHI_DD3_FMA((-0.5), qd_2, t22) - t24)) / t25);
     qdd_out[0] = ((t3 - TACHI_DD3_FMA(0.6, ((double)((qd_0 > 0.0) - (qd_0 < 0.0))), t8)) / t12);
-    qdd_out[1] = TACHI_DD3_FMA((-t21), t25, (t19 / t20));
-    qdd_out[2] = t25;
+    qdd_out[1] = TACHI_DD3_FMA((-t21), t26, (t19 / t20));
+    qdd_out[2] = t26;
+    return (t12 > 0.0 && t20 > 0.0 && t25 > 0.0)
+        ? TACHI_DD3_FD_OK : TACHI_DD3_FD_NOT_POSITIVE;
 }
 
 /* fk_cylindrical: 23 ops */
-void tachi_dd3_fk_cylindrical(const TACHI_DD3_REAL q[3], TACHI_DD3_REAL X_out[3])
+void tachi_dd3_fk_cylindrical(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL X_out[TACHI_DD3_AT_LEAST(3)])
 {
     const TACHI_DD3_REAL q_0 = q[0];
     const TACHI_DD3_REAL q_1 = q[1];
@@ -650,7 +660,7 @@ void tachi_dd3_fk_cylindrical(const TACHI_DD3_REAL q[3], TACHI_DD3_REAL X_out[3]
 }
 
 /* jacobian_cylindrical: 53 ops */
-void tachi_dd3_jacobian_cylindrical(const TACHI_DD3_REAL q[3], TACHI_DD3_REAL J_out[9])
+void tachi_dd3_jacobian_cylindrical(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL J_out[TACHI_DD3_AT_LEAST(9)])
 {
     const TACHI_DD3_REAL q_0 = q[0];
     const TACHI_DD3_REAL q_1 = q[1];
@@ -691,7 +701,7 @@ void tachi_dd3_jacobian_cylindrical(const TACHI_DD3_REAL q[3], TACHI_DD3_REAL J_
 }
 
 /* jdot_cylindrical: 177 ops */
-void tachi_dd3_jdot_cylindrical(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], TACHI_DD3_REAL Jdot_out[9])
+void tachi_dd3_jdot_cylindrical(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL Jdot_out[TACHI_DD3_AT_LEAST(9)])
 {
     const TACHI_DD3_REAL q_0 = q[0];
     const TACHI_DD3_REAL q_1 = q[1];
@@ -774,7 +784,7 @@ void tachi_dd3_jdot_cylindrical(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL 
 }
 
 /* jdot_qd_cylindrical: 124 ops */
-void tachi_dd3_jdot_qd_cylindrical(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], TACHI_DD3_REAL a_out[3])
+void tachi_dd3_jdot_qd_cylindrical(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL a_out[TACHI_DD3_AT_LEAST(3)])
 {
     const TACHI_DD3_REAL q_0 = q[0];
     const TACHI_DD3_REAL q_1 = q[1];
@@ -828,7 +838,7 @@ void tachi_dd3_jdot_qd_cylindrical(const TACHI_DD3_REAL q[3], const TACHI_DD3_RE
 }
 
 /* impedance_torque_cylindrical: 328 ops */
-void tachi_dd3_impedance_torque_cylindrical(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], const TACHI_DD3_REAL qdd[3], const TACHI_DD3_REAL X0[3], const TACHI_DD3_REAL Xd0[3], const TACHI_DD3_REAL Xdd0[3], const TACHI_DD3_REAL M[9], const TACHI_DD3_REAL B[9], const TACHI_DD3_REAL K[9], TACHI_DD3_REAL tau_out[3])
+void tachi_dd3_impedance_torque_cylindrical(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qdd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL X0[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL Xd0[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL Xdd0[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL M[TACHI_DD3_AT_LEAST(9)], const TACHI_DD3_REAL B[TACHI_DD3_AT_LEAST(9)], const TACHI_DD3_REAL K[TACHI_DD3_AT_LEAST(9)], TACHI_DD3_REAL tau_out[TACHI_DD3_AT_LEAST(3)])
 {
     const TACHI_DD3_REAL q_0 = q[0];
     const TACHI_DD3_REAL q_1 = q[1];
@@ -962,7 +972,7 @@ void tachi_dd3_impedance_torque_cylindrical(const TACHI_DD3_REAL q[3], const TAC
 }
 
 /* force_estimate_cylindrical: 252 ops */
-void tachi_dd3_force_estimate_cylindrical(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], const TACHI_DD3_REAL qdd[3], const TACHI_DD3_REAL tau[3], TACHI_DD3_REAL Fe_out[3], TACHI_DD3_REAL status_out[2])
+void tachi_dd3_force_estimate_cylindrical(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qdd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL tau[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL Fe_out[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL status_out[TACHI_DD3_AT_LEAST(2)])
 {
     const TACHI_DD3_REAL q_0 = q[0];
     const TACHI_DD3_REAL q_1 = q[1];
@@ -1056,7 +1066,7 @@ void tachi_dd3_force_estimate_cylindrical(const TACHI_DD3_REAL q[3], const TACHI
 }
 
 /* forward_dynamics_cylindrical: 162 ops */
-void tachi_dd3_forward_dynamics_cylindrical(const TACHI_DD3_REAL q[3], const TACHI_DD3_REAL qd[3], const TACHI_DD3_REAL tau[3], const TACHI_DD3_REAL Fe[3], TACHI_DD3_REAL qdd_out[3])
+int tachi_dd3_forward_dynamics_cylindrical(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL tau[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL Fe[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL qdd_out[TACHI_DD3_AT_LEAST(3)])
 {
     const TACHI_DD3_REAL q_0 = q[0];
     const TACHI_DD3_REAL q_1 = q[1];
@@ -1117,9 +1127,12 @@ void tachi_dd3_forward_dynamics_cylindrical(const TACHI_DD3_REAL q[3], const TAC
     const TACHI_DD3_REAL t38 = TACHI_DD3_FMA(cos_q_1, TACHI_DD3_FMA(t15, (0.1152 + t21), (-(0.06458 * sin_q_1))), (-(sin_q_2 * t20)));
     const TACHI_DD3_REAL t39 = TACHI_DD3_FMA(0.3, ((double)((qd_2 > 0.0) - (qd_2 < 0.0))), (TACHI_DD3_FMA(qd_0, (qd_0 * t38), (sin_q_2 * (qd_1 * (0.1152 * qd_1)))) + t30));
     const TACHI_DD3_REAL t40 = TACHI_DD3_FMA((-t34), t32, (TACHI_DD3_FMA((-0.5), qd_2, (tau_2 + TACHI_DD3_FMA(t1, Fe_2, t37))) - t39));
-    const TACHI_DD3_REAL t41 = (t40 / TACHI_DD3_FMA((-(t34 * t34)), t33, 0.07008));
+    const TACHI_DD3_REAL t41 = TACHI_DD3_FMA((-(t34 * t34)), t33, 0.07008);
+    const TACHI_DD3_REAL t42 = (t40 / t41);
     qdd_out[0] = (t19 / t23);
-    qdd_out[1] = TACHI_DD3_FMA((-t34), t41, (t32 / t33));
-    qdd_out[2] = t41;
+    qdd_out[1] = TACHI_DD3_FMA((-t34), t42, (t32 / t33));
+    qdd_out[2] = t42;
+    return (t7 > 0.0 && t10 > 0.0 && t23 > 0.0 && t33 > 0.0 && t41 > 0.0)
+        ? TACHI_DD3_FD_OK : TACHI_DD3_FD_NOT_POSITIVE;
 }
 

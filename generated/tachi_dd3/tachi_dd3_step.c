@@ -12,6 +12,10 @@
 
 #include <math.h>
 
+#if !defined(TACHI_DD3_ABI) || TACHI_DD3_ABI != TACHI_DD3_STEP_ABI
+#error "tachi_dd3_step.c and tachi_dd3.h come from different generations: regenerate both (python -m derive)"
+#endif
+
 #define N_ 3
 #define PI_ 3.141592653589793
 #define V_FLUSH_ 1e-12
@@ -26,6 +30,7 @@ static const long long default_counts[N_] = { 163840LL, 163840LL, 163840LL };
 
 /* 2nd-order Butterworth low-pass, as runtime.estimation.butter2_lowpass (the cut-off rules
  * 0 < fc < fs / 2 hold when this is called). */
+
 static void butter2(TACHI_DD3_REAL fc, TACHI_DD3_REAL fs, TACHI_DD3_REAL c[5])
 {
     TACHI_DD3_REAL k, r2, n, b0;
@@ -85,6 +90,25 @@ static int definite(const TACHI_DD3_REAL A[9], int strict)
 
 static void u_reset(tachi_dd3_step_state *s);
 static void u_gains(tachi_dd3_step_state *s);
+
+/* Whether task space sp is compiled in: TACHI_DD3_STEP_NO_<SPACE> leaves a space (and
+ * the model functions only it calls) out of the build, e.g. to save flash on a
+ * microcontroller; a configuration naming it is then refused like an unknown space. */
+static int space_built(int sp)
+{
+    switch (sp) {
+#if !defined(TACHI_DD3_STEP_NO_CARTESIAN)
+    case TACHI_DD3_SPACE_CARTESIAN:
+        return 1;
+#endif
+#if !defined(TACHI_DD3_STEP_NO_CYLINDRICAL)
+    case TACHI_DD3_SPACE_CYLINDRICAL:
+        return 1;
+#endif
+    default:
+        return 0;
+    }
+}
 
 /* The configuration rules (runtime/errors.py CONFIG_RULES) in table order: the code of the
  * first one broken, or TACHI_DD3_CONFIG_OK. */
@@ -156,7 +180,7 @@ static int check_config(const tachi_dd3_step_config *cfg)
         return TACHI_DD3_CONFIG_METHOD;
     }
     /* 13: space must be a task space the arm was generated for */
-    if (cfg->space < 0 || cfg->space >= 2) {
+    if (!space_built(cfg->space)) {
         return TACHI_DD3_CONFIG_SPACE;
     }
     /* 14: accel_feedback must be off on an arm with more than 3 joints, unless allow_self_motion (eq. 8 with acceleration feedback cancels the arm's inertia in the null space of J) */
@@ -227,6 +251,9 @@ void tachi_dd3_step_config_default(tachi_dd3_step_config *cfg)
         cfg->offsets[i] = 0.0;
         cfg->counts_per_rev[i] = default_counts[i];
     }
+    while (cfg->space < 1 && !space_built(cfg->space)) {
+        ++cfg->space;       /* the first task space compiled in */
+    }
 }
 
 void tachi_dd3_step_reset(tachi_dd3_step_state *s)
@@ -288,7 +315,8 @@ void tachi_dd3_step_trip(tachi_dd3_step_state *s, int code)
 }
 
 int tachi_dd3_step_init(tachi_dd3_step_state *s, const tachi_dd3_step_config *cfg,
-                           const TACHI_DD3_REAL M[9], const TACHI_DD3_REAL B[9], const TACHI_DD3_REAL K[9])
+                           const TACHI_DD3_REAL M[TACHI_DD3_AT_LEAST(9)], const TACHI_DD3_REAL B[TACHI_DD3_AT_LEAST(9)],
+                           const TACHI_DD3_REAL K[TACHI_DD3_AT_LEAST(9)])
 {
     int i, rc;
     TACHI_DD3_REAL T;
@@ -712,8 +740,8 @@ int tachi_dd3_step_contact(const tachi_dd3_step_state *s, int i)
     return i >= 0 && i < 3 ? s->contact[i] : 0;
 }
 
-int tachi_dd3_step_set_impedance(tachi_dd3_step_state *s, const TACHI_DD3_REAL M[9], const TACHI_DD3_REAL B[9],
-                                    const TACHI_DD3_REAL K[9])
+int tachi_dd3_step_set_impedance(tachi_dd3_step_state *s, const TACHI_DD3_REAL M[TACHI_DD3_AT_LEAST(9)],
+                                    const TACHI_DD3_REAL B[TACHI_DD3_AT_LEAST(9)], const TACHI_DD3_REAL K[TACHI_DD3_AT_LEAST(9)])
 {
     int rc = check_gains(M, B, K);
     int k;
@@ -891,10 +919,12 @@ static void out_copy(const tachi_dd3_step_state *s, TACHI_DD3_REAL tau_out[N_], 
 }
 
 int tachi_dd3_step(tachi_dd3_step_state *s, TACHI_DD3_REAL t, long long now_ticks,
-                      const long long counts[N_], const long long edge_ticks[N_],
+                      const long long counts[TACHI_DD3_AT_LEAST(3)],
+                      const long long edge_ticks[TACHI_DD3_AT_LEAST(3)],
                       const long long prev_edge_ticks[N_],
-                      const TACHI_DD3_REAL X0[3], const TACHI_DD3_REAL Xd0[3], const TACHI_DD3_REAL Xdd0[3],
-                      TACHI_DD3_REAL tau_out[N_], TACHI_DD3_REAL Fe_out[3])
+                      const TACHI_DD3_REAL X0[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL Xd0[TACHI_DD3_AT_LEAST(3)],
+                      const TACHI_DD3_REAL Xdd0[TACHI_DD3_AT_LEAST(3)],
+                      TACHI_DD3_REAL tau_out[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL Fe_out[TACHI_DD3_AT_LEAST(3)])
 {
     static const TACHI_DD3_REAL zeros[N_] = { 0.0 };
     TACHI_DD3_REAL fe_status[2] = { 0.0, 0.0 };
@@ -986,14 +1016,18 @@ int tachi_dd3_step(tachi_dd3_step_state *s, TACHI_DD3_REAL t, long long now_tick
         }
     }
     switch (s->space) {
+#if !defined(TACHI_DD3_STEP_NO_CARTESIAN)
     case TACHI_DD3_SPACE_CARTESIAN:
         tachi_dd3_force_estimate_cartesian(s->q, s->qd, s->qdd, s->force_alignment ? s->tau_f : s->tau,
                                     s->Fe, fe_status);
         break;
+#endif
+#if !defined(TACHI_DD3_STEP_NO_CYLINDRICAL)
     case TACHI_DD3_SPACE_CYLINDRICAL:
         tachi_dd3_force_estimate_cylindrical(s->q, s->qd, s->qdd, s->force_alignment ? s->tau_f : s->tau,
                                     s->Fe, fe_status);
         break;
+#endif
     default:
         break;
     }
@@ -1035,16 +1069,20 @@ int tachi_dd3_step(tachi_dd3_step_state *s, TACHI_DD3_REAL t, long long now_tick
     if (s->mode == TACHI_DD3_MODE_ERROR_ZEROING || s->unified) {
         int r, k;
         switch (s->space) {
+#if !defined(TACHI_DD3_STEP_NO_CARTESIAN)
         case TACHI_DD3_SPACE_CARTESIAN:
             tachi_dd3_fk_cartesian(s->q, s->X);
             tachi_dd3_jacobian_cartesian(s->q, s->J);
             tachi_dd3_jdot_qd_cartesian(s->q, s->qd, s->jdqd);
             break;
+#endif
+#if !defined(TACHI_DD3_STEP_NO_CYLINDRICAL)
         case TACHI_DD3_SPACE_CYLINDRICAL:
             tachi_dd3_fk_cylindrical(s->q, s->X);
             tachi_dd3_jacobian_cylindrical(s->q, s->J);
             tachi_dd3_jdot_qd_cylindrical(s->q, s->qd, s->jdqd);
             break;
+#endif
         default:
             break;
         }
@@ -1075,14 +1113,18 @@ int tachi_dd3_step(tachi_dd3_step_state *s, TACHI_DD3_REAL t, long long now_tick
     }
     /* 7. eq. 8, plus eq. 29's object term on the axes in contact */
     switch (s->space) {
+#if !defined(TACHI_DD3_STEP_NO_CARTESIAN)
     case TACHI_DD3_SPACE_CARTESIAN:
         tachi_dd3_impedance_torque_cartesian(s->q, s->qd, s->accel_feedback ? s->qdd : zeros, X0, Xd0, Xdd0,
                                     s->M, s->B, s->K, s->tau_cmd);
         break;
+#endif
+#if !defined(TACHI_DD3_STEP_NO_CYLINDRICAL)
     case TACHI_DD3_SPACE_CYLINDRICAL:
         tachi_dd3_impedance_torque_cylindrical(s->q, s->qd, s->accel_feedback ? s->qdd : zeros, X0, Xd0, Xdd0,
                                     s->M, s->B, s->K, s->tau_cmd);
         break;
+#endif
     default:
         break;
     }
@@ -1148,8 +1190,9 @@ int tachi_dd3_step(tachi_dd3_step_state *s, TACHI_DD3_REAL t, long long now_tick
     return TACHI_DD3_FAULT_NONE;
 }
 
-void tachi_dd3_step_get(const tachi_dd3_step_state *s, TACHI_DD3_REAL q[N_], TACHI_DD3_REAL qd[N_],
-                           TACHI_DD3_REAL qdd[N_], tachi_dd3_step_status *status)
+void tachi_dd3_step_get(const tachi_dd3_step_state *s, TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)],
+                           TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL qdd[TACHI_DD3_AT_LEAST(3)],
+                           tachi_dd3_step_status *status)
 {
     int i;
     for (i = 0; i < N_; ++i) {
