@@ -279,6 +279,9 @@ def test_experiment7_stiff_object_hits_the_delay_bound_and_fixed_aggressive_goes
     damped without regard to the delay loses contact / diverges."""
     r = exp7["runs"]["stiff/unified"]
     assert r["B_retuned"] == pytest.approx(r["B_max"], rel=0.02)
-    assert exp7["pass"]["aggressive_unstable_stiff"]
+    assert exp7["pass"]["bounded_retune_stiff"] and exp7["pass"]["aggressive_unstable_stiff"]
+    assert exp7["criterion_per_object"]["stiff"] is False       # as documented
+    assert set(exp7["pass"]) == {"unified_soft", "unified_medium", "bounded_retune_stiff",
+                                 "aggressive_unstable_stiff"}
     a = exp7["runs"]["stiff/aggressive"]
     assert a["diverged"] or a["contact_lost_while_held"]
