@@ -326,8 +326,14 @@ def render(arm: Arm, arm_file: str, symbolic: bool, timings: dict,
                fast_trig=cb.fast_trig, scalar=c_scalar, c_route=c_route,
                guard=f"{module.upper()}_H")
     header = cenv.get_template("c/header.h.j2").render(**ctx)
-    # the generation identity: the first 32 bits of the header's sha256 (placeholder in)
-    abi = "0x" + hashlib.sha256(header.encode()).hexdigest()[:8] + "UL"
+    # the generation identity: the first 32 bits of the sha256 of the generator version, the
+    # arm file's sha256, the options and the header below its provenance comment (with the
+    # placeholder; the C route is left out: both give the same header), so the arm file's path
+    # (which depends on where it lies) is not part of it
+    abi_src = " ".join([GENERATOR_VERSION, arm.sha256,
+                        json.dumps(options(symbolic, "printer", formulation, c_scalar),
+                                   sort_keys=True), header[header.index("*/") + 2:]])
+    abi = "0x" + hashlib.sha256(abi_src.encode()).hexdigest()[:8] + "UL"
     files[f"{module}.h"] = header.replace("@ABI@", abi)
     ctx["abi"] = abi
     if c_route == "casadi":

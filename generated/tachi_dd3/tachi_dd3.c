@@ -7,7 +7,7 @@
 #include <math.h>
 #include "tachi_dd3.h"
 
-#if TACHI_DD3_ABI != 0x99b522fcUL
+#if TACHI_DD3_ABI != 0x83e2f85dUL
 #error "tachi_dd3.c and tachi_dd3.h come from different generations: regenerate both (python -m derive)"
 #endif
 

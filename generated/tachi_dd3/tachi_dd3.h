@@ -44,11 +44,12 @@ typedef double TACHI_DD3_REAL;
 #define TACHI_DD3_REAL_IS_FLOAT 0
 
 /* Generation identity: tachi_dd3_step.c (and tachi_dd3.c) refuse to compile
- * against a header of another generation (TACHI_DD3_ABI is the first 32 bits of the
- * sha256 of this header with this line's value left out). */
+ * against a header of another generation (TACHI_DD3_ABI: the first 32 bits of a sha256
+ * of the generator version, the arm file's sha256, the options and this header below its
+ * first comment). */
 #define TACHI_DD3_GENERATOR_VERSION "0.1.0"
 #define TACHI_DD3_ARM_SHA256 "af674f82e816ce20cd650ad30c3cda45d9ef8a17694bf2619609eca24db39cc8"
-#define TACHI_DD3_ABI 0x99b522fcUL
+#define TACHI_DD3_ABI 0x83e2f85dUL
 
 /* Array parameters state their length: `[static n]` in C99 (the caller passes at least n
  * elements, never NULL), plain `[n]` for C++ and MSVC.
