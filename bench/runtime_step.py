@@ -34,6 +34,7 @@ sys.path.insert(0, os.path.join(ROOT, "tests"))   # the C step's ctypes binding 
 
 from runtime.controller import ImpedanceController  # noqa: E402
 from cstep_binding import compile_shared, write_step  # noqa: E402
+from derive.backends.cflags import C_FLAGS  # noqa: E402  (the one definition)
 from runtime.model import load_generated  # noqa: E402
 from runtime.trajectory import MinimumJerk  # noqa: E402
 
@@ -179,7 +180,7 @@ int main(void) {
         if (tachi_dd3_step_init(&st, &cfg, M, B, K) != 0) return 3;
         t0 = now_s();
         for (k = 0; k < NS; ++k) {
-            if (tachi_dd3_step(&st, ts[k], ticks[k], counts[k], edges[k], X0[k], Xd0, Xdd0, tau, Fe)) return 4;
+            if (tachi_dd3_step(&st, ts[k], ticks[k], counts[k], edges[k], NULL, X0[k], Xd0, Xdd0, tau, Fe)) return 4;
             sink += tau[0] + Fe[2];
         }
         t1 = now_s();
@@ -208,7 +209,7 @@ def time_c(data, reps=15, opt="-O2"):
         src = C_HARNESS
         with open(os.path.join(d, "bench.c"), "w") as f:
             f.write(src % {"n": len(data), "reps": reps})
-        cmd = ["gcc", "-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror", opt, "-D_POSIX_C_SOURCE=199309L",
+        cmd = ["gcc", *C_FLAGS, opt, "-D_POSIX_C_SOURCE=199309L",
                "-o", "bench", "bench.c", "tachi_dd3_step.c", "tachi_dd3.c", "-lm"]
         subprocess.run(cmd, cwd=d, check=True)
         r = subprocess.run(["./bench"], cwd=d, check=True, capture_output=True, text=True)

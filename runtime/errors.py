@@ -31,14 +31,20 @@ CONFIG_RULES = (
     (9, "blend_time", "finite_nonnegative", "a finite number of seconds >= 0"),
     (10, "torque_limits", "limits", "a finite number of N*m > 0 for every joint"),
     (11, "offsets", "offsets", "a finite angle in rad for every joint"),
-    (12, "method", "method", "pulse_interval (0) or difference (1)"),
+    (12, "method", "method", "pulse_interval (0), difference (1) or single_interval (2)"),
     (13, "space", "space", "a task space the arm was generated for"),
     (14, "accel_feedback", "self_motion",
      "off on an arm with more than 3 joints, unless allow_self_motion (eq. 8 with "
      "acceleration feedback cancels the arm's inertia in the null space of J)"),
-    (15, "M", "positive_definite", "finite, with a positive definite symmetric part"),
-    (16, "K", "positive_definite", "finite, with a positive definite symmetric part"),
-    (17, "B", "positive_semidefinite", "finite, with a positive semidefinite symmetric part"),
+    (15, "contact_on", "finite_positive", "a finite force in N > 0"),
+    (16, "contact_off", "below_contact_on",
+     "a finite force in N with 0 < contact_off < contact_on (hysteresis)"),
+    (17, "onset_time", "finite_nonnegative", "a finite number of seconds >= 0"),
+    (18, "release_time", "finite_nonnegative", "a finite number of seconds >= 0"),
+    (19, "mode", "mode", "impedance (0, eq. 8) or error_zeroing (1, eq. 29)"),
+    (20, "M", "positive_definite", "finite, with a positive definite symmetric part"),
+    (21, "K", "positive_definite", "finite, with a positive definite symmetric part"),
+    (22, "B", "positive_semidefinite", "finite, with a positive semidefinite symmetric part"),
 )
 
 # Defaults (Python keyword defaults and the C step's <arm>_step_config_default). The torque
@@ -47,7 +53,16 @@ CONFIG_RULES = (
 CONFIG_DEFAULTS = {"period": 0.0035, "f_clock": 1e6, "velocity_cutoff": 40.0,
                    "accel_cutoff": 20.0, "decay_tau": 0.01, "max_speed": 50.0,
                    "torque_rate_limit": 5000.0, "blend_time": 0.1, "method": "pulse_interval",
-                   "accel_feedback": True, "allow_self_motion": False}
+                   "accel_feedback": True, "allow_self_motion": False,
+                   "force_alignment": True, "contact_on": 2.5, "contact_off": 1.25,
+                   "onset_time": 0.01, "release_time": 0.05, "mode": "impedance"}
+
+# Settings of the unified strategy (runtime.unified; the C step's <arm>_step_unified_default).
+# phase_margin None: UNIFIED_PHASE_MARGIN; compute_delay None: one control period.
+UNIFIED_DEFAULTS = {"window": 1.0, "forgetting": 0.999, "confidence": 0.05, "min_samples": 20,
+                    "retune_change": 0.1, "B_min": 0.0, "compute_delay": None,
+                    "phase_margin": None, "prior_sd": (5.0, 300.0, 1e5, 50.0)}
+UNIFIED_PHASE_MARGIN = 1.0471975511965976   # rad, pi / 3 (runtime.unified explains why)
 
 CONFIG_OK = 0
 CONFIG_CODES = {name: code for code, name, _, _ in CONFIG_RULES}

@@ -14,6 +14,7 @@ experiment alone: ``--only ID`` or ``python -m sim.exp_<name> --out DIR``.
 2. surface following (Figs. 5-6) sim.exp_surface
 5. stability map                 sim.exp_stability
 6. rendered impedance Z(jw)      sim.exp_impedance
+7. unified strategy online       sim.exp_unified
 
 The controller in the loop is the runtime's ``runtime.controller.ImpedanceController``; the
 tuning is ``runtime.tuning``; shared set-up in sim.scenario, measures in sim.criteria, figure
@@ -39,6 +40,7 @@ from .exp_estimation import exp_estimation
 from .exp_impedance import exp_impedance
 from .exp_stability import exp_stability
 from .exp_surface import exp_surface
+from .exp_unified import exp_unified
 from .scenario import ARM_NAME, PERIOD, log
 
 # ============================================================================ driver
@@ -49,8 +51,9 @@ EXPERIMENTS = {
     "2": ("surface_following", exp_surface),
     "5": ("stability_map", exp_stability),
     "6": ("rendered_impedance", exp_impedance),
+    "7": ("unified_strategy", exp_unified),
 }
-ORDER = ("1", "4", "3", "2", "5", "6")
+ORDER = ("1", "4", "3", "2", "5", "6", "7")
 DOCS = ("README.md", "docs/experiments.md")
 
 # Numbers the docs quote: (key, experiment key in results, path inside it, format, scale).
@@ -94,6 +97,17 @@ QUOTES = (
     ("impedance_M_feedback_off", "6_rendered_impedance", ("settings", "feedback_off_3.5ms", "M_rendered"),
      "{:.2f} kg", 1),
     ("arm_mass_x", "6_rendered_impedance", ("arm_mass_x_kg",), "{:.2f} kg", 1),
+    ("single_interval_lag_163840", "4_estimation",
+     ("single_interval_vs_average", "lag_difference_163840cpr", "raw_s"), "{:.2f} ms", 1000),
+    ("single_interval_lag_8192", "4_estimation",
+     ("single_interval_vs_average", "lag_difference_8192cpr", "raw_s"), "{:.2f} ms", 1000),
+    ("unified_K_soft", "7_unified_strategy", ("runs", "soft/unified", "K_est_final"), "{:.0f} N/m", 1),
+    ("unified_K_medium", "7_unified_strategy", ("runs", "medium/unified", "K_est_final"), "{:.0f} N/m", 1),
+    ("unified_B_bound_medium", "7_unified_strategy", ("runs", "medium/unified", "B_max"), "{:.1f} N s/m", 1),
+    ("unified_overshoot_stiff", "7_unified_strategy",
+     ("runs", "stiff/unified", "overshoot_pct_of_commanded"), "{:.1f} %", 1),
+    ("unified_overshoot_stiff_safe", "7_unified_strategy",
+     ("runs", "stiff/safe", "overshoot_pct_of_commanded"), "{:.1f} %", 1),
 )
 README_QUOTES = {"compliance_slope_x", "compliance_slope_z", "compliance_estimate_rms",
                  "estimation_velocity_rms_pulse", "estimation_velocity_rms_difference",

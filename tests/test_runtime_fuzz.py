@@ -24,12 +24,14 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from runtime import faults
+from runtime.errors import CONFIG_DEFAULTS
 from runtime.config import gain_matrix
 from runtime.controller import ImpedanceController
 from cstep_binding import CONFIG_FIELDS, CStep, compile_shared, write_step
 from runtime.errors import CONFIG_RULES, RuntimeConfigError
 from runtime.model import load_generated
 from runtime_test_support import c_config, require_gcc
+from derive.backends.cflags import C_FLAGS  # the one definition of the warning flags
 
 ARM = load_generated("tachi_dd3")
 N = ARM.N_JOINTS
@@ -326,7 +328,7 @@ int main(int argc, char **argv)
             for (i = 0; i < 3; ++i) Xd0[i] = d();
             for (i = 0; i < 3; ++i) Xdd0[i] = d();
             if (!ready) { printf("-\n"); continue; }
-            i = %(m)s_step(&st, t, now, counts, edges, X0, Xd0, Xdd0, tau, Fe);
+            i = %(m)s_step(&st, t, now, counts, edges, NULL, X0, Xd0, Xdd0, tau, Fe);
             %(m)s_step_get(&st, q, qd, qdd, &status);
             printf("S %%d %%d %%llu", i, status.fault_joint, status.saturated);
             for (i = 0; i < N_; ++i) printf(" %%a", tau[i]);
@@ -466,10 +468,14 @@ def trace_text(cmds):
                     vals.append(str(int(p["accel_feedback"])))
                 elif f == "allow_self_motion":
                     vals.append("0")
+                elif f == "force_alignment":
+                    vals.append(str(int(p.get("force_alignment", True))))
+                elif f == "mode":
+                    vals.append("0")
                 elif f in ("torque_limits", "offsets", "counts_per_rev"):
                     vals += [_num(x) for x in p[f]]
                 else:
-                    vals.append(_num(float(p[f])))
+                    vals.append(_num(float(p.get(f, CONFIG_DEFAULTS[f]))))
             vals += [_num(float(x)) for g in ("M", "B", "K") for x in p[g]]
             lines.append("C " + " ".join(vals))
         elif kind == "S":
@@ -572,7 +578,7 @@ def test_sanitizer_build_replays_a_fuzzed_trace(tmp_path):
     (d / "driver.c").write_text(DRIVER % {"m": "tachi_dd3", "M": "TACHI_DD3",
                                           "read_config": read_config_c("tachi_dd3")})
     exe = d / "driver"
-    r = subprocess.run([cc, "-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror", *SAN, "-o",
+    r = subprocess.run([cc, *C_FLAGS, *SAN, "-o",
                         str(exe), "driver.c", "tachi_dd3_step.c", "tachi_dd3.c", "-lm"],
                        cwd=d, capture_output=True, text=True)
     assert r.returncode == 0, r.stderr

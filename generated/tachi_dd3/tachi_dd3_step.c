@@ -12,6 +12,10 @@
 
 #include <math.h>
 
+#if !defined(TACHI_DD3_ABI) || TACHI_DD3_ABI != TACHI_DD3_STEP_ABI
+#error "tachi_dd3_step.c and tachi_dd3.h come from different generations: regenerate both (python -m derive)"
+#endif
+
 #define N_ 3
 #define PI_ 3.141592653589793
 #define V_FLUSH_ 1e-12
@@ -26,6 +30,7 @@ static const long long default_counts[N_] = { 163840LL, 163840LL, 163840LL };
 
 /* 2nd-order Butterworth low-pass, as runtime.estimation.butter2_lowpass (the cut-off rules
  * 0 < fc < fs / 2 hold when this is called). */
+
 static void butter2(TACHI_DD3_REAL fc, TACHI_DD3_REAL fs, TACHI_DD3_REAL c[5])
 {
     TACHI_DD3_REAL k, r2, n, b0;
@@ -81,6 +86,28 @@ static int definite(const TACHI_DD3_REAL A[9], int strict)
     tol = -PSD_TOL_;
     return a >= tol && d >= tol && f >= tol && m_ad >= tol && a * f - c * c >= tol
         && d * f - e * e >= tol && det >= tol;
+}
+
+static void u_reset(tachi_dd3_step_state *s);
+static void u_gains(tachi_dd3_step_state *s);
+
+/* Whether task space sp is compiled in: TACHI_DD3_STEP_NO_<SPACE> leaves a space (and
+ * the model functions only it calls) out of the build, e.g. to save flash on a
+ * microcontroller; a configuration naming it is then refused like an unknown space. */
+static int space_built(int sp)
+{
+    switch (sp) {
+#if !defined(TACHI_DD3_STEP_NO_CARTESIAN)
+    case TACHI_DD3_SPACE_CARTESIAN:
+        return 1;
+#endif
+#if !defined(TACHI_DD3_STEP_NO_CYLINDRICAL)
+    case TACHI_DD3_SPACE_CYLINDRICAL:
+        return 1;
+#endif
+    default:
+        return 0;
+    }
 }
 
 /* The configuration rules (runtime/errors.py CONFIG_RULES) in table order: the code of the
@@ -147,16 +174,38 @@ static int check_config(const tachi_dd3_step_config *cfg)
             return TACHI_DD3_CONFIG_OFFSETS;
         }
     }
-    /* 12: method must be pulse_interval (0) or difference (1) */
-    if (cfg->method != TACHI_DD3_METHOD_PULSE_INTERVAL && cfg->method != TACHI_DD3_METHOD_DIFFERENCE) {
+    /* 12: method must be pulse_interval (0), difference (1) or single_interval (2) */
+    if (cfg->method != TACHI_DD3_METHOD_PULSE_INTERVAL && cfg->method != TACHI_DD3_METHOD_DIFFERENCE
+        && cfg->method != TACHI_DD3_METHOD_SINGLE_INTERVAL) {
         return TACHI_DD3_CONFIG_METHOD;
     }
     /* 13: space must be a task space the arm was generated for */
-    if (cfg->space < 0 || cfg->space >= 2) {
+    if (!space_built(cfg->space)) {
         return TACHI_DD3_CONFIG_SPACE;
     }
     /* 14: accel_feedback must be off on an arm with more than 3 joints, unless allow_self_motion (eq. 8 with acceleration feedback cancels the arm's inertia in the null space of J) */
     /* (holds: 3 joints) */
+    /* 15: contact_on must be a finite force in N > 0 */
+    if (!(isfinite(cfg->contact_on) && cfg->contact_on > 0.0)) {
+        return TACHI_DD3_CONFIG_CONTACT_ON;
+    }
+    /* 16: contact_off must be a finite force in N with 0 < contact_off < contact_on (hysteresis) */
+    if (!(isfinite(cfg->contact_off) && cfg->contact_off > 0.0
+          && cfg->contact_off < cfg->contact_on)) {
+        return TACHI_DD3_CONFIG_CONTACT_OFF;
+    }
+    /* 17: onset_time must be a finite number of seconds >= 0 */
+    if (!(isfinite(cfg->onset_time) && cfg->onset_time >= 0.0)) {
+        return TACHI_DD3_CONFIG_ONSET_TIME;
+    }
+    /* 18: release_time must be a finite number of seconds >= 0 */
+    if (!(isfinite(cfg->release_time) && cfg->release_time >= 0.0)) {
+        return TACHI_DD3_CONFIG_RELEASE_TIME;
+    }
+    /* 19: mode must be impedance (0, eq. 8) or error_zeroing (1, eq. 29) */
+    if (cfg->mode != TACHI_DD3_MODE_IMPEDANCE && cfg->mode != TACHI_DD3_MODE_ERROR_ZEROING) {
+        return TACHI_DD3_CONFIG_MODE;
+    }
     (void)a;
     return TACHI_DD3_CONFIG_OK;
 }
@@ -191,10 +240,19 @@ void tachi_dd3_step_config_default(tachi_dd3_step_config *cfg)
     cfg->space = 0;
     cfg->accel_feedback = 1;
     cfg->allow_self_motion = 0;
+    cfg->force_alignment = 1;
+    cfg->contact_on = 2.5;
+    cfg->contact_off = 1.25;
+    cfg->onset_time = 0.01;
+    cfg->release_time = 0.05;
+    cfg->mode = 0;
     for (i = 0; i < N_; ++i) {
         cfg->torque_limits[i] = default_limits[i];
         cfg->offsets[i] = 0.0;
         cfg->counts_per_rev[i] = default_counts[i];
+    }
+    while (cfg->space < 1 && !space_built(cfg->space)) {
+        ++cfg->space;       /* the first task space compiled in */
     }
 }
 
@@ -210,8 +268,26 @@ void tachi_dd3_step_reset(tachi_dd3_step_state *s)
         s->q[i] = s->qd[i] = s->qdd[i] = s->v_raw[i] = s->v_prev[i] = 0.0;
         s->zv1[i] = s->zv2[i] = s->za1[i] = s->za2[i] = 0.0;
         s->ref_valid[i] = 0;
+        s->dir[i] = 0;
         s->interval[i] = 0.0;
         s->tau[i] = 0.0;
+        s->zt1[i] = s->zt2[i] = 0.0;
+    }
+    s->tau_primed = 0;
+    for (i = 0; i < 3; ++i) {
+        s->contact[i] = s->above[i] = s->below[i] = 0;
+    }
+    s->started_bits = s->released_bits = 0;
+    if (s->unified) {
+        /* the free-space target, at once (no blending) */
+        u_reset(s);
+        u_gains(s);
+        for (i = 0; i < 9; ++i) {
+            s->M[i] = s->M_to[i] = s->u_M9[i];
+            s->B[i] = s->B_to[i] = s->u_B9[i];
+            s->K[i] = s->K_to[i] = s->u_K9[i];
+        }
+        s->blending = s->blend_pending = 0;
     }
 }
 
@@ -221,6 +297,7 @@ static void latch(tachi_dd3_step_state *s, int code, int joint)
     s->fault = code;
     s->fault_joint = joint;
     s->applied = 0;
+    s->tau_primed = 0;
     s->saturated = 0;
     s->rate_limited = 0;
     for (i = 0; i < N_; ++i) {
@@ -238,7 +315,8 @@ void tachi_dd3_step_trip(tachi_dd3_step_state *s, int code)
 }
 
 int tachi_dd3_step_init(tachi_dd3_step_state *s, const tachi_dd3_step_config *cfg,
-                           const TACHI_DD3_REAL M[9], const TACHI_DD3_REAL B[9], const TACHI_DD3_REAL K[9])
+                           const TACHI_DD3_REAL M[TACHI_DD3_AT_LEAST(9)], const TACHI_DD3_REAL B[TACHI_DD3_AT_LEAST(9)],
+                           const TACHI_DD3_REAL K[TACHI_DD3_AT_LEAST(9)])
 {
     int i, rc;
     TACHI_DD3_REAL T;
@@ -260,6 +338,27 @@ int tachi_dd3_step_init(tachi_dd3_step_state *s, const tachi_dd3_step_config *cf
     s->method = cfg->method;
     s->space = cfg->space;
     s->accel_feedback = cfg->accel_feedback != 0;
+    s->force_alignment = cfg->force_alignment != 0;
+    s->mode = cfg->mode;
+    s->velocity_cutoff = cfg->velocity_cutoff;
+    s->unified = 0;
+    s->contact_on = cfg->contact_on;
+    s->contact_off = cfg->contact_off;
+    /* times in samples, rounded up, at least 1 (runtime.unified.ContactDetector) */
+    s->onset_steps = (int)ceil(cfg->onset_time / T - 1e-9);
+    s->release_steps = (int)ceil(cfg->release_time / T - 1e-9);
+    if (s->onset_steps < 1) {
+        s->onset_steps = 1;
+    }
+    if (s->release_steps < 1) {
+        s->release_steps = 1;
+    }
+    for (i = 0; i < 9; ++i) {
+        s->Mo[i] = s->Bo[i] = s->Ko[i] = 0.0;
+    }
+    for (i = 0; i < 3; ++i) {
+        s->X1[i] = s->Xd1[i] = s->Xdd1[i] = 0.0;
+    }
     for (i = 0; i < N_; ++i) {
         TACHI_DD3_REAL a;
         a = 2.0 * PI_ / (TACHI_DD3_REAL)cfg->counts_per_rev[i];
@@ -294,8 +393,355 @@ int tachi_dd3_step_init(tachi_dd3_step_state *s, const tachi_dd3_step_config *cf
     return TACHI_DD3_CONFIG_OK;
 }
 
-int tachi_dd3_step_set_impedance(tachi_dd3_step_state *s, const TACHI_DD3_REAL M[9], const TACHI_DD3_REAL B[9],
-                                    const TACHI_DD3_REAL K[9])
+int tachi_dd3_step_set_object(tachi_dd3_step_state *s, const TACHI_DD3_REAL Mo[9], const TACHI_DD3_REAL Bo[9],
+                                 const TACHI_DD3_REAL Ko[9], const TACHI_DD3_REAL X1[3], const TACHI_DD3_REAL Xd1[3],
+                                 const TACHI_DD3_REAL Xdd1[3])
+{
+    int k;
+    for (k = 0; k < 9; ++k) {
+        if (!isfinite(Mo[k]) || !isfinite(Bo[k]) || !isfinite(Ko[k])) {
+            return TACHI_DD3_CONFIG_MODE;
+        }
+    }
+    for (k = 0; k < 3; ++k) {
+        if (!isfinite(X1[k]) || !isfinite(Xd1[k]) || !isfinite(Xdd1[k])) {
+            return TACHI_DD3_CONFIG_MODE;
+        }
+    }
+    for (k = 0; k < 9; ++k) {
+        s->Mo[k] = Mo[k];
+        s->Bo[k] = Bo[k];
+        s->Ko[k] = Ko[k];
+    }
+    for (k = 0; k < 3; ++k) {
+        s->X1[k] = X1[k];
+        s->Xd1[k] = Xd1[k];
+        s->Xdd1[k] = Xdd1[k];
+    }
+    return TACHI_DD3_CONFIG_OK;
+}
+
+/* ---- the unified strategy (runtime/unified.py, operation for operation) ---- */
+static void u_start(tachi_dd3_step_state *s, int i, TACHI_DD3_REAL Xc)
+{
+    int j, k;
+    for (j = 0; j < 4; ++j) {
+        s->u_theta[4 * i + j] = 0.0;
+        for (k = 0; k < 4; ++k) {
+            s->u_P[16 * i + 4 * j + k] = j == k ? s->u_P0[j] : 0.0;
+        }
+    }
+    s->u_s2[i] = 0.0;
+    s->u_samples[i] = 0;
+    s->u_Xc[i] = Xc;
+}
+
+static void u_rls2(tachi_dd3_step_state *s, int i, const TACHI_DD3_REAL phi[4], int a, TACHI_DD3_REAL e)
+{
+    TACHI_DD3_REAL *P = s->u_P + 16 * i, *th = s->u_theta + 4 * i;
+    int b = a + 1;
+    TACHI_DD3_REAL lam = s->u_lam, paa, pab, pbb, ua, ub, den, inv_lam, v;
+    if (P[4 * a + a] > s->u_P0[a] || P[4 * b + b] > s->u_P0[b]) {
+        lam = 1.0;                /* no excitation: do not forget (no wind-up) */
+    }
+    paa = P[4 * a + a];
+    pab = P[4 * a + b];
+    pbb = P[4 * b + b];
+    ua = paa * phi[a] + pab * phi[b];
+    ub = pab * phi[a] + pbb * phi[b];
+    den = lam + phi[a] * ua + phi[b] * ub;
+    th[a] += ua * e / den;
+    th[b] += ub * e / den;
+    inv_lam = 1.0 / lam;
+    P[4 * a + a] = (paa - ua * ua / den) * inv_lam;
+    v = (pab - ua * ub / den) * inv_lam;
+    P[4 * a + b] = v;
+    P[4 * b + a] = v;
+    P[4 * b + b] = (pbb - ub * ub / den) * inv_lam;
+}
+
+static void u_update(tachi_dd3_step_state *s, int i, TACHI_DD3_REAL Xf, TACHI_DD3_REAL Xdf, TACHI_DD3_REAL Xdd, TACHI_DD3_REAL Fe)
+{
+    TACHI_DD3_REAL phi[4], e, e1, e2;
+    const TACHI_DD3_REAL *th = s->u_theta + 4 * i;
+    phi[0] = -Xdd;
+    phi[1] = -Xdf;
+    phi[2] = -(Xf - s->u_Xc[i]);
+    phi[3] = 1.0;
+    e = Fe - (phi[0] * th[0] + phi[1] * th[1] + phi[2] * th[2] + phi[3] * th[3]);
+    e1 = Fe - (phi[2] * th[2] + phi[3] * th[3]);
+    u_rls2(s, i, phi, 2, e1);
+    e2 = Fe - (phi[2] * th[2] + phi[3] * th[3]) - (phi[0] * th[0] + phi[1] * th[1]);
+    u_rls2(s, i, phi, 0, e2);
+    if (s->u_samples[i] == 0) {
+        s->u_s2[i] = e * e;
+    } else {
+        s->u_s2[i] = s->u_lam * s->u_s2[i] + (1.0 - s->u_lam) * e * e;
+    }
+    s->u_samples[i] += 1;
+}
+
+static TACHI_DD3_REAL u_k_rel_sd(const tachi_dd3_step_state *s, int i)
+{
+    TACHI_DD3_REAL k = s->u_theta[4 * i + 2];
+    if (!(k > 0.0)) {
+        return INFINITY;
+    }
+    return sqrt(s->u_P[16 * i + 10] * s->u_s2[i]) / k;
+}
+
+/* The arm's apparent inertia along task axis i: 1 / (J I^-1 J^T)_ii (Cholesky in place). */
+static TACHI_DD3_REAL u_arm_mass(tachi_dd3_step_state *s, int i)
+{
+    TACHI_DD3_REAL *I = s->u_I, *Y = s->u_Y, acc = 0.0;
+    int j, k, r;
+    tachi_dd3_inertia(s->q, I);
+    for (j = 0; j < N_; ++j) {
+        TACHI_DD3_REAL d = I[N_ * j + j];
+        for (k = 0; k < j; ++k) {
+            d -= I[N_ * j + k] * I[N_ * j + k];
+        }
+        if (!(d > 0.0)) {
+            return INFINITY;
+        }
+        d = sqrt(d);
+        I[N_ * j + j] = d;
+        for (r = j + 1; r < N_; ++r) {
+            TACHI_DD3_REAL x = I[N_ * r + j];
+            for (k = 0; k < j; ++k) {
+                x -= I[N_ * r + k] * I[N_ * j + k];
+            }
+            I[N_ * r + j] = x / d;
+        }
+    }
+    for (r = 0; r < N_; ++r) {
+        TACHI_DD3_REAL x = s->J[N_ * i + r];
+        for (k = 0; k < r; ++k) {
+            x -= I[N_ * r + k] * Y[k];
+        }
+        x /= I[N_ * r + r];
+        Y[r] = x;
+        acc += x * x;
+    }
+    return acc > 0.0 ? 1.0 / acc : INFINITY;
+}
+
+/* runtime.unified.retune_axis */
+static int u_retune_axis(TACHI_DD3_REAL M_free, TACHI_DD3_REAL K_free, TACHI_DD3_REAL m_obj, TACHI_DD3_REAL b_obj, TACHI_DD3_REAL k_obj,
+                         TACHI_DD3_REAL B_max, TACHI_DD3_REAL B_min, TACHI_DD3_REAL *M, TACHI_DD3_REAL *B)
+{
+    TACHI_DD3_REAL k2, b;
+    m_obj = m_obj > 0.0 ? m_obj : 0.0;
+    b_obj = b_obj > 0.0 ? b_obj : 0.0;
+    k2 = K_free + k_obj;
+    b = 2.0 * sqrt((M_free + m_obj) * k2) - b_obj;
+    *M = M_free;
+    if (b <= B_max) {
+        *B = b > B_min ? b : B_min;
+        return 1;
+    }
+    *B = B_max > B_min ? B_max : B_min;
+    return 0;
+}
+
+static void u_reset(tachi_dd3_step_state *s)
+{
+    int i;
+    for (i = 0; i < 3; ++i) {
+        s->u_zx1[i] = s->u_zx2[i] = s->u_zv1[i] = s->u_zv2[i] = 0.0;
+        u_start(s, i, 0.0);
+        s->u_k_rel_sd[i] = s->u_b_rel_sd[i] = INFINITY;
+        s->u_retuned[i] = s->u_critical[i] = 0;
+        s->u_k_applied[i] = 0.0;
+        s->u_M_use[i] = s->u_M_free[i];
+        s->u_B_use[i] = s->u_B_free[i];
+    }
+    s->u_primed = 0;
+}
+
+static void u_gains(tachi_dd3_step_state *s)
+{
+    int i;
+    for (i = 0; i < 3; ++i) {
+        s->u_M9[4 * i] = s->u_M_use[i];
+        s->u_B9[4 * i] = s->u_B_use[i];
+        s->u_K9[4 * i] = s->u_K_free[i];
+    }
+}
+
+/* UnifiedStrategy.update: returns 1 when the gains change, -1 for a non-finite estimate. */
+static int u_step(tachi_dd3_step_state *s)
+{
+    int i, change = 0;
+    if (!s->u_primed) {
+        for (i = 0; i < 3; ++i) {
+            s->u_zx1[i] = s->X[i] * (1.0 - s->ba[0]);
+            s->u_zx2[i] = s->X[i] * (s->ba[2] - s->ba[4]);
+        }
+        s->u_primed = 1;
+    }
+    for (i = 0; i < 3; ++i) {
+        TACHI_DD3_REAL x = s->X[i], y;
+        y = s->ba[0] * x + s->u_zx1[i];
+        s->u_zx1[i] = s->ba[1] * x - s->ba[3] * y + s->u_zx2[i];
+        s->u_zx2[i] = s->ba[2] * x - s->ba[4] * y;
+        s->Xf[i] = y;
+        x = s->Xd_raw[i];
+        y = s->ba[0] * x + s->u_zv1[i];
+        s->u_zv1[i] = s->ba[1] * x - s->ba[3] * y + s->u_zv2[i];
+        s->u_zv2[i] = s->ba[2] * x - s->ba[4] * y;
+        s->Xdf[i] = y;
+    }
+    for (i = 0; i < 3; ++i) {
+        int bit = 1 << i;
+        TACHI_DD3_REAL sd, k, bsd, m_obj, b_obj, Bmax, M, B;
+        const TACHI_DD3_REAL *th = s->u_theta + 4 * i, *P = s->u_P + 16 * i;
+        int crit;
+        if (s->started_bits & bit) {
+            u_start(s, i, s->Xf[i]);
+        }
+        if (s->released_bits & bit) {
+            if (s->u_retuned[i]) {
+                s->u_M_use[i] = s->u_M_free[i];
+                s->u_B_use[i] = s->u_B_free[i];
+                change = 1;
+            }
+            s->u_retuned[i] = s->u_critical[i] = 0;
+            s->u_k_applied[i] = 0.0;
+            s->u_k_rel_sd[i] = s->u_b_rel_sd[i] = INFINITY;
+        }
+        if (!s->contact[i] || s->u_samples[i] >= s->u_window_steps) {
+            continue;
+        }
+        u_update(s, i, s->Xf[i], s->Xdf[i], s->Xdd[i], s->Fe[i]);
+        sd = u_k_rel_sd(s, i);
+        s->u_k_rel_sd[i] = sd;
+        k = th[2];
+        bsd = k > 0.0 ? 0.5 * sd * k / (s->u_K_free[i] + k) : INFINITY;
+        s->u_b_rel_sd[i] = bsd;
+        if (s->u_samples[i] < s->u_min_samples || !(bsd < s->u_confidence)) {
+            continue;
+        }
+        m_obj = th[0] - 2.0 * sqrt(P[0] * s->u_s2[i]);
+        b_obj = th[1] - 2.0 * sqrt(P[4 + 1] * s->u_s2[i]);
+        m_obj = m_obj > 0.0 ? m_obj : 0.0;
+        b_obj = b_obj > 0.0 ? b_obj : 0.0;
+        Bmax = s->u_budget * (u_arm_mass(s, i) + m_obj) / s->u_loop_delay;
+        crit = u_retune_axis(s->u_M_free[i], s->u_K_free[i], m_obj, b_obj, k, Bmax, s->u_B_min, &M, &B);
+        if (s->u_retuned[i]) {
+            TACHI_DD3_REAL dB = B - s->u_B_use[i], dM = M - s->u_M_use[i];
+            if ((dB >= 0.0 ? dB : -dB) <= s->u_change * s->u_B_use[i]
+                && (dM >= 0.0 ? dM : -dM) <= s->u_change * s->u_M_use[i]) {
+                continue;
+            }
+        }
+        s->u_B_max[i] = Bmax;
+        s->u_object_used[3 * i] = m_obj;
+        s->u_object_used[3 * i + 1] = b_obj;
+        s->u_object_used[3 * i + 2] = k;
+        s->u_M_use[i] = M;
+        s->u_B_use[i] = B;
+        s->u_critical[i] = crit;
+        s->u_retuned[i] = 1;
+        s->u_k_applied[i] = k;
+        s->u_retunes += 1;
+        change = 1;
+    }
+    for (i = 0; i < 3; ++i) {
+        if (!isfinite(s->u_theta[4 * i]) || !isfinite(s->u_s2[i]) || !isfinite(s->u_theta[4 * i + 2])) {
+            return -1;
+        }
+    }
+    return change;
+}
+
+void tachi_dd3_step_unified_default(tachi_dd3_step_unified *u)
+{
+    u->window = 1.0;
+    u->forgetting = 0.999;
+    u->confidence = 0.05;
+    u->min_samples = 20;
+    u->retune_change = 0.1;
+    u->B_min = 0.0;
+    u->compute_delay = -1.0;     /* < 0: one period */
+    u->phase_margin = 1.0471975511965976;
+    u->prior_sd[0] = 5.0;
+    u->prior_sd[1] = 300.0;
+    u->prior_sd[2] = 100000.0;
+    u->prior_sd[3] = 50.0;
+}
+
+int tachi_dd3_step_set_unified(tachi_dd3_step_state *s, const tachi_dd3_step_unified *u)
+{
+    int i, j;
+    TACHI_DD3_REAL tc;
+    if (!(isfinite(u->window) && u->window > 0.0) || !(u->forgetting > 0.0 && u->forgetting <= 1.0)
+        || !(isfinite(u->confidence) && u->confidence > 0.0) || u->min_samples < 4
+        || !(isfinite(u->retune_change) && u->retune_change >= 0.0)
+        || !(isfinite(u->B_min) && u->B_min >= 0.0)
+        || !(isfinite(u->phase_margin) && u->phase_margin >= 0.0 && u->phase_margin < PI_ / 2.0)
+        || !(u->compute_delay < 0.0 || isfinite(u->compute_delay))) {
+        return 1;
+    }
+    for (j = 0; j < 4; ++j) {
+        if (!(isfinite(u->prior_sd[j]) && u->prior_sd[j] > 0.0)) {
+            return 1;
+        }
+    }
+    for (i = 0; i < 9; ++i) {
+        if (i % 4 != 0 && (s->M[i] != 0.0 || s->B[i] != 0.0 || s->K[i] != 0.0)) {
+            return 2;
+        }
+    }
+    tc = u->compute_delay < 0.0 ? s->T : u->compute_delay;
+    s->u_lam = u->forgetting;
+    s->u_confidence = u->confidence;
+    s->u_min_samples = u->min_samples;
+    s->u_change = u->retune_change;
+    s->u_B_min = u->B_min;
+    s->u_loop_delay = sqrt(2.0) / (2.0 * PI_ * s->velocity_cutoff) + tc + s->T;
+    s->u_budget = PI_ / 2.0 - u->phase_margin;
+    s->u_window_steps = (int)ceil(u->window / s->T - 1e-9);
+    for (j = 0; j < 4; ++j) {
+        s->u_P0[j] = u->prior_sd[j] * u->prior_sd[j];
+    }
+    for (i = 0; i < 9; ++i) {
+        s->u_M9[i] = s->u_B9[i] = s->u_K9[i] = 0.0;
+    }
+    for (i = 0; i < 3; ++i) {
+        s->u_M_free[i] = s->M[4 * i];
+        s->u_B_free[i] = s->B[4 * i];
+        s->u_K_free[i] = s->K[4 * i];
+        s->u_B_max[i] = INFINITY;
+        s->u_object_used[3 * i] = s->u_object_used[3 * i + 1] = s->u_object_used[3 * i + 2] = 0.0;
+    }
+    s->u_retunes = 0;
+    u_reset(s);
+    s->unified = 1;
+    return 0;
+}
+
+int tachi_dd3_step_object(const tachi_dd3_step_state *s, int i, TACHI_DD3_REAL theta[4], TACHI_DD3_REAL sd[2])
+{
+    int j;
+    if (i < 0 || i > 2) {
+        return 0;
+    }
+    for (j = 0; j < 4; ++j) {
+        theta[j] = s->u_theta[4 * i + j];
+    }
+    sd[0] = s->u_k_rel_sd[i];
+    sd[1] = s->u_b_rel_sd[i];
+    return s->u_retuned[i];
+}
+
+int tachi_dd3_step_contact(const tachi_dd3_step_state *s, int i)
+{
+    return i >= 0 && i < 3 ? s->contact[i] : 0;
+}
+
+int tachi_dd3_step_set_impedance(tachi_dd3_step_state *s, const TACHI_DD3_REAL M[TACHI_DD3_AT_LEAST(9)],
+                                    const TACHI_DD3_REAL B[TACHI_DD3_AT_LEAST(9)], const TACHI_DD3_REAL K[TACHI_DD3_AT_LEAST(9)])
 {
     int rc = check_gains(M, B, K);
     int k;
@@ -325,7 +771,7 @@ int tachi_dd3_step_set_impedance(tachi_dd3_step_state *s, const TACHI_DD3_REAL M
 
 /* Estimator update; returns a fault code and sets s->fault_joint. */
 static int estimate(tachi_dd3_step_state *s, long long now, const long long counts[N_],
-                    const long long edges[N_])
+                    const long long edges[N_], const long long prev_edges[N_])
 {
     int i;
     if (!s->started) {
@@ -375,6 +821,29 @@ static int estimate(tachi_dd3_step_state *s, long long now, const long long coun
                 s->anchor_count[i] = c;
                 s->anchor_ticks[i] = e;
                 s->interval[i] = 0.0;
+                s->dir[i] = 0;
+            } else if (s->method == TACHI_DD3_METHOD_SINGLE_INTERVAL) {
+                /* eq. A-2 literally: the latest pulse interval alone */
+                int d = dn > 0 ? 1 : -1;
+                long long ep = prev_edges[i];
+                if (ep > e) {
+                    s->fault_joint = i;
+                    return TACHI_DD3_FAULT_EDGE_BACKWARDS;
+                }
+                if (ep < 0 || d != s->dir[i]) {
+                    v = 0.0;           /* no previous edge, or a reversal */
+                    s->interval[i] = 0.0;
+                } else {
+                    long long dt = e - ep;
+                    if (dt < 1) {
+                        dt = 1;
+                    }
+                    v = (TACHI_DD3_REAL)d * s->apc_fclock[i] / (TACHI_DD3_REAL)dt;
+                    s->interval[i] = (TACHI_DD3_REAL)dt;
+                }
+                s->dir[i] = d;
+                s->ref_valid[i] = 1;
+                s->ref_ticks[i] = e;
             } else {
                 long long d = dn > 0 ? 1 : -1;
                 long long e2 = 2 * c - d;
@@ -450,9 +919,12 @@ static void out_copy(const tachi_dd3_step_state *s, TACHI_DD3_REAL tau_out[N_], 
 }
 
 int tachi_dd3_step(tachi_dd3_step_state *s, TACHI_DD3_REAL t, long long now_ticks,
-                      const long long counts[N_], const long long edge_ticks[N_],
-                      const TACHI_DD3_REAL X0[3], const TACHI_DD3_REAL Xd0[3], const TACHI_DD3_REAL Xdd0[3],
-                      TACHI_DD3_REAL tau_out[N_], TACHI_DD3_REAL Fe_out[3])
+                      const long long counts[TACHI_DD3_AT_LEAST(3)],
+                      const long long edge_ticks[TACHI_DD3_AT_LEAST(3)],
+                      const long long prev_edge_ticks[N_],
+                      const TACHI_DD3_REAL X0[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL Xd0[TACHI_DD3_AT_LEAST(3)],
+                      const TACHI_DD3_REAL Xdd0[TACHI_DD3_AT_LEAST(3)],
+                      TACHI_DD3_REAL tau_out[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL Fe_out[TACHI_DD3_AT_LEAST(3)])
 {
     static const TACHI_DD3_REAL zeros[N_] = { 0.0 };
     TACHI_DD3_REAL fe_status[2] = { 0.0, 0.0 };
@@ -475,15 +947,22 @@ int tachi_dd3_step(tachi_dd3_step_state *s, TACHI_DD3_REAL t, long long now_tick
         out_copy(s, tau_out, Fe_out);
         return s->fault;
     }
+    if (s->method == TACHI_DD3_METHOD_SINGLE_INTERVAL && prev_edge_ticks == NULL) {
+        latch(s, TACHI_DD3_FAULT_INPUT_INVALID, -1);
+        out_copy(s, tau_out, Fe_out);
+        return s->fault;
+    }
     for (i = 0; i < N_; ++i) {
-        if (counts[i] > LIM_ || counts[i] < -LIM_ || edge_ticks[i] > LIM_ || edge_ticks[i] < -LIM_) {
+        if (counts[i] > LIM_ || counts[i] < -LIM_ || edge_ticks[i] > LIM_ || edge_ticks[i] < -LIM_
+            || (s->method == TACHI_DD3_METHOD_SINGLE_INTERVAL
+                && (prev_edge_ticks[i] > LIM_ || prev_edge_ticks[i] < -LIM_))) {
             latch(s, TACHI_DD3_FAULT_INPUT_RANGE, i);
             out_copy(s, tau_out, Fe_out);
             return s->fault;
         }
     }
     /* 2. estimation */
-    code = estimate(s, now_ticks, counts, edge_ticks);
+    code = estimate(s, now_ticks, counts, edge_ticks, prev_edge_ticks);
     if (code) {
         latch(s, code, s->fault_joint);
         out_copy(s, tau_out, Fe_out);
@@ -518,18 +997,37 @@ int tachi_dd3_step(tachi_dd3_step_state *s, TACHI_DD3_REAL t, long long now_tick
             s->K[k] = s->K_from[k] + a * (s->K_to[k] - s->K_from[k]);
         }
     }
-    /* 5. eq. 8 and 6. force estimate from the torque applied during the last period */
+    /* 5. force estimate from the torque applied during the last period, aligned: through
+     * the acceleration filter (force_alignment; primed with the first applied torque) */
+    if (s->force_alignment) {
+        if (s->applied && !s->tau_primed) {
+            for (i = 0; i < N_; ++i) {
+                s->zt1[i] = s->tau[i] * (1.0 - s->ba[0]);
+                s->zt2[i] = s->tau[i] * (s->ba[2] - s->ba[4]);
+            }
+            s->tau_primed = 1;
+        }
+        for (i = 0; i < N_; ++i) {
+            TACHI_DD3_REAL x = s->tau[i];
+            TACHI_DD3_REAL y = s->ba[0] * x + s->zt1[i];
+            s->zt1[i] = s->ba[1] * x - s->ba[3] * y + s->zt2[i];
+            s->zt2[i] = s->ba[2] * x - s->ba[4] * y;
+            s->tau_f[i] = y;
+        }
+    }
     switch (s->space) {
+#if !defined(TACHI_DD3_STEP_NO_CARTESIAN)
     case TACHI_DD3_SPACE_CARTESIAN:
-        tachi_dd3_impedance_torque_cartesian(s->q, s->qd, s->accel_feedback ? s->qdd : zeros, X0, Xd0, Xdd0,
-                                    s->M, s->B, s->K, s->tau_cmd);
-        tachi_dd3_force_estimate_cartesian(s->q, s->qd, s->qdd, s->tau, s->Fe, fe_status);
+        tachi_dd3_force_estimate_cartesian(s->q, s->qd, s->qdd, s->force_alignment ? s->tau_f : s->tau,
+                                    s->Fe, fe_status);
         break;
+#endif
+#if !defined(TACHI_DD3_STEP_NO_CYLINDRICAL)
     case TACHI_DD3_SPACE_CYLINDRICAL:
-        tachi_dd3_impedance_torque_cylindrical(s->q, s->qd, s->accel_feedback ? s->qdd : zeros, X0, Xd0, Xdd0,
-                                    s->M, s->B, s->K, s->tau_cmd);
-        tachi_dd3_force_estimate_cylindrical(s->q, s->qd, s->qdd, s->tau, s->Fe, fe_status);
+        tachi_dd3_force_estimate_cylindrical(s->q, s->qd, s->qdd, s->force_alignment ? s->tau_f : s->tau,
+                                    s->Fe, fe_status);
         break;
+#endif
     default:
         break;
     }
@@ -539,6 +1037,119 @@ int tachi_dd3_step(tachi_dd3_step_state *s, TACHI_DD3_REAL t, long long now_tick
         /* no torque applied yet: gravity etc. would read as an external force */
         for (i = 0; i < 3; ++i) {
             s->Fe[i] = 0.0;
+        }
+    }
+    /* 6. contact detection per task axis: threshold, hysteresis, onset and release times */
+    s->started_bits = s->released_bits = 0;
+    for (i = 0; i < 3; ++i) {
+        TACHI_DD3_REAL fa = s->Fe[i] >= 0.0 ? s->Fe[i] : -s->Fe[i];
+        if (!s->contact[i]) {
+            if (fa > s->contact_on) {
+                s->above[i] += 1;
+                if (s->above[i] >= s->onset_steps) {
+                    s->contact[i] = 1;
+                    s->above[i] = s->below[i] = 0;
+                    s->started_bits |= 1 << i;
+                }
+            } else {
+                s->above[i] = 0;
+            }
+        } else if (fa < s->contact_off) {
+            s->below[i] += 1;
+            if (s->below[i] >= s->release_steps) {
+                s->contact[i] = 0;
+                s->above[i] = s->below[i] = 0;
+                s->released_bits |= 1 << i;
+            }
+        } else {
+            s->below[i] = 0;
+        }
+    }
+    /* the tool's task-space motion (eq. 29, the unified strategy) */
+    if (s->mode == TACHI_DD3_MODE_ERROR_ZEROING || s->unified) {
+        int r, k;
+        switch (s->space) {
+#if !defined(TACHI_DD3_STEP_NO_CARTESIAN)
+        case TACHI_DD3_SPACE_CARTESIAN:
+            tachi_dd3_fk_cartesian(s->q, s->X);
+            tachi_dd3_jacobian_cartesian(s->q, s->J);
+            tachi_dd3_jdot_qd_cartesian(s->q, s->qd, s->jdqd);
+            break;
+#endif
+#if !defined(TACHI_DD3_STEP_NO_CYLINDRICAL)
+        case TACHI_DD3_SPACE_CYLINDRICAL:
+            tachi_dd3_fk_cylindrical(s->q, s->X);
+            tachi_dd3_jacobian_cylindrical(s->q, s->J);
+            tachi_dd3_jdot_qd_cylindrical(s->q, s->qd, s->jdqd);
+            break;
+#endif
+        default:
+            break;
+        }
+        for (r = 0; r < 3; ++r) {
+            TACHI_DD3_REAL a = 0.0, b = 0.0, c = 0.0;
+            for (k = 0; k < N_; ++k) {
+                TACHI_DD3_REAL j = s->J[N_ * r + k];
+                a += j * s->qd[k];
+                b += j * s->v_raw[k];
+                c += j * s->qdd[k];
+            }
+            s->Xd[r] = a;
+            s->Xd_raw[r] = b;
+            s->Xdd[r] = c + s->jdqd[r];
+        }
+    }
+    if (s->unified) {
+        int rc = u_step(s);
+        if (rc < 0) {
+            latch(s, TACHI_DD3_FAULT_ESTIMATE_NONFINITE, -1);
+            out_copy(s, tau_out, Fe_out);
+            return s->fault;
+        }
+        if (rc > 0) {
+            u_gains(s);
+            (void)tachi_dd3_step_set_impedance(s, s->u_M9, s->u_B9, s->u_K9);
+        }
+    }
+    /* 7. eq. 8, plus eq. 29's object term on the axes in contact */
+    switch (s->space) {
+#if !defined(TACHI_DD3_STEP_NO_CARTESIAN)
+    case TACHI_DD3_SPACE_CARTESIAN:
+        tachi_dd3_impedance_torque_cartesian(s->q, s->qd, s->accel_feedback ? s->qdd : zeros, X0, Xd0, Xdd0,
+                                    s->M, s->B, s->K, s->tau_cmd);
+        break;
+#endif
+#if !defined(TACHI_DD3_STEP_NO_CYLINDRICAL)
+    case TACHI_DD3_SPACE_CYLINDRICAL:
+        tachi_dd3_impedance_torque_cylindrical(s->q, s->qd, s->accel_feedback ? s->qdd : zeros, X0, Xd0, Xdd0,
+                                    s->M, s->B, s->K, s->tau_cmd);
+        break;
+#endif
+    default:
+        break;
+    }
+    if (s->mode == TACHI_DD3_MODE_ERROR_ZEROING) {
+        TACHI_DD3_REAL Fo[3];
+        int r, k;
+        for (r = 0; r < 3; ++r) {
+            TACHI_DD3_REAL fo = 0.0;
+            if (s->contact[r]) {
+                for (k = 0; k < 3; ++k) {
+                    fo += (s->Mo[3 * r + k] * (s->Xdd[k] - s->Xdd1[k]) + s->Bo[3 * r + k] * (s->Xd[k] - s->Xd1[k])
+                           + s->Ko[3 * r + k] * (s->X[k] - s->X1[k]));
+                }
+                {
+                    TACHI_DD3_REAL d = s->Fe[r] + fo;
+                    TACHI_DD3_REAL af = fo >= 0.0 ? fo : -fo;
+                    if (!((d >= 0.0 ? d : -d) <= 0.5 * af + s->contact_on)) {
+                        fo = 0.0;     /* the measured reaction is not this object's */
+                    }
+                }
+            }
+            Fo[r] = fo;
+        }
+        for (k = 0; k < N_; ++k) {
+            s->tau_cmd[k] += s->J[k] * Fo[0] + s->J[N_ + k] * Fo[1] + s->J[2 * N_ + k] * Fo[2];
         }
     }
     /* 7. saturation and rate limit, 8. finite check */
@@ -579,8 +1190,9 @@ int tachi_dd3_step(tachi_dd3_step_state *s, TACHI_DD3_REAL t, long long now_tick
     return TACHI_DD3_FAULT_NONE;
 }
 
-void tachi_dd3_step_get(const tachi_dd3_step_state *s, TACHI_DD3_REAL q[N_], TACHI_DD3_REAL qd[N_],
-                           TACHI_DD3_REAL qdd[N_], tachi_dd3_step_status *status)
+void tachi_dd3_step_get(const tachi_dd3_step_state *s, TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)],
+                           TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL qdd[TACHI_DD3_AT_LEAST(3)],
+                           tachi_dd3_step_status *status)
 {
     int i;
     for (i = 0; i < N_; ++i) {
@@ -625,11 +1237,21 @@ const char *tachi_dd3_step_config_message(int code)
     case TACHI_DD3_CONFIG_OFFSETS:
         return "offsets must be a finite angle in rad for every joint";
     case TACHI_DD3_CONFIG_METHOD:
-        return "method must be pulse_interval (0) or difference (1)";
+        return "method must be pulse_interval (0), difference (1) or single_interval (2)";
     case TACHI_DD3_CONFIG_SPACE:
         return "space must be a task space the arm was generated for";
     case TACHI_DD3_CONFIG_ACCEL_FEEDBACK:
         return "accel_feedback must be off on an arm with more than 3 joints, unless allow_self_motion (eq. 8 with acceleration feedback cancels the arm's inertia in the null space of J)";
+    case TACHI_DD3_CONFIG_CONTACT_ON:
+        return "contact_on must be a finite force in N > 0";
+    case TACHI_DD3_CONFIG_CONTACT_OFF:
+        return "contact_off must be a finite force in N with 0 < contact_off < contact_on (hysteresis)";
+    case TACHI_DD3_CONFIG_ONSET_TIME:
+        return "onset_time must be a finite number of seconds >= 0";
+    case TACHI_DD3_CONFIG_RELEASE_TIME:
+        return "release_time must be a finite number of seconds >= 0";
+    case TACHI_DD3_CONFIG_MODE:
+        return "mode must be impedance (0, eq. 8) or error_zeroing (1, eq. 29)";
     case TACHI_DD3_CONFIG_M:
         return "M must be finite, with a positive definite symmetric part";
     case TACHI_DD3_CONFIG_K:
@@ -672,6 +1294,8 @@ const char *tachi_dd3_step_fault_message(int code)
         return "control loop ended; zero torque written";
     case TACHI_DD3_FAULT_LOOP_EXCEPTION:
         return "control loop stopped by an exception; zero torque written";
+    case TACHI_DD3_FAULT_ESTIMATE_NONFINITE:
+        return "object impedance estimate (unified strategy) is non-finite";
     default:
         return "unknown fault";
     }
