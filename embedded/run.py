@@ -432,9 +432,11 @@ def report(r):
                      f"ulp | {max(s['sin_abs'], s['cos_abs']):.2e} |")
     lines += [
         "",
-        "Below 2^-20 the kernel returns sin x = x, cos x = 1 (exact in float). Beyond pi the "
-        "error in ulp grows near the zeros of sin and cos (the reduction is in float); the "
-        "absolute error stays below 1e-7. |x| > 8192 calls libm's sinf/cosf.",
+        "Below 2^-20 the results were checked once over all 8.98e8 floats (0 ulp: sin x = x "
+        "and cos x = 1 after rounding). Beyond pi the error in ulp grows near the zeros of "
+        "sin and cos (the reduction is in float); the absolute error stays below 1e-7. NaN, "
+        "infinity and |x| > 8192 give NaN (a float angle that large no longer resolves an "
+        "encoder count), which the step turns into FAULT_TORQUE_NONFINITE (zero torque).",
         "",
         "## Command",
         "",

@@ -222,3 +222,16 @@ def test_outputs_may_alias_inputs(gen_builds):
         qa = _arr(q)
         inv(qa, _arr(qd), _arr(tau), qa)
         assert list(qa) == list(out)
+
+
+def test_float_angle_beyond_its_resolution_latches_zero_torque(float_lib):
+    """|q| > 8192 rad: the float kernel gives NaN (documented), the step latches
+    FAULT_TORQUE_NONFINITE and outputs zero torque."""
+    c = CStep(float_lib, "tachi_dd3", scalar="float")
+    eye = [1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0]
+    c.configure(eye, [20.0, 0, 0, 0, 20.0, 0, 0, 0, 20.0], [100.0, 0, 0, 0, 100.0, 0, 0, 0,
+                                                            100.0])
+    far = int(8200 * 163840 / (2 * math.pi))          # counts of joint 1 beyond 8192 rad
+    z = [0.0] * 3
+    code, tau, _ = c.step(0.0, 0, [0, far, 0], [-1, -1, -1], [0.6, 0.1, 0.3], z, z)
+    assert code == faults.FAULT_TORQUE_NONFINITE and tau == [0.0, 0.0, 0.0]
