@@ -25,6 +25,7 @@ from pathlib import Path
 
 import pytest
 
+from derive.backends.cflags import C_FLAGS  # the one definition of the warning flags
 from runtime_test_support import require_gcc
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -96,7 +97,7 @@ def test_block_runs(doc, line, lang, code, workdir, tmp_path):
                                             else g) / f"{g}.c") for g in gen]
         incs = sorted({f"-I{Path(o).parent}" for o in objs})
         exe = tmp_path / "snippet"
-        r = subprocess.run([cc, "-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror", "-O1",
+        r = subprocess.run([cc, *C_FLAGS, "-O1",
                             *incs, str(src), *objs, "-lm", "-o", str(exe)],
                            capture_output=True, text=True, timeout=300)
         assert r.returncode == 0, f"{where}: the C block does not compile:\n{r.stderr[-3000:]}"
