@@ -101,7 +101,7 @@ int main(void)
             }
         }
         t0 = now();
-        code = STEP_STEP(&state, trace_t[k], trace_now[k], trace_counts[k], trace_edges[k],
+        code = STEP_STEP(&state, trace_t[k], trace_now[k], trace_counts[k], trace_edges[k], NULL,
                          &trace_ref[k][0], &trace_ref[k][3], &trace_ref[k][6], tau, Fe);
         t1 = now();
         p = line;

@@ -77,11 +77,15 @@ def generate_float(arm_file, gen_root):
 
 
 def cross_compile(gen_dir, module, build, spaces, used_space):
-    """Objects of the model and of the step, the step twice: with every task space and
-    with only `used_space` (<ARM>_STEP_NO_<SPACE> for the others)."""
+    """Objects of the model and of the step, the step twice: everything compiled in (every
+    task space, the unified strategy, eq. 29), and the paper's step (eq. 8, the force
+    estimate, the estimators) in `used_space` only (<ARM>_STEP_NO_<SPACE> for the others,
+    <ARM>_STEP_NO_UNIFIED, <ARM>_STEP_NO_ERROR_ZEROING)."""
     flags = C_FLAGS + C_FLOAT_FLAGS + CORTEX_M4F_FLAGS + ["-ffunction-sections",
                                                          "-fdata-sections"]
-    one = [f"-D{module.upper()}_STEP_NO_{sp.upper()}" for sp in spaces if sp != used_space]
+    P = module.upper()
+    one = [f"-D{P}_STEP_NO_{sp.upper()}" for sp in spaces if sp != used_space] + \
+        [f"-D{P}_STEP_NO_UNIFIED", f"-D{P}_STEP_NO_ERROR_ZEROING"]
     objs = {}
     for key, name, extra in ((module, module, []), (f"{module}_step", f"{module}_step", []),
                              (f"{module}_step_{used_space}", f"{module}_step", one)):
@@ -153,19 +157,24 @@ def map_sizes(map_file):
     return sizes
 
 
-def link_replay(gen_dir, module, build, flags, trace, step_objs):
-    """Link the replay program once per step variant: {variant: (elf, map)}."""
+def link_replay(gen_dir, module, build, flags, trace, step_objs, defines):
+    """Link the replay program once per step variant: {variant: (elf, map)}. The replay
+    program is compiled with the variant's defines (they change the state struct)."""
     from golden_trace import c_header
     with open(os.path.join(build, "trace.h"), "w") as fh:
         fh.write(c_header(trace, "float"))
-    objs = []
-    for name in ("startup", "semihost", "replay"):
+    common = []
+    for name in ("startup", "semihost"):
         obj = os.path.join(build, f"{name}.o")
         run(["arm-none-eabi-gcc", *flags, "-I", gen_dir, "-I", build, "-I", HERE, "-c",
              os.path.join(HERE, f"{name}.c"), "-o", obj])
-        objs.append(obj)
+        common.append(obj)
     out = {}
     for variant, step_obj in step_objs.items():
+        obj = os.path.join(build, f"replay_{variant}.o")
+        run(["arm-none-eabi-gcc", *flags, *defines[variant], "-I", gen_dir, "-I", build,
+             "-I", HERE, "-c", os.path.join(HERE, "replay.c"), "-o", obj])
+        objs = common + [obj]
         elf = os.path.join(build, f"replay_{variant}.elf")
         mp = os.path.join(build, f"replay_{variant}.map")
         run(["arm-none-eabi-gcc", *CORTEX_M4F_FLAGS, "-nostartfiles", "--specs=nano.specs",
@@ -181,7 +190,7 @@ def linked_sizes(map_file, module, step_obj):
     (everything but the replay program's own objects)."""
     linked = map_sizes(map_file)
     ours = (f"{module}.o", os.path.basename(step_obj))
-    harness = ("startup.o", "semihost.o", "replay.o")
+    harness = ("startup.o", "semihost.o", "replay_all_spaces.o", "replay_one_space.o")
     step = {k: sum(linked.get(o, {}).get(k, 0) for o in ours) for k in ("text", "data", "bss")}
     lib = {k: sum(v[k] for o, v in linked.items() if o not in ours and o not in harness)
            for k in ("text", "data", "bss")}
@@ -259,14 +268,19 @@ def main(argv=None):
         per_fn = {k: section_sizes(v) for k, v in objs.items()}
         whole = {k: berkeley(v) for k, v in objs.items()}
         variants = {"all_spaces": objs[f"{module}_step"], "one_space": objs[f"{module}_step_{used}"]}
-        linked = link_replay(gen_dir, module, build, flags, trace, variants)
+        linked = link_replay(gen_dir, module, build, flags, trace, variants,
+                             {"all_spaces": [], "one_space": one})
         text, qemu_cmd, qemu_s = run_qemu(linked["one_space"][0])
         outputs, ticks, (cal_ticks, cal_instr), (state_b, cfg_b) = parse_replay(text, trace["n"])
+        # the full build (both spaces, unified strategy, eq. 29) replays the same trace
+        text_all, _, _ = run_qemu(linked["all_spaces"][0])
+        outputs_all, _, _, (state_all, _) = parse_replay(text_all, trace["n"])
         sc = sincos_error(gen_dir, module, build)
     except EmbeddedError as e:
         print(f"embedded: error: {e}", file=sys.stderr)
         return 1
     agree = compare(trace, outputs)
+    agree_all = compare(trace, outputs_all)
     ipt = cal_instr / cal_ticks
     instr = [t * ipt for t in ticks]
     running = [x for x, o in zip(instr, outputs) if o[0] == 0]
@@ -280,6 +294,7 @@ def main(argv=None):
         "arm": module, "scalar": "float", "flags": flags, "one_space_defines": one,
         "used_space": used, "objects": whole, "functions": per_fn, "linked": sizes,
         "flash_bytes": flash, "state_bytes": state_b, "config_bytes": cfg_b,
+        "state_bytes_all": state_all, "agreement_all": agree_all,
         "agreement": agree, "tolerance_rel_limit": TORQUE_TOLERANCE,
         "icount": {"instr_per_tick": ipt, "calibration": [cal_ticks, cal_instr],
                    "mean": sum(running) / len(running), "max": max(running),
@@ -287,8 +302,9 @@ def main(argv=None):
         "qemu": " ".join(qemu_cmd).replace(ROOT + os.sep, ""), "qemu_seconds": round(qemu_s, 1),
         "sincos": sc,
     }
-    ok = {"torque within 1e-4 of the limit": agree["tau_rel_limit"] <= TORQUE_TOLERANCE,
-          "same fault codes": agree["fault_mismatch"] == 0,
+    ok = {"torque within 1e-4 of the limit": max(agree["tau_rel_limit"],
+                                                 agree_all["tau_rel_limit"]) <= TORQUE_TOLERANCE,
+          "same fault codes": agree["fault_mismatch"] == 0 and agree_all["fault_mismatch"] == 0,
           f"flash <= {FLASH_TARGET} B (one task space)": flash <= FLASH_TARGET,
           f"state <= {RAM_TARGET} B": state_b <= RAM_TARGET}
     res["targets"] = ok
@@ -340,19 +356,25 @@ def report(r):
         "| build | step + model text | library text + data (libm, libc, libgcc) | flash total |",
         "|---|---:|---:|---:|",
     ]
-    for variant, label in (("all_spaces", "both task spaces"),
+    for variant, label in (("all_spaces", "everything: both task spaces, unified strategy, eq. 29"),
                            ("one_space", f"{r['used_space']} only (`{' '.join(r['one_space_defines'])}`)")):
         v = r["linked"][variant]
         lines.append(f"| {label} | {v['step_and_model']['text'] + v['step_and_model']['data']} | "
                      f"{v['library']['text'] + v['library']['data']} | {v['flash']} |")
     lines += [
         "",
-        f"Flash of the step an application with one task space links: **{r['flash_bytes']} B** "
-        f"(target <= 16384 B). With both spaces compiled in (chosen at run time by "
-        f"`cfg.space`) it is {r['linked']['all_spaces']['flash']} B.",
-        f"RAM per arm state: `sizeof(<arm>_step_state)` = **{r['state_bytes']} B** (target <= "
-        f"1024 B); the configuration struct is {r['config_bytes']} B and is only needed at "
-        "init. The step keeps no other state (no static mutable data: bss 0 in both objects).",
+        f"Flash of the paper's step (eq. 8, the force estimate and the estimators, one task "
+        f"space; the unified strategy and eq. 29 compiled out): **{r['flash_bytes']} B** "
+        f"(target <= 16384 B). With everything compiled in (both spaces chosen at run time "
+        f"by `cfg.space`, the unified strategy, eq. 29) it is "
+        f"{r['linked']['all_spaces']['flash']} B.",
+        f"RAM per arm state: `sizeof(<arm>_step_state)` = **{r['state_bytes']} B** for the "
+        f"paper's step (target <= 1024 B), {r['state_bytes_all']} B with everything; the "
+        f"configuration struct is {r['config_bytes']} B and is only needed at init. The step "
+        "keeps no other state (no static mutable data: bss 0 in both objects). Both builds "
+        "replay the trace: torque error "
+        f"{r['agreement']['tau_rel_limit']:.2e} and {r['agreement_all']['tau_rel_limit']:.2e} "
+        "of the limit.",
         "",
         "The largest library parts: "
         + ", ".join(f"`{o}` {v['text'] + v['data']} B" for o, v in sorted(

@@ -235,3 +235,29 @@ def test_float_angle_beyond_its_resolution_latches_zero_torque(float_lib):
     z = [0.0] * 3
     code, tau, _ = c.step(0.0, 0, [0, far, 0], [-1, -1, -1], [0.6, 0.1, 0.3], z, z)
     assert code == faults.FAULT_TORQUE_NONFINITE and tau == [0.0, 0.0, 0.0]
+
+
+def test_papers_step_with_the_unified_strategy_and_eq29_compiled_out(float_build, float_lib,
+                                                                     trace, tmp_path):
+    """-D<ARM>_STEP_NO_UNIFIED -D<ARM>_STEP_NO_ERROR_ZEROING (the flash/RAM build of
+    `make embedded`): warning-free, a smaller state, the same outputs as the full build over
+    the golden trace, _step_set_unified returns 3 and the eq. 29 mode is refused."""
+    so = tmp_path / "libpaper.so"
+    r = subprocess.run(["gcc", *C_FLAGS, *C_FLOAT_FLAGS, "-O2", "-fPIC", "-shared",
+                        "-DTACHI_DD3_STEP_NO_UNIFIED", "-DTACHI_DD3_STEP_NO_ERROR_ZEROING",
+                        "-o", str(so), "tachi_dd3_step.c", "tachi_dd3.c", "-lm"],
+                       cwd=float_build, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    full, paper = CStep(float_lib, "tachi_dd3", scalar="float"), CStep(str(so), "tachi_dd3",
+                                                                        scalar="float")
+    size = lambda c: getattr(c.lib, "tachi_dd3_step_state_size")()   # noqa: E731
+    assert size(paper) < size(full) - 700
+    assert replay(str(so), trace) == replay(float_lib, trace)
+    eye = [1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0]
+    paper.configure(eye, eye, eye)
+    full.configure(eye, eye, eye)
+    assert paper.set_unified() == 3 and full.set_unified() == 0
+    from runtime.errors import CONFIG_CODES, RuntimeConfigError
+    with pytest.raises(RuntimeConfigError) as e:
+        paper.configure(eye, eye, eye, mode="error_zeroing")
+    assert e.value.code == CONFIG_CODES["mode"]

@@ -88,8 +88,10 @@ static int definite(const TACHI_DD3_REAL A[9], int strict)
         && d * f - e * e >= tol && det >= tol;
 }
 
+#if !defined(TACHI_DD3_STEP_NO_UNIFIED)
 static void u_reset(tachi_dd3_step_state *s);
 static void u_gains(tachi_dd3_step_state *s);
+#endif
 
 /* Whether task space sp is compiled in: TACHI_DD3_STEP_NO_<SPACE> leaves a space (and
  * the model functions only it calls) out of the build, e.g. to save flash on a
@@ -206,6 +208,11 @@ static int check_config(const tachi_dd3_step_config *cfg)
     if (cfg->mode != TACHI_DD3_MODE_IMPEDANCE && cfg->mode != TACHI_DD3_MODE_ERROR_ZEROING) {
         return TACHI_DD3_CONFIG_MODE;
     }
+#if defined(TACHI_DD3_STEP_NO_ERROR_ZEROING)
+    if (cfg->mode == TACHI_DD3_MODE_ERROR_ZEROING) {
+        return TACHI_DD3_CONFIG_MODE;     /* compiled out */
+    }
+#endif
     (void)a;
     return TACHI_DD3_CONFIG_OK;
 }
@@ -278,6 +285,7 @@ void tachi_dd3_step_reset(tachi_dd3_step_state *s)
         s->contact[i] = s->above[i] = s->below[i] = 0;
     }
     s->started_bits = s->released_bits = 0;
+#if !defined(TACHI_DD3_STEP_NO_UNIFIED)
     if (s->unified) {
         /* the free-space target, at once (no blending) */
         u_reset(s);
@@ -289,6 +297,7 @@ void tachi_dd3_step_reset(tachi_dd3_step_state *s)
         }
         s->blending = s->blend_pending = 0;
     }
+#endif
 }
 
 static void latch(tachi_dd3_step_state *s, int code, int joint)
@@ -353,12 +362,14 @@ int tachi_dd3_step_init(tachi_dd3_step_state *s, const tachi_dd3_step_config *cf
     if (s->release_steps < 1) {
         s->release_steps = 1;
     }
+#if !defined(TACHI_DD3_STEP_NO_ERROR_ZEROING)
     for (i = 0; i < 9; ++i) {
         s->Mo[i] = s->Bo[i] = s->Ko[i] = 0.0;
     }
     for (i = 0; i < 3; ++i) {
         s->X1[i] = s->Xd1[i] = s->Xdd1[i] = 0.0;
     }
+#endif
     for (i = 0; i < N_; ++i) {
         TACHI_DD3_REAL a;
         a = 2.0 * PI_ / (TACHI_DD3_REAL)cfg->counts_per_rev[i];
@@ -397,6 +408,10 @@ int tachi_dd3_step_set_object(tachi_dd3_step_state *s, const TACHI_DD3_REAL Mo[9
                                  const TACHI_DD3_REAL Ko[9], const TACHI_DD3_REAL X1[3], const TACHI_DD3_REAL Xd1[3],
                                  const TACHI_DD3_REAL Xdd1[3])
 {
+#if defined(TACHI_DD3_STEP_NO_ERROR_ZEROING)
+    (void)s; (void)Mo; (void)Bo; (void)Ko; (void)X1; (void)Xd1; (void)Xdd1;
+    return TACHI_DD3_CONFIG_MODE;      /* eq. 29 compiled out */
+#else
     int k;
     for (k = 0; k < 9; ++k) {
         if (!isfinite(Mo[k]) || !isfinite(Bo[k]) || !isfinite(Ko[k])) {
@@ -419,9 +434,11 @@ int tachi_dd3_step_set_object(tachi_dd3_step_state *s, const TACHI_DD3_REAL Mo[9
         s->Xdd1[k] = Xdd1[k];
     }
     return TACHI_DD3_CONFIG_OK;
+#endif
 }
 
 /* ---- the unified strategy (runtime/unified.py, operation for operation) ---- */
+#if !defined(TACHI_DD3_STEP_NO_UNIFIED)
 static void u_start(tachi_dd3_step_state *s, int i, TACHI_DD3_REAL Xc)
 {
     int j, k;
@@ -655,6 +672,8 @@ static int u_step(tachi_dd3_step_state *s)
     return change;
 }
 
+#endif
+
 void tachi_dd3_step_unified_default(tachi_dd3_step_unified *u)
 {
     u->window = 1.0;
@@ -673,6 +692,10 @@ void tachi_dd3_step_unified_default(tachi_dd3_step_unified *u)
 
 int tachi_dd3_step_set_unified(tachi_dd3_step_state *s, const tachi_dd3_step_unified *u)
 {
+#if defined(TACHI_DD3_STEP_NO_UNIFIED)
+    (void)s; (void)u;
+    return 3;                   /* the unified strategy is compiled out */
+#else
     int i, j;
     TACHI_DD3_REAL tc;
     if (!(isfinite(u->window) && u->window > 0.0) || !(u->forgetting > 0.0 && u->forgetting <= 1.0)
@@ -719,10 +742,15 @@ int tachi_dd3_step_set_unified(tachi_dd3_step_state *s, const tachi_dd3_step_uni
     u_reset(s);
     s->unified = 1;
     return 0;
+#endif
 }
 
 int tachi_dd3_step_object(const tachi_dd3_step_state *s, int i, TACHI_DD3_REAL theta[4], TACHI_DD3_REAL sd[2])
 {
+#if defined(TACHI_DD3_STEP_NO_UNIFIED)
+    (void)s; (void)i; (void)theta; (void)sd;
+    return 0;
+#else
     int j;
     if (i < 0 || i > 2) {
         return 0;
@@ -733,6 +761,7 @@ int tachi_dd3_step_object(const tachi_dd3_step_state *s, int i, TACHI_DD3_REAL t
     sd[0] = s->u_k_rel_sd[i];
     sd[1] = s->u_b_rel_sd[i];
     return s->u_retuned[i];
+#endif
 }
 
 int tachi_dd3_step_contact(const tachi_dd3_step_state *s, int i)
@@ -1066,6 +1095,7 @@ int tachi_dd3_step(tachi_dd3_step_state *s, TACHI_DD3_REAL t, long long now_tick
         }
     }
     /* the tool's task-space motion (eq. 29, the unified strategy) */
+#if !defined(TACHI_DD3_STEP_NO_UNIFIED) || !defined(TACHI_DD3_STEP_NO_ERROR_ZEROING)
     if (s->mode == TACHI_DD3_MODE_ERROR_ZEROING || s->unified) {
         int r, k;
         switch (s->space) {
@@ -1095,10 +1125,16 @@ int tachi_dd3_step(tachi_dd3_step_state *s, TACHI_DD3_REAL t, long long now_tick
                 c += j * s->qdd[k];
             }
             s->Xd[r] = a;
+#if !defined(TACHI_DD3_STEP_NO_UNIFIED)
             s->Xd_raw[r] = b;
+#else
+            (void)b;
+#endif
             s->Xdd[r] = c + s->jdqd[r];
         }
     }
+#endif
+#if !defined(TACHI_DD3_STEP_NO_UNIFIED)
     if (s->unified) {
         int rc = u_step(s);
         if (rc < 0) {
@@ -1111,6 +1147,7 @@ int tachi_dd3_step(tachi_dd3_step_state *s, TACHI_DD3_REAL t, long long now_tick
             (void)tachi_dd3_step_set_impedance(s, s->u_M9, s->u_B9, s->u_K9);
         }
     }
+#endif
     /* 7. eq. 8, plus eq. 29's object term on the axes in contact */
     switch (s->space) {
 #if !defined(TACHI_DD3_STEP_NO_CARTESIAN)
@@ -1128,6 +1165,7 @@ int tachi_dd3_step(tachi_dd3_step_state *s, TACHI_DD3_REAL t, long long now_tick
     default:
         break;
     }
+#if !defined(TACHI_DD3_STEP_NO_ERROR_ZEROING)
     if (s->mode == TACHI_DD3_MODE_ERROR_ZEROING) {
         TACHI_DD3_REAL Fo[3];
         int r, k;
@@ -1152,6 +1190,7 @@ int tachi_dd3_step(tachi_dd3_step_state *s, TACHI_DD3_REAL t, long long now_tick
             s->tau_cmd[k] += s->J[k] * Fo[0] + s->J[N_ + k] * Fo[1] + s->J[2 * N_ + k] * Fo[2];
         }
     }
+#endif
     /* 7. saturation and rate limit, 8. finite check */
     for (i = 0; i < N_; ++i) {
         TACHI_DD3_REAL x = s->tau_cmd[i], lim = s->torque_limits[i], p, d;

@@ -40,7 +40,12 @@ extern "C" {
 #define TACHI_DD3_SPACE_CYLINDRICAL 1
 /* Define TACHI_DD3_STEP_NO_<SPACE> (e.g. -DTACHI_DD3_STEP_NO_CYLINDRICAL) when
  * compiling tachi_dd3_step.c to leave a task space out (less flash); _step_init then
- * refuses it with TACHI_DD3_CONFIG_SPACE. */
+ * refuses it with TACHI_DD3_CONFIG_SPACE. TACHI_DD3_STEP_NO_UNIFIED leaves the unified
+ * strategy out (_step_set_unified then returns 3) and TACHI_DD3_STEP_NO_ERROR_ZEROING the
+ * eq. 29 mode (_step_init refuses it with TACHI_DD3_CONFIG_MODE, _step_set_object returns
+ * it): the paper's step of eq. 8, the force estimate and the estimators, in less flash and
+ * RAM. These two change the state struct, so define them for EVERY file that includes this
+ * header (the generation macros below do not see them). */
 #define TACHI_DD3_METHOD_PULSE_INTERVAL 0
 #define TACHI_DD3_METHOD_DIFFERENCE 1
 #define TACHI_DD3_METHOD_SINGLE_INTERVAL 2
@@ -199,19 +204,28 @@ typedef struct {
     TACHI_DD3_REAL contact_on, contact_off;
     int onset_steps, release_steps;
     int contact[3], above[3], below[3];
-    /* eq. 29: the known object (set by _step_set_object) and the tool's task-space motion */
+#if !defined(TACHI_DD3_STEP_NO_ERROR_ZEROING)
+    /* eq. 29: the known object (set by _step_set_object) */
     TACHI_DD3_REAL Mo[9], Bo[9], Ko[9], X1[3], Xd1[3], Xdd1[3];
+#endif
+#if !defined(TACHI_DD3_STEP_NO_UNIFIED) || !defined(TACHI_DD3_STEP_NO_ERROR_ZEROING)
+    /* the tool's task-space motion (eq. 29, the unified strategy) */
     TACHI_DD3_REAL X[3], Xd[3], Xdd[3], J[9], jdqd[3];
+#endif
     int started_bits, released_bits;
+    int unified;                /* 1: the unified strategy runs */
+    TACHI_DD3_REAL velocity_cutoff;
+#if !defined(TACHI_DD3_STEP_NO_UNIFIED)
     /* the unified strategy (runtime/unified.py), per task axis */
-    int unified, u_primed, u_min_samples, u_window_steps, u_retunes;
-    TACHI_DD3_REAL velocity_cutoff, u_lam, u_confidence, u_change, u_B_min, u_loop_delay, u_budget, u_P0[4];
+    int u_primed, u_min_samples, u_window_steps, u_retunes;
+    TACHI_DD3_REAL u_lam, u_confidence, u_change, u_B_min, u_loop_delay, u_budget, u_P0[4];
     TACHI_DD3_REAL u_zx1[3], u_zx2[3], u_zv1[3], u_zv2[3], Xf[3], Xdf[3], Xd_raw[3];
     TACHI_DD3_REAL u_theta[12], u_P[48], u_s2[3], u_Xc[3];
     int u_samples[3], u_retuned[3], u_critical[3];
     TACHI_DD3_REAL u_M_free[3], u_B_free[3], u_K_free[3], u_M_use[3], u_B_use[3];
     TACHI_DD3_REAL u_k_rel_sd[3], u_b_rel_sd[3], u_k_applied[3], u_B_max[3], u_object_used[9];
     TACHI_DD3_REAL u_I[9], u_Y[3], u_M9[9], u_B9[9], u_K9[9];
+#endif
     int fault, fault_joint;
     unsigned long long saturated, rate_limited;
     long long steps;
