@@ -2,7 +2,7 @@
 
 Run:  python bench/identification_coverage.py [--seeds 4] [--out bench/identification_coverage.md]
 
-Each campaign is the issue-13 target: tachi_dd3 truth (logs/examples' truth arm), a prior
+Each campaign is the calibration target: tachi_dd3 truth (logs/examples' truth arm), a prior
 with every inertia and friction value +-30 % off (masses and COMs +-5 %), 7 swings of
 20 s at 500 Hz (a static-torque elbow, an added-mass shoulder pair, two waist virtual
 springs), run through the command line exactly as a user would (in-process `main`).

@@ -14,7 +14,7 @@ One `step()` does, in this order (the generated C step does the same):
    ``force_estimate_<space>(q, qd, qdd, tau_a)``, where tau_a is the torque applied during
    the period that just ended (it caused the measured motion). With ``force_alignment``
    (default) tau_a first passes the acceleration filter, so that it carries the same lag
-   as the filtered qdd it is balanced against (item 7 of issue 11: without it the
+   as the filtered qdd it is balanced against (without it the
    estimate compares this period's torque with an acceleration about 14 ms old);
 6. contact detection from the force estimate (runtime.unified.ContactDetector: threshold
    and hysteresis per task axis); with ``unified`` the online strategy of the paper

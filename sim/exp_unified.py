@@ -1,4 +1,4 @@
-"""Experiment 7: the paper's unified strategy online (section II.B, eqs. 18-28; issue 11 item 3).
+"""Experiment 7: the paper's unified strategy online (section II.B, eqs. 18-28).
 
 The arm starts with a target impedance that is safe for any object (eq. 22: small M,
 relatively large B, within the loop-delay bound), moves its reference X0 along +x into an

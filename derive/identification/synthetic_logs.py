@@ -330,7 +330,7 @@ def perturbed_prior(truth: Arm, rel: float = 0.3, seed: int = 0, rel_mass: float
 
 
 def target_specs(cpr=4096, rate=500.0, duration=20.0, seed=0, case="standard"):
-    """The issue-13 target campaign: 7 swings of tachi_dd3 (a static-torque elbow, an
+    """The target campaign of the calibration: 7 swings of tachi_dd3 (a static-torque elbow, an
     added-mass shoulder pair, two waist virtual springs), as (name, spec, scale)."""
     over = MISMATCH_CASES[case]
     base = dict(rate=rate, duration=duration, counts_per_rev=cpr, noise=0.0, **over)
