@@ -36,8 +36,6 @@ def _numbers(x, path=""):
 
 @pytest.fixture(scope="module")
 def smoke(tmp_path_factory):
-    pytest.importorskip("casadi")
-    pytest.importorskip("sympy")
     out = tmp_path_factory.mktemp("bench_smoke")
     committed = [ROOT / "bench" / f for f in ("results.md", "results.json", "scaling.png")]
     before = [p.read_bytes() if p.exists() else None for p in committed]

@@ -390,7 +390,7 @@ def test_invalid_step_input_latches_a_clear_fault(args, fault, joint, words):
 
 
 def test_integral_floats_and_numpy_integers_are_accepted():
-    np = pytest.importorskip("numpy")
+    import numpy as np       # a core dependency: never skipped
     a = ImpedanceController(ARM, K=300.0)
     b = ImpedanceController(ARM, K=300.0)
     for k in range(5):
