@@ -355,8 +355,8 @@ def test_tip_and_name_are_for_urdf_inputs_and_checked(tmp_path):
 
 
 def test_makefile_passes_the_tip():
-    if shutil.which("make") is None:
-        pytest.skip("no make")
+    # make is a prerequisite of the project (README): without it this fails, never skips
+    assert shutil.which("make") is not None, "make is not on PATH"
     r = subprocess.run(["make", "-n", "derive", "ARM=robot.urdf", "TIP=tool0"], cwd=ROOT,
                        capture_output=True, text=True)
     assert '-m derive "robot.urdf" --tip "tool0"' in r.stdout, r.stdout + r.stderr
