@@ -8,6 +8,8 @@ import numpy as np
 
 from . import environments as envs
 from . import plots
+from .registry import Experiment
+from .runner import main_one
 from .criteria import best_lag, rms, runs_of_true  # noqa: F401
 from .scenario import (PERIOD, Q_GUESS, X_HOME, CylSweep, Profile1D, controller_model,  # noqa: F401
                        log, make_controller, true_arm)
@@ -164,6 +166,7 @@ def exp_collision(out, fast=False, mismatch_pct=0.0):
     return res
 
 
+EXPERIMENT = Experiment("3", "collision", exp_collision, options=("mismatch_pct",))
+
 if __name__ == "__main__":
-    from .experiments import main_one
-    main_one("3")
+    main_one(EXPERIMENT, __doc__)

@@ -8,6 +8,8 @@ import numpy as np
 
 from . import environments as envs
 from . import plots
+from .registry import Experiment
+from .runner import main_one
 from .criteria import best_lag, rms, runs_of_true  # noqa: F401
 from .scenario import (PERIOD, cutoff_kw, Q_GUESS, X_HOME, CylSweep, Profile1D, controller_model,  # noqa: F401
                        log, make_controller, true_arm)
@@ -147,6 +149,7 @@ def exp_compliance(out, fast=False, mismatch_pct=0.0, coulomb="smooth", Tp=None,
     return out_r
 
 
+EXPERIMENT = Experiment("1", "compliance", exp_compliance, options=("mismatch_pct",))
+
 if __name__ == "__main__":
-    from .experiments import main_one
-    main_one("1")
+    main_one(EXPERIMENT, __doc__)

@@ -8,6 +8,8 @@ import numpy as np
 
 from . import environments as envs
 from . import plots
+from .registry import Experiment
+from .runner import main_one
 from .criteria import best_lag, rms, runs_of_true  # noqa: F401
 from .scenario import (PERIOD, Q_GUESS, X_HOME, CylSweep, Profile1D, controller_model,  # noqa: F401
                        log, make_controller, true_arm)
@@ -186,6 +188,7 @@ def exp_estimation(out, fast=False):
     return res
 
 
+EXPERIMENT = Experiment("4", "estimation", exp_estimation, options=())
+
 if __name__ == "__main__":
-    from .experiments import main_one
-    main_one("4")
+    main_one(EXPERIMENT, __doc__)

@@ -25,6 +25,8 @@ import numpy as np
 
 from . import environments as envs
 from . import plots
+from .registry import Experiment
+from .runner import main_one
 from .scenario import PERIOD, Q_GUESS, X_HOME, log, make_controller, nyquist_cutoffs, true_arm
 from .simulator import Simulator, ik_cartesian, task_space_inertia
 
@@ -210,6 +212,7 @@ def _figure(out, res, runs, m_arm):
     return plots.save(fig, out, "fig_impedance.png", dpi=90)
 
 
+EXPERIMENT = Experiment("6", "rendered_impedance", exp_impedance, options=("workers",))
+
 if __name__ == "__main__":
-    from .experiments import main_one
-    main_one("6")
+    main_one(EXPERIMENT, __doc__)

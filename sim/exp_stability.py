@@ -22,6 +22,8 @@ import numpy as np
 
 from . import environments as envs
 from . import plots
+from .registry import Experiment
+from .runner import main_one
 from .criteria import classify_contact
 from .scenario import Q_GUESS, X_HOME, log, make_controller, nyquist_cutoffs, true_arm
 from .simulator import Simulator, ik_cartesian, task_space_inertia
@@ -246,6 +248,7 @@ def _figure(out, res, combos, ks, Ts, m_arm, grid=(45, 30)):
     return plots.save(fig, out, "fig_stability_map.png")
 
 
+EXPERIMENT = Experiment("5", "stability_map", exp_stability, options=("workers",))
+
 if __name__ == "__main__":
-    from .experiments import main_one
-    main_one("5")
+    main_one(EXPERIMENT, __doc__)

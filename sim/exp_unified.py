@@ -25,16 +25,15 @@ lose contact there.
 """
 from __future__ import annotations
 
-import argparse
 import math
-import os
-import sys
 import warnings
 
 import numpy as np
 
 from . import environments as envs
 from .plots import pyplot as _plt, save as _save
+from .registry import Experiment
+from .runner import main_one
 from .scenario import PERIOD, Q_GUESS, Profile1D, log as _log, make_controller, true_arm
 from .simulator import Simulator, ik_cartesian
 
@@ -339,20 +338,7 @@ def _figure(out, series, runs, objects):
     return _save(fig, out, "fig_unified.png", dpi=80)
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(prog="python -m sim.exp_unified", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--out", required=True)
-    ap.add_argument("--fast", action="store_true")
-    a = ap.parse_args(argv)
-    os.makedirs(a.out, exist_ok=True)
-    r = exp_unified(a.out, fast=a.fast)
-    from .experiments import _write_json
-    _write_json(os.path.join(a.out, "results_unified.json"), r)
-    ok = all(r["pass"].values())
-    _log(f"pass: {r['pass']}")
-    return 0 if ok else 1
-
+EXPERIMENT = Experiment("7", "unified_strategy", exp_unified)
 
 if __name__ == "__main__":
-    sys.exit(main())
+    main_one(EXPERIMENT, __doc__)

@@ -23,9 +23,9 @@ def _get(d, path):
 def test_results_are_a_full_passing_run():
     assert RESULTS["fast"] is False and RESULTS["mismatch_pct"] == 0.0
     assert RESULTS["all_pass"] is True
-    from sim.experiments import EXPERIMENTS, ORDER
-    for i in ORDER:
-        assert f"{i}_{EXPERIMENTS[i][0]}" in RESULTS["experiments"]
+    from sim.experiments import REGISTRY
+    for e in REGISTRY:
+        assert e.key in RESULTS["experiments"]
     assert len(QUOTED) >= 30
 
 

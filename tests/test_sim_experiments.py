@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from sim import experiments as E
+from sim import runner
 from sim.exp_collision import COLLISION
 from sim.exp_surface import SURFACE
 
@@ -21,32 +22,32 @@ def out(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def compliance(out):
-    return E.exp_compliance(out, fast=True)
+    return E.EXPERIMENTS["1"].run(out, fast=True)
 
 
 @pytest.fixture(scope="module")
 def estimation(out):
-    return E.exp_estimation(out, fast=True)
+    return E.EXPERIMENTS["4"].run(out, fast=True)
 
 
 @pytest.fixture(scope="module")
 def collision(out):
-    return E.exp_collision(out, fast=True)
+    return E.EXPERIMENTS["3"].run(out, fast=True)
 
 
 @pytest.fixture(scope="module")
 def surface(out):
-    return E.exp_surface(out, fast=True)
+    return E.EXPERIMENTS["2"].run(out, fast=True)
 
 
 @pytest.fixture(scope="module")
 def impedance(out):
-    return E.exp_impedance(out, fast=True)
+    return E.EXPERIMENTS["6"].run(out, fast=True)
 
 
 @pytest.fixture(scope="module")
 def stability(out):
-    return E.exp_stability(out, fast=True, workers=2)
+    return E.EXPERIMENTS["5"].run(out, fast=True, workers=2)
 
 
 def _png_ok(path):
@@ -224,4 +225,44 @@ def test_cli_runs_one_experiment_by_name_and_refuses_bad_options(tmp_path, capsy
     with pytest.raises(SystemExit):
         E.main(["--out", str(tmp_path), "--fast", "--results", str(tmp_path / "r.json")])
     assert not (tmp_path / "r.json").exists()
-    assert E._ids("estimation,5") == {"4", "5"}
+    assert runner.ids("estimation,5", E.REGISTRY) == {"4", "5"}
+
+
+def test_every_experiment_module_is_registered():
+    """Each sim/exp_*.py declares EXPERIMENT, and the driver's registry lists it once."""
+    import importlib
+    from pathlib import Path
+    names = sorted(p.stem for p in (Path(E.__file__).parent).glob("exp_*.py"))
+    declared = [importlib.import_module(f"sim.{n}").EXPERIMENT for n in names]
+    assert all(d in E.REGISTRY for d in declared), names
+    assert len({e.id for e in E.REGISTRY}) == len(E.REGISTRY)
+    assert len({e.key for e in E.REGISTRY}) == len(E.REGISTRY)
+
+
+def test_runner_reads_only_the_registry(tmp_path):
+    """Options, variants, gates and sub-folders come from the entries, not from ids."""
+    from sim.registry import Experiment
+    calls = []
+
+    def fake(name, ok):
+        def run(out, fast=False, **kw):
+            calls.append((name, out, fast, kw))
+            return {"pass": {"ok": ok}}
+        return run
+    reg = (Experiment("a", "alpha", fake("a", True), options=("workers",)),
+           Experiment("b", "beta", fake("b", True), options=("mismatch_pct",)),
+           Experiment("v", "variant", fake("v", False), gate=False, full_only=True, subdir="sub"))
+    r = runner.run(reg, str(tmp_path), workers=3)
+    assert [c[0] for c in calls] == ["a", "b", "v"]
+    assert calls[0][3] == {"workers": 3} and calls[1][3] == {"mismatch_pct": 0.0}
+    assert calls[2][1] == str(tmp_path / "sub")
+    assert r["all_pass"] is True                      # the failing variant is no gate
+    assert set(r["experiments"]) == {"a_alpha", "b_beta", "v_variant"}
+    calls.clear()
+    r = runner.run(reg, str(tmp_path), fast=True)     # variants only in the full run
+    assert [c[0] for c in calls] == ["a", "b"] and calls[0][2] is True
+    calls.clear()
+    reg2 = reg[:1] + (Experiment("c", "gamma", fake("c", False)),)
+    assert runner.run(reg2, str(tmp_path))["all_pass"] is False
+    data = json.loads((tmp_path / "results.json").read_text())
+    assert data["experiments"]["c_gamma"]["pass"] == {"ok": False}
