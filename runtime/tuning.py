@@ -282,7 +282,9 @@ def retune_critical(M, K, Mo, Bo, Ko, B_min=0.0):
 
 
 # ----------------------------------------------------------------------------- loop delay
-DEFAULT_PHASE_MARGIN = math.pi / 6.0     # rad (30 deg) kept in reserve by delay_damping_limit
+# rad (30 deg) kept in reserve by delay_damping_limit (the stability map); the online
+# unified strategy keeps 60 deg (errors.UNIFIED_PHASE_MARGIN, runtime.unified says why)
+DELAY_BOUND_PHASE_MARGIN = math.pi / 6.0
 
 
 def butterworth2_group_delay(cutoff_hz):
@@ -350,7 +352,7 @@ def _delayed_damper_crossing(m, b, k, tau):
 
 
 def delay_damping_limit(mass, period, velocity_cutoff, compute_delay=None, stiffness=0.0,
-                        damping=0.0, phase_margin=DEFAULT_PHASE_MARGIN):
+                        damping=0.0, phase_margin=DELAY_BOUND_PHASE_MARGIN):
     """Largest damping B (N*s/m, or N*m*s/rad for a rotational axis) a sampled impedance loop
     can render through its delayed velocity estimate before the contact goes unstable.
 
@@ -407,7 +409,7 @@ def delay_damping_limit(mass, period, velocity_cutoff, compute_delay=None, stiff
 
 
 def retune_sampled(M, K, Mo, Bo, Ko, T, arm_mass, velocity_cutoff, compute_delay=None,
-                   phase_margin=DEFAULT_PHASE_MARGIN, B_min=0.0, contact_resonance=True):
+                   phase_margin=DELAY_BOUND_PHASE_MARGIN, B_min=0.0, contact_resonance=True):
     """Eq. 27* bounded by the loop delay (our extension, see docs/runtime.md).
 
     Eq. 27* (retune_critical) critically damps the whole system with B = 2 sqrt(M'' K'') - B'.

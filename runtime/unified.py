@@ -67,18 +67,18 @@ class EstimateNonFinite(ArithmeticError):
     """The object estimate became NaN or inf (the controller latches FAULT_ESTIMATE_NONFINITE)."""
 
 
-# The strategy's phase margin for the delay bound: 60 deg, not tuning's 30 deg. Experiment 7
-# on the 3e4 N/m object: at the 30 deg bound (B = 104 N*s/m) the held contact force
-# limit-cycles with 39 % overshoot, at 45 deg (78) 27 %, at 60 deg (52) 17 %, the fixed safe
-# target (80) 19 %; the soft and medium objects meet every criterion at 60 deg.
-DEFAULT_PHASE_MARGIN = UNIFIED_PHASE_MARGIN
-assert DEFAULT_PHASE_MARGIN == math.pi / 3.0
+# The strategy's phase margin for the delay bound (errors.UNIFIED_PHASE_MARGIN) is 60 deg,
+# not the 30 deg of tuning.DELAY_BOUND_PHASE_MARGIN (the stability map's offline bound).
+# Experiment 7 on the 3e4 N/m object: at the 30 deg bound (B = 104 N*s/m) the held contact
+# force limit-cycles with 39 % overshoot, at 45 deg (78) 27 %, at 60 deg (52) 17 %, the fixed
+# safe target (80) 19 %; the soft and medium objects meet every criterion at 60 deg.
+assert UNIFIED_PHASE_MARGIN == math.pi / 3.0
 
 
 def unified_config(values, period):
     """Check and normalise the unified-strategy settings (a dict; missing keys default to
     UNIFIED_DEFAULTS). compute_delay None -> one period (a one-sample actuation delay);
-    phase_margin None -> runtime.tuning.DEFAULT_PHASE_MARGIN. Raises RuntimeConfigError
+    phase_margin None -> errors.UNIFIED_PHASE_MARGIN (60 deg). Raises RuntimeConfigError
     naming the key."""
     from . import tuning
     if values is True:
@@ -112,7 +112,7 @@ def unified_config(values, period):
         cfg["compute_delay"] = float(period)
     num("compute_delay", 0.0)
     if cfg["phase_margin"] is None:
-        cfg["phase_margin"] = DEFAULT_PHASE_MARGIN
+        cfg["phase_margin"] = UNIFIED_PHASE_MARGIN
     num("phase_margin", 0.0, hi=math.pi / 2, hi_open=True)
     sd = cfg["prior_sd"]
     try:

@@ -160,7 +160,7 @@ def exp_stability(out, fast=False, workers=2):
     m_arm = arm_mass_x()
     res = {"config": dict(STAB), "k_env": ks, "periods": Ts, "duration_s": duration,
            "arm_mass_x_kg": m_arm, "loop_settings": {k: dict(v) for k, v in LOOP_SETTINGS.items()},
-           "phase_margin_rad": tuning.DEFAULT_PHASE_MARGIN, "cells": cells,
+           "phase_margin_rad": tuning.DELAY_BOUND_PHASE_MARGIN, "cells": cells,
            "delay_limit": "runtime.tuning.delay_damping_limit(m, T, f_v, t_c, K + K', B'): the smallest "
                           "delayed damping B at which m x'' + B' x' + B x'(t - tau) + (K + K') x = 0 "
                           "loses stability, for every delay from tau = tau_filter + t_c + T to 1.5 tau; "
@@ -222,7 +222,7 @@ def _figure(out, res, combos, ks, Ts, m_arm, grid=(45, 30)):
     for c in cells:
         ax.plot(c["B_tau_over_m"], c["k_env"], markers[c["variant"]], ms=7, mfc="none" if c["stable"] else None,
                 color="tab:green" if c["stable"] else "tab:red")
-    lim = math.pi / 2 - tuning.DEFAULT_PHASE_MARGIN
+    lim = math.pi / 2 - tuning.DELAY_BOUND_PHASE_MARGIN
     ax.axvline(lim, color="k", lw=1.2, label=f"limit: B tau/m = pi/2 - 30 deg = {lim:.2f}")
     ax.axvline(math.pi / 2, color="k", lw=1, ls="--", label="pi/2 (no margin)")
     for v, mk in markers.items():

@@ -121,3 +121,86 @@ def test_the_checker_sees_a_violation(tmp_path):
     assert got == {"runtime.model", "derive.generate"}
     assert layer_of("runtime.model") not in ALLOWED[layer_of("derive.dynamics")]
     assert layer_of("derive.generate") not in ALLOWED["model"]
+
+
+def dependencies(name: str, path: Path, mods: dict) -> set[str]:
+    """The modules of ours that `name` needs loaded, lazy imports included: `from pkg import
+    sub` depends on pkg.sub (and on pkg only when a name is not a submodule)."""
+    found = set()
+    is_pkg = path.name == "__init__.py"
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            found |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = name.split(".")
+                base = base[:len(base) - node.level + (1 if is_pkg else 0)]
+                tgt = ".".join(base + ([node.module] if node.module else []))
+            else:
+                tgt = node.module or ""
+            subs = {f"{tgt}.{a.name}" for a in node.names if f"{tgt}.{a.name}" in mods}
+            found |= subs
+            if len(subs) < len(node.names):
+                found.add(tgt)
+    return {t for t in found if t in mods and t != name}
+
+
+def import_cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected components of more than one module (Tarjan, iterative)."""
+    index, low, on, stack, out, counter = {}, {}, set(), [], [], [0]
+    for root in sorted(graph):
+        if root in index:
+            continue
+        work = [(root, iter(sorted(graph[root])))]
+        index[root] = low[root] = counter[0]
+        counter[0] += 1
+        stack.append(root)
+        on.add(root)
+        while work:
+            v, it = work[-1]
+            w = next(it, None)
+            if w is None:
+                work.pop()
+                if work:
+                    low[work[-1][0]] = min(low[work[-1][0]], low[v])
+                if low[v] == index[v]:
+                    comp = []
+                    while True:
+                        x = stack.pop()
+                        on.discard(x)
+                        comp.append(x)
+                        if x == v:
+                            break
+                    if len(comp) > 1:
+                        out.append(sorted(comp))
+            elif w not in index:
+                index[w] = low[w] = counter[0]
+                counter[0] += 1
+                stack.append(w)
+                on.add(w)
+                work.append((w, iter(sorted(graph.get(w, ())))))
+            elif w in on:
+                low[v] = min(low[v], index[w])
+    return out
+
+
+def test_no_import_cycles():
+    """No module reaches itself through imports, lazy (function-level) ones included."""
+    mods = modules()
+    graph = {n: dependencies(n, p, mods) for n, p in mods.items()}
+    cycles = import_cycles(graph)
+    assert not cycles, "import cycles:\n" + "\n".join(" <-> ".join(c) for c in cycles)
+
+
+def test_the_cycle_check_sees_a_lazy_cycle(tmp_path):
+    """The check itself can fail: a lazy import back into the importer is a cycle."""
+    a, b, c = tmp_path / "a.py", tmp_path / "b.py", tmp_path / "c.py"
+    a.write_text("from derive import b\n")
+    b.write_text("def f():\n    from .c import g\n    return g\n")
+    c.write_text("import derive.a\nfrom derive.b import f\n")
+    mods = {"derive.a": a, "derive.b": b, "derive.c": c}
+    graph = {n: dependencies(n, p, mods) for n, p in mods.items()}
+    assert graph == {"derive.a": {"derive.b"}, "derive.b": {"derive.c"},
+                     "derive.c": {"derive.a", "derive.b"}}
+    assert import_cycles(graph) == [["derive.a", "derive.b", "derive.c"]]
+    assert import_cycles({"x": {"y"}, "y": set()}) == []
