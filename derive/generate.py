@@ -90,7 +90,7 @@ def display_path(path: Path) -> str:
 FINGERPRINT_SOURCES = ("derive/__init__.py", "derive/armfile.py", "derive/trigpoly.py",
                        "derive/kinematics.py", "derive/dynamics.py", "derive/taskspace.py",
                        "derive/closedform.py", "derive/recursive.py", "derive/expressions.py", "derive/sxconvert.py", "derive/program.py",
-                       "derive/generate.py", "derive/urdf.py", "derive/urdf_import.py",
+                       "derive/generate.py", "derive/urdf_import.py",
                        "derive/backends/*.py",
                        "templates/python/*.j2", "templates/c/*.j2", "templates/urdf/*.j2",
                        "templates/runtime/*.j2", "runtime/__init__.py", "runtime/errors.py",
@@ -294,7 +294,7 @@ def render(arm: Arm, arm_file: str, symbolic: bool, timings: dict,
     from .backends.escape import FILTERS as ESCAPE_FILTERS
     from .backends.escape import c_comment
     from .backends.python import PythonBackend
-    from .urdf import urdf_text
+    from .backends.urdf import urdf_text
 
     progs, op_table, (param_names, param_values) = build_programs(
         arm, symbolic, formulation, timings, progress, notes)

@@ -8,7 +8,7 @@ by Pinocchio itself, off-chain joints locked at 0 with buildReducedModel):
   tip point, 6 x n tip Jacobian, tip classical acceleration, kinetic and potential
   energy; friction and torque limits as parameters;
 * the generated Python for the UR5 and a small URDF of our own;
-* the exported URDF (derive/urdf.py) of the imported Arm loaded into Pinocchio
+* the exported URDF (derive/backends/urdf.py) of the imported Arm loaded into Pinocchio
   (round trip).
 
 Every malformed URDF in tests/data/urdf_bad/ names its tip and the expected message
@@ -33,7 +33,7 @@ import pytest
 from derive import GENERATOR_NAME, GENERATOR_VERSION
 from derive.armfile import ArmFileError, load_arm
 from derive.generate import ROOT, TEMPLATES, generate
-from derive.urdf import urdf_text
+from derive.backends.urdf import urdf_text
 from derive.urdf_import import (arm_identifier, identifier, import_urdf, matrix_rpy,
                                 rpy_matrix, urdf_to_arm_data)
 from numpy_model import NumpyArm

@@ -1,4 +1,4 @@
-"""URDF export of an arm file (for Pinocchio, MuJoCo, ROS tools and our cross-checks).
+"""URDF backend: the arm file exported as a URDF (for Pinocchio, MuJoCo, ROS tools and our cross-checks).
 
 Links are named `link_<joint name>`, the tool point is a massless link
 `end_effector` on a fixed joint. Joint limits are set to +-2 pi (the arm file
