@@ -10,8 +10,10 @@ import numpy as np
 import pytest
 
 from derive.armfile import load_arm
-from derive.identification.campaign import (arm_table, build_rows, candidate_rows, solve,
-                                            suggest)
+from derive.identification.campaign import build_rows
+from derive.identification.estimates import Status, arm_table
+from derive.identification.solve import solve
+from derive.identification.suggest import candidate_rows, suggest
 from derive.identification.logs import load_campaign
 from derive.identification.model import arm_theta, pendulum_constants
 
@@ -144,7 +146,7 @@ def test_rank_analysis_elbow_only(identified):
     th0 = arm_theta(prior)
     rows = build_rows(prior, camp, fits, th0)
     sol = solve(prior, rows, th0)
-    st = {n: s for n, _, _, s, _ in arm_table(prior, sol)}
+    st = {e.name: e.status for e in arm_table(prior, sol)}
     assert st["elbow.viscous_friction"] == "identified"
     assert st["elbow.coulomb_friction"] == "identified"
     assert st["shoulder.viscous_friction"] == "prior"
@@ -152,9 +154,10 @@ def test_rank_analysis_elbow_only(identified):
     assert st["elbow.mass"] != "identified"      # only m*c and inertia combinations
     # undetermined parameters keep the prior value exactly
     tab = arm_table(prior, sol)
-    for n, v, s, status, v0 in tab:
-        if n.startswith("shoulder.") or n.startswith("waist."):
-            assert v == pytest.approx(v0, rel=1e-9, abs=1e-12)
+    for e in tab:
+        assert isinstance(e.status, Status)
+        if e.name.startswith("shoulder.") or e.name.startswith("waist."):
+            assert e.value == pytest.approx(e.prior, rel=1e-9, abs=1e-12)
     sug, never = suggest(prior, rows, th0, sol)
     assert sug, "expected suggestions for shoulder/waist swings"
     got = {s_["joint"] for s_ in sug}
@@ -171,7 +174,7 @@ def test_no_scale_rows_leave_scale_undetermined():
     for q2 in (0.0, 1.0, -1.0):
         rows += [r for r in candidate_rows(prior, th0, 2, {0: 0.0, 1: q2}) if r.what != "spring"]
     sol = solve(prior, rows, th0)
-    st = {n: s for n, _, _, s, _ in arm_table(prior, sol)}
+    st = {e.name: e.status for e in arm_table(prior, sol)}
     # ratios only: no absolute elbow inertia or friction is identified
     assert st["elbow.viscous_friction"] != "identified"
     assert st["elbow.inertia.iyy"] != "identified"

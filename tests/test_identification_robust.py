@@ -17,8 +17,9 @@ import pytest
 
 from derive.armfile import load_arm
 from derive.armwrite import arm_toml, check_arm_text
-from derive.identification.campaign import (build_rows, fit_all, inconsistent_links,
-                                            make_consistent, pseudo_inertia, solve)
+from derive.identification.campaign import build_rows, fit_all
+from derive.identification.consistency import inconsistent_links, make_consistent, pseudo_inertia
+from derive.identification.solve import solve
 from derive.identification.fit import fit_swing
 from derive.identification.logs import load_campaign, load_log
 from derive.identification.model import NP, arm_theta

@@ -311,7 +311,8 @@ def test_ieff_far_from_the_prior(tmp_path):
 def test_consistent_campaign_has_no_mismatch():
     """The example campaign (perturbed masses, same geometry) agrees with its prior."""
     from derive.armfile import load_arm
-    from derive.identification.campaign import fit_all, prior_mismatches
+    from derive.identification.campaign import fit_all
+    from derive.identification.diagnostics import prior_mismatches
     from derive.identification.logs import load_campaign
     root = Path(__file__).resolve().parents[1]
     prior = load_arm(root / "arms/tachi_dd3.toml")

@@ -428,7 +428,6 @@ def fit_swing(lg: SwingLog, ref: FitResult | None = None, n_boot: int = 200,
               seed: int = 0) -> FitResult:
     """Fit one validated log. Raises LogError for logs that cannot be fitted."""
     t0clock = time.perf_counter()
-    src = lg.source
     t, q = lg.t, lg.q
     oi, od = find_outliers(t, q, lg.lsb)
     outliers = tuple((float(t[i]), float(d)) for i, d in zip(oi, od))
@@ -497,7 +496,6 @@ def _fit_swing(lg, t, q, ref, n_boot, seed, t0clock):
         vals["a"] = sd["stiffness"]
         free = ["a", "d", "c", "qe"]
     else:
-        K = lg.scale["stiffness"]
         if grav:
             if ref is None:
                 raise LogError([f"{src}: scale is missing: spring swing needs the fit of its "
@@ -517,14 +515,13 @@ def _fit_swing(lg, t, q, ref, n_boot, seed, t0clock):
             vals["k"] = sd["stiffness"]
             vals["qs"] = sd["qe"]
             free = ["k", "d", "c", "qs"]
-        del K
     free += ["q0", "v0"]
     vals["q0"], vals["v0"] = _local_state(ts, qs_, 0, max(4, int(halfp / dt / 10)))
     wtot = math.sqrt(sd["stiffness"])
     h = 2 * math.pi / wtot / STEPS_PER_CYCLE
-    res = _solve(lg, ts, qs_, vals, free, prior, h, band)
-    fit = _finish(lg, res, ts, qs_, vals, free, prior, h, sd, (et, eq), len(et), t_rel,
-                   t_stop, n_boot, seed, t0clock)
+    prob = _Problem(lg, ts, qs_, vals, free, prior, h)
+    fit = _finish(prob, _solve(prob, band), _Window(sd, (et, eq), len(et), t_rel, t_stop),
+                  n_boot, seed, t0clock)
     _check_informative(lg, fit)
     return fit
 
@@ -544,21 +541,47 @@ def _check_informative(lg, fit):
                         f"{100 * MAX_REL_SIGMA_DAMPING:g} %): log a longer or less damped swing"])
 
 
-def _model(vals, free, x, ts, h):
-    v = dict(vals)
-    v.update(zip(free, x))
+@dataclass
+class _Problem:
+    """One output-error fit: the log, its samples (ts s, qm rad), the start values of every
+    swing parameter, the names of the free ones (in x order), Gaussian priors {name: (mean,
+    sigma)} on some of them, and the integrator step h (s)."""
+    lg: SwingLog
+    ts: np.ndarray
+    qm: np.ndarray
+    vals: dict
+    free: list
+    prior: dict
+    h: float
+
+
+@dataclass
+class _Window:
+    """What the segmentation found: the decrement seed, the extrema (t, q), the number of
+    half-cycles, the release and stop times (s; no stop: None)."""
+    seed: dict
+    extrema: tuple
+    n_half: int
+    t_release: float
+    t_stop: float | None
+
+
+def _model(pb: _Problem, x):
+    v = dict(pb.vals)
+    v.update(zip(pb.free, x))
     p = (v["a"], v["k"], v["d"], v["c"], v["qe"], v["qs"])
-    return simulate_fast(p, v["q0"], v["v0"], float(ts[0]), ts, h)
+    return simulate_fast(p, v["q0"], v["v0"], float(pb.ts[0]), pb.ts, pb.h)
 
 
-def _solve(lg, ts, qm, vals, free, prior, h, band):
+def _solve(pb: _Problem, band):
+    lg, qm, vals, free, prior = pb.lg, pb.qm, pb.vals, pb.free, pb.prior
     sig0 = max(lg.lsb / math.sqrt(12) if lg.lsb else 0.0, band / 6)
     x0 = np.array([vals[k] for k in free], float)
     lb = np.array([0.0 if k in ("a", "k", "d", "c") else -np.inf for k in free])
     x0 = np.maximum(x0, lb + 1e-12 * (lb == 0))
 
     def fun(x):
-        r = (_model(vals, free, x, ts, h) - qm) / sig0
+        r = (_model(pb, x) - qm) / sig0
         if prior:
             r = np.concatenate([r, [(x[free.index(k)] - m) / s for k, (m, s) in prior.items()]])
         return r
@@ -570,12 +593,14 @@ def _solve(lg, ts, qm, vals, free, prior, h, band):
     return res
 
 
-def _finish(lg, res, ts, qm, vals, free, prior, h, sd, ext, n_half, t_rel, t_stop, n_boot,
-            seed, t0clock, n_data=None):
+def _finish(pb: _Problem, res, win: _Window, n_boot, seed, t0clock):
+    """The FitResult of a solved problem: honest and white covariances, block bootstrap."""
+    lg, ts, qm, vals, free, h = pb.lg, pb.ts, pb.qm, pb.vals, pb.free, pb.h
+    n_half = win.n_half
     x = res.x
     out = dict(vals)
     out.update(zip(free, (float(v) for v in x)))
-    qf = _model(vals, free, x, ts, h)
+    qf = _model(pb, x)
     resid = qf - qm
     N = len(qm)
     J = res.jac[:N] * res.sig0          # d q / d x (rad per unit x)
@@ -620,8 +645,9 @@ def _finish(lg, res, ts, qm, vals, free, prior, h, sd, ext, n_half, t_rel, t_sto
     return FitResult(name=lg.name, kind=lg.kind, joint=lg.joint, free=tuple(free), values=out,
                      sigma=sig, sigma_boot=boot, cov=cov, sigma_white=sig_white,
                      n_eff=unc["n_eff"], mismatch=unc["mismatch"], rms=float(np.sqrt(np.mean(resid**2))),
-                     n_half=n_half, t_release=t_rel, t_start=float(ts[0]), t_stop=t_stop,
-                     t_end=float(ts[-1]), seed=sd, extrema=ext, t=ts, q=qm, q_fit=qf, h=h,
+                     n_half=n_half, t_release=win.t_release, t_start=float(ts[0]),
+                     t_stop=win.t_stop, t_end=float(ts[-1]), seed=win.seed, extrema=win.extrema,
+                     t=ts, q=qm, q_fit=qf, h=h,
                      fit_seconds=t_fit, boot_seconds=time.perf_counter() - tb, nfev=res.nfev,
                      expected_rms=expected_rms(qm, lg.lsb))
 
@@ -659,7 +685,7 @@ def _fit_coast(lg, t, q, band, i_rel, i_stop, dt, n_boot, seed, t0clock):
     h = min(0.05, max(dt, (ts[-1] - ts[0]) / 400))
     sd = {"d": d0, "c": c0, "stiffness": 0.0, "qe": 0.0, "r": float("nan"),
           "theta_c": float("nan"), "wn": 0.0}
-    res = _solve(lg, ts, qm, vals, free, {}, h, band)
-    return _finish(lg, res, ts, qm, vals, free, {}, h, sd, (np.array([]), np.array([])), 0,
-                   float(t[i_rel]), float(t[i_stop]) if i_stop is not None else None, n_boot,
-                   seed, t0clock)
+    prob = _Problem(lg, ts, qm, vals, free, {}, h)
+    win = _Window(sd, (np.array([]), np.array([])), 0, float(t[i_rel]),
+                  float(t[i_stop]) if i_stop is not None else None)
+    return _finish(prob, _solve(prob, band), win, n_boot, seed, t0clock)
