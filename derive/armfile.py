@@ -24,6 +24,8 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .inertia import rpy_matrix  # noqa: F401 (re-exported: the one rpy convention)
+
 TASK_SPACES = ("cartesian", "cylindrical")
 COULOMB_MODELS = ("sign", "tanh")
 NAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*\Z")    # \Z: no trailing newline
@@ -73,6 +75,12 @@ class Joint:
     torque_limit: float                      # N*m
     encoder_counts_per_rev: int | None
     link: Link
+
+    def parameters(self) -> tuple:
+        """The link's 13 parameters in com form (inertia.LinkVector, COM_NAMES order)."""
+        lk = self.link
+        return (lk.mass, *lk.com, *lk.inertia, self.viscous_friction, self.coulomb_friction,
+                self.rotor_inertia)
 
 
 @dataclass(frozen=True)
@@ -424,13 +432,3 @@ def load_arm(path: str | Path, tip: str | None = None, name: str | None = None) 
         from .urdf_import import load_overlay_arm
         return load_overlay_arm(data, blob, source)
     return parse_arm(data, source=source, sha256=hashlib.sha256(blob).hexdigest())
-
-
-def rpy_matrix(rpy) -> list[list[float]]:
-    """Rotation Rz(yaw) * Ry(pitch) * Rx(roll), as floats (row-major)."""
-    r, p, y = rpy
-    cr, sr, cp, sp_, cy, sy = (math.cos(r), math.sin(r), math.cos(p), math.sin(p),
-                               math.cos(y), math.sin(y))
-    return [[cy * cp, cy * sp_ * sr - sy * cr, cy * sp_ * cr + sy * sr],
-            [sy * cp, sy * sp_ * sr + cy * cr, sy * sp_ * cr - cy * sr],
-            [-sp_, cp * sr, cp * cr]]

@@ -18,6 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from .armfile import Arm
+from .inertia import LinkVector
 from .kinematics import Kinematics, forward_kinematics
 from .trigpoly import TrigRing
 
@@ -64,8 +65,7 @@ def closed_form_outlook(arm: Arm) -> str | None:
     return None
 
 
-PARAMS_PER_LINK = ("m", "cx", "cy", "cz", "ixx", "iyy", "izz", "ixy", "ixz", "iyz",
-                   "Dv", "Cr", "Ia")
+PARAMS_PER_LINK = LinkVector.COM_NAMES        # the runtime parameter vector, 13 per link
 
 
 @dataclass
@@ -121,12 +121,11 @@ def derive_model(arm: Arm, symbolic: bool = False, max_terms: int | None = None)
     Dv, Cr = [], []
     for i, j in enumerate(arm.joints):
         if symbolic:
-            (m, cx, cy, cz, ixx, iyy, izz, ixy, ixz, iyz, dv, cr, ia) = T.extra[13 * i:13 * i + 13]
+            (m, cx, cy, cz, ixx, iyy, izz, ixy, ixz, iyz, dv, cr, ia) = \
+                T.extra[LinkVector.block(i)]
         else:
-            lk = j.link
             (m, cx, cy, cz, ixx, iyy, izz, ixy, ixz, iyz, dv, cr, ia) = [
-                T.num(v) for v in (lk.mass, *lk.com, *lk.inertia, j.viscous_friction,
-                                   j.coulomb_friction, j.rotor_inertia)]
+                T.num(v) for v in j.parameters()]
         Dv.append(dv)
         Cr.append(cr)
         Ic = [[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]]

@@ -107,10 +107,8 @@ def parameter_table(arm, symbolic: bool):
         return [], []
     names, values = [], []
     for i, j in enumerate(arm.joints):
-        lk = j.link
         names += [f"{p}_{i}" for p in PARAMS_PER_LINK]
-        values += [lk.mass, *lk.com, *lk.inertia, j.viscous_friction, j.coulomb_friction,
-                   j.rotor_inertia]
+        values += list(j.parameters())
     return names, values
 
 

@@ -36,6 +36,7 @@ import math
 
 import casadi as ca
 
+from .inertia import LinkVector
 from .kinematics import rpy_matrix
 
 SNAP = 1e-14
@@ -263,14 +264,8 @@ class Recursive:
         self.gravity = [float(x) for x in arm.gravity]
         self.links, self.Dv, self.Cr, self.Ia = [], [], [], []
         for i, j in enumerate(arm.joints):
-            lk = j.link
-            if params is None:
-                m, cx, cy, cz, ixx, iyy, izz, ixy, ixz, iyz = (
-                    lk.mass, *lk.com, *lk.inertia)
-                dv, cr, ia = j.viscous_friction, j.coulomb_friction, j.rotor_inertia
-            else:
-                (m, cx, cy, cz, ixx, iyy, izz, ixy, ixz, iyz, dv, cr, ia) = \
-                    params[13 * i:13 * i + 13]
+            (m, cx, cy, cz, ixx, iyy, izz, ixy, ixz, iyz, dv, cr, ia) = \
+                j.parameters() if params is None else params[LinkVector.block(i)]
             self.Dv.append(dv)
             self.Cr.append(cr)
             self.Ia.append(ia)

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import inertia
+from ..inertia import LinkVector
 from .model import NP
 from .solve import Solution, weighted_system
 
@@ -17,17 +19,9 @@ from .solve import Solution, weighted_system
 CONSISTENCY_MARGIN = 1e-3   # J(theta) >= this x J(prior): a strict, printable margin
 
 def pseudo_inertia(th13):
-    """4x4 pseudo-inertia J = [[Sigma, h], [h^T, m]] of one link's base parameters
-    (Sigma = tr(I_o)/2 1 - I_o, I_o about the link-frame origin, h = m c). J > 0 exactly
-    when m > 0 and the inertia about the COM is positive definite and satisfies the
-    triangle inequality (Wensing, Kim & Slotine 2017)."""
-    m, hx, hy, hz, ixx, iyy, izz, ixy, ixz, iyz = th13[:10]
-    Io = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
-    J = np.zeros((4, 4))
-    J[:3, :3] = 0.5 * np.trace(Io) * np.eye(3) - Io
-    J[:3, 3] = J[3, :3] = (hx, hy, hz)
-    J[3, 3] = m
-    return J
+    """4x4 pseudo-inertia (derive.inertia) of one link's base parameters (origin form)."""
+    return inertia.pseudo_inertia(th13[LinkVector.MASS], th13[LinkVector.FIRST],
+                                  th13[LinkVector.INERTIA])
 
 def inconsistent_links(arm, theta, J0=None):
     """Indices of links whose parameters are not physically consistent: pseudo-inertia not

@@ -71,9 +71,7 @@ def arm_table(arm, sol) -> list[ParamEstimate]:
     v = arm_values(sol.theta)
     vf = v if sol.theta_free is None else arm_values(sol.theta_free)
     # the prior's own numbers (not round-tripped through barycentric parameters)
-    v0 = np.array([x for j in arm.joints for x in (j.link.mass, *j.link.com, *j.link.inertia,
-                                                   j.viscous_friction, j.coulomb_friction,
-                                                   j.rotor_inertia)], float)
+    v0 = np.array([x for j in arm.joints for x in j.parameters()], float)
     P = len(sol.theta)
     J = np.zeros((P, P))
     for k in range(P):

@@ -23,10 +23,10 @@ import math
 import numpy as np
 
 from ..armfile import Arm
-from ..armfile import rpy_matrix
+from ..inertia import LinkVector, com_to_origin, origin_to_com, rpy_matrix
 
-THETA_NAMES = ("m", "hx", "hy", "hz", "Ixx", "Iyy", "Izz", "Ixy", "Ixz", "Iyz", "Dv", "Cr", "Ia")
-NP = len(THETA_NAMES)
+THETA_NAMES = LinkVector.ORIGIN_NAMES      # the base parameters: origin form, 13 per link
+NP = LinkVector.SIZE
 GRAVITY_EPS = 1e-9   # N*m per kg*m: below this a joint has no gravity moment (vertical axis)
 
 
@@ -54,13 +54,8 @@ def arm_theta(arm: Arm) -> np.ndarray:
     """The arm file's parameters as the base-parameter vector (13 per link)."""
     th = []
     for j in arm.joints:
-        lk = j.link
-        m = lk.mass
-        c = np.asarray(lk.com, float)
-        Ic = np.asarray(lk.inertia_matrix(), float)
-        Io = Ic + m * (c @ c * np.eye(3) - np.outer(c, c))
-        th += [m, *(m * c), Io[0, 0], Io[1, 1], Io[2, 2], Io[0, 1], Io[0, 2], Io[1, 2],
-               j.viscous_friction, j.coulomb_friction, j.rotor_inertia]
+        m, h, io6 = com_to_origin(j.link.mass, j.link.com, j.link.inertia)
+        th += [m, *h, *io6, j.viscous_friction, j.coulomb_friction, j.rotor_inertia]
     return np.array(th, float)
 
 
@@ -68,14 +63,10 @@ def theta_links(theta: np.ndarray):
     """Inverse of arm_theta: per link (mass, com, inertia about COM as 6-tuple, Dv, Cr, Ia)."""
     out = []
     for i in range(len(theta) // NP):
-        t = theta[NP * i:NP * (i + 1)]
-        m = float(t[0])
-        c = np.asarray(t[1:4]) / m if m > 0 else np.zeros(3)
-        Io = np.array([[t[4], t[7], t[8]], [t[7], t[5], t[9]], [t[8], t[9], t[6]]])
-        Ic = Io - m * (c @ c * np.eye(3) - np.outer(c, c))
-        out.append((m, tuple(float(x) for x in c),
-                    (Ic[0, 0], Ic[1, 1], Ic[2, 2], Ic[0, 1], Ic[0, 2], Ic[1, 2]),
-                    float(t[10]), float(t[11]), float(t[12])))
+        t = theta[LinkVector.block(i)]
+        m, c, ic6 = origin_to_com(t[LinkVector.MASS], t[LinkVector.FIRST], t[LinkVector.INERTIA])
+        out.append((m, c, ic6, float(t[LinkVector.DV]), float(t[LinkVector.CR]),
+                    float(t[LinkVector.IA])))
     return out
 
 
