@@ -50,8 +50,8 @@ identify: $(STAMP)
 
 experiments: $(STAMP)
 	$(PY) -m pip install -q --disable-pip-version-check -e '.[experiments]'
-	$(PY) -m sim.experiments --out experiments_out --results docs/results.json   # about 6 min
-	cp experiments_out/*.png docs/figures/
+	$(PY) -m sim.experiments --out experiments_out --results docs/results.json --animate   # about 6 min
+	cp experiments_out/*.png experiments_out/*.gif docs/figures/
 
 # The float control step on a Cortex-M4F: installs gcc-arm-none-eabi, libnewlib-arm-none-eabi
 # and qemu-system-arm when missing (fails, never skips, if it cannot), cross-compiles, runs the

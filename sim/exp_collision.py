@@ -81,7 +81,7 @@ def _strike(M, accel_feedback, fast=False, cfg=COLLISION, mismatch_pct=0.0, T_en
     return out, r, pend
 
 
-def exp_collision(out, fast=False, mismatch_pct=0.0):
+def exp_collision(out, fast=False, mismatch_pct=0.0, animate=False):
     """Figs. 7-8: strike a pendulum (tennis ball on it) at constant V, low apparent
     inertia (acceleration feedback on, M small) vs the arm's own inertia (feedback off)."""
     log("[3] collision with a pendulum (Figs. 7-8) ...")
@@ -94,6 +94,9 @@ def exp_collision(out, fast=False, mismatch_pct=0.0):
         o, r, pend = _strike(M, fb, fast, mismatch_pct=mismatch_pct)
         res["cases"][name] = o
         traces[name] = r
+        if animate and fb:
+            from . import animations
+            res["animation"] = animations.collision(r, pend, c, f"{out}/anim_collision.gif")
         log(f"    {name}: peak force {o['peak_force_N']:.1f} N, swing {o['swing_deg']:.2f} deg, "
              f"momentum {o['momentum_after_first_contact']:.3f} kg m/s (M V = {o['M_times_V']:.3f}, "
              f"apparent mass {o['arm_apparent_mass_x_kg']:.2f} kg)")
@@ -166,7 +169,7 @@ def exp_collision(out, fast=False, mismatch_pct=0.0):
     return res
 
 
-EXPERIMENT = Experiment("3", "collision", exp_collision, options=("mismatch_pct",))
+EXPERIMENT = Experiment("3", "collision", exp_collision, options=("mismatch_pct", "animate"))
 
 if __name__ == "__main__":
     main_one(EXPERIMENT, __doc__)

@@ -17,7 +17,8 @@ from .simulator import (Simulator, cart_to_cyl, force_cart_to_cyl, ik_cartesian,
                         task_space_inertia)
 
 def exp_compliance(out, fast=False, mismatch_pct=0.0, coulomb="smooth", Tp=None, dt=3.5e-4,
-                   K=(600.0, 600.0, 1000.0), k_hand=3000.0, compute_delay=0.0, cutoffs=None):
+                   K=(600.0, 600.0, 1000.0), k_hand=3000.0, compute_delay=0.0, cutoffs=None,
+                   animate=False):
     """Fig. 4: compliance control; a soft hand pushes the tool along x, then along z."""
     log("[1] compliance (Fig. 4) ...")
     arm = true_arm()
@@ -143,13 +144,16 @@ def exp_compliance(out, fast=False, mismatch_pct=0.0, coulomb="smooth", Tp=None,
                  f"M = {M[0]:g} kg, critical damping, T = {PERIOD * 1e3:g} ms", fontsize=10)
     fig.tight_layout()
     out_r["figure"] = plots.save(fig, out, "fig4_compliance.png")
+    if animate:
+        from . import animations
+        out_r["animation"] = animations.compliance(res, f"{out}/anim_compliance.gif")
     for name, a in out_r["axes"].items():
         log(f"    {name}: slope {a['slope_N_per_m']:.2f} N/m vs K {a['K']:.0f} "
              f"({100 * a['slope_rel_error']:+.2f} %), estimate RMS {a['estimate_rms_error_N']:.3f} N")
     return out_r
 
 
-EXPERIMENT = Experiment("1", "compliance", exp_compliance, options=("mismatch_pct",))
+EXPERIMENT = Experiment("1", "compliance", exp_compliance, options=("mismatch_pct", "animate"))
 
 if __name__ == "__main__":
     main_one(EXPERIMENT, __doc__)

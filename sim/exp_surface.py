@@ -20,7 +20,8 @@ SURFACE = dict(R=0.60, tip=0.03, z=0.30, ball_radius=0.0075, ball_phi=0.0, k_wal
                k_ball=2e5, b_ball=100.0, K=(1000.0, None, 1000.0), Kt=1000.0, M=1.0, d0=0.02)
 
 
-def exp_surface(out, fast=False, mismatch_pct=0.0, cfg=SURFACE, compute_delay=0.0, cutoffs=None):
+def exp_surface(out, fast=False, mismatch_pct=0.0, cfg=SURFACE, compute_delay=0.0, cutoffs=None,
+                animate=False):
     """Figs. 5-6: the tool slides along a cylinder wall about axis 1 (cylindrical
     coordinates r, phi, z) and passes over a steel ball lying in its path."""
     log("[2] surface following with a ball obstacle (Figs. 5-6) ...")
@@ -197,10 +198,13 @@ def exp_surface(out, fast=False, mismatch_pct=0.0, cfg=SURFACE, compute_delay=0.
                  f"K_r = {Kr:g} N/m, K_t = {c['Kt']:g} N/m, T = {PERIOD * 1e3:g} ms", fontsize=10)
     fig.tight_layout()
     res["figure"] = plots.save(fig, out, "fig6_surface.png", dpi=90)
+    if animate:
+        from . import animations
+        res["animation"] = animations.surface(r, c, f"{out}/anim_surface.gif")
     return res
 
 
-EXPERIMENT = Experiment("2", "surface_following", exp_surface, options=("mismatch_pct",))
+EXPERIMENT = Experiment("2", "surface_following", exp_surface, options=("mismatch_pct", "animate"))
 
 if __name__ == "__main__":
     main_one(EXPERIMENT, __doc__)

@@ -2,11 +2,12 @@
 map and the rendered impedance.
 
     python -m sim.experiments --out DIR [--fast] [--only 1,5 | --only stability_map]
-                              [--results docs/results.json]
+                              [--results docs/results.json] [--animate]
 
 writes one PNG per experiment and DIR/results.json (all numbers and pass/fail checks); with
 ``--results PATH`` also the committed copy whose numbers the docs quote (``quoted``). One
-experiment alone: ``--only ID`` or ``python -m sim.exp_<name> --out DIR``.
+experiment alone: ``--only ID`` or ``python -m sim.exp_<name> --out DIR``. ``--animate`` also
+writes a GIF of the arm (sim.view, sim.animations) for experiments 1, 2 and 3.
 
 1. compliance (Fig. 4)           sim.exp_compliance
 4. estimation (Fig. A-1)         sim.exp_estimation
@@ -58,12 +59,6 @@ REGISTRY = (
 )
 EXPERIMENTS = {e.id: e for e in REGISTRY}
 ORDER = tuple(e.id for e in REGISTRY if not e.full_only)
-
-
-def run_all(out, fast=False, only=None, mismatch_pct=0.0, workers=2, results_path=None):
-    """Run the experiments (all, or the ids in `only`): sim.runner.run over REGISTRY."""
-    return runner.run(REGISTRY, out, fast=fast, only=only, mismatch_pct=mismatch_pct,
-                      workers=workers, results_path=results_path)
 
 
 def main(argv=None):

@@ -17,7 +17,8 @@ class Experiment:
     id:        the short id of ``--only`` ("1", "5", "1m", ...)
     name:      the results key's name part; the key is ``f"{id}_{name}"``
     run:       ``run(out_dir, fast=..., **options) -> dict`` (numbers, ``pass`` checks, figure)
-    options:   which driver options ``run`` takes, of ``"mismatch_pct"`` and ``"workers"``
+    options:   which driver options ``run`` takes, of ``"mismatch_pct"``, ``"workers"`` and
+               ``"animate"``
     gate:      its ``pass`` checks count toward the run's ``all_pass``
     full_only: only in the full run (no ``--fast``, ``--only`` or ``--mismatch``): variants
     subdir:    sub-folder of the output folder for its figures ("" = the folder itself)

@@ -29,7 +29,8 @@ def selected(experiments, fast=False, only=None, mismatch_pct=0.0):
             if (only is None or e.id in only) and (full or not e.full_only)]
 
 
-def run(experiments, out, fast=False, only=None, mismatch_pct=0.0, workers=2, results_path=None):
+def run(experiments, out, fast=False, only=None, mismatch_pct=0.0, workers=2, results_path=None,
+        animate=False):
     """Run the selected experiments; write out/results.json (and a copy at results_path with
     the figures in FIGURE_DIR and the quoted numbers); return the results."""
     os.makedirs(out, exist_ok=True)
@@ -37,7 +38,7 @@ def run(experiments, out, fast=False, only=None, mismatch_pct=0.0, workers=2, re
     results = {"fast": fast, "mismatch_pct": mismatch_pct, "period_s": PERIOD, "arm": ARM_NAME,
                "command": "python -m sim.experiments " + " ".join(sys.argv[1:]) if sys.argv else "",
                "experiments": {}}
-    given = {"mismatch_pct": mismatch_pct, "workers": workers}
+    given = {"mismatch_pct": mismatch_pct, "workers": workers, "animate": animate}
     t_all = time.time()
     for e in selected(experiments, fast, only, mismatch_pct):
         where = os.path.join(out, e.subdir) if e.subdir else out
@@ -91,6 +92,8 @@ def main(argv, experiments, prog, description=None):
     ap.add_argument("--mismatch", type=float, default=0.0, metavar="PCT",
                     help="controller model parameters off by PCT %% (experiments 1-3)")
     ap.add_argument("--workers", type=int, default=2, help="processes for experiments 5 and 6")
+    ap.add_argument("--animate", action="store_true",
+                    help="also write a GIF of the arm per experiment that has one (anim_*.gif)")
     ap.add_argument("--results", default=None, metavar="PATH",
                     help="also write the results (with the quoted numbers) to PATH, "
                          "e.g. docs/results.json")
@@ -108,7 +111,7 @@ def main(argv, experiments, prog, description=None):
         ap.error("--results writes the committed numbers: only with the full run "
                  "(python -m sim.experiments, no --fast, --only or --mismatch)")
     res = run(experiments, a.out, fast=a.fast, only=only, mismatch_pct=a.mismatch,
-              workers=a.workers, results_path=a.results)
+              workers=a.workers, results_path=a.results, animate=a.animate)
     return 0 if res["all_pass"] else 1
 
 

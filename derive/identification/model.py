@@ -23,31 +23,17 @@ import math
 import numpy as np
 
 from ..armfile import Arm
-from ..inertia import LinkVector, com_to_origin, origin_to_com, rpy_matrix
+from ..frames import joint_frames
+from ..inertia import LinkVector, com_to_origin, origin_to_com
 
 THETA_NAMES = LinkVector.ORIGIN_NAMES      # the base parameters: origin form, 13 per link
 NP = LinkVector.SIZE
 GRAVITY_EPS = 1e-9   # N*m per kg*m: below this a joint has no gravity moment (vertical axis)
 
 
-def _rot(axis, q):
-    a = np.asarray(axis, float)
-    K = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
-    return np.eye(3) + math.sin(q) * K + (1 - math.cos(q)) * (K @ K)
-
-
 def forward(arm: Arm, q):
-    """Per joint: (R_i link->base, o_i origin, z_i axis), numerically, same conventions as kinematics."""
-    R = np.eye(3)
-    p = np.zeros(3)
-    out = []
-    for i, j in enumerate(arm.joints):
-        p = p + R @ np.asarray(j.origin_xyz, float)
-        Rj = R @ np.asarray(rpy_matrix(j.origin_rpy), float)
-        z = Rj @ np.asarray(j.axis, float)
-        R = Rj @ _rot(j.axis, q[i])
-        out.append((R, p.copy(), z))
-    return out
+    """Per joint: (R_i link->base, o_i origin, z_i axis), numerically (derive.frames)."""
+    return joint_frames(arm, q)
 
 
 def arm_theta(arm: Arm) -> np.ndarray:

@@ -1,0 +1,51 @@
+"""Animations of the experiments (``--animate``): the arm with its surroundings, as GIFs.
+
+Each function takes an experiment's simulation result and writes ``path`` with
+sim.view.animate: the compliance push (the hand's force as an arrow), surface following
+(the cylinder wall and the steel ball), the collision (the struck pendulum).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from . import view
+
+ARM_FILE = Path(__file__).resolve().parent.parent / "arms" / "tachi_dd3.toml"
+
+
+def arm_spec(path=ARM_FILE):
+    """The experiments' arm as an arm-file Arm (geometry and inertias for drawing)."""
+    from derive.armfile import load_arm
+    return load_arm(path)
+
+
+def compliance(r, path, time_scale=2.0):
+    """The tool pushed by the hand: the contact force (r.F, N) drawn at the tool."""
+    def scene(k):
+        F = r.F[k]
+        return [view.Arrow(tuple(r.x[k]), tuple(F), scale=0.004)] if np.any(F) else []
+    return view.animate(arm_spec(), r.t, r.q, path, scene=scene, time_scale=time_scale,
+                        title="compliance (Fig. 4)")
+
+
+def surface(r, cfg, path, time_scale=1.0):
+    """Surface following: the cylinder wall (radius cfg['R'] about axis 1) and the ball."""
+    import math
+    z, R = cfg["z"], cfg["R"]
+    ball_c = (R * math.cos(cfg["ball_phi"]), R * math.sin(cfg["ball_phi"]), z)
+    objects = [view.Cylinder(0.0, 0.0, R, z - 0.08, z + 0.08, -0.45, 0.45),
+               view.Ball(ball_c, cfg["ball_radius"] * 3, color="#707070")]
+    return view.animate(arm_spec(), r.t, r.q, path, scene=lambda k: objects,
+                        time_scale=time_scale, title="surface following (Figs. 5-6; ball x3)",
+                        azim=-30.0)
+
+
+def collision(r, pend, cfg, path, time_scale=4.0):
+    """The strike: the pendulum's rod and ball from its state (r.s[:, :2])."""
+    def scene(k):
+        bob, _ = pend.bob(r.s[k, :2])
+        return [view.PendulumBob(tuple(pend.pivot), tuple(bob), cfg["ball_radius"])]
+    return view.animate(arm_spec(), r.t, r.q, path, scene=scene, time_scale=time_scale,
+                        title="collision (Figs. 7-8), slow motion x4")
