@@ -24,7 +24,7 @@ LAYERS = {
     "model": ["derive.trigpoly", "derive.kinematics", "derive.taskspace", "derive.dynamics",
               "derive.recursive", "derive.closedform", "derive.sxconvert"],
     "expressions": ["derive.expressions", "derive.program"],
-    "backends": ["derive.backends", "derive.urdf"],
+    "backends": ["derive.backends"],
     "generate": ["derive.generate", "derive.__main__"],
     "identification": ["derive.identification"],
     "runtime": ["runtime"],
