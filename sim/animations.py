@@ -42,10 +42,12 @@ def surface(r, cfg, path, time_scale=1.0):
                         azim=-30.0)
 
 
-def collision(r, pend, cfg, path, time_scale=4.0):
-    """The strike: the pendulum's rod and ball from its state (r.s[:, :2])."""
+def collision(r, pend, cfg, path, t_hit, time_scale=4.0):
+    """The strike: the pendulum's rod and ball from its state (r.s[:, :2]), from 0.4 s before
+    the hit (t_hit, s) to 0.6 s after it."""
     def scene(k):
         bob, _ = pend.bob(r.s[k, :2])
         return [view.PendulumBob(tuple(pend.pivot), tuple(bob), cfg["ball_radius"])]
     return view.animate(arm_spec(), r.t, r.q, path, scene=scene, time_scale=time_scale,
-                        title="collision (Figs. 7-8), slow motion x4")
+                        title="collision (Figs. 7-8), slow motion x4",
+                        window=(t_hit - 0.4, t_hit + 0.6))

@@ -188,14 +188,15 @@ def render(arm, q, path, scene=(), title=None, elev=20.0, azim=-60.0, dpi=100):
 
 
 def animate(arm, t, Q, path, scene=None, fps=20, title="", elev=20.0, azim=-60.0, size=4.0,
-            dpi=72, time_scale=1.0):
+            dpi=72, time_scale=1.0, window=None):
     """A GIF of the joint trajectory Q (N x n, rad) at times t (s): one frame per 1/fps s of
-    simulated time divided by `time_scale` (> 1: slow motion). scene(k) -> the objects at
-    t[k]. The view limits hold the whole motion."""
+    simulated time divided by `time_scale` (> 1: slow motion), over `window` = (t0, t1) s
+    (default: all of t). scene(k) -> the objects at t[k]. The view limits hold the motion."""
     from matplotlib.animation import FuncAnimation, PillowWriter
     t = np.asarray(t, float)
     Q = np.asarray(Q, float)
-    frames = np.searchsorted(t, np.arange(t[0], t[-1], 1.0 / (fps * time_scale)))
+    t0, t1 = (t[0], t[-1]) if window is None else (max(window[0], t[0]), min(window[1], t[-1]))
+    frames = np.searchsorted(t, np.arange(t0, t1, 1.0 / (fps * time_scale)))
     frames = np.unique(np.clip(frames, 0, len(t) - 1))
     every = np.vstack([arm_points(arm, Q[k]) for k in frames[:: max(len(frames) // 20, 1)]]
                       + [np.zeros((1, 3))])
