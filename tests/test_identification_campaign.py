@@ -189,3 +189,21 @@ def test_examples_regenerate_deterministically(tmp_path):
         assert filecmp.cmp(EX / n, tmp_path / n, shallow=False), n
     total = sum((EX / n).stat().st_size for n in names)
     assert total < 1_000_000
+
+
+def test_make_examples_refuses_another_arm_and_writes_nothing(tmp_path, capsys):
+    """The example campaign is the 3-joint waist/shoulder/elbow arm's: a 7-joint prior gets
+    one line and exit 2, and no partial file is left behind."""
+    from derive.identification.cli import main
+    arm = tmp_path / "seven.toml"
+    from derive.armwrite import arm_toml
+    from derive.random_arm import random_arm
+    import numpy as np
+    a = random_arm(np.random.default_rng(3), 7)
+    arm.write_text(arm_toml(a, [(j.link.mass, j.link.com, j.link.inertia, j.viscous_friction,
+                                 j.coulomb_friction, j.rotor_inertia) for j in a.joints]))
+    out = tmp_path / "ex"
+    rc = main(["make-examples", "--out", str(out), "--prior", str(arm)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "waist, shoulder, elbow" in err[0], err
+    assert not out.exists() and [p.name for p in tmp_path.iterdir()] == ["seven.toml"]

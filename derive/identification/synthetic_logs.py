@@ -233,12 +233,43 @@ def example_specs(rate=200.0, duration=15.0, cpr=65536):
 
 def make_examples(out_dir: str | Path, prior_path: str | Path = "arms/tachi_dd3.toml",
                   rate=200.0, duration=15.0) -> list[Path]:
-    """Regenerate the example campaign deterministically (fixed seeds)."""
-    from ..armfile import load_arm
-    from ..armwrite import _val
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    """Regenerate the example campaign deterministically (fixed seeds) into out_dir.
+
+    The campaign is the one of the paper's 3-joint arm (joints waist, shoulder, elbow, as in
+    arms/tachi_dd3.toml); another prior is refused with ArmFileError before anything is
+    written. Every file is rendered into a temporary folder beside out_dir and moved into
+    place only when all of them are complete, so a failure leaves out_dir as it was."""
+    import shutil
+    import tempfile
+
+    from ..armfile import ArmFileError, load_arm
     prior = load_arm(prior_path)
+    names = [j.name for j in prior.joints]
+    if names != list(EXAMPLE_JOINTS):
+        raise ArmFileError([
+            f"{prior_path}: make-examples writes the example campaign of the paper's 3-joint "
+            f"arm (joints {', '.join(EXAMPLE_JOINTS)}, as arms/tachi_dd3.toml); this arm has "
+            f"joints {', '.join(names[:8])}{' ...' if len(names) > 8 else ''}: for another arm "
+            "write its swings with derive.identification.synthetic_logs.generate and a "
+            "SwingSpec per swing (docs/identification.md)"])
+    out = Path(out_dir)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.new-", dir=out.parent))
+    try:
+        files = _write_examples(tmp, prior, rate, duration)
+        out.mkdir(exist_ok=True)
+        for f in sorted(tmp.iterdir()):
+            f.replace(out / f.name)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return [out / f.name for f in files]
+
+
+EXAMPLE_JOINTS = ("waist", "shoulder", "elbow")
+
+
+def _write_examples(out: Path, prior, rate, duration) -> list[Path]:
+    from ..armwrite import _val
     truth_arm, truth_text = example_truth_arm(prior)
     (out / "truth_arm.toml").write_text(
         "# True parameters behind the example logs (generator ground truth).\n"
