@@ -122,7 +122,7 @@ def exp_collision(out, fast=False, mismatch_pct=0.0, animate=False):
                                  for o in list(res["cases"].values()) + res["sweep"])}
     # ---- figure
     plt = plots.pyplot()
-    fig, axs = plt.subplots(1, 3, figsize=(14, 4))
+    fig, axs = plt.subplots(1, 3, figsize=(14, 4.8))
     for name, color, lab in (("low_impedance_feedback_on", "tab:blue",
                               f"low impedance: M = {M_low} kg, accel. feedback on"),
                              ("actual_inertia_feedback_off", "tab:red",
@@ -136,12 +136,12 @@ def exp_collision(out, fast=False, mismatch_pct=0.0, animate=False):
     axs[0].set_xlabel("time from first contact [ms]")
     axs[0].set_ylabel("contact force on the tennis ball [N]")
     axs[0].set_title("(a) impact force")
-    axs[0].legend(loc="upper right")
+
     axs[1].set_xlim(left=-0.1)
     axs[1].set_xlabel("time from first contact [s]")
     axs[1].set_ylabel("pendulum angle [deg]")
     axs[1].set_title("(b) pendulum swing")
-    axs[1].legend(loc="upper left")
+
     Mv = [o["M"] for o in res["sweep"]]
     axs[2].plot(Mv, pk, "o-", color="tab:blue", label="peak force (accel. feedback on)")
     axs[2].axhline(hi["peak_force_N"], color="tab:red", ls="--",
@@ -158,14 +158,16 @@ def exp_collision(out, fast=False, mismatch_pct=0.0, animate=False):
     ax2.plot(Mv, [o["M_times_V"] for o in res["sweep"]], "k:", lw=1, label="M x V")
     ax2.set_ylabel("momentum [kg m/s]")
     ax2.grid(False)
+    h0, l0 = axs[0].get_legend_handles_labels()
     h1, l1 = axs[2].get_legend_handles_labels()
     h2, l2 = ax2.get_legend_handles_labels()
-    axs[2].legend(h1 + h2, l1 + l2, loc="upper left")
+    fig.legend(h0 + h1 + h2, l0 + l1 + l2, loc="lower center", ncol=3, fontsize=8,
+               frameon=False)
     axs[2].set_title("(c) sweep of the target inertia M")
     fig.suptitle(f"Experiment 3 (paper Figs. 7-8): collision with a pendulum "
                  f"({c['mass']} kg bob, soft tennis-like ball {c['k_ball']:.0f} N/m) at V = {c['V']} m/s, "
                  f"K = {c['K']:g} N/m, critical damping, T = {PERIOD * 1e3:g} ms", fontsize=10)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.12, 1, 1))
     res["figure"] = plots.save(fig, out, "fig8_collision.png")
     return res
 

@@ -167,9 +167,12 @@ def exp_impedance(out, fast=False, workers=2):
     return res
 
 
+F_MIN_INERTIA = 0.5      # Hz: the lowest frequency panel (c) shows
+
+
 def _figure(out, res, runs, m_arm):
     plt = plots.pyplot()
-    fig, axs = plt.subplots(1, 3, figsize=(16, 4.6))
+    fig, axs = plt.subplots(1, 3, figsize=(16, 5.6))
     M, K = TARGET["M"], TARGET["K"]
     ff = np.logspace(-1, np.log10(50), 300)
     ww = 2 * np.pi * ff
@@ -179,8 +182,9 @@ def _figure(out, res, runs, m_arm):
     Za = target_Z(ww, m_arm, B, K)
     axs[0].loglog(ff, np.abs(Zt), "k-", lw=2, label=f"target M s^2 + B s + K (M = {M} kg)")
     axs[0].loglog(ff, np.abs(Za), "k:", lw=1.2, label=f"same with the arm's mass {m_arm:.2f} kg")
-    axs[1].semilogx(ff, np.degrees(np.angle(Zt)), "k-", lw=2)
-    axs[1].semilogx(ff, np.degrees(np.angle(Za)), "k:", lw=1.2)
+    axs[1].semilogx(ff, np.degrees(np.unwrap(np.angle(Zt))), "k-", lw=2)
+    axs[1].semilogx(ff, np.degrees(np.unwrap(np.angle(Za))), "k:", lw=1.2)
+    top = 2.0
     for r in runs:
         if "Z_re" not in r:
             continue
@@ -188,27 +192,31 @@ def _figure(out, res, runs, m_arm):
         Z = np.asarray(r["Z_re"]) + 1j * np.asarray(r["Z_im"])
         lab = f"{r['label']}: M_r = {r['M_rendered']:.2f} kg"
         axs[0].loglog(f, np.abs(Z), "o-", ms=3.5, lw=0.9, label=lab)
-        axs[1].semilogx(f, np.degrees(np.angle(Z)), "o-", ms=3.5, lw=0.9)
+        axs[1].semilogx(f, np.degrees(np.unwrap(np.angle(Z))), "o-", ms=3.5, lw=0.9)
         w = 2 * np.pi * f
-        axs[2].semilogx(f, (K - Z.real) / (w * w), "o-", ms=3.5, lw=0.9)
+        keep = f >= F_MIN_INERTIA                  # below: (K - Re Z) / w^2 divides noise by w^2
+        m_r = (K - Z.real[keep]) / (w[keep] ** 2)
+        axs[2].semilogx(f[keep], m_r, "o-", ms=3.5, lw=0.9)
+        top = max(top, 1.1 * float(np.max(m_r)))
     for a in axs:
         a.axvspan(*BAND_COLLISION, color="tab:orange", alpha=0.08)
     axs[2].axhline(M, color="k", lw=2, label="target M")
     axs[2].axhline(m_arm, color="k", ls=":", label="arm's own apparent mass")
-    axs[2].set_ylim(-0.5, 2.0)
+    axs[2].set_ylim(-0.5, top)
     axs[0].set_ylabel("|Z| = |F / X| [N/m]")
     axs[1].set_ylabel("phase of Z [deg]")
     axs[2].set_ylabel("apparent inertia (K - Re Z) / w^2 [kg]")
     for a in axs:
         a.set_xlabel("frequency [Hz]")
-    axs[0].legend(loc="upper left", fontsize=6.5)
-    axs[2].legend(loc="upper right", fontsize=7)
+    h0, l0 = axs[0].get_legend_handles_labels()
+    h2, l2 = axs[2].get_legend_handles_labels()
+    fig.legend(h0 + h2, l0 + l2, loc="lower center", ncol=3, fontsize=7.5, frameon=False)
     axs[0].set_title("(a) magnitude (shaded: the collision's impact band)")
-    axs[1].set_title("(b) phase")
-    axs[2].set_title("(c) inertia the tool renders per frequency")
+    axs[1].set_title("(b) phase (unwrapped)")
+    axs[2].set_title(f"(c) inertia the tool renders per frequency (f >= {F_MIN_INERTIA:g} Hz)")
     fig.suptitle(f"Experiment 6: rendered impedance along x, target M = {M} kg, K = {K:g} N/m, "
                  f"critical damping; multisine force, {1e3 * D_TONE:g} mm per tone within {F_TONE[0]:g}-{F_TONE[1]:g} N", fontsize=10)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.16, 1, 1))
     return plots.save(fig, out, "fig_impedance.png", dpi=90)
 
 

@@ -226,25 +226,26 @@ def _figure(out, res, combos, ks, Ts, m_arm, grid=(45, 30)):
     ax.axvline(lim, color="k", lw=1.2, label=f"limit: B tau/m = pi/2 - 30 deg = {lim:.2f}")
     ax.axvline(math.pi / 2, color="k", lw=1, ls="--", label="pi/2 (no margin)")
     for v, mk in markers.items():
-        ax.plot([], [], mk, color="gray", label=v)
-    ax.plot([], [], "o", color="tab:green", mfc="none", label="stable")
-    ax.plot([], [], "o", color="tab:red", label="unstable")
+        ax.plot([], [], mk, color="gray", label=f"(f) {v} target")
+    ax.plot([], [], "o", color="tab:green", mfc="none", label="(f) stable")
+    ax.plot([], [], "o", color="tab:red", label="(f) unstable")
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("B tau / m  (tau = filter group delay + compute delay + T; m = arm mass along x)")
     ax.set_ylabel("environment stiffness K' [N/m]")
     ax.set_title("every cell against the loop-delay limit", fontsize=9)
-    ax.legend(loc="lower left", fontsize=7)
-    for a in axs.flat[:5]:
-        a.plot([], [], "o", color="tab:green", label="simulated: stable")
-        a.plot([], [], "x", color="tab:red", mew=2.5, label="simulated: unstable")
-        a.fill_between([], [], color="#dcefdc", label="B within the loop-delay limit")
-        a.fill_between([], [], color="#f4d6d6", label="B beyond it")
-    axs.flat[0].legend(loc="upper left", fontsize=7)
+    a = axs.flat[0]
+    a.plot([], [], "o", color="tab:green", label="simulated: stable")
+    a.plot([], [], "x", color="tab:red", mew=2.5, label="simulated: unstable")
+    a.fill_between([], [], color="#dcefdc", label="B within the loop-delay limit")
+    a.fill_between([], [], color="#f4d6d6", label="B beyond it")
+    h0, l0 = a.get_legend_handles_labels()
+    h5, l5 = ax.get_legend_handles_labels()
+    fig.legend(h0 + h5, l0 + l5, loc="lower center", ncol=5, fontsize=8, frameon=False)
     fig.suptitle(f"Experiment 5: stiff contact vs control period (press {1e3 * STAB['d0']:g} mm into a spring-damper "
                  f"surface, B' = {STAB['b_env']:g} N s/m; M = {STAB['M']} kg, K = {STAB['K']:g} N/m; "
                  f"arm mass along x {m_arm:.2f} kg)", fontsize=10)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.06, 1, 1))
     return plots.save(fig, out, "fig_stability_map.png")
 
 

@@ -299,42 +299,61 @@ def exp_unified(out, fast=False, objects=None, strategies=("unified", "safe", "a
 
 
 def _figure(out, series, runs, objects):
+    """One row per object: contact force, K' estimate (in contact only: before the first
+    touch the RLS has no data), target B; one legend for the figure."""
     plt = _plt()
-    cols = len(objects)
-    fig, axs = plt.subplots(3, cols, figsize=(3.2 * cols, 8.2), squeeze=False, sharex="col")
+    rows = len(objects)
+    fig, axs = plt.subplots(rows, 3, figsize=(12, 2.0 * rows + 0.9), squeeze=False,
+                            sharex="row")
     colors = {"unified": "tab:blue", "safe": "tab:green", "aggressive": "tab:red"}
-    for c, obj in enumerate(objects):
+    for r_, obj in enumerate(objects):
+        aF, aK, aB = axs[r_]
         for st in ("safe", "aggressive", "unified"):
             if (obj, st) not in series:
                 continue
             res, log, prof, back = series[(obj, st)]
-            Fc = -res.at_ctrl(res.F)[:, 0]
-            axs[0, c].plot(res.tc, Fc, color=colors[st], lw=1, label=st)
-            axs[2, c].plot(log["t"], log["B"], color=colors[st], lw=1)
+            aF.plot(res.tc, -res.at_ctrl(res.F)[:, 0], color=colors[st], lw=1,
+                    label=f"{st}: true contact force")
+            aB.plot(log["t"], log["B"], color=colors[st], lw=1, label=f"{st}: target B")
             if st == "unified":
-                axs[1, c].plot(log["t"], log["K_est"], color=colors[st], lw=1, label="K' estimate")
-                axs[0, c].plot(res.tc, res.Fe_est[:, 0] * -1.0, color="tab:cyan", lw=0.6, ls="--",
-                               label="sensorless estimate")
+                K = np.where(np.asarray(log["contact"], bool), np.asarray(log["K_est"], float),
+                             np.nan)
+                aK.plot(log["t"], K, color=colors[st], lw=1, label="unified: K' estimate (in contact)")
+                aF.plot(res.tc, -res.Fe_est[:, 0], color="tab:cyan", lw=0.6, ls="--",
+                        label="unified: sensorless estimate")
         r = runs.get(f"{obj}/unified")
         if r and r.get("touched"):
-            axs[0, c].axhline(r["F_commanded_N"], color="k", lw=0.6, ls=":")
-            axs[0, c].axhline(1.05 * r["F_commanded_N"], color="k", lw=0.4, ls="--")
+            aF.axhline(r["F_commanded_N"], color="k", lw=0.6, ls=":", label="commanded force")
+            aF.axhline(1.05 * r["F_commanded_N"], color="k", lw=0.4, ls="--",
+                       label="commanded + 5 %")
+        if r and "B_max" in r:
+            aB.axhline(r["B_max"], color="tab:purple", lw=0.8, ls="-.",
+                       label="delay bound B_max")
         k = OBJECTS[obj][0]
-        axs[1, c].axhline(k, color="k", lw=0.6, ls=":", label="true K'")
-        axs[1, c].fill_between([0, series[(obj, 'unified')][0].tc[-1]], 0.9 * k, 1.1 * k, color="k", alpha=0.08)
-        axs[1, c].set_ylim(0, 2.0 * k)
-        lo, hi = 0.0, 1.6 * (r["F_commanded_N"] if r and r.get("touched") else 10.0)
-        axs[0, c].set_ylim(lo - 0.1 * hi, hi)
-        axs[0, c].set_title(f"{obj}: K'={k:g}, M'={OBJECTS[obj][2]:g}", fontsize=9)
-        axs[2, c].set_xlabel("time [s]")
-    axs[0, 0].set_ylabel("contact force [N]")
-    axs[1, 0].set_ylabel("K' [N/m]")
-    axs[2, 0].set_ylabel("target B [N s/m]")
-    axs[0, 0].legend(fontsize=7, loc="upper left")
-    axs[1, 0].legend(fontsize=7, loc="lower right")
+        aK.axhline(k, color="k", lw=0.6, ls=":", label="true K'")
+        aK.fill_between([0, series[(obj, "unified")][0].tc[-1]], 0.9 * k, 1.1 * k, color="k",
+                        alpha=0.08, label="true K' +- 10 %")
+        aK.set_ylim(0, 1.6 * k)
+        hi = 1.6 * (r["F_commanded_N"] if r and r.get("touched") else 10.0)
+        aF.set_ylim(-0.1 * hi, hi)
+        aF.set_ylabel(f"{obj}\nK'={k:g}, M'={OBJECTS[obj][2]:g}\nforce [N]", fontsize=8)
+        aK.set_ylabel("K' [N/m]", fontsize=8)
+        aB.set_ylabel("B [N s/m]", fontsize=8)
+    for a, title in zip(axs[0], ("contact force (x)", "object stiffness estimate K'",
+                                 "target damping B")):
+        a.set_title(title, fontsize=9)
+    for a in axs[-1]:
+        a.set_xlabel("time [s]")
+    seen = {}
+    for a in axs.flat:
+        for h, lab in zip(*a.get_legend_handles_labels()):
+            seen.setdefault(lab, h)
+    fig.legend(list(seen.values()), list(seen), loc="lower center", ncol=4, fontsize=8,
+               frameon=False, bbox_to_anchor=(0.5, 0.0))
     fig.suptitle("Experiment 7: unified strategy online: safe target, contact detection, "
-                 "RLS estimate of the object, eq. 27* retune bounded by the loop delay", fontsize=10)
-    fig.tight_layout()
+                 "RLS estimate of the object, eq. 27* retune bounded by the loop delay",
+                 fontsize=10)
+    fig.tight_layout(rect=(0, 0.07, 1, 0.98))
     return _save(fig, out, "fig_unified.png", dpi=80)
 
 

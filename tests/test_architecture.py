@@ -73,12 +73,14 @@ def layer_of(name: str) -> str | None:
     return layer
 
 
-def imports(name: str, path: Path, mods: dict) -> set[str]:
-    found = set()
+def _statements(name: str, path: Path, mods: dict):
+    """Per import statement of a module (also inside functions): (target, its names that
+    are modules of ours, whether some name is not a module)."""
     is_pkg = path.name == "__init__.py"
     for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
         if isinstance(node, ast.Import):
-            found |= {a.name for a in node.names}
+            for a in node.names:
+                yield a.name, set(), False
         elif isinstance(node, ast.ImportFrom):
             if node.level:
                 base = name.split(".")
@@ -86,8 +88,14 @@ def imports(name: str, path: Path, mods: dict) -> set[str]:
                 tgt = ".".join(base + ([node.module] if node.module else []))
             else:
                 tgt = node.module or ""
-            found.add(tgt)
-            found |= {f"{tgt}.{a.name}" for a in node.names if f"{tgt}.{a.name}" in mods}
+            subs = {f"{tgt}.{a.name}" for a in node.names if f"{tgt}.{a.name}" in mods}
+            yield tgt, subs, len(subs) < len(node.names)
+
+
+def imports(name: str, path: Path, mods: dict) -> set[str]:
+    found = set()
+    for tgt, subs, _ in _statements(name, path, mods):
+        found |= {tgt} | subs
     return {t for t in found if t.split(".")[0] in OURS and t != name}
 
 
@@ -127,21 +135,8 @@ def dependencies(name: str, path: Path, mods: dict) -> set[str]:
     """The modules of ours that `name` needs loaded, lazy imports included: `from pkg import
     sub` depends on pkg.sub (and on pkg only when a name is not a submodule)."""
     found = set()
-    is_pkg = path.name == "__init__.py"
-    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
-        if isinstance(node, ast.Import):
-            found |= {a.name for a in node.names}
-        elif isinstance(node, ast.ImportFrom):
-            if node.level:
-                base = name.split(".")
-                base = base[:len(base) - node.level + (1 if is_pkg else 0)]
-                tgt = ".".join(base + ([node.module] if node.module else []))
-            else:
-                tgt = node.module or ""
-            subs = {f"{tgt}.{a.name}" for a in node.names if f"{tgt}.{a.name}" in mods}
-            found |= subs
-            if len(subs) < len(node.names):
-                found.add(tgt)
+    for tgt, subs, other in _statements(name, path, mods):
+        found |= subs | ({tgt} if other or not subs else set())
     return {t for t in found if t in mods and t != name}
 
 
