@@ -84,9 +84,10 @@ def quoted_numbers(results):
     ex = results["experiments"]
     q = {}
     for key, e, path, fmt, scale in QUOTES:
-        if e not in ex:
+        try:
+            v = _get(ex[e], path)
+        except KeyError:          # not run, or a --fast run without this setting
             continue
-        v = _get(ex[e], path)
         q[key] = {"text": fmt.format(v * scale), "value": v, "experiment": e, "path": list(path),
                   "format": fmt, "scale": scale,
                   "docs": list(DOCS) if key in README_QUOTES else ["docs/experiments.md"]}

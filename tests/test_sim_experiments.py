@@ -266,3 +266,14 @@ def test_runner_reads_only_the_registry(tmp_path):
     assert runner.run(reg2, str(tmp_path))["all_pass"] is False
     data = json.loads((tmp_path / "results.json").read_text())
     assert data["experiments"]["c_gamma"]["pass"] == {"ok": False}
+
+
+def test_quotes_skip_what_a_fast_run_lacks():
+    """A --fast run of experiment 6 has fewer settings than the quotes name: those are left
+    out of "quoted" instead of failing the run after its experiments."""
+    from sim.quotes import quoted_numbers
+    res = {"experiments": {"6_rendered_impedance": {"settings": {"nyquist_1ms": {"M_rendered": 0.5}},
+                                                     "arm_mass_x_kg": 0.93}}}
+    q = quoted_numbers(res)
+    assert q["impedance_M_nyquist_1ms"]["text"] == "0.50 kg" and q["arm_mass_x"]["value"] == 0.93
+    assert "impedance_M_collision" not in q
