@@ -298,6 +298,9 @@ def exp_unified(out, fast=False, objects=None, strategies=("unified", "safe", "a
     return res
 
 
+SD_SHOWN = 0.5          # the K' panel shows the estimate once its relative sd is below this
+
+
 def _figure(out, series, runs, objects):
     """One row per object: contact force, K' estimate (in contact only: before the first
     touch the RLS has no data), target B; one legend for the figure."""
@@ -316,9 +319,10 @@ def _figure(out, series, runs, objects):
                     label=f"{st}: true contact force")
             aB.plot(log["t"], log["B"], color=colors[st], lw=1, label=f"{st}: target B")
             if st == "unified":
-                K = np.where(np.asarray(log["contact"], bool), np.asarray(log["K_est"], float),
-                             np.nan)
-                aK.plot(log["t"], K, color=colors[st], lw=1, label="unified: K' estimate (in contact)")
+                shown = np.asarray(log["contact"], bool) & (np.asarray(log["sd"]) < SD_SHOWN)
+                K = np.where(shown, np.asarray(log["K_est"], float), np.nan)
+                aK.plot(log["t"], K, color=colors[st], lw=1,
+                        label=f"unified: K' estimate (in contact, rel. sd < {SD_SHOWN:g})")
                 aF.plot(res.tc, -res.Fe_est[:, 0], color="tab:cyan", lw=0.6, ls="--",
                         label="unified: sensorless estimate")
         r = runs.get(f"{obj}/unified")
