@@ -20,6 +20,9 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("derive: interrupted", file=sys.stderr)
         return 130
+    except ModuleNotFoundError as e:
+        from . import missing_dependency
+        return missing_dependency(e, "derive")
 
 
 def _main(argv=None) -> int:

@@ -1,6 +1,9 @@
 """CLI failures other than arm-file validation: clear message, exit code, no traceback."""
+import os
 import subprocess
 import sys
+
+import pytest
 
 from derive.generate import ROOT
 
@@ -87,3 +90,22 @@ def test_unit_mistakes_are_warned_about(tmp_path):
     assert "joint[2].origin_xyz" in r.stderr and "not mm" in r.stderr
     r = _run(ARM, "--out", str(tmp_path / "gen2"))
     assert "warning" not in r.stderr            # the example arm is plausible
+
+
+@pytest.mark.parametrize("module, missing", [("derive", "casadi"), ("derive", "numpy"),
+                                             ("derive.identification", "numpy")])
+def test_a_python_without_the_dependencies_gets_one_line(tmp_path, module, missing):
+    """Run under an interpreter that lacks a core dependency (shadowed here by a package that
+    fails to import), the CLIs say which interpreter to use in one line, exit 2."""
+    fake = tmp_path / "site" / missing
+    fake.mkdir(parents=True)
+    (fake / "__init__.py").write_text(
+        f"raise ModuleNotFoundError('No module named {missing!r}', name={missing!r})\n")
+    env = dict(os.environ, PYTHONPATH=str(tmp_path / "site"))
+    r = subprocess.run([sys.executable, "-m", module, "arms/tachi_dd3.toml", "--out",
+                        str(tmp_path / "out")], cwd=ROOT, env=env, capture_output=True,
+                       text=True)
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 2 and len(lines) == 1, r.stderr
+    assert f"has no '{missing}'" in lines[0] and ".venv/bin/python -m" in lines[0]
+    assert not (tmp_path / "out").exists()

@@ -201,6 +201,9 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("identification: interrupted", file=sys.stderr)
         return 130
+    except ModuleNotFoundError as e:
+        from .. import missing_dependency
+        return missing_dependency(e, "derive.identification")
 
 
 def _boot_count(text):
