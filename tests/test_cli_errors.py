@@ -100,7 +100,7 @@ def test_a_python_without_the_dependencies_gets_one_line(tmp_path, module, missi
     fake = tmp_path / "site" / missing
     fake.mkdir(parents=True)
     (fake / "__init__.py").write_text(
-        f"raise ModuleNotFoundError('No module named {missing!r}', name={missing!r})\n")
+        f"raise ModuleNotFoundError('No module named {missing}', name={missing!r})\n")
     env = dict(os.environ, PYTHONPATH=str(tmp_path / "site"))
     r = subprocess.run([sys.executable, "-m", module, "arms/tachi_dd3.toml", "--out",
                         str(tmp_path / "out")], cwd=ROOT, env=env, capture_output=True,
