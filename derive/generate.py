@@ -94,7 +94,7 @@ FINGERPRINT_SOURCES = ("derive/__init__.py", "derive/armfile.py", "derive/trigpo
                        "derive/backends/*.py",
                        "templates/python/*.j2", "templates/c/*.j2", "templates/urdf/*.j2",
                        "templates/runtime/*.j2", "runtime/__init__.py", "runtime/errors.py",
-                       "runtime/faults.py")
+                       "runtime/faults.py", "runtime/c/step_core.h", "runtime/c/step_core.c")
 
 
 def fingerprint_files() -> list[tuple[str, Path]]:

@@ -1,19 +1,25 @@
 """C backend of the control step: <module>_step.h / <module>_step.c from templates/runtime.
 
-The step (encoder estimators, eq. 8, force estimate, saturation, rate limit, gain blending,
-fault latch) mirrors runtime/controller.py operation for operation. Its behaviour is a
-contract with the Python runtime: the fault codes (runtime/faults.py) and the configuration
-rules (runtime/errors.py CONFIG_RULES) are read from those two data-only modules, so C and
-Python cannot drift apart. Nothing else of the runtime is used, and no generated file is
-read back: the generator passes the arm's metadata (`StepMeta`) from what it has in memory.
+The algorithms (encoder estimators, eq. 8, force estimate, saturation, rate limit, gain
+blending, fault latch, the unified strategy) are the hand-written C core runtime/c/step_core.{h,c},
+which this backend copies verbatim into the two files (docs/runtime.md, "The C step core");
+the templates add only what depends on the arm: sizes, defaults, the model calls and the
+rows of the configuration rule table. The fault codes (runtime/faults.py) and the
+configuration rules (runtime/errors.py CONFIG_RULES) are read from those two data-only
+modules, so C and Python cannot drift apart. No generated file is read back: the generator
+passes the arm's metadata (`StepMeta`) from what it has in memory.
 
-CONFIG_FIELDS and STATUS_FIELDS are the layouts of the structs shared with the caller; the
-template writes the C structs from them and tests/cstep_binding.py builds ctypes layouts
-from the same tables. Type "real" is <PREFIX>_REAL, the scalar chosen by --c-scalar.
+CONFIG_FIELDS and STATUS_FIELDS describe the structs shared with the caller (declared in
+runtime/c/step_core.h): the defaults come from CONFIG_FIELDS, tests/cstep_binding.py builds
+ctypes layouts from both, and tests/test_step_core.py checks them against the C layout,
+offset by offset. Type "real" is <PREFIX>_REAL, the scalar chosen by --c-scalar.
 """
 from __future__ import annotations
 
+import hashlib
+import re
 from dataclasses import dataclass, field
+from importlib import resources
 
 from .c import c_literal
 from .ops import c_suffix
@@ -43,7 +49,7 @@ CONFIG_FIELDS = (
     ("mode", "int", False, "MODE_IMPEDANCE (eq. 8) or MODE_ERROR_ZEROING (eq. 29)"),
 )
 
-# (name, C type, expression in <arm>_step_get over the state s, comment)
+# (name, C type, the state field <arm>_step_get reports, comment)
 STATUS_FIELDS = (
     ("fault", "int", "s->fault", "latched fault code (FAULT_*), 0 = none"),
     ("fault_joint", "int", "s->fault_joint", "joint of a per-joint fault, else -1"),
@@ -87,12 +93,28 @@ def _contract():
     return errors, faults
 
 
+_LIT = re.compile(r"STEP_LIT\((\d+(?:\.\d*)?(?:e-?\d+)?)\)")
+
+
+def core_sources() -> dict:
+    """The hand-written step core: {"step_core.h": text, "step_core.c": text} (package data
+    of the runtime package, runtime/c/)."""
+    base = resources.files("runtime").joinpath("c")
+    return {name: base.joinpath(name).read_text(encoding="utf-8")
+            for name in ("step_core.h", "step_core.c")}
+
+
+def instantiate_core(text: str, scalar: str) -> str:
+    """The core's text as copied into the generated files: verbatim but for one substitution,
+    each literal STEP_LIT(1.0) written out in the scalar (1.0 or 1.0f), so that a float
+    build's text holds no double literal. tests/test_step_core.py checks that the
+    preprocessed token streams of the source and of the copy are the same."""
+    suffix = c_suffix(scalar)
+    return _LIT.sub(lambda m: m.group(1) + suffix, text)
+
+
 def _c_string(text):
     return text.replace("\\", "\\\\").replace('"', '\\"')
-
-
-def _ctype(ctype, PREFIX):
-    return f"{PREFIX}_REAL" if ctype == "real" else ctype
 
 
 def _default_literal(ctype, value, scalar):
@@ -118,19 +140,10 @@ def render_context(meta: StepMeta) -> dict:
                     allow_self_motion=int(d["allow_self_motion"]), space=0)
     per_joint_default = {"torque_limits": "default_limits[i]", "offsets": lit(0.0),
                          "counts_per_rev": "default_counts[i]"}
-    config_fields = []
-    for name, ctype, per_joint, comment in CONFIG_FIELDS:
-        ct = _ctype(ctype, PREFIX)
-        decl = f"{ct} {name}[{n}];" if per_joint else f"{ct} {name};"
-        default = (per_joint_default[name] if per_joint
-                   else _default_literal(ctype, defaults[name], scalar))
-        config_fields.append({"name": name, "ctype": ct, "per_joint": per_joint,
-                              "decl": decl.ljust(27) + " ", "comment": comment,
-                              "default": default})
-    status_fields = [{"name": name, "ctype": _ctype(ctype, PREFIX), "expr": expr,
-                      "comment": comment,
-                      "decl": f"{_ctype(ctype, PREFIX)} {name};".ljust(27) + " "}
-                     for name, ctype, expr, comment in STATUS_FIELDS]
+    config_fields = [{"name": name, "per_joint": per_joint,
+                      "default": (per_joint_default[name] if per_joint
+                                  else _default_literal(ctype, defaults[name], scalar))}
+                     for name, ctype, per_joint, _ in CONFIG_FIELDS]
     rules = []
     for code, name, kind, rule in errors.CONFIG_RULES:
         if kind not in C_RULE_KINDS:
@@ -139,6 +152,11 @@ def render_context(meta: StepMeta) -> dict:
                       "macro": f"{PREFIX}_CONFIG_{name.upper()}",
                       "message": _c_string(errors.config_rule_message(code))})
     gain_names = {r[1] for r in errors.GAIN_RULES}
+    if [(r[1], r[2]) for r in errors.GAIN_RULES] != [
+            ("M", "positive_definite"), ("K", "positive_definite"), ("B", "positive_semidefinite")]:
+        raise StepRenderError("runtime/errors.py GAIN_RULES changed: the step core's "
+                              "check_gains (runtime/c/step_core.c) checks M, K, B in that order")
+    core = core_sources()
     fault_list = [(k, v) for k, v in vars(faults).items()
                   if k.startswith("FAULT_") and isinstance(v, int)]
     psd = errors.PSD_TOLERANCE if scalar == "double" else FLOAT_PSD_TOLERANCE
@@ -149,9 +167,12 @@ def render_context(meta: StepMeta) -> dict:
             "counts_per_rev": [f"{int(c)}LL" for c in meta.counts_per_rev],
             "spaces": list(meta.task_spaces), "faults": fault_list,
             "fault_messages": [(k, v, _c_string(faults.fault_message(v))) for k, v in fault_list],
-            "config_fields": config_fields, "status_fields": status_fields, "rules": rules,
+            "config_fields": config_fields, "rules": rules,
             "config_rules": [r for r in rules if r["name"] not in gain_names],
-            "gain_rules": [r for r in rules if r["name"] in gain_names],
+            "core_h": instantiate_core(core["step_core.h"], scalar),
+            "core_c": instantiate_core(core["step_core.c"], scalar),
+            "core_h_sha256": hashlib.sha256(core["step_core.h"].encode()).hexdigest(),
+            "core_c_sha256": hashlib.sha256(core["step_core.c"].encode()).hexdigest(),
             "input_limit": f"{faults.INPUT_LIMIT}LL",
             "period_min": lit(errors.PERIOD_MIN),
             "counts_max": f"{int(errors.COUNTS_PER_REV_MAX)}LL",

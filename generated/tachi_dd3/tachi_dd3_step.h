@@ -123,113 +123,157 @@ extern "C" {
 #define TACHI_DD3_CONFIG_K 21
 #define TACHI_DD3_CONFIG_B 22
 
-/* Generated from the field table derive.backends.cstep.CONFIG_FIELDS (the ctypes layout too). */
+/* The parameters of the step core for this arm; its types (the configuration, the unified
+ * strategy's settings, the status and the state) follow, copied verbatim from
+ * runtime/c/step_core.h (sha256 c91f19f4d114a061ba7387d836674d0ceb92ceb941289694a0219f38f4271322). */
+#define STEP_N 3
+#define STEP_REAL TACHI_DD3_REAL
+#define STEP_NAME(x) tachi_dd3_step_##x
+#if defined(TACHI_DD3_STEP_NO_UNIFIED)
+#define STEP_NO_UNIFIED
+#endif
+#if defined(TACHI_DD3_STEP_NO_ERROR_ZEROING)
+#define STEP_NO_ERROR_ZEROING
+#endif
+
+/* ---- BEGIN step_core.h (runtime/c/step_core.h, verbatim) ---- */
+/* step_core.h -- the types of the hand-written C control step core (runtime/c/step_core.c).
+ *
+ * Hand-written C99, not a template. The generator copies this file verbatim into every
+ * generated <arm>_step.h (between "BEGIN step_core.h" and "END step_core.h"), after the
+ * arm's parameters below; a generated folder thus needs nothing of the source tree.
+ *
+ * Parameters (macros defined before this text; the generated header defines them):
+ *   STEP_N                 the number of joints (>= 1)
+ *   STEP_REAL              the scalar, float or double (<ARM>_REAL)
+ *   STEP_NAME(x)           the public name of x: <arm>_step_##x (types and functions)
+ *   STEP_NO_UNIFIED        defined: the unified strategy is compiled out (<ARM>_STEP_NO_UNIFIED)
+ *   STEP_NO_ERROR_ZEROING  defined: eq. 29 is compiled out (<ARM>_STEP_NO_ERROR_ZEROING)
+ * Compiled on its own (tests/test_step_core.py), step_core.c sets example values first.
+ *
+ * No include guard on purpose: this text is instantiated once per arm, inside that arm's
+ * header guard. The config and status layouts are also described, field by field, by
+ * derive.backends.cstep.CONFIG_FIELDS / STATUS_FIELDS (the ctypes binding and the defaults);
+ * tests/test_step_core.py checks that both agree, offset by offset.
+ */
+
+/* The configuration, checked by <arm>_step_init against runtime/errors.py CONFIG_RULES. */
 typedef struct {
-    TACHI_DD3_REAL period;      /* s, control period (paper: 0.0035) */
-    TACHI_DD3_REAL f_clock;     /* Hz, edge time-stamp clock (1e6) */
-    TACHI_DD3_REAL velocity_cutoff; /* Hz, 0 < fc < 1/(2 period) */
-    TACHI_DD3_REAL accel_cutoff; /* Hz, 0 < fc < 1/(2 period) */
-    TACHI_DD3_REAL decay_tau;   /* s, decay of an overdue pulse-interval estimate */
-    TACHI_DD3_REAL max_speed;   /* rad/s, larger count jumps are faults */
-    TACHI_DD3_REAL torque_rate_limit; /* N*m/s, > 0; HUGE_VAL (inf) = no limit */
-    TACHI_DD3_REAL blend_time;  /* s, gain blending; 0 = immediate */
-    TACHI_DD3_REAL torque_limits[3]; /* N*m, finite, > 0 */
-    TACHI_DD3_REAL offsets[3];  /* rad, q = count * angle_per_count + offset */
-    long long counts_per_rev[3]; /* encoder counts per revolution, 1 .. 2^53 */
+    STEP_REAL period;           /* s, control period (paper: 0.0035) */
+    STEP_REAL f_clock;          /* Hz, edge time-stamp clock (1e6) */
+    STEP_REAL velocity_cutoff;  /* Hz, 0 < fc < 1/(2 period) */
+    STEP_REAL accel_cutoff;     /* Hz, 0 < fc < 1/(2 period) */
+    STEP_REAL decay_tau;        /* s, decay of an overdue pulse-interval estimate */
+    STEP_REAL max_speed;        /* rad/s, larger count jumps are faults */
+    STEP_REAL torque_rate_limit; /* N*m/s, > 0; HUGE_VAL (inf) = no limit */
+    STEP_REAL blend_time;       /* s, gain blending; 0 = immediate */
+    STEP_REAL torque_limits[STEP_N]; /* N*m, finite, > 0 */
+    STEP_REAL offsets[STEP_N];  /* rad, q = count * angle_per_count + offset */
+    long long counts_per_rev[STEP_N]; /* encoder counts per revolution, 1 .. 2^53 */
     int method;                 /* METHOD_PULSE_INTERVAL, _DIFFERENCE or _SINGLE_INTERVAL */
     int space;                  /* SPACE_* */
     int accel_feedback;         /* 0: the qdd term of eq. 8 is omitted */
     int allow_self_motion;      /* more than 3 joints: 1 accepts accel_feedback */
     int force_alignment;        /* 1: tau through the acceleration filter for Fe */
-    TACHI_DD3_REAL contact_on;  /* N, contact starts above this |Fe_i| */
-    TACHI_DD3_REAL contact_off; /* N, contact ends below this |Fe_i| (< contact_on) */
-    TACHI_DD3_REAL onset_time;  /* s, |Fe_i| > contact_on this long starts contact */
-    TACHI_DD3_REAL release_time; /* s, |Fe_i| < contact_off this long ends contact */
+    STEP_REAL contact_on;       /* N, contact starts above this |Fe_i| */
+    STEP_REAL contact_off;      /* N, contact ends below this |Fe_i| (< contact_on) */
+    STEP_REAL onset_time;       /* s, |Fe_i| > contact_on this long starts contact */
+    STEP_REAL release_time;     /* s, |Fe_i| < contact_off this long ends contact */
     int mode;                   /* MODE_IMPEDANCE (eq. 8) or MODE_ERROR_ZEROING (eq. 29) */
-} tachi_dd3_step_config;
+} STEP_NAME(config);
 
-/* Settings of the unified strategy (runtime.unified.UNIFIED_DEFAULTS; tachi_dd3_step_unified_default). */
+/* Settings of the unified strategy (runtime.errors.UNIFIED_DEFAULTS; <arm>_step_unified_default). */
 typedef struct {
-    TACHI_DD3_REAL window;            /* s of estimation after the contact's detection (> 0) */
-    TACHI_DD3_REAL forgetting;        /* RLS forgetting factor per step, (0, 1] */
-    TACHI_DD3_REAL confidence;        /* retune when sd(B) / B of the retune is below this (> 0) */
-    int min_samples;           /* samples before a retune (>= 4) */
-    TACHI_DD3_REAL retune_change;     /* re-apply when M or B moves by more than this (relative, >= 0) */
-    TACHI_DD3_REAL B_min;             /* N*s/m, >= 0 */
-    TACHI_DD3_REAL compute_delay;     /* s, sample-to-torque delay of the loop (>= 0) */
-    TACHI_DD3_REAL phase_margin;      /* rad, [0, pi/2) */
-    TACHI_DD3_REAL prior_sd[4];       /* M' kg, B' N*s/m, K' N/m, c N (> 0) */
-} tachi_dd3_step_unified;
+    STEP_REAL window;           /* s of estimation after the contact's detection (> 0) */
+    STEP_REAL forgetting;       /* RLS forgetting factor per step, (0, 1] */
+    STEP_REAL confidence;       /* retune when sd(B) / B of the retune is below this (> 0) */
+    int min_samples;            /* samples before a retune (>= 4) */
+    STEP_REAL retune_change;    /* re-apply when M or B moves by more than this (relative, >= 0) */
+    STEP_REAL B_min;            /* N*s/m, >= 0 */
+    STEP_REAL compute_delay;    /* s, sample-to-torque delay of the loop (>= 0) */
+    STEP_REAL phase_margin;     /* rad, [0, pi/2) */
+    STEP_REAL prior_sd[4];      /* M' kg, B' N*s/m, K' N/m, c N (> 0) */
+} STEP_NAME(unified);
 
-/* Generated from derive.backends.cstep.STATUS_FIELDS; filled by tachi_dd3_step_get. */
+/* Filled by <arm>_step_get. */
 typedef struct {
     int fault;                  /* latched fault code (FAULT_*), 0 = none */
     int fault_joint;            /* joint of a per-joint fault, else -1 */
     int damped;                 /* 1: the force estimate's damping is active */
-    TACHI_DD3_REAL manipulability; /* w of the force estimate (units of det J) */
+    STEP_REAL manipulability;   /* w of the force estimate (units of det J) */
     unsigned long long saturated; /* bit i: joint i at its torque limit */
     unsigned long long rate_limited; /* bit i: joint i rate limited */
     long long steps;            /* steps since init */
-} tachi_dd3_step_status;
+} STEP_NAME(status);
 
-/* The state: caller-owned, opaque (use the functions below). */
+/* The state: caller-owned, opaque (use the functions of <arm>_step.h). */
 typedef struct {
     /* derived constants */
-    TACHI_DD3_REAL T, inv_T, decay, dmax, blend_time;
-    TACHI_DD3_REAL apc[3], apc_fclock[3], half_apc_fclock[3], apc_over_T[3];
-    TACHI_DD3_REAL offsets[3], torque_limits[3];
-    TACHI_DD3_REAL bv[5], ba[5];        /* b0 b1 b2 a1 a2 of the two Butterworth low-passes */
-    long long max_counts[3];
+    STEP_REAL T, inv_T, decay, dmax, blend_time;
+    STEP_REAL apc[STEP_N], apc_fclock[STEP_N], half_apc_fclock[STEP_N], apc_over_T[STEP_N];
+    STEP_REAL offsets[STEP_N], torque_limits[STEP_N];
+    STEP_REAL bv[5], ba[5];     /* b0 b1 b2 a1 a2 of the two Butterworth low-passes */
+    long long max_counts[STEP_N];
     int method, space, accel_feedback, force_alignment, mode;
     /* estimator state */
     int started;
-    int applied;              /* a torque has been output since start/reset: Fe is valid */
+    int applied;                /* a torque has been output since start/reset: Fe is valid */
     long long now_prev;
-    long long count_prev[3], edge_prev[3], ref_e2[3], ref_ticks[3];
-    long long anchor_count[3], anchor_ticks[3];
-    int ref_valid[3], dir[3];
-    TACHI_DD3_REAL interval[3], v_raw[3], v_prev[3];
-    TACHI_DD3_REAL zv1[3], zv2[3], za1[3], za2[3];
-    TACHI_DD3_REAL q[3], qd[3], qdd[3];
+    long long count_prev[STEP_N], edge_prev[STEP_N], ref_e2[STEP_N], ref_ticks[STEP_N];
+    long long anchor_count[STEP_N], anchor_ticks[STEP_N];
+    int ref_valid[STEP_N], dir[STEP_N];
+    STEP_REAL interval[STEP_N], v_raw[STEP_N], v_prev[STEP_N];
+    STEP_REAL zv1[STEP_N], zv2[STEP_N], za1[STEP_N], za2[STEP_N];
+    STEP_REAL q[STEP_N], qd[STEP_N], qdd[STEP_N];
     /* controller state */
-    TACHI_DD3_REAL M[9], B[9], K[9], M_from[9], B_from[9], K_from[9], M_to[9], B_to[9], K_to[9];
+    STEP_REAL M[9], B[9], K[9], M_from[9], B_from[9], K_from[9], M_to[9], B_to[9], K_to[9];
     int blend_pending, blending;
-    TACHI_DD3_REAL blend_t0;
-    TACHI_DD3_REAL tau[3], tau_cmd[3], Fe[3], fe_manipulability;
+    STEP_REAL blend_t0;
+    STEP_REAL tau[STEP_N], tau_cmd[STEP_N], Fe[3], fe_manipulability;
     int fe_damped;
     /* force-estimate alignment: the applied torque through the acceleration filter */
-    TACHI_DD3_REAL zt1[3], zt2[3], tau_f[3];
+    STEP_REAL zt1[STEP_N], zt2[STEP_N], tau_f[STEP_N];
     int tau_primed;
     /* contact detector (per task axis) */
-    TACHI_DD3_REAL contact_on, contact_off;
+    STEP_REAL contact_on, contact_off;
     int onset_steps, release_steps;
     int contact[3], above[3], below[3];
-#if !defined(TACHI_DD3_STEP_NO_ERROR_ZEROING)
+#if !defined(STEP_NO_ERROR_ZEROING)
     /* eq. 29: the known object (set by _step_set_object) */
-    TACHI_DD3_REAL Mo[9], Bo[9], Ko[9], X1[3], Xd1[3], Xdd1[3];
+    STEP_REAL Mo[9], Bo[9], Ko[9], X1[3], Xd1[3], Xdd1[3];
 #endif
-#if !defined(TACHI_DD3_STEP_NO_UNIFIED) || !defined(TACHI_DD3_STEP_NO_ERROR_ZEROING)
+#if !defined(STEP_NO_UNIFIED) || !defined(STEP_NO_ERROR_ZEROING)
     /* the tool's task-space motion (eq. 29, the unified strategy) */
-    TACHI_DD3_REAL X[3], Xd[3], Xdd[3], J[9], jdqd[3];
+    STEP_REAL X[3], Xd[3], Xdd[3], J[3 * STEP_N], jdqd[3];
 #endif
     int started_bits, released_bits;
     int unified;                /* 1: the unified strategy runs */
-    TACHI_DD3_REAL velocity_cutoff;
-#if !defined(TACHI_DD3_STEP_NO_UNIFIED)
+    STEP_REAL velocity_cutoff;
+#if !defined(STEP_NO_UNIFIED)
     /* the unified strategy (runtime/unified.py), per task axis */
     int u_primed, u_min_samples, u_window_steps, u_retunes;
-    TACHI_DD3_REAL u_lam, u_confidence, u_change, u_B_min, u_loop_delay, u_budget, u_P0[4];
-    TACHI_DD3_REAL u_zx1[3], u_zx2[3], u_zv1[3], u_zv2[3], Xf[3], Xdf[3], Xd_raw[3];
-    TACHI_DD3_REAL u_theta[12], u_P[48], u_s2[3], u_Xc[3];
+    STEP_REAL u_lam, u_confidence, u_change, u_B_min, u_loop_delay, u_budget, u_P0[4];
+    STEP_REAL u_zx1[3], u_zx2[3], u_zv1[3], u_zv2[3], Xf[3], Xdf[3], Xd_raw[3];
+    STEP_REAL u_theta[12], u_P[48], u_s2[3], u_Xc[3];
     int u_samples[3], u_retuned[3], u_critical[3];
-    TACHI_DD3_REAL u_M_free[3], u_B_free[3], u_K_free[3], u_M_use[3], u_B_use[3];
-    TACHI_DD3_REAL u_k_rel_sd[3], u_b_rel_sd[3], u_k_applied[3], u_B_max[3], u_object_used[9];
-    TACHI_DD3_REAL u_I[9], u_Y[3], u_M9[9], u_B9[9], u_K9[9];
+    STEP_REAL u_M_free[3], u_B_free[3], u_K_free[3], u_M_use[3], u_B_use[3];
+    STEP_REAL u_k_rel_sd[3], u_b_rel_sd[3], u_k_applied[3], u_B_max[3], u_object_used[9];
+    STEP_REAL u_I[STEP_N * STEP_N], u_Y[STEP_N], u_M9[9], u_B9[9], u_K9[9];
 #endif
     int fault, fault_joint;
     unsigned long long saturated, rate_limited;
     long long steps;
-} tachi_dd3_step_state;
+} STEP_NAME(state);
+/* ---- END step_core.h ---- */
+
+#if !defined(TACHI_DD3_STEP_IMPLEMENTATION)
+/* the parameters are the core's business: gone for the code that includes this header */
+#undef STEP_N
+#undef STEP_REAL
+#undef STEP_NAME
+#undef STEP_NO_UNIFIED
+#undef STEP_NO_ERROR_ZEROING
+#endif
 
 /* Defaults: the paper's 3.5 ms, 1 MHz clock, the arm file's limits and counts. */
 void tachi_dd3_step_config_default(tachi_dd3_step_config *cfg);

@@ -1,0 +1,55 @@
+/* step_core_example.h -- the example instance of the step core, for compiling
+ * runtime/c/step_core.c on its own (lint, tests/test_step_core.py): 3 joints, double or
+ * (-DSTEP_FLOAT=1) float, the model and the rule table as external functions, the real
+ * fault and configuration codes. Not copied into generated files: a generated <arm>_step.c
+ * defines these parameters from the arm instead (templates/runtime/step.c.j2).
+ */
+#ifndef STEP_CORE_EXAMPLE_H
+#define STEP_CORE_EXAMPLE_H
+#include <stddef.h>
+#define STEP_N 3
+#ifndef STEP_FLOAT
+#define STEP_FLOAT 0
+#endif
+#if STEP_FLOAT
+#define STEP_REAL float
+#define STEP_LIT(x) x##f
+#else
+#define STEP_REAL double
+#define STEP_LIT(x) x
+#endif
+#define STEP_NAME(x) step_core_##x
+#define STEP_MAIN step_core_step
+#define STEP_CODE(x) STEP_CORE_##x
+#define STEP_GLUE extern
+#define STEP_PSD_TOL STEP_LIT(1e-12)
+#define STEP_CORE_STEP_INPUT_LIMIT 4611686018427387903LL
+/* the codes of runtime/faults.py and runtime/errors.py (tests/test_step_core.py checks) */
+enum {
+    STEP_CORE_FAULT_NONE = 0, STEP_CORE_FAULT_INPUT_NONFINITE = 1,
+    STEP_CORE_FAULT_CLOCK_BACKWARDS = 2, STEP_CORE_FAULT_EDGE_BACKWARDS = 3,
+    STEP_CORE_FAULT_EDGE_IN_FUTURE = 4, STEP_CORE_FAULT_COUNT_WITHOUT_EDGE = 5,
+    STEP_CORE_FAULT_ENCODER_JUMP = 6, STEP_CORE_FAULT_REFERENCE_NONFINITE = 7,
+    STEP_CORE_FAULT_TORQUE_NONFINITE = 8, STEP_CORE_FAULT_EXTERNAL = 9,
+    STEP_CORE_FAULT_INPUT_RANGE = 10, STEP_CORE_FAULT_INPUT_INVALID = 11,
+    STEP_CORE_FAULT_ESTIMATE_NONFINITE = 14,
+    STEP_CORE_CONFIG_OK = 0, STEP_CORE_CONFIG_MODE = 19, STEP_CORE_CONFIG_M = 20,
+    STEP_CORE_CONFIG_K = 21, STEP_CORE_CONFIG_B = 22,
+    STEP_CORE_METHOD_PULSE_INTERVAL = 0, STEP_CORE_METHOD_DIFFERENCE = 1,
+    STEP_CORE_METHOD_SINGLE_INTERVAL = 2, STEP_CORE_MODE_IMPEDANCE = 0,
+    STEP_CORE_MODE_ERROR_ZEROING = 1
+};
+#include "step_core.h"
+extern void model_force_estimate(int space, const STEP_REAL q[STEP_N], const STEP_REAL qd[STEP_N],
+                                 const STEP_REAL qdd[STEP_N], const STEP_REAL tau[STEP_N],
+                                 STEP_REAL Fe[3], STEP_REAL status[2]);
+extern void model_impedance_torque(int space, const STEP_REAL q[STEP_N], const STEP_REAL qd[STEP_N],
+                                   const STEP_REAL qdd[STEP_N], const STEP_REAL X0[3],
+                                   const STEP_REAL Xd0[3], const STEP_REAL Xdd0[3],
+                                   const STEP_REAL M[9], const STEP_REAL B[9], const STEP_REAL K[9],
+                                   STEP_REAL tau[STEP_N]);
+extern void model_motion(int space, const STEP_REAL q[STEP_N], const STEP_REAL qd[STEP_N],
+                         STEP_REAL X[3], STEP_REAL J[3 * STEP_N], STEP_REAL jdqd[3]);
+extern void model_inertia(const STEP_REAL q[STEP_N], STEP_REAL I[STEP_N * STEP_N]);
+
+#endif /* STEP_CORE_EXAMPLE_H */
