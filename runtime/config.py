@@ -226,6 +226,20 @@ def _k_method(code, name, rule, v, cfg, ctx):
     return v
 
 
+def _k_clock_min(code, name, rule, v, cfg, ctx):
+    x = real(v)
+    if x is None or not (0.0 <= x < 1.0):
+        _fail(code, name, rule, v)
+    return x
+
+
+def _k_clock_max(code, name, rule, v, cfg, ctx):
+    x = real(v)
+    if x is None or not (x > 1.0):
+        _fail(code, name, rule, v)
+    return x
+
+
 def _k_mode(code, name, rule, v, cfg, ctx):
     if v not in MODES:
         raise RuntimeConfigError(f"mode must be one of {MODES}, got {v!r}", code)
@@ -280,7 +294,8 @@ KINDS = {"period": _k_period, "finite_positive": _k_finite_positive,
          "finite_nonnegative": _k_finite_nonnegative, "cutoff": _k_cutoff, "counts": _k_counts,
          "max_speed": _k_max_speed, "rate": _k_rate, "limits": _k_limits, "offsets": _k_offsets,
          "method": _k_method, "mode": _k_mode, "below_contact_on": _k_below_on,
-         "space": _k_space, "self_motion": _k_self_motion,
+         "space": _k_space, "self_motion": _k_self_motion, "clock_min": _k_clock_min,
+         "clock_max": _k_clock_max,
          "positive_definite": _k_definite(True), "positive_semidefinite": _k_definite(False)}
 
 assert {k for _, _, k, _ in CONFIG_RULES} == set(KINDS)

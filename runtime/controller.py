@@ -115,6 +115,9 @@ class ImpedanceController:
             s): contact on an axis starts when |Fe_i| > contact_on held for onset_time and
             ends when |Fe_i| < contact_off held for release_time. `contact` (per axis) is its
             state.
+        clock_min_advance, clock_max_advance: the stale-sensor watchdog, in periods: from
+            one step to the next now_ticks must advance by at least the one (0.5; 0: no
+            check) and at most the other (100; inf: no check), else FAULT_CLOCK_STALE.
         mode: "impedance" (eq. 8) or "error_zeroing" (eq. 29 with the known object
             object_impedance = (M', B', K') (each a scalar, 3 diagonal values, 9 or 3x3) at
             object_trajectory (an object with evaluate(t, X1, Xd1, Xdd1), or a constant
@@ -136,6 +139,8 @@ class ImpedanceController:
                  force_alignment=_D["force_alignment"], contact_on=_D["contact_on"],
                  contact_off=_D["contact_off"], onset_time=_D["onset_time"],
                  release_time=_D["release_time"],
+                 clock_min_advance=_D["clock_min_advance"],
+                 clock_max_advance=_D["clock_max_advance"],
                  mode="impedance", object_impedance=None, object_trajectory=None,
                  unified=None):
         self.model = load_generated(arm) if isinstance(arm, (str, bytes)) or hasattr(arm, "__fspath__") \
@@ -155,6 +160,7 @@ class ImpedanceController:
              "force_alignment": force_alignment, "contact_on": contact_on,
              "contact_off": contact_off, "onset_time": onset_time,
              "release_time": release_time, "mode": mode,
+             "clock_min_advance": clock_min_advance, "clock_max_advance": clock_max_advance,
              "M": M, "K": K, "B": B},
             n=n, spaces=mod.TASK_SPACES, arm_name=mod.ARM_NAME)
         self.config = cfg
@@ -166,7 +172,9 @@ class ImpedanceController:
                                         velocity_cutoff=cfg["velocity_cutoff"],
                                         accel_cutoff=cfg["accel_cutoff"],
                                         decay_tau=cfg["decay_tau"], max_speed=cfg["max_speed"],
-                                        offsets=cfg["offsets"])
+                                        offsets=cfg["offsets"],
+                                        clock_min_advance=cfg["clock_min_advance"],
+                                        clock_max_advance=cfg["clock_max_advance"])
         self.torque_limits = cfg["torque_limits"]
         self.torque_rate_limit = cfg["torque_rate_limit"]       # inf: no rate limit
         self._dmax = self.torque_rate_limit * self.period

@@ -42,9 +42,11 @@ CONFIG_RULES = (
     (17, "onset_time", "finite_nonnegative", "a finite number of seconds >= 0"),
     (18, "release_time", "finite_nonnegative", "a finite number of seconds >= 0"),
     (19, "mode", "mode", "impedance (0, eq. 8) or error_zeroing (1, eq. 29)"),
-    (20, "M", "positive_definite", "finite, with a positive definite symmetric part"),
-    (21, "K", "positive_definite", "finite, with a positive definite symmetric part"),
-    (22, "B", "positive_semidefinite", "finite, with a positive semidefinite symmetric part"),
+    (20, "clock_min_advance", "clock_min", "in [0, 1) periods"),
+    (21, "clock_max_advance", "clock_max", "> 1 period (inf: none)"),
+    (22, "M", "positive_definite", "finite, with a positive definite symmetric part"),
+    (23, "K", "positive_definite", "finite, with a positive definite symmetric part"),
+    (24, "B", "positive_semidefinite", "finite, with a positive semidefinite symmetric part"),
 )
 
 # Defaults (Python keyword defaults and the C step's <arm>_step_config_default). The torque
@@ -55,7 +57,15 @@ CONFIG_DEFAULTS = {"period": 0.0035, "f_clock": 1e6, "velocity_cutoff": 40.0,
                    "torque_rate_limit": 5000.0, "blend_time": 0.1, "method": "pulse_interval",
                    "accel_feedback": True, "allow_self_motion": False,
                    "force_alignment": True, "contact_on": 2.5, "contact_off": 1.25,
-                   "onset_time": 0.01, "release_time": 0.05, "mode": "impedance"}
+                   "onset_time": 0.01, "release_time": 0.05, "mode": "impedance",
+                   "clock_min_advance": 0.5, "clock_max_advance": 100.0}
+
+# The stale-sensor watchdog (rules 20-21): from one step to the next, now_ticks must advance
+# by at least clock_min_advance * T * f_clock and at most clock_max_advance * T * f_clock
+# ticks. A frozen clock (a stuck encoder board, a dead bus, a driver returning its last
+# frame) or a jump latches FAULT_CLOCK_STALE. The defaults accept the missed deadlines of a
+# loaded machine (a late step is a 2 T gap) and catch a frozen clock at its first repeated
+# sample.
 
 # Settings of the unified strategy (runtime.unified; the C step's <arm>_step_unified_default).
 # phase_margin None: UNIFIED_PHASE_MARGIN; compute_delay None: one control period.

@@ -67,7 +67,8 @@ import math
 
 from .config import METHODS, check_config
 from .errors import CONFIG_RULES, RuntimeConfigError
-from .faults import (FAULT_CLOCK_BACKWARDS, FAULT_COUNT_WITHOUT_EDGE, FAULT_EDGE_BACKWARDS,
+from .faults import (FAULT_CLOCK_BACKWARDS, FAULT_CLOCK_STALE, FAULT_COUNT_WITHOUT_EDGE,
+                     FAULT_EDGE_BACKWARDS,
                      FAULT_EDGE_IN_FUTURE, FAULT_ENCODER_JUMP, FAULT_NONE)
 
 V_FLUSH = 1e-12  # rad/s: decayed estimates below this become exactly 0
@@ -120,7 +121,7 @@ class Biquad:
 
 _ESTIMATOR_RULES = tuple(r for r in CONFIG_RULES if r[1] in (
     "period", "f_clock", "velocity_cutoff", "accel_cutoff", "decay_tau", "counts_per_rev",
-    "max_speed", "offsets", "method"))
+    "max_speed", "offsets", "method", "clock_min_advance", "clock_max_advance"))
 
 
 def _length(values):
@@ -153,12 +154,14 @@ class JointEstimator:
 
     def __init__(self, counts_per_rev, period, method="pulse_interval", f_clock=1e6,
                  velocity_cutoff=40.0, accel_cutoff=20.0, decay_tau=0.01, max_speed=50.0,
-                 offsets=None):
+                 offsets=None, clock_min_advance=0.0, clock_max_advance=math.inf):
         # the configuration rules of runtime.errors.CONFIG_RULES that concern the estimator
         cfg = check_config({"period": period, "f_clock": f_clock, "velocity_cutoff": velocity_cutoff,
                             "accel_cutoff": accel_cutoff, "decay_tau": decay_tau,
                             "counts_per_rev": counts_per_rev, "max_speed": max_speed,
-                            "offsets": offsets, "method": method},
+                            "offsets": offsets, "method": method,
+                            "clock_min_advance": clock_min_advance,
+                            "clock_max_advance": clock_max_advance},
                            n=_length(counts_per_rev), spaces=(), rules=_ESTIMATOR_RULES)
         if not cfg["counts_per_rev"]:
             raise RuntimeConfigError("counts_per_rev must be a non-empty sequence, one per joint",
@@ -185,6 +188,11 @@ class JointEstimator:
         self.apc_over_T = [a / T for a in self.angle_per_count]
         self.max_counts = [int(math.ceil(self.max_speed * T / a)) + 1 for a in self.angle_per_count]
         self.inv_T = 1.0 / T
+        # the stale-sensor watchdog (runtime.errors, rules 20-21): the bounds of a step's
+        # tick advance (ticks; inf: none). Off by default for the estimator on its own (a
+        # filter fed any clock); the controller and the C step default to CONFIG_DEFAULTS.
+        self.tick_min = cfg["clock_min_advance"] * T * self.f_clock
+        self.tick_max = cfg["clock_max_advance"] * T * self.f_clock
         # state
         self.q = [0.0] * n
         self.qd = [0.0] * n
@@ -240,6 +248,10 @@ class JointEstimator:
         if now_ticks < self._now_prev:
             self.fault_joint = -1
             return FAULT_CLOCK_BACKWARDS
+        d = float(now_ticks - self._now_prev)
+        if d < self.tick_min or d > self.tick_max:
+            self.fault_joint = -1
+            return FAULT_CLOCK_STALE
         self._now_prev = now_ticks
         method = self.method
         pulse = method != "difference"

@@ -19,6 +19,8 @@ FAULT_INPUT_INVALID = 11        # Python only: wrong number of values, a fractio
 FAULT_LOOP_STOPPED = 12         # runtime.loop: run() returned; zero torque was written
 FAULT_LOOP_EXCEPTION = 13       # runtime.loop: an exception (or Ctrl-C) ended the loop
 FAULT_ESTIMATE_NONFINITE = 14   # the unified strategy's object estimate became NaN/inf
+FAULT_CLOCK_STALE = 15          # now_ticks advanced by less than clock_min_advance or more
+                                # than clock_max_advance periods (a frozen or jumping clock)
 
 # Counts, now_ticks and edge_ticks must lie in [-INPUT_LIMIT, INPUT_LIMIT]: then every
 # difference the estimator forms fits a signed 64-bit integer (the C step's long long).
@@ -41,6 +43,7 @@ FAULT_MESSAGES = {
     FAULT_LOOP_STOPPED: "control loop ended; zero torque written",
     FAULT_LOOP_EXCEPTION: "control loop stopped by an exception; zero torque written",
     FAULT_ESTIMATE_NONFINITE: "object impedance estimate (unified strategy) is non-finite",
+    FAULT_CLOCK_STALE: "sample clock froze or jumped",
 }
 
 

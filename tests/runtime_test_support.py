@@ -27,7 +27,8 @@ def c_config(step, cfg):
     from runtime.config import gain_matrix
     s = step.default_config()
     for k in ("period", "f_clock", "velocity_cutoff", "accel_cutoff", "decay_tau", "max_speed",
-              "blend_time", "contact_on", "contact_off", "onset_time", "release_time"):
+              "blend_time", "contact_on", "contact_off", "onset_time", "release_time",
+              "clock_min_advance", "clock_max_advance"):
         if k in cfg:
             setattr(s, k, cfg[k])
     if "torque_rate_limit" in cfg:

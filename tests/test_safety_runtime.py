@@ -209,6 +209,12 @@ INVALID = [
     ("contact_off", dict(contact_off=-1.0)), ("contact_off", dict(contact_off=math.nan)),
     ("onset_time", dict(onset_time=-0.01)), ("release_time", dict(release_time=math.inf)),
     ("mode", dict(mode="hybrid")),
+    ("clock_min_advance", dict(clock_min_advance=1.0)),
+    ("clock_min_advance", dict(clock_min_advance=-0.1)),
+    ("clock_min_advance", dict(clock_min_advance=math.nan)),
+    ("clock_max_advance", dict(clock_max_advance=1.0)),
+    ("clock_max_advance", dict(clock_max_advance=math.nan)),
+    ("clock_max_advance", dict(clock_max_advance=-math.inf)),
     ("M", dict(M=0.0)), ("M", dict(M=-1.0)), ("M", dict(M=[1.0, -1.0, 1.0])),
     ("M", dict(M=INDEFINITE)), ("M", dict(M=math.inf)), ("M", dict(M=[1.0, math.nan, 1.0])),
     ("K", dict(K=-300.0)), ("K", dict(K=0.0)), ("K", dict(K=[300.0, 300.0, 0.0])),
@@ -225,7 +231,9 @@ ACCEPTED = [dict(torque_rate_limit=None), dict(torque_rate_limit=math.inf), dict
             dict(max_speed=1e5), dict(period=1e-9, velocity_cutoff=4e7, accel_cutoff=1e7),
             dict(estimator="difference", space="cylindrical"), dict(accel_feedback=False),
             dict(estimator="single_interval"), dict(onset_time=0.0, release_time=0.0),
-            dict(contact_on=10.0, contact_off=9.999), dict(force_alignment=False)]
+            dict(contact_on=10.0, contact_off=9.999), dict(force_alignment=False),
+            dict(clock_min_advance=0.0, clock_max_advance=math.inf),
+            dict(clock_min_advance=0.999, clock_max_advance=1.001)]
 
 
 def python_code(cfg):

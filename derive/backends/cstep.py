@@ -47,6 +47,8 @@ CONFIG_FIELDS = (
     ("onset_time", "real", False, "s, |Fe_i| > contact_on this long starts contact"),
     ("release_time", "real", False, "s, |Fe_i| < contact_off this long ends contact"),
     ("mode", "int", False, "MODE_IMPEDANCE (eq. 8) or MODE_ERROR_ZEROING (eq. 29)"),
+    ("clock_min_advance", "real", False, "periods, [0, 1): least tick advance per step"),
+    ("clock_max_advance", "real", False, "periods, > 1: largest tick advance per step"),
 )
 
 # (name, C type, the state field <arm>_step_get reports, comment)
@@ -62,7 +64,8 @@ STATUS_FIELDS = (
 
 C_RULE_KINDS = ("period", "finite_positive", "finite_nonnegative", "cutoff", "counts",
                 "max_speed", "rate", "limits", "offsets", "method", "space", "self_motion",
-                "below_contact_on", "mode", "positive_definite", "positive_semidefinite")
+                "below_contact_on", "mode", "clock_min", "clock_max", "positive_definite",
+                "positive_semidefinite")
 METHOD_CODES = {"pulse_interval": 0, "difference": 1, "single_interval": 2}
 MODE_CODES = {"impedance": 0, "error_zeroing": 1}
 

@@ -5,7 +5,7 @@
  * Scalar: TACHI_DD3_REAL = double (--c-scalar double; the typedef is in tachi_dd3.h).
  * Control step for arm tachi_dd3; see tachi_dd3_step.h. The algorithms are the
  * hand-written step core, copied below from runtime/c/step_core.c (sha256
- * 9406cb800a8664e1cf39b3d797d02a32a347673ff6a7039a2ccb69a3de5b6b68),
+ * faae020e86b5fa01b6edcd66cbe99bbc31624ca919acf56750034cdb88cdb110),
  * verbatim but for its STEP_LIT(...) literals, written out in the scalar. This file adds what
  * depends on the arm: its sizes and defaults, the calls into its model functions and the
  * rows of the configuration rule table.
@@ -235,6 +235,12 @@ static long long ceil_count(float x)
     return (long long)(((unsigned long long)(unsigned long)hi << 32)
                        + (unsigned long long)(unsigned long)(x - hi * 4294967296.0f));
 }
+#else
+/* ceil(x) for 0 <= x <= 2^53 as a long long */
+static long long ceil_count(STEP_REAL x)
+{
+    return (long long)S_CEIL(x);
+}
 #endif
 
 static void butter2(STEP_REAL fc, STEP_REAL fs, STEP_REAL c[5])
@@ -407,6 +413,9 @@ int STEP_NAME(init)(step_state *s, const step_config *cfg,
     s->contact_on = cfg->contact_on;
     s->contact_off = cfg->contact_off;
     /* times in samples, rounded up, at least 1 (runtime.unified.ContactDetector) */
+    /* the stale-sensor watchdog: a step's tick advance in [tick_min, tick_max] */
+    s->tick_min = cfg->clock_min_advance * T * cfg->f_clock;
+    s->tick_max = cfg->clock_max_advance * T * cfg->f_clock;
     s->onset_steps = (int)S_CEIL(cfg->onset_time / T - 1e-9);
     s->release_steps = (int)S_CEIL(cfg->release_time / T - 1e-9);
     if (s->onset_steps < 1) {
@@ -430,11 +439,7 @@ int STEP_NAME(init)(step_state *s, const step_config *cfg,
         s->apc_fclock[i] = a * cfg->f_clock;
         s->half_apc_fclock[i] = 0.5 * a * cfg->f_clock;
         s->apc_over_T[i] = a / T;
-#if STEP_FLOAT
         s->max_counts[i] = ceil_count(cfg->max_speed * T / a) + 1;   /* <= 2^52 + 1 */
-#else
-        s->max_counts[i] = (long long)S_CEIL(cfg->max_speed * T / a) + 1;   /* <= 2^52 + 1 */
-#endif
         s->offsets[i] = cfg->offsets[i];
         s->torque_limits[i] = cfg->torque_limits[i];
     }
@@ -844,6 +849,7 @@ static int estimate(step_state *s, long long now, const long long counts[STEP_N]
                     const long long edges[STEP_N], const long long prev_edges[STEP_N])
 {
     int i;
+    STEP_REAL x;
     if (!s->started) {
         for (i = 0; i < STEP_N; ++i) {
             long long c = counts[i];
@@ -859,9 +865,12 @@ static int estimate(step_state *s, long long now, const long long counts[STEP_N]
         s->started = 1;
         return STEP_CODE(FAULT_NONE);
     }
-    if (now < s->now_prev) {
+    /* the sample clock: backwards, or (the stale-sensor watchdog) an advance outside
+     * [tick_min, tick_max] (tick_min >= 0, so a negative advance is outside) */
+    x = (STEP_REAL)(now - s->now_prev);
+    if (x < s->tick_min || x > s->tick_max) {
         s->fault_joint = -1;
-        return STEP_CODE(FAULT_CLOCK_BACKWARDS);
+        return now < s->now_prev ? STEP_CODE(FAULT_CLOCK_BACKWARDS) : STEP_CODE(FAULT_CLOCK_STALE);
     }
     s->now_prev = now;
     for (i = 0; i < STEP_N; ++i) {
@@ -977,6 +986,14 @@ static int estimate(step_state *s, long long now, const long long counts[STEP_N]
     return STEP_CODE(FAULT_NONE);
 }
 
+/* One more sample of a run (the contact detector's onset and release): 1 once it has
+ * lasted `need` samples. */
+static int run_reached(int *run, int need)
+{
+    *run += 1;
+    return *run >= need;
+}
+
 static void out_copy(const step_state *s, STEP_REAL tau_out[STEP_N], STEP_REAL Fe_out[3])
 {
     int i;
@@ -998,7 +1015,7 @@ int STEP_MAIN(step_state *s, STEP_REAL t, long long now_ticks,
 {
     static const STEP_REAL zeros[STEP_N] = { 0.0 };
     STEP_REAL fe_status[2] = { 0.0, 0.0 };
-    int i, code;
+    int i, code, joint = -1;   /* of a fault: goto fault */
     unsigned long long sat = 0, rl = 0;
     if (s->fault) {
         out_copy(s, tau_out, Fe_out);
@@ -1008,42 +1025,37 @@ int STEP_MAIN(step_state *s, STEP_REAL t, long long now_ticks,
     /* 1. inputs: t finite; counts and ticks within +-LIM_, so that every difference the
      * estimator forms fits a long long (no overflow whatever the caller passes) */
     if (!isfinite(t)) {
-        latch(s, STEP_CODE(FAULT_INPUT_NONFINITE), -1);
-        out_copy(s, tau_out, Fe_out);
-        return s->fault;
+        code = STEP_CODE(FAULT_INPUT_NONFINITE);
+        goto fault;
     }
     if (now_ticks > LIM_ || now_ticks < -LIM_) {
-        latch(s, STEP_CODE(FAULT_INPUT_RANGE), -1);
-        out_copy(s, tau_out, Fe_out);
-        return s->fault;
+        code = STEP_CODE(FAULT_INPUT_RANGE);
+        goto fault;
     }
     if (s->method == STEP_CODE(METHOD_SINGLE_INTERVAL) && prev_edge_ticks == NULL) {
-        latch(s, STEP_CODE(FAULT_INPUT_INVALID), -1);
-        out_copy(s, tau_out, Fe_out);
-        return s->fault;
+        code = STEP_CODE(FAULT_INPUT_INVALID);
+        goto fault;
     }
     for (i = 0; i < STEP_N; ++i) {
         if (counts[i] > LIM_ || counts[i] < -LIM_ || edge_ticks[i] > LIM_ || edge_ticks[i] < -LIM_
             || (s->method == STEP_CODE(METHOD_SINGLE_INTERVAL)
                 && (prev_edge_ticks[i] > LIM_ || prev_edge_ticks[i] < -LIM_))) {
-            latch(s, STEP_CODE(FAULT_INPUT_RANGE), i);
-            out_copy(s, tau_out, Fe_out);
-            return s->fault;
+            code = STEP_CODE(FAULT_INPUT_RANGE);
+            joint = i;
+            goto fault;
         }
     }
     /* 2. estimation */
     code = estimate(s, now_ticks, counts, edge_ticks, prev_edge_ticks);
     if (code) {
-        latch(s, code, s->fault_joint);
-        out_copy(s, tau_out, Fe_out);
-        return s->fault;
+        joint = s->fault_joint;
+        goto fault;
     }
     /* 3. reference */
     for (i = 0; i < 3; ++i) {
         if (!isfinite(X0[i]) || !isfinite(Xd0[i]) || !isfinite(Xdd0[i])) {
-            latch(s, STEP_CODE(FAULT_REFERENCE_NONFINITE), -1);
-            out_copy(s, tau_out, Fe_out);
-            return s->fault;
+            code = STEP_CODE(FAULT_REFERENCE_NONFINITE);
+            goto fault;
         }
     }
     /* 4. gain blending */
@@ -1100,25 +1112,19 @@ int STEP_MAIN(step_state *s, STEP_REAL t, long long now_ticks,
     for (i = 0; i < 3; ++i) {
         STEP_REAL fa = s->Fe[i] >= 0.0 ? s->Fe[i] : -s->Fe[i];
         if (!s->contact[i]) {
-            if (fa > s->contact_on) {
-                s->above[i] += 1;
-                if (s->above[i] >= s->onset_steps) {
-                    s->contact[i] = 1;
-                    s->above[i] = s->below[i] = 0;
-                    s->started_bits |= 1 << i;
-                }
-            } else {
+            if (!(fa > s->contact_on)) {
                 s->above[i] = 0;
-            }
-        } else if (fa < s->contact_off) {
-            s->below[i] += 1;
-            if (s->below[i] >= s->release_steps) {
-                s->contact[i] = 0;
+            } else if (run_reached(&s->above[i], s->onset_steps)) {
+                s->contact[i] = 1;
                 s->above[i] = s->below[i] = 0;
-                s->released_bits |= 1 << i;
+                s->started_bits |= 1 << i;
             }
-        } else {
+        } else if (!(fa < s->contact_off)) {
             s->below[i] = 0;
+        } else if (run_reached(&s->below[i], s->release_steps)) {
+            s->contact[i] = 0;
+            s->above[i] = s->below[i] = 0;
+            s->released_bits |= 1 << i;
         }
     }
     /* the tool's task-space motion (eq. 29, the unified strategy) */
@@ -1148,9 +1154,8 @@ int STEP_MAIN(step_state *s, STEP_REAL t, long long now_ticks,
     if (s->unified) {
         int rc = u_step(s);
         if (rc < 0) {
-            latch(s, STEP_CODE(FAULT_ESTIMATE_NONFINITE), -1);
-            out_copy(s, tau_out, Fe_out);
-            return s->fault;
+            code = STEP_CODE(FAULT_ESTIMATE_NONFINITE);
+            goto fault;
         }
         if (rc > 0) {
             u_gains(s);
@@ -1191,9 +1196,8 @@ int STEP_MAIN(step_state *s, STEP_REAL t, long long now_ticks,
     for (i = 0; i < STEP_N; ++i) {
         STEP_REAL x = s->tau_cmd[i], lim = s->torque_limits[i], p, d;
         if (!isfinite(x)) {
-            latch(s, STEP_CODE(FAULT_TORQUE_NONFINITE), -1);
-            out_copy(s, tau_out, Fe_out);
-            return s->fault;
+            code = STEP_CODE(FAULT_TORQUE_NONFINITE);
+            goto fault;
         }
         if (x > lim) {
             x = lim;
@@ -1214,15 +1218,18 @@ int STEP_MAIN(step_state *s, STEP_REAL t, long long now_ticks,
         s->tau[i] = x;
     }
     if (!isfinite(s->Fe[0]) || !isfinite(s->Fe[1]) || !isfinite(s->Fe[2])) {
-        latch(s, STEP_CODE(FAULT_TORQUE_NONFINITE), -1);
-        out_copy(s, tau_out, Fe_out);
-        return s->fault;
+        code = STEP_CODE(FAULT_TORQUE_NONFINITE);
+        goto fault;
     }
     s->saturated = sat;
     s->rate_limited = rl;
     s->applied = 1;
     out_copy(s, tau_out, Fe_out);
     return STEP_CODE(FAULT_NONE);
+fault:
+    latch(s, code, joint);
+    out_copy(s, tau_out, Fe_out);
+    return s->fault;
 }
 
 void STEP_NAME(get)(const step_state *s, STEP_REAL q[STEP_N],
@@ -1346,6 +1353,14 @@ static int check_config(const tachi_dd3_step_config *cfg)
         return TACHI_DD3_CONFIG_MODE;     /* compiled out */
     }
 #endif
+    /* 20: clock_min_advance must be in [0, 1) periods */
+    if (!(cfg->clock_min_advance >= 0.0 && cfg->clock_min_advance < 1.0)) {
+        return TACHI_DD3_CONFIG_CLOCK_MIN_ADVANCE;
+    }
+    /* 21: clock_max_advance must be > 1 period (inf: none) */
+    if (!(cfg->clock_max_advance > 1.0)) {
+        return TACHI_DD3_CONFIG_CLOCK_MAX_ADVANCE;
+    }
     (void)a;
     return TACHI_DD3_CONFIG_OK;
 }
@@ -1372,6 +1387,8 @@ void tachi_dd3_step_config_default(tachi_dd3_step_config *cfg)
     cfg->onset_time = 0.01;
     cfg->release_time = 0.05;
     cfg->mode = 0;
+    cfg->clock_min_advance = 0.5;
+    cfg->clock_max_advance = 100.0;
     for (i = 0; i < STEP_N; ++i) {
         cfg->torque_limits[i] = default_limits[i];
         cfg->offsets[i] = 0.0;
@@ -1441,6 +1458,10 @@ const char *tachi_dd3_step_config_message(int code)
         return "release_time must be a finite number of seconds >= 0";
     case TACHI_DD3_CONFIG_MODE:
         return "mode must be impedance (0, eq. 8) or error_zeroing (1, eq. 29)";
+    case TACHI_DD3_CONFIG_CLOCK_MIN_ADVANCE:
+        return "clock_min_advance must be in [0, 1) periods";
+    case TACHI_DD3_CONFIG_CLOCK_MAX_ADVANCE:
+        return "clock_max_advance must be > 1 period (inf: none)";
     case TACHI_DD3_CONFIG_M:
         return "M must be finite, with a positive definite symmetric part";
     case TACHI_DD3_CONFIG_K:
@@ -1485,6 +1506,8 @@ const char *tachi_dd3_step_fault_message(int code)
         return "control loop stopped by an exception; zero torque written";
     case TACHI_DD3_FAULT_ESTIMATE_NONFINITE:
         return "object impedance estimate (unified strategy) is non-finite";
+    case TACHI_DD3_FAULT_CLOCK_STALE:
+        return "sample clock froze or jumped";
     default:
         return "unknown fault";
     }

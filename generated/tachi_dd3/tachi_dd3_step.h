@@ -68,6 +68,7 @@ extern "C" {
 #define TACHI_DD3_FAULT_LOOP_STOPPED 12
 #define TACHI_DD3_FAULT_LOOP_EXCEPTION 13
 #define TACHI_DD3_FAULT_ESTIMATE_NONFINITE 14
+#define TACHI_DD3_FAULT_CLOCK_STALE 15
 
 /* Counts, now_ticks and edge_ticks must lie within +-TACHI_DD3_STEP_INPUT_LIMIT
  * (2^62 - 1); others latch TACHI_DD3_FAULT_INPUT_RANGE. */
@@ -95,9 +96,11 @@ extern "C" {
  *   17 TACHI_DD3_CONFIG_ONSET_TIME: onset_time must be a finite number of seconds >= 0
  *   18 TACHI_DD3_CONFIG_RELEASE_TIME: release_time must be a finite number of seconds >= 0
  *   19 TACHI_DD3_CONFIG_MODE: mode must be impedance (0, eq. 8) or error_zeroing (1, eq. 29)
- *   20 TACHI_DD3_CONFIG_M: M must be finite, with a positive definite symmetric part
- *   21 TACHI_DD3_CONFIG_K: K must be finite, with a positive definite symmetric part
- *   22 TACHI_DD3_CONFIG_B: B must be finite, with a positive semidefinite symmetric part
+ *   20 TACHI_DD3_CONFIG_CLOCK_MIN_ADVANCE: clock_min_advance must be in [0, 1) periods
+ *   21 TACHI_DD3_CONFIG_CLOCK_MAX_ADVANCE: clock_max_advance must be > 1 period (inf: none)
+ *   22 TACHI_DD3_CONFIG_M: M must be finite, with a positive definite symmetric part
+ *   23 TACHI_DD3_CONFIG_K: K must be finite, with a positive definite symmetric part
+ *   24 TACHI_DD3_CONFIG_B: B must be finite, with a positive semidefinite symmetric part
  */
 #define TACHI_DD3_CONFIG_OK 0
 #define TACHI_DD3_CONFIG_PERIOD 1
@@ -119,13 +122,15 @@ extern "C" {
 #define TACHI_DD3_CONFIG_ONSET_TIME 17
 #define TACHI_DD3_CONFIG_RELEASE_TIME 18
 #define TACHI_DD3_CONFIG_MODE 19
-#define TACHI_DD3_CONFIG_M 20
-#define TACHI_DD3_CONFIG_K 21
-#define TACHI_DD3_CONFIG_B 22
+#define TACHI_DD3_CONFIG_CLOCK_MIN_ADVANCE 20
+#define TACHI_DD3_CONFIG_CLOCK_MAX_ADVANCE 21
+#define TACHI_DD3_CONFIG_M 22
+#define TACHI_DD3_CONFIG_K 23
+#define TACHI_DD3_CONFIG_B 24
 
 /* The parameters of the step core for this arm; its types (the configuration, the unified
  * strategy's settings, the status and the state) follow, copied verbatim from
- * runtime/c/step_core.h (sha256 c91f19f4d114a061ba7387d836674d0ceb92ceb941289694a0219f38f4271322). */
+ * runtime/c/step_core.h (sha256 6ffae2744c216474d83c33051432cd0fc37d1d63ee2b26cd26ef5f67492ad832). */
 #define STEP_N 3
 #define STEP_REAL TACHI_DD3_REAL
 #define STEP_NAME(x) tachi_dd3_step_##x
@@ -180,6 +185,8 @@ typedef struct {
     STEP_REAL onset_time;       /* s, |Fe_i| > contact_on this long starts contact */
     STEP_REAL release_time;     /* s, |Fe_i| < contact_off this long ends contact */
     int mode;                   /* MODE_IMPEDANCE (eq. 8) or MODE_ERROR_ZEROING (eq. 29) */
+    STEP_REAL clock_min_advance; /* periods, [0, 1): least tick advance per step (0: none) */
+    STEP_REAL clock_max_advance; /* periods, > 1: largest tick advance per step (inf: none) */
 } STEP_NAME(config);
 
 /* Settings of the unified strategy (runtime.errors.UNIFIED_DEFAULTS; <arm>_step_unified_default). */
@@ -213,6 +220,7 @@ typedef struct {
     STEP_REAL apc[STEP_N], apc_fclock[STEP_N], half_apc_fclock[STEP_N], apc_over_T[STEP_N];
     STEP_REAL offsets[STEP_N], torque_limits[STEP_N];
     STEP_REAL bv[5], ba[5];     /* b0 b1 b2 a1 a2 of the two Butterworth low-passes */
+    STEP_REAL tick_min, tick_max; /* the watchdog's bounds of now_ticks - now_prev (ticks) */
     long long max_counts[STEP_N];
     int method, space, accel_feedback, force_alignment, mode;
     /* estimator state */

@@ -102,6 +102,12 @@ static long long ceil_count(float x)
     return (long long)(((unsigned long long)(unsigned long)hi << 32)
                        + (unsigned long long)(unsigned long)(x - hi * 4294967296.0f));
 }
+#else
+/* ceil(x) for 0 <= x <= 2^53 as a long long */
+static long long ceil_count(STEP_REAL x)
+{
+    return (long long)S_CEIL(x);
+}
 #endif
 
 static void butter2(STEP_REAL fc, STEP_REAL fs, STEP_REAL c[5])
@@ -274,6 +280,9 @@ int STEP_NAME(init)(step_state *s, const step_config *cfg,
     s->contact_on = cfg->contact_on;
     s->contact_off = cfg->contact_off;
     /* times in samples, rounded up, at least 1 (runtime.unified.ContactDetector) */
+    /* the stale-sensor watchdog: a step's tick advance in [tick_min, tick_max] */
+    s->tick_min = cfg->clock_min_advance * T * cfg->f_clock;
+    s->tick_max = cfg->clock_max_advance * T * cfg->f_clock;
     s->onset_steps = (int)S_CEIL(cfg->onset_time / T - STEP_LIT(1e-9));
     s->release_steps = (int)S_CEIL(cfg->release_time / T - STEP_LIT(1e-9));
     if (s->onset_steps < 1) {
@@ -297,11 +306,7 @@ int STEP_NAME(init)(step_state *s, const step_config *cfg,
         s->apc_fclock[i] = a * cfg->f_clock;
         s->half_apc_fclock[i] = STEP_LIT(0.5) * a * cfg->f_clock;
         s->apc_over_T[i] = a / T;
-#if STEP_FLOAT
         s->max_counts[i] = ceil_count(cfg->max_speed * T / a) + 1;   /* <= 2^52 + 1 */
-#else
-        s->max_counts[i] = (long long)S_CEIL(cfg->max_speed * T / a) + 1;   /* <= 2^52 + 1 */
-#endif
         s->offsets[i] = cfg->offsets[i];
         s->torque_limits[i] = cfg->torque_limits[i];
     }
@@ -711,6 +716,7 @@ static int estimate(step_state *s, long long now, const long long counts[STEP_N]
                     const long long edges[STEP_N], const long long prev_edges[STEP_N])
 {
     int i;
+    STEP_REAL x;
     if (!s->started) {
         for (i = 0; i < STEP_N; ++i) {
             long long c = counts[i];
@@ -726,9 +732,12 @@ static int estimate(step_state *s, long long now, const long long counts[STEP_N]
         s->started = 1;
         return STEP_CODE(FAULT_NONE);
     }
-    if (now < s->now_prev) {
+    /* the sample clock: backwards, or (the stale-sensor watchdog) an advance outside
+     * [tick_min, tick_max] (tick_min >= 0, so a negative advance is outside) */
+    x = (STEP_REAL)(now - s->now_prev);
+    if (x < s->tick_min || x > s->tick_max) {
         s->fault_joint = -1;
-        return STEP_CODE(FAULT_CLOCK_BACKWARDS);
+        return now < s->now_prev ? STEP_CODE(FAULT_CLOCK_BACKWARDS) : STEP_CODE(FAULT_CLOCK_STALE);
     }
     s->now_prev = now;
     for (i = 0; i < STEP_N; ++i) {
@@ -844,6 +853,14 @@ static int estimate(step_state *s, long long now, const long long counts[STEP_N]
     return STEP_CODE(FAULT_NONE);
 }
 
+/* One more sample of a run (the contact detector's onset and release): 1 once it has
+ * lasted `need` samples. */
+static int run_reached(int *run, int need)
+{
+    *run += 1;
+    return *run >= need;
+}
+
 static void out_copy(const step_state *s, STEP_REAL tau_out[STEP_N], STEP_REAL Fe_out[3])
 {
     int i;
@@ -865,7 +882,7 @@ int STEP_MAIN(step_state *s, STEP_REAL t, long long now_ticks,
 {
     static const STEP_REAL zeros[STEP_N] = { STEP_LIT(0.0) };
     STEP_REAL fe_status[2] = { STEP_LIT(0.0), STEP_LIT(0.0) };
-    int i, code;
+    int i, code, joint = -1;   /* of a fault: goto fault */
     unsigned long long sat = 0, rl = 0;
     if (s->fault) {
         out_copy(s, tau_out, Fe_out);
@@ -875,42 +892,37 @@ int STEP_MAIN(step_state *s, STEP_REAL t, long long now_ticks,
     /* 1. inputs: t finite; counts and ticks within +-LIM_, so that every difference the
      * estimator forms fits a long long (no overflow whatever the caller passes) */
     if (!isfinite(t)) {
-        latch(s, STEP_CODE(FAULT_INPUT_NONFINITE), -1);
-        out_copy(s, tau_out, Fe_out);
-        return s->fault;
+        code = STEP_CODE(FAULT_INPUT_NONFINITE);
+        goto fault;
     }
     if (now_ticks > LIM_ || now_ticks < -LIM_) {
-        latch(s, STEP_CODE(FAULT_INPUT_RANGE), -1);
-        out_copy(s, tau_out, Fe_out);
-        return s->fault;
+        code = STEP_CODE(FAULT_INPUT_RANGE);
+        goto fault;
     }
     if (s->method == STEP_CODE(METHOD_SINGLE_INTERVAL) && prev_edge_ticks == NULL) {
-        latch(s, STEP_CODE(FAULT_INPUT_INVALID), -1);
-        out_copy(s, tau_out, Fe_out);
-        return s->fault;
+        code = STEP_CODE(FAULT_INPUT_INVALID);
+        goto fault;
     }
     for (i = 0; i < STEP_N; ++i) {
         if (counts[i] > LIM_ || counts[i] < -LIM_ || edge_ticks[i] > LIM_ || edge_ticks[i] < -LIM_
             || (s->method == STEP_CODE(METHOD_SINGLE_INTERVAL)
                 && (prev_edge_ticks[i] > LIM_ || prev_edge_ticks[i] < -LIM_))) {
-            latch(s, STEP_CODE(FAULT_INPUT_RANGE), i);
-            out_copy(s, tau_out, Fe_out);
-            return s->fault;
+            code = STEP_CODE(FAULT_INPUT_RANGE);
+            joint = i;
+            goto fault;
         }
     }
     /* 2. estimation */
     code = estimate(s, now_ticks, counts, edge_ticks, prev_edge_ticks);
     if (code) {
-        latch(s, code, s->fault_joint);
-        out_copy(s, tau_out, Fe_out);
-        return s->fault;
+        joint = s->fault_joint;
+        goto fault;
     }
     /* 3. reference */
     for (i = 0; i < 3; ++i) {
         if (!isfinite(X0[i]) || !isfinite(Xd0[i]) || !isfinite(Xdd0[i])) {
-            latch(s, STEP_CODE(FAULT_REFERENCE_NONFINITE), -1);
-            out_copy(s, tau_out, Fe_out);
-            return s->fault;
+            code = STEP_CODE(FAULT_REFERENCE_NONFINITE);
+            goto fault;
         }
     }
     /* 4. gain blending */
@@ -967,25 +979,19 @@ int STEP_MAIN(step_state *s, STEP_REAL t, long long now_ticks,
     for (i = 0; i < 3; ++i) {
         STEP_REAL fa = s->Fe[i] >= STEP_LIT(0.0) ? s->Fe[i] : -s->Fe[i];
         if (!s->contact[i]) {
-            if (fa > s->contact_on) {
-                s->above[i] += 1;
-                if (s->above[i] >= s->onset_steps) {
-                    s->contact[i] = 1;
-                    s->above[i] = s->below[i] = 0;
-                    s->started_bits |= 1 << i;
-                }
-            } else {
+            if (!(fa > s->contact_on)) {
                 s->above[i] = 0;
-            }
-        } else if (fa < s->contact_off) {
-            s->below[i] += 1;
-            if (s->below[i] >= s->release_steps) {
-                s->contact[i] = 0;
+            } else if (run_reached(&s->above[i], s->onset_steps)) {
+                s->contact[i] = 1;
                 s->above[i] = s->below[i] = 0;
-                s->released_bits |= 1 << i;
+                s->started_bits |= 1 << i;
             }
-        } else {
+        } else if (!(fa < s->contact_off)) {
             s->below[i] = 0;
+        } else if (run_reached(&s->below[i], s->release_steps)) {
+            s->contact[i] = 0;
+            s->above[i] = s->below[i] = 0;
+            s->released_bits |= 1 << i;
         }
     }
     /* the tool's task-space motion (eq. 29, the unified strategy) */
@@ -1015,9 +1021,8 @@ int STEP_MAIN(step_state *s, STEP_REAL t, long long now_ticks,
     if (s->unified) {
         int rc = u_step(s);
         if (rc < 0) {
-            latch(s, STEP_CODE(FAULT_ESTIMATE_NONFINITE), -1);
-            out_copy(s, tau_out, Fe_out);
-            return s->fault;
+            code = STEP_CODE(FAULT_ESTIMATE_NONFINITE);
+            goto fault;
         }
         if (rc > 0) {
             u_gains(s);
@@ -1058,9 +1063,8 @@ int STEP_MAIN(step_state *s, STEP_REAL t, long long now_ticks,
     for (i = 0; i < STEP_N; ++i) {
         STEP_REAL x = s->tau_cmd[i], lim = s->torque_limits[i], p, d;
         if (!isfinite(x)) {
-            latch(s, STEP_CODE(FAULT_TORQUE_NONFINITE), -1);
-            out_copy(s, tau_out, Fe_out);
-            return s->fault;
+            code = STEP_CODE(FAULT_TORQUE_NONFINITE);
+            goto fault;
         }
         if (x > lim) {
             x = lim;
@@ -1081,15 +1085,18 @@ int STEP_MAIN(step_state *s, STEP_REAL t, long long now_ticks,
         s->tau[i] = x;
     }
     if (!isfinite(s->Fe[0]) || !isfinite(s->Fe[1]) || !isfinite(s->Fe[2])) {
-        latch(s, STEP_CODE(FAULT_TORQUE_NONFINITE), -1);
-        out_copy(s, tau_out, Fe_out);
-        return s->fault;
+        code = STEP_CODE(FAULT_TORQUE_NONFINITE);
+        goto fault;
     }
     s->saturated = sat;
     s->rate_limited = rl;
     s->applied = 1;
     out_copy(s, tau_out, Fe_out);
     return STEP_CODE(FAULT_NONE);
+fault:
+    latch(s, code, joint);
+    out_copy(s, tau_out, Fe_out);
+    return s->fault;
 }
 
 void STEP_NAME(get)(const step_state *s, STEP_REAL q[STEP_N],

@@ -41,6 +41,8 @@ typedef struct {
     STEP_REAL onset_time;       /* s, |Fe_i| > contact_on this long starts contact */
     STEP_REAL release_time;     /* s, |Fe_i| < contact_off this long ends contact */
     int mode;                   /* MODE_IMPEDANCE (eq. 8) or MODE_ERROR_ZEROING (eq. 29) */
+    STEP_REAL clock_min_advance; /* periods, [0, 1): least tick advance per step (0: none) */
+    STEP_REAL clock_max_advance; /* periods, > 1: largest tick advance per step (inf: none) */
 } STEP_NAME(config);
 
 /* Settings of the unified strategy (runtime.errors.UNIFIED_DEFAULTS; <arm>_step_unified_default). */
@@ -74,6 +76,7 @@ typedef struct {
     STEP_REAL apc[STEP_N], apc_fclock[STEP_N], half_apc_fclock[STEP_N], apc_over_T[STEP_N];
     STEP_REAL offsets[STEP_N], torque_limits[STEP_N];
     STEP_REAL bv[5], ba[5];     /* b0 b1 b2 a1 a2 of the two Butterworth low-passes */
+    STEP_REAL tick_min, tick_max; /* the watchdog's bounds of now_ticks - now_prev (ticks) */
     long long max_counts[STEP_N];
     int method, space, accel_feedback, force_alignment, mode;
     /* estimator state */
