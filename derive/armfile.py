@@ -93,6 +93,7 @@ class Arm:
     raw: dict = field(default_factory=dict, compare=False, repr=False)
     urdf_source: str = ""                    # the URDF the chain was imported from, if any
     notes: tuple = field(default=(), compare=False)   # URDF import: merged, locked, renamed
+    inertia_policy: str = "strict"           # warn, repair or strict (derive/inertia_policy.py)
 
     @property
     def n(self) -> int:
@@ -102,7 +103,8 @@ class Arm:
 # ---------------------------------------------------------------- schema
 # key -> (kind, required, default)
 _ARM_KEYS = {"name": ("name", True, None), "description": ("str", False, ""),
-             "gravity": ("vec3", False, (0.0, 0.0, -9.81))}
+             "gravity": ("vec3", False, (0.0, 0.0, -9.81)),
+             "inertia": ("str", False, "strict")}
 _JOINT_KEYS = {
     "name": ("name", True, None),
     "origin_xyz": ("vec3", True, None),
@@ -115,7 +117,8 @@ _JOINT_KEYS = {
     "encoder_counts_per_rev": ("posint", False, None),
     "link": ("table", True, None),
 }
-_LINK_KEYS = {"mass": ("pos", True, None), "com": ("vec3", True, None),
+# mass: > 0 under the strict inertia policy (parse_arm)
+_LINK_KEYS = {"mass": ("nonneg", True, None), "com": ("vec3", True, None),
               "inertia": ("table", True, None)}
 _EE_KEYS = {"point": ("vec3", True, None)}
 _FRICTION_KEYS = {"coulomb_model": ("str", False, "sign"), "tanh_velocity": ("pos", False, 0.01)}
@@ -257,7 +260,8 @@ def unit_vector(v) -> tuple[float, ...]:
     return tuple(v)
 
 
-def _check_inertia(chk: _Checker, key: str, data) -> tuple[float, ...] | None:
+def _check_inertia(chk: _Checker, key: str, data, policy: str = "strict",
+                   out: list | None = None, checked: bool = False) -> tuple[float, ...] | None:
     if not isinstance(data, dict):
         chk.err(key, "must be a table {ixx, iyy, izz, ixy, ixz, iyz}")
         return None
@@ -276,11 +280,40 @@ def _check_inertia(chk: _Checker, key: str, data) -> tuple[float, ...] | None:
     if any(v is None for v in vals):
         return None
     ixx, iyy, izz, ixy, ixz, iyz = vals
-    why = inertia_problem([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
-    if why is not None:
-        chk.err(key, f"inertia tensor {why}")
+    I = [[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]]
+    if policy == "strict":
+        why = inertia_problem(I)
+        if why is not None:
+            chk.err(key, f"inertia tensor {why} (an [arm] inertia = \"warn\" or \"repair\" "
+                         "policy accepts or fixes CAD values; see derive/inertia_policy.py)")
+            return None
+        return tuple(vals)
+    return _policy_inertia(chk, key, I, policy, out, checked)
+
+
+def _policy_inertia(chk, key, I, policy, out, checked):
+    """The warn / repair policies for one arm-file link tensor (see inertia_policy)."""
+    from .inertia_policy import repair, repair_note, violation
+    bad = violation(I)
+    where = f"{chk.source}: {key}" + (f" (joint {chk.joint_names[int(key[6:key.index(']')])]!r})"
+                                      if key.startswith("joint[") else "")
+    if bad is None or (checked and bad[0] == "triangle"):
+        v = I
+    elif policy == "repair":
+        v = repair(I).tolist()
+        if out is not None:
+            out.append(repair_note(where, I, v))
+    elif bad[0] == "indefinite":
+        chk.err(key, f"inertia tensor {bad[1]}: its spatial inertia is not positive "
+                     "semi-definite, no model can use it; fix the values, or set [arm] "
+                     "inertia = \"repair\" (--inertia repair) for the nearest consistent one")
         return None
-    return tuple(vals)
+    else:
+        v = I
+        if out is not None:
+            out.append(f"{where}: inertia tensor {bad[1]}; kept as is (--inertia warn; "
+                       "--inertia repair for the nearest consistent tensor)")
+    return (v[0][0], v[1][1], v[2][2], v[0][1], v[0][2], v[1][2])
 
 
 def inertia_problem(I, definite: bool = True) -> str | None:
@@ -303,11 +336,22 @@ def inertia_problem(I, definite: bool = True) -> str | None:
     return None
 
 
-def parse_arm(data: dict, source: str = "<arm>", sha256: str = "") -> Arm:
-    """Validate an already-parsed TOML document; raise ArmFileError listing every problem."""
+def parse_arm(data: dict, source: str = "<arm>", sha256: str = "", inertia: str | None = None,
+              checked: bool = False) -> Arm:
+    """Validate an already-parsed TOML document; raise ArmFileError listing every problem.
+
+    inertia: the policy for inconsistent link inertias (warn, repair, strict), overriding
+    [arm] inertia (default strict). checked: the caller (the URDF import) has applied the
+    policy to the parts of each link already; only an indefinite merged tensor is refused."""
+    from .inertia_policy import POLICIES, joint_space_problem
     chk = _Checker(source)
     top = chk.table("", data, _TOP_KEYS)
     arm = chk.table("arm.", top["arm"], _ARM_KEYS) if top["arm"] is not None else None
+    policy = inertia or (arm or {}).get("inertia") or "strict"
+    if policy not in POLICIES:
+        chk.err("arm.inertia", f"must be one of {', '.join(POLICIES)}, got {_short(policy)}")
+        policy = "strict"
+    inertia_notes: list = []
     joints = []
     names = set()
     for i, jd in enumerate(top["joint"] or []):
@@ -319,9 +363,14 @@ def parse_arm(data: dict, source: str = "<arm>", sha256: str = "") -> Arm:
         link = None
         if j["link"] is not None:
             lk = chk.table(p + "link.", j["link"], _LINK_KEYS)
+            if lk["mass"] == 0 and policy == "strict":
+                chk.err(p + "link.mass", "must be > 0, got 0.0 (a massless link needs [arm] "
+                                         "inertia = \"warn\": M(q) is then checked instead)")
+                lk["mass"] = None
             inertia = None
             if lk["inertia"] is not None:
-                inertia = _check_inertia(chk, p + "link.inertia", lk["inertia"])
+                inertia = _check_inertia(chk, p + "link.inertia", lk["inertia"], policy,
+                                         inertia_notes, checked)
             if None not in (lk["mass"], lk["com"], inertia):
                 link = Link(lk["mass"], lk["com"], inertia)
         if j["axis"] is not None:
@@ -364,12 +413,19 @@ def parse_arm(data: dict, source: str = "<arm>", sha256: str = "") -> Arm:
         raise ArmFileError(chk.problems)
     if len(joints) != len(top["joint"]):  # pragma: no cover - every skip records a problem
         raise ArmFileError([f"{source}: joint: invalid joint table"])
-    return Arm(name=arm["name"], description=arm["description"], gravity=arm["gravity"],
+    res = Arm(name=arm["name"], description=arm["description"], gravity=arm["gravity"],
                joints=tuple(joints), ee_point=ee["point"],
                coulomb_model=fr["coulomb_model"], tanh_velocity=fr["tanh_velocity"],
                task_spaces=tuple(spaces), manipulability_threshold=fe["manipulability_threshold"],
                damping_max=fe["damping_max"], source=source, sha256=sha256, raw=data,
-               warnings=tuple(_plausibility(source, arm["gravity"], joints, ee["point"])))
+               warnings=tuple(inertia_notes + _plausibility(source, arm["gravity"], joints,
+                                                            ee["point"])),
+               inertia_policy=policy)
+    if policy != "strict":
+        why = joint_space_problem(res)
+        if why is not None:
+            raise ArmFileError([f"{source}: {why} (--inertia {policy})"])
+    return res
 
 
 def _plausibility(source, gravity, joints, ee_point):
@@ -396,17 +452,19 @@ def _plausibility(source, gravity, joints, ee_point):
     return out
 
 
-def load_arm(path: str | Path, tip: str | None = None, name: str | None = None) -> Arm:
+def load_arm(path: str | Path, tip: str | None = None, name: str | None = None,
+             inertia: str | None = None) -> Arm:
     """Read and validate an arm file, or a URDF (`*.urdf`: the chain root -> `tip`, arm
     `name` default the robot name; see derive.urdf_import). An arm file with
-    `[arm] urdf = ...` completes that URDF. Raises ArmFileError (never a bare
+    `[arm] urdf = ...` completes that URDF. `inertia` (warn, repair, strict) overrides the
+    file's inertia policy (default: warn for a URDF, strict for an arm file). Raises ArmFileError (never a bare
     traceback-worthy error)."""
     import hashlib
     path = Path(path)
     source = str(path)
     if path.suffix.lower() == ".urdf":
         from .urdf_import import load_urdf_arm
-        return load_urdf_arm(path, tip, name)
+        return load_urdf_arm(path, tip, name, inertia=inertia)
     if tip is not None or name is not None:
         raise ArmFileError([f"{source}: --tip and --name apply to a URDF input; an arm file "
                             "names its URDF's tip in [arm] tip and its name in [arm] name"])
@@ -422,8 +480,9 @@ def load_arm(path: str | Path, tip: str | None = None, name: str | None = None) 
         raise ArmFileError([f"{source}: TOML syntax error: {e}"]) from None
     if isinstance(data.get("arm"), dict) and "urdf" in data["arm"]:
         from .urdf_import import load_overlay_arm
-        return load_overlay_arm(data, blob, source)
-    return parse_arm(data, source=source, sha256=hashlib.sha256(blob).hexdigest())
+        return load_overlay_arm(data, blob, source, inertia=inertia)
+    sha = hashlib.sha256(blob + (f"\0inertia={inertia}".encode() if inertia else b""))
+    return parse_arm(data, source=source, sha256=sha.hexdigest(), inertia=inertia)
 
 
 def rpy_matrix(rpy) -> list[list[float]]:

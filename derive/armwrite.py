@@ -104,7 +104,10 @@ def arm_toml(prior: Arm, links, name: str | None = None, description: str | None
         L.append("")
     L += ["[arm]", f"name = {_val(name or prior.name)}",
           f"description = {_val(description if description is not None else prior.description)}",
-          f"gravity = {_val(list(prior.gravity))}", ""]
+          f"gravity = {_val(list(prior.gravity))}"]
+    if getattr(prior, "inertia_policy", "strict") != "strict":     # the policy applied
+        L.append(f"inertia = {_val(prior.inertia_policy)}")
+    L.append("")
     for j, (m, c, ic, dv, cr, ia) in zip(prior.joints, links):
         L += ["[[joint]]", f"name = {_val(j.name)}", f"origin_xyz = {_val(list(j.origin_xyz))}",
               f"origin_rpy = {_val(list(j.origin_rpy))}", f"axis = {_val(list(j.axis))}",

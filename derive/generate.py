@@ -515,7 +515,8 @@ def generate(arm_path: str | Path, out_root: str | Path | None = None,
              symbolic: bool = False, force: bool = False, write: bool = True,
              c_route: str = "printer", replace_other: bool = False,
              tip: str | None = None, name: str | None = None,
-             formulation: str = "auto", progress=None, c_scalar: str = "double") -> Result:
+             formulation: str = "auto", progress=None, c_scalar: str = "double",
+             inertia: str | None = None) -> Result:
     """Regenerate code for one arm file. Raises ArmFileError or RuntimeError.
 
     c_route: "printer" (default: the SX program printed through templates/c) or
@@ -539,7 +540,7 @@ def generate(arm_path: str | Path, out_root: str | Path | None = None,
     timings: dict = {}
     t = time.perf_counter()
     out_root = default_out_root() if out_root is None else out_root
-    arm = load_arm(arm_path, tip=tip, name=name)
+    arm = load_arm(arm_path, tip=tip, name=name, inertia=inertia)   # inertia: its policy
     arm_file = display_path(Path(arm_path))
     module = module_name(arm, symbolic)
     out_dir = Path(out_root) / module

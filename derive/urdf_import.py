@@ -45,7 +45,7 @@ JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed", "floating", "plan
 OVERLAY_JOINT_KEYS = ("viscous_friction", "coulomb_friction", "rotor_inertia",
                       "encoder_counts_per_rev", "torque_limit")
 GEOMETRY_KEYS = ("origin_xyz", "origin_rpy", "axis", "link")
-OVERLAY_ARM_KEYS = ("name", "description", "gravity", "urdf", "tip")
+OVERLAY_ARM_KEYS = ("name", "description", "gravity", "urdf", "tip", "inertia")
 
 
 # ---------------------------------------------------------------- names
@@ -250,9 +250,7 @@ class _Urdf:
         I = np.array([[vals["ixx"], vals["ixy"], vals["ixz"]],
                       [vals["ixy"], vals["iyy"], vals["iyz"]],
                       [vals["ixz"], vals["iyz"], vals["izz"]]])
-        if not _inertia_ok(self, where, I, definite=False):
-            return None
-        R = T[:3, :3]
+        R = T[:3, :3]       # consistency: checked where the link enters the model (_policy)
         return m, T[:3, 3].copy(), R @ I @ R.T
 
 
@@ -273,6 +271,8 @@ class UrdfImport:
     robot_name: str
     tip: str
     sha256: str                    # of the URDF bytes
+    warnings: list = None          # inertia policy warnings, gripper-like last joint
+    policy: str = "warn"           # the inertia policy applied
 
 
 def leaf_links(u: _Urdf) -> list[str]:
@@ -286,9 +286,13 @@ def _read(path: Path) -> bytes:
         raise ArmFileError([f"{path}: cannot read file: {e.strerror or e}"]) from None
 
 
-def _chain(u: _Urdf, tip: str | None):
-    """(root, chain joints root -> tip, moving joints, {identifier: URDF name}, notes)."""
+def _chain(u: _Urdf, tip: str | None, locks: dict | None = None):
+    """(root, chain joints root -> tip, moving joints, {identifier: URDF name}, notes).
+
+    locks: {URDF joint name: value (rad or m)} from the overlay's [[lock]]; a locked joint is
+    a fixed one at that value. Sets u.locks: those plus the chain's mimic joints."""
     source = u.source
+    u.locks = dict(locks or {})
     if u.problems:
         raise ArmFileError(u.problems)
     roots = [n for n in u.links if n not in u.parent_joint]
@@ -330,24 +334,14 @@ def _chain(u: _Urdf, tip: str | None):
     if not chain:
         raise ArmFileError([f"{source}: link {tip!r}: the tip is the root link; the chain has no "
                             "joints"])
-    for j in chain:
-        where = f"joint {j.name!r}"
-        if j.type == "prismatic":
-            u.err(where, "prismatic joints on the chain are not supported (revolute chains "
-                         "only; pick a tip before it)")
-        elif j.type in ("floating", "planar"):
-            u.err(where, f"{j.type} joints on the chain are not supported (a fixed-base serial "
-                         "chain of revolute joints)")
-        if u.find(j.elem, "mimic") is not None and j.type in MOVING:
-            u.err(where, "<mimic> on a chain joint is not supported (each chain joint is an "
-                         "independent degree of freedom)")
-    moving = [j for j in chain if j.type in MOVING]
+    notes = _chain_joint_checks(u, chain, root, tip)
+    moving = [j for j in chain if j.type in MOVING and j.name not in u.locks]
     if not moving and not u.problems:
         u.err(f"link {tip!r}", f"no revolute or continuous joint between the root {root!r} and "
                                "the tip")
     if u.problems:
         raise ArmFileError(u.problems)
-    names, used, notes = {}, set(), []
+    names, used = {}, set()
     for j in moving:
         s = base = identifier(j.name)
         k = 2
@@ -360,27 +354,111 @@ def _chain(u: _Urdf, tip: str | None):
     return root, chain, moving, names, notes
 
 
+def _lock_snippet(j: _Joint) -> str:
+    return f'[[lock]] joint = "{j.name}", value = ...'
+
+
+def _chain_joint_checks(u: _Urdf, chain, root: str, tip: str) -> list:
+    """Locks and joint types on the chain: unknown or unlockable [[lock]] joints, unlocked
+    prismatic / floating / planar joints (refused, naming the fix), mimic joints (locked at
+    offset + multiplier * the leader's locked value, 0 if the leader moves). Notes."""
+    notes, on = [], f"on the chain {root} -> {tip}"
+    for name in list(u.locks):
+        j = u.joints.get(name)
+        if j is None:
+            u.err(f"[[lock]] joint {name!r}", "is not a joint of the URDF"
+                  + u.hint(name, u.joints))
+        elif j.type not in (*MOVING, "prismatic"):
+            u.err(f"[[lock]] joint {name!r}", f"is a {j.type} joint; only revolute, "
+                  "continuous and prismatic joints can be locked at a value")
+    for j in chain:
+        where = f"joint {j.name!r}"
+        mimic = u.find(j.elem, "mimic")
+        if j.name in u.locks:
+            if j.name in u.joints and j.type in (*MOVING, "prismatic"):
+                unit = "m" if j.type == "prismatic" else "rad"
+                notes.append(f"joint {j.name!r} ({j.type}, {on}) is locked at "
+                             f"{u.locks[j.name]:g} {unit} ([[lock]]): a fixed joint")
+            continue
+        if mimic is not None and j.type in (*MOVING, "prismatic"):
+            mult = u.numbers(where, mimic, "multiplier", 1, 1.0)
+            off = u.numbers(where, mimic, "offset", 1, 0.0)
+            lead = mimic.get("joint", "")
+            v = (off or 0.0) + (mult if mult is not None else 1.0) * u.locks.get(lead, 0.0)
+            u.locks[j.name] = v
+            notes.append(f"joint {j.name!r} ({j.type}, {on}) has <mimic joint={lead!r}>: it "
+                         f"is not an independent degree of freedom, so it is locked at {v:g} "
+                         f"(offset + multiplier * {lead!r} at "
+                         f"{u.locks.get(lead, 0.0):g}); another value: "
+                         f"{_lock_snippet(j)} in an overlay")
+            continue
+        if j.type == "prismatic":
+            u.err(where, f"prismatic joint {on}: the model has revolute joints only; lock it "
+                         f"in an arm-file overlay ([arm] urdf = ..., tip = ...; "
+                         f"{_lock_snippet(j)} in m) or pick a tip before it")
+        elif j.type in ("floating", "planar"):
+            u.err(where, f"{j.type} joint {on}: not supported (a fixed-base serial chain); "
+                         "pick a tip before it, or a URDF rooted after it")
+    return notes
+
+
+def _joint_motion(j: _Joint, value: float, axis) -> np.ndarray:
+    """The joint's own motion at `value`: rotation (rad) or translation (m) along axis."""
+    T = np.eye(4)
+    if value:
+        a = np.asarray(unit_vector(axis), dtype=float)
+        if j.type == "prismatic":
+            T[:3, 3] = value * a
+        else:
+            K = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+            T[:3, :3] = np.eye(3) + math.sin(value) * K + (1 - math.cos(value)) * K @ K
+    return T
+
+
+GRIPPER_WORDS = ("finger", "gripper", "jaw", "knuckle", "thumb")
+
+
+def _gripper_warning(source: str, moving, root: str, tip: str) -> list:
+    """A warning when the chain's last moving joint looks like a gripper or finger joint."""
+    if len(moving) < 2:
+        return []
+    j = moving[-1]
+    if any(w in f"{j.name} {j.child}".lower() for w in GRIPPER_WORDS):
+        return [f"{source}: the chain {root} -> {tip} ends in joint {j.name!r}, which looks "
+                f"like a gripper/finger joint: it becomes arm joint {len(moving)}; for the "
+                f"arm alone pick the tip {j.parent!r} or one before it (--list shows every "
+                "tip's chain)"]
+    return []
+
+
 def chain_joint_names(path, tip: str | None, blob: bytes | None = None,
-                      source: str | None = None) -> tuple[str, dict]:
+                      source: str | None = None, locks: dict | None = None
+                      ) -> tuple[str, dict]:
     """(root link, {arm-file identifier: URDF joint name}) of the moving joints root -> tip."""
     path = Path(path)
     u = _Urdf(source or str(path), _read(path) if blob is None else blob)
-    root, _, _, names, _ = _chain(u, tip)
+    root, _, _, names, _ = _chain(u, tip, locks)
     return root, names
 
 
 def import_urdf(path, tip: str | None, name: str | None = None, overrides: dict | None = None,
-                source: str | None = None, blob: bytes | None = None) -> UrdfImport:
+                source: str | None = None, blob: bytes | None = None,
+                locks: dict | None = None, inertia: str = "warn",
+                defaults: dict | None = None) -> UrdfImport:
     """Parse a URDF into an arm-file dict for the chain root -> tip.
 
     overrides: {joint name (URDF name or identifier): {key: value}} with OVERLAY_JOINT_KEYS,
     applied before the torque_limit check (unknown names are ignored here; the overlay
-    checks them). Raises ArmFileError, one line per problem."""
+    checks them); defaults: the same keys for every chain joint (overrides win).
+    locks: {URDF joint name: value}, joints held fixed at a value. inertia: the policy for
+    inconsistent link inertias (derive/inertia_policy.py). Raises ArmFileError, one line
+    per problem."""
     path = Path(path)
     source = source or str(path)
     blob = _read(path) if blob is None else blob
     u = _Urdf(source, blob)
-    root, chain, moving, names, notes = _chain(u, tip)
+    root, chain, moving, names, notes = _chain(u, tip, locks)
+    warnings: list = []
     on_chain = {j.name for j in chain}
     index = {j.name: k for k, j in enumerate(moving)}
 
@@ -396,6 +474,11 @@ def import_urdf(path, tip: str | None, name: str | None = None, overrides: dict 
         p = stack.pop()
         for j in u.children[p]:
             To = T[p] @ u.origin(f"joint {j.name!r}", j.elem)
+            if j.name in u.locks:
+                ax = u.numbers(f"joint {j.name!r}", u.find(j.elem, "axis"), "xyz", 3,
+                               [1.0, 0.0, 0.0])
+                if ax is not None and math.sqrt(sum(a * a for a in ax)) >= 1e-9:
+                    To = To @ _joint_motion(j, u.locks[j.name], ax)
             if j.name in index:
                 origin[j.name] = To
                 carrier[j.child], T[j.child] = index[j.name], np.eye(4)
@@ -403,7 +486,8 @@ def import_urdf(path, tip: str | None, name: str | None = None, overrides: dict 
                 carrier[j.child], T[j.child] = carrier[p], To
                 if j.name not in on_chain and j.type != "fixed":
                     host = moving[carrier[p]].name if carrier[p] >= 0 else None
-                    notes.append(f"joint {j.name!r} ({j.type}) is off the chain: locked at 0, "
+                    notes.append(f"joint {j.name!r} ({j.type}) is off the chain: locked at "
+                                 f"{u.locks.get(j.name, 0.0):g}, "
                                  + (f"its subtree's mass is merged into link "
                                     f"{moving[carrier[p]].child!r} (joint {host!r})"
                                     if host else "attached to the base (its mass is dropped)")
@@ -419,6 +503,9 @@ def import_urdf(path, tip: str | None, name: str | None = None, overrides: dict 
         k = carrier[ln]
         before = len(u.problems)
         ine = u.inertial(ln)
+        if ine is not None and k >= 0:
+            ine = _policy(u, ln, ine, inertia, moving[k], ln in chain_links(chain),
+                          notes, warnings)
         if len(u.problems) > before:
             bad.add(k)
         if ine is None:
@@ -427,17 +514,19 @@ def import_urdf(path, tip: str | None, name: str | None = None, overrides: dict 
         m, c, I = ine
         R, pos = T[ln][:3, :3], T[ln][:3, 3]
         parts[k].append((ln, m, R @ c + pos, R @ I @ R.T))
-    base_mass = sum(m for _, m, _, _ in parts[-1])
-    if base_mass > 0:
-        held = [ln for ln, m, _, _ in parts[-1] if m > 0]
-        notes.append(f"link(s) {', '.join(held)} ({base_mass:.6g} kg) are rigid with the base: "
-                     "they do not move, their mass is dropped")
+    notes.extend(_base_notes(parts[-1]))
     links = []
     for k, j in enumerate(moving):
         where = f"link {j.child!r}"
         M = sum(m for _, m, _, _ in parts[k])
         if k in bad:
             links.append(None)
+            continue
+        if M <= 0 and inertia != "strict":
+            notes.append(f"{where} (moved by joint {j.name!r}) has no mass: massless, as in "
+                         "Pinocchio (the joint-space inertia must stay positive definite)")
+            links.append({"mass": 0.0, "com": [0.0, 0.0, 0.0],
+                          "inertia": {k_: 0.0 for k_ in INERTIA_KEYS}})
             continue
         if M <= 0:
             if not has_inertial[k]:
@@ -459,7 +548,7 @@ def import_urdf(path, tip: str | None, name: str | None = None, overrides: dict 
             notes.append(f"joint {j.name!r}: link {j.child!r} carries the rigidly attached "
                          f"link(s) {', '.join(merged)} ({M:.6g} kg in all)")
         what = "the merged inertia" if merged else "<inertia>"
-        if not _inertia_ok(u, where, I, definite=True, what=what):
+        if inertia == "strict" and not _inertia_ok(u, where, I, definite=True, what=what):
             links.append(None)
             continue
         links.append({"mass": float(M), "com": [float(x) for x in com],
@@ -469,6 +558,7 @@ def import_urdf(path, tip: str | None, name: str | None = None, overrides: dict 
 
     # overrides by joint name
     overrides = dict(overrides or {})
+    defaults = dict(defaults or {})
     by_ident = {}
     for key, vals in overrides.items():
         s = key if key in names else ident.get(key)
@@ -493,18 +583,21 @@ def import_urdf(path, tip: str | None, name: str | None = None, overrides: dict 
                 u.err(where, f"<dynamics {key}> must be >= 0, got {v:g}")
         lim = u.find(j.elem, "limit")
         effort = u.numbers(where, lim, "effort", 1, None)
-        ov = by_ident.get(s, {})
+        ov = {**defaults, **by_ident.get(s, {})}
         jd = {"name": s, "origin_xyz": [float(x) for x in To[:3, 3]],
               "origin_rpy": list(matrix_rpy(To[:3, :3])),
               "axis": list(unit_vector(axis)) if axis else [1.0, 0.0, 0.0],
               "viscous_friction": float(dv or 0.0), "coulomb_friction": float(cr or 0.0)}
         if "torque_limit" not in ov:
+            fix = (f"; set it in an arm-file overlay ([arm] urdf = ..., tip = ...; [[joint]] "
+                   f"name = \"{j.name}\", torque_limit = ..., or [joint_defaults] "
+                   "torque_limit = ... for every joint)")
             if effort is None:
                 if lim is None or lim.get("effort") is None:
                     u.err(where, "has no <limit effort=...> (N*m) and no override gives its "
-                                 "torque_limit")
+                                 "torque_limit" + fix)
             elif effort <= 0:
-                u.err(where, f"<limit effort> must be > 0 (N*m), got {effort:g}")
+                u.err(where, f"<limit effort> must be > 0 (N*m), got {effort:g}" + fix)
             else:
                 jd["torque_limit"] = float(effort)
         jd.update(ov)
@@ -526,8 +619,65 @@ def import_urdf(path, tip: str | None, name: str | None = None, overrides: dict 
             "end_effector": {"point": [float(x) for x in ee]},
             "provenance": {"urdf_import": {"urdf": path.name, "urdf_sha256": sha,
                                            "root": root, "tip": tip,
-                                           "joint_names": dict(names)}}}
-    return UrdfImport(data, notes, names, u.robot_name, tip, sha)
+                                           "joint_names": dict(names), "inertia": inertia}}}
+    if u.locks:
+        data["provenance"]["urdf_import"]["locked"] = {k: float(v) for k, v in u.locks.items()}
+    if inertia != "strict":
+        data["arm"]["inertia"] = inertia
+    warnings += _gripper_warning(source, moving, root, tip)
+    return UrdfImport(data, notes, names, u.robot_name, tip, sha, warnings, inertia)
+
+
+def chain_links(chain) -> set:
+    """The links on the chain (children of its joints)."""
+    return {j.child for j in chain}
+
+
+def _policy(u: _Urdf, ln: str, ine, policy: str, host: _Joint, on_chain: bool, notes: list,
+            warnings: list):
+    """One URDF link's (mass, com, inertia) as it enters the model, under the policy."""
+    from .inertia_policy import repair, repair_note, violation
+    m, c, I = ine
+    bad = violation(I)
+    if bad is None:
+        return ine
+    where = f"link {ln!r}"
+    place = ("on the chain" if on_chain else
+             f"off the chain, rigid with link {host.child!r} (moved by joint {host.name!r})")
+    fix = ("--inertia repair (or [arm] inertia = \"repair\" in an overlay) for the nearest "
+           "consistent tensor, or fix the URDF")
+    if policy == "strict":
+        u.err(where, f"<inertia> {bad[1]} ({place}); {fix}, or --inertia warn to keep it"
+              if bad[0] == "triangle" else f"<inertia> {bad[1]} ({place}); {fix}")
+        return None
+    if policy == "repair":
+        J = repair(I)
+        notes.append(repair_note(f"{where} ({place})", I, J))
+        return m, c, J
+    if bad[0] == "indefinite":
+        u.err(where, f"<inertia> {bad[1]} ({place}): its spatial inertia is not positive "
+                     f"semi-definite, no model can use it; {fix}")
+        return None
+    warnings.append(f"{u.source}: {where}: <inertia> {bad[1]} ({place}); kept as is, as "
+                    f"Pinocchio uses it (--inertia warn); {fix}")
+    return ine
+
+
+def _base_notes(parts) -> list:
+    """Notes on the links rigid with the fixed root: their mass and inertia are dropped
+    (never checked), naming the ones whose inertia is inconsistent."""
+    from .inertia_policy import violation
+    out = []
+    base_mass = sum(m for _, m, _, _ in parts)
+    if base_mass > 0:
+        held = [ln for ln, m, _, _ in parts if m > 0]
+        out.append(f"link(s) {', '.join(held)} ({base_mass:.6g} kg) are rigid with the base: "
+                   "they do not move, their mass is dropped")
+    odd = [ln for ln, _, _, I in parts if violation(I) is not None]
+    if odd:
+        out.append(f"link(s) {', '.join(odd)}: inconsistent <inertia>, ignored: rigid with "
+                   "the fixed root, they do not enter the model")
+    return out
 
 
 def urdf_to_arm_data(path, tip: str | None, name: str | None = None) -> tuple[dict, list]:
@@ -544,24 +694,46 @@ def _digest(*parts: bytes) -> str:
     return h.hexdigest()
 
 
-def load_urdf_arm(path, tip: str | None, name: str | None = None) -> Arm:
-    """An Arm straight from a URDF. sha256 covers the URDF bytes, the tip and the name."""
+def load_urdf_arm(path, tip: str | None, name: str | None = None,
+                  inertia: str | None = None) -> Arm:
+    """An Arm straight from a URDF. sha256 covers the URDF bytes, the tip, the name and the
+    inertia policy (default warn)."""
     path = Path(path)
     blob = _read(path)
-    imp = import_urdf(path, tip, name, blob=blob)
-    sha = _digest(blob, f"tip={tip}\nname={name or ''}\n".encode())
-    arm = parse_arm(imp.data, source=str(path), sha256=sha)
-    return replace(arm, urdf_source=str(path), notes=tuple(imp.notes))
+    policy = _check_policy(str(path), "--inertia", inertia or "warn")
+    imp = import_urdf(path, tip, name, blob=blob, inertia=policy)
+    sha = _digest(blob, f"tip={tip}\nname={name or ''}\ninertia={policy}\n".encode())
+    return _finish(imp, str(path), sha, path)
 
 
-def load_overlay_arm(data: dict, blob: bytes, source: str) -> Arm:
+def _check_policy(source: str, key: str, policy) -> str:
+    from .inertia_policy import POLICIES
+    if policy not in POLICIES:
+        raise ArmFileError([f"{source}: {key}: must be one of {', '.join(POLICIES)}, got "
+                            f"{_short(policy)}"])
+    return policy
+
+
+def _finish(imp: UrdfImport, source: str, sha: str, upath: Path) -> Arm:
+    """parse_arm on the import (the policy already applied per URDF link), with its notes
+    and warnings."""
+    arm = parse_arm(imp.data, source=source, sha256=sha, inertia=imp.policy, checked=True)
+    return replace(arm, urdf_source=str(upath), notes=tuple(imp.notes),
+                   warnings=tuple(imp.warnings) + arm.warnings)
+
+
+def load_overlay_arm(data: dict, blob: bytes, source: str, inertia: str | None = None) -> Arm:
     """An arm file with `[arm] urdf = ...` (relative to the arm file) and `tip = ...`.
 
-    Its [[joint]] entries set OVERLAY_JOINT_KEYS per joint name (URDF name or identifier);
+    Its [[joint]] entries set OVERLAY_JOINT_KEYS per joint name (URDF name or identifier),
+    [joint_defaults] the same keys for every chain joint; [[lock]] joint = ..., value = ...
+    holds a URDF joint at a value (rad, or m for a prismatic joint); [arm] inertia is the
+    inertia policy (default warn; `inertia`, from --inertia, wins);
     [arm] name/description/gravity, [end_effector] point, [friction], [task],
     [force_estimate] and [provenance] replace the URDF's defaults. sha256 covers the
-    arm-file bytes and the URDF bytes."""
+    arm-file bytes, the URDF bytes and the policy."""
     chk = _Checker(source)
+    locks, defaults, policy = _overlay_extras(chk, data, inertia)
     arm = data.get("arm")
     for k in arm:
         if k not in OVERLAY_ARM_KEYS:
@@ -612,7 +784,7 @@ def load_overlay_arm(data: dict, blob: bytes, source: str) -> Arm:
         raise ArmFileError([f"{source}: arm.urdf: cannot read {upath}: {e.strerror or e}"]) \
             from None
     # overlay joint names must be on the chain (URDF name or identifier)
-    root, names = chain_joint_names(upath, tip, blob=ublob)
+    root, names = chain_joint_names(upath, tip, blob=ublob, locks=locks)
     ident = {v: k for k, v in names.items()}
     for i, jn, _ in overrides:
         s = jn if jn in names else ident.get(jn)
@@ -631,21 +803,66 @@ def load_overlay_arm(data: dict, blob: bytes, source: str) -> Arm:
         raise ArmFileError(chk.problems)
     name = arm.get("name") if isinstance(arm.get("name"), str) else None
     imp = import_urdf(upath, tip, name, blob=ublob,
-                      overrides={jn: v for _, jn, v in overrides})
+                      overrides={jn: v for _, jn, v in overrides}, locks=locks,
+                      inertia=policy, defaults=defaults)
     out = imp.data
     for k in ("name", "description", "gravity"):
         if k in arm:
             out["arm"][k] = arm[k]
     for k, v in data.items():
-        if k in ("arm", "joint"):
+        if k in ("arm", "joint", "lock", "joint_defaults"):
             continue
         if k == "provenance" and isinstance(v, dict):
             out["provenance"] = {**v, "urdf_import": out["provenance"]["urdf_import"]}
         else:
             out[k] = v
-    sha = _digest(blob, ublob)
-    res = parse_arm(out, source=source, sha256=sha)
-    return replace(res, urdf_source=str(upath), notes=tuple(imp.notes))
+    sha = _digest(blob, ublob, f"inertia={policy}".encode())
+    return _finish(imp, source, sha, upath)
+
+
+def _overlay_extras(chk: _Checker, data: dict, inertia: str | None):
+    """([[lock]] {joint: value}, [joint_defaults] {key: value}, inertia policy) of an
+    overlay; problems go to chk."""
+    from .inertia_policy import POLICIES
+    locks = {}
+    ll = data.get("lock", [])
+    if not isinstance(ll, list) or not all(isinstance(t, dict) for t in ll):
+        chk.err("lock", "must be an array of tables ([[lock]] joint = \"...\", value = ...)")
+        ll = []
+    for i, t in enumerate(ll):
+        for k in t:
+            if k not in ("joint", "value"):
+                chk.err(f"lock[{i}].{k}", "unknown key (allowed: joint, value)")
+        jn = t.get("joint")
+        if not isinstance(jn, str):
+            chk.err(f"lock[{i}].joint", "missing: the URDF joint to hold at `value`")
+            continue
+        if "value" not in t:
+            chk.err(f"lock[{i}].value", f"missing: the value (rad, or m) to hold {jn!r} at")
+            continue
+        v = chk.number(f"lock[{i}].value", t["value"])
+        if jn in locks:
+            chk.err(f"lock[{i}].joint", f"joint {jn!r} is locked twice")
+        elif v is not None:
+            locks[jn] = v
+    defaults = {}
+    jd = data.get("joint_defaults", {})
+    if not isinstance(jd, dict):
+        chk.err("joint_defaults", "must be a table of per-joint keys for every chain joint")
+        jd = {}
+    for k, v in jd.items():
+        if k not in OVERLAY_JOINT_KEYS:
+            chk.err(f"joint_defaults.{k}", f"unknown key (allowed: "
+                                           f"{', '.join(OVERLAY_JOINT_KEYS)})")
+        else:
+            x = chk.value(f"joint_defaults.{k}", _JOINT_KEYS[k][0], v)
+            if x is not None:
+                defaults[k] = x
+    policy = inertia or data["arm"].get("inertia", "warn")
+    if policy not in POLICIES:
+        chk.err("arm.inertia", f"must be one of {', '.join(POLICIES)}, got {_short(policy)}")
+        policy = "warn"
+    return locks, defaults, policy
 
 
 # ---------------------------------------------------------------- resolved arm file

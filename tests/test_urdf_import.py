@@ -325,8 +325,10 @@ def test_bad_urdf_is_refused(path, tmp_path):
     text = path.read_text()
     tip = re.search(r"^\s*tip: (\S+)$", text, re.M).group(1)
     expect = re.findall(r"^\s*expect: (.+)$", text, re.M)
+    policy = re.findall(r"^\s*policy: (\S+)$", text, re.M)     # --inertia (default warn)
+    args = ["--inertia", policy[0]] if policy else []
     assert expect, f"{path.name} names no expected message"
-    r = _cli(path, "--tip", tip, "--out", tmp_path / "gen")
+    r = _cli(path, "--tip", tip, "--out", tmp_path / "gen", *args)
     assert r.returncode == 2, (r.returncode, r.stderr)
     assert "Traceback" not in r.stderr, r.stderr
     for e in expect:
@@ -335,7 +337,7 @@ def test_bad_urdf_is_refused(path, tmp_path):
     assert lines and all(ln.startswith(f"error: {path}: ") for ln in lines), r.stderr
     assert not (tmp_path / "gen").exists()
     with pytest.raises(ArmFileError):
-        load_arm(path, tip=tip)
+        load_arm(path, tip=tip, inertia=args[1] if args else None)
 
 
 def test_urdf_without_tip_lists_leaf_links(tmp_path):

@@ -1,7 +1,7 @@
 <?xml version="1.0"?>
 <!-- rule: a floating joint on the chain is refused
      tip: tool
-     expect: joint 'elbow': floating joints on the chain are not supported
+     expect: joint 'elbow': floating joint on the chain base -> tool: not supported
 -->
 <robot name="bad">
   <link name="base">

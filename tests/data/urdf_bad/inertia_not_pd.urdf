@@ -1,7 +1,7 @@
 <?xml version="1.0"?>
 <!-- rule: an inertia tensor that is not positive (semi-)definite is refused
      tip: tool
-     expect: link 'upper': <inertia> is not positive semi-definite
+     expect: link 'upper': <inertia> is indefinite (principal moments -0.01
 -->
 <robot name="bad">
   <link name="base">

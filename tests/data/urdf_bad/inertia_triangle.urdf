@@ -1,8 +1,10 @@
 <?xml version="1.0"?>
 <!-- rule: principal moments that break the triangle inequality are refused
      tip: tool
+     policy: strict
      expect: link 'fore': <inertia> principal moments
      expect: break the triangle inequality
+     expect: (on the chain); 
 -->
 <robot name="bad">
   <link name="base">

@@ -1,6 +1,7 @@
 <?xml version="1.0"?>
 <!-- rule: a moving link without <inertial> and nothing attached is refused
      tip: tool
+     policy: strict
      expect: link 'upper': has no <inertial>
      expect: joint 'shoulder'
 -->

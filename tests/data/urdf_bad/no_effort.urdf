@@ -2,6 +2,7 @@
 <!-- rule: a chain joint without <limit effort> (and no override) is refused
      tip: tool
      expect: joint 'elbow': has no <limit effort=...>
+     expect: [[joint]] name = "elbow", torque_limit = ..., or [joint_defaults] torque_limit
 -->
 <robot name="bad">
   <link name="base">

@@ -1,7 +1,7 @@
 <?xml version="1.0"?>
 <!-- rule: a planar joint on the chain is refused
      tip: tool
-     expect: joint 'elbow': planar joints on the chain are not supported
+     expect: joint 'elbow': planar joint on the chain base -> tool: not supported
 -->
 <robot name="bad">
   <link name="base">

@@ -1,6 +1,7 @@
 <?xml version="1.0"?>
 <!-- rule: a moving link that is a point mass (zero inertia) has no positive definite inertia
      tip: tool
+     policy: strict
      expect: link 'fore': <inertia> is not positive definite
 -->
 <robot name="bad">

@@ -1,7 +1,8 @@
 <?xml version="1.0"?>
 <!-- rule: a prismatic joint on the chain is refused
      tip: tool
-     expect: joint 'elbow': prismatic joints on the chain are not supported
+     expect: joint 'elbow': prismatic joint on the chain base -> tool
+     expect: [[lock]] joint = "elbow", value = ...
 -->
 <robot name="bad">
   <link name="base">

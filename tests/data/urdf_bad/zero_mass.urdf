@@ -1,6 +1,7 @@
 <?xml version="1.0"?>
 <!-- rule: a moving link whose mass (with what is attached) is zero is refused
      tip: tool
+     policy: strict
      expect: link 'fore': mass is zero
      expect: joint 'elbow'
 -->

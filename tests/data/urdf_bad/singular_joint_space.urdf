@@ -1,7 +1,9 @@
 <?xml version="1.0"?>
-<!-- rule: <mimic> on a chain joint is refused
+<!-- rule: a joint that moves no inertia (a point mass on its axis) makes M(q) singular:
+     refused under the default policy, which accepts the point mass itself
      tip: tool
-     expect: joint 'elbow': <mimic> on a chain joint is not supported
+     expect: the joint-space inertia M(q) is singular
+     expect: joint 'elbow'
 -->
 <robot name="bad">
   <link name="base">
@@ -31,13 +33,12 @@
     <origin xyz="0 0 0.2" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
     <limit effort="10" lower="-3" upper="3" velocity="2"/>
-    <mimic joint="shoulder" multiplier="1"/>
   </joint>
   <link name="fore">
     <inertial>
-      <origin xyz="0 0 0.1"/>
+      <origin xyz="0 0 0"/>
       <mass value="1.0"/>
-      <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.005"/>
+      <inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/>
     </inertial>
   </link>
   <joint name="tool_joint" type="fixed">
