@@ -138,7 +138,9 @@ def _axis_frame(axis) -> list:
     a coordinate axis; otherwise the rotation about e_z x axis by the angle between them."""
     a = [float(v) for v in axis]
     for k in range(3):
-        if abs(abs(a[k]) - 1.0) < SNAP:
+        # a coordinate axis only when the two OTHER components are rounding: |a[k]| is
+        # within eps^2/2 of 1 for a tilt eps, so testing it would snap a 4e-8 rad tilt
+        if all(abs(a[m]) < SNAP for m in range(3) if m != k):
             s = 1.0 if a[k] > 0 else -1.0
             if k == 2:
                 return [[1.0, 0.0, 0.0], [0.0, s, 0.0], [0.0, 0.0, s]]

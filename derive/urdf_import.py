@@ -254,10 +254,11 @@ class _Urdf:
         return m, T[:3, 3].copy(), R @ I @ R.T
 
 
-def _inertia_ok(u: _Urdf, where: str, I: np.ndarray, definite: bool, what="<inertia>") -> bool:
+def _inertia_ok(u: _Urdf, where: str, I: np.ndarray, definite: bool, what="<inertia>",
+                fix: str = "") -> bool:
     why = inertia_problem(I, definite)
     if why is not None:
-        u.err(where, f"{what} {why}")
+        u.err(where, f"{what} {why}{fix}")
         return False
     return True
 
@@ -548,7 +549,10 @@ def import_urdf(path, tip: str | None, name: str | None = None, overrides: dict 
             notes.append(f"joint {j.name!r}: link {j.child!r} carries the rigidly attached "
                          f"link(s) {', '.join(merged)} ({M:.6g} kg in all)")
         what = "the merged inertia" if merged else "<inertia>"
-        if inertia == "strict" and not _inertia_ok(u, where, I, definite=True, what=what):
+        if inertia == "strict" and not _inertia_ok(
+                u, where, I, definite=True, what=what,
+                fix=" (--inertia strict; --inertia warn accepts a zero moment as long as the "
+                    "joint-space inertia stays positive definite)"):
             links.append(None)
             continue
         links.append({"mass": float(M), "com": [float(x) for x in com],
