@@ -113,7 +113,8 @@ def lock_values(path: Path):
 def pin_reference(path: Path, tip: str, arm, chain_names, locked: dict):
     import pinocchio as pin
     from pin_oracle import PinOracle
-    full = pin.buildModelFromUrdf(str(path))
+    xml, tip = _distinct_names(path, tip)
+    full = pin.buildModelFromXML(xml) if xml else pin.buildModelFromUrdf(str(path))
     q0 = pin.neutral(full)
     for name, v in locked.items():
         jid = full.getJointId(name)
@@ -137,6 +138,22 @@ def pin_reference(path: Path, tip: str, arm, chain_names, locked: dict):
                 cfg += [math.cos(x), math.sin(x)] if model.joints[i].nq == 2 else [x]
             return super().call(name, {**args, "q": np.array(cfg)})
     return Oracle(model, model.getFrameId(tip, pin.FrameType.BODY), arm)
+
+
+def _distinct_names(path: Path, tip: str):
+    """(URDF text with links renamed "link:NAME", new tip) when a link shares its name
+    with a joint (Pinocchio's buildReducedModel then finds two frames and fails), else
+    (None, tip). Renaming changes nothing physical."""
+    r = ET.parse(path).getroot()
+    joints = {e.get("name") for e in r if e.tag == "joint"}
+    if not joints & {e.get("name") for e in r if e.tag == "link"}:
+        return None, tip
+    for e in r.iter():
+        if e.tag == "link" and e.get("name"):
+            e.set("name", "link:" + e.get("name"))
+        elif e.tag in ("parent", "child") and e.get("link"):
+            e.set("link", "link:" + e.get("link"))
+    return ET.tostring(r, encoding="unicode"), "link:" + tip
 
 
 def compare(arm, oracle, seed=0) -> float:

@@ -117,9 +117,10 @@ _JOINT_KEYS = {
     "encoder_counts_per_rev": ("posint", False, None),
     "link": ("table", True, None),
 }
-# mass: > 0 under the strict inertia policy (parse_arm)
-_LINK_KEYS = {"mass": ("nonneg", True, None), "com": ("vec3", True, None),
+_LINK_KEYS = {"mass": ("pos", True, None), "com": ("vec3", True, None),
               "inertia": ("table", True, None)}
+# warn / repair inertia policies: a massless link is allowed (M(q) is checked instead)
+_LINK_KEYS_MASSLESS = {**_LINK_KEYS, "mass": ("nonneg", True, None)}
 _EE_KEYS = {"point": ("vec3", True, None)}
 _FRICTION_KEYS = {"coulomb_model": ("str", False, "sign"), "tanh_velocity": ("pos", False, 0.01)}
 _TASK_KEYS = {"spaces": ("strlist", False, list(TASK_SPACES))}
@@ -362,11 +363,8 @@ def parse_arm(data: dict, source: str = "<arm>", sha256: str = "", inertia: str 
         j = chk.table(p, jd, _JOINT_KEYS)
         link = None
         if j["link"] is not None:
-            lk = chk.table(p + "link.", j["link"], _LINK_KEYS)
-            if lk["mass"] == 0 and policy == "strict":
-                chk.err(p + "link.mass", "must be > 0, got 0.0 (a massless link needs [arm] "
-                                         "inertia = \"warn\": M(q) is then checked instead)")
-                lk["mass"] = None
+            lk = chk.table(p + "link.", j["link"],
+                           _LINK_KEYS if policy == "strict" else _LINK_KEYS_MASSLESS)
             inertia = None
             if lk["inertia"] is not None:
                 inertia = _check_inertia(chk, p + "link.inertia", lk["inertia"], policy,

@@ -20,7 +20,7 @@ OURS = PACKAGES + ("bench", "tests")
 #: layer -> module name prefixes (longest prefix wins)
 LAYERS = {
     "armspec": ["derive", "derive.armfile", "derive.armwrite", "derive.urdf_import",
-                "derive.urdf_tree", "derive.inertia_policy",
+                "derive.urdf_tree", "derive.urdf_rules", "derive.inertia_policy",
                 "derive.random_arm"],
     "model": ["derive.trigpoly", "derive.kinematics", "derive.taskspace", "derive.dynamics",
               "derive.recursive", "derive.closedform", "derive.sxconvert"],
