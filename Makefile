@@ -8,7 +8,7 @@ STAMP  := $(VENV)/.installed
 ARM    ?= arms/tachi_dd3.toml
 DEFAULT_ARM := arms/tachi_dd3.toml
 
-.PHONY: all derive derive-symbolic check-generated test bench bench-identification identify experiments embedded clean venv
+.PHONY: all derive derive-symbolic check-generated test bench bench-urdf bench-identification identify experiments embedded clean venv
 
 all: derive
 
@@ -38,6 +38,11 @@ bench: $(STAMP)
 	$(PY) bench/run.py    # bench/results.md, results.json, scaling.png (tachi_dd3, UR5, Panda, n = 1..12)
 	$(PY) bench/runtime_step.py
 	$(PY) bench/loop_timing.py
+
+# Every URDF of the example-robot-data 6.0.0 wheel (pip download into ~/.cache/tachi-erd),
+# up to three tips each, against Pinocchio on the same file: bench/urdf_sweep.md (~5 min).
+bench-urdf: $(STAMP)
+	$(PY) bench/urdf_sweep.py
 
 bench-identification: $(STAMP)
 	$(PY) bench/identification.py --seeds 10
