@@ -8,9 +8,10 @@ The wheel (example-robot-data 6.0.0, BSD-2 and per-robot licences) is fetched by
 leaf links whose chain has a moving joint, greedily the one that adds the most moving
 joints not yet covered by an earlier pick (ties: the longer chain, then the name), so the
 picks spread over the limbs. Each chain is loaded with `load_arm(urdf, tip)` (default
-policy). A chain refused only because of a prismatic or mimic joint on it is retried
-through an overlay that locks those joints (`[[lock]]`, at 0, or at the nearer limit when
-0 is outside the limits). Pinocchio loads the ORIGINAL URDF, locks every joint off the
+policy; mimic joints on the chain are locked by the import itself). A chain refused for a
+prismatic joint on it is retried through an overlay that locks it (`[[lock]]`, at 0, or
+at the nearer limit when 0 is outside the limits); one refused for `effort="0"` through
+an overlay with `[joint_defaults] torque_limit = 100`. Pinocchio loads the ORIGINAL URDF, locks every joint off the
 chain (at 0) and the locked chain joints (at the same values) with buildReducedModel, and
 the recursive model's inertia, inverse dynamics and eq. 8 (impedance_torque_cartesian),
 evaluated as CasADi functions (no code generation), are compared at 20 random states:
@@ -223,7 +224,9 @@ def run_chain(path: Path, tip: str, parent, tmp: Path):
         err = compare(arm, oracle)
     except Exception as e:                                  # noqa: BLE001 - reported
         return status, arm.n, None, f"comparison failed: {type(e).__name__}: {e}"
-    return status, arm.n, err, "; ".join(arm.warnings)[:160]
+    warned = [w.split(": ", 1)[-1] for w in arm.warnings]
+    return status, arm.n, err, (f"{len(warned)} warning(s): " + "; ".join(warned))[:240] \
+        if warned else ""
 
 
 def _no_chain(path: Path) -> str:

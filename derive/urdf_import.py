@@ -14,7 +14,13 @@ frame, rotated by q about `<axis>` (default x). Units SI.
   of any type, locked at 0), merged about the combined COM (parallel axes) in
   the moving link's frame. Mass attached to the base does not move: dropped;
 * `<dynamics damping friction>` -> viscous_friction, coulomb_friction (default 0),
-  `<limit effort>` -> torque_limit, `continuous` = revolute.
+  `<limit effort>` -> torque_limit, `continuous` = revolute;
+* a joint with a [[lock]] (overlay), and a <mimic> joint on the chain, is a fixed joint at
+  its value; an unlocked prismatic joint on the chain is refused, naming the [[lock]] fix
+  (derive/urdf_rules.py);
+* the inertia of each link that moves with the chain goes through the inertia policy
+  (warn, repair, strict: derive/inertia_policy.py); links rigid with the base are not
+  checked.
 
 `load_urdf_arm(path, tip, name)` validates the result into an `Arm`;
 `load_overlay_arm(...)` does the same for an arm file with `[arm] urdf = ...`
