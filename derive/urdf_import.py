@@ -462,10 +462,11 @@ def import_urdf(path, tip: str | None, name: str | None = None, overrides: dict 
         if M <= 0:
             if not has_inertial[k]:
                 u.err(where, f"has no <inertial>; the link moved by joint {j.name!r} needs a "
-                             "mass > 0")
+                             "mass > 0 under --inertia strict (warn accepts a massless link)")
             else:
                 u.err(where, f"mass is zero (with everything rigidly attached to it); the link "
-                             f"moved by joint {j.name!r} needs a mass > 0")
+                             f"moved by joint {j.name!r} needs a mass > 0 under --inertia "
+                             "strict (warn accepts a massless link)")
             links.append(None)
             continue
         com = sum((m / M) * c for _, m, c, _ in parts[k])
