@@ -300,3 +300,27 @@ def test_a_chain_ending_in_a_finger_joint_warns(tmp_path):
     arm = load_arm(u, tip="tool")
     assert any("ends in joint 'finger_joint'" in w and "pick the tip 'l2'" in w
                for w in arm.warnings)
+
+
+def test_arm_file_policy(tmp_path):
+    """The same policy for a plain arm file ([arm] inertia, --inertia); default strict."""
+    src = (ROOT / "arms" / "tachi_dd3.toml").read_text()
+    data = tomllib.loads(src)
+    link = data["joint"][1]["link"]["inertia"]
+    bad = src.replace(f"ixx = {link['ixx']!r}", f"ixx = {-link['ixx']!r}", 1)
+    assert bad != src
+    p = tmp_path / "a.toml"
+    p.write_text(bad)
+    with pytest.raises(ArmFileError, match=r"joint\[1\]\.link\.inertia: inertia tensor .*"
+                                           r"\[arm\] inertia = \"warn\" or \"repair\""):
+        load_arm(p)
+    with pytest.raises(ArmFileError, match=r"is indefinite .*set \[arm\] inertia = "
+                                           r"\"repair\""):
+        load_arm(p, inertia="warn")
+    arm = load_arm(p, inertia="repair")
+    assert any("joint[1].link.inertia" in w and "inertia repaired" in w for w in arm.warnings)
+    assert violation(arm.joints[1].link.inertia_matrix()) is None
+    assert arm.sha256 != load_arm(ROOT / "arms" / "tachi_dd3.toml").sha256
+    p.write_text(src.replace("[arm]\n", '[arm]\ninertia = "sloppy"\n', 1))
+    with pytest.raises(ArmFileError, match=r"arm\.inertia: must be one of warn, repair, strict"):
+        load_arm(p)
