@@ -21,7 +21,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from derive.armfile import load_arm  # noqa: E402
+from derive.armload import load_arm  # noqa: E402
 from derive.identification.fit import fit_swing, savgol_filter  # noqa: E402
 from derive.identification.synthetic_logs import SwingSpec, generate, write_csv  # noqa: E402
 from derive.identification.logs import load_log, load_campaign  # noqa: E402

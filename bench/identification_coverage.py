@@ -29,7 +29,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from derive.armfile import load_arm  # noqa: E402
+from derive.armload import load_arm  # noqa: E402
 from derive.identification.cli import main  # noqa: E402
 from derive.identification.synthetic_logs import (example_truth_arm, perturbed_prior,  # noqa: E402
                                                   target_specs, write_campaign)

@@ -95,7 +95,7 @@ class ArmBench:
 
     # A: derivation and gcc timing (nothing else running)
     def derive_phase(self):
-        from derive.armfile import load_arm
+        from derive.armload import load_arm
         from derive.dynamics import closed_form_outlook
         ctx, spec, R = self.ctx, self.spec, self.R
         self.arm = load_arm(spec.path, tip=spec.tip)
@@ -279,7 +279,7 @@ class Scaling:
 
     def derive_phase(self):
         from derive.random_arm import random_arm
-        from derive.urdf_import import resolved_arm_text
+        from derive.armwrite import resolved_arm_text
         work = self.ctx["work"] / "scaling"
         work.mkdir(parents=True, exist_ok=True)
         self.items = []

@@ -186,7 +186,8 @@ def compare(arm, oracle, seed=0) -> float:
 
 def run_chain(path: Path, tip: str, parent, tmp: Path):
     """One row: (status, n, worst difference or None, message)."""
-    from derive.armfile import ArmFileError, load_arm
+    from derive.armfile import ArmFileError
+    from derive.armload import load_arm
     ch = chain(parent, tip)
     locks = {}
     try:
@@ -231,7 +232,8 @@ def run_chain(path: Path, tip: str, parent, tmp: Path):
 
 def _no_chain(path: Path) -> str:
     """Why a URDF offers no chain: our loader's refusal without a tip."""
-    from derive.armfile import ArmFileError, load_arm
+    from derive.armfile import ArmFileError
+    from derive.armload import load_arm
     try:
         load_arm(path)
     except ArmFileError as e:

@@ -135,10 +135,11 @@ def _progress(line: str) -> None:
 def _write_arm(args) -> int:
     """--write-arm: the resolved arm file, validated, written atomically."""
     from . import GENERATOR_NAME, GENERATOR_VERSION
-    from .armfile import ArmFileError, load_arm, one_line
+    from .armfile import ArmFileError, one_line
+    from .armload import load_arm
     from .generate import display_path
     from .armwrite import write_atomic
-    from .urdf_import import resolved_arm_text
+    from .armwrite import resolved_arm_text
     try:
         arm = load_arm(args.arm, tip=args.tip, name=args.name, inertia=args.inertia)
         src = display_path(args.arm)

@@ -10,8 +10,9 @@ that frame. See README.md, "Arm file schema", for every key. An arm file may
 instead name a URDF (`[arm] urdf`, `tip`) and override its friction, rotor
 inertia, encoder counts and torque limits per joint (derive/urdf_import.py).
 
-`load_arm(path)` returns an `Arm` or raises `ArmFileError`, which carries one
-message per problem, each naming the file and the key.
+`parse_arm(data)` returns an `Arm` or raises `ArmFileError`, which carries one message
+per problem, each naming the file and the key; `derive.armload.load_arm(path)` reads a
+file (TOML, an arm file over a URDF, or a URDF) and calls it.
 """
 from __future__ import annotations
 
@@ -20,9 +21,7 @@ import keyword
 import math
 import re
 import sys
-import tomllib
 from dataclasses import dataclass, field
-from pathlib import Path
 
 from .inertia import rpy_matrix  # noqa: F401 (re-exported: the one rpy convention)
 
@@ -113,7 +112,7 @@ class Arm:
 _ARM_KEYS = {"name": ("name", True, None), "description": ("str", False, ""),
              "gravity": ("vec3", False, (0.0, 0.0, -9.81)),
              "inertia": ("str", False, "strict")}
-_JOINT_KEYS = {
+JOINT_KEYS = {
     "name": ("name", True, None),
     "origin_xyz": ("vec3", True, None),
     "origin_rpy": ("vec3", False, (0.0, 0.0, 0.0)),
@@ -140,7 +139,7 @@ _TOP_KEYS = {"arm": ("table", True, None), "joint": ("tablelist", True, None),
              "provenance": ("table", False, {})}
 
 
-def _short(v, limit: int = 60) -> str:
+def short(v, limit: int = 60) -> str:
     """repr(v) for a message, cut to `limit` characters (a 400-digit number stays one short
     line)."""
     if isinstance(v, int) and not isinstance(v, bool) and abs(v) >= 10 ** limit:
@@ -149,7 +148,7 @@ def _short(v, limit: int = 60) -> str:
     return r if len(r) <= limit else r[:limit - 3] + "..."
 
 
-class _Checker:
+class Checker:
     def __init__(self, source: str):
         self.source = source
         self.problems: list[str] = []
@@ -163,7 +162,7 @@ class _Checker:
 
     def number(self, key, v):
         if isinstance(v, bool) or not isinstance(v, (int, float)):
-            self.err(key, f"must be a number, got {type(v).__name__} {_short(v)}")
+            self.err(key, f"must be a number, got {type(v).__name__} {short(v)}")
             return None
         try:
             x = float(v)
@@ -174,7 +173,7 @@ class _Checker:
             return None
         if not abs(x) <= MAX_MAGNITUDE:
             self.err(key, f"must be at most {MAX_MAGNITUDE:g} in magnitude (SI units; larger "
-                          f"values overflow double precision in the model), got {_short(v)}")
+                          f"values overflow double precision in the model), got {short(v)}")
             return None
         return x
 
@@ -186,7 +185,7 @@ class _Checker:
             return v
         if kind == "name":
             if not isinstance(v, str) or not NAME_RE.match(v):
-                self.err(key, f"must be an identifier ([A-Za-z_][A-Za-z0-9_]*), got {_short(v)}")
+                self.err(key, f"must be an identifier ([A-Za-z_][A-Za-z0-9_]*), got {short(v)}")
                 return None
             if key == "arm.name" and (keyword.iskeyword(v) or v in sys.stdlib_module_names):
                 self.err(key, f"{v!r} is a Python keyword or standard-library module name; the "
@@ -206,21 +205,21 @@ class _Checker:
             return x
         if kind == "posint":
             if isinstance(v, bool) or not isinstance(v, int) or v <= 0:
-                self.err(key, f"must be a positive integer, got {_short(v)}")
+                self.err(key, f"must be a positive integer, got {short(v)}")
                 return None
             if v > MAX_COUNTS:
-                self.err(key, f"must be at most 2^53 = {MAX_COUNTS}, got {_short(v)}")
+                self.err(key, f"must be at most 2^53 = {MAX_COUNTS}, got {short(v)}")
                 return None
             return v
         if kind == "vec3":
             if not isinstance(v, list) or len(v) != 3:
-                self.err(key, f"must be a list of 3 numbers, got {_short(v)}")
+                self.err(key, f"must be a list of 3 numbers, got {short(v)}")
                 return None
             xs = [self.number(f"{key}[{i}]", x) for i, x in enumerate(v)]
             return None if any(x is None for x in xs) else tuple(xs)
         if kind == "strlist":
             if not isinstance(v, list) or not all(isinstance(s, str) for s in v):
-                self.err(key, f"must be a list of strings, got {_short(v)}")
+                self.err(key, f"must be a list of strings, got {short(v)}")
                 return None
             return list(v)
         if kind == "table":
@@ -269,7 +268,7 @@ def unit_vector(v) -> tuple[float, ...]:
     return tuple(v)
 
 
-def _check_inertia(chk: _Checker, key: str, data, policy: str = "strict",
+def _check_inertia(chk: Checker, key: str, data, policy: str = "strict",
                    out: list | None = None, checked: bool = False) -> tuple[float, ...] | None:
     if not isinstance(data, dict):
         chk.err(key, "must be a table {ixx, iyy, izz, ixy, ixz, iyz}")
@@ -353,12 +352,12 @@ def parse_arm(data: dict, source: str = "<arm>", sha256: str = "", inertia: str 
     [arm] inertia (default strict). checked: the caller (the URDF import) has applied the
     policy to the parts of each link already; only an indefinite merged tensor is refused."""
     from .inertia_policy import POLICIES, joint_space_problem
-    chk = _Checker(source)
+    chk = Checker(source)
     top = chk.table("", data, _TOP_KEYS)
     arm = chk.table("arm.", top["arm"], _ARM_KEYS) if top["arm"] is not None else None
     policy = inertia or (arm or {}).get("inertia") or "strict"
     if policy not in POLICIES:
-        chk.err("arm.inertia", f"must be one of {', '.join(POLICIES)}, got {_short(policy)}")
+        chk.err("arm.inertia", f"must be one of {', '.join(POLICIES)}, got {short(policy)}")
         policy = "strict"
     inertia_notes: list = []
     joints = []
@@ -368,7 +367,7 @@ def parse_arm(data: dict, source: str = "<arm>", sha256: str = "", inertia: str 
         p = f"joint[{i}]."
         if isinstance(jn, str):
             chk.joint_names[i] = jn
-        j = chk.table(p, jd, _JOINT_KEYS)
+        j = chk.table(p, jd, JOINT_KEYS)
         link = None
         if j["link"] is not None:
             lk = chk.table(p + "link.", j["link"],
@@ -456,36 +455,3 @@ def _plausibility(source, gravity, joints, ee_point):
         out.append(f"{source}: end_effector.point: more than 10 m from the last joint "
                    "(units are SI: m)")
     return out
-
-
-def load_arm(path: str | Path, tip: str | None = None, name: str | None = None,
-             inertia: str | None = None) -> Arm:
-    """Read and validate an arm file, or a URDF (`*.urdf`: the chain root -> `tip`, arm
-    `name` default the robot name; see derive.urdf_import). An arm file with
-    `[arm] urdf = ...` completes that URDF. `inertia` (warn, repair, strict) overrides the
-    file's inertia policy (default: warn for a URDF, strict for an arm file). Raises ArmFileError (never a bare
-    traceback-worthy error)."""
-    import hashlib
-    path = Path(path)
-    source = str(path)
-    if path.suffix.lower() == ".urdf":
-        from .urdf_import import load_urdf_arm
-        return load_urdf_arm(path, tip, name, inertia=inertia)
-    if tip is not None or name is not None:
-        raise ArmFileError([f"{source}: --tip and --name apply to a URDF input; an arm file "
-                            "names its URDF's tip in [arm] tip and its name in [arm] name"])
-    try:
-        blob = path.read_bytes()
-    except OSError as e:
-        raise ArmFileError([f"{source}: cannot read file: {e.strerror or e}"]) from None
-    try:
-        data = tomllib.loads(blob.decode("utf-8-sig"))     # a byte-order mark is fine
-    except UnicodeDecodeError as e:
-        raise ArmFileError([f"{source}: not UTF-8 text: {e}"]) from None
-    except tomllib.TOMLDecodeError as e:
-        raise ArmFileError([f"{source}: TOML syntax error: {e}"]) from None
-    if isinstance(data.get("arm"), dict) and "urdf" in data["arm"]:
-        from .urdf_import import load_overlay_arm
-        return load_overlay_arm(data, blob, source, inertia=inertia)
-    sha = hashlib.sha256(blob + (f"\0inertia={inertia}".encode() if inertia else b""))
-    return parse_arm(data, source=source, sha256=sha.hexdigest(), inertia=inertia)

@@ -1,7 +1,7 @@
 """Write an arm file (the derive/armfile.py TOML schema) with a [provenance] table.
 
 The TOML text is written here (no extra dependency); the result is re-read with
-derive.armfile.load_arm before it replaces the output file, so a written file always
+derive.armload.load_arm before it replaces the output file, so a written file always
 loads. Writing goes to a temporary file in the output directory, then os.replace: an
 output file is either the complete new one or untouched.
 """
@@ -161,4 +161,12 @@ def write_atomic(path: str | Path, text: str, validate_arm: bool = True) -> None
         raise
 
 
-__all__ = ["arm_toml", "write_atomic", "check_arm_text", "ArmFileError"]
+def resolved_arm_text(arm: Arm, header: str = "") -> str:
+    """The fully resolved arm file (explicit geometry, inertia, friction) for `arm`."""
+    links = [(j.link.mass, j.link.com, j.link.inertia, j.viscous_friction, j.coulomb_friction,
+              j.rotor_inertia) for j in arm.joints]
+    prov = arm.raw.get("provenance") if isinstance(arm.raw, dict) else None
+    return arm_toml(arm, links, provenance=prov or None, header=header)
+
+
+__all__ = ["arm_toml", "resolved_arm_text", "write_atomic", "check_arm_text", "ArmFileError"]

@@ -26,7 +26,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from . import GENERATOR_NAME, GENERATOR_VERSION
-from .armfile import Arm, ArmFileError, load_arm
+from .armfile import Arm, ArmFileError
+from .armload import load_arm
 
 #: The folder holding the derive/ package: the checkout, or site-packages after a plain
 #: `pip install .` (then the default output folder is ./generated, see default_out_root).

@@ -163,3 +163,17 @@ def rpy_matrix(rpy) -> list[list[float]]:
     return [[cy * cp, cy * sp_ * sr - sy * cr, cy * sp_ * cr + sy * sr],
             [sy * cp, sy * sp_ * sr + cy * cr, sy * sp_ * cr - cy * sr],
             [-sp_, cp * sr, cp * cr]]
+
+
+def matrix_rpy(R) -> tuple[float, float, float]:
+    """(roll, pitch, yaw) of a rotation matrix: the inverse of rpy_matrix, accurate to rounding also at and near pitch = +-pi/2.
+
+    Yaw from the first column, then roll and pitch from Rz(-y) R = Ry(p) Rx(r), whose
+    entries used here have magnitude ~1 (at gimbal lock yaw = 0 and roll takes all)."""
+    R = np.asarray(R, float)
+    y = math.atan2(R[1, 0], R[0, 0]) if math.hypot(R[1, 0], R[0, 0]) > 1e-12 else 0.0
+    cy, sy = math.cos(y), math.sin(y)
+    Rp = np.array([[cy, sy, 0.0], [-sy, cy, 0.0], [0.0, 0.0, 1.0]]) @ R
+    p = math.atan2(-Rp[2, 0], Rp[0, 0])
+    r = math.atan2(-Rp[1, 2], Rp[1, 1])
+    return (r + 0.0, p + 0.0, y + 0.0)        # + 0.0: no negative zeros

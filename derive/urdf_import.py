@@ -42,8 +42,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .armfile import (_JOINT_KEYS, INERTIA_KEYS, MAX_MAGNITUDE, Arm, ArmFileError, _Checker,
-                      _short, inertia_problem, parse_arm, unit_vector)
+from .inertia import matrix_rpy, rpy_matrix  # noqa: F401 (matrix_rpy: re-exported)
+from .armfile import (JOINT_KEYS, INERTIA_KEYS, MAX_MAGNITUDE, Arm, ArmFileError, Checker,
+                      short, inertia_problem, parse_arm, unit_vector)
 
 from .urdf_rules import (GRIPPER_WORDS, MOVING, OVERLAY_JOINT_KEYS, _base_notes,  # noqa: F401
                          _chain_joint_checks, _gripper_warning, _joint_motion, _overlay_extras,
@@ -73,31 +74,9 @@ def arm_identifier(name: str) -> str:
 
 
 # ---------------------------------------------------------------- transforms
-def rpy_matrix(r: float, p: float, y: float) -> np.ndarray:
-    """R = Rz(y) Ry(p) Rx(r) (URDF fixed-axis roll, pitch, yaw; rad)."""
-    cr, sr, cp, sp, cy, sy = (math.cos(r), math.sin(r), math.cos(p), math.sin(p),
-                              math.cos(y), math.sin(y))
-    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-                     [-sp, cp * sr, cp * cr]])
-
-
-def matrix_rpy(R: np.ndarray) -> tuple[float, float, float]:
-    """Inverse of rpy_matrix, accurate to rounding also at and near pitch = +-pi/2.
-
-    Yaw from the first column, then roll and pitch from Rz(-y) R = Ry(p) Rx(r), whose
-    entries used here have magnitude ~1 (at gimbal lock yaw = 0 and roll takes all)."""
-    y = math.atan2(R[1, 0], R[0, 0]) if math.hypot(R[1, 0], R[0, 0]) > 1e-12 else 0.0
-    cy, sy = math.cos(y), math.sin(y)
-    Rp = np.array([[cy, sy, 0.0], [-sy, cy, 0.0], [0.0, 0.0, 1.0]]) @ R
-    p = math.atan2(-Rp[2, 0], Rp[0, 0])
-    r = math.atan2(-Rp[1, 2], Rp[1, 1])
-    return (r + 0.0, p + 0.0, y + 0.0)        # + 0.0: no negative zeros
-
-
 def transform(xyz, rpy) -> np.ndarray:
     T = np.eye(4)
-    T[:3, :3] = rpy_matrix(*rpy)
+    T[:3, :3] = rpy_matrix(rpy)
     T[:3, 3] = xyz
     return T
 
@@ -211,10 +190,10 @@ class _Urdf:
             xs = []
         if len(xs) != n or not all(math.isfinite(x) for x in xs):
             what = f"{n} numbers" if n > 1 else "a number"
-            self.err(where, f"<{_local(e.tag)} {attr}={_short(text)}> must be {what}")
+            self.err(where, f"<{_local(e.tag)} {attr}={short(text)}> must be {what}")
             return None
         if not all(abs(x) <= MAX_MAGNITUDE for x in xs):
-            self.err(where, f"<{_local(e.tag)} {attr}={_short(text)}>: every value must be at "
+            self.err(where, f"<{_local(e.tag)} {attr}={short(text)}>: every value must be at "
                             f"most {MAX_MAGNITUDE:g} in magnitude (SI units; larger values "
                             "overflow double precision in the model)")
             return None
@@ -593,7 +572,7 @@ def _check_policy(source: str, key: str, policy) -> str:
     from .inertia_policy import POLICIES
     if policy not in POLICIES:
         raise ArmFileError([f"{source}: {key}: must be one of {', '.join(POLICIES)}, got "
-                            f"{_short(policy)}"])
+                            f"{short(policy)}"])
     return policy
 
 
@@ -615,7 +594,7 @@ def load_overlay_arm(data: dict, blob: bytes, source: str, inertia: str | None =
     [arm] name/description/gravity, [end_effector] point, [friction], [task],
     [force_estimate] and [provenance] replace the URDF's defaults. sha256 covers the
     arm-file bytes, the URDF bytes and the policy."""
-    chk = _Checker(source)
+    chk = Checker(source)
     locks, defaults, policy = _overlay_extras(chk, data, inertia)
     arm = data.get("arm")
     for k in arm:
@@ -652,7 +631,7 @@ def load_overlay_arm(data: dict, blob: bytes, source: str, inertia: str | None =
                 chk.err(p + k, f"unknown key ({hint}allowed over a URDF: "
                                f"{', '.join(OVERLAY_JOINT_KEYS)})")
             else:
-                x = chk.value(p + k, _JOINT_KEYS[k][0], v)
+                x = chk.value(p + k, JOINT_KEYS[k][0], v)
                 if x is not None:
                     vals[k] = x
         overrides.append((i, jn, vals))
@@ -701,13 +680,3 @@ def load_overlay_arm(data: dict, blob: bytes, source: str, inertia: str | None =
             out[k] = v
     sha = _digest(blob, ublob, f"inertia={policy}".encode())
     return _finish(imp, source, sha, upath)
-
-
-# ---------------------------------------------------------------- resolved arm file
-def resolved_arm_text(arm: Arm, header: str = "") -> str:
-    """The fully resolved arm file (explicit geometry, inertia, friction) for `arm`."""
-    from .armwrite import arm_toml
-    links = [(j.link.mass, j.link.com, j.link.inertia, j.viscous_friction, j.coulomb_friction,
-              j.rotor_inertia) for j in arm.joints]
-    prov = arm.raw.get("provenance") if isinstance(arm.raw, dict) else None
-    return arm_toml(arm, links, provenance=prov or None, header=header)

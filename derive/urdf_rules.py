@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 
-from .armfile import _JOINT_KEYS, _Checker, _short, unit_vector
+from .armfile import JOINT_KEYS, Checker, short, unit_vector
 
 MOVING = ("revolute", "continuous")
 LOCKABLE = (*MOVING, "prismatic")
@@ -153,7 +153,7 @@ def _base_notes(parts) -> list:
     return out
 
 
-def _overlay_extras(chk: _Checker, data: dict, inertia: str | None):
+def _overlay_extras(chk: Checker, data: dict, inertia: str | None):
     """([[lock]] {joint: value}, [joint_defaults] {key: value}, inertia policy) of an
     overlay; problems go to chk."""
     from .inertia_policy import POLICIES
@@ -188,11 +188,11 @@ def _overlay_extras(chk: _Checker, data: dict, inertia: str | None):
             chk.err(f"joint_defaults.{k}", f"unknown key (allowed: "
                                            f"{', '.join(OVERLAY_JOINT_KEYS)})")
         else:
-            x = chk.value(f"joint_defaults.{k}", _JOINT_KEYS[k][0], v)
+            x = chk.value(f"joint_defaults.{k}", JOINT_KEYS[k][0], v)
             if x is not None:
                 defaults[k] = x
     policy = inertia or data["arm"].get("inertia", "warn")
     if policy not in POLICIES:
-        chk.err("arm.inertia", f"must be one of {', '.join(POLICIES)}, got {_short(policy)}")
+        chk.err("arm.inertia", f"must be one of {', '.join(POLICIES)}, got {short(policy)}")
         policy = "warn"
     return locks, defaults, policy

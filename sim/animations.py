@@ -17,7 +17,7 @@ ARM_FILE = Path(__file__).resolve().parent.parent / "arms" / "tachi_dd3.toml"
 
 def arm_spec(path=ARM_FILE):
     """The experiments' arm as an arm-file Arm (geometry and inertias for drawing)."""
-    from derive.armfile import load_arm
+    from derive.armload import load_arm
     return load_arm(path)
 
 

@@ -245,7 +245,8 @@ def main(argv=None) -> int:
     ap.add_argument("--elev", type=float, default=20.0, help="view elevation, deg")
     ap.add_argument("--azim", type=float, default=-60.0, help="view azimuth, deg")
     a = ap.parse_args(argv)
-    from derive.armfile import ArmFileError, load_arm, one_line
+    from derive.armfile import ArmFileError, one_line
+    from derive.armload import load_arm
     try:
         arm = load_arm(a.arm, tip=a.tip)
     except ArmFileError as e:

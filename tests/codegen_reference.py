@@ -356,7 +356,7 @@ def _mv(A, x):
 
 @functools.lru_cache(maxsize=None)
 def _reference_cached(path: str, sha256: str, symbolic: bool) -> Reference:
-    from derive.armfile import load_arm
+    from derive.armload import load_arm
     return Reference(derive_model(load_arm(path), symbolic=symbolic))
 
 

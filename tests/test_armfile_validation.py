@@ -154,7 +154,7 @@ def check_rejected(r, arm_path, key=None, words=None):
 
 def test_default_arm_is_valid():
     """The mutations below start from a valid file (else the tests prove nothing)."""
-    from derive.armfile import load_arm
+    from derive.armload import load_arm
     arm = load_arm(ROOT / "arms" / "tachi_dd3.toml")
     assert arm.n == 3 and arm.task_spaces == ("cartesian", "cylindrical")
 

@@ -83,7 +83,7 @@ def test_inertia_matches_pinocchio(chain):
     import pinocchio as pin     # dev extra: a missing Pinocchio fails, never skips
     n, mod, res = chain
     model = pin.buildModelFromUrdf(str(res.out_dir / f"chain{n}.urdf"))
-    from derive.armfile import load_arm
+    from derive.armload import load_arm
     arm = load_arm(res.out_dir.parent.parent / f"chain{n}.toml")
     model.armature = np.array([j.rotor_inertia for j in arm.joints])
     data = model.createData()

@@ -271,7 +271,7 @@ def test_manifest_is_the_machine_readable_interface(gen_builds):
     assert [p["unit"] for p in eq8["inputs"]][:4] == ["rad", "rad/s", "rad/s^2", "m, rad, m"]
     assert eq8["outputs"] == [{"name": "tau", "size": 3, "unit": "N*m",
                                "doc": eq8["outputs"][0]["doc"]}]
-    from derive.armfile import load_arm
+    from derive.armload import load_arm
     assert man["n_joints"] == 3 and [j["torque_limit"] for j in man["joints"]] == \
         [j.torque_limit for j in load_arm(b.arm_path).joints]
 

@@ -26,11 +26,11 @@ import pinocchio as pin
 import pytest
 
 from conftest import CFunction, compile_shared, import_by_path, signatures
-from derive.armfile import load_arm
+from derive.armload import load_arm
 from derive.expressions import ExpressionSet
 from derive.generate import ROOT, generate
 from derive.random_arm import random_arm
-from derive.urdf_import import resolved_arm_text
+from derive.armwrite import resolved_arm_text
 from pin_oracle import PinOracle, model_from_arm_urdf
 
 N_STATES = 500

@@ -165,7 +165,7 @@ def test_symbolic_params_follow_the_parameter_vector(gen_builds):
     """The runtime p vector is wired to the right parameters: symbolic code at a
     perturbed p equals the reference of an arm file holding those values."""
     s = gen_builds.get("tachi_dd3_sym")
-    from derive.armfile import load_arm
+    from derive.armload import load_arm
     arm, p = _perturbed_arm(load_arm(s.arm_path), np.random.default_rng(7))
     ref = reference_for(arm)
     for k, name in enumerate(function_names(s)):

@@ -263,7 +263,7 @@ def test_output_file_mode_name_and_folder(tmp_path):
     umask = os.umask(0)
     os.umask(umask)
     assert stat.S_IMODE(out.stat().st_mode) == 0o666 & ~umask
-    from derive.armfile import load_arm
+    from derive.armload import load_arm
     assert load_arm(out).name == "my_pendulum"      # its own module, not the prior's
     r = run_cli("--logs", man, "--arm", arm, "--out", tmp_path / "nope" / "x.toml")
     assert r.returncode == 2 and "does not exist" in r.stderr and "Traceback" not in r.stderr

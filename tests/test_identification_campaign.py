@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from derive.armfile import load_arm
+from derive.armload import load_arm
 from derive.identification.campaign import build_rows
 from derive.identification.estimates import Status, arm_table
 from derive.identification.solve import solve

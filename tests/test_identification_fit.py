@@ -85,7 +85,7 @@ def test_decrement_regression_exact():
 
 
 def test_spring_swing_of_vertical_axis(tmp_path):
-    from derive.armfile import load_arm
+    from derive.armload import load_arm
     from pathlib import Path
     arm = load_arm(Path(__file__).resolve().parents[1] / "arms/tachi_dd3.toml")
     spec = SwingSpec("waist", {"shoulder": 0.0, "elbow": 0.0}, kind="spring", stiffness=40.0,

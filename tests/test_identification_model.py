@@ -5,7 +5,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from derive.armfile import load_arm
+from derive.armload import load_arm
 from derive.dynamics import derive_model
 from derive.identification.model import (arm_theta, regressors, theta_links, joint_has_gravity,
                                          pendulum_constants)

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from derive.armfile import load_arm
+from derive.armload import load_arm
 from derive.armwrite import arm_toml, check_arm_text
 from derive.identification.campaign import build_rows, fit_all
 from derive.identification.consistency import inconsistent_links, make_consistent, pseudo_inertia

@@ -262,7 +262,7 @@ def test_zero_counts_off_by_22_5_deg(tmp_path):
     warn = [ln for ln in r.stderr.splitlines() if "q_eq" in ln]
     assert len(warn) == 1 and warn[0].startswith("warning: ") and "zero_counts" in warn[0]
     assert r.returncode == 0, r.stderr
-    from derive.armfile import load_arm
+    from derive.armload import load_arm
     load_arm(out)                                   # a valid arm file
     prov = provenance(out)
     assert prov["adjusted_for_consistency"], prov
@@ -310,7 +310,7 @@ def test_ieff_far_from_the_prior(tmp_path):
 
 def test_consistent_campaign_has_no_mismatch():
     """The example campaign (perturbed masses, same geometry) agrees with its prior."""
-    from derive.armfile import load_arm
+    from derive.armload import load_arm
     from derive.identification.campaign import fit_all
     from derive.identification.diagnostics import prior_mismatches
     from derive.identification.logs import load_campaign

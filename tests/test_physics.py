@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from derive.armfile import load_arm
+from derive.armload import load_arm
 from codegen_reference import random_inputs, reference_for, wrap_angle
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -11,7 +11,7 @@ import numpy as np
 import pinocchio as pin  # dev extra: a missing Pinocchio fails the suite, never skips it
 import pytest
 
-from derive.armfile import load_arm
+from derive.armload import load_arm
 
 ARMS = ["tachi_dd3", "offset_dd3"]
 N = 200

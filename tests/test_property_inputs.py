@@ -20,7 +20,8 @@ import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
-from derive.armfile import Arm, ArmFileError, load_arm, parse_arm
+from derive.armfile import Arm, ArmFileError, parse_arm
+from derive.armload import load_arm
 from derive.armwrite import _val
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -134,7 +135,7 @@ def test_parse_arm_never_raises_anything_else(doc):
         for x in (*j.origin_xyz, *j.axis, j.link.mass, *j.link.com, *j.link.inertia):
             assert math.isfinite(x)
     # a valid arm survives the resolved-arm-file round trip exactly
-    from derive.urdf_import import resolved_arm_text
+    from derive.armwrite import resolved_arm_text
     again = parse_arm(tomllib.loads(resolved_arm_text(arm)), source="<prop>")
     assert again.joints == arm.joints and again.description == arm.description
 
@@ -144,7 +145,7 @@ def test_parse_arm_never_raises_anything_else(doc):
 def test_any_provenance_survives_the_resolved_arm_file(prov):
     """[provenance] is free-form: whatever TOML holds there, --write-arm (and the
     identification's writer) writes a file that loads again."""
-    from derive.urdf_import import resolved_arm_text
+    from derive.armwrite import resolved_arm_text
     doc = copy.deepcopy(GOOD)
     doc["provenance"] = prov
     arm = parse_arm(doc, source="<prop>")
@@ -368,7 +369,7 @@ def test_urdf_import_never_raises_anything_else(tmp_path_factory, case, bom):
     event("valid")
     assert arm.n >= 1
     # --write-arm's resolved arm file loads to the identical model
-    from derive.urdf_import import resolved_arm_text
+    from derive.armwrite import resolved_arm_text
     again = parse_arm(tomllib.loads(resolved_arm_text(arm)), source="<resolved>")
     assert again.joints == arm.joints and again.ee_point == arm.ee_point
     assert again.description == arm.description

@@ -29,7 +29,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from derive.armfile import ArmFileError, load_arm
+from derive.armfile import ArmFileError
+from derive.armload import load_arm
 from derive.generate import ROOT, display_path, generate, write_atomically
 from derive.backends.cflags import C_FLAGS  # the one definition of the warning flags
 
@@ -190,7 +191,7 @@ SEEDS_PER_N = 4
 def _generate_random(args):
     n, seed, d = args
     from derive.random_arm import random_arm
-    from derive.urdf_import import resolved_arm_text
+    from derive.armwrite import resolved_arm_text
     arm = random_arm(np.random.default_rng(seed), n, name=f"rnd{n}_{seed}")
     assert arm.task_spaces == ("cartesian", "cylindrical")
     path = Path(d) / f"rnd{n}_{seed}.toml"
@@ -393,7 +394,7 @@ def test_bom_alone_or_in_the_middle_is_an_error_not_a_traceback(tmp_path):
 def test_ctrl_c_exits_130_with_one_line(tmp_path):
     """SIGINT during a long derive: exit code 130, one line, no traceback, nothing written."""
     from derive.random_arm import random_arm
-    from derive.urdf_import import resolved_arm_text
+    from derive.armwrite import resolved_arm_text
     p = tmp_path / "slow.toml"
     p.write_text(resolved_arm_text(random_arm(np.random.default_rng(3), 6, name="slow6")))
     proc = subprocess.Popen([sys.executable, "-m", "derive", str(p), "--formulation", "closed",

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from derive.armfile import load_arm
+from derive.armload import load_arm
 from derive.frames import tool_point
 from derive.inertia import six
 from runtime.model import load_generated

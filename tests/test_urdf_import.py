@@ -31,7 +31,8 @@ import pinocchio as pin   # no importorskip: without Pinocchio these tests must 
 import pytest
 
 from derive import GENERATOR_NAME, GENERATOR_VERSION
-from derive.armfile import ArmFileError, load_arm
+from derive.armfile import ArmFileError
+from derive.armload import load_arm
 from derive.generate import ROOT, TEMPLATES, generate
 from derive.backends.urdf import urdf_text
 from derive.urdf_import import (arm_identifier, identifier, import_urdf, matrix_rpy,
@@ -218,8 +219,8 @@ def test_rpy_round_trip_near_gimbal_lock(pitch):
     rng = np.random.default_rng(int(abs(pitch) * 1e6) % 1000)
     for _ in range(200):
         r, y = rng.uniform(-np.pi, np.pi, 2)
-        R = rpy_matrix(r, pitch, y)
-        back = rpy_matrix(*matrix_rpy(R))
+        R = np.array(rpy_matrix((r, pitch, y)))
+        back = np.array(rpy_matrix(matrix_rpy(R)))
         assert np.abs(back - R).max() < 4e-16 * 8, (r, pitch, y, matrix_rpy(R))
 
 

@@ -19,7 +19,8 @@ import pinocchio  # noqa: F401 - no importorskip: without Pinocchio these tests 
 import pytest
 
 from bench.urdf_sweep import compare, pin_reference
-from derive.armfile import ArmFileError, load_arm
+from derive.armfile import ArmFileError
+from derive.armload import load_arm
 from derive.generate import ROOT
 from derive.inertia_policy import principal, repair, violation
 

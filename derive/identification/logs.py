@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..armfile import Arm, _short, one_line
+from ..armfile import Arm, short, one_line
 from .model import joint_has_gravity
 
 KINDS = ("free", "spring", "coast_down")
@@ -172,8 +172,8 @@ def _merge(src_m: str, src_f: str, man: dict, head: dict, problems: list) -> dic
     out = dict(man)
     for k, v in head.items():
         if k in out and out[k] != v:
-            problems.append(f"{src_f}: metadata contradicts itself: {k} = {_short(v)} in the file "
-                            f"header but {_short(out[k])} in {src_m}")
+            problems.append(f"{src_f}: metadata contradicts itself: {k} = {short(v)} in the file "
+                            f"header but {short(out[k])} in {src_m}")
         out[k] = v
     return out
 
@@ -182,11 +182,11 @@ def _check_scale(src, sc, kind, has_gravity, problems):
     if sc is None:
         sc = {"method": "none"}
     if not isinstance(sc, dict):
-        problems.append(f"{src}: scale: must be a table {{method = ...}}, got {_short(sc)}")
+        problems.append(f"{src}: scale: must be a table {{method = ...}}, got {short(sc)}")
         return None
     m = sc.get("method")
     if m not in SCALE_METHODS:
-        problems.append(f"{src}: scale.method: must be one of {', '.join(SCALE_METHODS)}, got {_short(m)}")
+        problems.append(f"{src}: scale.method: must be one of {', '.join(SCALE_METHODS)}, got {short(m)}")
         return None
     ok = True
     for k in sc:
@@ -201,11 +201,11 @@ def _check_scale(src, sc, kind, has_gravity, problems):
     for k in ("torque", "angle", "sigma", "mass", "stiffness", "setpoint", "sigma_mass",
               "sigma_position"):
         if k in sc and not _num(sc[k]):
-            problems.append(f"{src}: scale.{k}: must be a finite number (|x| <= 1e12), got {_short(sc[k])}")
+            problems.append(f"{src}: scale.{k}: must be a finite number (|x| <= 1e12), got {short(sc[k])}")
             ok = False
     if "position" in sc and not (isinstance(sc["position"], list) and len(sc["position"]) == 3
                                  and all(_num(x) for x in sc["position"])):
-        problems.append(f"{src}: scale.position: must be [x, y, z] in m, got {_short(sc['position'])}")
+        problems.append(f"{src}: scale.position: must be [x, y, z] in m, got {short(sc['position'])}")
         ok = False
     for k in ("mass", "stiffness"):
         if k in sc and _num(sc[k]) and sc[k] <= 0:
@@ -266,7 +266,7 @@ def _load_log(arm, path, man, man_src, own):
     joint, jn = _meta_joint(arm, meta, src, own)
     kind = meta.get("kind", "free")
     if kind not in KINDS:
-        own.append(f"{src}: kind: must be one of {', '.join(KINDS)}, got {_short(kind)}")
+        own.append(f"{src}: kind: must be one of {', '.join(KINDS)}, got {short(kind)}")
     locked = _meta_locked(arm, meta, joint, jn, src, own)
     tcol, acol, units, cpr, lsb = _meta_columns(meta, cols, src, own)
     direction, zero, skip = _meta_encoder(meta, src, own)
@@ -299,7 +299,7 @@ def _meta_joint(arm, meta, src, own):
     if jn is None:
         own.append(f"{src}: metadata: missing 'joint' (one of {', '.join(names)})")
     elif jn not in names:
-        own.append(f"{src}: joint: {_short(jn)} is not a joint of arm {arm.name!r} "
+        own.append(f"{src}: joint: {short(jn)} is not a joint of arm {arm.name!r} "
                    f"({', '.join(names)})")
     else:
         return names.index(jn), jn
@@ -312,7 +312,7 @@ def _meta_locked(arm, meta, joint, jn, src, own) -> dict:
     locked = {}
     lk = meta.get("locked", {})
     if not isinstance(lk, dict):
-        own.append(f"{src}: locked: must be a table {{joint = angle_rad, ...}}, got {_short(lk)}")
+        own.append(f"{src}: locked: must be a table {{joint = angle_rad, ...}}, got {short(lk)}")
         lk = {}
     for k, v in lk.items():
         if k not in names:
@@ -321,7 +321,7 @@ def _meta_locked(arm, meta, joint, jn, src, own) -> dict:
             own.append(f"{src}: metadata contradicts itself: joint {k!r} swings but is "
                        "also listed in 'locked'")
         elif not _num(v):
-            own.append(f"{src}: locked.{k}: must be a finite angle in rad, got {_short(v)}")
+            own.append(f"{src}: locked.{k}: must be a finite angle in rad, got {short(v)}")
         else:
             locked[names.index(k)] = float(v)
     if joint is not None:
@@ -341,7 +341,7 @@ def _meta_columns(meta, cols, src, own):
     if units is None:
         units = "counts" if ccol and not qcol else "rad"
     if units not in ("rad", "counts"):
-        own.append(f"{src}: units: must be 'rad' or 'counts', got {_short(units)}")
+        own.append(f"{src}: units: must be 'rad' or 'counts', got {short(units)}")
     if cols and tcol is None:
         own.append(f"{src}: missing column 't' (time, s); found columns: {', '.join(cols)}")
     if cols and units == "rad" and qcol is None:
@@ -359,7 +359,7 @@ def _meta_columns(meta, cols, src, own):
     elif cpr is not None:
         if not _counts_ok(cpr):
             own.append(f"{src}: counts_per_rev: must be an integer > 1 and <= 2^53, got "
-                       f"{_short(cpr)}")
+                       f"{short(cpr)}")
         else:
             lsb = 2 * math.pi / cpr   # (a rad log from an encoder: its quantum is known)
     acol = qcol if units == "rad" else (ccol if units == "counts" else None)
@@ -370,13 +370,13 @@ def _meta_encoder(meta, src, own):
     """(direction, zero_counts, skip s), each checked."""
     direction = meta.get("direction", 1)
     if direction not in (1, -1):
-        own.append(f"{src}: direction: must be 1 or -1, got {_short(direction)}")
+        own.append(f"{src}: direction: must be 1 or -1, got {short(direction)}")
     zero = meta.get("zero_counts", 0)
     if not _num(zero):
-        own.append(f"{src}: zero_counts: must be a number (|x| <= 1e12), got {_short(zero)}")
+        own.append(f"{src}: zero_counts: must be a number (|x| <= 1e12), got {short(zero)}")
     skip = meta.get("skip", 0.1)
     if not _num(skip) or skip < 0:
-        own.append(f"{src}: skip: must be a number of seconds >= 0, got {_short(skip)}")
+        own.append(f"{src}: skip: must be a number of seconds >= 0, got {short(skip)}")
     return direction, zero, skip
 
 
@@ -400,7 +400,7 @@ def _check_samples(t, raw, meta, src, own) -> bool:
     sr = meta.get("sample_rate")
     if sr is not None:
         if not _num(sr) or sr <= 0:
-            own.append(f"{src}: sample_rate: must be > 0 Hz, got {_short(sr)}")
+            own.append(f"{src}: sample_rate: must be > 0 Hz, got {short(sr)}")
         elif abs(float(np.median(dt)) * sr - 1) > 0.01 * float(np.median(dt)) * sr:
             own.append(f"{src}: metadata contradicts itself: sample_rate = {sr} Hz but the "
                        f"time column has {1.0 / np.median(dt):.6g} Hz")
@@ -483,7 +483,7 @@ def load_campaign(manifest: str | Path, arm: Arm) -> Campaign:
         problems.append(f"{src}: campaign: must be a table")
         camp = {}
     if "arm" in camp and camp["arm"] != arm.name:
-        problems.append(f"{src}: campaign.arm: the logs are for arm {_short(camp['arm'])} but the "
+        problems.append(f"{src}: campaign.arm: the logs are for arm {short(camp['arm'])} but the "
                         f"prior arm file is {arm.name!r}")
     entries = data.get("log")
     if not isinstance(entries, list) or not entries or not all(isinstance(e, dict) for e in entries):
@@ -512,11 +512,11 @@ def load_campaign(manifest: str | Path, arm: Arm) -> Campaign:
         key = "base" if "base" in lg.scale else "reference"
         other = names.get(ref)
         if other is None:
-            problems.append(f"{lg.source}: scale.{key}: no log named {_short(ref)} in {src}")
+            problems.append(f"{lg.source}: scale.{key}: no log named {short(ref)} in {src}")
             continue
         if other is lg or other.joint != lg.joint or other.kind != "free" or any(
                 abs(other.locked[k] - v) > 1e-6 for k, v in lg.locked.items()):
-            problems.append(f"{lg.source}: metadata contradicts itself: scale.{key} = {_short(ref)} "
+            problems.append(f"{lg.source}: metadata contradicts itself: scale.{key} = {short(ref)} "
                             "must name a free swing of the same joint at the same locked angles")
     if problems:
         raise LogError(problems)

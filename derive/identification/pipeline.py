@@ -18,7 +18,8 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable
 
-from ..armfile import ArmFileError, load_arm
+from ..armfile import ArmFileError
+from ..armload import load_arm
 from .campaign import build_rows, fit_all, without_failed
 from .consistency import make_consistent
 from .diagnostics import ieff_mismatches, prior_mismatches, validate

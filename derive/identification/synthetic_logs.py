@@ -242,7 +242,8 @@ def make_examples(out_dir: str | Path, prior_path: str | Path = "arms/tachi_dd3.
     import shutil
     import tempfile
 
-    from ..armfile import ArmFileError, load_arm
+    from ..armfile import ArmFileError
+    from ..armload import load_arm
     prior = load_arm(prior_path)
     names = [j.name for j in prior.joints]
     if names != list(EXAMPLE_JOINTS):
