@@ -91,7 +91,7 @@ def display_path(path: Path) -> str:
 FINGERPRINT_SOURCES = ("derive/__init__.py", "derive/armfile.py", "derive/trigpoly.py",
                        "derive/kinematics.py", "derive/dynamics.py", "derive/taskspace.py",
                        "derive/closedform.py", "derive/recursive.py", "derive/expressions.py", "derive/sxconvert.py", "derive/program.py",
-                       "derive/generate.py", "derive/urdf_import.py", "derive/inertia.py",
+                       "derive/generate.py", "derive/armload.py", "derive/urdf_import.py", "derive/inertia.py",
                        "derive/urdf_rules.py", "derive/inertia_policy.py",
                        "derive/backends/*.py",
                        "templates/python/*.j2", "templates/c/*.j2", "templates/urdf/*.j2",
