@@ -24,7 +24,11 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-TASK_SPACES = ("cartesian", "cylindrical")
+TASK_SPACES = ("cartesian", "cylindrical", "pose")
+#: the spaces generated when [task] spaces is not given (a URDF import of an arm with
+#: POSE_MIN_JOINTS joints or more adds "pose")
+DEFAULT_TASK_SPACES = ("cartesian", "cylindrical")
+POSE_MIN_JOINTS = 6     # the pose space (position + orientation, 6 task axes) needs n >= 6
 COULOMB_MODELS = ("sign", "tanh")
 NAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*\Z")    # \Z: no trailing newline
 INERTIA_KEYS = ("ixx", "iyy", "izz", "ixy", "ixz", "iyz")
@@ -93,6 +97,9 @@ class Arm:
     raw: dict = field(default_factory=dict, compare=False, repr=False)
     urdf_source: str = ""                    # the URDF the chain was imported from, if any
     notes: tuple = field(default=(), compare=False)   # URDF import: merged, locked, renamed
+    # the tool frame's orientation in the last link frame (rad, fixed-axis roll, pitch, yaw,
+    # as origin_rpy): the pose space controls this frame, placed at ee_point
+    ee_rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     @property
     def n(self) -> int:
@@ -117,9 +124,9 @@ _JOINT_KEYS = {
 }
 _LINK_KEYS = {"mass": ("pos", True, None), "com": ("vec3", True, None),
               "inertia": ("table", True, None)}
-_EE_KEYS = {"point": ("vec3", True, None)}
+_EE_KEYS = {"point": ("vec3", True, None), "rpy": ("vec3", False, (0.0, 0.0, 0.0))}
 _FRICTION_KEYS = {"coulomb_model": ("str", False, "sign"), "tanh_velocity": ("pos", False, 0.01)}
-_TASK_KEYS = {"spaces": ("strlist", False, list(TASK_SPACES))}
+_TASK_KEYS = {"spaces": ("strlist", False, list(DEFAULT_TASK_SPACES))}
 _FE_KEYS = {"manipulability_threshold": ("nonneg", False, 1e-3),
             "damping_max": ("nonneg", False, 0.05)}
 _TOP_KEYS = {"arm": ("table", True, None), "joint": ("tablelist", True, None),
@@ -342,7 +349,7 @@ def parse_arm(data: dict, source: str = "<arm>", sha256: str = "") -> Arm:
                                 j["rotor_inertia"], j["torque_limit"],
                                 j["encoder_counts_per_rev"], link))
     ee = chk.table("end_effector.", top["end_effector"], _EE_KEYS) \
-        if top["end_effector"] is not None else {"point": None}
+        if top["end_effector"] is not None else {"point": None, "rpy": None}
     fr = chk.table("friction.", top["friction"], _FRICTION_KEYS) \
         if top["friction"] is not None else {}
     if fr.get("coulomb_model") not in (None, *COULOMB_MODELS):
@@ -358,6 +365,9 @@ def parse_arm(data: dict, source: str = "<arm>", sha256: str = "") -> Arm:
             chk.err("task.spaces", "must list at least one task space")
         if len(set(spaces)) != len(spaces):
             chk.err("task.spaces", "lists a task space twice")
+        if "pose" in spaces and len(joints) < POSE_MIN_JOINTS:
+            chk.err("task.spaces", f"'pose' needs at least {POSE_MIN_JOINTS} joints (this arm "
+                    f"has {len(joints)}): use 'cartesian' to control the tool position")
     fe = chk.table("force_estimate.", top["force_estimate"], _FE_KEYS) \
         if top["force_estimate"] is not None else {}
     if chk.problems:
@@ -365,7 +375,7 @@ def parse_arm(data: dict, source: str = "<arm>", sha256: str = "") -> Arm:
     if len(joints) != len(top["joint"]):  # pragma: no cover - every skip records a problem
         raise ArmFileError([f"{source}: joint: invalid joint table"])
     return Arm(name=arm["name"], description=arm["description"], gravity=arm["gravity"],
-               joints=tuple(joints), ee_point=ee["point"],
+               joints=tuple(joints), ee_point=ee["point"], ee_rpy=tuple(ee["rpy"]),
                coulomb_model=fr["coulomb_model"], tanh_velocity=fr["tanh_velocity"],
                task_spaces=tuple(spaces), manipulability_threshold=fe["manipulability_threshold"],
                damping_max=fe["damping_max"], source=source, sha256=sha256, raw=data,

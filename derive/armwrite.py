@@ -116,7 +116,10 @@ def arm_toml(prior: Arm, links, name: str | None = None, description: str | None
         L += ["", "[joint.link]", f"mass = {_val(float(m))}", f"com = {_val([float(x) for x in c])}",
               f"inertia = {{ ixx = {_val(ixx)}, iyy = {_val(iyy)}, izz = {_val(izz)}, "
               f"ixy = {_val(ixy)}, ixz = {_val(ixz)}, iyz = {_val(iyz)} }}", ""]
-    L += ["[end_effector]", f"point = {_val(list(prior.ee_point))}", "",
+    L += ["[end_effector]", f"point = {_val(list(prior.ee_point))}"]
+    if any(prior.ee_rpy):
+        L.append(f"rpy = {_val(list(prior.ee_rpy))}")
+    L += ["",
           "[friction]", f"coulomb_model = {_val(prior.coulomb_model)}",
           f"tanh_velocity = {_val(prior.tanh_velocity)}", "",
           "[task]", f"spaces = {_val(list(prior.task_spaces))}", "",

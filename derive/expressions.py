@@ -14,7 +14,8 @@ Eq. 8 is generated in the factored form
   Ta = I qdd + Dv qd + C - J^T [M (J qdd + Jdot qd - Xdd0) + B (J qd - Xd0) + K (L - X0)],
 which is algebraically the paper's eq. 8 and much cheaper than forming J^T M J.
 Angular task components (cylindrical phi) use the error remainder(phi - phi0, 2 pi),
-wrapped to [-pi, pi].
+wrapped to [-pi, pi]. The pose space (6-D: tool position and orientation) has its own
+conventions and functions, in derive/pose.py.
 """
 from __future__ import annotations
 
@@ -299,6 +300,13 @@ class ExpressionSet:
             ["q", "qd"], [("E", list(F.energy()), "[T, V]")])
 
         for sname in m.task_spaces:
+            if sname == "pose":
+                # 6-D, from the recursive forward pass (derive/pose.py); the closed form
+                # declines it (the generator takes these functions from the recursive one)
+                if self.formulation == "recursive":
+                    from .pose import pose_functions
+                    pose_functions(self, add, extra, Imat, C, fric, tau_id, self._damped_lsq)
+                continue
             angular = ANGULAR_COMPONENTS[sname]
             L, Xd, Xdd, D = self.task(sname, gravity_pass=True)
             J = self.task_jacobian(sname)
@@ -369,6 +377,20 @@ class ExpressionSet:
                 [("qdd", self._forward(Imat, tau_t, C, fric, J=J, Fe=Fe_in, D=D),
                   "accelerations")])
         return fns
+
+    def _damped_lsq(self, J, text):
+        """(Fe, flag, w) with (J J^T + lambda^2 I) Fe = J text for a d x n J (n >= d), the
+        damping of the 3-D force estimate: lambda^2 = lmax^2 (1 - w/w0)^2 below the
+        manipulability w0, w = sqrt(det J J^T)."""
+        m, n, d = self.arm, self.n, len(J)
+        G = [[sum((J[r][k] * J[c][k] for k in range(n)), ca.SX(0)) for c in range(d)]
+             for r in range(d)]
+        w = ca.sqrt(ca.fmax(_det(G), 0.0))
+        w0 = m.manipulability_threshold
+        lam2 = (m.damping_max ** 2) * (ca.fmax(0.0, 1.0 - w / w0) ** 2) if w0 > 0 \
+            else ca.SX(0.0)
+        Gd = [[G[r][c] + (lam2 if r == c else 0) for c in range(d)] for r in range(d)]
+        return _solve_spd(Gd, _mv(J, text)), ((w < w0) if w0 > 0 else ca.SX(0.0)), w
 
     def _forward(self, Imat, tau, C, fric, J=None, Fe=None, D=None):
         """qdd = I^-1 (tau + J^T Fe - Dv qd - C): the articulated-body algorithm with the

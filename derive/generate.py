@@ -266,12 +266,23 @@ def build_programs(arm: Arm, symbolic: bool, formulation: str, timings: dict,
                     if alt.n_ops < p.n_ops:
                         progs[i] = alt
             candidates["recursive"] = progs
-    names = [p.fn.name for p in next(iter(candidates.values()))]
+    if "pose" in arm.task_spaces and "recursive" not in candidates:
+        # the closed form declines the pose space: those functions come from the recursive one
+        notes.append("pose space: generated from the recursive formulation (the closed form "
+                     "declines it)")
+        with _Stage("model (recursive, pose)", timings, progress):
+            fns = [f for f in ExpressionSet(arm, "recursive", symbolic).functions()
+                   if f.name.endswith("_pose")]
+        candidates["recursive"] = [lower(f) for f in fns]
+    names = [p.fn.name for p in candidates.get("recursive", candidates.get("closed"))]
+    for p in candidates.get("closed", []):
+        if p.fn.name not in names:
+            names.append(p.fn.name)
     by_name = {k: {p.fn.name: p for p in progs} for k, progs in candidates.items()}
     chosen, table = [], {}
     for name in names:
         opts = [(by_name[k][name].n_ops, i, k) for i, k in enumerate(("closed", "recursive"))
-                if k in by_name]
+                if k in by_name and name in by_name[k]]
         _, _, best = min(opts)
         prog = by_name[best][name]
         prog.formulation = best
@@ -342,10 +353,12 @@ def render(arm: Arm, arm_file: str, symbolic: bool, timings: dict,
     else:
         files[f"{module}.c"] = cenv.get_template("c/source.c.j2").render(**ctx)
     files[f"{module}.urdf"] = urdf_text(arm, env, common)
-    if not symbolic and all(j.encoder_counts_per_rev for j in arm.joints):
+    if not symbolic and all(j.encoder_counts_per_rev for j in arm.joints) \
+            and any(s != "pose" for s in arm.task_spaces):
         # the whole control step (estimator, eq. 8, safety) in C (backends/cstep.py)
         meta = StepMeta(module, arm.n, [j.torque_limit for j in arm.joints],
-                        [j.encoder_counts_per_rev for j in arm.joints], list(arm.task_spaces),
+                        [j.encoder_counts_per_rev for j in arm.joints],
+                        [s for s in arm.task_spaces if s != "pose"],   # 3-D spaces only
                         scalar=c_scalar,
                         provenance={"generator": GENERATOR_NAME, "version": GENERATOR_VERSION,
                                     "arm_file": c_comment(arm_file), "sha256": arm.sha256,
@@ -381,7 +394,14 @@ def check_files(files: dict, module: str, timings: dict, c_scalar: str = "double
 PORT_UNITS = {"q": "rad", "qd": "rad/s", "qdd": "rad/s^2", "tau": "N*m", "I": "kg*m^2",
               "c": "N*m", "g": "N*m", "f": "N*m", "C": "N*m", "E": "J", "p": "SI (per entry)",
               "status": "1", "J": "task unit/rad", "Jdot": "task unit/(rad*s)"}
-_TASK_UNITS = {"cartesian": ("m", "m", "m"), "cylindrical": ("m", "rad", "m")}
+_TASK_UNITS = {"cartesian": ("m", "m", "m"), "cylindrical": ("m", "rad", "m"), "pose": None}
+#: the pose space's ports: translation first, then rotation (derive/pose.py)
+_POSE_UNITS = {"X": "m (3), 1 (rotation matrix, 9)", "X0": "m (3), 1 (rotation matrix, 9)",
+               "e": "m (3), rad (3)", "Xd0": "m/s (3), rad/s (3)",
+               "Xdd0": "m/s^2 (3), rad/s^2 (3)", "a": "m/s^2 (3), rad/s^2 (3)",
+               "Fe": "N (3), N*m (3)", "M": "kg, kg*m, kg*m^2 (6x6 blocks)",
+               "B": "N*s/m .. N*m*s/rad (6x6 blocks)", "K": "N/m .. N*m/rad (6x6 blocks)",
+               "J": "m/rad (rows 1-3), 1 (rows 4-6)"}
 _TASK_PORTS = {"X": "{}", "X0": "{}", "L": "{}", "Xd0": "{}/s", "Xdd0": "{}/s^2",
                "a": "{}/s^2", "Fe": "N", "M": "kg", "B": "N*s/m", "K": "N/m"}
 
@@ -389,9 +409,11 @@ _TASK_PORTS = {"X": "{}", "X0": "{}", "L": "{}", "Xd0": "{}/s", "Xdd0": "{}/s^2"
 def _port_unit(name: str, space: str | None) -> str:
     """The unit of a port; task-space ports list one unit per component (cylindrical
     coordinates are r [m], phi [rad], z [m]; gains in rad-based units for phi)."""
+    if space == "pose" and name in _POSE_UNITS:
+        return _POSE_UNITS[name]
     if name in PORT_UNITS:
         return PORT_UNITS[name]
-    if space in _TASK_UNITS and name in _TASK_PORTS:
+    if _TASK_UNITS.get(space) and name in _TASK_PORTS:
         fmt = _TASK_PORTS[name]
         return ", ".join(fmt.format(u) for u in _TASK_UNITS[space]) if "{}" in fmt else fmt
     return ""

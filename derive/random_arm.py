@@ -35,11 +35,14 @@ _AXES = ([1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0],
 
 
 def random_arm_data(rng: np.random.Generator, n: int, name: str | None = None,
-                    coulomb_model: str | None = None, right_angles: bool = False) -> dict:
+                    coulomb_model: str | None = None, right_angles: bool = False,
+                    pose: bool = False) -> dict:
     """An arm-file dict for an n-joint random arm (SI units).
 
     right_angles: axes along +-x, +-y, +-z and origin_rpy in multiples of pi/2 (industrial
-    arms such as the UR5 and the Panda), with everything else still random."""
+    arms such as the UR5 and the Panda), with everything else still random.
+    pose: also a random tool orientation ([end_effector] rpy) and the pose task space
+    (n >= 6); the draws of the other values are unchanged."""
     joints = []
     for i in range(n):
         mass = float(rng.uniform(0.5, 6.0))
@@ -65,7 +68,7 @@ def random_arm_data(rng: np.random.Generator, n: int, name: str | None = None,
     g = rng.normal(size=3)
     g = 9.81 * g / np.linalg.norm(g)
     model = coulomb_model or ("sign", "tanh")[int(rng.integers(2))]
-    return {
+    data = {
         "arm": {"name": name or f"random{n}", "description": f"random {n}-joint arm",
                 "gravity": [float(x) for x in g]},
         "joint": joints,
@@ -73,6 +76,10 @@ def random_arm_data(rng: np.random.Generator, n: int, name: str | None = None,
         "friction": {"coulomb_model": model, "tanh_velocity": float(rng.uniform(0.005, 0.05))},
         "task": {"spaces": ["cartesian", "cylindrical"]},
     }
+    if pose:
+        data["end_effector"]["rpy"] = [float(x) for x in rng.uniform(-math.pi, math.pi, 3)]
+        data["task"]["spaces"].append("pose")
+    return data
 
 
 def random_arm(rng: np.random.Generator, n: int, **kw) -> Arm:

@@ -260,6 +260,10 @@ class Recursive:
             self.s.append(s)
             self.c.append(c)
         self.ee = [_snap(x) for x in _fmtv(A[-1], arm.ee_point)]
+        # the tool frame's axes in the last folded frame: A_{n-1}^T Rpy(ee_rpy) (the pose space)
+        self.ee_R = [[_snap(x) for x in row]
+                     for row in _fmm(_transpose(A[-1]), rpy_matrix(getattr(arm, "ee_rpy",
+                                                                           (0.0, 0.0, 0.0))))]
         self.gravity = [float(x) for x in arm.gravity]
         self.links, self.Dv, self.Cr, self.Ia = [], [], [], []
         for i, j in enumerate(arm.joints):
@@ -378,6 +382,38 @@ class Recursive:
             at = _vadd(at, self.gravity)
         return L, vt, at
 
+    def last_rotation(self):
+        """R_{0,n-1}: the last folded frame's axes in the base frame (3x3 rows), each column
+        rotated up joint by joint (the first steps act on constants and cost little)."""
+        if not hasattr(self, "_Rn"):
+            cols = [self.to_base([1.0 if k == c else 0.0 for k in range(3)]) for c in range(3)]
+            self._Rn = [[cols[c][r] for c in range(3)] for r in range(3)]
+        return self._Rn
+
+    def tool_frame(self, use_qdd: bool, gravity_pass: bool = False):
+        """The tool frame (pose space), base frame: (L, R, v, w, a, dw) = tool point (m),
+        its rotation R_0,tool (3x3 rows), the point's velocity and classical acceleration and
+        the frame's angular velocity and acceleration (Pinocchio's LOCAL_WORLD_ALIGNED
+        classical acceleration). Without use_qdd, (a, dw) = Jdot qd. `gravity_pass`: as in
+        tool_motion (the forward pass RNEA uses, g added back)."""
+        fw = self.forward(self.qd, self.qdd if use_qdd else None, gravity=gravity_pass)
+        w, dw, v, a = fw[-1]
+        e = self.ee
+        vl = _vadd(v, _cross(w, e))
+        al = _vadd(a, _vadd(_cross(dw, e), _cross(w, _cross(w, e))))
+        Rn = self.last_rotation()
+        R = _mm(Rn, self.ee_R)
+        L = self.to_base(self.ee, True)
+        at = _mv(Rn, al)
+        if gravity_pass:
+            at = _vadd(at, self.gravity)
+        return L, R, _mv(Rn, vl), _mv(Rn, w), at, _mv(Rn, dw)
+
+    def jacobian_angular(self):
+        """Angular Jacobian (the joint axes z_k), base frame, 3 x n nested lists."""
+        R0 = self.base_rotations()
+        return [[R0[k][r][2] for k in range(self.n)] for r in range(3)]
+
     def to_base(self, x, point: bool = False):
         """A vector (or, with `point`, a point) of the last link frame in base coordinates,
         rotated up joint by joint: x <- p_i + E_i x (points) or E_i x (vectors)."""
@@ -401,9 +437,11 @@ class Recursive:
         return self.rnea(self.qd if use_qd else None, self.qdd if use_qdd else None,
                          gravity, tool_force)
 
-    def rnea(self, qd, qdd, gravity=True, tool_force=None):
+    def rnea(self, qd, qdd, gravity=True, tool_force=None, tool_wrench=None):
         """I qdd + c + g (gravity=True) - J^T F for a base-frame force F on the tool point,
-        N*m. Rotor inertia enters as Ia qdd. qd, qdd: lists or None (zero)."""
+        N*m. Rotor inertia enters as Ia qdd. qd, qdd: lists or None (zero).
+        tool_wrench: (F, N), a force on the tool point and a moment, both in last-link
+        (folded) coordinates: - J_6^T [F; N] (the pose space)."""
         fw = self.forward(qd, qdd, gravity)
         n = self.n
         f = n_ = None
@@ -419,6 +457,10 @@ class Recursive:
                 Fl = self.to_tool(tool_force)
                 F = _vsub(F, Fl)
                 N = _vsub(N, _cross(self.ee, Fl))
+            if i == n - 1 and tool_wrench is not None:
+                Fl, Nl = tool_wrench
+                F = _vsub(F, Fl)
+                N = _vsub(N, _vadd(_cross(self.ee, Fl), Nl))
             if f is not None:
                 fu = self.rot_up(i + 1, f)
                 F = _vadd(F, fu)

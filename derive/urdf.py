@@ -1,7 +1,7 @@
 """URDF export of an arm file (for Pinocchio, MuJoCo, ROS tools and our cross-checks).
 
-Links are named `link_<joint name>`, the tool point is a massless link
-`end_effector` on a fixed joint. Joint limits are set to +-2 pi (the arm file
+Links are named `link_<joint name>`, the tool frame (ee_point, ee_rpy) is a massless
+link `end_effector` on a fixed joint. Joint limits are set to +-2 pi (the arm file
 has none); `rotor_inertia` is written as a comment because URDF has no
 armature element: Pinocchio's `model.armature` or MuJoCo's `armature` take it.
 """
@@ -30,4 +30,5 @@ def urdf_text(arm, env, common: dict) -> str:
         })
         parent = child
     return env.get_template("urdf/arm.urdf.j2").render(joints=joints, ee=_v(arm.ee_point),
+                                                       ee_rpy=_v(arm.ee_rpy) if any(arm.ee_rpy) else "0 0 0",
                                                        **common)

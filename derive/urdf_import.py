@@ -8,7 +8,8 @@ frame, rotated by q about `<axis>` (default x). Units SI.
 
 * fixed joints on the chain are composed into the next moving joint's origin;
   after the last moving joint they give `[end_effector] point` (the tip link's
-  origin in the last moving link frame; the tip's orientation is not used);
+  origin in the last moving link frame) and `rpy` (its orientation: the tool frame);
+  an arm of 6 or more joints gets `[task] spaces` with "pose";
 * each moving link carries the mass of every link rigidly attached to it: its
   fixed children and whole off-chain subtrees (grippers, sensors; their joints,
   of any type, locked at 0), merged about the combined COM (parallel axes) in
@@ -36,7 +37,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .armfile import (_JOINT_KEYS, INERTIA_KEYS, MAX_MAGNITUDE, Arm, ArmFileError, _Checker,
+from .armfile import (_JOINT_KEYS, DEFAULT_TASK_SPACES, INERTIA_KEYS, MAX_MAGNITUDE,
+                      POSE_MIN_JOINTS, Arm, ArmFileError, _Checker,
                       _short, inertia_problem, parse_arm, unit_vector)
 
 MOVING = ("revolute", "continuous")
@@ -523,7 +525,11 @@ def import_urdf(path, tip: str | None, name: str | None = None, overrides: dict 
                                                  f"{path.name}, chain {root} -> {tip}",
                     "gravity": [0.0, 0.0, -9.81]},
             "joint": joints,
-            "end_effector": {"point": [float(x) for x in ee]},
+            "end_effector": {"point": [float(x) for x in ee],
+                             "rpy": list(matrix_rpy(T[tip][:3, :3]))},   # the tip's frame
+            # arms that can hold an orientation get the pose space by default
+            **({"task": {"spaces": [*DEFAULT_TASK_SPACES, "pose"]}}
+               if len(moving) >= POSE_MIN_JOINTS else {}),
             "provenance": {"urdf_import": {"urdf": path.name, "urdf_sha256": sha,
                                            "root": root, "tip": tip,
                                            "joint_names": dict(names)}}}

@@ -3,8 +3,9 @@
 `PinOracle(model, frame_id, arm)` evaluates, for one state, what each generated function
 must return, composed from Pinocchio's own algorithms (crba with `model.armature`, rnea,
 nonLinearEffects, computeGeneralizedGravity, aba, frame placement, frame Jacobian,
-classical acceleration, Jacobian time variation). Only friction (Pinocchio has none) and
-the cylindrical task map are written here in numpy, from their textbook formulas.
+classical acceleration, Jacobian time variation, log3 for the pose space). Only friction
+(Pinocchio has none) and the cylindrical task map are written here in numpy, from their
+textbook formulas.
 
 The model is either Pinocchio on the original URDF (imports) or on the URDF that the
 generator exports from an arm file: a transliteration of the arm file's fields, which
@@ -117,6 +118,8 @@ class PinOracle:
             M = self.inertia(q)
             pin.computePotentialEnergy(m, d, q)
             return [np.array([0.5 * qd @ M @ qd, d.potential_energy])]
+        if name.endswith("_pose"):
+            return self.call_pose(name[:-5], args)
         space = "cylindrical" if name.endswith("_cylindrical") else "cartesian"
         base = name[: -len(space) - 1]
         zero = np.zeros(self.n)
@@ -146,18 +149,68 @@ class PinOracle:
             return [pin.aba(m, d, q, qd, args["tau"] + J.T @ args["Fe"] - fr)]
         raise KeyError(name)
 
+    # ---------------------------------------------------------------- the pose space
+    def frame(self, q, qd, qdd):
+        """Tool frame: (p, R, [v; w], [a; dw] classical, J 6 x n), LOCAL_WORLD_ALIGNED."""
+        m, d, f = self.model, self.data, self.fid
+        pin.forwardKinematics(m, d, q, qd, qdd)
+        pin.updateFramePlacements(m, d)
+        M = d.oMf[f]
+        vel = pin.getFrameVelocity(m, d, f, LWA)
+        acc = pin.getFrameClassicalAcceleration(m, d, f, LWA)
+        J = np.asarray(pin.computeFrameJacobian(m, d, q, f, LWA)).reshape(6, self.n).copy()
+        return (M.translation.copy(), M.rotation.copy(), np.r_[vel.linear, vel.angular],
+                np.r_[acc.linear, acc.angular], J)
+
+    @staticmethod
+    def pose_error(p, R, X0):
+        """[p - p0, log3(R R0^T)] (the rotation vector in base axes)."""
+        R0 = np.asarray(X0[3:]).reshape(3, 3)
+        return np.r_[p - X0[:3], pin.log3(R @ R0.T)]
+
+    def call_pose(self, base, args):
+        m, d = self.model, self.data
+        q = args["q"]
+        zero = np.zeros(self.n)
+        qd = args.get("qd", zero)
+        fr, _ = self.friction(qd)
+        p, R, xd, xdd, J = self.frame(q, qd, args.get("qdd", zero))
+        if base == "fk":
+            return [np.r_[p, R.ravel()]]
+        if base == "error":
+            return [self.pose_error(p, R, args["X0"])]
+        if base == "jacobian":
+            return [J.ravel()]
+        if base == "jdot_qd":
+            return [xdd]
+        if base == "impedance_torque":
+            M, B, K = (args[k].reshape(6, 6) for k in ("M", "B", "K"))
+            e = self.pose_error(p, R, args["X0"])
+            f = M @ (xdd - args["Xdd0"]) + B @ (xd - args["Xd0"]) + K @ e
+            return [pin.rnea(m, d, q, qd, args["qdd"]) + fr - J.T @ f]
+        if base == "force_estimate":
+            Gd, rhs, J, w = self._force_system("pose", args, J, fr)
+            return [np.linalg.solve(Gd, rhs),
+                    np.array([1.0 if w < self.arm.manipulability_threshold else 0.0, w])]
+        if base == "forward_dynamics":
+            return [pin.aba(m, d, q, qd, args["tau"] + J.T @ args["Fe"] - fr)]
+        raise KeyError(base)
+
     def _force_system(self, space, args, J, fr):
         """The damped normal equations of the force estimate: (Gd, rhs, J, w)."""
         m, d = self.model, self.data
         text = pin.rnea(m, d, args["q"], args["qd"], args["qdd"]) + fr - args["tau"]
-        G = J @ J.T if self.n >= 3 else J.T @ J
+        G = J @ J.T if self.n >= len(J) else J.T @ J
         w = math.sqrt(max(np.linalg.det(G), 0.0))
         w0, lmax = self.arm.manipulability_threshold, self.arm.damping_max
         lam2 = lmax ** 2 * max(0.0, 1.0 - w / w0) ** 2 if w0 > 0 else 0.0
         Gd = G + lam2 * np.eye(len(G))
-        return Gd, (J @ text if self.n >= 3 else text), J, w
+        return Gd, (J @ text if self.n >= len(J) else text), J, w
 
     def _force_inputs(self, name, args):
+        if name.endswith("_pose"):
+            J = self.frame(args["q"], args["qd"], args["qdd"])[4]
+            return self._force_system("pose", args, J, self.friction(args["qd"])[0])
         space = "cylindrical" if name.endswith("_cylindrical") else "cartesian"
         J = self.task(space, args["q"], args["qd"], args["qdd"])[3]
         return self._force_system(space, args, J, self.friction(args["qd"])[0])
@@ -171,7 +224,7 @@ class PinOracle:
         (n >= 3: Gd Fe = J tau_ext); for n < 3, Fe must lie in range(J) with
         Gd x = tau_ext for Fe = J x (checked through the least-squares x)."""
         Gd, rhs, J, _ = self._force_inputs(name, args)
-        if self.n >= 3:
+        if self.n >= len(J):
             r = Gd @ Fe - rhs
         else:
             x = np.linalg.lstsq(J, Fe, rcond=None)[0]

@@ -23,7 +23,7 @@ LAYERS = {
                 "derive.random_arm"],
     "model": ["derive.trigpoly", "derive.kinematics", "derive.taskspace", "derive.dynamics",
               "derive.recursive", "derive.closedform", "derive.sxconvert"],
-    "expressions": ["derive.expressions", "derive.program"],
+    "expressions": ["derive.expressions", "derive.program", "derive.pose"],
     "backends": ["derive.backends", "derive.urdf"],
     "generate": ["derive.generate", "derive.__main__"],
     "identification": ["derive.identification"],

@@ -6,7 +6,9 @@ at 500 random states per arm against tests/pin_oracle.py, to 1e-9 scaled
 
 * random arms with general geometry (derive.random_arm: arbitrary unit axes, all three
   origin_rpy angles, off-axis COMs, full inertia tensors, rotor inertia, both Coulomb
-  models, non-default gravity), n = 1..7, recursive formulation;
+  models, non-default gravity), n = 1..7, recursive formulation; n = 6 and 7 also with a
+  random tool orientation and the pose space (6-D: fk_pose, error_pose with log3,
+  jacobian_pose, jdot_qd_pose, the 6-D eq. 8, the wrench estimate, forward dynamics);
 * the closed form on the random arms it can expand: general geometry for n = 1, 2 and
   right-angle geometry (axes and rpy on multiples of pi/2) for n = 3..5;
 * the UR5 and the Panda imported from their URDFs (`auto`, so a mix of both
@@ -50,7 +52,7 @@ URDFS = {"ur5": (ROBOTS / "ur5_robot.urdf", "tool0", ()),
 def _random(kind: str, n: int):
     right = kind == "right"
     return random_arm(np.random.default_rng(7000 + 10 * n + right), n,
-                      name=f"{kind}{n}", right_angles=right)
+                      name=f"{kind}{n}", right_angles=right, pose=not right and n >= 6)
 
 
 class Built:
@@ -106,7 +108,34 @@ def _spd(rng, lo, hi):
     return (A @ A.T * (hi - lo) / 3 + lo * np.eye(3)).ravel()
 
 
+def _spd6(rng, kt, kr):
+    """A full 6x6 SPD gain D (A A^T / 6 + 1) D, D = diag(sqrt(kt) x 3, sqrt(kr) x 3):
+    translational (N/m-like) and rotational (N*m/rad-like) blocks, coupled."""
+    A = rng.normal(size=(6, 6))
+    D = np.diag(np.sqrt([kt] * 3 + [kr] * 3))
+    return (D @ (A @ A.T / 6 + np.eye(6)) @ D).ravel()
+
+
+def _rotation(rng):
+    """A uniformly random rotation (row-major 9), from pin.exp3 of a random rotation vector
+    of angle up to pi - 0.01 (the error log(R R0^T) then covers the whole range too)."""
+    u = rng.normal(size=3)
+    return pin.exp3(u / np.linalg.norm(u) * rng.uniform(0, np.pi - 0.01)).ravel()
+
+
+_POSE_GEN = {"X0": lambda rng: np.r_[rng.normal(0, 0.3, 3), _rotation(rng)],
+             "Xd0": lambda rng: rng.normal(0, 0.5, 6), "Xdd0": lambda rng: rng.normal(0, 2, 6),
+             "M": lambda rng: _spd6(rng, 3, 0.1), "B": lambda rng: _spd6(rng, 50, 2),
+             "K": lambda rng: _spd6(rng, 800, 50), "Fe": lambda rng: rng.normal(0, 10, 6)}
+
+
 def _inputs(rng, sig, n, N):
+    if sig.name.endswith("_pose"):
+        gen = {k: (lambda f=f: f(rng)) for k, f in _POSE_GEN.items()}
+        gen.update({"q": lambda: rng.uniform(-np.pi, np.pi, n),
+                    "qd": lambda: rng.uniform(-2, 2, n), "qdd": lambda: rng.uniform(-5, 5, n),
+                    "tau": lambda: rng.uniform(-20, 20, n)})
+        return {name: np.array([gen[name]() for _ in range(N)]) for name, _ in sig.inputs}
     gen = {"q": lambda: rng.uniform(-np.pi, np.pi, n), "qd": lambda: rng.uniform(-2, 2, n),
            "qdd": lambda: rng.uniform(-5, 5, n), "tau": lambda: rng.uniform(-20, 20, n),
            "X0": lambda: rng.normal(0, 0.3, 3), "Xd0": lambda: rng.normal(0, 0.5, 3),
@@ -151,8 +180,17 @@ def test_every_function_matches_pinocchio(built, case):
             # kappa(J) = sqrt(kappa(J J^T)): the forward
             # tolerance grows with kappa(J) / 10, and so does that of the residual of the
             # normal equations
-            scale = np.array([max(1.0, np.sqrt(b.oracle.force_conditioning(
-                name, {k: v[i] for k, v in ins.items()})) / 10) for i in range(N_STATES)])
+            if name.endswith("_pose"):
+                # the 6 x 6 normal equations: kappa(J J^T) = kappa(J)^2 (undamped, so that
+                # a near-singular state, where the damping switches on with w, counts as
+                # such); strict 1e-9 up to kappa(J J^T) = 1e4, then growing with it
+                kappa = np.array([np.linalg.cond(b.oracle.frame(
+                    ins["q"][i], ins["qd"][i], ins["qdd"][i])[4] @ b.oracle.frame(
+                    ins["q"][i], ins["qd"][i], ins["qdd"][i])[4].T) for i in range(N_STATES)])
+                scale = np.maximum(1.0, kappa / 1e4)
+            else:
+                scale = np.array([max(1.0, np.sqrt(b.oracle.force_conditioning(
+                    name, {k: v[i] for k, v in ins.items()})) / 10) for i in range(N_STATES)])
             for got, lang in ((np.asarray(got_c[0]), "C"),
                               (np.asarray(got_py[0], dtype=float), "Python")):
                 res = np.array([b.oracle.force_residual(name, {k: v[i] for k, v in
@@ -180,6 +218,9 @@ def test_auto_mixes_formulations_for_the_ur5(built):
     rows = [line for line in text.splitlines() if " ops (" in line]
     assert any("), closed" in r for r in rows) and any("), recursive" in r for r in rows)
     for r in rows:     # the chosen count is the smaller one
+        if r.split(" ops (")[0].split()[-2].endswith("_pose"):
+            assert r.endswith("), recursive"), r      # the closed form declines the pose space
+            continue
         chosen = int(r.split(" ops (")[0].split()[-1])
         alt = int(r.rsplit(": ", 1)[1].rstrip(")"))
         assert chosen <= alt, r
