@@ -87,7 +87,8 @@ class ImpedanceController:
 
     Parameters (all keyword except `arm`):
         arm: arm name, generated directory or an already loaded generated module.
-        space: "cartesian" or "cylindrical" (must be in the module's TASK_SPACES).
+        space: "cartesian" or "cylindrical" (must be in the module's TASK_SPACES); "pose"
+            (6-D tool frame, n >= 6) gives a runtime.pose.PoseController.
         M, K: target inertia and stiffness (scalar, 3 diagonal values, 9 or 3x3).
         B: target damping; None gives critical damping from M and K (eq. 13).
         trajectory: object with evaluate(t, X0, Xd0, Xdd0); default holds `X_hold` (or the
@@ -123,6 +124,13 @@ class ImpedanceController:
             strategy online (the free-space target M, B, K must be diagonal; `unified` is
             then the runtime.unified.UnifiedStrategy).
     """
+
+    def __new__(cls, *args, space="cartesian", **kw):
+        # space="pose" (6-D, runtime/pose.py) is its own subclass
+        if cls is ImpedanceController and space == "pose":
+            from .pose import PoseController
+            return super().__new__(PoseController)
+        return super().__new__(cls)
 
     def __init__(self, arm="tachi_dd3", *, space="cartesian", M=1.0, B=None, K=100.0,
                  trajectory=None, X_hold=None, period=DEFAULT_PERIOD,

@@ -227,3 +227,22 @@ def gen_reference():
 def gen_python() -> str:
     """The interpreter to run CLI subprocesses with (the one running the tests)."""
     return sys.executable
+
+
+@pytest.fixture(scope="session")
+def gen_urdf_robots(tmp_path_factory):
+    """get(key) -> derive.generate.Result of the UR5 ("ur5", tip tool0) or the Panda
+    ("panda", tip panda_hand_tcp) from tests/data/robots, generated once per session
+    (formulation auto), shared by the test modules that need them."""
+    from derive.generate import generate
+    root = tmp_path_factory.mktemp("urdf_robots")
+    robots = {"ur5": ("ur5_robot.urdf", "tool0"), "panda": ("panda.urdf", "panda_hand_tcp")}
+    cache = {}
+
+    def get(key):
+        if key not in cache:
+            urdf, tip = robots[key]
+            cache[key] = generate(ROOT / "tests" / "data" / "robots" / urdf, out_root=root,
+                                  force=True, tip=tip)
+        return cache[key]
+    return get

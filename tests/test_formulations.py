@@ -58,13 +58,14 @@ def _random(kind: str, n: int):
 class Built:
     """Generated code of one case, loaded in Python and C, with its Pinocchio oracle."""
 
-    def __init__(self, case: str, root):
+    def __init__(self, case: str, root, shared=None):
         (kind, arg), formulation = CASES[case]
         root.mkdir(parents=True, exist_ok=True)
         if kind == "urdf":
             path, tip, locked = URDFS[arg]
             arm = load_arm(path, tip=tip)
-            res = generate(path, out_root=root, tip=tip, formulation=formulation, force=True)
+            res = shared(arg) if formulation == "auto" and shared is not None else \
+                generate(path, out_root=root, tip=tip, formulation=formulation, force=True)
             model = pin.buildModelFromUrdf(str(path))
             if locked:
                 model = pin.buildReducedModel(model, [model.getJointId(j) for j in locked],
@@ -92,13 +93,13 @@ class Built:
 
 
 @pytest.fixture(scope="module")
-def built(tmp_path_factory):
+def built(tmp_path_factory, gen_urdf_robots):
     cache = {}
     root = tmp_path_factory.mktemp("formulations")
 
     def get(case):
         if case not in cache:
-            cache[case] = Built(case, root / case)
+            cache[case] = Built(case, root / case, gen_urdf_robots)
         return cache[case]
     return get
 
