@@ -120,6 +120,11 @@ class ImpedanceController:
             object_impedance = (M', B', K') (each a scalar, 3 diagonal values, 9 or 3x3) at
             object_trajectory (an object with evaluate(t, X1, Xd1, Xdd1), or a constant
             position X1), applied on the axes in contact).
+        nullspace: None/False, True or a dict (stiffness N*m/rad, damping N*m*s/rad, per
+            joint or scalar; q_null rad, default the first measured posture): on an arm with
+            n > 3 joints, the dynamically consistent null-space posture impedance of
+            runtime/nullspace.py (acceleration feedback then acts in the task space only and
+            is allowed without allow_self_motion). The pose space has it on by default.
         unified: None, True or a dict of runtime.unified settings: run the paper's unified
             strategy online (the free-space target M, B, K must be diagonal; `unified` is
             then the runtime.unified.UnifiedStrategy).
@@ -145,7 +150,7 @@ class ImpedanceController:
                  contact_off=_D["contact_off"], onset_time=_D["onset_time"],
                  release_time=_D["release_time"],
                  mode="impedance", object_impedance=None, object_trajectory=None,
-                 unified=None):
+                 unified=None, nullspace=None):
         self.model = load_generated(arm) if isinstance(arm, (str, bytes)) or hasattr(arm, "__fspath__") \
             else arm
         mod = self.model
@@ -159,7 +164,8 @@ class ImpedanceController:
              "blend_time": blend_time,
              "torque_limits": mod.TORQUE_LIMITS if torque_limits is None else torque_limits,
              "offsets": offsets, "method": estimator, "space": space,
-             "accel_feedback": accel_feedback, "allow_self_motion": allow_self_motion,
+             "accel_feedback": accel_feedback,
+             "allow_self_motion": allow_self_motion or bool(nullspace) and n > 3,
              "force_alignment": force_alignment, "contact_on": contact_on,
              "contact_off": contact_off, "onset_time": onset_time,
              "release_time": release_time, "mode": mode,
@@ -249,6 +255,12 @@ class ImpedanceController:
         elif object_impedance is not None or object_trajectory is not None:
             raise RuntimeConfigError("object_impedance / object_trajectory are used only with "
                                      "mode='error_zeroing'", CONFIG_CODES["mode"])
+        # the null-space posture task (runtime/nullspace.py), n > 3 only
+        self.posture = None
+        if nullspace and n > 3:
+            from .nullspace import Posture
+            self.posture = Posture(mod, n, 3, **({} if nullspace is True else dict(nullspace)))
+            self._qdd_t = [0.0] * n
         # the unified strategy
         self.unified = None
         self._mass_buf = None
@@ -564,9 +576,18 @@ class ImpedanceController:
             if unified is not None:
                 if unified.update(self.X, self.Xd_raw, self.Xdd, Fe, self._arm_mass):
                     self.set_impedance(*unified.gains())
-            # 7. eq. 8 (+ eq. 29's object term on the axes in contact)
-            cmd = self._imp(q, qd, qdd if self.accel_feedback else self._zeros,
-                            X0, Xd0, Xdd0, self.M, self.B, self.K, self._tau_cmd)
+            # 7. eq. 8 (+ eq. 29's object term on the axes in contact; + the posture task)
+            a = qdd if self.accel_feedback else self._zeros
+            post = self.posture
+            if post is not None:
+                if post.q_null is None:
+                    post.set_q_null(q)
+                self._jac(q, self._J)
+                if post.update(q, self._J) and self.accel_feedback:
+                    a = post.task_qdd(qdd, self._qdd_t)
+            cmd = self._imp(q, qd, a, X0, Xd0, Xdd0, self.M, self.B, self.K, self._tau_cmd)
+            if post is not None:
+                post.add_torque(q, qd, cmd)
             if ez:
                 self._error_zeroing(t, cmd)
         except EstimateNonFinite as e:

@@ -131,6 +131,38 @@ def ur5_compliance(model, t_push=(0.3, 1.5), t_twist=(2.0, 3.2), t_end=4.0, F=10
             "Fe_push": [float(x) for x in fe]}
 
 
+def ur5_six_axes(model, load=0.8, rest=0.4, F=10.0, tau=1.0, dt=5e-4):
+    """The compliance on each of the 6 axes in turn (10 N along x, y, z, then 1 N*m about
+    x, y, z; each held `load` s, then released for `rest` s): the steady response on the
+    loaded axis over the last 0.2 s of each load, as a ratio to F/K or tau/K_rot, and the
+    largest response on the 5 other axes (the recovered stiffness matrix's off-diagonal)."""
+    q0 = UR5_Q0
+    ctrl = _controller(model, q0, UR5_K)
+    t0 = 0.3
+    period = load + rest
+
+    def wrench(t):
+        k = int((t - t0) // period)
+        w = [0.0] * 6
+        if t >= t0 and k < 6 and (t - t0) - k * period < load:
+            w[k] = F if k < 3 else tau
+        return w
+    r = _sim(model, ctrl, q0, wrench=wrench, dt=dt).run(t0 + 6 * period)
+    X0 = model.fk_pose(list(q0))
+    P, W = pose_log(model, r.q, np.reshape(X0[3:], (3, 3)))
+    D = np.hstack([P - np.asarray(X0[:3]), W])
+    out = {"fault": r.fault, "ratio": [], "cross": []}
+    for k in range(6):
+        t1 = t0 + k * period + load
+        sel = (r.t > t1 - 0.2) & (r.t <= t1)
+        resp = D[sel].mean(axis=0)
+        want = (F if k < 3 else tau) / UR5_K[k]
+        out["ratio"].append(float(resp[k] / want))
+        out["cross"].append(float(max(abs(resp[j]) / ((F if j < 3 else tau) / UR5_K[j])
+                                      for j in range(6) if j != k)))
+    return out
+
+
 def hold(model, q0, t_end, dt=5e-4, **kw):
     """Hold the start pose with no load: the largest joint drift (deg) and tool drift."""
     ctrl = _controller(model, q0, UR5_K, **kw)
@@ -178,13 +210,24 @@ def panda_nullspace(model, t_push=(0.3, 1.3), t_end=2.0, push=2.0, joint=2, q_nu
         for c in range(n):
             out[c] -= sum(Jb[n * k + c] * b[k] for k in range(6))
         return out
+    if q_null is not None:
+        ctrl.posture.q_null = list(q0)      # hold the start posture until t_push[0] ...
+        target = list(q_null)
+
+        def switch(t):                      # ... then move the posture target
+            if t >= t_push[0]:
+                ctrl.posture.q_null = target
     r = _sim(model, ctrl, q0, joint_push=None if q_null is not None else joint_push,
-             dt=dt).run(t_end)
-    X0 = model.fk_pose(list(q0))
-    Pp, W = pose_log(model, r.q, np.reshape(X0[3:], (3, 3)))
+             dt=dt).run(t_end, progress=switch if q_null is not None else None)
+    # measured from the state at t_push[0] (after the start transient: the torque ramps
+    # up from 0 at the rate limit and the tool settles by ~1-2 mm)
+    late = r.t >= t_push[0]
+    i0 = int(np.argmax(late))
+    X0 = model.fk_pose([float(x) for x in r.q[i0]])
+    Pp, W = pose_log(model, r.q[late], np.reshape(X0[3:], (3, 3)))
     return {"fault": r.fault,
-            "elbow_deg": float(np.degrees(np.abs(r.q[:, joint] - q0[joint]).max())),
-            "joint_motion_deg": float(np.degrees(np.abs(r.q - np.asarray(q0)).max())),
+            "elbow_deg": float(np.degrees(np.abs(r.q[late, joint] - r.q[i0, joint]).max())),
+            "joint_motion_deg": float(np.degrees(np.abs(r.q[late] - r.q[i0]).max())),
             "tool_mm": float(1e3 * np.abs(Pp - np.asarray(X0[:3])).max()),
             "tool_deg": float(np.degrees(np.abs(W).max()))}
 
@@ -195,6 +238,7 @@ def main():
         ur5 = generated("ur5", d)
         panda = generated("panda", d)
         print("UR5 push/twist:", ur5_compliance(ur5))
+        print("UR5 six axes:", ur5_six_axes(ur5))
         print("UR5 10 s hold:", hold(ur5, UR5_Q0, 10.0))
         print("Panda elbow null-space push:", panda_nullspace(panda))
         off = [a + (0.3 if i == 2 else 0.0) for i, a in enumerate(PANDA_Q0)]

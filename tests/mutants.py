@@ -10,7 +10,8 @@ touched) and the model tests run there with CI=1, so a missing Pinocchio or gcc 
 fail rather than skip. A mutant that survives (every test passes) is reported and the
 script exits 1. The mutants are the bugs a review found to pass the suite once: the axis
 expressed in the wrong frame, the rotational term dropped from the off-diagonal inertia,
-a sign error in the pitch of origin_rpy, plus errors in the recursive formulation.
+a sign error in the pitch of origin_rpy, plus errors in the recursive formulation, the
+pose space's orientation-error sign and the null-space projector.
 """
 from __future__ import annotations
 
@@ -50,11 +51,24 @@ MUTANTS = {
         "N = _vsub(N, _cross(self.ee, Fl))",
         "N = _vadd(N, _cross(self.ee, Fl))",
         "recursive: moment of the tool force with the wrong sign"),
+    "pose_error_sign": (
+        "derive/pose.py",
+        "e = [L[i] - X0[i] for i in range(3)] + orientation_error(R, _rows(X0[3:], 3, 3))",
+        "e = [L[i] - X0[i] for i in range(3)] + [-x for x in orientation_error(R, _rows(X0[3:], 3, 3))]",
+        "pose space: the orientation error of the 6-D eq. 8 with the wrong sign"),
+    "nullspace_projector": (
+        "runtime/nullspace.py",
+        "        if project:\n",
+        "        if False:\n",
+        "runtime: the null-space posture torque applied without the projector N^T"),
 }
 
 #: the model tests: textbook oracles, Pinocchio, both formulations, URDF import
 TESTS = ["tests/test_textbook_oracles.py", "tests/test_pinocchio.py",
          "tests/test_formulations.py", "tests/test_urdf_import.py"]
+#: mutants checked by other tests than TESTS
+MUTANT_TESTS = {"pose_error_sign": ["tests/test_formulations.py"],
+                "nullspace_projector": ["tests/test_pose_runtime.py"]}
 
 
 def scratch_copy() -> Path:
@@ -77,7 +91,7 @@ def run_mutant(name: str) -> tuple[bool, str]:
         f.write_text(src.replace(old, new))
         env = dict(os.environ, CI="1", PYTHONDONTWRITEBYTECODE="1")
         r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider",
-                            *TESTS], cwd=repo, env=env, capture_output=True, text=True)
+                            *MUTANT_TESTS.get(name, TESTS)], cwd=repo, env=env, capture_output=True, text=True)
         failed = [ln for ln in r.stdout.splitlines() if ln.startswith(("FAILED", "ERROR"))]
         if r.returncode == 1 and failed:
             return True, failed[0]

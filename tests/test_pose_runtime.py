@@ -185,9 +185,26 @@ def test_panda_elbow_moves_in_the_null_space_and_the_tool_does_not(arms):
 def test_a_posture_target_moves_the_tool_only_without_the_projector(arms):
     """The projector is what keeps the posture task out of the tool's impedance."""
     q_null = [a + (0.3 if i == 2 else 0.0) for i, a in enumerate(exp_pose.PANDA_Q0)]
-    kw = dict(q_null=q_null, t_end=0.6, dt=1e-3)
+    kw = dict(q_null=q_null, t_push=(0.2, 0.6), t_end=0.6, dt=1e-3)
     good = exp_pose.panda_nullspace(arms["panda"], **kw)
     bad = exp_pose.panda_nullspace(arms["panda"], project=False, **kw)
     assert good["fault"] == 0 and good["joint_motion_deg"] > 1.0, good
     assert good["tool_mm"] < 0.5, good
     assert bad["tool_mm"] > 2 * max(good["tool_mm"], 0.25), (good, bad)
+
+
+def test_cartesian_on_a_redundant_arm_gets_the_posture_task(arms):
+    """n = 7, 3 task axes: with nullspace=True accel feedback is allowed and the hold is
+    stable (without it, it is refused; see test_the_posture_task_allows_...)."""
+    from runtime.fake_hardware import EncoderModel
+    from sim.simulator import Simulator
+    mod = arms["panda"]
+    with pytest.raises(RuntimeConfigError):
+        ImpedanceController(mod, space="cartesian", counts_per_rev=[131072] * 7)
+    c = ImpedanceController(mod, space="cartesian", M=2.0, K=500.0, period=0.002,
+                            counts_per_rev=[131072] * 7, velocity_cutoff=100.0,
+                            accel_cutoff=50.0, nullspace={"stiffness": 5.0, "damping": 1.0})
+    assert c.posture is not None and c.posture.m == 3
+    r = Simulator(mod, c, encoder=EncoderModel([131072] * 7), dt=1e-3,
+                  q0=list(exp_pose.PANDA_Q0)).run(0.5)
+    assert r.fault == 0 and np.degrees(np.abs(r.q - r.q[0]).max()) < 2.0
