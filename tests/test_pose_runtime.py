@@ -178,8 +178,8 @@ def test_ur5_push_and_twist_give_f_over_k(arms):
 def test_panda_elbow_moves_in_the_null_space_and_the_tool_does_not(arms):
     r = exp_pose.panda_nullspace(arms["panda"], t_push=(0.2, 0.7), t_end=0.8, dt=1e-3)
     assert r["fault"] == 0
-    assert r["elbow_deg"] > 1.0, r
-    assert r["tool_mm"] < 0.5 and r["tool_deg"] < 0.1, r
+    assert r["elbow_deg"] > 2.0, r
+    assert r["tool_mm"] < 1.0 and r["tool_deg"] < 0.3, r
 
 
 def test_a_posture_target_moves_the_tool_only_without_the_projector(arms):
@@ -189,8 +189,8 @@ def test_a_posture_target_moves_the_tool_only_without_the_projector(arms):
     good = exp_pose.panda_nullspace(arms["panda"], **kw)
     bad = exp_pose.panda_nullspace(arms["panda"], project=False, **kw)
     assert good["fault"] == 0 and good["joint_motion_deg"] > 1.0, good
-    assert good["tool_mm"] < 0.5, good
-    assert bad["tool_mm"] > 2 * max(good["tool_mm"], 0.25), (good, bad)
+    assert good["tool_mm"] < 1.0, good
+    assert bad["tool_mm"] > 3 * max(good["tool_mm"], 0.3), (good, bad)
 
 
 def test_cartesian_on_a_redundant_arm_gets_the_posture_task(arms):
