@@ -298,3 +298,37 @@ def test_articulated_body_algorithm_matches_pinocchio_aba():
             want = oracle.call("forward_dynamics_cartesian", args)[0]
             got = np.array(f(args["q"], args["qd"], args["tau"], args["Fe"])).ravel()
             _close(got, want, f"ABA forward dynamics, {n} joints")
+
+
+@pytest.mark.parametrize("case", ["recursive_general_6", "panda"])
+def test_log3_near_zero_and_pi(built, case):
+    """error_pose's rotation vector log(R R0^T) against pinocchio.log3 where a log3 is
+    fragile: at the identity, tiny angles, the branch switch and up to pi - 1e-9 (the
+    rotation vector at pi itself is +-pi u, so its sign is not compared there)."""
+    b = built(case)
+    n = b.arm.n
+    rng = np.random.default_rng(3)
+    angles = [0.0, 1e-300, 1e-12, 1e-8, 1e-4, 0.5, 2.0, 2.85, 2.87, 3.0, np.pi - 1e-3,
+              np.pi - 1e-6, np.pi - 1e-9]
+    rows = []
+    for th in angles:
+        for _ in range(8):
+            q = rng.uniform(-np.pi, np.pi, n)
+            R = np.reshape(b.py.fk_pose(q.tolist())[3:], (3, 3))
+            u = rng.normal(size=3)
+            E = pin.exp3(u / np.linalg.norm(u) * th)      # R R0^T = E
+            rows.append((q, np.r_[rng.normal(0, 0.3, 3), (E.T @ R).ravel()], th))
+    Q = np.array([r[0] for r in rows])
+    X0 = np.array([r[1] for r in rows])
+    got_c = b.c["error_pose"].batch({"q": Q, "X0": X0})[0]
+    for i, (q, x0, th) in enumerate(rows):
+        R = np.reshape(b.py.fk_pose(q.tolist())[3:], (3, 3))
+        want = pin.log3(R @ x0[3:].reshape(3, 3).T)
+        for lang, got in (("C", got_c[i, 3:]), ("Python", b.py.error_pose(q.tolist(),
+                                                                          x0.tolist())[3:])):
+            err = np.max(np.abs(np.asarray(got) - want)) / (1 + np.abs(want).max())
+            # near pi the rotation, not the vector, is well defined to rounding: compare
+            # the angle there and the vector elsewhere
+            tol = 1e-9 if th < np.pi - 1e-6 else 1e-6
+            assert err <= tol, f"{case} {lang}: log3 at theta = {th!r}: {got} vs {want}"
+            assert abs(np.linalg.norm(got) - th) <= 1e-9 + 1e-12 * th, (lang, th, got)

@@ -166,13 +166,13 @@ def test_the_pose_step_never_raises_and_stays_within_limits(arms, data):
 
 # ---------------------------------------------------------------- short simulations
 def test_ur5_push_and_twist_give_f_over_k(arms):
-    r = exp_pose.ur5_compliance(arms["ur5"], t_push=(0.2, 0.9), t_twist=(1.1, 1.8), t_end=2.1,
+    r = exp_pose.ur5_compliance(arms["ur5"], t_push=(0.2, 0.9), t_twist=(1.1, 1.8), t_end=2.6,
                                 dt=1e-3)
     assert r["fault"] == 0
     assert abs(r["x_ratio"] - 1.0) < 0.05, r
     assert abs(r["rz_ratio"] - 1.0) < 0.05, r
     assert abs(r["Fe_push"][0] - 10.0) < 1.0 and max(abs(x) for x in r["Fe_push"][3:]) < 0.5, r
-    assert r["return_mm"] < 0.5 and r["return_deg"] < 0.2, r
+    assert r["return_mm"] < 0.3 and r["return_deg"] < 0.1, r
 
 
 def test_panda_elbow_moves_in_the_null_space_and_the_tool_does_not(arms):
