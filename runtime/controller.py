@@ -165,7 +165,8 @@ class ImpedanceController:
              "torque_limits": mod.TORQUE_LIMITS if torque_limits is None else torque_limits,
              "offsets": offsets, "method": estimator, "space": space,
              "accel_feedback": accel_feedback,
-             "allow_self_motion": allow_self_motion or bool(nullspace) and n > 3,
+             "allow_self_motion": allow_self_motion or (nullspace not in (None, False)
+                                                       and n > 3),
              "force_alignment": force_alignment, "contact_on": contact_on,
              "contact_off": contact_off, "onset_time": onset_time,
              "release_time": release_time, "mode": mode,
@@ -257,7 +258,7 @@ class ImpedanceController:
                                      "mode='error_zeroing'", CONFIG_CODES["mode"])
         # the null-space posture task (runtime/nullspace.py), n > 3 only
         self.posture = None
-        if nullspace and n > 3:
+        if nullspace not in (None, False) and n > 3:
             from .nullspace import Posture
             self.posture = Posture(mod, n, 3, **({} if nullspace is True else dict(nullspace)))
             self._qdd_t = [0.0] * n
