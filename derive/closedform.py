@@ -14,14 +14,7 @@ import casadi as ca
 
 from .dynamics import Model
 from .sxconvert import PolyToSX
-
-
-def _mv(A, x):
-    return [sum((a * b for a, b in zip(row, x)), ca.SX(0)) for row in A]
-
-
-def _mtv(A, x):
-    return [sum((A[r][c] * x[r] for r in range(len(A))), ca.SX(0)) for c in range(len(A[0]))]
+from .sxmath import mtv, mv
 
 
 class ClosedForm:
@@ -69,23 +62,23 @@ class ClosedForm:
         else:
             out = [ca.SX(0)] * n
             if use_qdd:
-                out = [o + x for o, x in zip(out, _mv(self.I, self.qdd))]
+                out = [o + x for o, x in zip(out, mv(self.I, self.qdd))]
             if use_qd:
                 out = [o + x for o, x in zip(out, self.coriolis)]
             if gravity:
                 out = [o + x for o, x in zip(out, self.gravity)]
         if tool_force is not None:
-            out = [o - x for o, x in zip(out, _mtv(self._J, tool_force))]
+            out = [o - x for o, x in zip(out, mtv(self._J, tool_force))]
         return out
 
     def energy(self):
         return self.conv(self.model.kinetic), self.conv(self.model.potential)
 
     def tool_motion(self, use_qdd: bool, gravity_pass: bool = False):
-        v = _mv(self._J, self.qd)
+        v = mv(self._J, self.qd)
         a = list(self._Jdqd)
         if use_qdd:
-            a = [x + y for x, y in zip(_mv(self._J, self.qdd), a)]
+            a = [x + y for x, y in zip(mv(self._J, self.qdd), a)]
         return self._L, v, a
 
     def jacobian(self):

@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 
 from .dynamics import PARAMS_PER_LINK
+from .sxmath import det, mat, mtv, mv, solve_spd, vec
 from .taskspace import ANGULAR_COMPONENTS, cylinder_frame
 
 
@@ -43,63 +44,6 @@ class GenFunction:
     outputs: list
     sx_in: list = field(repr=False)
     sx_out: list = field(repr=False)
-
-
-def _vec(xs) -> ca.SX:
-    """A column SX of scalars (SX or float constants)."""
-    return ca.vertcat(*[x if isinstance(x, ca.SX) else ca.SX(x) for x in xs]) if xs \
-        else ca.SX(0, 1)
-
-
-def _mat(flat, rows, cols):
-    """Row-major flat list of SX -> list of rows."""
-    return [[flat[r * cols + c] for c in range(cols)] for r in range(rows)]
-
-
-def _mv(A, x):
-    return [sum((a * b for a, b in zip(row, x)), ca.SX(0)) for row in A]
-
-
-def _mtv(A, x):
-    """A^T x for A given as rows."""
-    cols = len(A[0])
-    return [sum((A[r][c] * x[r] for r in range(len(A))), ca.SX(0)) for c in range(cols)]
-
-
-def _solve_spd(A, b):
-    """Solve A x = b for symmetric positive definite A (unrolled LDL^T, no pivoting)."""
-    n = len(b)
-    L = [[None] * n for _ in range(n)]
-    D = [None] * n
-    for j in range(n):
-        d = A[j][j] - sum((L[j][k] * L[j][k] * D[k] for k in range(j)), ca.SX(0))
-        D[j] = d
-        for i in range(j + 1, n):
-            L[i][j] = (A[i][j] - sum((L[i][k] * L[j][k] * D[k] for k in range(j)),
-                                     ca.SX(0))) / d
-    y = [None] * n
-    for i in range(n):
-        y[i] = b[i] - sum((L[i][k] * y[k] for k in range(i)), ca.SX(0))
-    x = [None] * n
-    for i in reversed(range(n)):
-        x[i] = y[i] / D[i] - sum((L[k][i] * x[k] for k in range(i + 1, n)), ca.SX(0))
-    return x
-
-
-def _det(A):
-    """Determinant of a small square matrix (list of rows) by cofactor expansion; used on
-    the Gram matrix J J^T, which is only semi-definite (singular at a singularity)."""
-    n = len(A)
-    if n == 1:
-        return A[0][0]
-    if n == 2:
-        return A[0][0] * A[1][1] - A[0][1] * A[1][0]
-    if n == 3:
-        return (A[0][0] * (A[1][1] * A[2][2] - A[1][2] * A[2][1])
-                - A[0][1] * (A[1][0] * A[2][2] - A[1][2] * A[2][0])
-                + A[0][2] * (A[1][0] * A[2][1] - A[1][1] * A[2][0]))
-    return sum(((-1) ** c) * A[0][c] * _det([row[:c] + row[c + 1:] for row in A[1:]])
-               for c in range(n))
 
 
 def parameter_table(arm, symbolic: bool):
@@ -211,7 +155,7 @@ class ExpressionSet:
             return L, v, acc, None
         X, D, Ddot = tm
         Dm = D(L)
-        return X(L), _mv(Dm, v), [x + y for x, y in zip(_mv(Dm, acc), Ddot(L, v, v))], Dm
+        return X(L), mv(Dm, v), [x + y for x, y in zip(mv(Dm, acc), Ddot(L, v, v))], Dm
 
     def task_jacobian(self, name: str):
         """J_S = D J_p (3 x n rows)."""
@@ -267,7 +211,7 @@ class ExpressionSet:
         def add(name, doc, ins, outs):
             sx_in, ports = self._ports_in(ins)
             fns.append(GenFunction(name, doc, ports, [Port(o[0], len(o[1]), o[2]) for o in outs],
-                                   sx_in, [_vec(o[1]) for o in outs]))
+                                   sx_in, [vec(o[1]) for o in outs]))
 
         def extra(name, size, doc):
             self._extra[name] = (ca.SX.sym(name, size), size, doc)
@@ -319,18 +263,18 @@ class ExpressionSet:
             X0 = extra("X0", 3, "reference X0")
             Xd0 = extra("Xd0", 3, "reference velocity")
             Xdd0 = extra("Xdd0", 3, "reference acceleration")
-            Mm = _mat(extra("M", 9, "target inertia, row-major 3x3"), 3, 3)
-            Bm = _mat(extra("B", 9, "target damping, row-major 3x3"), 3, 3)
-            Km = _mat(extra("K", 9, "target stiffness, row-major 3x3"), 3, 3)
+            Mm = mat(extra("M", 9, "target inertia, row-major 3x3"), 3, 3)
+            Bm = mat(extra("B", 9, "target damping, row-major 3x3"), 3, 3)
+            Km = mat(extra("K", 9, "target stiffness, row-major 3x3"), 3, 3)
             e = [L[i] - X0[i] for i in range(3)]
             for i in angular:
                 e[i] = ca.remainder(e[i], 2 * math.pi)
-            f = [a + b + c for a, b, c in zip(_mv(Mm, [Xdd[i] - Xdd0[i] for i in range(3)]),
-                                              _mv(Bm, [Xd[i] - Xd0[i] for i in range(3)]),
-                                              _mv(Km, e))]
+            f = [a + b + c for a, b, c in zip(mv(Mm, [Xdd[i] - Xdd0[i] for i in range(3)]),
+                                              mv(Bm, [Xd[i] - Xd0[i] for i in range(3)]),
+                                              mv(Km, e))]
             # J_S^T f = J_p^T (D^T f): the task force acts on the tool point (eq. 8's
             # J^T term enters the backward pass of the recursive formulation)
-            Fb = f if D is None else _mtv(D, f)
+            Fb = f if D is None else mtv(D, f)
             tau_imp = [x + y for x, y in zip(F.bias(True, True, True, tool_force=Fb), fric)]
             add(f"impedance_torque_{sname}",
                 f"Eq. 8 actuator torque Ta, N*m, for the target impedance in {sname} coordinates.",
@@ -347,7 +291,7 @@ class ExpressionSet:
             else:
                 G = [[sum((J[r][a] * J[r][b] for r in range(3)), ca.SX(0)) for b in range(n)]
                      for a in range(n)]
-            detG = _det(G)
+            detG = det(G)
             w = ca.sqrt(ca.fmax(detG, 0.0))
             w0 = m.manipulability_threshold
             lam2 = (m.damping_max ** 2) * (ca.fmax(0.0, 1.0 - w / w0) ** 2) if w0 > 0 \
@@ -355,9 +299,9 @@ class ExpressionSet:
             Gd = [[G[r][c] + (lam2 if r == c else 0) for c in range(len(G))]
                   for r in range(len(G))]
             if n >= 3:
-                Fe = _solve_spd(Gd, _mv(J, text))
+                Fe = solve_spd(Gd, mv(J, text))
             else:
-                Fe = _mv(J, _solve_spd(Gd, text))
+                Fe = mv(J, solve_spd(Gd, text))
             flag = (w < w0) if w0 > 0 else ca.SX(0.0)
             add(f"force_estimate_{sname}",
                 f"External force from eq. 1, Fe = J^-T (I qdd + Dv qd + C - Ta), {sname}; "
@@ -383,20 +327,20 @@ class ExpressionSet:
         m, n, d = self.arm, self.n, len(J)
         G = [[sum((J[r][k] * J[c][k] for k in range(n)), ca.SX(0)) for c in range(d)]
              for r in range(d)]
-        w = ca.sqrt(ca.fmax(_det(G), 0.0))
+        w = ca.sqrt(ca.fmax(det(G), 0.0))
         w0 = m.manipulability_threshold
         lam2 = (m.damping_max ** 2) * (ca.fmax(0.0, 1.0 - w / w0) ** 2) if w0 > 0 \
             else ca.SX(0.0)
         Gd = [[G[r][c] + (lam2 if r == c else 0) for c in range(d)] for r in range(d)]
-        return _solve_spd(Gd, _mv(J, text)), ((w < w0) if w0 > 0 else ca.SX(0.0)), w
+        return solve_spd(Gd, mv(J, text)), ((w < w0) if w0 > 0 else ca.SX(0.0)), w
 
     def _forward(self, Imat, tau, C, fric, J=None, Fe=None, D=None):
         """qdd = I^-1 (tau + J^T Fe - Dv qd - C): the articulated-body algorithm with the
         task force on the tool point (D^T Fe in the base frame), or LDL^T of I(q)."""
         n = self.n
         if self.aba:
-            F = None if Fe is None else (Fe if D is None else _mtv(D, Fe))
+            F = None if Fe is None else (Fe if D is None else mtv(D, Fe))
             return self.f.forward_dynamics([tau[i] - fric[i] for i in range(n)], F)
-        JtF = _mtv(J, Fe) if Fe is not None else [0.0] * n
+        JtF = mtv(J, Fe) if Fe is not None else [0.0] * n
         rhs = [tau[i] + JtF[i] - self.viscous[i] - C[i] for i in range(n)]
-        return _solve_spd(Imat, rhs)
+        return solve_spd(Imat, rhs)

@@ -92,7 +92,7 @@ FINGERPRINT_SOURCES = ("derive/__init__.py", "derive/armfile.py", "derive/trigpo
                        "derive/kinematics.py", "derive/dynamics.py", "derive/taskspace.py",
                        "derive/closedform.py", "derive/recursive.py", "derive/expressions.py", "derive/sxconvert.py", "derive/program.py",
                        "derive/generate.py", "derive/armload.py", "derive/urdf_import.py", "derive/inertia.py",
-                       "derive/urdf_rules.py", "derive/inertia_policy.py",
+                       "derive/urdf_rules.py", "derive/inertia_policy.py", "derive/pose.py", "derive/sxmath.py",
                        "derive/backends/*.py",
                        "templates/python/*.j2", "templates/c/*.j2", "templates/urdf/*.j2",
                        "templates/runtime/*.j2", "runtime/__init__.py", "runtime/errors.py",

@@ -19,19 +19,8 @@ from __future__ import annotations
 
 import casadi as ca
 
+from .sxmath import mat, mtv, mv, solve_spd
 from .taskspace import log3_sx
-
-
-def _rows(flat, r, c):
-    return [[flat[i * c + k] for k in range(c)] for i in range(r)]
-
-
-def _mv(A, x):
-    return [sum((a * b for a, b in zip(row, x)), ca.SX(0)) for row in A]
-
-
-def _mtv3(R, x):
-    return [sum((R[r][c] * x[r] for r in range(3)), ca.SX(0)) for c in range(3)]
 
 
 def orientation_error(R, R0):
@@ -53,7 +42,7 @@ def pose_functions(es, add, extra, Imat, C, fric, tau_id, force_system):
     add("fk_pose", "Tool frame X = [p (m, base frame), R_0,tool row-major 3x3].", ["q"],
         [("X", L + [x for row in R for x in row], "tool position and rotation matrix")])
     X0 = extra("X0", 12, "reference pose [p0 (m), R0 row-major 3x3]")
-    R0 = _rows(X0[3:], 3, 3)
+    R0 = mat(X0[3:], 3, 3)
     e = [L[i] - X0[i] for i in range(3)] + orientation_error(R, R0)
     add("error_pose", "Pose error e = [p - p0, log(R R0^T)] (m, rad; rotation vector in "
         "base axes).", ["q", "X0"], [("e", e, "pose error")])
@@ -70,17 +59,17 @@ def pose_functions(es, add, extra, Imat, C, fric, tau_id, force_system):
     X0 = extra("X0", 12, "reference pose [p0 (m), R0 row-major 3x3]")
     Xd0 = extra("Xd0", 6, "reference velocity [v0 (m/s), w0 (rad/s)]")
     Xdd0 = extra("Xdd0", 6, "reference acceleration [a0 (m/s^2), dw0 (rad/s^2)]")
-    Mm = _rows(extra("M", 36, "target inertia, row-major 6x6"), 6, 6)
-    Bm = _rows(extra("B", 36, "target damping, row-major 6x6"), 6, 6)
-    Km = _rows(extra("K", 36, "target stiffness, row-major 6x6"), 6, 6)
+    Mm = mat(extra("M", 36, "target inertia, row-major 6x6"), 6, 6)
+    Bm = mat(extra("B", 36, "target damping, row-major 6x6"), 6, 6)
+    Km = mat(extra("K", 36, "target stiffness, row-major 6x6"), 6, 6)
     L, R, v, w, a, dw = F.tool_frame(True, gravity_pass=True)
-    e = [L[i] - X0[i] for i in range(3)] + orientation_error(R, _rows(X0[3:], 3, 3))
+    e = [L[i] - X0[i] for i in range(3)] + orientation_error(R, mat(X0[3:], 3, 3))
     xd, xdd = v + w, a + dw
-    f = [p + q + r for p, q, r in zip(_mv(Mm, [xdd[i] - Xdd0[i] for i in range(6)]),
-                                      _mv(Bm, [xd[i] - Xd0[i] for i in range(6)]),
-                                      _mv(Km, e))]
+    f = [p + q + r for p, q, r in zip(mv(Mm, [xdd[i] - Xdd0[i] for i in range(6)]),
+                                      mv(Bm, [xd[i] - Xd0[i] for i in range(6)]),
+                                      mv(Km, e))]
     Rn = F.last_rotation()
-    wrench = (_mtv3(Rn, f[:3]), _mtv3(Rn, f[3:]))         # in last-link coordinates
+    wrench = (mtv(Rn, f[:3]), mtv(Rn, f[3:]))         # in last-link coordinates
     tau_imp = [x + y for x, y in zip(F.rnea(F.qd, F.qdd, True, tool_wrench=wrench), fric)]
     add("impedance_torque_pose", "Eq. 8 actuator torque Ta, N*m, for the 6-D target impedance "
         "of the tool frame (pose space; orientation error log(R R0^T) in base axes).",
@@ -102,6 +91,5 @@ def pose_functions(es, add, extra, Imat, C, fric, tau_id, force_system):
     tau_t = extra("tau", n, "actuator torques Ta, N*m")
     JtF = [sum((J[r][c] * Fe_in[r] for r in range(6)), ca.SX(0)) for c in range(n)]
     rhs = [tau_t[i] + JtF[i] - es.viscous[i] - C[i] for i in range(n)]
-    from .expressions import _solve_spd
     add("forward_dynamics_pose", "qdd = I^-1 (Ta + J^T Fe - Dv qd - C), pose Fe (6), rad/s^2.",
-        ["q", "qd", "tau", "Fe"], [("qdd", _solve_spd(Imat, rhs), "accelerations")])
+        ["q", "qd", "tau", "Fe"], [("qdd", solve_spd(Imat, rhs), "accelerations")])

@@ -8,6 +8,8 @@ Modules:
     model       load_generated(): import generated/<arm>/<arm>.py by path
     estimation  encoder velocity/acceleration estimators (paper Appendix, eqs. A-1, A-2)
     controller  ImpedanceController: estimators + eq. 8 + safety + force estimate
+    pose        PoseController: space="pose", eq. 8 in 6-D (registered with the controller)
+    nullspace   the dynamically consistent null-space posture impedance
     tuning      target-impedance design and contact stability (paper section II.B)
     loop        fixed-rate loop runner, hardware-interface protocol, timing statistics
     sim         a simulated arm with an encoder model (fake hardware for tests and demos)
@@ -16,5 +18,6 @@ Modules:
     faults      fault codes shared with C
 """
 from .errors import RuntimeConfigError, ModelLoadError  # noqa: F401
+from . import pose as _pose  # noqa: F401,E402  (registers space="pose" with the controller)
 
 __all__ = ["RuntimeConfigError", "ModelLoadError"]

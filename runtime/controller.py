@@ -133,11 +133,13 @@ class ImpedanceController:
             then the runtime.unified.UnifiedStrategy).
     """
 
+    #: space name -> subclass that implements it (registered by its module, e.g. runtime.pose
+    #: for "pose"; runtime/__init__ imports them), so this module imports none of them
+    SPACE_CLASSES: dict = {}
+
     def __new__(cls, *args, space="cartesian", **kw):
-        # space="pose" (6-D, runtime/pose.py) is its own subclass
-        if cls is ImpedanceController and space == "pose":
-            from .pose import PoseController
-            return super().__new__(PoseController)
+        if cls is ImpedanceController and space in cls.SPACE_CLASSES:
+            return super().__new__(cls.SPACE_CLASSES[space])
         return super().__new__(cls)
 
     def __init__(self, arm="tachi_dd3", *, space="cartesian", M=1.0, B=None, K=100.0,

@@ -414,3 +414,6 @@ def apparent_inertia(model, q):
         _solve(p._G, 6, e, e)
         out.append(e)
     return out
+
+
+ImpedanceController.SPACE_CLASSES["pose"] = PoseController

@@ -23,7 +23,7 @@ LAYERS = {
                 "derive.urdf_tree", "derive.urdf_rules", "derive.inertia_policy",
                 "derive.random_arm"],
     "model": ["derive.trigpoly", "derive.kinematics", "derive.taskspace", "derive.dynamics",
-              "derive.recursive", "derive.closedform", "derive.sxconvert"],
+              "derive.recursive", "derive.closedform", "derive.sxconvert", "derive.sxmath"],
     "expressions": ["derive.expressions", "derive.program", "derive.pose"],
     "backends": ["derive.backends"],
     "generate": ["derive.generate", "derive.__main__"],
