@@ -19,6 +19,7 @@ import ctypes
 import importlib.util
 import re
 import shutil
+import signal
 import subprocess
 import sys
 from dataclasses import dataclass, field
@@ -227,3 +228,24 @@ def gen_reference():
 def gen_python() -> str:
     """The interpreter to run CLI subprocesses with (the one running the tests)."""
     return sys.executable
+
+
+@pytest.fixture
+def default_sigint():
+    """Python's default SIGINT handler (KeyboardInterrupt) for the test, whatever the
+    disposition the suite was started with (a background job or `nohup` ignores SIGINT,
+    and a child then inherits SIG_IGN); the previous handler is restored afterwards.
+    Yields the argv prefix that starts a Python child with the same default handler."""
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        yield [sys.executable, "-c", CHILD_DEFAULT_SIGINT]
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
+#: `python -c CHILD_DEFAULT_SIGINT -m module args...`: run `module` as __main__ with the
+#: default SIGINT handler installed first (an inherited SIG_IGN would hide Ctrl-C).
+CHILD_DEFAULT_SIGINT = (
+    "import runpy, signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+    "assert sys.argv[1] == '-m'; mod = sys.argv[2]; sys.argv = [mod] + sys.argv[3:]; "
+    "runpy.run_module(mod, run_name='__main__', alter_sys=True)")

@@ -390,13 +390,15 @@ def test_bom_alone_or_in_the_middle_is_an_error_not_a_traceback(tmp_path):
 
 # ---------------------------------------------------------------- Ctrl-C, Makefile
 
-def test_ctrl_c_exits_130_with_one_line(tmp_path):
-    """SIGINT during a long derive: exit code 130, one line, no traceback, nothing written."""
+def test_ctrl_c_exits_130_with_one_line(tmp_path, default_sigint):
+    """SIGINT during a long derive: exit code 130, one line, no traceback, nothing written.
+    The child starts with the default SIGINT handler (default_sigint), also when the suite
+    runs with SIGINT ignored (nohup, a background job)."""
     from derive.random_arm import random_arm
     from derive.urdf_import import resolved_arm_text
     p = tmp_path / "slow.toml"
     p.write_text(resolved_arm_text(random_arm(np.random.default_rng(3), 6, name="slow6")))
-    proc = subprocess.Popen([sys.executable, "-m", "derive", str(p), "--formulation", "closed",
+    proc = subprocess.Popen([*default_sigint, "-m", "derive", str(p), "--formulation", "closed",
                              "--out", str(tmp_path / "gen")], cwd=ROOT,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     line = proc.stderr.readline()                  # "derive: model (closed form) ..." at 1 s
