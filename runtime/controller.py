@@ -46,7 +46,10 @@ is 0; `reset()` clears it and restarts the estimators (the torque then ramps up 
 the rate limit).
 
 All buffers are preallocated; `step()` returns the same `(tau, Fe)` tuple of lists every
-call, updated in place. Copy them if you keep them.
+call, updated in place. Copy them if you keep them. They are output only: every step,
+faulted or not, overwrites them whole (zeros while a fault is latched) from the
+controller's own state, so a caller that changes them in place (a friction feed-forward
+added to tau, say) changes neither the next torque nor the zero torque of a fault.
 """
 from __future__ import annotations
 
@@ -198,8 +201,13 @@ class ImpedanceController:
         self._tau_cmd = [0.0] * n
         self._counts = [0] * n            # the validated inputs of this step
         self._edges = [0] * n
-        self.tau = [0.0] * n
+        self.tau = [0.0] * n             # returned (output only, rewritten every step)
         self.Fe = [0.0] * 3
+        self._tau = [0.0] * n            # the torque applied (rate limit, force estimate)
+        self._Fe = [0.0] * 3
+        self._zero_n = [0.0] * n         # never handed out
+        self._zero_3 = [0.0] * 3
+        self._fault_text = None          # fault_message's first part when more specific
         self.fe_status = [0.0, 0.0]
         self._result = (self.tau, self.Fe)
         self.fault = FAULT_NONE
@@ -340,7 +348,7 @@ class ImpedanceController:
 
     @property
     def fault_message(self) -> str:
-        msg = fault_message(self.fault)
+        msg = self._fault_text if self._fault_text and self.fault else fault_message(self.fault)
         if self.fault_joint >= 0:
             msg += f" (joint {self.fault_joint}: {self.model.JOINT_NAMES[self.fault_joint]})"
         if self.fault_detail:
@@ -360,23 +368,39 @@ class ImpedanceController:
         self.rate_limited = 0
         self.fault_joint = joint
         self.fault_detail = "" if detail is None else str(detail)
+        self._fault_text = None
         for i in range(self.n):
-            self.tau[i] = 0.0
+            self._tau[i] = 0.0
             self._tau_cmd[i] = 0.0
         for i in range(3):
-            self.Fe[i] = 0.0
+            self._Fe[i] = 0.0
+        self._zero_out()
+
+    def _zero_out(self):
+        """Zeros into the returned lists, whatever the caller did to them."""
+        self.tau[:] = self._zero_n
+        self.Fe[:] = self._zero_3
+
+    def _trip_text(self, code, text, detail):
+        """Latch `code` with a fault_message that names what failed (`text`)."""
+        self.trip(code, -1, detail)
+        self._fault_text = text
 
     def reset(self):
         """Clear a latched fault and restart the estimators (next step re-initialises)."""
         self.fault = FAULT_NONE
         self.fault_joint = -1
         self.fault_detail = ""
+        self._fault_text = None
         self._applied = False
         self._tau_primed = False
         self.estimator.reset()
         for i in range(self.n):
-            self.tau[i] = 0.0
+            self._tau[i] = 0.0
             self._tau_filters[i].reset()
+        for i in range(3):
+            self._Fe[i] = 0.0
+        self._zero_out()
         self.detector.reset()
         if self.unified is not None:
             self.unified.reset()
@@ -444,6 +468,7 @@ class ImpedanceController:
         integers (or integral floats) within +-faults.INPUT_LIMIT. Invalid input never raises: it latches a fault (zero torque)
         whose fault_message names the value."""
         if self.fault:
+            self._zero_out()
             return self._result
         n = self.n
         self.steps += 1
@@ -487,6 +512,8 @@ class ImpedanceController:
                                                                    prev_edge_ticks)
             if code:
                 self.trip(code, joint, detail)
+                if code == FAULT_INPUT_RANGE:     # name the input: t, a count or a tick
+                    self._fault_text = "input out of range"
                 return self._result
         # 2. estimation
         est = self.estimator
@@ -501,7 +528,12 @@ class ImpedanceController:
             self._hold_from_first = False
         # 3. reference
         X0, Xd0, Xdd0 = self.X0, self.Xd0, self.Xdd0
-        self.trajectory.evaluate(t, X0, Xd0, Xdd0)
+        try:
+            self.trajectory.evaluate(t, X0, Xd0, Xdd0)
+        except Exception as e:                # a broken trajectory: zero torque, not a raise
+            self._trip_text(FAULT_REFERENCE_NONFINITE, "reference trajectory failed",
+                            f"trajectory.evaluate() raised {type(e).__name__}: {_short(str(e), 200)}")
+            return self._result
         for i in range(3):
             if X0[i] - X0[i] != 0.0 or Xd0[i] - Xd0[i] != 0.0 or Xdd0[i] - Xdd0[i] != 0.0:
                 self.trip(FAULT_REFERENCE_NONFINITE)
@@ -528,8 +560,8 @@ class ImpedanceController:
         # 5. the force estimate from the torque applied during the last period (aligned:
         # through the acceleration filter). Python raises where C returns inf/nan: a
         # division by zero at a singular pose.
-        tau = self.tau
-        Fe = self.Fe
+        tau = self._tau
+        Fe = self._Fe
         ta = tau
         if self.force_alignment:
             ta = self._tau_f
@@ -565,7 +597,13 @@ class ImpedanceController:
             self.trip(FAULT_ESTIMATE_NONFINITE, -1, str(e))
             return self._result
         except _ObjectReferenceFault as e:
-            self.trip(FAULT_REFERENCE_NONFINITE, -1, str(e))
+            if e.args and isinstance(e.args[0], BaseException):
+                x = e.args[0]
+                self._trip_text(FAULT_REFERENCE_NONFINITE, "object trajectory failed",
+                                f"object_trajectory.evaluate() raised {type(x).__name__}: "
+                                f"{_short(str(x), 200)}")
+            else:
+                self.trip(FAULT_REFERENCE_NONFINITE, -1, str(e))
             return self._result
         except (ArithmeticError, ValueError) as e:
             self.trip(FAULT_TORQUE_NONFINITE, -1, f"{type(e).__name__}: {e}")
@@ -597,13 +635,14 @@ class ImpedanceController:
                 x = p - dmax
                 rl |= 1 << i
             tau[i] = x
-        Fe = self.Fe
         if bad or Fe[0] - Fe[0] != 0.0 or Fe[1] - Fe[1] != 0.0 or Fe[2] - Fe[2] != 0.0:
             self.trip(FAULT_TORQUE_NONFINITE)
             return self._result
         self.saturated = sat
         self.rate_limited = rl
         self._applied = True
+        self.tau[:] = tau
+        self.Fe[:] = Fe
         return self._result
 
     # ----------------------------------------------------------------- task-space motion
@@ -633,7 +672,10 @@ class ImpedanceController:
         that object, and the term would be a negative spring pulling the arm away from a
         surface it does not touch (a false contact at start-up runs away otherwise)."""
         X1, Xd1, Xdd1 = self.X1, self.Xd1, self.Xdd1
-        self.object_trajectory.evaluate(t, X1, Xd1, Xdd1)
+        try:
+            self.object_trajectory.evaluate(t, X1, Xd1, Xdd1)
+        except Exception as e:
+            raise _ObjectReferenceFault(e) from None
         for i in range(3):
             if X1[i] - X1[i] != 0.0 or Xd1[i] - Xd1[i] != 0.0 or Xdd1[i] - Xdd1[i] != 0.0:
                 raise _ObjectReferenceFault("the object trajectory X1(t) returned a non-finite value")
@@ -641,7 +683,7 @@ class ImpedanceController:
                                       self.X, self.Xd, self.Xdd)
         contact = self.detector.contact
         on = self.detector.on
-        Fe = self.Fe
+        Fe = self._Fe
         for r in range(3):
             f = 0.0
             if contact[r]:

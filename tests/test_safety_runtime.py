@@ -92,7 +92,7 @@ def test_driver_raising_on_its_100th_read_ends_at_zero_torque():
     assert runner.stats.steps == 99
 
 
-def test_ctrl_c_ends_at_zero_torque_and_is_reraised():
+def test_ctrl_c_ends_at_zero_torque_and_is_reraised(default_sigint):
     ctrl, drv, runner, run = run_loop(sigint_read=40)
     with pytest.raises(KeyboardInterrupt):
         run()
@@ -120,16 +120,17 @@ def test_raising_write_and_raising_step_end_at_zero_torque():
     zero_written_once_at_the_end(drv)
     assert len(drv.writes) == 21 and "hardware.write()" in ctrl.fault_message
 
-    class Boom:
-        def evaluate(self, t, X0, Xd0, Xdd0):
-            if t > 0.1:
-                raise RuntimeError("trajectory generator crashed")
-            X0[:] = ARM.fk_cartesian(Q0)
-            Xd0[:] = Xdd0[:] = [0.0, 0.0, 0.0]
+    # a controller whose step() raises (a trajectory that raises no longer does: it
+    # latches FAULT_REFERENCE_NONFINITE, tests/test_hostile_runtime.py)
+    class RaisingStep(ImpedanceController):
+        def step(self, *args):
+            if self.steps > 20:
+                raise RuntimeError("controller crashed")
+            return super().step(*args)
 
     clk = VirtualClock()
     drv = Driver(clk)
-    ctrl = ImpedanceController(ARM, M=1.0, K=300.0, period=T, trajectory=Boom())
+    ctrl = RaisingStep(ARM, M=1.0, K=300.0, period=T)
     with pytest.raises(RuntimeError, match="crashed"):
         LoopRunner(ctrl, drv, clock=clk).run(steps=100)
     zero_written_once_at_the_end(drv)
@@ -144,7 +145,7 @@ def test_normal_end_writes_zero_once_and_latches():
     assert ctrl.fault == faults.FAULT_LOOP_STOPPED and "completed 50 steps" in ctrl.fault_message
 
 
-def test_second_ctrl_c_while_stopping_does_not_skip_the_zero_write():
+def test_second_ctrl_c_while_stopping_does_not_skip_the_zero_write(default_sigint):
     ctrl, drv, runner, run = run_loop(fail_read=30, sigint_on_zero_write=True)
     with pytest.raises(OSError) as info:
         run()
