@@ -7,8 +7,17 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 ARM    ?= arms/tachi_dd3.toml
 DEFAULT_ARM := arms/tachi_dd3.toml
+# Test workers (pytest-xdist): both cores of the reference machine; JOBS=1 runs serially.
+JOBS   ?= 2
 
-.PHONY: all derive derive-symbolic check-generated test bench bench-identification identify experiments embedded clean venv
+# ARM, TIP, GENERATED, LOGS and OUT reach the commands through the environment ("$$ARM"),
+# never pasted into a shell line: a value with ", $, ` or ; is a file name, not a command.
+# `override X := $(value X)` keeps make itself from expanding a $(...) inside a value.
+SAFE_VARS := ARM TIP GENERATED LOGS OUT
+$(foreach v,$(SAFE_VARS),$(eval override $(v) := $$(value $(v))))
+export $(SAFE_VARS)
+
+.PHONY: all derive derive-symbolic check-generated test test-all bench bench-identification identify experiments embedded clean venv
 
 all: derive
 
@@ -19,19 +28,24 @@ $(STAMP): pyproject.toml
 
 venv: $(STAMP)
 
-# Paths are quoted, so ARM="my arms/a b.toml" works (a path with " or $ does not).
+# Any path works, ARM="my arms/a b.toml" too (the values come from the environment).
 # GENERATED=DIR writes DIR/<arm>/ instead of generated/<arm>/.
 derive: $(STAMP)
-	"$(PY)" -m derive "$(ARM)"$(if $(TIP), --tip "$(TIP)")$(if $(GENERATED), --out "$(GENERATED)")
+	"$(PY)" -m derive "$$ARM"$(if $(value TIP), --tip "$$TIP")$(if $(value GENERATED), --out "$$GENERATED")
 
 derive-symbolic: $(STAMP)
-	"$(PY)" -m derive --symbolic-params "$(ARM)"$(if $(TIP), --tip "$(TIP)")$(if $(GENERATED), --out "$(GENERATED)")
+	"$(PY)" -m derive --symbolic-params "$$ARM"$(if $(value TIP), --tip "$$TIP")$(if $(value GENERATED), --out "$$GENERATED")
 
 check-generated: $(STAMP)
 	"$(PY)" -m derive --check "$(DEFAULT_ARM)"
 
+# make test: what CI runs (<= 5 min on 2 idle cores); make test-all adds the exhaustive
+# sweeps (marked `exhaustive`); run it before every stop.
 test: $(STAMP) check-generated
-	$(PY) -m pytest -q tests
+	$(PY) -m pytest -q -n $(JOBS) --durations=10 -m "not exhaustive" tests
+
+test-all: $(STAMP) check-generated
+	$(PY) -m pytest -q -n $(JOBS) --durations=10 tests
 
 bench: $(STAMP)
 	$(PY) -m pip install -q --disable-pip-version-check -e '.[bench]' 'matplotlib>=3.7'
@@ -45,8 +59,8 @@ bench-identification: $(STAMP)
 
 # ARM has a default for derive; identify needs it given explicitly (the prior is the user's).
 identify: $(STAMP)
-	@test -n "$(LOGS)" -a -n "$(OUT)" -a "$(origin ARM)" != "file" || { echo "usage: make identify LOGS=<manifest.toml> ARM=<prior.toml> OUT=<arm.toml>" >&2; exit 2; }
-	"$(PY)" -m derive.identification --logs "$(LOGS)" --arm "$(ARM)" --out "$(OUT)"
+	@test -n "$$LOGS" -a -n "$$OUT" -a "$(origin ARM)" != "file" || { echo "usage: make identify LOGS=<manifest.toml> ARM=<prior.toml> OUT=<arm.toml>" >&2; exit 2; }
+	"$(PY)" -m derive.identification --logs "$$LOGS" --arm "$$ARM" --out "$$OUT"
 
 experiments: $(STAMP)
 	$(PY) -m pip install -q --disable-pip-version-check -e '.[experiments]'

@@ -20,12 +20,12 @@ OURS = PACKAGES + ("bench", "tests")
 #: layer -> module name prefixes (longest prefix wins)
 LAYERS = {
     "armspec": ["derive", "derive.armfile", "derive.armwrite", "derive.urdf_import",
-                "derive.random_arm"],
+                "derive.random_arm", "derive.safe_io"],
     "model": ["derive.trigpoly", "derive.kinematics", "derive.taskspace", "derive.dynamics",
               "derive.recursive", "derive.closedform", "derive.sxconvert"],
     "expressions": ["derive.expressions", "derive.program"],
     "backends": ["derive.backends", "derive.urdf"],
-    "generate": ["derive.generate", "derive.__main__"],
+    "generate": ["derive.generate", "derive.__main__", "derive.outdir"],
     "identification": ["derive.identification"],
     "runtime": ["runtime"],
     "sim": ["sim"],
