@@ -34,6 +34,9 @@ INERTIA_KEYS = ("ixx", "iyy", "izz", "ixy", "ixz", "iyz")
 # double and in the C step's long long).
 MAX_MAGNITUDE = 1e12
 MAX_COUNTS = 2 ** 53
+# At most MAX_JOINTS joints (arm file or URDF chain): the symbolic derivation's memory and
+# time grow steeply with n, and no serial arm comes near it.
+MAX_JOINTS = 64
 
 
 class ArmFileError(Exception):
@@ -228,7 +231,7 @@ class _Checker:
         out = {}
         for k in data:
             if k not in schema:
-                near = difflib.get_close_matches(str(k), list(schema), n=1)
+                near = _near(str(k), schema)
                 hint = f"did you mean {near[0]!r}? " if near else ""
                 self.err(f"{prefix}{k}", f"unknown key ({hint}allowed: {', '.join(schema)})")
         for k, (kind, required, default) in schema.items():
@@ -263,7 +266,7 @@ def _check_inertia(chk: _Checker, key: str, data) -> tuple[float, ...] | None:
         return None
     for k in data:
         if k not in INERTIA_KEYS:
-            near = difflib.get_close_matches(str(k), list(INERTIA_KEYS), n=1)
+            near = _near(str(k), INERTIA_KEYS)
             hint = f"did you mean {near[0]!r}? " if near else ""
             chk.err(f"{key}.{k}", f"unknown key ({hint}allowed: {', '.join(INERTIA_KEYS)})")
     vals = []
@@ -306,6 +309,8 @@ def inertia_problem(I, definite: bool = True) -> str | None:
 def parse_arm(data: dict, source: str = "<arm>", sha256: str = "") -> Arm:
     """Validate an already-parsed TOML document; raise ArmFileError listing every problem."""
     chk = _Checker(source)
+    if isinstance(data.get("joint"), list) and len(data["joint"]) > MAX_JOINTS:
+        raise ArmFileError([joint_count_problem(source, len(data["joint"]))])
     top = chk.table("", data, _TOP_KEYS)
     arm = chk.table("arm.", top["arm"], _ARM_KEYS) if top["arm"] is not None else None
     joints = []
@@ -396,6 +401,17 @@ def _plausibility(source, gravity, joints, ee_point):
     return out
 
 
+def joint_count_problem(source: str, n: int) -> str:
+    return (f"{source}: {n} joints: at most {MAX_JOINTS} are supported (the derivation's "
+            "memory and time grow steeply with the number of joints)")
+
+
+def _near(word: str, choices) -> list:
+    """difflib's closest match among at most 1,000 choices (a hint stays cheap)."""
+    choices = list(choices)
+    return difflib.get_close_matches(word[:100], choices[:1000], n=1) if len(choices) else []
+
+
 def load_arm(path: str | Path, tip: str | None = None, name: str | None = None) -> Arm:
     """Read and validate an arm file, or a URDF (`*.urdf`: the chain root -> `tip`, arm
     `name` default the robot name; see derive.urdf_import). An arm file with
@@ -410,16 +426,22 @@ def load_arm(path: str | Path, tip: str | None = None, name: str | None = None) 
     if tip is not None or name is not None:
         raise ArmFileError([f"{source}: --tip and --name apply to a URDF input; an arm file "
                             "names its URDF's tip in [arm] tip and its name in [arm] name"])
+    from .safe_io import read_bytes
     try:
-        blob = path.read_bytes()
+        blob = read_bytes(path)          # a regular file within TACHI_MAX_FILE_MB
     except OSError as e:
         raise ArmFileError([f"{source}: cannot read file: {e.strerror or e}"]) from None
+    except ValueError as e:              # a path the OS cannot take
+        raise ArmFileError([f"{source}: cannot read file: {e}"]) from None
     try:
         data = tomllib.loads(blob.decode("utf-8-sig"))     # a byte-order mark is fine
     except UnicodeDecodeError as e:
         raise ArmFileError([f"{source}: not UTF-8 text: {e}"]) from None
     except tomllib.TOMLDecodeError as e:
         raise ArmFileError([f"{source}: TOML syntax error: {e}"]) from None
+    except RecursionError:
+        raise ArmFileError([f"{source}: TOML nested too deeply to read (arrays or inline "
+                            "tables inside each other)"]) from None
     if isinstance(data.get("arm"), dict) and "urdf" in data["arm"]:
         from .urdf_import import load_overlay_arm
         return load_overlay_arm(data, blob, source)

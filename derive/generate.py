@@ -25,7 +25,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from . import GENERATOR_NAME, GENERATOR_VERSION
+from . import GENERATOR_NAME, GENERATOR_VERSION, outdir
 from .armfile import Arm, ArmFileError, load_arm
 
 #: The folder holding the derive/ package: the checkout, or site-packages after a plain
@@ -74,15 +74,24 @@ def module_name(arm: Arm, symbolic: bool) -> str:
     return f"{arm.name}_sym" if symbolic else arm.name
 
 
-def display_path(path: Path) -> str:
-    """The arm file's name as written in headers: relative to the repository root when
-    inside it, else its absolute path. Never depends on the cwd, so regeneration (and
-    `--check`) gives the same bytes wherever it is run from."""
+def display_path(path: Path, base: Path | None = None) -> str:
+    """The arm file's name as written in headers and manifest.json: relative to the
+    repository root when inside the checkout (`arms/tachi_dd3.toml`, what `make derive
+    ARM=...` takes there); otherwise relative to `base`, the output folder
+    (`../../my_arm.toml`), so no absolute path of the machine lands in generated files
+    (absolute only without `base`, or on another drive). Never depends on the cwd, so
+    regeneration (and `--check`) gives the same bytes wherever it is run from."""
     p = Path(path).resolve()
     try:
         return p.relative_to(ROOT.resolve()).as_posix()
     except ValueError:
-        return p.as_posix()
+        pass
+    if base is not None:
+        try:
+            return Path(os.path.relpath(p, Path(base).resolve())).as_posix()
+        except ValueError:            # another drive (Windows)
+            pass
+    return p.as_posix()
 
 
 # The sources whose change can change generated files (identification, the SymPy
@@ -91,6 +100,7 @@ FINGERPRINT_SOURCES = ("derive/__init__.py", "derive/armfile.py", "derive/trigpo
                        "derive/kinematics.py", "derive/dynamics.py", "derive/taskspace.py",
                        "derive/closedform.py", "derive/recursive.py", "derive/expressions.py", "derive/sxconvert.py", "derive/program.py",
                        "derive/generate.py", "derive/urdf.py", "derive/urdf_import.py",
+                       "derive/safe_io.py",
                        "derive/backends/*.py",
                        "templates/python/*.j2", "templates/c/*.j2", "templates/urdf/*.j2",
                        "templates/runtime/*.j2", "runtime/__init__.py", "runtime/errors.py",
@@ -540,9 +550,13 @@ def generate(arm_path: str | Path, out_root: str | Path | None = None,
     t = time.perf_counter()
     out_root = default_out_root() if out_root is None else out_root
     arm = load_arm(arm_path, tip=tip, name=name)
-    arm_file = display_path(Path(arm_path))
     module = module_name(arm, symbolic)
     out_dir = Path(out_root) / module
+    arm_file = display_path(Path(arm_path), out_dir)    # outside the checkout: relative to out_dir
+    if write:
+        why = outdir.replace_problem(out_dir, STAMP)
+        if why:
+            raise OverwriteError(why)
     opts = options(symbolic, c_route, formulation, c_scalar)
     fingerprint = input_fingerprint(arm, opts)
     timings["load"] = time.perf_counter() - t
@@ -553,8 +567,10 @@ def generate(arm_path: str | Path, out_root: str | Path | None = None,
             prev = None
         other = None
         if prev is not None and prev != arm_file:
-            cand = Path(prev) if Path(prev).is_absolute() else ROOT / prev
-            if cand.is_file() and cand.resolve() != Path(arm_path).resolve():
+            # relative to the folder (or, in manifests written before, to the checkout)
+            cands = [Path(prev)] if Path(prev).is_absolute() else [out_dir / prev, ROOT / prev]
+            cand = next((c for c in cands if c.is_file()), None)
+            if cand is not None and cand.resolve() != Path(arm_path).resolve():
                 other = cand          # another arm file that still exists owns the folder
         if other is not None:
             raise OverwriteError(
@@ -579,7 +595,11 @@ def generate(arm_path: str | Path, out_root: str | Path | None = None,
     files["manifest.json"] = manifest_text(arm, arm_file, module, opts, files, ops, functions)
     if write:
         t = time.perf_counter()
-        write_atomically(out_dir, dict(files, **{STAMP: fingerprint + "\n"}))
+        with outdir.lock(out_dir.parent):        # one writer at a time (first creation too)
+            why = outdir.replace_problem(out_dir, STAMP)   # again: it may have changed
+            if why:
+                raise OverwriteError(why)
+            write_atomically(out_dir, dict(files, **{STAMP: fingerprint + "\n"}))
         timings["write"] = time.perf_counter() - t
     missing = [j.name for j in arm.joints if not j.encoder_counts_per_rev]
     if symbolic:

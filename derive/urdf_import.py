@@ -36,8 +36,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .armfile import (_JOINT_KEYS, INERTIA_KEYS, MAX_MAGNITUDE, Arm, ArmFileError, _Checker,
-                      _short, inertia_problem, parse_arm, unit_vector)
+from .armfile import (_JOINT_KEYS, INERTIA_KEYS, MAX_JOINTS, MAX_MAGNITUDE, Arm, ArmFileError,
+                      _Checker, _near, _short, inertia_problem, joint_count_problem, parse_arm,
+                      unit_vector)
+from .safe_io import capped, read_bytes, xsd_doubles
 
 MOVING = ("revolute", "continuous")
 JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed", "floating", "planar")
@@ -112,9 +114,12 @@ class _Joint:
 class _Urdf:
     """The parsed tree; numbers are read on demand, problems collected in `problems`."""
 
+    HINTS = 10          # did-you-mean hints per file (each one compares against every name)
+
     def __init__(self, source: str, blob: bytes):
         self.source = source
         self.problems: list[str] = []
+        self._hints = 0
         try:
             root = ET.fromstring(blob)
         except ET.ParseError as e:
@@ -188,9 +193,13 @@ class _Urdf:
                 return c
         return None
 
-    @staticmethod
-    def hint(name, names) -> str:
-        near = difflib.get_close_matches(name, list(names), n=1)
+    def hint(self, name, names) -> str:
+        """' (did you mean ...?)' for the first HINTS names of a file, against at most
+        1,000 candidates: 1,000 undeclared links cost milliseconds, not minutes."""
+        self._hints += 1
+        if self._hints > self.HINTS:
+            return ""
+        near = _near(str(name), names)
         return f" (did you mean {near[0]!r}?)" if near else ""
 
     def numbers(self, where: str, e, attr: str, n: int, default):
@@ -198,10 +207,7 @@ class _Urdf:
         if e is None or e.get(attr) is None:
             return default
         text = e.get(attr)
-        try:
-            xs = [float(x) for x in text.split()]
-        except ValueError:
-            xs = []
+        xs = xsd_doubles(text) or []      # the XML Schema grammar: ASCII digits, no '_'
         if len(xs) != n or not all(math.isfinite(x) for x in xs):
             what = f"{n} numbers" if n > 1 else "a number"
             self.err(where, f"<{_local(e.tag)} {attr}={_short(text)}> must be {what}")
@@ -281,9 +287,11 @@ def leaf_links(u: _Urdf) -> list[str]:
 
 def _read(path: Path) -> bytes:
     try:
-        return path.read_bytes()
+        return read_bytes(path)          # a regular file within TACHI_MAX_FILE_MB
     except OSError as e:
         raise ArmFileError([f"{path}: cannot read file: {e.strerror or e}"]) from None
+    except ValueError as e:
+        raise ArmFileError([f"{path}: cannot read file: {e}"]) from None
 
 
 def _chain(u: _Urdf, tip: str | None):
@@ -299,15 +307,15 @@ def _chain(u: _Urdf, tip: str | None):
                             "joint: the joints form a cycle)"])
     if len(roots) > 1:
         raise ArmFileError([f"{source}: <robot>: several root links (links that are no joint's "
-                            f"child): {', '.join(map(repr, roots))}; a URDF is a single tree"])
+                            f"child): {capped(roots, fmt=repr)}; a URDF is a single tree"])
     root = roots[0]
     leaves = leaf_links(u)
     if tip is None:
         raise ArmFileError([f"{source}: no tip link given (--tip LINK, or [arm] tip in an arm "
-                            f"file); leaf links: {', '.join(leaves)}"])
+                            f"file); leaf links: {capped(leaves)}"])
     if tip not in u.links:
         raise ArmFileError([f"{source}: tip link {tip!r} is not declared"
-                            + u.hint(tip, u.links) + f"; leaf links: {', '.join(leaves)}"])
+                            + u.hint(tip, u.links) + f"; leaf links: {capped(leaves)}"])
     reached, todo = {root}, [root]
     while todo:
         for j in u.children[todo.pop()]:
@@ -319,7 +327,7 @@ def _chain(u: _Urdf, tip: str | None):
                             f"link {root!r} (its ancestors form a cycle)"])
     if len(reached) < len(u.links):
         lost = [n for n in u.links if n not in reached]
-        raise ArmFileError([f"{source}: <robot>: link(s) {', '.join(map(repr, lost))} are not "
+        raise ArmFileError([f"{source}: <robot>: link(s) {capped(lost, fmt=repr)} are not "
                             f"reachable from the root link {root!r} (their joints form a cycle)"])
     chain, link = [], tip
     while link != root:
@@ -342,6 +350,8 @@ def _chain(u: _Urdf, tip: str | None):
             u.err(where, "<mimic> on a chain joint is not supported (each chain joint is an "
                          "independent degree of freedom)")
     moving = [j for j in chain if j.type in MOVING]
+    if len(moving) > MAX_JOINTS:
+        raise ArmFileError([joint_count_problem(f"{source}: chain {root} -> {tip}", len(moving))])
     if not moving and not u.problems:
         u.err(f"link {tip!r}", f"no revolute or continuous joint between the root {root!r} and "
                                "the tip")
@@ -358,6 +368,26 @@ def _chain(u: _Urdf, tip: str | None):
         if s != j.name:
             notes.append(f"joint {j.name!r} is named {s!r} in the arm file")
     return root, chain, moving, names, notes
+
+
+def overlay_joint(key: str, names: dict) -> tuple:
+    """(arm-file identifier, problem) of the chain joint an overlay [[joint]] name means;
+    `names` is {arm-file identifier: URDF name}. An exact URDF joint name wins. Otherwise
+    an arm-file identifier is taken, unless it is the normalised form of several URDF
+    names (joints `a b` and `a-b` are both `a_b` once normalised; `a_b` is then refused
+    as ambiguous, the exact names or the arm file's `a_b_2` are fine). (None, "") when
+    the name is not on the chain."""
+    by_urdf = {v: k for k, v in names.items()}
+    if key in by_urdf:
+        return by_urdf[key], ""
+    if key not in names:
+        return None, ""
+    base = identifier(names[key])
+    same = [u for u in names.values() if identifier(u) == base]
+    if key == base and len(same) > 1:
+        return None, (f"{key!r} is ambiguous: URDF joints {capped(same, fmt=repr)} all "
+                      f"normalise to {base!r}; use the exact URDF joint name")
+    return key, ""
 
 
 def chain_joint_names(path, tip: str | None, blob: bytes | None = None,
@@ -471,7 +501,7 @@ def import_urdf(path, tip: str | None, name: str | None = None, overrides: dict 
     overrides = dict(overrides or {})
     by_ident = {}
     for key, vals in overrides.items():
-        s = key if key in names else ident.get(key)
+        s, _ = overlay_joint(key, names)
         if s is not None:
             by_ident[s] = vals
 
@@ -607,22 +637,26 @@ def load_overlay_arm(data: dict, blob: bytes, source: str) -> Arm:
     if not upath.is_absolute():
         upath = Path(source).parent / upath
     try:
-        ublob = upath.read_bytes()
+        ublob = read_bytes(upath)        # a regular file within TACHI_MAX_FILE_MB
     except OSError as e:
         raise ArmFileError([f"{source}: arm.urdf: cannot read {upath}: {e.strerror or e}"]) \
             from None
+    except ValueError as e:
+        raise ArmFileError([f"{source}: arm.urdf: cannot read {_short(str(upath))}: {e}"]) \
+            from None
     # overlay joint names must be on the chain (URDF name or identifier)
     root, names = chain_joint_names(upath, tip, blob=ublob)
-    ident = {v: k for k, v in names.items()}
     for i, jn, _ in overrides:
-        s = jn if jn in names else ident.get(jn)
-        if s is None:
+        s, why = overlay_joint(jn, names)
+        if why:
+            chk.err(f"joint[{i}].name", f"{why} in {upath}")
+        elif s is None:
             cands = list(names.values()) + list(names)
-            near = difflib.get_close_matches(jn, cands, n=1)
+            near = _near(jn, cands)
             hint = f"did you mean {near[0]!r}? " if near else ""
             chk.err(f"joint[{i}].name", f"{jn!r} is not a moving joint of the chain "
                     f"{root} -> {tip} in {upath} "
-                    f"({hint}chain joints: {', '.join(names.values())})")
+                    f"({hint}chain joints: {capped(names.values())})")
         elif s in seen:
             chk.err(f"joint[{i}].name", f"joint {jn!r} is already set by joint[{seen[s]}]")
         else:

@@ -69,9 +69,12 @@ def test_derive_from_any_directory_after_install(installed, tmp_path):
     man = json.loads((out / "manifest.json").read_text())
     committed = json.loads((ROOT / "generated" / "tachi_dd3" / "manifest.json").read_text())
     assert man["ops"] == committed["ops"] and man["functions"] == committed["functions"]
-    # the same code as the checkout's, apart from the arm file's path in the headers
+    # the same code as the checkout's, apart from the arm file's path in the headers,
+    # which is relative to the output folder outside the checkout (no absolute path)
     for name in ("tachi_dd3.py", "tachi_dd3.c", "tachi_dd3_step.c"):
-        a = (out / name).read_text().replace(str(tmp_path / "my_arm.toml"), "@")
+        text = (out / name).read_text()
+        assert str(tmp_path) not in text, name
+        a = text.replace("../../my_arm.toml", "@")
         b = (ROOT / "generated" / "tachi_dd3" / name).read_text().replace(
             "arms/tachi_dd3.toml", "@")
         assert a == b, name

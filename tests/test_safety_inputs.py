@@ -125,7 +125,7 @@ def check_generated_tree(out: Path, module: str, description: str, arm_path: Pat
     assert root.tag == "robot" and root.get("name") == module
     # manifest: JSON with the exact path
     man = json.loads((out / "manifest.json").read_text())
-    assert man["arm_file"] == display_path(arm_path)
+    assert man["arm_file"] == display_path(arm_path, out)
     # every generated file is text that a UTF-8 reader takes, with no NUL or CR
     for p in out.iterdir():
         text = p.read_bytes().decode("utf-8")
@@ -426,7 +426,8 @@ def test_make_derive_with_spaces_in_the_path(tmp_path):
     assert (gen / "spaced" / "spaced.py").is_file()
     regen = [ln for ln in (gen / "spaced" / "spaced.py").read_text().splitlines()
              if ln.startswith("# Regenerate with:")]
-    assert regen == [f"# Regenerate with: make derive ARM='{p}'"], regen
+    rel = os.path.relpath(p, gen / "spaced")        # outside the checkout: relative
+    assert regen == [f"# Regenerate with: make derive ARM='{rel}'"], regen
 
 
 def test_fallback_without_exchange_still_replaces_whole(tmp_path, monkeypatch):

@@ -357,11 +357,13 @@ def test_tip_and_name_are_for_urdf_inputs_and_checked(tmp_path):
 def test_makefile_passes_the_tip():
     # make is a prerequisite of the project (README): without it this fails, never skips
     assert shutil.which("make") is not None, "make is not on PATH"
-    r = subprocess.run(["make", "-n", "derive", "ARM=robot.urdf", "TIP=tool0"], cwd=ROOT,
+    # PY=echo prints the arguments the derive command gets (through the environment)
+    r = subprocess.run(["make", "-s", "-o", ".venv/.installed", "derive", "ARM=robot.urdf",
+                        "TIP=tool0", "PY=echo"], cwd=ROOT, capture_output=True, text=True)
+    assert r.stdout.strip() == "-m derive robot.urdf --tip tool0", r.stdout + r.stderr
+    r = subprocess.run(["make", "-s", "-o", ".venv/.installed", "derive", "PY=echo"], cwd=ROOT,
                        capture_output=True, text=True)
-    assert '-m derive "robot.urdf" --tip "tool0"' in r.stdout, r.stdout + r.stderr
-    r = subprocess.run(["make", "-n", "derive"], cwd=ROOT, capture_output=True, text=True)
-    assert "--tip" not in r.stdout
+    assert r.stdout.strip() == "-m derive arms/tachi_dd3.toml", r.stdout + r.stderr
 
 
 # ---------------------------------------------------------------- arm file over a URDF

@@ -16,6 +16,7 @@ import argparse
 import datetime as _dt
 import hashlib
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -23,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from ..armfile import ArmFileError, load_arm
+from ..safe_io import capped_lines, read_bytes
 
 
 def _fmt(v, s=None):
@@ -47,7 +49,7 @@ def _arm_name(explicit, out, prior_name):
 
 def _problems_exit(lines):
     from ..armfile import one_line
-    for ln in lines:
+    for ln in capped_lines(lines):
         print(f"error: {one_line(ln)}", file=sys.stderr)
     return 2
 
@@ -97,6 +99,7 @@ def _preflight(args) -> list[str]:
     parent = Path(args.out).parent
     if Path(args.out).is_dir():
         out.append(f"{args.out}: --out is a folder; give the arm file to write")
+
     elif not parent.is_dir():
         out.append(f"{parent}: cannot write {args.out}: the output folder does not exist")
     if args.plots:
@@ -117,13 +120,16 @@ def identify(args) -> int:
         return _problems_exit(e.problems)
     from .logs import LogError, load_campaign
     try:
-        camp = load_campaign(args.logs, prior)
+        camp = load_campaign(args.logs, prior, allow_outside=args.allow_outside)
     except LogError as e:
         return _problems_exit(e.problems)
     clash = [f"{args.out}: --out is the log file of {lg.name!r}; write the identified arm "
              "file to a new file" for lg in camp.logs if _same_file(args.out, lg.path)]
     if clash:
         return _problems_exit(clash)
+    if os.path.lexists(args.out) and not args.force:
+        return _problems_exit([f"{args.out}: --out exists; pass --force to replace it (or "
+                               "write a new file)"])
     if not any((lg.scale or {}).get("method", "none") != "none" for lg in camp.logs):
         return _problems_exit([f"{args.logs}: scale is missing: no log gives an absolute scale "
                                "(static_torque, added_mass or virtual_spring); a free swing only "
@@ -276,7 +282,7 @@ def identify(args) -> int:
         "date": _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat(),
         "prior": str(args.arm), "prior_sha256": prior.sha256,
         "manifest": str(args.logs),
-        "manifest_sha256": hashlib.sha256(Path(args.logs).read_bytes()).hexdigest(),
+        "manifest_sha256": hashlib.sha256(read_bytes(args.logs)).hexdigest(),
         "method": "output-error fit per swing (scipy least_squares), campaign linear least "
                   "squares on base parameters, minimum-norm update of the prior",
         "rank": sol.rank, "equations": sol.n_rows,
@@ -382,6 +388,10 @@ def main(argv=None) -> int:
     p.add_argument("--logs", required=True, help="campaign manifest (TOML)")
     p.add_argument("--arm", required=True, help="prior arm file (CAD values)")
     p.add_argument("--out", required=True, help="identified arm file to write")
+    p.add_argument("--force", action="store_true",
+                   help="replace --out when it exists (never the prior, the manifest or a log)")
+    p.add_argument("--allow-outside", action="store_true",
+                   help="read [[log]] files outside the manifest's folder")
     p.add_argument("--name", default=None,
                    help="[arm] name of the identified arm (default: the output file's stem, "
                         "so `make derive ARM=OUT` writes generated/<stem>/ and leaves the "
@@ -405,6 +415,12 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("identification: interrupted", file=sys.stderr)
         return 130
+    except MemoryError:
+        print("error: identification: out of memory", file=sys.stderr)
+        return 2
+    except RecursionError:
+        print("error: identification: input nested too deeply to process", file=sys.stderr)
+        return 2
 
 
 def _boot_count(text):

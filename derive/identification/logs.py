@@ -12,13 +12,16 @@ from __future__ import annotations
 
 import hashlib
 import math
+import re
 import tomllib
+from array import array
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from ..armfile import Arm, _short, one_line
+from ..safe_io import read_bytes, read_lines
 from .model import joint_has_gravity
 
 KINDS = ("free", "spring", "coast_down")
@@ -114,44 +117,91 @@ def _counts_ok(cpr):
     return not isinstance(cpr, bool) and isinstance(cpr, int) and 1 < cpr <= MAX_COUNTS
 
 
-def read_csv(path: Path) -> tuple[dict, list[str], np.ndarray, list[str]]:
-    """(header metadata, column names, data rows as float array, problems)."""
+_COLUMN_RE = re.compile(r"[A-Za-z_][A-Za-z0-9_ ()./\[\]-]{0,39}\Z")
+
+
+def columns_text(cols) -> str:
+    """The header's column names for a message, only when they look like column names:
+    a file that is not a log (a key, a document) is never echoed into an error."""
+    if cols and len(cols) <= 50 and all(_COLUMN_RE.match(c) for c in cols):
+        return ", ".join(cols)
+    return f"{len(cols)} field(s) that are not column names (is this a log file?)"
+
+
+def _number(x: str):
+    """float(x) for an ASCII decimal number (float() alone also takes '1_5' and other
+    scripts' digits); None otherwise."""
+    if not x.isascii() or "_" in x:
+        return None
+    try:
+        return float(x)
+    except ValueError:
+        return None
+
+
+def read_csv(path: Path, digest=None) -> tuple[dict, list[str], np.ndarray, list[str]]:
+    """(header metadata, column names, data rows as float array, problems).
+
+    The file is streamed (derive.safe_io.read_lines: a regular file of at most
+    TACHI_MAX_LOG_MB, default 256 MiB) into an array of doubles, 8 bytes a value; `digest`
+    (a hashlib object) is updated with its bytes. Problems name lines and columns, never
+    the file's content."""
     src = str(path)
     problems: list[str] = []
+    meta_lines, cols, bad_rows = [], None, []
+    values = array("d")
+    last_nl = True
+    lineno = 0
     try:
-        text = path.read_text(encoding="utf-8-sig")     # Excel's "CSV UTF-8" writes a BOM
+        for lineno, raw in enumerate(read_lines(path, "log"), 1):
+            if digest is not None:
+                digest.update(raw)
+            last_nl = raw.endswith(b"\n")
+            try:
+                line = raw.decode("utf-8")
+            except UnicodeDecodeError:
+                return {}, [], np.zeros((0, 0)), [f"{src}: line {lineno}: not UTF-8 text"]
+            if lineno == 1:
+                line = line.removeprefix("\ufeff")    # Excel's "CSV UTF-8" writes a BOM
+            s = line.strip()
+            if not s:
+                continue
+            if s.startswith("#"):
+                body = s[1:].strip()
+                if "=" in body and cols is None:
+                    meta_lines.append((lineno, body))
+                continue
+            if cols is None:
+                cols = [c.strip() for c in s.split(",")]
+                continue
+            parts = s.split(",")
+            if len(parts) != len(cols):
+                if len(bad_rows) < 6:
+                    bad_rows.append(f"{src}: line {lineno}: {len(parts)} fields, header has "
+                                    f"{len(cols)}")
+                else:
+                    bad_rows.append("")
+                continue
+            row = [_number(x) for x in parts]
+            if None in row:
+                if len(bad_rows) < 6:
+                    k = row.index(None)
+                    bad_rows.append(f"{src}: line {lineno}: column {k + 1} "
+                                    f"({cols[k] if _COLUMN_RE.match(cols[k]) else '?'}) is "
+                                    "not a number")
+                else:
+                    bad_rows.append("")
+                continue
+            values.extend(row)
     except OSError as e:
         return {}, [], np.zeros((0, 0)), [f"{src}: cannot read file: {e.strerror or e}"]
-    except UnicodeDecodeError:
-        return {}, [], np.zeros((0, 0)), [f"{src}: not UTF-8 text"]
-    if text and not text.endswith("\n"):
-        last = text.splitlines()[-1]
-        problems.append(f"{src}: line {text.count(chr(10)) + 1}: the file ends without a "
-                        f"newline after {last[:40]!r}: the log looks truncated (a partial last "
-                        "row would bias the fit); complete or remove that row")
+    except ValueError as e:                     # a path with a NUL byte, say
+        return {}, [], np.zeros((0, 0)), [f"{src}: cannot read file: {e}"]
+    if lineno and not last_nl:
+        problems.append(f"{src}: line {lineno}: the file ends without a newline: the log "
+                        "looks truncated (a partial last row would bias the fit); complete "
+                        "or remove that row")
         return {}, [], np.zeros((0, 0)), problems
-    meta_lines, cols, rows = [], None, []
-    bad_rows = []
-    for lineno, line in enumerate(text.splitlines(), 1):
-        s = line.strip()
-        if not s:
-            continue
-        if s.startswith("#"):
-            body = s[1:].strip()
-            if "=" in body and cols is None:
-                meta_lines.append((lineno, body))
-            continue
-        if cols is None:
-            cols = [c.strip() for c in s.split(",")]
-            continue
-        parts = s.split(",")
-        if len(parts) != len(cols):
-            bad_rows.append(f"{src}: line {lineno}: {len(parts)} fields, header has {len(cols)}")
-            continue
-        try:
-            rows.append([float(x) for x in parts])
-        except ValueError:
-            bad_rows.append(f"{src}: line {lineno}: not a number in {s!r}")
     problems += bad_rows[:5]
     if len(bad_rows) > 5:
         problems.append(f"{src}: ... and {len(bad_rows) - 5} more bad lines")
@@ -161,10 +211,13 @@ def read_csv(path: Path) -> tuple[dict, list[str], np.ndarray, list[str]]:
             meta.update(tomllib.loads(body))
         except tomllib.TOMLDecodeError as e:
             problems.append(f"{src}: line {lineno}: header is not 'key = TOML value': {e}")
+        except RecursionError:
+            problems.append(f"{src}: line {lineno}: header value nested too deeply to read")
     if cols is None:
         problems.append(f"{src}: no header row and no data (need columns t and q or counts)")
         return meta, [], np.zeros((0, 0)), problems
-    data = np.array(rows, float) if rows else np.zeros((0, len(cols)))
+    data = np.frombuffer(values, float).reshape(-1, len(cols)).copy() if values \
+        else np.zeros((0, len(cols)))
     return meta, cols, data, problems
 
 
@@ -257,7 +310,8 @@ def _load_log(arm, path, man, man_src, own):
     """Metadata, columns and data checks in turn; every problem is reported together."""
     n0 = len(own)
     src = str(path)
-    head, cols, data, probs = read_csv(path)
+    digest = hashlib.sha256()
+    head, cols, data, probs = read_csv(path, digest)
     own += probs
     meta = _merge(man_src, src, man or {}, head, own)
     for k in meta:
@@ -289,7 +343,7 @@ def _load_log(arm, path, man, man_src, own):
     return SwingLog(name=str(name), path=path, joint=joint, joint_name=jn, kind=kind,
                     locked=locked, t=t, q=q, lsb=lsb, skip=float(skip),
                     scale=scale, has_gravity=has_g,
-                    sha256=hashlib.sha256(path.read_bytes()).hexdigest(), meta=meta, units=units)
+                    sha256=digest.hexdigest(), meta=meta, units=units)
 
 
 def _meta_joint(arm, meta, src, own):
@@ -343,15 +397,15 @@ def _meta_columns(meta, cols, src, own):
     if units not in ("rad", "counts"):
         own.append(f"{src}: units: must be 'rad' or 'counts', got {_short(units)}")
     if cols and tcol is None:
-        own.append(f"{src}: missing column 't' (time, s); found columns: {', '.join(cols)}")
+        own.append(f"{src}: missing column 't' (time, s); found columns: {columns_text(cols)}")
     if cols and units == "rad" and qcol is None:
         what = " (the file has 'counts': set units = 'counts')" if ccol else ""
         own.append(f"{src}: missing column 'q' (angle, rad) for units = 'rad'{what}; found "
-                   f"columns: {', '.join(cols)}")
+                   f"columns: {columns_text(cols)}")
     if cols and units == "counts" and ccol is None:
         what = " (the file has 'q' in rad)" if qcol else ""
         own.append(f"{src}: metadata contradicts itself: units = 'counts' but no 'counts' "
-                   f"column{what}; found columns: {', '.join(cols)}")
+                   f"column{what}; found columns: {columns_text(cols)}")
     cpr = meta.get("counts_per_rev")
     lsb = None
     if units == "counts" and cpr is None:
@@ -462,18 +516,34 @@ def _clipped(q):
     return None
 
 
-def load_campaign(manifest: str | Path, arm: Arm) -> Campaign:
-    """Parse a campaign manifest and all its logs; raise LogError listing every problem."""
+def _inside(p: Path, folder: Path) -> bool:
+    """p (symbolic links followed) lies in folder or below it."""
+    try:
+        return p.resolve().is_relative_to(folder.resolve())
+    except (OSError, ValueError, RuntimeError):
+        return False
+
+
+def load_campaign(manifest: str | Path, arm: Arm, allow_outside: bool = False) -> Campaign:
+    """Parse a campaign manifest and all its logs; raise LogError listing every problem.
+
+    Each [[log]] file must lie in the manifest's folder or below it (after following
+    symbolic links) unless allow_outside: a manifest cannot make the tool read, and quote
+    from, an arbitrary file."""
     path = Path(manifest)
     src = str(path)
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8-sig"))
+        data = tomllib.loads(read_bytes(path).decode("utf-8-sig"))
     except OSError as e:
         raise LogError([f"{src}: cannot read manifest: {e.strerror or e}"]) from None
     except UnicodeDecodeError:
         raise LogError([f"{src}: manifest is not UTF-8 text"]) from None
     except tomllib.TOMLDecodeError as e:
         raise LogError([f"{src}: manifest TOML syntax error: {e}"]) from None
+    except RecursionError:
+        raise LogError([f"{src}: manifest TOML nested too deeply to read"]) from None
+    except ValueError as e:
+        raise LogError([f"{src}: cannot read manifest: {e}"]) from None
     problems: list[str] = []
     for k in data:
         if k not in ("campaign", "log"):
@@ -495,7 +565,15 @@ def load_campaign(manifest: str | Path, arm: Arm) -> Campaign:
         if "file" not in e or not isinstance(e["file"], str):
             problems.append(f"{src}: log[{i}]: missing file = \"<csv path>\"")
             continue
+        if "\0" in e["file"]:
+            problems.append(f"{src}: log[{i}]: file {_short(e['file'])}: the path contains a "
+                            "NUL byte")
+            continue
         fpath = path.parent / e["file"]
+        if not allow_outside and not _inside(fpath, path.parent):
+            problems.append(f"{src}: log[{i}]: file {_short(e['file'])} is outside the "
+                            "manifest's folder (pass --allow-outside to read it anyway)")
+            continue
         man = {k: v for k, v in e.items() if k != "file"}
         lg = load_log(arm, fpath, man, src, problems)
         if lg is not None:
