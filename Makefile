@@ -40,12 +40,13 @@ check-generated: $(STAMP)
 	"$(PY)" -m derive --check "$(DEFAULT_ARM)"
 
 # make test: what CI runs (<= 5 min on 2 idle cores); make test-all adds the exhaustive
-# sweeps (marked `exhaustive`); run it before every stop.
+# sweeps (tests marked `exhaustive`, property tests at their full example counts:
+# tests/sweeps.py); run it before every stop.
 test: $(STAMP) check-generated
 	$(PY) -m pytest -q -n $(JOBS) --durations=10 -m "not exhaustive" tests
 
 test-all: $(STAMP) check-generated
-	$(PY) -m pytest -q -n $(JOBS) --durations=10 tests
+	TACHI_TEST_ALL=1 $(PY) -m pytest -q -n $(JOBS) --durations=10 tests
 
 bench: $(STAMP)
 	$(PY) -m pip install -q --disable-pip-version-check -e '.[bench]' 'matplotlib>=3.7'

@@ -521,6 +521,16 @@ def write_atomically(out_dir: Path, files: dict) -> None:
             shutil.rmtree(tmp, ignore_errors=True)
 
 
+def write_output(out_dir: Path, files: dict) -> None:
+    """write_atomically under the output root's lock (derive.outdir): simultaneous writers,
+    first-time ones too, take turns; the folder is checked again under the lock."""
+    with outdir.lock(out_dir.parent):
+        why = outdir.replace_problem(out_dir, STAMP)
+        if why:
+            raise OverwriteError(why)
+        write_atomically(out_dir, files)
+
+
 def generate(arm_path: str | Path, out_root: str | Path | None = None,
              symbolic: bool = False, force: bool = False, write: bool = True,
              c_route: str = "printer", replace_other: bool = False,
@@ -595,11 +605,7 @@ def generate(arm_path: str | Path, out_root: str | Path | None = None,
     files["manifest.json"] = manifest_text(arm, arm_file, module, opts, files, ops, functions)
     if write:
         t = time.perf_counter()
-        with outdir.lock(out_dir.parent):        # one writer at a time (first creation too)
-            why = outdir.replace_problem(out_dir, STAMP)   # again: it may have changed
-            if why:
-                raise OverwriteError(why)
-            write_atomically(out_dir, dict(files, **{STAMP: fingerprint + "\n"}))
+        write_output(out_dir, dict(files, **{STAMP: fingerprint + "\n"}))
         timings["write"] = time.perf_counter() - t
     missing = [j.name for j in arm.joints if not j.encoder_counts_per_rev]
     if symbolic:

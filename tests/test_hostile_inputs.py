@@ -17,6 +17,7 @@ from pathlib import Path
 
 import pytest
 from hypothesis import given, settings, strategies as st
+from sweeps import examples  # noqa: E402  (make test: a fifth; make test-all: all)
 
 from derive.armfile import MAX_JOINTS, ArmFileError, load_arm
 from derive.generate import ROOT, generate
@@ -268,7 +269,7 @@ def test_write_arm_onto_the_urdf_or_the_overlay_is_refused(tmp_path):
     assert r.returncode == 0, r.stderr
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=examples(25), deadline=None)
 @given(st.lists(st.sampled_from([".", "sub/..", "sub/./..", "sub/../sub/.."]), max_size=4),
        st.sampled_from(["plain", "symlink", "hardlink"]))
 def test_property_every_spelling_of_an_input_is_refused_as_output(tmp_path_factory, hops, how):
@@ -374,14 +375,14 @@ _number = st.builds(lambda s, i, f, e: s + i + f + e, st.sampled_from(["", "+", 
                                                              max_size=2))))
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=examples(300), deadline=None)
 @given(_number, st.sampled_from(["", " ", "\t", "\n "]))
 def test_property_xsd_numbers_are_read_as_python_reads_them(text, pad):
     assert xsd_double(pad + text + pad) == float(text)
     assert xsd_doubles(f"{text} {text}") == [float(text)] * 2
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=examples(300), deadline=None)
 @given(_number, st.integers(0, 8), st.sampled_from(["_", "\u0663", "\uff11", "\u00a0", "x",
                                                     "\u0967", "\u2009"]))
 def test_property_anything_else_is_not_a_number(text, at, bad):
@@ -424,20 +425,19 @@ def test_generated_folder_as_link_file_or_with_user_files_is_refused(tmp_path):
 
 
 def _first_writer(root, files, barrier):
-    from derive import outdir
-    from derive.generate import write_atomically
+    from derive.generate import write_output          # what generate() writes with
     barrier.wait()
-    out = Path(root) / "arm"
-    with outdir.lock(Path(root)):
-        write_atomically(out, files)
+    write_output(Path(root) / "arm", files)
 
 
 def test_simultaneous_first_time_writers_take_turns(tmp_path):
-    """Three processes create the same fresh folder at the same moment, 15 times: every
-    one succeeds and the folder is whole (without the lock: ENOTEMPTY in ~15 %)."""
+    """Three processes create the same fresh folder at the same moment, 30 times: every
+    one succeeds and the folder is whole (without the lock, write_atomically alone fails
+    with ENOTEMPTY in some rounds: 1 of 15 measured on 2 loaded cores, ~15 % reported)."""
     ctx = multiprocessing.get_context("fork")
     files = {f"f{k}.txt": "x" * 10_000 for k in range(20)}
-    for rnd in range(15):
+    files["manifest.json"] = json.dumps({"files": sorted(files)})
+    for rnd in range(30):
         root = tmp_path / f"r{rnd}"
         barrier = ctx.Barrier(3)
         procs = [ctx.Process(target=_first_writer, args=(str(root), files, barrier))

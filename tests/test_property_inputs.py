@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
+from sweeps import examples  # noqa: E402  (make test: a fifth; make test-all: all)
 
 from derive.armfile import Arm, ArmFileError, load_arm, parse_arm
 from derive.armwrite import _val
@@ -119,7 +120,7 @@ def toml_text(doc) -> str | None:
     return "\n".join(lines + tables) + "\n"
 
 
-@settings(max_examples=600, **SETTINGS)
+@settings(max_examples=examples(600), **SETTINGS)
 @given(mutated_docs())
 def test_parse_arm_never_raises_anything_else(doc):
     try:
@@ -139,7 +140,7 @@ def test_parse_arm_never_raises_anything_else(doc):
     assert again.joints == arm.joints and again.description == arm.description
 
 
-@settings(max_examples=100, **SETTINGS)
+@settings(max_examples=examples(100), **SETTINGS)
 @given(st.dictionaries(st.text(max_size=8), values, max_size=5))
 def test_any_provenance_survives_the_resolved_arm_file(prov):
     """[provenance] is free-form: whatever TOML holds there, --write-arm (and the
@@ -152,7 +153,7 @@ def test_any_provenance_survives_the_resolved_arm_file(prov):
     assert again.joints == arm.joints and set(again.raw.get("provenance", {})) == set(prov)
 
 
-@settings(max_examples=150, **SETTINGS)
+@settings(max_examples=examples(150), **SETTINGS)
 @given(doc=mutated_docs(), bom=st.booleans())
 def test_load_arm_file_never_raises_anything_else(tmp_path_factory, doc, bom):
     text = toml_text(doc)
@@ -166,7 +167,7 @@ def test_load_arm_file_never_raises_anything_else(tmp_path_factory, doc, bom):
         check_problems(e, str(p))
 
 
-@settings(max_examples=150, **SETTINGS)
+@settings(max_examples=examples(150), **SETTINGS)
 @given(st.one_of(st.binary(max_size=300),
                  st.text(max_size=300).map(lambda s: s.encode("utf-8", "surrogatepass")),
                  st.builds(lambda a, b, c: (GOOD_TEXT[:a] + b + GOOD_TEXT[c:]).encode(),
@@ -353,7 +354,7 @@ def urdfs(draw):
     return _xml(draw(st.one_of(st.just("robot"), names)), items), tip
 
 
-@settings(max_examples=600, **SETTINGS)
+@settings(max_examples=examples(600), **SETTINGS)
 @given(urdfs(), st.booleans())
 def test_urdf_import_never_raises_anything_else(tmp_path_factory, case, bom):
     text, tip = case
@@ -374,7 +375,7 @@ def test_urdf_import_never_raises_anything_else(tmp_path_factory, case, bom):
     assert again.description == arm.description
 
 
-@settings(max_examples=100, **SETTINGS)
+@settings(max_examples=examples(100), **SETTINGS)
 @given(st.one_of(st.binary(max_size=200),
                  st.text(max_size=200).map(lambda s: ("<robot>" + s).encode("utf-8",
                                                                            "surrogatepass"))))
@@ -464,7 +465,7 @@ def _toml_ok(v):
         return False
 
 
-@settings(max_examples=300, **SETTINGS)
+@settings(max_examples=examples(300), **SETTINGS)
 @given(logs())
 def test_log_loader_never_raises_anything_else(tmp_path_factory, case):
     text, meta, bom = case
@@ -480,7 +481,7 @@ def test_log_loader_never_raises_anything_else(tmp_path_factory, case):
         assert np.all(np.isfinite(lg.q)) and np.all(np.diff(lg.t) > 0)
 
 
-@settings(max_examples=100, **SETTINGS)
+@settings(max_examples=examples(100), **SETTINGS)
 @given(logs(), st.dictionaries(st.sampled_from(["campaign", "log", "extra"]), values,
                                max_size=2))
 def test_campaign_loader_never_raises_anything_else(tmp_path_factory, case, extra):

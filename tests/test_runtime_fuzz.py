@@ -22,6 +22,7 @@ import subprocess
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from sweeps import examples  # noqa: E402  (make test: a fifth; make test-all: all)
 
 from runtime import faults
 from runtime.errors import CONFIG_DEFAULTS
@@ -134,7 +135,7 @@ def new_controller(**kw):
     return ImpedanceController(ARM, **cfg), traj
 
 
-@settings(max_examples=300, **SETTINGS)
+@settings(max_examples=examples(300), **SETTINGS)
 @given(seq=readings(weird), cfg=st.sampled_from([
     {}, {"estimator": "difference"}, {"space": "cylindrical", "M": [1.0, 0.3, 1.0]},
     {"torque_rate_limit": None, "K": 5e4, "B": 500.0}, {"accel_feedback": False, "blend_time": 0.0},
@@ -170,7 +171,7 @@ def close(a, b):
     return all(x == y or abs(x - y) <= 1e-7 * max(abs(x), abs(y)) + 1e-6 for x, y in zip(a, b))
 
 
-@settings(max_examples=250, **SETTINGS)
+@settings(max_examples=examples(250), **SETTINGS)
 @given(seq=readings(int64), cfg=st.sampled_from([
     {}, {"estimator": "difference"}, {"space": "cylindrical", "M": [1.0, 0.3, 1.0]},
     {"torque_rate_limit": None, "K": 5e4, "B": 500.0}, {"accel_feedback": False},
@@ -260,7 +261,7 @@ def configurations(draw):
     return cfg
 
 
-@settings(max_examples=400, **SETTINGS)
+@settings(max_examples=examples(400), **SETTINGS)
 @given(cfg=configurations())
 def test_any_configuration_is_judged_alike_by_python_and_c(lib, cfg):
     try:

@@ -2,11 +2,12 @@
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from sweeps import examples  # noqa: E402  (make test: a fifth; make test-all: all)
 
 from runtime.unwrap import ClockUnwrapper, PositionUnwrapper
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=examples(200), deadline=None)
 @given(bits=st.sampled_from([8, 16, 32]), start=st.integers(-10**6, 10**6),
        steps=st.lists(st.floats(-0.49, 0.49), min_size=1, max_size=200))
 def test_position_follows_any_walk_slower_than_half_a_wrap(bits, start, steps):
@@ -20,7 +21,7 @@ def test_position_follows_any_walk_slower_than_half_a_wrap(bits, start, steps):
         assert u.update(true % (1 << bits)) + offset == true
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=examples(200), deadline=None)
 @given(bits=st.sampled_from([16, 32]), t0=st.integers(0, 2**40),
        dts=st.lists(st.integers(0, 2**15 - 1), min_size=1, max_size=200),
        age=st.integers(0, 2**15 - 1))
