@@ -14,6 +14,7 @@ JOBS   ?= 2
 # never pasted into a shell line: a value with ", $, ` or ; is a file name, not a command.
 # `override X := $(value X)` keeps make itself from expanding a $(...) inside a value.
 SAFE_VARS := ARM TIP GENERATED LOGS OUT
+ARM_ORIGIN := $(origin ARM)
 $(foreach v,$(SAFE_VARS),$(eval override $(v) := $$(value $(v))))
 export $(SAFE_VARS)
 
@@ -60,7 +61,7 @@ bench-identification: $(STAMP)
 
 # ARM has a default for derive; identify needs it given explicitly (the prior is the user's).
 identify: $(STAMP)
-	@test -n "$$LOGS" -a -n "$$OUT" -a "$(origin ARM)" != "file" || { echo "usage: make identify LOGS=<manifest.toml> ARM=<prior.toml> OUT=<arm.toml>" >&2; exit 2; }
+	@test -n "$$LOGS" -a -n "$$OUT" -a "$(ARM_ORIGIN)" != "file" || { echo "usage: make identify LOGS=<manifest.toml> ARM=<prior.toml> OUT=<arm.toml>" >&2; exit 2; }
 	"$(PY)" -m derive.identification --logs "$$LOGS" --arm "$$ARM" --out "$$OUT"
 
 experiments: $(STAMP)
