@@ -100,7 +100,7 @@ FINGERPRINT_SOURCES = ("derive/__init__.py", "derive/armfile.py", "derive/trigpo
                        "derive/kinematics.py", "derive/dynamics.py", "derive/taskspace.py",
                        "derive/closedform.py", "derive/recursive.py", "derive/expressions.py", "derive/sxconvert.py", "derive/program.py",
                        "derive/generate.py", "derive/urdf.py", "derive/urdf_import.py",
-                       "derive/safe_io.py",
+                       "derive/safe_io.py", "derive/outdir.py",
                        "derive/backends/*.py",
                        "templates/python/*.j2", "templates/c/*.j2", "templates/urdf/*.j2",
                        "templates/runtime/*.j2", "runtime/__init__.py", "runtime/errors.py",

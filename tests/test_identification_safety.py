@@ -201,7 +201,8 @@ def test_boot_zero_writes_no_nan(tmp_path):
     assert not re.search(r"\bnan\b", out.read_text().split("[arm]", 1)[1])
     assert not re.search(r"\bnan\b", r.stdout)
     assert not any(k.startswith("sigma_boot") for k in provenance(out)["log"][0])
-    r = run_cli("--logs", man, "--arm", arm, "--out", out, "--boot", "2", "--no-suggest")
+    r = run_cli("--logs", man, "--arm", arm, "--out", out, "--boot", "2", "--no-suggest",
+                "--force")                    # replacing an existing --out needs --force
     assert r.returncode == 0, r.stderr
     assert "sigma_boot_a" in provenance(out)["log"][0]
 
