@@ -7,8 +7,11 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 ARM    ?= arms/tachi_dd3.toml
 DEFAULT_ARM := arms/tachi_dd3.toml
-# Test workers (pytest-xdist): both cores of the reference machine; JOBS=1 runs serially.
+# Test workers (pytest-xdist): both cores of the reference machine. --dist loadscope keeps
+# a module's tests on one worker, so its module-scoped fixtures (generated and compiled
+# arms) are built once, not once per worker.
 JOBS   ?= 2
+XDIST  := -n $(JOBS) --dist loadscope
 
 # ARM, TIP, GENERATED, LOGS and OUT reach the commands through the environment ("$$ARM"),
 # never pasted into a shell line: a value with ", $, ` or ; is a file name, not a command.
@@ -44,10 +47,10 @@ check-generated: $(STAMP)
 # sweeps (tests marked `exhaustive`, property tests at their full example counts:
 # tests/sweeps.py); run it before every stop.
 test: $(STAMP) check-generated
-	$(PY) -m pytest -q -n $(JOBS) --durations=10 -m "not exhaustive" tests
+	$(PY) -m pytest -q $(XDIST) --durations=10 -m "not exhaustive" tests
 
 test-all: $(STAMP) check-generated
-	TACHI_TEST_ALL=1 $(PY) -m pytest -q -n $(JOBS) --durations=10 tests
+	TACHI_TEST_ALL=1 $(PY) -m pytest -q $(XDIST) --durations=10 tests
 
 bench: $(STAMP)
 	$(PY) -m pip install -q --disable-pip-version-check -e '.[bench]' 'matplotlib>=3.7'
