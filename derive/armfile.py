@@ -39,6 +39,9 @@ INERTIA_KEYS = ("ixx", "iyy", "izz", "ixy", "ixz", "iyz")
 # double and in the C step's long long).
 MAX_MAGNITUDE = 1e12
 MAX_COUNTS = 2 ** 53
+# At most MAX_JOINTS joints (arm file or URDF chain): the symbolic derivation's memory and
+# time grow steeply with n, and no serial arm comes near it.
+MAX_JOINTS = 64
 
 
 class ArmFileError(Exception):
@@ -246,7 +249,7 @@ class Checker:
         out = {}
         for k in data:
             if k not in schema:
-                near = difflib.get_close_matches(str(k), list(schema), n=1)
+                near = _near(str(k), schema)
                 hint = f"did you mean {near[0]!r}? " if near else ""
                 self.err(f"{prefix}{k}", f"unknown key ({hint}allowed: {', '.join(schema)})")
         for k, (kind, required, default) in schema.items():
@@ -282,7 +285,7 @@ def _check_inertia(chk: Checker, key: str, data, policy: str = "strict",
         return None
     for k in data:
         if k not in INERTIA_KEYS:
-            near = difflib.get_close_matches(str(k), list(INERTIA_KEYS), n=1)
+            near = _near(str(k), INERTIA_KEYS)
             hint = f"did you mean {near[0]!r}? " if near else ""
             chk.err(f"{key}.{k}", f"unknown key ({hint}allowed: {', '.join(INERTIA_KEYS)})")
     vals = []
@@ -360,6 +363,8 @@ def parse_arm(data: dict, source: str = "<arm>", sha256: str = "", inertia: str 
     policy to the parts of each link already; only an indefinite merged tensor is refused."""
     from .inertia_policy import POLICIES, joint_space_problem
     chk = Checker(source)
+    if isinstance(data.get("joint"), list) and len(data["joint"]) > MAX_JOINTS:
+        raise ArmFileError([joint_count_problem(source, len(data["joint"]))])
     top = chk.table("", data, _TOP_KEYS)
     arm = chk.table("arm.", top["arm"], _ARM_KEYS) if top["arm"] is not None else None
     policy = inertia or (arm or {}).get("inertia") or "strict"
@@ -465,3 +470,14 @@ def _plausibility(source, gravity, joints, ee_point):
         out.append(f"{source}: end_effector.point: more than 10 m from the last joint "
                    "(units are SI: m)")
     return out
+
+
+def joint_count_problem(source: str, n: int) -> str:
+    return (f"{source}: {n} joints: at most {MAX_JOINTS} are supported (the derivation's "
+            "memory and time grow steeply with the number of joints)")
+
+
+def _near(word: str, choices) -> list:
+    """difflib's closest match among at most 1,000 choices (a hint stays cheap)."""
+    choices = list(choices)
+    return difflib.get_close_matches(word[:100], choices[:1000], n=1) if len(choices) else []

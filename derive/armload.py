@@ -28,16 +28,22 @@ def load_arm(path: str | Path, tip: str | None = None, name: str | None = None,
     if tip is not None or name is not None:
         raise ArmFileError([f"{source}: --tip and --name apply to a URDF input; an arm file "
                             "names its URDF's tip in [arm] tip and its name in [arm] name"])
+    from .safe_io import read_bytes
     try:
-        blob = path.read_bytes()
+        blob = read_bytes(path)          # a regular file within TACHI_MAX_FILE_MB
     except OSError as e:
         raise ArmFileError([f"{source}: cannot read file: {e.strerror or e}"]) from None
+    except ValueError as e:              # a path the OS cannot take
+        raise ArmFileError([f"{source}: cannot read file: {e}"]) from None
     try:
         data = tomllib.loads(blob.decode("utf-8-sig"))     # a byte-order mark is fine
     except UnicodeDecodeError as e:
         raise ArmFileError([f"{source}: not UTF-8 text: {e}"]) from None
     except tomllib.TOMLDecodeError as e:
         raise ArmFileError([f"{source}: TOML syntax error: {e}"]) from None
+    except RecursionError:
+        raise ArmFileError([f"{source}: TOML nested too deeply to read (arrays or inline "
+                            "tables inside each other)"]) from None
     if isinstance(data.get("arm"), dict) and "urdf" in data["arm"]:
         from .urdf_import import load_overlay_arm
         return load_overlay_arm(data, blob, source, inertia=inertia)

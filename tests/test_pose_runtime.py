@@ -15,7 +15,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from derive.armfile import ArmFileError, load_arm, parse_arm
+from derive.armfile import ArmFileError, parse_arm
+from derive.armload import load_arm
 from derive.generate import ROOT
 from derive.random_arm import random_arm_data
 from runtime.controller import ImpedanceController

@@ -126,7 +126,7 @@ def check_generated_tree(out: Path, module: str, description: str, arm_path: Pat
     assert root.tag == "robot" and root.get("name") == module
     # manifest: JSON with the exact path
     man = json.loads((out / "manifest.json").read_text())
-    assert man["arm_file"] == display_path(arm_path)
+    assert man["arm_file"] == display_path(arm_path, out)
     # every generated file is text that a UTF-8 reader takes, with no NUL or CR
     for p in out.iterdir():
         text = p.read_bytes().decode("utf-8")
@@ -391,13 +391,15 @@ def test_bom_alone_or_in_the_middle_is_an_error_not_a_traceback(tmp_path):
 
 # ---------------------------------------------------------------- Ctrl-C, Makefile
 
-def test_ctrl_c_exits_130_with_one_line(tmp_path):
-    """SIGINT during a long derive: exit code 130, one line, no traceback, nothing written."""
+def test_ctrl_c_exits_130_with_one_line(tmp_path, default_sigint):
+    """SIGINT during a long derive: exit code 130, one line, no traceback, nothing written.
+    The child starts with the default SIGINT handler (default_sigint), also when the suite
+    runs with SIGINT ignored (nohup, a background job)."""
     from derive.random_arm import random_arm
     from derive.armwrite import resolved_arm_text
     p = tmp_path / "slow.toml"
     p.write_text(resolved_arm_text(random_arm(np.random.default_rng(3), 6, name="slow6")))
-    proc = subprocess.Popen([sys.executable, "-m", "derive", str(p), "--formulation", "closed",
+    proc = subprocess.Popen([*default_sigint, "-m", "derive", str(p), "--formulation", "closed",
                              "--out", str(tmp_path / "gen")], cwd=ROOT,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     line = proc.stderr.readline()                  # "derive: model (closed form) ..." at 1 s
@@ -425,7 +427,8 @@ def test_make_derive_with_spaces_in_the_path(tmp_path):
     assert (gen / "spaced" / "spaced.py").is_file()
     regen = [ln for ln in (gen / "spaced" / "spaced.py").read_text().splitlines()
              if ln.startswith("# Regenerate with:")]
-    assert regen == [f"# Regenerate with: make derive ARM='{p}'"], regen
+    rel = os.path.relpath(p, gen / "spaced")        # outside the checkout: relative
+    assert regen == [f"# Regenerate with: make derive ARM='{rel}'"], regen
 
 
 def test_fallback_without_exchange_still_replaces_whole(tmp_path, monkeypatch):

@@ -13,11 +13,13 @@ the example campaign.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
 
 from ..armfile import ArmFileError
+from ..safe_io import capped_lines
 
 
 def _arm_name(explicit, out, prior_name):
@@ -36,7 +38,7 @@ def _arm_name(explicit, out, prior_name):
 
 def _problems_exit(lines):
     from ..armfile import one_line
-    for ln in lines:
+    for ln in capped_lines(lines):
         print(f"error: {one_line(ln)}", file=sys.stderr)
     return 2
 
@@ -86,6 +88,7 @@ def _preflight(args) -> list[str]:
     parent = Path(args.out).parent
     if Path(args.out).is_dir():
         out.append(f"{args.out}: --out is a folder; give the arm file to write")
+
     elif not parent.is_dir():
         out.append(f"{parent}: cannot write {args.out}: the output folder does not exist")
     if args.plots:
@@ -105,11 +108,14 @@ def identify(args) -> int:
     if pre:
         return _problems_exit(pre)
     try:
-        prior, camp = load(args.arm, args.logs)
+        prior, camp = load(args.arm, args.logs, allow_outside=args.allow_outside)
         clash = [f"{args.out}: --out is the log file of {lg.name!r}; write the identified arm "
                  "file to a new file" for lg in camp.logs if _same_file(args.out, lg.path)]
         if clash:
             return _problems_exit(clash)
+        if os.path.lexists(args.out) and not args.force:
+            return _problems_exit([f"{args.out}: --out exists; pass --force to replace it (or "
+                                   "write a new file)"])
         res = identify_campaign(prior, camp, n_boot=args.boot, jobs=args.jobs,
                                 suggestions=not args.no_suggest,
                                 accept_poor_fits=args.accept_poor_fits,
@@ -178,6 +184,10 @@ def main(argv=None) -> int:
     p.add_argument("--logs", required=True, help="campaign manifest (TOML)")
     p.add_argument("--arm", required=True, help="prior arm file (CAD values)")
     p.add_argument("--out", required=True, help="identified arm file to write")
+    p.add_argument("--force", action="store_true",
+                   help="replace --out when it exists (never the prior, the manifest or a log)")
+    p.add_argument("--allow-outside", action="store_true",
+                   help="read [[log]] files outside the manifest's folder")
     p.add_argument("--name", default=None,
                    help="[arm] name of the identified arm (default: the output file's stem, "
                         "so `make derive ARM=OUT` writes generated/<stem>/ and leaves the "
@@ -204,6 +214,12 @@ def main(argv=None) -> int:
     except ModuleNotFoundError as e:
         from .. import missing_dependency
         return missing_dependency(e, "derive.identification")
+    except MemoryError:
+        print("error: identification: out of memory", file=sys.stderr)
+        return 2
+    except RecursionError:
+        print("error: identification: input nested too deeply to process", file=sys.stderr)
+        return 2
 
 
 def _boot_count(text):

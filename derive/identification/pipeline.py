@@ -71,14 +71,15 @@ class CampaignResult:
         return [e.name for e in self.table if e.status in statuses]
 
 
-def load(prior_path, manifest_path):
-    """(prior Arm, campaign); IdentificationError with the arm file's or manifest's problems."""
+def load(prior_path, manifest_path, allow_outside=False):
+    """(prior Arm, campaign); IdentificationError with the arm file's or manifest's problems.
+    allow_outside: read [[log]] files outside the manifest's folder."""
     try:
         prior = load_arm(prior_path)
     except ArmFileError as e:
         raise IdentificationError(e.problems) from None
     try:
-        return prior, load_campaign(manifest_path, prior)
+        return prior, load_campaign(manifest_path, prior, allow_outside=allow_outside)
     except LogError as e:
         raise IdentificationError(e.problems) from None
 

@@ -3,10 +3,10 @@ from __future__ import annotations
 
 import datetime as _dt
 import hashlib
-from pathlib import Path
 
 import numpy as np
 
+from ..safe_io import read_bytes
 from .diagnostics import arm_file_ieff
 from .estimates import Status
 from .pipeline import CampaignResult
@@ -101,7 +101,7 @@ def provenance(r: CampaignResult, prior_path, manifest_path) -> dict:
         "date": _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat(),
         "prior": str(prior_path), "prior_sha256": r.prior.sha256,
         "manifest": str(manifest_path),
-        "manifest_sha256": hashlib.sha256(Path(manifest_path).read_bytes()).hexdigest(),
+        "manifest_sha256": hashlib.sha256(read_bytes(manifest_path)).hexdigest(),
         "method": "output-error fit per swing (scipy least_squares), campaign linear least "
                   "squares on base parameters, minimum-norm update of the prior",
         "rank": sol.rank, "equations": sol.n_rows,
