@@ -5,7 +5,7 @@ ARM_FILE may be a URDF (`python -m derive robot.urdf --tip LINK [--name NAME]`);
 
 Exit codes: 0 success (or up to date), 1 `--check` found differences,
 2 invalid input (arm file problems; one line each, no traceback),
-3 the generated code failed its compile check, 130 interrupted (Ctrl-C; nothing is
+3 the generated code failed its compile check (or the C backend library its build), 130 interrupted (Ctrl-C; nothing is
 left half-written: generated/<arm>/ is only ever replaced whole).
 """
 from __future__ import annotations
@@ -110,6 +110,26 @@ def _main(argv=None) -> int:
                 print(f"derive:   {k}: {res.ops[k]} ops")
             for note in res.notes:
                 print(f"derive: note: {note}")
+    if not args.symbolic_params:
+        return _build_library(res.out_dir, args.quiet)
+    return 0
+
+
+def _build_library(out_dir, quiet: bool) -> int:
+    """The C backend's shared library (derive.cbuild): without a compiler one note, and
+    the runtime uses the generated Python."""
+    from .cbuild import BuildError, build, find_compiler
+    if not find_compiler():
+        print("derive: note: no C compiler found (CC, gcc or cc on PATH): the C backend "
+              "library is not built; the runtime uses the generated Python", file=sys.stderr)
+        return 0
+    try:
+        lib = build(out_dir)
+    except BuildError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 3
+    if not quiet:
+        print(f"derive: C backend library {lib} (not committed)")
     return 0
 
 

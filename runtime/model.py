@@ -7,12 +7,18 @@
 
 The module is imported with importlib under the private name
 `_runtime_generated_<arm>` and cached per resolved file path.
+
+backend: "python" (the generated module), "c" (the generated C through ctypes, see
+runtime.cmodel: same functions, signatures, buffers and constants) or "auto" (the default:
+C where `make derive` built generated/<arm>/.build/lib<arm>.so, else Python with one
+notice). `backend_of(mod)` says which one an object is.
 """
 from __future__ import annotations
 
 import importlib.util
 import os
 import sys
+import warnings
 
 from .errors import ModelLoadError
 
@@ -52,7 +58,55 @@ def resolve_module_path(arm_name_or_dir) -> str:
     return os.path.abspath(path)
 
 
-def load_generated(arm_name_or_dir):
+BACKENDS = ("auto", "c", "python")
+_c_cache: dict = {}
+_noticed: set = set()
+
+
+class BackendNotice(UserWarning):
+    """backend="auto" fell back to the generated Python (no usable C library)."""
+
+
+def backend_of(mod) -> str:
+    """"c" for the C backend object, "python" for the generated module."""
+    return getattr(mod, "BACKEND", "python")
+
+
+def load_generated(arm_name_or_dir, backend="auto"):
+    """The generated model of an arm (see the module doc for `backend`). Raises
+    ModelLoadError (one line): no module, a broken one, backend="c" without a usable
+    library, or a library that belongs to other sources (stale, another arm, scalar type
+    or generation) -- "auto" then falls back to Python with one notice instead."""
+    if backend not in BACKENDS:
+        raise ModelLoadError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+    mod = _load_python(arm_name_or_dir)
+    if backend == "python":
+        return mod
+    path = resolve_module_path(arm_name_or_dir)
+    hit = _c_cache.get(path)
+    if hit is not None:
+        return hit
+    from .clib import library_path
+    from .cmodel import CModule
+    gen_dir, module = os.path.dirname(path), os.path.splitext(os.path.basename(path))[0]
+    lib = library_path(gen_dir, module)
+    try:
+        if not os.path.isfile(lib):
+            raise ModelLoadError(f"{lib}: no compiled C library for arm {module!r} (`make "
+                                 "derive` builds it when a C compiler is on PATH)")
+        cmod = CModule(mod, gen_dir, module, lib)
+    except ModelLoadError as e:
+        if backend == "c":
+            raise
+        if path not in _noticed:
+            _noticed.add(path)
+            warnings.warn(f"{e}; using the generated Python", BackendNotice, stacklevel=2)
+        return mod
+    _c_cache[path] = cmod
+    return cmod
+
+
+def _load_python(arm_name_or_dir):
     """Import the generated module of an arm and check its API. Raises ModelLoadError."""
     path = resolve_module_path(arm_name_or_dir)
     mod = _cache.get(path)

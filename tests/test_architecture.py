@@ -25,7 +25,7 @@ LAYERS = {
               "derive.recursive", "derive.closedform", "derive.sxconvert"],
     "expressions": ["derive.expressions", "derive.program"],
     "backends": ["derive.backends", "derive.urdf"],
-    "generate": ["derive.generate", "derive.__main__"],
+    "generate": ["derive.generate", "derive.__main__", "derive.cbuild"],
     "identification": ["derive.identification"],
     "runtime": ["runtime"],
     "sim": ["sim"],
@@ -49,6 +49,8 @@ CONTRACTS = {
         "the C step embeds the runtime's configuration rules (CONFIG_RULES), number for number",
     ("derive.backends.cstep", "runtime.faults"):
         "the C step uses the runtime's fault codes, number for number",
+    ("derive.cbuild", "runtime.clib"):
+        "the builder and the runtime's loader share one list of C sources and one identity unit",
     ("derive.backends.cstep", "runtime"):
         "the package of the two tables above (from runtime import errors, faults)",
 }

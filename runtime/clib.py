@@ -1,0 +1,201 @@
+"""The compiled generated C of an arm: where it lives, what it is built from, and its identity.
+
+`make derive` (derive.cbuild) compiles the generated C of generated/<arm>/ into
+generated/<arm>/.build/lib<arm>.so (not committed: a dot folder, ignored by git and by
+`--check`; regeneration replaces the whole folder, so a library never outlives its sources).
+The runtime only loads it (runtime.cmodel, runtime.cstep) and refuses one that does not
+belong to the sources beside it:
+
+* the library carries a build-time unit (`shim_source`, compiled with it) that reports
+  the arm, the scalar type and the ABI macros of the headers it was compiled against, the
+  sha256 of manifest.json and a digest of every C source and header it was built from;
+* `open_library` compares them with the files on disk and raises ModelLoadError (one line)
+  on the first difference, so a stale or foreign library is never called.
+
+The shim also has a packed entry point per function (all inputs in one array, all
+outputs in another), which is what runtime.cmodel calls.
+
+`c_sources` is the one list of the C files the library is built from (the builder and the
+loader's digest both read it).
+"""
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import json
+import os
+import re
+import sys
+
+from .errors import ModelLoadError
+
+BUILD_DIR = ".build"
+_SUFFIX = ".dylib" if sys.platform == "darwin" else (".dll" if sys.platform == "win32" else ".so")
+
+
+def library_path(gen_dir: str, module: str) -> str:
+    """generated/<arm>/.build/lib<arm>.so (.dylib, .dll)."""
+    return os.path.join(gen_dir, BUILD_DIR, f"lib{module}{_SUFFIX}")
+
+
+def c_sources(gen_dir: str, module: str) -> list[str]:
+    """The C files the library is built from, in compile order: the model, then the control
+    step when the arm has one (an arm without encoder counts has no <arm>_step.c)."""
+    out = [os.path.join(gen_dir, f"{module}.c")]
+    step = os.path.join(gen_dir, f"{module}_step.c")
+    if os.path.isfile(step):
+        out.append(step)
+    return out
+
+
+def c_headers(gen_dir: str, module: str) -> list[str]:
+    """The headers the sources include (part of the digest)."""
+    return [p for p in (os.path.join(gen_dir, f"{module}.h"),
+                        os.path.join(gen_dir, f"{module}_step.h")) if os.path.isfile(p)]
+
+
+def _sha256(path: str) -> str:
+    with open(path, "rb") as fh:
+        return hashlib.sha256(fh.read()).hexdigest()
+
+
+def sources_digest(gen_dir: str, module: str) -> str:
+    """sha256 over (name, sha256) of every source and header, and manifest.json."""
+    h = hashlib.sha256()
+    for p in (*c_sources(gen_dir, module), *c_headers(gen_dir, module),
+              os.path.join(gen_dir, "manifest.json")):
+        h.update(f"{os.path.basename(p)} {_sha256(p)}\n".encode())
+    return h.hexdigest()
+
+
+def header_identity(gen_dir: str, module: str) -> dict:
+    """The ABI macros of <arm>.h (and <arm>_step.h): abi, step_abi, real_is_float,
+    arm_sha256, generator_version. Raises ModelLoadError when a macro is missing."""
+    P = module.upper()
+    out = {}
+    for fn, key, pat in ((f"{module}.h", "abi", rf"#define {P}_ABI (0x[0-9a-fA-F]+)UL"),
+                         (f"{module}.h", "real_is_float", rf"#define {P}_REAL_IS_FLOAT ([01])"),
+                         (f"{module}.h", "arm_sha256", rf'#define {P}_ARM_SHA256 "([0-9a-f]*)"'),
+                         (f"{module}.h", "generator_version",
+                          rf'#define {P}_GENERATOR_VERSION "([^"]*)"'),
+                         (f"{module}_step.h", "step_abi", rf"#define {P}_STEP_ABI (0x[0-9a-fA-F]+)UL")):
+        path = os.path.join(gen_dir, fn)
+        if fn.endswith("_step.h") and not os.path.isfile(path):
+            out[key] = None
+            continue
+        try:
+            with open(path, encoding="utf-8") as fh:
+                m = re.search(pat, fh.read())
+        except OSError as e:
+            raise ModelLoadError(f"{path}: cannot read it ({e.strerror or e})") from None
+        if m is None:
+            raise ModelLoadError(f"{path}: no {pat.split()[1]} macro (not a generated header)")
+        out[key] = int(m.group(1), 16) if key.endswith("abi") else (
+            int(m.group(1)) if key == "real_is_float" else m.group(1))
+    return out
+
+
+def shim_source(module: str, arm: str, manifest_sha256: str, digest: str, has_step: bool,
+                functions: dict) -> str:
+    """The build-time unit compiled into the library (C99, warning-free): the identity
+    functions <module>_lib_* and, per generated function, a packed entry point
+    <module>_<fn>_packed(x, y) taking all inputs in one array and writing all outputs into
+    another (two pointers per call from Python instead of one per port)."""
+    P = module.upper()
+    R = f"{P}_REAL"
+    lines = [f"/* Build-time shim of lib{module} (derive.cbuild; runtime.clib.shim_source). */",
+             f'#include "{module}.h"']
+    if has_step:
+        lines.append(f'#include "{module}_step.h"')
+    fns = [("const char *", "arm", f'"{arm}"'),
+           ("unsigned long ", "abi", f"{P}_ABI"),
+           ("unsigned long ", "step_abi", f"{P}_STEP_ABI" if has_step else "0UL"),
+           ("int ", "real_is_float", f"{P}_REAL_IS_FLOAT"),
+           ("int ", "real_size", f"(int)sizeof({R})"),
+           ("const char *", "arm_sha256", f"{P}_ARM_SHA256"),
+           ("const char *", "generator_version", f"{P}_GENERATOR_VERSION"),
+           ("const char *", "manifest_sha256", f'"{manifest_sha256}"'),
+           ("const char *", "sources_sha256", f'"{digest}"')]
+    for ret, name, value in fns:
+        lines.append(f"{ret}{module}_lib_{name}(void);")
+        lines.append(f"{ret}{module}_lib_{name}(void) {{ return {value}; }}")
+    for name, fn in functions.items():
+        args, off = [], 0
+        for i in fn["inputs"]:
+            args.append(f"x + {off}")
+            off += i["size"]
+        off = 0
+        for o in fn["outputs"]:
+            args.append(f"y + {off}")
+            off += o["size"]
+        ret = "void" if fn["c_returns"] == "void" else "int"
+        sig = f"{ret} {module}_{name}_packed(const {R} *x, {R} *y)"
+        body = f"{module}_{name}({', '.join(args)});"
+        lines.append(f"{sig};")
+        lines.append(f"{sig} {{ {'' if ret == 'void' else 'return '}{body} }}")
+    return "\n".join(lines) + "\n"
+
+
+def _read_identity(lib, module: str) -> dict:
+    out = {}
+    for name, restype in (("arm", ctypes.c_char_p), ("abi", ctypes.c_ulong),
+                          ("step_abi", ctypes.c_ulong), ("real_is_float", ctypes.c_int),
+                          ("real_size", ctypes.c_int), ("arm_sha256", ctypes.c_char_p),
+                          ("generator_version", ctypes.c_char_p),
+                          ("manifest_sha256", ctypes.c_char_p), ("sources_sha256", ctypes.c_char_p)):
+        fn = getattr(lib, f"{module}_lib_{name}")
+        fn.restype, fn.argtypes = restype, []
+        v = fn()
+        out[name] = v.decode() if isinstance(v, bytes) else v
+    return out
+
+
+def open_library(gen_dir: str, module: str, path: str | None = None):
+    """ctypes.PyDLL of the arm's library after checking it belongs to the sources in
+    gen_dir. Raises FileNotFoundError when there is no library, ModelLoadError (one line,
+    naming the library and what differs) when it belongs to other sources."""
+    path = os.path.abspath(path or library_path(gen_dir, module))
+    if not os.path.isfile(path):
+        raise FileNotFoundError(path)
+    rebuild = f"rebuild it with `make derive` (or python -m derive.cbuild {gen_dir})"
+    try:
+        with open(os.path.join(gen_dir, "manifest.json"), "rb") as fh:
+            man_bytes = fh.read()
+        man = json.loads(man_bytes)
+    except (OSError, ValueError) as e:
+        raise ModelLoadError(f"{gen_dir}/manifest.json: cannot read it ({e})") from None
+    arm = man.get("arm", module)
+    want_float = 1 if man.get("c_scalar", man.get("options", {}).get("c_scalar")) == "float" else 0
+    hdr = header_identity(gen_dir, module)
+    try:
+        # PyDLL: the calls are sub-microsecond and never block, so they keep the GIL
+        lib = ctypes.PyDLL(path)
+    except OSError as e:
+        raise ModelLoadError(f"{path}: cannot load it ({e}); {rebuild}") from None
+    try:
+        got = _read_identity(lib, module)
+    except AttributeError:
+        raise ModelLoadError(f"{path}: not a library of arm {arm!r} (no {module}_lib_* "
+                             f"identity); {rebuild}") from None
+    checks = (
+        ("arm", got["arm"], arm, "built for another arm"),
+        ("scalar type", "float" if got["real_is_float"] else "double",
+         "float" if want_float else "double", "built for another scalar type"),
+        ("real size", got["real_size"], 4 if want_float else 8, "built for another scalar type"),
+        (f"{module.upper()}_ABI", hex(got["abi"]), hex(hdr["abi"]),
+         "built for another generation (ABI macro)"),
+        (f"{module.upper()}_STEP_ABI", hex(got["step_abi"]), hex(hdr["step_abi"] or 0),
+         "built for another generation (step ABI macro)"),
+        ("arm file sha256", got["arm_sha256"], hdr["arm_sha256"], "built from another arm file"),
+        ("generator version", got["generator_version"], hdr["generator_version"],
+         "built by another generator version"),
+        ("manifest sha256", got["manifest_sha256"], hashlib.sha256(man_bytes).hexdigest(),
+         "stale: manifest.json changed since it was built"),
+        ("sources sha256", got["sources_sha256"], sources_digest(gen_dir, module),
+         "stale: the C sources changed since it was built"),
+    )
+    for what, have, want, why in checks:
+        if have != want:
+            raise ModelLoadError(f"{path}: refused, {why} ({what} {str(have)[:16]} in the "
+                                 f"library, {str(want)[:16]} in {gen_dir}); {rebuild}")
+    return lib
