@@ -24,7 +24,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from runtime.clib import (BUILD_DIR, c_headers, c_sources, library_path, shim_source,
+from runtime.clib import (BUILD_DIR, c_headers, c_include_dirs, c_sources, library_path, shim_source,
                           sources_digest)
 
 from .backends.cflags import C_FLAGS, C_FLOAT_FLAGS
@@ -92,7 +92,8 @@ def build(gen_dir, cc: str | None = None, force: bool = False, arm_override: str
     ident.write_text(shim)
     fd, tmp = tempfile.mkstemp(prefix=f".lib{module}-", suffix=out.suffix, dir=out.parent)
     os.close(fd)
-    cmd = [cc, *flags, f"-I{gen_dir}", "-o", tmp, *srcs, str(ident), "-lm"]
+    incs = [f"-I{d}" for d in c_include_dirs(str(gen_dir))]
+    cmd = [cc, *flags, *incs, "-o", tmp, *srcs, str(ident), "-lm"]
     try:
         r = subprocess.run(cmd, capture_output=True, text=True)
         if r.returncode != 0:

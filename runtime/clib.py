@@ -48,6 +48,12 @@ def c_sources(gen_dir: str, module: str) -> list[str]:
     return out
 
 
+def c_include_dirs(gen_dir: str) -> list[str]:
+    """The -I folders of the build (the generated folder; a hand-written C core's folder
+    joins here when the step uses one)."""
+    return [gen_dir]
+
+
 def c_headers(gen_dir: str, module: str) -> list[str]:
     """The headers the sources include (part of the digest)."""
     return [p for p in (os.path.join(gen_dir, f"{module}.h"),
@@ -119,6 +125,10 @@ def shim_source(module: str, arm: str, manifest_sha256: str, digest: str, has_st
     for ret, name, value in fns:
         lines.append(f"{ret}{module}_lib_{name}(void);")
         lines.append(f"{ret}{module}_lib_{name}(void) {{ return {value}; }}")
+    if has_step:
+        lines.append(f"size_t {module}_lib_unified_size(void);")
+        lines.append(f"size_t {module}_lib_unified_size(void) "
+                     f"{{ return sizeof({module}_step_unified); }}")
     for name, fn in functions.items():
         args, off = [], 0
         for i in fn["inputs"]:

@@ -122,7 +122,16 @@ class ImpedanceController:
         unified: None, True or a dict of runtime.unified settings: run the paper's unified
             strategy online (the free-space target M, B, K must be diagonal; `unified` is
             then the runtime.unified.UnifiedStrategy).
+        engine: "python" (this class, the reference), "c" (the generated C step of the
+            arm's library: runtime.cstep.CStepController, same API) or "auto" (C where the
+            library exists, else Python).
     """
+
+    def __new__(cls, *args, engine="python", **kw):
+        if cls is ImpedanceController and engine != "python":
+            from .cstep import controller_class
+            cls = controller_class(args[0] if args else kw.get("arm", "tachi_dd3"), engine)
+        return object.__new__(cls)
 
     def __init__(self, arm="tachi_dd3", *, space="cartesian", M=1.0, B=None, K=100.0,
                  trajectory=None, X_hold=None, period=DEFAULT_PERIOD,
@@ -137,7 +146,7 @@ class ImpedanceController:
                  contact_off=_D["contact_off"], onset_time=_D["onset_time"],
                  release_time=_D["release_time"],
                  mode="impedance", object_impedance=None, object_trajectory=None,
-                 unified=None):
+                 unified=None, engine="python"):
         self.model = load_generated(arm) if isinstance(arm, (str, bytes)) or hasattr(arm, "__fspath__") \
             else arm
         mod = self.model

@@ -46,3 +46,13 @@ def c_config(step, cfg):
     s.mode = {"impedance": 0, "error_zeroing": 1}.get(cfg.get("mode", "impedance"), 7)
     gains = [gain_matrix(g, cfg[g]) for g in ("M", "B", "K")]
     return s, gains
+
+
+def ensure_c_library(gen_dir=None):
+    """Build (or find up to date) the C backend library of generated/tachi_dd3 of this
+    checkout (what `make derive` builds; ignored by git), for engine="c" and backend="c"."""
+    require_gcc()
+    from pathlib import Path
+    from derive import cbuild
+    root = Path(__file__).resolve().parent.parent
+    return cbuild.build(gen_dir or root / "generated" / "tachi_dd3")

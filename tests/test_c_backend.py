@@ -228,3 +228,10 @@ def test_without_a_compiler_derive_notes_it_and_cbuild_fails_with_one_line(tmp_p
                        capture_output=True, text=True)
     assert r.returncode == 4 and r.stderr.count("\n") == 1 and "no C compiler" in r.stderr
     assert not (d / ".build").exists()
+
+
+def test_lengths_are_checked_per_input_not_in_total(cmod):
+    """q one short and qd one long give the right total: refused all the same."""
+    for m in (PY, cmod):
+        with pytest.raises(ValueError, match="not enough values to unpack"):
+            m.coriolis([0.1, 0.2], [0.1, 0.2, 0.3, 0.4])

@@ -24,6 +24,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from runtime import faults
+from runtime_test_support import ensure_c_library
 from runtime.errors import CONFIG_DEFAULTS
 from runtime.config import gain_matrix
 from runtime.controller import ImpedanceController
@@ -127,20 +128,23 @@ def readings(draw, perturb, max_steps=30):
     return out
 
 
-def new_controller(**kw):
+def new_controller(engine="python", **kw):
     traj = Replay()
-    cfg = dict(M=1.0, B=40.0, K=300.0, trajectory=traj, warn_passivity=False)
+    cfg = dict(M=1.0, B=40.0, K=300.0, trajectory=traj, warn_passivity=False, engine=engine)
     cfg.update(kw)
     return ImpedanceController(ARM, **cfg), traj
 
 
+@pytest.mark.parametrize("engine", ["python", "c"])   # "c": ImpedanceController(engine="c")
 @settings(max_examples=300, **SETTINGS)
 @given(seq=readings(weird), cfg=st.sampled_from([
     {}, {"estimator": "difference"}, {"space": "cylindrical", "M": [1.0, 0.3, 1.0]},
     {"torque_rate_limit": None, "K": 5e4, "B": 500.0}, {"accel_feedback": False, "blend_time": 0.0},
     {"period": 1e-4, "velocity_cutoff": 400.0, "accel_cutoff": 200.0}]))
-def test_python_step_any_input_works_or_faults(seq, cfg):
-    ctrl, traj = new_controller(**cfg)
+def test_python_step_any_input_works_or_faults(engine, seq, cfg):
+    if engine == "c":
+        ensure_c_library()
+    ctrl, traj = new_controller(engine, **cfg)
     prev = None
     for action, t, now, c, e, ref in seq:
         if action == "reset":

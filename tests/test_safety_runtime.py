@@ -25,12 +25,20 @@ from runtime.errors import CONFIG_CODES, CONFIG_RULES, RuntimeConfigError
 from runtime.loop import EncoderReading, LoopRunner, VirtualClock
 from runtime.model import load_generated
 from runtime.fake_hardware import SimulatedArm
-from runtime_test_support import c_config, require_gcc
+from runtime_test_support import c_config, ensure_c_library, require_gcc
 
 ARM = load_generated("tachi_dd3")
 Q0 = [0.2, 0.6, -1.2]
 T = 0.0035
 LIMITS = list(ARM.TORQUE_LIMITS)
+
+
+@pytest.fixture(params=["python", "c"])
+def engine(request):
+    """The loop and bad-input tests run on both engines (engine="c": the generated C step)."""
+    if request.param == "c":
+        ensure_c_library()
+    return request.param
 
 
 # ------------------------------------------------------------------------------ the loop
@@ -63,10 +71,11 @@ class Driver:
         self.sim.write(tau)
 
 
-def run_loop(steps=300, on_step=None, **driver_kw):
+def run_loop(engine, steps=300, on_step=None, **driver_kw):
     clk = VirtualClock()
     drv = Driver(clk, **driver_kw)
-    ctrl = ImpedanceController(ARM, M=1.0, K=300.0, period=T)
+    ctrl = ImpedanceController(ARM, M=1.0, K=300.0, period=T, engine=engine)
+    assert getattr(ctrl, "engine", "python") == engine
     runner = LoopRunner(ctrl, drv, clock=clk, on_step=on_step)
     return ctrl, drv, runner, (lambda: runner.run(steps=steps))
 
@@ -79,8 +88,8 @@ def zero_written_once_at_the_end(drv):
     assert drv.sim.tau == [0.0, 0.0, 0.0]
 
 
-def test_driver_raising_on_its_100th_read_ends_at_zero_torque():
-    ctrl, drv, runner, run = run_loop(fail_read=100)
+def test_driver_raising_on_its_100th_read_ends_at_zero_torque(engine):
+    ctrl, drv, runner, run = run_loop(engine, fail_read=100)
     with pytest.raises(OSError, match="encoder bus timeout"):
         run()
     assert len(drv.writes) == 99 + 1               # 99 steps, then zero torque once
@@ -92,20 +101,20 @@ def test_driver_raising_on_its_100th_read_ends_at_zero_torque():
     assert runner.stats.steps == 99
 
 
-def test_ctrl_c_ends_at_zero_torque_and_is_reraised():
-    ctrl, drv, runner, run = run_loop(sigint_read=40)
+def test_ctrl_c_ends_at_zero_torque_and_is_reraised(engine):
+    ctrl, drv, runner, run = run_loop(engine, sigint_read=40)
     with pytest.raises(KeyboardInterrupt):
         run()
     zero_written_once_at_the_end(drv)
     assert ctrl.fault == faults.FAULT_LOOP_EXCEPTION and "Ctrl-C" in ctrl.fault_message
 
 
-def test_raising_on_step_ends_at_zero_torque():
+def test_raising_on_step_ends_at_zero_torque(engine):
     def on_step(k, rd, tau, Fe):
         if k == 57:
             raise ValueError("logger full")
 
-    ctrl, drv, runner, run = run_loop(on_step=on_step)
+    ctrl, drv, runner, run = run_loop(engine, on_step=on_step)
     with pytest.raises(ValueError, match="logger full"):
         run()
     assert len(drv.writes) == 58 + 1
@@ -113,8 +122,8 @@ def test_raising_on_step_ends_at_zero_torque():
     assert "on_step()" in ctrl.fault_message and "step 57" in ctrl.fault_message
 
 
-def test_raising_write_and_raising_step_end_at_zero_torque():
-    ctrl, drv, runner, run = run_loop(fail_write=20)
+def test_raising_write_and_raising_step_end_at_zero_torque(engine):
+    ctrl, drv, runner, run = run_loop(engine, fail_write=20)
     with pytest.raises(OSError, match="amplifier link down"):
         run()
     zero_written_once_at_the_end(drv)
@@ -129,23 +138,23 @@ def test_raising_write_and_raising_step_end_at_zero_torque():
 
     clk = VirtualClock()
     drv = Driver(clk)
-    ctrl = ImpedanceController(ARM, M=1.0, K=300.0, period=T, trajectory=Boom())
+    ctrl = ImpedanceController(ARM, M=1.0, K=300.0, period=T, trajectory=Boom(), engine=engine)
     with pytest.raises(RuntimeError, match="crashed"):
         LoopRunner(ctrl, drv, clock=clk).run(steps=100)
     zero_written_once_at_the_end(drv)
     assert "controller.step()" in ctrl.fault_message
 
 
-def test_normal_end_writes_zero_once_and_latches():
-    ctrl, drv, runner, run = run_loop(steps=50)
+def test_normal_end_writes_zero_once_and_latches(engine):
+    ctrl, drv, runner, run = run_loop(engine, steps=50)
     stats = run()
     assert stats.steps == 50 and len(drv.writes) == 51
     zero_written_once_at_the_end(drv)
     assert ctrl.fault == faults.FAULT_LOOP_STOPPED and "completed 50 steps" in ctrl.fault_message
 
 
-def test_second_ctrl_c_while_stopping_does_not_skip_the_zero_write():
-    ctrl, drv, runner, run = run_loop(fail_read=30, sigint_on_zero_write=True)
+def test_second_ctrl_c_while_stopping_does_not_skip_the_zero_write(engine):
+    ctrl, drv, runner, run = run_loop(engine, fail_read=30, sigint_on_zero_write=True)
     with pytest.raises(OSError) as info:
         run()
     zero_written_once_at_the_end(drv)
@@ -153,14 +162,14 @@ def test_second_ctrl_c_while_stopping_does_not_skip_the_zero_write():
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
 
 
-def test_a_fault_before_the_exception_is_kept_in_the_message():
+def test_a_fault_before_the_exception_is_kept_in_the_message(engine):
     def on_step(k, rd, tau, Fe):
         if k == 10:
             ctrl.trip(faults.FAULT_EXTERNAL)
         if k == 12:
             raise ValueError("after the trip")
 
-    ctrl, drv, runner, run = run_loop(on_step=on_step)
+    ctrl, drv, runner, run = run_loop(engine, on_step=on_step)
     with pytest.raises(ValueError):
         run()
     assert "tripped externally" in ctrl.fault_message and "after the trip" in ctrl.fault_message
@@ -379,8 +388,8 @@ BAD_INPUTS = [
 
 @pytest.mark.parametrize("args,fault,joint,words", BAD_INPUTS,
                          ids=[w for _, _, _, w in BAD_INPUTS])
-def test_invalid_step_input_latches_a_clear_fault(args, fault, joint, words):
-    c = ImpedanceController(ARM, K=300.0)
+def test_invalid_step_input_latches_a_clear_fault(args, fault, joint, words, engine):
+    c = ImpedanceController(ARM, K=300.0, engine=engine)
     tau, Fe = c.step(0.0, 0, [1, 2, 3], [-1, -1, -1])
     assert c.fault == 0 and any(x != 0.0 for x in tau)
     tau, Fe = c.step(*args)                      # never raises
@@ -389,10 +398,10 @@ def test_invalid_step_input_latches_a_clear_fault(args, fault, joint, words):
     assert tau == [0.0, 0.0, 0.0] and Fe == [0.0, 0.0, 0.0]
 
 
-def test_integral_floats_and_numpy_integers_are_accepted():
+def test_integral_floats_and_numpy_integers_are_accepted(engine):
     import numpy as np       # a core dependency: never skipped
-    a = ImpedanceController(ARM, K=300.0)
-    b = ImpedanceController(ARM, K=300.0)
+    a = ImpedanceController(ARM, K=300.0, engine=engine)
+    b = ImpedanceController(ARM, K=300.0, engine=engine)
     for k in range(5):
         ra = a.step(k * T, k * 3500, [100 + k, 200, 300], [k * 3500 - 7, -1, -1])[0]
         rb = b.step(np.float64(k * T), np.int64(k * 3500),

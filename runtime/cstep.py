@@ -1,0 +1,423 @@
+"""ImpedanceController(..., engine="c"): the generated C control step behind the same API.
+
+`CStepController` is what `ImpedanceController(arm, engine="c")` returns (runtime.controller
+dispatches in __new__). The Python controller's constructor runs first, so configuration,
+gains, trajectories, the object of eq. 29 and the unified settings are checked by the same
+code with the same errors; then the C step (<arm>_step.c in the arm's library,
+runtime.clib) is initialised from that configuration and runs every step: estimators,
+eq. 8 (+ eq. 29), force estimate, contact detector, unified strategy, saturation, rate
+limit, gain blending and the fault latch, all in C. The pure-Python step stays the
+reference (tests/test_runtime_cengine.py holds the two together to 1e-9).
+
+What stays in Python per step: the input checks of the Python step (same faults and
+fault messages), the reference X0(t) (and X1(t) of a moving object), the hold-the-first-
+pose default, and copying tau and Fe into the lists step() returns.
+
+Fields: fault, fault_joint, fault_detail, fault_message, tau, Fe, X0/Xd0/Xdd0 as in
+Python; saturated, rate_limited, steps, contact and estimator.q/qd/qdd/v_raw are read from
+the C state when accessed. M, B, K are the targets last set (the C blends internally).
+fault_detail is empty for faults the C step latches (the Python names e.g. the exception).
+"""
+from __future__ import annotations
+
+import ctypes
+import math
+import os
+
+from .clib import open_library
+from .errors import ModelLoadError, RuntimeConfigError
+from .faults import FAULT_INPUT_INVALID, FAULT_NONE, FAULT_REFERENCE_NONFINITE, INPUT_LIMIT
+from .trajectory import Constant
+
+# The layouts of <arm>_step_config / _status / _unified: the same tables as
+# derive.backends.cstep.CONFIG_FIELDS / STATUS_FIELDS (names and C types; a test holds them
+# equal, and the C library's sizeof of each struct is checked at load).
+CONFIG_LAYOUT = (
+    ("period", "real", False), ("f_clock", "real", False), ("velocity_cutoff", "real", False),
+    ("accel_cutoff", "real", False), ("decay_tau", "real", False), ("max_speed", "real", False),
+    ("torque_rate_limit", "real", False), ("blend_time", "real", False),
+    ("torque_limits", "real", True), ("offsets", "real", True),
+    ("counts_per_rev", "long long", True), ("method", "int", False), ("space", "int", False),
+    ("accel_feedback", "int", False), ("allow_self_motion", "int", False),
+    ("force_alignment", "int", False), ("contact_on", "real", False),
+    ("contact_off", "real", False), ("onset_time", "real", False),
+    ("release_time", "real", False), ("mode", "int", False))
+STATUS_LAYOUT = (("fault", "int"), ("fault_joint", "int"), ("damped", "int"),
+                 ("manipulability", "real"), ("saturated", "unsigned long long"),
+                 ("rate_limited", "unsigned long long"), ("steps", "long long"))
+UNIFIED_LAYOUT = (("window", "real"), ("forgetting", "real"), ("confidence", "real"),
+                  ("min_samples", "int"), ("retune_change", "real"), ("B_min", "real"),
+                  ("compute_delay", "real"), ("phase_margin", "real"), ("prior_sd", "real4"))
+METHODS = {"pulse_interval": 0, "difference": 1, "single_interval": 2}
+MODES = {"impedance": 0, "error_zeroing": 1}
+
+
+def _ctypes(ctype, R):
+    return {"real": R, "int": ctypes.c_int, "long long": ctypes.c_longlong,
+            "unsigned long long": ctypes.c_ulonglong, "real4": R * 4}[ctype]
+
+
+def structs(n: int, R):
+    """(Config, Status, Unified) ctypes structures for an n-joint arm of scalar R."""
+    cfg = type(f"StepConfig{n}", (ctypes.Structure,), {"_fields_": [
+        (name, _ctypes(t, R) * n if per_joint else _ctypes(t, R)) for name, t, per_joint in
+        CONFIG_LAYOUT]})
+    st = type("StepStatus", (ctypes.Structure,), {"_fields_": [
+        (name, _ctypes(t, R)) for name, t in STATUS_LAYOUT]})
+    uni = type("StepUnified", (ctypes.Structure,), {"_fields_": [
+        (name, _ctypes(t, R)) for name, t in UNIFIED_LAYOUT]})
+    return cfg, st, uni
+
+
+def library_of(model):
+    """(ctypes library, module name, scalar type) of a loaded model (C or Python backend)."""
+    if getattr(model, "BACKEND", "python") == "c":
+        gen_dir, module, lib_path = model._gen_dir, model._module_name, model.LIBRARY
+    else:
+        path = getattr(model, "__file__", None)
+        if not path:
+            raise ModelLoadError("engine='c' needs a generated arm loaded from its folder")
+        gen_dir = os.path.dirname(os.path.abspath(path))
+        module, lib_path = os.path.splitext(os.path.basename(path))[0], None
+    try:
+        lib = open_library(gen_dir, module, lib_path)
+    except FileNotFoundError as e:
+        raise ModelLoadError(f"{e}: no compiled C library for arm {module!r}, so no "
+                             "engine='c' (`make derive` builds it when a C compiler is on "
+                             "PATH)") from None
+    if not hasattr(lib, f"{module}_step"):
+        raise ModelLoadError(f"arm {module!r} has no C control step (every joint needs "
+                             "encoder_counts_per_rev)")
+    scalar = ctypes.c_float if getattr(lib, f"{module}_lib_real_is_float")() else ctypes.c_double
+    return lib, module, scalar
+
+
+def _lib_fn(lib, module, name, restype, argtypes):
+    f = getattr(lib, f"{module}_{name}")
+    f.restype, f.argtypes = restype, argtypes
+    return f
+
+
+class _EstimatesView:
+    """estimator.q / qd / qdd / v_raw of the C step (read when accessed)."""
+
+    def __init__(self, owner, py_estimator):
+        self._owner, self._py = owner, py_estimator
+
+    @property
+    def q(self):
+        return self._owner._read()[0][:]
+
+    @property
+    def qd(self):
+        return self._owner._read()[1][:]
+
+    @property
+    def qdd(self):
+        return self._owner._read()[2][:]
+
+    def __getattr__(self, name):          # configuration (angle_per_count, accel_coeffs, ...)
+        return getattr(self._py, name)
+
+
+def make_class(base):
+    """The engine="c" subclass of runtime.controller.ImpedanceController."""
+
+    class CStepController(base):
+        __doc__ = __doc__
+        engine = "c"
+
+        def __init__(self, arm="tachi_dd3", *, engine="c", **kw):
+            base.__init__(self, arm, engine="python", **kw)
+            self._setup_c()
+
+        # ------------------------------------------------------------ set-up
+        def _setup_c(self):
+            lib, module, R = library_of(self.model)
+            n = self.n
+            Config, Status, Unified = structs(n, R)
+            for name, S in (("config", Config), ("status", Status), ("unified", Unified)):
+                fn = f"lib_{name}_size" if name == "unified" else f"step_{name}_size"
+                size = _lib_fn(lib, module, fn, ctypes.c_size_t, [])()
+                if size != ctypes.sizeof(S):
+                    raise ModelLoadError(f"{module}: the C step's {name} struct is {size} bytes, "
+                                         f"runtime.cstep's layout {ctypes.sizeof(S)}")
+            DN, D3, D9, LN = R * n, R * 3, R * 9, ctypes.c_longlong * n
+            vp = ctypes.c_void_p
+            self._R, self._D3, self._D9 = R, D3, D9
+            self._state = ctypes.create_string_buffer(
+                _lib_fn(lib, module, "step_state_size", ctypes.c_size_t, [])())
+            self._cfg, self._status = Config(), Status()
+            f = lambda name, res, args: _lib_fn(lib, module, name, res, args)  # noqa: E731
+            f("step_config_default", None, [vp])(ctypes.byref(self._cfg))
+            self._c_init = f("step_init", ctypes.c_int, [vp, vp, D9, D9, D9])
+            self._c_set = f("step_set_impedance", ctypes.c_int, [vp, D9, D9, D9])
+            self._c_object = f("step_set_object", ctypes.c_int, [vp, D9, D9, D9, D3, D3, D3])
+            self._c_reset = f("step_reset", None, [vp])
+            self._c_trip = f("step_trip", None, [vp, ctypes.c_int])
+            self._c_contact = f("step_contact", ctypes.c_int, [vp, ctypes.c_int])
+            self._c_unified = f("step_set_unified", ctypes.c_int, [vp, vp])
+            self._c_obj_est = f("step_object", ctypes.c_int, [vp, ctypes.c_int, R * 4, R * 2])
+            self._c_msg = f("step_config_message", ctypes.c_char_p, [ctypes.c_int])
+            get = f("step_get", None, [vp, DN, DN, DN, vp])
+            step = f("step", ctypes.c_int, [vp, R, ctypes.c_longlong, LN, LN, vp, D3, D3, D3,
+                                            DN, D3])
+            self._cq, self._cqd, self._cqdd = DN(), DN(), DN()
+            self._ccounts, self._cedges, self._cprev = LN(), LN(), LN()
+            self._ctau, self._cFe = DN(), D3()
+            self._cX0, self._cXd0, self._cXdd0 = D3(), D3(), D3()
+            import functools
+            self._c_get = functools.partial(get, self._state, self._cq, self._cqd, self._cqdd,
+                                            ctypes.byref(self._status))
+            prev = ctypes.cast(self._cprev, vp) if self.needs_prev_edges else None
+            self._c_step = step
+            self._c_args = (self._state, self._ccounts, self._cedges, prev, self._cX0,
+                            self._cXd0, self._cXdd0, self._ctau, self._cFe)
+            # the configuration the Python constructor checked, into the C struct
+            c, cfg = self._cfg, self.config
+            for name, _, per_joint in CONFIG_LAYOUT:
+                if name in ("method", "mode", "space"):
+                    continue
+                v = cfg[name]
+                if per_joint:
+                    getattr(c, name)[:] = [x for x in v]
+                else:
+                    setattr(c, name, v)
+            c.method = METHODS[cfg["method"]]
+            c.mode = MODES[cfg["mode"]]
+            c.space = list(self.model.TASK_SPACES).index(self.space)
+            rc = self._c_init(self._state, ctypes.byref(c), D9(*self.M), D9(*self.B), D9(*self.K))
+            if rc:
+                raise RuntimeConfigError("the C step refuses this configuration: "
+                                         f"{self._c_msg(rc).decode()}", rc)
+            self._obj_const = False
+            if self.mode == "error_zeroing":
+                self._push_object()
+            if self.unified is not None:
+                u = Unified()
+                for name, t in UNIFIED_LAYOUT:
+                    v = self.unified.cfg[name]
+                    if t == "real4":
+                        u.prior_sd[:] = list(v)
+                    else:
+                        setattr(u, name, v)
+                rc = self._c_unified(self._state, ctypes.byref(u))
+                if rc:
+                    raise RuntimeConfigError(f"the C step refuses the unified settings (code {rc})")
+            self.estimator = _EstimatesView(self, self.estimator)
+            self._read_token = -1
+
+        def _push_object(self):
+            """The object of eq. 29 into C: once for a constant one, else every step."""
+            traj = self.object_trajectory
+            traj.evaluate(0.0, self.X1, self.Xd1, self.Xdd1)
+            self._obj_const = type(traj) is Constant
+            D3, D9 = self._D3, self._D9
+            self._c_object(self._state, D9(*self.object_M), D9(*self.object_B),
+                           D9(*self.object_K), D3(*self.X1), D3(*self.Xd1), D3(*self.Xdd1))
+
+        # ------------------------------------------------------------ state read-outs
+        def _read(self):
+            """(q, qd, qdd, status) of the C state, read once per step on demand."""
+            if self._read_token != self._c_steps:
+                self._c_get()
+                self._read_token = self._c_steps
+            return self._cq, self._cqd, self._cqdd, self._status
+
+        @property
+        def saturated(self):
+            return self._read()[3].saturated if hasattr(self, "_c_step") else 0
+
+        @saturated.setter
+        def saturated(self, v):
+            pass                      # owned by the C state
+
+        @property
+        def rate_limited(self):
+            return self._read()[3].rate_limited if hasattr(self, "_c_step") else 0
+
+        @rate_limited.setter
+        def rate_limited(self, v):
+            pass
+
+        @property
+        def steps(self):
+            return self._read()[3].steps if hasattr(self, "_c_step") else 0
+
+        @steps.setter
+        def steps(self, v):
+            pass
+
+        @property
+        def contact(self):
+            if not hasattr(self, "_c_step"):
+                return [False] * 3
+            return [bool(self._c_contact(self._state, i)) for i in range(3)]
+
+        @contact.setter
+        def contact(self, v):
+            pass
+
+        def object_estimate(self, i):
+            """The unified strategy's estimate of axis i in C: (theta[4], (k_rel_sd,
+            b_rel_sd), retuned)."""
+            th, sd = (self._R * 4)(), (self._R * 2)()
+            r = self._c_obj_est(self._state, i, th, sd)
+            return list(th), list(sd), bool(r)
+
+        # ------------------------------------------------------------ configuration
+        def set_impedance(self, M=None, B=None, K=None):
+            base.set_impedance(self, M, B, K)
+            D9 = self._D9
+            rc = self._c_set(self._state, D9(*self._M_to), D9(*self._B_to), D9(*self._K_to))
+            if rc:
+                raise RuntimeConfigError(f"invalid gains: {self._c_msg(rc).decode()}", rc)
+
+        def set_object(self, impedance, trajectory):
+            base.set_object(self, impedance, trajectory)
+            if hasattr(self, "_c_step"):
+                self._push_object()
+
+        def trip(self, code=None, joint=-1, detail=None):
+            from .faults import FAULT_EXTERNAL
+            base.trip(self, FAULT_EXTERNAL if code is None else code, joint, detail)
+            if hasattr(self, "_c_step"):
+                self._c_trip(self._state, self.fault)
+                self._c_steps += 1
+
+        def reset(self):
+            base.reset(self)
+            if hasattr(self, "_c_step"):
+                self._c_reset(self._state)
+                self._c_steps += 1
+
+        # ------------------------------------------------------------ the step
+        _c_steps = 0
+
+        def step(self, t, now_ticks, counts, edge_ticks, prev_edge_ticks=None):
+            """One control step in C; same arguments, returns and faults as the Python step."""
+            if self.fault:
+                return self._result
+            n = self.n
+            lim = INPUT_LIMIT
+            cb, eb = self._counts, self._edges
+            ok = type(t) is float and t - t == 0.0 and type(now_ticks) is int \
+                and -lim <= now_ticks <= lim
+            if ok:
+                try:
+                    if len(counts) != n or len(edge_ticks) != n:
+                        ok = False
+                    else:
+                        for i in range(n):
+                            c = counts[i]
+                            e = edge_ticks[i]
+                            if type(c) is int and type(e) is int and -lim <= c <= lim \
+                                    and -lim <= e <= lim:
+                                cb[i] = c
+                                eb[i] = e
+                            else:
+                                ok = False
+                                break
+                except Exception:
+                    ok = False
+            if ok and self.needs_prev_edges:
+                pb = self._prev_edges
+                try:
+                    if prev_edge_ticks is None or len(prev_edge_ticks) != n:
+                        ok = False
+                    else:
+                        for i in range(n):
+                            p = prev_edge_ticks[i]
+                            if type(p) is int and -lim <= p <= lim:
+                                pb[i] = p
+                            else:
+                                ok = False
+                                break
+                except Exception:
+                    ok = False
+            if not ok:
+                code, joint, detail, t, now_ticks = self._check_inputs(
+                    t, now_ticks, counts, edge_ticks, prev_edge_ticks)
+                if code:
+                    self.trip(code, joint, detail)
+                    return self._result
+            self._ccounts[:] = cb
+            self._cedges[:] = eb
+            if self.needs_prev_edges:
+                self._cprev[:] = self._prev_edges
+            # the reference (and the hold-the-first-pose default, from the first estimate)
+            hold = self._hold_from_first
+            if hold:
+                est = self.estimator._py
+                q0 = [cb[i] * est.angle_per_count[i] + est.offsets[i] for i in range(n)]
+                traj = Constant(self._fk(q0))
+            else:
+                traj = self.trajectory
+            X0, Xd0, Xdd0 = self.X0, self.Xd0, self.Xdd0
+            traj.evaluate(t, X0, Xd0, Xdd0)
+            try:
+                self._cX0[:] = X0
+                self._cXd0[:] = Xd0
+                self._cXdd0[:] = Xdd0
+            except TypeError:
+                self.trip(FAULT_REFERENCE_NONFINITE, -1, "the reference is not a number")
+                return self._result
+            obj_bad = False
+            if self.mode == "error_zeroing" and not self._obj_const:
+                X1, Xd1, Xdd1 = self.X1, self.Xd1, self.Xdd1
+                self.object_trajectory.evaluate(t, X1, Xd1, Xdd1)
+                if all(x - x == 0.0 for x in (*X1, *Xd1, *Xdd1)):
+                    D3 = self._D3
+                    self._c_object(self._state, self._D9(*self.object_M),
+                                   self._D9(*self.object_B), self._D9(*self.object_K),
+                                   D3(*X1), D3(*Xd1), D3(*Xdd1))
+                else:
+                    obj_bad = True
+            a = self._c_args
+            code = self._c_step(a[0], t, now_ticks, a[1], a[2], a[3], a[4], a[5], a[6], a[7],
+                                a[8])
+            self._c_steps += 1
+            if code:
+                st = self._read()[3]
+                self.fault, self.fault_joint, self.fault_detail = code, st.fault_joint, ""
+                tau, Fe = self.tau, self.Fe
+                for i in range(n):
+                    tau[i] = 0.0
+                Fe[0] = Fe[1] = Fe[2] = 0.0
+                return self._result
+            if obj_bad:
+                self.trip(FAULT_REFERENCE_NONFINITE, -1,
+                          "the object trajectory X1(t) returned a non-finite value")
+                return self._result
+            if hold:
+                self.trajectory = traj
+                self._hold_from_first = False
+            self.tau[:] = self._ctau
+            self.Fe[:] = self._cFe
+            return self._result
+
+    CStepController.__name__ = CStepController.__qualname__ = "CStepController"
+    return CStepController
+
+
+_CLASS = []
+
+
+def controller_class(arm, engine):
+    """The class ImpedanceController(arm, engine=...) instantiates: CStepController for "c"
+    (raises ModelLoadError, one line, when the arm has no usable library) and for "auto"
+    where the library opens; ImpedanceController otherwise."""
+    from .controller import ImpedanceController
+    from .model import load_generated
+    if engine not in ("auto", "c"):
+        raise RuntimeConfigError(f"engine must be 'python', 'c' or 'auto', got {engine!r}")
+    if not _CLASS:
+        _CLASS.append(make_class(ImpedanceController))
+    if engine == "auto":
+        try:
+            model = load_generated(arm) if isinstance(arm, (str, bytes)) or \
+                hasattr(arm, "__fspath__") else arm
+            library_of(model)
+        except ModelLoadError:
+            return ImpedanceController
+    return _CLASS[0]
