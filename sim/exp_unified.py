@@ -139,9 +139,11 @@ def _run(obj, strategy, fast=False):
     kw = {}
     if strategy == "unified":
         kw["unified"] = {}
+    # engine="python": the log below reads the strategy's estimate and the blended gains of
+    # the Python step at every record (the C step keeps them in its own state)
     ctrl = make_controller(arm, space="cartesian", M=gains["M"], B=gains["B"], K=gains["K"],
                            contact_on=CONTACT_ON, contact_off=CONTACT_OFF,
-                           trajectory=back, blend_time=0.02, **kw)
+                           trajectory=back, blend_time=0.02, engine="python", **kw)
     env = _environment(obj)
     dt = 1e-4 if OBJECTS[obj][2] > 0 else 3.5e-4
     sim = Simulator(arm, ctrl, env, q0=q0, dt=dt, record_every=max(1, int(round(3.5e-4 / dt))))

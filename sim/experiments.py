@@ -262,7 +262,14 @@ def main(argv=None):
     ap.add_argument("--results", default=None, metavar="PATH",
                     help="also write the results (with the quoted numbers) to PATH, "
                          "e.g. docs/results.json")
+    ap.add_argument("--backend", choices=("auto", "python"), default=None,
+                    help="auto (default): the generated C model and C control step where the "
+                         "arm's library is built (make derive); python: the pure-Python "
+                         "reference (same results to 1e-9, slower)")
     a = ap.parse_args(argv)
+    if a.backend:
+        from .simulator import BACKEND_ENV
+        os.environ[BACKEND_ENV] = a.backend          # the worker processes inherit it
     only = None
     if a.only is not None:
         try:

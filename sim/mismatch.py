@@ -69,7 +69,14 @@ def perturbed_arm(pct: float, pattern: str = "uniform", arm_file=DEFAULT_ARM, ca
     write_atomic(toml, text)
     from derive.generate import generate
     res = generate(toml, out_root=base, force=False)
-    from runtime.model import load_generated
-    mod = load_generated(str(Path(res.out_dir) / f"{res.module}.py"))
+    from .simulator import load_arm_module, sim_backend
+    if sim_backend() == "auto":
+        from derive.cbuild import BuildError, build, find_compiler
+        if find_compiler():
+            try:
+                build(res.out_dir)
+            except BuildError:
+                pass              # the model then runs in Python (load_arm_module)
+    mod = load_arm_module(str(Path(res.out_dir) / f"{res.module}.py"))
     _cache[tag] = mod
     return mod

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 
-from .simulator import load_arm_module
+from .simulator import load_arm_module, sim_backend
 
 ARM_NAME = "tachi_dd3"
 X_HOME = (0.55, 0.0, 0.30)        # m: tool point in front of the shoulder, at its height
@@ -56,8 +56,10 @@ def make_controller(model, **kw):
     """runtime.controller.ImpedanceController with the experiments' defaults: period 3.5 ms,
     estimator cut-offs at the Nyquist fractions of that period (nyquist_cutoffs) unless given
     in Hz, passivity warning off (the stability map evaluates the bound explicitly), the
-    runtime's torque-rate limit."""
+    runtime's torque-rate limit, and the C control step where the arm's library is built
+    (engine="auto"; "python" when the simulator's backend is, see sim.simulator.sim_backend)."""
     from runtime.controller import ImpedanceController
+    kw.setdefault("engine", "auto" if sim_backend() == "auto" else "python")
     kw.setdefault("period", PERIOD)
     fv, fa = nyquist_cutoffs(kw["period"])
     kw.setdefault("velocity_cutoff", fv)

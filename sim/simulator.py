@@ -29,6 +29,7 @@ can be the controller (tests use a trivial one); the experiments use
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -36,12 +37,29 @@ import numpy as np
 from runtime.fake_hardware import EncoderModel, rk4_step
 
 
+#: The simulator's backend: "auto" (the default: the generated C through runtime.cmodel and
+#: the C control step where the arm's library is built, else Python) or "python" (the pure
+#: Python reference everywhere). The environment variable reaches the worker processes too.
+BACKEND_ENV = "TACHI_SIM_BACKEND"
+
+
+def sim_backend() -> str:
+    b = os.environ.get(BACKEND_ENV, "auto")
+    if b not in ("auto", "python"):
+        raise ValueError(f"{BACKEND_ENV}={b!r}: must be auto or python")
+    return b
+
+
 def load_arm_module(arm="tachi_dd3"):
-    """The generated module for an arm name / directory / .py (runtime.model loader)."""
+    """The generated model for an arm name / directory / .py (runtime.model loader), on the
+    simulator's backend (sim_backend)."""
     if hasattr(arm, "forward_dynamics_cartesian"):
         return arm
-    from runtime.model import load_generated
-    return load_generated(arm)
+    import warnings
+    from runtime.model import BackendNotice, load_generated
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", BackendNotice)
+        return load_generated(arm, backend=sim_backend())
 
 
 def _matvec(J, v):
