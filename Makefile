@@ -37,6 +37,7 @@ bench: $(STAMP)
 	$(PY) -m pip install -q --disable-pip-version-check -e '.[bench]' 'matplotlib>=3.7'
 	$(PY) bench/run.py    # bench/results.md, results.json, scaling.png (tachi_dd3, UR5, Panda, n = 1..12)
 	$(PY) bench/runtime_step.py
+	$(PY) bench/cbackend.py  # bench/cbackend_results.md: the C backend from Python vs Pinocchio-Python
 	$(PY) bench/loop_timing.py
 
 bench-identification: $(STAMP)

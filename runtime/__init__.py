@@ -5,7 +5,11 @@ Python standard library and the generated arm module (loaded by path with
 `runtime.model.load_generated`). No numpy, scipy or sympy.
 
 Modules:
-    model       load_generated(): import generated/<arm>/<arm>.py by path
+    model       load_generated(): import generated/<arm>/<arm>.py by path (backend="auto":
+                the generated C through ctypes where `make derive` built its library)
+    clib        the compiled library of an arm: its sources, its identity, the refusal check
+    cmodel      the generated module's API over the C library (ctypes)
+    cstep       ImpedanceController(engine="c"): the generated C control step, same API
     estimation  encoder velocity/acceleration estimators (paper Appendix, eqs. A-1, A-2)
     controller  ImpedanceController: estimators + eq. 8 + safety + force estimate
     tuning      target-impedance design and contact stability (paper section II.B)
