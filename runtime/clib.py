@@ -129,6 +129,15 @@ def shim_source(module: str, arm: str, manifest_sha256: str, digest: str, has_st
         lines.append(f"size_t {module}_lib_unified_size(void);")
         lines.append(f"size_t {module}_lib_unified_size(void) "
                      f"{{ return sizeof({module}_step_unified); }}")
+        # the step with its inputs packed: r = t, X0, Xd0, Xdd0; k = now, counts, edges,
+        # prev edges; out = tau, Fe (all bound once from Python: a call without arguments)
+        sig = (f"int {module}_step_packed({module}_step_state *s, const {R} *r, "
+               f"const long long *k, int use_prev, {R} *out)")
+        N = f"{P}_STEP_N"
+        lines.append(f"{sig};")
+        lines.append(f"{sig}\n{{ return {module}_step(s, r[0], k[0], k + 1, k + 1 + {N}, "
+                     f"use_prev ? k + 1 + 2 * {N} : NULL, r + 1, r + 4, r + 7, out, "
+                     f"out + {N}); }}")
     for name, fn in functions.items():
         args, off = [], 0
         for i in fn["inputs"]:

@@ -160,19 +160,23 @@ def make_class(base):
             self._c_obj_est = f("step_object", ctypes.c_int, [vp, ctypes.c_int, R * 4, R * 2])
             self._c_msg = f("step_config_message", ctypes.c_char_p, [ctypes.c_int])
             get = f("step_get", None, [vp, DN, DN, DN, vp])
-            step = f("step", ctypes.c_int, [vp, R, ctypes.c_longlong, LN, LN, vp, D3, D3, D3,
-                                            DN, D3])
+            # the packed step (runtime.clib.shim_source): three buffers and the state bound
+            # once, so a step is one foreign call without arguments
+            size = ctypes.sizeof(R)
+            rb, kb, ob = (R * 10)(), (ctypes.c_longlong * (1 + 3 * n))(), (R * (n + 3))()
+            self._rb, self._kb = rb, kb
+            self._cX0, self._cXd0, self._cXdd0 = (D3.from_buffer(rb, size * o) for o in (1, 4, 7))
+            self._ccounts, self._cedges, self._cprev = (LN.from_buffer(kb, 8 * o) for o in
+                                                        (1, 1 + n, 1 + 2 * n))
+            self._ctau, self._cFe = DN.from_buffer(ob, 0), D3.from_buffer(ob, size * n)
             self._cq, self._cqd, self._cqdd = DN(), DN(), DN()
-            self._ccounts, self._cedges, self._cprev = LN(), LN(), LN()
-            self._ctau, self._cFe = DN(), D3()
-            self._cX0, self._cXd0, self._cXdd0 = D3(), D3(), D3()
             import functools
             self._c_get = functools.partial(get, self._state, self._cq, self._cqd, self._cqdd,
                                             ctypes.byref(self._status))
-            prev = ctypes.cast(self._cprev, vp) if self.needs_prev_edges else None
-            self._c_step = step
-            self._c_args = (self._state, self._ccounts, self._cedges, prev, self._cX0,
-                            self._cXd0, self._cXdd0, self._ctau, self._cFe)
+            step = f("step_packed", ctypes.c_int, [vp, type(rb), type(kb), ctypes.c_int,
+                                                   type(ob)])
+            self._c_step = functools.partial(step, self._state, rb, kb,
+                                             1 if self.needs_prev_edges else 0, ob)
             # the configuration the Python constructor checked, into the C struct
             c, cfg = self._cfg, self.config
             for name, _, per_joint in CONFIG_LAYOUT:
@@ -373,9 +377,9 @@ def make_class(base):
                                    D3(*X1), D3(*Xd1), D3(*Xdd1))
                 else:
                     obj_bad = True
-            a = self._c_args
-            code = self._c_step(a[0], t, now_ticks, a[1], a[2], a[3], a[4], a[5], a[6], a[7],
-                                a[8])
+            self._rb[0] = t
+            self._kb[0] = now_ticks
+            code = self._c_step()
             self._c_steps += 1
             if code:
                 st = self._read()[3]
@@ -392,8 +396,8 @@ def make_class(base):
             if hold:
                 self.trajectory = traj
                 self._hold_from_first = False
-            self.tau[:] = self._ctau
-            self.Fe[:] = self._cFe
+            self.tau[:] = self._ctau[:]      # [:] first: iterating a ctypes array is slow
+            self.Fe[:] = self._cFe[:]
             return self._result
 
     CStepController.__name__ = CStepController.__qualname__ = "CStepController"
