@@ -92,7 +92,7 @@ def build(gen_dir, cc: str | None = None, force: bool = False, arm_override: str
     ident.write_text(shim)
     fd, tmp = tempfile.mkstemp(prefix=f".lib{module}-", suffix=out.suffix, dir=out.parent)
     os.close(fd)
-    incs = [f"-I{d}" for d in c_include_dirs(str(gen_dir))]
+    incs = [f"-I{d}" for d in c_include_dirs(str(gen_dir), module)]
     cmd = [cc, *flags, *incs, "-o", tmp, *srcs, str(ident), "-lm"]
     try:
         r = subprocess.run(cmd, capture_output=True, text=True)

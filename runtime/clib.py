@@ -39,8 +39,10 @@ def library_path(gen_dir: str, module: str) -> str:
 
 
 def c_sources(gen_dir: str, module: str) -> list[str]:
-    """The C files the library is built from, in compile order: the model, then the control
-    step when the arm has one (an arm without encoder counts has no <arm>_step.c)."""
+    """THE list of C files the library is built from, in compile order: the model, then the
+    control step when the arm has one (an arm without encoder counts has no <arm>_step.c).
+    A hand-written C file the step uses joins this list (one line): its folder becomes an
+    include folder and its header (same name, .h) part of the digest by themselves."""
     out = [os.path.join(gen_dir, f"{module}.c")]
     step = os.path.join(gen_dir, f"{module}_step.c")
     if os.path.isfile(step):
@@ -48,16 +50,19 @@ def c_sources(gen_dir: str, module: str) -> list[str]:
     return out
 
 
-def c_include_dirs(gen_dir: str) -> list[str]:
-    """The -I folders of the build (the generated folder; a hand-written C core's folder
-    joins here when the step uses one)."""
-    return [gen_dir]
+def c_include_dirs(gen_dir: str, module: str) -> list[str]:
+    """The -I folders of the build: the folders of the sources, in order."""
+    out = []
+    for p in c_sources(gen_dir, module):
+        d = os.path.dirname(os.path.abspath(p))
+        if d not in out:
+            out.append(d)
+    return out
 
 
 def c_headers(gen_dir: str, module: str) -> list[str]:
-    """The headers the sources include (part of the digest)."""
-    return [p for p in (os.path.join(gen_dir, f"{module}.h"),
-                        os.path.join(gen_dir, f"{module}_step.h")) if os.path.isfile(p)]
+    """The headers of the sources (same name, .h), part of the digest."""
+    return [p[:-2] + ".h" for p in c_sources(gen_dir, module) if os.path.isfile(p[:-2] + ".h")]
 
 
 def _sha256(path: str) -> str:
