@@ -31,14 +31,14 @@ def test_same_arm_name_from_another_file_is_refused(tmp_path):
     """A copy of the default arm that keeps [arm] name must not overwrite its code."""
     out = tmp_path / "gen"
     assert _run(ARM, "--out", str(out)).returncode == 0
-    before = {p.name: p.read_bytes() for p in (out / "tachi_dd3").iterdir()}
+    before = {p.name: p.read_bytes() for p in (out / "tachi_dd3").iterdir() if p.is_file()}
     copy = tmp_path / "my_arm.toml"
     copy.write_text((ROOT / "arms" / "tachi_dd3.toml").read_text().replace(
         "mass = 1.8", "mass = 2.2"))
     r = _run(str(copy), "--out", str(out))
     assert r.returncode == 2 and "[arm] name" in r.stderr and "--replace" in r.stderr
     assert "Traceback" not in r.stderr
-    assert {p.name: p.read_bytes() for p in (out / "tachi_dd3").iterdir()} == before
+    assert {p.name: p.read_bytes() for p in (out / "tachi_dd3").iterdir() if p.is_file()} == before
     r = _run(str(copy), "--out", str(out), "--replace")
     assert r.returncode == 0, r.stderr
     assert (out / "tachi_dd3" / "tachi_dd3.py").read_bytes() != before["tachi_dd3.py"]

@@ -128,6 +128,8 @@ def check_generated_tree(out: Path, module: str, description: str, arm_path: Pat
     assert man["arm_file"] == display_path(arm_path)
     # every generated file is text that a UTF-8 reader takes, with no NUL or CR
     for p in out.iterdir():
+        if p.is_dir():           # .build/: the C backend's library (derive.cbuild), not text
+            continue
         text = p.read_bytes().decode("utf-8")
         assert "\x00" not in text and "\r" not in text, p.name
 
