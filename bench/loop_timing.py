@@ -82,7 +82,7 @@ def main(argv=None):
     ap.add_argument("--seconds", type=float, default=3.0)
     ap.add_argument("--out", default=str(ROOT / "bench" / "loop_results.md"))
     args = ap.parse_args(argv)
-    model = load_generated("tachi_dd3")
+    model = load_generated("tachi_dd3", backend="python")    # the pure-Python loop
     rows = []
     for p in PERIODS:
         print(f"loop: period {p * 1e3:.3g} ms for {args.seconds:g} s", flush=True)

@@ -38,7 +38,7 @@ from derive.backends.cflags import C_FLAGS  # noqa: E402  (the one definition)
 from runtime.model import load_generated  # noqa: E402
 from runtime.trajectory import MinimumJerk  # noqa: E402
 
-ARM = load_generated("tachi_dd3")
+ARM = load_generated("tachi_dd3", backend="python")   # the pure-Python runtime (C: bench/cbackend.py)
 T = 0.0035
 Q0 = [0.2, 0.6, -1.2]
 APC = [2 * math.pi / c for c in ARM.ENCODER_COUNTS_PER_REV]

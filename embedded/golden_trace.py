@@ -43,7 +43,7 @@ WALL_DEPTH = 0.03             # m below the start
 
 def make_trace(arm="tachi_dd3", steps=STEPS):
     """dict with the configuration, the gains and per-step lists (see the module doc)."""
-    model = load_generated(arm)
+    model = load_generated(arm, backend="python")   # the reference: the pure-Python step
     X = model.fk_cartesian(list(Q0))
     z_wall = X[2] - WALL_DEPTH
     traj = MinimumJerk(X, [X[0] - 0.02, X[1] + 0.03, X[2] - 2 * WALL_DEPTH], 1.5, t0=0.2)
