@@ -134,15 +134,28 @@ class ImpedanceController:
         unified: None, True or a dict of runtime.unified settings: run the paper's unified
             strategy online (the free-space target M, B, K must be diagonal; `unified` is
             then the runtime.unified.UnifiedStrategy).
+        engine: "python" (this class, the reference), "c" (the generated C step of the
+            arm's library: runtime.cstep.CStepController, same API) or "auto" (C where the
+            library exists, else Python).
     """
 
     #: space name -> subclass that implements it (registered by its module, e.g. runtime.pose
     #: for "pose"; runtime/__init__ imports them), so this module imports none of them
     SPACE_CLASSES: dict = {}
+    #: engine="c" / "auto": (arm, engine) -> the class to instantiate, set by runtime.cstep
+    ENGINE_CLASS = None
 
-    def __new__(cls, *args, space="cartesian", **kw):
-        if cls is ImpedanceController and space in cls.SPACE_CLASSES:
-            return super().__new__(cls.SPACE_CLASSES[space])
+    def __new__(cls, *args, space="cartesian", engine="python", **kw):
+        if cls is ImpedanceController:
+            if space in cls.SPACE_CLASSES:
+                if engine == "c":
+                    raise RuntimeConfigError(f"engine='c': the generated C step has no {space!r} "
+                                             "space yet; use engine='python' (or 'auto')",
+                                             CONFIG_CODES["space"])
+                return super().__new__(cls.SPACE_CLASSES[space])
+            if engine != "python":
+                arm = args[0] if args else kw.get("arm", "tachi_dd3")
+                return super().__new__(cls.ENGINE_CLASS(arm, engine))
         return super().__new__(cls)
 
     def __init__(self, arm="tachi_dd3", *, space="cartesian", M=1.0, B=None, K=100.0,
@@ -160,7 +173,7 @@ class ImpedanceController:
                  clock_min_advance=_D["clock_min_advance"],
                  clock_max_advance=_D["clock_max_advance"],
                  mode="impedance", object_impedance=None, object_trajectory=None,
-                 unified=None, nullspace=None):
+                 unified=None, nullspace=None, engine="python"):
         self.model = load_generated(arm) if isinstance(arm, (str, bytes)) or hasattr(arm, "__fspath__") \
             else arm
         mod = self.model

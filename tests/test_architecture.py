@@ -26,7 +26,7 @@ LAYERS = {
               "derive.recursive", "derive.closedform", "derive.sxconvert", "derive.sxmath"],
     "expressions": ["derive.expressions", "derive.program", "derive.pose"],
     "backends": ["derive.backends"],
-    "generate": ["derive.generate", "derive.__main__", "derive.outdir"],
+    "generate": ["derive.generate", "derive.__main__", "derive.outdir", "derive.cbuild"],
     "identification": ["derive.identification"],
     "runtime": ["runtime"],
     "sim": ["sim"],
@@ -50,6 +50,8 @@ CONTRACTS = {
         "the C step embeds the runtime's configuration rules (CONFIG_RULES), number for number",
     ("derive.backends.cstep", "runtime.faults"):
         "the C step uses the runtime's fault codes, number for number",
+    ("derive.cbuild", "runtime.clib"):
+        "the builder and the runtime's loader share one list of C sources and one identity unit",
     ("derive.backends.cstep", "runtime"):
         "the package of the two tables above (from runtime import errors, faults)",
 }
