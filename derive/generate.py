@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from . import GENERATOR_NAME, GENERATOR_VERSION, outdir
+from .cbuild import BUILD_DIR
 from .armfile import Arm, ArmFileError
 from .armload import load_arm
 
@@ -549,7 +550,7 @@ def write_output(out_dir: Path, files: dict) -> None:
     """write_atomically under the output root's lock (derive.outdir): simultaneous writers,
     first-time ones too, take turns; the folder is checked again under the lock."""
     with outdir.lock(out_dir.parent):
-        why = outdir.replace_problem(out_dir, STAMP)
+        why = outdir.replace_problem(out_dir, STAMP, BUILD_DIR)
         if why:
             raise OverwriteError(why)
         write_atomically(out_dir, files)
@@ -589,7 +590,7 @@ def generate(arm_path: str | Path, out_root: str | Path | None = None,
     out_dir = Path(out_root) / module
     arm_file = display_path(Path(arm_path), out_dir)    # outside the checkout: relative to out_dir
     if write:
-        why = outdir.replace_problem(out_dir, STAMP)
+        why = outdir.replace_problem(out_dir, STAMP, BUILD_DIR)
         if why:
             raise OverwriteError(why)
     opts = options(symbolic, c_route, formulation, c_scalar)

@@ -23,8 +23,10 @@ from pathlib import Path
 from .safe_io import capped
 
 
-def replace_problem(out_dir: Path, stamp: str) -> str | None:
-    """Why out_dir must not be replaced by a freshly generated folder, or None."""
+def replace_problem(out_dir: Path, *owned: str) -> str | None:
+    """Why out_dir must not be replaced by a freshly generated folder, or None. `owned`: the
+    names besides the manifest's files that the toolchain itself keeps there (the
+    fingerprint stamp, the C backend's uncommitted build folder)."""
     p = Path(out_dir)
     if p.is_symlink():
         return (f"{p} is a symbolic link (to {os.readlink(p)}); the generator replaces "
@@ -44,7 +46,7 @@ def replace_problem(out_dir: Path, stamp: str) -> str | None:
         return (f"{p} is not a generated folder (no readable manifest.json) and holds "
                 f"{capped(names)}; regeneration would delete them: move them out, or pass "
                 "another --out")
-    extra = [n for n in names if n not in known and n not in (stamp, "manifest.json")]
+    extra = [n for n in names if n not in known and n not in (*owned, "manifest.json")]
     if extra:
         return (f"{p} holds file(s) the generator did not write: {capped(extra)}; "
                 "regeneration replaces the folder whole and would delete them: move them "

@@ -423,6 +423,14 @@ def test_generated_folder_as_link_file_or_with_user_files_is_refused(tmp_path):
     assert sorted(p.name for p in root.iterdir()) == ["tachi_dd3"]
     r = _write_arm(ROOT / "arms" / "tachi_dd3.toml", "--out", root, "--force")
     one_error_line(r, "calibration.txt")
+    (root / "tachi_dd3" / "calibration.txt").unlink()
+    # what the toolchain itself keeps there is no user file: the C backend's build folder
+    # (derive.cbuild) and the fingerprint stamp never block a regeneration
+    from runtime.clib import BUILD_DIR
+    (root / "tachi_dd3" / BUILD_DIR).mkdir(exist_ok=True)
+    (root / "tachi_dd3" / BUILD_DIR / "libtachi_dd3.so").write_bytes(b"\x7fELF")
+    _gen(root)
+    assert (root / "tachi_dd3" / "manifest.json").is_file()
 
 
 def _first_writer(root, files, barrier):
