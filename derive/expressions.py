@@ -238,7 +238,7 @@ class ExpressionSet:
                  for c in range(self.n)] for r in range(3)]
 
     # ------------------------------------------------------------ functions
-    def _ports_in(self, names):
+    def _ports_in(self, names, params=True):
         n = self.n
         table = {
             "q": (self.q, n, "joint angles, rad"),
@@ -253,7 +253,7 @@ class ExpressionSet:
                 v, size, doc = self._extra[nm]
             sx.append(v)
             ports.append(Port(nm, size, doc))
-        if self.p is not None:
+        if self.p is not None and params:
             sx.append(self.p)
             ports.append(Port("p", self.p.numel(), "link parameters, 13 per link"))
         return sx, ports
@@ -265,8 +265,8 @@ class ExpressionSet:
         self._extra = {}
         fns = []
 
-        def add(name, doc, ins, outs):
-            sx_in, ports = self._ports_in(ins)
+        def add(name, doc, ins, outs, params=True):
+            sx_in, ports = self._ports_in(ins, params)
             fns.append(GenFunction(name, doc, ports, [Port(o[0], len(o[1]), o[2]) for o in outs],
                                    sx_in, [_vec(o[1]) for o in outs]))
 
@@ -297,6 +297,8 @@ class ExpressionSet:
             [("qdd", self._forward(Imat, tau, C, fric), "joint accelerations")])
         add("energy", "Kinetic and potential energy [T, V], J (V = 0 at base height).",
             ["q", "qd"], [("E", list(F.energy()), "[T, V]")])
+        if self.formulation == "recursive":
+            self._add_regressor(add)
 
         for sname in m.task_spaces:
             angular = ANGULAR_COMPONENTS[sname]
@@ -369,6 +371,21 @@ class ExpressionSet:
                 [("qdd", self._forward(Imat, tau_t, C, fric, J=J, Fe=Fe_in, D=D),
                   "accelerations")])
         return fns
+
+    def _add_regressor(self, add):
+        """regressor(q, qd, qdd): tau = Y theta, n x 13n row-major, from the recursive
+        pass with theta symbolic (derive/regressor.py: theta order and frames). Built
+        only by the recursive formulation (generate.build_programs adds it to a closed-
+        form build); it does not take the parameter vector p."""
+        from .regressor import regressor_sx
+        n = self.n
+        Y, _ = regressor_sx(self.arm, [self.q[i] for i in range(n)],
+                            [self.qd[i] for i in range(n)], [self.qdd[i] for i in range(n)])
+        add("regressor", "Joint-torque regressor: tau = Y theta, n x 13n row-major; theta "
+            "per joint = m, m*c (3), inertia about the joint origin (ixx, ixy, iyy, ixz, iyz, "
+            "izz; Pinocchio's dynamic-parameter order), Dv, Cr, Ia (derive/regressor.py).",
+            ["q", "qd", "qdd"], [("Y", [Y[r, c] for r in range(n) for c in range(Y.shape[1])],
+                                  "regressor, row-major")], params=False)
 
     def _forward(self, Imat, tau, C, fric, J=None, Fe=None, D=None):
         """qdd = I^-1 (tau + J^T Fe - Dv qd - C): the articulated-body algorithm with the

@@ -89,7 +89,8 @@ def display_path(path: Path) -> str:
 # reference used by tests and the CLI are deliberately not part of it).
 FINGERPRINT_SOURCES = ("derive/__init__.py", "derive/armfile.py", "derive/trigpoly.py",
                        "derive/kinematics.py", "derive/dynamics.py", "derive/taskspace.py",
-                       "derive/closedform.py", "derive/recursive.py", "derive/expressions.py", "derive/sxconvert.py", "derive/program.py",
+                       "derive/closedform.py", "derive/recursive.py", "derive/regressor.py",
+                       "derive/expressions.py", "derive/sxconvert.py", "derive/program.py",
                        "derive/generate.py", "derive/urdf.py", "derive/urdf_import.py",
                        "derive/backends/*.py",
                        "templates/python/*.j2", "templates/c/*.j2", "templates/urdf/*.j2",
@@ -266,12 +267,19 @@ def build_programs(arm: Arm, symbolic: bool, formulation: str, timings: dict,
                     if alt.n_ops < p.n_ops:
                         progs[i] = alt
             candidates["recursive"] = progs
+    if "recursive" not in candidates:      # the regressor comes from the recursive pass
+        with _Stage("regressor (recursive)", timings, progress):
+            reg = [f for f in ExpressionSet(arm, "recursive", symbolic).functions()
+                   if f.name == "regressor"]
+            candidates["recursive"] = [lower(f) for f in reg]
     names = [p.fn.name for p in next(iter(candidates.values()))]
+    names += [p.fn.name for progs in candidates.values() for p in progs
+              if p.fn.name not in names]
     by_name = {k: {p.fn.name: p for p in progs} for k, progs in candidates.items()}
     chosen, table = [], {}
     for name in names:
         opts = [(by_name[k][name].n_ops, i, k) for i, k in enumerate(("closed", "recursive"))
-                if k in by_name]
+                if name in by_name.get(k, {})]
         _, _, best = min(opts)
         prog = by_name[best][name]
         prog.formulation = best
@@ -380,7 +388,7 @@ def check_files(files: dict, module: str, timings: dict, c_scalar: str = "double
 #: SI unit of each port, by port name (task-space ports: per space, see _port_unit)
 PORT_UNITS = {"q": "rad", "qd": "rad/s", "qdd": "rad/s^2", "tau": "N*m", "I": "kg*m^2",
               "c": "N*m", "g": "N*m", "f": "N*m", "C": "N*m", "E": "J", "p": "SI (per entry)",
-              "status": "1", "J": "task unit/rad", "Jdot": "task unit/(rad*s)"}
+              "status": "1", "Y": "SI (N*m per theta unit)", "J": "task unit/rad", "Jdot": "task unit/(rad*s)"}
 _TASK_UNITS = {"cartesian": ("m", "m", "m"), "cylindrical": ("m", "rad", "m")}
 _TASK_PORTS = {"X": "{}", "X0": "{}", "L": "{}", "Xd0": "{}/s", "Xdd0": "{}/s^2",
                "a": "{}/s^2", "Fe": "N", "M": "kg", "B": "N*s/m", "K": "N/m"}

@@ -241,6 +241,7 @@ class Recursive:
         beta, gamma = (_dh_offsets(self._constant_rotations(arm, A)) if dh
                        else ([0.0] * n, [0.0] * n))
         A = [_fmm(A[i], _rz(beta[i])) for i in range(n)]
+        self.A = A                    # arm-file joint frame -> folded frame (regressor.py)
         Rc = self._constant_rotations(arm, A)
         self.Rc = [[[_snap(x) for x in row] for row in _fmm(Rc[i], _rz(-gamma[i]))]
                    for i in range(n)]

@@ -1,7 +1,8 @@
 """The import graph follows the one-way data flow of docs/architecture.md.
 
     arm file / URDF -> model -> expression set -> backends -> generate -> generated/ -> runtime
-                 \\-> identification (beside the model: arm-file layer + its own numeric model)
+                 \\-> identification (beside the model: arm-file layer, its own numeric model
+                      and the model layer's regressor for whole-arm identification)
 
 Every import statement of derive/, runtime/ and sim/ is read with `ast` (also the ones
 inside functions) and resolved to a module; each module belongs to one layer, and may only
@@ -22,7 +23,7 @@ LAYERS = {
     "armspec": ["derive", "derive.armfile", "derive.armwrite", "derive.urdf_import",
                 "derive.random_arm"],
     "model": ["derive.trigpoly", "derive.kinematics", "derive.taskspace", "derive.dynamics",
-              "derive.recursive", "derive.closedform", "derive.sxconvert"],
+              "derive.recursive", "derive.closedform", "derive.sxconvert", "derive.regressor"],
     "expressions": ["derive.expressions", "derive.program"],
     "backends": ["derive.backends", "derive.urdf"],
     "generate": ["derive.generate", "derive.__main__"],
@@ -37,7 +38,8 @@ ALLOWED = {
     "expressions": {"armspec", "model"},
     "backends": {"armspec", "model", "expressions"},
     "generate": {"armspec", "model", "expressions", "backends"},
-    "identification": {"armspec"},
+    # whole-arm identification evaluates the model's regressor (derive.regressor)
+    "identification": {"armspec", "model"},
     "runtime": set(),
     "sim": {"armspec", "model", "expressions", "backends", "generate", "runtime"},
 }

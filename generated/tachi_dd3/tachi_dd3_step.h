@@ -33,7 +33,7 @@ extern "C" {
 #define TACHI_DD3_STEP_N 3
 /* The generation this step belongs to: tachi_dd3_step.c does not compile against a
  * tachi_dd3.h of another generation (see TACHI_DD3_ABI there). */
-#define TACHI_DD3_STEP_ABI 0x83e2f85dUL
+#define TACHI_DD3_STEP_ABI 0x92b69c5dUL
 /* Aliasing: the step's arrays must not overlap the state, and tau_out and Fe_out must
  * not overlap each other; inputs may alias each other. */
 #define TACHI_DD3_SPACE_CARTESIAN 0
