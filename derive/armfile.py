@@ -73,6 +73,8 @@ class Joint:
     torque_limit: float                      # N*m
     encoder_counts_per_rev: int | None
     link: Link
+    position_limits: tuple[float, float] | None = None   # rad, (lower, upper); None: none
+    velocity_limit: float | None = None                  # rad/s; None: none given
 
 
 @dataclass(frozen=True)
@@ -114,7 +116,11 @@ _JOINT_KEYS = {
     "torque_limit": ("pos", True, None),
     "encoder_counts_per_rev": ("posint", False, None),
     "link": ("table", True, None),
+    "position_limits": ("range", False, None),
+    "velocity_limit": ("pos", False, None),
 }
+#: joint keys whose absence (None) is a valid value
+_OPTIONAL_JOINT_KEYS = ("encoder_counts_per_rev", "position_limits", "velocity_limit")
 _LINK_KEYS = {"mass": ("pos", True, None), "com": ("vec3", True, None),
               "inertia": ("table", True, None)}
 _EE_KEYS = {"point": ("vec3", True, None)}
@@ -206,6 +212,17 @@ class _Checker:
                 return None
             xs = [self.number(f"{key}[{i}]", x) for i, x in enumerate(v)]
             return None if any(x is None for x in xs) else tuple(xs)
+        if kind == "range":
+            if not isinstance(v, list) or len(v) != 2:
+                self.err(key, f"must be [lower, upper] (rad), got {_short(v)}")
+                return None
+            xs = [self.number(f"{key}[{i}]", x) for i, x in enumerate(v)]
+            if any(x is None for x in xs):
+                return None
+            if not xs[0] < xs[1]:
+                self.err(key, f"lower must be < upper, got {_short(v)}")
+                return None
+            return tuple(xs)
         if kind == "strlist":
             if not isinstance(v, list) or not all(isinstance(s, str) for s in v):
                 self.err(key, f"must be a list of strings, got {_short(v)}")
@@ -336,11 +353,12 @@ def parse_arm(data: dict, source: str = "<arm>", sha256: str = "") -> Arm:
                 chk.err(p + "name", f"duplicate joint name {j['name']!r}")
             names.add(j["name"])
         if link is not None and all(v is not None for k, v in j.items()
-                                    if k != "encoder_counts_per_rev"):
+                                    if k not in _OPTIONAL_JOINT_KEYS):
             joints.append(Joint(j["name"], j["origin_xyz"], j["origin_rpy"], j["axis"],
                                 j["viscous_friction"], j["coulomb_friction"],
                                 j["rotor_inertia"], j["torque_limit"],
-                                j["encoder_counts_per_rev"], link))
+                                j["encoder_counts_per_rev"], link, j["position_limits"],
+                                j["velocity_limit"]))
     ee = chk.table("end_effector.", top["end_effector"], _EE_KEYS) \
         if top["end_effector"] is not None else {"point": None}
     fr = chk.table("friction.", top["friction"], _FRICTION_KEYS) \

@@ -112,6 +112,10 @@ def arm_toml(prior: Arm, links, name: str | None = None, description: str | None
               f"rotor_inertia = {_val(float(ia))}", f"torque_limit = {_val(j.torque_limit)}"]
         if j.encoder_counts_per_rev is not None:
             L.append(f"encoder_counts_per_rev = {j.encoder_counts_per_rev}")
+        if j.position_limits is not None:
+            L.append(f"position_limits = {_val(list(j.position_limits))}")
+        if j.velocity_limit is not None:
+            L.append(f"velocity_limit = {_val(j.velocity_limit)}")
         ixx, iyy, izz, ixy, ixz, iyz = (float(x) for x in ic)
         L += ["", "[joint.link]", f"mass = {_val(float(m))}", f"com = {_val([float(x) for x in c])}",
               f"inertia = {{ ixx = {_val(ixx)}, iyy = {_val(iyy)}, izz = {_val(izz)}, "

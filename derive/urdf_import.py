@@ -14,7 +14,9 @@ frame, rotated by q about `<axis>` (default x). Units SI.
   of any type, locked at 0), merged about the combined COM (parallel axes) in
   the moving link's frame. Mass attached to the base does not move: dropped;
 * `<dynamics damping friction>` -> viscous_friction, coulomb_friction (default 0),
-  `<limit effort>` -> torque_limit, `continuous` = revolute.
+  `<limit effort>` -> torque_limit, `<limit lower upper>` -> position_limits (revolute
+  only; a continuous joint has none), `<limit velocity>` -> velocity_limit (when > 0),
+  `continuous` = revolute.
 
 `load_urdf_arm(path, tip, name)` validates the result into an `Arm`;
 `load_overlay_arm(...)` does the same for an arm file with `[arm] urdf = ...`
@@ -43,7 +45,8 @@ MOVING = ("revolute", "continuous")
 JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed", "floating", "planar")
 # [[joint]] keys an arm file may set on top of a URDF, per joint name
 OVERLAY_JOINT_KEYS = ("viscous_friction", "coulomb_friction", "rotor_inertia",
-                      "encoder_counts_per_rev", "torque_limit")
+                      "encoder_counts_per_rev", "torque_limit", "position_limits",
+                      "velocity_limit")
 GEOMETRY_KEYS = ("origin_xyz", "origin_rpy", "axis", "link")
 OVERLAY_ARM_KEYS = ("name", "description", "gravity", "urdf", "tip")
 
@@ -507,6 +510,7 @@ def import_urdf(path, tip: str | None, name: str | None = None, overrides: dict 
                 u.err(where, f"<limit effort> must be > 0 (N*m), got {effort:g}")
             else:
                 jd["torque_limit"] = float(effort)
+        jd.update(_limits(u, where, j.type, lim))
         jd.update(ov)
         jd["link"] = links[k]
         joints.append(jd)
@@ -528,6 +532,24 @@ def import_urdf(path, tip: str | None, name: str | None = None, overrides: dict 
                                            "root": root, "tip": tip,
                                            "joint_names": dict(names)}}}
     return UrdfImport(data, notes, names, u.robot_name, tip, sha)
+
+
+def _limits(u, where, jtype, lim) -> dict:
+    """position_limits and velocity_limit of one joint from its <limit> (may be None)."""
+    out = {}
+    if lim is None:
+        return out
+    lo = u.numbers(where, lim, "lower", 1, None)
+    hi = u.numbers(where, lim, "upper", 1, None)
+    if jtype == "revolute" and lo is not None and hi is not None:
+        if lo < hi:
+            out["position_limits"] = [float(lo), float(hi)]
+        elif not lo == hi == 0.0:       # URDF's default 0, 0 means "not given"
+            u.err(where, f"<limit lower> must be < upper, got {lo:g} and {hi:g}")
+    vel = u.numbers(where, lim, "velocity", 1, None)
+    if vel is not None and vel > 0:
+        out["velocity_limit"] = float(vel)
+    return out
 
 
 def urdf_to_arm_data(path, tip: str | None, name: str | None = None) -> tuple[dict, list]:
