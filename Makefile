@@ -8,7 +8,7 @@ STAMP  := $(VENV)/.installed
 ARM    ?= arms/tachi_dd3.toml
 DEFAULT_ARM := arms/tachi_dd3.toml
 
-.PHONY: all derive derive-symbolic check-generated test bench bench-identification identify experiments embedded clean venv
+.PHONY: all derive derive-symbolic check-generated test bench bench-identification identify excite experiments embedded clean venv
 
 all: derive
 
@@ -47,6 +47,11 @@ bench-identification: $(STAMP)
 identify: $(STAMP)
 	@test -n "$(LOGS)" -a -n "$(OUT)" -a "$(origin ARM)" != "file" || { echo "usage: make identify LOGS=<manifest.toml> ARM=<prior.toml> OUT=<arm.toml>" >&2; exit 2; }
 	"$(PY)" -m derive.identification --logs "$(LOGS)" --arm "$(ARM)" --out "$(OUT)"
+
+# An excitation trajectory for whole-arm identification (docs/identification.md).
+excite: $(STAMP)
+	@test -n "$(OUT)" -a "$(origin ARM)" != "file" || { echo "usage: make excite ARM=<arm.toml|robot.urdf> [TIP=link] OUT=<traj.csv>" >&2; exit 2; }
+	"$(PY)" -m derive.identification excite --arm "$(ARM)"$(if $(TIP), --tip "$(TIP)") --out "$(OUT)"
 
 experiments: $(STAMP)
 	$(PY) -m pip install -q --disable-pip-version-check -e '.[experiments]'

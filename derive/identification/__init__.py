@@ -1,10 +1,15 @@
-"""Pendulum-swing identification: swing logs -> arm file with provenance.
+"""Identification: pendulum swings, or whole-arm excitation logs -> arm file with provenance.
 
-Depends only on the arm-file layer (derive.armfile, derive.armwrite) and its own numeric
-model, never on the symbolic model or the code generator.
+Swing identification depends only on the arm-file layer (derive.armfile, derive.armwrite)
+and its own numeric model. Whole-arm identification also evaluates the model layer's
+joint-torque regressor (derive.regressor); neither uses the code generator.
 
 Modules: logs (format, manifest, validation), synthetic_logs (simulated swing logs),
 swing_model (swing model integrators), fit (one swing), scale (absolute scale), model
 (rigid-body regressors), campaign (least squares over swings, rank analysis),
-plots, cli (the arm-file writer is derive.armwrite). See docs/identification.md.
+plots, cli (the arm-file writer is derive.armwrite). Whole arm: base_params (QR base
+parameters), excitation (Fourier trajectory design), arm_logs (excitation logs),
+arm_fit (filtering, weighted least squares, physical consistency), arm_synth (simulated
+excitation logs), arm_cli (the `base`, `excite`, `fit-arm` subcommands).
+See docs/identification.md.
 """

@@ -356,6 +356,9 @@ def identify(args) -> int:
     return 0
 
 
+ARM_COMMANDS = ("base", "excite", "fit-arm", "make-arm-examples")
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message):
         print(f"error: {message} (usage: {self.prog} --help)", file=sys.stderr)
@@ -364,6 +367,9 @@ class _Parser(argparse.ArgumentParser):
 
 def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] in ARM_COMMANDS:        # whole-arm identification (arm_cli.py)
+        from .arm_cli import main as arm_main
+        return arm_main(argv)
     if argv and argv[0] == "make-examples":
         p = _Parser(prog="python -m derive.identification make-examples",
                     description="Regenerate the example campaign (deterministic, fixed seeds).")

@@ -1,0 +1,126 @@
+"""Whole-arm identification subcommands of `python -m derive.identification`:
+
+  base  --arm ARM [--tip TIP]                 the base parameters, before any motion
+  excite --arm ARM --out traj.csv [...]       an optimised excitation trajectory (CSV)
+  fit-arm --logs CAMPAIGN --arm PRIOR --out ARM.toml   identify from excitation logs
+  make-arm-examples [--out DIR]               the small UR5 example campaign
+
+Errors are one line each ("error: file: what"), exit code 2, nothing written.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from ..armfile import ArmFileError, load_arm, one_line
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        print(f"error: {message} (usage: {self.prog} --help)", file=sys.stderr)
+        raise SystemExit(2)
+
+
+def _fail(lines) -> int:
+    for ln in lines:
+        print(f"error: {one_line(ln)}", file=sys.stderr)
+    return 2
+
+
+def _positive(kind):
+    def conv(text):
+        try:
+            v = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be a {kind.__name__}, got {text!r}") from None
+        if not (v > 0 and math.isfinite(v)):
+            raise argparse.ArgumentTypeError(f"must be > 0, got {text!r}")
+        return v
+    return conv
+
+
+def _load(args):
+    return load_arm(args.arm, tip=args.tip) if args.tip else load_arm(args.arm)
+
+
+def cmd_base(argv) -> int:
+    p = _Parser(prog="python -m derive.identification base",
+                description="Print the arm's base (identifiable) parameters.")
+    p.add_argument("--arm", required=True, help="arm file or URDF")
+    p.add_argument("--tip", help="tip link (URDF input)")
+    p.add_argument("--states", type=_positive(int), default=400,
+                   help="random states for the QR (default 400)")
+    a = p.parse_args(argv)
+    try:
+        arm = _load(a)
+    except ArmFileError as e:
+        return _fail(e.problems)
+    from .base_params import arm_base_parameters
+    from .excitation import Limits
+    lim = Limits.of_arm(arm, margin=0.0)
+    bp = arm_base_parameters(arm, count=a.states, limits=(lim.q_lo, lim.q_hi))
+    print(f"{arm.name}: theta per joint = m, m*c (3), inertia about the joint origin "
+          "(ixx, ixy, iyy, ixz, iyz, izz), Dv, Cr, Ia")
+    print("\n".join(bp.report()))
+    return 0
+
+
+def cmd_excite(argv) -> int:
+    p = _Parser(prog="python -m derive.identification excite",
+                description="Design a rest-to-rest Fourier excitation trajectory (CSV).")
+    p.add_argument("--arm", required=True, help="arm file or URDF (the prior)")
+    p.add_argument("--tip", help="tip link (URDF input)")
+    p.add_argument("--out", required=True, help="CSV to write (t, q_<joint>, tau_pred_<joint>)")
+    p.add_argument("--period", type=_positive(float), default=10.0, help="s (default 10)")
+    p.add_argument("--harmonics", type=_positive(int), default=5, help="default 5")
+    p.add_argument("--periods", type=_positive(int), default=2,
+                   help="periods written (default 2)")
+    p.add_argument("--rate", type=_positive(float), default=1000.0,
+                   help="samples per second, >= 500 (default 1000)")
+    p.add_argument("--acc-limit", type=_positive(float), default=None,
+                   help="rad/s^2 for every joint (default 8; URDF has none)")
+    p.add_argument("--margin", type=float, default=0.05,
+                   help="fraction of every limit kept free (default 0.05)")
+    p.add_argument("--seed", type=int, default=0)
+    a = p.parse_args(argv)
+    if a.rate < 500:
+        return _fail([f"--rate: must be at least 500 samples/s, got {a.rate:g}"])
+    if not 0.0 <= a.margin < 1.0:
+        return _fail([f"--margin: must be in [0, 1), got {a.margin:g}"])
+    out = Path(a.out)
+    if not (out.parent if str(out.parent) else Path(".")).is_dir():
+        return _fail([f"{out}: the output folder does not exist"])
+    try:
+        arm = _load(a)
+    except ArmFileError as e:
+        return _fail(e.problems)
+    from .excitation import Limits, Status, design, trajectory_csv
+    lim = Limits.of_arm(arm, a.acc_limit, a.margin)
+    ex = design(arm, a.period, a.harmonics, lim, seed=a.seed)
+    if ex.status is not Status.OK:
+        return _fail([f"{a.arm}: no trajectory within the limits; binding: {b}"
+                      for b in ex.binding])
+    from ..armwrite import write_atomic
+    write_atomic(out, trajectory_csv(arm, ex, a.rate, a.periods), validate_arm=False)
+    print(f"wrote {out}: {a.periods} x {a.period:g} s at {a.rate:g} Hz, {a.harmonics} harmonics "
+          f"(bandwidth {a.harmonics / a.period:g} Hz), cond(W_b) = {ex.condition:.4g} "
+          f"({ex.base.rank} base parameters; {ex.iterations} iterations, {ex.seconds:.1f} s)")
+    for b in ex.binding:
+        print(f"  active: {b}")
+    print("  starts and ends at rest at q(0); move the arm there first. Self-collision is "
+          "not checked.")
+    return 0
+
+
+COMMANDS = {"base": cmd_base, "excite": cmd_excite}
+
+
+def main(argv) -> int:
+    cmd, rest = argv[0], argv[1:]
+    if cmd not in COMMANDS:
+        return _fail([f"{cmd}: not available yet"])
+    return COMMANDS[cmd](rest)
