@@ -1,5 +1,9 @@
+import os
 import sys
 
-from .cli import main
+# the fits and designs use small matrices: OpenBLAS threads only contend (set before numpy)
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+from .cli import main  # noqa: E402
 
 sys.exit(main())

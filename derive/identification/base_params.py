@@ -111,7 +111,7 @@ def stacked(Yfun, q, qd, qdd) -> np.ndarray:
     """Y at every sample, stacked: (samples * n) x p, sample-major (rows n*s .. n*s+n-1)."""
     N, n = q.shape
     F = Yfun.map(N)
-    Y = np.asarray(F(q.T, qd.T, qdd.T))          # n x (p * N), blocks of p columns
+    Y = F(q.T, qd.T, qdd.T).full()          # n x (p * N), blocks of p columns
     p = Y.shape[1] // N
     return Y.reshape(n, N, p).transpose(1, 0, 2).reshape(N * n, p)
 

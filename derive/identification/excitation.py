@@ -212,7 +212,7 @@ def design(arm, period: float = 10.0, harmonics: int = 5, limits: Limits | None 
         if k in cache:
             return cache[k]
         q, qd, qdd = states(x)
-        Yb = np.asarray(mY(q, qd, qdd)).reshape(n, ns, -1)        # n x ns x r
+        Yb = mY(q, qd, qdd).full().reshape(n, ns, -1)        # n x ns x r
         W = Yb.transpose(1, 0, 2).reshape(ns * n, -1)
         # extreme singular pairs from the Gram matrix (r x r: far cheaper than an SVD of W)
         ev, Vg = np.linalg.eigh(W.T @ W)
@@ -225,11 +225,11 @@ def design(arm, period: float = 10.0, harmonics: int = 5, limits: Limits | None 
         Ucols = np.concatenate([U2[s] for s in range(ns)], axis=1)   # n x (2 ns)
         V2 = np.tile(Vt.T, (1, ns))
         cc = np.tile([[1.0 / sv[0]], [-1.0 / sv[-1]]], (1, ns))
-        dz = np.asarray(mdh(q, qd, qdd, Ucols, V2, cc))                # 3n x ns
+        dz = mdh(q, qd, qdd, Ucols, V2, cc).full()                # 3n x ns
         G = dz[:n] @ Bq + dz[n:2 * n] @ Bqd + dz[2 * n:] @ Bqdd     # n x nx
         tau, jt = mtau(q, qd, qdd)
-        tau = np.asarray(tau)                                          # n x ns
-        jt = np.asarray(jt).reshape(n, ns, 3 * n)                      # per sample n x 3n
+        tau = tau.full()                                          # n x ns
+        jt = jt.full().reshape(n, ns, 3 * n)                      # per sample n x 3n
         g = np.concatenate([((q - lim.q_lo[:, None]) / span[:, None]).ravel(),
                             ((lim.q_hi[:, None] - q) / span[:, None]).ravel(),
                             (1.0 - qd / lim.qd[:, None]).ravel(),
