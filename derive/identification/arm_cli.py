@@ -116,7 +116,127 @@ def cmd_excite(argv) -> int:
     return 0
 
 
-COMMANDS = {"base": cmd_base, "excite": cmd_excite}
+def cmd_fit(argv) -> int:
+    p = _Parser(prog="python -m derive.identification fit-arm",
+                description="Identify the whole arm from excitation logs.")
+    p.add_argument("--logs", required=True, help="campaign manifest (TOML, kind = excitation)")
+    p.add_argument("--arm", required=True, help="prior arm file or URDF")
+    p.add_argument("--tip", help="tip link (URDF prior)")
+    p.add_argument("--out", required=True, help="identified arm file to write")
+    p.add_argument("--name", help="[arm] name of the result (default <prior>_identified)")
+    p.add_argument("--cutoff", type=_positive(float), help="Hz (default: from the bandwidth)")
+    p.add_argument("--plots", help="folder for measured vs predicted torque PNGs")
+    a = p.parse_args(argv)
+    out = Path(a.out)
+    if not (out.parent if str(out.parent) else Path(".")).is_dir():
+        return _fail([f"{out}: the output folder does not exist"])
+    if a.plots and not Path(a.plots).is_dir():
+        return _fail([f"{a.plots}: --plots folder does not exist"])
+    from .arm_logs import load_campaign
+    from .logs import LogError
+    try:
+        prior = _load(a)
+        logs = load_campaign(a.logs, prior)
+    except (ArmFileError, LogError) as e:
+        return _fail(e.problems)
+    from .arm_fit import fit
+    res = fit(prior, logs, cutoff=a.cutoff)
+    text = identified_arm_text(prior, res, a, logs)
+    from ..armwrite import write_atomic
+    try:
+        write_atomic(out, text)
+    except ArmFileError as e:
+        return _fail(e.problems)
+    _print_fit(prior, res)
+    if a.plots:
+        _plots(prior, res, logs, Path(a.plots))
+    print(f"wrote {out}\nnext: make derive ARM={out}")
+    return 0
+
+
+def identified_arm_text(prior, res, a, logs) -> str:
+    import hashlib
+
+    from ..armwrite import arm_toml
+    from .arm_fit import identified_links
+    bp = res.base
+    prov = {"identification": {
+        "method": "whole-arm excitation: parallel-filtered weighted least squares on the base "
+                  "parameters, then the physically consistent set nearest the prior",
+        "prior": str(a.arm), "campaign": str(a.logs), "status": res.status.value,
+        "cutoff_hz": round(res.cutoff, 6), "bandwidth_hz": round(res.bandwidth, 6),
+        "condition": round(res.condition, 6), "rows": res.rows,
+        "reproduction_sigma": round(res.reproduction, 6),
+        "logs": {lg.name: hashlib.sha256(lg.path.read_bytes()).hexdigest()
+                 for lg in logs if lg.path is not None},
+        "kept_prior": [bp.combination(k) for k in res.kept_prior],
+        "base": [f"{bp.combination(k)} = {res.theta_b[k]:.9g} +- {res.sigma_b[k]:.3g}"
+                 for k in range(bp.rank)],
+        "warnings": list(res.warnings)}}
+    name = a.name or f"{prior.name}_identified"
+    return arm_toml(prior, identified_links(res.theta, prior.n), name=name,
+                    provenance=prov, header=f"Identified from {a.logs} (prior {a.arm}) by "
+                    "python -m derive.identification fit-arm")
+
+
+def _print_fit(prior, res):
+    bp = res.base
+    print(f"filter: zero-phase Butterworth order 4 at {res.cutoff:.3g} Hz (trajectory bandwidth "
+          f"{res.bandwidth:.3g} Hz), parallel filtering of tau and the regressor")
+    print(f"{bp.rank} base parameters, cond {res.condition:.3g}, {res.rows} rows; "
+          f"status: {res.status.value}")
+    for w in res.warnings:
+        print(f"warning: {w}")
+    for k in range(bp.rank):
+        mark = "  (prior: not excited)" if k in res.kept_prior else ""
+        print(f"  theta_b{k + 1} = {res.theta_b[k]:+.6g} +- {res.sigma_b[k]:.2g}   "
+              f"[{bp.combination(k, 4)}]{mark}")
+    print(f"physically consistent set: reproduces the base parameters within "
+          f"{res.reproduction:.2g} sigma")
+    names = [j.name for j in prior.joints]
+    for lg, v in res.validation.items():
+        print(f"validation {lg}: torque RMS per joint (N*m), prior -> identified")
+        for i, nm in enumerate(names):
+            print(f"  {nm:<24} {v['prior'][i]:10.4g} -> {v['identified'][i]:.4g}")
+
+
+def _plots(prior, res, logs, folder):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ..regressor import regressor_function
+    from .arm_fit import process
+    Yfun = regressor_function(prior)
+    for lg in logs:
+        if not lg.validate:
+            continue
+        p = process(lg, Yfun, res.cutoff)
+        t = np.arange(len(p.tau)) / p.rate
+        fig, axs = plt.subplots(prior.n, 1, figsize=(8, 1.6 * prior.n), sharex=True)
+        for i, ax in enumerate(np.atleast_1d(axs)):
+            ax.plot(t, p.tau[:, i], "k", lw=1, label="measured (filtered)")
+            ax.plot(t, p.Y[:, i] @ res.theta_prior, "C1", lw=0.8, label="prior")
+            ax.plot(t, p.Y[:, i] @ res.theta, "C0--", lw=0.8, label="identified")
+            ax.set_ylabel(f"{prior.joints[i].name}\nN*m", fontsize=7)
+        np.atleast_1d(axs)[0].legend(fontsize=7)
+        fig.savefig(folder / f"{lg.name}_torque.png", dpi=90)
+        plt.close(fig)
+
+
+def cmd_examples(argv) -> int:
+    p = _Parser(prog="python -m derive.identification make-arm-examples",
+                description="Regenerate the small UR5 excitation campaign (fixed seeds).")
+    p.add_argument("--out", default="logs/examples/ur5_excitation")
+    a = p.parse_args(argv)
+    from .arm_synth import make_ur5_example
+    path = make_ur5_example(a.out)
+    print(f"wrote {path.parent}")
+    return 0
+
+
+COMMANDS = {"base": cmd_base, "excite": cmd_excite, "fit-arm": cmd_fit,
+            "make-arm-examples": cmd_examples}
 
 
 def main(argv) -> int:

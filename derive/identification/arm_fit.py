@@ -37,7 +37,7 @@ FILTER_ORDER = 4
 #: condition number (column-scaled base regressor) above which directions count as not
 #: excited: the parameters mostly in them keep their prior values and are marked
 COND_MAX = 1e4
-CONSISTENCY_WEIGHT = 10.0
+CONSISTENCY_WEIGHT = 100.0
 
 
 class FitStatus(enum.Enum):
@@ -76,8 +76,9 @@ class ArmFit:
 
 
 def bandwidth(t, q) -> float:
-    """Frequency (Hz) below which 99.9 % of the power of the detrended angles lies."""
-    q = scipy.signal.detrend(q, axis=0)
+    """Frequency (Hz) below which 99.9 % of the power of the detrended, Hann-windowed
+    angles lies."""
+    q = scipy.signal.detrend(q, axis=0) * np.hanning(len(t))[:, None]   # Hann: no leakage
     rate = (len(t) - 1) / (t[-1] - t[0])
     P = (np.abs(np.fft.rfft(q, axis=0)) ** 2).sum(axis=1)
     f = np.fft.rfftfreq(len(t), 1.0 / rate)
@@ -231,9 +232,10 @@ def consistent(base: BaseParameters, theta_b, sigma_b, theta_prior, n):
                 D[N_PER_JOINT * i + k, N_PER_JOINT * i + k] = 1.0
         return A @ D
 
-    res = scipy.optimize.least_squares(resid, x0, jac=jac,
-                                       bounds=(lo, np.full(x0.size, np.inf)),
-                                       method="trf", x_scale="jac", max_nfev=200)
+    with np.errstate(over="ignore", invalid="ignore"):    # trial steps may overflow exp
+        res = scipy.optimize.least_squares(resid, x0, jac=jac,
+                                           bounds=(lo, np.full(x0.size, np.inf)),
+                                           method="trf", x_scale="jac", max_nfev=200)
     th = theta_of_x(res.x)
     return th, float(np.max(np.abs(base.K @ th - theta_b) / sigma_b))
 

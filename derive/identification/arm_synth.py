@@ -145,3 +145,28 @@ def write_campaign(prior: Arm, truth: Arm, train: Trajectory, validate: Trajecto
         truth, links, name=f"{prior.name}_truth",
         header=f"The true arm behind the simulated logs (seed {seed}); prior: {prior_file}"))
     return out / "campaign.toml"
+
+
+#: the example campaign: the UR5 URDF prior, two 5 s training logs and a validation log at
+#: 200 Hz (small enough to commit; the bench uses 20 s at 1 kHz)
+EXAMPLE_URDF = "tests/data/robots/ur5_robot.urdf"
+
+
+def make_ur5_example(out_dir, duration: float = 5.0, rate: float = 200.0) -> Path:
+    """logs/examples/ur5_excitation: prior.toml (the URDF with limits), two training logs
+    of a designed trajectory and one validation log of another, campaign.toml and
+    truth_arm.toml. Deterministic (fixed seeds)."""
+    from ..armfile import load_arm
+    from ..urdf_import import resolved_arm_text
+    from .excitation import design
+    root = Path(__file__).resolve().parents[2]
+    prior = load_arm(root / EXAMPLE_URDF, tip="tool0")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "prior.toml").write_text(resolved_arm_text(
+        prior, header="UR5 prior: tests/data/robots/ur5_robot.urdf, chain to tool0"))
+    ex = design(prior, period=duration, harmonics=4, seed=0, maxiter=40, time_budget=30)
+    val = random_trajectory(prior, duration, 4, seed=7)
+    truth = perturbed_truth(prior, seed=3)
+    return write_campaign(prior, truth, ex.trajectory, val, out, duration=duration, rate=rate,
+                          seed=3, prior_file="prior.toml")
