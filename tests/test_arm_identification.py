@@ -138,7 +138,7 @@ def test_excite_cli_writes_csv_or_names_the_binding_limit(tmp_path):
     weak.write_text(re.sub(r"torque_limit = [0-9.]+", "torque_limit = 0.5",
                            (ROOT / "arms" / "tachi_dd3.toml").read_text()))
     out2 = tmp_path / "weak.csv"
-    args[4], args[6] = str(weak), str(out2)
+    args[5], args[7] = str(weak), str(out2)
     r = subprocess.run(args, capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 2 and "Traceback" not in r.stderr
     assert "binding: torque limit of shoulder" in r.stderr
