@@ -124,18 +124,48 @@ def textbook(pa, logs, cutoff=15.0, step=5):
     return ind, th, n
 
 
+def truth_seeds(prior, count):
+    return [100 + k for k in range(count)]
+
+
+def sigma_coverage(prior, seeds, train, val, cpr, noise):
+    """Fraction of base parameters within 2 sigma of the truth over seeded campaigns."""
+    inside = total = 0
+    for sd in seeds:
+        truth = perturbed_truth(prior, rel=0.25, seed=sd)
+        pt = PinArm(truth)
+        logs = []
+        for k, (tr, v) in enumerate(((train, False), (train, False), (val, True))):
+            cols = excitation_log(truth, tr, DURATION, RATE, cpr, noise, seed=sd * 10 + k,
+                                  torque=pt.torque)
+            q = np.column_stack([cols[f"counts_{j.name}"] for j in prior.joints]) \
+                * (2 * math.pi / cpr)
+            tau = np.column_stack([cols[f"tau_{j.name}"] for j in prior.joints])
+            logs.append(ExcitationLog(f"log{k}", None, cols["t"], q, tau, v, "counts", None))
+        res = fit(prior, [lg for lg in logs if not lg.validate], physical=False)
+        from derive.regressor import theta_of
+        tb_true = res.base.base_of(np.array(theta_of(truth)))
+        z = np.abs(res.theta_b - tb_true) / res.sigma_b
+        inside += int(np.sum(z <= 2.0))
+        total += z.size
+    return inside / total
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--coverage", type=int, default=10,
+                    help="seeded campaigns for the sigma calibration (standard case)")
     ap.add_argument("--out", default=str(ROOT / "bench" / "arm_identification_results.md"))
     a = ap.parse_args()
     rows = []
     timing = []
+    coverage = []
     for robot, (path, tip) in ROBOTS.items():
         prior = load_arm(path, tip=tip)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         ex = design(prior, period=10.0, harmonics=5, seed=0)
-        t_design = time.perf_counter() - t0
+        t_design = (time.perf_counter() - t0, time.process_time() - c0)
         val = random_trajectory(prior, 10.0, 5, seed=99)
         truth = perturbed_truth(prior, rel=0.25, seed=a.seed)
         pt, pp = PinArm(truth), PinArm(prior)
@@ -174,14 +204,17 @@ def main():
             ind, th, _ = textbook(pp, [lg for lg in logs if not lg.validate])
             t_text = time.perf_counter() - t0
             text_m = metric((Ypin[:, ind] @ th).reshape(2000, n))
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             res = fit(prior, logs)
-            t_fit = time.perf_counter() - t0
+            t_fit = (time.perf_counter() - t0, time.process_time() - c0)
             ours_m = metric((Ws @ res.theta).reshape(2000, n))
             z = None
             rows.append((robot, case, prior_m, text_m, ours_m))
             timing.append((robot, case, t_design, t_text, t_fit, res.cutoff, ex.condition))
-            print(robot, case, prior_m, text_m, ours_m, f"fit {t_fit:.1f} s", flush=True)
+            print(robot, case, prior_m, text_m, ours_m, f"fit {t_fit} s", flush=True)
+            if case == "standard" and a.coverage:
+                coverage.append((robot, sigma_coverage(prior, truth_seeds(prior, a.coverage),
+                                                       ex.trajectory, val, cpr, noise)))
             del z
     lines = ["# Whole-arm identification: prior, textbook OLS, ours", "",
              f"Command: `python bench/arm_identification.py --seed {a.seed}` "
@@ -194,12 +227,22 @@ def main():
         lines.append(f"| {robot}, {case} | {100 * p[0]:.2f} %, {p[1]:.2f} N | "
                      f"{100 * t[0]:.3f} %, {t[1]:.3f} N | {100 * o[0]:.3f} %, {o[1]:.3f} N | "
                      f"{o[0] / t[0]:.2f}x, {o[1] / t[1]:.2f}x |")
-    lines += ["", "| case | excitation design (s) | textbook fit (s) | our fit (s) | our cut-off (Hz) "
-              "| cond(W_b) of the design |", "| --- | --- | --- | --- | --- | --- |"]
+    lines += ["", "| case | excitation design: wall, CPU (s) | textbook fit wall (s) | our fit: wall, "
+              "CPU (s) | our cut-off (Hz) | cond(W_b) of the design |",
+              "| --- | --- | --- | --- | --- | --- |"]
     for robot, case, td, tt, tf, fc, c in timing:
-        lines.append(f"| {robot}, {case} | {td:.1f} | {tt:.1f} | {tf:.1f} | {fc:.2f} | {c:.3g} |")
+        lines.append(f"| {robot}, {case} | {td[0]:.1f}, {td[1]:.1f} | {tt:.1f} | {tf[0]:.1f}, "
+                     f"{tf[1]:.1f} | {fc:.2f} | {c:.3g} |")
     lines.append("")
-    lines.append("Wall-clock seconds on a 2-core machine shared with other jobs (so upper bounds).")
+    lines.append("Seconds on a 2-core machine shared with other jobs (wall clock is an upper "
+                 "bound; CPU is this process's). Our fit covers 40 s of 1 kHz training logs "
+                 "plus the 20 s validation log, including the base-parameter QR.")
+    if coverage:
+        lines += ["", "sigma calibration (standard case, the same trajectories, "
+                  f"{a.coverage} seeded true arms and noise): fraction of base parameters "
+                  "within 2 sigma of the truth (K theta_true):", ""]
+        for robot, frac in coverage:
+            lines.append(f"- {robot}: {100 * frac:.1f} %")
     Path(a.out).write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 

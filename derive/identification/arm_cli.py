@@ -206,12 +206,12 @@ def _plots(prior, res, logs, folder):
     import matplotlib.pyplot as plt
 
     from ..regressor import regressor_function
-    from .arm_fit import process
+    from .arm_fit import coulomb_column, process
     Yfun = regressor_function(prior)
     for lg in logs:
         if not lg.validate:
             continue
-        p = process(lg, Yfun, res.cutoff)
+        p = process(lg, Yfun, res.cutoff, coulomb=coulomb_column(prior))
         t = np.arange(len(p.tau)) / p.rate
         fig, axs = plt.subplots(prior.n, 1, figsize=(8, 1.6 * prior.n), sharex=True)
         for i, ax in enumerate(np.atleast_1d(axs)):

@@ -8,7 +8,8 @@
    its columns AND the measured torque go through the same zero-phase filter, so the
    sign(qd) column is smeared exactly as the Coulomb step in the measured torque
    (filtering tau alone, the textbook recipe, biases Dv up and Cr down). The filter's edge
-   transients are trimmed and the rows decimated to 10 x the cut-off.
+   transients are trimmed and the rows decimated to 10 x the cut-off (see `process` for
+   the rates at which each part is evaluated).
 3. Weighted least squares on the base parameters (Gautier): per-joint sigma_j from the
    residual of an ordinary fit, rows weighted by 1/sigma_j; the covariance is scaled by the
    decimated rate / (2 x cut-off) for the correlation the filter leaves in the residual.
@@ -106,24 +107,48 @@ def _regressor_rows(Yfun, q, qd, qdd, chunk=2000):
     return out
 
 
-def process(log, Yfun, cutoff: float, parallel: bool = True) -> Processed:
-    """Filter, differentiate, evaluate the regressor, parallel-filter, trim, decimate."""
+#: the regressor is evaluated (and filtered) at this many samples per cut-off period
+MID_RATE_FACTOR = 40
+
+
+def process(log, Yfun, cutoff: float, parallel: bool = True, coulomb=None) -> Processed:
+    """Filter, differentiate, evaluate the regressor, parallel-filter, trim, decimate.
+
+    The regressor's smooth columns are evaluated at MID_RATE_FACTOR x the cut-off (a
+    band-limited signal needs no more) and filtered there by the same Butterworth designed
+    for that rate; the Coulomb columns (sign(qd), or tanh(qd/v) for the tanh model:
+    `coulomb`), whose steps need the full time resolution, and the torque are filtered at
+    the log's own rate and then sampled at the same rows. Without `parallel`, only the
+    torque is filtered (the textbook recipe)."""
     rate = log.rate
+    N, n = log.q.shape
     sos = scipy.signal.butter(FILTER_ORDER, cutoff, fs=rate, output="sos")
     qf = scipy.signal.sosfiltfilt(sos, log.q, axis=0)
     qd = np.gradient(qf, log.t, axis=0)
     qdd = np.gradient(qd, log.t, axis=0)
-    Y = _regressor_rows(Yfun, qf, qd, qdd)
-    tau = log.tau
+    m = max(1, int(rate / (MID_RATE_FACTOR * cutoff)))
+    mid = np.arange(0, N, m)
+    Y = _regressor_rows(Yfun, qf[mid], qd[mid], qdd[mid])
+    tau = scipy.signal.sosfiltfilt(sos, log.tau, axis=0)[mid]
     if parallel:
-        Y = scipy.signal.sosfiltfilt(sos, Y, axis=0)
-        tau = scipy.signal.sosfiltfilt(sos, tau, axis=0)
-    else:
-        tau = scipy.signal.sosfiltfilt(sos, tau, axis=0)
-    edge = int(math.ceil(2.0 * rate / cutoff))
-    step = max(1, int(rate / (10.0 * cutoff)))
-    keep = slice(edge, len(log.t) - edge, step)
-    return Processed(log.name, Y[keep], tau[keep], rate / step)
+        sos_mid = scipy.signal.butter(FILTER_ORDER, cutoff, fs=rate / m, output="sos")
+        Y = scipy.signal.sosfiltfilt(sos_mid, Y, axis=0)
+        col = np.sign(qd) if coulomb is None else coulomb(qd)
+        colf = scipy.signal.sosfiltfilt(sos, col, axis=0)[mid]
+        for i in range(n):
+            Y[:, i, N_PER_JOINT * i + 11] = colf[:, i]
+    edge = int(math.ceil(2.0 * rate / cutoff / m))
+    step = max(1, int(rate / m / (10.0 * cutoff)))
+    keep = slice(edge, len(mid) - edge, step)
+    return Processed(log.name, Y[keep], tau[keep], rate / m / step)
+
+
+def coulomb_column(arm):
+    """The Coulomb column's shape of the arm's friction model, as a function of qd."""
+    if arm.coulomb_model == "tanh":
+        v = arm.tanh_velocity
+        return lambda qd: np.tanh(qd / v)
+    return np.sign
 
 
 def _wls(W, tau, n):
@@ -250,7 +275,8 @@ def fit(arm, logs, cutoff: float | None = None, parallel: bool = True,
     train = [lg for lg in logs if not lg.validate]
     fc, bw = cutoff_for(train)
     fc = cutoff or fc
-    procs = [process(lg, Yfun, fc, parallel) for lg in train]
+    coul = coulomb_column(arm)
+    procs = [process(lg, Yfun, fc, parallel, coul) for lg in train]
     Y = np.concatenate([p.Y for p in procs])
     tau = np.concatenate([p.tau for p in procs])
     W = Y[..., base.independent]
@@ -296,7 +322,7 @@ def fit(arm, logs, cutoff: float | None = None, parallel: bool = True,
                  warnings)
     for lg in logs:
         if lg.validate:
-            p = process(lg, Yfun, fc, parallel)
+            p = process(lg, Yfun, fc, parallel, coul)
             out.validation[lg.name] = {
                 "prior": np.sqrt(np.mean((p.Y @ theta_prior - p.tau) ** 2, axis=0)),
                 "identified": np.sqrt(np.mean((p.Y @ theta - p.tau) ** 2, axis=0))}
