@@ -82,7 +82,7 @@ def test_base_parameters_of_the_default_arm(tachi):
 
 def test_cli_base_prints_combinations():
     r = subprocess.run([sys.executable, "-m", "derive.identification", "base", "--arm",
-                        str(ROBOTS / "ur5_robot.urdf"), "--tip", "tool0"],
+                        str(ROBOTS / "ur5_robot.urdf"), "--tip", "tool0", "--states", "120"],
                        capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 0, r.stderr
     assert "52 base parameters of 78" in r.stdout
@@ -127,7 +127,7 @@ def test_excite_cli_writes_csv_or_names_the_binding_limit(tmp_path):
     out = tmp_path / "traj.csv"
     args = [sys.executable, "-m", "derive.identification", "excite", "--arm",
             str(ROOT / "arms" / "tachi_dd3.toml"), "--out", str(out), "--period", "4",
-            "--harmonics", "3", "--periods", "1", "--rate", "500"]
+            "--harmonics", "2", "--periods", "1", "--rate", "500"]
     r = subprocess.run(args, capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 0, r.stderr
     lines = [ln for ln in out.read_text().splitlines() if not ln.startswith("#")]

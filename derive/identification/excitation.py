@@ -271,6 +271,8 @@ def design(arm, period: float = 10.0, harmonics: int = 5, limits: Limits | None 
         x0[:, 1:] *= 0.7
         x0 = x0.ravel()
     best = [x0.copy() if evaluate(x0)[2].min() >= 0 else None]
+    if best[0] is None:         # not even a small motion fits: a short search, then report
+        maxiter = min(maxiter, 15)
     iters = [0]
 
     def note(x):
