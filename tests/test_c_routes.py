@@ -50,7 +50,7 @@ def test_every_function_agrees(routes):
     assert header == (cdir / "offset_dd3.h").read_text()
     assert "casadi" in (cdir / "offset_dd3.c").read_text().lower()
     sigs = _signatures(header)
-    assert len(sigs) == 22
+    assert len(sigs) == 23       # 22 model and task-space functions + the regressor
     rng = random.Random(5)
     D = ctypes.c_double
     for name, ports in sigs.items():
