@@ -186,7 +186,7 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     import pinocchio as pin
     from bench.peers import PinPython, pin_model
-    from derive.armfile import load_arm
+    from derive.armload import load_arm
     WORK.mkdir(parents=True, exist_ok=True)
     lines = [f"# C backend from Python vs Pinocchio-Python (`{' '.join(['.venv/bin/python', 'bench/cbackend.py', *(argv if argv is not None else sys.argv[1:])])}`)",
              "",

@@ -181,7 +181,7 @@ class ExpressionSet:
                  for c in range(self.n)] for r in range(3)]
 
     # ------------------------------------------------------------ functions
-    def _ports_in(self, names):
+    def _ports_in(self, names, params=True):
         n = self.n
         table = {
             "q": (self.q, n, "joint angles, rad"),
@@ -196,7 +196,7 @@ class ExpressionSet:
                 v, size, doc = self._extra[nm]
             sx.append(v)
             ports.append(Port(nm, size, doc))
-        if self.p is not None:
+        if self.p is not None and params:
             sx.append(self.p)
             ports.append(Port("p", self.p.numel(), "link parameters, 13 per link"))
         return sx, ports
@@ -208,8 +208,8 @@ class ExpressionSet:
         self._extra = {}
         fns = []
 
-        def add(name, doc, ins, outs):
-            sx_in, ports = self._ports_in(ins)
+        def add(name, doc, ins, outs, params=True):
+            sx_in, ports = self._ports_in(ins, params)
             fns.append(GenFunction(name, doc, ports, [Port(o[0], len(o[1]), o[2]) for o in outs],
                                    sx_in, [vec(o[1]) for o in outs]))
 
@@ -240,6 +240,8 @@ class ExpressionSet:
             [("qdd", self._forward(Imat, tau, C, fric), "joint accelerations")])
         add("energy", "Kinetic and potential energy [T, V], J (V = 0 at base height).",
             ["q", "qd"], [("E", list(F.energy()), "[T, V]")])
+        if self.formulation == "recursive":
+            self._add_regressor(add)
 
         for sname in m.task_spaces:
             if sname == "pose":
@@ -333,6 +335,21 @@ class ExpressionSet:
             else ca.SX(0.0)
         Gd = [[G[r][c] + (lam2 if r == c else 0) for c in range(d)] for r in range(d)]
         return solve_spd(Gd, mv(J, text)), ((w < w0) if w0 > 0 else ca.SX(0.0)), w
+
+    def _add_regressor(self, add):
+        """regressor(q, qd, qdd): tau = Y theta, n x 13n row-major, from the recursive
+        pass with theta symbolic (derive/regressor.py: theta order and frames). Built
+        only by the recursive formulation (generate.build_programs adds it to a closed-
+        form build); it does not take the parameter vector p."""
+        from .regressor import regressor_sx
+        n = self.n
+        Y, _ = regressor_sx(self.arm, [self.q[i] for i in range(n)],
+                            [self.qd[i] for i in range(n)], [self.qdd[i] for i in range(n)])
+        add("regressor", "Joint-torque regressor: tau = Y theta, n x 13n row-major; theta "
+            "per joint = m, m*c (3), inertia about the joint origin (ixx, ixy, iyy, ixz, iyz, "
+            "izz; Pinocchio's dynamic-parameter order), Dv, Cr, Ia (derive/regressor.py).",
+            ["q", "qd", "qdd"], [("Y", [Y[r, c] for r in range(n) for c in range(Y.shape[1])],
+                                  "regressor, row-major")], params=False)
 
     def _forward(self, Imat, tau, C, fric, J=None, Fe=None, D=None):
         """qdd = I^-1 (tau + J^T Fe - Dv qd - C): the articulated-body algorithm with the

@@ -100,7 +100,7 @@ def display_path(path: Path, base: Path | None = None) -> str:
 # reference used by tests and the CLI are deliberately not part of it).
 FINGERPRINT_SOURCES = ("derive/__init__.py", "derive/armfile.py", "derive/trigpoly.py",
                        "derive/kinematics.py", "derive/dynamics.py", "derive/taskspace.py",
-                       "derive/closedform.py", "derive/recursive.py", "derive/expressions.py", "derive/sxconvert.py", "derive/program.py",
+                       "derive/closedform.py", "derive/recursive.py", "derive/regressor.py", "derive/expressions.py", "derive/sxconvert.py", "derive/program.py",
                        "derive/generate.py", "derive/armload.py", "derive/urdf_import.py", "derive/inertia.py",
                        "derive/urdf_rules.py", "derive/inertia_policy.py", "derive/pose.py", "derive/sxmath.py",
                        "derive/safe_io.py", "derive/outdir.py",
@@ -279,23 +279,25 @@ def build_programs(arm: Arm, symbolic: bool, formulation: str, timings: dict,
                     if alt.n_ops < p.n_ops:
                         progs[i] = alt
             candidates["recursive"] = progs
-    if "pose" in arm.task_spaces and "recursive" not in candidates:
-        # the closed form declines the pose space: those functions come from the recursive one
-        notes.append("pose space: generated from the recursive formulation (the closed form "
-                     "declines it)")
-        with _Stage("model (recursive, pose)", timings, progress):
+    if "recursive" not in candidates:
+        # functions only the recursive pass builds: the regressor, and the pose space (the
+        # closed form declines it)
+        pose = "pose" in arm.task_spaces
+        if pose:
+            notes.append("pose space: generated from the recursive formulation (the closed "
+                         "form declines it)")
+        with _Stage(f"regressor{' and pose' if pose else ''} (recursive)", timings, progress):
             fns = [f for f in ExpressionSet(arm, "recursive", symbolic).functions()
-                   if f.name.endswith("_pose")]
-        candidates["recursive"] = [lower(f) for f in fns]
-    names = [p.fn.name for p in candidates.get("recursive", candidates.get("closed"))]
-    for p in candidates.get("closed", []):
-        if p.fn.name not in names:
-            names.append(p.fn.name)
+                   if f.name == "regressor" or (pose and f.name.endswith("_pose"))]
+            candidates["recursive"] = [lower(f) for f in fns]
+    names = [p.fn.name for p in next(iter(candidates.values()))]
+    names += [p.fn.name for progs in candidates.values() for p in progs
+              if p.fn.name not in names]
     by_name = {k: {p.fn.name: p for p in progs} for k, progs in candidates.items()}
     chosen, table = [], {}
     for name in names:
         opts = [(by_name[k][name].n_ops, i, k) for i, k in enumerate(("closed", "recursive"))
-                if k in by_name and name in by_name[k]]
+                if name in by_name.get(k, {})]
         _, _, best = min(opts)
         prog = by_name[best][name]
         prog.formulation = best
@@ -406,7 +408,8 @@ def check_files(files: dict, module: str, timings: dict, c_scalar: str = "double
 #: SI unit of each port, by port name (task-space ports: per space, see _port_unit)
 PORT_UNITS = {"q": "rad", "qd": "rad/s", "qdd": "rad/s^2", "tau": "N*m", "I": "kg*m^2",
               "c": "N*m", "g": "N*m", "f": "N*m", "C": "N*m", "E": "J", "p": "SI (per entry)",
-              "status": "1", "J": "task unit/rad", "Jdot": "task unit/(rad*s)"}
+              "status": "1", "Y": "SI (N*m per theta unit)", "J": "task unit/rad",
+              "Jdot": "task unit/(rad*s)"}
 _TASK_UNITS = {"cartesian": ("m", "m", "m"), "cylindrical": ("m", "rad", "m"), "pose": None}
 #: the pose space's ports: translation first, then rotation (derive/pose.py)
 _POSE_UNITS = {"X": "m (3), 1 (rotation matrix, 9)", "X0": "m (3), 1 (rotation matrix, 9)",

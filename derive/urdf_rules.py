@@ -21,7 +21,8 @@ from .armfile import JOINT_KEYS, Checker, short, unit_vector
 MOVING = ("revolute", "continuous")
 LOCKABLE = (*MOVING, "prismatic")
 OVERLAY_JOINT_KEYS = ("viscous_friction", "coulomb_friction", "rotor_inertia",
-                      "encoder_counts_per_rev", "torque_limit")
+                      "encoder_counts_per_rev", "torque_limit", "position_limits",
+                      "velocity_limit")
 
 
 def _lock_snippet(j) -> str:
