@@ -328,6 +328,17 @@ class Reference:
             return [self.forward_dynamics(q, qd, x["tau"], p)]
         if name == "energy":
             return [self.energy(q, qd, p)]
+        if name == "regressor":
+            # the CasADi graph the generator printed (a code-generation check; the
+            # regressor's independent check is Pinocchio, tests/test_regressor.py)
+            from derive.regressor import regressor_function
+            if not hasattr(self, "_regressor"):
+                self._regressor = regressor_function(self.model.arm)
+            Q, Qd, Qdd = (np.atleast_2d(np.asarray(v, float)) for v in (q, qd, x["qdd"]))
+            N, n = Q.shape
+            Y = self._regressor.map(N)(Q.T, Qd.T, Qdd.T).full().reshape(n, N, -1)
+            out = Y.transpose(1, 0, 2).reshape(N, -1)
+            return [out if np.ndim(q) == 2 else out[0]]
         fn, _, space = name.rpartition("_")
         if space not in self.spaces:
             raise KeyError(f"no reference for generated function {name!r}")

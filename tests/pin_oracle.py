@@ -101,6 +101,19 @@ class PinOracle:
         fr, coul = self.friction(qd)
         if name == "inertia":
             return [self.inertia(q).ravel()]
+        if name == "regressor":          # Pinocchio's 10 inertial columns, then Dv, Cr, Ia
+            qdd = args["qdd"]
+            Yp = np.asarray(pin.computeJointTorqueRegressor(m, d, q, qd, qdd)).reshape(
+                self.n, 10 * self.n)
+            Y = np.zeros((self.n, 13 * self.n))
+            for i in range(self.n):
+                Y[:, 13 * i:13 * i + 10] = Yp[:, 10 * i:10 * i + 10]
+                Y[i, 13 * i + 10] = qd[i]
+                Y[i, 13 * i + 11] = coul[i] / self.Cr[i] if self.Cr[i] else (
+                    np.tanh(qd[i] / self.arm.tanh_velocity)
+                    if self.arm.coulomb_model == "tanh" else np.sign(qd[i]))
+                Y[i, 13 * i + 12] = qdd[i]
+            return [Y.ravel()]
         if name == "gravity":
             return [pin.computeGeneralizedGravity(m, d, q).copy()]
         if name == "coriolis":
