@@ -170,7 +170,9 @@ def test_the_formulation_in_the_header_is_the_one_asked_for(built):
         want = CASES[case][1]
         header = (b.res.out_dir / f"{b.res.module}.h").read_text()
         assert f"formulation={want}" in header
-        assert all(f"{want}" in line for line in header.splitlines() if " ops (" in line)
+        # the regressor always comes from the recursive pass (derive/regressor.py)
+        assert all(f"{want}" in line for line in header.splitlines()
+                   if " ops (" in line and "_regressor " not in line)
 
 
 def test_auto_mixes_formulations_for_the_ur5(built):
