@@ -106,8 +106,11 @@ FINGERPRINT_SOURCES = ("derive/__init__.py", "derive/armfile.py", "derive/trigpo
                        "derive/safe_io.py", "derive/outdir.py",
                        "derive/backends/*.py",
                        "templates/python/*.j2", "templates/c/*.j2", "templates/urdf/*.j2",
-                       "templates/runtime/*.j2", "runtime/__init__.py", "runtime/errors.py",
-                       "runtime/faults.py", "runtime/c/step_core.h", "runtime/c/step_core.c")
+                       "templates/runtime/*.j2", "derive/cbuild.py",
+                       # the C step reads runtime.errors and runtime.faults; importing them
+                       # runs runtime/__init__, which registers the pose space and the C
+                       # engine with the controller: the whole runtime package is loaded
+                       "runtime/*.py", "runtime/c/step_core.h", "runtime/c/step_core.c")
 
 
 def fingerprint_files() -> list[tuple[str, Path]]:

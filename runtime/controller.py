@@ -420,6 +420,13 @@ class ImpedanceController:
             self._Fe[i] = 0.0
         self._zero_out()
 
+    def _latch_input_fault(self, code, joint, detail):
+        """Latch a fault _check_inputs found; a range fault's message names the input (t, a
+        count or a tick) through its detail instead of the generic text."""
+        self.trip(code, joint, detail)
+        if code == FAULT_INPUT_RANGE:
+            self._fault_text = "input out of range"
+
     def _zero_out(self):
         """Zeros into the returned lists, whatever the caller did to them."""
         self.tau[:] = self._zero_n
@@ -555,9 +562,7 @@ class ImpedanceController:
             code, joint, detail, t, now_ticks = self._check_inputs(t, now_ticks, counts, edge_ticks,
                                                                    prev_edge_ticks)
             if code:
-                self.trip(code, joint, detail)
-                if code == FAULT_INPUT_RANGE:     # name the input: t, a count or a tick
-                    self._fault_text = "input out of range"
+                self._latch_input_fault(code, joint, detail)
                 return self._result
         # 2. estimation
         est = self.estimator

@@ -42,7 +42,8 @@ CONFIG_LAYOUT = (
     ("accel_feedback", "int", False), ("allow_self_motion", "int", False),
     ("force_alignment", "int", False), ("contact_on", "real", False),
     ("contact_off", "real", False), ("onset_time", "real", False),
-    ("release_time", "real", False), ("mode", "int", False))
+    ("release_time", "real", False), ("mode", "int", False),
+    ("clock_min_advance", "real", False), ("clock_max_advance", "real", False))
 STATUS_LAYOUT = (("fault", "int"), ("fault_joint", "int"), ("damped", "int"),
                  ("manipulability", "real"), ("saturated", "unsigned long long"),
                  ("rate_limited", "unsigned long long"), ("steps", "long long"))
@@ -344,7 +345,7 @@ def make_class(base):
                 code, joint, detail, t, now_ticks = self._check_inputs(
                     t, now_ticks, counts, edge_ticks, prev_edge_ticks)
                 if code:
-                    self.trip(code, joint, detail)
+                    self._latch_input_fault(code, joint, detail)
                     return self._result
             self._ccounts[:] = cb
             self._cedges[:] = eb

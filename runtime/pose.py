@@ -183,7 +183,9 @@ class PoseController(ImpedanceController):
              "allow_self_motion": allow_self_motion or n <= 6 or posture is not False,
              "force_alignment": vals["force_alignment"], "contact_on": vals["contact_on"],
              "contact_off": vals["contact_off"], "onset_time": vals["onset_time"],
-             "release_time": vals["release_time"], "mode": mode},
+             "release_time": vals["release_time"], "mode": mode,
+             "clock_min_advance": vals["clock_min_advance"],
+             "clock_max_advance": vals["clock_max_advance"]},
             n=n, spaces=mod.TASK_SPACES, arm_name=mod.ARM_NAME, rules=_NO_GAINS)
         if n < 6:     # pragma: no cover - the generator refuses pose for n < 6
             raise RuntimeConfigError("the pose space needs at least 6 joints", CONFIG_CODES["space"])
@@ -196,7 +198,9 @@ class PoseController(ImpedanceController):
                                         velocity_cutoff=cfg["velocity_cutoff"],
                                         accel_cutoff=cfg["accel_cutoff"],
                                         decay_tau=cfg["decay_tau"], max_speed=cfg["max_speed"],
-                                        offsets=cfg["offsets"])
+                                        offsets=cfg["offsets"],
+                                        clock_min_advance=cfg["clock_min_advance"],
+                                        clock_max_advance=cfg["clock_max_advance"])
         self.torque_limits = cfg["torque_limits"]
         self.torque_rate_limit = cfg["torque_rate_limit"]
         self._dmax = self.torque_rate_limit * self.period
@@ -392,7 +396,7 @@ class PoseController(ImpedanceController):
 _CFG_KEYS = ("period", "estimator", "f_clock", "velocity_cutoff", "accel_cutoff", "decay_tau",
              "max_speed", "offsets", "counts_per_rev", "torque_limits", "torque_rate_limit",
              "blend_time", "force_alignment", "contact_on", "contact_off", "onset_time",
-             "release_time")
+             "release_time", "clock_min_advance", "clock_max_advance")
 
 
 def apparent_inertia(model, q):

@@ -12,7 +12,7 @@ import pytest
 
 from derive.armfile import ArmFileError, parse_arm
 from derive.armload import load_arm
-from derive.urdf_import import resolved_arm_text
+from derive.armwrite import resolved_arm_text
 
 ROOT = Path(__file__).resolve().parent.parent
 ROBOTS = ROOT / "tests" / "data" / "robots"

@@ -502,7 +502,7 @@ def test_paths_outside_the_checkout_are_recorded_relative_to_the_output(tmp_path
                        env={**os.environ, "PYTHONPATH": str(ROOT)})
     assert r.returncode == 0, r.stderr
     out = d / "gen" / "mine"
-    for f in out.iterdir():
+    for f in (f for f in out.iterdir() if f.is_file()):     # not the C build folder
         assert str(tmp_path) not in f.read_text(), f.name
     assert json.loads((out / "manifest.json").read_text())["arm_file"] == "../../arms/mine.toml"
     assert "from ../../arms/mine.toml" in (out / "mine.py").read_text()

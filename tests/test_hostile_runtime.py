@@ -28,6 +28,7 @@ def _run(ctrl, sim, steps, mutate=None, t0=0):
     rd = EncoderReading(ctrl.n)
     seen = []
     for _ in range(steps):
+        sim.clock.advance(ctrl.period)       # one period of (virtual) time per step
         sim.read(rd)
         tau, Fe = ctrl.step(rd.t, rd.now_ticks, rd.counts, rd.edge_ticks)
         seen.append((list(tau), list(Fe), ctrl.fault))

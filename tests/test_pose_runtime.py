@@ -1,6 +1,6 @@
 """The pose space end to end: arm files, the Python runtime's 6-D controller and null-space
 posture, and short closed-loop simulations (qualitative; the figures are in
-docs/runtime.md, from `python -m sim.exp_pose`).
+docs/runtime.md, from `python -m sim.pose_runs`).
 
 The generated pose functions themselves are checked against Pinocchio in
 tests/test_formulations.py (UR5, Panda, random general 6- and 7-joint arms).
@@ -22,7 +22,7 @@ from derive.random_arm import random_arm_data
 from runtime.controller import ImpedanceController
 from runtime.errors import CONFIG_CODES, RuntimeConfigError
 from runtime.pose import PoseController
-from sim import exp_pose
+from sim import pose_runs
 
 ROBOTS = ROOT / "tests" / "data" / "robots"
 
@@ -167,7 +167,7 @@ def test_the_pose_step_never_raises_and_stays_within_limits(arms, data):
 
 # ---------------------------------------------------------------- short simulations
 def test_ur5_push_and_twist_give_f_over_k(arms):
-    r = exp_pose.ur5_compliance(arms["ur5"], t_push=(0.2, 0.9), t_twist=(1.1, 1.8), t_end=2.6,
+    r = pose_runs.ur5_compliance(arms["ur5"], t_push=(0.2, 0.9), t_twist=(1.1, 1.8), t_end=2.6,
                                 dt=1e-3)
     assert r["fault"] == 0
     assert abs(r["x_ratio"] - 1.0) < 0.05, r
@@ -177,7 +177,7 @@ def test_ur5_push_and_twist_give_f_over_k(arms):
 
 
 def test_panda_elbow_moves_in_the_null_space_and_the_tool_does_not(arms):
-    r = exp_pose.panda_nullspace(arms["panda"], t_push=(0.2, 0.7), t_end=0.8, dt=1e-3)
+    r = pose_runs.panda_nullspace(arms["panda"], t_push=(0.2, 0.7), t_end=0.8, dt=1e-3)
     assert r["fault"] == 0
     assert r["elbow_deg"] > 2.0, r
     assert r["tool_mm"] < 1.0 and r["tool_deg"] < 0.3, r
@@ -185,10 +185,10 @@ def test_panda_elbow_moves_in_the_null_space_and_the_tool_does_not(arms):
 
 def test_a_posture_target_moves_the_tool_only_without_the_projector(arms):
     """The projector is what keeps the posture task out of the tool's impedance."""
-    q_null = [a + (0.3 if i == 2 else 0.0) for i, a in enumerate(exp_pose.PANDA_Q0)]
+    q_null = [a + (0.3 if i == 2 else 0.0) for i, a in enumerate(pose_runs.PANDA_Q0)]
     kw = dict(q_null=q_null, t_push=(0.2, 0.6), t_end=0.6, dt=1e-3)
-    good = exp_pose.panda_nullspace(arms["panda"], **kw)
-    bad = exp_pose.panda_nullspace(arms["panda"], project=False, **kw)
+    good = pose_runs.panda_nullspace(arms["panda"], **kw)
+    bad = pose_runs.panda_nullspace(arms["panda"], project=False, **kw)
     assert good["fault"] == 0 and good["joint_motion_deg"] > 1.0, good
     assert good["tool_mm"] < 1.0, good
     assert bad["tool_mm"] > 3 * max(good["tool_mm"], 0.3), (good, bad)
@@ -207,5 +207,5 @@ def test_cartesian_on_a_redundant_arm_gets_the_posture_task(arms):
                             accel_cutoff=50.0, nullspace={"stiffness": 5.0, "damping": 1.0})
     assert c.posture is not None and c.posture.m == 3
     r = Simulator(mod, c, encoder=EncoderModel([131072] * 7), dt=1e-3,
-                  q0=list(exp_pose.PANDA_Q0)).run(0.5)
+                  q0=list(pose_runs.PANDA_Q0)).run(0.5)
     assert r.fault == 0 and np.degrees(np.abs(r.q - r.q[0]).max()) < 2.0

@@ -157,7 +157,7 @@ def make_ur5_example(out_dir, duration: float = 5.0, rate: float = 200.0) -> Pat
     of a designed trajectory and one validation log of another, campaign.toml and
     truth_arm.toml. Deterministic (fixed seeds)."""
     from ..armload import load_arm
-    from ..urdf_import import resolved_arm_text
+    from ..armwrite import resolved_arm_text
     from .excitation import design
     root = Path(__file__).resolve().parents[2]
     prior = load_arm(root / EXAMPLE_URDF, tip="tool0")

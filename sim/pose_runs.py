@@ -1,4 +1,6 @@
-"""Pose-space experiments (6-D eq. 8 with acceleration feedback, null-space posture).
+"""Pose-space runs (6-D eq. 8 with acceleration feedback, null-space posture): the figures of
+docs/runtime.md and the qualitative tests (not one of the registered experiments).
+
 
 In the project's simulator (sim/simulator.py: RK4 on the generated forward dynamics,
 quantised encoders on a 1 MHz edge clock, one-sample compute delay), T = 2 ms,
@@ -13,7 +15,7 @@ quantised encoders on a 1 MHz edge clock, one-sample compute delay), T = 2 ms,
   the tool does not; and a posture target away from the start, which the projector keeps
   out of the task.
 
-    .venv/bin/python -m sim.exp_pose          # prints the figures of docs/runtime.md
+    .venv/bin/python -m sim.pose_runs          # prints the figures of docs/runtime.md
 """
 from __future__ import annotations
 
