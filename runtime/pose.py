@@ -229,8 +229,12 @@ class PoseController(ImpedanceController):
         self._J = [0.0] * (6 * n)
         self._tau_cmd = [0.0] * n
         self._counts, self._edges, self._prev_edges = [0] * n, [0] * n, [-1] * n
-        self.tau = [0.0] * n
+        self.tau = [0.0] * n             # returned (output only: see step())
         self.Fe = [0.0] * 6
+        self._tau = [0.0] * n            # the step's own copies of tau and Fe
+        self._Fe = [0.0] * 6
+        self._zero_n, self._zero_3 = [0.0] * n, [0.0] * 6     # (_zero_3: Fe's zeros)
+        self._fault_text = None
         self.fe_status = [0.0, 0.0]
         self._result = (self.tau, self.Fe)
         self.fault, self.fault_joint, self.fault_detail = FAULT_NONE, -1, ""
@@ -284,19 +288,29 @@ class PoseController(ImpedanceController):
         self._applied = self._tau_primed = False
         self.estimator.reset()
         for i in range(self.n):
-            self.tau[i] = 0.0
+            self.tau[i] = self._tau[i] = 0.0
             self._tau_filters[i].reset()
 
     # ----------------------------------------------------------------- the step
     def step(self, t, now_ticks, counts, edge_ticks, prev_edge_ticks=None):
         """One control step; (tau, Fe) updated in place. Never raises."""
         if self.fault:
+            self._zero_out()            # zeros, whatever the caller did to the lists
             return self._result
+        # the returned lists are output only: the step works on its own copies, so a caller
+        # that changes them in place changes nothing of the next result
+        self.tau[:] = self._tau
+        self.Fe[:] = self._Fe
         try:
-            return self._step(t, now_ticks, counts, edge_ticks, prev_edge_ticks)
+            self._step(t, now_ticks, counts, edge_ticks, prev_edge_ticks)
         except Exception as e:          # a fault, never an exception out of step()
             self.trip(FAULT_TORQUE_NONFINITE, -1, f"{type(e).__name__}: {e}")
             return self._result
+        if self.fault:
+            self._zero_out()
+        self._tau[:] = self.tau
+        self._Fe[:] = self.Fe
+        return self._result
 
     def _step(self, t, now_ticks, counts, edge_ticks, prev_edge_ticks):
         n = self.n

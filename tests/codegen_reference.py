@@ -297,7 +297,7 @@ class Reference:
     # ------------------------------------------------------------ by generated name
     def function_names(self):
         names = ["inertia", "coriolis", "gravity", "friction", "nonlinear", "inverse_dynamics",
-                 "forward_dynamics", "energy"]
+                 "forward_dynamics", "energy", "regressor"]
         for s in self.model.arm.task_spaces:
             names += [f"{f}_{s}" for f in ("fk", "jacobian", "jdot", "jdot_qd", "impedance_torque",
                                            "force_estimate", "forward_dynamics")]

@@ -221,8 +221,10 @@ def test_auto_mixes_formulations_for_the_ur5(built):
     rows = [line for line in text.splitlines() if " ops (" in line]
     assert any("), closed" in r for r in rows) and any("), recursive" in r for r in rows)
     for r in rows:     # the chosen count is the smaller one
-        if r.split(" ops (")[0].split()[-2].endswith("_pose"):
-            assert r.endswith("), recursive"), r      # the closed form declines the pose space
+        fn = r.split(" ops (")[0].split()[-2]
+        if fn.endswith("_pose") or fn.endswith("_regressor"):
+            # the closed form declines the pose space; the regressor is the recursive pass's
+            assert r.endswith("), recursive"), r
             continue
         chosen = int(r.split(" ops (")[0].split()[-1])
         alt = int(r.rsplit(": ", 1)[1].rstrip(")"))
@@ -234,7 +236,7 @@ def test_closed_and_recursive_agree_on_the_example_arms(arm_file):
     arm = load_arm(ROOT / "arms" / f"{arm_file}.toml")
     fc = {f.name: f for f in ExpressionSet(arm, "closed").functions()}
     fr = {f.name: f for f in ExpressionSet(arm, "recursive").functions()}
-    assert fc.keys() == fr.keys()
+    assert fc.keys() == fr.keys() - {"regressor"}     # the regressor: recursive only
     rng = np.random.default_rng(5)
     for name in fc:
         a = ca.Function("a", fc[name].sx_in, fc[name].sx_out)

@@ -127,6 +127,9 @@ def test_symbolic_params_with_defaults_equal_baked(gen_builds, gen_reference):
     assert len(p) == len(PARAMS_PER_LINK) * s.py.N_JOINTS
     assert set(s.sigs) == set(b.sigs)
     for k, name in enumerate(function_names(s)):
+        if name == "regressor":     # tau = Y theta: theta is its parameter vector, no p input
+            assert s.sigs[name].inputs == b.sigs[name].inputs
+            continue
         assert s.sigs[name].inputs[-1][0] == "p"
         assert s.sigs[name].inputs[:-1] == b.sigs[name].inputs
         x = _inputs(s, name, N_STATES_SYM, seed=100 + k, p=p, ref=ref)

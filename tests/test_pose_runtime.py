@@ -165,6 +165,37 @@ def test_the_pose_step_never_raises_and_stays_within_limits(arms, data):
             assert all(x == 0.0 for x in tau) and c.fault_message
 
 
+def test_the_returned_lists_are_output_only_in_the_pose_space(arms):
+    """A caller that changes (tau, Fe) in place changes nothing of the next result, and a
+    latched fault hands out zeros whatever was done to the lists (as in 3-D)."""
+    from runtime.fake_hardware import SimulatedArm
+    from runtime.loop import EncoderReading, VirtualClock
+    mod = arms["ur5"]
+    q0 = list(pose_runs.UR5_Q0)
+    runs = []
+    for hostile in (False, True):
+        c = _ctrl(mod)
+        sim = SimulatedArm(mod, q0, period=0.002, clock=VirtualClock(),
+                           counts_per_rev=[131072] * mod.N_JOINTS)
+        rd, seen = EncoderReading(mod.N_JOINTS), []
+        for _ in range(60):
+            sim.clock.advance(0.002)
+            sim.read(rd)
+            tau, Fe = c.step(rd.t, rd.now_ticks, rd.counts, rd.edge_ticks)
+            seen.append((list(tau), list(Fe)))
+            sim.write(seen[-1][0])
+            if hostile:
+                tau[0] += 5.0
+                Fe[3] = 1e3
+        runs.append(seen)
+        c.trip()
+        for _ in range(3):
+            tau, Fe = c.step(rd.t, rd.now_ticks, rd.counts, rd.edge_ticks)
+            assert tau == [0.0] * mod.N_JOINTS and Fe == [0.0] * 6
+            tau[1] = 7.0
+    assert runs[0] == runs[1]
+
+
 # ---------------------------------------------------------------- short simulations
 def test_ur5_push_and_twist_give_f_over_k(arms):
     r = pose_runs.ur5_compliance(arms["ur5"], t_push=(0.2, 0.9), t_twist=(1.1, 1.8), t_end=2.6,
