@@ -21,13 +21,14 @@ def arm_spec(path=ARM_FILE):
     return load_arm(path)
 
 
-def compliance(r, path, time_scale=2.0):
-    """The tool pushed by the hand: the contact force (r.F, N) drawn at the tool."""
+def compliance(r, path, time_scale=0.25, fps=10):
+    """The tool pushed by the hand: the contact force (r.F, N) drawn at the tool (both
+    pushes, 4x faster than real time)."""
     def scene(k):
         F = r.F[k]
         return [view.Arrow(tuple(r.x[k]), tuple(F), scale=0.004)] if np.any(F) else []
     return view.animate(arm_spec(), r.t, r.q, path, scene=scene, time_scale=time_scale,
-                        title="compliance (Fig. 4)")
+                        fps=fps, title="compliance (Fig. 4), 4x speed")
 
 
 def surface(r, cfg, path, time_scale=1.0):

@@ -41,9 +41,10 @@ def write_json(path, obj):
 
 
 def figures_renamed(x, folder):
-    """A copy of the results with every "figure" path pointing into `folder` (the committed copy)."""
+    """A copy of the results with every "figure" and "animation" path pointing into `folder`
+    (the committed copy)."""
     if isinstance(x, dict):
-        return {k: (f"{folder}/{os.path.basename(v)}" if k == "figure" and isinstance(v, str)
+        return {k: (f"{folder}/{os.path.basename(v)}" if k in ("figure", "animation") and isinstance(v, str)
                     else figures_renamed(v, folder)) for k, v in x.items()}
     if isinstance(x, list):
         return [figures_renamed(v, folder) for v in x]
