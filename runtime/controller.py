@@ -420,6 +420,54 @@ class ImpedanceController:
             self._Fe[i] = 0.0
         self._zero_out()
 
+    def _take_inputs(self, t, now_ticks, counts, edge_ticks, prev_edge_ticks):
+        """Validate one step's inputs into self._counts, _edges (and _prev_edges): the fast
+        path takes a float t and int ticks and counts in range, anything else goes through
+        _check_inputs. Returns (t, now_ticks), or None after latching the input fault. Both
+        engines (this class and runtime.cstep) take their inputs here."""
+        n = self.n
+        lim = INPUT_LIMIT
+        cb, eb = self._counts, self._edges
+        ok = type(t) is float and t - t == 0.0 and type(now_ticks) is int and -lim <= now_ticks <= lim
+        if ok:
+            try:
+                if len(counts) != n or len(edge_ticks) != n:
+                    ok = False
+                else:
+                    for i in range(n):
+                        c = counts[i]
+                        e = edge_ticks[i]
+                        if type(c) is int and type(e) is int and -lim <= c <= lim and -lim <= e <= lim:
+                            cb[i] = c
+                            eb[i] = e
+                        else:
+                            ok = False
+                            break
+            except Exception:
+                ok = False
+        if ok and self.needs_prev_edges:
+            pb = self._prev_edges
+            try:
+                if prev_edge_ticks is None or len(prev_edge_ticks) != n:
+                    ok = False
+                else:
+                    for i in range(n):
+                        p = prev_edge_ticks[i]
+                        if type(p) is int and -lim <= p <= lim:
+                            pb[i] = p
+                        else:
+                            ok = False
+                            break
+            except Exception:
+                ok = False
+        if not ok:
+            code, joint, detail, t, now_ticks = self._check_inputs(t, now_ticks, counts, edge_ticks,
+                                                                   prev_edge_ticks)
+            if code:
+                self._latch_input_fault(code, joint, detail)
+                return None
+        return t, now_ticks
+
     def _latch_input_fault(self, code, joint, detail):
         """Latch a fault _check_inputs found; a range fault's message names the input (t, a
         count or a tick) through its detail instead of the generic text."""
@@ -523,47 +571,12 @@ class ImpedanceController:
             return self._result
         n = self.n
         self.steps += 1
-        # 1. inputs: the fast path takes a float t and int ticks and counts in range
-        lim = INPUT_LIMIT
+        # 1. inputs, into self._counts / _edges / _prev_edges
+        taken = self._take_inputs(t, now_ticks, counts, edge_ticks, prev_edge_ticks)
+        if taken is None:
+            return self._result
+        t, now_ticks = taken
         cb, eb = self._counts, self._edges
-        ok = type(t) is float and t - t == 0.0 and type(now_ticks) is int and -lim <= now_ticks <= lim
-        if ok:
-            try:
-                if len(counts) != n or len(edge_ticks) != n:
-                    ok = False
-                else:
-                    for i in range(n):
-                        c = counts[i]
-                        e = edge_ticks[i]
-                        if type(c) is int and type(e) is int and -lim <= c <= lim and -lim <= e <= lim:
-                            cb[i] = c
-                            eb[i] = e
-                        else:
-                            ok = False
-                            break
-            except Exception:
-                ok = False
-        if ok and self.needs_prev_edges:
-            pb = self._prev_edges
-            try:
-                if prev_edge_ticks is None or len(prev_edge_ticks) != n:
-                    ok = False
-                else:
-                    for i in range(n):
-                        p = prev_edge_ticks[i]
-                        if type(p) is int and -lim <= p <= lim:
-                            pb[i] = p
-                        else:
-                            ok = False
-                            break
-            except Exception:
-                ok = False
-        if not ok:
-            code, joint, detail, t, now_ticks = self._check_inputs(t, now_ticks, counts, edge_ticks,
-                                                                   prev_edge_ticks)
-            if code:
-                self._latch_input_fault(code, joint, detail)
-                return self._result
         # 2. estimation
         est = self.estimator
         first = not est.started

@@ -21,13 +21,12 @@ fault_detail is empty for faults the C step latches (the Python names e.g. the e
 from __future__ import annotations
 
 import ctypes
-import math
 import os
 
 from .clib import open_library
 from .controller import ImpedanceController
 from .errors import ModelLoadError, RuntimeConfigError
-from .faults import FAULT_INPUT_INVALID, FAULT_NONE, FAULT_REFERENCE_NONFINITE, INPUT_LIMIT
+from .faults import FAULT_REFERENCE_NONFINITE
 from .trajectory import Constant
 
 # The layouts of <arm>_step_config / _status / _unified: the same tables as
@@ -305,48 +304,11 @@ def make_class(base):
             if self.fault:
                 return self._result
             n = self.n
-            lim = INPUT_LIMIT
+            taken = self._take_inputs(t, now_ticks, counts, edge_ticks, prev_edge_ticks)
+            if taken is None:
+                return self._result
+            t, now_ticks = taken
             cb, eb = self._counts, self._edges
-            ok = type(t) is float and t - t == 0.0 and type(now_ticks) is int \
-                and -lim <= now_ticks <= lim
-            if ok:
-                try:
-                    if len(counts) != n or len(edge_ticks) != n:
-                        ok = False
-                    else:
-                        for i in range(n):
-                            c = counts[i]
-                            e = edge_ticks[i]
-                            if type(c) is int and type(e) is int and -lim <= c <= lim \
-                                    and -lim <= e <= lim:
-                                cb[i] = c
-                                eb[i] = e
-                            else:
-                                ok = False
-                                break
-                except Exception:
-                    ok = False
-            if ok and self.needs_prev_edges:
-                pb = self._prev_edges
-                try:
-                    if prev_edge_ticks is None or len(prev_edge_ticks) != n:
-                        ok = False
-                    else:
-                        for i in range(n):
-                            p = prev_edge_ticks[i]
-                            if type(p) is int and -lim <= p <= lim:
-                                pb[i] = p
-                            else:
-                                ok = False
-                                break
-                except Exception:
-                    ok = False
-            if not ok:
-                code, joint, detail, t, now_ticks = self._check_inputs(
-                    t, now_ticks, counts, edge_ticks, prev_edge_ticks)
-                if code:
-                    self._latch_input_fault(code, joint, detail)
-                    return self._result
             self._ccounts[:] = cb
             self._cedges[:] = eb
             if self.needs_prev_edges:
