@@ -4,7 +4,11 @@
 
 Compiles runtime.clib.c_sources (the model and the control step) and the build-time shim
 (runtime.clib.shim_source: identity, packed entry points) with the strict flags of
-derive.backends.cflags plus -O2 -fPIC -shared into generated/<arm>/.build/lib<arm>.so. Not committed, invisible to `--check`; the generated
+derive.backends.cflags plus -O2 -fPIC -shared into generated/<arm>/.build/lib<arm>.so
+(TACHI_CBUILD_OPT=-O0 .. -O3 or -Os sets another optimisation level for new builds: the test
+suite builds its throw-away arms with -O0, ten times faster to compile; an existing
+library of the same sources built at a level at least as high is kept). Not committed,
+invisible to `--check`; the generated
 folder is replaced whole on regeneration, so the library goes with its sources. The
 sources must still match manifest.json's hashes (a hand-edited file is refused). The
 library is written under a temporary name and renamed into place; a stamp beside it
@@ -29,7 +33,19 @@ from runtime.clib import (BUILD_DIR, c_headers, c_include_dirs, c_sources, libra
 
 from .backends.cflags import C_FLAGS, C_FLOAT_FLAGS
 
-OPT_FLAGS = ["-O2", "-fPIC", "-shared"]
+OPT_FLAGS = ["-fPIC", "-shared"]
+OPT_ENV = "TACHI_CBUILD_OPT"
+#: optimisation level -> rank (a library built at a rank >= the one asked for is kept)
+OPT_LEVELS = {"-O0": 0, "-O1": 1, "-Os": 2, "-O2": 2, "-O3": 3}
+DEFAULT_OPT = "-O2"
+
+
+def opt_level() -> str:
+    """The optimisation flag for a new build: $TACHI_CBUILD_OPT, else -O2."""
+    opt = os.environ.get(OPT_ENV, "").strip() or DEFAULT_OPT
+    if opt not in OPT_LEVELS:
+        raise BuildError(f"{OPT_ENV}={opt!r}: must be one of {', '.join(OPT_LEVELS)}")
+    return opt
 
 
 class BuildError(RuntimeError):
@@ -74,6 +90,7 @@ def build(gen_dir, cc: str | None = None, force: bool = False, arm_override: str
         raise BuildError("no C compiler found (CC, gcc or cc on PATH): the C backend is not "
                          "built; the runtime uses the generated Python")
     srcs = c_sources(str(gen_dir), module)
+    opt = opt_level()
     flags = C_FLAGS + (C_FLOAT_FLAGS if man.get("c_scalar") == "float" else []) + OPT_FLAGS
     digest = sources_digest(str(gen_dir), module)
     man_sha = hashlib.sha256((gen_dir / "manifest.json").read_bytes()).hexdigest()
@@ -85,7 +102,7 @@ def build(gen_dir, cc: str | None = None, force: bool = False, arm_override: str
                              "shim": hashlib.sha256(shim.encode()).hexdigest(),
                              "sources": [os.path.basename(s) for s in srcs]}, sort_keys=True)
     stamp = out.with_suffix(".stamp")
-    if not force and out.is_file() and stamp.is_file() and stamp.read_text() == stamp_text:
+    if not force and out.is_file() and _kept(stamp, stamp_text, opt):
         return out
     out.parent.mkdir(exist_ok=True)
     ident = out.parent / f"{module}_shim.c"
@@ -93,7 +110,7 @@ def build(gen_dir, cc: str | None = None, force: bool = False, arm_override: str
     fd, tmp = tempfile.mkstemp(prefix=f".lib{module}-", suffix=out.suffix, dir=out.parent)
     os.close(fd)
     incs = [f"-I{d}" for d in c_include_dirs(str(gen_dir), module)]
-    cmd = [cc, *flags, *incs, "-o", tmp, *srcs, str(ident), "-lm"]
+    cmd = [cc, *flags, opt, *incs, "-o", tmp, *srcs, str(ident), "-lm"]
     try:
         r = subprocess.run(cmd, capture_output=True, text=True)
         if r.returncode != 0:
@@ -103,8 +120,18 @@ def build(gen_dir, cc: str | None = None, force: bool = False, arm_override: str
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
-    stamp.write_text(stamp_text)
+    stamp.write_text(f"{opt}\n{stamp_text}")
     return out
+
+
+def _kept(stamp: Path, stamp_text: str, opt: str) -> bool:
+    """The stamp's library is built from these sources with these flags, at an
+    optimisation level at least as high as `opt`."""
+    try:
+        level, _, text = stamp.read_text().partition("\n")
+    except OSError:
+        return False
+    return text == stamp_text and OPT_LEVELS.get(level, -1) >= OPT_LEVELS[opt]
 
 
 def main(argv=None) -> int:

@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 
 from .dynamics import PARAMS_PER_LINK
+from .ports import function_space, port_unit
 from .sxmath import det, mat, mtv, mv, solve_spd, vec
 from .taskspace import ANGULAR_COMPONENTS, cylinder_frame
 
@@ -34,6 +35,7 @@ class Port:
     name: str
     size: int
     doc: str
+    unit: str = ""        # SI unit(s) of its entries (derive/ports.py)
 
 
 @dataclass
@@ -210,7 +212,11 @@ class ExpressionSet:
 
         def add(name, doc, ins, outs, params=True):
             sx_in, ports = self._ports_in(ins, params)
-            fns.append(GenFunction(name, doc, ports, [Port(o[0], len(o[1]), o[2]) for o in outs],
+            space = function_space(name)
+            ports = [Port(p.name, p.size, p.doc, port_unit(p.name, space)) for p in ports]
+            fns.append(GenFunction(name, doc, ports,
+                                   [Port(o[0], len(o[1]), o[2], port_unit(o[0], space))
+                                    for o in outs],
                                    sx_in, [vec(o[1]) for o in outs]))
 
         def extra(name, size, doc):

@@ -1,6 +1,7 @@
-"""The output folder <out>/<module>/: what the generator may replace, one writer at a time.
+"""The output folder <out>/<module>/: what the generator may replace, one writer at a time,
+and the atomic replacement itself (the generator's filesystem I/O).
 
-The generator replaces generated/<module>/ whole (derive.generate.write_atomically). It
+The generator replaces generated/<module>/ whole (write_atomically). It
 refuses, before any work, a folder it must not replace:
 
 * a symbolic link (replacing it would drop the link and leave its target stale);
@@ -18,6 +19,9 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import shutil
+import sys
+import tempfile
 from pathlib import Path
 
 from .safe_io import capped
@@ -73,3 +77,89 @@ def lock(out_root: Path):
         yield
     finally:
         os.close(fd)                 # releases the lock
+
+
+class OverwriteError(Exception):
+    """The output folder must not be replaced (see replace_problem)."""
+
+
+_RENAME_EXCHANGE = 2      # linux/fs.h
+_AT_FDCWD = -100
+_renameat2 = None         # the libc function, False when this system has none
+
+
+def exchange(a: Path, b: Path) -> bool:
+    """Atomically swap the directory entries a and b (Linux renameat2 RENAME_EXCHANGE):
+    every lookup of either path sees one of the two complete folders, never none.
+    Returns False, having done nothing, where the exchange is not available (not Linux,
+    glibc < 2.28, kernel < 3.15, or a filesystem without it); raises OSError otherwise."""
+    global _renameat2
+    if _renameat2 is None:
+        _renameat2 = False
+        if sys.platform.startswith("linux"):
+            import ctypes
+            try:
+                fn = ctypes.CDLL(None, use_errno=True).renameat2
+                fn.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p,
+                               ctypes.c_uint]
+                fn.restype = ctypes.c_int
+                _renameat2 = fn
+            except (AttributeError, OSError):
+                pass
+    if not _renameat2:
+        return False
+    import ctypes
+    import errno
+    if _renameat2(_AT_FDCWD, os.fsencode(a), _AT_FDCWD, os.fsencode(b), _RENAME_EXCHANGE) == 0:
+        return True
+    err = ctypes.get_errno()
+    if err in (errno.ENOSYS, errno.EINVAL, errno.ENOTSUP, errno.EOPNOTSUPP):
+        return False
+    raise OSError(err, os.strerror(err), str(b))
+
+
+def write_atomically(out_dir: Path, files: dict) -> None:
+    """Replace out_dir by a directory holding exactly `files`, atomically.
+
+    The files are written to a new folder beside out_dir, which then takes out_dir's
+    place: by one rename when out_dir does not exist yet, else by one atomic exchange
+    (renameat2 RENAME_EXCHANGE), after which the old folder is removed. A reader polling
+    out_dir/<file> always finds the complete old or the complete new file. Where the
+    exchange is not available, two renames (out_dir aside, the new one in) leave a gap of
+    microseconds in which out_dir is missing."""
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.new-", dir=out_dir.parent))
+    os.chmod(tmp, 0o755)
+    try:
+        for name, text in files.items():
+            with open(tmp / name, "w", encoding="utf-8", newline="\n") as fh:
+                fh.write(text)
+        if not os.path.lexists(out_dir):
+            os.rename(tmp, out_dir)               # nothing to replace: one rename
+            return
+        if out_dir.is_dir() and not out_dir.is_symlink() and exchange(tmp, out_dir):
+            shutil.rmtree(tmp, ignore_errors=True)  # tmp now holds the old folder
+            return
+        old = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.old-", dir=out_dir.parent))
+        old.rmdir()
+        os.replace(out_dir, old)
+        try:
+            os.replace(tmp, out_dir)
+        except BaseException:                     # also Ctrl-C: put the old folder back
+            os.replace(old, out_dir)
+            raise
+        shutil.rmtree(old, ignore_errors=True)
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+def write_output(out_dir: Path, files: dict, owned: tuple = ()) -> None:
+    """write_atomically under the output root's lock: simultaneous writers, first-time
+    ones too, take turns; the folder is checked again under the lock (replace_problem, with
+    `owned`: the names besides the manifest's files the toolchain keeps there)."""
+    with lock(out_dir.parent):
+        why = replace_problem(out_dir, *owned)
+        if why:
+            raise OverwriteError(why)
+        write_atomically(out_dir, files)

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import ctypes
 import importlib.util
+import os
 import re
 import shutil
 import signal
@@ -39,7 +40,13 @@ GEN_ARMS = {"tachi_dd3": ROOT / "arms" / "tachi_dd3.toml",
 # variant -> (arm key, symbolic)
 GEN_VARIANTS = {"tachi_dd3": ("tachi_dd3", False), "offset_dd3": ("offset_dd3", False),
                 "tachi_dd3_sym": ("tachi_dd3", True)}
-GEN_CFLAGS = [*C_FLAGS, "-O2"]      # the one definition: derive/backends/cflags.py
+# The tests compile their throw-away arms at -O0: the numbers are the same (no -ffast-math,
+# no FMA contraction on the baseline target) and a 7-joint arm compiles in a tenth of the
+# time of -O2. The library `make derive` builds for the checkout's default arm stays -O2
+# (derive/cbuild.py keeps a library built at a higher level), and the bench measures -O2.
+TEST_OPT = "-O0"
+os.environ.setdefault("TACHI_CBUILD_OPT", TEST_OPT)    # also for the CLIs the tests run
+GEN_CFLAGS = [*C_FLAGS, TEST_OPT]   # the one definition of the warnings: derive/backends/cflags.py
 
 _SIG_RE = re.compile(r"^(?:void|int) (\w+)\((.*)\);$", re.M)
 _PARAM_RE = re.compile(r"^(const )?(?:double|[A-Z0-9_]+_REAL) (\w+)\[(?:[A-Z0-9_]+_AT_LEAST\()?(\d+)\)?\]$")

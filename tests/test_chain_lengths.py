@@ -105,7 +105,7 @@ def test_runtime_and_c_step_on_other_chain_lengths(chain, tmp_path):
     from runtime.fake_hardware import SimulatedArm
     from runtime.trajectory import Sine
     n, mod, res = chain
-    so = compile_shared(str(res.out_dir), str(tmp_path), opt="-O2")
+    so = compile_shared(str(res.out_dir), str(tmp_path), opt="-O0")  # conftest.TEST_OPT
     q0 = [0.2, 0.6, -1.0, 0.3][:n]
     X = mod.fk_cartesian(q0)
     T = 0.0035
@@ -151,7 +151,7 @@ def test_redundant_arm_refuses_acceleration_feedback(chain4, tmp_path):
     ok = ImpedanceController(mod, M=1.0, K=300.0, X_hold=mod.fk_cartesian([0.1] * n),
                              allow_self_motion=True)
     assert ok.accel_feedback
-    so = compile_shared(str(res.out_dir), str(tmp_path), opt="-O2")
+    so = compile_shared(str(res.out_dir), str(tmp_path), opt="-O0")  # conftest.TEST_OPT
     c = CStep(so, mod.ARM_NAME, n=n)
     with pytest.raises(RuntimeConfigError):
         c.configure(ok.M, ok.B, ok.K, accel_feedback=1, torque_limits=ok.torque_limits)

@@ -87,7 +87,7 @@ def test_panda_holds_a_cartesian_stiffness_target(panda):
 
 def test_c_step_of_the_7_joint_arm_matches_python(panda, tmp_path):
     mod, res = panda
-    so = compile_shared(str(res.out_dir), str(tmp_path), opt="-O2")
+    so = compile_shared(str(res.out_dir), str(tmp_path), opt="-O0")  # conftest.TEST_OPT
     T = 0.002
     X = mod.fk_cartesian(Q_READY)
     traj = MinimumJerk(X, [X[0] - 0.04, X[1] + 0.05, X[2] + 0.03], 0.5, t0=0.05)

@@ -31,7 +31,8 @@ import pytest
 
 from derive.armfile import ArmFileError
 from derive.armload import load_arm
-from derive.generate import ROOT, display_path, generate, write_atomically
+from derive.generate import ROOT, display_path, generate
+from derive.outdir import write_atomically
 from derive.backends.cflags import C_FLAGS  # the one definition of the warning flags
 
 GOOD = (ROOT / "arms" / "tachi_dd3.toml").read_text()
@@ -304,7 +305,7 @@ def test_swap_never_leaves_the_folder_missing(tmp_path, monkeypatch):
             seen.append((fn.__name__, (out / "manifest.json").is_file()))
             return r
         return wrapper
-    import derive.generate as g
+    import derive.outdir as g
     for name in ("replace", "rename", "rmdir"):
         monkeypatch.setattr(os, name, checked(getattr(os, name)))
     monkeypatch.setattr(g, "exchange", checked(g.exchange))
@@ -436,7 +437,7 @@ def test_make_derive_with_spaces_in_the_path(tmp_path):
 def test_fallback_without_exchange_still_replaces_whole(tmp_path, monkeypatch):
     """Where renameat2 is unavailable (exchange() -> False): the documented two renames,
     the new content in place, nothing left over."""
-    import derive.generate as g
+    import derive.outdir as g
     monkeypatch.setattr(g, "exchange", lambda a, b: False)
     out = tmp_path / "arm"
     write_atomically(out, {"x.txt": "1\n"})

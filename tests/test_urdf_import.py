@@ -25,7 +25,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import jinja2
 import numpy as np
 import pinocchio as pin   # no importorskip: without Pinocchio these tests must fail
 import pytest
@@ -33,8 +32,8 @@ import pytest
 from derive import GENERATOR_NAME, GENERATOR_VERSION
 from derive.armfile import ArmFileError
 from derive.armload import load_arm
-from derive.generate import ROOT, TEMPLATES, generate
-from derive.backends.urdf import urdf_text
+from derive.generate import ROOT, generate
+from derive.backends.urdf import UrdfBackend
 from derive.urdf_import import (arm_identifier, identifier, import_urdf, matrix_rpy,
                                 rpy_matrix, urdf_to_arm_data)
 from numpy_model import NumpyArm
@@ -226,13 +225,13 @@ def test_rpy_round_trip_near_gimbal_lock(pitch):
 
 # ---------------------------------------------------------------- round trip
 def exported_urdf(arm) -> str:
-    from derive.backends.escape import FILTERS
-    env = jinja2.Environment(loader=jinja2.FileSystemLoader(str(TEMPLATES)),
-                             undefined=jinja2.StrictUndefined, keep_trailing_newline=True)
-    env.filters.update(FILTERS)
-    common = {"generator": GENERATOR_NAME, "version": GENERATOR_VERSION, "arm": arm,
-              "arm_file": arm.source}
-    return urdf_text(arm, env, common)
+    """The URDF backend's text for an arm (no generated functions: an export alone)."""
+    from derive.backends.job import RenderJob
+    from derive.render import environment
+    job = RenderJob(arm=arm, arm_file=str(arm.source), module=arm.name, symbolic=False,
+                    formulation="auto", programs=(), generator=GENERATOR_NAME,
+                    version=GENERATOR_VERSION)
+    return UrdfBackend().render(environment(), job, {})[f"{arm.name}.urdf"]
 
 
 def compare_pinocchio_models(a: PinRef, b: PinRef, n, what, count=N_STATES):

@@ -16,9 +16,14 @@ from __future__ import annotations
 import math
 import struct
 
+import hashlib
+import json
+
 from ..program import Program
 from .base import NonFiniteConstant, Printer
+from .job import Backend, RenderJob
 from .ops import c_suffix, c_templates
+from .preamble import preamble
 
 
 FLT_MAX = 3.4028234663852886e38
@@ -129,22 +134,61 @@ class CPrinter(Printer):
         return pre, lines
 
 
-class CBackend:
-    """Config and rendering for the C target."""
+class CBackend(Backend):
+    """Config and rendering for the C target: <module>.h and <module>.c (the printer route,
+    or CasADi's code generator behind the same header: backends/casadi_c.py)."""
     name = "c"
-    templates = ("c/header.h.j2", "c/source.c.j2")
 
-    def __init__(self, prefix: str, fast_trig: bool = True, scalar: str = "double"):
+    def __init__(self, prefix: str, fast_trig: bool = True, scalar: str = "double",
+                 abi_options: dict | None = None):
         self.printer = CPrinter(prefix, fast_trig, scalar=scalar)
+        self.prefix = prefix
         self.fast_trig = fast_trig
         self.scalar = scalar
+        self.abi_options = abi_options or {}
 
     def literal(self, v: float) -> str:
         """A constant of the file's scalar type (the `c_lit` template filter)."""
         return c_literal(v, self.scalar)
 
-    def file_names(self, module: str) -> list[str]:
-        return [f"{module}.h", f"{module}.c"]
+    def templates_to_render(self, job: RenderJob) -> list[tuple[str, str]]:
+        source = "c/casadi_source.c.j2" if job.c_route == "casadi" else "c/source.c.j2"
+        return [("c/header.h.j2", f"{job.module}.h"), (source, f"{job.module}.c")]
+
+    def context(self, job: RenderJob, files: dict) -> dict:
+        m = job.module
+        return dict(job.common(), functions=[self.function_context(p) for p in job.programs],
+                    prefix=m, PREFIX=m.upper(), fast_trig=self.fast_trig,
+                    scalar=self.scalar, c_route=job.c_route, guard=f"{m.upper()}_H",
+                    preamble=preamble(job, "c", table=True, name_prefix=m + "_"),
+                    source_preamble=preamble(
+                        job, "c", see=f"{m}.h",
+                        extra=("Route: CasADi C code generator (--c-route casadi), wrapped "
+                               f"in the API of {m}.h.",) if job.c_route == "casadi" else ()))
+
+    def abi(self, job: RenderJob, header: str) -> str:
+        """The generation identity: the first 32 bits of the sha256 of the generator version,
+        the arm file's sha256, the options and the header below its provenance comment (with
+        the placeholder; the C route is left out: both give the same header), so the arm
+        file's path (which depends on where it lies) is not part of it."""
+        src = " ".join([job.version, job.arm.sha256,
+                        json.dumps(self.abi_options, sort_keys=True),
+                        header[header.index("*/") + 2:]])
+        return "0x" + hashlib.sha256(src.encode()).hexdigest()[:8] + "UL"
+
+    def render(self, env, job: RenderJob, files: dict) -> dict:
+        cenv = env.overlay()
+        cenv.filters["c_lit"] = self.literal
+        ctx = self.context(job, files)
+        (ht, hname), (st, sname) = self.templates_to_render(job)
+        header = cenv.get_template(ht).render(**ctx)
+        ctx["abi"] = self.abi(job, header)
+        if job.c_route == "casadi":
+            from .casadi_c import CasadiCBackend
+            source = CasadiCBackend(job.module).source(job.programs, cenv, ctx, st)
+        else:
+            source = cenv.get_template(st).render(**ctx)
+        return {hname: header.replace("@ABI@", ctx["abi"]), sname: source}
 
     def function_context(self, prog: Program) -> dict:
         """Template context of one function. The forward dynamics return an error code:

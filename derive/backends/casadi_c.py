@@ -22,7 +22,8 @@ class CasadiCBackend:
     def __init__(self, prefix: str):
         self.prefix = prefix
 
-    def source(self, progs: list[Program], env, ctx: dict) -> str:
+    def source(self, progs: list[Program], env, ctx: dict,
+               template: str = "c/casadi_source.c.j2") -> str:
         cg = ca.CodeGenerator(f"{self.prefix}_cs", {"with_header": False})
         wrappers = []
         for p in progs:
@@ -35,5 +36,5 @@ class CasadiCBackend:
                              "outputs": fn.outputs, "sz_w": max(1, F.sz_w()),
                              "sz_iw": max(1, F.sz_iw()), "n_ops": p.n_ops, "ops": p.ops,
                              "returns_code": fn.name.startswith("forward_dynamics")})
-        return env.get_template("c/casadi_source.c.j2").render(
+        return env.get_template(template).render(
             casadi_code=cg.dump(), wrappers=wrappers, **ctx)

@@ -22,7 +22,9 @@ from dataclasses import dataclass, field
 from importlib import resources
 
 from .c import c_literal
+from .job import Backend, RenderJob
 from .ops import c_suffix
+from .preamble import preamble
 
 # (name, C type, per joint, comment); config defaults come from runtime.errors.CONFIG_DEFAULTS
 CONFIG_FIELDS = (
@@ -83,7 +85,8 @@ class StepMeta:
     counts_per_rev: list
     task_spaces: list
     scalar: str = "double"
-    provenance: dict = field(default_factory=dict)   # generator, version, arm_file, sha256, ops, abi
+    provenance: dict = field(default_factory=dict)   # ops, abi
+    preamble: str = ""        # the provenance comment's opening lines (backends/preamble.py)
 
 
 class StepRenderError(ValueError):
@@ -182,7 +185,8 @@ def render_context(meta: StepMeta) -> dict:
             "max_jump": lit(errors.MAX_JUMP_COUNTS),
             "psd_tolerance": lit(psd),
             "unified_defaults": _unified_defaults(),
-            "abi": meta.provenance.get("abi", "0x0UL"), "provenance": meta.provenance}
+            "abi": meta.provenance.get("abi", "0x0UL"), "provenance": meta.provenance,
+            "preamble": meta.preamble}
 
 
 def _unified_defaults():
@@ -196,9 +200,53 @@ def _unified_defaults():
     return SimpleNamespace(**d)
 
 
+def step_spaces(arm) -> list[str]:
+    """The task spaces the C step runs (the 3-D ones)."""
+    return [s for s in arm.task_spaces if s != "pose"]
+
+
+class CStepBackend(Backend):
+    """<module>_step.h / _step.c: the whole control step in C, for an arm with baked
+    parameters whose every joint has encoder_counts_per_rev; after the C backend (its
+    header's ABI)."""
+    name = "c-step"
+
+    def applies(self, job: RenderJob) -> bool:
+        arm = job.arm
+        return (not job.symbolic and all(j.encoder_counts_per_rev for j in arm.joints)
+                and bool(step_spaces(arm)))
+
+    def templates_to_render(self, job: RenderJob) -> list[tuple[str, str]]:
+        return [("runtime/step.h.j2", f"{job.module}_step.h"),
+                ("runtime/step.c.j2", f"{job.module}_step.c")]
+
+    def meta(self, job: RenderJob, abi: str) -> StepMeta:
+        arm, m, ops = job.arm, job.module, job.ops
+        spaces = step_spaces(arm)
+        per_step = "; ".join(f"{m}_impedance_torque_{s} {ops[f'impedance_torque_{s}']} + "
+                             f"{m}_force_estimate_{s} {ops[f'force_estimate_{s}']}"
+                             for s in spaces)
+        pre = preamble(job, "c", label="C step backend", see=f"{m}.h", extra=(
+            f"Operations per step: {per_step} (one space per step), plus the estimator, "
+            "filter and safety logic of the step core (not counted).",))
+        return StepMeta(m, arm.n, [j.torque_limit for j in arm.joints],
+                        [j.encoder_counts_per_rev for j in arm.joints], spaces,
+                        scalar=job.c_scalar, provenance={"ops": ops, "abi": abi},
+                        preamble=pre)
+
+    def render(self, env, job: RenderJob, files: dict) -> dict:
+        header = files[f"{job.module}.h"]
+        key = f"#define {job.module.upper()}_ABI "
+        abi = header[header.index(key) + len(key):].split("\n", 1)[0].strip()
+        cenv = env.overlay()
+        ctx = render_context(self.meta(job, abi))
+        return {name: cenv.get_template(t).render(**ctx)
+                for t, name in self.templates_to_render(job)}
+
+
 def render_step(env, meta: StepMeta) -> tuple[str, str]:
-    """(header, source) of <module>_step.h / .c, rendered with the generator's jinja2
-    environment (templates/ as its root)."""
+    """(header, source) of <module>_step.h / .c for a StepMeta (tests and tools that have
+    no RenderJob), rendered with the generator's jinja2 environment."""
     ctx = render_context(meta)
     return (env.get_template("runtime/step.h.j2").render(**ctx),
             env.get_template("runtime/step.c.j2").render(**ctx))

@@ -9,7 +9,9 @@ from __future__ import annotations
 
 from ..program import Program
 from .base import Printer
+from .job import Backend, RenderJob
 from .ops import PY_MATH_NAMES, python_templates
+from .preamble import preamble
 
 
 class PythonPrinter(Printer):
@@ -17,16 +19,21 @@ class PythonPrinter(Printer):
     math_names = PY_MATH_NAMES
 
 
-class PythonBackend:
-    """Config and rendering for the Python target."""
+class PythonBackend(Backend):
+    """Config and rendering for the Python target: <module>.py."""
     name = "python"
-    template = "python/module.py.j2"
 
     def __init__(self):
         self.printer = PythonPrinter()
 
-    def file_names(self, module: str) -> list[str]:
-        return [f"{module}.py"]
+    def templates_to_render(self, job: RenderJob) -> list[tuple[str, str]]:
+        return [("python/module.py.j2", f"{job.module}.py")]
+
+    def context(self, job: RenderJob, files: dict) -> dict:
+        fns = [self.function_context(p) for p in job.programs]
+        return dict(job.common(), functions=fns,
+                    math_names=self.used_math([f["body"] for f in fns]),
+                    preamble=preamble(job, "py", table=True))
 
     def function_context(self, prog: Program) -> dict:
         body = self.printer.body(prog)

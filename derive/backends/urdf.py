@@ -7,6 +7,9 @@ armature element: Pinocchio's `model.armature` or MuJoCo's `armature` take it.
 """
 from __future__ import annotations
 
+from .job import Backend, RenderJob
+from .preamble import preamble
+
 
 def _f(x: float) -> str:
     return repr(float(x))
@@ -16,7 +19,20 @@ def _v(xs) -> str:
     return " ".join(_f(x) for x in xs)
 
 
-def urdf_text(arm, env, common: dict) -> str:
+class UrdfBackend(Backend):
+    """<module>.urdf: the arm as the other tools read it."""
+    name = "urdf"
+
+    def templates_to_render(self, job: RenderJob) -> list[tuple[str, str]]:
+        return [("urdf/arm.urdf.j2", f"{job.module}.urdf")]
+
+    def context(self, job: RenderJob, files: dict) -> dict:
+        return dict(urdf_context(job.arm), **job.common(),
+                    preamble=preamble(job, "xml", see=f"{job.module}.h; this file has none"))
+
+
+def urdf_context(arm) -> dict:
+    """The template values of the links and joints (strings, shortest round trip)."""
     joints = []
     parent = "base"
     for j in arm.joints:
@@ -29,6 +45,5 @@ def urdf_text(arm, env, common: dict) -> str:
             "I": [_f(x) for x in j.link.inertia],
         })
         parent = child
-    return env.get_template("urdf/arm.urdf.j2").render(joints=joints, ee=_v(arm.ee_point),
-                                                       ee_rpy=_v(arm.ee_rpy) if any(arm.ee_rpy) else "0 0 0",
-                                                       **common)
+    return {"joints": joints, "ee": _v(arm.ee_point),
+            "ee_rpy": _v(arm.ee_rpy) if any(arm.ee_rpy) else "0 0 0"}
