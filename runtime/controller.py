@@ -16,7 +16,7 @@ One `step()` does, in this order (the generated C step does the same):
    (default) tau_a first passes the acceleration filter, so that it carries the same lag
    as the filtered qdd it is balanced against (without it the
    estimate compares this period's torque with an acceleration about 14 ms old);
-6. contact detection from the force estimate (runtime.unified.ContactDetector: threshold
+6. contact detection from the force estimate (runtime.contact.ContactDetector: threshold
    and hysteresis per task axis); with ``unified`` the online strategy of the paper
    (runtime.unified.UnifiedStrategy: object impedance estimate, bounded eq. 27*
    retune through set_impedance, free-space target on release);
@@ -64,7 +64,9 @@ from .faults import (FAULT_ESTIMATE_NONFINITE, FAULT_EXTERNAL, FAULT_INPUT_INVAL
                      FAULT_INPUT_NONFINITE, FAULT_INPUT_RANGE, FAULT_NONE,
                      FAULT_REFERENCE_NONFINITE, FAULT_TORQUE_NONFINITE, INPUT_LIMIT,
                      fault_message)
-from .unified import ContactDetector, EstimateNonFinite, UnifiedStrategy, unified_config
+from .linalg import cholesky_in_place, forward_solve
+from .contact import ContactDetector
+from .unified import EstimateNonFinite, UnifiedStrategy, unified_config
 
 
 class _ObjectReferenceFault(ArithmeticError):
@@ -365,29 +367,13 @@ class ImpedanceController:
         n = self.n
         I, Y, J = self._I, self._Y, self._J
         self.model.inertia(self.estimator.q, I)
-        # Cholesky I = L L^T in place (lower triangle)
-        for j in range(n):
-            d = I[n * j + j]
-            for k in range(j):
-                d -= I[n * j + k] * I[n * j + k]
-            if not d > 0.0:
-                return math.inf
-            d = math.sqrt(d)
-            I[n * j + j] = d
-            for r in range(j + 1, n):
-                x = I[n * r + j]
-                for k in range(j):
-                    x -= I[n * r + k] * I[n * j + k]
-                I[n * r + j] = x / d
+        if not cholesky_in_place(I, n):
+            return math.inf
         # y = L^-1 J_i^T; (J I^-1 J^T)_ii = |y|^2
+        forward_solve(I, n, J, Y, n * i)
         acc = 0.0
         for r in range(n):
-            x = J[n * i + r]
-            for k in range(r):
-                x -= I[n * r + k] * Y[k]
-            x /= I[n * r + r]
-            Y[r] = x
-            acc += x * x
+            acc += Y[r] * Y[r]
         return 1.0 / acc if acc > 0.0 else math.inf
 
     @property

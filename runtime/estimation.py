@@ -65,7 +65,7 @@ from __future__ import annotations
 
 import math
 
-from .config import METHODS, check_config
+from .config import check_config
 from .errors import CONFIG_RULES, RuntimeConfigError
 from .faults import (FAULT_CLOCK_BACKWARDS, FAULT_CLOCK_STALE, FAULT_COUNT_WITHOUT_EDGE,
                      FAULT_EDGE_BACKWARDS,

@@ -1,12 +1,57 @@
 """Tiny dense linear algebra on flat row-major lists (pure Python, for n <= 6).
 
-Used by tuning and configuration code, not inside the control step.
+Used by tuning and configuration code; the Cholesky functions (allocation-free, in place)
+also inside the control step (the null-space posture, the apparent inertia).
 """
 from __future__ import annotations
 
 import math
 
 from .errors import RuntimeConfigError
+
+
+def cholesky_in_place(A, n) -> bool:
+    """In-place Cholesky A = L L^T (L in the lower triangle) of a flat row-major n x n,
+    allocation-free (used in the control step); False, A partly overwritten, if A is not
+    positive definite (or not finite)."""
+    for j in range(n):
+        d = A[n * j + j]
+        for k in range(j):
+            d -= A[n * j + k] * A[n * j + k]
+        if not d > 0.0 or d - d != 0.0:
+            return False
+        d = math.sqrt(d)
+        A[n * j + j] = d
+        for r in range(j + 1, n):
+            x = A[n * r + j]
+            for k in range(j):
+                x -= A[n * r + k] * A[n * j + k]
+            A[n * r + j] = x / d
+    return True
+
+
+def cholesky_solve(L, n, b, out):
+    """out = (L L^T)^-1 b for a factor from cholesky_in_place (b and out may be the same list)."""
+    for r in range(n):
+        x = b[r]
+        for k in range(r):
+            x -= L[n * r + k] * out[k]
+        out[r] = x / L[n * r + r]
+    for r in reversed(range(n)):
+        x = out[r]
+        for k in range(r + 1, n):
+            x -= L[n * k + r] * out[k]
+        out[r] = x / L[n * r + r]
+
+
+def forward_solve(L, n, b, out, b0=0):
+    """out = L^-1 b[b0:b0 + n] (forward substitution, no slice made) for a factor from
+    cholesky_in_place."""
+    for r in range(n):
+        x = b[b0 + r]
+        for k in range(r):
+            x -= L[n * r + k] * out[k]
+        out[r] = x / L[n * r + r]
 
 
 def as_matrix(name, value, n=None):

@@ -30,38 +30,7 @@ from __future__ import annotations
 import math
 
 from .errors import RuntimeConfigError
-
-
-def _chol(A, n):
-    """In-place Cholesky (lower triangle) of a flat row-major n x n; False if not PD."""
-    for j in range(n):
-        d = A[n * j + j]
-        for k in range(j):
-            d -= A[n * j + k] * A[n * j + k]
-        if not d > 0.0 or d - d != 0.0:
-            return False
-        d = math.sqrt(d)
-        A[n * j + j] = d
-        for r in range(j + 1, n):
-            x = A[n * r + j]
-            for k in range(j):
-                x -= A[n * r + k] * A[n * j + k]
-            A[n * r + j] = x / d
-    return True
-
-
-def _solve(L, n, b, out):
-    """out = (L L^T)^-1 b for a factor from _chol (b and out may be the same list)."""
-    for r in range(n):
-        x = b[r]
-        for k in range(r):
-            x -= L[n * r + k] * out[k]
-        out[r] = x / L[n * r + r]
-    for r in reversed(range(n)):
-        x = out[r]
-        for k in range(r + 1, n):
-            x -= L[n * k + r] * out[k]
-        out[r] = x / L[n * r + r]
+from .linalg import cholesky_in_place, cholesky_solve
 
 
 def per_joint(name, value, n, *, positive):
@@ -120,12 +89,12 @@ class Posture:
         self._J = J
         self.model.inertia(q, I)
         self.ok = False
-        if not _chol(I, n):
+        if not cholesky_in_place(I, n):
             return False
         for k in range(m):
             for c in range(n):
                 v[c] = J[n * k + c]
-            _solve(I, n, v, v)
+            cholesky_solve(I, n, v, v)
             for c in range(n):
                 Y[n * k + c] = v[c]
         tr = 0.0
@@ -138,7 +107,7 @@ class Posture:
             tr += G[m * r + r]
         if not tr > 0.0 or tr - tr != 0.0:
             return False
-        self.ok = _chol(G, m)
+        self.ok = cholesky_in_place(G, m)
         return self.ok
 
     def task_qdd(self, qdd, out):
@@ -153,7 +122,7 @@ class Posture:
             for c in range(n):
                 x += J[n * r + c] * qdd[c]
             a[r] = x
-        _solve(self._G, m, a, a)
+        cholesky_solve(self._G, m, a, a)
         for c in range(n):
             x = 0.0
             for k in range(m):
@@ -177,7 +146,7 @@ class Posture:
                 for c in range(n):
                     x += Y[n * k + c] * t0[c]
                 b[k] = x
-            _solve(self._G, m, b, b)
+            cholesky_solve(self._G, m, b, b)
             for c in range(n):
                 x = 0.0
                 for k in range(m):

@@ -26,6 +26,7 @@ from .config import check_config, real
 from .controller import ImpedanceController
 from .errors import CONFIG_CODES, CONFIG_RULES, GAIN_RULES, RuntimeConfigError
 from .estimation import Biquad, JointEstimator
+from .linalg import cholesky_in_place, cholesky_solve
 from .faults import (FAULT_NONE, FAULT_REFERENCE_NONFINITE, FAULT_TORQUE_NONFINITE)
 from .nullspace import Posture
 
@@ -78,8 +79,7 @@ def _definite6(A, strict):
     if not strict:
         for i in range(6):
             S[7 * i] += 6 * PSD_TOLERANCE
-    from .nullspace import _chol
-    return _chol(S, 6)
+    return cholesky_in_place(S, 6)
 
 
 def rotation_problem(R):
@@ -419,7 +419,7 @@ def apparent_inertia(model, q):
     between 0 and 2 Lambda in every direction keeps the lagged acceleration loop stable
     (M = Lambda leaves the inertia as it is); the rotational inertia of a wrist is small
     (UR5: 0.02 - 0.3 kg*m^2), so M's rotational block is best taken from here."""
-    from .nullspace import Posture, _solve
+    from .nullspace import Posture
     n = model.N_JOINTS
     J = [0.0] * (6 * n)
     model.jacobian_pose(q, J)
@@ -429,7 +429,7 @@ def apparent_inertia(model, q):
     out = []
     for k in range(6):
         e = [1.0 if i == k else 0.0 for i in range(6)]
-        _solve(p._G, 6, e, e)
+        cholesky_solve(p._G, 6, e, e)
         out.append(e)
     return out
 

@@ -37,7 +37,6 @@ sufficiently large and negative"), keeping M: K = s^2 M'' - K', B = -2 s M'' - B
 """
 from __future__ import annotations
 
-import cmath
 import math
 import warnings
 from dataclasses import dataclass, field

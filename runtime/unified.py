@@ -1,14 +1,10 @@
 """The paper's "unified but compact" strategy online (section II.B, eqs. 18-28), per task axis.
 
-Three parts, each an object with explicit, preallocated state (nothing is allocated per step;
+Its parts, each an object with explicit, preallocated state (nothing is allocated per step;
 the generated C step has the same state in its struct and does the same operations):
 
-* ``ContactDetector`` -- contact from the sensorless force estimate, per axis, with a
-  threshold and hysteresis: contact starts when |Fe_i| > ``contact_on`` has held for
-  ``onset_time`` seconds (a Coulomb-friction sign flip at a slow joint gives spikes of the
-  estimate of a few N lasting a sample or two) and ends when |Fe_i| < ``contact_off``
-  (< contact_on) has held for ``release_time`` seconds. Times are rounded up to samples. The
-  controller owns it (also used by the eq. 29 mode) and updates it before this strategy.
+* ``ContactDetector`` (runtime/contact.py) -- contact per axis from the force estimate;
+  the controller owns it (also used by the eq. 29 mode) and updates it before this strategy.
 * ``ObjectEstimator`` -- a recursive least-squares estimate of the object's diagonal impedance
   M'_i, B'_i, K'_i (eq. 15 per axis) from the estimated motion of the tool, which in contact
   is the unified motion (Xe, Xde, Xdde) of eq. 18, and the force estimate Fe_i:
@@ -80,7 +76,6 @@ def unified_config(values, period):
     UNIFIED_DEFAULTS). compute_delay None -> one period (a one-sample actuation delay);
     phase_margin None -> errors.UNIFIED_PHASE_MARGIN (60 deg). Raises RuntimeConfigError
     naming the key."""
-    from . import tuning
     if values is True:
         values = {}
     if not isinstance(values, dict):
@@ -124,56 +119,6 @@ def unified_config(values, period):
                                  f"(M' kg, B' N*s/m, K' N/m, c N), got {cfg['prior_sd']!r}")
     cfg["prior_sd"] = tuple(sd)
     return cfg
-
-
-class ContactDetector:
-    """Per-axis contact from |Fe_i| with hysteresis and a release time (see module doc).
-
-    update(Fe) returns a bit mask of events: bit i: axis i started contact (``started``) or
-    ended it (``released``); ``contact[i]`` is the state."""
-
-    def __init__(self, period, contact_on, contact_off, onset_time, release_time, n=3):
-        self.n = n
-        self.on = float(contact_on)
-        self.off = float(contact_off)
-        self.onset_steps = max(1, int(math.ceil(onset_time / period - 1e-9)))
-        self.release_steps = max(1, int(math.ceil(release_time / period - 1e-9)))
-        self.contact = [False] * n
-        self._above = [0] * n
-        self._below = [0] * n
-        self.started = 0
-        self.released = 0
-
-    def reset(self):
-        for i in range(self.n):
-            self.contact[i] = False
-            self._above[i] = self._below[i] = 0
-        self.started = self.released = 0
-
-    def update(self, Fe):
-        started = released = 0
-        for i in range(self.n):
-            f = Fe[i] if Fe[i] >= 0.0 else -Fe[i]
-            if not self.contact[i]:
-                if f > self.on:
-                    self._above[i] += 1
-                    if self._above[i] >= self.onset_steps:
-                        self.contact[i] = True
-                        self._above[i] = self._below[i] = 0
-                        started |= 1 << i
-                else:
-                    self._above[i] = 0
-            elif f < self.off:
-                self._below[i] += 1
-                if self._below[i] >= self.release_steps:
-                    self.contact[i] = False
-                    self._above[i] = self._below[i] = 0
-                    released |= 1 << i
-            else:
-                self._below[i] = 0
-        self.started = started
-        self.released = released
-        return started | released
 
 
 class ObjectEstimator:

@@ -186,7 +186,8 @@ def panda_nullspace(model, t_push=(0.3, 1.3), t_end=2.0, push=2.0, joint=2, q_nu
     by N^T at each instant) and release; or, with q_null, hold a posture target away from
     the start. Returns the largest elbow-joint motion (deg) and tool motion (mm, deg).
     `project=False` drops the controller's null-space projector (the test's mutant)."""
-    from runtime.nullspace import Posture, _solve
+    from runtime.linalg import cholesky_solve as _solve
+    from runtime.nullspace import Posture
     q0 = PANDA_Q0
     n = model.N_JOINTS
     ns = {"stiffness": 5.0, "damping": 1.0}

@@ -16,7 +16,8 @@ from runtime.fake_hardware import SimulatedArm
 from runtime.loop import EncoderReading, VirtualClock
 from runtime.model import load_generated
 from runtime.trajectory import MinimumJerk
-from runtime.unified import ContactDetector, ObjectEstimator, retune_axis, unified_config
+from runtime.contact import ContactDetector
+from runtime.unified import ObjectEstimator, retune_axis, unified_config
 
 ARM = load_generated("tachi_dd3")
 Q0 = [0.0, 0.6, -1.3]
