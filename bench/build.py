@@ -14,7 +14,7 @@ import sys
 import time
 from pathlib import Path
 
-from bench.common import (ArmSpec, BenchError, HARNESS, ROOT, compare, log, run, summarize,
+from bench.common import (ArmSpec, BenchError, HARNESS, ROOT, log, run, summarize,
     tool_version)
 
 

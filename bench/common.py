@@ -41,19 +41,21 @@ LABELS = {
     "forward_dynamics_cartesian": "forward dynamics qdd (with Fe)",
     "impedance_torque_cylindrical": "eq. 8 torque Ta (cylindrical)",
 }
-# first-phase targets, default arm
-TARGETS6 = {"tau_c_ns": 50.0, "tau_c_ratio": 12.0, "tau_py_us": 4.0, "tau_py_ratio": 2.5,
-            "tau_ops": 450, "derive_cold_s": 5.0, "derive_nochange_s": 0.5}
+# first-phase targets, default arm (results.json: "targets6")
+DEFAULT_ARM_TARGETS = {"tau_c_ns": 50.0, "tau_c_ratio": 12.0, "tau_py_us": 4.0,
+                       "tau_py_ratio": 2.5, "tau_ops": 450, "derive_cold_s": 5.0,
+                       "derive_nochange_s": 0.5}
 # recursive-formulation targets, per arm: eq. 8 C / Pinocchio C++ ratio (at -O2) and op count, Python /
 # Pinocchio-Python ratio, cold derive, generated .c size (KB = 1024 bytes) and gcc -O2 -c
-TARGETS9 = {
+# (results.json: "targets9")
+RECURSIVE_TARGETS = {
     "tachi_dd3": {"c_ratio": 16.0, "ops": 259, "py_ratio": 4.5, "derive_s": 1.0},
     "ur5": {"c_ratio": 12.0, "ops": 800, "py_ratio": 1.5, "derive_s": 3.0, "c_kb": 150,
             "gcc_s": 5.0},
     "panda": {"c_ratio": 10.0, "ops": 1300, "py_ratio": 1.0, "derive_s": 5.0, "c_kb": 200,
               "gcc_s": 5.0},
 }
-TARGET9_RANDOM7_DERIVE_S = 5.0
+RANDOM7_DERIVE_S_TARGET = 5.0     # the random 7-joint arm's cold derive, s
 
 
 @dataclass

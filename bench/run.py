@@ -1,5 +1,7 @@
-"""Benchmarks against peers: `make bench` runs this script (modules: bench/common.py,
-bench/build.py, bench/peers.py, bench/report.py).
+"""Benchmarks against peers: `make bench` runs this script, the driver (modules:
+bench/common.py shared pieces, build.py builds and derive timing, peers.py the peers,
+arm_bench.py one named arm, scaling.py the scaling table and figure, targets.py the
+targets, analysis.py the misses explained, report.py with results.md.j2 the report).
 
     python bench/run.py                 # full run: writes bench/results.md, results.json, scaling.png
     python bench/run.py --smoke --out D # tiny counts, default arm and n = 1..2 (used by make test)
@@ -48,21 +50,20 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
 ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))     # `python bench/run.py` as well as `python -m bench.run`
 
-from bench.common import (ARGS, ArmSpec, BENCH, BenchError, C_FUNCS, PIN_FUNCS, ROOT,
-    SCALING_SEED, SPECS, State, TAU, compare, flat, git_info, log, machine_info, make_states,
-    run, summarize, versions)
-from bench.build import (C_OPTS, PinBuild, build_casadi_route, build_generated_c,
-    generated_up_to_date, load_generated, op_counts, startup_costs, time_derive, time_gcc_c,
-    time_make_derive)
-from bench.peers import (PinPython, _noop, casadi_functions, parse_time_output, pin_model,
-    pin_model_text, read_check, sympy_functions, time_python)
-from bench.report import (COMMAND, analysis, targets6, targets9, write_report)  # noqa: E402
+from bench.arm_bench import ArmBench  # noqa: E402
+from bench.analysis import analysis  # noqa: E402
+from bench.build import PinBuild, startup_costs  # noqa: E402
+from bench.common import (BENCH, BenchError, SCALING_SEED, SPECS, git_info, log,  # noqa: E402
+    machine_info, versions)
+from bench.report import COMMAND, write_report  # noqa: E402
+from bench.scaling import Scaling, plot_scaling  # noqa: E402
+# results.json keeps the historical keys "targets9" (recursive_targets) and "targets6"
+# (default_arm_targets), which tests/test_bench_smoke.py and older results files use
+from bench.targets import default_arm_targets, recursive_targets  # noqa: E402
 
 
 # ------------------------------------------------------------------ the control step hook
@@ -83,334 +84,6 @@ def control_step_hook() -> dict:
                       "| step | time per step | target | share of the paper's 3.5 ms period |\n"
                       "|---|---|---|---|\n" + "\n".join(rows),
             "files": ["generated/tachi_dd3/tachi_dd3_step.c", "runtime/controller.py"]}
-
-
-# ------------------------------------------------------------------ one arm
-class ArmBench:
-    """Everything measured for one arm, in the phases of the module docstring."""
-
-    def __init__(self, spec: ArmSpec, ctx: dict):
-        self.spec, self.ctx = spec, ctx
-        self.R: dict = {"source": spec.cli_text, "what": spec.what}
-
-    # A: derivation and gcc timing (nothing else running)
-    def derive_phase(self):
-        from derive.armload import load_arm
-        from derive.dynamics import closed_form_outlook
-        ctx, spec, R = self.ctx, self.spec, self.R
-        self.arm = load_arm(spec.path, tip=spec.tip)
-        self.module = self.arm.name
-        self.n = self.arm.n
-        R.update({"module": self.module, "n": self.n,
-                  "closed_form_outlook": closed_form_outlook(self.arm)})
-        log(f"{self.module}: timing the derivation ({ctx['derive_runs']} cold runs)")
-        gen_root = ctx["work"] / f"gen_{spec.key}"
-        R["derive"] = time_derive(spec, ctx["derive_runs"], gen_root)
-        self.code_dir = gen_root / self.module
-        if spec.key == "tachi_dd3":
-            committed = ROOT / "generated" / self.module
-            R["committed_generated_up_to_date"] = generated_up_to_date(spec.path, committed)
-            # the committed code against this run's fresh output, file by file
-            # (manifest.json aside: its fingerprint covers the generator's sources too)
-            names = sorted(p.name for p in self.code_dir.iterdir() if p.name != "manifest.json")
-            R["committed_generated_same_code"] = all(
-                (committed / nm).is_file() and (committed / nm).read_bytes() ==
-                (self.code_dir / nm).read_bytes() for nm in names)
-            if not ctx["smoke"] and R["committed_generated_up_to_date"]:
-                R["derive"]["make_derive_nochange_s"] = time_make_derive(ctx["derive_runs"])
-        c_file = self.code_dir / f"{self.module}.c"
-        R["c_bytes"] = c_file.stat().st_size
-        R["py_bytes"] = (self.code_dir / f"{self.module}.py").stat().st_size
-        self.obj_o2 = ctx["work"] / f"{spec.key}_O2.o"
-        R["gcc_O2_c_s"] = time_gcc_c(c_file, self.obj_o2, ctx["derive_runs"])
-        R["ops"] = op_counts(self.code_dir, self.module)
-        R["ops_all"] = {"total": sum(o["total"] for o in R["ops"].values()),
-                        "functions": len(R["ops"])}
-
-    # B: builds and agreement checks (the Pinocchio C++ build may run in the background)
-    def check_phase(self, pin):
-        ctx, spec, R, n, module = self.ctx, self.spec, self.R, self.n, self.module
-        work, nstates = ctx["work"], ctx["nstates"]
-        R["agreement"] = {}
-        self.gen = load_generated(self.code_dir, module, tag=spec.key + "_")
-        states = make_states(self.arm, self.gen, nstates)
-        self.sfile = work / f"states_{spec.key}_{nstates}.bin"
-        states.tofile(self.sfile)
-        self.S = [State(row, n) for row in states]
-        self.ref, self.sizes = {}, {}
-        for f in C_FUNCS:
-            fn = getattr(self.gen, f)
-            self.ref[f] = np.array([flat(fn(*[s.py[k] for k in ARGS[f]])) for s in self.S])
-            self.sizes[f] = self.ref[f].shape[1]
-        full = spec.key == "tachi_dd3" and not ctx["smoke"]
-        log(f"{module}: building the generated-C harness (-O2, -O3 -march=native"
-            + (", CasADi C route)" if full else ")"))
-        # the smoke run skips the FMA-contracted build and the CasADi C route (time)
-        opts = C_OPTS if not ctx["smoke"] else {k: C_OPTS[k] for k in ("O2", "O3_native")}
-        self.cexe = build_generated_c(self.code_dir, module, n, work, opts,
-                                      objects={"O2": self.obj_o2})
-        if full:
-            self.cexe.update(build_casadi_route(spec, module, n, work))
-        for key, e in self.cexe.items():
-            chk = work / f"check_{spec.key}_{key}.bin"
-            run([e["exe"], "check", self.sfile, nstates, chk])
-            got = read_check(chk, C_FUNCS, self.sizes, nstates)
-            R["agreement"][f"generated C {key}"] = {
-                f: compare(f, f"{module} C {key}", self.ref[f], got[f]) for f in C_FUNCS}
-        self.pinpy = None
-        if pin is not None:
-            pmodel, fid, desc = pin_model(pin, spec, self.arm, self.code_dir, module)
-            R["pinocchio_model"] = desc
-            self.pinpy = PinPython(pin, pmodel, self.arm, fid)
-            R["agreement"]["Pinocchio Python"] = {
-                f: compare(f, f"{module} Pinocchio Python", self.ref[f],
-                           [flat(getattr(self.pinpy, f)(*PinPython.args(f, s))) for s in self.S])
-                for f in PIN_FUNCS}
-            self.mfile = work / f"pin_model_{spec.key}.txt"
-            self.mfile.write_text(pin_model_text(pin, pmodel, self.arm, fid))
-        else:
-            R["agreement"]["Pinocchio Python"] = "skipped: pinocchio not installed"
-        log(f"{module}: building the CasADi" + ("" if R["closed_form_outlook"] else
-                                              " and SymPy") + " peers")
-        self.cas, cas_s, forms = casadi_functions(self.arm, R["ops"])
-        R["casadi_formulations"] = forms
-        R["setup_s"] = {"casadi_functions": cas_s}
-        R["agreement"]["CasADi Function"] = {
-            f: compare(f, f"{module} CasADi", self.ref[f],
-                       [flat(self.cas[f](*[s.py[k] for k in ARGS[f]])) for s in self.S])
-            for f in C_FUNCS}
-        self.sym = {}
-        if R["closed_form_outlook"]:
-            R["sympy"] = (f"not run: the closed form is not tried for this arm "
-                          f"({R['closed_form_outlook']})")
-            R["agreement"]["SymPy lambdify"] = f"skipped: {R['sympy']}"
-        else:
-            self.sym, src, sym_s = sympy_functions(self.arm)
-            R["sympy"] = src
-            R["setup_s"]["sympy_lambdify"] = sym_s
-            R["agreement"]["SymPy lambdify"] = {
-                f: compare(f, f"{module} SymPy", self.ref[f],
-                           [flat(self.sym[f](*[s.py[k] for k in ARGS[f]])) for s in self.S])
-                for f in self.sym}
-
-    def check_pin_cxx(self, pin_exe, reason: str):
-        R, work, nstates = self.R, self.ctx["work"], self.ctx["nstates"]
-        self.pin_exe = pin_exe if self.pinpy is not None else None
-        if self.pin_exe is None:
-            R["agreement"]["Pinocchio C++"] = f"skipped: {reason or 'pinocchio not installed'}"
-            return
-        chk = work / f"check_{self.spec.key}_pinocchio.bin"
-        run([pin_exe, "check", self.mfile, self.sfile, nstates, chk])
-        got = read_check(chk, PIN_FUNCS, self.sizes, nstates)
-        R["agreement"]["Pinocchio C++"] = {
-            f: compare(f, f"{self.module} Pinocchio C++", self.ref[f], got[f])
-            for f in PIN_FUNCS}
-
-    # C: timing
-    def time_phase(self):
-        ctx, R, nstates = self.ctx, self.R, self.ctx["nstates"]
-        repeats = ctx["repeats"]
-        # fewer calls for longer arms, so each repeat of each function lasts about as long
-        c_calls = max(1000, ctx["c_calls"] * 3 // max(self.n, 3))
-        pin_calls = max(c_calls // 4, 500)
-        log(f"{self.module}: timing C ({c_calls:,} calls per repeat, Pinocchio {pin_calls:,}) "
-            f"and Python")
-        raw_c: dict = {key: {} for key in list(self.cexe) + (["pinocchio"] if self.pin_exe else [])}
-        # interleaved function by function (ours, each peer, the next function, ...; then
-        # the next repeat): the k-th samples of every implementation of one function are
-        # taken within a fraction of a second of each other, so a burst of load from
-        # elsewhere on the machine does not favour one of them
-        for _ in range(repeats):
-            for f in ["noop", "trig_floor"] + C_FUNCS:
-                for key, e in self.cexe.items():
-                    r = run([e["exe"], "time", self.sfile, nstates, c_calls, 1, f])
-                    for g, v in parse_time_output(r.stdout).items():
-                        raw_c[key].setdefault(g, []).extend(v)
-                if self.pin_exe is not None and f in PIN_FUNCS:
-                    r = run([self.pin_exe, "time", self.mfile, self.sfile, nstates, pin_calls,
-                             1, f])
-                    for g, v in parse_time_output(r.stdout).items():
-                        raw_c["pinocchio"].setdefault(g, []).extend(v)
-        C = {key: {f: summarize(v) for f, v in per.items()} for key, per in raw_c.items()}
-        for key, e in self.cexe.items():
-            C[key + "_flags"] = e["flags"]
-        C["calls"] = {"ours": c_calls, "pinocchio": pin_calls if self.pin_exe else None}
-        R["c"] = C
-
-        import casadi as ca
-        py_calls = ctx["py_calls"]
-        impls = {"ours": {}, "pinocchio": {}, "casadi": {}, "sympy": {}, "casadi_dm_inputs": {}}
-        for f in C_FUNCS:
-            pyargs = [tuple(s.py[k] for k in ARGS[f]) for s in self.S]
-            impls["ours"][f] = (getattr(self.gen, f), pyargs, py_calls)
-            if self.pinpy is not None and f in PIN_FUNCS:
-                impls["pinocchio"][f] = (getattr(self.pinpy, f),
-                                         [PinPython.args(f, s) for s in self.S], py_calls // 2)
-            impls["casadi"][f] = (self.cas[f], pyargs, max(py_calls // 16, 64))
-            if f in self.sym:
-                impls["sympy"][f] = (self.sym[f], pyargs, py_calls // 2)
-        # CasADi with its inputs already converted to DM (converting Python lists dominates)
-        impls["casadi_dm_inputs"][TAU] = (self.cas[TAU], [tuple(ca.DM(s.py[k]) for k in ARGS[TAU])
-                                                          for s in self.S],
-                                          max(py_calls // 16, 64))
-        impls["noop"] = {"noop": (_noop, [tuple(s.py[k] for k in ARGS[TAU]) for s in self.S],
-                                  py_calls)}
-        raw_p: dict = {name: {} for name in impls}
-        for _ in range(repeats):
-            for f in C_FUNCS + ["noop"]:
-                for name, per in impls.items():
-                    if f in per:
-                        fn, arglist, calls = per[f]
-                        raw_p[name].setdefault(f, []).extend(time_python(fn, arglist, calls, 1))
-        P = {name: {f: summarize(v) for f, v in per.items()} for name, per in raw_p.items()}
-        P["noop"] = P["noop"]["noop"]
-        R["python"] = P
-
-
-# ------------------------------------------------------------------ scaling
-class Scaling:
-    """Random general-geometry arms of n = 1..N joints (seed SCALING_SEED + n): cold derive,
-    eq. 8 ops, .c size, gcc -O2 -c, and the C ns per call of eq. 8 beside Pinocchio C++ on
-    the URDF the generator exports."""
-
-    def __init__(self, ns: list[int], ctx: dict):
-        self.ns, self.ctx = ns, ctx
-        self.rows: list[dict] = []
-
-    def derive_phase(self):
-        from derive.random_arm import random_arm
-        from derive.armwrite import resolved_arm_text
-        work = self.ctx["work"] / "scaling"
-        work.mkdir(parents=True, exist_ok=True)
-        self.items = []
-        for n in self.ns:
-            arm = random_arm(np.random.default_rng(SCALING_SEED + n), n)
-            path = work / f"{arm.name}.toml"
-            path.write_text(resolved_arm_text(arm, f"random_arm(np.random.default_rng("
-                                                   f"{SCALING_SEED + n}), {n})"))
-            spec = ArmSpec(arm.name, path)
-            log(f"scaling: n = {n}: cold derive")
-            D = time_derive(spec, self.ctx["scaling_derive_runs"], work / "gen", nochange_reps=0)
-            code = work / "gen" / arm.name
-            c_file = code / f"{arm.name}.c"
-            obj = work / f"{arm.name}_O2.o"
-            g = time_gcc_c(c_file, obj, 1)
-            ops = op_counts(code, arm.name)
-            row = {"n": n, "seed": SCALING_SEED + n, "arm": arm.name,
-                   "derive_cold_s": D["cold_s"]["min"], "derive_runs": D["cold_s"]["n"],
-                   "derive_cold_cpu_s": D["cold_cpu_s"]["min"], "stages_s": D["stages_s"],
-                   "notes": D.get("notes", []),
-                   "eq8_ops": ops[TAU]["total"], "eq8_formulation": ops[TAU].get("formulation"),
-                   "c_bytes": c_file.stat().st_size, "gcc_O2_c_s": g["min"]}
-            self.rows.append(row)
-            self.items.append((row, arm, code, obj))
-
-    def run_phase(self, pin, pin_exe):
-        ctx = self.ctx
-        work, nstates = ctx["work"] / "scaling", ctx["scaling_states"]
-        for row, arm, code, obj in self.items:
-            n, module = arm.n, arm.name
-            gen = load_generated(code, module, tag="scaling_")
-            states = make_states(arm, gen, nstates)
-            sfile = work / f"states_{module}.bin"
-            states.tofile(sfile)
-            S = [State(r, n) for r in states]
-            ref = {f: np.array([flat(getattr(gen, f)(*[s.py[k] for k in ARGS[f]])) for s in S])
-                   for f in C_FUNCS}
-            sizes = {f: ref[f].shape[1] for f in C_FUNCS}
-            exe = build_generated_c(code, module, n, work, {"O2": ["-O2"]},
-                                    objects={"O2": obj})["O2"]["exe"]
-            chk = work / f"check_{module}.bin"
-            run([exe, "check", sfile, nstates, chk])
-            got = read_check(chk, C_FUNCS, sizes, nstates)
-            agr = {"generated C O2": {f: compare(f, f"{module} C O2", ref[f], got[f])
-                                      for f in C_FUNCS}}
-            mfile = None
-            if pin is not None and pin_exe is not None:
-                pmodel, fid, desc = pin_model(pin, None, arm, code, module)
-                mfile = work / f"pin_model_{module}.txt"
-                mfile.write_text(pin_model_text(pin, pmodel, arm, fid))
-                chk = work / f"check_{module}_pin.bin"
-                run([pin_exe, "check", mfile, sfile, nstates, chk])
-                got = read_check(chk, PIN_FUNCS, sizes, nstates)
-                agr["Pinocchio C++"] = {f: compare(f, f"{module} Pinocchio C++", ref[f], got[f])
-                                        for f in PIN_FUNCS}
-            row["agreement"] = agr
-            calls = max(500, ctx["scaling_calls"] * 3 // max(n, 3))
-            pcalls = max(250, calls // 4)
-            log(f"scaling: n = {n}: timing eq. 8 in C ({calls:,} calls) and Pinocchio C++")
-            ours, theirs = [], []
-            for _ in range(ctx["scaling_repeats"]):
-                r = run([exe, "time", sfile, nstates, calls, 1, TAU])
-                ours += parse_time_output(r.stdout)[TAU]
-                if mfile is not None:
-                    r = run([pin_exe, "time", mfile, sfile, nstates, pcalls, 1, TAU])
-                    theirs += parse_time_output(r.stdout)[TAU]
-            row["c_ns"] = summarize(ours)
-            row["pinocchio_ns"] = summarize(theirs) if theirs else None
-            row["calls"] = {"ours": calls, "pinocchio": pcalls if theirs else None}
-
-
-def plot_scaling(rows: list[dict], arms: dict, path: Path) -> bool:
-    """bench/scaling.png: derive time, eq. 8 ops, .c size and ns per call against n, log
-    scale; the named arms as separate markers."""
-    try:
-        import matplotlib
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
-        return False
-    ns = [r["n"] for r in rows]
-    fig, axes = plt.subplots(2, 2, figsize=(10, 7.5))
-    panels = [
-        (axes[0][0], "cold derive, s", [("random arms", [r["derive_cold_s"] for r in rows], "o-")],
-         lambda a: a["derive"]["cold_s"]["min"]),
-        (axes[0][1], "eq. 8 operations", [("random arms", [r["eq8_ops"] for r in rows], "o-")],
-         lambda a: a["ops"][TAU]["total"]),
-        (axes[1][0], "generated .c, KB", [("random arms", [r["c_bytes"] / 1024 for r in rows], "o-")],
-         lambda a: a["c_bytes"] / 1024),
-        (axes[1][1], "eq. 8, ns per call",
-         [("ours, C -O2 (random arms)", [r["c_ns"]["min"] for r in rows], "o-"),
-          ("Pinocchio C++ (random arms)",
-           [r["pinocchio_ns"]["min"] if r.get("pinocchio_ns") else float("nan")
-            for r in rows], "s--")],
-         None),
-    ]
-    markers = {"tachi_dd3": "^", "ur5": "D", "panda": "*"}
-    for ax, title, series, named in panels:
-        for label, ys, style in series:
-            ax.plot(ns, ys, style, label=label, ms=4)
-        for key, a in arms.items():
-            if "n" not in a:
-                continue
-            try:
-                if named is not None:
-                    ax.plot([a["n"]], [named(a)], markers.get(key, "x"), ms=9, ls="none",
-                            label=key)
-                else:
-                    ax.plot([a["n"]], [a["c"]["O2"][TAU]["min"]], markers.get(key, "x"),
-                            ms=9, ls="none", color="C0", label=f"{key}, ours")
-                    pc = a["c"].get("pinocchio", {}).get(TAU)
-                    if pc:
-                        ax.plot([a["n"]], [pc["min"]], markers.get(key, "x"), ms=9,
-                                ls="none", color="C1", label=f"{key}, Pinocchio")
-            except (KeyError, TypeError):
-                pass
-        ax.set_yscale("log")
-        ax.set_xlabel("joints n")
-        ax.set_title(title)
-        ax.set_xticks(ns)
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=6, loc="upper left" if named is not None else "lower right",
-                  ncol=2 if named is None else 1)
-    fig.suptitle("Scaling with the number of joints (random general-geometry arms; "
-                 "named arms as markers)", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return True
-
-
 # ------------------------------------------------------------------ main
 def _ns(text: str) -> list[int]:
     out = []
@@ -457,7 +130,7 @@ def main(argv=None) -> int:
         out = Path(args.out) if args.out else BENCH
         out.mkdir(parents=True, exist_ok=True)
         R["control_step"] = control_step_hook()
-        R["targets9"], R["targets6"] = targets9(R), targets6(R)
+        R["targets9"], R["targets6"] = recursive_targets(R), default_arm_targets(R)
         R["analysis"] = analysis(R)
         if R.get("scaling", {}).get("rows") and plot_scaling(R["scaling"]["rows"], R["arms"],
                                                              out / "scaling.png"):
@@ -569,8 +242,8 @@ def main(argv=None) -> int:
 
     # E. report
     R["control_step"] = control_step_hook()
-    R["targets9"] = targets9(R)
-    R["targets6"] = targets6(R)
+    R["targets9"] = recursive_targets(R)
+    R["targets6"] = default_arm_targets(R)
     R["analysis"] = analysis(R)
     R["wall_s"] = time.perf_counter() - t_start
     try:

@@ -33,7 +33,7 @@ sys.path.insert(0, ROOT)
 sys.path.insert(0, os.path.join(ROOT, "tests"))   # the C step's ctypes binding (test support)
 
 from runtime.controller import ImpedanceController  # noqa: E402
-from cstep_binding import compile_shared, write_step  # noqa: E402
+from cstep_binding import write_step  # noqa: E402
 from derive.backends.cflags import C_FLAGS  # noqa: E402  (the one definition)
 from runtime.model import load_generated  # noqa: E402
 from runtime.trajectory import MinimumJerk  # noqa: E402

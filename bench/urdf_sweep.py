@@ -162,7 +162,7 @@ def compare(arm, oracle, seed=0) -> float:
     from derive.expressions import ExpressionSet
     fs = {f.name: f for f in ExpressionSet(arm, "recursive").functions()}
     rng = np.random.default_rng(seed)
-    n, worst = arm.n, 0.0
+    worst = 0.0
     for name in ("inertia", "inverse_dynamics", "impedance_torque_cartesian"):
         f = fs[name]
         fn = ca.Function(name, f.sx_in, f.sx_out)
