@@ -38,156 +38,20 @@ import casadi as ca
 
 from .inertia import LinkVector
 from .kinematics import rpy_matrix
-
-SNAP = 1e-14
-
-
-# ------------------------------------------------------------ scalar algebra with folding
-def _is_num(x) -> bool:
-    return isinstance(x, (int, float))
+from .sxfold import (SNAP, axis_frame, cross, fadd, fdot, fmm, fmtv, fmul, fsub, is_num,
+                     is_signed_permutation, mm, mtv, mv, rz, snap, transpose, vadd, vscale,
+                     vsub)
 
 
-def _add(a, b):
-    if _is_num(a) and _is_num(b):
-        return float(a + b)
-    if _is_num(a) and a == 0:
-        return b
-    if _is_num(b) and b == 0:
-        return a
-    return a + b
 
-
-def _sub(a, b):
-    if _is_num(a) and _is_num(b):
-        return float(a - b)
-    if _is_num(b) and b == 0:
-        return a
-    if _is_num(a) and a == 0:
-        return -b
-    return a - b
-
-
-def _mul(a, b):
-    if _is_num(a) and _is_num(b):
-        return float(a * b)
-    if _is_num(a):
-        a, b = b, a
-    if _is_num(b):
-        if b == 0:
-            return 0.0
-        if b == 1:
-            return a
-        if b == -1:
-            return -a
-    return a * b
-
-
-def _sum(xs):
-    out = 0.0
-    for x in xs:
-        out = _add(out, x)
-    return out
-
-
-def _dot(u, v):
-    return _sum(_mul(a, b) for a, b in zip(u, v))
-
-
-def _vadd(u, v):
-    return [_add(a, b) for a, b in zip(u, v)]
-
-
-def _vsub(u, v):
-    return [_sub(a, b) for a, b in zip(u, v)]
-
-
-def _vscale(k, u):
-    return [_mul(k, a) for a in u]
-
-
-def _cross(a, b):
-    return [_sub(_mul(a[1], b[2]), _mul(a[2], b[1])),
-            _sub(_mul(a[2], b[0]), _mul(a[0], b[2])),
-            _sub(_mul(a[0], b[1]), _mul(a[1], b[0]))]
-
-
-def _mv(A, x):
-    return [_dot(row, x) for row in A]
-
-
-def _mtv(A, x):
-    return [_dot([A[r][c] for r in range(3)], x) for c in range(3)]
-
-
-def _mm(A, B):
-    return [[_dot(A[r], [B[k][c] for k in range(3)]) for c in range(3)] for r in range(3)]
-
-
-def _transpose(A):
-    return [[A[c][r] for c in range(3)] for r in range(3)]
-
-
-def _snap(x: float) -> float:
-    for t in (0.0, 1.0, -1.0):
-        if abs(x - t) < SNAP:
-            return t
-    return x
-
-
-def _axis_frame(axis) -> list:
-    """A constant rotation A with A e_z = axis (unit). Signed permutations for axes along
-    a coordinate axis; otherwise the rotation about e_z x axis by the angle between them."""
-    a = [float(v) for v in axis]
-    for k in range(3):
-        # a coordinate axis only when the two OTHER components are rounding: |a[k]| is
-        # within eps^2/2 of 1 for a tilt eps, so testing it would snap a 4e-8 rad tilt
-        if all(abs(a[m]) < SNAP for m in range(3) if m != k):
-            s = 1.0 if a[k] > 0 else -1.0
-            if k == 2:
-                return [[1.0, 0.0, 0.0], [0.0, s, 0.0], [0.0, 0.0, s]]
-            if k == 0:    # x' = -s z... columns: A e_x, A e_y, A e_z = s e_x
-                return [[0.0, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, 0.0]]
-            return [[1.0, 0.0, 0.0], [0.0, 0.0, s], [0.0, -s, 0.0]]
-    # Rodrigues: rotate e_z onto a about k = e_z x a / |e_z x a|
-    kx, ky = -a[1], a[0]
-    sn = math.hypot(kx, ky)
-    cs = a[2]
-    kx, ky = kx / sn, ky / sn
-    K = [[0.0, 0.0, ky], [0.0, 0.0, -kx], [-ky, kx, 0.0]]
-    K2 = [[sum(K[r][m] * K[m][c] for m in range(3)) for c in range(3)] for r in range(3)]
-    return [[(1.0 if r == c else 0.0) + sn * K[r][c] + (1.0 - cs) * K2[r][c] for c in range(3)]
-            for r in range(3)]
-
-
-def _fmm(A, B):
-    return [[sum(A[r][k] * B[k][c] for k in range(3)) for c in range(3)] for r in range(3)]
-
-
-def _fmtv(A, x):
-    return [sum(A[r][c] * x[r] for r in range(3)) for c in range(3)]
-
-
-def _rz(t: float) -> list:
-    c, s = math.cos(t), math.sin(t)
-    return [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
-
-
-def _is_signed_permutation(R) -> bool:
-    return all(abs(x) < SNAP or abs(abs(x) - 1.0) < SNAP for row in R for x in row)
-
-
-# The articulated-body algorithm is generated (and compared with LDL^T of the CRBA result)
-# from this many joints: below it, CRBA + LDL^T cost fewer operations on every arm measured
-# (tachi_dd3 193 vs 221, UR5 904 vs 1121, Panda 1563 vs 1722, random 7 joints 2717 vs 3351,
-# random 10 joints 4916 vs 5150; random 12 joints 6737 vs 6360).
 ABA_MIN_JOINTS = 8
 
 
 def dh_folding_applies(arm) -> bool:
     """Whether the DH-like folding changes anything: some constant rotation between joint
     frames (after the axis folding) is not a signed permutation."""
-    A = [_axis_frame(j.axis) for j in arm.joints]
-    return any(not _is_signed_permutation(R)
+    A = [axis_frame(j.axis) for j in arm.joints]
+    return any(not is_signed_permutation(R)
                for R in Recursive._constant_rotations(arm, A)[1:])
 
 
@@ -201,7 +65,7 @@ def _dh_offsets(Rc) -> tuple[list, list]:
     beta, theta2 = [0.0] * n, [0.0] * n
     for i in range(1, n):
         R = Rc[i]
-        if _is_signed_permutation(R):
+        if is_signed_permutation(R):
             continue
         sa = math.hypot(R[0][2], R[1][2])
         if sa < 1e-12:             # parallel axes: Rz(theta1) or Rz(theta1) Rx(pi)
@@ -235,7 +99,7 @@ class Recursive:
         self.arm = arm
         n = self.n = arm.n
         self.q, self.qd, self.qdd = list(q), list(qd), list(qdd)
-        A = [_axis_frame(j.axis) for j in arm.joints]
+        A = [axis_frame(j.axis) for j in arm.joints]
         # DH-like folding (dh=True): turn each link frame about its own z (A_i <- A_i
         # Rz(beta_i)) and offset the joint angle (q_i + gamma_i) so that every constant
         # rotation that is not a signed permutation becomes Rx(alpha): 4 products per vector
@@ -243,30 +107,30 @@ class Recursive:
         # entries, so the generator keeps whichever folding costs fewer operations.
         beta, gamma = (_dh_offsets(self._constant_rotations(arm, A)) if dh
                        else ([0.0] * n, [0.0] * n))
-        A = [_fmm(A[i], _rz(beta[i])) for i in range(n)]
+        A = [fmm(A[i], rz(beta[i])) for i in range(n)]
         self.A = A                    # arm-file joint frame -> folded frame (regressor.py)
         Rc = self._constant_rotations(arm, A)
-        self.Rc = [[[_snap(x) for x in row] for row in _fmm(Rc[i], _rz(-gamma[i]))]
+        self.Rc = [[[snap(x) for x in row] for row in fmm(Rc[i], rz(-gamma[i]))]
                    for i in range(n)]
         self.p = []
         prevT = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]     # A_{i-1}^T
         for i, j in enumerate(arm.joints):
-            self.p.append([_snap(sum(prevT[r][k] * j.origin_xyz[k] for k in range(3)))
+            self.p.append([snap(sum(prevT[r][k] * j.origin_xyz[k] for k in range(3)))
                            for r in range(3)])
-            prevT = _transpose(A[i])
+            prevT = transpose(A[i])
         self.gamma = gamma
         self.s, self.c = [], []
         for x, g in zip(q, gamma):
             s, c = ca.sin(x), ca.cos(x)
             if g:          # sin, cos of q + gamma from those of q (the C kernel's sincos)
-                cg, sg = _snap(math.cos(g)), _snap(math.sin(g))
-                s, c = _add(_mul(cg, s), _mul(sg, c)), _sub(_mul(cg, c), _mul(sg, s))
+                cg, sg = snap(math.cos(g)), snap(math.sin(g))
+                s, c = fadd(fmul(cg, s), fmul(sg, c)), fsub(fmul(cg, c), fmul(sg, s))
             self.s.append(s)
             self.c.append(c)
-        self.ee = [_snap(x) for x in _fmtv(A[-1], arm.ee_point)]
+        self.ee = [snap(x) for x in fmtv(A[-1], arm.ee_point)]
         # the tool frame's axes in the last folded frame: A_{n-1}^T Rpy(ee_rpy) (the pose space)
-        self.ee_R = [[_snap(x) for x in row]
-                     for row in _fmm(_transpose(A[-1]), rpy_matrix(getattr(arm, "ee_rpy",
+        self.ee_R = [[snap(x) for x in row]
+                     for row in fmm(transpose(A[-1]), rpy_matrix(getattr(arm, "ee_rpy",
                                                                            (0.0, 0.0, 0.0))))]
         self.gravity = [float(x) for x in arm.gravity]
         self.links, self.Dv, self.Cr, self.Ia = [], [], [], []
@@ -276,15 +140,15 @@ class Recursive:
             self.Dv.append(dv)
             self.Cr.append(cr)
             self.Ia.append(ia)
-            At = _transpose(A[i])
-            c = _mv(At, [cx, cy, cz])                            # COM in the folded frame
-            Ic = _mm(_mm(At, [[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]]), A[i])
-            Ic = [[_snap(x) if _is_num(x) else x for x in row] for row in Ic]
-            c = [_snap(x) if _is_num(x) else x for x in c]
-            h = _vscale(m, c)
+            At = transpose(A[i])
+            c = mv(At, [cx, cy, cz])                            # COM in the folded frame
+            Ic = mm(mm(At, [[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]]), A[i])
+            Ic = [[snap(x) if is_num(x) else x for x in row] for row in Ic]
+            c = [snap(x) if is_num(x) else x for x in c]
+            h = vscale(m, c)
             # Io = Ic + m (|c|^2 E - c c^T)
-            Io = [[_add(Ic[r][k], _mul(m, _sub(_dot(c, c) if r == k else 0.0,
-                                                 _mul(c[r], c[k]))))
+            Io = [[fadd(Ic[r][k], fmul(m, fsub(fdot(c, c) if r == k else 0.0,
+                                                 fmul(c[r], c[k]))))
                    for k in range(3)] for r in range(3)]
             self.links.append(Link(m, h, Io))
 
@@ -293,22 +157,22 @@ class Recursive:
         """Rc_i = A_{i-1}^T Rpy_i A_i (A_{-1} = identity), floats, unsnapped."""
         out, prevT = [], [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
         for i, j in enumerate(arm.joints):
-            out.append(_fmm(_fmm(prevT, rpy_matrix(j.origin_rpy)), A[i]))
-            prevT = _transpose(A[i])
+            out.append(fmm(fmm(prevT, rpy_matrix(j.origin_rpy)), A[i]))
+            prevT = transpose(A[i])
         return out
 
     # ------------------------------------------------------------ rotations
     def rot_up(self, i, x):
         """E_i x: a vector of frame i in frame i-1 coordinates."""
         s, c = self.s[i], self.c[i]
-        y = [_sub(_mul(c, x[0]), _mul(s, x[1])), _add(_mul(s, x[0]), _mul(c, x[1])), x[2]]
-        return _mv(self.Rc[i], y)
+        y = [fsub(fmul(c, x[0]), fmul(s, x[1])), fadd(fmul(s, x[0]), fmul(c, x[1])), x[2]]
+        return mv(self.Rc[i], y)
 
     def rot_down(self, i, x):
         """E_i^T x: a vector of frame i-1 in frame i coordinates."""
         s, c = self.s[i], self.c[i]
-        y = _mtv(self.Rc[i], x)
-        return [_add(_mul(c, y[0]), _mul(s, y[1])), _sub(_mul(c, y[1]), _mul(s, y[0])), y[2]]
+        y = mtv(self.Rc[i], x)
+        return [fadd(fmul(c, y[0]), fmul(s, y[1])), fsub(fmul(c, y[1]), fmul(s, y[0])), y[2]]
 
     def base_rotations(self):
         """R_0i (3x3, folded frame i -> base) for every link."""
@@ -316,10 +180,10 @@ class Recursive:
             R, out = None, []
             for i in range(self.n):
                 s, c = self.s[i], self.c[i]
-                Rc = self.Rc[i] if R is None else _mm(R, self.Rc[i])
+                Rc = self.Rc[i] if R is None else mm(R, self.Rc[i])
                 # Rc Rz(q): columns c*Rc[:,0] + s*Rc[:,1], -s*Rc[:,0] + c*Rc[:,1], Rc[:,2]
-                R = [[_add(_mul(c, row[0]), _mul(s, row[1])),
-                      _sub(_mul(c, row[1]), _mul(s, row[0])), row[2]] for row in Rc]
+                R = [[fadd(fmul(c, row[0]), fmul(s, row[1])),
+                      fsub(fmul(c, row[1]), fmul(s, row[0])), row[2]] for row in Rc]
                 out.append(R)
             self._R0 = out
         return self._R0
@@ -329,8 +193,8 @@ class Recursive:
         R0 = self.base_rotations()
         o = [list(self.p[0])]
         for i in range(1, self.n):
-            o.append(_vadd(o[-1], _mv(R0[i - 1], self.p[i])))
-        tool = _vadd(o[-1], _mv(R0[-1], self.ee))
+            o.append(vadd(o[-1], mv(R0[i - 1], self.p[i])))
+        tool = vadd(o[-1], mv(R0[-1], self.ee))
         return o, tool
 
     # ------------------------------------------------------------ forward pass
@@ -345,16 +209,16 @@ class Recursive:
         out = []
         for i in range(n):
             pi = self.p[i]
-            v_in = _vadd(v, _cross(w, pi))
-            a_in = _vadd(a, _vadd(_cross(dw, pi), _cross(w, _cross(w, pi))))
+            v_in = vadd(v, cross(w, pi))
+            a_in = vadd(a, vadd(cross(dw, pi), cross(w, cross(w, pi))))
             wr = self.rot_down(i, w)
             qdi = 0.0 if qd is None else qd[i]
             qddi = 0.0 if qdd is None else qdd[i]
-            w = [wr[0], wr[1], _add(wr[2], qdi)]
+            w = [wr[0], wr[1], fadd(wr[2], qdi)]
             dwr = self.rot_down(i, dw)
             # dw_i = E^T dw + (E^T w) x (qd e_z) + qdd e_z
-            dw = [_add(dwr[0], _mul(wr[1], qdi)), _sub(dwr[1], _mul(wr[0], qdi)),
-                  _add(dwr[2], qddi)]
+            dw = [fadd(dwr[0], fmul(wr[1], qdi)), fsub(dwr[1], fmul(wr[0], qdi)),
+                  fadd(dwr[2], qddi)]
             v = self.rot_down(i, v_in)
             a = self.rot_down(i, a_in)
             out.append((w, dw, v, a))
@@ -368,16 +232,16 @@ class Recursive:
         fw = self.forward(self.qd, self.qdd if use_qdd else None, gravity=gravity_pass)
         w, dw, v, a = fw[-1]
         e = self.ee
-        vl = _vadd(v, _cross(w, e))
-        al = _vadd(a, _vadd(_cross(dw, e), _cross(w, _cross(w, e))))
+        vl = vadd(v, cross(w, e))
+        al = vadd(a, vadd(cross(dw, e), cross(w, cross(w, e))))
         if self.vector_chain:
             L, vt, at = self.to_base(self.ee, True), self.to_base(vl), self.to_base(al)
         else:
             R = self.base_rotations()[-1]
             _, L = self.origins()
-            vt, at = _mv(R, vl), _mv(R, al)
+            vt, at = mv(R, vl), mv(R, al)
         if gravity_pass:
-            at = _vadd(at, self.gravity)
+            at = vadd(at, self.gravity)
         return L, vt, at
 
     def last_rotation(self):
@@ -397,15 +261,15 @@ class Recursive:
         fw = self.forward(self.qd, self.qdd if use_qdd else None, gravity=gravity_pass)
         w, dw, v, a = fw[-1]
         e = self.ee
-        vl = _vadd(v, _cross(w, e))
-        al = _vadd(a, _vadd(_cross(dw, e), _cross(w, _cross(w, e))))
+        vl = vadd(v, cross(w, e))
+        al = vadd(a, vadd(cross(dw, e), cross(w, cross(w, e))))
         Rn = self.last_rotation()
-        R = _mm(Rn, self.ee_R)
+        R = mm(Rn, self.ee_R)
         L = self.to_base(self.ee, True)
-        at = _mv(Rn, al)
+        at = mv(Rn, al)
         if gravity_pass:
-            at = _vadd(at, self.gravity)
-        return L, R, _mv(Rn, vl), _mv(Rn, w), at, _mv(Rn, dw)
+            at = vadd(at, self.gravity)
+        return L, R, mv(Rn, vl), mv(Rn, w), at, mv(Rn, dw)
 
     def jacobian_angular(self):
         """Angular Jacobian (the joint axes z_k), base frame, 3 x n nested lists."""
@@ -418,13 +282,13 @@ class Recursive:
         for i in reversed(range(self.n)):
             x = self.rot_up(i, x)
             if point:
-                x = _vadd(x, self.p[i])
+                x = vadd(x, self.p[i])
         return x
 
     def to_tool(self, F):
         """A base-frame vector in last-link coordinates (E_{n-1}^T ... E_0^T F)."""
         if not self.vector_chain:
-            return _mtv(self.base_rotations()[-1], F)
+            return mtv(self.base_rotations()[-1], F)
         for i in range(self.n):
             F = self.rot_down(i, F)
         return F
@@ -448,127 +312,33 @@ class Recursive:
             lk = self.links[i]
             w, dw, v, a = fw[i]
             # force on the link: m a_c = m a + dw x h + w x (w x h)
-            F = _vadd(_vscale(lk.m, a), _vadd(_cross(dw, lk.h), _cross(w, _cross(w, lk.h))))
+            F = vadd(vscale(lk.m, a), vadd(cross(dw, lk.h), cross(w, cross(w, lk.h))))
             # moment about the origin: Io dw + w x Io w + h x a
-            N = _vadd(_vadd(_mv(lk.Io, dw), _cross(w, _mv(lk.Io, w))), _cross(lk.h, a))
+            N = vadd(vadd(mv(lk.Io, dw), cross(w, mv(lk.Io, w))), cross(lk.h, a))
             if i == n - 1 and tool_force is not None:
                 Fl = self.to_tool(tool_force)
-                F = _vsub(F, Fl)
-                N = _vsub(N, _cross(self.ee, Fl))
+                F = vsub(F, Fl)
+                N = vsub(N, cross(self.ee, Fl))
             if i == n - 1 and tool_wrench is not None:
                 Fl, Nl = tool_wrench
-                F = _vsub(F, Fl)
-                N = _vsub(N, _vadd(_cross(self.ee, Fl), Nl))
+                F = vsub(F, Fl)
+                N = vsub(N, vadd(cross(self.ee, Fl), Nl))
             if f is not None:
                 fu = self.rot_up(i + 1, f)
-                F = _vadd(F, fu)
-                N = _vadd(N, _vadd(self.rot_up(i + 1, n_), _cross(self.p[i + 1], fu)))
+                F = vadd(F, fu)
+                N = vadd(N, vadd(self.rot_up(i + 1, n_), cross(self.p[i + 1], fu)))
             f, n_ = F, N
             qddi = 0.0 if qdd is None else qdd[i]
-            tau[i] = _add(N[2], _mul(self.Ia[i], qddi))
+            tau[i] = fadd(N[2], fmul(self.Ia[i], qddi))
         return tau
 
     # ------------------------------------------------------------ articulated body
-    def _inertia_up(self, i, S):
-        """A symmetric spatial (6x6, angular-linear blocks) inertia of frame i in frame i-1:
-        Tf R S R^T Tf^T with R = diag(E_i, E_i) and Tf = [[1, [p_i]], [0, 1]]."""
-        blk = [[[S[3 * r + a][3 * c + b] for b in range(3)] for a in range(3)]
-               for r in range(2) for c in range(2)]
-        A, B, C = blk[0], blk[1], blk[3]                      # S = [[A, B], [B^T, C]]
-        A = self._rot_sym_up(i, A)
-        C = self._rot_sym_up(i, C)
-        EB = [self.rot_up(i, [B[0][k], B[1][k], B[2][k]]) for k in range(3)]   # cols of E B
-        B = [[None] * 3 for _ in range(3)]
-        for r in range(3):
-            row = self.rot_up(i, [EB[k][r] for k in range(3)])                # (E B E^T)[r]
-            for k in range(3):
-                B[r][k] = row[k]
-        p = self.p[i]
-        # [[1, P], [0, 1]] [[A, B], [B^T, C]] [[1, 0], [P^T, 1]], P = [p]x, P^T = -P
-        PC = [_cross(p, [C[0][k], C[1][k], C[2][k]]) for k in range(3)]     # cols of P C
-        PBt = [_cross(p, [B[k][0], B[k][1], B[k][2]]) for k in range(3)]    # cols of P B^T
-        B2 = [[_add(B[r][k], PC[k][r]) for k in range(3)] for r in range(3)]   # B + P C
-        # A2 = A + P B^T + B2 P^T with B2 = B + P C; row r of B2 P^T is p x B2[r, :]
-        B2Pt = [[None] * 3 for _ in range(3)]
-        for r in range(3):
-            v = _cross(p, B2[r])
-            for k in range(3):
-                B2Pt[r][k] = v[k]
-        A2 = [[None] * 3 for _ in range(3)]
-        for r in range(3):
-            for k in range(r, 3):
-                A2[r][k] = A2[k][r] = _add(A[r][k], _add(PBt[k][r], B2Pt[r][k]))
-        out = [[0.0] * 6 for _ in range(6)]
-        for r in range(3):
-            for k in range(3):
-                out[r][k] = A2[r][k]
-                out[r][3 + k] = B2[r][k]
-                out[3 + k][r] = B2[r][k]
-                out[3 + r][3 + k] = C[r][k]
-        return out
-
     def forward_dynamics(self, tau, tool_force=None):
-        """qdd = I^-1 (tau - c - g + J^T F) by the articulated-body algorithm (Featherstone),
+        """qdd = I^-1 (tau - c - g + J^T F) by the articulated-body algorithm (derive/aba.py),
         rad/s^2. tau: joint torques after friction (N*m); F: base-frame force on the tool
-        point. Spatial vectors (angular; linear) at each link frame's origin, link frame."""
-        n = self.n
-        fw = self.forward(self.qd, None, gravity=False)
-        IA, pA, cc = [None] * n, [None] * n, [None] * n
-        for i in range(n):
-            lk = self.links[i]
-            w, _, v, _ = fw[i]
-            Io, h, m = lk.Io, lk.h, lk.m
-            # rigid-body spatial inertia [[Io, [h]x], [[h]x^T, m 1]]
-            H = [[0.0, _mul(-1.0, h[2]), h[1]], [h[2], 0.0, _mul(-1.0, h[0])],
-                 [_mul(-1.0, h[1]), h[0], 0.0]]
-            IA[i] = [[Io[r][0], Io[r][1], Io[r][2], H[r][0], H[r][1], H[r][2]]
-                     for r in range(3)] + \
-                    [[H[0][r], H[1][r], H[2][r]] + [m if k == r else 0.0 for k in range(3)]
-                     for r in range(3)]
-            # bias force v x* (I v): I v = (Io w + h x v, m v - h x w)
-            Iw = _vadd(_mv(Io, w), _cross(h, v))
-            Iv = _vsub(_vscale(m, v), _cross(h, w))
-            pA[i] = _vadd(_cross(w, Iw), _cross(v, Iv)) + _cross(w, Iv)
-            if i == n - 1 and tool_force is not None:
-                Fl = self.to_tool(tool_force)
-                nl = _cross(self.ee, Fl)
-                pA[i] = _vsub(pA[i][:3], nl) + _vsub(pA[i][3:], Fl)
-            qdi = self.qd[i]
-            # velocity-product acceleration c = v x (e_z qd): (w x e_z qd, v x e_z qd)
-            cc[i] = [_mul(w[1], qdi), _mul(-1.0, _mul(w[0], qdi)), 0.0,
-                     _mul(v[1], qdi), _mul(-1.0, _mul(v[0], qdi)), 0.0]
-        U, D, u = [None] * n, [None] * n, [None] * n
-        for i in reversed(range(n)):
-            I6 = IA[i]
-            U[i] = [I6[r][2] for r in range(6)]
-            D[i] = _add(I6[2][2], self.Ia[i])
-            u[i] = _sub(tau[i], pA[i][2])
-            if i == 0:
-                break
-            invD = 1.0 / D[i]
-            Ud = [_mul(x, invD) for x in U[i]]
-            Ia = [[_sub(I6[r][k], _mul(Ud[r], U[i][k])) for k in range(6)] for r in range(6)]
-            for r in range(6):
-                for k in range(r):
-                    Ia[r][k] = Ia[k][r]
-            pa = [_add(pA[i][r], _add(_dot(Ia[r], cc[i]), _mul(Ud[r], u[i])))
-                  for r in range(6)]
-            up = self._inertia_up(i, Ia)
-            IA[i - 1] = [[_add(IA[i - 1][r][k], up[r][k]) for k in range(6)]
-                         for r in range(6)]
-            fu = self.rot_up(i, pa[3:])
-            nu = _vadd(self.rot_up(i, pa[:3]), _cross(self.p[i], fu))
-            pA[i - 1] = _vadd(pA[i - 1][:3], nu) + _vadd(pA[i - 1][3:], fu)
-        qdd = [None] * n
-        a = [0.0, 0.0, 0.0] + [-g for g in self.gravity]
-        for i in range(n):
-            w_in, v_in = a[:3], a[3:]
-            ai = self.rot_down(i, w_in) + self.rot_down(i, _vadd(v_in, _cross(w_in, self.p[i])))
-            ai = [_add(x, y) for x, y in zip(ai, cc[i])]
-            qdd[i] = _mul(_sub(u[i], _dot(U[i], ai)), 1.0 / D[i])
-            ai[2] = _add(ai[2], qdd[i])
-            a = ai
-        return qdd
+        point."""
+        from .aba import articulated_body
+        return articulated_body(self, tau, tool_force)
 
     # ------------------------------------------------------------ composite rigid body
     def inertia(self):
@@ -581,56 +351,56 @@ class Recursive:
             if i + 1 < n:
                 cm, ch, cI = comp[i + 1]
                 hr = self.rot_up(i + 1, ch)
-                Ir = self._rot_sym_up(i + 1, cI)
+                Ir = self.rot_sym_up(i + 1, cI)
                 pp = self.p[i + 1]
-                m = _add(m, cm)
-                h = _vadd(h, _vadd(hr, _vscale(cm, pp)))
+                m = fadd(m, cm)
+                h = vadd(h, vadd(hr, vscale(cm, pp)))
                 # Io += Ir + cm (|p|^2 E - p p^T) + 2 (p . hr) E - p hr^T - hr p^T
-                p2 = _dot(pp, pp)
-                ph = _dot(pp, hr)
+                p2 = fdot(pp, pp)
+                ph = fdot(pp, hr)
                 for r in range(3):
                     for k in range(r, 3):
-                        t = _sub(_mul(cm, _sub(p2 if r == k else 0.0, _mul(pp[r], pp[k]))),
-                                 _add(_mul(pp[r], hr[k]), _mul(hr[r], pp[k])))
+                        t = fsub(fmul(cm, fsub(p2 if r == k else 0.0, fmul(pp[r], pp[k]))),
+                                 fadd(fmul(pp[r], hr[k]), fmul(hr[r], pp[k])))
                         if r == k:
-                            t = _add(t, _mul(2.0, ph))
-                        Io[r][k] = _add(Io[r][k], _add(Ir[r][k], t))
+                            t = fadd(t, fmul(2.0, ph))
+                        Io[r][k] = fadd(Io[r][k], fadd(Ir[r][k], t))
                         Io[k][r] = Io[r][k]
             comp[i] = (m, h, Io)
         H = [[0.0] * n for _ in range(n)]
         for j in range(n):
             m, h, Io = comp[j]
-            f = [_mul(-1.0, h[1]), h[0], 0.0]           # e_z x h
+            f = [fmul(-1.0, h[1]), h[0], 0.0]           # e_z x h
             nn = [Io[0][2], Io[1][2], Io[2][2]]
-            H[j][j] = _add(nn[2], self.Ia[j])
+            H[j][j] = fadd(nn[2], self.Ia[j])
             for i in range(j - 1, -1, -1):
                 fu = self.rot_up(i + 1, f)
-                nn = _vadd(self.rot_up(i + 1, nn), _cross(self.p[i + 1], fu))
+                nn = vadd(self.rot_up(i + 1, nn), cross(self.p[i + 1], fu))
                 f = fu
                 H[i][j] = H[j][i] = nn[2]
         return H
 
-    def _rot_sym_up(self, i, S):
+    def rot_sym_up(self, i, S):
         """E_i S E_i^T for a symmetric S (nested lists): Rz(q) S Rz(q)^T by the double
         angle (xx, xy, yy turn by 2q: 6 products instead of 16), then the constant Rc."""
         s, c = self.s[i], self.c[i]
-        s2 = _mul(2.0, _mul(s, c))
-        c2 = _sub(_mul(c, c), _mul(s, s))
-        a = _mul(0.5, _add(S[0][0], S[1][1]))
-        d = _mul(0.5, _sub(S[0][0], S[1][1]))
+        s2 = fmul(2.0, fmul(s, c))
+        c2 = fsub(fmul(c, c), fmul(s, s))
+        a = fmul(0.5, fadd(S[0][0], S[1][1]))
+        d = fmul(0.5, fsub(S[0][0], S[1][1]))
         b = S[0][1]
-        xx = _add(a, _sub(_mul(d, c2), _mul(b, s2)))
-        yy = _sub(_add(S[0][0], S[1][1]), xx)
-        xy = _add(_mul(d, s2), _mul(b, c2))
-        xz = _sub(_mul(c, S[0][2]), _mul(s, S[1][2]))
-        yz = _add(_mul(s, S[0][2]), _mul(c, S[1][2]))
+        xx = fadd(a, fsub(fmul(d, c2), fmul(b, s2)))
+        yy = fsub(fadd(S[0][0], S[1][1]), xx)
+        xy = fadd(fmul(d, s2), fmul(b, c2))
+        xz = fsub(fmul(c, S[0][2]), fmul(s, S[1][2]))
+        yz = fadd(fmul(s, S[0][2]), fmul(c, S[1][2]))
         T = [[xx, xy, xz], [xy, yy, yz], [xz, yz, S[2][2]]]
         Rc = self.Rc[i]
-        RT = [_mv(Rc, [T[0][k], T[1][k], T[2][k]]) for k in range(3)]     # columns of Rc T
+        RT = [mv(Rc, [T[0][k], T[1][k], T[2][k]]) for k in range(3)]     # columns of Rc T
         out = [[None] * 3 for _ in range(3)]
         for r in range(3):
             for k in range(r, 3):
-                out[r][k] = out[k][r] = _dot(Rc[k], [RT[m][r] for m in range(3)])
+                out[r][k] = out[k][r] = fdot(Rc[k], [RT[m][r] for m in range(3)])
         return out
 
     # ------------------------------------------------------------ energy
@@ -641,17 +411,17 @@ class Recursive:
         T = 0.0
         for i, (w, _, v, _) in enumerate(fw):
             lk = self.links[i]
-            t = _add(_add(_mul(lk.m, _dot(v, v)), _mul(2.0, _dot(v, _cross(w, lk.h)))),
-                     _dot(w, _mv(lk.Io, w)))
-            t = _add(t, _mul(self.Ia[i], _mul(qd[i], qd[i])))
-            T = _add(T, t)
-        T = _mul(0.5, T)
+            t = fadd(fadd(fmul(lk.m, fdot(v, v)), fmul(2.0, fdot(v, cross(w, lk.h)))),
+                     fdot(w, mv(lk.Io, w)))
+            t = fadd(t, fmul(self.Ia[i], fmul(qd[i], qd[i])))
+            T = fadd(T, t)
+        T = fmul(0.5, T)
         R0 = self.base_rotations()
         o, _ = self.origins()
         V = 0.0
         for i, lk in enumerate(self.links):
-            moment = _vadd(_vscale(lk.m, o[i]), _mv(R0[i], lk.h))
-            V = _sub(V, _dot(self.gravity, moment))
+            moment = vadd(vscale(lk.m, o[i]), mv(R0[i], lk.h))
+            V = fsub(V, fdot(self.gravity, moment))
         return T, V
 
     # ------------------------------------------------------------ tool Jacobian
@@ -659,12 +429,12 @@ class Recursive:
         """Positional Jacobian of the tool point, base frame, 3 x n nested lists."""
         R0 = self.base_rotations()
         o, L = self.origins()
-        cols = [_cross([R0[k][r][2] for r in range(3)], _vsub(L, o[k])) for k in range(self.n)]
+        cols = [cross([R0[k][r][2] for r in range(3)], vsub(L, o[k])) for k in range(self.n)]
         return [[cols[k][r] for k in range(self.n)] for r in range(3)]
 
     def jdot(self):
         """d/dt J (3 x n nested lists) by forward-mode AD of J along qd."""
         J = self.jacobian()
-        flat = ca.vertcat(*[ca.SX(x) if _is_num(x) else x for row in J for x in row])
+        flat = ca.vertcat(*[ca.SX(x) if is_num(x) else x for row in J for x in row])
         d = ca.jtimes(flat, ca.vertcat(*self.q), ca.vertcat(*self.qd))
         return [[d[r * self.n + k] for k in range(self.n)] for r in range(3)]

@@ -20,7 +20,8 @@ from __future__ import annotations
 
 import casadi as ca
 
-from .recursive import Link, Recursive, _mm, _mv, _transpose
+from .recursive import Link, Recursive
+from .sxfold import mm, mv, transpose
 
 REGRESSOR_PARAMS = ("m", "mx", "my", "mz", "ixx", "ixy", "iyy", "ixz", "iyz", "izz",
                     "Dv", "Cr", "Ia")
@@ -70,9 +71,9 @@ def regressor_sx(arm, q, qd, qdd, dh: bool = True):
         t = [th[N_PER_JOINT * i + k] for k in range(N_PER_JOINT)]
         m, mx, my, mz, ixx, ixy, iyy, ixz, iyz, izz, dv, cr, ia = t
         A = rec.A[i]
-        At = _transpose(A)
-        h = _mv(At, [mx, my, mz])
-        Io = _mm(_mm(At, [[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]]), A)
+        At = transpose(A)
+        h = mv(At, [mx, my, mz])
+        Io = mm(mm(At, [[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]]), A)
         links.append(Link(m, h, Io))
         Dv.append(dv)
         Cr.append(cr)
