@@ -376,6 +376,22 @@ class ImpedanceController:
             acc += Y[r] * Y[r]
         return 1.0 / acc if acc > 0.0 else math.inf
 
+    def _aligned_torque(self, tau):
+        """The torque the force estimate reads: tau itself, or with force_alignment tau
+        through the acceleration filter (into a preallocated buffer; the first applied
+        torque starts the filters in its steady state: before it the estimate was 0 and the
+        arm held, there is no step to filter)."""
+        if not self.force_alignment:
+            return tau
+        ta, tf = self._tau_f, self._tau_filters
+        if self._applied and not self._tau_primed:
+            for i in range(self.n):
+                tf[i].prime(tau[i])
+            self._tau_primed = True
+        for i in range(self.n):
+            ta[i] = tf[i](tau[i])
+        return ta
+
     @property
     def fault_message(self) -> str:
         msg = self._fault_text if self._fault_text and self.fault else fault_message(self.fault)
@@ -610,18 +626,7 @@ class ImpedanceController:
         # division by zero at a singular pose.
         tau = self._tau
         Fe = self._Fe
-        ta = tau
-        if self.force_alignment:
-            ta = self._tau_f
-            tf = self._tau_filters
-            if self._applied and not self._tau_primed:
-                # the first applied torque: start the filters in its steady state (before
-                # it the estimate was 0 and the arm held; there is no step to filter)
-                for i in range(n):
-                    tf[i].prime(tau[i])
-                self._tau_primed = True
-            for i in range(n):
-                ta[i] = tf[i](tau[i])
+        ta = self._aligned_torque(tau)
         unified = self.unified
         ez = self.mode == "error_zeroing"
         try:

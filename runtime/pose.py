@@ -313,7 +313,6 @@ class PoseController(ImpedanceController):
         return self._result
 
     def _step(self, t, now_ticks, counts, edge_ticks, prev_edge_ticks):
-        n = self.n
         self.steps += 1
         code, joint, detail, t, now = self._check_inputs(t, now_ticks, counts, edge_ticks,
                                                          prev_edge_ticks)
@@ -341,15 +340,7 @@ class PoseController(ImpedanceController):
             return self._result
         self._blend(t)
         tau, Fe = self.tau, self.Fe
-        ta = tau
-        if self.force_alignment:
-            ta, tf = self._tau_f, self._tau_filters
-            if self._applied and not self._tau_primed:
-                for i in range(n):
-                    tf[i].prime(tau[i])
-                self._tau_primed = True
-            for i in range(n):
-                ta[i] = tf[i](tau[i])
+        ta = self._aligned_torque(tau)
         self._fe(q, qd, qdd, ta, Fe, self.fe_status)
         if not self._applied:
             for i in range(6):
