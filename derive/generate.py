@@ -110,7 +110,8 @@ FINGERPRINT_SOURCES = ("derive/__init__.py", "derive/armfile.py", "derive/trigpo
                        # the C step reads runtime.errors and runtime.faults; importing them
                        # runs runtime/__init__, which registers the pose space and the C
                        # engine with the controller: the whole runtime package is loaded
-                       "runtime/*.py", "runtime/c/step_core.h", "runtime/c/step_core.c")
+                       "runtime/*.py", "runtime/c/step_core.h", "runtime/c/step_core.c",
+                       "runtime/c/step_pose.c")
 
 
 def fingerprint_files() -> list[tuple[str, Path]]:
@@ -371,12 +372,11 @@ def render(arm: Arm, arm_file: str, symbolic: bool, timings: dict,
     else:
         files[f"{module}.c"] = cenv.get_template("c/source.c.j2").render(**ctx)
     files[f"{module}.urdf"] = urdf_text(arm, env, common)
-    if not symbolic and all(j.encoder_counts_per_rev for j in arm.joints) \
-            and any(s != "pose" for s in arm.task_spaces):
+    if not symbolic and all(j.encoder_counts_per_rev for j in arm.joints):
         # the whole control step (estimator, eq. 8, safety) in C (backends/cstep.py)
         meta = StepMeta(module, arm.n, [j.torque_limit for j in arm.joints],
                         [j.encoder_counts_per_rev for j in arm.joints],
-                        [s for s in arm.task_spaces if s != "pose"],   # 3-D spaces only
+                        list(arm.task_spaces),   # pose: runtime/c/step_pose.c
                         scalar=c_scalar,
                         provenance={"generator": GENERATOR_NAME, "version": GENERATOR_VERSION,
                                     "arm_file": c_comment(arm_file), "sha256": arm.sha256,

@@ -143,6 +143,14 @@ def shim_source(module: str, arm: str, manifest_sha256: str, digest: str, has_st
         lines.append(f"{sig}\n{{ return {module}_step(s, r[0], k[0], k + 1, k + 1 + {N}, "
                      f"use_prev ? k + 1 + 2 * {N} : NULL, r + 1, r + 4, r + 7, out, "
                      f"out + {N}); }}")
+    if has_step and "impedance_torque_pose" in functions:
+        # the pose step packed alike: r = t, X0[12], Xd0[6], Xdd0[6]; out = tau, Fe[6]
+        sig = (f"int {module}_step_pose_packed({module}_step_state *s, const {R} *r, "
+               f"const long long *k, int use_prev, {R} *out)")
+        lines.append(f"#if !defined({P}_STEP_NO_POSE)\n{sig};")
+        lines.append(f"{sig}\n{{ return {module}_step_pose(s, r[0], k[0], k + 1, k + 1 + {N}, "
+                     f"use_prev ? k + 1 + 2 * {N} : NULL, r + 1, r + 13, r + 19, out, "
+                     f"out + {N}); }}\n#endif")
     for name, fn in functions.items():
         args, off = [], 0
         for i in fn["inputs"]:

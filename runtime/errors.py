@@ -74,14 +74,25 @@ UNIFIED_DEFAULTS = {"window": 1.0, "forgetting": 0.999, "confidence": 0.05, "min
                     "phase_margin": None, "prior_sd": (5.0, 300.0, 1e5, 50.0)}
 UNIFIED_PHASE_MARGIN = 1.0471975511965976   # rad, pi / 3 (runtime.unified explains why)
 
+# Rules of the pose space only (runtime/pose.py, runtime/nullspace.py; in C the pose step's
+# <arm>_step_pose_init, _pose_set_q_null and _pose_check_reference, runtime/c/step_pose.c):
+# values that are not fields of the configuration struct. Same (code, name, kind, rule).
+POSE_RULES = (
+    (25, "X_hold", "pose_reference",
+     "a pose [p (m), R]: p finite, R a rotation (orthonormal, det +1, to 1e-6)"),
+    (26, "q_null", "posture", "one finite angle in rad per joint"),
+    (27, "nullspace", "posture_gains",
+     "a finite stiffness (N*m/rad) and damping (N*m*s/rad) >= 0 per joint"),
+)
+
 CONFIG_OK = 0
-CONFIG_CODES = {name: code for code, name, _, _ in CONFIG_RULES}
+CONFIG_CODES = {name: code for code, name, _, _ in CONFIG_RULES + POSE_RULES}
 GAIN_RULES = tuple(r for r in CONFIG_RULES if r[1] in ("M", "K", "B"))   # M, K, B
 
 
 def config_rule_message(code: int) -> str:
     """'<name> must be <rule>' for a rule code ('' for 0)."""
-    for c, name, _, rule in CONFIG_RULES:
+    for c, name, _, rule in CONFIG_RULES + POSE_RULES:
         if c == code:
             return f"{name} must be {rule}"
     return "" if code == CONFIG_OK else f"unknown configuration error {code}"
@@ -97,7 +108,8 @@ class RuntimeConfigError(ValueError):
     def __init__(self, message, code=0):
         super().__init__(message)
         self.code = code
-        self.rule = next((name for c, name, _, _ in CONFIG_RULES if c == code), None)
+        self.rule = next((name for c, name, _, _ in CONFIG_RULES + POSE_RULES if c == code),
+                         None)
 
 
 class ModelLoadError(RuntimeError):

@@ -68,11 +68,12 @@ def test_example_codes_are_the_runtime_tables():
             assert getattr(faults, name) == code, name
         elif name.startswith("CONFIG_"):
             want = 0 if name == "CONFIG_OK" else errors.CONFIG_CODES[name[7:].lower()
-                                                                     if name[7:] not in ("M", "K", "B")
-                                                                     else name[7:]]
+                                                                     if name[7:] not in ("M", "K", "B", "X_HOLD")
+                                                                     else name[7:].replace("HOLD", "hold")]
             assert want == code, name
     # every code the core names is one the example defines (and so one of the tables')
-    used = set(re.findall(r"STEP_CODE\((\w+)\)", (CORE / "step_core.c").read_text()))
+    used = set(re.findall(r"STEP_CODE\((\w+)\)", (CORE / "step_core.c").read_text()
+                          + (CORE / "step_pose.c").read_text()))
     assert used - {"STEP_INPUT_LIMIT", "x"} <= set(found), used - set(found)
     assert f"{faults.INPUT_LIMIT}LL" in text
 

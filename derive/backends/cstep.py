@@ -72,6 +72,9 @@ MODE_CODES = {"impedance": 0, "error_zeroing": 1}
 # float: the scaled principal minors of a semidefinite gain carry rounding of ~1e-7, so the
 # float step accepts minors >= -1e-6 (the double step: runtime.errors.PSD_TOLERANCE)
 FLOAT_PSD_TOLERANCE = 1e-6
+# the pose step's test of a reference rotation (R^T R - 1 and det R - 1): double as
+# runtime.pose.ROTATION_TOLERANCE; float: the rounding of a float rotation is ~1e-7
+ROTATION_TOLERANCE = {"double": 1e-6, "float": 1e-5}
 
 
 @dataclass
@@ -100,11 +103,11 @@ _LIT = re.compile(r"STEP_LIT\((\d+(?:\.\d*)?(?:e-?\d+)?)\)")
 
 
 def core_sources() -> dict:
-    """The hand-written step core: {"step_core.h": text, "step_core.c": text} (package data
-    of the runtime package, runtime/c/)."""
+    """The hand-written step core: {"step_core.h": text, "step_core.c": text,
+    "step_pose.c": text} (package data of the runtime package, runtime/c/)."""
     base = resources.files("runtime").joinpath("c")
     return {name: base.joinpath(name).read_text(encoding="utf-8")
-            for name in ("step_core.h", "step_core.c")}
+            for name in ("step_core.h", "step_core.c", "step_pose.c")}
 
 
 def instantiate_core(text: str, scalar: str) -> str:
@@ -159,6 +162,11 @@ def render_context(meta: StepMeta) -> dict:
             ("M", "positive_definite"), ("K", "positive_definite"), ("B", "positive_semidefinite")]:
         raise StepRenderError("runtime/errors.py GAIN_RULES changed: the step core's "
                               "check_gains (runtime/c/step_core.c) checks M, K, B in that order")
+    pose = "pose" in meta.task_spaces
+    pose_rules = [{"code": code, "name": name, "kind": kind, "rule": rule,
+                   "macro": f"{PREFIX}_CONFIG_{name.upper()}",
+                   "message": _c_string(errors.config_rule_message(code))}
+                  for code, name, kind, rule in errors.POSE_RULES] if pose else []
     core = core_sources()
     fault_list = [(k, v) for k, v in vars(faults).items()
                   if k.startswith("FAULT_") and isinstance(v, int)]
@@ -176,6 +184,10 @@ def render_context(meta: StepMeta) -> dict:
             "core_c": instantiate_core(core["step_core.c"], scalar),
             "core_h_sha256": hashlib.sha256(core["step_core.h"].encode()).hexdigest(),
             "core_c_sha256": hashlib.sha256(core["step_core.c"].encode()).hexdigest(),
+            "pose": pose, "pose_rules": pose_rules,
+            "core_pose": instantiate_core(core["step_pose.c"], scalar) if pose else "",
+            "core_pose_sha256": hashlib.sha256(core["step_pose.c"].encode()).hexdigest(),
+            "rotation_tolerance": lit(ROTATION_TOLERANCE[scalar]),
             "input_limit": f"{faults.INPUT_LIMIT}LL",
             "period_min": lit(errors.PERIOD_MIN),
             "counts_max": f"{int(errors.COUNTS_PER_REV_MAX)}LL",

@@ -5,7 +5,7 @@
  * Scalar: TACHI_DD3_REAL = double (--c-scalar double; the typedef is in tachi_dd3.h).
  * Control step for arm tachi_dd3; see tachi_dd3_step.h. The algorithms are the
  * hand-written step core, copied below from runtime/c/step_core.c (sha256
- * faae020e86b5fa01b6edcd66cbe99bbc31624ca919acf56750034cdb88cdb110),
+ * 98c9aee1ae655640580d71de6091cbc49d28fd7996b458b5935950cc7bf274f5),
  * verbatim but for its STEP_LIT(...) literals, written out in the scalar. This file adds what
  * depends on the arm: its sizes and defaults, the calls into its model functions and the
  * rows of the configuration rule table.
@@ -382,19 +382,12 @@ void STEP_NAME(trip)(step_state *s, int code)
     latch(s, code > 0 ? code : STEP_CODE(FAULT_EXTERNAL), -1);
 }
 
-int STEP_NAME(init)(step_state *s, const step_config *cfg,
-                           const STEP_REAL M[9], const STEP_REAL B[9],
-                           const STEP_REAL K[9])
+/* The derived constants of a checked configuration (init and, in the pose space,
+ * pose_init: runtime/c/step_pose.c); the caller sets the gains and resets. */
+static void init_state(step_state *s, const step_config *cfg)
 {
-    int i, rc;
+    int i;
     STEP_REAL T;
-    rc = check_config(cfg);
-    if (rc == STEP_CODE(CONFIG_OK)) {
-        rc = check_gains(M, B, K);
-    }
-    if (rc != STEP_CODE(CONFIG_OK)) {
-        return rc;
-    }
     T = cfg->period;
     butter2(cfg->velocity_cutoff, 1.0 / T, s->bv);
     butter2(cfg->accel_cutoff, 1.0 / T, s->ba);
@@ -443,11 +436,6 @@ int STEP_NAME(init)(step_state *s, const step_config *cfg,
         s->offsets[i] = cfg->offsets[i];
         s->torque_limits[i] = cfg->torque_limits[i];
     }
-    for (i = 0; i < 9; ++i) {
-        s->M[i] = s->M_from[i] = s->M_to[i] = M[i];
-        s->B[i] = s->B_from[i] = s->B_to[i] = B[i];
-        s->K[i] = s->K_from[i] = s->K_to[i] = K[i];
-    }
     s->blend_pending = 0;
     s->blending = 0;
     s->blend_t0 = 0.0;
@@ -461,6 +449,31 @@ int STEP_NAME(init)(step_state *s, const step_config *cfg,
     }
     for (i = 0; i < STEP_N; ++i) {
         s->tau_cmd[i] = 0.0;
+    }
+}
+
+int STEP_NAME(init)(step_state *s, const step_config *cfg,
+                           const STEP_REAL M[9], const STEP_REAL B[9],
+                           const STEP_REAL K[9])
+{
+    int i, rc;
+    rc = check_config(cfg);
+#if defined(STEP_POSE)
+    if (rc == STEP_CODE(CONFIG_OK) && cfg->space == STEP_SPACE_POSE) {
+        rc = STEP_CODE(CONFIG_SPACE);     /* 6-D: pose_init (runtime/c/step_pose.c) */
+    }
+#endif
+    if (rc == STEP_CODE(CONFIG_OK)) {
+        rc = check_gains(M, B, K);
+    }
+    if (rc != STEP_CODE(CONFIG_OK)) {
+        return rc;
+    }
+    init_state(s, cfg);
+    for (i = 0; i < 9; ++i) {
+        s->M[i] = s->M_from[i] = s->M_to[i] = M[i];
+        s->B[i] = s->B_from[i] = s->B_to[i] = B[i];
+        s->K[i] = s->K_from[i] = s->K_to[i] = K[i];
     }
     STEP_NAME(reset)(s);
     return STEP_CODE(CONFIG_OK);
@@ -1251,6 +1264,7 @@ void STEP_NAME(get)(const step_state *s, STEP_REAL q[STEP_N],
     status->steps = s->steps;
 }
 /* ---- END step_core.c ---- */
+
 
 /* The configuration rules (runtime/errors.py CONFIG_RULES) in table order: the code of the
  * first one broken, or TACHI_DD3_CONFIG_OK. */

@@ -249,19 +249,12 @@ void STEP_NAME(trip)(step_state *s, int code)
     latch(s, code > 0 ? code : STEP_CODE(FAULT_EXTERNAL), -1);
 }
 
-int STEP_NAME(init)(step_state *s, const step_config *cfg,
-                           const STEP_REAL M[9], const STEP_REAL B[9],
-                           const STEP_REAL K[9])
+/* The derived constants of a checked configuration (init and, in the pose space,
+ * pose_init: runtime/c/step_pose.c); the caller sets the gains and resets. */
+static void init_state(step_state *s, const step_config *cfg)
 {
-    int i, rc;
+    int i;
     STEP_REAL T;
-    rc = check_config(cfg);
-    if (rc == STEP_CODE(CONFIG_OK)) {
-        rc = check_gains(M, B, K);
-    }
-    if (rc != STEP_CODE(CONFIG_OK)) {
-        return rc;
-    }
     T = cfg->period;
     butter2(cfg->velocity_cutoff, STEP_LIT(1.0) / T, s->bv);
     butter2(cfg->accel_cutoff, STEP_LIT(1.0) / T, s->ba);
@@ -310,11 +303,6 @@ int STEP_NAME(init)(step_state *s, const step_config *cfg,
         s->offsets[i] = cfg->offsets[i];
         s->torque_limits[i] = cfg->torque_limits[i];
     }
-    for (i = 0; i < 9; ++i) {
-        s->M[i] = s->M_from[i] = s->M_to[i] = M[i];
-        s->B[i] = s->B_from[i] = s->B_to[i] = B[i];
-        s->K[i] = s->K_from[i] = s->K_to[i] = K[i];
-    }
     s->blend_pending = 0;
     s->blending = 0;
     s->blend_t0 = STEP_LIT(0.0);
@@ -328,6 +316,31 @@ int STEP_NAME(init)(step_state *s, const step_config *cfg,
     }
     for (i = 0; i < STEP_N; ++i) {
         s->tau_cmd[i] = STEP_LIT(0.0);
+    }
+}
+
+int STEP_NAME(init)(step_state *s, const step_config *cfg,
+                           const STEP_REAL M[9], const STEP_REAL B[9],
+                           const STEP_REAL K[9])
+{
+    int i, rc;
+    rc = check_config(cfg);
+#if defined(STEP_POSE)
+    if (rc == STEP_CODE(CONFIG_OK) && cfg->space == STEP_SPACE_POSE) {
+        rc = STEP_CODE(CONFIG_SPACE);     /* 6-D: pose_init (runtime/c/step_pose.c) */
+    }
+#endif
+    if (rc == STEP_CODE(CONFIG_OK)) {
+        rc = check_gains(M, B, K);
+    }
+    if (rc != STEP_CODE(CONFIG_OK)) {
+        return rc;
+    }
+    init_state(s, cfg);
+    for (i = 0; i < 9; ++i) {
+        s->M[i] = s->M_from[i] = s->M_to[i] = M[i];
+        s->B[i] = s->B_from[i] = s->B_to[i] = B[i];
+        s->K[i] = s->K_from[i] = s->K_to[i] = K[i];
     }
     STEP_NAME(reset)(s);
     return STEP_CODE(CONFIG_OK);

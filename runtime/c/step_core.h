@@ -10,6 +10,8 @@
  *   STEP_NAME(x)           the public name of x: <arm>_step_##x (types and functions)
  *   STEP_NO_UNIFIED        defined: the unified strategy is compiled out (<ARM>_STEP_NO_UNIFIED)
  *   STEP_NO_ERROR_ZEROING  defined: eq. 29 is compiled out (<ARM>_STEP_NO_ERROR_ZEROING)
+ *   STEP_POSE              defined: the pose space's state (runtime/c/step_pose.c), for an
+ *                          arm generated with it, unless <ARM>_STEP_NO_POSE
  * Compiled on its own (tests/test_step_core.py), step_core.c sets example values first.
  *
  * No include guard on purpose: this text is instantiated once per arm, inside that arm's
@@ -123,6 +125,14 @@ typedef struct {
     STEP_REAL u_M_free[3], u_B_free[3], u_K_free[3], u_M_use[3], u_B_use[3];
     STEP_REAL u_k_rel_sd[3], u_b_rel_sd[3], u_k_applied[3], u_B_max[3], u_object_used[9];
     STEP_REAL u_I[STEP_N * STEP_N], u_Y[STEP_N], u_M9[9], u_B9[9], u_K9[9];
+#endif
+#if defined(STEP_POSE)
+    /* the pose space (runtime/c/step_pose.c): 6x6 gains, the wrench and the posture task */
+    STEP_REAL pM[36], pB[36], pK[36], pM_from[36], pB_from[36], pK_from[36];
+    STEP_REAL pM_to[36], pB_to[36], pK_to[36], pFe[6];
+    STEP_REAL pJ[6 * STEP_N], pI[STEP_N * STEP_N], pY[6 * STEP_N], pG[36], pa[6];
+    STEP_REAL pv[STEP_N], pqdd_t[STEP_N], pt0[STEP_N], nK[STEP_N], nB[STEP_N], q_null[STEP_N];
+    int posture, q_null_set, posture_ok;
 #endif
     int fault, fault_joint;
     unsigned long long saturated, rate_limited;
