@@ -147,14 +147,13 @@ class ImpedanceController:
 
     def __new__(cls, *args, space="cartesian", engine="python", **kw):
         if cls is ImpedanceController:
+            arm = args[0] if args else kw.get("arm", "tachi_dd3")
             if space in cls.SPACE_CLASSES:
-                if engine == "c":
-                    raise RuntimeConfigError(f"engine='c': the generated C step has no {space!r} "
-                                             "space yet; use engine='python' (or 'auto')",
-                                             CONFIG_CODES["space"])
-                return super().__new__(cls.SPACE_CLASSES[space])
+                sub = cls.SPACE_CLASSES[space]
+                if engine != "python":
+                    sub = cls.ENGINE_CLASS(arm, engine, space=space)
+                return super().__new__(sub)
             if engine != "python":
-                arm = args[0] if args else kw.get("arm", "tachi_dd3")
                 return super().__new__(cls.ENGINE_CLASS(arm, engine))
         return super().__new__(cls)
 

@@ -371,23 +371,29 @@ def make_class(base):
 _CLASS = []
 
 
-def controller_class(arm, engine):
-    """The class ImpedanceController(arm, engine=...) instantiates: CStepController for "c"
-    (raises ModelLoadError, one line, when the arm has no usable library) and for "auto"
-    where the library opens; ImpedanceController otherwise."""
+def controller_class(arm, engine, space="cartesian"):
+    """The class ImpedanceController(arm, engine=..., space=...) instantiates:
+    CStepController for "c" (raises ModelLoadError, one line, when the arm has no usable
+    library) and for "auto" where the library opens, ImpedanceController otherwise; in the
+    pose space runtime.cstep_pose.CPoseController or runtime.pose.PoseController alike."""
     from .model import load_generated
     if engine not in ("auto", "c"):
         raise RuntimeConfigError(f"engine must be 'python', 'c' or 'auto', got {engine!r}")
     if not _CLASS:
-        _CLASS.append(make_class(ImpedanceController))
+        from .cstep_pose import CPoseController
+        _CLASS.extend((make_class(ImpedanceController), CPoseController))
+    python, c = (ImpedanceController.SPACE_CLASSES[space], _CLASS[1]) if space == "pose" \
+        else (ImpedanceController, _CLASS[0])
     if engine == "auto":
         try:
             model = load_generated(arm) if isinstance(arm, (str, bytes)) or \
                 hasattr(arm, "__fspath__") else arm
-            library_of(model)
+            lib, module, _ = library_of(model)
+            if space == "pose" and not hasattr(lib, f"{module}_step_pose_packed"):
+                return python
         except ModelLoadError:
-            return ImpedanceController
-    return _CLASS[0]
+            return python
+    return c
 
 
 ImpedanceController.ENGINE_CLASS = controller_class     # engine="c" / "auto"

@@ -140,7 +140,7 @@ class PoseController(ImpedanceController):
                  trajectory=None, X_hold=None, nullspace=None, unified=None,
                  mode="impedance", object_impedance=None, object_trajectory=None,
                  allow_self_motion=False, accel_feedback=True, warn_passivity=True,
-                 physical_damping=None, **kw):
+                 physical_damping=None, engine="python", **kw):
         from .model import load_generated
         mod = load_generated(arm) if isinstance(arm, (str, bytes)) or hasattr(arm, "__fspath__") \
             else arm

@@ -1,0 +1,221 @@
+"""ImpedanceController(arm, space="pose", engine="c"): the generated C pose step.
+
+`CPoseController` is the engine="c" twin of runtime.pose.PoseController, as
+runtime.cstep.CStepController is of the 3-D controller: PoseController's constructor runs
+first (configuration, 6x6 gains, posture, trajectory: the same checks and errors), then
+the C pose step (<arm>_step_pose in the arm's library, runtime/c/step_pose.c) is
+initialised from it and runs every step: estimators, the wrench estimate, the posture
+task, 6-D eq. 8, gain blending, saturation, rate limit and the fault latch.
+tests/test_runtime_cpose.py holds it to the Python step to 1e-9.
+
+What stays in Python per step: the input checks (runtime.controller._take_inputs), the
+reference X0(t) and the hold-the-first-pose default; an exception of the trajectory latches
+FAULT_TORQUE_NONFINITE as in the Python step. The unified strategy and eq. 29 are refused
+by PoseController before C is reached. A user's later `posture.set_q_null(...)` is not
+seen by C: use `set_q_null` of this class.
+"""
+from __future__ import annotations
+
+import ctypes
+import functools
+
+from .cstep import CONFIG_LAYOUT, METHODS, MODES, _EstimatesView, _lib_fn, library_of, structs
+from .errors import ModelLoadError, RuntimeConfigError
+from .faults import FAULT_REFERENCE_NONFINITE, FAULT_TORQUE_NONFINITE
+from .pose import ConstantPose, PoseController
+
+
+class CPoseController(PoseController):
+    """PoseController with its step in C (see the module docstring)."""
+
+    engine = "c"
+    _c_steps = 0
+
+    def __init__(self, arm="tachi_dd3", *, engine="c", **kw):
+        PoseController.__init__(self, arm, **kw)
+        self._setup_c()
+
+    # ---------------------------------------------------------------- set-up
+    def _setup_c(self):
+        lib, module, R = library_of(self.model)
+        if not hasattr(lib, f"{module}_step_pose_packed"):
+            raise ModelLoadError(f"arm {module!r}: its C library has no pose step (regenerate "
+                                 "it with this version: python -m derive ...)")
+        n = self.n
+        Config, Status, _ = structs(n, R)
+        for name, S in (("config", Config), ("status", Status)):
+            size = _lib_fn(lib, module, f"step_{name}_size", ctypes.c_size_t, [])()
+            if size != ctypes.sizeof(S):
+                raise ModelLoadError(f"{module}: the C step's {name} struct is {size} bytes, "
+                                     f"runtime.cstep's layout {ctypes.sizeof(S)}")
+        vp, DN, D12, D36 = ctypes.c_void_p, R * n, R * 12, R * 36
+        self._R, self._D36, self._DN = R, D36, DN
+        f = functools.partial(_lib_fn, lib, module)
+        self._state = ctypes.create_string_buffer(f("step_state_size", ctypes.c_size_t, [])())
+        self._cfg, self._status = Config(), Status()
+        f("step_config_default", None, [vp])(ctypes.byref(self._cfg))
+        init = f("step_pose_init", ctypes.c_int, [vp, vp, D36, D36, D36, vp, vp, vp, ctypes.c_int])
+        self._c_set = f("step_pose_set_impedance", ctypes.c_int, [vp, D36, D36, D36])
+        self._c_q_null = f("step_pose_set_q_null", ctypes.c_int, [vp, vp, ctypes.c_int])
+        self._c_check_ref = f("step_pose_check_reference", ctypes.c_int, [D12])
+        self._c_reset = f("step_reset", None, [vp])
+        self._c_trip = f("step_pose_trip", None, [vp, ctypes.c_int])
+        self._c_msg = f("step_config_message", ctypes.c_char_p, [ctypes.c_int])
+        get = f("step_get", None, [vp, DN, DN, DN, vp])
+        size = ctypes.sizeof(R)
+        rb, kb, ob = (R * 25)(), (ctypes.c_longlong * (1 + 3 * n))(), (R * (n + 6))()
+        self._rb, self._kb = rb, kb
+        self._cX0 = D12.from_buffer(rb, size)
+        self._cXd0, self._cXdd0 = ((R * 6).from_buffer(rb, size * o) for o in (13, 19))
+        LN = ctypes.c_longlong * n
+        self._ccounts, self._cedges, self._cprev = (LN.from_buffer(kb, 8 * o) for o in
+                                                    (1, 1 + n, 1 + 2 * n))
+        self._ctau, self._cFe = DN.from_buffer(ob, 0), (R * 6).from_buffer(ob, size * n)
+        self._cq, self._cqd, self._cqdd = DN(), DN(), DN()
+        self._c_get = functools.partial(get, self._state, self._cq, self._cqd, self._cqdd,
+                                        ctypes.byref(self._status))
+        step = f("step_pose_packed", ctypes.c_int, [vp, type(rb), type(kb), ctypes.c_int,
+                                                    type(ob)])
+        self._c_step = functools.partial(step, self._state, rb, kb,
+                                         1 if self.needs_prev_edges else 0, ob)
+        c, cfg = self._cfg, self.config
+        for name, _, per_joint in CONFIG_LAYOUT:
+            if name in ("method", "mode", "space"):
+                continue
+            v = cfg[name]
+            if per_joint:
+                getattr(c, name)[:] = list(v)
+            else:
+                setattr(c, name, v)
+        c.method, c.mode = METHODS[cfg["method"]], MODES[cfg["mode"]]
+        c.space = list(self.model.TASK_SPACES).index(self.space)
+        post = self.posture
+        args = [None, None, None, 0]
+        if post is not None:
+            args[:2] = [DN(*post.K), DN(*post.B)]
+            if post.q_null is not None:
+                args[2:] = [DN(*post.q_null), n]
+        rc = init(self._state, ctypes.byref(c), D36(*self.M), D36(*self.B), D36(*self.K),
+                  *[ctypes.cast(a, vp) if a is not None else None for a in args[:3]], args[3])
+        if rc:
+            raise RuntimeConfigError("the C pose step refuses this configuration: "
+                                     f"{self._c_msg(rc).decode()}", rc)
+        if isinstance(self.trajectory, ConstantPose):
+            rc = self._c_check_ref(D12(*self.trajectory.X))
+            if rc:
+                raise RuntimeConfigError(f"X_hold: {self._c_msg(rc).decode()}", rc)
+        self.estimator = _EstimatesView(self, self.estimator)
+        self._read_token = -1
+
+    # ---------------------------------------------------------------- read-outs
+    def _read(self):
+        if self._read_token != self._c_steps:
+            self._c_get()
+            self._read_token = self._c_steps
+        return self._cq, self._cqd, self._cqdd, self._status
+
+    def _c_field(name):            # noqa: N805 - a property factory used in the class body
+        def get(self):
+            return getattr(self._read()[3], name) if hasattr(self, "_c_step") else 0
+        return property(get, lambda self, v: None)
+
+    saturated = _c_field("saturated")
+    rate_limited = _c_field("rate_limited")
+    steps = _c_field("steps")
+    del _c_field
+
+    @property
+    def fe_status(self):
+        """[damped (0/1), manipulability] of the last wrench estimate (C state)."""
+        if not hasattr(self, "_c_step"):
+            return [0.0, 0.0]
+        st = self._read()[3]
+        return [float(st.damped), st.manipulability]
+
+    @fe_status.setter
+    def fe_status(self, v):
+        pass
+
+    # ---------------------------------------------------------------- configuration
+    def set_impedance(self, M=None, B=None, K=None):
+        PoseController.set_impedance(self, M, B, K)
+        D36 = self._D36
+        rc = self._c_set(self._state, D36(*self._M_to), D36(*self._B_to), D36(*self._K_to))
+        if rc:
+            raise RuntimeConfigError(f"invalid gains: {self._c_msg(rc).decode()}", rc)
+
+    def set_q_null(self, q_null):
+        """A new posture (rad, one per joint) for the null-space task, in Python and C."""
+        if self.posture is None:
+            raise RuntimeConfigError("no null-space posture task on this controller "
+                                     "(nullspace=False, or 6 joints)")
+        self.posture.set_q_null(q_null)
+        rc = self._c_q_null(self._state, self._DN(*self.posture.q_null), self.n)
+        if rc:   # pragma: no cover - the Python check above refuses first
+            raise RuntimeConfigError(f"q_null: {self._c_msg(rc).decode()}", rc)
+
+    def trip(self, code=None, joint=-1, detail=None):
+        PoseController.trip(self, code, joint, detail)
+        if hasattr(self, "_c_step"):
+            self._c_trip(self._state, self.fault)
+            self._c_steps += 1
+
+    def reset(self):
+        PoseController.reset(self)
+        if hasattr(self, "_c_step"):
+            self._c_reset(self._state)
+            self._c_steps += 1
+
+    # ---------------------------------------------------------------- the step
+    def step(self, t, now_ticks, counts, edge_ticks, prev_edge_ticks=None):
+        """One control step in C; same arguments, returns and faults as the Python step."""
+        if self.fault:
+            self._zero_out()
+            return self._result
+        n = self.n
+        taken = self._take_inputs(t, now_ticks, counts, edge_ticks, prev_edge_ticks)
+        if taken is None:
+            return self._result
+        t, now_ticks = taken
+        cb = self._counts
+        self._ccounts[:] = cb
+        self._cedges[:] = self._edges
+        if self.needs_prev_edges:
+            self._cprev[:] = self._prev_edges
+        hold = self._hold_from_first
+        X0, Xd0, Xdd0 = self.X0, self.Xd0, self.Xdd0
+        try:
+            if hold:
+                est = self.estimator._py
+                traj = ConstantPose(self._fk([cb[i] * est.angle_per_count[i] + est.offsets[i]
+                                              for i in range(n)]))
+            else:
+                traj = self.trajectory
+            traj.evaluate(t, X0, Xd0, Xdd0)
+        except Exception as e:          # a fault, never an exception out of step()
+            self.trip(FAULT_TORQUE_NONFINITE, -1, f"{type(e).__name__}: {e}")
+            return self._result
+        try:
+            self._cX0[:] = X0
+            self._cXd0[:] = Xd0
+            self._cXdd0[:] = Xdd0
+        except TypeError:
+            self.trip(FAULT_REFERENCE_NONFINITE, -1, "the reference is not a number")
+            return self._result
+        self._rb[0] = t
+        self._kb[0] = now_ticks
+        code = self._c_step()
+        self._c_steps += 1
+        if code:
+            st = self._read()[3]
+            self.fault, self.fault_joint, self.fault_detail = code, st.fault_joint, ""
+            self._fault_text = None
+            self._applied = False
+            self._zero_out()
+            return self._result
+        if hold:
+            self.trajectory = traj
+            self._hold_from_first = False
+        self.tau[:] = self._ctau[:]
+        self.Fe[:] = self._cFe[:]
+        return self._result
