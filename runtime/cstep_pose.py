@@ -54,10 +54,11 @@ class CPoseController(PoseController):
         self._state = ctypes.create_string_buffer(f("step_state_size", ctypes.c_size_t, [])())
         self._cfg, self._status = Config(), Status()
         f("step_config_default", None, [vp])(ctypes.byref(self._cfg))
-        init = f("step_pose_init", ctypes.c_int, [vp, vp, D36, D36, D36, vp, vp, vp, ctypes.c_int])
+        self._c_init = init = f("step_pose_init", ctypes.c_int,
+                                [vp, vp, D36, D36, D36, vp, vp, vp, ctypes.c_int])
         self._c_set = f("step_pose_set_impedance", ctypes.c_int, [vp, D36, D36, D36])
         self._c_q_null = f("step_pose_set_q_null", ctypes.c_int, [vp, vp, ctypes.c_int])
-        self._c_check_ref = f("step_pose_check_reference", ctypes.c_int, [D12])
+        self._c_check_reference = f("step_pose_check_reference", ctypes.c_int, [D12])
         self._c_reset = f("step_reset", None, [vp])
         self._c_trip = f("step_pose_trip", None, [vp, ctypes.c_int])
         self._c_msg = f("step_config_message", ctypes.c_char_p, [ctypes.c_int])
@@ -101,7 +102,7 @@ class CPoseController(PoseController):
             raise RuntimeConfigError("the C pose step refuses this configuration: "
                                      f"{self._c_msg(rc).decode()}", rc)
         if isinstance(self.trajectory, ConstantPose):
-            rc = self._c_check_ref(D12(*self.trajectory.X))
+            rc = self._c_check_reference(D12(*self.trajectory.X))
             if rc:
                 raise RuntimeConfigError(f"X_hold: {self._c_msg(rc).decode()}", rc)
         self.estimator = _EstimatesView(self, self.estimator)

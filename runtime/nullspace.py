@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import math
 
-from .errors import RuntimeConfigError
+from .errors import CONFIG_CODES, RuntimeConfigError
 
 
 def _chol(A, n):
@@ -71,11 +71,12 @@ def per_joint(name, value, n, *, positive):
             not isinstance(value, bool) else [float(x) for x in value]
     except (TypeError, ValueError):
         raise RuntimeConfigError(f"nullspace {name} must be a scalar or {n} values, got "
-                                 f"{value!r}") from None
+                                 f"{value!r}", CONFIG_CODES["nullspace"]) from None
     if len(vals) != n or not all(math.isfinite(x) and (x > 0 if positive else x >= 0)
                                  for x in vals):
         raise RuntimeConfigError(f"nullspace {name} must be {n} finite values "
-                                 f"{'> 0' if positive else '>= 0'}, got {value!r}")
+                                 f"{'> 0' if positive else '>= 0'}, got {value!r}",
+                                 CONFIG_CODES["nullspace"])
     return vals
 
 
@@ -107,10 +108,10 @@ class Posture:
             v = [float(x) for x in q_null]
         except (TypeError, ValueError):
             raise RuntimeConfigError(f"q_null must be {self.n} finite angles in rad, got "
-                                     f"{q_null!r}") from None
+                                     f"{q_null!r}", CONFIG_CODES["q_null"]) from None
         if len(v) != self.n or not all(math.isfinite(x) for x in v):
             raise RuntimeConfigError(f"q_null must be {self.n} finite angles in rad (one per "
-                                     f"joint), got {q_null!r}")
+                                     f"joint), got {q_null!r}", CONFIG_CODES["q_null"])
         self.q_null = v
 
     def update(self, q, J):

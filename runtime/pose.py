@@ -110,13 +110,13 @@ def pose_vector(name, X):
             out = [float(x) for x in X]
     except (TypeError, ValueError):
         raise RuntimeConfigError(f"{name} must be (p, R) or 12 values [p, R row-major], got "
-                                 f"{X!r}") from None
+                                 f"{X!r}", CONFIG_CODES["X_hold"]) from None
     if len(out) != 12 or not all(math.isfinite(x) for x in out[:3]):
         raise RuntimeConfigError(f"{name} must be (p, R) or 12 values [p (m), R row-major], "
-                                 f"got {X!r}")
+                                 f"got {X!r}", CONFIG_CODES["X_hold"])
     why = rotation_problem(out[3:])
     if why:
-        raise RuntimeConfigError(f"{name}: the orientation R {why}")
+        raise RuntimeConfigError(f"{name}: the orientation R {why}", CONFIG_CODES["X_hold"])
     return out
 
 

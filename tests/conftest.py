@@ -234,7 +234,8 @@ def gen_python() -> str:
 def gen_urdf_robots(tmp_path_factory):
     """get(key) -> derive.generate.Result of the UR5 ("ur5", tip tool0) or the Panda
     ("panda", tip panda_hand_tcp) from tests/data/robots, generated once per session
-    (formulation auto), shared by the test modules that need them."""
+    (formulation auto), shared by the test modules that need them. An overlay gives every
+    joint encoder_counts_per_rev = 131072 (the URDFs have none), so they have a C step."""
     from derive.generate import generate
     root = tmp_path_factory.mktemp("urdf_robots")
     robots = {"ur5": ("ur5_robot.urdf", "tool0"), "panda": ("panda.urdf", "panda_hand_tcp")}
@@ -243,8 +244,11 @@ def gen_urdf_robots(tmp_path_factory):
     def get(key):
         if key not in cache:
             urdf, tip = robots[key]
-            cache[key] = generate(ROOT / "tests" / "data" / "robots" / urdf, out_root=root,
-                                  force=True, tip=tip)
+            overlay = root / f"{key}.toml"
+            overlay.write_text(f'[arm]\nurdf = "{ROOT / "tests" / "data" / "robots" / urdf}"\n'
+                               f'tip = "{tip}"\nname = "{key}"\n\n[joint_defaults]\n'
+                               'encoder_counts_per_rev = 131072\n')
+            cache[key] = generate(overlay, out_root=root / "out", force=True)
         return cache[key]
     return get
 
