@@ -276,6 +276,8 @@ def main(argv=None):
         text_all, _, _ = run_qemu(linked["all_spaces"][0])
         outputs_all, _, _, (state_all, _) = parse_replay(text_all, trace["n"])
         sc = sincos_error(gen_dir, module, build)
+        import pose_step            # the 6-joint pose step (no size target)
+        pose = pose_step.measure(build)
     except EmbeddedError as e:
         print(f"embedded: error: {e}", file=sys.stderr)
         return 1
@@ -300,24 +302,27 @@ def main(argv=None):
                    "mean": sum(running) / len(running), "max": max(running),
                    "min": min(running), "steps_timed": len(running)},
         "qemu": " ".join(qemu_cmd).replace(ROOT + os.sep, ""), "qemu_seconds": round(qemu_s, 1),
-        "sincos": sc,
+        "sincos": sc, "pose": pose,
     }
     ok = {"torque within 1e-4 of the limit": max(agree["tau_rel_limit"],
                                                  agree_all["tau_rel_limit"]) <= TORQUE_TOLERANCE,
           "same fault codes": agree["fault_mismatch"] == 0 and agree_all["fault_mismatch"] == 0,
           f"flash <= {FLASH_TARGET} B (one task space)": flash <= FLASH_TARGET,
-          f"state <= {RAM_TARGET} B": state_b <= RAM_TARGET}
+          f"state <= {RAM_TARGET} B": state_b <= RAM_TARGET,
+          "pose step: same fault codes": pose["agreement"]["fault_mismatch"] == 0}
     res["targets"] = ok
     with open(os.path.join(HERE, "results.json"), "w") as fh:
         json.dump(res, fh, indent=2, sort_keys=True)
         fh.write("\n")
     with open(args.out, "w") as fh:
-        fh.write(report(res))
+        fh.write(report(res) + pose_step.report(pose))
     print(f"embedded: wrote {os.path.relpath(args.out, ROOT)} and embedded/results.json")
     for k, v in ok.items():
         print(f"embedded: {'ok  ' if v else 'FAIL'} {k}")
     print(f"embedded: torque error {agree['tau_rel_limit']:.2e} of the limit, flash {flash} B, "
           f"state {state_b} B, ~{res['icount']['mean']:.0f} instructions per step (proxy)")
+    print(f"embedded: pose step ({pose['arm']}, {pose['n']} joints): flash {pose['flash_bytes']} B, "
+          f"state {pose['state_bytes']} B, ~{pose['icount']['mean']:.0f} instructions per step")
     return 0 if all(ok.values()) else 1
 
 

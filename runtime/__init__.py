@@ -10,6 +10,7 @@ Modules:
     clib        the compiled library of an arm: its sources, its identity, the refusal check
     cmodel      the generated module's API over the C library (ctypes)
     cstep       ImpedanceController(engine="c"): the generated C control step, same API
+    cstep_pose  the same in space="pose" (the C pose step behind PoseController's API)
     estimation  encoder velocity/acceleration estimators (paper Appendix, eqs. A-1, A-2)
     controller  ImpedanceController: estimators + eq. 8 + safety + force estimate
     pose        PoseController: space="pose", eq. 8 in 6-D (registered with the controller)
@@ -24,5 +25,6 @@ Modules:
 from .errors import RuntimeConfigError, ModelLoadError  # noqa: F401
 from . import pose as _pose  # noqa: F401,E402  (registers space="pose" with the controller)
 from . import cstep as _cstep  # noqa: F401,E402  (registers engine="c" / "auto")
+from . import cstep_pose as _cstep_pose  # noqa: F401,E402  (engine="c" in space="pose")
 
 __all__ = ["RuntimeConfigError", "ModelLoadError"]

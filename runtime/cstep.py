@@ -25,7 +25,7 @@ import os
 
 from .clib import open_library
 from .controller import ImpedanceController
-from .errors import ModelLoadError, RuntimeConfigError
+from .errors import CONFIG_CODES, ModelLoadError, RuntimeConfigError
 from .faults import FAULT_REFERENCE_NONFINITE
 from .trajectory import Constant
 
@@ -369,6 +369,8 @@ def make_class(base):
 
 
 _CLASS = []
+#: space name -> its engine="c" class (runtime.cstep_pose registers "pose")
+SPACE_ENGINE_CLASSES: dict = {}
 
 
 def controller_class(arm, engine, space="cartesian"):
@@ -380,10 +382,14 @@ def controller_class(arm, engine, space="cartesian"):
     if engine not in ("auto", "c"):
         raise RuntimeConfigError(f"engine must be 'python', 'c' or 'auto', got {engine!r}")
     if not _CLASS:
-        from .cstep_pose import CPoseController
-        _CLASS.extend((make_class(ImpedanceController), CPoseController))
-    python, c = (ImpedanceController.SPACE_CLASSES[space], _CLASS[1]) if space == "pose" \
-        else (ImpedanceController, _CLASS[0])
+        _CLASS.append(make_class(ImpedanceController))
+    if space in ImpedanceController.SPACE_CLASSES:
+        if space not in SPACE_ENGINE_CLASSES:
+            raise RuntimeConfigError(f"engine={engine!r}: the generated C step has no {space!r} "
+                                     "space; use engine='python'", CONFIG_CODES["space"])
+        python, c = ImpedanceController.SPACE_CLASSES[space], SPACE_ENGINE_CLASSES[space]
+    else:
+        python, c = ImpedanceController, _CLASS[0]
     if engine == "auto":
         try:
             model = load_generated(arm) if isinstance(arm, (str, bytes)) or \

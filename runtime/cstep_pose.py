@@ -19,7 +19,8 @@ from __future__ import annotations
 import ctypes
 import functools
 
-from .cstep import CONFIG_LAYOUT, METHODS, MODES, _EstimatesView, _lib_fn, library_of, structs
+from .cstep import (CONFIG_LAYOUT, METHODS, MODES, SPACE_ENGINE_CLASSES, _EstimatesView, _lib_fn,
+                    library_of, structs)
 from .errors import ModelLoadError, RuntimeConfigError
 from .faults import FAULT_REFERENCE_NONFINITE, FAULT_TORQUE_NONFINITE
 from .pose import ConstantPose, PoseController
@@ -220,3 +221,6 @@ class CPoseController(PoseController):
         self.tau[:] = self._ctau[:]
         self.Fe[:] = self._cFe[:]
         return self._result
+
+
+SPACE_ENGINE_CLASSES["pose"] = CPoseController

@@ -71,8 +71,8 @@ static void model_force_estimate(int space, const TACHI_DD3_REAL q[STEP_N], cons
         tachi_dd3_force_estimate_cylindrical(q, qd, qdd, tau, Fe, status);
         break;
 #endif
-    default:
-        break;
+    default:     /* every 3-D space compiled out */
+        (void)q; (void)qd; (void)qdd; (void)tau; (void)Fe; (void)status; break;
     }
 }
 
@@ -92,8 +92,8 @@ static void model_impedance_torque(int space, const TACHI_DD3_REAL q[STEP_N], co
         tachi_dd3_impedance_torque_cylindrical(q, qd, qdd, X0, Xd0, Xdd0, M, B, K, tau);
         break;
 #endif
-    default:
-        break;
+    default:     /* every 3-D space compiled out */
+        (void)q; (void)qd; (void)qdd; (void)X0; (void)Xd0; (void)Xdd0; (void)M; (void)B; (void)K; (void)tau; break;
     }
 }
 
@@ -117,8 +117,8 @@ static void model_motion(int space, const TACHI_DD3_REAL q[STEP_N], const TACHI_
         tachi_dd3_jdot_qd_cylindrical(q, qd, jdqd);
         break;
 #endif
-    default:
-        break;
+    default:     /* every 3-D space compiled out */
+        (void)q; (void)qd; (void)X; (void)J; (void)jdqd; break;
     }
 }
 #endif
