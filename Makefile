@@ -55,6 +55,7 @@ test-all: $(STAMP) check-generated
 bench: $(STAMP)
 	$(PY) -m pip install -q --disable-pip-version-check -e '.[bench]' 'matplotlib>=3.7'
 	$(PY) bench/run.py    # bench/results.md, results.json, scaling.png (tachi_dd3, UR5, Panda, n = 1..12)
+	$(PY) bench/pose_eq8.py  # + the 6-D eq. 8 row (pose space) in bench/results.md / .json
 	$(PY) bench/runtime_step.py
 	$(PY) bench/cbackend.py  # bench/cbackend_results.md: the C backend from Python vs Pinocchio-Python
 	$(PY) bench/loop_timing.py
