@@ -93,7 +93,7 @@ FINGERPRINT_SOURCES = ("derive/*.py", "derive/backends/*.py",
                        # the C step reads runtime.errors and runtime.faults; importing them
                        # runs runtime/__init__, which registers the pose space and the C
                        # engine with the controller: the whole runtime package is loaded
-                       "runtime/*.py", "runtime/c/step_core.h", "runtime/c/step_core.c")
+                       "runtime/*.py", "runtime/c/*.h", "runtime/c/*.c")
 
 
 def fingerprint_files() -> list[tuple[str, Path]]:
