@@ -737,6 +737,10 @@ def load_overlay_arm(data: dict, blob: bytes, source: str, inertia: str | None =
             continue
         if k == "provenance" and isinstance(v, dict):
             out["provenance"] = {**v, "urdf_import": out["provenance"]["urdf_import"]}
+        elif k == "end_effector" and isinstance(v, dict) and \
+                isinstance(out.get("end_effector"), dict):
+            # key by key: an overlay giving only `point` keeps the URDF tip's `rpy`
+            out["end_effector"] = {**out["end_effector"], **v}
         else:
             out[k] = v
     sha = _digest(blob, ublob, f"inertia={policy}".encode())

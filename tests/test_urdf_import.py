@@ -510,3 +510,18 @@ def test_write_arm_into_a_missing_folder_writes_nothing(tmp_path):
     r = _cli(ROBOTS["ur5"][0], "--tip", "tool0", "--write-arm", tmp_path / "no" / "x.toml")
     assert r.returncode == 2 and "Traceback" not in r.stderr and "cannot write" in r.stderr
     assert not (tmp_path / "no").exists()
+
+
+def test_overlay_point_only_keeps_the_urdf_tip_rpy(tmp_path):
+    # the Panda's tip (panda_hand_tcp) is rotated -pi/4 about z from the last link: an
+    # overlay that moves only the point must keep that orientation (it once dropped it)
+    base = imported("panda")
+    assert max(abs(x) for x in base.ee_rpy) > 0.1
+    p = _overlay(tmp_path, ROBOTS["panda"][0],
+                 'tip = "panda_hand_tcp"\n\n[end_effector]\npoint = [0.0, 0.0, 0.2]\n')
+    arm = load_arm(p)
+    assert arm.ee_point == (0.0, 0.0, 0.2)
+    assert arm.ee_rpy == base.ee_rpy
+    q = _overlay(tmp_path, ROBOTS["panda"][0], 'tip = "panda_hand_tcp"\n\n[end_effector]\n'
+                 'point = [0.0, 0.0, 0.2]\nrpy = [0.0, 0.0, 0.0]\n', name="over2.toml")
+    assert load_arm(q).ee_rpy == (0.0, 0.0, 0.0)      # an explicit rpy still wins
