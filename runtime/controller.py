@@ -60,6 +60,7 @@ from . import tuning
 from .config import check_config, check_gains, gain_matrix, real
 from .errors import CONFIG_CODES, CONFIG_DEFAULTS as _D, RuntimeConfigError
 from .estimation import Biquad, JointEstimator
+from .friction import FrictionCompensation, friction_setting
 from .faults import (FAULT_ESTIMATE_NONFINITE, FAULT_EXTERNAL, FAULT_INPUT_INVALID,
                      FAULT_INPUT_NONFINITE, FAULT_INPUT_RANGE, FAULT_NONE,
                      FAULT_REFERENCE_NONFINITE, FAULT_TORQUE_NONFINITE, INPUT_LIMIT,
@@ -131,6 +132,10 @@ class ImpedanceController:
             n > 3 joints, the dynamically consistent null-space posture impedance of
             runtime/nullspace.py (acceleration feedback then acts in the task space only and
             is allowed without allow_self_motion). The pose space has it on by default.
+        friction: the Coulomb-friction compensation (runtime/friction.py): "model" (None,
+            default: the arm file's Cr sgn(qd) as generated), "none", "deadband", "tanh",
+            "hybrid" (recommended for arms with dry friction), or a dict (law, velocity
+            rad/s, ratio).
         unified: None, True or a dict of runtime.unified settings: run the paper's unified
             strategy online (the free-space target M, B, K must be diagonal; `unified` is
             then the runtime.unified.UnifiedStrategy).
@@ -173,7 +178,7 @@ class ImpedanceController:
                  clock_min_advance=_D["clock_min_advance"],
                  clock_max_advance=_D["clock_max_advance"],
                  mode="impedance", object_impedance=None, object_trajectory=None,
-                 unified=None, nullspace=None, engine="python"):
+                 unified=None, nullspace=None, friction=None, engine="python"):
         self.model = load_generated(arm) if isinstance(arm, (str, bytes)) or hasattr(arm, "__fspath__") \
             else arm
         mod = self.model
@@ -293,6 +298,10 @@ class ImpedanceController:
             from .nullspace import Posture
             self.posture = Posture(mod, n, 3, **({} if nullspace is True else dict(nullspace)))
             self._qdd_t = [0.0] * n
+        # the Coulomb-friction compensation (runtime/friction.py; "model": as generated)
+        law, fv, fr = friction_setting(friction)
+        self.friction = FrictionCompensation(mod, law, fv, fr, self.period,
+                                             cfg["counts_per_rev"])
         # the unified strategy
         self.unified = None
         self._mass_buf = None
@@ -494,6 +503,7 @@ class ImpedanceController:
         self._applied = False
         self._tau_primed = False
         self.estimator.reset()
+        self.friction.reset()
         for i in range(self.n):
             self._tau[i] = 0.0
             self._tau_filters[i].reset()
@@ -625,7 +635,13 @@ class ImpedanceController:
         tau = self._tau
         Fe = self._Fe
         ta = tau
-        if self.force_alignment:
+        fc = self.friction
+        if fc.active:           # the compensation taken out of the estimate's torque
+            prime = self.force_alignment and self._applied and not self._tau_primed
+            self._tau_primed = self._tau_primed or prime
+            ta = fc.estimate_torque(tau, qd, self._tau_filters if self.force_alignment
+                                    else None, prime, self._tau_f)
+        elif self.force_alignment:
             ta = self._tau_f
             tf = self._tau_filters
             if self._applied and not self._tau_primed:
@@ -664,6 +680,8 @@ class ImpedanceController:
                 post.add_torque(q, qd, cmd)
             if ez:
                 self._error_zeroing(t, cmd)
+            if fc.active:
+                fc.apply(q, qd, cmd)
         except EstimateNonFinite as e:
             self.trip(FAULT_ESTIMATE_NONFINITE, -1, str(e))
             return self._result

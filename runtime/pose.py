@@ -26,6 +26,7 @@ from .config import check_config, real
 from .controller import ImpedanceController
 from .errors import CONFIG_CODES, CONFIG_RULES, GAIN_RULES, RuntimeConfigError
 from .estimation import Biquad, JointEstimator
+from .friction import FrictionCompensation, friction_setting
 from .faults import (FAULT_NONE, FAULT_REFERENCE_NONFINITE, FAULT_TORQUE_NONFINITE)
 from .nullspace import Posture
 
@@ -140,7 +141,7 @@ class PoseController(ImpedanceController):
                  trajectory=None, X_hold=None, nullspace=None, unified=None,
                  mode="impedance", object_impedance=None, object_trajectory=None,
                  allow_self_motion=False, accel_feedback=True, warn_passivity=True,
-                 physical_damping=None, **kw):
+                 physical_damping=None, friction=None, **kw):
         from .model import load_generated
         mod = load_generated(arm) if isinstance(arm, (str, bytes)) or hasattr(arm, "__fspath__") \
             else arm
@@ -246,6 +247,9 @@ class PoseController(ImpedanceController):
         self._tau_f = [0.0] * n
         self._tau_primed = False
         self.unified, self.mode, self.detector = None, "impedance", None
+        law, fv, fr = friction_setting(friction)
+        self.friction = FrictionCompensation(mod, law, fv, fr, cfg["period"],
+                                             cfg["counts_per_rev"])
 
     # ----------------------------------------------------------------- configuration
     def _check_gains(self, M, B, K):
@@ -290,6 +294,7 @@ class PoseController(ImpedanceController):
         for i in range(self.n):
             self.tau[i] = self._tau[i] = 0.0
             self._tau_filters[i].reset()
+        self.friction.reset()
 
     # ----------------------------------------------------------------- the step
     def step(self, t, now_ticks, counts, edge_ticks, prev_edge_ticks=None):
@@ -342,7 +347,13 @@ class PoseController(ImpedanceController):
         self._blend(t)
         tau, Fe = self.tau, self.Fe
         ta = tau
-        if self.force_alignment:
+        fc = self.friction
+        if fc.active:           # the compensation taken out of the estimate's torque
+            prime = self.force_alignment and self._applied and not self._tau_primed
+            self._tau_primed = self._tau_primed or prime
+            ta = fc.estimate_torque(tau, qd, self._tau_filters if self.force_alignment
+                                    else None, prime, self._tau_f)
+        elif self.force_alignment:
             ta, tf = self._tau_f, self._tau_filters
             if self._applied and not self._tau_primed:
                 for i in range(n):
@@ -364,6 +375,8 @@ class PoseController(ImpedanceController):
         cmd = self._imp(q, qd, a, X0, Xd0, Xdd0, self.M, self.B, self.K, self._tau_cmd)
         if post is not None:
             post.add_torque(q, qd, cmd)
+        if fc.active:
+            fc.apply(q, qd, cmd)
         return self._finish(cmd)
 
     def _blend(self, t):

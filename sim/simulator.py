@@ -119,12 +119,17 @@ class Simulator:
         the generated model exactly.  The controller's model is not affected.
     coulomb_velocity: rad/s, the tanh width (5e-3 default, far below the speeds of the
         experiments; stable with RK4 at dt = 0.1 ms for this arm).
+        coulomb="stick_slip" is true dry friction (sim/stickslip.py): a joint at rest sticks
+        while the torque needed to hold it is below its static limit
+        stiction_ratio * Cr, and slips with the kinetic Cr against its motion otherwise.
+    stiction_ratio: static over kinetic friction for "stick_slip" (>= 1; 1 default, as a
+        URDF's single `friction` value and MuJoCo's frictionloss).
     """
 
     def __init__(self, arm, controller, environment=None, encoder=None, dt=1e-4,
                  q0=None, qd0=None, torque_limits="arm",
                  compute_delay="one_sample", record_every=1, divergence_speed=100.0,
-                 coulomb="smooth", coulomb_velocity=5e-3):
+                 coulomb="smooth", coulomb_velocity=5e-3, stiction_ratio=1.0):
         self.arm = load_arm_module(arm)
         self.ctrl = controller
         self.env = environment
@@ -152,14 +157,18 @@ class Simulator:
         self.record_every = int(record_every)
         self.divergence_speed = float(divergence_speed)
         self.external_torque = None     # optional f(t, q, qd) -> joint torque (disturbance)
-        if coulomb not in ("smooth", "sign"):
-            raise ValueError(f"coulomb must be 'smooth' or 'sign', got {coulomb!r}")
+        if coulomb not in ("smooth", "sign", "stick_slip"):
+            raise ValueError(f"coulomb must be 'smooth', 'sign' or 'stick_slip', got {coulomb!r}")
         self.coulomb = coulomb
         self.coulomb_velocity = float(coulomb_velocity)
         # Cr per joint from the generated friction(qd) = Dv qd + Cr sgn(qd)
         f1 = self.arm.friction([1.0] * self.n)
         f2 = self.arm.friction([2.0] * self.n)
         self.Cr = [2.0 * a - b for a, b in zip(f1, f2)]
+        self.stick = None
+        if coulomb == "stick_slip":
+            from .stickslip import StickSlip
+            self.stick = StickSlip(self.arm, self.Cr, stiction_ratio)
 
     # ------------------------------------------------------------------ dynamics
     def _ee(self, q, qd):
@@ -175,9 +184,10 @@ class Simulator:
             F = (float(F[0]), float(F[1]), float(F[2]))
         else:
             F, sd = (0.0, 0.0, 0.0), []
-        if self.external_torque is not None:
-            tx = self.external_torque(t, q, qd)
-            tau = [tau[i] + tx[i] for i in range(self.n)]
+        tau = self._ext_tau(t, q, qd, tau)
+        if self.stick is not None:
+            qdd = self.stick.qdd(q, qd, tau, F)
+            return qdd, sd, F, p, v
         if self.coulomb == "smooth":
             # add back the generated Cr sgn(qd), subtract the smooth Cr tanh(qd / v)
             cv = self.coulomb_velocity
@@ -185,6 +195,20 @@ class Simulator:
                                           - math.tanh(qd[i] / cv)) for i in range(self.n)]
         qdd = self.arm.forward_dynamics_cartesian(q, qd, tau, F)
         return qdd, sd, F, p, v
+
+    def _ext_tau(self, t, q, qd, tau):
+        """The applied torque plus the external_torque disturbance, if any."""
+        if self.external_torque is None:
+            return tau
+        tx = self.external_torque(t, q, qd)
+        return [tau[i] + tx[i] for i in range(self.n)]
+
+    def _env_force(self, t, q, qd, s):
+        if self.env is None:
+            return (0.0, 0.0, 0.0)
+        p, v = self._ee(q, qd)
+        F, _ = self.env.force(t, p, v, s)
+        return (float(F[0]), float(F[1]), float(F[2]))
 
     def _rk4(self, t, q, qd, s, tau, h):
         def deriv(tt, qq, vv, ss):
@@ -208,6 +232,8 @@ class Simulator:
         s = list(self.env.initial_state()) if self.env is not None else []
         ns = len(s)
         self.enc.reset(q, 0.0)
+        if self.stick is not None:
+            self.stick.reset(qd)
         if hasattr(self.ctrl, "reset") and getattr(self.ctrl, "steps", 0):
             self.ctrl.reset()
         nsteps = int(round(t_end / self.period))
@@ -269,7 +295,12 @@ class Simulator:
                     tau_now = pending.pop(0)[1]
                 if k_fine % self.record_every == 0:
                     record(t, q, qd, s, tau_now)
+                if self.stick is not None:     # stick or slip, per joint, for this step
+                    self.stick.modes(q, qd, self._ext_tau(t, q, qd, tau_now),
+                                     self._env_force(t, q, qd, s))
                 qn, vn, sn = self._rk4(t, q, qd, s, tau_now, h)
+                if self.stick is not None:     # a slipping joint whose rate crossed 0 stops
+                    vn = self.stick.stops(vn)
                 tn = t + h
                 self.enc.advance(t, q, tn, qn)
                 q, qd, s, t = qn, vn, sn, tn
