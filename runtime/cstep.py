@@ -129,9 +129,9 @@ def make_class(base):
         engine = "c"
 
         def __init__(self, arm="tachi_dd3", *, engine="c", **kw):
-            if kw.get("friction") not in (None, "model", "sign"):
-                raise RuntimeConfigError(f"engine='c': the C step has the friction laws "
-                                         f"'model' and 'sign', not {kw['friction']!r}; use "
+            if kw.get("friction") not in (None, "model"):
+                raise RuntimeConfigError(f"engine='c': the C step has the friction law "
+                                         f"'model' only, not {kw['friction']!r}; use "
                                          f"engine='python'")
             base.__init__(self, arm, engine="python", **kw)
             self._setup_c()

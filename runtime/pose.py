@@ -14,7 +14,11 @@ space"):
 On an arm with n > 6 joints the null-space posture task (runtime/nullspace.py) is on by
 default (`nullspace=None`: stiffness 10 N*m/rad, damping 2 N*m*s/rad per joint, toward
 the first measured posture); the acceleration feedback then acts in the task space only,
-so it is allowed. `nullspace=False` switches the posture off (then accel_feedback needs
+so it is allowed. With acceleration feedback the target M must keep eig(Lambda^-1 M) in
+(0, 2) (the paper's eq. 14 condition in 6-D, Lambda = apparent_inertia(model, q)): an
+InertiaShapingWarning at the first measured posture and after set_impedance names the
+eigenvalues otherwise (`warn_inertia=False` silences it; `inertia_eigs(q, M)` checks a
+posture beforehand). `nullspace=False` switches the posture off (then accel_feedback needs
 allow_self_motion, as in 3-D). The unified strategy and eq. 29 are refused in this space.
 """
 from __future__ import annotations
@@ -141,7 +145,7 @@ class PoseController(ImpedanceController):
                  trajectory=None, X_hold=None, nullspace=None, unified=None,
                  mode="impedance", object_impedance=None, object_trajectory=None,
                  allow_self_motion=False, accel_feedback=True, warn_passivity=True,
-                 physical_damping=None, friction=None, **kw):
+                 physical_damping=None, friction=None, warn_inertia=True, **kw):
         from .model import load_generated
         mod = load_generated(arm) if isinstance(arm, (str, bytes)) or hasattr(arm, "__fspath__") \
             else arm
@@ -208,6 +212,8 @@ class PoseController(ImpedanceController):
         self.blend_time = cfg["blend_time"]
         self.accel_feedback = cfg["accel_feedback"]
         self.warn_passivity, self.physical_damping = warn_passivity, physical_damping
+        # eq. 14 in 6-D: eig(Lambda^-1 M) in (0, 2), checked at the first measured posture
+        self.warn_inertia, self._last_q, self.inertia_eigenvalues = warn_inertia, None, None
         Mf, Bf, Kf = self._check_gains(M, B, K)
         self.M, self.B, self.K = list(Mf), list(Bf), list(Kf)
         self._M_from, self._B_from, self._K_from = list(Mf), list(Bf), list(Kf)
@@ -272,11 +278,30 @@ class PoseController(ImpedanceController):
         Mf, Bf, Kf = self._check_gains(Mn, Bn, Kn)
         self._M_from[:], self._B_from[:], self._K_from[:] = self.M, self.B, self.K
         self._M_to[:], self._B_to[:], self._K_to[:] = Mf, Bf, Kf
+        if self.accel_feedback and self.warn_inertia and self._last_q is not None:
+            self._inertia_warning(self._last_q)
         if self.blend_time == 0.0:
             self.M[:], self.B[:], self.K[:] = Mf, Bf, Kf
             self._blending = self._blend_pending = False
         else:
             self._blend_pending = True
+
+    def inertia_eigs(self, q, M=None, warn=False):
+        """eig(Lambda(q)^-1 M) for the target M (default: the one being blended to): with
+        acceleration feedback each must lie in (0, 2) (tuning.inertia_shaping_eigs)."""
+        L = apparent_inertia(self.model, list(q))
+        Mt = self._M_to if M is None else gain6("M", M, True)
+        return tuning.inertia_shaping_eigs(L, [Mt[6 * r:6 * r + 6] for r in range(6)],
+                                           warn=warn, stacklevel=4)
+
+    def _inertia_warning(self, q):
+        """At the first measured posture (and after set_impedance): an
+        InertiaShapingWarning when eig(Lambda^-1 M) leaves (0, 2)."""
+        self._last_q = list(q)
+        try:
+            self.inertia_eigenvalues = self.inertia_eigs(q, warn=True)
+        except (ArithmeticError, ValueError, RuntimeConfigError):
+            self.inertia_eigenvalues = None      # singular here: no verdict
 
     def set_object(self, impedance, trajectory):
         raise RuntimeConfigError("eq. 29 is not available in the pose space", CONFIG_CODES["mode"])
@@ -333,6 +358,8 @@ class PoseController(ImpedanceController):
             return self._result
         q, qd, qdd = est.q, est.qd, est.qdd
         if first:
+            if self.accel_feedback and self.warn_inertia:
+                self._inertia_warning(q)
             if self._hold_from_first:
                 self.trajectory = ConstantPose(self._fk(q))
                 self._hold_from_first = False

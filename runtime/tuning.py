@@ -7,6 +7,7 @@ or plain lists (vectors). The size n is taken from M.
 Free motion (eqs. 10-14)
     critical_damping(M, K)       B with (M^-1 B)^2 = 4 M^-1 K                      eq. 13
     critical_roots(M, B)         the double roots s = -eig(M^-1 B)/2              eq. 14
+    inertia_shaping_eigs(L, M)   eig(Lambda^-1 M), stable with accel feedback in (0, 2)
     characteristic_roots(M,B,K)  roots of det(M s^2 + B s + K) = 0 (any gains)    eq. 10
     is_critically_damped(M,B,K)
 Contact with an object (M', B', K') moving as X1(t) (eqs. 15-22)
@@ -48,6 +49,31 @@ from .errors import RuntimeConfigError
 
 class PassivityWarning(UserWarning):
     """A requested impedance and control period violate the discrete-time passivity bound."""
+
+
+class InertiaShapingWarning(UserWarning):
+    """A target inertia M the lagged acceleration feedback cannot render stably."""
+
+
+def inertia_shaping_eigs(Lam, M, warn=True, stacklevel=2):
+    """The eigenvalues of Lambda^-1 M (real: both symmetric, Lambda positive definite), for
+    the arm's own task inertia Lambda (e.g. runtime.pose.apparent_inertia) and a target M
+    (n x n, the symmetric part is used). Eq. 8 with acceleration feedback leaves
+    J^T (Lambda - M) J qdd fed back through the lagged acceleration estimate; the
+    paper's eq. 14 condition in n-D is that every eigenvalue lies in (0, 2) (M = Lambda:
+    all 1, nothing fed back). Outside it the loop diverges; a warning
+    (InertiaShapingWarning) names the eigenvalues when warn=True."""
+    n, (Lf, Mf) = _mats(Lam, M, names=("Lambda", "M"))
+    Li = la.sym_func(la.symmetric_part(Lf, n), n, lambda x: x ** -0.5, name="Lambda")
+    S = la.matmul(la.matmul(Li, la.symmetric_part(Mf, n), n), Li, n)
+    w = sorted(la.sym_eig(la.symmetric_part(S, n), n)[0])
+    if warn and not (w[0] > 0.0 and w[-1] < 2.0):
+        warnings.warn(f"the target inertia M gives eig(Lambda^-1 M) = "
+                      f"[{', '.join(f'{x:.3g}' for x in w)}], outside (0, 2): with the "
+                      f"acceleration feedback this loop is unstable (take M between 0 and "
+                      f"2 Lambda, e.g. 0.5 * runtime.pose.apparent_inertia(model, q))",
+                      InertiaShapingWarning, stacklevel=stacklevel)
+    return w
 
 
 def _mats(M, *others, names=None):

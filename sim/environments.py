@@ -310,6 +310,35 @@ class Combined:
         return [e.force(t, p, v, si)[0] for e, si in zip(self.envs, self._split(s))]
 
 
+class Striker:
+    """A free mass (an impact hammer on a frictionless guide, no gravity) that flies along the
+    unit vector u at speed V into the tool and bounces off it: the impact of Fig. 8 in any
+    direction. State s = [position along u of its front face (m), its speed (m/s)], the
+    front face starting `gap` m before the tool point p0 (so s0 = u.p0 - gap). Contact
+    while the front face is past the tool point (penetration d = s - u.p > 0): force
+    k d + b d' (>= 0) pushes the tool along +u and the mass back."""
+
+    def __init__(self, p0, direction, mass=0.5, V=0.2, gap=0.005, k=1e3, b=1.0):
+        nn = math.sqrt(sum(c * c for c in direction))
+        self.u = [c / nn for c in direction]
+        self.m, self.V, self.k, self.b = float(mass), float(V), float(k), float(b)
+        self.s0 = sum(a * c for a, c in zip(self.u, p0)) - float(gap)
+
+    def initial_state(self):
+        return [self.s0, self.V]
+
+    def force(self, t, p, v, s):
+        x, w = s
+        pu = sum(a * c for a, c in zip(self.u, p))
+        vu = sum(a * c for a, c in zip(self.u, v))
+        f = _contact_force(self.k, self.b, x - pu, w - vu)
+        return (f * self.u[0], f * self.u[1], f * self.u[2]), [w, -f / self.m]
+
+    def energy(self, p, s):
+        d = s[0] - sum(a * c for a, c in zip(self.u, p))
+        return 0.5 * self.m * s[1] ** 2 + (0.5 * self.k * d * d if d > 0.0 else 0.0)
+
+
 class ForceSignal:
     """A prescribed external force on the tool, independent of the motion: F(t) = f(t) u.
 

@@ -30,17 +30,26 @@ PANDA_Q0 = (0.2, -0.4, 0.1, -2.0, 0.05, 1.7, 0.6)
 UR5_K = (500.0, 500.0, 500.0, 20.0, 20.0, 20.0)      # N/m, N*m/rad
 
 
+ARMS = {"ur5": ("robots/ur5_robot.urdf", "tool0"), "panda": ("robots/panda.urdf", "panda_hand_tcp"),
+        "z1": ("robots/z1.urdf", "gripperStator"), "ur5_friction": ("ur5_friction.toml", None)}
+
+
 def generated(key, out_root):
-    """Generate the UR5 or the Panda from tests/data/robots into out_root; the module."""
+    """Generate an arm of tests/data (ARMS: the UR5, the Panda, the Z1, the UR5 with dry
+    friction) into out_root, with its C library where a compiler exists; the module."""
+    import warnings
     from pathlib import Path
 
+    from derive.cbuild import build, find_compiler
     from derive.generate import ROOT, generate
-    from runtime.model import load_generated
-    urdf, tip = {"ur5": ("ur5_robot.urdf", "tool0"),
-                 "panda": ("panda.urdf", "panda_hand_tcp")}[key]
-    res = generate(ROOT / "tests" / "data" / "robots" / urdf, out_root=Path(out_root),
-                   force=True, tip=tip)
-    return load_generated(res.out_dir)
+    from runtime.model import BackendNotice, load_generated
+    path, tip = ARMS[key]
+    res = generate(ROOT / "tests" / "data" / path, out_root=Path(out_root), force=True, tip=tip)
+    if find_compiler():
+        build(res.out_dir)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", BackendNotice)
+        return load_generated(res.out_dir)
 
 
 def target_inertia(model, q0, ratio=0.5):

@@ -240,3 +240,36 @@ def test_cartesian_on_a_redundant_arm_gets_the_posture_task(arms):
     r = Simulator(mod, c, encoder=EncoderModel([131072] * 7), dt=1e-3,
                   q0=list(pose_runs.PANDA_Q0)).run(0.5)
     assert r.fault == 0 and np.degrees(np.abs(r.q - r.q[0]).max()) < 2.0
+
+
+def test_target_inertia_outside_twice_lambda_warns_at_the_first_posture(arms):
+    # eq. 14 in 6-D: with accel feedback, eig(Lambda^-1 M) must lie in (0, 2)
+    import warnings
+    from runtime.pose import apparent_inertia
+    from runtime.tuning import InertiaShapingWarning, inertia_shaping_eigs
+    m = arms["ur5"]
+    q0 = list(pose_runs.UR5_Q0)
+    L = np.array(apparent_inertia(m, q0))
+    w = inertia_shaping_eigs(L.tolist(), (0.5 * L).tolist(), warn=False)
+    assert np.allclose(w, 0.5, atol=1e-9)
+    bad = [2.0, 2.0, 2.0, 0.05, 0.05, 0.05]     # a hand-picked diagonal M (docs/runtime.md)
+    wb = inertia_shaping_eigs(L.tolist(), np.diag(bad).tolist(), warn=False)
+    assert max(wb) > 2.0
+    cpr = [pose_runs.COUNTS] * 6
+
+    def first_step(M):
+        c = ImpedanceController(m, space="pose", M=M, K=pose_runs.UR5_K, period=0.002,
+                                counts_per_rev=cpr)
+        with warnings.catch_warnings(record=True) as rec:
+            warnings.simplefilter("always")
+            c.step(0.0, 0, [round(x / (2 * math.pi) * pose_runs.COUNTS) for x in q0], [-1] * 6)
+        return c, [r for r in rec if issubclass(r.category, InertiaShapingWarning)]
+    c, rec = first_step(np.diag(bad).tolist())
+    assert len(rec) == 1 and "outside (0, 2)" in str(rec[0].message)
+    assert max(c.inertia_eigenvalues) == pytest.approx(max(wb), rel=1e-3)
+    c, rec = first_step((0.5 * L).tolist())
+    assert rec == [] and max(c.inertia_eigenvalues) < 2.0
+    with warnings.catch_warnings(record=True) as rec2:     # and after set_impedance
+        warnings.simplefilter("always")
+        c.set_impedance(M=np.diag(bad).tolist())
+    assert any(issubclass(r.category, InertiaShapingWarning) for r in rec2)

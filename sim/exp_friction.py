@@ -1,0 +1,149 @@
+"""Experiment 11: friction on real arms. The simulator's stick-slip plant (sim/stickslip.py:
+true stiction, static limit = the kinetic Cr) under the pose-space controller (controller
+model = true model, T = 2 ms, 131,072 counts/rev, M = 0.5 Lambda(q0), K = diag(500 N/m,
+20 N*m/rad), critical B, acceleration feedback on), for the compensation laws of
+runtime/friction.py:
+
+* Z1 (its URDF's 1-2 N*m of Coulomb friction and 1-2 N*m*s/rad of viscous friction per
+  joint) holding a pose for 10 s (2 s with --fast): the tool's largest distance from its
+  start, and its drift after the first 0.5 s (the start transient, while the torque ramps
+  up at the rate limit);
+* UR5 with 0.2-1.5 N*m of dry friction per joint (tests/data/ur5_friction.toml) pushed
+  with 10 N along x for 2.5 s: the compliance (steady displacement over F/K), the force
+  estimate under the push, the estimate at rest before it (largest |Fe| over x, y, z) and
+  the return after release. The friction band, the largest tool force the joints' static
+  friction can hold, |J^+T Fs| along x, bounds what any law can reach at rest.
+"""
+from __future__ import annotations
+
+import tempfile
+
+import numpy as np
+
+from . import plots
+from . import pose_runs as pr
+from .registry import Experiment
+from .runner import main_one
+from .scenario import log
+
+Z1_Q0 = (0.2, 1.2, -1.0, -0.3, 0.2, 0.1)
+LAWS = ("model", "sign", "none", "hybrid")
+PUSH = dict(F=10.0, t_on=0.5, t_off=3.0, t_end=4.0)
+
+
+def _sim(model, ctrl, q0, ext=None, dt=5e-4):
+    from runtime.fake_hardware import EncoderModel
+    from sim.simulator import Simulator
+    sim = Simulator(model, ctrl, encoder=EncoderModel([pr.COUNTS] * model.N_JOINTS), dt=dt,
+                    q0=list(q0), coulomb="stick_slip")
+    sim.external_torque = ext
+    return sim
+
+
+def z1_hold(model, law, t_end):
+    ctrl = pr._controller(model, Z1_Q0, pr.UR5_K, friction=law)
+    sim = _sim(model, ctrl, Z1_Q0)
+    r = sim.run(t_end)
+    X0 = model.fk_pose(list(Z1_Q0))
+    P, W = pr.pose_log(model, r.q, np.reshape(X0[3:], (3, 3)))
+    d = 1e3 * np.linalg.norm(P - np.asarray(X0[:3]), axis=1)
+    late = r.t >= 0.5
+    i0 = int(np.argmax(late))
+    return {"fault": r.fault, "tool_max_mm": float(d.max()),
+            "drift_after_0.5s_mm": float(1e3 * np.linalg.norm(P[late] - P[i0], axis=1).max()),
+            "rotation_max_deg": float(np.degrees(np.abs(W).max())),
+            "joint_max_deg": float(np.degrees(np.abs(r.q - r.q[0]).max())),
+            "stick_breaks": sim.stick.breaks, "_trace": (r.t, d)}
+
+
+def friction_band_x(model, q0):
+    """The largest tool force along x that static friction alone can hold at q0:
+    max |f| with J^T [f e_x, 0] within +-Fs per joint, i.e. min_i Fs_i / |J_xi|."""
+    n = model.N_JOINTS
+    J = np.asarray(model.jacobian_pose(list(q0))).reshape(6, n)
+    Fs = np.asarray(model.COULOMB_FRICTION)
+    col = np.abs(J[0])
+    return float(min(Fs[i] / col[i] for i in range(n) if col[i] > 1e-9))
+
+
+def ur5_push(model, law):
+    n, F, q0 = model.N_JOINTS, PUSH["F"], pr.UR5_Q0
+    ctrl = pr._controller(model, q0, pr.UR5_K, friction=law)
+
+    def ext(t, q, qd):
+        if not PUSH["t_on"] <= t < PUSH["t_off"]:
+            return [0.0] * n
+        J = model.jacobian_pose(list(q))
+        return [J[c] * F for c in range(n)]
+    r = _sim(model, ctrl, q0, ext).run(PUSH["t_end"])
+    X0 = model.fk_pose(list(q0))
+    d = np.asarray([model.fk_pose(list(q))[:3] for q in r.q]) - np.asarray(X0[:3])
+    t1 = PUSH["t_off"]
+    sel = (r.t > t1 - 0.3) & (r.t <= t1)
+    cs = (r.tc > t1 - 0.3) & (r.tc <= t1)
+    rest = (r.tc > 0.2) & (r.tc <= PUSH["t_on"])
+    end = r.t > PUSH["t_end"] - 0.2
+    return {"fault": r.fault, "compliance_ratio": float(d[sel, 0].mean() / (F / pr.UR5_K[0])),
+            "estimate_N": float(r.Fe_est[cs, 0].mean()),
+            "estimate_at_rest_max_N": float(np.abs(r.Fe_est[rest, :3]).max()),
+            "return_mm": float(1e3 * np.abs(d[end]).max()),
+            "_trace": (r.tc, r.Fe_est[:, 0], r.t, d[:, 0])}
+
+
+def exp_friction(out, fast=False):
+    log("[11] friction on real arms (stick-slip plant; Z1 hold, UR5 push) ...")
+    t_hold = 2.0 if fast else 10.0
+    res = {"laws": list(LAWS), "hold_s": t_hold, "z1_q0": list(Z1_Q0), "push": dict(PUSH),
+           "z1_hold": {}, "ur5_push": {}}
+    tr = {}
+    with tempfile.TemporaryDirectory() as d:
+        z1 = pr.generated("z1", d)
+        ur5 = pr.generated("ur5_friction", d)
+        res["ur5_friction_band_x_N"] = friction_band_x(ur5, pr.UR5_Q0)
+        for law in LAWS:
+            h = z1_hold(z1, law, t_hold)
+            p = ur5_push(ur5, law)
+            tr[law] = (h.pop("_trace"), p.pop("_trace"))
+            res["z1_hold"][law], res["ur5_push"][law] = h, p
+            log(f"    {law}: Z1 hold {h['tool_max_mm']:.3f} mm (drift {h['drift_after_0.5s_mm']:.3f}); "
+                f"UR5 push {p['compliance_ratio']:.3f} F/K, reads {p['estimate_N']:.2f} N, "
+                f"at rest {p['estimate_at_rest_max_N']:.2f} N")
+    s, ps = res["z1_hold"]["sign"], res["ur5_push"]["sign"]
+    res["recommended"] = "sign"
+    res["pass"] = {"z1_hold_within_0.5mm_after_start": s["drift_after_0.5s_mm"] < 0.5,
+                   "ur5_compliance_within_5pct": abs(ps["compliance_ratio"] - 1.0) < 0.05,
+                   "ur5_estimate_within_0.5N": abs(ps["estimate_N"] - PUSH["F"]) < 0.5,
+                   "sign_estimate_at_rest_below_model":
+                       ps["estimate_at_rest_max_N"] < res["ur5_push"]["model"]["estimate_at_rest_max_N"],
+                   "stable": all(c["fault"] == 0 for g in ("z1_hold", "ur5_push")
+                                 for c in res[g].values())}
+    plt = plots.pyplot()
+    fig, axs = plt.subplots(1, 3, figsize=(14, 3.8))
+    for law in LAWS:
+        (th, dh), (tc, fe, t, dx) = tr[law]
+        axs[0].plot(th, dh, lw=1, label=law)
+        axs[1].plot(t, 1e3 * dx, lw=1, label=law)
+        axs[2].plot(tc, fe, lw=0.8, label=law)
+    axs[0].set_ylabel("Z1 tool distance from start [mm]")
+    axs[0].set_title(f"Z1 hold, URDF friction (1-2 N m), {t_hold:g} s")
+    axs[1].axhline(1e3 * PUSH["F"] / pr.UR5_K[0], color="k", ls=":", lw=0.8)
+    axs[1].set_ylabel("UR5 tool displacement along x [mm]")
+    axs[1].set_title("UR5 (0.2-1.5 N m dry friction), 10 N along x; dotted F/K")
+    axs[2].axhline(PUSH["F"], color="k", ls=":", lw=0.8)
+    axs[2].set_ylabel("sensorless estimate Fe_x [N]")
+    axs[2].set_title("the force estimate (true push 10 N)")
+    for a in axs:
+        a.set_xlabel("time [s]")
+        a.legend(loc="upper right", fontsize=7)
+    fig.suptitle("Experiment 11: Coulomb compensation on a stick-slip plant (runtime/friction.py "
+                 "laws), pose space, controller model = true model", fontsize=10)
+    fig.tight_layout()
+    res["figure"] = plots.save(fig, out, "fig_friction.png")
+    return res
+
+
+EXPERIMENT = Experiment("11", "friction", exp_friction,
+                        title="friction on real arms: stick-slip plant, Z1 hold, UR5 push")
+
+if __name__ == "__main__":
+    main_one(EXPERIMENT, __doc__)
