@@ -10,8 +10,10 @@ M = 0.5 Lambda(q0) (sim.pose_runs.target_inertia), acceleration feedback on.
    on the tool frame, base axes), each held then released; the 6 x 6 stiffness recovered
    from the six steady responses, K_rec = W D^-1 (W = diag of the six loads, column k of D
    the steady 6-D displacement [dp, log(R R0^T)] under load k), against the commanded K;
-   the return after each release; a hold with no load (10 s; 2 s with --fast): the largest
-   joint drift.
+   the return after each release (1 s later); a hold with no load (10 s; 2 s with --fast):
+   the largest joint drift, over the whole hold and after the first 0.5 s (the start
+   transient, while the torque ramps up from 0 at the rate limit). Loads are held 1.5 s
+   (0.6 s with --fast, which does not settle to 2 %).
 10. null space: the Panda's elbow (joint 3) pushed with 2 N*m projected on the null space
    (N^T tau: the part of an elbow push that does not reach the tool) for 1 s: the elbow
    moves, the tool does not; a posture target +0.3 rad away on joint 3, with and without
@@ -89,22 +91,25 @@ def exp_pose_compliance(out, fast=False):
         for key in ("ur5", "panda"):
             model = pr.generated(key, d)
             q0 = Q0[key]
-            a, t, D, wrench = six_axes(model, q0, load=0.6 if fast else 0.8,
-                                       rest=0.4 if fast else 0.8)
+            a, t, D, wrench = six_axes(model, q0, load=0.6 if fast else 1.5,
+                                       rest=0.4 if fast else 1.0)
             a["hold"] = hold(model, q0, res["hold_s"])
             a["q0"] = list(q0)
             res["arms"][key] = a
             traces[key] = (t, D)
             log(f"    {key}: compliance " + ", ".join(f"{x}" f" {v:.4f}" for x, v in
                                                      a["compliance_ratio"].items())
-                + f"; hold drift {a['hold']['joint_drift_deg']:.3f} deg")
+                + f"; hold drift {a['hold']['joint_drift_deg']:.3f} deg "
+                f"({a['hold']['joint_drift_after_0.5s_deg']:.3f} after 0.5 s)")
     arms = res["arms"].values()
     res["pass"] = {
         "compliance_within_2pct": all(abs(v - 1.0) < 0.02 for a in arms
                                       for v in a["compliance_ratio"].values()),
         "return_within_0.1mm_0.05deg": all(max(a["return_mm"].values()) < 0.1 and
                                           max(a["return_deg"].values()) < 0.05 for a in arms),
-        "hold_within_0.5deg": all(a["hold"]["joint_drift_deg"] < 0.5 for a in arms),
+        # the hold from the end of the start transient (the first 0.5 s, while the torque
+        # ramps up from 0 at the rate limit); the whole hold is reported beside it
+        "hold_within_0.5deg": all(a["hold"]["joint_drift_after_0.5s_deg"] < 0.5 for a in arms),
         "stable": all(a["fault"] == 0 and not a["diverged"] and a["hold"]["fault"] == 0
                       for a in arms)}
     # ---- figure: the responses over time, and the recovered stiffness against K
@@ -122,7 +127,7 @@ def exp_pose_compliance(out, fast=False):
         ax.set_xlabel("time [s]")
         ax.set_ylabel("tool displacement [mm], rotation [mrad]")
         ax.set_title(f"{key.upper()}: 10 N along x, y, z, then 1 N m about x, y, z "
-                     f"(dotted: F/K = 20 mm, tau/K = 50 mrad)")
+                     f"(dotted: F/K, tau/K)", fontsize=9)
         ax.legend(loc="upper right", ncol=2)
         ax = axs[row, 1]
         a = res["arms"][key]
@@ -133,9 +138,10 @@ def exp_pose_compliance(out, fast=False):
         ax.set_yscale("log")
         ax.set_xticks(xs, [f"{x}\n{'N/m' if i < 3 else 'N m/rad'}" for i, x in enumerate(AXES)])
         ax.set_ylabel("stiffness")
-        ax.set_title(f"{key.upper()}: recovered 6x6 K, diagonal within "
+        ax.set_title(f"{key.upper()}: recovered K, diagonal within "
                      f"{100 * max(abs(v) for v in a['K_recovered_diag_rel_error'].values()):.1f} %, "
-                     f"off-diagonal <= {100 * a['K_recovered_offdiag_max_rel']:.1f} % of sqrt(Kii Kjj)")
+                     f"off-diag. <= {100 * a['K_recovered_offdiag_max_rel']:.1f} % "
+                     f"of sqrt(Kii Kjj)", fontsize=9)
         ax.legend(loc="upper right")
     fig.suptitle("Experiment 8 (paper Fig. 4 in 6-D): pose-space compliance, M = 0.5 Lambda(q0), "
                  "critical damping, accel feedback on, T = 2 ms", fontsize=10)

@@ -16,6 +16,10 @@ writes a GIF of the arm (sim.view, sim.animations) for experiments 1, 2 and 3.
 5. stability map                 sim.exp_stability
 6. rendered impedance Z(jw)      sim.exp_impedance
 7. unified strategy online       sim.exp_unified
+8. pose compliance (Fig. 4, 6-D) sim.exp_pose            (UR5, Panda)
+9. pose collision (Fig. 8, tool) sim.exp_pose_collision  (UR5)
+10. Panda null-space push        sim.exp_pose
+11. friction on real arms        sim.exp_friction        (stick-slip plant; Z1, UR5)
 
 The controller in the loop is the runtime's ``runtime.controller.ImpedanceController``; the
 tuning is ``runtime.tuning``; shared set-up in sim.scenario, measures in sim.criteria, figure
@@ -31,7 +35,10 @@ from functools import partial
 from . import exp_collision as exp_collision_mod
 from . import exp_compliance as exp_compliance_mod
 from . import exp_estimation as exp_estimation_mod
+from . import exp_friction as exp_friction_mod
 from . import exp_impedance as exp_impedance_mod
+from . import exp_pose as exp_pose_mod
+from . import exp_pose_collision as exp_pose_collision_mod
 from . import exp_stability as exp_stability_mod
 from . import exp_surface as exp_surface_mod
 from . import exp_unified as exp_unified_mod
@@ -48,6 +55,10 @@ REGISTRY = (
     exp_stability_mod.EXPERIMENT,
     exp_impedance_mod.EXPERIMENT,
     exp_unified_mod.EXPERIMENT,
+    exp_pose_mod.EXPERIMENT,
+    exp_pose_collision_mod.EXPERIMENT,
+    exp_pose_mod.NULLSPACE,
+    exp_friction_mod.EXPERIMENT,
     Experiment("1m", "compliance_mismatch_10pct",
                partial(exp_compliance_mod.exp_compliance, mismatch_pct=10.0),
                gate=False, full_only=True, subdir="variants",
