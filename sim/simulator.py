@@ -293,11 +293,11 @@ class Simulator:
             for j in range(self.nsub):
                 while pending and pending[0][0] <= k_fine:
                     tau_now = pending.pop(0)[1]
-                if k_fine % self.record_every == 0:
-                    record(t, q, qd, s, tau_now)
                 if self.stick is not None:     # stick or slip, per joint, for this step
                     self.stick.modes(q, qd, self._ext_tau(t, q, qd, tau_now),
                                      self._env_force(t, q, qd, s))
+                if k_fine % self.record_every == 0:
+                    record(t, q, qd, s, tau_now)
                 qn, vn, sn = self._rk4(t, q, qd, s, tau_now, h)
                 if self.stick is not None:     # a slipping joint whose rate crossed 0 stops
                     vn = self.stick.stops(vn)

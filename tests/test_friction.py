@@ -26,8 +26,8 @@ class GravityHold:
         return [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
 
 
-def _run(extra, t_end=0.2, stiction_ratio=1.0):
-    sim = Simulator(ARM, GravityHold(extra), q0=Q0, dt=2e-4, coulomb="stick_slip",
+def _run(extra, t_end=0.04, stiction_ratio=1.0):
+    sim = Simulator(ARM, GravityHold(extra), q0=Q0, dt=5e-4, coulomb="stick_slip",
                     stiction_ratio=stiction_ratio, torque_limits=None)
     sim.external_torque = lambda t, q, qd: [g + e for g, e in zip(ARM.gravity(list(q)), extra)]
     return sim, sim.run(t_end)
@@ -43,23 +43,23 @@ def test_stick_below_the_static_limit_is_exact_rest():
 def test_slip_above_the_limit_has_the_kinetic_friction():
     # 1.0 N*m on the waist: it slips; its acceleration is (1.0 - Cr) through the coupled
     # inertia while the other joints stay stuck (their holding torque is below their limit)
-    sim, r = _run([1.0, 0.0, 0.0], t_end=0.05)
+    sim, r = _run([1.0, 0.0, 0.0], t_end=0.02)
     assert r.qd[-1, 0] > 0.0 and np.abs(r.qd[:, 1:]).max() == 0.0
     I = np.asarray(ARM.inertia(Q0)).reshape(3, 3)
     a = (1.0 - 0.6) / I[0, 0] - ARM.VISCOUS_FRICTION[0] * 0.0     # at the start (qd = 0)
-    assert r.qdd[1, 0] == pytest.approx(a, rel=1e-3)
+    assert r.qdd[0, 0] == pytest.approx(a, rel=1e-9)
     # the static limit above the kinetic friction holds a load between the two
-    sim2, r2 = _run([0.7, 0.0, 0.0], t_end=0.05, stiction_ratio=1.25)
+    sim2, r2 = _run([0.7, 0.0, 0.0], t_end=0.02, stiction_ratio=1.25)
     assert np.abs(r2.qd).max() == 0.0
 
 
 def test_a_slipping_joint_stops_and_sticks():
-    # a waist spinning at 0.2 rad/s with no load decelerates by friction and sticks (rate
+    # a waist turning at 0.02 rad/s with no load decelerates by friction and sticks (rate
     # exactly 0 afterwards, no chatter), not a smoothed sign that creeps
-    sim = Simulator(ARM, GravityHold([0, 0, 0]), q0=Q0, qd0=[0.2, 0.0, 0.0], dt=2e-4,
+    sim = Simulator(ARM, GravityHold([0, 0, 0]), q0=Q0, qd0=[0.02, 0.0, 0.0], dt=5e-4,
                     coulomb="stick_slip", torque_limits=None)
     sim.external_torque = lambda t, q, qd: list(ARM.gravity(list(q)))
-    r = sim.run(0.3)
+    r = sim.run(0.06)
     stop = int(np.argmax(r.qd[:, 0] == 0.0))
     assert 0 < stop and np.all(r.qd[stop:, 0] == 0.0)
     assert np.all(np.diff(r.qd[:stop, 0]) < 0.0)          # monotonic deceleration
