@@ -3,7 +3,8 @@ x, y and z; the apparent tool mass from the impact against the commanded M, and 
 M gives a smaller impact.
 
 The UR5 holds its start pose in the pose space (acceleration feedback on, M = r Lambda(q0)
-for r = 0.75, 0.5 and 0.25, a nearly free K = diag(1 N/m, 0.1 N*m/rad) and B = diag(0.05 N*s/m,
+for r = 0.75, 0.5 and 0.25; K = diag(500 N/m, 20 N*m/rad) and critical B through the start
+transient, then, at rest 0.15 s before the impact, a nearly free K = diag(1 N/m, 0.1 N*m/rad) and B = diag(0.05 N*s/m,
 0.005 N*m*s/rad), so that the impact meets the inertia alone: over the ~0.1 s contact the
 spring and damper carry under 1 % of the impulse), or with accel_feedback=False (the
 arm's own inertia Lambda, r = 1). A 3 kg striker (sim.environments.Striker: a free mass
@@ -39,7 +40,9 @@ from .scenario import log
 K_IMPACT = (1.0, 1.0, 1.0, 0.1, 0.1, 0.1)
 B_IMPACT = (0.05, 0.05, 0.05, 0.005, 0.005, 0.005)
 STRIKER = dict(mass=3.0, V=0.1, k=1e3, b=1.0)
-T_HIT = 0.45          # s, contact begins (after the start transient)
+T_HIT = 0.6           # s, contact begins
+T_FREE = 0.45         # s, the gains switch from K6_HOLD to K_IMPACT (the tool at rest)
+K6_HOLD = pr.UR5_K
 RATIOS = (1.0, 0.75, 0.5, 0.25)     # 1.0: accel_feedback=False, the arm's own inertia
 SHAPED = (0.75, 0.5)                # the pass criterion's M (0.25: see the module doc)
 
@@ -55,15 +58,23 @@ def strike(model, q0, axis, ratio, dt=5e-4):
     L = np.array(apparent_inertia(model, list(q0)))
     L = 0.5 * (L + L.T)
     M = ratio * L
-    ctrl = ImpedanceController(model, space="pose", M=M.tolist(), K=K_IMPACT, B=B_IMPACT,
+    # held stiff (the experiments' K, critical B) through the start transient, then nearly
+    # free from T_FREE on, at rest, before the mass arrives
+    ctrl = ImpedanceController(model, space="pose", M=M.tolist(), K=K6_HOLD,
                                period=pr.PERIOD, counts_per_rev=[pr.COUNTS] * n,
-                               velocity_cutoff=100.0, accel_cutoff=50.0,
+                               velocity_cutoff=100.0, accel_cutoff=50.0, blend_time=0.0,
                                accel_feedback=ratio != 1.0, warn_passivity=False)
+    freed = []
+
+    def free(t):
+        if t >= T_FREE and not freed:
+            ctrl.set_impedance(M=M.tolist(), K=K_IMPACT, B=B_IMPACT)
+            freed.append(t)
     u = [1.0 if i == axis else 0.0 for i in range(3)]
     p0 = model.fk_pose(list(q0))[:3]
     env = envs.Striker(p0, u, gap=STRIKER["V"] * T_HIT, **{k: v for k, v in STRIKER.items()})
     sim = Simulator(model, ctrl, env, encoder=EncoderModel([pr.COUNTS] * n), dt=dt, q0=list(q0))
-    r = sim.run(T_HIT + 0.5)
+    r = sim.run(T_HIT + 0.5, progress=free)
     f = r.F[:, axis]
     on = np.flatnonzero(f > 0.0)
     i0, i1 = on[0], on[-1] + 1
@@ -84,7 +95,10 @@ def strike(model, q0, axis, ratio, dt=5e-4):
     return {"fault": r.fault, "diverged": r.diverged, "M_expected_kg": want,
             "M_apparent_kg": (J - Jimp) / dv, "M_apparent_raw_kg": J / dv,
             "rel_error": (J - Jimp) / dv / want - 1.0, "impulse_Ns": J,
-            "contact_ms": 1e3 * float(r.t[i1] - r.t[i0]), "peak_force_N": float(f.max()),
+            "contact_ms": 1e3 * float(r.t[i1] - r.t[i0]),
+            "tool_speed_at_contact_m_s": float(v[i0]),
+            "peak_force_N": float(f[i0:i1].max()),            # of the first contact
+            "peak_force_all_contacts_N": float(f.max()),
             "peak_displacement_mm": float(1e3 * np.abs(x[i0:]).max()),
             "_trace": (r.t - r.t[i0], f)}
 
