@@ -21,7 +21,7 @@ inverse) -- with r = 1, the arm's own 1 / (u^T (Lambda^-1)_tt u).
 The pass criteria: within 15 % for r = 0.75 and 0.5, and the peak force falling with M
 (r = 1, 0.75, 0.5). r = 0.25 is reported beside them: the acceleration feedback then
 feeds back 1 - r = 75 % of a lagged acceleration estimate (filter, sample and one-period
-delay, ~6 ms against a ~0.1 s contact), and the rendered mass comes out 10-25 % heavier
+delay, ~6 ms against a ~0.1 s contact), and the rendered mass comes out 30-36 % heavier
 than commanded: the lag, not the formulation, limits how far M can be shaped.
 """
 from __future__ import annotations
