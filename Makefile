@@ -80,7 +80,7 @@ excite: $(STAMP)
 
 experiments: $(STAMP)
 	$(PY) -m pip install -q --disable-pip-version-check -e '.[experiments]'
-	$(PY) -m sim.experiments --out experiments_out --results docs/results.json --animate   # about 6 min
+	$(PY) -m sim.experiments --out experiments_out --results docs/results.json --animate   # about 30 min (8-11: ~23)
 	cp experiments_out/*.png experiments_out/*.gif docs/figures/
 
 # The float control step on a Cortex-M4F: installs gcc-arm-none-eabi, libnewlib-arm-none-eabi

@@ -138,7 +138,8 @@ def exp_pose_collision(out, fast=False):
         axs[k].set_xlim(-10, 150)
         axs[k].set_xlabel("time from first contact [ms]")
         axs[k].set_ylabel(f"contact force along {a} [N]")
-        axs[k].set_title(f"0.5 kg at 0.2 m/s along +{a}")
+        axs[k].set_ylim(0.0, 1.6 * max(c["peak_force_N"] for kk, c in cs.items() if kk[0] == a))
+        axs[k].set_title(f"{STRIKER['mass']:g} kg at {STRIKER['V']:g} m/s along +{a}")
         axs[k].legend(loc="upper right", fontsize=7)
     fig.suptitle("Experiment 9 (paper Fig. 8 at the tool): UR5 pose space, an impact along x, y, z; "
                  "smaller M, smaller impact", fontsize=10)

@@ -102,3 +102,10 @@ def test_bad_friction_settings_are_one_line_errors(bad):
     with pytest.raises(RuntimeConfigError) as e:
         ImpedanceController("tachi_dd3", friction=bad)
     assert "friction" in str(e.value) and "\n" not in str(e.value)
+
+
+def test_the_c_engine_refuses_a_law_it_does_not_have():
+    from runtime.controller import ImpedanceController
+    with pytest.raises(RuntimeConfigError, match="engine='c'.*'model' only"):
+        ImpedanceController("tachi_dd3", engine="c", friction="sign")
+
