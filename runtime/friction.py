@@ -60,6 +60,10 @@ class FrictionCompensation:
                                      f"dict with 'law', 'velocity', 'ratio'), got {law!r}")
         n = mod.N_JOINTS
         self.law, self.n = law, n
+        self.comp = [0.0] * n          # the compensation in this step's torque (N*m)
+        self.active = False
+        if law == "model":             # the generated term as it is: nothing to set up
+            return
         self.Cr = [float(c) for c in mod.COULOMB_FRICTION]
         self.Dv = [float(c) for c in mod.VISCOUS_FRICTION]
         if velocity is None:
@@ -75,8 +79,7 @@ class FrictionCompensation:
         self.velocity, self.ratio = v, float(ratio)
         self._nl, self._fric = mod.nonlinear, mod.friction
         self._buf, self._mbuf = [0.0] * n, [0.0] * n
-        self.comp = [0.0] * n          # the compensation in this step's torque (N*m)
-        self.active = law != "model" and any(c > 0.0 for c in self.Cr)
+        self.active = any(c > 0.0 for c in self.Cr)
 
     def _model(self, qd):
         """The generated model's Coulomb terms at the rates qd (friction(qd) - Dv qd: the
