@@ -33,6 +33,9 @@ class CPoseController(PoseController):
     _c_steps = 0
 
     def __init__(self, arm="tachi_dd3", *, engine="c", **kw):
+        if kw.get("friction") not in (None, "model"):
+            raise RuntimeConfigError(f"engine='c': the C step has the friction law 'model' "
+                                     f"only, not {kw['friction']!r}; use engine='python'")
         PoseController.__init__(self, arm, **kw)
         self._setup_c()
 
