@@ -29,91 +29,20 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.optimize import least_squares
-from scipy.signal import savgol_filter as _scipy_savgol
 
 from .logs import LogError, SwingLog
 from .swing_model import simulate_fast
-
-
-def savgol_filter(x, window, order, deriv=0, delta=1.0):
-    """Savitzky-Golay smoothing/derivative (scipy.signal.savgol_filter, mode "interp":
-    polynomial fits at the edges), with the window made odd and clamped to the data."""
-    x = np.asarray(x, float)
-    w = int(window) | 1
-    if w > len(x):
-        w = len(x) if len(x) % 2 else len(x) - 1
-    return _scipy_savgol(x, w, order, deriv=deriv, delta=delta, mode="interp")
-
+from .swing_segment import (decrement_seed, detect_release, detect_stop,  # noqa: F401
+                            half_cycle_extrema, local_state, noise_band)
+from .swing_signal import expected_rms, find_outliers, noise_level, savgol_filter  # noqa: F401
+from .swing_uncertainty import STEPS_PER_CYCLE, honest_covariance, inv_or_pinv
 
 ALL = ("a", "k", "d", "c", "qe", "qs", "q0", "v0")
-STEPS_PER_CYCLE = 64
 MIN_EXTREMA = 3               # half-cycle extrema (incl. the held release) for a fit
 MAX_REL_SIGMA_STIFFNESS = 0.05   # an informative fit: sigma(G/I or K/I) / value below this,
 MAX_REL_SIGMA_DAMPING = 0.5      # ... and Dv/I or Cr/I determined to this
 WARN_FIT_RATIO = 5.0          # fit RMS / expected RMS above which a fit is flagged (warning)
 POOR_FIT_RATIO = 50.0         # ... above which it is unreliable (refused unless accepted)
-OUTLIER_THRESHOLD = 10.0      # |sample - cubic through its neighbours| / robust scale
-MAX_OUTLIER_FRACTION = 0.01   # more outliers than this: not glitches, nothing is removed
-_NEIGHBOUR_GAIN = math.sqrt(1 + (1 + 16 + 16 + 1) / 36)   # noise gain of that difference
-
-
-def _neighbour_residual(x):
-    """x_i minus the cubic through x_{i-2}, x_{i-1}, x_{i+1}, x_{i+2} (uniform sampling);
-    the two samples at each end against the cubic extrapolated from the next four."""
-    e = np.zeros(len(x))
-    if len(x) < 9:
-        return e
-    e[2:-2] = x[2:-2] - (-x[:-4] + 4 * x[1:-3] + 4 * x[3:-1] - x[4:]) / 6
-    for i, (a, b, c, d) in ((0, (1, 2, 3, 4)), (1, (2, 3, 4, 5)), (-1, (-2, -3, -4, -5)),
-                            (-2, (-3, -4, -5, -6))):
-        e[i] = (x[i] - (4 * x[a] - 6 * x[b] + 4 * x[c] - x[d])) / 6   # gain ~ that of the rest
-    return e
-
-
-def noise_level(q) -> float:
-    """White-noise std (rad) seen in q: robust scale of the neighbour residual."""
-    e = _neighbour_residual(np.asarray(q, float))[2:-2]
-    if e.size == 0:
-        return 0.0
-    return float(1.4826 * np.median(np.abs(e - np.median(e))) / _NEIGHBOUR_GAIN)
-
-
-def expected_rms(q, lsb) -> float:
-    """The residual RMS (rad) a perfect model would leave on q: the quantisation floor
-    LSB/sqrt(12) of an encoder, or the white noise of the log if that is larger."""
-    return max(lsb / math.sqrt(12) if lsb else 0.0, noise_level(q),
-               1e-7 * float(np.ptp(q)) if len(q) else 0.0, 1e-12)
-
-
-def find_outliers(t, q, lsb):
-    """Indices of isolated glitch samples (a sample far off the cubic through its four
-    neighbours, the largest such within +-2 samples), found iteratively. Returns
-    (indices, deviations in rad); empty when there are more than MAX_OUTLIER_FRACTION of
-    them (then they are not glitches: the fit and its RMS check see them)."""
-    x = np.asarray(q, float).copy()
-    n = len(x)
-    found = {}
-    if n < 9:
-        return np.zeros(0, int), np.zeros(0)
-    scale0 = max((lsb / math.sqrt(12)) * _NEIGHBOUR_GAIN if lsb else 0.0,
-                 1e-6 * float(np.ptp(x)), 1e-12)
-    for _ in range(8):
-        e = _neighbour_residual(x)
-        core = e[2:-2]
-        sig = 1.4826 * float(np.median(np.abs(core - np.median(core))))
-        thr = OUTLIER_THRESHOLD * max(sig, scale0)
-        a = np.abs(e)
-        big = np.where(a > thr)[0]
-        new = [i for i in big if a[i] >= a[max(0, i - 2):i + 3].max()]
-        if not new:
-            break
-        for i in new:
-            found.setdefault(int(i), float(e[i]))
-            x[i] -= e[i] * (6.0 if i in (0, 1, n - 1, n - 2) else 1.0)
-        if len(found) > MAX_OUTLIER_FRACTION * n:
-            return np.zeros(0, int), np.zeros(0)
-    idx = np.array(sorted(found), int)
-    return idx, np.array([found[i] for i in idx])
 
 
 @dataclass
@@ -159,271 +88,6 @@ class FitResult:
         return self.values[key], self.sigma.get(key, 0.0)
 
 
-def _noise_band(q, lsb):
-    """Rest-detection band (rad): a few counts, or a few noise sigmas for rad logs."""
-    n = min(len(q), 200)
-    head = q[:max(n, 10)]
-    hf = np.diff(head, 2)
-    sig = 1.4826 * np.median(np.abs(hf - np.median(hf))) / math.sqrt(6) if hf.size else 0.0
-    band = 6 * sig
-    if lsb:
-        band = max(band, 3 * lsb)
-    return max(band, 1e-9, 1e-4 * np.ptp(q))
-
-
-def detect_release(t, q, band):
-    q_h = np.median(q[:max(5, min(20, len(q) // 50))])
-    idx = np.where(np.abs(q - q_h) > band)[0]
-    return int(idx[0]) if idx.size else None
-
-
-def detect_stop(t, q, band, min_rest=0.2):
-    """Index of the first sample of the final rest, or None if the log ends moving.
-
-    The rest is the final stretch within `band` of the last angle, or, when the joint
-    creeps instead of sticking (soft friction: it keeps drifting slowly toward its
-    equilibrium), the final stretch without a reversal in which the smoothed speed stays
-    below CREEP_FRACTION of the peak speed, whichever starts first. A stretch shorter than
-    `min_rest` is not a rest (the speed is small at every turning point too)."""
-    q_f = np.median(q[-max(5, min(50, len(q) // 50)):])
-    moving = np.where(np.abs(q - q_f) > band)[0]
-    if not moving.size:
-        return 0
-    i = int(moving[-1]) + 1
-    if i >= len(q) or t[-1] - t[i] < min_rest:
-        i = None
-    j = _creep_start(t, q, band, min_rest)
-    if j is not None and (i is None or j < i):
-        return j
-    return i
-
-
-CREEP_FRACTION = 0.01
-
-
-def _creep_start(t, q, band, min_rest):
-    """Start of a final slow, reversal-free creep (see detect_stop), or None."""
-    if len(q) < 50:
-        return None
-    dt = float(np.median(np.diff(t)))
-    w = max(5, int(0.05 / dt) | 1)
-    if w >= len(q):
-        return None
-    v = savgol_filter(q, w, 2, deriv=1, delta=dt)
-    vmax = float(np.max(np.abs(v)))
-    if vmax <= 0:
-        return None
-    slow = np.abs(v) < max(CREEP_FRACTION * vmax, 2 * band / max(t[-1] - t[0], dt))
-    if not slow[-1]:
-        return None
-    fast = np.where(~slow)[0]
-    k = int(fast[-1]) + 1 if fast.size else 0
-    # no reversal in the stretch (a real swing reverses; creep goes one way), beyond noise
-    seg = q[k:]
-    if seg.size < 2 or t[-1] - t[k] < min_rest:
-        return None
-    dq = seg - seg[0]
-    if np.max(dq) > 2 * band and np.min(dq) < -2 * band:
-        return None
-    return k
-
-
-def half_cycle_extrema(t, q, band, smooth_n):
-    """Extrema between hysteretic crossings of the mid level: (times, values), center."""
-    if smooth_n >= 5 and len(q) > smooth_n:
-        w = smooth_n | 1
-        qs = savgol_filter(q, w, 2)
-    else:
-        qs = q
-    center = 0.5 * (np.max(qs[-max(len(qs) // 5, 3):]) + np.min(qs[-max(len(qs) // 5, 3):]))
-    center = np.median(qs) if not np.isfinite(center) else center
-    hyst = max(2 * band, 0.02 * np.ptp(qs[-max(len(qs) // 3, 3):]))
-    side = 0
-    cross = []
-    for i, x in enumerate(qs - center):
-        if x > hyst and side <= 0:
-            if side < 0:
-                cross.append(i)
-            side = 1
-        elif x < -hyst and side >= 0:
-            if side > 0:
-                cross.append(i)
-            side = -1
-    ext_t, ext_q = [], []
-    bounds = [0] + cross + [len(q) - 1]
-    for s, e in zip(bounds[:-1], bounds[1:]):
-        seg = qs[s:e + 1] - center
-        if seg.size < 3:
-            continue
-        j = int(np.argmax(np.abs(seg)))
-        if j == 0 or j == seg.size - 1:
-            continue               # partial half-cycle at the start or the end
-        k = s + j
-        # refine on the raw samples with a parabola
-        m = max(2, smooth_n)
-        lo, hi = max(0, k - m), min(len(q), k + m + 1)
-        tt, qq = t[lo:hi] - t[k], q[lo:hi]
-        try:
-            c2, c1, c0 = np.polyfit(tt, qq, 2)
-            if c2 != 0 and abs(-c1 / (2 * c2)) < (tt[-1] - tt[0]):
-                tp = -c1 / (2 * c2)
-                ext_t.append(t[k] + tp)
-                ext_q.append(c0 + c1 * tp + c2 * tp * tp)
-                continue
-        except (np.linalg.LinAlgError, ValueError):
-            pass
-        ext_t.append(t[k])
-        ext_q.append(q[k])
-    return np.array(ext_t), np.array(ext_q), center, len(cross)
-
-
-def decrement_seed(ext_t, ext_q, gravity=True, period_from=0, center=None):
-    """Closed-form estimate from successive half-cycle extrema.
-
-    Regress p_{k+1} = -r p_k + beta + gamma (-1)^k: r = viscous amplitude ratio per
-    half-cycle, theta_c = |gamma|/(1+r) (Coulomb band), qe = beta/(1+r).
-    """
-    p = ext_q
-    n = len(p) - 1
-    if n >= 3:
-        sgn = (-1.0) ** np.arange(n)
-        A = np.column_stack([-p[:-1], np.ones(n), sgn])
-        coef, *_ = np.linalg.lstsq(A, p[1:], rcond=None)
-        r, beta, gamma = coef
-        r = float(min(max(r, 1e-3), 0.999999))
-        qe = beta / (1 + r)
-        theta_c = abs(gamma) / (1 + r)
-    else:
-        # 2-3 extrema (heavily damped): too few for the three-term regression; take the
-        # equilibrium from the crossings' mid level and put all the decay in viscous
-        # friction (the output-error fit then splits it)
-        qe = float(center if center is not None else np.mean(p))
-        amp = np.abs(p - qe)
-        r = float(min(max((amp[-1] / amp[0]) ** (1.0 / n), 1e-3), 0.999999))
-        theta_c = 0.0
-    amp = np.abs(p - qe)
-    halfp = np.diff(ext_t)[period_from:]
-    amid = (0.5 * (amp[:-1] + amp[1:]))[period_from:]
-    corr = 1 + amid**2 / 16 + 11 * amid**4 / 3072 if gravity else np.ones_like(amid)
-    wd = math.pi / float(np.mean(halfp / corr))
-    delta = -math.log(r)
-    zeta = delta / math.sqrt(math.pi**2 + delta**2)
-    wn = wd / math.sqrt(1 - zeta**2)
-    return {"stiffness": wn * wn, "d": 2 * zeta * wn, "c": theta_c * wn * wn, "qe": float(qe),
-            "r": r, "theta_c": float(theta_c), "wn": wn}
-
-
-def _local_state(t, q, i, width):
-    lo, hi = i, min(len(q), i + max(width, 4))
-    tt = t[lo:hi] - t[i]
-    c2, c1, c0 = np.polyfit(tt, q[lo:hi], 2)
-    return float(c0), float(c1)
-
-
-SPLIT_TIE = 0.02
-# relative 1-sigma floor of a (and k): the RK4 frequency error 2 (w h)^4 / 120 (1.5e-6 at 64
-# steps per period) plus the cubic-Hermite output, 1.5e-6 in all (the coverage bench)
-INTEGRATOR_REL = max(2 * (2 * math.pi / STEPS_PER_CYCLE) ** 4 / 120, 1.5e-6)
-
-
-def _inv(M):
-    try:
-        return np.linalg.inv(M)
-    except np.linalg.LinAlgError:
-        return np.linalg.pinv(M)
-
-
-def _hac_meat(S, L):
-    """Newey-West (Bartlett) long-run covariance of the score rows S (N x P), lags < L."""
-    G = S.T @ S
-    for l in range(1, L):
-        w = 1.0 - l / L
-        C = S[l:].T @ S[:-l]
-        G += w * (C + C.T)
-    return G
-
-
-def bandwidth(resid, n_half):
-    """Lag window (samples) of the residual: where its autocorrelation first falls below
-    0.05, at least a few samples and at most a quarter period (a N / n_half / 2 samples)."""
-    N = len(resid)
-    r = resid - resid.mean()
-    f = np.fft.rfft(r, 2 * N)
-    ac = np.fft.irfft(f * np.conj(f))[:N]
-    ac = ac / ac[0] if ac[0] > 0 else ac
-    cap = max(10, int(N / max(n_half, 1) / 2))
-    below = np.where(ac[:cap] < 0.05)[0]
-    first = int(below[0]) if below.size else cap
-    return max(4, min(cap, 3 * first)), float(1 + 2 * np.sum(np.clip(ac[1:first + 1], 0, None)))
-
-
-def honest_covariance(J, Jp, resid, s2, cov_white, n_half, free, vals, h, kind):
-    """Covariance of the fitted parameters that covers what the residual really holds.
-
-    1. Autocorrelation (quantisation with a slowly sweeping grid, timing jitter, friction
-       that the model lacks all leave correlated residuals): a Newey-West sandwich
-       (J'J)^-1 J' Omega J (J'J)^-1 with a Bartlett window as long as the residual stays
-       correlated (`bandwidth`); never below the white-noise covariance.
-    2. Model mismatch (soft or Stribeck friction, creep): the fit is repeated on the first
-       and on the second half of the information (early, large swings against late, small
-       ones) by one Gauss-Newton step from the solution,
-       with the final Jacobian. A correct model gives two estimates that agree within their
-       own noise; the excess e of their difference d over that noise is a systematic term,
-       added as the rank-one covariance e e^T (the whole disagreement, not half of it: the
-       truth of an amplitude-dependent friction can lie beyond both halves).
-    3. The fitter's fixed-step RK4 (STEPS_PER_CYCLE per period) and its Hermite output
-       bias the frequency slightly: INTEGRATOR_REL x a is added to the sigma of a (and k).
-    Returns {"cov", "n_eff", "mismatch" (1-sigma per parameter)}.
-    """
-    N, P = J.shape
-    A = J.T @ J + s2 * (Jp.T @ Jp)
-    Ainv = _inv(A)
-    L, n_eff_factor = bandwidth(resid, n_half)
-    S = J * resid[:, None]
-    meat = _hac_meat(S, L) + s2 * (Jp.T @ Jp) * s2
-    cov_hac = Ainv @ meat @ Ainv
-    cov = cov_white.copy()
-    dvar = np.diag(cov_hac) > np.diag(cov_white)
-    if np.any(dvar):
-        cov = np.where(np.outer(dvar, dvar), cov_hac, cov)
-        cov = 0.5 * (cov + cov.T)
-        w, V = np.linalg.eigh(cov)
-        cov = (V * np.maximum(w, 0)) @ V.T
-        for i in range(P):
-            cov[i, i] = max(cov[i, i], cov_white[i, i])
-    mm = {k: 0.0 for k in free}
-    if N >= 40 and n_half >= 2:
-        # split where each half holds half of the information (the late, small-amplitude
-        # part of a swing carries little), so that both halves determine the parameters
-        Jn = J / np.maximum(np.sqrt(np.sum(J * J, axis=0)), 1e-300)
-        cum = np.cumsum(np.sum(Jn * Jn, axis=1))
-        half = int(np.clip(np.searchsorted(cum, 0.5 * cum[-1]), 20, N - 20))
-        est, var = [], []
-        for sl in (slice(0, half), slice(half, N)):
-            Jh, rh = J[sl], resid[sl]
-            # a light tie (SPLIT_TIE x the other half's information) keeps a half that
-            # alone leaves a direction undetermined from inventing a difference there
-            Ah = Jh.T @ Jh + SPLIT_TIE * (J.T @ J) + s2 * (Jp.T @ Jp)
-            Ahi = _inv(Ah)
-            est.append(-Ahi @ (Jh.T @ rh))
-            Lh = max(4, min(L, len(rh) // 4))
-            var.append(np.diag(Ahi @ (_hac_meat(Jh * rh[:, None], Lh)
-                                      + s2 * s2 * (Jp.T @ Jp)) @ Ahi))
-        d = est[0] - est[1]
-        noise = var[0] + var[1]
-        excess = np.maximum(d * d - noise, 0.0)
-        delta = np.sign(d) * np.sqrt(excess)
-        ok = np.isfinite(delta)
-        delta = np.where(ok, delta, 0.0)
-        cov = cov + np.outer(delta, delta)
-        mm = {k: float(abs(delta[i])) for i, k in enumerate(free)}
-    for k in ("a", "k"):
-        if k in free and kind != "coast_down":
-            i = free.index(k)
-            cov[i, i] += (INTEGRATOR_REL * vals[k]) ** 2
-    return {"cov": cov, "n_eff": N / max(n_eff_factor, 1.0), "mismatch": mm}
-
-
 def fit_swing(lg: SwingLog, ref: FitResult | None = None, n_boot: int = 200,
               seed: int = 0) -> FitResult:
     """Fit one validated log. Raises LogError for logs that cannot be fitted."""
@@ -442,7 +106,7 @@ def fit_swing(lg: SwingLog, ref: FitResult | None = None, n_boot: int = 200,
 
 def _fit_swing(lg, t, q, ref, n_boot, seed, t0clock):
     src = lg.source
-    band = _noise_band(q, lg.lsb)
+    band = noise_band(q, lg.lsb)
     if np.ptp(q) <= 4 * band:
         raise LogError([f"{src}: no oscillation: the angle moves only {np.ptp(q):.3g} rad "
                         f"(noise band {band:.3g} rad)"])
@@ -516,7 +180,7 @@ def _fit_swing(lg, t, q, ref, n_boot, seed, t0clock):
             vals["qs"] = sd["qe"]
             free = ["k", "d", "c", "qs"]
     free += ["q0", "v0"]
-    vals["q0"], vals["v0"] = _local_state(ts, qs_, 0, max(4, int(halfp / dt / 10)))
+    vals["q0"], vals["v0"] = local_state(ts, qs_, 0, max(4, int(halfp / dt / 10)))
     wtot = math.sqrt(sd["stiffness"])
     h = 2 * math.pi / wtot / STEPS_PER_CYCLE
     prob = _Problem(lg, ts, qs_, vals, free, prior, h)
@@ -609,7 +273,7 @@ def _finish(pb: _Problem, res, win: _Window, n_boot, seed, t0clock):
     s2 = float(resid @ resid) / dof
     # information: data rows weighted by 1/s2, prior rows in sigma units
     info = J.T @ J / s2 + Jp.T @ Jp
-    cov_white = _inv(info)
+    cov_white = inv_or_pinv(info)
     unc = honest_covariance(J, Jp, resid, s2, cov_white, n_half, free, out, h, lg.kind)
     cov = unc["cov"]
     sig = {k: float(math.sqrt(max(cov[i, i], 0.0))) for i, k in enumerate(free)}
