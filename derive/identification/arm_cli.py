@@ -2,7 +2,8 @@
 
   base  --arm ARM [--tip TIP]                 the base parameters, before any motion
   excite --arm ARM --out traj.csv [...]       an optimised excitation trajectory (CSV)
-  fit-arm --logs CAMPAIGN --arm PRIOR --out ARM.toml   identify from excitation logs
+  fit-arm --logs CAMPAIGN --arm PRIOR --out ARM.toml   identify from excitation logs (and
+                                              swing logs listed in the same manifest)
   make-arm-examples [--out DIR]               the small UR5 example campaign
 
 Errors are one line each ("error: file: what"), exit code 2, nothing written.
@@ -117,13 +118,19 @@ def cmd_excite(argv) -> int:
     return 0
 
 
-def cmd_fit(argv) -> int:
-    p = _Parser(prog="python -m derive.identification fit-arm",
-                description="Identify the whole arm from excitation logs.")
-    p.add_argument("--logs", required=True, help="campaign manifest (TOML, kind = excitation)")
+def cmd_fit(argv, prog="python -m derive.identification fit-arm") -> int:
+    p = _Parser(prog=prog, description="Identify the whole arm from excitation logs (and "
+                "swing logs in the same campaign).")
+    p.add_argument("--logs", required=True,
+                   help="campaign manifest (TOML): kind = excitation logs, optionally swings")
     p.add_argument("--arm", required=True, help="prior arm file or URDF")
     p.add_argument("--tip", help="tip link (URDF prior)")
     p.add_argument("--out", required=True, help="identified arm file to write")
+    p.add_argument("--force", action="store_true", help="replace --out when it exists")
+    p.add_argument("--allow-outside", action="store_true",
+                   help="read swing log files outside the manifest's folder")
+    p.add_argument("--jobs", type=_positive(int), default=None,
+                   help="worker processes for the swing fits (default 2)")
     p.add_argument("--name", help="[arm] name of the result (default <prior>_identified)")
     p.add_argument("--cutoff", type=_positive(float), help="Hz (default: from the bandwidth)")
     p.add_argument("--plots", help="folder for measured vs predicted torque PNGs")
@@ -131,31 +138,44 @@ def cmd_fit(argv) -> int:
     out = Path(a.out)
     if not (out.parent if str(out.parent) else Path(".")).is_dir():
         return _fail([f"{out}: the output folder does not exist"])
+    for what, other in (("--arm", a.arm), ("--logs", a.logs)):
+        if out.exists() and Path(other).exists() and out.resolve() == Path(other).resolve():
+            return _fail([f"{out}: --out is the same file as {what}; write the identified arm "
+                           "file to a new file"])
+    if out.exists() and not a.force:
+        return _fail([f"{out}: --out exists; pass --force to replace it (or write a new file)"])
     if a.plots and not Path(a.plots).is_dir():
         return _fail([f"{a.plots}: --plots folder does not exist"])
     from .arm_logs import load_campaign
+    from .arm_swings import swing_part
     from .logs import LogError
     try:
         prior = _load(a)
-        logs = load_campaign(a.logs, prior)
+        logs = load_campaign(a.logs, prior, swings=True)
+        swings = swing_part(prior, a.logs, allow_outside=a.allow_outside, jobs=a.jobs)
     except (ArmFileError, LogError) as e:
         return _fail(e.problems)
+    if any(out.resolve() == lg.path.resolve() for lg in logs):
+        return _fail([f"{out}: --out is one of the campaign's logs"])
     from .arm_fit import fit
-    res = fit(prior, logs, cutoff=a.cutoff)
-    text = identified_arm_text(prior, res, a, logs)
+    try:
+        res = fit(prior, logs, cutoff=a.cutoff, rows=swings.rows if swings else None)
+    except ValueError as e:
+        return _fail([f"{a.logs}: {e}"])
+    text = identified_arm_text(prior, res, a, logs, swings)
     from ..armwrite import write_atomic
     try:
         write_atomic(out, text)
     except ArmFileError as e:
         return _fail(e.problems)
-    _print_fit(prior, res)
+    _print_fit(prior, res, swings)
     if a.plots:
         _plots(prior, res, logs, Path(a.plots))
     print(f"wrote {out}\nnext: make derive ARM={out}")
     return 0
 
 
-def identified_arm_text(prior, res, a, logs) -> str:
+def identified_arm_text(prior, res, a, logs, swings=None) -> str:
     import hashlib
 
     from ..armwrite import arm_toml
@@ -174,14 +194,25 @@ def identified_arm_text(prior, res, a, logs) -> str:
         "base": [f"{bp.combination(k)} = {res.theta_b[k]:.9g} +- {res.sigma_b[k]:.3g}"
                  for k in range(bp.rank)],
         "warnings": list(res.warnings)}}
+    if swings:
+        prov["identification"]["swing_logs"] = {lg.name: lg.sha256 for lg in swings.campaign.logs}
+        prov["identification"]["swing_rows"] = [f"{r.what}: {r.b:.9g} +- {r.sigma:.3g}"
+                                                for r in swings.rows]
     name = a.name or f"{prior.name}_identified"
     return arm_toml(prior, identified_links(res.theta, prior.n), name=name,
                     provenance=prov, header=f"Identified from {a.logs} (prior {a.arm}) by "
                     "python -m derive.identification fit-arm")
 
 
-def _print_fit(prior, res):
+def _print_fit(prior, res, swings=None):
     bp = res.base
+    if swings:
+        print(f"swing logs: {len(swings.campaign.logs)} fitted, {len(swings.rows)} equations "
+              "on the same parameters (G/Ieff, q_eq, Dv/Ieff, Cr/Ieff, absolute scales)")
+        for lg in swings.campaign.logs:
+            f = swings.fits[lg.name]
+            print(f"  {lg.name}: {lg.kind} swing of {lg.joint_name}, fit RMS "
+                  f"{f.rms * 1e3:.3g} mrad ({f.rms_ratio:.3g} x the floor)")
     print(f"filter: zero-phase Butterworth order 4 at {res.cutoff:.3g} Hz (trajectory bandwidth "
           f"{res.bandwidth:.3g} Hz), parallel filtering of tau and the regressor")
     print(f"{bp.rank} base parameters, cond {res.condition:.3g}, {res.rows} rows; "

@@ -73,6 +73,7 @@ class ArmFit:
     reproduction: float             # max |K theta - theta_b| / sigma_b
     rows: int
     warnings: list = field(default_factory=list)
+    swing_rows: int = 0                              # rows from swing logs (arm_swings)
     validation: dict = field(default_factory=dict)   # log -> {"prior": rms, "identified": rms}
 
 
@@ -168,6 +169,43 @@ def _wls(W, tau, n):
     s2 = (res ** 2).sum() / max(M * n - r, 1)
     cov = s2 * np.linalg.pinv(Aw.T @ Aw)
     return th, cov, sig, Aw
+
+
+def _weak_directions(M, base):
+    """(cond, kept, warnings) of a weighted base regressor M (rows x rank): the condition
+    number with scaled columns, and above COND_MAX the base parameters that lead the
+    directions it does not excite (they keep their prior values)."""
+    cs = np.linalg.norm(M, axis=0)
+    cs[cs == 0] = 1.0
+    _, sv, Vt = np.linalg.svd(M / cs, full_matrices=False)
+    cond = float(sv[0] / max(sv[-1], 1e-300))
+    if cond <= COND_MAX:
+        return cond, [], []
+    kept = sorted({int(np.argmax(np.abs(v))) for v in Vt[sv < sv[0] / COND_MAX]})
+    return cond, kept, [f"condition number {cond:.3g} > {COND_MAX:g}: the logs do not excite "
+                        f"{len(kept)} base parameter(s), kept at their prior values: "
+                        + "; ".join(base.combination(k) for k in kept)]
+
+
+def _solve_with_swings(W, tau, n, kappa, rows, base, tb_prior):
+    """The excitation rows (Gautier-weighted, in units of their sigma, the filter's
+    correlation kappa included) stacked with the swing rows (each over its sigma): one
+    weighted least squares on the base parameters. Returns (theta_b free, sigma, free,
+    kept, cond, warnings, sigma per joint)."""
+    from .arm_swings import base_rows
+    Pb, rb, rs = base_rows(rows, base)
+    M = W.shape[0]
+    th_ex, _, sig_j, Aw = _wls(W, tau, n)
+    res = (tau - W @ th_ex) / sig_j[None, :]
+    unit = math.sqrt(max((res ** 2).sum() / max(M * n - base.rank, 1), 1e-300) * kappa)
+    A = np.vstack([Aw / unit, Pb / rs[:, None]])
+    b = np.concatenate([(tau / sig_j[None, :]).reshape(M * n) / unit, rb / rs])
+    cond, kept, warnings = _weak_directions(A, base)
+    free = [k for k in range(base.rank) if k not in kept]
+    bf = b - A[:, kept] @ tb_prior[kept] if kept else b
+    th = np.linalg.lstsq(A[:, free], bf, rcond=None)[0]
+    sig = np.sqrt(np.maximum(np.diag(np.linalg.pinv(A[:, free].T @ A[:, free])), 0.0))
+    return th, sig, free, kept, cond, warnings, sig_j
 
 
 # ---------------------------------------------------------------- log-Cholesky
@@ -266,9 +304,11 @@ def consistent(base: BaseParameters, theta_b, sigma_b, theta_prior, n):
 
 
 def fit(arm, logs, cutoff: float | None = None, parallel: bool = True,
-        physical: bool = True, Yfun=None, base: BaseParameters | None = None) -> ArmFit:
+        physical: bool = True, Yfun=None, base: BaseParameters | None = None,
+        rows=None) -> ArmFit:
     """Identify the arm from excitation logs (ExcitationLog; validate = true ones only
-    for the validation RMS)."""
+    for the validation RMS) and, optionally, swing equations on the same theta
+    (identification.arm_swings.SwingRow)."""
     Yfun = Yfun or regressor_function(arm)
     base = base or arm_base_parameters(arm, Yfun)
     n = arm.n
@@ -282,32 +322,20 @@ def fit(arm, logs, cutoff: float | None = None, parallel: bool = True,
     W = Y[..., base.independent]
     theta_prior = np.array(theta_of(arm))
     tb_prior = base.base_of(theta_prior)
-    warnings = []
-    # poorly excited directions: column-scaled SVD
-    Mw = W.reshape(-1, base.rank)
-    cs = np.linalg.norm(Mw, axis=0)
-    cs[cs == 0] = 1.0
-    _, sv, Vt = np.linalg.svd(Mw / cs, full_matrices=False)
-    cond = float(sv[0] / max(sv[-1], 1e-300))
-    kept = []
-    if cond > COND_MAX:
-        weak = Vt[sv < sv[0] / COND_MAX]
-        kept = sorted({int(np.argmax(np.abs(v))) for v in weak})
-        names = [base.combination(k) for k in kept]
-        warnings.append(f"condition number {cond:.3g} > {COND_MAX:g}: the logs do not excite "
-                        f"{len(kept)} base parameter(s), kept at their prior values: "
-                        + "; ".join(names))
-    free = [k for k in range(base.rank) if k not in kept]
+    kappa = max(1.0, procs[0].rate / (2.0 * fc))
+    if rows:
+        th_free, sig_free, free, kept, cond, warnings, sig_j = _solve_with_swings(
+            W, tau, n, kappa, rows, base, tb_prior)
+    else:
+        cond, kept, warnings = _weak_directions(W.reshape(-1, base.rank), base)
+        free = [k for k in range(base.rank) if k not in kept]
+        tau_free = tau - W[..., kept] @ tb_prior[kept] if kept else tau
+        th_free, cov, sig_j, _ = _wls(W[..., free], tau_free, n)
+        sig_free = np.sqrt(np.maximum(np.diag(cov) * kappa, 0.0))
     tb = tb_prior.copy()
     sig_b = np.full(base.rank, np.inf)
-    if kept:
-        tau_free = tau - W[..., kept] @ tb_prior[kept]
-    else:
-        tau_free = tau
-    th, cov, sig_j, Aw = _wls(W[..., free], tau_free, n)
-    kappa = max(1.0, procs[0].rate / (2.0 * fc))
-    tb[free] = th
-    sig_b[free] = np.sqrt(np.maximum(np.diag(cov) * kappa, 0.0))
+    tb[free] = th_free
+    sig_b[free] = sig_free
     sig_b[kept] = np.maximum(np.abs(tb_prior[kept]), 1e-6) * 1e3
     sig_use = np.maximum(sig_b, 1e-9 * (np.abs(tb) + 1e-9))
     if physical:
@@ -318,8 +346,8 @@ def fit(arm, logs, cutoff: float | None = None, parallel: bool = True,
         warnings.append(f"the physically consistent set reproduces the base parameters only "
                         f"within {repro:.2g} sigma (the data ask for a non-physical link)")
     out = ArmFit(FitStatus.POORLY_EXCITED if kept else FitStatus.OK, base, tb, sig_b, tb_prior,
-                 kept, theta, theta_prior, sig_j, fc, bw, cond, repro, int(W.shape[0] * n),
-                 warnings)
+                 kept, theta, theta_prior, sig_j, fc, bw, cond, repro,
+                 int(W.shape[0] * n) + len(rows or ()), warnings, swing_rows=len(rows or ()))
     for lg in logs:
         if lg.validate:
             p = process(lg, Yfun, fc, parallel, coul)

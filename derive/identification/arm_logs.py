@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from ..armfile import Arm, short
+from .logs import KINDS as SWING_KINDS
 from .logs import LogError, read_csv
 
 LOG_KEYS = ("name", "file", "kind", "units", "counts_per_rev", "zero_counts", "sample_rate",
@@ -71,8 +72,10 @@ def _per_joint(src, key, v, n, integer, problems):
     return np.array(vals, float)
 
 
-def load_campaign(path, arm: Arm) -> list[ExcitationLog]:
-    """Every [[log]] of kind "excitation" in the manifest, validated; raises LogError."""
+def load_campaign(path, arm: Arm, swings: bool = False) -> list[ExcitationLog]:
+    """Every [[log]] of kind "excitation" in the manifest, validated; raises LogError.
+    swings: the manifest may also list swing logs (their kinds, or no kind: a free swing),
+    which are left to identification.arm_swings."""
     path = Path(path)
     src = str(path)
     try:
@@ -94,6 +97,8 @@ def load_campaign(path, arm: Arm) -> list[ExcitationLog]:
         if not isinstance(e, dict):
             problems.append(f"{where}: must be a table")
             continue
+        if swings and e.get("kind", "free") in SWING_KINDS:
+            continue
         for key in e:
             if key not in LOG_KEYS:
                 problems.append(f"{where}.{key}: unknown key (allowed: {', '.join(LOG_KEYS)})")
@@ -107,8 +112,10 @@ def load_campaign(path, arm: Arm) -> list[ExcitationLog]:
         lg = load_log(arm, path.parent / e["file"], e, where, problems)
         if lg is not None:
             logs.append(lg)
-    if not problems and not any(not lg.validate for lg in logs):
-        problems.append(f"{src}: every log has validate = true: nothing to fit")
+    if not problems and not logs:
+        problems.append(f"{src}: log: no log with kind = \"excitation\"")
+    elif not problems and not any(not lg.validate for lg in logs):
+        problems.append(f"{src}: every excitation log has validate = true: nothing to fit")
     if problems:
         raise LogError(problems)
     return logs

@@ -1,5 +1,8 @@
 """Command line: python -m derive.identification --logs MANIFEST --arm PRIOR --out OUT.toml
 
+A manifest with an excitation log goes to the whole-arm fit (arm_cli.cmd_fit, which also
+takes the manifest's swing logs); a swing-only manifest to the swing pipeline below.
+
 Prints the per-swing ratios and absolute values and the arm-parameter table with
 uncertainties, writes OUT.toml (an arm file with [provenance]) atomically, and PNG plots
 with --plots DIR. Bad input: one line per problem on stderr, exit code 2, no output
@@ -185,6 +188,9 @@ def main(argv=None) -> int:
             return _problems_exit(e.problems)
         print(f"wrote {len(files)} logs, campaign.toml, truth_arm.toml, truth_swings.toml to {a.out}")
         return 0
+    if _has_excitation(argv):                   # one entry point for both kinds of campaign
+        from .arm_cli import cmd_fit
+        return cmd_fit(argv, prog="python -m derive.identification")
     p = _Parser(prog="python -m derive.identification",
                 description="Pendulum-swing identification: logs -> arm file (docs/identification.md).")
     p.add_argument("--logs", required=True, help="campaign manifest (TOML)")
@@ -226,6 +232,18 @@ def main(argv=None) -> int:
     except RecursionError:
         print("error: identification: input nested too deeply to process", file=sys.stderr)
         return 2
+
+
+def _has_excitation(argv) -> bool:
+    """Whether the --logs manifest lists an excitation log (then the whole-arm fit, which
+    also takes the campaign's swing logs, runs instead of the swing-only pipeline)."""
+    p = argparse.ArgumentParser(add_help=False)
+    p.add_argument("--logs")
+    known, _ = p.parse_known_args(argv)
+    if not known.logs:
+        return False
+    from .arm_swings import manifest_kinds
+    return "excitation" in manifest_kinds(known.logs)
 
 
 def _boot_count(text):

@@ -419,8 +419,10 @@ def _inside(p: Path, folder: Path) -> bool:
         return False
 
 
-def load_campaign(manifest: str | Path, arm: Arm, allow_outside: bool = False) -> Campaign:
+def load_campaign(manifest: str | Path, arm: Arm, allow_outside: bool = False,
+                  exclude_kinds=()) -> Campaign:
     """Parse a campaign manifest and all its logs; raise LogError listing every problem.
+    Entries whose kind is in `exclude_kinds` are left to another reader (excitation logs).
 
     Each [[log]] file must lie in the manifest's folder or below it (after following
     symbolic links) unless allow_outside: a manifest cannot make the tool read, and quote
@@ -457,6 +459,8 @@ def load_campaign(manifest: str | Path, arm: Arm, allow_outside: bool = False) -
     logs = []
     seen = set()
     for i, e in enumerate(entries):
+        if e.get("kind") in exclude_kinds:
+            continue
         if "file" not in e or not isinstance(e["file"], str):
             problems.append(f"{src}: log[{i}]: missing file = \"<csv path>\"")
             continue
