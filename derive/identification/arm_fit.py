@@ -13,7 +13,8 @@
 3. Weighted least squares on the base parameters (Gautier): per-joint sigma_j from the
    residual of an ordinary fit, rows weighted by 1/sigma_j; the covariance is scaled by the
    decimated rate / (2 x cut-off) for the correlation the filter leaves in the residual.
-   Base parameters in directions with cond(W_b) above COND_MAX keep their prior values.
+   Base parameters in directions with cond(W_b) above COND_MAX (columns scaled by their
+   RMS under typical motion) keep their prior values.
 4. Physical consistency: the full parameter set closest to the prior (scaled distance)
    whose base parameters reproduce the identified ones (weighted by 1/sigma), with every
    link's pseudo-inertia positive definite by construction (log-Cholesky parameters,
@@ -144,12 +145,17 @@ def process(log, Yfun, cutoff: float, parallel: bool = True, coulomb=None) -> Pr
     return Processed(log.name, Y[keep], tau[keep], rate / m / step)
 
 
+#: rad/s: below this the filtered speed is rounding noise of a still joint, not motion
+STILL_SPEED = 1e-6
+
+
 def coulomb_column(arm):
-    """The Coulomb column's shape of the arm's friction model, as a function of qd."""
+    """The Coulomb column's shape of the arm's friction model, as a function of qd (the
+    sign model is 0 below STILL_SPEED: the sign of rounding noise is no friction force)."""
     if arm.coulomb_model == "tanh":
         v = arm.tanh_velocity
         return lambda qd: np.tanh(qd / v)
-    return np.sign
+    return lambda qd: np.sign(qd) * (np.abs(qd) > STILL_SPEED)
 
 
 def _wls(W, tau, n):
@@ -171,17 +177,26 @@ def _wls(W, tau, n):
     return th, cov, sig, Aw
 
 
-def _weak_directions(M, base):
+def _weak_directions(M, base, M_ex=None):
     """(cond, kept, warnings) of a weighted base regressor M (rows x rank): the condition
-    number with scaled columns, and above COND_MAX the base parameters that lead the
-    directions it does not excite (they keep their prior values)."""
-    cs = np.linalg.norm(M, axis=0)
-    cs[cs == 0] = 1.0
+    number with every column scaled by its RMS under typical motion (base.column_rms: the
+    random states within the limits), so that a column the logs barely move (a joint held
+    still) counts as weak however small it is, and above COND_MAX the base parameters that
+    lead the directions the logs do not excite (they keep their prior values). With swing
+    rows in M, the yardstick is the largest singular value of the excitation rows M_ex
+    alone: precise swing rows fill weak directions, they do not make others look weak."""
+    M_ex = M if M_ex is None else M_ex
+    if base.column_rms is not None:          # against typical motion within the limits
+        cs = base.column_rms * math.sqrt(M_ex.shape[0])
+    else:
+        cs = np.linalg.norm(M_ex, axis=0)
+    cs = np.where(cs > 0, cs, 1.0)
     _, sv, Vt = np.linalg.svd(M / cs, full_matrices=False)
-    cond = float(sv[0] / max(sv[-1], 1e-300))
+    top = sv[0] if M_ex is M else np.linalg.svd(M_ex / cs, compute_uv=False)[0]
+    cond = float(top / max(sv[-1], 1e-300))
     if cond <= COND_MAX:
         return cond, [], []
-    kept = sorted({int(np.argmax(np.abs(v))) for v in Vt[sv < sv[0] / COND_MAX]})
+    kept = sorted({int(np.argmax(np.abs(v))) for v in Vt[sv < top / COND_MAX]})
     return cond, kept, [f"condition number {cond:.3g} > {COND_MAX:g}: the logs do not excite "
                         f"{len(kept)} base parameter(s), kept at their prior values: "
                         + "; ".join(base.combination(k) for k in kept)]
@@ -200,7 +215,7 @@ def _solve_with_swings(W, tau, n, kappa, rows, base, tb_prior):
     unit = math.sqrt(max((res ** 2).sum() / max(M * n - base.rank, 1), 1e-300) * kappa)
     A = np.vstack([Aw / unit, Pb / rs[:, None]])
     b = np.concatenate([(tau / sig_j[None, :]).reshape(M * n) / unit, rb / rs])
-    cond, kept, warnings = _weak_directions(A, base)
+    cond, kept, warnings = _weak_directions(A, base, Aw / unit)
     free = [k for k in range(base.rank) if k not in kept]
     bf = b - A[:, kept] @ tb_prior[kept] if kept else b
     th = np.linalg.lstsq(A[:, free], bf, rcond=None)[0]

@@ -41,6 +41,9 @@ class BaseParameters:
     rank: int
     condition: float             # condition number of the column-scaled W_1 on the states
     K: np.ndarray = field(repr=False, default=None)
+    #: RMS of every base column over those states: the scale of a column under typical
+    #: motion within the limits (arm_fit's weak-excitation test scales by it)
+    column_rms: np.ndarray = field(repr=False, default=None)
 
     def __post_init__(self):
         p, r = len(self.names), self.rank
@@ -141,7 +144,8 @@ def base_parameters(names, W) -> BaseParameters:
     cs = np.linalg.norm(Wb, axis=0)
     sv = np.linalg.svd(Wb / cs, compute_uv=False)
     return BaseParameters(list(names), ind, dep_all, beta_all, zero, r,
-                          float(sv[0] / sv[-1]) if sv[-1] > 0 else math.inf)
+                          float(sv[0] / sv[-1]) if sv[-1] > 0 else math.inf,
+                          column_rms=cs / math.sqrt(max(Wb.shape[0], 1)))
 
 
 def arm_base_parameters(arm, Yfun=None, count: int = 400, seed: int = 0,
