@@ -42,7 +42,9 @@ ALLOWED = {
     # whole-arm identification evaluates the model's regressor (derive.regressor)
     "identification": {"armspec", "model"},
     "runtime": set(),
-    "sim": {"armspec", "model", "expressions", "backends", "generate", "runtime"},
+    # sim plays identification's excitation trajectories into logs (sim/excitation_logs.py)
+    "sim": {"armspec", "model", "expressions", "backends", "generate", "identification",
+            "runtime"},
 }
 
 

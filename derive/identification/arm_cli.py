@@ -4,7 +4,8 @@
   excite --arm ARM --out traj.csv [...]       an optimised excitation trajectory (CSV)
   fit-arm --logs CAMPAIGN --arm PRIOR --out ARM.toml   identify from excitation logs (and
                                               swing logs listed in the same manifest)
-  make-arm-examples [--out DIR]               the small UR5 example campaign
+
+The UR5 example campaign comes from the closed-loop simulator: python -m sim.excitation_logs.
 
 Errors are one line each ("error: file: what"), exit code 2, nothing written.
 """
@@ -256,19 +257,7 @@ def _plots(prior, res, logs, folder):
         plt.close(fig)
 
 
-def cmd_examples(argv) -> int:
-    p = _Parser(prog="python -m derive.identification make-arm-examples",
-                description="Regenerate the small UR5 excitation campaign (fixed seeds).")
-    p.add_argument("--out", default="logs/examples/ur5_excitation")
-    a = p.parse_args(argv)
-    from .arm_synth import make_ur5_example
-    path = make_ur5_example(a.out)
-    print(f"wrote {path.parent}")
-    return 0
-
-
-COMMANDS = {"base": cmd_base, "excite": cmd_excite, "fit-arm": cmd_fit,
-            "make-arm-examples": cmd_examples}
+COMMANDS = {"base": cmd_base, "excite": cmd_excite, "fit-arm": cmd_fit}
 
 
 def main(argv) -> int:

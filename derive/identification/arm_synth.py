@@ -2,7 +2,8 @@
 
 A "true" arm (the prior with every link's mass, COM and inertia perturbed and random
 friction and rotor inertia, `perturbed_truth`) plays a trajectory exactly, as under an
-ideal position controller: q, qd, qdd are the trajectory's own (analytic), the torque is
+ideal position controller (the fast generator of the unit tests; sim.excitation_logs plays
+it through the closed-loop simulator instead, with a tracking controller): q, qd, qdd are the trajectory's own (analytic), the torque is
 the true arm's inverse dynamics (Y theta_true, or any `torque` function given, e.g.
 Pinocchio's RNEA in the bench) plus Gaussian noise of `noise` x each joint's peak |tau|,
 and the angle is recorded as encoder counts (rounded: quantisation). Tracking error of a
@@ -115,22 +116,29 @@ def random_trajectory(arm: Arm, period: float, harmonics: int, seed: int,
 def write_campaign(prior: Arm, truth: Arm, train: Trajectory, validate: Trajectory,
                    out_dir, duration: float = 20.0, rate: float = 1000.0,
                    counts_per_rev: int = 131072, noise: float = 0.005, seed: int = 0,
-                   n_train: int = 2, prior_file: str = "") -> Path:
+                   n_train: int = 2, prior_file: str = "", make_log=None,
+                   note: str = "") -> Path:
     """n_train training logs of `train` and one validation log of `validate`, plus
-    campaign.toml and truth_arm.toml, into out_dir. Returns the manifest's path."""
+    campaign.toml and truth_arm.toml, into out_dir. Returns the manifest's path.
+    make_log(traj, duration, rate, counts_per_rev, noise, seed) -> columns: the log
+    generator (default: excitation_log, the ideal tracking of this module; the closed-loop
+    simulator's is sim.excitation_logs.log_maker)."""
     from ..armwrite import arm_toml
-    from ..regressor import link_of_theta  # noqa: F401  (documents the inverse)
+    if make_log is None:
+        def make_log(traj, duration, rate, cpr, noise, seed):
+            return excitation_log(truth, traj, duration, rate, cpr, noise, seed=seed)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     entries = []
     for k in range(n_train + 1):
         val = k == n_train
         name = "validate" if val else f"train{k + 1}"
-        cols = excitation_log(truth, validate if val else train, duration, rate,
-                              counts_per_rev, noise, seed=seed * 100 + k)
+        cols = make_log(validate if val else train, duration, rate, counts_per_rev, noise,
+                        seed * 100 + k)
         (out / f"{name}.csv").write_text(csv_text(cols))
         entries.append(name)
-    lines = ["[campaign]", f'name = "excitation {truth.name}"', f'arm = "{prior.name}"', ""]
+    lines = ([f"# {note}"] if note else []) + [
+        "[campaign]", f'name = "excitation {truth.name}"', f'arm = "{prior.name}"', ""]
     for name in entries:
         lines += ["[[log]]", f'name = "{name}"', f'file = "{name}.csv"', 'kind = "excitation"',
                   'units = "counts"', f"counts_per_rev = {counts_per_rev}", "zero_counts = 0",
@@ -147,26 +155,5 @@ def write_campaign(prior: Arm, truth: Arm, train: Trajectory, validate: Trajecto
     return out / "campaign.toml"
 
 
-#: the example campaign: the UR5 URDF prior, two 5 s training logs and a validation log at
-#: 200 Hz (small enough to commit; the bench uses 20 s at 1 kHz)
+#: the UR5 prior of the example campaign (sim.excitation_logs.make_ur5_example writes it)
 EXAMPLE_URDF = "tests/data/robots/ur5_robot.urdf"
-
-
-def make_ur5_example(out_dir, duration: float = 5.0, rate: float = 200.0) -> Path:
-    """logs/examples/ur5_excitation: prior.toml (the URDF with limits), two training logs
-    of a designed trajectory and one validation log of another, campaign.toml and
-    truth_arm.toml. Deterministic (fixed seeds)."""
-    from ..armload import load_arm
-    from ..armwrite import resolved_arm_text
-    from .excitation import design
-    root = Path(__file__).resolve().parents[2]
-    prior = load_arm(root / EXAMPLE_URDF, tip="tool0")
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "prior.toml").write_text(resolved_arm_text(
-        prior, header="UR5 prior: tests/data/robots/ur5_robot.urdf, chain to tool0"))
-    ex = design(prior, period=duration, harmonics=4, seed=0, maxiter=40, time_budget=30)
-    val = random_trajectory(prior, duration, 4, seed=7)
-    truth = perturbed_truth(prior, seed=3)
-    return write_campaign(prior, truth, ex.trajectory, val, out, duration=duration, rate=rate,
-                          seed=3, prior_file="prior.toml")

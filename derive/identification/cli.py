@@ -161,7 +161,7 @@ def identify(args) -> int:
     return 0
 
 
-ARM_COMMANDS = ("base", "excite", "fit-arm", "make-arm-examples")
+ARM_COMMANDS = ("base", "excite", "fit-arm")
 
 
 class _Parser(argparse.ArgumentParser):
