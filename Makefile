@@ -70,7 +70,7 @@ bench-identification: $(STAMP)
 
 # ARM has a default for derive; identify needs it given explicitly (the prior is the user's).
 identify: $(STAMP)
-	@test -n "$$LOGS" -a -n "$$OUT" -a "$(ARM_ORIGIN)" != "file" || { echo "usage: make identify LOGS=<manifest.toml> ARM=<prior.toml> OUT=<arm.toml>" >&2; exit 2; }
+	@test -n "$$LOGS" -a -n "$$OUT" -a "$(ARM_ORIGIN)" != "file" || { echo "usage: make identify LOGS=<manifest.toml> ARM=<prior.toml> OUT=<arm.toml> [TIP=link]" >&2; exit 2; }
 	"$(PY)" -m derive.identification --logs "$$LOGS" --arm "$$ARM"$(if $(TIP), --tip "$(TIP)") --out "$$OUT"
 
 # An excitation trajectory for whole-arm identification (docs/identification.md).

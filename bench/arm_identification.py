@@ -1,14 +1,19 @@
 """Whole-arm identification: the issue's metric for the prior, the textbook method and ours.
 
-Run:  python bench/arm_identification.py [--seed 1] [--out bench/arm_identification_results.md]
+Run:  python bench/arm_identification.py [--seed 1] [--logs sim|ideal] [--out ...results.md]
 
 Cases: the UR5 and the Panda URDFs as priors (nominal, no friction); the true arm has every
 link's mass, COM and principal inertias perturbed by +-25 %, Dv in 0.05-0.5 N*m*s/rad, Cr in
 0.2-1.5 N*m, rotor inertia 0.01-0.1 kg*m^2 (derive.identification.arm_synth.perturbed_truth).
 Logs: two 20 s training logs at 1 kHz of the trajectory designed by the project (excite),
-one validation log of an unoptimised one; the torque comes from Pinocchio's RNEA on the
-true arm (an independent engine) plus friction, with Gaussian noise of 0.5 % (standard) or
+one validation log of an unoptimised one, with Gaussian torque noise of 0.5 % (standard) or
 2 % (hard) of each joint's peak, angles as 131,072 (standard) or 16,384 (hard) counts/rev.
+--logs sim (default): the closed-loop simulator plays them (sim.excitation_logs: the true
+arm generated and integrated, a PD + prior-feedforward tracking controller on the encoder
+counts, so the motion has a tracking error; the logged torque is the applied one).
+--logs ideal: the trajectory is followed exactly and the torque is Pinocchio's RNEA on the
+true arm plus friction (an independent engine). The sigma calibration always uses ideal
+logs (ten true arms would need ten generated models).
 
 Methods, on the same logs:
 * prior: the URDF values, no friction;
@@ -155,6 +160,9 @@ def sigma_coverage(prior, seeds, train, val, cpr, noise):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--logs", choices=("sim", "ideal"), default="sim",
+                    help="log generator: the closed-loop simulator (default) or exact tracking "
+                         "with Pinocchio's torque")
     ap.add_argument("--coverage", type=int, default=10,
                     help="seeded campaigns for the sigma calibration (standard case)")
     ap.add_argument("--out", default=str(ROOT / "bench" / "arm_identification_results.md"))
@@ -162,6 +170,7 @@ def main():
     rows = []
     timing = []
     coverage = []
+    simlog = []
     for robot, (path, tip) in ROBOTS.items():
         prior = load_arm(path, tip=tip)
         t0, c0 = time.perf_counter(), time.process_time()
@@ -190,12 +199,27 @@ def main():
         from derive.identification.base_params import stacked
         Ws = stacked(Yours, Sq, Sqd, Sqdd)
         Ypin = pp.regressor(Sq, Sqd, Sqdd).reshape(2000 * n, -1)
+        if a.logs == "sim":
+            from sim.excitation_logs import simulated_log, truth_model
+            c0 = time.process_time()
+            model = truth_model(truth)
+            print(f"{robot}: true arm generated ({time.process_time() - c0:.1f} s CPU)", flush=True)
         for case, (cpr, noise) in CASES.items():
             logs = []
             for k, (tr, v) in enumerate(((ex.trajectory, False), (ex.trajectory, False),
                                          (val, True))):
-                cols = excitation_log(truth, tr, DURATION, RATE, cpr, noise, seed=a.seed * 10 + k,
-                                      torque=pt.torque)
+                if a.logs == "sim":
+                    cols, info = simulated_log(prior, truth, tr, DURATION, RATE, cpr, noise,
+                                               seed=a.seed * 10 + k, model=model)
+                    simlog.append((robot, case, k, info["tracking_rms"], info["cpu_s"],
+                                   info["backend"]))
+                    print(f"  {robot} {case} log{k}: simulated in {info['cpu_s']:.1f} s CPU "
+                          f"({info['backend']}), tracking RMS "
+                          f"{1e3 * float(np.max(info['tracking_rms'])):.3g} mrad (worst joint)",
+                          flush=True)
+                else:
+                    cols = excitation_log(truth, tr, DURATION, RATE, cpr, noise,
+                                          seed=a.seed * 10 + k, torque=pt.torque)
                 q = np.column_stack([cols[f"counts_{j.name}"] for j in prior.joints]) \
                     * (2 * math.pi / cpr)
                 tau = np.column_stack([cols[f"tau_{j.name}"] for j in prior.joints])
@@ -218,8 +242,13 @@ def main():
                                                        ex.trajectory, val, cpr, noise)))
             del z
     lines = ["# Whole-arm identification: prior, textbook OLS, ours", "",
-             f"Command: `python bench/arm_identification.py --seed {a.seed}` "
+             f"Command: `python bench/arm_identification.py --seed {a.seed}"
+             + (" --logs ideal" if a.logs == "ideal" else "") + "` "
              f"({platform.machine()}, {platform.python_version()}, one run, shared machine).", "",
+             "Logs: " + ("the closed-loop simulator (sim/excitation_logs.py: tracking "
+                         "controller on the prior, encoder quantisation, the applied torque "
+                         "plus noise)" if a.logs == "sim" else
+                         "exact tracking, Pinocchio's RNEA torque plus noise") + ".", "",
              "Torque error: RMS(tau_id - tau_true) / RMS(tau_true) on 2,000 random states "
              "within the limits; phantom force: RMS ||pinv(J_lin^T)(tau_id - tau_true)||.", "",
              "| case | prior | textbook OLS (15 Hz) | ours | ours / textbook (torque, force) |",
@@ -234,6 +263,12 @@ def main():
     for robot, case, td, tt, tf, fc, c in timing:
         lines.append(f"| {robot}, {case} | {td[0]:.1f}, {td[1]:.1f} | {tt:.1f} | {tf[0]:.1f}, "
                      f"{tf[1]:.1f} | {fc:.2f} | {c:.3g} |")
+    if simlog:
+        lines += ["", "| case | log | simulated 20 s at 1 kHz: CPU (s), backend | tracking "
+                  "error RMS, worst joint (mrad) |", "| --- | --- | --- | --- |"]
+        for robot, case, k, err, cpu, be in simlog:
+            lines.append(f"| {robot}, {case} | {'validate' if k == 2 else f'train{k + 1}'} | "
+                         f"{cpu:.1f}, {be} | {1e3 * float(np.max(err)):.3g} |")
     lines.append("")
     lines.append("Seconds on a 2-core machine shared with other jobs (wall clock is an upper "
                  "bound; CPU is this process's). Our fit covers 40 s of 1 kHz training logs "
