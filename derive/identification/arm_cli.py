@@ -147,31 +147,29 @@ def cmd_fit(argv, prog="python -m derive.identification fit-arm") -> int:
         return _fail([f"{out}: --out exists; pass --force to replace it (or write a new file)"])
     if a.plots and not Path(a.plots).is_dir():
         return _fail([f"{a.plots}: --plots folder does not exist"])
-    from .arm_logs import load_campaign
-    from .arm_swings import swing_part
+    from .arm_campaign import identify_arm_campaign
     from .logs import LogError
     try:
         prior = _load(a)
-        logs = load_campaign(a.logs, prior, swings=True)
-        swings = swing_part(prior, a.logs, allow_outside=a.allow_outside, jobs=a.jobs)
+        camp = identify_arm_campaign(prior, a.logs, cutoff=a.cutoff,
+                                     allow_outside=a.allow_outside, jobs=a.jobs)
     except (ArmFileError, LogError) as e:
         return _fail(e.problems)
-    if any(out.resolve() == lg.path.resolve() for lg in logs):
+    if any(out.resolve() == p_.resolve() for p_ in camp.log_paths()):
         return _fail([f"{out}: --out is one of the campaign's logs"])
-    from .arm_fit import fit
-    try:
-        res = fit(prior, logs, cutoff=a.cutoff, rows=swings.rows if swings else None)
-    except ValueError as e:
-        return _fail([f"{a.logs}: {e}"])
+    res, logs, swings = camp.fit, camp.logs, camp.swings
     text = identified_arm_text(prior, res, a, logs, swings)
+    if a.plots:                     # before the arm file: a failure leaves no output file
+        try:
+            _plots(prior, res, logs, Path(a.plots))
+        except OSError as e:
+            return _fail([f"{e.filename or a.plots}: --plots: cannot write: {e.strerror or e}"])
     from ..armwrite import write_atomic
     try:
         write_atomic(out, text)
     except ArmFileError as e:
         return _fail(e.problems)
     _print_fit(prior, res, swings)
-    if a.plots:
-        _plots(prior, res, logs, Path(a.plots))
     print(f"wrote {out}\nnext: make derive ARM={out}")
     return 0
 
