@@ -1,5 +1,5 @@
 # Two commands do the whole set-up on a fresh machine (python3 >= 3.11, gcc, make):
-#   make derive   # venv + install + derive/generate the default arm (or ARM=..., a URDF with TIP=link)
+#   make derive   # venv + install + derive/generate the default arm (or ARM=..., a URDF with TIP=link [NAME=arm])
 #   make test     # venv + install + check-generated + the whole test suite
 PYTHON ?= python3
 VENV   := .venv
@@ -13,15 +13,15 @@ DEFAULT_ARM := arms/tachi_dd3.toml
 JOBS   ?= 2
 XDIST  := -n $(JOBS) --dist loadscope
 
-# ARM, TIP, GENERATED, LOGS and OUT reach the commands through the environment ("$$ARM"),
+# ARM, TIP, NAME, GENERATED, LOGS and OUT reach the commands through the environment ("$$ARM"),
 # never pasted into a shell line: a value with ", $, ` or ; is a file name, not a command.
 # `override X := $(value X)` keeps make itself from expanding a $(...) inside a value.
-SAFE_VARS := ARM TIP GENERATED LOGS OUT
+SAFE_VARS := ARM TIP NAME GENERATED LOGS OUT
 ARM_ORIGIN := $(origin ARM)
 $(foreach v,$(SAFE_VARS),$(eval override $(v) := $$(value $(v))))
 export $(SAFE_VARS)
 
-.PHONY: all derive derive-symbolic check-generated test test-all bench bench-urdf bench-identification identify excite experiments embedded clean venv
+.PHONY: all derive derive-symbolic check-generated test test-all bench bench-urdf bench-identification identify excite experiments embedded embedded-results clean venv
 
 all: derive
 
@@ -33,12 +33,14 @@ $(STAMP): pyproject.toml
 venv: $(STAMP)
 
 # Any path works, ARM="my arms/a b.toml" too (the values come from the environment).
-# GENERATED=DIR writes DIR/<arm>/ instead of generated/<arm>/.
+# GENERATED=DIR writes DIR/<arm>/ instead of generated/<arm>/; NAME=arm names a URDF's arm
+# (the module, folder and C prefix; an arm file names itself in [arm] name).
+DERIVE_OPTS = $(if $(value TIP), --tip "$$TIP")$(if $(value NAME), --name "$$NAME")$(if $(value GENERATED), --out "$$GENERATED")
 derive: $(STAMP)
-	"$(PY)" -m derive "$$ARM"$(if $(value TIP), --tip "$$TIP")$(if $(value GENERATED), --out "$$GENERATED")
+	"$(PY)" -m derive "$$ARM"$(DERIVE_OPTS)
 
 derive-symbolic: $(STAMP)
-	"$(PY)" -m derive --symbolic-params "$$ARM"$(if $(value TIP), --tip "$$TIP")$(if $(value GENERATED), --out "$$GENERATED")
+	"$(PY)" -m derive --symbolic-params "$$ARM"$(DERIVE_OPTS)
 
 check-generated: $(STAMP)
 	"$(PY)" -m derive --check "$(DEFAULT_ARM)"
@@ -85,10 +87,16 @@ experiments: $(STAMP)
 
 # The float control step on a Cortex-M4F: installs gcc-arm-none-eabi, libnewlib-arm-none-eabi
 # and qemu-system-arm when missing (fails, never skips, if it cannot), cross-compiles, runs the
-# golden trace on QEMU mps2-an386 and writes embedded/results.md (see README, "Embedded").
+# golden trace on QEMU mps2-an386 and writes embedded/build/results.{md,json} (see
+# docs/embedded.md); exits 1 if a target is missed. The committed embedded/results.{md,json}
+# change only through `make embedded-results` (the same run, written there).
 embedded: $(STAMP)
 	bash embedded/install_tools.sh
 	$(PY) embedded/run.py
+
+embedded-results: $(STAMP)
+	bash embedded/install_tools.sh
+	$(PY) embedded/run.py --out embedded/results.md
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache

@@ -1,6 +1,10 @@
 """`make embedded`: the float control step on a Cortex-M4F, cross-compiled and run in QEMU.
 
-    python embedded/run.py [--arm arms/tachi_dd3.toml] [--out embedded/results.md]
+    python embedded/run.py [--arm arms/tachi_dd3.toml] [--out embedded/build/results.md]
+
+The golden trace is a 3-joint cartesian run: any arm file with 3 revolute joints and
+`encoder_counts_per_rev` on every joint works (the size targets are the paper's arm's);
+another arm is refused with one line (exit 2) before anything is built or written.
 
 1. generates the --c-scalar float build of the arm into embedded/build/gen/;
 2. cross-compiles <arm>.c and <arm>_step.c for Cortex-M4F (derive.backends.cflags:
@@ -13,8 +17,10 @@
 4. compares every output with the Python step (tolerance below) and turns the SysTick
    counts into an instruction-count proxy per step (calibrated by a loop of known length);
 5. measures the float sincos kernel's error on the host (every float, sincosf_check.c);
-6. writes embedded/results.md and embedded/results.json. Exits 1 if a target is missed,
-   2 if a tool is missing (the Makefile installs them first).
+6. writes --out (default embedded/build/results.md, not committed) and results.json beside
+   it, each through a temporary file and a rename; `make embedded-results` writes the
+   committed embedded/results.{md,json}. Exits 1 if a target is missed, 2 if a tool is
+   missing (the Makefile installs them first) or the arm cannot run the golden trace.
 
 Tolerance: the float step's torque may differ from the double Python step's by at most
 TORQUE_TOLERANCE (1e-4) of each joint's torque limit, at every step of the trace.
@@ -69,11 +75,47 @@ def check_tools():
         sys.exit(2)
 
 
-def generate_float(arm_file, gen_root):
+TRACE_JOINTS = 3                 # embedded/golden_trace.py: Q0, the 3-D gains, the wall
+
+
+def check_arm(arm_file):
+    """None if the arm can replay the golden trace, else the one-line reason."""
+    from derive.armfile import ArmFileError, one_line
+    from derive.armload import load_arm
+    try:
+        arm = load_arm(arm_file)
+    except ArmFileError as e:
+        return one_line(e.problems[0]) if e.problems else f"{arm_file}: not a valid arm"
+    n = len(arm.joints)
+    if n != TRACE_JOINTS:
+        return (f"{arm_file}: the golden trace (embedded/golden_trace.py) drives a "
+                f"{TRACE_JOINTS}-joint arm in cartesian space; this arm has {n} joints")
+    missing = [j.name for j in arm.joints if not j.encoder_counts_per_rev]
+    if missing:
+        return (f"{arm_file}: joint(s) {', '.join(missing)} have no encoder_counts_per_rev, so "
+                "no C control step is generated; set it per joint or for all joints in "
+                "[joint_defaults] encoder_counts_per_rev = ...")
+    return None
+
+
+def generate_float(arm_file, gen_root, scalar="float"):
     from derive.generate import generate
-    res = generate(arm_file, out_root=gen_root, c_scalar="float", force=True,
+    res = generate(arm_file, out_root=gen_root, c_scalar=scalar, force=True,
                    replace_other=True)
     return res.module, str(res.out_dir)
+
+
+def write_atomic(path, text):
+    """Write text to path through a temporary file in the same folder and a rename."""
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    tmp = f"{path}.tmp{os.getpid()}"
+    try:
+        with open(tmp, "w") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
 
 
 def cross_compile(gen_dir, module, build, spaces, used_space):
@@ -251,9 +293,16 @@ def sincos_error(gen_dir, module, build):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--arm", default=os.path.join(ROOT, "arms", "tachi_dd3.toml"))
-    ap.add_argument("--out", default=os.path.join(HERE, "results.md"))
+    ap.add_argument("--out", default=os.path.join(HERE, "build", "results.md"),
+                    help="the report (results.json is written beside it); default "
+                         "embedded/build/results.md; `make embedded-results` writes the "
+                         "committed embedded/results.md")
     ap.add_argument("--build", default=os.path.join(HERE, "build"))
     args = ap.parse_args(argv)
+    why = check_arm(args.arm)
+    if why:
+        print(f"embedded: error: {why}", file=sys.stderr)
+        return 2
     check_tools()
     sys.path.insert(0, HERE)
     from golden_trace import compare, make_trace
@@ -261,7 +310,10 @@ def main(argv=None):
     os.makedirs(build, exist_ok=True)
     try:
         module, gen_dir = generate_float(args.arm, os.path.join(build, "gen"))
-        trace = make_trace(module)
+        # the reference: the same arm's double-precision Python step
+        _, ref_dir = generate_float(args.arm, os.path.join(build, "ref"), scalar="double")
+        trace = make_trace(ref_dir)
+        trace["arm"] = module           # the C prefix (make_trace records what it loaded)
         spaces = trace["spaces"]
         used = "cartesian"
         objs, flags, one = cross_compile(gen_dir, module, build, spaces, used)
@@ -308,12 +360,11 @@ def main(argv=None):
           f"flash <= {FLASH_TARGET} B (one task space)": flash <= FLASH_TARGET,
           f"state <= {RAM_TARGET} B": state_b <= RAM_TARGET}
     res["targets"] = ok
-    with open(os.path.join(HERE, "results.json"), "w") as fh:
-        json.dump(res, fh, indent=2, sort_keys=True)
-        fh.write("\n")
-    with open(args.out, "w") as fh:
-        fh.write(report(res))
-    print(f"embedded: wrote {os.path.relpath(args.out, ROOT)} and embedded/results.json")
+    out_json = os.path.splitext(args.out)[0] + ".json"
+    write_atomic(out_json, json.dumps(res, indent=2, sort_keys=True) + "\n")
+    write_atomic(args.out, report(res))
+    print(f"embedded: wrote {os.path.relpath(args.out, ROOT)} and "
+          f"{os.path.relpath(out_json, ROOT)}")
     for k, v in ok.items():
         print(f"embedded: {'ok  ' if v else 'FAIL'} {k}")
     print(f"embedded: torque error {agree['tau_rel_limit']:.2e} of the limit, flash {flash} B, "
@@ -463,7 +514,7 @@ def report(r):
         "## Command",
         "",
         "```",
-        "make embedded      # = python embedded/run.py, after installing the Debian tools",
+        "make embedded-results   # = python embedded/run.py --out embedded/results.md, after installing the Debian tools",
         "```",
         "",
         f"QEMU: `{r['qemu']}` ({r['qemu_seconds']} s).",

@@ -322,3 +322,28 @@ def check_gains(M, B, K):
 
 def rule_code(name):
     return CONFIG_CODES[name]
+
+
+class EncoderMismatchWarning(UserWarning):
+    """The controller was given encoder resolutions other than the arm file's."""
+
+
+def counts_mismatch(arm_counts, given, arm_name="arm"):
+    """The one-line warning text when `given` counts_per_rev (an int or one per joint)
+    differs from the arm file's `encoder_counts_per_rev` (`arm_counts`, the generated
+    ENCODER_COUNTS_PER_REV; None or 0 entries: not in the arm file), else None."""
+    if given is None or arm_counts is None:
+        return None
+    n = len(arm_counts)
+    try:
+        g = [given] * n if isinstance(given, (int, float)) else list(given)
+    except TypeError:
+        return None                   # the rule table reports a malformed value
+    diff = [(i, a, b) for i, (a, b) in enumerate(zip(arm_counts, g)) if a and b != a]
+    if not diff:
+        return None
+    shown = ", ".join(f"joint {i + 1}: {b} instead of {a}" for i, a, b in diff[:4])
+    more = f" and {len(diff) - 4} more" if len(diff) > 4 else ""
+    return (f"{arm_name}: counts_per_rev differs from the arm file's encoder_counts_per_rev "
+            f"({shown}{more}): the angles are scaled wrongly unless the arm file is out of "
+            "date; fix the arm file (and regenerate) or drop counts_per_rev")

@@ -14,6 +14,13 @@ the end-effector to a surface.  Damping is linear (``b * penetration rate``) or,
 from zero force at first touch.
 
 Several environments can be combined with :class:`Combined`.
+
+The ones a user reaches for first: :class:`Push` (a force on the tool over a time window),
+:class:`Wall` (a plane: a :class:`PlanarSurface`), :class:`CylinderWall`, :class:`Ball`,
+:class:`Pendulum`. :class:`Twist` is a moment on the tool; a moment is no force at the tool
+point, so it is not an environment but a *disturbance* (``Simulator(...,
+disturbances=[Twist(...)])``: ``joint_torque(arm, t, q, qd)`` = J_w^T m with the angular rows
+of the pose Jacobian, arms with the pose space). docs/simulation.md lists them all.
 """
 from __future__ import annotations
 
@@ -81,6 +88,69 @@ class PlanarSurface:
         if self.hc:
             return self.k * d ** (self.exp + 1.0) / (self.exp + 1.0)
         return 0.5 * self.k * d * d
+
+
+#: A wall: a plane with a spring-damper normal force (PlanarSurface).
+#: ``Wall(point=[0, 0, 0.3], normal=[0, 0, 1], k=5e4, b=50)`` is a floor at z = 0.3 m.
+Wall = PlanarSurface
+
+
+def _window(t, t_on, t_off, ramp):
+    """0..1: off before t_on and from t_off on, linear ramps of `ramp` s at both ends."""
+    if t < t_on or t >= t_off:
+        return 0.0
+    if ramp <= 0.0:
+        return 1.0
+    return min(1.0, (t - t_on) / ramp, (t_off - t) / ramp)
+
+
+class Push:
+    """A prescribed force on the tool point, world axes, N: F from t_on to t_off (s), with
+    linear ramps of `ramp` s (0: a step). Independent of the motion (a hand, a weight)."""
+
+    def __init__(self, F, t_on=0.0, t_off=math.inf, ramp=0.0):
+        self.F = tuple(float(x) for x in F)
+        if len(self.F) != 3:
+            raise ValueError(f"Push: F needs 3 values (N, world x, y, z), got {len(self.F)}")
+        self.t_on, self.t_off, self.ramp = float(t_on), float(t_off), float(ramp)
+
+    def initial_state(self):
+        return []
+
+    def force(self, t, p, v, s):
+        a = _window(t, self.t_on, self.t_off, self.ramp)
+        return (a * self.F[0], a * self.F[1], a * self.F[2]), []
+
+    def energy(self, p, s):
+        return 0.0
+
+
+class Twist:
+    """A prescribed moment on the tool link, world axes, N*m, from t_on to t_off (s) with
+    ramps of `ramp` s: a disturbance for ``Simulator(..., disturbances=[...])``. It acts on
+    the joints as J_w(q)^T m (J_w: the angular rows of the arm's ``jacobian_pose``), so the
+    arm needs the pose space (6 or more joints, derived from a URDF or with
+    ``[task] spaces = [..., "pose"]``)."""
+
+    def __init__(self, moment, t_on=0.0, t_off=math.inf, ramp=0.0):
+        self.m = tuple(float(x) for x in moment)
+        if len(self.m) != 3:
+            raise ValueError(f"Twist: moment needs 3 values (N*m, world x, y, z), got {len(self.m)}")
+        self.t_on, self.t_off, self.ramp = float(t_on), float(t_off), float(ramp)
+
+    def check(self, arm):
+        if not hasattr(arm, "jacobian_pose"):
+            raise ValueError(f"Twist: arm {getattr(arm, 'ARM_NAME', '?')} has no pose space "
+                             "(jacobian_pose); a moment on the tool needs it (6+ joints)")
+
+    def joint_torque(self, arm, t, q, qd):
+        n = arm.N_JOINTS
+        a = _window(t, self.t_on, self.t_off, self.ramp)
+        if a == 0.0:
+            return [0.0] * n
+        J = arm.jacobian_pose(list(q))           # 6 x n row-major, linear rows on top
+        m = self.m
+        return [a * sum(J[n * (3 + r) + i] * m[r] for r in range(3)) for i in range(n)]
 
 
 class CylinderWall:

@@ -97,11 +97,17 @@ def main(argv, experiments, prog, description=None):
     ap.add_argument("--results", default=None, metavar="PATH",
                     help="also write the results (with the quoted numbers) to PATH, "
                          "e.g. docs/results.json")
+    ap.add_argument("--quiet", action="store_true",
+                    help="no progress lines (each experiment's start and result, and the "
+                         "simulations' line every few seconds); errors still print")
     ap.add_argument("--backend", choices=("auto", "python"), default=None,
                     help="auto (default): the generated C model and C control step where the "
                          "arm's library is built (make derive); python: the pure-Python "
                          "reference (same results to 1e-9, slower)")
     a = ap.parse_args(argv)
+    if a.quiet:
+        from .progress import set_quiet
+        set_quiet(True)                               # the worker processes inherit it
     if a.backend:
         from .simulator import BACKEND_ENV
         os.environ[BACKEND_ENV] = a.backend          # the worker processes inherit it

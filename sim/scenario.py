@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 
+from .progress import quiet
 from .simulator import load_arm_module, sim_backend
 
 ARM_NAME = "tachi_dd3"
@@ -22,7 +23,9 @@ ACCEL_CUTOFF_FRACTION = 0.25      # of Nyquist
 
 
 def log(msg):
-    print(msg, flush=True)
+    """An experiment's progress line (stdout); silent under --quiet (sim.progress.quiet)."""
+    if not quiet():
+        print(msg, flush=True)
 
 
 def nyquist_cutoffs(period):

@@ -36,6 +36,8 @@ import numpy as np
 
 from runtime.fake_hardware import EncoderModel, rk4_step
 
+from .progress import Progress
+
 
 #: The simulator's backend: "auto" (the default: the generated C through runtime.cmodel and
 #: the C control step where the arm's library is built, else Python) or "python" (the pure
@@ -119,12 +121,15 @@ class Simulator:
         the generated model exactly.  The controller's model is not affected.
     coulomb_velocity: rad/s, the tanh width (5e-3 default, far below the speeds of the
         experiments; stable with RK4 at dt = 0.1 ms for this arm).
+    disturbances: objects with ``joint_torque(arm, t, q, qd) -> n torques`` (N*m) added to
+        the arm's drive torque, e.g. sim.environments.Twist (a moment on the tool); the
+        attribute ``external_torque`` (a function f(t, q, qd)) is one more.
     """
 
     def __init__(self, arm, controller, environment=None, encoder=None, dt=1e-4,
                  q0=None, qd0=None, torque_limits="arm",
                  compute_delay="one_sample", record_every=1, divergence_speed=100.0,
-                 coulomb="smooth", coulomb_velocity=5e-3):
+                 coulomb="smooth", coulomb_velocity=5e-3, disturbances=()):
         self.arm = load_arm_module(arm)
         self.ctrl = controller
         self.env = environment
@@ -152,6 +157,10 @@ class Simulator:
         self.record_every = int(record_every)
         self.divergence_speed = float(divergence_speed)
         self.external_torque = None     # optional f(t, q, qd) -> joint torque (disturbance)
+        self.disturbances = tuple(disturbances)
+        for d in self.disturbances:
+            if hasattr(d, "check"):
+                d.check(self.arm)
         if coulomb not in ("smooth", "sign"):
             raise ValueError(f"coulomb must be 'smooth' or 'sign', got {coulomb!r}")
         self.coulomb = coulomb
@@ -178,6 +187,9 @@ class Simulator:
         if self.external_torque is not None:
             tx = self.external_torque(t, q, qd)
             tau = [tau[i] + tx[i] for i in range(self.n)]
+        for d in self.disturbances:
+            tx = d.joint_torque(self.arm, t, q, qd)
+            tau = [tau[i] + tx[i] for i in range(self.n)]
         if self.coulomb == "smooth":
             # add back the generated Cr sgn(qd), subtract the smooth Cr tanh(qd / v)
             cv = self.coulomb_velocity
@@ -202,7 +214,13 @@ class Simulator:
 
     # ------------------------------------------------------------------ run
     def run(self, t_end: float, progress=None, stop_on_divergence=True) -> SimResult:
-        """Simulate [0, t_end]. `progress(t)` is called once per control step if given."""
+        """Simulate [0, t_end]. `progress(t)` is called once per control step if given;
+        by default a run longer than a few seconds of wall time prints a line every few
+        seconds to stderr (sim.progress; TACHI_QUIET=1 or progress=False silences it)."""
+        if progress is None:
+            progress = Progress(f"sim: {getattr(self.arm, 'ARM_NAME', 'arm')}", t_end)
+        elif progress is False:
+            progress = None
         n = self.n
         q, qd = list(self.q0), list(self.qd0)
         s = list(self.env.initial_state()) if self.env is not None else []
