@@ -155,7 +155,7 @@ class PinPython:
         text = pin.rnea(m, d, q, qd, qdd) + self.friction(qd) - tau
         J = pin.computeFrameJacobian(m, d, q, self.fid, self.LWA)[:3]
         # the generated code's definition: damped least squares on J J^T, or on J^T J for
-        # fewer than 3 joints (README, "Force estimate near singularities")
+        # fewer than 3 joints (docs/generated-api.md, "Force estimate near singularities")
         A = J @ J.T if m.nv >= 3 else J.T @ J
         w = math.sqrt(max(np.linalg.det(A), 0.0))
         g = max(0.0, 1.0 - w / self.w0)

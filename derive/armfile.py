@@ -6,7 +6,7 @@ the parent link's frame (`origin_xyz` in m, `origin_rpy` fixed-axis
 roll-pitch-yaw in rad, the URDF convention) and rotates about `axis`, given in
 the joint frame. The link driven by the joint lives in the joint frame: its
 `com` (m) and its `inertia` tensor about the centre of mass (kg*m^2) are in
-that frame. See README.md, "Arm file schema", for every key. An arm file may
+that frame. See docs/armfile.md for every key. An arm file may
 instead name a URDF (`[arm] urdf`, `tip`) and override its friction, rotor
 inertia, encoder counts and torque limits per joint (derive/urdf_import.py).
 

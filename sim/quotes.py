@@ -1,16 +1,17 @@
 """The numbers the docs quote from the experiments' results.
 
 `make experiments` writes them to docs/results.json["quoted"]; tests/test_experiments_docs.py
-checks that README.md and docs/experiments.md contain every one of them. Data plus one
-function over a results dict: a leaf module.
+checks that every doc named for a number (docs/experiments.md always, docs/simulation.md for
+the summary table's, README.md for the README's) contains it. Data plus one function over a
+results dict: a leaf module.
 """
 from __future__ import annotations
 
-DOCS = ("README.md", "docs/experiments.md")
+DOCS = ("README.md", "docs/simulation.md", "docs/experiments.md")
 
 # Numbers the docs quote: (key, experiment key in results, path inside it, format, scale).
 # `make experiments` writes them to docs/results.json["quoted"]; tests/test_experiments_docs.py
-# checks that README.md and docs/experiments.md contain every one of them.
+# checks that the docs contain every one of them (see quoted_numbers for which docs).
 QUOTES = (
     ("compliance_slope_x", "1_compliance", ("axes", "horizontal", "slope_N_per_m"), "{:.1f} N/m", 1),
     ("compliance_slope_z", "1_compliance", ("axes", "vertical", "slope_N_per_m"), "{:.0f} N/m", 1),
@@ -61,13 +62,16 @@ QUOTES = (
     ("unified_overshoot_stiff_safe", "7_unified_strategy",
      ("runs", "stiff/safe", "overshoot_pct_of_commanded"), "{:.1f} %", 1),
 )
-README_QUOTES = {"compliance_slope_x", "compliance_slope_z", "compliance_estimate_rms",
+#: the experiments' summary table of docs/simulation.md
+SUMMARY_QUOTES = {"compliance_slope_x", "compliance_slope_z", "compliance_estimate_rms",
                  "estimation_velocity_rms_pulse", "estimation_velocity_rms_difference",
                  "estimation_accel_rms_pulse", "estimation_accel_rms_difference",
                  "collision_peak_on", "collision_peak_off", "collision_swing_on", "collision_swing_off",
                  "collision_momentum_ratio", "surface_max_deviation", "surface_peak_ball",
                  "surface_fig6_radial_rms", "surface_one_sample_peak_ball", "impedance_M_collision",
                  "impedance_M_nyquist_0.5ms", "arm_mass_x"}
+#: the few the README itself quotes (tests/test_readme_numbers.py: every README number has a source)
+README_QUOTES = {"compliance_slope_x", "compliance_estimate_rms"}
 STAB_QUOTES = ("default/nyquist_one_sample", "retuned/nyquist_one_sample", "bounded/nyquist_one_sample",
                "retuned/fixed40_no_delay", "bounded/fixed40_no_delay")
 
@@ -76,6 +80,11 @@ def _get(d, path):
     for k in path:
         d = d[k]
     return d
+
+
+def _docs(readme, summary):
+    return ((["README.md"] if readme else []) + (["docs/simulation.md"] if summary else [])
+            + ["docs/experiments.md"])
 
 
 def quoted_numbers(results):
@@ -90,7 +99,7 @@ def quoted_numbers(results):
             continue
         q[key] = {"text": fmt.format(v * scale), "value": v, "experiment": e, "path": list(path),
                   "format": fmt, "scale": scale,
-                  "docs": list(DOCS) if key in README_QUOTES else ["docs/experiments.md"]}
+                  "docs": _docs(key in README_QUOTES, key in SUMMARY_QUOTES)}
     if "5_stability_map" in ex:
         sm = ex["5_stability_map"]["summary"]
         for name in STAB_QUOTES:
@@ -99,7 +108,7 @@ def quoted_numbers(results):
                 "text": f"{s['stable_cells']}/{s['cells']}", "value": s["stable_cells"],
                 "experiment": "5_stability_map", "path": ["summary", name, "stable_cells"],
                 "format": "{}/" + str(s["cells"]), "scale": 1,
-                "docs": ["docs/experiments.md"] if name.startswith("default") else list(DOCS)}
+                "docs": _docs(False, not name.startswith("default"))}
     return q
 
 

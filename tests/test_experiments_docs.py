@@ -29,6 +29,13 @@ def test_results_are_a_full_passing_run():
     assert len(QUOTED) >= 30
 
 
+def test_quoted_numbers_follow_sim_quotes():
+    """The committed quoted numbers (and the docs named for each) are what sim.quotes makes
+    of the committed results: moving a number between docs cannot leave them stale."""
+    from sim.quotes import quoted_numbers
+    assert quoted_numbers(RESULTS) == QUOTED
+
+
 @pytest.mark.parametrize("key", sorted(QUOTED))
 def test_quoted_number_is_its_value_and_in_the_docs(key):
     q = QUOTED[key]
