@@ -97,7 +97,7 @@ def exp_collision(out, fast=False, mismatch_pct=0.0, animate=False):
         if animate and fb:
             from . import animations
             res["animation"] = animations.collision(r, pend, c, f"{out}/anim_collision.gif",
-                                                       o["t_hit_s"])
+                                                       o["t_hit_s"], video=animate == "video")
         log(f"    {name}: peak force {o['peak_force_N']:.1f} N, swing {o['swing_deg']:.2f} deg, "
              f"momentum {o['momentum_after_first_contact']:.3f} kg m/s (M V = {o['M_times_V']:.3f}, "
              f"apparent mass {o['arm_apparent_mass_x_kg']:.2f} kg)")

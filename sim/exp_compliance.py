@@ -146,7 +146,8 @@ def exp_compliance(out, fast=False, mismatch_pct=0.0, coulomb="smooth", Tp=None,
     out_r["figure"] = plots.save(fig, out, "fig4_compliance.png")
     if animate:
         from . import animations
-        out_r["animation"] = animations.compliance(res, f"{out}/anim_compliance.gif")
+        out_r["animation"] = animations.compliance(res, f"{out}/anim_compliance.gif",
+                                                    video=animate == "video")
     for name, a in out_r["axes"].items():
         log(f"    {name}: slope {a['slope_N_per_m']:.2f} N/m vs K {a['K']:.0f} "
              f"({100 * a['slope_rel_error']:+.2f} %), estimate RMS {a['estimate_rms_error_N']:.3f} N")

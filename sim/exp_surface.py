@@ -200,7 +200,8 @@ def exp_surface(out, fast=False, mismatch_pct=0.0, cfg=SURFACE, compute_delay=0.
     res["figure"] = plots.save(fig, out, "fig6_surface.png", dpi=90)
     if animate:
         from . import animations
-        res["animation"] = animations.surface(r, c, f"{out}/anim_surface.gif")
+        res["animation"] = animations.surface(r, c, f"{out}/anim_surface.gif",
+                                                video=animate == "video")
     return res
 
 

@@ -342,6 +342,13 @@ def _figure(out, series, runs, objects):
         aK.set_ylim(0, 1.6 * k)
         hi = 1.6 * (r["F_commanded_N"] if r and r.get("touched") else 10.0)
         aF.set_ylim(-0.1 * hi, hi)
+        shown_peak = {st: np.nanmax(-series[(obj, st)][0].at_ctrl(series[(obj, st)][0].F)[:, 0])
+                      for st in ("safe", "aggressive", "unified") if (obj, st) in series}
+        peaks = [f"{st} {v:.0f} N" for st, v in shown_peak.items() if v > hi]
+        if peaks:                   # the chatter's spikes leave the axis: say how far
+            aF.text(0.99, 0.96, "off scale, peaks: " + ", ".join(peaks), transform=aF.transAxes,
+                    ha="right", va="top", fontsize=7,
+                    bbox=dict(facecolor="white", edgecolor="none", alpha=0.8, pad=1))
         aF.set_ylabel(f"{obj}\nK'={k:g}, M'={OBJECTS[obj][2]:g}\nforce [N]", fontsize=8)
         aK.set_ylabel("K' [N/m]", fontsize=8)
         aB.set_ylabel("B [N s/m]", fontsize=8)

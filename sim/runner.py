@@ -94,6 +94,9 @@ def main(argv, experiments, prog, description=None):
     ap.add_argument("--workers", type=int, default=2, help="processes for experiments 5 and 6")
     ap.add_argument("--animate", action="store_true",
                     help="also write a GIF of the arm per experiment that has one (anim_*.gif)")
+    ap.add_argument("--video", action="store_true",
+                    help="with the GIFs also write each animation as an .mp4 (implies "
+                         "--animate; needs imageio-ffmpeg: pip install -e '.[video]')")
     ap.add_argument("--results", default=None, metavar="PATH",
                     help="also write the results (with the quoted numbers) to PATH, "
                          "e.g. docs/results.json")
@@ -123,8 +126,14 @@ def main(argv, experiments, prog, description=None):
     if a.results and (a.fast or only is not None or a.mismatch or len(experiments) == 1):
         ap.error("--results writes the committed numbers: only with the full run "
                  "(python -m sim.experiments, no --fast, --only or --mismatch)")
+    if a.video:
+        try:
+            import imageio_ffmpeg  # noqa: F401
+        except ImportError:
+            ap.error("--video needs imageio-ffmpeg: pip install -e '.[video]'")
     res = run(experiments, a.out, fast=a.fast, only=only, mismatch_pct=a.mismatch,
-              workers=a.workers, results_path=a.results, animate=a.animate)
+              workers=a.workers, results_path=a.results,
+              animate="video" if a.video else a.animate)
     return 0 if res["all_pass"] else 1
 
 

@@ -187,12 +187,39 @@ def render(arm, q, path, scene=(), title=None, elev=20.0, azim=-60.0, dpi=100):
     return path
 
 
+class VideoUnavailable(RuntimeError):
+    """An .mp4 was asked for without imageio-ffmpeg installed."""
+
+
+def _writer(path, fps):
+    """The matplotlib writer for `path`: Pillow for .gif, ffmpeg (imageio-ffmpeg's) for .mp4."""
+    from matplotlib.animation import FFMpegWriter, PillowWriter
+    suffix = str(path).lower().rsplit(".", 1)[-1]
+    if suffix == "gif":
+        return PillowWriter(fps=fps)
+    if suffix != "mp4":
+        raise ValueError(f"{path}: an animation is a .gif or an .mp4")
+    try:
+        import imageio_ffmpeg
+    except ImportError:
+        raise VideoUnavailable(f"{path}: an .mp4 needs imageio-ffmpeg: pip install -e '.[video]' "
+                               "(or write a .gif)") from None
+    import matplotlib
+    matplotlib.rcParams["animation.ffmpeg_path"] = imageio_ffmpeg.get_ffmpeg_exe()
+    # yuv420p and even frame sizes: the H.264 stream every player opens
+    return FFMpegWriter(fps=fps, codec="libx264",
+                        extra_args=["-pix_fmt", "yuv420p", "-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2"])
+
+
 def animate(arm, t, Q, path, scene=None, fps=20, title="", elev=20.0, azim=-60.0, size=4.0,
             dpi=72, time_scale=1.0, window=None):
-    """A GIF of the joint trajectory Q (N x n, rad) at times t (s): one frame per 1/fps s of
-    simulated time divided by `time_scale` (> 1: slow motion), over `window` = (t0, t1) s
-    (default: all of t). scene(k) -> the objects at t[k]. The view limits hold the motion."""
-    from matplotlib.animation import FuncAnimation, PillowWriter
+    """A GIF (or, for a path ending in .mp4, an H.264 video) of the joint trajectory Q
+    (N x n, rad) at times t (s): one frame per 1/fps s of simulated time divided by
+    `time_scale` (> 1: slow motion), over `window` = (t0, t1) s (default: all of t).
+    scene(k) -> the objects at t[k]. The view limits hold the motion. A video needs the
+    `video` extra (imageio-ffmpeg, which ships ffmpeg): `pip install -e '.[video]'`."""
+    from matplotlib.animation import FuncAnimation
+    writer = _writer(path, fps)
     t = np.asarray(t, float)
     Q = np.asarray(Q, float)
     t0, t1 = (t[0], t[-1]) if window is None else (max(window[0], t[0]), min(window[1], t[-1]))
@@ -214,7 +241,7 @@ def animate(arm, t, Q, path, scene=None, fps=20, title="", elev=20.0, azim=-60.0
         ax.view_init(elev=elev, azim=azim)
         ax.set_title(f"{title}  t = {t[k]:.2f} s", fontsize=8)
     anim = FuncAnimation(fig, frame, frames=len(frames))
-    anim.save(path, writer=PillowWriter(fps=fps), dpi=dpi)
+    anim.save(path, writer=writer, dpi=dpi)
     plt.close(fig)
     return path
 

@@ -198,3 +198,29 @@ def test_experiment_log_is_quiet_under_quiet(monkeypatch, capsys):
     monkeypatch.delenv(progress.QUIET_ENV)
     scenario.log("[2] shown")
     assert capsys.readouterr().out == "[2] shown\n"
+
+
+# ------------------------------------------------------------------ animations as video
+def _tiny_animation(path):
+    from sim.view import animate
+    from derive.armload import load_arm
+    arm = load_arm(ROOT / "arms" / "tachi_dd3.toml")
+    t = np.array([0.0, 0.1, 0.2])
+    Q = np.array([[0.0, 0.6, -1.2], [0.1, 0.6, -1.1], [0.2, 0.5, -1.0]])
+    return animate(arm, t, Q, str(path), fps=10, size=2.0, dpi=40)
+
+
+def test_animation_as_mp4(tmp_path):
+    """An .mp4 path gives an H.264 video through imageio-ffmpeg's ffmpeg (the dev extra
+    installs it: a missing one fails here, never skips)."""
+    import imageio_ffmpeg
+    p = _tiny_animation(tmp_path / "a.mp4")
+    assert Path(p).read_bytes()[4:8] == b"ftyp"                  # an MP4 container
+    frames, _ = imageio_ffmpeg.count_frames_and_secs(p)
+    assert frames == 2                                           # 0.2 s at 10 frames/s
+
+
+def test_animation_refuses_other_suffixes(tmp_path):
+    with pytest.raises(ValueError, match=r"\.gif or an \.mp4"):
+        _tiny_animation(tmp_path / "a.avi")
+    assert not (tmp_path / "a.avi").exists()

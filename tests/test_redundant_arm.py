@@ -23,6 +23,7 @@ from runtime.loop import EncoderReading, VirtualClock
 from runtime.model import load_generated
 from runtime.fake_hardware import SimulatedArm
 from runtime.trajectory import MinimumJerk
+from sim.environments import Push
 from sim.simulator import Simulator
 
 ARM_FILE = ROOT / "tests" / "data" / "panda_arm.toml"
@@ -37,19 +38,6 @@ def panda(tmp_path_factory):
     res = generate(ARM_FILE, out_root=out, force=True)
     assert f"{res.module}_step.c" in res.files, "the 7-joint arm must get a C control step"
     return load_generated(str(res.out_dir)), res
-
-
-class Push:
-    """A constant force on the tool from t_on (an environment for sim.simulator)."""
-
-    def __init__(self, F, t_on):
-        self.F, self.t_on = tuple(float(x) for x in F), t_on
-
-    def initial_state(self):
-        return []
-
-    def force(self, t, p, v, s):
-        return (self.F if t >= self.t_on else (0.0, 0.0, 0.0)), []
 
 
 def test_panda_holds_a_cartesian_stiffness_target(panda):
