@@ -1,9 +1,9 @@
 """Progress lines for long simulations and experiments, quiet on request.
 
-A run that lasts longer than `every` seconds of wall time (default 5 s,
+A run that lasts longer than `every` seconds of wall time (default 3 s,
 ``TACHI_PROGRESS_S``) prints one line to stderr every `every` seconds:
 
-    sim: tachi_dd3 1.80 / 3.00 s simulated (60 %), 5.0 s elapsed, about 3 s left
+    sim: tachi_dd3 1.80 / 3.00 s simulated (60 %), 3.0 s elapsed, about 2 s left
 
 Short runs print nothing. The lines are rate-limited per process, so many short
 simulations in a row (a sweep) give one line every few seconds, not one each.
@@ -35,9 +35,9 @@ def set_quiet(on: bool = True) -> None:
 
 def interval() -> float:
     try:
-        return max(0.01, float(os.environ.get(EVERY_ENV, "5")))
+        return max(0.01, float(os.environ.get(EVERY_ENV, "3")))
     except ValueError:
-        return 5.0
+        return 3.0
 
 
 class Progress:
