@@ -328,6 +328,16 @@ class EncoderMismatchWarning(UserWarning):
     """The controller was given encoder resolutions other than the arm file's."""
 
 
+def warn_counts_mismatch(mod, given, stacklevel=3):
+    """An EncoderMismatchWarning when `given` counts_per_rev disagree with the generated
+    module's ENCODER_COUNTS_PER_REV (the arm file's); the controllers call it."""
+    why = counts_mismatch(getattr(mod, "ENCODER_COUNTS_PER_REV", None), given,
+                          getattr(mod, "ARM_NAME", "arm"))
+    if why:
+        import warnings
+        warnings.warn(why, EncoderMismatchWarning, stacklevel=stacklevel)
+
+
 def counts_mismatch(arm_counts, given, arm_name="arm"):
     """The one-line warning text when `given` counts_per_rev (an int or one per joint)
     differs from the arm file's `encoder_counts_per_rev` (`arm_counts`, the generated

@@ -57,8 +57,7 @@ import math
 import numbers
 
 from . import tuning
-from .config import (EncoderMismatchWarning, check_config, check_gains, counts_mismatch,
-                     gain_matrix, real)
+from .config import check_config, check_gains, gain_matrix, real, warn_counts_mismatch
 from .errors import CONFIG_CODES, CONFIG_DEFAULTS as _D, RuntimeConfigError
 from .estimation import Biquad, JointEstimator
 from .faults import (FAULT_ESTIMATE_NONFINITE, FAULT_EXTERNAL, FAULT_INPUT_INVALID,
@@ -197,11 +196,7 @@ class ImpedanceController:
              "clock_min_advance": clock_min_advance, "clock_max_advance": clock_max_advance,
              "M": M, "K": K, "B": B},
             n=n, spaces=mod.TASK_SPACES, arm_name=mod.ARM_NAME)
-        why = counts_mismatch(getattr(mod, "ENCODER_COUNTS_PER_REV", None), counts_per_rev,
-                              mod.ARM_NAME)
-        if why:
-            import warnings
-            warnings.warn(why, EncoderMismatchWarning, stacklevel=2)
+        warn_counts_mismatch(mod, counts_per_rev)
         self.config = cfg
         self.space = space
         self._imp, self._fe, self._fk, self._jac = space_functions(mod, space)

@@ -22,7 +22,7 @@ from __future__ import annotations
 import math
 
 from . import tuning
-from .config import check_config, real
+from .config import check_config, real, warn_counts_mismatch
 from .controller import ImpedanceController
 from .errors import CONFIG_CODES, CONFIG_RULES, GAIN_RULES, RuntimeConfigError
 from .estimation import Biquad, JointEstimator
@@ -187,6 +187,7 @@ class PoseController(ImpedanceController):
              "clock_min_advance": vals["clock_min_advance"],
              "clock_max_advance": vals["clock_max_advance"]},
             n=n, spaces=mod.TASK_SPACES, arm_name=mod.ARM_NAME, rules=_NO_GAINS)
+        warn_counts_mismatch(mod, vals["counts_per_rev"])
         if n < 6:     # pragma: no cover - the generator refuses pose for n < 6
             raise RuntimeConfigError("the pose space needs at least 6 joints", CONFIG_CODES["space"])
         self.model, self.n, self.config, self.space = mod, n, cfg, space

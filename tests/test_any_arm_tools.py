@@ -58,6 +58,17 @@ def test_counts_per_rev_that_disagree_with_the_arm_file_warn():
         ImpedanceController(arm)
 
 
+def test_the_pose_controller_warns_too(gen_urdf_robots, monkeypatch):
+    from runtime.config import EncoderMismatchWarning
+    from runtime.controller import ImpedanceController
+    from runtime.model import load_generated
+    ur5 = load_generated(gen_urdf_robots("ur5").out_dir, backend="python")
+    monkeypatch.setattr(ur5, "ENCODER_COUNTS_PER_REV", (65536,) * 6)   # as an arm file would
+    with pytest.warns(EncoderMismatchWarning, match="joint 1: 131072 instead of 65536"):
+        ImpedanceController(ur5, space="pose", counts_per_rev=[131072] * 6, period=0.002,
+                            velocity_cutoff=100, accel_cutoff=50)
+
+
 def test_counts_mismatch_ignores_joints_the_arm_file_leaves_open():
     from runtime.config import counts_mismatch
     assert counts_mismatch((None, None), [131072, 131072]) is None     # a URDF: no counts
