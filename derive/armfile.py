@@ -138,6 +138,11 @@ JOINT_KEYS = {
     "position_limits": ("range", False, None),
     "velocity_limit": ("pos", False, None),
 }
+#: the joint keys [joint_defaults] may set for every joint (a [[joint]] entry wins); in an
+#: arm file and in an overlay over a URDF (derive.urdf_rules)
+DEFAULTABLE_JOINT_KEYS = ("viscous_friction", "coulomb_friction", "rotor_inertia",
+                          "encoder_counts_per_rev", "torque_limit", "position_limits",
+                          "velocity_limit")
 #: joint keys whose absence (None) is a valid value
 _OPTIONAL_JOINT_KEYS = ("encoder_counts_per_rev", "position_limits", "velocity_limit")
 _LINK_KEYS = {"mass": ("pos", True, None), "com": ("vec3", True, None),
@@ -152,7 +157,7 @@ _FE_KEYS = {"manipulability_threshold": ("nonneg", False, 1e-3),
 _TOP_KEYS = {"arm": ("table", True, None), "joint": ("tablelist", True, None),
              "end_effector": ("table", True, None), "friction": ("table", False, {}),
              "task": ("table", False, {}), "force_estimate": ("table", False, {}),
-             "provenance": ("table", False, {})}
+             "provenance": ("table", False, {}), "joint_defaults": ("table", False, {})}
 
 
 def short(v, limit: int = 60) -> str:
@@ -371,6 +376,22 @@ def inertia_problem(I, definite: bool = True) -> str | None:
     return None
 
 
+def _joint_defaults(chk, jd) -> dict:
+    """The valid [joint_defaults] entries (raw values, merged under each [[joint]]); a bad
+    one is reported under its own key and not merged."""
+    out = {}
+    for k, v in jd.items():
+        if k not in DEFAULTABLE_JOINT_KEYS:
+            hint = _near(k, DEFAULTABLE_JOINT_KEYS)
+            hint = f"did you mean {hint[0]!r}? " if hint else ""
+            chk.err(f"joint_defaults.{k}", f"unknown key ({hint}allowed: "
+                                           f"{', '.join(DEFAULTABLE_JOINT_KEYS)}; geometry and "
+                                           "links are per joint)")
+        elif chk.value(f"joint_defaults.{k}", JOINT_KEYS[k][0], v) is not None:
+            out[k] = v
+    return out
+
+
 def parse_arm(data: dict, source: str = "<arm>", sha256: str = "", inertia: str | None = None,
               checked: bool = False) -> Arm:
     """Validate an already-parsed TOML document; raise ArmFileError listing every problem.
@@ -391,7 +412,10 @@ def parse_arm(data: dict, source: str = "<arm>", sha256: str = "", inertia: str 
     inertia_notes: list = []
     joints = []
     names = set()
+    defaults = _joint_defaults(chk, top["joint_defaults"] or {})
     for i, jd in enumerate(top["joint"] or []):
+        if defaults and isinstance(jd, dict):
+            jd = {**defaults, **jd}
         jn = jd.get("name") if isinstance(jd, dict) else None
         p = f"joint[{i}]."
         if isinstance(jn, str):

@@ -644,7 +644,9 @@ def generate(arm_path: str | Path, out_root: str | Path | None = None,
         notes.append("no C control step for a symbolic-parameter build")
     elif missing:
         notes.append("no C control step (<arm>_step.c): joint(s) " + ", ".join(missing)
-                     + " have no encoder_counts_per_rev")
+                     + " have no encoder_counts_per_rev; set it per [[joint]], or for every "
+                     "joint with [joint_defaults] encoder_counts_per_rev = ... (for a URDF: in "
+                     "an arm-file overlay, [arm] urdf = ..., tip = ...; docs/urdf.md)")
     return Result(module, out_dir, False, files=files, timings=timings, ops=ops, notes=notes,
                   warnings=warnings)
 

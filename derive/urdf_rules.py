@@ -16,13 +16,11 @@ import math
 
 import numpy as np
 
-from .armfile import JOINT_KEYS, Checker, short, unit_vector
+from .armfile import DEFAULTABLE_JOINT_KEYS, JOINT_KEYS, Checker, short, unit_vector
 
 MOVING = ("revolute", "continuous")
 LOCKABLE = (*MOVING, "prismatic")
-OVERLAY_JOINT_KEYS = ("viscous_friction", "coulomb_friction", "rotor_inertia",
-                      "encoder_counts_per_rev", "torque_limit", "position_limits",
-                      "velocity_limit")
+OVERLAY_JOINT_KEYS = DEFAULTABLE_JOINT_KEYS      # what an overlay [[joint]] may set
 
 
 def _lock_snippet(j) -> str:

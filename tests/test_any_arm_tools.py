@@ -76,6 +76,29 @@ def test_counts_mismatch_ignores_joints_the_arm_file_leaves_open():
     assert "and 3 more" in counts_mismatch((65536,) * 7, [131072] * 7, "panda_dd")
 
 
+# ------------------------------------------------------------------ [joint_defaults]
+def test_joint_defaults_in_a_plain_arm_file(tmp_path):
+    """[joint_defaults] sets a key for every joint of an arm file too; a [[joint]] entry wins;
+    bad entries are named under joint_defaults."""
+    from derive.armfile import ArmFileError
+    from derive.armload import load_arm
+    src = (ROOT / "arms" / "tachi_dd3.toml").read_text()
+    lines = [x for x in src.splitlines() if not x.strip().startswith("encoder_counts_per_rev")]
+    body = "\n".join(lines)
+    body = body.replace('name = "elbow"', 'name = "elbow"\nencoder_counts_per_rev = 8192', 1)
+    p = tmp_path / "defaults.toml"
+    p.write_text(body + "\n\n[joint_defaults]\nencoder_counts_per_rev = 4096\n")
+    arm = load_arm(p)
+    assert [j.encoder_counts_per_rev for j in arm.joints] == [4096, 4096, 8192]
+    p.write_text(body + "\n\n[joint_defaults]\ntorque_limt = 3\nviscous_friction = -1\n")
+    with pytest.raises(ArmFileError) as e:
+        load_arm(p)
+    msg = "\n".join(e.value.problems)
+    assert "joint_defaults.torque_limt: unknown key (did you mean 'torque_limit'?" in msg
+    assert "joint_defaults.viscous_friction: must be >= 0" in msg
+    assert "joint[" not in msg                 # reported once, under its own key
+
+
 # ------------------------------------------------------------------ embedded --arm
 def _embedded_main():
     sys.path.insert(0, str(ROOT / "embedded"))
