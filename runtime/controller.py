@@ -57,7 +57,7 @@ import math
 import numbers
 
 from . import tuning
-from .config import check_config, check_gains, gain_matrix, real
+from .config import check_config, check_gains, gain_matrix, real, warn_counts_mismatch
 from .errors import CONFIG_CODES, CONFIG_DEFAULTS as _D, RuntimeConfigError
 from .estimation import Biquad, JointEstimator
 from .friction import FrictionCompensation, friction_setting
@@ -202,6 +202,7 @@ class ImpedanceController:
              "clock_min_advance": clock_min_advance, "clock_max_advance": clock_max_advance,
              "M": M, "K": K, "B": B},
             n=n, spaces=mod.TASK_SPACES, arm_name=mod.ARM_NAME)
+        warn_counts_mismatch(mod, counts_per_rev)
         self.config = cfg
         self.space = space
         self._imp, self._fe, self._fk, self._jac = space_functions(mod, space)

@@ -36,6 +36,8 @@ import numpy as np
 
 from runtime.fake_hardware import EncoderModel, rk4_step
 
+from .progress import Progress
+
 
 #: The simulator's backend: "auto" (the default: the generated C through runtime.cmodel and
 #: the C control step where the arm's library is built, else Python) or "python" (the pure
@@ -124,12 +126,16 @@ class Simulator:
         stiction_ratio * Cr, and slips with the kinetic Cr against its motion otherwise.
     stiction_ratio: static over kinetic friction for "stick_slip" (>= 1; 1 default, as a
         URDF's single `friction` value and MuJoCo's frictionloss).
+    disturbances: objects with ``joint_torque(arm, t, q, qd) -> n torques`` (N*m) added to
+        the arm's drive torque, e.g. sim.environments.Twist (a moment on the tool); the
+        attribute ``external_torque`` (a function f(t, q, qd)) is one more.
     """
 
     def __init__(self, arm, controller, environment=None, encoder=None, dt=1e-4,
                  q0=None, qd0=None, torque_limits="arm",
                  compute_delay="one_sample", record_every=1, divergence_speed=100.0,
-                 coulomb="smooth", coulomb_velocity=5e-3, stiction_ratio=1.0):
+                 coulomb="smooth", coulomb_velocity=5e-3, stiction_ratio=1.0,
+                 disturbances=()):
         self.arm = load_arm_module(arm)
         self.ctrl = controller
         self.env = environment
@@ -157,6 +163,10 @@ class Simulator:
         self.record_every = int(record_every)
         self.divergence_speed = float(divergence_speed)
         self.external_torque = None     # optional f(t, q, qd) -> joint torque (disturbance)
+        self.disturbances = tuple(disturbances)
+        for d in self.disturbances:
+            if hasattr(d, "check"):
+                d.check(self.arm)
         if coulomb not in ("smooth", "sign", "stick_slip"):
             raise ValueError(f"coulomb must be 'smooth', 'sign' or 'stick_slip', got {coulomb!r}")
         self.coulomb = coulomb
@@ -197,11 +207,14 @@ class Simulator:
         return qdd, sd, F, p, v
 
     def _ext_tau(self, t, q, qd, tau):
-        """The applied torque plus the external_torque disturbance, if any."""
-        if self.external_torque is None:
-            return tau
-        tx = self.external_torque(t, q, qd)
-        return [tau[i] + tx[i] for i in range(self.n)]
+        """The applied torque plus the disturbances (`disturbances`, `external_torque`)."""
+        if self.external_torque is not None:
+            tx = self.external_torque(t, q, qd)
+            tau = [tau[i] + tx[i] for i in range(self.n)]
+        for d in self.disturbances:
+            tx = d.joint_torque(self.arm, t, q, qd)
+            tau = [tau[i] + tx[i] for i in range(self.n)]
+        return tau
 
     def _env_force(self, t, q, qd, s):
         if self.env is None:
@@ -226,7 +239,13 @@ class Simulator:
 
     # ------------------------------------------------------------------ run
     def run(self, t_end: float, progress=None, stop_on_divergence=True) -> SimResult:
-        """Simulate [0, t_end]. `progress(t)` is called once per control step if given."""
+        """Simulate [0, t_end]. `progress(t)` is called once per control step if given;
+        by default a run longer than a few seconds of wall time prints a line every few
+        seconds to stderr (sim.progress; TACHI_QUIET=1 or progress=False silences it)."""
+        if progress is None:
+            progress = Progress(f"sim: {getattr(self.arm, 'ARM_NAME', 'arm')}", t_end)
+        elif progress is False:
+            progress = None
         n = self.n
         q, qd = list(self.q0), list(self.qd0)
         s = list(self.env.initial_state()) if self.env is not None else []
