@@ -27,7 +27,7 @@ all: derive
 
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install -q --disable-pip-version-check -e '.[dev]'
+	$(PY) -m pip install -q --disable-pip-version-check -e '.[dev,mujoco,can]'
 	@touch $@
 
 venv: $(STAMP)
