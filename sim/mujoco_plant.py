@@ -46,6 +46,18 @@ def _mujoco():
     return mujoco
 
 
+def mass_matrix(model, data) -> np.ndarray:
+    """MuJoCo's joint-space inertia matrix (with the armature), dense, at data's state
+    (after mj_forward); mj_fullM's arguments differ between MuJoCo 3 and 4."""
+    mujoco = _mujoco()
+    M = np.zeros((model.nv, model.nv))
+    try:
+        mujoco.mj_fullM(model, data, M)             # MuJoCo >= 4
+    except TypeError:
+        mujoco.mj_fullM(model, M, data.qM)          # MuJoCo 3
+    return M
+
+
 class MujocoPlant:
     """A MuJoCo arm with incremental encoders behind runtime.loop's hardware interface.
 
