@@ -212,3 +212,28 @@ def test_a_pendulum_hits_the_tool_and_the_estimate_sees_the_impact():
     win = slice(max(hit - 10, 0), hit + 20)
     assert Fen[win].max() > 0.3 * Fn[hit]                   # the estimate sees it (filtered)
     assert Fen[:max(hit - 15, 1)].max() < 2.0                # and nothing before
+
+
+def test_the_comparison_figures_in_the_docs_are_the_results_file():
+    """docs/mujoco.md quotes docs/mujoco_results.json (written by python -m sim.mujoco_runs)."""
+    import json
+    res = json.loads((ROOT / "docs" / "mujoco_results.json").read_text())
+    doc = (ROOT / "docs" / "mujoco.md").read_text()
+    p, u, pl, pe = res["push_default"], res["push_ur5"], res["plane"], res["pendulum"]
+    quoted = [f"{u['simulator']['disp_x_over_FK']:.4f}", f"{u['mujoco']['disp_x_over_FK']:.4f}",
+              f"{u['simulator']['Fe_x_N']:.2f} N", f"{u['mujoco']['Fe_x_N']:.2f} N",
+              f"{pl['simulator']['F_x_N']:.1f} / {pl['simulator']['Fe_x_N']:.1f} N",
+              f"{pl['mujoco']['F_x_N']:.1f} / {pl['mujoco']['Fe_x_N']:.1f} N",
+              f"{pl['simulator']['penetration_mm']:.2f} mm", f"{pl['mujoco']['penetration_mm']:.2f} mm",
+              f"{pe['peak_contact_N']:.1f} / {pe['peak_estimate_N']:.1f} N",
+              f"{pe['estimate_lag_ms']:.1f} ms", f"MuJoCo {res['mujoco_version']}",
+              f"{u['simulator']['wall_s_per_sim_s']:.2f} s; {p['simulator']['wall_s_per_sim_s']:.2f} s",
+              f"{u['mujoco']['wall_s_per_sim_s']:.2f} s; {p['mujoco_mujoco']['wall_s_per_sim_s']:.2f} s"]
+    for key in ("simulator", "mujoco_mujoco", "mujoco_tanh"):
+        quoted.append(", ".join(f"{v:.3f}" for v in p[key]["disp_over_FK"]))
+        quoted.append(", ".join(f"{v:.2f}" for v in p[key]["Fe_N"]) + " N")
+    missing = [q for q in quoted if q not in doc]
+    assert not missing, f"docs/mujoco.md does not quote {missing}"
+    # the claims the text makes of them
+    assert abs(u["mujoco"]["disp_x_over_FK"] - 1) < 0.02 and abs(u["simulator"]["disp_x_over_FK"] - 1) < 0.02
+    assert max(abs(a - b) for a, b in zip(p["mujoco_tanh"]["disp_over_FK"], p["simulator"]["disp_over_FK"])) < 0.02
