@@ -223,3 +223,32 @@ def test_only_the_driver_imports_python_can():
             if any(n == "can" or n.startswith("can.") for n in names):
                 importers.append(f.name)
     assert importers == ["mit_can.py"]
+
+
+def test_the_cost_figures_in_the_docs_are_the_results_file():
+    """docs/hardware.md quotes docs/bus_estimation.json (python -m sim.bus_estimation), and
+    the claims it makes of them hold."""
+    import json
+    res = json.loads((ROOT / "docs" / "bus_estimation.json").read_text())
+    doc = (ROOT / "docs" / "hardware.md").read_text()
+    missing = []
+    rows = {"accel_feedback_off": ["pulse_163840", "difference_163840", "pulse_16384",
+                                   "difference_16384", "mit_bus_difference", "mit_bus_difference_slow"],
+            "accel_feedback_on": ["pulse_163840", "difference_163840", "difference_16384",
+                                  "mit_bus_difference"]}
+    for blk, names in rows.items():
+        for name in names:
+            v = res[blk][name]
+            cells = (f"{v['qd_rms_error_rad_s']:.4f}", f"{v['qdd_rms_error_rad_s2']:.2f}",
+                     f"{v['Fe_rms_N']:.3f} / {v['Fe_peak_N']:.2f}")
+            if not any(all(c in line for c in cells) for line in doc.splitlines()):
+                missing.append((blk, name, cells))
+    assert not missing, f"docs/hardware.md does not quote {missing}"
+    on, off = res["accel_feedback_on"], res["accel_feedback_off"]
+    assert on["mit_bus_difference"]["qd_peak_rad_s"] > 10 * off["mit_bus_difference"]["qd_peak_rad_s"]
+    assert f"{on['mit_bus_difference']['qd_peak_rad_s']:.1f} rad/s" in doc
+    assert on["difference_16384"]["qd_peak_rad_s"] < 1.2            # stable without the delay
+    assert off["mit_bus_difference"]["lost_frames"] == 0
+    r10 = off["difference_163840"]["Fe_rms_N"] / off["pulse_163840"]["Fe_rms_N"]
+    r80 = off["mit_bus_difference"]["Fe_rms_N"] / off["pulse_16384"]["Fe_rms_N"]
+    assert 8 < r10 < 13 and 65 < r80 < 95, (r10, r80)                # "about 10" and "about 80"
