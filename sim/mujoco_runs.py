@@ -1,7 +1,7 @@
 """The same runs on both plants: the project's simulator (sim.simulator) and MuJoCo
 (sim.mujoco_plant), the figures of docs/mujoco.md.
 
-    .venv/bin/python -m sim.mujoco_runs --out docs/mujoco_results.json     # about 1 min
+    .venv/bin/python -m sim.mujoco_runs --out docs/mujoco_results.json     # about 2 min
 
 * `push_default`: the default arm holds X_HOME (K = 600, 600, 1000 N/m, M = 1 kg, T = 3.5 ms);
   a constant push F = (6, 3, -5) N from 0.3 s; the displacement over 2.5..3 s against F / K
@@ -13,6 +13,12 @@
   spring-damper PlanarSurface at 1e5 N/m): contact force, estimate, penetration;
 * `pendulum`: a 1 kg bob swung into the held tool on MuJoCo: peak contact force and the
   estimate's peak;
+* `surface`: experiment 2's fast sweep (sim.exp_surface.SURFACE): along the cylinder wall
+  (MuJoCo: a ring of 72 boxes) over a 7.5 mm steel ball; normal force against F0 = 20 N, the
+  peak over the ball, the estimate's error;
+* `collision`: experiment 3's strike (sim.exp_collision.COLLISION) into the resting pendulum,
+  M = 0.3 kg with and without acceleration feedback; peak force and the pendulum's swing
+  (MuJoCo's bob contact at its default softness, solref 0.02 s, 1);
 * wall time per simulated second of each plant (Python controller, one core).
 
 Both plants write the torque at the sample instant here (compute_delay = 0: LoopRunner's
@@ -171,13 +177,110 @@ def pendulum(T_end=0.8):
             "tool_excursion_mm": np.linalg.norm(m["x"] - np.asarray(X_HOME), axis=1).max() * 1e3}
 
 
+def _cyl_force(x, F):
+    from .simulator import force_cart_to_cyl
+    return force_cart_to_cyl(np.asarray(x), np.asarray(F))
+
+
+def surface():
+    """Experiment 2 (fast sweep) on both plants: the tool (a 3 cm ball) slides along the
+    cylinder wall (R = 0.6 m) commanded 2 cm into it (F0 = Kr d0 = 20 N) and passes over a
+    7.5 mm steel ball lying on the wall."""
+    import math
+
+    from .exp_surface import SURFACE as c
+    from .mujoco_scene import Ball, CylinderWall
+    from .scenario import CylSweep
+    arm = load_arm_module("tachi_dd3")
+    r0 = c["R"] - c["tip"] + c["d0"]
+    Kr, Kz, M = c["K"][0], c["K"][2], c["M"]
+    F0 = Kr * c["d0"]
+    phi_a = -0.12
+
+    def ctrl():
+        traj = CylSweep(r0, c["z"], phi_a, 0.12, 0.12, t_start=0.3, t_ramp=0.3)
+        return traj, make_controller(arm, space="cylindrical", M=(M, M * r0 * r0, M),
+                                     K=(Kr, c["Kt"] * r0 * r0, Kz), trajectory=traj, engine="python")
+    traj, ct = ctrl()
+    T_end = traj.t_end + 0.4
+    r_start = c["R"] - c["tip"] + F0 / c["k_wall"]
+    q0 = ik_cartesian(arm, [r_start * math.cos(phi_a), r_start * math.sin(phi_a), c["z"]], Q_GUESS)
+    wall = envs.CylinderWall(c["R"], c["k_wall"], c["b_wall"], tip_radius=c["tip"])
+    ball = envs.Ball.on_cylinder(c["R"], c["ball_phi"], c["z"], c["ball_radius"], k=c["k_ball"],
+                                 b=c["b_ball"], tip_radius=c["tip"])
+    r = Simulator(arm, ct, envs.Combined(wall, ball), q0=q0, compute_delay=0.0).run(T_end)
+    out = {"F0_N": F0, "T_end_s": T_end}
+
+    def stats(t, x, F, tc, Fe):
+        Fc = _cyl_force(x, F)
+        Fr = -Fc[:, 0]                         # the wall pushes inwards: -F_r is the normal force
+        phi = np.arctan2(x[:, 1], x[:, 0])
+        away = (t > 0.6) & (t < traj.t_end) & (np.abs(phi - c["ball_phi"]) > 0.05)
+        near = np.abs(phi - c["ball_phi"]) < 0.05
+        idx = np.searchsorted(t, tc - 1e-12).clip(0, len(t) - 1)
+        sel = (tc > 0.6) & (tc < traj.t_end)
+        est_err = (-np.asarray(Fe)[:, 0] - Fr[idx])[sel]
+        return {"normal_force_mean_N": Fr[away].mean(), "normal_force_rms_dev_N":
+                np.sqrt(np.mean((Fr[away] - F0) ** 2)), "peak_force_at_ball_N":
+                np.linalg.norm(F, axis=1)[near].max() if near.any() else 0.0,
+                "estimate_rms_error_N": np.sqrt(np.mean(est_err ** 2)),
+                "tool_lift_over_ball_mm": ((c["R"] - c["tip"]) - np.hypot(x[near, 0], x[near, 1]).min()) * 1e3
+                if near.any() else None}
+    out["simulator"] = stats(r.t, r.x, r.F, r.tc, r.Fe_est)
+    ball_c = ball.c
+    clk = _vclock()
+    traj, ct = ctrl()
+    plant = MujocoPlant(DEFAULT, q0, period=ct.period, clock=clk, tool_radius=c["tip"],
+                        scene=[CylinderWall(c["R"], 0.0, 0.6), Ball(tuple(ball_c), c["ball_radius"])])
+    m, _ = run_loop(ct, plant, clk, duration=T_end)
+    out["mujoco"] = stats(m["t"], m["x"], m["F"], m["t"], m["Fe"])
+    return out
+
+
+def collision():
+    """Experiment 3 on both plants: the tool strikes the resting pendulum at 0.3 m/s, low
+    target inertia (M = 0.3 kg, acceleration feedback) and the arm's own (feedback off)."""
+    from .exp_collision import COLLISION as c
+    from .exp_collision import _strike
+    from .scenario import Profile1D
+    arm = load_arm_module("tachi_dd3")
+    out = {}
+    for name, M, fb in (("feedback_on_M_0.3", 0.3, True), ("feedback_off", 0.3, False)):
+        o, r, _ = _strike(M, fb)
+        row = {"simulator": {"peak_force_N": o["peak_force_N"], "swing_deg": o["swing_deg"],
+                             "t_hit_s": o["t_hit_s"]}}
+        x_contact = c["ball_x"] - c["ball_radius"] - c["tip"]
+        start = [c["x_start"], 0.0, c["z"]]
+        traj = Profile1D(start, (1.0, 0.0, 0.0), c["V"], x_contact + c["overtravel"] - c["x_start"],
+                         t_start=0.05, t_ramp=c["t_ramp"], t_ramp_down=c["t_ramp_down"])
+        ct = make_controller(arm, space="cartesian", M=(M, 1.0, 1.0), K=c["K"], trajectory=traj,
+                             accel_feedback=fb, accel_cutoff=c["accel_cutoff"],
+                             velocity_cutoff=c["velocity_cutoff"], engine="python")
+        clk = _vclock()
+        pend = Pendulum((c["ball_x"], 0.0, c["z"] + c["length"]), c["length"], c["ball_radius"],
+                        c["mass"], axis=(0.0, 1.0, 0.0), timeconst=0.02, dampratio=1.0)
+        plant = MujocoPlant(DEFAULT, ik_cartesian(arm, start, Q_GUESS), period=ct.period, clock=clk,
+                            tool_radius=c["tip"], scene=[pend])
+        jq = plant.model.jnt_qposadr[plant.model.joint("pendulum0").id]
+        swing = [0.0]
+
+        def progress(k, t):
+            swing[0] = max(swing[0], abs(float(plant.data.qpos[jq])))
+        m, _ = run_loop(ct, plant, clk, duration=float(r.t[-1]), progress=progress)
+        Fn = np.linalg.norm(m["F"], axis=1)
+        row["mujoco"] = {"peak_force_N": Fn.max(), "swing_deg": np.degrees(swing[0]),
+                         "t_hit_s": m["t"][np.flatnonzero(Fn > 0)[0]] if (Fn > 0).any() else None}
+        out[name] = row
+    return out
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="python -m sim.mujoco_runs", description=__doc__.split("\n")[0])
     ap.add_argument("--out", default="mujoco_results.json", help="JSON results file")
     a = ap.parse_args(argv)
     res = {"command": "python -m sim.mujoco_runs --out " + a.out}
     for name, fn in (("push_default", push_default), ("push_ur5", push_ur5), ("plane", plane),
-                     ("pendulum", pendulum)):
+                     ("pendulum", pendulum), ("surface", surface), ("collision", collision)):
         print(f"[mujoco_runs] {name} ...", file=sys.stderr, flush=True)
         res[name] = fn()
     import mujoco

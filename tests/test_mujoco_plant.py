@@ -229,6 +229,18 @@ def test_the_comparison_figures_in_the_docs_are_the_results_file():
               f"{pe['estimate_lag_ms']:.1f} ms", f"MuJoCo {res['mujoco_version']}",
               f"{u['simulator']['wall_s_per_sim_s']:.2f} s; {p['simulator']['wall_s_per_sim_s']:.2f} s",
               f"{u['mujoco']['wall_s_per_sim_s']:.2f} s; {p['mujoco_mujoco']['wall_s_per_sim_s']:.2f} s"]
+    for key in ("simulator", "mujoco"):
+        sf = res["surface"][key]
+        quoted += [f"{sf['normal_force_mean_N']:.1f} / {sf['normal_force_rms_dev_N']:.1f} N",
+                   f"{sf['peak_force_at_ball_N']:.1f} N / {sf['tool_lift_over_ball_mm']:.1f} mm",
+                   f"| {sf['estimate_rms_error_N']:.1f} N |" if key == "simulator" else
+                   f" {sf['estimate_rms_error_N']:.1f} N |"]
+        for case in res["collision"].values():
+            quoted.append(f"{case[key]['peak_force_N']:.1f} N, {case[key]['swing_deg']:.2f} deg")
+    col = res["collision"]
+    for key in ("simulator", "mujoco"):       # the paper's order holds on both plants
+        on, off = col["feedback_on_M_0.3"][key], col["feedback_off"][key]
+        assert on["peak_force_N"] < off["peak_force_N"] and on["swing_deg"] < off["swing_deg"]
     for key in ("simulator", "mujoco_mujoco", "mujoco_tanh"):
         quoted.append(", ".join(f"{v:.3f}" for v in p[key]["disp_over_FK"]))
         quoted.append(", ".join(f"{v:.2f}" for v in p[key]["Fe_N"]) + " N")
