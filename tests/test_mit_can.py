@@ -252,3 +252,36 @@ def test_the_cost_figures_in_the_docs_are_the_results_file():
     r10 = off["difference_163840"]["Fe_rms_N"] / off["pulse_163840"]["Fe_rms_N"]
     r80 = off["mit_bus_difference"]["Fe_rms_N"] / off["pulse_16384"]["Fe_rms_N"]
     assert 8 < r10 < 13 and 65 < r80 < 95, (r10, r80)                # "about 10" and "about 80"
+
+
+def _replies(positions, lim=MINI_CHEETAH, sign=1, offset=0.0):
+    """Counts the driver gives the controller for a series of reply positions (rad, drive
+    side), and the command frames it sends for tau = 1 N*m."""
+    ch = f"mit-test-{next(_channels)}"
+    host, other = (can.Bus(interface="virtual", channel=ch) for _ in range(2))
+    try:
+        drv = MitCanDriver(host, [MitJoint(1, lim, sign=sign, offset=offset)], timeout=0.05)
+        rd = EncoderReading(1)
+        out = []
+        for p in positions:
+            drv._awaiting[0] = True
+            other.send(can.Message(arbitration_id=0, data=pack_reply(1, p, 0, 0, lim),
+                                   is_extended_id=False))
+            drv.read(rd)
+            out.append(rd.counts[0] * 2 * math.pi / drv.counts_per_rev[0])
+        drv.write([1.0])
+        sent = other.recv(timeout=0.1)
+        return out, unpack_command(bytes(sent.data), lim)[4]
+    finally:
+        host.shutdown()
+        other.shutdown()
+
+
+def test_direction_offset_and_the_position_wrap():
+    lsb = MINI_CHEETAH.p_lsb
+    q, t = _replies([1.0, 2.0], sign=-1, offset=0.25)
+    assert abs(q[0] - (-1.0 + 0.25)) <= lsb and abs(q[1] - (-2.0 + 0.25)) <= lsb
+    assert abs(t + 1.0) <= MINI_CHEETAH.t_lsb                 # the drive gets -tau
+    # past +12.5 rad the 16-bit position wraps to -12.5: the driver keeps counting on
+    q, _ = _replies([12.3, 12.49, -12.4, -12.2])
+    assert all(abs(a - b) <= 1.5 * lsb for a, b in zip(q, [12.3, 12.49, 12.6, 12.8])), q

@@ -264,11 +264,12 @@ def test_control_path_runs_without_site_packages():
     code = (
         "import sys; sys.path.insert(0, %r)\n"
         "from runtime.controller import ImpedanceController\n"
-        "from runtime import loop, tuning, estimation, fake_hardware, trajectory\n"
+        "from runtime import loop, tuning, estimation, fake_hardware, trajectory, mit_protocol\n"
         "c = ImpedanceController('tachi_dd3', M=1.0, K=300.0)\n"
         "c.step(0.0, 0, [100, 200, 300], [-1, -1, -1])\n"
         "tau, Fe = c.step(0.0035, 3500, [101, 200, 300], [3000, -1, -1])\n"
-        "bad = [m for m in ('numpy', 'scipy', 'sympy', 'jinja2', 'casadi') if m in sys.modules]\n"
+        "bad = [m for m in ('numpy', 'scipy', 'sympy', 'jinja2', 'casadi', 'can', 'mujoco')\n"
+        "       if m in sys.modules]\n"
         "assert not bad, bad\n"
         "print('ok', c.fault, len(tau))\n" % ROOT)
     r = subprocess.run([sys.executable, "-S", "-c", code], capture_output=True, text=True, timeout=60)
