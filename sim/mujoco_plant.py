@@ -93,7 +93,13 @@ class MujocoPlant:
         self.h = period / self.nsub
         self.xml = mjcf(arm, scene, timestep=self.h, tool_radius=tool_radius,
                         integrator=integrator, frictionloss=(coulomb == "mujoco"))
-        self.model = m = mujoco.MjModel.from_xml_string(self.xml)
+        try:
+            self.model = m = mujoco.MjModel.from_xml_string(self.xml)
+        except ValueError as e:          # e.g. a link inertia MuJoCo finds not physical
+            first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+            raise ValueError(f"{arm.source or arm.name}: MuJoCo refuses the arm's model: {first}"
+                             " (an inconsistent URDF inertia: derive.armload.load_arm(..., "
+                             "inertia=\"repair\"), as derive's --inertia repair)") from None
         self.data = d = mujoco.MjData(m)
         self.scene = tuple(scene)
         self._qadr = [int(m.jnt_qposadr[m.joint(j.name).id]) for j in arm.joints]

@@ -249,3 +249,13 @@ def test_the_comparison_figures_in_the_docs_are_the_results_file():
     # the claims the text makes of them
     assert abs(u["mujoco"]["disp_x_over_FK"] - 1) < 0.02 and abs(u["simulator"]["disp_x_over_FK"] - 1) < 0.02
     assert max(abs(a - b) for a, b in zip(p["mujoco_tanh"]["disp_over_FK"], p["simulator"]["disp_over_FK"])) < 0.02
+
+
+def test_an_arm_mujoco_refuses_is_one_clear_error():
+    import dataclasses
+    arm = load_arm(DEFAULT)
+    j = arm.joints[1]
+    bad = dataclasses.replace(j, link=dataclasses.replace(j.link, inertia=(1.0, 0.01, 0.01, 0, 0, 0)))
+    arm = dataclasses.replace(arm, joints=(arm.joints[0], bad, arm.joints[2]))
+    with pytest.raises(ValueError, match=r"tachi_dd3\.toml: MuJoCo refuses the arm's model: .*inertia"):
+        MujocoPlant(arm, [0.0, 0.3, -0.6])
