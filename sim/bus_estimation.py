@@ -12,7 +12,8 @@ against the true joint rates and accelerations at each read instant, rms over th
 * ``pulse_163840``: the paper's encoder board, 163,840 counts/rev, edges stamped on 1 MHz,
   the ``pulse_interval`` estimator (runtime.fake_hardware.SimulatedArm);
 * ``difference_163840``: the same encoders, the ``difference`` estimator (eq. A-1);
-* ``mit_bus_difference``: MIT-mode drives on a virtual CAN bus (sim.mit_drive, runtime.mit_can):
+* ``mit_bus_difference``: MIT-mode drives on a virtual CAN bus (sim.mit_drive, stepped;
+  runtime.mit_can):
   16-bit positions over +-12.5 rad (3.8e-4 rad, about 16,500 steps/rev), sampled when the drive
   takes the previous command (one period old at the read), ``difference``;
 * ``mit_bus_difference_slow``: the same with the filters at half the cut-offs;
@@ -102,7 +103,7 @@ def run_mit_bus(slow=False, accel_feedback=True):
 
     from runtime.mit_can import MitCanDriver, MitJoint
 
-    from .mit_drive import SimulatedDrives
+    from .mit_drive import SimulatedDrives, SteppedBus
     arm = load_arm_module("tachi_dd3")
     q0 = ik_cartesian(arm, X_HOME, Q_GUESS)
     ch = f"bus-estimation-{slow}-{accel_feedback}"
@@ -119,7 +120,8 @@ def run_mit_bus(slow=False, accel_feedback=True):
             truth.append((msg.timestamp, list(plant.q), list(plant.qd), list(plant.tau)))
     drives.handle = handle_and_log
     clk = VirtualClock()
-    drv = MitCanDriver(host, [MitJoint(i) for i in (1, 2, 3)], clock=clk, timeout=0.05)
+    # the drives stepped by the host's receives: deterministic, whatever the machine's load
+    drv = MitCanDriver(SteppedBus(host, drives), [MitJoint(i) for i in (1, 2, 3)], clock=clk)
     ctrl = _controller(arm, "difference", drv.counts_per_rev, slow, accel_feedback)
     rec = {k: [] for k in ("t", "qd_est", "qdd_est", "Fe")}
 
@@ -129,12 +131,11 @@ def run_mit_bus(slow=False, accel_feedback=True):
         rec["qdd_est"].append(list(ctrl.estimator.qdd))
         rec["Fe"].append(list(Fe))
     try:
-        drives.start()
         drv.start()
         LoopRunner(ctrl, drv, clock=clk, on_step=on_step).run(duration=T_END)
         drv.stop()
+        drives.serve_pending()               # the last commands (the truth of the last step)
     finally:
-        drives.stop()
         host.shutdown()
         drives.bus.shutdown()
     if drives.errors:
@@ -142,6 +143,7 @@ def run_mit_bus(slow=False, accel_feedback=True):
     # truth[0] is start()'s command at t = 0; truth[k + 1] the command of step k, at the read
     # time of step k (the virtual clock does not move between read and write)
     tr = truth[1:1 + len(rec["t"])]
+    assert len(tr) == len(rec["t"]), (len(tr), len(rec["t"]))
     assert all(abs(a[0] - b) < 1e-9 for a, b in zip(tr, rec["t"])), "truth and reads out of step"
     rec["qd"] = [x[2] for x in tr]
     rec["qdd"] = [_truth(arm, x[1], x[2], x[3]) for x in tr]

@@ -19,6 +19,10 @@ it applies no torque and does not answer commands.
 Faults to inject: ``drop(k)`` (the replies to these command numbers are lost; one counter per
 drive), ``silent_after`` (the drive stops answering after that many commands), ``error_after``
 (then replies with an error code, CubeMars 8-byte replies), ``reply_bytes`` (6 or 8).
+
+Without a thread, :class:`SteppedBus` wraps the host's bus so that each receive first lets the
+drives answer everything sent so far: single-threaded and deterministic in wall time too (a
+lost reply costs no waiting), for tests.
 """
 from __future__ import annotations
 
@@ -103,6 +107,11 @@ class SimulatedDrives:
         self.tau[i] = t
         self.plant.write(self.tau)
 
+    def serve_pending(self) -> None:
+        """Process every frame waiting on the drives' bus (the stepped responder)."""
+        while (msg := self.bus.recv(timeout=0.0)) is not None:
+            self.handle(msg)
+
     # the thread ---------------------------------------------------------------------------
     def _run(self):
         try:
@@ -131,3 +140,21 @@ class SimulatedDrives:
     def __exit__(self, *exc):
         self.stop()
         return False
+
+
+class SteppedBus:
+    """The host's bus with the drives stepped in: recv() serves the drives' pending frames,
+    then returns a waiting frame or None at once (nothing else can arrive)."""
+
+    def __init__(self, bus, drives: SimulatedDrives):
+        self.bus, self.drives = bus, drives
+
+    def send(self, msg, timeout=None):
+        self.bus.send(msg, timeout=timeout)
+
+    def recv(self, timeout=None):
+        self.drives.serve_pending()
+        return self.bus.recv(timeout=0.0)
+
+    def shutdown(self):
+        self.bus.shutdown()

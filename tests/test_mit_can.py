@@ -28,7 +28,7 @@ from runtime.mit_can import DriveFault, DriveTimeout, MitCanDriver, MitJoint
 from runtime.mit_protocol import (ENTER_MOTOR_MODE, EXIT_MOTOR_MODE, MINI_CHEETAH, Limits, ProtocolError,
                                   pack_command, pack_reply, unpack_command, unpack_reply)
 from runtime.model import load_generated
-from sim.mit_drive import SimulatedDrives
+from sim.mit_drive import SimulatedDrives, SteppedBus
 from sim.scenario import Q_GUESS, X_HOME
 from sim.simulator import ik_cartesian
 
@@ -64,15 +64,20 @@ def test_command_and_reply_round_trip_within_one_lsb():
         Limits(t_min=5, t_max=-5)
 
 
-def _rig(**drive_kw):
-    """The default arm on simulated drives, the controller on the host side of a virtual bus."""
+def _rig(stepped=True, **drive_kw):
+    """The default arm on simulated drives, the controller on the host side of a virtual bus;
+    the drives answer in their own thread, or stepped by the host's receives (SteppedBus)."""
     arm = load_generated("tachi_dd3")
     ch = f"mit-test-{next(_channels)}"
     host = can.Bus(interface="virtual", channel=ch, preserve_timestamps=True)
     plant = SimulatedArm(arm, ik_cartesian(arm, X_HOME, Q_GUESS), period=0.0035)
     drives = SimulatedDrives(can.Bus(interface="virtual", channel=ch), plant, IDS, **drive_kw)
     clk = VirtualClock()
-    drv = MitCanDriver(host, [MitJoint(i, name=f"j{i}") for i in IDS], clock=clk, timeout=0.05)
+    if stepped:
+        host = SteppedBus(host, drives)
+        drives.start = drives.stop = lambda: None           # no thread
+    # a generous wall-time timeout: in the threaded rig no reply is ever late on a loaded machine
+    drv = MitCanDriver(host, [MitJoint(i, name=f"j{i}") for i in IDS], clock=clk, timeout=1.0)
     ctrl = ImpedanceController(arm, space="cartesian", M=1.0, K=[600.0, 600.0, 1000.0],
                                X_hold=list(X_HOME), estimator="difference",
                                counts_per_rev=drv.counts_per_rev, velocity_cutoff=70.0,
@@ -82,13 +87,15 @@ def _rig(**drive_kw):
 
 def _close(drives, drv):
     drives.stop()
+    drives.serve_pending()                                   # the stepped rig's last frames
     drv.bus.shutdown()
     drives.bus.shutdown()
     assert not drives.errors
 
 
 def test_the_controller_holds_the_arm_through_the_bus():
-    arm, plant, drives, drv, ctrl, clk = _rig()
+    """With the drives in their own thread, as on a real bus."""
+    arm, plant, drives, drv, ctrl, clk = _rig(stepped=False)
     worst = [0.0]
     taus = []
 
