@@ -4,8 +4,8 @@
 
 * body pose: the joint's ``origin_xyz`` and ``origin_rpy`` (URDF fixed-axis roll-pitch-yaw,
   written as a quaternion), so the body frame is the arm file's joint frame at q = 0;
-* a hinge along ``axis`` with ``damping`` = Dv (viscous friction), ``frictionloss`` = Cr
-  (MuJoCo's dry friction: a constraint, not Cr sgn(qd) or tanh, see docs/mujoco.md) and
+* a hinge along ``axis`` (its range: the arm file's position limits, where given) with
+  ``damping`` = Dv (viscous friction), ``frictionloss`` = Cr (MuJoCo's dry friction: a constraint, not Cr sgn(qd) or tanh, see docs/mujoco.md) and
   ``armature`` = the rotor inertia (added to I[i][i], as the generated model does);
 * the link's mass, centre of mass and full inertia tensor about it (``fullinertia``, the arm
   file's ixx iyy izz ixy ixz iyz, in the joint frame: MuJoCo diagonalises it itself);
@@ -169,10 +169,12 @@ class Pendulum:
 
 
 def mjcf(arm, scene=(), timestep=1e-4, tool_radius=0.02, integrator="implicitfast",
-         torque_limits=True, frictionloss=True) -> str:
+         torque_limits=True, frictionloss=True, joint_limits=True) -> str:
     """The MJCF text of `arm` (a derive.armfile.Arm) in `scene` (Plane, Ball, CylinderWall,
     Pendulum objects). Joint names are the arm's; motors are named after the joints.
-    frictionloss=False leaves the Coulomb friction out (the plant may add its own)."""
+    frictionloss=False leaves the Coulomb friction out (the plant may add its own).
+    joint_limits: the arm file's position limits (where given) as MuJoCo joint ranges, hard
+    stops the project's simulator does not have."""
     n = len(arm.joints)
     body_xml = []
     ee = np.asarray(arm.ee_point, float)
@@ -182,11 +184,12 @@ def mjcf(arm, scene=(), timestep=1e-4, tool_radius=0.02, integrator="implicitfas
         m = max(float(lk.mass), 1e-9)
         ic = lk.inertia if lk.mass > 0 else (1e-12, 1e-12, 1e-12, 0.0, 0.0, 0.0)
         ixx, iyy, izz, ixy, ixz, iyz = ic
+        rng = (f' range="{_v(j.position_limits)}"' if joint_limits and j.position_limits else "")
         s = (f'<body name={quoteattr("link_" + j.name)} pos="{_v(j.origin_xyz)}" '
              f'quat="{_v(_quat(rpy_matrix(j.origin_rpy)))}">'
              f'<joint name={quoteattr(j.name)} type="hinge" axis="{_v(j.axis)}" '
              f'damping="{_f(j.viscous_friction)}" frictionloss="{_f(j.coulomb_friction if frictionloss else 0.0)}" '
-             f'armature="{_f(j.rotor_inertia)}"/>'
+             f'armature="{_f(j.rotor_inertia)}"{rng}/>'
              f'<inertial pos="{_v(lk.com)}" mass="{_f(m)}" '
              f'fullinertia="{_v((ixx, iyy, izz, ixy, ixz, iyz))}"/>')
         if np.linalg.norm(nxt) > 1e-6:

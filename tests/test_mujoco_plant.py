@@ -73,6 +73,10 @@ def test_the_mujoco_model_is_the_arm_file(key):
     pd = pm.createData()
     rng = np.random.default_rng(3)
     Dv = np.array([j.viscous_friction for j in arm.joints])
+    for i, j in enumerate(arm.joints):                       # the position limits as ranges
+        assert bool(m.jnt_limited[i]) == (j.position_limits is not None)
+        if j.position_limits is not None:
+            np.testing.assert_array_equal(m.jnt_range[i], j.position_limits)
     for _ in range(5):
         q, qd = rng.uniform(-2, 2, n), rng.uniform(-1, 1, n)
         d.qpos[:], d.qvel[:] = q, qd
