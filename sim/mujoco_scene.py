@@ -5,8 +5,9 @@
 * body pose: the joint's ``origin_xyz`` and ``origin_rpy`` (URDF fixed-axis roll-pitch-yaw,
   written as a quaternion), so the body frame is the arm file's joint frame at q = 0;
 * a hinge along ``axis`` (its range: the arm file's position limits, where given) with
-  ``damping`` = Dv (viscous friction), ``frictionloss`` = Cr (MuJoCo's dry friction: a constraint, not Cr sgn(qd) or tanh, see docs/mujoco.md) and
-  ``armature`` = the rotor inertia (added to I[i][i], as the generated model does);
+  ``damping`` = Dv (viscous friction), ``frictionloss`` = Cr (MuJoCo's dry friction: a
+  constraint, not Cr sgn(qd) or tanh, see docs/mujoco.md) and ``armature`` = the rotor
+  inertia (added to I[i][i], as the generated model does);
 * the link's mass, centre of mass and full inertia tensor about it (``fullinertia``, the arm
   file's ixx iyy izz ixy ixz iyz, in the joint frame: MuJoCo diagonalises it itself);
 * a capsule from the joint origin to the next joint origin (visual only: no collisions), and
