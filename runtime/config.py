@@ -1,4 +1,4 @@
-"""The Python side of the configuration rules (runtime.errors.CONFIG_RULES).
+"""The Python side of the configuration rules (runtime.config_rules.CONFIG_RULES).
 
 `check_config(values, n=..., spaces=...)` goes through CONFIG_RULES in table order and
 raises `RuntimeConfigError(message, code)` at the first rule broken, exactly where the C
@@ -14,8 +14,9 @@ from __future__ import annotations
 import math
 import numbers
 
-from .errors import (CONFIG_CODES, CONFIG_RULES, COUNTS_PER_REV_MAX, GAIN_RULES, MAX_JUMP_COUNTS,
-                     PERIOD_MIN, PSD_TOLERANCE, RuntimeConfigError)
+from .config_rules import (CONFIG_CODES, CONFIG_RULES, COUNTS_PER_REV_MAX, GAIN_RULES,
+                           MAX_JUMP_COUNTS, PERIOD_MIN, PSD_TOLERANCE)
+from .errors import RuntimeConfigError
 
 METHODS = ("pulse_interval", "difference", "single_interval")   # C: 0, 1, 2
 MODES = ("impedance", "error_zeroing")                          # C: 0, 1

@@ -36,7 +36,7 @@ One `step()` does, in this order (the generated C step does the same):
    or a math domain error inside the generated functions, where C gets inf or NaN); a
    non-finite object estimate FAULT_ESTIMATE_NONFINITE.
 
-The configuration is checked against the rule table runtime.errors.CONFIG_RULES
+The configuration is checked against the rule table runtime.config_rules.CONFIG_RULES
 (runtime/config.py) in the C step's order; a broken rule raises RuntimeConfigError whose
 `code` is the value the C step's `_step_init` returns for the same configuration.
 
@@ -58,7 +58,8 @@ import numbers
 
 from . import tuning
 from .config import check_config, check_gains, gain_matrix, real, warn_counts_mismatch
-from .errors import CONFIG_CODES, CONFIG_DEFAULTS as _D, RuntimeConfigError
+from .config_rules import CONFIG_CODES, CONFIG_DEFAULTS as _D
+from .errors import RuntimeConfigError
 from .estimation import Biquad, JointEstimator
 from .friction import FrictionCompensation, friction_setting
 from .faults import (FAULT_ESTIMATE_NONFINITE, FAULT_EXTERNAL, FAULT_INPUT_INVALID,
@@ -184,7 +185,7 @@ class ImpedanceController:
             else arm
         mod = self.model
         self.n = n = mod.N_JOINTS
-        # every configuration rule (runtime.errors.CONFIG_RULES), in the C step's order
+        # every configuration rule (runtime.config_rules.CONFIG_RULES), in the C step's order
         cfg = check_config(
             {"period": period, "f_clock": f_clock, "velocity_cutoff": velocity_cutoff,
              "accel_cutoff": accel_cutoff, "decay_tau": decay_tau,
@@ -330,7 +331,7 @@ class ImpedanceController:
         Arguments left None keep their target value; B=None with a new M or K recomputes
         critical damping only if B was not given at all, so pass B explicitly to keep a
         specific damping. Raises RuntimeConfigError (code: the M, K or B rule of
-        runtime.errors.CONFIG_RULES, as the C step's set_impedance returns) for invalid
+        runtime.config_rules.CONFIG_RULES, as the C step's set_impedance returns) for invalid
         gains; nothing changes then."""
         Mn = self._M_to if M is None else M
         Kn = self._K_to if K is None else K

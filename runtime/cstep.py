@@ -25,7 +25,8 @@ import os
 
 from .clib import open_library
 from .controller import ImpedanceController
-from .errors import CONFIG_CODES, ModelLoadError, RuntimeConfigError
+from .config_rules import CONFIG_CODES
+from .errors import ModelLoadError, RuntimeConfigError
 from .faults import FAULT_REFERENCE_NONFINITE
 from .trajectory import Constant
 

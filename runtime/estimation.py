@@ -66,7 +66,8 @@ from __future__ import annotations
 import math
 
 from .config import check_config
-from .errors import CONFIG_RULES, RuntimeConfigError
+from .config_rules import CONFIG_RULES
+from .errors import RuntimeConfigError
 from .faults import (FAULT_CLOCK_BACKWARDS, FAULT_CLOCK_STALE, FAULT_COUNT_WITHOUT_EDGE,
                      FAULT_EDGE_BACKWARDS,
                      FAULT_EDGE_IN_FUTURE, FAULT_ENCODER_JUMP, FAULT_NONE)
@@ -155,7 +156,7 @@ class JointEstimator:
     def __init__(self, counts_per_rev, period, method="pulse_interval", f_clock=1e6,
                  velocity_cutoff=40.0, accel_cutoff=20.0, decay_tau=0.01, max_speed=50.0,
                  offsets=None, clock_min_advance=0.0, clock_max_advance=math.inf):
-        # the configuration rules of runtime.errors.CONFIG_RULES that concern the estimator
+        # the configuration rules of runtime.config_rules.CONFIG_RULES that concern the estimator
         cfg = check_config({"period": period, "f_clock": f_clock, "velocity_cutoff": velocity_cutoff,
                             "accel_cutoff": accel_cutoff, "decay_tau": decay_tau,
                             "counts_per_rev": counts_per_rev, "max_speed": max_speed,
@@ -188,7 +189,7 @@ class JointEstimator:
         self.apc_over_T = [a / T for a in self.angle_per_count]
         self.max_counts = [int(math.ceil(self.max_speed * T / a)) + 1 for a in self.angle_per_count]
         self.inv_T = 1.0 / T
-        # the stale-sensor watchdog (runtime.errors, rules 20-21): the bounds of a step's
+        # the stale-sensor watchdog (runtime.config_rules, rules 20-21): the bounds of a step's
         # tick advance (ticks; inf: none). Off by default for the estimator on its own (a
         # filter fed any clock); the controller and the C step default to CONFIG_DEFAULTS.
         self.tick_min = cfg["clock_min_advance"] * T * self.f_clock

@@ -29,7 +29,8 @@ from __future__ import annotations
 
 import math
 
-from .errors import CONFIG_CODES, RuntimeConfigError
+from .config_rules import CONFIG_CODES
+from .errors import RuntimeConfigError
 from .linalg import cholesky_in_place, cholesky_solve
 
 

@@ -28,7 +28,8 @@ import math
 from . import tuning
 from .config import check_config, real, warn_counts_mismatch
 from .controller import ImpedanceController
-from .errors import CONFIG_CODES, CONFIG_RULES, GAIN_RULES, RuntimeConfigError
+from .config_rules import CONFIG_CODES, CONFIG_RULES, GAIN_RULES
+from .errors import RuntimeConfigError
 from .estimation import Biquad, JointEstimator
 from .friction import FrictionCompensation, friction_setting
 from .linalg import cholesky_in_place, cholesky_solve
@@ -75,7 +76,7 @@ def gain6(name, value, strict):
 def _definite6(A, strict):
     """Cholesky of the symmetric part, scaled by its largest entry (semidefinite: with
     PSD_TOLERANCE added to the diagonal)."""
-    from .errors import PSD_TOLERANCE
+    from .config_rules import PSD_TOLERANCE
     S = [0.5 * (A[6 * r + c] + A[6 * c + r]) for r in range(6) for c in range(6)]
     scale = max(abs(x) for x in S)
     if scale == 0.0:

@@ -308,7 +308,7 @@ def retune_critical(M, K, Mo, Bo, Ko, B_min=0.0):
 
 # ----------------------------------------------------------------------------- loop delay
 # rad (30 deg) kept in reserve by delay_damping_limit (the stability map); the online
-# unified strategy keeps 60 deg (errors.UNIFIED_PHASE_MARGIN, runtime.unified says why)
+# unified strategy keeps 60 deg (config_rules.UNIFIED_PHASE_MARGIN, runtime.unified says why)
 DELAY_BOUND_PHASE_MARGIN = math.pi / 6.0
 
 

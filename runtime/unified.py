@@ -50,20 +50,21 @@ from __future__ import annotations
 
 import math
 
-from .errors import UNIFIED_DEFAULTS as _UNIFIED_DEFAULTS, UNIFIED_PHASE_MARGIN, RuntimeConfigError
+from .config_rules import UNIFIED_DEFAULTS as _UNIFIED_DEFAULTS, UNIFIED_PHASE_MARGIN
+from .errors import RuntimeConfigError
 
 NP = 4                       # parameters per axis: M', B', K', c
 # prior standard deviations of (M' kg, B' N*s/m, K' N/m, c N): P0 = diag(sd^2)
 DEFAULT_PRIOR_SD = _UNIFIED_DEFAULTS["prior_sd"]
 
-UNIFIED_DEFAULTS = _UNIFIED_DEFAULTS     # the data lives in runtime.errors (shared with the C step)
+UNIFIED_DEFAULTS = _UNIFIED_DEFAULTS     # the data lives in runtime.config_rules (shared with the C step)
 
 
 class EstimateNonFinite(ArithmeticError):
     """The object estimate became NaN or inf (the controller latches FAULT_ESTIMATE_NONFINITE)."""
 
 
-# The strategy's phase margin for the delay bound (errors.UNIFIED_PHASE_MARGIN) is 60 deg,
+# The strategy's phase margin for the delay bound (config_rules.UNIFIED_PHASE_MARGIN) is 60 deg,
 # not the 30 deg of tuning.DELAY_BOUND_PHASE_MARGIN (the stability map's offline bound).
 # Experiment 7 on the 3e4 N/m object: at the 30 deg bound (B = 104 N*s/m) the held contact
 # force limit-cycles with 39 % overshoot, at 45 deg (78) 27 %, at 60 deg (52) 17 %, the fixed
@@ -74,7 +75,7 @@ assert UNIFIED_PHASE_MARGIN == math.pi / 3.0
 def unified_config(values, period):
     """Check and normalise the unified-strategy settings (a dict; missing keys default to
     UNIFIED_DEFAULTS). compute_delay None -> one period (a one-sample actuation delay);
-    phase_margin None -> errors.UNIFIED_PHASE_MARGIN (60 deg). Raises RuntimeConfigError
+    phase_margin None -> config_rules.UNIFIED_PHASE_MARGIN (60 deg). Raises RuntimeConfigError
     naming the key."""
     if values is True:
         values = {}

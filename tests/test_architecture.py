@@ -52,14 +52,14 @@ ALLOWED = {
 
 #: (importer prefix, imported module) pairs allowed across layers, with the reason
 CONTRACTS = {
-    ("derive.backends.cstep", "runtime.errors"):
+    ("derive.backends.cstep", "runtime.config_rules"):
         "the C step embeds the runtime's configuration rules (CONFIG_RULES), number for number",
     ("derive.backends.cstep", "runtime.faults"):
         "the C step uses the runtime's fault codes, number for number",
     ("derive.cbuild", "runtime.clib"):
         "the builder and the runtime's loader share one list of C sources and one identity unit",
     ("derive.backends.cstep", "runtime"):
-        "the package of the two tables above (from runtime import errors, faults)",
+        "the package of the two tables above (from runtime import config_rules, faults)",
 }
 
 

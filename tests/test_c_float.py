@@ -154,7 +154,8 @@ def test_task_space_compiled_out(float_build, tmp_path):
     c = CStep(str(so), "tachi_dd3", scalar="float")
     assert c.default_config().space == 0
     eye = [1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0]
-    from runtime.errors import CONFIG_CODES, RuntimeConfigError
+    from runtime.config_rules import CONFIG_CODES
+    from runtime.errors import RuntimeConfigError
     with pytest.raises(RuntimeConfigError) as e:
         c.configure(eye, eye, eye, space="cylindrical")
     assert e.value.code == CONFIG_CODES["space"]
@@ -257,7 +258,8 @@ def test_papers_step_with_the_unified_strategy_and_eq29_compiled_out(float_build
     paper.configure(eye, eye, eye)
     full.configure(eye, eye, eye)
     assert paper.set_unified() == 3 and full.set_unified() == 0
-    from runtime.errors import CONFIG_CODES, RuntimeConfigError
+    from runtime.config_rules import CONFIG_CODES
+    from runtime.errors import RuntimeConfigError
     with pytest.raises(RuntimeConfigError) as e:
         paper.configure(eye, eye, eye, mode="error_zeroing")
     assert e.value.code == CONFIG_CODES["mode"]

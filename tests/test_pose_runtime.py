@@ -20,7 +20,8 @@ from derive.armload import load_arm
 from derive.generate import ROOT
 from derive.random_arm import random_arm_data
 from runtime.controller import ImpedanceController
-from runtime.errors import CONFIG_CODES, RuntimeConfigError
+from runtime.config_rules import CONFIG_CODES
+from runtime.errors import RuntimeConfigError
 from runtime.pose import PoseController
 from sim import pose_runs
 

@@ -17,7 +17,8 @@ from hypothesis import strategies as st
 
 from runtime.controller import ImpedanceController
 from runtime.cstep_pose import CPoseController
-from runtime.errors import CONFIG_CODES, RuntimeConfigError
+from runtime.config_rules import CONFIG_CODES
+from runtime.errors import RuntimeConfigError
 from runtime.faults import FAULT_ENCODER_JUMP, FAULT_REFERENCE_NONFINITE
 from runtime.pose import PoseController
 from runtime_test_support import require_gcc

@@ -26,11 +26,12 @@ from sweeps import examples  # noqa: E402  (make test: a fifth; make test-all: a
 
 from runtime import faults
 from runtime_test_support import ensure_c_library
-from runtime.errors import CONFIG_DEFAULTS
+from runtime.config_rules import CONFIG_DEFAULTS
 from runtime.config import gain_matrix
 from runtime.controller import ImpedanceController
 from cstep_binding import CONFIG_FIELDS, CStep, compile_shared, write_step
-from runtime.errors import CONFIG_RULES, RuntimeConfigError
+from runtime.config_rules import CONFIG_RULES
+from runtime.errors import RuntimeConfigError
 from runtime.model import load_generated
 from runtime_test_support import c_config, require_gcc
 from derive.backends.cflags import C_FLAGS  # the one definition of the warning flags

@@ -3,7 +3,7 @@
 * LoopRunner: every exit from run() -- a driver raising in read() or write(), step(), the
   on_step callback, Ctrl-C, and the normal end -- writes zero torque once, latches a fault
   naming the cause and re-raises.
-* The configuration rule table (runtime.errors.CONFIG_RULES): the same table of invalid
+* The configuration rule table (runtime.config_rules.CONFIG_RULES): the same table of invalid
   configurations is refused by the Python controller and by the C step's init /
   set_impedance with the same code; _step_trip(s, 0) cannot clear a fault.
 * SimulatedArm on a real clock starts at the clock's current time.
@@ -21,7 +21,8 @@ from runtime import faults
 from runtime.config import gain_matrix
 from runtime.controller import ImpedanceController
 from cstep_binding import CStep, compile_shared, step_sources
-from runtime.errors import CONFIG_CODES, CONFIG_RULES, RuntimeConfigError
+from runtime.config_rules import CONFIG_CODES, CONFIG_RULES
+from runtime.errors import RuntimeConfigError
 from runtime.loop import EncoderReading, LoopRunner, VirtualClock
 from runtime.model import load_generated
 from runtime.fake_hardware import SimulatedArm

@@ -25,7 +25,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from cstep_binding import CONFIG_FIELDS, STATUS_FIELDS, step_config_struct, step_status_struct  # noqa: E402
 from derive.backends.cstep import core_sources, instantiate_core  # noqa: E402
-from runtime import errors, faults  # noqa: E402
+from runtime import config_rules, faults  # noqa: E402
 
 CORE = ROOT / "runtime" / "c"
 GEN = ROOT / "generated" / "tachi_dd3"
@@ -67,7 +67,7 @@ def test_example_codes_are_the_runtime_tables():
         if name.startswith("FAULT_"):
             assert getattr(faults, name) == code, name
         elif name.startswith("CONFIG_"):
-            want = 0 if name == "CONFIG_OK" else errors.CONFIG_CODES[name[7:].lower()
+            want = 0 if name == "CONFIG_OK" else config_rules.CONFIG_CODES[name[7:].lower()
                                                                      if name[7:] not in ("M", "K", "B", "X_HOLD")
                                                                      else name[7:].replace("HOLD", "hold")]
             assert want == code, name

@@ -1,7 +1,7 @@
 """The stale-sensor watchdog (issue 24 item 2), Python and C alike.
 
 From one step to the next `now_ticks` must advance by at least clock_min_advance and at most
-clock_max_advance periods (runtime.errors rules 20-21); a frozen or jumping clock latches
+clock_max_advance periods (runtime.config_rules rules 20-21); a frozen or jumping clock latches
 FAULT_CLOCK_STALE (zero torque). Before the watchdog, 240 steps of frozen ticks and counts
 (a stuck encoder board, a dead bus, a driver returning its last frame) went unnoticed by
 both steps: fault 0 and the torque of the last good sample, every step.
@@ -21,7 +21,7 @@ from cstep_binding import CStep, compile_shared  # noqa: E402
 from runtime_test_support import require_gcc  # noqa: E402
 from runtime import faults  # noqa: E402
 from runtime.controller import ImpedanceController  # noqa: E402
-from runtime.errors import CONFIG_DEFAULTS  # noqa: E402
+from runtime.config_rules import CONFIG_DEFAULTS  # noqa: E402
 from runtime.model import load_generated  # noqa: E402
 
 ARM = load_generated("tachi_dd3")

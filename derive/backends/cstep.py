@@ -5,7 +5,7 @@ blending, fault latch, the unified strategy) are the hand-written C core runtime
 which this backend copies verbatim into the two files (docs/runtime.md, "The C step core");
 the templates add only what depends on the arm: sizes, defaults, the model calls and the
 rows of the configuration rule table. The fault codes (runtime/faults.py) and the
-configuration rules (runtime/errors.py CONFIG_RULES) are read from those two data-only
+configuration rules (runtime/config_rules.py CONFIG_RULES) are read from those two data-only
 modules, so C and Python cannot drift apart. No generated file is read back: the generator
 passes the arm's metadata (`StepMeta`) from what it has in memory.
 
@@ -26,7 +26,7 @@ from .job import Backend, RenderJob
 from .ops import c_suffix
 from .preamble import preamble
 
-# (name, C type, per joint, comment); config defaults come from runtime.errors.CONFIG_DEFAULTS
+# (name, C type, per joint, comment); config defaults come from runtime.config_rules.CONFIG_DEFAULTS
 CONFIG_FIELDS = (
     ("period", "real", False, "s, control period (paper: 0.0035)"),
     ("f_clock", "real", False, "Hz, edge time-stamp clock (1e6)"),
@@ -72,7 +72,7 @@ METHOD_CODES = {"pulse_interval": 0, "difference": 1, "single_interval": 2}
 MODE_CODES = {"impedance": 0, "error_zeroing": 1}
 
 # float: the scaled principal minors of a semidefinite gain carry rounding of ~1e-7, so the
-# float step accepts minors >= -1e-6 (the double step: runtime.errors.PSD_TOLERANCE)
+# float step accepts minors >= -1e-6 (the double step: runtime.config_rules.PSD_TOLERANCE)
 FLOAT_PSD_TOLERANCE = 1e-6
 # the pose step's test of a reference rotation (R^T R - 1 and det R - 1): double as
 # runtime.pose.ROTATION_TOLERANCE; float: the rounding of a float rotation is ~1e-7
@@ -98,8 +98,8 @@ class StepRenderError(ValueError):
 
 def _contract():
     """The runtime's data-only contract tables: fault codes and configuration rules."""
-    from runtime import errors, faults
-    return errors, faults
+    from runtime import config_rules, faults
+    return config_rules, faults
 
 
 _LIT = re.compile(r"STEP_LIT\((\d+(?:\.\d*)?(?:e-?\d+)?)\)")
@@ -135,14 +135,14 @@ def _default_literal(ctype, value, scalar):
 
 
 def render_context(meta: StepMeta) -> dict:
-    errors, faults = _contract()
+    schema, faults = _contract()
     if any(c is None for c in meta.counts_per_rev):
         raise StepRenderError(f"{meta.module}: every joint needs encoder_counts_per_rev "
                               "for the C step")
     module, n, scalar = meta.module, int(meta.n), meta.scalar
     PREFIX = module.upper()
     lit = lambda v: c_literal(v, scalar)   # noqa: E731
-    d = errors.CONFIG_DEFAULTS
+    d = schema.CONFIG_DEFAULTS
     defaults = dict(d, method=METHOD_CODES[d["method"]], mode=MODE_CODES[d["mode"]],
                     accel_feedback=int(d["accel_feedback"]),
                     force_alignment=int(d["force_alignment"]),
@@ -154,26 +154,26 @@ def render_context(meta: StepMeta) -> dict:
                                   else _default_literal(ctype, defaults[name], scalar))}
                      for name, ctype, per_joint, _ in CONFIG_FIELDS]
     rules = []
-    for code, name, kind, rule in errors.CONFIG_RULES:
+    for code, name, kind, rule in schema.CONFIG_RULES:
         if kind not in C_RULE_KINDS:
             raise StepRenderError(f"configuration rule {name}: kind {kind!r} has no C check")
         rules.append({"code": code, "name": name, "kind": kind, "rule": rule,
                       "macro": f"{PREFIX}_CONFIG_{name.upper()}",
-                      "message": _c_string(errors.config_rule_message(code))})
-    gain_names = {r[1] for r in errors.GAIN_RULES}
-    if [(r[1], r[2]) for r in errors.GAIN_RULES] != [
+                      "message": _c_string(schema.config_rule_message(code))})
+    gain_names = {r[1] for r in schema.GAIN_RULES}
+    if [(r[1], r[2]) for r in schema.GAIN_RULES] != [
             ("M", "positive_definite"), ("K", "positive_definite"), ("B", "positive_semidefinite")]:
-        raise StepRenderError("runtime/errors.py GAIN_RULES changed: the step core's "
+        raise StepRenderError("runtime/config_rules.py GAIN_RULES changed: the step core's "
                               "check_gains (runtime/c/step_core.c) checks M, K, B in that order")
     pose = "pose" in meta.task_spaces
     pose_rules = [{"code": code, "name": name, "kind": kind, "rule": rule,
                    "macro": f"{PREFIX}_CONFIG_{name.upper()}",
-                   "message": _c_string(errors.config_rule_message(code))}
-                  for code, name, kind, rule in errors.POSE_RULES] if pose else []
+                   "message": _c_string(schema.config_rule_message(code))}
+                  for code, name, kind, rule in schema.POSE_RULES] if pose else []
     core = core_sources()
     fault_list = [(k, v) for k, v in vars(faults).items()
                   if k.startswith("FAULT_") and isinstance(v, int)]
-    psd = errors.PSD_TOLERANCE if scalar == "double" else FLOAT_PSD_TOLERANCE
+    psd = schema.PSD_TOLERANCE if scalar == "double" else FLOAT_PSD_TOLERANCE
     return {"module": module, "prefix": module, "PREFIX": PREFIX, "n": n,
             "guard": f"{PREFIX}_STEP_H", "scalar": scalar, "R": f"{PREFIX}_REAL",
             "f": c_suffix(scalar), "lit": lit,
@@ -192,9 +192,9 @@ def render_context(meta: StepMeta) -> dict:
             "core_pose_sha256": hashlib.sha256(core["step_pose.c"].encode()).hexdigest(),
             "rotation_tolerance": lit(ROTATION_TOLERANCE[scalar]),
             "input_limit": f"{faults.INPUT_LIMIT}LL",
-            "period_min": lit(errors.PERIOD_MIN),
-            "counts_max": f"{int(errors.COUNTS_PER_REV_MAX)}LL",
-            "max_jump": lit(errors.MAX_JUMP_COUNTS),
+            "period_min": lit(schema.PERIOD_MIN),
+            "counts_max": f"{int(schema.COUNTS_PER_REV_MAX)}LL",
+            "max_jump": lit(schema.MAX_JUMP_COUNTS),
             "psd_tolerance": lit(psd),
             "unified_defaults": _unified_defaults(),
             "abi": meta.provenance.get("abi", "0x0UL"), "provenance": meta.provenance,
@@ -202,13 +202,13 @@ def render_context(meta: StepMeta) -> dict:
 
 
 def _unified_defaults():
-    """The unified strategy's default settings (runtime.errors.UNIFIED_DEFAULTS, data only;
+    """The unified strategy's default settings (runtime.config_rules.UNIFIED_DEFAULTS, data only;
     phase_margin None -> UNIFIED_PHASE_MARGIN)."""
     from types import SimpleNamespace
-    errors, _ = _contract()
-    d = dict(errors.UNIFIED_DEFAULTS)
+    schema, _ = _contract()
+    d = dict(schema.UNIFIED_DEFAULTS)
     if d["phase_margin"] is None:
-        d["phase_margin"] = errors.UNIFIED_PHASE_MARGIN
+        d["phase_margin"] = schema.UNIFIED_PHASE_MARGIN
     return SimpleNamespace(**d)
 
 

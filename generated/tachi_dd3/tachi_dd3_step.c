@@ -7,7 +7,7 @@
  * Scalar: TACHI_DD3_REAL = double (--c-scalar double; the typedef is in tachi_dd3.h).
  * Control step for arm tachi_dd3; see tachi_dd3_step.h. The algorithms are the
  * hand-written step core, copied below from runtime/c/step_core.c (sha256
- * 98c9aee1ae655640580d71de6091cbc49d28fd7996b458b5935950cc7bf274f5),
+ * d6a0293f5b6f8af4d7b62c6f8671da42cfd4de2fc52437b14cdc6a4c80612e3c),
  * verbatim but for its STEP_LIT(...) literals, written out in the scalar. This file adds what
  * depends on the arm: its sizes and defaults, the calls into its model functions and the
  * rows of the configuration rule table.
@@ -204,7 +204,7 @@ typedef STEP_NAME(status) step_status;
 #define BIT_(i) (1ULL << (i))
 #endif
 
-/* the configuration rules (runtime/errors.py CONFIG_RULES, written by the generator) */
+/* the configuration rules (runtime/config_rules.py CONFIG_RULES, written by the generator) */
 STEP_GLUE int check_config(const step_config *cfg);
 
 /* 2nd-order Butterworth low-pass, as runtime.estimation.butter2_lowpass (the cut-off rules
@@ -302,7 +302,7 @@ static int definite(const STEP_REAL A[9], int strict)
         && d * f - e * e >= tol && det >= tol;
 }
 
-/* The gain rules of runtime/errors.py GAIN_RULES, in its order: M and K positive definite,
+/* The gain rules of runtime/config_rules.py GAIN_RULES, in its order: M and K positive definite,
  * B positive semidefinite (derive.backends.cstep refuses a table that says otherwise). */
 static int check_gains(const STEP_REAL M[9], const STEP_REAL B[9], const STEP_REAL K[9])
 {
@@ -1268,7 +1268,7 @@ void STEP_NAME(get)(const step_state *s, STEP_REAL q[STEP_N],
 /* ---- END step_core.c ---- */
 
 
-/* The configuration rules (runtime/errors.py CONFIG_RULES) in table order: the code of the
+/* The configuration rules (runtime/config_rules.py CONFIG_RULES) in table order: the code of the
  * first one broken, or TACHI_DD3_CONFIG_OK. */
 static int check_config(const tachi_dd3_step_config *cfg)
 {

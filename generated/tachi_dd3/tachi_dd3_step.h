@@ -76,7 +76,7 @@ extern "C" {
  * (2^62 - 1); others latch TACHI_DD3_FAULT_INPUT_RANGE. */
 #define TACHI_DD3_STEP_INPUT_LIMIT 4611686018427387903LL
 
-/* Configuration rules (runtime/errors.py CONFIG_RULES, the same table the Python controller
+/* Configuration rules (runtime/config_rules.py CONFIG_RULES, the same table the Python controller
  * applies): _step_init and _step_set_impedance check them in this order and return the code
  * of the first rule broken, TACHI_DD3_CONFIG_OK (0) when all hold.
  *   1 TACHI_DD3_CONFIG_PERIOD: period must be a finite number of seconds >= 1e-9
@@ -132,7 +132,7 @@ extern "C" {
 
 /* The parameters of the step core for this arm; its types (the configuration, the unified
  * strategy's settings, the status and the state) follow, copied verbatim from
- * runtime/c/step_core.h (sha256 adf65cd452cdb2f4a77880ba87405f10872c6b5a6a16f6f89e0da42b32921f6c). */
+ * runtime/c/step_core.h (sha256 23e3523616c16ae3b3e7664ef9c0825a432dafb839cc5b17ea9372fa15c625f6). */
 #define STEP_N 3
 #define STEP_REAL TACHI_DD3_REAL
 #define STEP_NAME(x) tachi_dd3_step_##x
@@ -166,7 +166,7 @@ extern "C" {
  * tests/test_step_core.py checks that both agree, offset by offset.
  */
 
-/* The configuration, checked by <arm>_step_init against runtime/errors.py CONFIG_RULES. */
+/* The configuration, checked by <arm>_step_init against runtime/config_rules.py CONFIG_RULES. */
 typedef struct {
     STEP_REAL period;           /* s, control period (paper: 0.0035) */
     STEP_REAL f_clock;          /* Hz, edge time-stamp clock (1e6) */
@@ -193,7 +193,7 @@ typedef struct {
     STEP_REAL clock_max_advance; /* periods, > 1: largest tick advance per step (inf: none) */
 } STEP_NAME(config);
 
-/* Settings of the unified strategy (runtime.errors.UNIFIED_DEFAULTS; <arm>_step_unified_default). */
+/* Settings of the unified strategy (runtime.config_rules.UNIFIED_DEFAULTS; <arm>_step_unified_default). */
 typedef struct {
     STEP_REAL window;           /* s of estimation after the contact's detection (> 0) */
     STEP_REAL forgetting;       /* RLS forgetting factor per step, (0, 1] */

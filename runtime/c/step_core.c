@@ -69,7 +69,7 @@ typedef STEP_NAME(status) step_status;
 #define BIT_(i) (1ULL << (i))
 #endif
 
-/* the configuration rules (runtime/errors.py CONFIG_RULES, written by the generator) */
+/* the configuration rules (runtime/config_rules.py CONFIG_RULES, written by the generator) */
 STEP_GLUE int check_config(const step_config *cfg);
 
 /* 2nd-order Butterworth low-pass, as runtime.estimation.butter2_lowpass (the cut-off rules
@@ -167,7 +167,7 @@ static int definite(const STEP_REAL A[9], int strict)
         && d * f - e * e >= tol && det >= tol;
 }
 
-/* The gain rules of runtime/errors.py GAIN_RULES, in its order: M and K positive definite,
+/* The gain rules of runtime/config_rules.py GAIN_RULES, in its order: M and K positive definite,
  * B positive semidefinite (derive.backends.cstep refuses a table that says otherwise). */
 static int check_gains(const STEP_REAL M[9], const STEP_REAL B[9], const STEP_REAL K[9])
 {

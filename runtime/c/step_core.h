@@ -20,7 +20,7 @@
  * tests/test_step_core.py checks that both agree, offset by offset.
  */
 
-/* The configuration, checked by <arm>_step_init against runtime/errors.py CONFIG_RULES. */
+/* The configuration, checked by <arm>_step_init against runtime/config_rules.py CONFIG_RULES. */
 typedef struct {
     STEP_REAL period;           /* s, control period (paper: 0.0035) */
     STEP_REAL f_clock;          /* Hz, edge time-stamp clock (1e6) */
@@ -47,7 +47,7 @@ typedef struct {
     STEP_REAL clock_max_advance; /* periods, > 1: largest tick advance per step (inf: none) */
 } STEP_NAME(config);
 
-/* Settings of the unified strategy (runtime.errors.UNIFIED_DEFAULTS; <arm>_step_unified_default). */
+/* Settings of the unified strategy (runtime.config_rules.UNIFIED_DEFAULTS; <arm>_step_unified_default). */
 typedef struct {
     STEP_REAL window;           /* s of estimation after the contact's detection (> 0) */
     STEP_REAL forgetting;       /* RLS forgetting factor per step, (0, 1] */

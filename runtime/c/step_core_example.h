@@ -24,7 +24,7 @@
 #define STEP_GLUE extern
 #define STEP_PSD_TOL STEP_LIT(1e-12)
 #define STEP_CORE_STEP_INPUT_LIMIT 4611686018427387903LL
-/* the codes of runtime/faults.py and runtime/errors.py (tests/test_step_core.py checks) */
+/* the codes of runtime/faults.py and runtime/config_rules.py (tests/test_step_core.py checks) */
 enum {
     STEP_CORE_FAULT_NONE = 0, STEP_CORE_FAULT_INPUT_NONFINITE = 1,
     STEP_CORE_FAULT_CLOCK_BACKWARDS = 2, STEP_CORE_FAULT_EDGE_BACKWARDS = 3,
