@@ -162,7 +162,8 @@ def bench_arm(key, work: Path, calls, repeats, nstates, cxx_obj):
     model, fid, desc = pin_model(pin, spec, arm, res.out_dir, res.module)
     (work / f"{key}_model.txt").write_text(pin_model_text(pin, model, arm, fid))
     states = make_states(gen, n, nstates)
-    states.tofile(work / f"{key}_states.bin")
+    # bench_pose.cpp's row stride is 3 n + 138 doubles: the layout's 3 n + 132 and 6 spare
+    np.ascontiguousarray(np.pad(states, ((0, 0), (0, 6)))).tofile(work / f"{key}_states.bin")
     exe = build_harness(res.out_dir, res.module, work, cxx_obj)
     # agreement: ours (C), the peer (C++), the peer (Python) against the generated Python
     ref = np.array([gen.impedance_torque_pose(*split(r, n)) for r in states])
