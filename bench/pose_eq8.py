@@ -269,7 +269,7 @@ def main(argv=None) -> int:
     jpath, mpath = args.out / "results.json", args.out / "results.md"
     data = json.loads(jpath.read_text()) if jpath.exists() else {}
     data["pose_eq8"] = {"command": cmd, "rows": rows, "seconds": round(time.perf_counter() - t0)}
-    jpath.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
+    jpath.write_text(json.dumps(data, indent=1, sort_keys=False) + "\n")   # as bench/run.py
     mpath.write_text(merge_section(mpath.read_text() if mpath.exists() else "",
                                    section(rows, cmd)))
     for r in rows:
