@@ -66,9 +66,37 @@ def friction_band_x(model, q0):
     return float(min(Fs[i] / col[i] for i in range(n) if col[i] > 1e-9))
 
 
+def mismatch_probe(pct=25.0, laws=("model", "sign")):
+    """Not in the registered run: the UR5 push with the controller's model off by +-pct %
+    (sim.mismatch, "alternating": every link's mass, inertia, Dv, Cr and rotor inertia
+    scaled by 1 + pct/100, 1 - pct/100, ... joint by joint) on the true stick-slip plant.
+
+        python -c "from sim.exp_friction import mismatch_probe; print(mismatch_probe())"
+    """
+    from derive.armload import load_arm
+    from derive.armwrite import resolved_arm_text, write_atomic
+    from derive.generate import ROOT
+    from sim.mismatch import perturbed_arm
+    out = {}
+    with tempfile.TemporaryDirectory() as d:
+        true = pr.generated("ur5_friction", d)
+        src = f"{d}/ur5_friction_resolved.toml"
+        write_atomic(src, resolved_arm_text(load_arm(ROOT / "tests" / "data" / "ur5_friction.toml")))
+        ctl = perturbed_arm(pct, "alternating", arm_file=src, cache_dir=d)
+        for law in laws:
+            out[law] = _push(true, ctl, law)
+            out[law].pop("_trace")
+    return out
+
+
 def ur5_push(model, law):
+    return _push(model, model, law)
+
+
+def _push(model, ctl_model, law):
     n, F, q0 = model.N_JOINTS, PUSH["F"], pr.UR5_Q0
-    ctrl = pr._controller(model, q0, pr.UR5_K, friction=law)
+    ctrl = pr._controller(ctl_model, q0, pr.UR5_K, friction=law) if ctl_model is model else \
+        _mismatched_controller(model, ctl_model, q0, law)
 
     def ext(t, q, qd):
         if not PUSH["t_on"] <= t < PUSH["t_off"]:
@@ -86,8 +114,17 @@ def ur5_push(model, law):
     return {"fault": r.fault, "compliance_ratio": float(d[sel, 0].mean() / (F / pr.UR5_K[0])),
             "estimate_N": float(r.Fe_est[cs, 0].mean()),
             "estimate_at_rest_max_N": float(np.abs(r.Fe_est[rest, :3]).max()),
+            "estimate_at_rest_mean_x_N": float(r.Fe_est[rest, 0].mean()),
             "return_mm": float(1e3 * np.abs(d[end]).max()),
             "_trace": (r.tc, r.Fe_est[:, 0], r.t, d[:, 0])}
+
+
+def _mismatched_controller(true, ctl_model, q0, law):
+    from runtime.controller import ImpedanceController
+    return ImpedanceController(ctl_model, space="pose", M=pr.target_inertia(true, q0),
+                               K=pr.UR5_K, period=pr.PERIOD,
+                               counts_per_rev=[pr.COUNTS] * true.N_JOINTS,
+                               velocity_cutoff=100.0, accel_cutoff=50.0, friction=law)
 
 
 def exp_friction(out, fast=False):
