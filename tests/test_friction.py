@@ -109,3 +109,24 @@ def test_the_c_engine_refuses_a_law_it_does_not_have():
     with pytest.raises(RuntimeConfigError, match="engine='c'.*'model' only"):
         ImpedanceController("tachi_dd3", engine="c", friction="sign")
 
+
+
+def test_hybrid_is_the_commanded_direction_within_the_band():
+    # within the velocity band the compensation is Cr clip(u / (ratio Cr)), u the torque of
+    # eq. 8 without c, g and friction; above it the kinetic Cr sgn(qd)
+    q, qd = Q0, [0.0, 2e-4, 0.5]
+    nl = ARM.nonlinear(q, qd)
+    u = [0.01, -1.0, 0.3]
+    cmd0 = [nl[i] + ARM.VISCOUS_FRICTION[i] * qd[i] + u[i] for i in range(3)]
+    fc = FrictionCompensation(ARM, "hybrid", velocity=1e-3, ratio=0.1)
+    cmd = list(cmd0)
+    fc.apply(q, qd, cmd)
+    want = [0.01 / 0.1, -0.5, 0.3]                  # 0.1 N*m; clipped at -Cr; sgn(qd) Cr
+    assert fc.comp == pytest.approx(want, abs=1e-12)
+    m = [c * ((v > 0) - (v < 0)) for c, v in zip(ARM.COULOMB_FRICTION, qd)]
+    assert cmd == pytest.approx([cmd0[i] - m[i] + want[i] for i in range(3)], abs=1e-12)
+    fc = FrictionCompensation(ARM, "tanh", velocity=1e-3)
+    cmd = list(cmd0)
+    fc.apply(q, qd, cmd)
+    assert fc.comp == pytest.approx([c * math.tanh(v / 1e-3) for c, v in
+                                     zip(ARM.COULOMB_FRICTION, qd)], abs=1e-12)
