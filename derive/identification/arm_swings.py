@@ -52,10 +52,11 @@ class SwingPart:
 def manifest_kinds(path) -> list[str]:
     """The kind of every [[log]] in a manifest (a swing log's default: "free"); [] when the
     manifest cannot be read (the loader then says why)."""
+    from ..safe_io import read_bytes           # bounded: a device or a huge file is refused
     try:
-        data = tomllib.loads(open(path, encoding="utf-8-sig").read())
-    except (OSError, ValueError, UnicodeDecodeError, RecursionError):
-        return []
+        data = tomllib.loads(read_bytes(path, "manifest").decode("utf-8-sig"))
+    except (OSError, ValueError, UnicodeDecodeError, RecursionError, MemoryError):
+        return []                              # (safe_io's refusals are OSError) the loader says why
     entries = data.get("log")
     if not isinstance(entries, list):
         return []
