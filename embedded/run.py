@@ -44,6 +44,10 @@ if ROOT not in sys.path:
 
 from derive.backends.cflags import C_FLAGS, C_FLOAT_FLAGS, CORTEX_M4F_FLAGS  # noqa: E402
 
+if HERE not in sys.path:
+    sys.path.insert(0, HERE)
+from arm_check import check_arm, write_atomic  # noqa: E402
+
 TORQUE_TOLERANCE = 1e-4          # of the torque limit
 FLASH_TARGET = 16 * 1024         # bytes, the step with the model (text + data)
 RAM_TARGET = 1024                # bytes, one arm's state
@@ -75,47 +79,11 @@ def check_tools():
         sys.exit(2)
 
 
-TRACE_JOINTS = 3                 # embedded/golden_trace.py: Q0, the 3-D gains, the wall
-
-
-def check_arm(arm_file):
-    """None if the arm can replay the golden trace, else the one-line reason."""
-    from derive.armfile import ArmFileError, one_line
-    from derive.armload import load_arm
-    try:
-        arm = load_arm(arm_file)
-    except ArmFileError as e:
-        return one_line(e.problems[0]) if e.problems else f"{arm_file}: not a valid arm"
-    n = len(arm.joints)
-    if n != TRACE_JOINTS:
-        return (f"{arm_file}: the golden trace (embedded/golden_trace.py) drives a "
-                f"{TRACE_JOINTS}-joint arm in cartesian space; this arm has {n} joints")
-    missing = [j.name for j in arm.joints if not j.encoder_counts_per_rev]
-    if missing:
-        return (f"{arm_file}: joint(s) {', '.join(missing)} have no encoder_counts_per_rev, so "
-                "no C control step is generated; set it per joint or for all joints in "
-                "[joint_defaults] encoder_counts_per_rev = ...")
-    return None
-
-
 def generate_float(arm_file, gen_root, scalar="float"):
     from derive.generate import generate
     res = generate(arm_file, out_root=gen_root, c_scalar=scalar, force=True,
                    replace_other=True)
     return res.module, str(res.out_dir)
-
-
-def write_atomic(path, text):
-    """Write text to path through a temporary file in the same folder and a rename."""
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    tmp = f"{path}.tmp{os.getpid()}"
-    try:
-        with open(tmp, "w") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 def cross_compile(gen_dir, module, build, spaces, used_space):
