@@ -36,9 +36,9 @@ if str(ROOT) not in sys.path:
 
 from bench.build import PIN_FLAGS, cmeel_prefix, eigen_include  # noqa: E402
 from bench.common import BENCH, HARNESS, SPECS, TOL, BenchError, log  # noqa: E402
+from bench.report import write_report  # noqa: E402
 from bench.peers import pin_model, pin_model_text, time_python  # noqa: E402
 
-MARK_BEGIN, MARK_END = "<!-- POSE_EQ8 BEGIN -->", "<!-- POSE_EQ8 END -->"
 TARGETS = {"ur5": {"c_ratio": 10.0, "ops": 1100, "py_ratio": 1.0},
            "panda": {"c_ratio": 10.0, "ops": 1500, "py_ratio": 1.0}}
 
@@ -213,39 +213,6 @@ def bench_arm(key, work: Path, calls, repeats, nstates, cxx_obj):
             "targets": TARGETS[key]}
 
 
-def section(rows, cmd) -> str:
-    lines = [MARK_BEGIN, "## 6-D eq. 8 (pose space), against Pinocchio", "",
-             "Written by `python bench/pose_eq8.py` (run by `make bench` after bench/run.py); "
-             "the peer composes eq. 8 in 6-D from rnea, the frame Jacobian "
-             "(LOCAL_WORLD_ALIGNED), the frame velocity and classical acceleration, log3 and "
-             "the 6x6 products, in C++ (bench/harness/bench_pose.cpp, in the same process as "
-             "the generated C at -O2) and from Python. Dense SPD 6x6 gains, random states; "
-             "every implementation agrees with the generated Python to 1e-9 first. Ratio = "
-             "median of the per-repeat ratios (interleaved); times are median (min).", "",
-             "| arm | ops (target) | C ns | Pinocchio C++ ns | C vs C++ (target) | Python us | "
-             "Pinocchio-Python us | Python vs Pinocchio-Python (target) |",
-             "|---|---:|---:|---:|---:|---:|---:|---:|"]
-    for r in rows:
-        tg = r["targets"]
-        lines.append(
-            f"| {r['arm']} ({r['n']} joints) | {r['ops']} (<= {tg['ops']}) | "
-            f"{r['c_ns']['median']:.0f} ({r['c_ns']['min']:.0f}) | "
-            f"{r['pinocchio_cxx_ns']['median']:.0f} ({r['pinocchio_cxx_ns']['min']:.0f}) | "
-            f"**{r['c_ratio']:.1f}x** (>= {tg['c_ratio']:.0f}x) | "
-            f"{r['python_us']['median']:.1f} ({r['python_us']['min']:.1f}) | "
-            f"{r['pinocchio_python_us']['median']:.1f} ({r['pinocchio_python_us']['min']:.1f}) | "
-            f"**{r['py_ratio']:.2f}x** (>= {tg['py_ratio']:.0f}x) |")
-    lines += ["", f"Command: `{cmd}`.", MARK_END, ""]
-    return "\n".join(lines)
-
-
-def merge_section(md: str, sec: str) -> str:
-    """results.md with `sec` between the POSE_EQ8 markers (appended if they are absent)."""
-    if MARK_BEGIN in md and MARK_END in md:
-        return md[:md.index(MARK_BEGIN)] + sec + md[md.index(MARK_END) + len(MARK_END) + 1:]
-    return md.rstrip("\n") + "\n\n" + sec
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--calls", type=int, default=20000)
@@ -266,12 +233,11 @@ def main(argv=None) -> int:
         return 1
     cmd = "python bench/pose_eq8.py" + ("" if argv is None and len(sys.argv) == 1
                                         else " " + " ".join(sys.argv[1:] if argv is None else argv))
-    jpath, mpath = args.out / "results.json", args.out / "results.md"
+    jpath = args.out / "results.json"
     data = json.loads(jpath.read_text()) if jpath.exists() else {}
     data["pose_eq8"] = {"command": cmd, "rows": rows, "seconds": round(time.perf_counter() - t0)}
     jpath.write_text(json.dumps(data, indent=1, sort_keys=False) + "\n")   # as bench/run.py
-    mpath.write_text(merge_section(mpath.read_text() if mpath.exists() else "",
-                                   section(rows, cmd)))
+    write_report(data, args.out)          # results.md: the report renders the pose_eq8 key
     for r in rows:
         log(f"{r['arm']}: 6-D eq. 8 {r['ops']} ops; C {r['c_ns']['median']:.0f} ns vs Pinocchio "
             f"C++ {r['pinocchio_cxx_ns']['median']:.0f} ns ({r['c_ratio']:.1f}x); Python "

@@ -11,6 +11,7 @@ import jinja2
 
 from bench.common import (BENCH, C_FUNCS, LABELS, PIN_FUNCS, SCALING_SEED, SEED, TAU, TOL,
     BenchError)
+from bench.pose_report import merge_section, section
 from bench.targets import dig, ratio, ratio_pairs
 
 COMMAND = "make bench"
@@ -145,7 +146,11 @@ def environment() -> jinja2.Environment:
 def render_report(R: dict) -> str:
     """results.md as text; ReportError (one line) if the results lack a key it needs."""
     try:
-        return environment().get_template(TEMPLATE).render(report_context(R))
+        text = environment().get_template(TEMPLATE).render(report_context(R))
+        pose = R.get("pose_eq8")
+        if pose:                               # bench/pose_eq8.py's 6-D eq. 8 rows
+            text = merge_section(text, section(pose["rows"], pose["command"]))
+        return text
     except jinja2.UndefinedError as e:
         lines = [fr.lineno for fr in traceback.extract_tb(e.__traceback__)
                  if fr.filename.endswith(TEMPLATE)]

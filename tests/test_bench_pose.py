@@ -9,7 +9,7 @@ import numpy as np
 import pinocchio as pin   # no importorskip: these tests must fail without it
 import pytest
 
-from bench import pose_eq8
+from bench import pose_eq8, pose_report
 from bench.common import SPECS
 from bench.peers import pin_model
 from derive.armload import load_arm
@@ -47,9 +47,9 @@ def test_results_section_is_replaced_between_markers(tmp_path):
              "pinocchio_cxx_ns": {"median": 3300.0, "min": 3200.0}, "c_ratio": 11.0,
              "python_us": {"median": 30.0, "min": 29.0},
              "pinocchio_python_us": {"median": 40.0, "min": 39.0}, "py_ratio": 1.3}]
-    md = pose_eq8.merge_section("# results\n\nbefore\n", pose_eq8.section(rows, "a"))
+    md = pose_report.merge_section("# results\n\nbefore\n", pose_report.section(rows, "a"))
     md += "after\n"
     rows[0]["c_ratio"] = 12.5
-    out = pose_eq8.merge_section(md, pose_eq8.section(rows, "b"))
-    assert out.count(pose_eq8.MARK_BEGIN) == 1 and "**12.5x**" in out and "**11.0x**" not in out
+    out = pose_report.merge_section(md, pose_report.section(rows, "b"))
+    assert out.count(pose_report.MARK_BEGIN) == 1 and "**12.5x**" in out and "**11.0x**" not in out
     assert out.startswith("# results\n\nbefore\n\n") and out.endswith("after\n")
