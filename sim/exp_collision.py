@@ -81,6 +81,20 @@ def _strike(M, accel_feedback, fast=False, cfg=COLLISION, mismatch_pct=0.0, T_en
     return out, r, pend
 
 
+def fig8_pass(lo, hi, margin=0.0):
+    """Figs. 7-8's claim, low impedance (`lo`: M low, acceleration feedback on) against the
+    arm's own inertia (`hi`: feedback off), two strikes of _strike: the swing and the peak
+    force lower by more than `margin` (a fraction; 0: just lower)."""
+    return {"low_impedance_smaller_swing": lo["swing_deg"] < (1.0 - margin) * hi["swing_deg"],
+            "low_impedance_smaller_peak_force": lo["peak_force_N"] < (1.0 - margin) * hi["peak_force_N"]}
+
+
+def strike_pair(M_low=0.3, cfg=COLLISION, period=PERIOD):
+    """The two strikes Fig. 8 compares (outcome dicts of _strike): M_low with acceleration
+    feedback on, and the same gains with it off (the arm's own inertia)."""
+    return tuple(_strike(M_low, fb, cfg=cfg, period=period)[0] for fb in (True, False))
+
+
 def exp_collision(out, fast=False, mismatch_pct=0.0, animate=False):
     """Figs. 7-8: strike a pendulum (tennis ball on it) at constant V, low apparent
     inertia (acceleration feedback on, M small) vs the arm's own inertia (feedback off)."""
@@ -115,8 +129,7 @@ def exp_collision(out, fast=False, mismatch_pct=0.0, animate=False):
                  f"swing {o['swing_deg']:.2f} deg, contact {o['first_contact_ms']:.0f} ms")
     lo, hi = res["cases"]["low_impedance_feedback_on"], res["cases"]["actual_inertia_feedback_off"]
     pk = [o["peak_force_N"] for o in res["sweep"]]
-    res["pass"] = {"low_impedance_smaller_swing": lo["swing_deg"] < hi["swing_deg"],
-                   "low_impedance_smaller_peak_force": lo["peak_force_N"] < hi["peak_force_N"],
+    res["pass"] = {**fig8_pass(lo, hi),
                    "peak_force_increases_with_M": bool(np.all(np.diff(pk) > 0)),
                    "stable": all(not o["diverged"] and o["fault"] == 0
                                  for o in list(res["cases"].values()) + res["sweep"])}

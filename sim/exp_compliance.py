@@ -18,8 +18,11 @@ from .simulator import (Simulator, cart_to_cyl, force_cart_to_cyl, ik_cartesian,
 
 def exp_compliance(out, fast=False, mismatch_pct=0.0, coulomb="smooth", Tp=None, dt=3.5e-4,
                    K=(600.0, 600.0, 1000.0), k_hand=3000.0, compute_delay=0.0, cutoffs=None,
-                   animate=False):
-    """Fig. 4: compliance control; a soft hand pushes the tool along x, then along z."""
+                   animate=False, period=PERIOD, figure=True):
+    """Fig. 4: compliance control; a soft hand pushes the tool along x, then along z.
+
+    period: the control period, s (cut-offs at its Nyquist fractions unless `cutoffs`);
+    figure=False skips the PNG (sim.exp_claims runs it many times)."""
     log("[1] compliance (Fig. 4) ...")
     arm = true_arm()
     model = controller_model(mismatch_pct)
@@ -50,7 +53,8 @@ def exp_compliance(out, fast=False, mismatch_pct=0.0, coulomb="smooth", Tp=None,
     hands = [envs.Hand(hand_path(u, t_on, K[ax]), k=k_hand, b=b_hand, direction=u)
              for _, ax, u, t_on in pushes]
     env = envs.Combined(*hands)
-    ctrl = make_controller(model, **cutoff_kw(cutoffs), space="cartesian", M=M, K=K, X_hold=X0)
+    ctrl = make_controller(model, **cutoff_kw(cutoffs), space="cartesian", M=M, K=K, X_hold=X0,
+                           period=period)
     sim = Simulator(arm, ctrl, env, q0=q0, dt=dt, coulomb=coulomb, compute_delay=compute_delay)
     T_end = pushes[-1][3] + Tp + 0.3
     res = sim.run(T_end)
@@ -113,9 +117,14 @@ def exp_compliance(out, fast=False, mismatch_pct=0.0, coulomb="smooth", Tp=None,
         "force/displacement loop, each over 10-90 % of the maximum displacement (damping and "
         "Coulomb friction shift the two branches in opposite directions; the mean cancels it); "
         "slope_all_points is one line through every in-contact sample")
+    out_r["period_s"] = period
     out_r["pass"] = {"slope_within_2pct": all(abs(a["slope_rel_error"]) < 0.02
                                               for a in out_r["axes"].values()),
                      "stable": not res.diverged and res.fault == 0}
+    if not figure:
+        for a in out_r["axes"].values():
+            a.pop("_plot")
+        return out_r
     # ---- figure
     plt = plots.pyplot()
     fig, axs = plt.subplots(1, 3, figsize=(13, 3.9))
@@ -141,7 +150,7 @@ def exp_compliance(out, fast=False, mismatch_pct=0.0, coulomb="smooth", Tp=None,
     axs[2].set_title(f"force estimate, RMS error {out_r['estimate_rms_error_N']['norm_in_contact']:.2f} N in contact")
     axs[2].legend(loc="lower left")
     fig.suptitle("Experiment 1 (paper Fig. 4): compliance control, a hand pushes the end-effector; "
-                 f"M = {M[0]:g} kg, critical damping, T = {PERIOD * 1e3:g} ms", fontsize=10)
+                 f"M = {M[0]:g} kg, critical damping, T = {period * 1e3:g} ms", fontsize=10)
     fig.tight_layout()
     out_r["figure"] = plots.save(fig, out, "fig4_compliance.png")
     if animate:

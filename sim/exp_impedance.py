@@ -78,8 +78,10 @@ def fit_mbk(f, Z, band):
 
 
 def _measure(args):
-    name, fast = args
-    st = dict(SETTINGS[name])
+    """One setting: args (name, fast) of SETTINGS, or (name, fast, setting dict) with the
+    keys of a SETTINGS entry (sim.exp_claims measures other periods)."""
+    name, fast = args[:2]
+    st = dict(args[2]) if len(args) > 2 else dict(SETTINGS[name])
     from runtime import tuning
     arm = true_arm()
     M, K = TARGET["M"], TARGET["K"]
@@ -132,6 +134,9 @@ def _measure(args):
                low_band_Hz=[float(f[0]), 2.0], K_rendered_low=Kl, B_rendered_low=Bl,
                max_displacement_m=float(np.abs(x).max()))
     return out
+
+
+measure = _measure         # the public name (sim.exp_claims)
 
 
 def exp_impedance(out, fast=False, workers=2):

@@ -37,6 +37,11 @@ LOOP_SETTINGS = {
                          "label": "cut-offs 40 / 20 Hz, no compute delay (former settings)"},
 }
 DEFAULT_SETTING = "nyquist_one_sample"
+#: loop settings other runs use (sim.exp_claims), not part of this map
+OTHER_SETTINGS = {
+    "nyquist_no_delay": {"cutoffs": "nyquist", "compute_delay": 0.0,
+                         "label": "cut-offs 0.5 / 0.25 Nyquist, no compute delay"},
+}
 
 
 def arm_mass_x(arm=None):
@@ -48,7 +53,7 @@ def arm_mass_x(arm=None):
 
 def loop_of(setting, period):
     """(velocity cut-off Hz, accel cut-off Hz, compute delay s) of a loop setting at period T."""
-    st = LOOP_SETTINGS[setting]
+    st = LOOP_SETTINGS[setting] if setting in LOOP_SETTINGS else OTHER_SETTINGS[setting]
     fv, fa = nyquist_cutoffs(period) if st["cutoffs"] == "nyquist" else st["cutoffs"]
     cd = period if st["compute_delay"] == "one_sample" else float(st["compute_delay"])
     return fv, fa, cd
@@ -72,7 +77,8 @@ def _target_for(variant, k_env, period, setting=DEFAULT_SETTING, m_arm=None, cfg
 
 
 def _stab_run(args):
-    """One cell of the map: press into a planar spring-damper surface along +x."""
+    """One cell of the map: press into a planar spring-damper surface along +x.
+    args: (variant, setting, k_env N/m, period s, duration s[, extra controller keywords])."""
     variant, setting, k_env, period, duration = args[:5]
     extra = args[5] if len(args) > 5 else {}
     from runtime import tuning
@@ -111,6 +117,9 @@ def _stab_run(args):
     out.update(classify_contact(r.t, -r.F[:, 0], ke, r.t[::10],
                                 K * k_env / (K + k_env) * c["d0"], duration, c["settle_window"]))
     return out
+
+
+stab_cell = _stab_run      # the public name (sim.exp_claims)
 
 
 def _run_cells(jobs, workers):

@@ -21,9 +21,15 @@ SURFACE = dict(R=0.60, tip=0.03, z=0.30, ball_radius=0.0075, ball_phi=0.0, k_wal
 
 
 def exp_surface(out, fast=False, mismatch_pct=0.0, cfg=SURFACE, compute_delay=0.0, cutoffs=None,
-                animate=False):
+                animate=False, period=PERIOD, unified=None, figure=True):
     """Figs. 5-6: the tool slides along a cylinder wall about axis 1 (cylindrical
-    coordinates r, phi, z) and passes over a steel ball lying in its path."""
+    coordinates r, phi, z) and passes over a steel ball lying in its path.
+
+    period: the control period, s; unified: None or the runtime.unified settings (the
+    paper's unified strategy online: contact detection, object estimate, delay-bounded
+    eq. 27* retune); figure=False skips the PNG. cfg["series_wall"] (default False): the
+    expected normal force is K_r and the wall in series, K_r k_w / (K_r + k_w) d0, instead
+    of K_r d0 (the stiff-wall value; sim.exp_claims sweeps soft walls)."""
     log("[2] surface following with a ball obstacle (Figs. 5-6) ...")
     c = cfg
     arm = true_arm()
@@ -40,11 +46,14 @@ def exp_surface(out, fast=False, mismatch_pct=0.0, cfg=SURFACE, compute_delay=0.
                                  b=c["b_ball"], tip_radius=c["tip"])
     env = envs.Combined(wall, ball)
     F0 = Kr * c["d0"]                              # expected normal force, N
+    if c.get("series_wall", False):
+        F0 = Kr * c["k_wall"] / (Kr + c["k_wall"]) * c["d0"]
     r_start = r_touch + F0 / c["k_wall"]           # static equilibrium on the wall
     x_start = [r_start * math.cos(phi_a), r_start * math.sin(phi_a), c["z"]]
     q0 = ik_cartesian(arm, x_start, Q_GUESS)
+    ukw = {} if unified is None else {"unified": unified}
     ctrl = make_controller(model, **cutoff_kw(cutoffs), space="cylindrical", M=(M, Mphi, M), K=(Kr, Kphi, Kz),
-                           trajectory=traj)
+                           trajectory=traj, period=period, **ukw)
     sim = Simulator(arm, ctrl, env, q0=q0, dt=1e-4, compute_delay=compute_delay)
     T_end = traj.t_end + 0.4
     r = sim.run(T_end)
@@ -101,7 +110,10 @@ def exp_surface(out, fast=False, mismatch_pct=0.0, cfg=SURFACE, compute_delay=0.
            "estimate_rms_error": {"F_r_N": rms((Fe - Ftc)[after, 0]),
                                   "tau_phi_Nm": rms((Fe - Ftc)[after, 1]),
                                   "F_z_N": rms((Fe - Ftc)[after, 2])},
+           "period_s": period, "compute_delay_s": sim.compute_delay,
            "diverged": r.diverged, "fault": r.fault}
+    if ctrl.unified is not None:
+        res["unified"] = _unified_state(ctrl)
     # Fig. 6's claim as the paper makes it: the force on the obstacle is proportional to the
     # deviation from X0, i.e. F = K (X - X0) (eq. 3 quasi-statically), per generalized axis
     Xc = r.at_ctrl(cyl)
@@ -136,6 +148,8 @@ def exp_surface(out, fast=False, mismatch_pct=0.0, cfg=SURFACE, compute_delay=0.
     log(f"    normal force {F0:.2f} N expected: max deviation away from the ball "
          f"{100 * dev.max():.1f} %, longest contact loss {1e3 * longest:.1f} ms, "
          f"peak force on the ball {Fball.max():.1f} N, lift {1e3 * res['max_lift_over_ball_m']:.1f} mm")
+    if not figure:
+        return res
     # ---- figure
     plt = plots.pyplot()
     fig, axs = plt.subplots(1, 3, figsize=(19, 4.4), gridspec_kw={"width_ratios": [1, 1.5, 1.2]})
@@ -195,13 +209,28 @@ def exp_surface(out, fast=False, mismatch_pct=0.0, cfg=SURFACE, compute_delay=0.
         ax.legend(loc="upper left", fontsize=7)
     fig.suptitle(f"Experiment 2 (paper Figs. 5-6): surface following on a cylinder wall (R = {c['R']} m) "
                  f"in cylindrical coordinates, steel ball (radius {1e3 * c['ball_radius']:g} mm) in the path; "
-                 f"K_r = {Kr:g} N/m, K_t = {c['Kt']:g} N/m, T = {PERIOD * 1e3:g} ms", fontsize=10)
+                 f"K_r = {Kr:g} N/m, K_t = {c['Kt']:g} N/m, T = {period * 1e3:g} ms", fontsize=10)
     fig.tight_layout()
     res["figure"] = plots.save(fig, out, "fig6_surface.png", dpi=90)
     if animate:
         from . import animations
         res["animation"] = animations.surface(r, c, f"{out}/anim_surface.gif")
     return res
+
+
+def _unified_state(ctrl):
+    """The unified strategy's state at the end of a run, per axis (r, phi, z): the object
+    stiffness estimate K' and whether the axis was retuned (the C step keeps its own state,
+    read through object_estimate; the Python step's strategy object otherwise)."""
+    u = ctrl.unified
+    out = {"settings": {k: v for k, v in u.cfg.items() if k != "prior_sd"}}
+    if hasattr(ctrl, "object_estimate"):
+        est = [ctrl.object_estimate(i) for i in range(3)]
+        out.update(K_est_final=[e[0][2] for e in est], retuned_final=[e[2] for e in est])
+    else:
+        out.update(K_est_final=[th[2] for th in u.estimate], retunes=u.retunes,
+                   B_final=list(ctrl.B[::4]), B_max_final=list(u.B_max))
+    return out
 
 
 EXPERIMENT = Experiment("2", "surface_following", exp_surface, options=("mismatch_pct", "animate"))
