@@ -16,6 +16,8 @@ writes a GIF of the arm (sim.view, sim.animations) for experiments 1, 2 and 3.
 5. stability map                 sim.exp_stability
 6. rendered impedance Z(jw)      sim.exp_impedance
 7. unified strategy online       sim.exp_unified
+8. claims map                    sim.exp_claims (where each claim holds: period x delay x
+                                 contact stiffness; --workers)
 
 The controller in the loop is the runtime's ``runtime.controller.ImpedanceController``; the
 tuning is ``runtime.tuning``; shared set-up in sim.scenario, measures in sim.criteria, figure
@@ -28,6 +30,7 @@ from __future__ import annotations
 import sys
 from functools import partial
 
+from . import exp_claims as exp_claims_mod
 from . import exp_collision as exp_collision_mod
 from . import exp_compliance as exp_compliance_mod
 from . import exp_estimation as exp_estimation_mod
@@ -48,6 +51,7 @@ REGISTRY = (
     exp_stability_mod.EXPERIMENT,
     exp_impedance_mod.EXPERIMENT,
     exp_unified_mod.EXPERIMENT,
+    exp_claims_mod.EXPERIMENT,
     Experiment("1m", "compliance_mismatch_10pct",
                partial(exp_compliance_mod.exp_compliance, mismatch_pct=10.0),
                gate=False, full_only=True, subdir="variants",

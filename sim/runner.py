@@ -91,7 +91,7 @@ def main(argv, experiments, prog, description=None):
                     help="comma-separated experiment ids or names, e.g. 1,4 or stability_map")
     ap.add_argument("--mismatch", type=float, default=0.0, metavar="PCT",
                     help="controller model parameters off by PCT %% (experiments 1-3)")
-    ap.add_argument("--workers", type=int, default=2, help="processes for experiments 5 and 6")
+    ap.add_argument("--workers", type=int, default=2, help="processes for experiments 5, 6 and 8")
     ap.add_argument("--animate", action="store_true",
                     help="also write a GIF of the arm per experiment that has one (anim_*.gif)")
     ap.add_argument("--results", default=None, metavar="PATH",
