@@ -129,24 +129,26 @@ def region(cells, claim, delay, periods=PERIODS, stiffness=STIFFNESS):
 
 
 def statement(reg, delay, periods=PERIODS, stiffness=STIFFNESS):
-    """The docs' sentence for one region: "holds for T <= ... with delay ..., contact <= ... N/m"."""
+    """The docs' sentence for one region: "holds with <delay> for T ≤ ... ms, contact ≤ ... N/m"."""
     d = "no delay" if delay == "none" else "a one-sample delay"
     if not reg["rectangles"]:
         return (f"holds nowhere on the grid with {d} (T {1e3 * min(periods):g}-{1e3 * max(periods):g} ms, "
                 f"contact {fmt_k(min(stiffness))}-{fmt_k(max(stiffness))} N/m)")
     parts = []
     for Ts, k0, k1 in reg["rectangles"]:      # the longest period first
-        kk = f"contact <= {fmt_k(k1)} N/m" if k0 == min(stiffness) else \
+        kk = f"contact ≤ {fmt_k(k1)} N/m" if k0 == min(stiffness) else \
             f"contact {fmt_k(k0)}-{fmt_k(k1)} N/m"
-        parts.append(f"T <= {1e3 * Ts:g} ms, {kk}")
+        parts.append(f"T ≤ {1e3 * Ts:g} ms, {kk}")
     s = f"holds with {d} for " + "; for ".join(parts)
     if reg["holds_outside"]:
         s += " (and at " + ", ".join(f"{1e3 * T:g} ms / {fmt_k(k)}" for T, k in reg["holds_outside"]) + ")"
     return s
 
 
-def exp_claims(out, fast=False, workers=2):
-    """The claims map (full grid), or only the KNOWN points with fast=True."""
+def exp_claims(out, fast=False, workers=2, cells_file=None):
+    """The claims map (full grid), or only the KNOWN points with fast=True. cells_file: the
+    claims_cells.json of an earlier full run (DIR/claims_cells.json) to aggregate and plot
+    again instead of running the cells; its wall times are kept."""
     from . import claims_plot
     log("[8] claims map: period x delay x contact stiffness per claim ...")
     t0 = time.time()
@@ -157,10 +159,19 @@ def exp_claims(out, fast=False, workers=2):
         jobs = sorted(((c, T, d, k) for c in CLAIMS for d in DELAYS for T in PERIODS for k in STIFFNESS),
                       key=_cost, reverse=True)
         imp_jobs = [("impedance", (T, d)) for T in PERIODS for d in DELAYS]
-    done = _pool_map(_job, imp_jobs + jobs, workers)
-    if not fast:            # the expensive part, kept before anything can fail on it
+    if cells_file:
+        with open(cells_file) as f:
+            saved = json.load(f)
+        done, wall = saved["results"], saved["map_wall_time_s"]
+        if len(done) != len(imp_jobs) + len(jobs):
+            raise ValueError(f"{cells_file}: {len(done)} results, the grid has {len(imp_jobs) + len(jobs)}")
+    else:
+        done = _pool_map(_job, imp_jobs + jobs, workers)
+        wall = time.time() - t0
+    if not fast and not cells_file:     # the expensive part, kept before anything can fail on it
         from .results_io import write_json
-        write_json(os.path.join(out, "claims_cells.json"), done)
+        write_json(os.path.join(out, "claims_cells.json"), {"results": done, "map_wall_time_s": wall,
+                                                            "workers": workers, "command": _command()})
     imp, cells = done[:len(imp_jobs)], done[len(imp_jobs):]
     cells.sort(key=lambda c: (list(CLAIMS).index(c["claim"]), DELAYS.index(c["delay"]),
                               -c["period_s"], c["stiffness_N_per_m"]))
@@ -173,8 +184,7 @@ def exp_claims(out, fast=False, workers=2):
     res = {"grid": {"periods_s": list(PERIODS), "delays": list(DELAYS), "stiffness_N_per_m": list(STIFFNESS)},
            "workers": workers, "cells": cells, "known_points": known,
            "cpu_time_s": sum(c["wall_time_s"] for c in cells),
-           "command": "python -m sim.exp_claims " + " ".join(sys.argv[1:])
-           if sys.argv and sys.argv[0].endswith("exp_claims.py") else "python -m sim.experiments (experiment 8)"}
+           "command": _command()}
     res["pass"] = {f"known_{k['claim']}_{1e3 * k['period_s']:g}ms_{k['delay']}_"
                    f"{'holds' if k['expected_holds'] else 'fails'}": k["holds"] == k["expected_holds"]
                    for k in known}
@@ -196,8 +206,18 @@ def exp_claims(out, fast=False, workers=2):
     for k in known:
         log(f"    known point {k['claim']} at {1e3 * k['period_s']:g} ms, delay {k['delay']}, "
             f"{fmt_k(k['stiffness_N_per_m'])} N/m: holds {k['holds']} (expected {k['expected_holds']})")
-    res["map_wall_time_s"] = time.time() - t0
+    res["map_wall_time_s"] = wall        # the cells' wall time (the figures add seconds)
+    if cells_file:
+        res["workers"] = saved.get("workers", workers)
+        res["command"] = saved.get("command", res["command"])
+        res["aggregated_by"] = _command()
     return res
+
+
+def _command():
+    if sys.argv and sys.argv[0].endswith("exp_claims.py"):
+        return "python -m sim.exp_claims " + " ".join(sys.argv[1:])
+    return "python -m sim.experiments (experiment 8)"
 
 
 def _fig8_periods(cells, imp):
@@ -208,13 +228,14 @@ def _fig8_periods(cells, imp):
                      and x["period_s"] == T and x["stiffness_N_per_m"] == FIG8_STIFFNESS)
             i = next(x for x in imp if x["delay"] == d and x["period_s"] == T)
             m = c["measures"]
-            rows.append({"period_s": T, "delay": d, "holds": c["holds"],
+            rows.append({"setting": f"{d}/{1e3 * T:g}ms", "period_s": T, "delay": d, "holds": c["holds"],
                          "peak_reduction": m.get("peak_reduction"), "swing_reduction": m.get("swing_reduction"),
                          "M_rendered_3_20Hz": i["M_rendered"], "cutoffs_Hz": i["cutoffs_Hz"]})
     first = {d: max((r["period_s"] for r in rows if r["delay"] == d and r["holds"]), default=None)
              for d in DELAYS}
     from .exp_stability import arm_mass_x
-    return {"ball_stiffness_N_per_m": FIG8_STIFFNESS, "rows": rows, "longest_period_holding_s": first,
+    return {"ball_stiffness_N_per_m": FIG8_STIFFNESS, "rows": rows,
+            "by_setting": {r["setting"]: r for r in rows}, "longest_period_holding_s": first,
             "M_target_kg": 0.3, "arm_mass_x_kg": arm_mass_x(),
             "note": "M_rendered_3_20Hz: sim.exp_impedance's fit over the impact band with the "
                     "collision's controller at that period (short multisine, --fast)"}
@@ -268,6 +289,9 @@ def main(argv=None):
     ap.add_argument("--out", required=True, help="output directory (figures + results.json)")
     ap.add_argument("--fast", action="store_true", help="only the known points (make test)")
     ap.add_argument("--workers", type=int, default=2, help="processes for the cells")
+    ap.add_argument("--cells", default=None, metavar="FILE",
+                    help="aggregate and plot the cells of an earlier full run "
+                         "(its DIR/claims_cells.json) instead of running them")
     ap.add_argument("--results", default=None, metavar="PATH",
                     help="merge the map into this full results file (docs/results.json)")
     a = ap.parse_args(argv)
@@ -277,7 +301,16 @@ def main(argv=None):
         ap.error("--results merges the committed numbers: only without --fast")
     if a.results and not os.path.isfile(a.results):
         ap.error(f"--results {a.results}: no such file (a full run writes it: make experiments)")
-    res = runner.run([EXPERIMENT], a.out, fast=a.fast, workers=a.workers)
+    if a.cells and a.fast:
+        ap.error("--cells aggregates a full run: not with --fast")
+    if a.cells and not os.path.isfile(a.cells):
+        ap.error(f"--cells {a.cells}: no such file")
+    exp = EXPERIMENT
+    if a.cells:
+        from functools import partial
+        exp = Experiment(EXPERIMENT.id, EXPERIMENT.name, partial(exp_claims, cells_file=a.cells),
+                         options=EXPERIMENT.options)
+    res = runner.run([exp], a.out, fast=a.fast, workers=a.workers)
     if a.results:
         merge_results(res, a.results)
         log(f"merged {KEY} into {a.results}")

@@ -61,6 +61,28 @@ QUOTES = (
     ("unified_overshoot_stiff_safe", "7_unified_strategy",
      ("runs", "stiff/safe", "overshoot_pct_of_commanded"), "{:.1f} %", 1),
 )
+# The claims map (experiment 8): each claim's region as a sentence, per delay, and the numbers
+# its section quotes (sim.exp_claims).
+CLAIM_NAMES = ("fig4_compliance", "fig6_surface", "fig6_unified", "fig8_collision", "eq27_retuned",
+               "eq27_bounded")
+QUOTES += tuple((f"claims_{c}_{d}", "8_claims_map", ("claims", c, "statement", d), "{}", 1)
+                for c in CLAIM_NAMES for d in ("none", "one_sample"))
+QUOTES += (
+    ("claims_wall_time", "8_claims_map", ("map_wall_time_s",), "{:.0f} s", 1),
+    ("claims_cpu_time", "8_claims_map", ("cpu_time_s",), "{:.0f} s", 1),
+    ("claims_remedy_band", "8_claims_map", ("fig6_remedy", "fig6_unified", "normal_force_band"),
+     "{:.0f} %", 100),
+    ("claims_remedy_ball", "8_claims_map", ("fig6_remedy", "fig6_unified", "peak_force_on_ball_N"),
+     "{:.0f} N", 1),
+    ("claims_no_remedy_band", "8_claims_map", ("fig6_remedy", "fig6_surface", "normal_force_band"),
+     "{:.0f} %", 100),
+    ("claims_no_remedy_ball", "8_claims_map", ("fig6_remedy", "fig6_surface", "peak_force_on_ball_N"),
+     "{:.0f} N", 1),
+) + tuple((f"claims_fig8_{key}_{d}_{T}", "8_claims_map",
+           ("fig8_across_periods", "by_setting", f"{d}/{T}ms", key), fmt, scale)
+          for d in ("none", "one_sample") for T in ("3.5", "2", "1", "0.5", "0.25")
+          for key, fmt, scale in (("peak_reduction", "{:.1f} %", 100), ("swing_reduction", "{:.1f} %", 100),
+                                  ("M_rendered_3_20Hz", "{:.2f} kg", 1)))
 README_QUOTES = {"compliance_slope_x", "compliance_slope_z", "compliance_estimate_rms",
                  "estimation_velocity_rms_pulse", "estimation_velocity_rms_difference",
                  "estimation_accel_rms_pulse", "estimation_accel_rms_difference",

@@ -39,8 +39,8 @@ def test_region_is_the_boundary_and_the_statement_says_it():
     assert reg["T_max_s"]["1e3"] == 2e-3 and reg["T_max_s"]["1e5"] == 5e-4
     assert reg["holds_outside"] == [[3.5e-3, 1e5]]
     s = X.statement(reg, "none", X.PERIODS, X.STIFFNESS)
-    assert s.startswith("holds with no delay for T <= 2 ms, contact <= 1e4 N/m; "
-                        "for T <= 0.5 ms, contact <= 1e5 N/m"), s
+    assert s.startswith("holds with no delay for T ≤ 2 ms, contact ≤ 1e4 N/m; "
+                        "for T ≤ 0.5 ms, contact ≤ 1e5 N/m"), s
     assert "3.5 ms / 1e5" in s
     # fails at the shortest period on the softest contact: the region starts where it holds
     reg = X.region(_cells("c", "none", lambda T, k: k >= 1e4), "c", "none", X.PERIODS, X.STIFFNESS)
@@ -78,8 +78,8 @@ def test_whole_map_from_synthetic_cells(tmp_path, monkeypatch):
     n = len(claims_cells.CLAIMS) * len(claims_cells.DELAYS) * len(X.PERIODS) * len(X.STIFFNESS)
     assert len(r["cells"]) == n and (tmp_path / "claims_cells.json").exists()
     st = r["claims"]["fig4_compliance"]["statement"]
-    assert st["none"] == "holds with no delay for T <= 3.5 ms, contact <= 5e4 N/m"
-    assert st["one_sample"] == "holds with a one-sample delay for T <= 1 ms, contact <= 5e4 N/m"
+    assert st["none"] == "holds with no delay for T ≤ 3.5 ms, contact ≤ 5e4 N/m"
+    assert st["one_sample"] == "holds with a one-sample delay for T ≤ 1 ms, contact ≤ 5e4 N/m"
     assert r["fig6_remedy"]["longest_period_passing_at_5e4_s"] == 1e-3
     assert r["fig6_remedy"]["fig6_surface"]["ball_passed"] is False
     f8 = r["fig8_across_periods"]
@@ -88,6 +88,13 @@ def test_whole_map_from_synthetic_cells(tmp_path, monkeypatch):
     assert Path(r["figure"]).is_file() and Path(f8["figure"]).is_file()
     t = claims_plot.table(r)
     assert t.count("\n") == 1 + len(claims_cells.CLAIMS) and st["one_sample"] in t
+    # --cells: the same map again from the saved cells, without running them
+    monkeypatch.setattr(X, "_job", None)
+    monkeypatch.setattr(claims_plot, "map_figure", lambda out, res: "map.png")     # drawn above
+    monkeypatch.setattr(claims_plot, "fig8_figure", lambda out, res: "fig8.png")
+    (tmp_path / "again").mkdir()
+    r2 = X.exp_claims(str(tmp_path / "again"), cells_file=str(tmp_path / "claims_cells.json"))
+    assert r2["claims"] == r["claims"] and r2["cells"] == r["cells"]
 
 
 def test_a_cell_that_raises_is_a_failing_cell(monkeypatch):
