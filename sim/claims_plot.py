@@ -119,3 +119,19 @@ def table(res):
     for name, c in res["claims"].items():
         lines.append(f"| {c['title']} (`{name}`) | {c['statement']['none']} | {c['statement']['one_sample']} |")
     return "\n".join(lines)
+
+
+def fig8_table(res):
+    """The docs' table of Fig. 8 across periods: reductions and the rendered inertia."""
+    f8 = res["fig8_across_periods"]
+    Ts = res["grid"]["periods_s"]
+    lines = ["| delay | " + " | ".join(f"T = {1e3 * T:g} ms" for T in Ts) + " |",
+             "| --- |" + " --- |" * len(Ts)]
+    for d in DELAYS:
+        rows = [f8["by_setting"][f"{d}/{1e3 * T:g}ms"] for T in Ts]
+        cell = [f"{100 * r['peak_reduction']:.1f} % / {100 * r['swing_reduction']:.1f} % / "
+                f"{r['M_rendered_3_20Hz']:.2f} kg" + (" **holds**" if r["holds"] else "")
+                if r["peak_reduction"] is not None and r["M_rendered_3_20Hz"] is not None else "n/a"
+                for r in rows]
+        lines.append(f"| {DELAY_LABEL[d]} | " + " | ".join(cell) + " |")
+    return "\n".join(lines)

@@ -162,16 +162,21 @@ def exp_claims(out, fast=False, workers=2, cells_file=None):
     if cells_file:
         with open(cells_file) as f:
             saved = json.load(f)
-        done, wall = saved["results"], saved["map_wall_time_s"]
+        done, wall, cpu = saved["results"], saved["map_wall_time_s"], saved.get("cpu_time_s")
         if len(done) != len(imp_jobs) + len(jobs):
             raise ValueError(f"{cells_file}: {len(done)} results, the grid has {len(imp_jobs) + len(jobs)}")
     else:
+        c0 = os.times()
         done = _pool_map(_job, imp_jobs + jobs, workers)
         wall = time.time() - t0
+        c1 = os.times()     # the workers are joined: their CPU time is in children_*
+        cpu = sum(getattr(c1, a) - getattr(c0, a) for a in ("user", "system", "children_user",
+                                                             "children_system"))
     if not fast and not cells_file:     # the expensive part, kept before anything can fail on it
         from .results_io import write_json
         write_json(os.path.join(out, "claims_cells.json"), {"results": done, "map_wall_time_s": wall,
-                                                            "workers": workers, "command": _command()})
+                                                            "cpu_time_s": cpu, "workers": workers,
+                                                            "command": _command()})
     imp, cells = done[:len(imp_jobs)], done[len(imp_jobs):]
     cells.sort(key=lambda c: (list(CLAIMS).index(c["claim"]), DELAYS.index(c["delay"]),
                               -c["period_s"], c["stiffness_N_per_m"]))
@@ -183,7 +188,7 @@ def exp_claims(out, fast=False, workers=2, cells_file=None):
                       "expected_holds": holds, "holds": cell["holds"]})
     res = {"grid": {"periods_s": list(PERIODS), "delays": list(DELAYS), "stiffness_N_per_m": list(STIFFNESS)},
            "workers": workers, "cells": cells, "known_points": known,
-           "cpu_time_s": sum(c["wall_time_s"] for c in cells),
+           "cells_wall_time_sum_s": sum(c["wall_time_s"] for c in cells),
            "command": _command()}
     res["pass"] = {f"known_{k['claim']}_{1e3 * k['period_s']:g}ms_{k['delay']}_"
                    f"{'holds' if k['expected_holds'] else 'fails'}": k["holds"] == k["expected_holds"]
@@ -207,6 +212,9 @@ def exp_claims(out, fast=False, workers=2, cells_file=None):
         log(f"    known point {k['claim']} at {1e3 * k['period_s']:g} ms, delay {k['delay']}, "
             f"{fmt_k(k['stiffness_N_per_m'])} N/m: holds {k['holds']} (expected {k['expected_holds']})")
     res["map_wall_time_s"] = wall        # the cells' wall time (the figures add seconds)
+    if not fast:
+        # CPU seconds of the cells (this process and its workers): / 2 = the wall time on 2 idle cores
+        res["cpu_time_s"] = cpu
     if cells_file:
         res["workers"] = saved.get("workers", workers)
         res["command"] = saved.get("command", res["command"])

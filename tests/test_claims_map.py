@@ -129,3 +129,11 @@ def test_cli_refuses_results_with_fast(tmp_path, capsys):
     with pytest.raises(SystemExit):
         X.main(["--out", str(tmp_path), "--results", str(tmp_path / "missing.json")])
     assert "no such file" in capsys.readouterr().err
+
+
+def test_fig8_criterion_is_the_experiments_with_a_margin():
+    from sim.exp_collision import fig8_pass
+    lo, hi = {"swing_deg": 7.26, "peak_force_N": 6.25}, {"swing_deg": 8.95, "peak_force_N": 6.50}
+    assert all(fig8_pass(lo, hi).values())                  # experiment 3: just lower
+    m = fig8_pass(lo, hi, claims_cells.FIG8_MARGIN)          # the map: > 10 % lower
+    assert m == {"low_impedance_smaller_swing": True, "low_impedance_smaller_peak_force": False}
