@@ -137,3 +137,8 @@ def test_fig8_criterion_is_the_experiments_with_a_margin():
     assert all(fig8_pass(lo, hi).values())                  # experiment 3: just lower
     m = fig8_pass(lo, hi, claims_cells.FIG8_MARGIN)          # the map: > 10 % lower
     assert m == {"low_impedance_smaller_swing": True, "low_impedance_smaller_peak_force": False}
+    lo = {"swing_deg": 8.5, "peak_force_N": 5.0}               # swing 5 % lower, peak 23 %
+    assert fig8_pass(lo, hi) == {"low_impedance_smaller_swing": True,
+                                 "low_impedance_smaller_peak_force": True}
+    assert fig8_pass(lo, hi, 0.10) == {"low_impedance_smaller_swing": False,
+                                       "low_impedance_smaller_peak_force": True}
