@@ -20,6 +20,8 @@ writes a GIF of the arm (sim.view, sim.animations) for experiments 1, 2 and 3.
 9. pose collision (Fig. 8, tool) sim.exp_pose_collision  (UR5)
 10. Panda null-space push        sim.exp_pose
 11. friction on real arms        sim.exp_friction        (stick-slip plant; Z1, UR5)
+12. claims map                   sim.exp_claims (where each claim holds: period x delay x
+                                 contact stiffness; --workers)
 
 The controller in the loop is the runtime's ``runtime.controller.ImpedanceController``; the
 tuning is ``runtime.tuning``; shared set-up in sim.scenario, measures in sim.criteria, figure
@@ -32,6 +34,7 @@ from __future__ import annotations
 import sys
 from functools import partial
 
+from . import exp_claims as exp_claims_mod
 from . import exp_collision as exp_collision_mod
 from . import exp_compliance as exp_compliance_mod
 from . import exp_estimation as exp_estimation_mod
@@ -59,6 +62,7 @@ REGISTRY = (
     exp_pose_collision_mod.EXPERIMENT,
     exp_pose_mod.NULLSPACE,
     exp_friction_mod.EXPERIMENT,
+    exp_claims_mod.EXPERIMENT,
     Experiment("1m", "compliance_mismatch_10pct",
                partial(exp_compliance_mod.exp_compliance, mismatch_pct=10.0),
                gate=False, full_only=True, subdir="variants",
