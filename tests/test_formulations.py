@@ -157,7 +157,13 @@ def _close(got, want, what, scale=None):
                               f"{worst[0]} (got {got[worst]!r}, Pinocchio {want[worst]!r})")
 
 
-@pytest.mark.parametrize("case", sorted(CASES))
+#: cases whose geometry a neighbour already covers (n +- 1, the same formulation): make test-all
+#: only (the `exhaustive` marker), to keep make test within its budget
+NEIGHBOUR_CASES = {"recursive_general_2", "recursive_general_4", "closed_general_1", "closed_right_4"}
+
+
+@pytest.mark.parametrize("case", [pytest.param(c, marks=pytest.mark.exhaustive)
+                                  if c in NEIGHBOUR_CASES else c for c in sorted(CASES)])
 def test_every_function_matches_pinocchio(built, case):
     b = built(case)
     n = b.arm.n

@@ -217,7 +217,11 @@ def test_passivity_warning_on_requested_impedance():
         ImpedanceController(ARM, M=1.0, K=100.0, B=10.0, physical_damping=5.0)
 
 
-def test_step_does_not_grow_memory_over_100k_steps():
+def test_step_does_not_grow_memory_over_many_steps():
+    """No allocation retained per step: 20k steps under tracemalloc in make test (a leak of
+    one 8-byte float per step would be 160 kB), 100k in make test-all."""
+    from sweeps import TEST_ALL
+    steps = 100000 if TEST_ALL else 20000
     c = ImpedanceController(ARM, M=1.0, K=300.0, trajectory=MinimumJerk(X_0, [0.5, 0.1, 0.4], 200.0))
     T = 0.0035
     apc = 2 * math.pi / ARM.ENCODER_COUNTS_PER_REV[0]
@@ -239,11 +243,11 @@ def test_step_does_not_grow_memory_over_100k_steps():
     tracemalloc.start()
     run(2000, 4000)
     before, _ = tracemalloc.get_traced_memory()
-    run(4000, 104000)
+    run(4000, 4000 + steps)
     after, _ = tracemalloc.get_traced_memory()
     tracemalloc.stop()
-    assert c.fault == 0 and c.steps == 104000
-    assert after - before < 2048, f"memory grew by {after - before} bytes over 100k steps"
+    assert c.fault == 0 and c.steps == 4000 + steps
+    assert after - before < 2048, f"memory grew by {after - before} bytes over {steps} steps"
 
 
 def test_config_errors_are_clear():

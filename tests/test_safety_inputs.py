@@ -188,7 +188,9 @@ def test_hostile_urdf_names(tmp_path):
 
 # ---------------------------------------------------------------- item 7
 
-SEEDS_PER_N = 4
+from sweeps import TEST_ALL  # noqa: E402
+
+SEEDS_PER_N = 4 if TEST_ALL else 1     # make test: one random arm per n; make test-all: four
 
 
 def _generate_random(args):
