@@ -157,9 +157,11 @@ def _close(got, want, what, scale=None):
                               f"{worst[0]} (got {got[worst]!r}, Pinocchio {want[worst]!r})")
 
 
-#: cases whose geometry a neighbour already covers (n +- 1, the same formulation): make test-all
+#: cases whose geometry a neighbour already covers (n +- 1 or 2, the same formulation; the closed
+#: form on 6 joints is ur5c): make test-all
 #: only (the `exhaustive` marker), to keep make test within its budget
-NEIGHBOUR_CASES = {"recursive_general_2", "recursive_general_4", "closed_general_1", "closed_right_4"}
+NEIGHBOUR_CASES = {"recursive_general_2", "recursive_general_4", "recursive_general_5",
+                   "closed_general_1", "closed_right_4", "closed_right_5"}
 
 
 @pytest.mark.parametrize("case", [pytest.param(c, marks=pytest.mark.exhaustive)
@@ -293,13 +295,15 @@ def test_articulated_body_algorithm_matches_pinocchio_aba():
         fns = {f.name: f for f in ExpressionSet(arm, "recursive", aba=True).functions()}
         f = ca.Function("fd", fns["forward_dynamics_cartesian"].sx_in,
                         fns["forward_dynamics_cartesian"].sx_out)
-        import tempfile
-        from pathlib import Path
-        with tempfile.TemporaryDirectory() as d:
-            path = Path(d) / f"{arm.name}.toml"
-            path.write_text(resolved_arm_text(arm))
-            res = generate(path, out_root=d, force=True, write=False)
-        model, fid = model_from_arm_urdf(res.files[f"{arm.name}.urdf"], arm)
+        # the arm as the URDF backend writes it (the exporter alone: no need to generate
+        # and compile every function of a 9-joint arm for its URDF)
+        from derive.backends.job import RenderJob
+        from derive.backends.urdf import UrdfBackend
+        from derive.render import environment
+        job = RenderJob(arm=arm, arm_file=f"{arm.name}.toml", module=arm.name, symbolic=False,
+                        formulation="recursive", programs=())
+        urdf = UrdfBackend().render(environment(), job, {})[f"{arm.name}.urdf"]
+        model, fid = model_from_arm_urdf(urdf, arm)
         oracle = PinOracle(model, fid, arm)
         rng = np.random.default_rng(n)
         for _ in range(100):
