@@ -92,8 +92,10 @@ SUMMARY_QUOTES = {"compliance_slope_x", "compliance_slope_z", "compliance_estima
                  "collision_momentum_ratio", "surface_max_deviation", "surface_peak_ball",
                  "surface_fig6_radial_rms", "surface_one_sample_peak_ball", "impedance_M_collision",
                  "impedance_M_nyquist_0.5ms", "arm_mass_x"}
-#: the few the README itself quotes (tests/test_readme_numbers.py: every README number has a source)
-README_QUOTES = {"compliance_slope_x", "compliance_estimate_rms"}
+#: the few the README itself quotes (tests/test_readme_numbers.py: every README number has a source):
+#: two of experiment 1 and the claims map's statements (its table)
+README_QUOTES = {"compliance_slope_x", "compliance_estimate_rms"} | {
+    f"claims_{c}_{d}" for c in CLAIM_NAMES for d in ("none", "one_sample")}
 STAB_QUOTES = ("default/nyquist_one_sample", "retuned/nyquist_one_sample", "bounded/nyquist_one_sample",
                "retuned/fixed40_no_delay", "bounded/fixed40_no_delay")
 

@@ -49,6 +49,8 @@ DEFINITIONS = (
     "6 N along x", "300 N/m", "20 mm",               # the five-minute program's push and K
     "10 N along x", "1 N*m about z",                 # the UR5 program's push and twist
     "1 MHz",                  # the encoder clock of the driver contract
+    "Fig. 4", "Fig. 6", "Fig. 8", "eq. 27*",         # the claims map's claims (paper numbering)
+    "within 2 %",             # Fig. 4's pass criterion (sim/exp_compliance.py)
 )
 
 FENCE = re.compile(r"^```.*?^```[ \t]*$", re.S | re.M)
