@@ -220,6 +220,10 @@ def main(argv=None) -> int:
     ap.add_argument("--states", type=int, default=256, help="a power of two")
     ap.add_argument("--out", type=Path, default=BENCH)
     args = ap.parse_args(argv)
+    if not (args.out / "results.json").is_file():   # checked before minutes of timing
+        print(f"bench: error: --out {args.out}: no results.json there (bench/run.py writes it "
+              f"first; this script adds its pose_eq8 key)", file=sys.stderr)
+        return 2
     t0 = time.perf_counter()
     try:
         build = BENCH / "build"
