@@ -2,12 +2,14 @@
 true stiction, static limit = the kinetic Cr) under the pose-space controller (controller
 model = true model, T = 2 ms, 131,072 counts/rev, M = 0.5 Lambda(q0), K = diag(500 N/m,
 20 N*m/rad), critical B, acceleration feedback on), for the compensation laws of
-runtime/friction.py:
+runtime/friction.py. Every run starts as a real arm does (sim.brakes, as in sim.pose_runs):
+the joints held by their brakes until the controller's torque has settled, then released.
 
 * Z1 (its URDF's 1-2 N*m of Coulomb friction and 1-2 N*m*s/rad of viscous friction per
-  joint) holding a pose for 10 s (2 s with --fast): the tool's largest distance from its
-  start, and its drift after the first 0.5 s (the start transient, while the torque ramps
-  up at the rate limit);
+  joint) holding a pose for 10 s from the brake release (2 s with --fast): the tool's
+  largest distance from its start over the whole hold; beside it the first 1 s of the
+  same loop started on a free arm (no brakes: gravity pulls while the rate-limited torque
+  ramps up from 0);
 * UR5 with 0.2-1.5 N*m of dry friction per joint (tests/data/ur5_friction.toml) pushed
   with 10 N along x for 2.5 s: the compliance (steady displacement over F/K), the force
   estimate under the push, the estimate at rest before it (largest |Fe| over x, y, z) and
@@ -31,29 +33,38 @@ LAWS = ("model", "sign", "none", "hybrid")
 PUSH = dict(F=10.0, t_on=0.5, t_off=3.0, t_end=4.0)
 
 
-def _sim(model, ctrl, q0, ext=None, dt=5e-4):
+def _sim(model, ctrl, q0, ext=None, dt=5e-4, brakes=True):
     from runtime.fake_hardware import EncoderModel
     from sim.simulator import Simulator
     sim = Simulator(model, ctrl, encoder=EncoderModel([pr.COUNTS] * model.N_JOINTS), dt=dt,
-                    q0=list(q0), coulomb="stick_slip")
+                    q0=list(q0), coulomb="stick_slip", brakes=pr.start_brakes() if brakes else None)
     sim.external_torque = ext
     return sim
 
 
-def z1_hold(model, law, t_end):
-    ctrl = pr._controller(model, Z1_Q0, pr.UR5_K, friction=law)
-    sim = _sim(model, ctrl, Z1_Q0)
-    r = sim.run(t_end)
+def z1_hold(model, law, t_end, free_start_s=1.0):
+    """The Z1 holds Z1_Q0 for t_end s from the brake release (the tool's largest distance
+    from its start, mm); the free start's (no brakes) first free_start_s s beside it."""
     X0 = model.fk_pose(list(Z1_Q0))
-    P, W = pr.pose_log(model, r.q, np.reshape(X0[3:], (3, 3)))
-    d = 1e3 * np.linalg.norm(P - np.asarray(X0[:3]), axis=1)
-    late = r.t >= 0.5
-    i0 = int(np.argmax(late))
-    return {"fault": r.fault, "tool_max_mm": float(d.max()),
-            "drift_after_0.5s_mm": float(1e3 * np.linalg.norm(P[late] - P[i0], axis=1).max()),
-            "rotation_max_deg": float(np.degrees(np.abs(W).max())),
-            "joint_max_deg": float(np.degrees(np.abs(r.q - r.q[0]).max())),
-            "stick_breaks": sim.stick.breaks, "_trace": (r.t, d)}
+
+    def tool_mm(r, sel):
+        P, W = pr.pose_log(model, r.q[sel], np.reshape(X0[3:], (3, 3)))
+        return 1e3 * np.linalg.norm(P - np.asarray(X0[:3]), axis=1), W
+    sim = _sim(model, pr._controller(model, Z1_Q0, pr.UR5_K, friction=law), Z1_Q0)
+    r = sim.run(t_end + pr.start_brakes().max_time)
+    t_rel, sel = pr.released(r)
+    sel &= r.t <= t_rel + t_end + 1e-9
+    d, W = tool_mm(r, sel)
+    out = {"fault": r.fault, "tool_max_mm": float(d.max()), **pr.brake_info(r),
+           "rotation_max_deg": float(np.degrees(np.abs(W).max())),
+           "joint_max_deg": float(np.degrees(np.abs(r.q[sel] - np.asarray(Z1_Q0)).max())),
+           "stick_breaks": sim.stick.breaks, "_trace": (r.t[sel] - t_rel, d)}
+    if free_start_s:
+        f = _sim(model, pr._controller(model, Z1_Q0, pr.UR5_K, friction=law), Z1_Q0,
+                 brakes=False).run(free_start_s)
+        out["free_start_tool_max_mm"] = float(tool_mm(f, slice(None))[0].max())
+        out["free_start_s"] = free_start_s
+    return out
 
 
 def friction_band_x(model, q0):
@@ -142,12 +153,13 @@ def exp_friction(out, fast=False):
             p = ur5_push(ur5, law)
             tr[law] = (h.pop("_trace"), p.pop("_trace"))
             res["z1_hold"][law], res["ur5_push"][law] = h, p
-            log(f"    {law}: Z1 hold {h['tool_max_mm']:.3f} mm (drift {h['drift_after_0.5s_mm']:.3f}); "
+            log(f"    {law}: Z1 hold {h['tool_max_mm']:.3f} mm (free start {h['free_start_tool_max_mm']:.3f}); "
                 f"UR5 push {p['compliance_ratio']:.3f} F/K, reads {p['estimate_N']:.2f} N, "
                 f"at rest {p['estimate_at_rest_max_N']:.2f} N")
     s, ps = res["z1_hold"]["sign"], res["ur5_push"]["sign"]
     res["recommended"] = "sign"
-    res["pass"] = {"z1_hold_within_0.5mm_after_start": s["drift_after_0.5s_mm"] < 0.5,
+    res["pass"] = {"z1_hold_within_0.5mm": s["tool_max_mm"] < 0.5,
+                   "brakes_released_settled": all(h["brakes_settled"] for h in res["z1_hold"].values()),
                    "ur5_compliance_within_5pct": abs(ps["compliance_ratio"] - 1.0) < 0.05,
                    "ur5_estimate_within_0.5N": abs(ps["estimate_N"] - PUSH["F"]) < 0.5,
                    "sign_estimate_at_rest_below_model":
@@ -161,6 +173,7 @@ def exp_friction(out, fast=False):
         axs[0].plot(th, dh, lw=1, label=law)
         axs[1].plot(t, 1e3 * dx, lw=1, label=law)
         axs[2].plot(tc, fe, lw=0.8, label=law)
+    axs[0].set_xlabel("time from the brake release [s]")
     axs[0].set_ylabel("Z1 tool distance from start [mm]")
     axs[0].set_title(f"Z1 hold, URDF friction (1-2 N m), {t_hold:g} s")
     axs[1].axhline(1e3 * PUSH["F"] / pr.UR5_K[0], color="k", ls=":", lw=0.8)
@@ -169,7 +182,7 @@ def exp_friction(out, fast=False):
     axs[2].axhline(PUSH["F"], color="k", ls=":", lw=0.8)
     axs[2].set_ylabel("sensorless estimate Fe_x [N]")
     axs[2].set_title("the force estimate (true push 10 N)")
-    for a in axs:
+    for a in axs[1:]:
         a.set_xlabel("time [s]")
         a.legend(loc="upper right", fontsize=7)
     fig.suptitle("Experiment 11: Coulomb compensation on a stick-slip plant (runtime/friction.py "

@@ -4,16 +4,19 @@ pose space (space="pose", 6-D eq. 8 with acceleration feedback) on the UR5 and t
 The project's simulator (RK4 on the generated forward dynamics at 0.5 ms, 131,072
 counts/rev on a 1 MHz edge clock, one-sample compute delay), T = 2 ms, controller model =
 true model, K = diag(500, 500, 500 N/m, 20, 20, 20 N*m/rad), B critical (eq. 13),
-M = 0.5 Lambda(q0) (sim.pose_runs.target_inertia), acceleration feedback on.
+M = 0.5 Lambda(q0) (sim.pose_runs.target_inertia), acceleration feedback on. Every run
+starts as a real arm does (sim.brakes): the joints held by their brakes until the
+controller's torque has settled at the holding torque (~25 ms), then released.
 
 8. compliance: a 10 N push along x, y, z and a 1 N*m twist about x, y, z in turn (a wrench
    on the tool frame, base axes), each held then released; the 6 x 6 stiffness recovered
    from the six steady responses, K_rec = W D^-1 (W = diag of the six loads, column k of D
    the steady 6-D displacement [dp, log(R R0^T)] under load k), against the commanded K;
-   the return after each release (1 s later); a hold with no load (10 s; 2 s with --fast):
-   the largest joint drift, over the whole hold and after the first 0.5 s (the start
-   transient, while the torque ramps up from 0 at the rate limit). Loads are held 1.5 s
-   (0.6 s with --fast, which does not settle to 2 %).
+   the return after each release (1 s later); a hold with no load (10 s from the brake
+   release; 2 s with --fast): the largest joint drift over the whole hold, and beside it
+   the first 1 s of the same loop started on a free arm (no brakes: gravity pulls while the
+   rate-limited torque ramps up from 0). Loads are held 1.5 s (0.6 s with --fast, which
+   does not settle to 2 %).
 10. null space: the Panda's elbow (joint 3) pushed with 2 N*m projected on the null space
    (N^T tau: the part of an elbow push that does not reach the tool) for 1 s: the elbow
    moves, the tool does not; a posture target +0.3 rad away on joint 3, with and without
@@ -76,8 +79,8 @@ def six_axes(model, q0, load=0.8, rest=0.4, dt=5e-4):
 
 
 def hold(model, q0, t_end, dt=5e-4):
-    """No load: the largest joint drift (deg) over the whole hold and after the first 0.5 s
-    (the start transient: the torque ramps up from 0 at the rate limit)."""
+    """No load, t_end s from the brake release: the largest joint drift (deg) over the whole
+    hold; the free start's (no brakes) first 1 s beside it."""
     return pr.hold(model, q0, t_end, dt=dt)
 
 
@@ -99,17 +102,18 @@ def exp_pose_compliance(out, fast=False):
             traces[key] = (t, D)
             log(f"    {key}: compliance " + ", ".join(f"{x}" f" {v:.4f}" for x, v in
                                                      a["compliance_ratio"].items())
-                + f"; hold drift {a['hold']['joint_drift_deg']:.3f} deg "
-                f"({a['hold']['joint_drift_after_0.5s_deg']:.3f} after 0.5 s)")
+                + f"; hold drift {a['hold']['joint_drift_deg']:.3f} deg from the brake release "
+                f"({a['hold']['brake_release_s']:.3f} s; free start "
+                f"{a['hold']['free_start_joint_drift_deg']:.3f} deg)")
     arms = res["arms"].values()
     res["pass"] = {
         "compliance_within_2pct": all(abs(v - 1.0) < 0.02 for a in arms
                                       for v in a["compliance_ratio"].values()),
         "return_within_0.1mm_0.05deg": all(max(a["return_mm"].values()) < 0.1 and
                                           max(a["return_deg"].values()) < 0.05 for a in arms),
-        # the hold from the end of the start transient (the first 0.5 s, while the torque
-        # ramps up from 0 at the rate limit); the whole hold is reported beside it
-        "hold_within_0.5deg": all(a["hold"]["joint_drift_after_0.5s_deg"] < 0.5 for a in arms),
+        # the whole hold, from the brake release (the torque settled at the holding torque)
+        "hold_within_0.5deg": all(a["hold"]["joint_drift_deg"] < 0.5 for a in arms),
+        "brakes_released_settled": all(a["hold"]["brakes_settled"] for a in arms),
         "stable": all(a["fault"] == 0 and not a["diverged"] and a["hold"]["fault"] == 0
                       for a in arms)}
     # ---- figure: the responses over time, and the recovered stiffness against K

@@ -73,7 +73,8 @@ def strike(model, q0, axis, ratio, dt=5e-4):
     u = [1.0 if i == axis else 0.0 for i in range(3)]
     p0 = model.fk_pose(list(q0))[:3]
     env = envs.Striker(p0, u, gap=STRIKER["V"] * T_HIT, **{k: v for k, v in STRIKER.items()})
-    sim = Simulator(model, ctrl, env, encoder=EncoderModel([pr.COUNTS] * n), dt=dt, q0=list(q0))
+    sim = Simulator(model, ctrl, env, encoder=EncoderModel([pr.COUNTS] * n), dt=dt, q0=list(q0),
+                    brakes=pr.start_brakes())
     r = sim.run(T_HIT + 0.5, progress=free)
     f = r.F[:, axis]
     on = np.flatnonzero(f > 0.0)

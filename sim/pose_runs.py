@@ -4,7 +4,9 @@ docs/runtime.md and the qualitative tests (not one of the registered experiments
 
 In the project's simulator (sim/simulator.py: RK4 on the generated forward dynamics,
 quantised encoders on a 1 MHz edge clock, one-sample compute delay), T = 2 ms,
-131,072 counts/rev, controller model = true model:
+131,072 counts/rev, controller model = true model, starting as real arms do (sim.brakes:
+the joints are held by their brakes until the controller's torque has settled at the
+holding torque, ~25 ms, then released; `brakes=False` starts the loop on a free arm):
 
 * `ur5_compliance`: the UR5 holds its start pose; a 10 N push along x and a 1 N*m twist
   about z (a wrench on the tool frame, base axes) are applied and released; the steady
@@ -71,11 +73,20 @@ def _controller(model, q0, K, **kw):
                                velocity_cutoff=100.0, accel_cutoff=50.0, **kw)
 
 
-def _sim(model, ctrl, q0, wrench=None, joint_push=None, dt=5e-4):
+def start_brakes():
+    """The pose runs' start-up brakes (sim.brakes.Brakes): released once the commanded
+    torque has held within 1e-3 N*m for 10 periods, after 20 ms at the earliest and 0.1 s
+    at the latest."""
+    from sim.brakes import Brakes
+    return Brakes(settle_steps=10, tol=1e-3, min_time=0.02, max_time=0.1)
+
+
+def _sim(model, ctrl, q0, wrench=None, joint_push=None, dt=5e-4, brakes=True, **kw):
     from runtime.fake_hardware import EncoderModel
     from sim.simulator import Simulator
     n = model.N_JOINTS
-    sim = Simulator(model, ctrl, encoder=EncoderModel([COUNTS] * n), dt=dt, q0=list(q0))
+    sim = Simulator(model, ctrl, encoder=EncoderModel([COUNTS] * n), dt=dt, q0=list(q0),
+                    brakes=start_brakes() if brakes else None, **kw)
 
     def ext(t, q, qd):
         tau = [0.0] * n
@@ -174,19 +185,42 @@ def ur5_six_axes(model, load=0.8, rest=0.4, F=10.0, tau=1.0, dt=5e-4):
     return out
 
 
-def hold(model, q0, t_end, dt=5e-4, **kw):
-    """Hold the start pose with no load: the largest joint drift (deg) and tool drift."""
+def released(r):
+    """(release time, the samples from the release on) of a run with start-up brakes; a
+    ValueError if the brakes never opened."""
+    t_rel = r.info.get("brake_release_s")
+    if t_rel is None:
+        raise ValueError("the brakes did not release within the run")
+    return t_rel, r.t >= t_rel - 1e-12
+
+
+def brake_info(r):
+    """The start-up figures of a braked run: release time (s), whether the torque had settled,
+    the largest torque the brakes handed over at the release (N*m)."""
+    return {"brake_release_s": r.info["brake_release_s"], "brakes_settled": r.info["brakes_settled"],
+            "brake_residual_max_Nm": float(np.abs(r.info["brake_residual_Nm"]).max())}
+
+
+def hold(model, q0, t_end, dt=5e-4, free_start_s=1.0, **kw):
+    """Hold the start pose with no load for t_end s from the brake release: the largest joint
+    drift (deg) and tool drift (mm, deg) over the whole hold. Beside it, `free_start_s` s of
+    the same loop started on a free arm (no brakes: the rate-limited torque ramps up from 0
+    while gravity pulls), its largest joint drift (0: not run)."""
     ctrl = _controller(model, q0, UR5_K, **kw)
-    r = _sim(model, ctrl, q0, dt=dt).run(t_end)
+    r = _sim(model, ctrl, q0, dt=dt).run(t_end + start_brakes().max_time)
+    t_rel, sel = released(r)
+    sel &= r.t <= t_rel + t_end + 1e-9
     X0 = model.fk_pose(list(q0))
-    P, W = pose_log(model, r.q, np.reshape(X0[3:], (3, 3)))
-    late = r.t >= 0.5          # after the start (the torque ramps up at the rate limit)
-    i0 = int(np.argmax(late))
-    return {"fault": r.fault, "joint_drift_deg": float(np.degrees(np.abs(r.q - r.q[0]).max())),
-            "tool_drift_mm": float(1e3 * np.abs(P - np.asarray(X0[:3])).max()),
-            "tool_rot_deg": float(np.degrees(np.abs(W).max())),
-            "joint_drift_after_0.5s_deg": float(np.degrees(np.abs(r.q[late] - r.q[i0]).max())),
-            "tool_drift_after_0.5s_mm": float(1e3 * np.abs(P[late] - P[i0]).max())}
+    P, W = pose_log(model, r.q[sel], np.reshape(X0[3:], (3, 3)))
+    out = {"fault": r.fault, "hold_from_release_s": t_end, **brake_info(r),
+           "joint_drift_deg": float(np.degrees(np.abs(r.q[sel] - np.asarray(q0)).max())),
+           "tool_drift_mm": float(1e3 * np.abs(P - np.asarray(X0[:3])).max()),
+           "tool_rot_deg": float(np.degrees(np.abs(W).max()))}
+    if free_start_s:
+        f = _sim(model, _controller(model, q0, UR5_K, **kw), q0, dt=dt, brakes=False).run(free_start_s)
+        out["free_start_joint_drift_deg"] = float(np.degrees(np.abs(f.q - np.asarray(q0)).max()))
+        out["free_start_s"] = free_start_s
+    return out
 
 
 def panda_nullspace(model, t_push=(0.3, 1.3), t_end=2.0, push=2.0, joint=2, q_null=None,
@@ -231,8 +265,7 @@ def panda_nullspace(model, t_push=(0.3, 1.3), t_end=2.0, push=2.0, joint=2, q_nu
                 ctrl.posture.q_null = target
     r = _sim(model, ctrl, q0, joint_push=None if q_null is not None else joint_push,
              dt=dt).run(t_end, progress=switch if q_null is not None else None)
-    # measured from the state at t_push[0] (after the start transient: the torque ramps
-    # up from 0 at the rate limit and the tool settles by ~1-2 mm)
+    # measured from the state at t_push[0] (the brakes released at ~25 ms, the tool at rest)
     late = r.t >= t_push[0]
     i0 = int(np.argmax(late))
     X0 = model.fk_pose([float(x) for x in r.q[i0]])

@@ -129,13 +129,17 @@ class Simulator:
     disturbances: objects with ``joint_torque(arm, t, q, qd) -> n torques`` (N*m) added to
         the arm's drive torque, e.g. sim.environments.Twist (a moment on the tool); the
         attribute ``external_torque`` (a function f(t, q, qd)) is one more.
+    brakes: None (default: the arm is free from t = 0) or a sim.brakes.Brakes: every joint
+        locked at q0 from t = 0 until the controller's torque has settled at its holding
+        torque, then released (real arms' start-up; SimResult.info gets brake_release_s,
+        brake_residual_Nm and brakes_settled). Needs qd0 = 0.
     """
 
     def __init__(self, arm, controller, environment=None, encoder=None, dt=1e-4,
                  q0=None, qd0=None, torque_limits="arm",
                  compute_delay="one_sample", record_every=1, divergence_speed=100.0,
                  coulomb="smooth", coulomb_velocity=5e-3, stiction_ratio=1.0,
-                 disturbances=()):
+                 disturbances=(), brakes=None):
         self.arm = load_arm_module(arm)
         self.ctrl = controller
         self.env = environment
@@ -160,6 +164,9 @@ class Simulator:
         self.qd0 = [0.0] * self.n if qd0 is None else [float(x) for x in qd0]
         if len(self.q0) != self.n or len(self.qd0) != self.n:
             raise ValueError(f"q0 and qd0 need {self.n} values (one per joint)")
+        if brakes is not None and any(self.qd0):
+            raise ValueError("brakes hold the arm at rest: qd0 must be 0 with brakes")
+        self.brakes = brakes
         self.record_every = int(record_every)
         self.divergence_speed = float(divergence_speed)
         self.external_torque = None     # optional f(t, q, qd) -> joint torque (disturbance)
@@ -253,6 +260,9 @@ class Simulator:
         self.enc.reset(q, 0.0)
         if self.stick is not None:
             self.stick.reset(qd)
+        brakes, braked, released = self.brakes, False, False
+        if brakes is not None:
+            brakes.reset()
         if hasattr(self.ctrl, "reset") and getattr(self.ctrl, "steps", 0):
             self.ctrl.reset()
         nsteps = int(round(t_end / self.period))
@@ -267,8 +277,10 @@ class Simulator:
         t = 0.0
         k_fine = 0
 
-        def record(t, q, qd, s, tau):
+        def record(t, q, qd, s, tau, locked=False):
             qdd, _, F, p, v = self._deriv(t, q, qd, s, tau)
+            if locked:
+                qdd = [0.0] * n
             rec["t"].append(t)
             rec["q"].append(q)
             rec["qd"].append(qd)
@@ -302,6 +314,9 @@ class Simulator:
                 crec["qe"].append(list(est.q))
                 crec["qde"].append(list(est.qd))
                 crec["qdde"].append(list(est.qdd))
+            if brakes is not None and brakes.engaged:
+                braked = brakes.update(t, cmd)
+                released = not braked
             if self.delay_steps == 0:
                 tau_now = cmd
             else:
@@ -312,6 +327,17 @@ class Simulator:
             for j in range(self.nsub):
                 while pending and pending[0][0] <= k_fine:
                     tau_now = pending.pop(0)[1]
+                if braked:                     # locked: the torque goes to the brakes
+                    if k_fine % self.record_every == 0:
+                        record(t, q, qd, s, tau_now, locked=True)
+                    self.enc.advance(t, q, t + h, q)
+                    t += h
+                    k_fine += 1
+                    continue
+                if released:                   # the torque the brakes carried, handed over
+                    brakes.residual = brakes.held_torque(
+                        self.arm, q, self._ext_tau(t, q, qd, tau_now), self._env_force(t, q, qd, s))
+                    released = False
                 if self.stick is not None:     # stick or slip, per joint, for this step
                     self.stick.modes(q, qd, self._ext_tau(t, q, qd, tau_now),
                                      self._env_force(t, q, qd, s))
@@ -337,13 +363,16 @@ class Simulator:
         C = lambda key: (np.asarray(crec[key], dtype=float) if crec[key]
                          else np.full((K, 3), np.nan))
         S = np.asarray(rec["s"], dtype=float).reshape(len(rec["t"]), ns)
+        info = {"dt": self.dt, "period": self.period, "compute_delay": self.compute_delay}
+        if brakes is not None:
+            info.update(brake_release_s=brakes.release_time, brakes_settled=brakes.settled,
+                        brake_residual_Nm=brakes.residual)
         return SimResult(t=np.asarray(rec["t"]), q=A("q"), qd=A("qd"), qdd=A("qdd"), x=A("x"),
                          v=A("v"), F=A("F"), s=S, energy=np.asarray(rec["E"]),
                          tau_applied=A("ta"), tc=np.asarray(crec["tc"]), tau=C("tau"),
                          Fe_est=C("Fe"), X0=C("X0"), q_est=C("qe"), qd_est=C("qde"),
                          qdd_est=C("qdde"), fault=int(getattr(self.ctrl, "fault", 0) or 0),
-                         diverged=diverged, info={"dt": self.dt, "period": self.period,
-                                                      "compute_delay": self.compute_delay})
+                         diverged=diverged, info=info)
 
 
 # ---------------------------------------------------------------------- helpers
