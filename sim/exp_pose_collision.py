@@ -20,9 +20,12 @@ inverse) -- with r = 1, the arm's own 1 / (u^T (Lambda^-1)_tt u).
 
 The pass criteria: within 15 % for r = 0.75 and 0.5, and the peak force falling with M
 (r = 1, 0.75, 0.5). r = 0.25 is reported beside them: the acceleration feedback then
-feeds back 1 - r = 75 % of a lagged acceleration estimate (filter, sample and one-period
-delay, ~6 ms against a ~0.1 s contact), and the rendered mass comes out 30-36 % heavier
-than commanded: the lag, not the formulation, limits how far M can be shaped.
+feeds back 1 - r = 75 % of a lagged acceleration estimate, and the rendered mass comes out
+30-36 % heavier than commanded: the lag, not the formulation, limits how far M can be
+shaped. `lag` shows where it comes from: r = 0.25 again with the acceleration filter's
+cut-off raised from the runs' 50 Hz to 100, 150 and 240 Hz (Nyquist: 250 Hz), and at 240 Hz
+with no compute delay, each with the loop delay runtime.tuning.loop_delay models (the
+filter's group delay + the compute delay + one period).
 """
 from __future__ import annotations
 
@@ -45,9 +48,11 @@ T_FREE = 0.45         # s, the gains switch from K6_HOLD to K_IMPACT (the tool a
 K6_HOLD = pr.UR5_K
 RATIOS = (1.0, 0.75, 0.5, 0.25)     # 1.0: accel_feedback=False, the arm's own inertia
 SHAPED = (0.75, 0.5)                # the pass criterion's M (0.25: see the module doc)
+ACCEL_CUTOFF = 50.0                 # Hz, the runs' acceleration filter (sim.pose_runs)
+LAG = ((100.0, "one_sample"), (150.0, "one_sample"), (240.0, "one_sample"), (240.0, 0.0))
 
 
-def strike(model, q0, axis, ratio, dt=5e-4):
+def strike(model, q0, axis, ratio, dt=5e-4, accel_cutoff=ACCEL_CUTOFF, compute_delay="one_sample"):
     """One impact along base axis `axis`; the measured and expected apparent mass, the peak
     force and the tool's peak displacement."""
     from runtime.controller import ImpedanceController
@@ -62,7 +67,7 @@ def strike(model, q0, axis, ratio, dt=5e-4):
     # free from T_FREE on, at rest, before the mass arrives
     ctrl = ImpedanceController(model, space="pose", M=M.tolist(), K=K6_HOLD,
                                period=pr.PERIOD, counts_per_rev=[pr.COUNTS] * n,
-                               velocity_cutoff=100.0, accel_cutoff=50.0, blend_time=0.0,
+                               velocity_cutoff=100.0, accel_cutoff=accel_cutoff, blend_time=0.0,
                                accel_feedback=ratio != 1.0, warn_passivity=False)
     freed = []
 
@@ -74,7 +79,7 @@ def strike(model, q0, axis, ratio, dt=5e-4):
     p0 = model.fk_pose(list(q0))[:3]
     env = envs.Striker(p0, u, gap=STRIKER["V"] * T_HIT, **{k: v for k, v in STRIKER.items()})
     sim = Simulator(model, ctrl, env, encoder=EncoderModel([pr.COUNTS] * n), dt=dt, q0=list(q0),
-                    brakes=pr.start_brakes())
+                    brakes=pr.start_brakes(), compute_delay=compute_delay)
     r = sim.run(T_HIT + 0.5, progress=free)
     f = r.F[:, axis]
     on = np.flatnonzero(f > 0.0)
@@ -104,6 +109,32 @@ def strike(model, q0, axis, ratio, dt=5e-4):
             "_trace": (r.t - r.t[i0], f)}
 
 
+def lag_sweep(model, q0, cases, ratio=0.25):
+    """r = `ratio` with a faster acceleration filter (LAG), and without the compute delay:
+    {"<cut-off>Hz/<delay>": {"loop_delay_ms", "rel_error": {axis: ...}}}, the runs' own
+    setting (ACCEL_CUTOFF, one-sample delay) first, from `cases`."""
+    from runtime.tuning import loop_delay
+    out = {f"{ACCEL_CUTOFF:g}Hz/one_sample": {
+        "accel_cutoff_hz": ACCEL_CUTOFF, "compute_delay": "one_sample",
+        "loop_delay_ms": 1e3 * loop_delay(pr.PERIOD, ACCEL_CUTOFF),
+        "rel_error": {a: cases[f"{a}/r={ratio:g}"]["rel_error"] for a in "xyz"}}}
+    for fc, delay in LAG:
+        err = {}
+        for axis in range(3):
+            c = strike(model, q0, axis, ratio, accel_cutoff=fc, compute_delay=delay)
+            if c["fault"] or c["diverged"]:
+                raise RuntimeError(f"the lag sweep's strike along {'xyz'[axis]} at {fc:g} Hz failed")
+            err["xyz"[axis]] = c["rel_error"]
+        key = f"{fc:g}Hz/{delay if delay == 'one_sample' else 'no_delay'}"
+        out[key] = {"accel_cutoff_hz": fc, "compute_delay": delay,
+                    "loop_delay_ms": 1e3 * loop_delay(pr.PERIOD, fc, None if delay == "one_sample"
+                                                      else 0.0),
+                    "rel_error": err}
+        log(f"    lag: r = {ratio:g} at {key}: " + ", ".join(f"{a} {100 * v:+.1f} %"
+                                                       for a, v in err.items()))
+    return out
+
+
 def exp_pose_collision(out, fast=False):
     log("[9] pose collision (Fig. 8 at the UR5's tool) ...")
     res = {"K": list(K_IMPACT), "B": list(B_IMPACT), "striker": dict(STRIKER),
@@ -119,6 +150,7 @@ def exp_pose_collision(out, fast=False):
                 res["cases"][key] = c
                 log(f"    {key}: M_app {c['M_apparent_kg']:.3f} kg vs {c['M_expected_kg']:.3f} "
                     f"({100 * c['rel_error']:+.1f} %), peak {c['peak_force_N']:.2f} N")
+        res["lag"] = lag_sweep(model, pr.UR5_Q0, res["cases"])
     cs = res["cases"]
     shaped = [cs[f"{a}/r={r:g}"] for a in "xyz" for r in SHAPED]
     res["pass"] = {
