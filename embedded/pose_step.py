@@ -10,7 +10,10 @@ step is reported, not asserted beyond equal fault codes.
 
 The trace: 240 steps of 2 ms, the encoders random-walking around a non-singular posture,
 the hold of the first pose, a gain change (blended) at step 60, an encoder jump at step 150
-(FAULT_ENCODER_JUMP) and a reset at step 156.
+(FAULT_ENCODER_JUMP) and a reset at step 156. M = 0.5 Lambda(Q0), the tool's own 6 x 6
+inertia halved (as in the experiments, sim.pose_runs.target_inertia): eig(Lambda^-1 M) = 0.5
+at Q0, inside the (0, 2) that acceleration feedback needs (runtime.tuning.inertia_shaping_eigs);
+a hand-picked diagonal M (3 kg, 0.05 kg m^2) reaches 2.92 there.
 """
 from __future__ import annotations
 
@@ -22,9 +25,17 @@ ARM_FILE = os.path.join(HERE, "ur5_pose.toml")
 PERIOD = 0.002
 STEPS = 240
 Q0 = (0.3, -1.2, 1.5, -1.9, -1.57, 0.4)
-GAINS0 = ([3, 3, 3, 0.05, 0.05, 0.05], [500, 500, 500, 20, 20, 20])      # M, K (B: critical)
-GAINS1 = ([3, 3, 3, 0.05, 0.05, 0.05], [900, 700, 800, 30, 25, 22])
+M_RATIO = 0.5                                     # M = M_RATIO * Lambda(Q0)
+K_HOLD = [500, 500, 500, 20, 20, 20]             # N/m, N*m/rad (B: critical)
+K_CHANGED = [900, 700, 800, 30, 25, 22]          # the blended gain change at step 60
 EVENT_NONE, EVENT_RESET, EVENT_GAINS = 0, 1, 2
+
+
+def target_inertia(mod, q=Q0, ratio=M_RATIO):
+    """M = ratio * Lambda(q), symmetrised (6 x 6 nested lists)."""
+    from runtime.pose import apparent_inertia
+    L = apparent_inertia(mod, list(q))
+    return [[ratio * 0.5 * (L[i][j] + L[j][i]) for j in range(6)] for i in range(6)]
 
 
 def make_trace(mod, steps=STEPS, seed=5):
@@ -33,8 +44,8 @@ def make_trace(mod, steps=STEPS, seed=5):
     n = mod.N_JOINTS
     cpr = list(mod.ENCODER_COUNTS_PER_REV)
     apc = [6.283185307179586 / c for c in cpr]
-    ctrl = ImpedanceController(mod, space="pose", period=PERIOD, M=GAINS0[0], K=GAINS0[1],
-                               blend_time=0.04)
+    M = target_inertia(mod)
+    ctrl = ImpedanceController(mod, space="pose", period=PERIOD, M=M, K=K_HOLD, blend_time=0.04)
     M0, B0, K0 = list(ctrl.M), list(ctrl.B), list(ctrl.K)
     rng = random.Random(seed)
     counts = [round(q / a) for q, a in zip(Q0, apc)]
@@ -50,7 +61,7 @@ def make_trace(mod, steps=STEPS, seed=5):
                 edges[i] = now - rng.randint(0, 1500)
         event = EVENT_NONE
         if k == 60:
-            ctrl.set_impedance(M=GAINS1[0], K=GAINS1[1])
+            ctrl.set_impedance(M=M, K=K_CHANGED)
             gains1 = (list(ctrl._M_to), list(ctrl._B_to), list(ctrl._K_to))
             event = EVENT_GAINS
         if k == 150:
