@@ -12,8 +12,8 @@ the joints held by their brakes until the controller's torque has settled, then 
   ramps up from 0);
 * UR5 with 0.2-1.5 N*m of dry friction per joint (tests/data/ur5_friction.toml) pushed
   with 10 N along x for 2.5 s: the compliance (steady displacement over F/K), the force
-  estimate under the push, the estimate at rest before it (largest |Fe| over x, y, z) and
-  the return after release. The friction band, the largest tool force the joints' static
+  estimate under the push, the estimate at rest before it and over the last 0.5 s after
+  the release (largest |Fe| over x, y, z), and the return after release. The friction band, the largest tool force the joints' static
   friction can hold, |J^+T Fs| along x, bounds what any law can reach at rest.
 """
 from __future__ import annotations
@@ -121,11 +121,13 @@ def _push(model, ctl_model, law):
     sel = (r.t > t1 - 0.3) & (r.t <= t1)
     cs = (r.tc > t1 - 0.3) & (r.tc <= t1)
     rest = (r.tc > 0.2) & (r.tc <= PUSH["t_on"])
+    after = r.tc > PUSH["t_end"] - 0.5          # back at rest after the release
     end = r.t > PUSH["t_end"] - 0.2
     return {"fault": r.fault, "compliance_ratio": float(d[sel, 0].mean() / (F / pr.UR5_K[0])),
             "estimate_N": float(r.Fe_est[cs, 0].mean()),
             "estimate_at_rest_max_N": float(np.abs(r.Fe_est[rest, :3]).max()),
             "estimate_at_rest_mean_x_N": float(r.Fe_est[rest, 0].mean()),
+            "estimate_after_release_max_N": float(np.abs(r.Fe_est[after, :3]).max()),
             "return_mm": float(1e3 * np.abs(d[end]).max()),
             "_trace": (r.tc, r.Fe_est[:, 0], r.t, d[:, 0])}
 
@@ -162,8 +164,12 @@ def exp_friction(out, fast=False):
                    "brakes_released_settled": all(h["brakes_settled"] for h in res["z1_hold"].values()),
                    "ur5_compliance_within_5pct": abs(ps["compliance_ratio"] - 1.0) < 0.05,
                    "ur5_estimate_within_0.5N": abs(ps["estimate_N"] - PUSH["F"]) < 0.5,
+                   # at rest after the push (the joints stuck again): the consistent estimate
+                   # does not read the compensation's sign flips (before the push, after the
+                   # bumpless start, no law reads anything)
                    "sign_estimate_at_rest_below_model":
-                       ps["estimate_at_rest_max_N"] < res["ur5_push"]["model"]["estimate_at_rest_max_N"],
+                       ps["estimate_after_release_max_N"]
+                       < res["ur5_push"]["model"]["estimate_after_release_max_N"],
                    "stable": all(c["fault"] == 0 for g in ("z1_hold", "ur5_push")
                                  for c in res[g].values())}
     plt = plots.pyplot()
