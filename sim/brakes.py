@@ -1,7 +1,7 @@
 """Holding brakes at start-up, as real arms have them, for the simulator (Simulator(brakes=)).
 
-Geared arms carry spring-applied holding brakes on every joint (UR, Franka, KUKA, Kinova,
-Unitree's Z1): with the drives off the brakes hold the arm. At start-up the control loop
+Geared arms carry spring-applied holding brakes on their joints (UR, Franka, KUKA): with the
+drives off the brakes hold the arm. At start-up the control loop
 runs with the brakes still closed, its torque comes up to the holding torque (gravity),
 and only then do the brakes open (UR: "brake release" after the drives are powered; Franka:
 the joints are unlocked before the torque loop takes over). The arm therefore never falls

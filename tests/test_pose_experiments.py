@@ -29,7 +29,10 @@ def test_fig4_in_6d_compliance_stiffness_return_and_hold(arm):
     assert off.max() < 0.1 and off.max() == pytest.approx(a["K_recovered_offdiag_max_rel"])
     assert max(a["return_mm"].values()) < 0.1 and max(a["return_deg"].values()) < 0.05
     h = a["hold"]
-    assert h["fault"] == 0 and h["joint_drift_after_0.5s_deg"] < 0.5
+    # the whole 10 s hold from the brake release (the start-up of a real arm, sim/brakes.py)
+    assert h["fault"] == 0 and h["joint_drift_deg"] < 0.5 and h["hold_from_release_s"] == 10.0
+    assert h["brakes_settled"] and h["brake_residual_max_Nm"] < 0.01 and h["brake_release_s"] < 0.1
+    assert h["free_start_joint_drift_deg"] > h["joint_drift_deg"]   # what the brakes remove
     assert EXP["8_pose_compliance"]["hold_s"] == 10.0
 
 
@@ -46,6 +49,19 @@ def test_fig8_at_the_tool_apparent_mass_and_smaller_M_smaller_impact():
         assert m == sorted(m), (a, m)
 
 
+def test_fig8_at_the_tool_the_lag_sets_the_limit_at_a_quarter_of_lambda():
+    """r = 0.25: the error of the apparent mass falls with the modelled loop delay (a faster
+    acceleration filter, then no compute delay), the runs' own setting first."""
+    lag = EXP["9_pose_collision"]["lag"]
+    cs = EXP["9_pose_collision"]["cases"]
+    rows = sorted(lag.values(), key=lambda v: -v["loop_delay_ms"])
+    assert len(rows) == 5 and rows[0]["accel_cutoff_hz"] == 50.0
+    for a in "xyz":
+        assert rows[0]["rel_error"][a] == cs[f"{a}/r=0.25"]["rel_error"] > 0.15
+        errs = [v["rel_error"][a] for v in rows]
+        assert errs == sorted(errs, reverse=True) and errs[-1] < 0.1, (a, errs)
+
+
 def test_panda_null_space_push_moves_the_elbow_not_the_tool():
     e = EXP["10_pose_nullspace"]
     p, post, nop = e["elbow_push"], e["posture_target"], e["posture_target_without_projector"]
@@ -60,14 +76,15 @@ def test_friction_on_a_stick_slip_plant():
     z, u = f["z1_hold"], f["ur5_push"]
     assert f["hold_s"] == 10.0 and set(z) == set(u) == {"model", "sign", "none", "hybrid"}
     rec = f["recommended"]
-    # the recommended law meets the issue's targets: the Z1 holds (after the start), the
-    # UR5 push gives F/K within 5 % and the estimate reads the push within 0.5 N
-    assert z[rec]["drift_after_0.5s_mm"] < 0.5 and z[rec]["fault"] == 0
+    # the recommended law meets the issue's targets: the Z1 holds (the whole 10 s from the
+    # brake release), the UR5 push gives F/K within 5 % and the estimate reads it within 0.5 N
+    assert z[rec]["tool_max_mm"] < 0.5 and z[rec]["fault"] == 0 and z[rec]["brakes_settled"]
     assert abs(u[rec]["compliance_ratio"] - 1.0) < 0.05
     assert abs(u[rec]["estimate_N"] - f["push"]["F"]) < 0.5
     # without compensation the static friction holds the tool short of F/K: the band
     assert u["none"]["compliance_ratio"] < 0.6
     band = f["ur5_friction_band_x_N"]
     assert 1.0 < band < f["push"]["F"]
-    # the model's own term reads its sign flips at rest as force; the consistent one not
-    assert u[rec]["estimate_at_rest_max_N"] < 0.5 * u["model"]["estimate_at_rest_max_N"]
+    # at rest after the push the model's own term reads its sign flips as force; the
+    # consistent one not
+    assert u[rec]["estimate_after_release_max_N"] < 0.5 * u["model"]["estimate_after_release_max_N"]
