@@ -19,7 +19,11 @@
 * `collision`: experiment 3's strike (sim.exp_collision.COLLISION) into the resting pendulum,
   M = 0.3 kg with and without acceleration feedback; peak force and the pendulum's swing
   (MuJoCo's bob contact at its default softness, solref 0.02 s, 1);
-* wall time per simulated second of each plant (Python controller, one core).
+* wall time per simulated second of each plant (Python controller, one core);
+* `z1_hold` (not in the --out run; `python -m sim.mujoco_runs --z1-hold`): experiment 11's Z1
+  hold (sim.exp_friction: Z1_Q0, the pose space, M = 0.5 Lambda, K = 500 N/m, 20 N*m/rad,
+  T = 2 ms, 131,072 counts/rev) on MuJoCo with the URDF's friction (frictionloss = Cr, damping
+  = Dv), a free start (MuJoCo has no brakes here), for the `sign` and `model` laws.
 
 Both plants write the torque at the sample instant here (compute_delay = 0: LoopRunner's
 read -> step -> write, which MuJoCo follows).
@@ -274,10 +278,49 @@ def collision():
     return out
 
 
+def z1_hold(t_end=10.0, laws=("sign", "model")):
+    """The Z1 holding Z1_Q0 on MuJoCo with its URDF friction, per law: the tool's largest
+    distance from its start (mm) over the whole hold and over the last half, the largest
+    joint motion (deg), the controller's fault before the loop's stop."""
+    import warnings
+
+    from runtime.faults import FAULT_LOOP_STOPPED
+
+    from . import pose_runs as pr
+    from .exp_friction import Z1_Q0
+    out = {"t_end_s": t_end, "q0": list(Z1_Q0), "start": "free (no brakes)", "laws": {}}
+    with tempfile.TemporaryDirectory() as tmp:
+        z1 = pr.generated("z1", tmp)
+        x0 = np.asarray(z1.fk_pose(list(Z1_Q0))[:3])
+        for law in laws:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                ctrl = pr._controller(z1, Z1_Q0, pr.UR5_K, friction=law)
+            clk = _vclock()
+            plant = MujocoPlant(ROOT / "tests" / "data" / pr.ARMS["z1"][0], Z1_Q0, tip=pr.ARMS["z1"][1],
+                                period=pr.PERIOD, clock=clk, timestep=5e-4,
+                                counts_per_rev=[pr.COUNTS] * 6)
+            m, _ = run_loop(ctrl, plant, clk, duration=t_end)
+            d = 1e3 * np.linalg.norm(m["x"] - x0, axis=1)
+            late = m["t"] >= t_end / 2
+            out["laws"][law] = {"tool_max_mm": float(d.max()), "tool_max_second_half_mm": float(d[late].max()),
+                                "joint_max_deg": float(np.degrees(np.abs(m["q"] - np.asarray(Z1_Q0)).max())),
+                                "fault": 0 if ctrl.fault == FAULT_LOOP_STOPPED else int(ctrl.fault)}
+    import mujoco
+    out["mujoco_version"] = mujoco.__version__
+    return out
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="python -m sim.mujoco_runs", description=__doc__.split("\n")[0])
     ap.add_argument("--out", default="mujoco_results.json", help="JSON results file")
+    ap.add_argument("--z1-hold", action="store_true",
+                    help="only the Z1 hold with its URDF friction (printed as JSON, nothing written)")
     a = ap.parse_args(argv)
+    if a.z1_hold:
+        import json
+        print(json.dumps(z1_hold(), indent=1))
+        return
     res = {"command": "python -m sim.mujoco_runs --out " + a.out}
     for name, fn in (("push_default", push_default), ("push_ur5", push_ur5), ("plane", plane),
                      ("pendulum", pendulum), ("surface", surface), ("collision", collision)):
