@@ -132,7 +132,8 @@ class Simulator:
     brakes: None (default: the arm is free from t = 0) or a sim.brakes.Brakes: every joint
         locked at q0 from t = 0 until the controller's torque has settled at its holding
         torque, then released (real arms' start-up; SimResult.info gets brake_release_s,
-        brake_residual_Nm and brakes_settled). Needs qd0 = 0.
+        brake_residual_Nm and brakes_settled). The environment's states move on meanwhile
+        (their force on the locked arm goes to the brakes too). Needs qd0 = 0.
     """
 
     def __init__(self, arm, controller, environment=None, encoder=None, dt=1e-4,
@@ -330,6 +331,8 @@ class Simulator:
                 if braked:                     # locked: the torque goes to the brakes
                     if k_fine % self.record_every == 0:
                         record(t, q, qd, s, tau_now, locked=True)
+                    if ns:                     # the environment moves on (a striker, ...)
+                        s = self._rk4(t, q, qd, s, tau_now, h)[2]
                     self.enc.advance(t, q, t + h, q)
                     t += h
                     k_fine += 1
