@@ -13,8 +13,9 @@ the joints held by their brakes until the controller's torque has settled, then 
 * UR5 with 0.2-1.5 N*m of dry friction per joint (tests/data/ur5_friction.toml) pushed
   with 10 N along x for 2.5 s: the compliance (steady displacement over F/K), the force
   estimate under the push, the estimate at rest before it and over the last 0.5 s after
-  the release (largest |Fe| over x, y, z), and the return after release. The friction band, the largest tool force the joints' static
-  friction can hold, |J^+T Fs| along x, bounds what any law can reach at rest.
+  the release (largest |Fe| over x, y, z), and the return after release. The friction
+  band, the largest tool force the joints' static friction can hold, |J^+T Fs| along x,
+  bounds what any law can reach at rest.
 """
 from __future__ import annotations
 
@@ -155,7 +156,8 @@ def exp_friction(out, fast=False):
             p = ur5_push(ur5, law)
             tr[law] = (h.pop("_trace"), p.pop("_trace"))
             res["z1_hold"][law], res["ur5_push"][law] = h, p
-            log(f"    {law}: Z1 hold {h['tool_max_mm']:.3f} mm (free start {h['free_start_tool_max_mm']:.3f}); "
+            log(f"    {law}: Z1 hold {h['tool_max_mm']:.3f} mm "
+                f"(free start {h['free_start_tool_max_mm']:.3f}); "
                 f"UR5 push {p['compliance_ratio']:.3f} F/K, reads {p['estimate_N']:.2f} N, "
                 f"at rest {p['estimate_at_rest_max_N']:.2f} N")
     s, ps = res["z1_hold"]["sign"], res["ur5_push"]["sign"]

@@ -303,7 +303,8 @@ def z1_hold(t_end=10.0, laws=("sign", "model")):
             m, _ = run_loop(ctrl, plant, clk, duration=t_end)
             d = 1e3 * np.linalg.norm(m["x"] - x0, axis=1)
             late = m["t"] >= t_end / 2
-            out["laws"][law] = {"tool_max_mm": float(d.max()), "tool_max_second_half_mm": float(d[late].max()),
+            out["laws"][law] = {"tool_max_mm": float(d.max()),
+                                "tool_max_second_half_mm": float(d[late].max()),
                                 "joint_max_deg": float(np.degrees(np.abs(m["q"] - np.asarray(Z1_Q0)).max())),
                                 "fault": 0 if ctrl.fault == FAULT_LOOP_STOPPED else int(ctrl.fault)}
     import mujoco

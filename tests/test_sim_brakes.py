@@ -80,7 +80,7 @@ def test_the_environment_moves_on_while_the_arm_is_locked():
     from sim import environments as envs
     env = envs.Pendulum(pivot=(2.0, 0.0, 1.0), length=0.5, mass=1.0, angle0=0.5)
     ctrl = GravityRamp(ARM, Q0)
-    r = Simulator(ARM, ctrl, env, dt=5e-4, q0=Q0,
-                  brakes=Brakes(settle_steps=5, tol=1e-6, min_time=0.04, max_time=0.2)).run(0.1, progress=False)
+    brakes = Brakes(settle_steps=5, tol=1e-6, min_time=0.04, max_time=0.2)
+    r = Simulator(ARM, ctrl, env, dt=5e-4, q0=Q0, brakes=brakes).run(0.1, progress=False)
     locked = r.t < r.info["brake_release_s"]
     assert np.ptp(r.s[locked, 0]) > 1e-3 and np.all(r.q[locked] == np.asarray(Q0))
