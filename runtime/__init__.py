@@ -13,6 +13,10 @@ Modules:
     cstep_pose  the same in space="pose" (the C pose step behind PoseController's API)
     estimation  encoder velocity/acceleration estimators (paper Appendix, eqs. A-1, A-2)
     controller  ImpedanceController: estimators + eq. 8 + safety + force estimate
+    step_inputs the step's input check (never raises; a bad input latches a fault)
+    gains       the target impedance in use and its blending after set_impedance()
+    error_zeroing  eq. 29 against a known object; the tool's task-space motion
+    safety      the fault latch (zero torque) and the torque saturation / rate limit
     pose        PoseController: space="pose", eq. 8 in 6-D (registered with the controller)
     nullspace   the dynamically consistent null-space posture impedance
     tuning      target-impedance design and contact stability (paper section II.B)

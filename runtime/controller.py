@@ -2,10 +2,8 @@
 
 One `step()` does, in this order (the generated C step does the same):
 
-1. input check: a NaN/inf time, count or edge time stamp latches FAULT_INPUT_NONFINITE, a
-   count or tick beyond +-(2^62 - 1) (or a time beyond a double) FAULT_INPUT_RANGE, and a
-   wrong number of values, a fractional count or a non-number FAULT_INPUT_INVALID (step()
-   never raises for its inputs; fault_message names the value);
+1. input check (runtime.step_inputs): step() never raises for its inputs, a bad one latches
+   a fault whose fault_message names the value;
 2. estimation (runtime.estimation.JointEstimator): q, qd, qdd; an estimator fault latches;
 3. the reference X0(t), Xd0(t), Xdd0(t) from the trajectory (non-finite latches);
 4. gain blending: after `set_impedance()`, M, B and K move linearly from their current to
@@ -40,10 +38,9 @@ The configuration is checked against the rule table runtime.config_rules.CONFIG_
 (runtime/config.py) in the C step's order; a broken rule raises RuntimeConfigError whose
 `code` is the value the C step's `_step_init` returns for the same configuration.
 
-While a fault is latched the output torque is 0 on every joint (the documented safe value
-for a direct-drive arm: free, no stored energy in the controller) and the force estimate
-is 0; `reset()` clears it and restarts the estimators (the torque then ramps up from 0 at
-the rate limit).
+While a fault is latched (runtime.safety) the torque and the force estimate are 0;
+`reset()` clears it and restarts the estimators (the torque then ramps up from 0 at the
+rate limit).
 
 All buffers are preallocated; `step()` returns the same `(tau, Fe)` tuple of lists every
 call, updated in place. Copy them if you keep them. They are output only: every step,
@@ -54,26 +51,23 @@ added to tau, say) changes neither the next torque nor the zero torque of a faul
 from __future__ import annotations
 
 import math
-import numbers
 
 from . import tuning
-from .config import check_config, check_gains, gain_matrix, real, warn_counts_mismatch
+from .config import check_config, check_gains, warn_counts_mismatch
 from .config_rules import CONFIG_CODES, CONFIG_DEFAULTS as _D
 from .errors import RuntimeConfigError
 from .estimation import Biquad, JointEstimator
 from .friction import FrictionCompensation, friction_setting
-from .faults import (FAULT_ESTIMATE_NONFINITE, FAULT_EXTERNAL, FAULT_INPUT_INVALID,
-                     FAULT_INPUT_NONFINITE, FAULT_INPUT_RANGE, FAULT_NONE,
-                     FAULT_REFERENCE_NONFINITE, FAULT_TORQUE_NONFINITE, INPUT_LIMIT,
-                     fault_message)
+from .error_zeroing import ErrorZeroing, ObjectReferenceFault
+from .faults import (FAULT_ESTIMATE_NONFINITE, FAULT_NONE, FAULT_REFERENCE_NONFINITE,
+                     FAULT_TORQUE_NONFINITE)
+from .gains import GainBlend, as_matrix3  # noqa: F401  (as_matrix3: public here since 0.1)
 from .linalg import cholesky_in_place, forward_solve
 from .contact import ContactDetector
-from .unified import EstimateNonFinite, UnifiedStrategy, unified_config
-
-
-class _ObjectReferenceFault(ArithmeticError):
-    """The object trajectory X1(t) of eq. 29 returned a non-finite value."""
 from .model import load_generated, space_functions
+from .safety import FaultLatch, limit_torque
+from .step_inputs import InputChecks, short_repr
+from .unified import EstimateNonFinite, UnifiedStrategy, unified_config
 from .trajectory import Constant
 
 DEFAULT_PERIOD = _D["period"]                  # s, the paper's 3-DOF control period
@@ -81,15 +75,8 @@ DEFAULT_RATE_LIMIT = _D["torque_rate_limit"]   # N*m/s (17.5 N*m per 3.5 ms peri
 DEFAULT_BLEND_TIME = _D["blend_time"]          # s
 
 
-def as_matrix3(name, value):
-    """A 3x3 gain as a flat row-major list: a scalar, 3 diagonal values, 9 values or 3x3."""
-    out = gain_matrix(name, value, CONFIG_CODES.get(name, 0))
-    if not all(math.isfinite(x) for x in out):
-        raise RuntimeConfigError(f"{name} must be finite, got {value!r}", CONFIG_CODES.get(name, 0))
-    return out
 
-
-class ImpedanceController:
+class ImpedanceController(InputChecks, GainBlend, ErrorZeroing, FaultLatch):
     """Target impedance M, B, K per task axis, reference X0(t), eq. 8 torque, safety.
 
     Parameters (all keyword except `arm`):
@@ -208,14 +195,7 @@ class ImpedanceController:
         self.space = space
         self._imp, self._fe, self._fk, self._jac = space_functions(mod, space)
         self.period = cfg["period"]
-        self.estimator = JointEstimator(cfg["counts_per_rev"], cfg["period"], method=estimator,
-                                        f_clock=cfg["f_clock"],
-                                        velocity_cutoff=cfg["velocity_cutoff"],
-                                        accel_cutoff=cfg["accel_cutoff"],
-                                        decay_tau=cfg["decay_tau"], max_speed=cfg["max_speed"],
-                                        offsets=cfg["offsets"],
-                                        clock_min_advance=cfg["clock_min_advance"],
-                                        clock_max_advance=cfg["clock_max_advance"])
+        self.estimator = JointEstimator.from_config(cfg)
         self.torque_limits = cfg["torque_limits"]
         self.torque_rate_limit = cfg["torque_rate_limit"]       # inf: no rate limit
         self._dmax = self.torque_rate_limit * self.period
@@ -226,12 +206,7 @@ class ImpedanceController:
         # gains (checked above; the passivity warning is advisory)
         Mf, Bf, Kf = cfg["M"], cfg["B"], cfg["K"]
         self._passivity(Kf, Bf)
-        self.M, self.B, self.K = list(Mf), list(Bf), list(Kf)        # gains in use
-        self._M_from, self._B_from, self._K_from = list(Mf), list(Bf), list(Kf)
-        self._M_to, self._B_to, self._K_to = list(Mf), list(Bf), list(Kf)
-        self._blend_pending = False
-        self._blending = False
-        self._blend_t0 = 0.0
+        self._init_gains(Mf, Bf, Kf)
         # trajectory
         self._hold_from_first = trajectory is None and X_hold is None
         if trajectory is None:
@@ -325,51 +300,6 @@ class ImpedanceController:
         self._passivity(Kf, Bf)
         return Mf, Bf, Kf
 
-    def set_impedance(self, M=None, B=None, K=None):
-        """Change the target impedance; blended over blend_time from the next step.
-
-        Arguments left None keep their target value; B=None with a new M or K recomputes
-        critical damping only if B was not given at all, so pass B explicitly to keep a
-        specific damping. Raises RuntimeConfigError (code: the M, K or B rule of
-        runtime.config_rules.CONFIG_RULES, as the C step's set_impedance returns) for invalid
-        gains; nothing changes then."""
-        Mn = self._M_to if M is None else M
-        Kn = self._K_to if K is None else K
-        Bn = B if B is not None else (None if (M is not None or K is not None) else self._B_to)
-        Mf, Bf, Kf = self._check_gains(Mn, Bn, Kn)
-        for k in range(9):
-            self._M_from[k], self._B_from[k], self._K_from[k] = self.M[k], self.B[k], self.K[k]
-            self._M_to[k], self._B_to[k], self._K_to[k] = Mf[k], Bf[k], Kf[k]
-        if self.blend_time == 0.0:
-            self.M[:], self.B[:], self.K[:] = Mf, Bf, Kf
-            self._blending = self._blend_pending = False
-        else:
-            self._blend_pending = True
-
-    def set_object(self, impedance, trajectory):
-        """The known object of eq. 29: impedance = (M', B', K') (each a scalar, 3 diagonal
-        values, 9 row-major or 3x3; M', K' positive semidefinite... any finite values are
-        accepted, the object is the user's model), trajectory: evaluate(t, X1, Xd1, Xdd1)
-        or a constant position X1 (m, in the controller's task space)."""
-        code = CONFIG_CODES["mode"]
-        if impedance is None or trajectory is None:
-            raise RuntimeConfigError("mode='error_zeroing' (eq. 29) needs object_impedance="
-                                     "(M', B', K') and object_trajectory= (or a position X1)", code)
-        try:
-            Mo, Bo, Ko = impedance
-        except (TypeError, ValueError):
-            raise RuntimeConfigError(f"object_impedance must be (M', B', K'), got {impedance!r}",
-                                     code) from None
-        mats = []
-        for name, v in (("M'", Mo), ("B'", Bo), ("K'", Ko)):
-            A = gain_matrix(name, v, code)
-            if not all(math.isfinite(x) for x in A):
-                raise RuntimeConfigError(f"object {name} must be finite, got {v!r}", code)
-            mats.append(A)
-        if not hasattr(trajectory, "evaluate"):
-            trajectory = Constant(trajectory)
-        self.object_M, self.object_B, self.object_K = mats
-        self.object_trajectory = trajectory
 
     def _arm_mass(self, i):
         """The arm's apparent inertia along task axis i at the current pose, kg:
@@ -409,100 +339,6 @@ class ImpedanceController:
             ta[i] = tf[i](tau[i])
         return ta
 
-    @property
-    def fault_message(self) -> str:
-        msg = self._fault_text if self._fault_text and self.fault else fault_message(self.fault)
-        if self.fault_joint >= 0:
-            msg += f" (joint {self.fault_joint}: {self.model.JOINT_NAMES[self.fault_joint]})"
-        if self.fault_detail:
-            msg += f": {self.fault_detail}"
-        return msg
-
-    def trip(self, code=FAULT_EXTERNAL, joint=-1, detail=None):
-        """Latch a fault: zero torque until reset(). A code that is not a positive int
-        (0 in particular) latches FAULT_EXTERNAL: trip() never clears a fault. `detail`
-        (a string) is appended to fault_message."""
-        if type(code) is not int or code <= 0:
-            code = FAULT_EXTERNAL
-        self.fault = code
-        self._applied = False
-        self._tau_primed = False
-        self.saturated = 0
-        self.rate_limited = 0
-        self.fault_joint = joint
-        self.fault_detail = "" if detail is None else str(detail)
-        self._fault_text = None
-        for i in range(self.n):
-            self._tau[i] = 0.0
-            self._tau_cmd[i] = 0.0
-        for i in range(3):
-            self._Fe[i] = 0.0
-        self._zero_out()
-
-    def _take_inputs(self, t, now_ticks, counts, edge_ticks, prev_edge_ticks):
-        """Validate one step's inputs into self._counts, _edges (and _prev_edges): the fast
-        path takes a float t and int ticks and counts in range, anything else goes through
-        _check_inputs. Returns (t, now_ticks), or None after latching the input fault. Both
-        engines (this class and runtime.cstep) take their inputs here."""
-        n = self.n
-        lim = INPUT_LIMIT
-        cb, eb = self._counts, self._edges
-        ok = type(t) is float and t - t == 0.0 and type(now_ticks) is int and -lim <= now_ticks <= lim
-        if ok:
-            try:
-                if len(counts) != n or len(edge_ticks) != n:
-                    ok = False
-                else:
-                    for i in range(n):
-                        c = counts[i]
-                        e = edge_ticks[i]
-                        if type(c) is int and type(e) is int and -lim <= c <= lim and -lim <= e <= lim:
-                            cb[i] = c
-                            eb[i] = e
-                        else:
-                            ok = False
-                            break
-            except Exception:
-                ok = False
-        if ok and self.needs_prev_edges:
-            pb = self._prev_edges
-            try:
-                if prev_edge_ticks is None or len(prev_edge_ticks) != n:
-                    ok = False
-                else:
-                    for i in range(n):
-                        p = prev_edge_ticks[i]
-                        if type(p) is int and -lim <= p <= lim:
-                            pb[i] = p
-                        else:
-                            ok = False
-                            break
-            except Exception:
-                ok = False
-        if not ok:
-            code, joint, detail, t, now_ticks = self._check_inputs(t, now_ticks, counts, edge_ticks,
-                                                                   prev_edge_ticks)
-            if code:
-                self._latch_input_fault(code, joint, detail)
-                return None
-        return t, now_ticks
-
-    def _latch_input_fault(self, code, joint, detail):
-        """Latch a fault _check_inputs found; a range fault's message names the input (t, a
-        count or a tick) through its detail instead of the generic text."""
-        self.trip(code, joint, detail)
-        if code == FAULT_INPUT_RANGE:
-            self._fault_text = "input out of range"
-
-    def _zero_out(self):
-        """Zeros into the returned lists, whatever the caller did to them."""
-        self.tau[:] = self._zero_n
-        self.Fe[:] = self._zero_3
-
-    def _trip_text(self, code, text, detail):
-        """Latch `code` with a fault_message that names what failed (`text`)."""
-        self.trip(code, -1, detail)
-        self._fault_text = text
 
     def reset(self):
         """Clear a latched fault and restart the estimators (next step re-initialises)."""
@@ -530,51 +366,6 @@ class ImpedanceController:
                 self.K[k] = self._K_to[k] = K[k]
             self._blending = self._blend_pending = False
 
-    # ----------------------------------------------------------------- inputs
-    def _check_inputs(self, t, now_ticks, counts, edge_ticks, prev_edge_ticks=None):
-        """The slow path of the input check: (code, joint, detail, t, now). Fills the
-        validated counts and edge ticks (and previous edge ticks when the estimator needs
-        them) on success. Never raises."""
-        n = self.n
-        if isinstance(t, bool) or not isinstance(t, numbers.Real):
-            return FAULT_INPUT_INVALID, -1, f"t = {_short(t)} is not a real number", 0.0, 0
-        try:
-            x = float(t)
-        except OverflowError:
-            return FAULT_INPUT_RANGE, -1, f"t = {_short(t)} is beyond a double", 0.0, 0
-        except (TypeError, ValueError):
-            return FAULT_INPUT_INVALID, -1, f"t = {_short(t)} is not a real number", 0.0, 0
-        if x - x != 0.0:
-            return FAULT_INPUT_NONFINITE, -1, f"t = {x!r}", 0.0, 0
-        code, now, why = _tick(now_ticks)
-        if code:
-            return code, -1, f"now_ticks = {_short(now_ticks)} {why}", 0.0, 0
-        seqs = [("counts", counts, self._counts), ("edge_ticks", edge_ticks, self._edges)]
-        if self.needs_prev_edges:
-            if prev_edge_ticks is None:
-                return (FAULT_INPUT_INVALID, -1, "the single_interval estimator needs "
-                        "prev_edge_ticks (the edge before the latest, per joint)", 0.0, 0)
-            seqs.append(("prev_edge_ticks", prev_edge_ticks, self._prev_edges))
-        for name, seq, _ in seqs:
-            try:
-                m = len(seq)
-            except Exception:
-                return FAULT_INPUT_INVALID, -1, f"{name} = {_short(seq)} is not a sequence", 0.0, 0
-            if m != n:
-                return (FAULT_INPUT_INVALID, -1,
-                        f"{name} has {m} values for {n} joints", 0.0, 0)
-        for i in range(n):
-            for name, seq, buf in seqs:
-                try:
-                    v = seq[i]
-                except Exception as e:
-                    return (FAULT_INPUT_INVALID, i,
-                            f"{name}[{i}] cannot be read ({type(e).__name__})", 0.0, 0)
-                code, c, why = _tick(v)
-                if code:
-                    return code, i, f"{name}[{i}] = {_short(v)} {why}", 0.0, 0
-                buf[i] = c
-        return FAULT_NONE, -1, "", x, now
 
     # ----------------------------------------------------------------- the step
     def step(self, t, now_ticks, counts, edge_ticks, prev_edge_ticks=None):
@@ -614,31 +405,15 @@ class ImpedanceController:
             self.trajectory.evaluate(t, X0, Xd0, Xdd0)
         except Exception as e:                # a broken trajectory: zero torque, not a raise
             self._trip_text(FAULT_REFERENCE_NONFINITE, "reference trajectory failed",
-                            f"trajectory.evaluate() raised {type(e).__name__}: {_short(str(e), 200)}")
+                            f"trajectory.evaluate() raised {type(e).__name__}: {short_repr(str(e), 200)}")
             return self._result
         for i in range(3):
             if X0[i] - X0[i] != 0.0 or Xd0[i] - Xd0[i] != 0.0 or Xdd0[i] - Xdd0[i] != 0.0:
                 self.trip(FAULT_REFERENCE_NONFINITE)
                 return self._result
         # 4. gain blending
-        if self._blend_pending:
-            self._blend_pending = False
-            self._blending = True
-            self._blend_t0 = t
-        if self._blending:
-            a = (t - self._blend_t0) / self.blend_time
-            if a >= 1.0:
-                a = 1.0
-                self._blending = False
-            elif a < 0.0:
-                a = 0.0
-            M, B, K = self.M, self.B, self.K
-            Mf, Bf, Kf, Mt, Bt, Kt = (self._M_from, self._B_from, self._K_from,
-                                      self._M_to, self._B_to, self._K_to)
-            for k in range(9):
-                M[k] = Mf[k] + a * (Mt[k] - Mf[k])
-                B[k] = Bf[k] + a * (Bt[k] - Bf[k])
-                K[k] = Kf[k] + a * (Kt[k] - Kf[k])
+        if self._blend_pending or self._blending:
+            self._blend(t)
         # 5. the force estimate from the torque applied during the last period (aligned:
         # through the acceleration filter). Python raises where C returns inf/nan: a
         # division by zero at a singular pose.
@@ -678,12 +453,12 @@ class ImpedanceController:
         except EstimateNonFinite as e:
             self.trip(FAULT_ESTIMATE_NONFINITE, -1, str(e))
             return self._result
-        except _ObjectReferenceFault as e:
+        except ObjectReferenceFault as e:
             if e.args and isinstance(e.args[0], BaseException):
                 x = e.args[0]
                 self._trip_text(FAULT_REFERENCE_NONFINITE, "object trajectory failed",
                                 f"object_trajectory.evaluate() raised {type(x).__name__}: "
-                                f"{_short(str(x), 200)}")
+                                f"{short_repr(str(x), 200)}")
             else:
                 self.trip(FAULT_REFERENCE_NONFINITE, -1, str(e))
             return self._result
@@ -691,33 +466,8 @@ class ImpedanceController:
             self.trip(FAULT_TORQUE_NONFINITE, -1, f"{type(e).__name__}: {e}")
             return self._result
         # 8. saturation and rate limit
-        dmax = self._dmax
-        lims = self.torque_limits
-        sat = 0
-        rl = 0
-        bad = False
-        for i in range(n):
-            x = cmd[i]
-            if x - x != 0.0:
-                bad = True
-                break
-            lim = lims[i]
-            if x > lim:
-                x = lim
-                sat |= 1 << i
-            elif x < -lim:
-                x = -lim
-                sat |= 1 << i
-            p = tau[i]
-            d = x - p
-            if d > dmax:
-                x = p + dmax
-                rl |= 1 << i
-            elif d < -dmax:
-                x = p - dmax
-                rl |= 1 << i
-            tau[i] = x
-        if bad or Fe[0] - Fe[0] != 0.0 or Fe[1] - Fe[1] != 0.0 or Fe[2] - Fe[2] != 0.0:
+        sat, rl, bad = limit_torque(cmd, tau, self.torque_limits, self._dmax, n)
+        if bad >= 0 or Fe[0] - Fe[0] != 0.0 or Fe[1] - Fe[1] != 0.0 or Fe[2] - Fe[2] != 0.0:
             self.trip(FAULT_TORQUE_NONFINITE)
             return self._result
         self.saturated = sat
@@ -726,86 +476,3 @@ class ImpedanceController:
         self.tau[:] = tau
         self.Fe[:] = Fe
         return self._result
-
-    # ----------------------------------------------------------------- task-space motion
-    def _task_motion(self, q, qd, qdd):
-        """X = fk(q), Xd = J qd, Xd_raw = J v_raw, Xdd = J qdd + Jdot qd (in place)."""
-        n = self.n
-        J = self._J
-        self._fk(q, self.X)
-        self._jac(q, J)
-        self._jdot_qd(q, qd, self._jdqd)
-        v = self.estimator.v_raw
-        for r in range(3):
-            a = b = c = 0.0
-            for k in range(n):
-                j = J[n * r + k]
-                a += j * qd[k]
-                b += j * v[k]
-                c += j * qdd[k]
-            self.Xd[r] = a
-            self.Xd_raw[r] = b
-            self.Xdd[r] = c + self._jdqd[r]
-
-    def _error_zeroing(self, t, cmd):
-        """Eq. 29: add F_o = J^T [M' (Xdd - Xdd1) + B' (Xd - Xd1) + K' (X - X1)] on the axes
-        in contact where the measured reaction agrees with the object's model (eq. 15:
-        Fe = -F_o): |Fe_i + F_o,i| <= 0.5 |F_o,i| + contact_on. Elsewhere the tool is not in
-        that object, and the term would be a negative spring pulling the arm away from a
-        surface it does not touch (a false contact at start-up runs away otherwise)."""
-        X1, Xd1, Xdd1 = self.X1, self.Xd1, self.Xdd1
-        try:
-            self.object_trajectory.evaluate(t, X1, Xd1, Xdd1)
-        except Exception as e:
-            raise _ObjectReferenceFault(e) from None
-        for i in range(3):
-            if X1[i] - X1[i] != 0.0 or Xd1[i] - Xd1[i] != 0.0 or Xdd1[i] - Xdd1[i] != 0.0:
-                raise _ObjectReferenceFault("the object trajectory X1(t) returned a non-finite value")
-        Mo, Bo, Ko, Fo, X, Xd, Xdd = (self.object_M, self.object_B, self.object_K, self._Fo,
-                                      self.X, self.Xd, self.Xdd)
-        contact = self.detector.contact
-        on = self.detector.on
-        Fe = self._Fe
-        for r in range(3):
-            f = 0.0
-            if contact[r]:
-                for k in range(3):
-                    f += (Mo[3 * r + k] * (Xdd[k] - Xdd1[k]) + Bo[3 * r + k] * (Xd[k] - Xd1[k])
-                          + Ko[3 * r + k] * (X[k] - X1[k]))
-                d = Fe[r] + f
-                af = f if f >= 0.0 else -f
-                if not (d if d >= 0.0 else -d) <= 0.5 * af + on:
-                    f = 0.0       # the measured reaction is not this object's: not in it
-            Fo[r] = f
-        n = self.n
-        J = self._J
-        for k in range(n):
-            cmd[k] += J[k] * Fo[0] + J[n + k] * Fo[1] + J[2 * n + k] * Fo[2]
-
-
-def _short(x, limit=40):
-    """repr(x) cut to `limit` characters (a count of 2**1100 has 332 digits)."""
-    try:
-        r = repr(x)
-    except Exception:
-        r = f"<{type(x).__name__}>"
-    return r if len(r) <= limit else r[:limit - 3] + "..."
-
-
-def _tick(x):
-    """(code, int value, reason) for a count or clock tick: an integer (or a float with an
-    integral value) within +-INPUT_LIMIT."""
-    if type(x) is int or (isinstance(x, numbers.Integral) and not isinstance(x, bool)):
-        v = int(x)
-    else:
-        f = real(x)
-        if f is None:
-            return FAULT_INPUT_INVALID, 0, "is not an integer"
-        if f - f != 0.0:
-            return FAULT_INPUT_NONFINITE, 0, "is not finite"
-        if not f.is_integer():
-            return FAULT_INPUT_INVALID, 0, "is not an integer"
-        v = int(f)
-    if -INPUT_LIMIT <= v <= INPUT_LIMIT:
-        return FAULT_NONE, v, ""
-    return FAULT_INPUT_RANGE, 0, "is outside +-(2^62 - 1)"

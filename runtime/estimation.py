@@ -153,6 +153,17 @@ class JointEstimator:
     they are preallocated and updated in place.
     """
 
+    #: the names of a checked controller configuration (runtime.config.check_config) the
+    #: estimator takes, as its keyword arguments (method: the configuration's "method")
+    CONFIG_KEYS = ("f_clock", "velocity_cutoff", "accel_cutoff", "decay_tau", "max_speed",
+                   "offsets", "clock_min_advance", "clock_max_advance")
+
+    @classmethod
+    def from_config(cls, cfg):
+        """The estimator of a checked controller configuration (check_config's dict)."""
+        return cls(cfg["counts_per_rev"], cfg["period"], method=cfg["method"],
+                   **{k: cfg[k] for k in cls.CONFIG_KEYS})
+
     def __init__(self, counts_per_rev, period, method="pulse_interval", f_clock=1e6,
                  velocity_cutoff=40.0, accel_cutoff=20.0, decay_tau=0.01, max_speed=50.0,
                  offsets=None, clock_min_advance=0.0, clock_max_advance=math.inf):

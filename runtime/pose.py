@@ -35,6 +35,7 @@ from .friction import FrictionCompensation, friction_setting
 from .linalg import cholesky_in_place, cholesky_solve
 from .faults import (FAULT_NONE, FAULT_REFERENCE_NONFINITE, FAULT_TORQUE_NONFINITE)
 from .nullspace import Posture
+from .safety import limit_torque
 
 ROTATION_TOLERANCE = 1e-6      # |R^T R - 1| entries and |det R - 1| of a reference rotation
 _NO_GAINS = tuple(r for r in CONFIG_RULES if r not in GAIN_RULES)
@@ -201,14 +202,7 @@ class PoseController(ImpedanceController):
         self._imp, self._fe = mod.impedance_torque_pose, mod.force_estimate_pose
         self._fk, self._jac, self._jdot_qd = mod.fk_pose, mod.jacobian_pose, mod.jdot_qd_pose
         self.period = cfg["period"]
-        self.estimator = JointEstimator(cfg["counts_per_rev"], cfg["period"],
-                                        method=vals["estimator"], f_clock=cfg["f_clock"],
-                                        velocity_cutoff=cfg["velocity_cutoff"],
-                                        accel_cutoff=cfg["accel_cutoff"],
-                                        decay_tau=cfg["decay_tau"], max_speed=cfg["max_speed"],
-                                        offsets=cfg["offsets"],
-                                        clock_min_advance=cfg["clock_min_advance"],
-                                        clock_max_advance=cfg["clock_max_advance"])
+        self.estimator = JointEstimator.from_config(cfg)
         self.torque_limits = cfg["torque_limits"]
         self.torque_rate_limit = cfg["torque_rate_limit"]
         self._dmax = self.torque_rate_limit * self.period
@@ -217,12 +211,7 @@ class PoseController(ImpedanceController):
         self.warn_passivity, self.physical_damping = warn_passivity, physical_damping
         # eq. 14 in 6-D: eig(Lambda^-1 M) in (0, 2), checked at the first measured posture
         self.warn_inertia, self._last_q, self.inertia_eigenvalues = warn_inertia, None, None
-        Mf, Bf, Kf = self._check_gains(M, B, K)
-        self.M, self.B, self.K = list(Mf), list(Bf), list(Kf)
-        self._M_from, self._B_from, self._K_from = list(Mf), list(Bf), list(Kf)
-        self._M_to, self._B_to, self._K_to = list(Mf), list(Bf), list(Kf)
-        self._blend_pending = self._blending = False
-        self._blend_t0 = 0.0
+        self._init_gains(*self._check_gains(M, B, K))
         self._hold_from_first = trajectory is None and X_hold is None
         if trajectory is None:
             trajectory = ConstantPose(X_hold) if X_hold is not None else None
@@ -273,21 +262,10 @@ class PoseController(ImpedanceController):
         Bf = gain6("B", B, False)
         return Mf, Bf, Kf
 
-    def set_impedance(self, M=None, B=None, K=None):
-        """As ImpedanceController.set_impedance, with 6x6 gains."""
-        Mn = self._M_to if M is None else M
-        Kn = self._K_to if K is None else K
-        Bn = B if B is not None else (None if (M is not None or K is not None) else self._B_to)
-        Mf, Bf, Kf = self._check_gains(Mn, Bn, Kn)
-        self._M_from[:], self._B_from[:], self._K_from[:] = self.M, self.B, self.K
-        self._M_to[:], self._B_to[:], self._K_to[:] = Mf, Bf, Kf
+    def _gains_changed(self):
+        """set_impedance (runtime.gains, with 6x6 gains here) re-checks eq. 14 in 6-D."""
         if self.accel_feedback and self.warn_inertia and self._last_q is not None:
             self._inertia_warning(self._last_q)
-        if self.blend_time == 0.0:
-            self.M[:], self.B[:], self.K[:] = Mf, Bf, Kf
-            self._blending = self._blend_pending = False
-        else:
-            self._blend_pending = True
 
     def inertia_eigs(self, q, M=None, warn=False):
         """eig(Lambda(q)^-1 M) for the target M (default: the one being blended to): with
@@ -394,40 +372,12 @@ class PoseController(ImpedanceController):
             self.friction.apply(q, qd, cmd)
         return self._finish(cmd)
 
-    def _blend(self, t):
-        """Gain blending over blend_time from the step after set_impedance (as in 3-D)."""
-        if self._blend_pending:
-            self._blend_pending, self._blending = False, True
-            self._blend_t0 = t
-        if self._blending:
-            a = min(1.0, max(0.0, (t - self._blend_t0) / self.blend_time))
-            if a >= 1.0:
-                self._blending = False
-            for k in range(36):
-                self.M[k] = self._M_from[k] + a * (self._M_to[k] - self._M_from[k])
-                self.B[k] = self._B_from[k] + a * (self._B_to[k] - self._B_from[k])
-                self.K[k] = self._K_from[k] + a * (self._K_to[k] - self._K_from[k])
-
     def _finish(self, cmd):
         """Saturation, rate limit and the finiteness check (as the 3-D step's 8.-9.)."""
-        tau, lims, dmax = self.tau, self.torque_limits, self._dmax
-        sat = rl = 0
-        for i in range(self.n):
-            x = cmd[i]
-            if x - x != 0.0:
-                self.trip(FAULT_TORQUE_NONFINITE, i, "non-finite torque")
-                return self._result
-            lim = lims[i]
-            if x > lim:
-                x, sat = lim, sat | 1 << i
-            elif x < -lim:
-                x, sat = -lim, sat | 1 << i
-            d = x - tau[i]
-            if d > dmax:
-                x, rl = tau[i] + dmax, rl | 1 << i
-            elif d < -dmax:
-                x, rl = tau[i] - dmax, rl | 1 << i
-            tau[i] = x
+        sat, rl, bad = limit_torque(cmd, self.tau, self.torque_limits, self._dmax, self.n)
+        if bad >= 0:
+            self.trip(FAULT_TORQUE_NONFINITE, bad, "non-finite torque")
+            return self._result
         if not all(f - f == 0.0 for f in self.Fe):
             self.trip(FAULT_TORQUE_NONFINITE, -1, "non-finite wrench estimate")
             return self._result
