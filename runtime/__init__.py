@@ -20,6 +20,8 @@ Modules:
     pose        PoseController: space="pose", eq. 8 in 6-D (registered with the controller)
     nullspace   the dynamically consistent null-space posture impedance
     tuning      target-impedance design and contact stability (paper section II.B)
+    impedance_design  tuning's continuous-time half (eqs. 10-29)
+    sampled_design    tuning's sampled-loop half: loop delay, damping limit, passivity
     loop        fixed-rate loop runner, hardware-interface protocol, timing statistics
     sim         a simulated arm with an encoder model (fake hardware for tests and demos)
     errors      RuntimeConfigError and CONFIG_RULES, the configuration rules shared with C

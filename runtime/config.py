@@ -227,18 +227,18 @@ def _k_method(code, name, rule, v, cfg, ctx):
     return v
 
 
-def _k_clock_min(code, name, rule, v, cfg, ctx):
-    x = real(v)
-    if x is None or not (0.0 <= x < 1.0):
-        _fail(code, name, rule, v)
-    return x
+def _k_real(test):
+    """The kind of a real value that must pass `test` (the watchdog's clock bounds)."""
+    def check(code, name, rule, v, cfg, ctx):
+        x = real(v)
+        if x is None or not test(x):
+            _fail(code, name, rule, v)
+        return x
+    return check
 
 
-def _k_clock_max(code, name, rule, v, cfg, ctx):
-    x = real(v)
-    if x is None or not (x > 1.0):
-        _fail(code, name, rule, v)
-    return x
+_k_clock_min = _k_real(lambda x: 0.0 <= x < 1.0)
+_k_clock_max = _k_real(lambda x: x > 1.0)
 
 
 def _k_mode(code, name, rule, v, cfg, ctx):
@@ -278,9 +278,9 @@ def _k_definite(strict):
     def check(code, name, rule, v, cfg, ctx):
         if name == "B" and v is None:
             # critical damping (eq. 13) from the checked M and K
-            from . import tuning
+            from .impedance_design import critical_damping
             try:
-                v = tuning.critical_damping(cfg["M"], cfg["K"])
+                v = critical_damping(cfg["M"], cfg["K"])
             except (ArithmeticError, ValueError) as e:
                 raise RuntimeConfigError(f"B=None (critical damping from M and K) failed: {e}",
                                          code) from None

@@ -52,7 +52,6 @@ from __future__ import annotations
 
 import math
 
-from . import tuning
 from .config import check_config, check_gains, warn_counts_mismatch
 from .config_rules import CONFIG_CODES, CONFIG_DEFAULTS as _D
 from .errors import RuntimeConfigError
@@ -66,6 +65,7 @@ from .linalg import cholesky_in_place, forward_solve
 from .contact import ContactDetector
 from .model import load_generated, space_functions
 from .safety import FaultLatch, limit_torque
+from .sampled_design import passivity_check
 from .step_inputs import InputChecks, short_repr
 from .unified import EstimateNonFinite, UnifiedStrategy, unified_config
 from .trajectory import Constant
@@ -102,7 +102,7 @@ class ImpedanceController(InputChecks, GainBlend, ErrorZeroing, FaultLatch):
         torque_rate_limit: N*m/s, > 0 (None or math.inf: no rate limit).
         blend_time: s over which set_impedance() changes are blended (0: immediate).
         physical_damping: per-axis physical damping b for the discrete-time passivity
-            warning (see tuning.passivity_check); None checks the rule of thumb
+            warning (see runtime.sampled_design.passivity_check); None checks the rule of thumb
             B > K T / 2 documented there.
         force_alignment: filter the applied torque with the acceleration filter before the
             force estimate (True, default) or use it raw (False, the former behaviour).
@@ -292,7 +292,7 @@ class ImpedanceController(InputChecks, GainBlend, ErrorZeroing, FaultLatch):
     # ----------------------------------------------------------------- configuration
     def _passivity(self, Kf, Bf):
         if self.warn_passivity:
-            tuning.passivity_check(Kf, Bf, self.period, self.physical_damping, warn=True,
+            passivity_check(Kf, Bf, self.period, self.physical_damping, warn=True,
                                    stacklevel=4)
 
     def _check_gains(self, M, B, K):

@@ -69,6 +69,7 @@ class Posture:
         self._b = [0.0] * m
         self._v = [0.0] * n
         self._tau0 = [0.0] * n
+        self._tau1 = [0.0] * n
         self._J = None
         self.ok = False
 
@@ -114,21 +115,26 @@ class Posture:
 
     def task_qdd(self, qdd, out):
         """out = Jbar J qdd = I^-1 J^T Lambda J qdd (0 if the factorisation failed)."""
-        n, m, J, Y, a = self.n, self.m, self._J, self._Y, self._a
         if not self.ok:
-            for i in range(n):
+            for i in range(self.n):
                 out[i] = 0.0
             return out
+        return self._through_G(self._J, qdd, self._a, self._Y, out)
+
+    def _through_G(self, A, v, w, C, out):
+        """out = C^T G^-1 (A v), G = J I^-1 J^T factored: A, C m x n row-major, v and out
+        n values, w m values (scratch)."""
+        n, m = self.n, self.m
         for r in range(m):
             x = 0.0
             for c in range(n):
-                x += J[n * r + c] * qdd[c]
-            a[r] = x
-        cholesky_solve(self._G, m, a, a)
+                x += A[n * r + c] * v[c]
+            w[r] = x
+        cholesky_solve(self._G, m, w, w)
         for c in range(n):
             x = 0.0
             for k in range(m):
-                x += Y[n * k + c] * a[k]
+                x += C[n * k + c] * w[k]
             out[c] = x
         return out
 
@@ -137,23 +143,15 @@ class Posture:
         factorisation failed). N^T tau_0 = tau_0 - J^T Lambda (I^-1 J^T)^T tau_0."""
         if not self.ok or self.q_null is None:
             return tau
-        n, m, J, Y, b = self.n, self.m, self._J, self._Y, self._b
-        t0 = self._tau0
+        n = self.n
+        t0, t1 = self._tau0, self._tau1
         qn, K, B = self.q_null, self.K, self.B
         for i in range(n):
             t0[i] = -K[i] * (q[i] - qn[i]) - B[i] * qd[i]
         if project:
-            for k in range(m):
-                x = 0.0
-                for c in range(n):
-                    x += Y[n * k + c] * t0[c]
-                b[k] = x
-            cholesky_solve(self._G, m, b, b)
+            self._through_G(self._Y, t0, self._b, self._J, t1)
             for c in range(n):
-                x = 0.0
-                for k in range(m):
-                    x += J[n * k + c] * b[k]
-                t0[c] -= x
+                t0[c] -= t1[c]
         for i in range(n):
             tau[i] += t0[i]
         return tau

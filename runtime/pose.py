@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import math
 
-from . import tuning
 from .config import check_config, real, warn_counts_mismatch
 from .controller import ImpedanceController
 from .config_rules import CONFIG_CODES, CONFIG_RULES, GAIN_RULES
@@ -33,6 +32,7 @@ from .errors import RuntimeConfigError
 from .estimation import Biquad, JointEstimator
 from .friction import FrictionCompensation, friction_setting
 from .linalg import cholesky_in_place, cholesky_solve
+from .impedance_design import critical_damping, inertia_shaping_eigs
 from .faults import (FAULT_NONE, FAULT_REFERENCE_NONFINITE, FAULT_TORQUE_NONFINITE)
 from .nullspace import Posture
 from .safety import limit_torque
@@ -255,7 +255,7 @@ class PoseController(ImpedanceController):
         Kf = gain6("K", K, True)
         if B is None:
             try:
-                B = tuning.critical_damping(Mf, Kf)
+                B = critical_damping(Mf, Kf)
             except (ArithmeticError, ValueError) as e:
                 raise RuntimeConfigError(f"B=None (critical damping from M and K) failed: {e}",
                                          CONFIG_CODES["B"]) from None
@@ -269,10 +269,10 @@ class PoseController(ImpedanceController):
 
     def inertia_eigs(self, q, M=None, warn=False):
         """eig(Lambda(q)^-1 M) for the target M (default: the one being blended to): with
-        acceleration feedback each must lie in (0, 2) (tuning.inertia_shaping_eigs)."""
+        acceleration feedback each must lie in (0, 2) (runtime.impedance_design)."""
         L = apparent_inertia(self.model, list(q))
         Mt = self._M_to if M is None else gain6("M", M, True)
-        return tuning.inertia_shaping_eigs(L, [Mt[6 * r:6 * r + 6] for r in range(6)],
+        return inertia_shaping_eigs(L, [Mt[6 * r:6 * r + 6] for r in range(6)],
                                            warn=warn, stacklevel=4)
 
     def _inertia_warning(self, q):

@@ -234,7 +234,8 @@ class UnifiedStrategy:
     ``B_max`` (per axis, the delay bound at the last retune) and ``retunes`` (count)."""
 
     def __init__(self, ctrl, cfg, accel_coeffs):
-        from . import estimation, linalg as la, tuning
+        from . import estimation, linalg as la
+        from .sampled_design import loop_delay
         self.cfg = cfg
         self.ctrl = ctrl
         T = ctrl.period
@@ -264,7 +265,7 @@ class UnifiedStrategy:
         self._B9 = [0.0] * 9
         self._K9 = [0.0] * 9
         # the delay bound: budget / loop delay (tuning.delay_damping_limit = budget m / tau)
-        self.loop_delay = tuning.loop_delay(T, ctrl.estimator.velocity_cutoff, cfg["compute_delay"])
+        self.loop_delay = loop_delay(T, ctrl.estimator.velocity_cutoff, cfg["compute_delay"])
         self.budget = math.pi / 2.0 - cfg["phase_margin"]
         self.retunes = 0
         self.window_steps = int(math.ceil(cfg["window"] / T - 1e-9))
