@@ -33,229 +33,29 @@ names the file and the URDF element.
 """
 from __future__ import annotations
 
-import difflib
 import hashlib
-import keyword
 import math
-import re
-import sys
-import xml.etree.ElementTree as ET
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
-from .inertia import matrix_rpy, rpy_matrix  # noqa: F401 (matrix_rpy: re-exported)
-from .armfile import (JOINT_KEYS, DEFAULT_TASK_SPACES, INERTIA_KEYS, MAX_JOINTS, MAX_MAGNITUDE,
-                      POSE_MIN_JOINTS, Arm, ArmFileError, Checker, _near, short, inertia_problem,
-                      joint_count_problem, parse_arm, unit_vector)
-from .safe_io import capped, read_bytes, xsd_doubles
+from .arm_checks import Checker, near_names, short, unit_vector
+from .arm_types import DEFAULT_TASK_SPACES, INERTIA_KEYS, POSE_MIN_JOINTS, Arm, ArmFileError
+from .armfile import JOINT_KEYS, parse_arm
+from .safe_io import capped, read_bytes
+from .urdf_chain import chain_joint_names, find_chain, overlay_joint
+from .urdf_parse import UrdfTree, arm_identifier, inertia_ok, read_urdf
+from .urdf_rules import (OVERLAY_JOINT_KEYS, base_notes, gripper_warning, joint_motion,
+                         overlay_extras, inertia_policy_check, chain_links)
+# the public names this module had before the parser and the chain left it (re-exported)
+from .inertia import matrix_rpy, rpy_matrix  # noqa: F401,E402
+from .urdf_parse import JOINT_TYPES, identifier, leaf_links, transform  # noqa: F401,E402
+from .urdf_rules import GRIPPER_WORDS, MOVING  # noqa: F401,E402
 
-from .urdf_rules import (GRIPPER_WORDS, MOVING, OVERLAY_JOINT_KEYS, _base_notes,  # noqa: F401
-                         _chain_joint_checks, _gripper_warning, _joint_motion, _overlay_extras,
-                         _policy, chain_links)
-
-JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed", "floating", "planar")
 # [[joint]] keys an arm file may set on top of a URDF, per joint name: OVERLAY_JOINT_KEYS
 GEOMETRY_KEYS = ("origin_xyz", "origin_rpy", "axis", "link")
 OVERLAY_ARM_KEYS = ("name", "description", "gravity", "urdf", "tip", "inertia")
-
-
-# ---------------------------------------------------------------- names
-def identifier(name: str) -> str:
-    """A URDF name as an arm-file identifier: invalid characters -> '_', 'j_' before a digit."""
-    s = re.sub(r"[^A-Za-z0-9_]", "_", name)
-    if not s or s[0].isdigit():
-        s = "j_" + s
-    return s
-
-
-def arm_identifier(name: str) -> str:
-    """identifier(), and '_arm' appended to a Python keyword or standard-library module name."""
-    s = identifier(name)
-    if keyword.iskeyword(s) or s in sys.stdlib_module_names:
-        s += "_arm"
-    return s
-
-
-# ---------------------------------------------------------------- transforms
-def transform(xyz, rpy) -> np.ndarray:
-    T = np.eye(4)
-    T[:3, :3] = rpy_matrix(rpy)
-    T[:3, 3] = xyz
-    return T
-
-
-# ---------------------------------------------------------------- parsing
-def _local(tag) -> str:
-    return tag.rsplit("}", 1)[-1] if isinstance(tag, str) else ""
-
-
-@dataclass
-class _Joint:
-    name: str
-    type: str
-    parent: str
-    child: str
-    elem: ET.Element
-
-
-class _Urdf:
-    """The parsed tree; numbers are read on demand, problems collected in `problems`."""
-
-    HINTS = 10          # did-you-mean hints per file (each one compares against every name)
-
-    def __init__(self, source: str, blob: bytes):
-        self.source = source
-        self.problems: list[str] = []
-        self._hints = 0
-        try:
-            root = ET.fromstring(blob)
-        except ET.ParseError as e:
-            line, col = e.position
-            msg = str(e).split(":")[0]
-            raise ArmFileError([f"{source}: line {line}, column {col}: malformed XML ({msg})"]) \
-                from None
-        if _local(root.tag) != "robot":
-            raise ArmFileError([f"{source}: the root element is <{_local(root.tag)}>, "
-                                "a URDF needs <robot>"])
-        if any("xacro" in (e.tag if isinstance(e.tag, str) else "") for e in root.iter()):
-            raise ArmFileError([f"{source}: contains xacro elements; expand it first "
-                                "(xacro robot.urdf.xacro > robot.urdf)"])
-        self.robot_name = root.get("name", "")
-        self.links: dict[str, ET.Element] = {}
-        self.joints: dict[str, _Joint] = {}
-        self.parent_joint: dict[str, _Joint] = {}
-        self.children: dict[str, list[_Joint]] = {}
-        for k, e in enumerate(c for c in root if _local(c.tag) == "link"):
-            n = e.get("name")
-            if not n:
-                self.err(f"<link> number {k + 1}", "has no name attribute")
-            elif n in self.links:
-                self.err(f"link {n!r}", "declared twice")
-            else:
-                self.links[n] = e
-                self.children[n] = []
-        for k, e in enumerate(c for c in root if _local(c.tag) == "joint"):
-            n = e.get("name")
-            if not n:
-                self.err(f"<joint> number {k + 1}", "has no name attribute")
-                continue
-            if n in self.joints:
-                self.err(f"joint {n!r}", "declared twice")
-                continue
-            t = e.get("type", "")
-            if t not in JOINT_TYPES:
-                self.err(f"joint {n!r}", f"type {t!r} is not a URDF joint type "
-                                         f"({', '.join(JOINT_TYPES)})")
-                continue
-            ends = {}
-            for end in ("parent", "child"):
-                el = self.find(e, end)
-                ln = el.get("link") if el is not None else None
-                if not ln:
-                    self.err(f"joint {n!r}", f"has no <{end} link=...>")
-                elif ln not in self.links:
-                    self.err(f"joint {n!r}", f"<{end} link={ln!r}> names an undeclared link"
-                                             + self.hint(ln, self.links))
-                else:
-                    ends[end] = ln
-            if len(ends) < 2:
-                continue
-            j = _Joint(n, t, ends["parent"], ends["child"], e)
-            self.joints[n] = j
-            if j.child in self.parent_joint:
-                self.err(f"link {j.child!r}", f"is the child of two joints "
-                         f"({self.parent_joint[j.child].name!r} and {n!r}); a URDF is a tree")
-                continue
-            self.parent_joint[j.child] = j
-            self.children[j.parent].append(j)
-
-    # -- helpers
-    def err(self, element: str, msg: str) -> None:
-        self.problems.append(f"{self.source}: {element}: {msg}")
-
-    @staticmethod
-    def find(e, tag):
-        for c in e:
-            if _local(c.tag) == tag:
-                return c
-        return None
-
-    def hint(self, name, names) -> str:
-        """' (did you mean ...?)' for the first HINTS names of a file, against at most
-        1,000 candidates: 1,000 undeclared links cost milliseconds, not minutes."""
-        self._hints += 1
-        if self._hints > self.HINTS:
-            return ""
-        near = _near(str(name), names)
-        return f" (did you mean {near[0]!r}?)" if near else ""
-
-    def numbers(self, where: str, e, attr: str, n: int, default):
-        """Attribute `attr` of element e as n floats (default when absent); None if bad."""
-        if e is None or e.get(attr) is None:
-            return default
-        text = e.get(attr)
-        xs = xsd_doubles(text) or []      # the XML Schema grammar: ASCII digits, no '_'
-        if len(xs) != n or not all(math.isfinite(x) for x in xs):
-            what = f"{n} numbers" if n > 1 else "a number"
-            self.err(where, f"<{_local(e.tag)} {attr}={short(text)}> must be {what}")
-            return None
-        if not all(abs(x) <= MAX_MAGNITUDE for x in xs):
-            self.err(where, f"<{_local(e.tag)} {attr}={short(text)}>: every value must be at "
-                            f"most {MAX_MAGNITUDE:g} in magnitude (SI units; larger values "
-                            "overflow double precision in the model)")
-            return None
-        return xs if n > 1 else xs[0]
-
-    def origin(self, where: str, e) -> np.ndarray:
-        o = self.find(e, "origin")
-        xyz = self.numbers(where, o, "xyz", 3, [0.0, 0.0, 0.0])
-        rpy = self.numbers(where, o, "rpy", 3, [0.0, 0.0, 0.0])
-        return transform(xyz or [0.0] * 3, rpy or [0.0] * 3)
-
-    def inertial(self, link: str):
-        """(mass kg, com m, inertia 3x3 kg*m^2 about the COM) in the link frame, or None."""
-        where = f"link {link!r}"
-        e = self.find(self.links[link], "inertial")
-        if e is None:
-            return None
-        T = self.origin(where, e)
-        m_el, i_el = self.find(e, "mass"), self.find(e, "inertia")
-        if m_el is None or m_el.get("value") is None:
-            self.err(where, "<inertial> has no <mass value=...>")
-            return None
-        m = self.numbers(where, m_el, "value", 1, None)
-        if m is None:
-            return None
-        if m < 0:
-            self.err(where, f"<mass value> must be >= 0, got {m:g}")
-            return None
-        if i_el is None:
-            self.err(where, "<inertial> has no <inertia ixx=... iyz=...>")
-            return None
-        vals = {}
-        for k in INERTIA_KEYS:
-            if i_el.get(k) is None:
-                self.err(where, f"<inertia> has no {k}")
-                return None
-            vals[k] = self.numbers(where, i_el, k, 1, None)
-            if vals[k] is None:
-                return None
-        I = np.array([[vals["ixx"], vals["ixy"], vals["ixz"]],
-                      [vals["ixy"], vals["iyy"], vals["iyz"]],
-                      [vals["ixz"], vals["iyz"], vals["izz"]]])
-        R = T[:3, :3]       # consistency: checked where the link enters the model (_policy)
-        return m, T[:3, 3].copy(), R @ I @ R.T
-
-
-def _inertia_ok(u: _Urdf, where: str, I: np.ndarray, definite: bool, what="<inertia>",
-                fix: str = "") -> bool:
-    why = inertia_problem(I, definite)
-    if why is not None:
-        u.err(where, f"{what} {why}{fix}")
-        return False
-    return True
 
 
 # ---------------------------------------------------------------- import
@@ -269,119 +69,6 @@ class UrdfImport:
     sha256: str                    # of the URDF bytes
     warnings: list = None          # inertia policy warnings, gripper-like last joint
     policy: str = "warn"           # the inertia policy applied
-
-
-def leaf_links(u: _Urdf) -> list[str]:
-    return [n for n in u.links if not u.children.get(n)]
-
-
-def _read(path: Path) -> bytes:
-    try:
-        return read_bytes(path)          # a regular file within TACHI_MAX_FILE_MB
-    except OSError as e:
-        raise ArmFileError([f"{path}: cannot read file: {e.strerror or e}"]) from None
-    except ValueError as e:
-        raise ArmFileError([f"{path}: cannot read file: {e}"]) from None
-
-
-def _chain(u: _Urdf, tip: str | None, locks: dict | None = None):
-    """(root, chain joints root -> tip, moving joints, {identifier: URDF name}, notes).
-
-    locks: {URDF joint name: value (rad or m)} from the overlay's [[lock]]; a locked joint is
-    a fixed one at that value. Sets u.locks: those plus the chain's mimic joints."""
-    source = u.source
-    u.locks = dict(locks or {})
-    if u.problems:
-        raise ArmFileError(u.problems)
-    roots = [n for n in u.links if n not in u.parent_joint]
-    if not u.links:
-        raise ArmFileError([f"{source}: <robot>: declares no <link>"])
-    if not roots:
-        raise ArmFileError([f"{source}: <robot>: no root link (every link is the child of a "
-                            "joint: the joints form a cycle)"])
-    if len(roots) > 1:
-        raise ArmFileError([f"{source}: <robot>: several root links (links that are no joint's "
-                            f"child): {capped(roots, fmt=repr)}; a URDF is a single tree"])
-    root = roots[0]
-    leaves = leaf_links(u)
-    if tip is None:
-        raise ArmFileError([f"{source}: no tip link given (--tip LINK, or [arm] tip in an arm "
-                            f"file); leaf links: {capped(leaves)}"])
-    if tip not in u.links:
-        raise ArmFileError([f"{source}: tip link {tip!r} is not declared"
-                            + u.hint(tip, u.links) + f"; leaf links: {capped(leaves)}"])
-    reached, todo = {root}, [root]
-    while todo:
-        for j in u.children[todo.pop()]:
-            if j.child not in reached:
-                reached.add(j.child)
-                todo.append(j.child)
-    if tip not in reached:
-        raise ArmFileError([f"{source}: link {tip!r}: the tip is not a descendant of the root "
-                            f"link {root!r} (its ancestors form a cycle)"])
-    if len(reached) < len(u.links):
-        lost = [n for n in u.links if n not in reached]
-        raise ArmFileError([f"{source}: <robot>: link(s) {capped(lost, fmt=repr)} are not "
-                            f"reachable from the root link {root!r} (their joints form a cycle)"])
-    chain, link = [], tip
-    while link != root:
-        j = u.parent_joint[link]
-        chain.append(j)
-        link = j.parent
-    chain.reverse()
-    if not chain:
-        raise ArmFileError([f"{source}: link {tip!r}: the tip is the root link; the chain has no "
-                            "joints"])
-    notes = _chain_joint_checks(u, chain, root, tip)
-    moving = [j for j in chain if j.type in MOVING and j.name not in u.locks]
-    if len(moving) > MAX_JOINTS:
-        raise ArmFileError([joint_count_problem(f"{source}: chain {root} -> {tip}", len(moving))])
-    if not moving and not u.problems:
-        u.err(f"link {tip!r}", f"no revolute or continuous joint between the root {root!r} and "
-                               "the tip")
-    if u.problems:
-        raise ArmFileError(u.problems)
-    names, used = {}, set()
-    for j in moving:
-        s = base = identifier(j.name)
-        k = 2
-        while s in used:
-            s, k = f"{base}_{k}", k + 1
-        used.add(s)
-        names[s] = j.name
-        if s != j.name:
-            notes.append(f"joint {j.name!r} is named {s!r} in the arm file")
-    return root, chain, moving, names, notes
-
-
-def overlay_joint(key: str, names: dict) -> tuple:
-    """(arm-file identifier, problem) of the chain joint an overlay [[joint]] name means;
-    `names` is {arm-file identifier: URDF name}. An exact URDF joint name wins. Otherwise
-    an arm-file identifier is taken, unless it is the normalised form of several URDF
-    names (joints `a b` and `a-b` are both `a_b` once normalised; `a_b` is then refused
-    as ambiguous, the exact names or the arm file's `a_b_2` are fine). (None, "") when
-    the name is not on the chain."""
-    by_urdf = {v: k for k, v in names.items()}
-    if key in by_urdf:
-        return by_urdf[key], ""
-    if key not in names:
-        return None, ""
-    base = identifier(names[key])
-    same = [u for u in names.values() if identifier(u) == base]
-    if key == base and len(same) > 1:
-        return None, (f"{key!r} is ambiguous: URDF joints {capped(same, fmt=repr)} all "
-                      f"normalise to {base!r}; use the exact URDF joint name")
-    return key, ""
-
-
-def chain_joint_names(path, tip: str | None, blob: bytes | None = None,
-                      source: str | None = None, locks: dict | None = None
-                      ) -> tuple[str, dict]:
-    """(root link, {arm-file identifier: URDF joint name}) of the moving joints root -> tip."""
-    path = Path(path)
-    u = _Urdf(source or str(path), _read(path) if blob is None else blob)
-    root, _, _, names, _ = _chain(u, tip, locks)
-    return root, names
 
 
 def import_urdf(path, tip: str | None, name: str | None = None, overrides: dict | None = None,
@@ -398,9 +85,9 @@ def import_urdf(path, tip: str | None, name: str | None = None, overrides: dict 
     per problem."""
     path = Path(path)
     source = source or str(path)
-    blob = _read(path) if blob is None else blob
-    u = _Urdf(source, blob)
-    root, chain, moving, names, notes = _chain(u, tip, locks)
+    blob = read_urdf(path) if blob is None else blob
+    u = UrdfTree(source, blob)
+    root, chain, moving, names, notes = find_chain(u, tip, locks)
     warnings: list = []
     on_chain = {j.name for j in chain}
     index = {j.name: k for k, j in enumerate(moving)}
@@ -421,7 +108,7 @@ def import_urdf(path, tip: str | None, name: str | None = None, overrides: dict 
                 ax = u.numbers(f"joint {j.name!r}", u.find(j.elem, "axis"), "xyz", 3,
                                [1.0, 0.0, 0.0])
                 if ax is not None and math.sqrt(sum(a * a for a in ax)) >= 1e-9:
-                    To = To @ _joint_motion(j, u.locks[j.name], ax)
+                    To = To @ joint_motion(j, u.locks[j.name], ax)
             if j.name in index:
                 origin[j.name] = To
                 carrier[j.child], T[j.child] = index[j.name], np.eye(4)
@@ -447,7 +134,7 @@ def import_urdf(path, tip: str | None, name: str | None = None, overrides: dict 
         before = len(u.problems)
         ine = u.inertial(ln)
         if ine is not None and k >= 0:
-            ine = _policy(u, ln, ine, inertia, moving[k], ln in chain_links(chain),
+            ine = inertia_policy_check(u, ln, ine, inertia, moving[k], ln in chain_links(chain),
                           notes, warnings)
         if len(u.problems) > before:
             bad.add(k)
@@ -457,7 +144,7 @@ def import_urdf(path, tip: str | None, name: str | None = None, overrides: dict 
         m, c, I = ine
         R, pos = T[ln][:3, :3], T[ln][:3, 3]
         parts[k].append((ln, m, R @ c + pos, R @ I @ R.T))
-    notes.extend(_base_notes(parts[-1]))
+    notes.extend(base_notes(parts[-1]))
     links = []
     for k, j in enumerate(moving):
         where = f"link {j.child!r}"
@@ -492,7 +179,7 @@ def import_urdf(path, tip: str | None, name: str | None = None, overrides: dict 
             notes.append(f"joint {j.name!r}: link {j.child!r} carries the rigidly attached "
                          f"link(s) {', '.join(merged)} ({M:.6g} kg in all)")
         what = "the merged inertia" if merged else "<inertia>"
-        if inertia == "strict" and not _inertia_ok(
+        if inertia == "strict" and not inertia_ok(
                 u, where, I, definite=True, what=what,
                 fix=" (--inertia strict; --inertia warn accepts a zero moment as long as the "
                     "joint-space inertia stays positive definite)"):
@@ -576,7 +263,7 @@ def import_urdf(path, tip: str | None, name: str | None = None, overrides: dict 
         data["provenance"]["urdf_import"]["locked"] = {k: float(v) for k, v in u.locks.items()}
     if inertia != "strict":
         data["arm"]["inertia"] = inertia
-    warnings += _gripper_warning(source, moving, root, tip)
+    warnings += gripper_warning(source, moving, root, tip)
     return UrdfImport(data, notes, names, u.robot_name, tip, sha, warnings, inertia)
 
 
@@ -617,14 +304,14 @@ def load_urdf_arm(path, tip: str | None, name: str | None = None,
     """An Arm straight from a URDF. sha256 covers the URDF bytes, the tip, the name and the
     inertia policy (default warn)."""
     path = Path(path)
-    blob = _read(path)
-    policy = _check_policy(str(path), "--inertia", inertia or "warn")
+    blob = read_urdf(path)
+    policy = _checkinertia_policy_check(str(path), "--inertia", inertia or "warn")
     imp = import_urdf(path, tip, name, blob=blob, inertia=policy)
     sha = _digest(blob, f"tip={tip}\nname={name or ''}\ninertia={policy}\n".encode())
     return _finish(imp, str(path), sha, path)
 
 
-def _check_policy(source: str, key: str, policy) -> str:
+def _checkinertia_policy_check(source: str, key: str, policy) -> str:
     from .inertia_policy import POLICIES
     if policy not in POLICIES:
         raise ArmFileError([f"{source}: {key}: must be one of {', '.join(POLICIES)}, got "
@@ -651,13 +338,11 @@ def load_overlay_arm(data: dict, blob: bytes, source: str, inertia: str | None =
     [force_estimate] and [provenance] replace the URDF's defaults. sha256 covers the
     arm-file bytes, the URDF bytes and the policy."""
     chk = Checker(source)
-    locks, defaults, policy = _overlay_extras(chk, data, inertia)
+    locks, defaults, policy = overlay_extras(chk, data, inertia)
     arm = data.get("arm")
     for k in arm:
         if k not in OVERLAY_ARM_KEYS:
-            near = difflib.get_close_matches(str(k), OVERLAY_ARM_KEYS, n=1)
-            hint = f"did you mean {near[0]!r}? " if near else ""
-            chk.err(f"arm.{k}", f"unknown key ({hint}allowed: {', '.join(OVERLAY_ARM_KEYS)})")
+            chk.unknown_key(f"arm.{k}", k, OVERLAY_ARM_KEYS)
     urdf_rel = chk.value("arm.urdf", "str", arm["urdf"])
     tip = arm.get("tip")
     if tip is not None:
@@ -682,10 +367,7 @@ def load_overlay_arm(data: dict, blob: bytes, source: str, inertia: str | None =
                 chk.err(p + k, "geometry and link inertia come from the URDF; edit the URDF, "
                                "or write the resolved arm file with --write-arm and edit that")
             elif k not in OVERLAY_JOINT_KEYS:
-                near = difflib.get_close_matches(str(k), OVERLAY_JOINT_KEYS, n=1)
-                hint = f"did you mean {near[0]!r}? " if near else ""
-                chk.err(p + k, f"unknown key ({hint}allowed over a URDF: "
-                               f"{', '.join(OVERLAY_JOINT_KEYS)})")
+                chk.unknown_key(p + k, k, OVERLAY_JOINT_KEYS, label="allowed over a URDF")
             else:
                 x = chk.value(p + k, JOINT_KEYS[k][0], v)
                 if x is not None:
@@ -706,14 +388,13 @@ def load_overlay_arm(data: dict, blob: bytes, source: str, inertia: str | None =
             from None
     # overlay joint names must be on the chain (URDF name or identifier)
     root, names = chain_joint_names(upath, tip, blob=ublob, locks=locks)
-    ident = {v: k for k, v in names.items()}
     for i, jn, _ in overrides:
         s, why = overlay_joint(jn, names)
         if why:
             chk.err(f"joint[{i}].name", f"{why} in {upath}")
         elif s is None:
             cands = list(names.values()) + list(names)
-            near = _near(jn, cands)
+            near = near_names(jn, cands)
             hint = f"did you mean {near[0]!r}? " if near else ""
             chk.err(f"joint[{i}].name", f"{jn!r} is not a moving joint of the chain "
                     f"{root} -> {tip} in {upath} "

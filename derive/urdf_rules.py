@@ -16,7 +16,8 @@ import math
 
 import numpy as np
 
-from .armfile import DEFAULTABLE_JOINT_KEYS, JOINT_KEYS, Checker, short, unit_vector
+from .arm_checks import Checker, short, unit_vector
+from .armfile import DEFAULTABLE_JOINT_KEYS, JOINT_KEYS
 
 MOVING = ("revolute", "continuous")
 LOCKABLE = (*MOVING, "prismatic")
@@ -27,7 +28,7 @@ def _lock_snippet(j) -> str:
     return f'[[lock]] joint = "{j.name}", value = ...'
 
 
-def _chain_joint_checks(u, chain, root: str, tip: str) -> list:
+def chain_joint_checks(u, chain, root: str, tip: str) -> list:
     """Locks and joint types on the chain: unknown or unlockable [[lock]] joints, unlocked
     prismatic / floating / planar joints (refused, naming the fix), mimic joints (locked at
     offset + multiplier * the leader's locked value, 0 if the leader moves). Notes."""
@@ -71,7 +72,7 @@ def _chain_joint_checks(u, chain, root: str, tip: str) -> list:
     return notes
 
 
-def _joint_motion(j, value: float, axis) -> np.ndarray:
+def joint_motion(j, value: float, axis) -> np.ndarray:
     """The joint's own motion at `value`: rotation (rad) or translation (m) along axis."""
     T = np.eye(4)
     if value:
@@ -87,7 +88,7 @@ def _joint_motion(j, value: float, axis) -> np.ndarray:
 GRIPPER_WORDS = ("finger", "gripper", "jaw", "knuckle", "thumb")
 
 
-def _gripper_warning(source: str, moving, root: str, tip: str) -> list:
+def gripper_warning(source: str, moving, root: str, tip: str) -> list:
     """A warning when the chain's last moving joint looks like a gripper or finger joint."""
     if len(moving) < 2:
         return []
@@ -105,8 +106,8 @@ def chain_links(chain) -> set:
     return {j.child for j in chain}
 
 
-def _policy(u, ln: str, ine, policy: str, host, on_chain: bool, notes: list,
-            warnings: list):
+def inertia_policy_check(u, ln: str, ine, policy: str, host, on_chain: bool, notes: list,
+                         warnings: list):
     """One URDF link's (mass, com, inertia) as it enters the model, under the policy."""
     from .inertia_policy import repair, repair_note, violation
     m, c, I = ine
@@ -135,7 +136,7 @@ def _policy(u, ln: str, ine, policy: str, host, on_chain: bool, notes: list,
     return ine
 
 
-def _base_notes(parts) -> list:
+def base_notes(parts) -> list:
     """Notes on the links rigid with the fixed root: their mass and inertia are dropped
     (never checked), naming the ones whose inertia is inconsistent."""
     from .inertia_policy import violation
@@ -152,7 +153,7 @@ def _base_notes(parts) -> list:
     return out
 
 
-def _overlay_extras(chk: Checker, data: dict, inertia: str | None):
+def overlay_extras(chk: Checker, data: dict, inertia: str | None):
     """([[lock]] {joint: value}, [joint_defaults] {key: value}, inertia policy) of an
     overlay; problems go to chk."""
     from .inertia_policy import POLICIES

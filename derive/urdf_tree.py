@@ -5,13 +5,14 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .armfile import ArmFileError
-from .urdf_import import MOVING, GRIPPER_WORDS, _read, _Urdf
+from .arm_types import ArmFileError
+from .urdf_parse import UrdfTree, read_urdf
+from .urdf_rules import GRIPPER_WORDS, MOVING
 
 
 def tree_listing(path) -> str:
     path = Path(path)
-    u = _Urdf(str(path), _read(path))
+    u = UrdfTree(str(path), read_urdf(path))
     if u.problems:
         raise ArmFileError(u.problems)
     roots = [n for n in u.links if n not in u.parent_joint]
@@ -57,7 +58,7 @@ def tree_listing(path) -> str:
     return "\n".join(lines)
 
 
-def _tips(u: _Urdf, root: str) -> list:
+def _tips(u: UrdfTree, root: str) -> list:
     """Leaf links, and links whose subtree holds a gripper- or finger-like moving joint (the
     arm's tip before the gripper), in document order; leaves with no moving joint before
     them are left out."""
@@ -74,7 +75,7 @@ def _tips(u: _Urdf, root: str) -> list:
     return out
 
 
-def _gripper_below(u: _Urdf, ln: str) -> bool:
+def _gripper_below(u: UrdfTree, ln: str) -> bool:
     """True when a child joint of ln is a moving joint that looks like a gripper/finger."""
     return any(j.type in (*MOVING, "prismatic") and
                any(w in f"{j.name} {j.child}".lower() for w in GRIPPER_WORDS)
