@@ -16,21 +16,9 @@ from pathlib import Path
 
 
 def main(argv=None) -> int:
-    try:
-        return _main(argv)
-    except KeyboardInterrupt:
-        print("derive: interrupted", file=sys.stderr)
-        return 130
-    except ModuleNotFoundError as e:
-        from . import missing_dependency
-        return missing_dependency(e, "derive")
-    except MemoryError:
-        print("error: derive: out of memory (is the input far larger than an arm?)",
-              file=sys.stderr)
-        return 2
-    except RecursionError:
-        print("error: derive: input nested too deeply to process", file=sys.stderr)
-        return 2
+    from . import run_cli
+    return run_cli("derive", lambda: _main(argv),
+                   memory_hint=" (is the input far larger than an arm?)")
 
 
 def _main(argv=None) -> int:

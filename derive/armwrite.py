@@ -15,7 +15,8 @@ from pathlib import Path
 from .armfile import Arm, ArmFileError, parse_arm
 
 
-def _val(v) -> str:
+def toml_value(v) -> str:
+    """A value as TOML text (bool, int, float, str, lists and inline tables of those)."""
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, int):
@@ -28,15 +29,18 @@ def _val(v) -> str:
     if isinstance(v, str):
         return '"' + "".join(_str_char(ch) for ch in v) + '"'
     if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_val(x) for x in v) + "]"
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
     if isinstance(v, dict):
-        return "{ " + ", ".join(f"{_key(k)} = {_val(x)}" for k, x in v.items()) + " }"
+        return "{ " + ", ".join(f"{_key(k)} = {toml_value(x)}" for k, x in v.items()) + " }"
     if hasattr(v, "item"):      # numpy scalar
-        return _val(v.item())
+        return toml_value(v.item())
     import datetime as _dt
     if isinstance(v, (_dt.datetime, _dt.date, _dt.time)):   # TOML's own date-times
         return v.isoformat()
     raise TypeError(f"cannot write {type(v).__name__} to TOML")
+
+
+_val = toml_value     # the former private name (the tests still write TOML with it)
 
 
 def _str_char(ch: str) -> str:
@@ -67,7 +71,7 @@ def _comment(line: str) -> str:
 
 def _key(k: str) -> str:
     import re
-    return k if re.match(r"^[A-Za-z0-9_-]+\Z", k) else _val(k)
+    return k if re.match(r"^[A-Za-z0-9_-]+\Z", k) else toml_value(k)
 
 
 def _table(lines, name, d):
@@ -80,7 +84,7 @@ def _table(lines, name, d):
         elif isinstance(v, list) and v and all(isinstance(x, dict) for x in v):
             subs.append((k, v))
         else:
-            lines.append(f"{_key(k)} = {_val(v)}")
+            lines.append(f"{_key(k)} = {toml_value(v)}")
     lines.append("")
     for k, v in subs:
         if isinstance(v, dict):
@@ -89,7 +93,7 @@ def _table(lines, name, d):
             for item in v:
                 lines.append(f"[[{name}.{_key(k)}]]")
                 for kk, vv in item.items():
-                    lines.append(f"{_key(kk)} = {_val(vv)}")
+                    lines.append(f"{_key(kk)} = {toml_value(vv)}")
                 lines.append("")
 
 
@@ -102,36 +106,36 @@ def arm_toml(prior: Arm, links, name: str | None = None, description: str | None
         L.append(f"# {_comment(line)}".rstrip())
     if header:
         L.append("")
-    L += ["[arm]", f"name = {_val(name or prior.name)}",
-          f"description = {_val(description if description is not None else prior.description)}",
-          f"gravity = {_val(list(prior.gravity))}"]
+    L += ["[arm]", f"name = {toml_value(name or prior.name)}",
+          f"description = {toml_value(description if description is not None else prior.description)}",
+          f"gravity = {toml_value(list(prior.gravity))}"]
     if getattr(prior, "inertia_policy", "strict") != "strict":     # the policy applied
-        L.append(f"inertia = {_val(prior.inertia_policy)}")
+        L.append(f"inertia = {toml_value(prior.inertia_policy)}")
     L.append("")
     for j, (m, c, ic, dv, cr, ia) in zip(prior.joints, links):
-        L += ["[[joint]]", f"name = {_val(j.name)}", f"origin_xyz = {_val(list(j.origin_xyz))}",
-              f"origin_rpy = {_val(list(j.origin_rpy))}", f"axis = {_val(list(j.axis))}",
-              f"viscous_friction = {_val(float(dv))}", f"coulomb_friction = {_val(float(cr))}",
-              f"rotor_inertia = {_val(float(ia))}", f"torque_limit = {_val(j.torque_limit)}"]
+        L += ["[[joint]]", f"name = {toml_value(j.name)}", f"origin_xyz = {toml_value(list(j.origin_xyz))}",
+              f"origin_rpy = {toml_value(list(j.origin_rpy))}", f"axis = {toml_value(list(j.axis))}",
+              f"viscous_friction = {toml_value(float(dv))}", f"coulomb_friction = {toml_value(float(cr))}",
+              f"rotor_inertia = {toml_value(float(ia))}", f"torque_limit = {toml_value(j.torque_limit)}"]
         if j.encoder_counts_per_rev is not None:
             L.append(f"encoder_counts_per_rev = {j.encoder_counts_per_rev}")
         if j.position_limits is not None:
-            L.append(f"position_limits = {_val(list(j.position_limits))}")
+            L.append(f"position_limits = {toml_value(list(j.position_limits))}")
         if j.velocity_limit is not None:
-            L.append(f"velocity_limit = {_val(j.velocity_limit)}")
+            L.append(f"velocity_limit = {toml_value(j.velocity_limit)}")
         ixx, iyy, izz, ixy, ixz, iyz = (float(x) for x in ic)
-        L += ["", "[joint.link]", f"mass = {_val(float(m))}", f"com = {_val([float(x) for x in c])}",
-              f"inertia = {{ ixx = {_val(ixx)}, iyy = {_val(iyy)}, izz = {_val(izz)}, "
-              f"ixy = {_val(ixy)}, ixz = {_val(ixz)}, iyz = {_val(iyz)} }}", ""]
-    L += ["[end_effector]", f"point = {_val(list(prior.ee_point))}"]
+        L += ["", "[joint.link]", f"mass = {toml_value(float(m))}", f"com = {toml_value([float(x) for x in c])}",
+              f"inertia = {{ ixx = {toml_value(ixx)}, iyy = {toml_value(iyy)}, izz = {toml_value(izz)}, "
+              f"ixy = {toml_value(ixy)}, ixz = {toml_value(ixz)}, iyz = {toml_value(iyz)} }}", ""]
+    L += ["[end_effector]", f"point = {toml_value(list(prior.ee_point))}"]
     if any(prior.ee_rpy):
-        L.append(f"rpy = {_val(list(prior.ee_rpy))}")
+        L.append(f"rpy = {toml_value(list(prior.ee_rpy))}")
     L += ["",
-          "[friction]", f"coulomb_model = {_val(prior.coulomb_model)}",
-          f"tanh_velocity = {_val(prior.tanh_velocity)}", "",
-          "[task]", f"spaces = {_val(list(prior.task_spaces))}", "",
-          "[force_estimate]", f"manipulability_threshold = {_val(prior.manipulability_threshold)}",
-          f"damping_max = {_val(prior.damping_max)}", ""]
+          "[friction]", f"coulomb_model = {toml_value(prior.coulomb_model)}",
+          f"tanh_velocity = {toml_value(prior.tanh_velocity)}", "",
+          "[task]", f"spaces = {toml_value(list(prior.task_spaces))}", "",
+          "[force_estimate]", f"manipulability_threshold = {toml_value(prior.manipulability_threshold)}",
+          f"damping_max = {toml_value(prior.damping_max)}", ""]
     if provenance:
         _table(L, "provenance", provenance)
     return "\n".join(L).rstrip() + "\n"

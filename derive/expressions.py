@@ -25,8 +25,9 @@ from dataclasses import dataclass, field
 import casadi as ca
 
 from .dynamics import PARAMS_PER_LINK
+from .impedance_terms import impedance_force, target_inputs
 from .ports import function_space, port_unit
-from .sxmath import det, mat, mtv, mv, solve_spd, vec
+from .sxmath import det, mtv, mv, solve_spd, vec
 from .taskspace import ANGULAR_COMPONENTS, cylinder_frame
 
 
@@ -255,7 +256,7 @@ class ExpressionSet:
                 # declines it (the generator takes these functions from the recursive one)
                 if self.formulation == "recursive":
                     from .pose import pose_functions
-                    pose_functions(self, add, extra, Imat, C, fric, tau_id, self._damped_lsq)
+                    pose_functions(self, add, extra, Imat, C, fric, tau_id)
                 continue
             angular = ANGULAR_COMPONENTS[sname]
             L, Xd, Xdd, D = self.task(sname, gravity_pass=True)
@@ -268,18 +269,12 @@ class ExpressionSet:
                                "Jdot")])
             add(f"jdot_qd_{sname}", f"Jdot*qd, {sname} (Xdd = J qdd + Jdot qd).", ["q", "qd"],
                 [("a", self.task(sname, use_qdd=False)[2], "Jdot qd")])
-            X0 = extra("X0", 3, "reference X0")
-            Xd0 = extra("Xd0", 3, "reference velocity")
-            Xdd0 = extra("Xdd0", 3, "reference acceleration")
-            Mm = mat(extra("M", 9, "target inertia, row-major 3x3"), 3, 3)
-            Bm = mat(extra("B", 9, "target damping, row-major 3x3"), 3, 3)
-            Km = mat(extra("K", 9, "target stiffness, row-major 3x3"), 3, 3)
+            X0, Xd0, Xdd0, Mm, Bm, Km = target_inputs(
+                extra, 3, 3, "reference X0", "reference velocity", "reference acceleration")
             e = [L[i] - X0[i] for i in range(3)]
             for i in angular:
                 e[i] = ca.remainder(e[i], 2 * math.pi)
-            f = [a + b + c for a, b, c in zip(mv(Mm, [Xdd[i] - Xdd0[i] for i in range(3)]),
-                                              mv(Bm, [Xd[i] - Xd0[i] for i in range(3)]),
-                                              mv(Km, e))]
+            f = impedance_force(Mm, Bm, Km, e, Xd, Xdd, Xd0, Xdd0)
             # J_S^T f = J_p^T (D^T f): the task force acts on the tool point (eq. 8's
             # J^T term enters the backward pass of the recursive formulation)
             Fb = f if D is None else mtv(D, f)
@@ -289,38 +284,13 @@ class ExpressionSet:
                 ["q", "qd", "qdd", "X0", "Xd0", "Xdd0", "M", "B", "K"],
                 [("tau", tau_imp, "actuator torques")])
             # force estimate: tau_ext = I qdd + Dv qd + C - Ta = J^T Fe
-            tau_a = extra("tau", n, "actuator torques Ta, N*m")
-            text = [tau_id[i] - tau_a[i] for i in range(n)]
-            # J^T Fe = tau_ext. n >= 3: least squares Fe = (J J^T)^-1 J tau_ext (exact for
-            # n == 3); n < 3: minimum norm Fe = J (J^T J)^-1 tau_ext. Damped near singularity.
-            if n >= 3:
-                G = [[sum((J[r][k] * J[c][k] for k in range(n)), ca.SX(0)) for c in range(3)]
-                     for r in range(3)]
-            else:
-                G = [[sum((J[r][a] * J[r][b] for r in range(3)), ca.SX(0)) for b in range(n)]
-                     for a in range(n)]
-            detG = det(G)
-            w = ca.sqrt(ca.fmax(detG, 0.0))
-            w0 = m.manipulability_threshold
-            lam2 = (m.damping_max ** 2) * (ca.fmax(0.0, 1.0 - w / w0) ** 2) if w0 > 0 \
-                else ca.SX(0.0)
-            Gd = [[G[r][c] + (lam2 if r == c else 0) for c in range(len(G))]
-                  for r in range(len(G))]
-            if n >= 3:
-                Fe = solve_spd(Gd, mv(J, text))
-            else:
-                Fe = mv(J, solve_spd(Gd, text))
-            flag = (w < w0) if w0 > 0 else ca.SX(0.0)
-            add(f"force_estimate_{sname}",
+            Fe_in, tau_t = self.add_force_estimate(
+                add, extra, f"force_estimate_{sname}",
                 f"External force from eq. 1, Fe = J^-T (I qdd + Dv qd + C - Ta), {sname}; "
                 "damped least squares (J J^T + lambda^2 I) Fe = J tau_ext (n >= 3; for n < 3 "
                 "Fe = J (J^T J + lambda^2 I)^-1 tau_ext), lambda^2 = lmax^2 (1 - w/w0)^2 when "
                 "the manipulability w = sqrt(det J J^T) is below w0, else 0.",
-                ["q", "qd", "qdd", "tau"],
-                [("Fe", Fe, "external force in task coordinates"),
-                 ("status", [flag, w], "[damped flag (1.0 or 0.0), manipulability w]")])
-            Fe_in = extra("Fe", 3, "external task force")
-            tau_t = extra("tau", n, "actuator torques Ta, N*m")
+                J, tau_id, "external force in task coordinates", "external task force")
             add(f"forward_dynamics_{sname}",
                 f"qdd = I^-1 (Ta + J^T Fe - Dv qd - C), {sname} Fe, rad/s^2.",
                 ["q", "qd", "tau", "Fe"],
@@ -328,19 +298,37 @@ class ExpressionSet:
                   "accelerations")])
         return fns
 
+    def add_force_estimate(self, add, extra, name, doc, J, tau_id, fe_doc, fe_in_doc):
+        """The sensorless force estimate `name` (ports q, qd, qdd, tau -> Fe, status) of a
+        d x n task Jacobian J: J^T Fe = tau_ext = I qdd + Dv qd + C - Ta (eq. 1), damped
+        (_damped_lsq). Returns the inputs (Fe, tau) of the forward dynamics after it."""
+        tau_a = extra("tau", self.n, "actuator torques Ta, N*m")
+        text = [tau_id[i] - tau_a[i] for i in range(self.n)]
+        Fe, flag, w = self._damped_lsq(J, text)
+        add(name, doc, ["q", "qd", "qdd", "tau"],
+            [("Fe", Fe, fe_doc),
+             ("status", [flag, w], "[damped flag (1.0 or 0.0), manipulability w]")])
+        return extra("Fe", len(J), fe_in_doc), extra("tau", self.n, "actuator torques Ta, N*m")
+
     def _damped_lsq(self, J, text):
-        """(Fe, flag, w) with (J J^T + lambda^2 I) Fe = J text for a d x n J (n >= d), the
-        damping of the 3-D force estimate: lambda^2 = lmax^2 (1 - w/w0)^2 below the
-        manipulability w0, w = sqrt(det J J^T)."""
+        """(Fe, flag, w) with J^T Fe = text for a d x n J, damped near a singularity: n >= d
+        least squares (J J^T + lambda^2 I) Fe = J text (exact for n == d), n < d minimum
+        norm Fe = J (J^T J + lambda^2 I)^-1 text; lambda^2 = lmax^2 (1 - w/w0)^2 below the
+        manipulability w0, w = sqrt(det G) (G: J J^T or J^T J)."""
         m, n, d = self.arm, self.n, len(J)
-        G = [[sum((J[r][k] * J[c][k] for k in range(n)), ca.SX(0)) for c in range(d)]
-             for r in range(d)]
+        if n >= d:
+            G = [[sum((J[r][k] * J[c][k] for k in range(n)), ca.SX(0)) for c in range(d)]
+                 for r in range(d)]
+        else:
+            G = [[sum((J[r][a] * J[r][b] for r in range(d)), ca.SX(0)) for b in range(n)]
+                 for a in range(n)]
         w = ca.sqrt(ca.fmax(det(G), 0.0))
         w0 = m.manipulability_threshold
         lam2 = (m.damping_max ** 2) * (ca.fmax(0.0, 1.0 - w / w0) ** 2) if w0 > 0 \
             else ca.SX(0.0)
-        Gd = [[G[r][c] + (lam2 if r == c else 0) for c in range(d)] for r in range(d)]
-        return solve_spd(Gd, mv(J, text)), ((w < w0) if w0 > 0 else ca.SX(0.0)), w
+        Gd = [[G[r][c] + (lam2 if r == c else 0) for c in range(len(G))] for r in range(len(G))]
+        Fe = solve_spd(Gd, mv(J, text)) if n >= d else mv(J, solve_spd(Gd, text))
+        return Fe, ((w < w0) if w0 > 0 else ca.SX(0.0)), w
 
     def _add_regressor(self, add):
         """regressor(q, qd, qdd): tau = Y theta, n x 13n row-major, from the recursive

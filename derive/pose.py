@@ -19,7 +19,8 @@ from __future__ import annotations
 
 import casadi as ca
 
-from .sxmath import mat, mtv, mv, solve_spd
+from .impedance_terms import impedance_force, target_inputs
+from .sxmath import mat, mtv, solve_spd
 from .taskspace import log3_sx
 
 
@@ -31,7 +32,7 @@ def orientation_error(R, R0):
     return log3_sx(E)
 
 
-def pose_functions(es, add, extra, Imat, C, fric, tau_id, force_system):
+def pose_functions(es, add, extra, Imat, C, fric, tau_id):
     """Add fk_pose, error_pose, jacobian_pose, jdot_qd_pose, impedance_torque_pose,
     force_estimate_pose and forward_dynamics_pose to the expression set `es`
     (expressions.ExpressionSet) through its add/extra callbacks."""
@@ -56,18 +57,13 @@ def pose_functions(es, add, extra, Imat, C, fric, tau_id, force_system):
     add("jdot_qd_pose", "Jdot*qd of the tool frame: [a; dw] at qdd = 0, the classical "
         "acceleration (m/s^2, rad/s^2, base axes).", ["q", "qd"], [("a", a0 + dw0, "Jdot qd")])
     # eq. 8 in 6-D
-    X0 = extra("X0", 12, "reference pose [p0 (m), R0 row-major 3x3]")
-    Xd0 = extra("Xd0", 6, "reference velocity [v0 (m/s), w0 (rad/s)]")
-    Xdd0 = extra("Xdd0", 6, "reference acceleration [a0 (m/s^2), dw0 (rad/s^2)]")
-    Mm = mat(extra("M", 36, "target inertia, row-major 6x6"), 6, 6)
-    Bm = mat(extra("B", 36, "target damping, row-major 6x6"), 6, 6)
-    Km = mat(extra("K", 36, "target stiffness, row-major 6x6"), 6, 6)
+    X0, Xd0, Xdd0, Mm, Bm, Km = target_inputs(
+        extra, 6, 12, "reference pose [p0 (m), R0 row-major 3x3]",
+        "reference velocity [v0 (m/s), w0 (rad/s)]",
+        "reference acceleration [a0 (m/s^2), dw0 (rad/s^2)]")
     L, R, v, w, a, dw = F.tool_frame(True, gravity_pass=True)
     e = [L[i] - X0[i] for i in range(3)] + orientation_error(R, mat(X0[3:], 3, 3))
-    xd, xdd = v + w, a + dw
-    f = [p + q + r for p, q, r in zip(mv(Mm, [xdd[i] - Xdd0[i] for i in range(6)]),
-                                      mv(Bm, [xd[i] - Xd0[i] for i in range(6)]),
-                                      mv(Km, e))]
+    f = impedance_force(Mm, Bm, Km, e, v + w, a + dw, Xd0, Xdd0)
     Rn = F.last_rotation()
     wrench = (mtv(Rn, f[:3]), mtv(Rn, f[3:]))         # in last-link coordinates
     tau_imp = [x + y for x, y in zip(F.rnea(F.qd, F.qdd, True, tool_wrench=wrench), fric)]
@@ -76,19 +72,14 @@ def pose_functions(es, add, extra, Imat, C, fric, tau_id, force_system):
         ["q", "qd", "qdd", "X0", "Xd0", "Xdd0", "M", "B", "K"],
         [("tau", tau_imp, "actuator torques")])
     # sensorless wrench: J^T Fe = tau_ext, damped least squares as in 3-D
-    tau_a = extra("tau", n, "actuator torques Ta, N*m")
-    text = [tau_id[i] - tau_a[i] for i in range(n)]
-    Fe, flag, wm = force_system(J, text)
-    add("force_estimate_pose",
+    Fe_in, tau_t = es.add_force_estimate(
+        add, extra, "force_estimate_pose",
         "External wrench from eq. 1, J^T Fe = I qdd + Dv qd + C - Ta, pose space: Fe = [f (N), "
         "m (N*m)], base axes, the force on the tool point; damped least squares "
         "(J J^T + lambda^2 I) Fe = J tau_ext, lambda^2 = lmax^2 (1 - w/w0)^2 when the "
         "manipulability w = sqrt(det J J^T) (6 x 6) is below w0, else 0.",
-        ["q", "qd", "qdd", "tau"],
-        [("Fe", Fe, "external wrench [f, m]"),
-         ("status", [flag, wm], "[damped flag (1.0 or 0.0), manipulability w]")])
-    Fe_in = extra("Fe", 6, "external wrench [f (N), m (N*m)] on the tool frame, base axes")
-    tau_t = extra("tau", n, "actuator torques Ta, N*m")
+        J, tau_id, "external wrench [f, m]",
+        "external wrench [f (N), m (N*m)] on the tool frame, base axes")
     JtF = [sum((J[r][c] * Fe_in[r] for r in range(6)), ca.SX(0)) for c in range(n)]
     rhs = [tau_t[i] + JtF[i] - es.viscous[i] - C[i] for i in range(n)]
     add("forward_dynamics_pose", "qdd = I^-1 (Ta + J^T Fe - Dv qd - C), pose Fe (6), rad/s^2.",

@@ -37,7 +37,7 @@ MUTANTS = {
         "I[a][b] = T.reduce(I[a][b] + m * lin + (rot if a == b else zero))",
         "closed form: rotational term dropped from the off-diagonal inertia"),
     "rpy_pitch": (
-        "derive/armfile.py",
+        "derive/inertia.py",
         "math.cos(p), math.sin(p),",
         "math.cos(p), -math.sin(p),",
         "origin_rpy: pitch rotation with the wrong sign (both formulations)"),

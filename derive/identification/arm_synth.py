@@ -77,8 +77,8 @@ def excitation_log(truth: Arm, traj: Trajectory, duration: float, rate: float = 
 
 def csv_text(cols: dict, header: dict | None = None) -> str:
     """A log's text: `# key = value` lines, the column row, one row per sample."""
-    from ..armwrite import _val
-    lines = [f"# {k} = {_val(v)}" for k, v in (header or {}).items()]
+    from ..armwrite import toml_value
+    lines = [f"# {k} = {toml_value(v)}" for k, v in (header or {}).items()]
     names = list(cols)
     lines.append(",".join(names))
     fmts = []
@@ -95,7 +95,7 @@ def csv_text(cols: dict, header: dict | None = None) -> str:
 def random_trajectory(arm: Arm, period: float, harmonics: int, seed: int,
                       limits=None) -> Trajectory:
     """A feasible but unoptimised rest-to-rest trajectory (for validation logs)."""
-    from .excitation import Limits, _unpack, limit_report
+    from .excitation import Limits, trajectory_of, limit_report
     lim = limits or Limits.of_arm(arm)
     n, L = arm.n, harmonics
     rng = np.random.default_rng(seed)
@@ -105,7 +105,7 @@ def random_trajectory(arm: Arm, period: float, harmonics: int, seed: int,
     Yfun, theta = regressor_function(arm), np.array(theta_of(arm))
     t = np.linspace(0, period, 400, endpoint=False)
     for _ in range(60):
-        tr = _unpack(x.ravel(), n, L, period)
+        tr = trajectory_of(x.ravel(), n, L, period)
         q, qd, qdd = tr.at(t)
         if not limit_report(arm, lim, q, qd, qdd, predicted_torque(Yfun, theta, q, qd, qdd)):
             return tr

@@ -217,21 +217,9 @@ def main(argv=None) -> int:
     p.add_argument("--accept-prior-mismatch", action="store_true",
                    help="go on (with warnings) when a swing's equilibrium, torque sign or "
                         "Ieff contradicts the prior arm file")
-    try:
-        a = p.parse_args(argv)
-        return identify(a)
-    except KeyboardInterrupt:
-        print("identification: interrupted", file=sys.stderr)
-        return 130
-    except ModuleNotFoundError as e:
-        from .. import missing_dependency
-        return missing_dependency(e, "derive.identification")
-    except MemoryError:
-        print("error: identification: out of memory", file=sys.stderr)
-        return 2
-    except RecursionError:
-        print("error: identification: input nested too deeply to process", file=sys.stderr)
-        return 2
+    from .. import run_cli
+    return run_cli("identification", lambda: identify(p.parse_args(argv)),
+                   "derive.identification")
 
 
 def _has_excitation(argv) -> bool:

@@ -99,7 +99,9 @@ class Excitation:
     base: BaseParameters = field(repr=False, default=None)
 
 
-def _unpack(x, n, L, period):
+def trajectory_of(x, n, L, period):
+    """The Trajectory of the free coefficients x (n joints x [q0, a_2..a_L, b_2..b_L],
+    flat): a_1 and b_1 follow from zero velocity and acceleration at t = 0."""
     x = x.reshape(n, 2 * L - 1)
     q0 = x[:, 0]
     a = np.empty((n, L))
@@ -297,7 +299,7 @@ def design(arm, period: float = 10.0, harmonics: int = 5, limits: Limits | None 
     # the optimiser's points are met by shrinking the harmonics a little
     tt = np.linspace(0.0, period, 8 * ns, endpoint=False)
     for _ in range(25):
-        tr = _unpack(x, n, L, period)
+        tr = trajectory_of(x, n, L, period)
         q, qd, qdd = tr.at(tt)
         tau = predicted_torque(Yfun, theta, q, qd, qdd)
         broken = limit_report(arm, lim, q, qd, qdd, tau)
@@ -323,7 +325,7 @@ def predicted_torque(Yfun, theta, q, qd, qdd) -> np.ndarray:
 def trajectory_csv(arm, ex: Excitation, rate: float = 1000.0, periods: int = 2) -> str:
     """The CSV text: `# key = value` header (period, harmonics, coefficients), then t (s),
     q_<joint> (rad) and the prior's predicted torque tau_pred_<joint> (N*m)."""
-    from ..armwrite import _val
+    from ..armwrite import toml_value
     tr = ex.trajectory
     N = int(round(periods * tr.period * rate)) + 1
     t = np.arange(N) / rate
@@ -333,7 +335,7 @@ def trajectory_csv(arm, ex: Excitation, rate: float = 1000.0, periods: int = 2) 
             "harmonics": tr.harmonics, "periods": periods, "sample_rate": rate,
             "condition": round(ex.condition, 6), "q0": tr.q0.tolist(),
             "a": tr.a.tolist(), "b": tr.b.tolist()}
-    lines = [f"# {k} = {_val(v)}" for k, v in head.items()]
+    lines = [f"# {k} = {toml_value(v)}" for k, v in head.items()]
     lines.append(",".join(["t"] + [f"q_{j.name}" for j in arm.joints]
                           + [f"tau_pred_{j.name}" for j in arm.joints]))
     data = np.column_stack([t, q, tau])

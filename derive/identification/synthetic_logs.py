@@ -156,11 +156,11 @@ def generate(arm: Arm, spec: SwingSpec):
 
 
 def write_csv(path: str | Path, cols: dict, header: dict | None = None) -> None:
-    from ..armwrite import _val
+    from ..armwrite import toml_value
     path = Path(path)
     lines = []
     for k, v in (header or {}).items():
-        lines.append(f"# {k} = {_val(v)}")
+        lines.append(f"# {k} = {toml_value(v)}")
     names = list(cols)
     lines.append(",".join(names))
     arrs = [cols[k] for k in names]
@@ -270,7 +270,7 @@ EXAMPLE_JOINTS = ("waist", "shoulder", "elbow")
 
 
 def _write_examples(out: Path, prior, rate, duration) -> list[Path]:
-    from ..armwrite import _val
+    from ..armwrite import toml_value
     truth_arm, truth_text = example_truth_arm(prior)
     (out / "truth_arm.toml").write_text(
         "# True parameters behind the example logs (generator ground truth).\n"
@@ -280,7 +280,7 @@ def _write_examples(out: Path, prior, rate, duration) -> list[Path]:
            "# Regenerate: python -m derive.identification make-examples --out logs/examples",
            "# Identify:   python -m derive.identification --logs logs/examples/campaign.toml "
            "--arm arms/tachi_dd3.toml --out /tmp/identified.toml", "",
-           "[campaign]", f"name = \"examples\"", f"arm = {_val(prior.name)}",
+           "[campaign]", f"name = \"examples\"", f"arm = {toml_value(prior.name)}",
            "description = \"elbow, shoulder and waist swings of tachi_dd3 (simulated)\"", ""]
     truth_lines = ["# True per-swing values of the example logs (ratios per Ieff).", ""]
     written = []
@@ -290,11 +290,11 @@ def _write_examples(out: Path, prior, rate, duration) -> list[Path]:
         f = out / f"{name}.csv"
         write_csv(f, cols, {"notes": f"generated swing {name}, seed {spec.seed}"})
         written.append(f)
-        man += ["[[log]]", f"name = {_val(name)}", f"file = {_val(f.name)}"]
+        man += ["[[log]]", f"name = {toml_value(name)}", f"file = {toml_value(f.name)}"]
         for k in ("joint", "kind", "units", "counts_per_rev", "zero_counts"):
-            man.append(f"{k} = {_val(meta[k])}")
-        man.append(f"locked = {_val(meta['locked'])}")
-        man.append(f"sample_rate = {_val(rate)}")
+            man.append(f"{k} = {toml_value(meta[k])}")
+        man.append(f"locked = {toml_value(meta['locked'])}")
+        man.append(f"sample_rate = {toml_value(rate)}")
         if scale:
             sc = {"method": scale["method"]}
             if scale["method"] == "static_torque":
@@ -315,9 +315,9 @@ def _write_examples(out: Path, prior, rate, duration) -> list[Path]:
                 sc.update(stiffness=round(spec.stiffness * (1 + scale["rel_error"]), 6),
                           sigma=round(spec.stiffness * scale["rel_sigma"], 6),
                           setpoint=spec.setpoint)
-            man.append(f"scale = {_val(sc)}")
+            man.append(f"scale = {toml_value(sc)}")
         man.append("")
-        truth_lines += [f"[{name}]"] + [f"{k} = {_val(v)}" for k, v in tr.items()
+        truth_lines += [f"[{name}]"] + [f"{k} = {toml_value(v)}" for k, v in tr.items()
                                         if v is not None] + [""]
     (out / "campaign.toml").write_text("\n".join(man), encoding="utf-8")
     (out / "truth_swings.toml").write_text("\n".join(truth_lines), encoding="utf-8")
@@ -398,22 +398,22 @@ def write_campaign(truth: Arm, specs, out_dir: str | Path, seed: int = 0) -> tup
     """Write the logs and manifest of `specs` (from target_specs) simulated on `truth`; the
     scale measurements get random errors drawn from their stated sigmas. Returns
     (manifest path, {log name: true ratios and constants})."""
-    from ..armwrite import _val
+    from ..armwrite import toml_value
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(20_000 + seed)
     names = [j.name for j in truth.joints]
-    man = ["[campaign]", 'name = "target"', f"arm = {_val(truth.name)}", ""]
+    man = ["[campaign]", 'name = "target"', f"arm = {toml_value(truth.name)}", ""]
     truths = {}
     for name, spec, scale in specs:
         cols, meta, tr = generate(truth, spec)
         write_csv(out / f"{name}.csv", cols)
         truths[name] = tr
-        man += ["[[log]]", f"name = {_val(name)}", f"file = {_val(name + '.csv')}"]
+        man += ["[[log]]", f"name = {toml_value(name)}", f"file = {toml_value(name + '.csv')}"]
         for k in ("joint", "kind", "units", "counts_per_rev", "zero_counts"):
             if k in meta:
-                man.append(f"{k} = {_val(meta[k])}")
-        man.append(f"locked = {_val(meta['locked'])}")
+                man.append(f"{k} = {toml_value(meta[k])}")
+        man.append(f"locked = {toml_value(meta['locked'])}")
         if scale:
             sc = {"method": scale["method"]}
             if scale["method"] == "static_torque":
@@ -435,7 +435,7 @@ def write_campaign(truth: Arm, specs, out_dir: str | Path, seed: int = 0) -> tup
                 sK = spec.stiffness * scale["rel_sigma"]
                 sc.update(stiffness=float(spec.stiffness + rng.normal(0, sK)), sigma=float(sK),
                           setpoint=spec.setpoint)
-            man.append(f"scale = {_val(sc)}")
+            man.append(f"scale = {toml_value(sc)}")
         man.append("")
     p = out / "campaign.toml"
     p.write_text("\n".join(man), encoding="utf-8")
