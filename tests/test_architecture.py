@@ -20,13 +20,15 @@ OURS = PACKAGES + ("bench", "tests")
 
 #: layer -> module name prefixes (longest prefix wins)
 LAYERS = {
-    "armspec": ["derive", "derive.armfile", "derive.armwrite", "derive.urdf_import",
+    "armspec": ["derive", "derive.armfile", "derive.arm_types", "derive.arm_checks",
+                "derive.armwrite", "derive.urdf_import", "derive.urdf_parse", "derive.urdf_chain",
                 "derive.urdf_tree", "derive.urdf_rules", "derive.inertia_policy",
                 "derive.random_arm", "derive.safe_io"],
     "model": ["derive.trigpoly", "derive.kinematics", "derive.taskspace", "derive.dynamics",
               "derive.recursive", "derive.closedform", "derive.sxconvert", "derive.sxmath", "derive.regressor",
               "derive.sxfold", "derive.aba"],
-    "expressions": ["derive.expressions", "derive.program", "derive.pose", "derive.ports"],
+    "expressions": ["derive.expressions", "derive.program", "derive.pose", "derive.ports",
+                    "derive.impedance_terms"],
     "backends": ["derive.backends"],
     "generate": ["derive.generate", "derive.__main__", "derive.outdir", "derive.cbuild",
                  "derive.selection", "derive.render", "derive.manifest"],
@@ -208,3 +210,94 @@ def test_the_cycle_check_sees_a_lazy_cycle(tmp_path):
                      "derive.c": {"derive.a", "derive.b"}}
     assert import_cycles(graph) == [["derive.a", "derive.b", "derive.c"]]
     assert import_cycles({"x": {"y"}, "y": set()}) == []
+
+
+# ----------------------------------------------------------------- module and template sizes
+#: the longest a module (.py, .c, .h) may be outside generated/ and tests/, and a template
+#: (templates/**, any *.j2), in lines (the developers' guide: one module, one job; issue 21)
+MAX_MODULE_LINES = 500
+MAX_TEMPLATE_LINES = 300
+#: TEMPORARY: the C step core is being split on another branch (issue 21). The lead removes
+#: this allow-list when that branch is merged; test_the_size_allow_list_is_still_needed
+#: fails as soon as one of these files is within the limit.
+C_SPLIT_IN_PROGRESS = frozenset({"runtime/c/step_core.c", "runtime/c/step_pose.c"})
+#: top-level folders outside the rule, and folders never read anywhere (tools, builds)
+SIZE_EXEMPT_TOP = {"generated", "tests", "out", "experiments_out"}
+SIZE_SKIP_DIRS = {".git", ".venv", "__pycache__", ".pytest_cache", "build", "node_modules"}
+
+
+def _size_limit(rel: str):
+    """The line limit of a repository file (posix path), or None when it is not checked."""
+    if rel.startswith("templates/") or rel.endswith(".j2"):
+        return MAX_TEMPLATE_LINES
+    if rel.endswith((".py", ".c", ".h")):
+        return MAX_MODULE_LINES
+    return None
+
+
+def sized_files(root: Path) -> dict[str, tuple[int, int]]:
+    """posix path -> (lines, limit) of every checked file below root (links not followed:
+    derive/templates is the templates/ folder again)."""
+    import os
+    out = {}
+    for d, dirs, files in os.walk(root):
+        rel_d = Path(d).relative_to(root)
+        dirs[:] = sorted(x for x in dirs if x not in SIZE_SKIP_DIRS
+                         and not x.endswith(".egg-info")
+                         and not (rel_d == Path(".") and x in SIZE_EXEMPT_TOP)
+                         and not (Path(d) / x).is_symlink())
+        for f in sorted(files):
+            rel = (rel_d / f).as_posix()
+            limit = _size_limit(rel)
+            p = Path(d) / f
+            if limit is None or p.is_symlink():
+                continue
+            with open(p, "rb") as fh:
+                lines = sum(1 for _ in fh)
+            out[rel] = (lines, limit)
+    return out
+
+
+def oversized(root: Path, allow=C_SPLIT_IN_PROGRESS) -> list[str]:
+    return [f"{rel}: {n} lines (limit {lim})" for rel, (n, lim) in sized_files(root).items()
+            if n > lim and rel not in allow]
+
+
+def test_no_module_or_template_is_too_long():
+    """No module outside generated/ and tests/ over 500 lines, no template over 300."""
+    bad = oversized(ROOT)
+    assert not bad, ("split these along their jobs (the developers' guide: no module over "
+                     f"{MAX_MODULE_LINES} lines, no template over {MAX_TEMPLATE_LINES}):\n"
+                     + "\n".join(bad))
+
+
+def test_the_size_allow_list_is_still_needed():
+    """Each allow-listed C file exists and is still too long; once one is split, the entry
+    goes (the lead removes the list at the merge of the C core's split)."""
+    sizes = sized_files(ROOT)
+    stale = [f for f in sorted(C_SPLIT_IN_PROGRESS)
+             if f not in sizes or sizes[f][0] <= sizes[f][1]]
+    assert not stale, f"remove from C_SPLIT_IN_PROGRESS (now within the limit or gone): {stale}"
+
+
+def test_the_size_check_sees_long_files(tmp_path):
+    """The size rule itself can fail: a 501-line module, a 301-line template and a long C
+    file are reported; generated/, tests/ and the allow-list are not."""
+    def write(rel, n):
+        p = tmp_path / rel
+        p.parent.mkdir(parents=True, exist_ok=True)
+        p.write_text("x = 1\n" * n)
+    write("derive/big.py", 501)
+    write("derive/ok.py", 500)
+    write("templates/c/big.c.j2", 301)
+    write("templates/c/ok.c.j2", 300)
+    write("bench/report.md.j2", 301)
+    write("embedded/big.c", 501)
+    write("runtime/c/step_core.c", 900)
+    write("generated/arm/arm.c", 5000)
+    write("tests/test_big.py", 5000)
+    write("derive/notes.txt", 5000)
+    assert sorted(oversized(tmp_path)) == [
+        "bench/report.md.j2: 301 lines (limit 300)", "derive/big.py: 501 lines (limit 500)",
+        "embedded/big.c: 501 lines (limit 500)", "templates/c/big.c.j2: 301 lines (limit 300)"]
+    assert "runtime/c/step_core.c: 900 lines (limit 500)" in oversized(tmp_path, allow=set())
