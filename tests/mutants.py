@@ -43,18 +43,18 @@ MUTANTS = {
         "origin_rpy: pitch rotation with the wrong sign (both formulations)"),
     "rnea_gyroscopic": (
         "derive/recursive.py",
-        "N = _vadd(_vadd(_mv(lk.Io, dw), _cross(w, _mv(lk.Io, w))), _cross(lk.h, a))",
-        "N = _vadd(_mv(lk.Io, dw), _cross(lk.h, a))",
+        "N = vadd(vadd(mv(lk.Io, dw), cross(w, mv(lk.Io, w))), cross(lk.h, a))",
+        "N = vadd(mv(lk.Io, dw), cross(lk.h, a))",
         "recursive: gyroscopic w x (I w) moment dropped from the Newton-Euler backward pass"),
     "rnea_tool_force": (
         "derive/recursive.py",
-        "N = _vsub(N, _cross(self.ee, Fl))",
-        "N = _vadd(N, _cross(self.ee, Fl))",
+        "N = vsub(N, cross(self.ee, Fl))",
+        "N = vadd(N, cross(self.ee, Fl))",
         "recursive: moment of the tool force with the wrong sign"),
     "pose_error_sign": (
         "derive/pose.py",
-        "e = [L[i] - X0[i] for i in range(3)] + orientation_error(R, _rows(X0[3:], 3, 3))",
-        "e = [L[i] - X0[i] for i in range(3)] + [-x for x in orientation_error(R, _rows(X0[3:], 3, 3))]",
+        "e = [L[i] - X0[i] for i in range(3)] + orientation_error(R, mat(X0[3:], 3, 3))",
+        "e = [L[i] - X0[i] for i in range(3)] + [-x for x in orientation_error(R, mat(X0[3:], 3, 3))]",
         "pose space: the orientation error of the 6-D eq. 8 with the wrong sign"),
     "nullspace_projector": (
         "runtime/nullspace.py",
