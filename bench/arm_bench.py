@@ -9,7 +9,7 @@ from bench.common import (ARGS, ArmSpec, C_FUNCS, PIN_FUNCS, ROOT, State, TAU, c
     log, make_states, run, summarize)
 from bench.build import (C_OPTS, build_casadi_route, build_generated_c, generated_up_to_date,
     load_generated, op_counts, time_derive, time_gcc_c, time_make_derive)
-from bench.peers import (PinPython, _noop, casadi_functions, parse_time_output, pin_model,
+from bench.peers import (PinPython, noop, casadi_functions, parse_time_output, pin_model,
     pin_model_text, read_check, sympy_functions, time_python)
 
 
@@ -180,7 +180,7 @@ class ArmBench:
         impls["casadi_dm_inputs"][TAU] = (self.cas[TAU], [tuple(ca.DM(s.py[k]) for k in ARGS[TAU])
                                                           for s in self.S],
                                           max(py_calls // 16, 64))
-        impls["noop"] = {"noop": (_noop, [tuple(s.py[k] for k in ARGS[TAU]) for s in self.S],
+        impls["noop"] = {"noop": (noop, [tuple(s.py[k] for k in ARGS[TAU]) for s in self.S],
                                   py_calls)}
         raw_p: dict = {name: {} for name in impls}
         for _ in range(repeats):

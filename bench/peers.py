@@ -297,7 +297,7 @@ def time_python(fn, arglist: list, calls: int, repeats: int) -> list[float]:
     return samples
 
 
-def _noop(*args):
+def noop(*args):
     return args
 
 

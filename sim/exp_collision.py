@@ -21,7 +21,7 @@ COLLISION = dict(V=0.3, x_start=0.30, z=0.30, ball_x=0.60, ball_radius=0.033, ti
                  t_ramp=0.2, t_ramp_down=0.1, accel_cutoff=60.0, velocity_cutoff=80.0)
 
 
-def _strike(M, accel_feedback, fast=False, cfg=COLLISION, mismatch_pct=0.0, T_end=None,
+def strike(M, accel_feedback, fast=False, cfg=COLLISION, mismatch_pct=0.0, T_end=None,
             period=PERIOD):
     """One strike: the reference moves the tool along +x at V into the resting pendulum."""
     arm = true_arm()
@@ -83,16 +83,16 @@ def _strike(M, accel_feedback, fast=False, cfg=COLLISION, mismatch_pct=0.0, T_en
 
 def fig8_pass(lo, hi, margin=0.0):
     """Figs. 7-8's claim, low impedance (`lo`: M low, acceleration feedback on) against the
-    arm's own inertia (`hi`: feedback off), two strikes of _strike: the swing and the peak
+    arm's own inertia (`hi`: feedback off), two strikes of strike: the swing and the peak
     force lower by more than `margin` (a fraction; 0: just lower)."""
     return {"low_impedance_smaller_swing": lo["swing_deg"] < (1.0 - margin) * hi["swing_deg"],
             "low_impedance_smaller_peak_force": lo["peak_force_N"] < (1.0 - margin) * hi["peak_force_N"]}
 
 
 def strike_pair(M_low=0.3, cfg=COLLISION, period=PERIOD):
-    """The two strikes Fig. 8 compares (outcome dicts of _strike): M_low with acceleration
+    """The two strikes Fig. 8 compares (outcome dicts of strike): M_low with acceleration
     feedback on, and the same gains with it off (the arm's own inertia)."""
-    return tuple(_strike(M_low, fb, cfg=cfg, period=period)[0] for fb in (True, False))
+    return tuple(strike(M_low, fb, cfg=cfg, period=period)[0] for fb in (True, False))
 
 
 def exp_collision(out, fast=False, mismatch_pct=0.0, animate=False):
@@ -105,7 +105,7 @@ def exp_collision(out, fast=False, mismatch_pct=0.0, animate=False):
     traces = {}
     for name, M, fb in (("low_impedance_feedback_on", M_low, True),
                         ("actual_inertia_feedback_off", M_low, False)):
-        o, r, pend = _strike(M, fb, fast, mismatch_pct=mismatch_pct)
+        o, r, pend = strike(M, fb, fast, mismatch_pct=mismatch_pct)
         res["cases"][name] = o
         traces[name] = r
         if animate and fb:
@@ -117,13 +117,13 @@ def exp_collision(out, fast=False, mismatch_pct=0.0, animate=False):
              f"apparent mass {o['arm_apparent_mass_x_kg']:.2f} kg)")
     Ms = [0.2, 0.4, 0.8] if fast else [0.2, 0.3, 0.4, 0.6, 0.8, 1.2]
     for M in Ms:
-        o, _, _ = _strike(M, True, fast, mismatch_pct=mismatch_pct)
+        o, _, _ = strike(M, True, fast, mismatch_pct=mismatch_pct)
         res["sweep"].append(o)
         log(f"    sweep M = {M:g} kg: peak force {o['peak_force_N']:.1f} N, swing {o['swing_deg']:.2f} deg, "
              f"momentum {o['momentum_after_first_contact']:.3f} kg m/s")
     if not fast:      # the same strike on a 5x stiffer ball: faster than the controller
         for name, fb in (("stiff_ball_feedback_on", True), ("stiff_ball_feedback_off", False)):
-            o, _, _ = _strike(M_low, fb, cfg=dict(c, k_ball=5e3), mismatch_pct=mismatch_pct)
+            o, _, _ = strike(M_low, fb, cfg=dict(c, k_ball=5e3), mismatch_pct=mismatch_pct)
             res["cases"][name] = o
             log(f"    {name} (k = 5e3 N/m): peak force {o['peak_force_N']:.1f} N, "
                  f"swing {o['swing_deg']:.2f} deg, contact {o['first_contact_ms']:.0f} ms")

@@ -245,12 +245,12 @@ def collision():
     """Experiment 3 on both plants: the tool strikes the resting pendulum at 0.3 m/s, low
     target inertia (M = 0.3 kg, acceleration feedback) and the arm's own (feedback off)."""
     from .exp_collision import COLLISION as c
-    from .exp_collision import _strike
+    from .exp_collision import strike
     from .scenario import Profile1D
     arm = load_arm_module("tachi_dd3")
     out = {}
     for name, M, fb in (("feedback_on_M_0.3", 0.3, True), ("feedback_off", 0.3, False)):
-        o, r, _ = _strike(M, fb)
+        o, r, _ = strike(M, fb)
         row = {"simulator": {"peak_force_N": o["peak_force_N"], "swing_deg": o["swing_deg"],
                              "t_hit_s": o["t_hit_s"]}}
         x_contact = c["ball_x"] - c["ball_radius"] - c["tip"]

@@ -6,12 +6,12 @@ import pytest
 from runtime.model import backend_of
 from runtime_test_support import ensure_c_library
 from sim import simulator
-from sim.exp_collision import _strike
+from sim.exp_collision import strike
 
 
 def strike(monkeypatch, backend):
     monkeypatch.setenv(simulator.BACKEND_ENV, backend)
-    out, r, _ = _strike(0.4, True, fast=True, T_end=1.25)
+    out, r, _ = strike(0.4, True, fast=True, T_end=1.25)
     return out, r
 
 
