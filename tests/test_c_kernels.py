@@ -1,4 +1,5 @@
-"""The generated C's own kernels: sincos against libm, and the FMA build against the plain one.
+"""The generated C's own kernels: sincos and atan2 against libm, and the FMA build against the
+plain one.
 
 The sincos kernel is built with the plain flags and with the flags that break its
 rounding trick (reassociation: -ffast-math, -Ofast, -fassociative-math; excess precision:
@@ -60,7 +61,8 @@ def kernel(request, tmp_path_factory):
     src = d / "wrap.c"
     src.write_text('#include "tachi_dd3.c"\n'
                    "void wrap_sincos(double x, double *s, double *c)"
-                   " { tachi_dd3_sincos(x, s, c); }\n")
+                   " { tachi_dd3_sincos(x, s, c); }\n"
+                   "double wrap_atan2(double y, double x) { return tachi_dd3_atan2(y, x); }\n")
     lib = d / "libwrap.so"
     subprocess.run(["gcc", *C_FLAGS, *KERNEL_FLAGS[request.param], "-shared", "-fPIC",
                     f"-I{GEN}", str(src), "-o",
@@ -69,7 +71,51 @@ def kernel(request, tmp_path_factory):
     def f(xs):
         out = in_child(CHILD_SINCOS, lib, " ".join(float(x).hex() for x in xs))
         return [tuple(float.fromhex(v) for v in ln.split()) for ln in out.splitlines()]
+    f.lib = lib
     return f
+
+
+CHILD_ATAN2 = """
+import ctypes, sys
+so = ctypes.CDLL(sys.argv[1])
+so.wrap_atan2.argtypes = [ctypes.c_double, ctypes.c_double]
+so.wrap_atan2.restype = ctypes.c_double
+v = [float.fromhex(h) for h in sys.stdin.read().split()]
+print("\\n".join(so.wrap_atan2(y, x).hex() for y, x in zip(v[::2], v[1::2])))
+"""
+
+
+def _atan2(kernel, pairs):
+    out = in_child(CHILD_ATAN2, kernel.lib, " ".join(float(v).hex() for p in pairs for v in p))
+    return [float.fromhex(ln) for ln in out.splitlines()]
+
+
+def test_atan2_matches_libm_to_2ulp(kernel):
+    """The file's atan2 (log3's angle, the cylindrical phi): every octant and magnitude,
+    the reduction's boundary t = tan(pi/8), and small rotation errors as log3 sees them."""
+    rng = random.Random(11)
+    pairs = [(rng.uniform(-1, 1) * 10 ** rng.uniform(-9, 4),
+              rng.uniform(-1, 1) * 10 ** rng.uniform(-9, 4)) for _ in range(20000)]
+    pairs += [(math.sin(a), math.cos(a)) for a in (rng.uniform(0, 0.4) for _ in range(3000))]
+    t8 = math.tan(math.pi / 8)
+    pairs += [(t8 * (1 + k * 2.0 ** -52), 1.0) for k in range(-8, 9)]
+    pairs += [(1.0, 1.0), (-1.0, 1.0), (1.0, -1.0), (-1.0, -1.0), (1e-300, 1.0), (1.0, 1e-300)]
+    worst = 0.0
+    for (y, x), a in zip(pairs, _atan2(kernel, pairs)):
+        e = math.atan2(y, x)
+        worst = max(worst, abs(a - e) / math.ulp(e) if e else abs(a))
+    assert worst <= 2.0, f"worst error {worst:.2f} ulp"
+
+
+@pytest.mark.parametrize("y, x", [(0.0, 0.0), (-0.0, 0.0), (0.0, -0.0), (-0.0, -0.0),
+                                  (0.0, -1.0), (-0.0, -1.0), (math.inf, 1.0),
+                                  (1.0, -math.inf), (math.inf, -math.inf), (math.nan, 1.0),
+                                  (1.0, math.nan)])
+def test_atan2_special_values_as_libm(kernel, y, x):
+    a, = _atan2(kernel, [(y, x)])
+    e = math.atan2(y, x)
+    assert (math.isnan(a) and math.isnan(e)) or (a == e and math.copysign(1, a) ==
+                                                  math.copysign(1, e)), (a, e)
 
 
 def test_matches_libm_to_2ulp(kernel):

@@ -49,6 +49,10 @@ class Printer:
         lines that compute them. The base printer computes everything inline."""
         return {}, []
 
+    def format_op(self, op: str, args: list) -> str:
+        """Hook: the text of one operation from its arguments' texts."""
+        return self.templates[op].format(*args)
+
     def fuse(self, nd, nodes, text, inlined) -> str | None:
         """Hook: a fused form of `nd` (e.g. fused multiply-add), or None."""
         return None
@@ -100,7 +104,7 @@ class Printer:
                 text[nd.id] = self.literal(nd.value)
             else:
                 expr = (self.fuse(nd, nodes, text, inlined)
-                        or self.templates[nd.op].format(*(text[a] for a in nd.args)))
+                        or self.format_op(nd.op, [text[a] for a in nd.args]))
                 if uses[nd.id] == 1 and len(expr) <= MAX_INLINE and nd.id not in divisors:
                     text[nd.id] = expr
                     inlined.add(nd.id)

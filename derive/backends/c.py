@@ -21,6 +21,7 @@ import json
 
 from ..program import Program
 from .base import NonFiniteConstant, Printer
+from .ccompose import composites
 from .job import Backend, RenderJob
 from .ops import c_suffix, c_templates
 from .preamble import preamble
@@ -61,6 +62,27 @@ def c_literal(v: float, scalar: str = "double") -> str:
     return r + "f"
 
 
+def strip_outer(t: str) -> str:
+    """t without one pair of parentheses around all of it ("(a + (b))" -> "a + (b)", "(a) +
+    (b)" unchanged): where t stands alone (an initializer, an output, a function argument),
+    the pair is redundant, as every generated expression is below C's comma and assignment
+    operators."""
+    if not (t.startswith("(") and t.endswith(")")):
+        return t
+    depth = 0
+    for i, ch in enumerate(t):
+        depth += ch == "("
+        depth -= ch == ")"
+        if depth == 0:
+            return t[1:-1] if i == len(t) - 1 else t
+    return t
+
+
+#: binary operators printed without spaces (the tree is fixed by the parentheses kept around
+#: every operation, so evaluation order and rounding are those of the spaced form)
+_BINARY = {"add": "+", "sub": "-", "mul": "*", "div": "/"}
+
+
 def _neg(t: str) -> str:
     """The text of -t: a negative literal loses its sign ("--0.5" is not C), else (-t)."""
     if t.startswith("-"):
@@ -83,6 +105,8 @@ class CPrinter(Printer):
         self.fma = fma
         self.scalar = scalar
         self.templates = c_templates(scalar)
+        if fast_trig and scalar == "double":      # the file's own kernels (source.c.j2)
+            self.templates["atan2"] = f"{prefix}_atan2({{}}, {{}})"
         self.zero = c_literal(0.0, scalar)
 
     def fuse(self, nd, nodes, text, inlined):
@@ -96,24 +120,40 @@ class CPrinter(Printer):
             n = nodes[i]
             return n.args if (n.kind == "op" and n.op == "mul" and i in inlined) else None
         macro = f"{self.prefix.upper()}_FMA"
+
+        def fma(a, b, c):
+            return f"{macro}({strip_outer(a)},{strip_outer(b)},{strip_outer(c)})"
         if nd.op == "add":
             if mul(y):
                 a, b = mul(y)
-                return f"{macro}({text[a]}, {text[b]}, {text[x]})"
+                return fma(text[a], text[b], text[x])
             if mul(x):
                 a, b = mul(x)
-                return f"{macro}({text[a]}, {text[b]}, {text[y]})"
+                return fma(text[a], text[b], text[y])
         else:
             if mul(x):
                 a, b = mul(x)
-                return f"{macro}({text[a]}, {text[b]}, {_neg(text[y])})"
+                return fma(text[a], text[b], _neg(text[y]))
             if mul(y):
                 a, b = mul(y)
-                return f"{macro}({_neg(text[a])}, {text[b]}, {text[x]})"
+                return fma(_neg(text[a]), text[b], text[x])
         return None
 
     def literal(self, v: float) -> str:
         return c_literal(v, self.scalar)
+
+    def format_op(self, op: str, args: list) -> str:
+        """Compact C: `(a*b)` for the four binary operators (a space only where `--` or `++`
+        would form), and function arguments without redundant outer parentheses."""
+        if op in _BINARY:
+            a, b = args
+            sym = _BINARY[op]
+            return f"({a}{sym}{' ' if b[:1] == sym else ''}{b})"
+        form = self.templates[op]
+        if form[:1].isalpha():                 # a call: sqrt(...), fmax(..., ...), ...
+            name = form[:form.index("(")]
+            return f"{name}({','.join(strip_outer(x) for x in args)})"
+        return form.format(*args)
 
     def pretreat(self, prog: Program, input_text):
         """sin/cos of an input become one call of the file's own sincos kernel."""
@@ -157,7 +197,11 @@ class CBackend(Backend):
 
     def context(self, job: RenderJob, files: dict) -> dict:
         m = job.module
-        return dict(job.common(), functions=[self.function_context(p) for p in job.programs],
+        comps = composites(job, m, f"{m.upper()}_REAL") if job.c_route != "casadi" else {}
+        helpers = [dict(self.function_context(c.helper), static=True)
+                   for c in comps.values() if c.helper is not None]
+        return dict(job.common(), helpers=helpers, functions=[
+                        self.function_context(p, comps.get(p.fn.name)) for p in job.programs],
                     prefix=m, PREFIX=m.upper(), fast_trig=self.fast_trig,
                     scalar=self.scalar, c_route=job.c_route, guard=f"{m.upper()}_H",
                     preamble=preamble(job, "c", table=True, name_prefix=m + "_"),
@@ -190,14 +234,22 @@ class CBackend(Backend):
             source = cenv.get_template(st).render(**ctx)
         return {hname: header.replace("@ABI@", ctx["abi"]), sname: source}
 
-    def function_context(self, prog: Program) -> dict:
+    def function_context(self, prog: Program, composite=None) -> dict:
         """Template context of one function. The forward dynamics return an error code:
         <PREFIX>_FD_NOT_POSITIVE when a divisor (a pivot of the LDL^T factorisation of I(q)
         or of the articulated-body recursion, or the cylindrical radius) is not > 0."""
         fn = prog.fn
         checked = fn.name.startswith("forward_dynamics")
         body = self.printer.body(prog, check_divisors=checked)
+        body.statements = [(nm, strip_outer(e)) for nm, e in body.statements]
+        body.outputs = [[strip_outer(e) for e in port] for port in body.outputs]
+        # the used input elements, six to a line: (port, [(name, index), ...] lines) or
+        # (port, None) for an unused port
+        body.unpack = [(port, [used[i:i + 6] for i in range(0, len(used), 6)] or None)
+                       for port, names in body.unpack
+                       for used in [[(nm, k) for k, nm in enumerate(names) if nm]]]
         return {"name": fn.name, "doc": fn.doc, "inputs": fn.inputs, "outputs": fn.outputs,
+                "static": False, "composite": composite,
                 "returns_code": checked, "checks": body.checks or [],
                 "body": body, "ops": prog.ops, "n_ops": prog.n_ops,
                 "formulation": prog.formulation, "alternatives": prog.alternatives}

@@ -56,12 +56,52 @@ static inline void tachi_dd3_sincos(double x, double *s, double *c)
             + z * (-1.38888888888741095749e-03 + z * (2.48015872894767294178e-05
             + z * (-2.75573143513906633035e-07 + z * (2.08757232129817482790e-09
             + z * -1.13596475577881948265e-11)))));
-        switch (((int)kf) & 3) {
-        case 0: *s = sr; *c = cr; break;
-        case 1: *s = cr; *c = -sr; break;
-        case 2: *s = -sr; *c = -cr; break;
-        default: *s = -cr; *c = sr; break;
+        /* the quadrant without a branch (random angles would mispredict a switch):
+         * (s, c) = (sr, cr), (cr, -sr), (-sr, -cr), (-cr, sr) for k mod 4 = 0..3 */
+        static const double sign[4][2] = {{1.0, 1.0}, {1.0, -1.0}, {-1.0, -1.0}, {-1.0, 1.0}};
+        const int k = ((int)kf) & 3;
+        const double v[2] = {sr, cr};
+        *s = sign[k][0] * v[k & 1];
+        *c = sign[k][1] * v[(k & 1) ^ 1];
+    }
+#endif
+}
+/* atan2(y, x) in the file's own kernel (the generated code calls it for every atan2: the
+ * rotation angle of log3, the cylindrical angle phi). The ratio t = min/max of |x|, |y| in
+ * [0, 1]; t > tan(pi/8) is reduced to (t - 1) / (t + 1) around pi/4, then fdlibm's
+ * atan polynomial (s_atan.c, Sun Microsystems, freely distributable; |u| < 7/16) and the
+ * octant by pi/2 - a, pi - a (constants split hi + lo) and the sign of y. At most 2 ulp
+ * from the correctly rounded value (tests/test_c_kernels.py). Zeros, NaN and infinity
+ * defer to libm, and so do the builds that call libm for sincos. Pure: no state. */
+static inline double tachi_dd3_atan2(double y, double x)
+{
+#if defined(TACHI_DD3_SINCOS_LIBM)
+    return atan2(y, x);         /* reassociating builds: as sincos above */
+#else
+    const double ax = fabs(x), ay = fabs(y);
+    if (!(ax + ay > 0.0 && ax + ay <= DBL_MAX)) {
+        return atan2(y, x);
+    } else {
+        const int swap = ay > ax;
+        const double t = swap ? ax / ay : ay / ax;
+        const int high = t > 0.41421356237309503;
+        const double u = high ? (t - 1.0) / (t + 1.0) : t;
+        const double z = u * u, w = z * z;
+        const double s1 = z * (3.33333333333329318027e-01 + w * (1.42857142725034663711e-01
+            + w * (9.09088713343650656196e-02 + w * (6.66107313738753120669e-02
+            + w * (4.97687799461593236017e-02 + w * 1.62858201153657823623e-02)))));
+        const double s2 = w * (-1.99999999998764832476e-01 + w * (-1.11111104054623557880e-01
+            + w * (-7.69187620504482999495e-02 + w * (-5.83357013379057348645e-02
+            + w * -3.65315727442169155270e-02))));
+        double a = high ? 7.85398163397448278999e-01 - ((u * (s1 + s2) - 3.06161699786838301793e-17) - u)
+                        : u - u * (s1 + s2);
+        if (swap) {
+            a = 1.57079632679489655800e+00 - (a - 6.12323399573676603587e-17);
         }
+        if (x < 0.0) {
+            a = 3.14159265358979311600e+00 - (a - 1.2246467991473531772e-16);
+        }
+        return copysign(a, y);
     }
 #endif
 }
@@ -71,253 +111,241 @@ const TACHI_DD3_REAL tachi_dd3_viscous_friction[3] = {1.2, 0.9, 0.5};
 const TACHI_DD3_REAL tachi_dd3_coulomb_friction[3] = {0.6, 0.5, 0.3};
 const TACHI_DD3_REAL tachi_dd3_rotor_inertia[3] = {0.012, 0.008, 0.004};
 
+/* damped_lsq_cylindrical: 115 ops (a helper of the force estimates) */
+static void tachi_dd3_damped_lsq_cylindrical(const TACHI_DD3_REAL J[TACHI_DD3_AT_LEAST(9)], const TACHI_DD3_REAL text[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL Fe_out[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL status_out[TACHI_DD3_AT_LEAST(2)])
+{
+    const TACHI_DD3_REAL J_0 = J[0], J_1 = J[1], J_2 = J[2], J_3 = J[3], J_4 = J[4], J_5 = J[5];
+    const TACHI_DD3_REAL J_6 = J[6], J_7 = J[7], J_8 = J[8];
+    const TACHI_DD3_REAL text_0 = text[0], text_1 = text[1], text_2 = text[2];
+    const TACHI_DD3_REAL
+    t0 = TACHI_DD3_FMA(J_2,text_2,TACHI_DD3_FMA(J_1,text_1,J_0*text_0)),
+    t1 = ((J_0 * J_0)+(J_1 * J_1))+(J_2 * J_2),
+    t2 = ((J_3 * J_3)+(J_4 * J_4))+(J_5 * J_5),
+    t3 = ((J_6 * J_6)+(J_7 * J_7))+(J_8 * J_8),
+    t4 = TACHI_DD3_FMA(J_5,J_8,TACHI_DD3_FMA(J_4,J_7,J_3*J_6)),
+    t5 = TACHI_DD3_FMA(J_8,J_5,TACHI_DD3_FMA(J_7,J_4,J_6*J_3)),
+    t6 = TACHI_DD3_FMA(J_5,J_2,TACHI_DD3_FMA(J_4,J_1,J_3*J_0)),
+    t7 = TACHI_DD3_FMA(J_8,J_2,TACHI_DD3_FMA(J_7,J_1,J_6*J_0)),
+    t8 = TACHI_DD3_FMA(t1,TACHI_DD3_FMA(t2,t3,-(t4*t5)),-(TACHI_DD3_FMA(J_2,J_5,TACHI_DD3_FMA(J_1,J_4,J_0*J_3))*TACHI_DD3_FMA(t6,t3,-(t4*t7)))),
+    t9 = TACHI_DD3_FMA(TACHI_DD3_FMA(J_2,J_8,TACHI_DD3_FMA(J_1,J_7,J_0*J_6)),TACHI_DD3_FMA(t6,t5,-(t2*t7)),t8),
+    t10 = sqrt(fmax(t9,0.0)),
+    t11 = fmax(0.0,1.0-(t10/0.01)),
+    t12 = 0.0025000000000000005*(t11 * t11),
+    t13 = t1+t12,
+    t14 = t6/t13,
+    t15 = TACHI_DD3_FMA(-t14,t0,TACHI_DD3_FMA(J_5,text_2,TACHI_DD3_FMA(J_4,text_1,J_3*text_0))),
+    t16 = TACHI_DD3_FMA(-(t14 * t14),t13,t2+t12),
+    t17 = t7/t13,
+    t18 = TACHI_DD3_FMA(-(t17*t14),t13,t5)/t16,
+    t19 = (TACHI_DD3_FMA(J_8,text_2,TACHI_DD3_FMA(J_7,text_1,J_6*text_0))-TACHI_DD3_FMA(t18,t15,t17*t0))/((t3+t12)-TACHI_DD3_FMA(t18 * t18,t16,(t17 * t17)*t13)),
+    t20 = TACHI_DD3_FMA(-t18,t19,t15/t16);
+    Fe_out[0] = (t0/t13)-TACHI_DD3_FMA(t17,t19,t14*t20);
+    Fe_out[1] = t20;
+    Fe_out[2] = t19;
+    status_out[0] = (t10 < 0.01) ? 1.0 : 0.0;
+    status_out[1] = t10;
+}
+
 /* inertia: 21 ops */
 void tachi_dd3_inertia(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL I_out[TACHI_DD3_AT_LEAST(9)])
 {
-    const TACHI_DD3_REAL q_1 = q[1];
-    const TACHI_DD3_REAL q_2 = q[2];
+    const TACHI_DD3_REAL q_1 = q[1], q_2 = q[2];
     TACHI_DD3_REAL sin_q_2, cos_q_2;
     tachi_dd3_sincos(q_2, &sin_q_2, &cos_q_2);
     TACHI_DD3_REAL sin_q_1, cos_q_1;
     tachi_dd3_sincos(q_1, &sin_q_1, &cos_q_1);
-    const TACHI_DD3_REAL t0 = (TACHI_DD3_FMA(cos_q_1, cos_q_2, (-(sin_q_1 * sin_q_2))) * TACHI_DD3_FMA(0.12916, cos_q_2, 0.2304));
-    const TACHI_DD3_REAL t1 = TACHI_DD3_FMA(cos_q_1, TACHI_DD3_FMA(0.38282, cos_q_1, t0), TACHI_DD3_FMA((-cos_q_2), (0.06458 * cos_q_2), 0.11208));
-    const TACHI_DD3_REAL t2 = TACHI_DD3_FMA(0.1152, cos_q_2, 0.06608);
-    I_out[0] = t1;
+    const TACHI_DD3_REAL
+    t0 = TACHI_DD3_FMA(TACHI_DD3_FMA(cos_q_1,cos_q_2,-(sin_q_1*sin_q_2)),TACHI_DD3_FMA(0.12916,cos_q_2,0.2304),0.38282*cos_q_1),
+    t1 = TACHI_DD3_FMA(0.1152,cos_q_2,0.06608);
+    I_out[0] = TACHI_DD3_FMA(cos_q_1,t0,TACHI_DD3_FMA(-cos_q_2,0.06458*cos_q_2,0.11208));
     I_out[1] = 0.0;
     I_out[2] = 0.0;
     I_out[3] = 0.0;
-    I_out[4] = TACHI_DD3_FMA(0.2304, cos_q_2, 0.52548);
-    I_out[5] = t2;
+    I_out[4] = TACHI_DD3_FMA(0.2304,cos_q_2,0.52548);
+    I_out[5] = t1;
     I_out[6] = 0.0;
-    I_out[7] = t2;
+    I_out[7] = t1;
     I_out[8] = 0.07008;
 }
 
-/* coriolis: 57 ops */
+/* coriolis: 57 ops (in C composed of the functions it calls) */
 void tachi_dd3_coriolis(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL c_out[TACHI_DD3_AT_LEAST(3)])
 {
-    const TACHI_DD3_REAL q_1 = q[1];
-    const TACHI_DD3_REAL q_2 = q[2];
-    const TACHI_DD3_REAL qd_0 = qd[0];
-    const TACHI_DD3_REAL qd_1 = qd[1];
-    const TACHI_DD3_REAL qd_2 = qd[2];
-    TACHI_DD3_REAL sin_q_2, cos_q_2;
-    tachi_dd3_sincos(q_2, &sin_q_2, &cos_q_2);
-    TACHI_DD3_REAL sin_q_1, cos_q_1;
-    tachi_dd3_sincos(q_1, &sin_q_1, &cos_q_1);
-    const TACHI_DD3_REAL t0 = (qd_2 + qd_1);
-    const TACHI_DD3_REAL t1 = TACHI_DD3_FMA(cos_q_1, sin_q_2, (sin_q_1 * cos_q_2));
-    const TACHI_DD3_REAL t2 = (qd_2 + (2.0 * qd_1));
-    const TACHI_DD3_REAL t3 = TACHI_DD3_FMA(sin_q_1, TACHI_DD3_FMA(-0.76564, qd_1, (0.12916 * qd_2)), (-(t1 * TACHI_DD3_FMA(cos_q_2, (0.25832 * t0), (0.2304 * t2)))));
-    const TACHI_DD3_REAL t4 = (qd_0 * TACHI_DD3_FMA(cos_q_1, t3, (sin_q_2 * TACHI_DD3_FMA(cos_q_2, (0.12916 * t0), (0.2304 * qd_1)))));
-    const TACHI_DD3_REAL t5 = (0.12916 * cos_q_2);
-    const TACHI_DD3_REAL t6 = (0.06458 * cos_q_2);
-    const TACHI_DD3_REAL t7 = TACHI_DD3_FMA(cos_q_1, TACHI_DD3_FMA(t1, (0.2304 + t5), (0.38282 * sin_q_1)), (-(sin_q_2 * (0.1152 + t6))));
-    const TACHI_DD3_REAL t8 = TACHI_DD3_FMA(cos_q_1, TACHI_DD3_FMA(t1, (0.1152 + t5), (-(0.06458 * sin_q_1))), (-(sin_q_2 * t6)));
-    c_out[0] = t4;
-    c_out[1] = TACHI_DD3_FMA(qd_0, (qd_0 * t7), (-(0.1152 * (sin_q_2 * (qd_2 * t2)))));
-    c_out[2] = TACHI_DD3_FMA(qd_0, (qd_0 * t8), (sin_q_2 * (qd_1 * (0.1152 * qd_1))));
+    TACHI_DD3_REAL zero[3], tid[3], fr[3], g[3];
+    zero[0] = 0.0;
+    zero[1] = 0.0;
+    zero[2] = 0.0;
+    tachi_dd3_inverse_dynamics(q, qd, zero, tid);
+    tachi_dd3_friction(qd, fr);
+    tachi_dd3_gravity(q, g);
+    c_out[0] = (tid[0] - fr[0]) - g[0];
+    c_out[1] = (tid[1] - fr[1]) - g[1];
+    c_out[2] = (tid[2] - fr[2]) - g[2];
 }
 
 /* gravity: 10 ops */
 void tachi_dd3_gravity(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL g_out[TACHI_DD3_AT_LEAST(3)])
 {
-    const TACHI_DD3_REAL q_1 = q[1];
-    const TACHI_DD3_REAL q_2 = q[2];
+    const TACHI_DD3_REAL q_1 = q[1], q_2 = q[2];
     TACHI_DD3_REAL sin_q_1, cos_q_1;
     tachi_dd3_sincos(q_1, &sin_q_1, &cos_q_1);
     TACHI_DD3_REAL sin_q_2, cos_q_2;
     tachi_dd3_sincos(q_2, &sin_q_2, &cos_q_2);
-    const TACHI_DD3_REAL t0 = (2.82528 * TACHI_DD3_FMA(cos_q_1, cos_q_2, (-(sin_q_1 * sin_q_2))));
+    const TACHI_DD3_REAL
+    t0 = 2.82528*TACHI_DD3_FMA(cos_q_1,cos_q_2,-(sin_q_1*sin_q_2));
     g_out[0] = 0.0;
-    g_out[1] = TACHI_DD3_FMA(13.2435, cos_q_1, t0);
+    g_out[1] = TACHI_DD3_FMA(13.2435,cos_q_1,t0);
     g_out[2] = t0;
 }
 
 /* friction: 12 ops */
 void tachi_dd3_friction(const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL f_out[TACHI_DD3_AT_LEAST(3)])
 {
-    const TACHI_DD3_REAL qd_0 = qd[0];
-    const TACHI_DD3_REAL qd_1 = qd[1];
-    const TACHI_DD3_REAL qd_2 = qd[2];
-    f_out[0] = TACHI_DD3_FMA(0.6, ((double)((qd_0 > 0.0) - (qd_0 < 0.0))), (1.2 * qd_0));
-    f_out[1] = TACHI_DD3_FMA(0.5, ((double)((qd_1 > 0.0) - (qd_1 < 0.0))), (0.9 * qd_1));
-    f_out[2] = TACHI_DD3_FMA(0.3, ((double)((qd_2 > 0.0) - (qd_2 < 0.0))), (0.5 * qd_2));
+    const TACHI_DD3_REAL qd_0 = qd[0], qd_1 = qd[1], qd_2 = qd[2];
+    f_out[0] = TACHI_DD3_FMA(0.6,(double)((qd_0 > 0.0) - (qd_0 < 0.0)),1.2*qd_0);
+    f_out[1] = TACHI_DD3_FMA(0.5,(double)((qd_1 > 0.0) - (qd_1 < 0.0)),0.9*qd_1);
+    f_out[2] = TACHI_DD3_FMA(0.3,(double)((qd_2 > 0.0) - (qd_2 < 0.0)),0.5*qd_2);
 }
 
-/* nonlinear: 74 ops */
+/* nonlinear: 74 ops (in C composed of the functions it calls) */
 void tachi_dd3_nonlinear(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL C_out[TACHI_DD3_AT_LEAST(3)])
 {
-    const TACHI_DD3_REAL q_1 = q[1];
-    const TACHI_DD3_REAL q_2 = q[2];
-    const TACHI_DD3_REAL qd_0 = qd[0];
-    const TACHI_DD3_REAL qd_1 = qd[1];
-    const TACHI_DD3_REAL qd_2 = qd[2];
-    TACHI_DD3_REAL sin_q_2, cos_q_2;
-    tachi_dd3_sincos(q_2, &sin_q_2, &cos_q_2);
-    TACHI_DD3_REAL sin_q_1, cos_q_1;
-    tachi_dd3_sincos(q_1, &sin_q_1, &cos_q_1);
-    const TACHI_DD3_REAL t0 = (qd_2 + qd_1);
-    const TACHI_DD3_REAL t1 = TACHI_DD3_FMA(cos_q_1, sin_q_2, (sin_q_1 * cos_q_2));
-    const TACHI_DD3_REAL t2 = (qd_2 + (2.0 * qd_1));
-    const TACHI_DD3_REAL t3 = TACHI_DD3_FMA(sin_q_1, TACHI_DD3_FMA(-0.76564, qd_1, (0.12916 * qd_2)), (-(t1 * TACHI_DD3_FMA(cos_q_2, (0.25832 * t0), (0.2304 * t2)))));
-    const TACHI_DD3_REAL t4 = (qd_0 * TACHI_DD3_FMA(cos_q_1, t3, (sin_q_2 * TACHI_DD3_FMA(cos_q_2, (0.12916 * t0), (0.2304 * qd_1)))));
-    const TACHI_DD3_REAL t5 = (0.12916 * cos_q_2);
-    const TACHI_DD3_REAL t6 = (0.06458 * cos_q_2);
-    const TACHI_DD3_REAL t7 = TACHI_DD3_FMA(cos_q_1, TACHI_DD3_FMA(t1, (0.2304 + t5), (0.38282 * sin_q_1)), (-(sin_q_2 * (0.1152 + t6))));
-    const TACHI_DD3_REAL t8 = (2.82528 * TACHI_DD3_FMA(cos_q_1, cos_q_2, (-(sin_q_1 * sin_q_2))));
-    const TACHI_DD3_REAL t9 = (TACHI_DD3_FMA(qd_0, (qd_0 * t7), (-(0.1152 * (sin_q_2 * (qd_2 * t2))))) + TACHI_DD3_FMA(13.2435, cos_q_1, t8));
-    const TACHI_DD3_REAL t10 = TACHI_DD3_FMA(cos_q_1, TACHI_DD3_FMA(t1, (0.1152 + t5), (-(0.06458 * sin_q_1))), (-(sin_q_2 * t6)));
-    const TACHI_DD3_REAL t11 = TACHI_DD3_FMA(0.3, ((double)((qd_2 > 0.0) - (qd_2 < 0.0))), (TACHI_DD3_FMA(qd_0, (qd_0 * t10), (sin_q_2 * (qd_1 * (0.1152 * qd_1)))) + t8));
-    C_out[0] = TACHI_DD3_FMA(0.6, ((double)((qd_0 > 0.0) - (qd_0 < 0.0))), t4);
-    C_out[1] = TACHI_DD3_FMA(0.5, ((double)((qd_1 > 0.0) - (qd_1 < 0.0))), t9);
-    C_out[2] = t11;
+    TACHI_DD3_REAL zero[3], tid[3];
+    zero[0] = 0.0;
+    zero[1] = 0.0;
+    zero[2] = 0.0;
+    tachi_dd3_inverse_dynamics(q, qd, zero, tid);
+    C_out[0] = tid[0] - tachi_dd3_viscous_friction[0] * qd[0];
+    C_out[1] = tid[1] - tachi_dd3_viscous_friction[1] * qd[1];
+    C_out[2] = tid[2] - tachi_dd3_viscous_friction[2] * qd[2];
 }
 
 /* inverse_dynamics: 105 ops */
 void tachi_dd3_inverse_dynamics(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qdd[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL tau_out[TACHI_DD3_AT_LEAST(3)])
 {
-    const TACHI_DD3_REAL q_1 = q[1];
-    const TACHI_DD3_REAL q_2 = q[2];
-    const TACHI_DD3_REAL qd_0 = qd[0];
-    const TACHI_DD3_REAL qd_1 = qd[1];
-    const TACHI_DD3_REAL qd_2 = qd[2];
-    const TACHI_DD3_REAL qdd_0 = qdd[0];
-    const TACHI_DD3_REAL qdd_1 = qdd[1];
-    const TACHI_DD3_REAL qdd_2 = qdd[2];
+    const TACHI_DD3_REAL q_1 = q[1], q_2 = q[2];
+    const TACHI_DD3_REAL qd_0 = qd[0], qd_1 = qd[1], qd_2 = qd[2];
+    const TACHI_DD3_REAL qdd_0 = qdd[0], qdd_1 = qdd[1], qdd_2 = qdd[2];
     TACHI_DD3_REAL sin_q_2, cos_q_2;
     tachi_dd3_sincos(q_2, &sin_q_2, &cos_q_2);
     TACHI_DD3_REAL sin_q_1, cos_q_1;
     tachi_dd3_sincos(q_1, &sin_q_1, &cos_q_1);
-    const TACHI_DD3_REAL t0 = (0.06458 * cos_q_2);
-    const TACHI_DD3_REAL t1 = (qd_2 + qd_1);
-    const TACHI_DD3_REAL t2 = TACHI_DD3_FMA(sin_q_2, (qd_0 * TACHI_DD3_FMA(cos_q_2, (0.12916 * t1), (0.2304 * qd_1))), (qdd_0 * TACHI_DD3_FMA((-cos_q_2), t0, 0.11208)));
-    const TACHI_DD3_REAL t3 = TACHI_DD3_FMA(cos_q_1, cos_q_2, (-(sin_q_1 * sin_q_2)));
-    const TACHI_DD3_REAL t4 = (0.12916 * cos_q_2);
-    const TACHI_DD3_REAL t5 = (0.2304 + t4);
-    const TACHI_DD3_REAL t6 = TACHI_DD3_FMA(cos_q_1, sin_q_2, (sin_q_1 * cos_q_2));
-    const TACHI_DD3_REAL t7 = (qd_2 + (2.0 * qd_1));
-    const TACHI_DD3_REAL t8 = TACHI_DD3_FMA(sin_q_1, TACHI_DD3_FMA(-0.76564, qd_1, (0.12916 * qd_2)), (-(t6 * TACHI_DD3_FMA(cos_q_2, (0.25832 * t1), (0.2304 * t7)))));
-    const TACHI_DD3_REAL t9 = TACHI_DD3_FMA(cos_q_1, TACHI_DD3_FMA(qd_0, t8, (qdd_0 * TACHI_DD3_FMA(t3, t5, (0.38282 * cos_q_1)))), t2);
-    const TACHI_DD3_REAL t10 = (2.82528 * t3);
-    const TACHI_DD3_REAL t11 = TACHI_DD3_FMA(13.2435, cos_q_1, TACHI_DD3_FMA(0.52548, qdd_1, TACHI_DD3_FMA(0.06608, qdd_2, t10)));
-    const TACHI_DD3_REAL t12 = TACHI_DD3_FMA((-sin_q_2), (0.1152 * (qd_2 * t7)), TACHI_DD3_FMA(cos_q_2, (0.1152 * (qdd_2 + (2.0 * qdd_1))), t11));
-    const TACHI_DD3_REAL t13 = (qd_0 * TACHI_DD3_FMA(cos_q_1, TACHI_DD3_FMA(t6, t5, (0.38282 * sin_q_1)), (-(sin_q_2 * (0.1152 + t0)))));
-    const TACHI_DD3_REAL t14 = (TACHI_DD3_FMA(qd_0, t13, t12) + TACHI_DD3_FMA(0.5, ((double)((qd_1 > 0.0) - (qd_1 < 0.0))), (0.9 * qd_1)));
-    const TACHI_DD3_REAL t15 = TACHI_DD3_FMA(qdd_1, TACHI_DD3_FMA(0.1152, cos_q_2, 0.06608), TACHI_DD3_FMA(sin_q_2, (qd_1 * (0.1152 * qd_1)), TACHI_DD3_FMA(0.07008, qdd_2, t10)));
-    const TACHI_DD3_REAL t16 = TACHI_DD3_FMA(cos_q_1, TACHI_DD3_FMA(t6, (0.1152 + t4), (-(0.06458 * sin_q_1))), (-(sin_q_2 * t0)));
-    const TACHI_DD3_REAL t17 = (TACHI_DD3_FMA(qd_0, (qd_0 * t16), t15) + TACHI_DD3_FMA(0.3, ((double)((qd_2 > 0.0) - (qd_2 < 0.0))), (0.5 * qd_2)));
-    tau_out[0] = (t9 + TACHI_DD3_FMA(0.6, ((double)((qd_0 > 0.0) - (qd_0 < 0.0))), (1.2 * qd_0)));
-    tau_out[1] = t14;
-    tau_out[2] = t17;
+    const TACHI_DD3_REAL
+    t0 = 0.06458*cos_q_2,
+    t1 = qd_2+qd_1,
+    t2 = TACHI_DD3_FMA(sin_q_2,qd_0*TACHI_DD3_FMA(cos_q_2,0.12916*t1,0.2304*qd_1),qdd_0*TACHI_DD3_FMA(-cos_q_2,t0,0.11208)),
+    t3 = TACHI_DD3_FMA(cos_q_1,cos_q_2,-(sin_q_1*sin_q_2)),
+    t4 = 0.12916*cos_q_2,
+    t5 = 0.2304+t4,
+    t6 = TACHI_DD3_FMA(cos_q_1,sin_q_2,sin_q_1*cos_q_2),
+    t7 = qd_2+(2.0 * qd_1),
+    t8 = TACHI_DD3_FMA(sin_q_1,TACHI_DD3_FMA(-0.76564,qd_1,0.12916*qd_2),-(t6*TACHI_DD3_FMA(cos_q_2,0.25832*t1,0.2304*t7))),
+    t9 = TACHI_DD3_FMA(cos_q_1,TACHI_DD3_FMA(qd_0,t8,qdd_0*TACHI_DD3_FMA(t3,t5,0.38282*cos_q_1)),t2)+TACHI_DD3_FMA(0.6,(double)((qd_0 > 0.0) - (qd_0 < 0.0)),1.2*qd_0),
+    t10 = 2.82528*t3,
+    t11 = TACHI_DD3_FMA(cos_q_2,0.1152*(qdd_2+(2.0 * qdd_1)),TACHI_DD3_FMA(13.2435,cos_q_1,TACHI_DD3_FMA(0.52548,qdd_1,TACHI_DD3_FMA(0.06608,qdd_2,t10)))),
+    t12 = TACHI_DD3_FMA(qd_0,qd_0*TACHI_DD3_FMA(cos_q_1,TACHI_DD3_FMA(t6,t5,0.38282*sin_q_1),-(sin_q_2*(0.1152+t0))),TACHI_DD3_FMA(-sin_q_2,0.1152*(qd_2*t7),t11)),
+    t13 = TACHI_DD3_FMA(qdd_1,TACHI_DD3_FMA(0.1152,cos_q_2,0.06608),TACHI_DD3_FMA(sin_q_2,qd_1*(0.1152*qd_1),TACHI_DD3_FMA(0.07008,qdd_2,t10))),
+    t14 = qd_0*(qd_0*TACHI_DD3_FMA(cos_q_1,TACHI_DD3_FMA(t6,0.1152+t4,-(0.06458*sin_q_1)),-(sin_q_2*t0)));
+    tau_out[0] = t9;
+    tau_out[1] = t12+TACHI_DD3_FMA(0.5,(double)((qd_1 > 0.0) - (qd_1 < 0.0)),0.9*qd_1);
+    tau_out[2] = (t13+t14)+TACHI_DD3_FMA(0.3,(double)((qd_2 > 0.0) - (qd_2 < 0.0)),0.5*qd_2);
 }
 
 /* forward_dynamics: 105 ops */
 int tachi_dd3_forward_dynamics(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL tau[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL qdd_out[TACHI_DD3_AT_LEAST(3)])
 {
-    const TACHI_DD3_REAL q_1 = q[1];
-    const TACHI_DD3_REAL q_2 = q[2];
-    const TACHI_DD3_REAL qd_0 = qd[0];
-    const TACHI_DD3_REAL qd_1 = qd[1];
-    const TACHI_DD3_REAL qd_2 = qd[2];
-    const TACHI_DD3_REAL tau_0 = tau[0];
-    const TACHI_DD3_REAL tau_1 = tau[1];
-    const TACHI_DD3_REAL tau_2 = tau[2];
+    const TACHI_DD3_REAL q_1 = q[1], q_2 = q[2];
+    const TACHI_DD3_REAL qd_0 = qd[0], qd_1 = qd[1], qd_2 = qd[2];
+    const TACHI_DD3_REAL tau_0 = tau[0], tau_1 = tau[1], tau_2 = tau[2];
     TACHI_DD3_REAL sin_q_2, cos_q_2;
     tachi_dd3_sincos(q_2, &sin_q_2, &cos_q_2);
     TACHI_DD3_REAL sin_q_1, cos_q_1;
     tachi_dd3_sincos(q_1, &sin_q_1, &cos_q_1);
-    const TACHI_DD3_REAL t0 = (qd_2 + qd_1);
-    const TACHI_DD3_REAL t1 = TACHI_DD3_FMA(cos_q_1, sin_q_2, (sin_q_1 * cos_q_2));
-    const TACHI_DD3_REAL t2 = (qd_2 + (2.0 * qd_1));
-    const TACHI_DD3_REAL t3 = TACHI_DD3_FMA(sin_q_1, TACHI_DD3_FMA(-0.76564, qd_1, (0.12916 * qd_2)), (-(t1 * TACHI_DD3_FMA(cos_q_2, (0.25832 * t0), (0.2304 * t2)))));
-    const TACHI_DD3_REAL t4 = (qd_0 * TACHI_DD3_FMA(cos_q_1, t3, (sin_q_2 * TACHI_DD3_FMA(cos_q_2, (0.12916 * t0), (0.2304 * qd_1)))));
-    const TACHI_DD3_REAL t5 = (TACHI_DD3_FMA((-1.2), qd_0, tau_0) - TACHI_DD3_FMA(0.6, ((double)((qd_0 > 0.0) - (qd_0 < 0.0))), t4));
-    const TACHI_DD3_REAL t6 = (0.06458 * cos_q_2);
-    const TACHI_DD3_REAL t7 = TACHI_DD3_FMA(cos_q_1, cos_q_2, (-(sin_q_1 * sin_q_2)));
-    const TACHI_DD3_REAL t8 = (0.12916 * cos_q_2);
-    const TACHI_DD3_REAL t9 = (0.2304 + t8);
-    const TACHI_DD3_REAL t10 = TACHI_DD3_FMA(cos_q_1, TACHI_DD3_FMA(t7, t9, (0.38282 * cos_q_1)), TACHI_DD3_FMA((-cos_q_2), t6, 0.11208));
-    const TACHI_DD3_REAL t11 = (qd_0 * TACHI_DD3_FMA(cos_q_1, TACHI_DD3_FMA(t1, t9, (0.38282 * sin_q_1)), (-(sin_q_2 * (0.1152 + t6)))));
-    const TACHI_DD3_REAL t12 = (2.82528 * t7);
-    const TACHI_DD3_REAL t13 = (TACHI_DD3_FMA(qd_0, t11, (-(0.1152 * (sin_q_2 * (qd_2 * t2))))) + TACHI_DD3_FMA(13.2435, cos_q_1, t12));
-    const TACHI_DD3_REAL t14 = (TACHI_DD3_FMA((-0.9), qd_1, tau_1) - TACHI_DD3_FMA(0.5, ((double)((qd_1 > 0.0) - (qd_1 < 0.0))), t13));
-    const TACHI_DD3_REAL t15 = TACHI_DD3_FMA(0.2304, cos_q_2, 0.52548);
-    const TACHI_DD3_REAL t16 = (TACHI_DD3_FMA(0.1152, cos_q_2, 0.06608) / t15);
-    const TACHI_DD3_REAL t17 = TACHI_DD3_FMA(cos_q_1, TACHI_DD3_FMA(t1, (0.1152 + t8), (-(0.06458 * sin_q_1))), (-(sin_q_2 * t6)));
-    const TACHI_DD3_REAL t18 = TACHI_DD3_FMA(0.3, ((double)((qd_2 > 0.0) - (qd_2 < 0.0))), (TACHI_DD3_FMA(qd_0, (qd_0 * t17), (sin_q_2 * (qd_1 * (0.1152 * qd_1)))) + t12));
-    const TACHI_DD3_REAL t19 = TACHI_DD3_FMA((-(t16 * t16)), t15, 0.07008);
-    const TACHI_DD3_REAL t20 = (TACHI_DD3_FMA((-t16), t14, (TACHI_DD3_FMA((-0.5), qd_2, tau_2) - t18)) / t19);
-    qdd_out[0] = (t5 / t10);
-    qdd_out[1] = TACHI_DD3_FMA((-t16), t20, (t14 / t15));
-    qdd_out[2] = t20;
-    return (t10 > 0.0 && t15 > 0.0 && t19 > 0.0)
+    const TACHI_DD3_REAL
+    t0 = qd_2+qd_1,
+    t1 = TACHI_DD3_FMA(cos_q_1,sin_q_2,sin_q_1*cos_q_2),
+    t2 = qd_2+(2.0 * qd_1),
+    t3 = TACHI_DD3_FMA(sin_q_1,TACHI_DD3_FMA(-0.76564,qd_1,0.12916*qd_2),-(t1*TACHI_DD3_FMA(cos_q_2,0.25832*t0,0.2304*t2))),
+    t4 = TACHI_DD3_FMA(0.6,(double)((qd_0 > 0.0) - (qd_0 < 0.0)),qd_0*TACHI_DD3_FMA(cos_q_1,t3,sin_q_2*TACHI_DD3_FMA(cos_q_2,0.12916*t0,0.2304*qd_1))),
+    t5 = 0.06458*cos_q_2,
+    t6 = TACHI_DD3_FMA(cos_q_1,cos_q_2,-(sin_q_1*sin_q_2)),
+    t7 = 0.12916*cos_q_2,
+    t8 = 0.2304+t7,
+    t9 = TACHI_DD3_FMA(cos_q_1,TACHI_DD3_FMA(t6,t8,0.38282*cos_q_1),TACHI_DD3_FMA(-cos_q_2,t5,0.11208)),
+    t10 = TACHI_DD3_FMA(qd_0,qd_0*TACHI_DD3_FMA(cos_q_1,TACHI_DD3_FMA(t1,t8,0.38282*sin_q_1),-(sin_q_2*(0.1152+t5))),-(0.1152*(sin_q_2*(qd_2*t2)))),
+    t11 = 2.82528*t6,
+    t12 = TACHI_DD3_FMA(-0.9,qd_1,tau_1)-TACHI_DD3_FMA(0.5,(double)((qd_1 > 0.0) - (qd_1 < 0.0)),t10+TACHI_DD3_FMA(13.2435,cos_q_1,t11)),
+    t13 = TACHI_DD3_FMA(0.2304,cos_q_2,0.52548),
+    t14 = TACHI_DD3_FMA(0.1152,cos_q_2,0.06608)/t13,
+    t15 = qd_0*(qd_0*TACHI_DD3_FMA(cos_q_1,TACHI_DD3_FMA(t1,0.1152+t7,-(0.06458*sin_q_1)),-(sin_q_2*t5))),
+    t16 = TACHI_DD3_FMA(0.3,(double)((qd_2 > 0.0) - (qd_2 < 0.0)),TACHI_DD3_FMA(sin_q_2,qd_1*(0.1152*qd_1),t15)+t11),
+    t17 = TACHI_DD3_FMA(-(t14 * t14),t13,0.07008),
+    t18 = TACHI_DD3_FMA(-t14,t12,TACHI_DD3_FMA(-0.5,qd_2,tau_2)-t16)/t17;
+    qdd_out[0] = (TACHI_DD3_FMA(-1.2,qd_0,tau_0)-t4)/t9;
+    qdd_out[1] = TACHI_DD3_FMA(-t14,t18,t12/t13);
+    qdd_out[2] = t18;
+    return (t9 > 0.0 && t13 > 0.0 && t17 > 0.0)
         ? TACHI_DD3_FD_OK : TACHI_DD3_FD_NOT_POSITIVE;
 }
 
 /* energy: 38 ops */
 void tachi_dd3_energy(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL E_out[TACHI_DD3_AT_LEAST(2)])
 {
-    const TACHI_DD3_REAL q_1 = q[1];
-    const TACHI_DD3_REAL q_2 = q[2];
-    const TACHI_DD3_REAL qd_0 = qd[0];
-    const TACHI_DD3_REAL qd_1 = qd[1];
-    const TACHI_DD3_REAL qd_2 = qd[2];
+    const TACHI_DD3_REAL q_1 = q[1], q_2 = q[2];
+    const TACHI_DD3_REAL qd_0 = qd[0], qd_1 = qd[1], qd_2 = qd[2];
     TACHI_DD3_REAL sin_q_2, cos_q_2;
     tachi_dd3_sincos(q_2, &sin_q_2, &cos_q_2);
     TACHI_DD3_REAL sin_q_1, cos_q_1;
     tachi_dd3_sincos(q_1, &sin_q_1, &cos_q_1);
-    const TACHI_DD3_REAL t0 = (qd_1 * TACHI_DD3_FMA(cos_q_2, (0.1152 * (qd_2 + qd_1)), TACHI_DD3_FMA(0.26274, qd_1, (0.06608 * qd_2))));
-    const TACHI_DD3_REAL t1 = (TACHI_DD3_FMA(cos_q_1, cos_q_2, (-(sin_q_1 * sin_q_2))) * TACHI_DD3_FMA(0.06458, cos_q_2, 0.1152));
-    const TACHI_DD3_REAL t2 = TACHI_DD3_FMA(cos_q_1, TACHI_DD3_FMA(0.19141, cos_q_1, t1), TACHI_DD3_FMA((-cos_q_2), (0.03229 * cos_q_2), 0.05604));
-    const TACHI_DD3_REAL t3 = TACHI_DD3_FMA(13.2435, sin_q_1, TACHI_DD3_FMA(2.82528, TACHI_DD3_FMA(cos_q_1, sin_q_2, (sin_q_1 * cos_q_2)), 27.3699));
-    E_out[0] = TACHI_DD3_FMA(qd_0, (qd_0 * t2), TACHI_DD3_FMA(qd_2, (0.03504 * qd_2), t0));
+    const TACHI_DD3_REAL
+    t0 = TACHI_DD3_FMA(qd_1,TACHI_DD3_FMA(cos_q_2,0.1152*(qd_2+qd_1),TACHI_DD3_FMA(0.26274,qd_1,0.06608*qd_2)),qd_2*(0.03504*qd_2)),
+    t1 = TACHI_DD3_FMA(TACHI_DD3_FMA(cos_q_1,cos_q_2,-(sin_q_1*sin_q_2)),TACHI_DD3_FMA(0.06458,cos_q_2,0.1152),0.19141*cos_q_1),
+    t2 = TACHI_DD3_FMA(qd_0,qd_0*TACHI_DD3_FMA(cos_q_1,t1,TACHI_DD3_FMA(-cos_q_2,0.03229*cos_q_2,0.05604)),t0),
+    t3 = TACHI_DD3_FMA(13.2435,sin_q_1,TACHI_DD3_FMA(2.82528,TACHI_DD3_FMA(cos_q_1,sin_q_2,sin_q_1*cos_q_2),27.3699));
+    E_out[0] = t2;
     E_out[1] = t3;
 }
 
 /* fk_cartesian: 18 ops */
 void tachi_dd3_fk_cartesian(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL X_out[TACHI_DD3_AT_LEAST(3)])
 {
-    const TACHI_DD3_REAL q_0 = q[0];
-    const TACHI_DD3_REAL q_1 = q[1];
-    const TACHI_DD3_REAL q_2 = q[2];
+    const TACHI_DD3_REAL q_0 = q[0], q_1 = q[1], q_2 = q[2];
     TACHI_DD3_REAL sin_q_0, cos_q_0;
     tachi_dd3_sincos(q_0, &sin_q_0, &cos_q_0);
     TACHI_DD3_REAL sin_q_1, cos_q_1;
     tachi_dd3_sincos(q_1, &sin_q_1, &cos_q_1);
     TACHI_DD3_REAL sin_q_2, cos_q_2;
     tachi_dd3_sincos(q_2, &sin_q_2, &cos_q_2);
-    const TACHI_DD3_REAL t0 = TACHI_DD3_FMA(0.35, cos_q_2, 0.4);
-    const TACHI_DD3_REAL t1 = (0.35 * sin_q_2);
-    const TACHI_DD3_REAL t2 = TACHI_DD3_FMA(cos_q_1, t0, (-(sin_q_1 * t1)));
-    X_out[0] = (cos_q_0 * t2);
-    X_out[1] = (sin_q_0 * t2);
-    X_out[2] = (TACHI_DD3_FMA(cos_q_1, t1, (sin_q_1 * t0)) + 0.3);
+    const TACHI_DD3_REAL
+    t0 = TACHI_DD3_FMA(0.35,cos_q_2,0.4),
+    t1 = 0.35*sin_q_2,
+    t2 = TACHI_DD3_FMA(cos_q_1,t0,-(sin_q_1*t1));
+    X_out[0] = cos_q_0*t2;
+    X_out[1] = sin_q_0*t2;
+    X_out[2] = TACHI_DD3_FMA(cos_q_1,t1,sin_q_1*t0)+0.3;
 }
 
 /* jacobian_cartesian: 29 ops */
 void tachi_dd3_jacobian_cartesian(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL J_out[TACHI_DD3_AT_LEAST(9)])
 {
-    const TACHI_DD3_REAL q_0 = q[0];
-    const TACHI_DD3_REAL q_1 = q[1];
-    const TACHI_DD3_REAL q_2 = q[2];
+    const TACHI_DD3_REAL q_0 = q[0], q_1 = q[1], q_2 = q[2];
     TACHI_DD3_REAL sin_q_0, cos_q_0;
     tachi_dd3_sincos(q_0, &sin_q_0, &cos_q_0);
     TACHI_DD3_REAL sin_q_1, cos_q_1;
     tachi_dd3_sincos(q_1, &sin_q_1, &cos_q_1);
     TACHI_DD3_REAL sin_q_2, cos_q_2;
     tachi_dd3_sincos(q_2, &sin_q_2, &cos_q_2);
-    const TACHI_DD3_REAL t0 = (0.35 * TACHI_DD3_FMA(cos_q_1, cos_q_2, (-(sin_q_1 * sin_q_2))));
-    const TACHI_DD3_REAL t1 = TACHI_DD3_FMA(0.4, cos_q_1, t0);
-    const TACHI_DD3_REAL t2 = (0.35 * TACHI_DD3_FMA(cos_q_1, sin_q_2, (sin_q_1 * cos_q_2)));
-    const TACHI_DD3_REAL t3 = TACHI_DD3_FMA(0.4, sin_q_1, t2);
-    J_out[0] = (-(sin_q_0 * t1));
-    J_out[1] = (-(cos_q_0 * t3));
-    J_out[2] = (-(cos_q_0 * t2));
-    J_out[3] = (cos_q_0 * t1);
-    J_out[4] = (-(sin_q_0 * t3));
-    J_out[5] = (-(sin_q_0 * t2));
+    const TACHI_DD3_REAL
+    t0 = 0.35*TACHI_DD3_FMA(cos_q_1,cos_q_2,-(sin_q_1*sin_q_2)),
+    t1 = TACHI_DD3_FMA(0.4,cos_q_1,t0),
+    t2 = 0.35*TACHI_DD3_FMA(cos_q_1,sin_q_2,sin_q_1*cos_q_2),
+    t3 = TACHI_DD3_FMA(0.4,sin_q_1,t2);
+    J_out[0] = -(sin_q_0*t1);
+    J_out[1] = -(cos_q_0*t3);
+    J_out[2] = -(cos_q_0*t2);
+    J_out[3] = cos_q_0*t1;
+    J_out[4] = -(sin_q_0*t3);
+    J_out[5] = -(sin_q_0*t2);
     J_out[6] = 0.0;
     J_out[7] = t1;
     J_out[8] = t0;
@@ -326,376 +354,314 @@ void tachi_dd3_jacobian_cartesian(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)],
 /* jdot_cartesian: 56 ops */
 void tachi_dd3_jdot_cartesian(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL Jdot_out[TACHI_DD3_AT_LEAST(9)])
 {
-    const TACHI_DD3_REAL q_0 = q[0];
-    const TACHI_DD3_REAL q_1 = q[1];
-    const TACHI_DD3_REAL q_2 = q[2];
-    const TACHI_DD3_REAL qd_0 = qd[0];
-    const TACHI_DD3_REAL qd_1 = qd[1];
-    const TACHI_DD3_REAL qd_2 = qd[2];
+    const TACHI_DD3_REAL q_0 = q[0], q_1 = q[1], q_2 = q[2];
+    const TACHI_DD3_REAL qd_0 = qd[0], qd_1 = qd[1], qd_2 = qd[2];
     TACHI_DD3_REAL sin_q_0, cos_q_0;
     tachi_dd3_sincos(q_0, &sin_q_0, &cos_q_0);
     TACHI_DD3_REAL sin_q_1, cos_q_1;
     tachi_dd3_sincos(q_1, &sin_q_1, &cos_q_1);
     TACHI_DD3_REAL sin_q_2, cos_q_2;
     tachi_dd3_sincos(q_2, &sin_q_2, &cos_q_2);
-    const TACHI_DD3_REAL t0 = TACHI_DD3_FMA(cos_q_1, sin_q_2, (sin_q_1 * cos_q_2));
-    const TACHI_DD3_REAL t1 = (0.35 * t0);
-    const TACHI_DD3_REAL t2 = TACHI_DD3_FMA(0.4, sin_q_1, t1);
-    const TACHI_DD3_REAL t3 = TACHI_DD3_FMA(qd_1, t2, (qd_2 * t1));
-    const TACHI_DD3_REAL t4 = TACHI_DD3_FMA(cos_q_1, cos_q_2, (-(sin_q_1 * sin_q_2)));
-    const TACHI_DD3_REAL t5 = (0.35 * t4);
-    const TACHI_DD3_REAL t6 = TACHI_DD3_FMA(0.4, cos_q_1, t5);
-    const TACHI_DD3_REAL t7 = (qd_0 * t6);
-    const TACHI_DD3_REAL t8 = (qd_0 * t2);
-    const TACHI_DD3_REAL t9 = TACHI_DD3_FMA(qd_1, t6, (qd_2 * t5));
-    const TACHI_DD3_REAL t10 = (qd_0 * t0);
-    const TACHI_DD3_REAL t11 = (qd_2 + qd_1);
-    const TACHI_DD3_REAL t12 = (t4 * t11);
-    Jdot_out[0] = TACHI_DD3_FMA(sin_q_0, t3, (-(cos_q_0 * t7)));
-    Jdot_out[1] = TACHI_DD3_FMA(sin_q_0, t8, (-(cos_q_0 * t9)));
-    Jdot_out[2] = (0.35 * TACHI_DD3_FMA(sin_q_0, t10, (-(cos_q_0 * t12))));
-    Jdot_out[3] = (-TACHI_DD3_FMA(cos_q_0, t3, (sin_q_0 * t7)));
-    Jdot_out[4] = (-TACHI_DD3_FMA(sin_q_0, t9, (cos_q_0 * t8)));
-    Jdot_out[5] = (-(0.35 * TACHI_DD3_FMA(sin_q_0, t12, (cos_q_0 * t10))));
+    const TACHI_DD3_REAL
+    t0 = TACHI_DD3_FMA(cos_q_1,sin_q_2,sin_q_1*cos_q_2),
+    t1 = 0.35*t0,
+    t2 = TACHI_DD3_FMA(0.4,sin_q_1,t1),
+    t3 = TACHI_DD3_FMA(qd_1,t2,qd_2*t1),
+    t4 = TACHI_DD3_FMA(cos_q_1,cos_q_2,-(sin_q_1*sin_q_2)),
+    t5 = 0.35*t4,
+    t6 = TACHI_DD3_FMA(0.4,cos_q_1,t5),
+    t7 = qd_0*t6,
+    t8 = qd_0*t2,
+    t9 = TACHI_DD3_FMA(qd_1,t6,qd_2*t5),
+    t10 = qd_0*t0,
+    t11 = qd_2+qd_1,
+    t12 = t4*t11;
+    Jdot_out[0] = TACHI_DD3_FMA(sin_q_0,t3,-(cos_q_0*t7));
+    Jdot_out[1] = TACHI_DD3_FMA(sin_q_0,t8,-(cos_q_0*t9));
+    Jdot_out[2] = 0.35*TACHI_DD3_FMA(sin_q_0,t10,-(cos_q_0*t12));
+    Jdot_out[3] = -TACHI_DD3_FMA(cos_q_0,t3,sin_q_0*t7);
+    Jdot_out[4] = -TACHI_DD3_FMA(sin_q_0,t9,cos_q_0*t8);
+    Jdot_out[5] = -(0.35*TACHI_DD3_FMA(sin_q_0,t12,cos_q_0*t10));
     Jdot_out[6] = 0.0;
-    Jdot_out[7] = (-t3);
-    Jdot_out[8] = (-(0.35 * (t0 * t11)));
+    Jdot_out[7] = -t3;
+    Jdot_out[8] = -(0.35*(t0*t11));
 }
 
 /* jdot_qd_cartesian: 50 ops */
 void tachi_dd3_jdot_qd_cartesian(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL a_out[TACHI_DD3_AT_LEAST(3)])
 {
-    const TACHI_DD3_REAL q_0 = q[0];
-    const TACHI_DD3_REAL q_1 = q[1];
-    const TACHI_DD3_REAL q_2 = q[2];
-    const TACHI_DD3_REAL qd_0 = qd[0];
-    const TACHI_DD3_REAL qd_1 = qd[1];
-    const TACHI_DD3_REAL qd_2 = qd[2];
+    const TACHI_DD3_REAL q_0 = q[0], q_1 = q[1], q_2 = q[2];
+    const TACHI_DD3_REAL qd_0 = qd[0], qd_1 = qd[1], qd_2 = qd[2];
     TACHI_DD3_REAL sin_q_0, cos_q_0;
     tachi_dd3_sincos(q_0, &sin_q_0, &cos_q_0);
     TACHI_DD3_REAL sin_q_1, cos_q_1;
     tachi_dd3_sincos(q_1, &sin_q_1, &cos_q_1);
     TACHI_DD3_REAL sin_q_2, cos_q_2;
     tachi_dd3_sincos(q_2, &sin_q_2, &cos_q_2);
-    const TACHI_DD3_REAL t0 = TACHI_DD3_FMA(cos_q_1, sin_q_2, (sin_q_1 * cos_q_2));
-    const TACHI_DD3_REAL t1 = (0.7 * t0);
-    const TACHI_DD3_REAL t2 = (qd_2 * t1);
-    const TACHI_DD3_REAL t3 = (qd_0 * TACHI_DD3_FMA(qd_1, TACHI_DD3_FMA(0.8, sin_q_1, t1), t2));
-    const TACHI_DD3_REAL t4 = (qd_0 * qd_0);
-    const TACHI_DD3_REAL t5 = (TACHI_DD3_FMA(cos_q_1, cos_q_2, (-(sin_q_1 * sin_q_2))) * (0.35 * TACHI_DD3_FMA(qd_1, ((2.0 * qd_2) + qd_1), ((qd_2 * qd_2) + t4))));
-    const TACHI_DD3_REAL t6 = TACHI_DD3_FMA(0.4, (cos_q_1 * ((qd_1 * qd_1) + t4)), t5);
-    const TACHI_DD3_REAL t7 = (0.35 * t0);
-    const TACHI_DD3_REAL t8 = TACHI_DD3_FMA(qd_1, TACHI_DD3_FMA(qd_1, TACHI_DD3_FMA(0.4, sin_q_1, t7), t2), (qd_2 * (qd_2 * t7)));
-    a_out[0] = TACHI_DD3_FMA(sin_q_0, t3, (-(cos_q_0 * t6)));
-    a_out[1] = (-TACHI_DD3_FMA(sin_q_0, t6, (cos_q_0 * t3)));
-    a_out[2] = (-t8);
+    const TACHI_DD3_REAL
+    t0 = TACHI_DD3_FMA(cos_q_1,sin_q_2,sin_q_1*cos_q_2),
+    t1 = 0.7*t0,
+    t2 = qd_2*t1,
+    t3 = qd_0*TACHI_DD3_FMA(qd_1,TACHI_DD3_FMA(0.8,sin_q_1,t1),t2),
+    t4 = qd_0 * qd_0,
+    t5 = TACHI_DD3_FMA(cos_q_1,cos_q_2,-(sin_q_1*sin_q_2))*(0.35*TACHI_DD3_FMA(qd_1,(2.0 * qd_2)+qd_1,(qd_2 * qd_2)+t4)),
+    t6 = TACHI_DD3_FMA(0.4,cos_q_1*((qd_1 * qd_1)+t4),t5),
+    t7 = 0.35*t0;
+    a_out[0] = TACHI_DD3_FMA(sin_q_0,t3,-(cos_q_0*t6));
+    a_out[1] = -TACHI_DD3_FMA(sin_q_0,t6,cos_q_0*t3);
+    a_out[2] = -TACHI_DD3_FMA(qd_1,TACHI_DD3_FMA(qd_1,TACHI_DD3_FMA(0.4,sin_q_1,t7),t2),qd_2*(qd_2*t7));
 }
 
 /* impedance_torque_cartesian: 259 ops */
 void tachi_dd3_impedance_torque_cartesian(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qdd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL X0[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL Xd0[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL Xdd0[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL M[TACHI_DD3_AT_LEAST(9)], const TACHI_DD3_REAL B[TACHI_DD3_AT_LEAST(9)], const TACHI_DD3_REAL K[TACHI_DD3_AT_LEAST(9)], TACHI_DD3_REAL tau_out[TACHI_DD3_AT_LEAST(3)])
 {
-    const TACHI_DD3_REAL q_0 = q[0];
-    const TACHI_DD3_REAL q_1 = q[1];
-    const TACHI_DD3_REAL q_2 = q[2];
-    const TACHI_DD3_REAL qd_0 = qd[0];
-    const TACHI_DD3_REAL qd_1 = qd[1];
-    const TACHI_DD3_REAL qd_2 = qd[2];
-    const TACHI_DD3_REAL qdd_0 = qdd[0];
-    const TACHI_DD3_REAL qdd_1 = qdd[1];
-    const TACHI_DD3_REAL qdd_2 = qdd[2];
-    const TACHI_DD3_REAL X0_0 = X0[0];
-    const TACHI_DD3_REAL X0_1 = X0[1];
-    const TACHI_DD3_REAL X0_2 = X0[2];
-    const TACHI_DD3_REAL Xd0_0 = Xd0[0];
-    const TACHI_DD3_REAL Xd0_1 = Xd0[1];
-    const TACHI_DD3_REAL Xd0_2 = Xd0[2];
-    const TACHI_DD3_REAL Xdd0_0 = Xdd0[0];
-    const TACHI_DD3_REAL Xdd0_1 = Xdd0[1];
-    const TACHI_DD3_REAL Xdd0_2 = Xdd0[2];
-    const TACHI_DD3_REAL M_0 = M[0];
-    const TACHI_DD3_REAL M_1 = M[1];
-    const TACHI_DD3_REAL M_2 = M[2];
-    const TACHI_DD3_REAL M_3 = M[3];
-    const TACHI_DD3_REAL M_4 = M[4];
-    const TACHI_DD3_REAL M_5 = M[5];
-    const TACHI_DD3_REAL M_6 = M[6];
-    const TACHI_DD3_REAL M_7 = M[7];
-    const TACHI_DD3_REAL M_8 = M[8];
-    const TACHI_DD3_REAL B_0 = B[0];
-    const TACHI_DD3_REAL B_1 = B[1];
-    const TACHI_DD3_REAL B_2 = B[2];
-    const TACHI_DD3_REAL B_3 = B[3];
-    const TACHI_DD3_REAL B_4 = B[4];
-    const TACHI_DD3_REAL B_5 = B[5];
-    const TACHI_DD3_REAL B_6 = B[6];
-    const TACHI_DD3_REAL B_7 = B[7];
-    const TACHI_DD3_REAL B_8 = B[8];
-    const TACHI_DD3_REAL K_0 = K[0];
-    const TACHI_DD3_REAL K_1 = K[1];
-    const TACHI_DD3_REAL K_2 = K[2];
-    const TACHI_DD3_REAL K_3 = K[3];
-    const TACHI_DD3_REAL K_4 = K[4];
-    const TACHI_DD3_REAL K_5 = K[5];
-    const TACHI_DD3_REAL K_6 = K[6];
-    const TACHI_DD3_REAL K_7 = K[7];
-    const TACHI_DD3_REAL K_8 = K[8];
+    const TACHI_DD3_REAL q_0 = q[0], q_1 = q[1], q_2 = q[2];
+    const TACHI_DD3_REAL qd_0 = qd[0], qd_1 = qd[1], qd_2 = qd[2];
+    const TACHI_DD3_REAL qdd_0 = qdd[0], qdd_1 = qdd[1], qdd_2 = qdd[2];
+    const TACHI_DD3_REAL X0_0 = X0[0], X0_1 = X0[1], X0_2 = X0[2];
+    const TACHI_DD3_REAL Xd0_0 = Xd0[0], Xd0_1 = Xd0[1], Xd0_2 = Xd0[2];
+    const TACHI_DD3_REAL Xdd0_0 = Xdd0[0], Xdd0_1 = Xdd0[1], Xdd0_2 = Xdd0[2];
+    const TACHI_DD3_REAL M_0 = M[0], M_1 = M[1], M_2 = M[2], M_3 = M[3], M_4 = M[4], M_5 = M[5];
+    const TACHI_DD3_REAL M_6 = M[6], M_7 = M[7], M_8 = M[8];
+    const TACHI_DD3_REAL B_0 = B[0], B_1 = B[1], B_2 = B[2], B_3 = B[3], B_4 = B[4], B_5 = B[5];
+    const TACHI_DD3_REAL B_6 = B[6], B_7 = B[7], B_8 = B[8];
+    const TACHI_DD3_REAL K_0 = K[0], K_1 = K[1], K_2 = K[2], K_3 = K[3], K_4 = K[4], K_5 = K[5];
+    const TACHI_DD3_REAL K_6 = K[6], K_7 = K[7], K_8 = K[8];
     TACHI_DD3_REAL sin_q_2, cos_q_2;
     tachi_dd3_sincos(q_2, &sin_q_2, &cos_q_2);
     TACHI_DD3_REAL sin_q_1, cos_q_1;
     tachi_dd3_sincos(q_1, &sin_q_1, &cos_q_1);
     TACHI_DD3_REAL sin_q_0, cos_q_0;
     tachi_dd3_sincos(q_0, &sin_q_0, &cos_q_0);
-    const TACHI_DD3_REAL t0 = (0.06458 * cos_q_2);
-    const TACHI_DD3_REAL t1 = (qd_2 + qd_1);
-    const TACHI_DD3_REAL t2 = TACHI_DD3_FMA(sin_q_2, (qd_0 * TACHI_DD3_FMA(cos_q_2, (0.12916 * t1), (0.2304 * qd_1))), (qdd_0 * TACHI_DD3_FMA((-cos_q_2), t0, 0.11208)));
-    const TACHI_DD3_REAL t3 = TACHI_DD3_FMA(cos_q_1, cos_q_2, (-(sin_q_1 * sin_q_2)));
-    const TACHI_DD3_REAL t4 = (0.12916 * cos_q_2);
-    const TACHI_DD3_REAL t5 = (0.2304 + t4);
-    const TACHI_DD3_REAL t6 = TACHI_DD3_FMA(cos_q_1, sin_q_2, (sin_q_1 * cos_q_2));
-    const TACHI_DD3_REAL t7 = (qd_2 + (2.0 * qd_1));
-    const TACHI_DD3_REAL t8 = TACHI_DD3_FMA(sin_q_1, TACHI_DD3_FMA(-0.76564, qd_1, (0.12916 * qd_2)), (-(t6 * TACHI_DD3_FMA(cos_q_2, (0.25832 * t1), (0.2304 * t7)))));
-    const TACHI_DD3_REAL t9 = TACHI_DD3_FMA(cos_q_1, TACHI_DD3_FMA(qd_0, t8, (qdd_0 * TACHI_DD3_FMA(t3, t5, (0.38282 * cos_q_1)))), t2);
-    const TACHI_DD3_REAL t10 = (0.35 * t3);
-    const TACHI_DD3_REAL t11 = TACHI_DD3_FMA(0.4, cos_q_1, t10);
-    const TACHI_DD3_REAL t12 = (cos_q_0 * t11);
-    const TACHI_DD3_REAL t13 = (0.7 * t6);
-    const TACHI_DD3_REAL t14 = (qd_2 * t13);
-    const TACHI_DD3_REAL t15 = (qd_0 * TACHI_DD3_FMA(qd_1, TACHI_DD3_FMA(0.8, sin_q_1, t13), t14));
-    const TACHI_DD3_REAL t16 = (qd_0 * qd_0);
-    const TACHI_DD3_REAL t17 = TACHI_DD3_FMA(t3, (0.35 * TACHI_DD3_FMA(qd_1, ((2.0 * qd_2) + qd_1), ((qd_2 * qd_2) + t16))), (0.4 * (cos_q_1 * ((qd_1 * qd_1) + t16))));
-    const TACHI_DD3_REAL t18 = (sin_q_0 * t11);
-    const TACHI_DD3_REAL t19 = (0.35 * t6);
-    const TACHI_DD3_REAL t20 = (0.4 * sin_q_1);
-    const TACHI_DD3_REAL t21 = (t19 + t20);
-    const TACHI_DD3_REAL t22 = (cos_q_0 * t21);
-    const TACHI_DD3_REAL t23 = (cos_q_0 * t19);
-    const TACHI_DD3_REAL t24 = (TACHI_DD3_FMA(sin_q_0, t15, (-(cos_q_0 * t17))) - TACHI_DD3_FMA(t23, qdd_2, TACHI_DD3_FMA(t22, qdd_1, (t18 * qdd_0))));
-    const TACHI_DD3_REAL t25 = (t24 - Xdd0_0);
-    const TACHI_DD3_REAL t26 = (sin_q_0 * t21);
-    const TACHI_DD3_REAL t27 = (sin_q_0 * t19);
-    const TACHI_DD3_REAL t28 = (TACHI_DD3_FMA((-t27), qdd_2, TACHI_DD3_FMA(t12, qdd_0, (-(t26 * qdd_1)))) - TACHI_DD3_FMA(sin_q_0, t17, (cos_q_0 * t15)));
-    const TACHI_DD3_REAL t29 = (t28 - Xdd0_1);
-    const TACHI_DD3_REAL t30 = (TACHI_DD3_FMA(t10, qdd_2, (t11 * qdd_1)) - TACHI_DD3_FMA(qd_1, TACHI_DD3_FMA(qd_1, t21, t14), (qd_2 * (qd_2 * t19))));
-    const TACHI_DD3_REAL t31 = (t30 - Xdd0_2);
-    const TACHI_DD3_REAL t32 = (TACHI_DD3_FMA((-t27), qd_2, TACHI_DD3_FMA(t12, qd_0, (-(t26 * qd_1)))) - Xd0_1);
-    const TACHI_DD3_REAL t33 = (TACHI_DD3_FMA(t23, qd_2, TACHI_DD3_FMA(t22, qd_1, (t18 * qd_0))) + Xd0_0);
-    const TACHI_DD3_REAL t34 = (TACHI_DD3_FMA(t10, qd_2, (t11 * qd_1)) - Xd0_2);
-    const TACHI_DD3_REAL t35 = (TACHI_DD3_FMA(M_5, t31, TACHI_DD3_FMA(M_4, t29, (M_3 * t25))) + TACHI_DD3_FMA(B_5, t34, TACHI_DD3_FMA(B_4, t32, (-(B_3 * t33)))));
-    const TACHI_DD3_REAL t36 = (t12 - X0_0);
-    const TACHI_DD3_REAL t37 = (t18 - X0_1);
-    const TACHI_DD3_REAL t38 = (((0.3 + t19) + t20) - X0_2);
-    const TACHI_DD3_REAL t39 = (t35 + TACHI_DD3_FMA(K_5, t38, TACHI_DD3_FMA(K_4, t37, (K_3 * t36))));
-    const TACHI_DD3_REAL t40 = (TACHI_DD3_FMA(M_2, t31, TACHI_DD3_FMA(M_1, t29, (M_0 * t25))) + TACHI_DD3_FMA(B_2, t34, TACHI_DD3_FMA(B_1, t32, (-(B_0 * t33)))));
-    const TACHI_DD3_REAL t41 = (t40 + TACHI_DD3_FMA(K_2, t38, TACHI_DD3_FMA(K_1, t37, (K_0 * t36))));
-    const TACHI_DD3_REAL t42 = ((t9 - TACHI_DD3_FMA(t12, t39, (-(t18 * t41)))) + TACHI_DD3_FMA(0.6, ((double)((qd_0 > 0.0) - (qd_0 < 0.0))), (1.2 * qd_0)));
-    const TACHI_DD3_REAL t43 = (2.82528 * t3);
-    const TACHI_DD3_REAL t44 = TACHI_DD3_FMA(13.2435, cos_q_1, TACHI_DD3_FMA(0.52548, qdd_1, TACHI_DD3_FMA(0.06608, qdd_2, t43)));
-    const TACHI_DD3_REAL t45 = TACHI_DD3_FMA((-sin_q_2), (0.1152 * (qd_2 * t7)), TACHI_DD3_FMA(cos_q_2, (0.1152 * (qdd_2 + (2.0 * qdd_1))), t44));
-    const TACHI_DD3_REAL t46 = (qd_0 * TACHI_DD3_FMA(cos_q_1, TACHI_DD3_FMA(t6, t5, (0.38282 * sin_q_1)), (-(sin_q_2 * (0.1152 + t0)))));
-    const TACHI_DD3_REAL t47 = (TACHI_DD3_FMA(M_8, t31, TACHI_DD3_FMA(M_7, t29, (M_6 * t25))) + TACHI_DD3_FMA(B_8, t34, TACHI_DD3_FMA(B_7, t32, (-(B_6 * t33)))));
-    const TACHI_DD3_REAL t48 = (t47 + TACHI_DD3_FMA(K_8, t38, TACHI_DD3_FMA(K_7, t37, (K_6 * t36))));
-    const TACHI_DD3_REAL t49 = (TACHI_DD3_FMA(qd_0, t46, t45) - TACHI_DD3_FMA(t11, t48, (-TACHI_DD3_FMA(t26, t39, (t22 * t41)))));
-    const TACHI_DD3_REAL t50 = TACHI_DD3_FMA(qdd_1, TACHI_DD3_FMA(0.1152, cos_q_2, 0.06608), TACHI_DD3_FMA(sin_q_2, (qd_1 * (0.1152 * qd_1)), TACHI_DD3_FMA(0.07008, qdd_2, t43)));
-    const TACHI_DD3_REAL t51 = TACHI_DD3_FMA(cos_q_1, TACHI_DD3_FMA(t6, (0.1152 + t4), (-(0.06458 * sin_q_1))), (-(sin_q_2 * t0)));
-    const TACHI_DD3_REAL t52 = (TACHI_DD3_FMA(qd_0, (qd_0 * t51), t50) - TACHI_DD3_FMA(t10, t48, (-TACHI_DD3_FMA(t27, t39, (t23 * t41)))));
-    tau_out[0] = t42;
-    tau_out[1] = (t49 + TACHI_DD3_FMA(0.5, ((double)((qd_1 > 0.0) - (qd_1 < 0.0))), (0.9 * qd_1)));
-    tau_out[2] = (t52 + TACHI_DD3_FMA(0.3, ((double)((qd_2 > 0.0) - (qd_2 < 0.0))), (0.5 * qd_2)));
+    const TACHI_DD3_REAL
+    t0 = 0.06458*cos_q_2,
+    t1 = qd_2+qd_1,
+    t2 = TACHI_DD3_FMA(sin_q_2,qd_0*TACHI_DD3_FMA(cos_q_2,0.12916*t1,0.2304*qd_1),qdd_0*TACHI_DD3_FMA(-cos_q_2,t0,0.11208)),
+    t3 = TACHI_DD3_FMA(cos_q_1,cos_q_2,-(sin_q_1*sin_q_2)),
+    t4 = 0.12916*cos_q_2,
+    t5 = 0.2304+t4,
+    t6 = TACHI_DD3_FMA(cos_q_1,sin_q_2,sin_q_1*cos_q_2),
+    t7 = qd_2+(2.0 * qd_1),
+    t8 = TACHI_DD3_FMA(sin_q_1,TACHI_DD3_FMA(-0.76564,qd_1,0.12916*qd_2),-(t6*TACHI_DD3_FMA(cos_q_2,0.25832*t1,0.2304*t7))),
+    t9 = 0.35*t3,
+    t10 = TACHI_DD3_FMA(0.4,cos_q_1,t9),
+    t11 = cos_q_0*t10,
+    t12 = 0.7*t6,
+    t13 = qd_2*t12,
+    t14 = qd_0*TACHI_DD3_FMA(qd_1,TACHI_DD3_FMA(0.8,sin_q_1,t12),t13),
+    t15 = qd_0 * qd_0,
+    t16 = TACHI_DD3_FMA(t3,0.35*TACHI_DD3_FMA(qd_1,(2.0 * qd_2)+qd_1,(qd_2 * qd_2)+t15),0.4*(cos_q_1*((qd_1 * qd_1)+t15))),
+    t17 = sin_q_0*t10,
+    t18 = 0.35*t6,
+    t19 = 0.4*sin_q_1,
+    t20 = t18+t19,
+    t21 = cos_q_0*t20,
+    t22 = cos_q_0*t18,
+    t23 = TACHI_DD3_FMA(sin_q_0,t14,-(cos_q_0*t16))-TACHI_DD3_FMA(t22,qdd_2,TACHI_DD3_FMA(t21,qdd_1,t17*qdd_0)),
+    t24 = t23-Xdd0_0,
+    t25 = sin_q_0*t20,
+    t26 = sin_q_0*t18,
+    t27 = TACHI_DD3_FMA(-t26,qdd_2,TACHI_DD3_FMA(t11,qdd_0,-(t25*qdd_1)))-TACHI_DD3_FMA(sin_q_0,t16,cos_q_0*t14),
+    t28 = t27-Xdd0_1,
+    t29 = TACHI_DD3_FMA(t9,qdd_2,t10*qdd_1)-TACHI_DD3_FMA(qd_1,TACHI_DD3_FMA(qd_1,t20,t13),qd_2*(qd_2*t18)),
+    t30 = t29-Xdd0_2,
+    t31 = TACHI_DD3_FMA(-t26,qd_2,TACHI_DD3_FMA(t11,qd_0,-(t25*qd_1)))-Xd0_1,
+    t32 = TACHI_DD3_FMA(t22,qd_2,TACHI_DD3_FMA(t21,qd_1,t17*qd_0))+Xd0_0,
+    t33 = TACHI_DD3_FMA(t9,qd_2,t10*qd_1)-Xd0_2,
+    t34 = TACHI_DD3_FMA(M_5,t30,TACHI_DD3_FMA(M_4,t28,M_3*t24))+TACHI_DD3_FMA(B_5,t33,TACHI_DD3_FMA(B_4,t31,-(B_3*t32))),
+    t35 = t11-X0_0,
+    t36 = t17-X0_1,
+    t37 = ((0.3+t18)+t19)-X0_2,
+    t38 = t34+TACHI_DD3_FMA(K_5,t37,TACHI_DD3_FMA(K_4,t36,K_3*t35)),
+    t39 = TACHI_DD3_FMA(M_2,t30,TACHI_DD3_FMA(M_1,t28,M_0*t24))+TACHI_DD3_FMA(B_2,t33,TACHI_DD3_FMA(B_1,t31,-(B_0*t32))),
+    t40 = t39+TACHI_DD3_FMA(K_2,t37,TACHI_DD3_FMA(K_1,t36,K_0*t35)),
+    t41 = TACHI_DD3_FMA(cos_q_1,TACHI_DD3_FMA(qd_0,t8,qdd_0*TACHI_DD3_FMA(t3,t5,0.38282*cos_q_1)),t2)-TACHI_DD3_FMA(t11,t38,-(t17*t40)),
+    t42 = 2.82528*t3,
+    t43 = TACHI_DD3_FMA(cos_q_2,0.1152*(qdd_2+(2.0 * qdd_1)),TACHI_DD3_FMA(13.2435,cos_q_1,TACHI_DD3_FMA(0.52548,qdd_1,TACHI_DD3_FMA(0.06608,qdd_2,t42)))),
+    t44 = TACHI_DD3_FMA(qd_0,qd_0*TACHI_DD3_FMA(cos_q_1,TACHI_DD3_FMA(t6,t5,0.38282*sin_q_1),-(sin_q_2*(0.1152+t0))),TACHI_DD3_FMA(-sin_q_2,0.1152*(qd_2*t7),t43)),
+    t45 = TACHI_DD3_FMA(M_8,t30,TACHI_DD3_FMA(M_7,t28,M_6*t24))+TACHI_DD3_FMA(B_8,t33,TACHI_DD3_FMA(B_7,t31,-(B_6*t32))),
+    t46 = t45+TACHI_DD3_FMA(K_8,t37,TACHI_DD3_FMA(K_7,t36,K_6*t35)),
+    t47 = (t44-TACHI_DD3_FMA(t10,t46,-TACHI_DD3_FMA(t25,t38,t21*t40)))+TACHI_DD3_FMA(0.5,(double)((qd_1 > 0.0) - (qd_1 < 0.0)),0.9*qd_1),
+    t48 = TACHI_DD3_FMA(qdd_1,TACHI_DD3_FMA(0.1152,cos_q_2,0.06608),TACHI_DD3_FMA(sin_q_2,qd_1*(0.1152*qd_1),TACHI_DD3_FMA(0.07008,qdd_2,t42))),
+    t49 = qd_0*(qd_0*TACHI_DD3_FMA(cos_q_1,TACHI_DD3_FMA(t6,0.1152+t4,-(0.06458*sin_q_1)),-(sin_q_2*t0))),
+    t50 = ((t48+t49)-TACHI_DD3_FMA(t9,t46,-TACHI_DD3_FMA(t26,t38,t22*t40)))+TACHI_DD3_FMA(0.3,(double)((qd_2 > 0.0) - (qd_2 < 0.0)),0.5*qd_2);
+    tau_out[0] = t41+TACHI_DD3_FMA(0.6,(double)((qd_0 > 0.0) - (qd_0 < 0.0)),1.2*qd_0);
+    tau_out[1] = t47;
+    tau_out[2] = t50;
 }
 
 /* force_estimate_cartesian: 226 ops */
 void tachi_dd3_force_estimate_cartesian(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qdd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL tau[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL Fe_out[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL status_out[TACHI_DD3_AT_LEAST(2)])
 {
-    const TACHI_DD3_REAL q_0 = q[0];
-    const TACHI_DD3_REAL q_1 = q[1];
-    const TACHI_DD3_REAL q_2 = q[2];
-    const TACHI_DD3_REAL qd_0 = qd[0];
-    const TACHI_DD3_REAL qd_1 = qd[1];
-    const TACHI_DD3_REAL qd_2 = qd[2];
-    const TACHI_DD3_REAL qdd_0 = qdd[0];
-    const TACHI_DD3_REAL qdd_1 = qdd[1];
-    const TACHI_DD3_REAL qdd_2 = qdd[2];
-    const TACHI_DD3_REAL tau_0 = tau[0];
-    const TACHI_DD3_REAL tau_1 = tau[1];
-    const TACHI_DD3_REAL tau_2 = tau[2];
+    const TACHI_DD3_REAL q_0 = q[0], q_1 = q[1], q_2 = q[2];
+    const TACHI_DD3_REAL qd_0 = qd[0], qd_1 = qd[1], qd_2 = qd[2];
+    const TACHI_DD3_REAL qdd_0 = qdd[0], qdd_1 = qdd[1], qdd_2 = qdd[2];
+    const TACHI_DD3_REAL tau_0 = tau[0], tau_1 = tau[1], tau_2 = tau[2];
     TACHI_DD3_REAL sin_q_0, cos_q_0;
     tachi_dd3_sincos(q_0, &sin_q_0, &cos_q_0);
     TACHI_DD3_REAL sin_q_1, cos_q_1;
     tachi_dd3_sincos(q_1, &sin_q_1, &cos_q_1);
     TACHI_DD3_REAL sin_q_2, cos_q_2;
     tachi_dd3_sincos(q_2, &sin_q_2, &cos_q_2);
-    const TACHI_DD3_REAL t0 = TACHI_DD3_FMA(cos_q_1, cos_q_2, (-(sin_q_1 * sin_q_2)));
-    const TACHI_DD3_REAL t1 = (0.35 * t0);
-    const TACHI_DD3_REAL t2 = TACHI_DD3_FMA(0.4, cos_q_1, t1);
-    const TACHI_DD3_REAL t3 = (sin_q_0 * t2);
-    const TACHI_DD3_REAL t4 = (0.06458 * cos_q_2);
-    const TACHI_DD3_REAL t5 = (qd_2 + qd_1);
-    const TACHI_DD3_REAL t6 = TACHI_DD3_FMA(sin_q_2, (qd_0 * TACHI_DD3_FMA(cos_q_2, (0.12916 * t5), (0.2304 * qd_1))), (qdd_0 * TACHI_DD3_FMA((-cos_q_2), t4, 0.11208)));
-    const TACHI_DD3_REAL t7 = (0.12916 * cos_q_2);
-    const TACHI_DD3_REAL t8 = (0.2304 + t7);
-    const TACHI_DD3_REAL t9 = TACHI_DD3_FMA(cos_q_1, sin_q_2, (sin_q_1 * cos_q_2));
-    const TACHI_DD3_REAL t10 = (qd_2 + (2.0 * qd_1));
-    const TACHI_DD3_REAL t11 = TACHI_DD3_FMA(sin_q_1, TACHI_DD3_FMA(-0.76564, qd_1, (0.12916 * qd_2)), (-(t9 * TACHI_DD3_FMA(cos_q_2, (0.25832 * t5), (0.2304 * t10)))));
-    const TACHI_DD3_REAL t12 = TACHI_DD3_FMA(cos_q_1, TACHI_DD3_FMA(qd_0, t11, (qdd_0 * TACHI_DD3_FMA(t0, t8, (0.38282 * cos_q_1)))), t6);
-    const TACHI_DD3_REAL t13 = ((t12 + TACHI_DD3_FMA(0.6, ((double)((qd_0 > 0.0) - (qd_0 < 0.0))), (1.2 * qd_0))) - tau_0);
-    const TACHI_DD3_REAL t14 = (0.35 * t9);
-    const TACHI_DD3_REAL t15 = TACHI_DD3_FMA(0.4, sin_q_1, t14);
-    const TACHI_DD3_REAL t16 = (cos_q_0 * t15);
-    const TACHI_DD3_REAL t17 = (2.82528 * t0);
-    const TACHI_DD3_REAL t18 = TACHI_DD3_FMA(13.2435, cos_q_1, TACHI_DD3_FMA(0.52548, qdd_1, TACHI_DD3_FMA(0.06608, qdd_2, t17)));
-    const TACHI_DD3_REAL t19 = TACHI_DD3_FMA((-sin_q_2), (0.1152 * (qd_2 * t10)), TACHI_DD3_FMA(cos_q_2, (0.1152 * (qdd_2 + (2.0 * qdd_1))), t18));
-    const TACHI_DD3_REAL t20 = (qd_0 * TACHI_DD3_FMA(cos_q_1, TACHI_DD3_FMA(t9, t8, (0.38282 * sin_q_1)), (-(sin_q_2 * (0.1152 + t4)))));
-    const TACHI_DD3_REAL t21 = (TACHI_DD3_FMA(qd_0, t20, t19) + TACHI_DD3_FMA(0.5, ((double)((qd_1 > 0.0) - (qd_1 < 0.0))), (0.9 * qd_1)));
-    const TACHI_DD3_REAL t22 = (t21 - tau_1);
-    const TACHI_DD3_REAL t23 = (cos_q_0 * t14);
-    const TACHI_DD3_REAL t24 = TACHI_DD3_FMA(qdd_1, TACHI_DD3_FMA(0.1152, cos_q_2, 0.06608), TACHI_DD3_FMA(sin_q_2, (qd_1 * (0.1152 * qd_1)), TACHI_DD3_FMA(0.07008, qdd_2, t17)));
-    const TACHI_DD3_REAL t25 = TACHI_DD3_FMA(cos_q_1, TACHI_DD3_FMA(t9, (0.1152 + t7), (-(0.06458 * sin_q_1))), (-(sin_q_2 * t4)));
-    const TACHI_DD3_REAL t26 = (TACHI_DD3_FMA(qd_0, (qd_0 * t25), t24) + TACHI_DD3_FMA(0.3, ((double)((qd_2 > 0.0) - (qd_2 < 0.0))), (0.5 * qd_2)));
-    const TACHI_DD3_REAL t27 = (t26 - tau_2);
-    const TACHI_DD3_REAL t28 = TACHI_DD3_FMA(t23, t27, TACHI_DD3_FMA(t16, t22, (t3 * t13)));
-    const TACHI_DD3_REAL t29 = (((t3 * t3) + (t16 * t16)) + (t23 * t23));
-    const TACHI_DD3_REAL t30 = (cos_q_0 * t2);
-    const TACHI_DD3_REAL t31 = (sin_q_0 * t15);
-    const TACHI_DD3_REAL t32 = (sin_q_0 * t14);
-    const TACHI_DD3_REAL t33 = (((t30 * t30) + (t31 * t31)) + (t32 * t32));
-    const TACHI_DD3_REAL t34 = ((t2 * t2) + (t1 * t1));
-    const TACHI_DD3_REAL t35 = TACHI_DD3_FMA(t32, t1, (t31 * t2));
-    const TACHI_DD3_REAL t36 = TACHI_DD3_FMA(t1, t32, (t2 * t31));
-    const TACHI_DD3_REAL t37 = TACHI_DD3_FMA(t32, t23, TACHI_DD3_FMA(t31, t16, (-(t30 * t3))));
-    const TACHI_DD3_REAL t38 = TACHI_DD3_FMA(t1, t23, (t2 * t16));
-    const TACHI_DD3_REAL t39 = (TACHI_DD3_FMA(t23, t32, TACHI_DD3_FMA(t16, t31, (-(t3 * t30)))) * TACHI_DD3_FMA(t37, t34, (-(t35 * t38))));
-    const TACHI_DD3_REAL t40 = TACHI_DD3_FMA((-TACHI_DD3_FMA(t23, t1, (t16 * t2))), TACHI_DD3_FMA(t33, t38, (-(t37 * t36))), TACHI_DD3_FMA(t29, TACHI_DD3_FMA(t33, t34, (-(t35 * t36))), (-t39)));
-    const TACHI_DD3_REAL t41 = sqrt(fmax(t40, 0.0));
-    const TACHI_DD3_REAL t42 = fmax(0.0, (1.0 - (t41 / 0.01)));
-    const TACHI_DD3_REAL t43 = (0.0025000000000000005 * (t42 * t42));
-    const TACHI_DD3_REAL t44 = (t29 + t43);
-    const TACHI_DD3_REAL t45 = (t37 / t44);
-    const TACHI_DD3_REAL t46 = TACHI_DD3_FMA(t45, t28, TACHI_DD3_FMA((-t32), t27, TACHI_DD3_FMA(t30, t13, (-(t31 * t22)))));
-    const TACHI_DD3_REAL t47 = TACHI_DD3_FMA((-(t45 * t45)), t44, (t33 + t43));
-    const TACHI_DD3_REAL t48 = (t38 / t44);
-    const TACHI_DD3_REAL t49 = (TACHI_DD3_FMA((t48 * t45), t44, (-t36)) / t47);
-    const TACHI_DD3_REAL t50 = ((TACHI_DD3_FMA(t1, t27, (t2 * t22)) - TACHI_DD3_FMA(t49, t46, (t48 * t28))) / ((t34 + t43) - TACHI_DD3_FMA((t49 * t49), t47, ((t48 * t48) * t44))));
-    const TACHI_DD3_REAL t51 = TACHI_DD3_FMA((-t49), t50, (t46 / t47));
-    Fe_out[0] = (-((t28 / t44) + TACHI_DD3_FMA(t45, t51, (-(t48 * t50)))));
-    Fe_out[1] = t51;
-    Fe_out[2] = t50;
-    status_out[0] = ((t41 < 0.01) ? 1.0 : 0.0);
-    status_out[1] = t41;
+    const TACHI_DD3_REAL
+    t0 = TACHI_DD3_FMA(cos_q_1,cos_q_2,-(sin_q_1*sin_q_2)),
+    t1 = 0.35*t0,
+    t2 = TACHI_DD3_FMA(0.4,cos_q_1,t1),
+    t3 = sin_q_0*t2,
+    t4 = 0.06458*cos_q_2,
+    t5 = qd_2+qd_1,
+    t6 = TACHI_DD3_FMA(sin_q_2,qd_0*TACHI_DD3_FMA(cos_q_2,0.12916*t5,0.2304*qd_1),qdd_0*TACHI_DD3_FMA(-cos_q_2,t4,0.11208)),
+    t7 = 0.12916*cos_q_2,
+    t8 = 0.2304+t7,
+    t9 = TACHI_DD3_FMA(cos_q_1,sin_q_2,sin_q_1*cos_q_2),
+    t10 = qd_2+(2.0 * qd_1),
+    t11 = TACHI_DD3_FMA(sin_q_1,TACHI_DD3_FMA(-0.76564,qd_1,0.12916*qd_2),-(t9*TACHI_DD3_FMA(cos_q_2,0.25832*t5,0.2304*t10))),
+    t12 = TACHI_DD3_FMA(cos_q_1,TACHI_DD3_FMA(qd_0,t11,qdd_0*TACHI_DD3_FMA(t0,t8,0.38282*cos_q_1)),t6)+TACHI_DD3_FMA(0.6,(double)((qd_0 > 0.0) - (qd_0 < 0.0)),1.2*qd_0),
+    t13 = t12-tau_0,
+    t14 = 0.35*t9,
+    t15 = TACHI_DD3_FMA(0.4,sin_q_1,t14),
+    t16 = cos_q_0*t15,
+    t17 = 2.82528*t0,
+    t18 = TACHI_DD3_FMA(cos_q_2,0.1152*(qdd_2+(2.0 * qdd_1)),TACHI_DD3_FMA(13.2435,cos_q_1,TACHI_DD3_FMA(0.52548,qdd_1,TACHI_DD3_FMA(0.06608,qdd_2,t17)))),
+    t19 = TACHI_DD3_FMA(qd_0,qd_0*TACHI_DD3_FMA(cos_q_1,TACHI_DD3_FMA(t9,t8,0.38282*sin_q_1),-(sin_q_2*(0.1152+t4))),TACHI_DD3_FMA(-sin_q_2,0.1152*(qd_2*t10),t18)),
+    t20 = (t19+TACHI_DD3_FMA(0.5,(double)((qd_1 > 0.0) - (qd_1 < 0.0)),0.9*qd_1))-tau_1,
+    t21 = cos_q_0*t14,
+    t22 = TACHI_DD3_FMA(qdd_1,TACHI_DD3_FMA(0.1152,cos_q_2,0.06608),TACHI_DD3_FMA(sin_q_2,qd_1*(0.1152*qd_1),TACHI_DD3_FMA(0.07008,qdd_2,t17))),
+    t23 = qd_0*(qd_0*TACHI_DD3_FMA(cos_q_1,TACHI_DD3_FMA(t9,0.1152+t7,-(0.06458*sin_q_1)),-(sin_q_2*t4))),
+    t24 = ((t22+t23)+TACHI_DD3_FMA(0.3,(double)((qd_2 > 0.0) - (qd_2 < 0.0)),0.5*qd_2))-tau_2,
+    t25 = TACHI_DD3_FMA(t21,t24,TACHI_DD3_FMA(t16,t20,t3*t13)),
+    t26 = ((t3 * t3)+(t16 * t16))+(t21 * t21),
+    t27 = cos_q_0*t2,
+    t28 = sin_q_0*t15,
+    t29 = sin_q_0*t14,
+    t30 = ((t27 * t27)+(t28 * t28))+(t29 * t29),
+    t31 = (t2 * t2)+(t1 * t1),
+    t32 = TACHI_DD3_FMA(t29,t1,t28*t2),
+    t33 = TACHI_DD3_FMA(t1,t29,t2*t28),
+    t34 = TACHI_DD3_FMA(t29,t21,TACHI_DD3_FMA(t28,t16,-(t27*t3))),
+    t35 = TACHI_DD3_FMA(t1,t21,t2*t16),
+    t36 = TACHI_DD3_FMA(t26,TACHI_DD3_FMA(t30,t31,-(t32*t33)),-(TACHI_DD3_FMA(t21,t29,TACHI_DD3_FMA(t16,t28,-(t3*t27)))*TACHI_DD3_FMA(t34,t31,-(t32*t35)))),
+    t37 = sqrt(fmax(TACHI_DD3_FMA(-TACHI_DD3_FMA(t21,t1,t16*t2),TACHI_DD3_FMA(t30,t35,-(t34*t33)),t36),0.0)),
+    t38 = fmax(0.0,1.0-(t37/0.01)),
+    t39 = 0.0025000000000000005*(t38 * t38),
+    t40 = t26+t39,
+    t41 = t34/t40,
+    t42 = TACHI_DD3_FMA(t41,t25,TACHI_DD3_FMA(-t29,t24,TACHI_DD3_FMA(t27,t13,-(t28*t20)))),
+    t43 = TACHI_DD3_FMA(-(t41 * t41),t40,t30+t39),
+    t44 = t35/t40,
+    t45 = TACHI_DD3_FMA(t44*t41,t40,-t33)/t43,
+    t46 = (TACHI_DD3_FMA(t1,t24,t2*t20)-TACHI_DD3_FMA(t45,t42,t44*t25))/((t31+t39)-TACHI_DD3_FMA(t45 * t45,t43,(t44 * t44)*t40)),
+    t47 = TACHI_DD3_FMA(-t45,t46,t42/t43);
+    Fe_out[0] = -((t25/t40)+TACHI_DD3_FMA(t41,t47,-(t44*t46)));
+    Fe_out[1] = t47;
+    Fe_out[2] = t46;
+    status_out[0] = (t37 < 0.01) ? 1.0 : 0.0;
+    status_out[1] = t37;
 }
 
 /* forward_dynamics_cartesian: 135 ops */
 int tachi_dd3_forward_dynamics_cartesian(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL tau[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL Fe[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL qdd_out[TACHI_DD3_AT_LEAST(3)])
 {
-    const TACHI_DD3_REAL q_0 = q[0];
-    const TACHI_DD3_REAL q_1 = q[1];
-    const TACHI_DD3_REAL q_2 = q[2];
-    const TACHI_DD3_REAL qd_0 = qd[0];
-    const TACHI_DD3_REAL qd_1 = qd[1];
-    const TACHI_DD3_REAL qd_2 = qd[2];
-    const TACHI_DD3_REAL tau_0 = tau[0];
-    const TACHI_DD3_REAL tau_1 = tau[1];
-    const TACHI_DD3_REAL tau_2 = tau[2];
-    const TACHI_DD3_REAL Fe_0 = Fe[0];
-    const TACHI_DD3_REAL Fe_1 = Fe[1];
-    const TACHI_DD3_REAL Fe_2 = Fe[2];
+    const TACHI_DD3_REAL q_0 = q[0], q_1 = q[1], q_2 = q[2];
+    const TACHI_DD3_REAL qd_0 = qd[0], qd_1 = qd[1], qd_2 = qd[2];
+    const TACHI_DD3_REAL tau_0 = tau[0], tau_1 = tau[1], tau_2 = tau[2];
+    const TACHI_DD3_REAL Fe_0 = Fe[0], Fe_1 = Fe[1], Fe_2 = Fe[2];
     TACHI_DD3_REAL sin_q_0, cos_q_0;
     tachi_dd3_sincos(q_0, &sin_q_0, &cos_q_0);
     TACHI_DD3_REAL sin_q_1, cos_q_1;
     tachi_dd3_sincos(q_1, &sin_q_1, &cos_q_1);
     TACHI_DD3_REAL sin_q_2, cos_q_2;
     tachi_dd3_sincos(q_2, &sin_q_2, &cos_q_2);
-    const TACHI_DD3_REAL t0 = TACHI_DD3_FMA(cos_q_1, cos_q_2, (-(sin_q_1 * sin_q_2)));
-    const TACHI_DD3_REAL t1 = (0.35 * t0);
-    const TACHI_DD3_REAL t2 = TACHI_DD3_FMA(0.4, cos_q_1, t1);
-    const TACHI_DD3_REAL t3 = TACHI_DD3_FMA((-1.2), qd_0, (tau_0 + TACHI_DD3_FMA((cos_q_0 * t2), Fe_1, (-((sin_q_0 * t2) * Fe_0)))));
-    const TACHI_DD3_REAL t4 = (qd_2 + qd_1);
-    const TACHI_DD3_REAL t5 = TACHI_DD3_FMA(cos_q_1, sin_q_2, (sin_q_1 * cos_q_2));
-    const TACHI_DD3_REAL t6 = (qd_2 + (2.0 * qd_1));
-    const TACHI_DD3_REAL t7 = TACHI_DD3_FMA(sin_q_1, TACHI_DD3_FMA(-0.76564, qd_1, (0.12916 * qd_2)), (-(t5 * TACHI_DD3_FMA(cos_q_2, (0.25832 * t4), (0.2304 * t6)))));
-    const TACHI_DD3_REAL t8 = (qd_0 * TACHI_DD3_FMA(cos_q_1, t7, (sin_q_2 * TACHI_DD3_FMA(cos_q_2, (0.12916 * t4), (0.2304 * qd_1)))));
-    const TACHI_DD3_REAL t9 = (0.06458 * cos_q_2);
-    const TACHI_DD3_REAL t10 = (0.12916 * cos_q_2);
-    const TACHI_DD3_REAL t11 = (0.2304 + t10);
-    const TACHI_DD3_REAL t12 = TACHI_DD3_FMA(cos_q_1, TACHI_DD3_FMA(t0, t11, (0.38282 * cos_q_1)), TACHI_DD3_FMA((-cos_q_2), t9, 0.11208));
-    const TACHI_DD3_REAL t13 = (0.35 * t5);
-    const TACHI_DD3_REAL t14 = TACHI_DD3_FMA(0.4, sin_q_1, t13);
-    const TACHI_DD3_REAL t15 = (tau_1 + TACHI_DD3_FMA(t2, Fe_2, (-TACHI_DD3_FMA((sin_q_0 * t14), Fe_1, ((cos_q_0 * t14) * Fe_0)))));
-    const TACHI_DD3_REAL t16 = TACHI_DD3_FMA(cos_q_1, TACHI_DD3_FMA(t5, t11, (0.38282 * sin_q_1)), (-(sin_q_2 * (0.1152 + t9))));
-    const TACHI_DD3_REAL t17 = (2.82528 * t0);
-    const TACHI_DD3_REAL t18 = (TACHI_DD3_FMA(qd_0, (qd_0 * t16), (-(0.1152 * (sin_q_2 * (qd_2 * t6))))) + TACHI_DD3_FMA(13.2435, cos_q_1, t17));
-    const TACHI_DD3_REAL t19 = (TACHI_DD3_FMA((-0.9), qd_1, t15) - TACHI_DD3_FMA(0.5, ((double)((qd_1 > 0.0) - (qd_1 < 0.0))), t18));
-    const TACHI_DD3_REAL t20 = TACHI_DD3_FMA(0.2304, cos_q_2, 0.52548);
-    const TACHI_DD3_REAL t21 = (TACHI_DD3_FMA(0.1152, cos_q_2, 0.06608) / t20);
-    const TACHI_DD3_REAL t22 = (tau_2 + TACHI_DD3_FMA(t1, Fe_2, (-TACHI_DD3_FMA((sin_q_0 * t13), Fe_1, ((cos_q_0 * t13) * Fe_0)))));
-    const TACHI_DD3_REAL t23 = TACHI_DD3_FMA(cos_q_1, TACHI_DD3_FMA(t5, (0.1152 + t10), (-(0.06458 * sin_q_1))), (-(sin_q_2 * t9)));
-    const TACHI_DD3_REAL t24 = TACHI_DD3_FMA(0.3, ((double)((qd_2 > 0.0) - (qd_2 < 0.0))), (TACHI_DD3_FMA(qd_0, (qd_0 * t23), (sin_q_2 * (qd_1 * (0.1152 * qd_1)))) + t17));
-    const TACHI_DD3_REAL t25 = TACHI_DD3_FMA((-(t21 * t21)), t20, 0.07008);
-    const TACHI_DD3_REAL t26 = (TACHI_DD3_FMA((-t21), t19, (TACHI_DD3_FMA((-0.5), qd_2, t22) - t24)) / t25);
-    qdd_out[0] = ((t3 - TACHI_DD3_FMA(0.6, ((double)((qd_0 > 0.0) - (qd_0 < 0.0))), t8)) / t12);
-    qdd_out[1] = TACHI_DD3_FMA((-t21), t26, (t19 / t20));
-    qdd_out[2] = t26;
-    return (t12 > 0.0 && t20 > 0.0 && t25 > 0.0)
+    const TACHI_DD3_REAL
+    t0 = TACHI_DD3_FMA(cos_q_1,cos_q_2,-(sin_q_1*sin_q_2)),
+    t1 = 0.35*t0,
+    t2 = TACHI_DD3_FMA(0.4,cos_q_1,t1),
+    t3 = qd_2+qd_1,
+    t4 = TACHI_DD3_FMA(cos_q_1,sin_q_2,sin_q_1*cos_q_2),
+    t5 = qd_2+(2.0 * qd_1),
+    t6 = TACHI_DD3_FMA(sin_q_1,TACHI_DD3_FMA(-0.76564,qd_1,0.12916*qd_2),-(t4*TACHI_DD3_FMA(cos_q_2,0.25832*t3,0.2304*t5))),
+    t7 = TACHI_DD3_FMA(0.6,(double)((qd_0 > 0.0) - (qd_0 < 0.0)),qd_0*TACHI_DD3_FMA(cos_q_1,t6,sin_q_2*TACHI_DD3_FMA(cos_q_2,0.12916*t3,0.2304*qd_1))),
+    t8 = 0.06458*cos_q_2,
+    t9 = 0.12916*cos_q_2,
+    t10 = 0.2304+t9,
+    t11 = TACHI_DD3_FMA(cos_q_1,TACHI_DD3_FMA(t0,t10,0.38282*cos_q_1),TACHI_DD3_FMA(-cos_q_2,t8,0.11208)),
+    t12 = 0.35*t4,
+    t13 = TACHI_DD3_FMA(0.4,sin_q_1,t12),
+    t14 = TACHI_DD3_FMA(-0.9,qd_1,tau_1+TACHI_DD3_FMA(t2,Fe_2,-TACHI_DD3_FMA(sin_q_0*t13,Fe_1,(cos_q_0*t13)*Fe_0))),
+    t15 = qd_0*(qd_0*TACHI_DD3_FMA(cos_q_1,TACHI_DD3_FMA(t4,t10,0.38282*sin_q_1),-(sin_q_2*(0.1152+t8)))),
+    t16 = 2.82528*t0,
+    t17 = TACHI_DD3_FMA(0.5,(double)((qd_1 > 0.0) - (qd_1 < 0.0)),TACHI_DD3_FMA(-0.1152,sin_q_2*(qd_2*t5),t15)+TACHI_DD3_FMA(13.2435,cos_q_1,t16)),
+    t18 = t14-t17,
+    t19 = TACHI_DD3_FMA(0.2304,cos_q_2,0.52548),
+    t20 = TACHI_DD3_FMA(0.1152,cos_q_2,0.06608)/t19,
+    t21 = TACHI_DD3_FMA(-0.5,qd_2,tau_2+TACHI_DD3_FMA(t1,Fe_2,-TACHI_DD3_FMA(sin_q_0*t12,Fe_1,(cos_q_0*t12)*Fe_0))),
+    t22 = qd_0*(qd_0*TACHI_DD3_FMA(cos_q_1,TACHI_DD3_FMA(t4,0.1152+t9,-(0.06458*sin_q_1)),-(sin_q_2*t8))),
+    t23 = TACHI_DD3_FMA(0.3,(double)((qd_2 > 0.0) - (qd_2 < 0.0)),TACHI_DD3_FMA(sin_q_2,qd_1*(0.1152*qd_1),t22)+t16),
+    t24 = TACHI_DD3_FMA(-(t20 * t20),t19,0.07008),
+    t25 = TACHI_DD3_FMA(-t20,t18,t21-t23)/t24;
+    qdd_out[0] = (TACHI_DD3_FMA(-1.2,qd_0,tau_0+TACHI_DD3_FMA(cos_q_0*t2,Fe_1,-((sin_q_0*t2)*Fe_0)))-t7)/t11;
+    qdd_out[1] = TACHI_DD3_FMA(-t20,t25,t18/t19);
+    qdd_out[2] = t25;
+    return (t11 > 0.0 && t19 > 0.0 && t24 > 0.0)
         ? TACHI_DD3_FD_OK : TACHI_DD3_FD_NOT_POSITIVE;
 }
 
 /* fk_cylindrical: 23 ops */
 void tachi_dd3_fk_cylindrical(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL X_out[TACHI_DD3_AT_LEAST(3)])
 {
-    const TACHI_DD3_REAL q_0 = q[0];
-    const TACHI_DD3_REAL q_1 = q[1];
-    const TACHI_DD3_REAL q_2 = q[2];
+    const TACHI_DD3_REAL q_0 = q[0], q_1 = q[1], q_2 = q[2];
     TACHI_DD3_REAL sin_q_0, cos_q_0;
     tachi_dd3_sincos(q_0, &sin_q_0, &cos_q_0);
     TACHI_DD3_REAL sin_q_1, cos_q_1;
     tachi_dd3_sincos(q_1, &sin_q_1, &cos_q_1);
     TACHI_DD3_REAL sin_q_2, cos_q_2;
     tachi_dd3_sincos(q_2, &sin_q_2, &cos_q_2);
-    const TACHI_DD3_REAL t0 = TACHI_DD3_FMA(0.35, cos_q_2, 0.4);
-    const TACHI_DD3_REAL t1 = (0.35 * sin_q_2);
-    const TACHI_DD3_REAL t2 = TACHI_DD3_FMA(cos_q_1, t0, (-(sin_q_1 * t1)));
-    const TACHI_DD3_REAL t3 = (cos_q_0 * t2);
-    const TACHI_DD3_REAL t4 = (sin_q_0 * t2);
-    X_out[0] = sqrt(((t3 * t3) + (t4 * t4)));
-    X_out[1] = atan2(t4, t3);
-    X_out[2] = (TACHI_DD3_FMA(cos_q_1, t1, (sin_q_1 * t0)) + 0.3);
+    const TACHI_DD3_REAL
+    t0 = TACHI_DD3_FMA(0.35,cos_q_2,0.4),
+    t1 = 0.35*sin_q_2,
+    t2 = TACHI_DD3_FMA(cos_q_1,t0,-(sin_q_1*t1)),
+    t3 = cos_q_0*t2,
+    t4 = sin_q_0*t2;
+    X_out[0] = sqrt((t3 * t3)+(t4 * t4));
+    X_out[1] = tachi_dd3_atan2(t4,t3);
+    X_out[2] = TACHI_DD3_FMA(cos_q_1,t1,sin_q_1*t0)+0.3;
 }
 
 /* jacobian_cylindrical: 53 ops */
 void tachi_dd3_jacobian_cylindrical(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL J_out[TACHI_DD3_AT_LEAST(9)])
 {
-    const TACHI_DD3_REAL q_0 = q[0];
-    const TACHI_DD3_REAL q_1 = q[1];
-    const TACHI_DD3_REAL q_2 = q[2];
+    const TACHI_DD3_REAL q_0 = q[0], q_1 = q[1], q_2 = q[2];
     TACHI_DD3_REAL sin_q_0, cos_q_0;
     tachi_dd3_sincos(q_0, &sin_q_0, &cos_q_0);
     TACHI_DD3_REAL sin_q_1, cos_q_1;
     tachi_dd3_sincos(q_1, &sin_q_1, &cos_q_1);
     TACHI_DD3_REAL sin_q_2, cos_q_2;
     tachi_dd3_sincos(q_2, &sin_q_2, &cos_q_2);
-    const TACHI_DD3_REAL t0 = (0.35 * TACHI_DD3_FMA(cos_q_1, cos_q_2, (-(sin_q_1 * sin_q_2))));
-    const TACHI_DD3_REAL t1 = TACHI_DD3_FMA(0.4, cos_q_1, t0);
-    const TACHI_DD3_REAL t2 = (sin_q_0 * t1);
-    const TACHI_DD3_REAL t3 = (cos_q_0 * t1);
-    const TACHI_DD3_REAL t4 = (t3 * t3);
-    const TACHI_DD3_REAL t5 = (t2 * t2);
-    const TACHI_DD3_REAL t6 = sqrt((t4 + t5));
-    const TACHI_DD3_REAL t7 = (t2 / t6);
-    const TACHI_DD3_REAL t8 = (t3 / t6);
-    const TACHI_DD3_REAL t9 = (0.35 * TACHI_DD3_FMA(cos_q_1, sin_q_2, (sin_q_1 * cos_q_2)));
-    const TACHI_DD3_REAL t10 = TACHI_DD3_FMA(0.4, sin_q_1, t9);
-    const TACHI_DD3_REAL t11 = (cos_q_0 * t10);
-    const TACHI_DD3_REAL t12 = (sin_q_0 * t10);
-    const TACHI_DD3_REAL t13 = (cos_q_0 * t9);
-    const TACHI_DD3_REAL t14 = (sin_q_0 * t9);
-    const TACHI_DD3_REAL t15 = (t5 + t4);
-    const TACHI_DD3_REAL t16 = (t2 / t15);
-    const TACHI_DD3_REAL t17 = (t3 / t15);
-    J_out[0] = TACHI_DD3_FMA(t7, t3, (-(t8 * t2)));
-    J_out[1] = (-TACHI_DD3_FMA(t7, t12, (t8 * t11)));
-    J_out[2] = (-TACHI_DD3_FMA(t7, t14, (t8 * t13)));
-    J_out[3] = TACHI_DD3_FMA(t17, t3, (t16 * t2));
-    J_out[4] = TACHI_DD3_FMA(t16, t11, (-(t17 * t12)));
-    J_out[5] = TACHI_DD3_FMA(t16, t13, (-(t17 * t14)));
+    const TACHI_DD3_REAL
+    t0 = 0.35*TACHI_DD3_FMA(cos_q_1,cos_q_2,-(sin_q_1*sin_q_2)),
+    t1 = TACHI_DD3_FMA(0.4,cos_q_1,t0),
+    t2 = sin_q_0*t1,
+    t3 = cos_q_0*t1,
+    t4 = t3 * t3,
+    t5 = t2 * t2,
+    t6 = sqrt(t4+t5),
+    t7 = t2/t6,
+    t8 = t3/t6,
+    t9 = 0.35*TACHI_DD3_FMA(cos_q_1,sin_q_2,sin_q_1*cos_q_2),
+    t10 = TACHI_DD3_FMA(0.4,sin_q_1,t9),
+    t11 = cos_q_0*t10,
+    t12 = sin_q_0*t10,
+    t13 = cos_q_0*t9,
+    t14 = sin_q_0*t9,
+    t15 = t5+t4,
+    t16 = t2/t15,
+    t17 = t3/t15;
+    J_out[0] = TACHI_DD3_FMA(t7,t3,-(t8*t2));
+    J_out[1] = -TACHI_DD3_FMA(t7,t12,t8*t11);
+    J_out[2] = -TACHI_DD3_FMA(t7,t14,t8*t13);
+    J_out[3] = TACHI_DD3_FMA(t17,t3,t16*t2);
+    J_out[4] = TACHI_DD3_FMA(t16,t11,-(t17*t12));
+    J_out[5] = TACHI_DD3_FMA(t16,t13,-(t17*t14));
     J_out[6] = 0.0;
     J_out[7] = t1;
     J_out[8] = t0;
@@ -704,496 +670,311 @@ void tachi_dd3_jacobian_cylindrical(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)
 /* jdot_cylindrical: 177 ops */
 void tachi_dd3_jdot_cylindrical(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL Jdot_out[TACHI_DD3_AT_LEAST(9)])
 {
-    const TACHI_DD3_REAL q_0 = q[0];
-    const TACHI_DD3_REAL q_1 = q[1];
-    const TACHI_DD3_REAL q_2 = q[2];
-    const TACHI_DD3_REAL qd_0 = qd[0];
-    const TACHI_DD3_REAL qd_1 = qd[1];
-    const TACHI_DD3_REAL qd_2 = qd[2];
+    const TACHI_DD3_REAL q_0 = q[0], q_1 = q[1], q_2 = q[2];
+    const TACHI_DD3_REAL qd_0 = qd[0], qd_1 = qd[1], qd_2 = qd[2];
     TACHI_DD3_REAL sin_q_0, cos_q_0;
     tachi_dd3_sincos(q_0, &sin_q_0, &cos_q_0);
     TACHI_DD3_REAL sin_q_1, cos_q_1;
     tachi_dd3_sincos(q_1, &sin_q_1, &cos_q_1);
     TACHI_DD3_REAL sin_q_2, cos_q_2;
     tachi_dd3_sincos(q_2, &sin_q_2, &cos_q_2);
-    const TACHI_DD3_REAL t0 = TACHI_DD3_FMA(cos_q_1, cos_q_2, (-(sin_q_1 * sin_q_2)));
-    const TACHI_DD3_REAL t1 = (0.35 * t0);
-    const TACHI_DD3_REAL t2 = TACHI_DD3_FMA(0.4, cos_q_1, t1);
-    const TACHI_DD3_REAL t3 = (cos_q_0 * t2);
-    const TACHI_DD3_REAL t4 = (t3 * t3);
-    const TACHI_DD3_REAL t5 = (sin_q_0 * t2);
-    const TACHI_DD3_REAL t6 = (t5 * t5);
-    const TACHI_DD3_REAL t7 = sqrt((t4 + t6));
-    const TACHI_DD3_REAL t8 = (t3 / t7);
-    const TACHI_DD3_REAL t9 = TACHI_DD3_FMA(cos_q_1, sin_q_2, (sin_q_1 * cos_q_2));
-    const TACHI_DD3_REAL t10 = (0.35 * t9);
-    const TACHI_DD3_REAL t11 = TACHI_DD3_FMA(0.4, sin_q_1, t10);
-    const TACHI_DD3_REAL t12 = TACHI_DD3_FMA(qd_1, t11, (qd_2 * t10));
-    const TACHI_DD3_REAL t13 = (qd_0 * t2);
-    const TACHI_DD3_REAL t14 = TACHI_DD3_FMA(sin_q_0, t12, (-(cos_q_0 * t13)));
-    const TACHI_DD3_REAL t15 = (t5 / t7);
-    const TACHI_DD3_REAL t16 = TACHI_DD3_FMA(cos_q_0, t12, (sin_q_0 * t13));
-    const TACHI_DD3_REAL t17 = (1.0 / t7);
-    const TACHI_DD3_REAL t18 = (t15 / t7);
-    const TACHI_DD3_REAL t19 = TACHI_DD3_FMA((-t18), t15, t17);
-    const TACHI_DD3_REAL t20 = (t8 / t7);
-    const TACHI_DD3_REAL t21 = (t20 * t15);
-    const TACHI_DD3_REAL t22 = (sin_q_0 * t11);
-    const TACHI_DD3_REAL t23 = (sin_q_0 * t10);
-    const TACHI_DD3_REAL t24 = TACHI_DD3_FMA((-t23), qd_2, TACHI_DD3_FMA(t3, qd_0, (-(t22 * qd_1))));
-    const TACHI_DD3_REAL t25 = TACHI_DD3_FMA((-t20), t8, t17);
-    const TACHI_DD3_REAL t26 = (t18 * t8);
-    const TACHI_DD3_REAL t27 = (cos_q_0 * t11);
-    const TACHI_DD3_REAL t28 = (cos_q_0 * t10);
-    const TACHI_DD3_REAL t29 = TACHI_DD3_FMA(t28, qd_2, TACHI_DD3_FMA(t27, qd_1, (t5 * qd_0)));
-    const TACHI_DD3_REAL t30 = TACHI_DD3_FMA(TACHI_DD3_FMA(t3, t26, (t5 * t25)), t29, (TACHI_DD3_FMA(t5, t21, (t3 * t19)) * t24));
-    const TACHI_DD3_REAL t31 = (qd_0 * t11);
-    const TACHI_DD3_REAL t32 = TACHI_DD3_FMA(qd_1, t2, (qd_2 * t1));
-    const TACHI_DD3_REAL t33 = TACHI_DD3_FMA(sin_q_0, t31, (-(cos_q_0 * t32)));
-    const TACHI_DD3_REAL t34 = TACHI_DD3_FMA(sin_q_0, t32, (cos_q_0 * t31));
-    const TACHI_DD3_REAL t35 = TACHI_DD3_FMA(TACHI_DD3_FMA(t27, t21, (-(t22 * t19))), t24, (-(TACHI_DD3_FMA(t22, t26, (-(t27 * t25))) * t29)));
-    const TACHI_DD3_REAL t36 = (qd_0 * t9);
-    const TACHI_DD3_REAL t37 = (qd_2 + qd_1);
-    const TACHI_DD3_REAL t38 = (t0 * t37);
-    const TACHI_DD3_REAL t39 = (0.35 * TACHI_DD3_FMA(sin_q_0, t36, (-(cos_q_0 * t38))));
-    const TACHI_DD3_REAL t40 = (0.35 * TACHI_DD3_FMA(sin_q_0, t38, (cos_q_0 * t36)));
-    const TACHI_DD3_REAL t41 = TACHI_DD3_FMA(TACHI_DD3_FMA(t28, t21, (-(t23 * t19))), t24, (-(TACHI_DD3_FMA(t23, t26, (-(t28 * t25))) * t29)));
-    const TACHI_DD3_REAL t42 = (t6 + t4);
-    const TACHI_DD3_REAL t43 = (t5 / t42);
-    const TACHI_DD3_REAL t44 = (t3 / t42);
-    const TACHI_DD3_REAL t45 = (1.0 / t42);
-    const TACHI_DD3_REAL t46 = (t44 / t42);
-    const TACHI_DD3_REAL t47 = (2.0 * t3);
-    const TACHI_DD3_REAL t48 = TACHI_DD3_FMA((-t46), t47, t45);
-    const TACHI_DD3_REAL t49 = (t43 / t42);
-    const TACHI_DD3_REAL t50 = (t49 * t47);
-    const TACHI_DD3_REAL t51 = (2.0 * t5);
-    const TACHI_DD3_REAL t52 = (t46 * t51);
-    const TACHI_DD3_REAL t53 = TACHI_DD3_FMA((-t49), t51, t45);
-    const TACHI_DD3_REAL t54 = TACHI_DD3_FMA(TACHI_DD3_FMA(t3, t52, (-(t5 * t53))), t24, (TACHI_DD3_FMA(t3, t48, (-(t5 * t50))) * t29));
-    const TACHI_DD3_REAL t55 = TACHI_DD3_FMA(TACHI_DD3_FMA(t27, t53, (t22 * t52)), t24, (TACHI_DD3_FMA(t27, t50, (t22 * t48)) * t29));
-    const TACHI_DD3_REAL t56 = TACHI_DD3_FMA(TACHI_DD3_FMA(t28, t53, (t23 * t52)), t24, (TACHI_DD3_FMA(t28, t50, (t23 * t48)) * t29));
-    Jdot_out[0] = (TACHI_DD3_FMA(t8, t14, (-(t15 * t16))) + t30);
-    Jdot_out[1] = (TACHI_DD3_FMA(t8, t33, (-(t15 * t34))) + t35);
-    Jdot_out[2] = (TACHI_DD3_FMA(t8, t39, (-(t15 * t40))) + t41);
-    Jdot_out[3] = (-(TACHI_DD3_FMA(t44, t16, (t43 * t14)) + t54));
-    Jdot_out[4] = (t55 - TACHI_DD3_FMA(t44, t34, (t43 * t33)));
-    Jdot_out[5] = (t56 - TACHI_DD3_FMA(t44, t40, (t43 * t39)));
+    const TACHI_DD3_REAL
+    t0 = TACHI_DD3_FMA(cos_q_1,cos_q_2,-(sin_q_1*sin_q_2)),
+    t1 = 0.35*t0,
+    t2 = TACHI_DD3_FMA(0.4,cos_q_1,t1),
+    t3 = cos_q_0*t2,
+    t4 = t3 * t3,
+    t5 = sin_q_0*t2,
+    t6 = t5 * t5,
+    t7 = sqrt(t4+t6),
+    t8 = t3/t7,
+    t9 = TACHI_DD3_FMA(cos_q_1,sin_q_2,sin_q_1*cos_q_2),
+    t10 = 0.35*t9,
+    t11 = TACHI_DD3_FMA(0.4,sin_q_1,t10),
+    t12 = TACHI_DD3_FMA(qd_1,t11,qd_2*t10),
+    t13 = qd_0*t2,
+    t14 = TACHI_DD3_FMA(sin_q_0,t12,-(cos_q_0*t13)),
+    t15 = t5/t7,
+    t16 = TACHI_DD3_FMA(cos_q_0,t12,sin_q_0*t13),
+    t17 = 1.0 / t7,
+    t18 = t15/t7,
+    t19 = TACHI_DD3_FMA(-t18,t15,t17),
+    t20 = t8/t7,
+    t21 = t20*t15,
+    t22 = sin_q_0*t11,
+    t23 = sin_q_0*t10,
+    t24 = TACHI_DD3_FMA(-t23,qd_2,TACHI_DD3_FMA(t3,qd_0,-(t22*qd_1))),
+    t25 = TACHI_DD3_FMA(-t20,t8,t17),
+    t26 = t18*t8,
+    t27 = cos_q_0*t11,
+    t28 = cos_q_0*t10,
+    t29 = TACHI_DD3_FMA(t28,qd_2,TACHI_DD3_FMA(t27,qd_1,t5*qd_0)),
+    t30 = TACHI_DD3_FMA(t8,t14,-(t15*t16))+TACHI_DD3_FMA(TACHI_DD3_FMA(t3,t26,t5*t25),t29,TACHI_DD3_FMA(t5,t21,t3*t19)*t24),
+    t31 = qd_0*t11,
+    t32 = TACHI_DD3_FMA(qd_1,t2,qd_2*t1),
+    t33 = TACHI_DD3_FMA(sin_q_0,t31,-(cos_q_0*t32)),
+    t34 = TACHI_DD3_FMA(sin_q_0,t32,cos_q_0*t31),
+    t35 = TACHI_DD3_FMA(t8,t33,-(t15*t34))+TACHI_DD3_FMA(TACHI_DD3_FMA(t27,t21,-(t22*t19)),t24,-(TACHI_DD3_FMA(t22,t26,-(t27*t25))*t29)),
+    t36 = qd_0*t9,
+    t37 = qd_2+qd_1,
+    t38 = t0*t37,
+    t39 = 0.35*TACHI_DD3_FMA(sin_q_0,t36,-(cos_q_0*t38)),
+    t40 = 0.35*TACHI_DD3_FMA(sin_q_0,t38,cos_q_0*t36),
+    t41 = TACHI_DD3_FMA(t8,t39,-(t15*t40))+TACHI_DD3_FMA(TACHI_DD3_FMA(t28,t21,-(t23*t19)),t24,-(TACHI_DD3_FMA(t23,t26,-(t28*t25))*t29)),
+    t42 = t6+t4,
+    t43 = t5/t42,
+    t44 = t3/t42,
+    t45 = 1.0 / t42,
+    t46 = t44/t42,
+    t47 = 2.0 * t3,
+    t48 = TACHI_DD3_FMA(-t46,t47,t45),
+    t49 = t43/t42,
+    t50 = t49*t47,
+    t51 = 2.0 * t5,
+    t52 = t46*t51,
+    t53 = TACHI_DD3_FMA(-t49,t51,t45),
+    t54 = TACHI_DD3_FMA(t44,t16,t43*t14)+TACHI_DD3_FMA(TACHI_DD3_FMA(t3,t52,-(t5*t53)),t24,TACHI_DD3_FMA(t3,t48,-(t5*t50))*t29),
+    t55 = TACHI_DD3_FMA(TACHI_DD3_FMA(t27,t53,t22*t52),t24,TACHI_DD3_FMA(t27,t50,t22*t48)*t29)-TACHI_DD3_FMA(t44,t34,t43*t33),
+    t56 = TACHI_DD3_FMA(TACHI_DD3_FMA(t28,t53,t23*t52),t24,TACHI_DD3_FMA(t28,t50,t23*t48)*t29)-TACHI_DD3_FMA(t44,t40,t43*t39);
+    Jdot_out[0] = t30;
+    Jdot_out[1] = t35;
+    Jdot_out[2] = t41;
+    Jdot_out[3] = -t54;
+    Jdot_out[4] = t55;
+    Jdot_out[5] = t56;
     Jdot_out[6] = 0.0;
-    Jdot_out[7] = (-t12);
-    Jdot_out[8] = (-(0.35 * (t9 * t37)));
+    Jdot_out[7] = -t12;
+    Jdot_out[8] = -(0.35*(t9*t37));
 }
 
 /* jdot_qd_cylindrical: 124 ops */
 void tachi_dd3_jdot_qd_cylindrical(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL a_out[TACHI_DD3_AT_LEAST(3)])
 {
-    const TACHI_DD3_REAL q_0 = q[0];
-    const TACHI_DD3_REAL q_1 = q[1];
-    const TACHI_DD3_REAL q_2 = q[2];
-    const TACHI_DD3_REAL qd_0 = qd[0];
-    const TACHI_DD3_REAL qd_1 = qd[1];
-    const TACHI_DD3_REAL qd_2 = qd[2];
+    const TACHI_DD3_REAL q_0 = q[0], q_1 = q[1], q_2 = q[2];
+    const TACHI_DD3_REAL qd_0 = qd[0], qd_1 = qd[1], qd_2 = qd[2];
     TACHI_DD3_REAL sin_q_0, cos_q_0;
     tachi_dd3_sincos(q_0, &sin_q_0, &cos_q_0);
     TACHI_DD3_REAL sin_q_1, cos_q_1;
     tachi_dd3_sincos(q_1, &sin_q_1, &cos_q_1);
     TACHI_DD3_REAL sin_q_2, cos_q_2;
     tachi_dd3_sincos(q_2, &sin_q_2, &cos_q_2);
-    const TACHI_DD3_REAL t0 = TACHI_DD3_FMA(cos_q_1, cos_q_2, (-(sin_q_1 * sin_q_2)));
-    const TACHI_DD3_REAL t1 = TACHI_DD3_FMA(0.4, cos_q_1, (0.35 * t0));
-    const TACHI_DD3_REAL t2 = (cos_q_0 * t1);
-    const TACHI_DD3_REAL t3 = (t2 * t2);
-    const TACHI_DD3_REAL t4 = (sin_q_0 * t1);
-    const TACHI_DD3_REAL t5 = (t4 * t4);
-    const TACHI_DD3_REAL t6 = sqrt((t3 + t5));
-    const TACHI_DD3_REAL t7 = (t2 / t6);
-    const TACHI_DD3_REAL t8 = TACHI_DD3_FMA(cos_q_1, sin_q_2, (sin_q_1 * cos_q_2));
-    const TACHI_DD3_REAL t9 = (0.7 * t8);
-    const TACHI_DD3_REAL t10 = (qd_2 * t9);
-    const TACHI_DD3_REAL t11 = (qd_0 * TACHI_DD3_FMA(qd_1, TACHI_DD3_FMA(0.8, sin_q_1, t9), t10));
-    const TACHI_DD3_REAL t12 = (qd_0 * qd_0);
-    const TACHI_DD3_REAL t13 = TACHI_DD3_FMA(t0, (0.35 * TACHI_DD3_FMA(qd_1, ((2.0 * qd_2) + qd_1), ((qd_2 * qd_2) + t12))), (0.4 * (cos_q_1 * ((qd_1 * qd_1) + t12))));
-    const TACHI_DD3_REAL t14 = TACHI_DD3_FMA(sin_q_0, t11, (-(cos_q_0 * t13)));
-    const TACHI_DD3_REAL t15 = (t4 / t6);
-    const TACHI_DD3_REAL t16 = TACHI_DD3_FMA(sin_q_0, t13, (cos_q_0 * t11));
-    const TACHI_DD3_REAL t17 = (0.35 * t8);
-    const TACHI_DD3_REAL t18 = TACHI_DD3_FMA(0.4, sin_q_1, t17);
-    const TACHI_DD3_REAL t19 = TACHI_DD3_FMA((-(sin_q_0 * t17)), qd_2, TACHI_DD3_FMA(t2, qd_0, (-((sin_q_0 * t18) * qd_1))));
-    const TACHI_DD3_REAL t20 = (1.0 / t6);
-    const TACHI_DD3_REAL t21 = (t15 / t6);
-    const TACHI_DD3_REAL t22 = TACHI_DD3_FMA((cos_q_0 * t17), qd_2, TACHI_DD3_FMA((cos_q_0 * t18), qd_1, (t4 * qd_0)));
-    const TACHI_DD3_REAL t23 = (t7 / t6);
-    const TACHI_DD3_REAL t24 = TACHI_DD3_FMA(TACHI_DD3_FMA(t19, (t21 * t7), (t22 * TACHI_DD3_FMA((-t23), t7, t20))), t22, (TACHI_DD3_FMA(t22, (t23 * t15), (t19 * TACHI_DD3_FMA((-t21), t15, t20))) * t19));
-    const TACHI_DD3_REAL t25 = (t5 + t3);
-    const TACHI_DD3_REAL t26 = (t4 / t25);
-    const TACHI_DD3_REAL t27 = (t2 / t25);
-    const TACHI_DD3_REAL t28 = (1.0 / t25);
-    const TACHI_DD3_REAL t29 = (t27 / t25);
-    const TACHI_DD3_REAL t30 = (2.0 * t2);
-    const TACHI_DD3_REAL t31 = (t26 / t25);
-    const TACHI_DD3_REAL t32 = (2.0 * t4);
-    const TACHI_DD3_REAL t33 = TACHI_DD3_FMA(TACHI_DD3_FMA(t19, (t29 * t32), (-(t22 * TACHI_DD3_FMA((-t31), t32, t28)))), t19, (TACHI_DD3_FMA(t19, TACHI_DD3_FMA((-t29), t30, t28), (-(t22 * (t31 * t30)))) * t22));
-    a_out[0] = (TACHI_DD3_FMA(t7, t14, (-(t15 * t16))) + t24);
-    a_out[1] = (-(TACHI_DD3_FMA(t27, t16, (t26 * t14)) + t33));
-    a_out[2] = (-TACHI_DD3_FMA(qd_1, TACHI_DD3_FMA(qd_1, t18, t10), (qd_2 * (qd_2 * t17))));
+    const TACHI_DD3_REAL
+    t0 = TACHI_DD3_FMA(cos_q_1,cos_q_2,-(sin_q_1*sin_q_2)),
+    t1 = TACHI_DD3_FMA(0.4,cos_q_1,0.35*t0),
+    t2 = cos_q_0*t1,
+    t3 = t2 * t2,
+    t4 = sin_q_0*t1,
+    t5 = t4 * t4,
+    t6 = sqrt(t3+t5),
+    t7 = t2/t6,
+    t8 = TACHI_DD3_FMA(cos_q_1,sin_q_2,sin_q_1*cos_q_2),
+    t9 = 0.7*t8,
+    t10 = qd_2*t9,
+    t11 = qd_0*TACHI_DD3_FMA(qd_1,TACHI_DD3_FMA(0.8,sin_q_1,t9),t10),
+    t12 = qd_0 * qd_0,
+    t13 = TACHI_DD3_FMA(t0,0.35*TACHI_DD3_FMA(qd_1,(2.0 * qd_2)+qd_1,(qd_2 * qd_2)+t12),0.4*(cos_q_1*((qd_1 * qd_1)+t12))),
+    t14 = TACHI_DD3_FMA(sin_q_0,t11,-(cos_q_0*t13)),
+    t15 = t4/t6,
+    t16 = TACHI_DD3_FMA(sin_q_0,t13,cos_q_0*t11),
+    t17 = 0.35*t8,
+    t18 = TACHI_DD3_FMA(0.4,sin_q_1,t17),
+    t19 = TACHI_DD3_FMA(-(sin_q_0*t17),qd_2,TACHI_DD3_FMA(t2,qd_0,-((sin_q_0*t18)*qd_1))),
+    t20 = 1.0 / t6,
+    t21 = t15/t6,
+    t22 = TACHI_DD3_FMA(cos_q_0*t17,qd_2,TACHI_DD3_FMA(cos_q_0*t18,qd_1,t4*qd_0)),
+    t23 = t7/t6,
+    t24 = TACHI_DD3_FMA(TACHI_DD3_FMA(t19,t21*t7,t22*TACHI_DD3_FMA(-t23,t7,t20)),t22,TACHI_DD3_FMA(t22,t23*t15,t19*TACHI_DD3_FMA(-t21,t15,t20))*t19),
+    t25 = t5+t3,
+    t26 = t4/t25,
+    t27 = t2/t25,
+    t28 = 1.0 / t25,
+    t29 = t27/t25,
+    t30 = 2.0 * t2,
+    t31 = t26/t25,
+    t32 = 2.0 * t4,
+    t33 = TACHI_DD3_FMA(TACHI_DD3_FMA(t19,t29*t32,-(t22*TACHI_DD3_FMA(-t31,t32,t28))),t19,TACHI_DD3_FMA(t19,TACHI_DD3_FMA(-t29,t30,t28),-(t22*(t31*t30)))*t22);
+    a_out[0] = TACHI_DD3_FMA(t7,t14,-(t15*t16))+t24;
+    a_out[1] = -(TACHI_DD3_FMA(t27,t16,t26*t14)+t33);
+    a_out[2] = -TACHI_DD3_FMA(qd_1,TACHI_DD3_FMA(qd_1,t18,t10),qd_2*(qd_2*t17));
 }
 
 /* impedance_torque_cylindrical: 328 ops */
 void tachi_dd3_impedance_torque_cylindrical(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qdd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL X0[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL Xd0[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL Xdd0[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL M[TACHI_DD3_AT_LEAST(9)], const TACHI_DD3_REAL B[TACHI_DD3_AT_LEAST(9)], const TACHI_DD3_REAL K[TACHI_DD3_AT_LEAST(9)], TACHI_DD3_REAL tau_out[TACHI_DD3_AT_LEAST(3)])
 {
-    const TACHI_DD3_REAL q_0 = q[0];
-    const TACHI_DD3_REAL q_1 = q[1];
-    const TACHI_DD3_REAL q_2 = q[2];
-    const TACHI_DD3_REAL qd_0 = qd[0];
-    const TACHI_DD3_REAL qd_1 = qd[1];
-    const TACHI_DD3_REAL qd_2 = qd[2];
-    const TACHI_DD3_REAL qdd_0 = qdd[0];
-    const TACHI_DD3_REAL qdd_1 = qdd[1];
-    const TACHI_DD3_REAL qdd_2 = qdd[2];
-    const TACHI_DD3_REAL X0_0 = X0[0];
-    const TACHI_DD3_REAL X0_1 = X0[1];
-    const TACHI_DD3_REAL X0_2 = X0[2];
-    const TACHI_DD3_REAL Xd0_0 = Xd0[0];
-    const TACHI_DD3_REAL Xd0_1 = Xd0[1];
-    const TACHI_DD3_REAL Xd0_2 = Xd0[2];
-    const TACHI_DD3_REAL Xdd0_0 = Xdd0[0];
-    const TACHI_DD3_REAL Xdd0_1 = Xdd0[1];
-    const TACHI_DD3_REAL Xdd0_2 = Xdd0[2];
-    const TACHI_DD3_REAL M_0 = M[0];
-    const TACHI_DD3_REAL M_1 = M[1];
-    const TACHI_DD3_REAL M_2 = M[2];
-    const TACHI_DD3_REAL M_3 = M[3];
-    const TACHI_DD3_REAL M_4 = M[4];
-    const TACHI_DD3_REAL M_5 = M[5];
-    const TACHI_DD3_REAL M_6 = M[6];
-    const TACHI_DD3_REAL M_7 = M[7];
-    const TACHI_DD3_REAL M_8 = M[8];
-    const TACHI_DD3_REAL B_0 = B[0];
-    const TACHI_DD3_REAL B_1 = B[1];
-    const TACHI_DD3_REAL B_2 = B[2];
-    const TACHI_DD3_REAL B_3 = B[3];
-    const TACHI_DD3_REAL B_4 = B[4];
-    const TACHI_DD3_REAL B_5 = B[5];
-    const TACHI_DD3_REAL B_6 = B[6];
-    const TACHI_DD3_REAL B_7 = B[7];
-    const TACHI_DD3_REAL B_8 = B[8];
-    const TACHI_DD3_REAL K_0 = K[0];
-    const TACHI_DD3_REAL K_1 = K[1];
-    const TACHI_DD3_REAL K_2 = K[2];
-    const TACHI_DD3_REAL K_3 = K[3];
-    const TACHI_DD3_REAL K_4 = K[4];
-    const TACHI_DD3_REAL K_5 = K[5];
-    const TACHI_DD3_REAL K_6 = K[6];
-    const TACHI_DD3_REAL K_7 = K[7];
-    const TACHI_DD3_REAL K_8 = K[8];
+    const TACHI_DD3_REAL q_0 = q[0], q_1 = q[1], q_2 = q[2];
+    const TACHI_DD3_REAL qd_0 = qd[0], qd_1 = qd[1], qd_2 = qd[2];
+    const TACHI_DD3_REAL qdd_0 = qdd[0], qdd_1 = qdd[1], qdd_2 = qdd[2];
+    const TACHI_DD3_REAL X0_0 = X0[0], X0_1 = X0[1], X0_2 = X0[2];
+    const TACHI_DD3_REAL Xd0_0 = Xd0[0], Xd0_1 = Xd0[1], Xd0_2 = Xd0[2];
+    const TACHI_DD3_REAL Xdd0_0 = Xdd0[0], Xdd0_1 = Xdd0[1], Xdd0_2 = Xdd0[2];
+    const TACHI_DD3_REAL M_0 = M[0], M_1 = M[1], M_2 = M[2], M_3 = M[3], M_4 = M[4], M_5 = M[5];
+    const TACHI_DD3_REAL M_6 = M[6], M_7 = M[7], M_8 = M[8];
+    const TACHI_DD3_REAL B_0 = B[0], B_1 = B[1], B_2 = B[2], B_3 = B[3], B_4 = B[4], B_5 = B[5];
+    const TACHI_DD3_REAL B_6 = B[6], B_7 = B[7], B_8 = B[8];
+    const TACHI_DD3_REAL K_0 = K[0], K_1 = K[1], K_2 = K[2], K_3 = K[3], K_4 = K[4], K_5 = K[5];
+    const TACHI_DD3_REAL K_6 = K[6], K_7 = K[7], K_8 = K[8];
     TACHI_DD3_REAL sin_q_2, cos_q_2;
     tachi_dd3_sincos(q_2, &sin_q_2, &cos_q_2);
     TACHI_DD3_REAL sin_q_1, cos_q_1;
     tachi_dd3_sincos(q_1, &sin_q_1, &cos_q_1);
     TACHI_DD3_REAL sin_q_0, cos_q_0;
     tachi_dd3_sincos(q_0, &sin_q_0, &cos_q_0);
-    const TACHI_DD3_REAL t0 = (0.06458 * cos_q_2);
-    const TACHI_DD3_REAL t1 = (qd_2 + qd_1);
-    const TACHI_DD3_REAL t2 = TACHI_DD3_FMA(sin_q_2, (qd_0 * TACHI_DD3_FMA(cos_q_2, (0.12916 * t1), (0.2304 * qd_1))), (qdd_0 * TACHI_DD3_FMA((-cos_q_2), t0, 0.11208)));
-    const TACHI_DD3_REAL t3 = TACHI_DD3_FMA(cos_q_1, cos_q_2, (-(sin_q_1 * sin_q_2)));
-    const TACHI_DD3_REAL t4 = (0.12916 * cos_q_2);
-    const TACHI_DD3_REAL t5 = (0.2304 + t4);
-    const TACHI_DD3_REAL t6 = TACHI_DD3_FMA(cos_q_1, sin_q_2, (sin_q_1 * cos_q_2));
-    const TACHI_DD3_REAL t7 = (qd_2 + (2.0 * qd_1));
-    const TACHI_DD3_REAL t8 = TACHI_DD3_FMA(sin_q_1, TACHI_DD3_FMA(-0.76564, qd_1, (0.12916 * qd_2)), (-(t6 * TACHI_DD3_FMA(cos_q_2, (0.25832 * t1), (0.2304 * t7)))));
-    const TACHI_DD3_REAL t9 = TACHI_DD3_FMA(cos_q_1, TACHI_DD3_FMA(qd_0, t8, (qdd_0 * TACHI_DD3_FMA(t3, t5, (0.38282 * cos_q_1)))), t2);
-    const TACHI_DD3_REAL t10 = (0.35 * t3);
-    const TACHI_DD3_REAL t11 = TACHI_DD3_FMA(0.4, cos_q_1, t10);
-    const TACHI_DD3_REAL t12 = (cos_q_0 * t11);
-    const TACHI_DD3_REAL t13 = (sin_q_0 * t11);
-    const TACHI_DD3_REAL t14 = (t12 * t12);
-    const TACHI_DD3_REAL t15 = (t13 * t13);
-    const TACHI_DD3_REAL t16 = sqrt((t14 + t15));
-    const TACHI_DD3_REAL t17 = (t13 / t16);
-    const TACHI_DD3_REAL t18 = (t12 / t16);
-    const TACHI_DD3_REAL t19 = (0.7 * t6);
-    const TACHI_DD3_REAL t20 = (qd_2 * t19);
-    const TACHI_DD3_REAL t21 = (qd_0 * TACHI_DD3_FMA(qd_1, TACHI_DD3_FMA(0.8, sin_q_1, t19), t20));
-    const TACHI_DD3_REAL t22 = (qd_0 * qd_0);
-    const TACHI_DD3_REAL t23 = TACHI_DD3_FMA(t3, (0.35 * TACHI_DD3_FMA(qd_1, ((2.0 * qd_2) + qd_1), ((qd_2 * qd_2) + t22))), (0.4 * (cos_q_1 * ((qd_1 * qd_1) + t22))));
-    const TACHI_DD3_REAL t24 = (0.35 * t6);
-    const TACHI_DD3_REAL t25 = (0.4 * sin_q_1);
-    const TACHI_DD3_REAL t26 = (t24 + t25);
-    const TACHI_DD3_REAL t27 = (cos_q_0 * t26);
-    const TACHI_DD3_REAL t28 = (cos_q_0 * t24);
-    const TACHI_DD3_REAL t29 = (TACHI_DD3_FMA(sin_q_0, t21, (-(cos_q_0 * t23))) - TACHI_DD3_FMA(t28, qdd_2, TACHI_DD3_FMA(t27, qdd_1, (t13 * qdd_0))));
-    const TACHI_DD3_REAL t30 = (sin_q_0 * t26);
-    const TACHI_DD3_REAL t31 = (sin_q_0 * t24);
-    const TACHI_DD3_REAL t32 = (TACHI_DD3_FMA((-t31), qdd_2, TACHI_DD3_FMA(t12, qdd_0, (-(t30 * qdd_1)))) - TACHI_DD3_FMA(sin_q_0, t23, (cos_q_0 * t21)));
-    const TACHI_DD3_REAL t33 = TACHI_DD3_FMA((-t31), qd_2, TACHI_DD3_FMA(t12, qd_0, (-(t30 * qd_1))));
-    const TACHI_DD3_REAL t34 = (1.0 / t16);
-    const TACHI_DD3_REAL t35 = (t17 / t16);
-    const TACHI_DD3_REAL t36 = TACHI_DD3_FMA(t28, qd_2, TACHI_DD3_FMA(t27, qd_1, (t13 * qd_0)));
-    const TACHI_DD3_REAL t37 = (t18 / t16);
-    const TACHI_DD3_REAL t38 = TACHI_DD3_FMA(TACHI_DD3_FMA(t33, (t35 * t18), (t36 * TACHI_DD3_FMA((-t37), t18, t34))), t36, (TACHI_DD3_FMA(t36, (t37 * t17), (t33 * TACHI_DD3_FMA((-t35), t17, t34))) * t33));
-    const TACHI_DD3_REAL t39 = ((TACHI_DD3_FMA(t17, t32, (t18 * t29)) + t38) - Xdd0_0);
-    const TACHI_DD3_REAL t40 = (t15 + t14);
-    const TACHI_DD3_REAL t41 = (t12 / t40);
-    const TACHI_DD3_REAL t42 = (t13 / t40);
-    const TACHI_DD3_REAL t43 = (1.0 / t40);
-    const TACHI_DD3_REAL t44 = (t41 / t40);
-    const TACHI_DD3_REAL t45 = (2.0 * t12);
-    const TACHI_DD3_REAL t46 = (t42 / t40);
-    const TACHI_DD3_REAL t47 = (2.0 * t13);
-    const TACHI_DD3_REAL t48 = TACHI_DD3_FMA(TACHI_DD3_FMA(t33, (t44 * t47), (-(t36 * TACHI_DD3_FMA((-t46), t47, t43)))), t33, (TACHI_DD3_FMA(t33, TACHI_DD3_FMA((-t44), t45, t43), (-(t36 * (t46 * t45)))) * t36));
-    const TACHI_DD3_REAL t49 = ((TACHI_DD3_FMA(t41, t32, (-(t42 * t29))) - t48) - Xdd0_1);
-    const TACHI_DD3_REAL t50 = (TACHI_DD3_FMA(t10, qdd_2, (t11 * qdd_1)) - TACHI_DD3_FMA(qd_1, TACHI_DD3_FMA(qd_1, t26, t20), (qd_2 * (qd_2 * t24))));
-    const TACHI_DD3_REAL t51 = (t50 - Xdd0_2);
-    const TACHI_DD3_REAL t52 = (TACHI_DD3_FMA(t17, t33, (-(t18 * t36))) - Xd0_0);
-    const TACHI_DD3_REAL t53 = (TACHI_DD3_FMA(t41, t33, (t42 * t36)) - Xd0_1);
-    const TACHI_DD3_REAL t54 = (TACHI_DD3_FMA(t10, qd_2, (t11 * qd_1)) - Xd0_2);
-    const TACHI_DD3_REAL t55 = (TACHI_DD3_FMA(M_2, t51, TACHI_DD3_FMA(M_1, t49, (M_0 * t39))) + TACHI_DD3_FMA(B_2, t54, TACHI_DD3_FMA(B_1, t53, (B_0 * t52))));
-    const TACHI_DD3_REAL t56 = (t16 - X0_0);
-    const TACHI_DD3_REAL t57 = remainder((atan2(t13, t12) - X0_1), 6.283185307179586);
-    const TACHI_DD3_REAL t58 = (((0.3 + t24) + t25) - X0_2);
-    const TACHI_DD3_REAL t59 = (t55 + TACHI_DD3_FMA(K_2, t58, TACHI_DD3_FMA(K_1, t57, (K_0 * t56))));
-    const TACHI_DD3_REAL t60 = (TACHI_DD3_FMA(M_5, t51, TACHI_DD3_FMA(M_4, t49, (M_3 * t39))) + TACHI_DD3_FMA(B_5, t54, TACHI_DD3_FMA(B_4, t53, (B_3 * t52))));
-    const TACHI_DD3_REAL t61 = (t60 + TACHI_DD3_FMA(K_5, t58, TACHI_DD3_FMA(K_4, t57, (K_3 * t56))));
-    const TACHI_DD3_REAL t62 = TACHI_DD3_FMA(t41, t61, (t17 * t59));
-    const TACHI_DD3_REAL t63 = TACHI_DD3_FMA(t18, t59, (-(t42 * t61)));
-    const TACHI_DD3_REAL t64 = ((t9 - TACHI_DD3_FMA(t12, t62, (-(t13 * t63)))) + TACHI_DD3_FMA(0.6, ((double)((qd_0 > 0.0) - (qd_0 < 0.0))), (1.2 * qd_0)));
-    const TACHI_DD3_REAL t65 = (2.82528 * t3);
-    const TACHI_DD3_REAL t66 = TACHI_DD3_FMA(13.2435, cos_q_1, TACHI_DD3_FMA(0.52548, qdd_1, TACHI_DD3_FMA(0.06608, qdd_2, t65)));
-    const TACHI_DD3_REAL t67 = TACHI_DD3_FMA((-sin_q_2), (0.1152 * (qd_2 * t7)), TACHI_DD3_FMA(cos_q_2, (0.1152 * (qdd_2 + (2.0 * qdd_1))), t66));
-    const TACHI_DD3_REAL t68 = (qd_0 * TACHI_DD3_FMA(cos_q_1, TACHI_DD3_FMA(t6, t5, (0.38282 * sin_q_1)), (-(sin_q_2 * (0.1152 + t0)))));
-    const TACHI_DD3_REAL t69 = (TACHI_DD3_FMA(M_8, t51, TACHI_DD3_FMA(M_7, t49, (M_6 * t39))) + TACHI_DD3_FMA(B_8, t54, TACHI_DD3_FMA(B_7, t53, (B_6 * t52))));
-    const TACHI_DD3_REAL t70 = (t69 + TACHI_DD3_FMA(K_8, t58, TACHI_DD3_FMA(K_7, t57, (K_6 * t56))));
-    const TACHI_DD3_REAL t71 = (TACHI_DD3_FMA(qd_0, t68, t67) - TACHI_DD3_FMA(t11, t70, (-TACHI_DD3_FMA(t30, t62, (t27 * t63)))));
-    const TACHI_DD3_REAL t72 = TACHI_DD3_FMA(qdd_1, TACHI_DD3_FMA(0.1152, cos_q_2, 0.06608), TACHI_DD3_FMA(sin_q_2, (qd_1 * (0.1152 * qd_1)), TACHI_DD3_FMA(0.07008, qdd_2, t65)));
-    const TACHI_DD3_REAL t73 = TACHI_DD3_FMA(cos_q_1, TACHI_DD3_FMA(t6, (0.1152 + t4), (-(0.06458 * sin_q_1))), (-(sin_q_2 * t0)));
-    const TACHI_DD3_REAL t74 = (TACHI_DD3_FMA(qd_0, (qd_0 * t73), t72) - TACHI_DD3_FMA(t10, t70, (-TACHI_DD3_FMA(t31, t62, (t28 * t63)))));
-    tau_out[0] = t64;
-    tau_out[1] = (t71 + TACHI_DD3_FMA(0.5, ((double)((qd_1 > 0.0) - (qd_1 < 0.0))), (0.9 * qd_1)));
-    tau_out[2] = (t74 + TACHI_DD3_FMA(0.3, ((double)((qd_2 > 0.0) - (qd_2 < 0.0))), (0.5 * qd_2)));
+    const TACHI_DD3_REAL
+    t0 = 0.06458*cos_q_2,
+    t1 = qd_2+qd_1,
+    t2 = TACHI_DD3_FMA(sin_q_2,qd_0*TACHI_DD3_FMA(cos_q_2,0.12916*t1,0.2304*qd_1),qdd_0*TACHI_DD3_FMA(-cos_q_2,t0,0.11208)),
+    t3 = TACHI_DD3_FMA(cos_q_1,cos_q_2,-(sin_q_1*sin_q_2)),
+    t4 = 0.12916*cos_q_2,
+    t5 = 0.2304+t4,
+    t6 = TACHI_DD3_FMA(cos_q_1,sin_q_2,sin_q_1*cos_q_2),
+    t7 = qd_2+(2.0 * qd_1),
+    t8 = TACHI_DD3_FMA(sin_q_1,TACHI_DD3_FMA(-0.76564,qd_1,0.12916*qd_2),-(t6*TACHI_DD3_FMA(cos_q_2,0.25832*t1,0.2304*t7))),
+    t9 = 0.35*t3,
+    t10 = TACHI_DD3_FMA(0.4,cos_q_1,t9),
+    t11 = cos_q_0*t10,
+    t12 = sin_q_0*t10,
+    t13 = t11 * t11,
+    t14 = t12 * t12,
+    t15 = sqrt(t13+t14),
+    t16 = t12/t15,
+    t17 = t11/t15,
+    t18 = 0.7*t6,
+    t19 = qd_2*t18,
+    t20 = qd_0*TACHI_DD3_FMA(qd_1,TACHI_DD3_FMA(0.8,sin_q_1,t18),t19),
+    t21 = qd_0 * qd_0,
+    t22 = TACHI_DD3_FMA(t3,0.35*TACHI_DD3_FMA(qd_1,(2.0 * qd_2)+qd_1,(qd_2 * qd_2)+t21),0.4*(cos_q_1*((qd_1 * qd_1)+t21))),
+    t23 = 0.35*t6,
+    t24 = 0.4*sin_q_1,
+    t25 = t23+t24,
+    t26 = cos_q_0*t25,
+    t27 = cos_q_0*t23,
+    t28 = TACHI_DD3_FMA(sin_q_0,t20,-(cos_q_0*t22))-TACHI_DD3_FMA(t27,qdd_2,TACHI_DD3_FMA(t26,qdd_1,t12*qdd_0)),
+    t29 = sin_q_0*t25,
+    t30 = sin_q_0*t23,
+    t31 = TACHI_DD3_FMA(-t30,qdd_2,TACHI_DD3_FMA(t11,qdd_0,-(t29*qdd_1)))-TACHI_DD3_FMA(sin_q_0,t22,cos_q_0*t20),
+    t32 = TACHI_DD3_FMA(-t30,qd_2,TACHI_DD3_FMA(t11,qd_0,-(t29*qd_1))),
+    t33 = 1.0 / t15,
+    t34 = t16/t15,
+    t35 = TACHI_DD3_FMA(t27,qd_2,TACHI_DD3_FMA(t26,qd_1,t12*qd_0)),
+    t36 = t17/t15,
+    t37 = TACHI_DD3_FMA(TACHI_DD3_FMA(t32,t34*t17,t35*TACHI_DD3_FMA(-t36,t17,t33)),t35,TACHI_DD3_FMA(t35,t36*t16,t32*TACHI_DD3_FMA(-t34,t16,t33))*t32),
+    t38 = (TACHI_DD3_FMA(t16,t31,t17*t28)+t37)-Xdd0_0,
+    t39 = t14+t13,
+    t40 = t11/t39,
+    t41 = t12/t39,
+    t42 = 1.0 / t39,
+    t43 = t40/t39,
+    t44 = 2.0 * t11,
+    t45 = t41/t39,
+    t46 = 2.0 * t12,
+    t47 = TACHI_DD3_FMA(TACHI_DD3_FMA(t32,t43*t46,-(t35*TACHI_DD3_FMA(-t45,t46,t42))),t32,TACHI_DD3_FMA(t32,TACHI_DD3_FMA(-t43,t44,t42),-(t35*(t45*t44)))*t35),
+    t48 = (TACHI_DD3_FMA(t40,t31,-(t41*t28))-t47)-Xdd0_1,
+    t49 = TACHI_DD3_FMA(t9,qdd_2,t10*qdd_1)-TACHI_DD3_FMA(qd_1,TACHI_DD3_FMA(qd_1,t25,t19),qd_2*(qd_2*t23)),
+    t50 = t49-Xdd0_2,
+    t51 = TACHI_DD3_FMA(t16,t32,-(t17*t35))-Xd0_0,
+    t52 = TACHI_DD3_FMA(t40,t32,t41*t35)-Xd0_1,
+    t53 = TACHI_DD3_FMA(t9,qd_2,t10*qd_1)-Xd0_2,
+    t54 = TACHI_DD3_FMA(M_2,t50,TACHI_DD3_FMA(M_1,t48,M_0*t38))+TACHI_DD3_FMA(B_2,t53,TACHI_DD3_FMA(B_1,t52,B_0*t51)),
+    t55 = t15-X0_0,
+    t56 = remainder(tachi_dd3_atan2(t12,t11)-X0_1,6.283185307179586),
+    t57 = ((0.3+t23)+t24)-X0_2,
+    t58 = t54+TACHI_DD3_FMA(K_2,t57,TACHI_DD3_FMA(K_1,t56,K_0*t55)),
+    t59 = TACHI_DD3_FMA(M_5,t50,TACHI_DD3_FMA(M_4,t48,M_3*t38))+TACHI_DD3_FMA(B_5,t53,TACHI_DD3_FMA(B_4,t52,B_3*t51)),
+    t60 = t59+TACHI_DD3_FMA(K_5,t57,TACHI_DD3_FMA(K_4,t56,K_3*t55)),
+    t61 = TACHI_DD3_FMA(t40,t60,t16*t58),
+    t62 = TACHI_DD3_FMA(t17,t58,-(t41*t60)),
+    t63 = TACHI_DD3_FMA(cos_q_1,TACHI_DD3_FMA(qd_0,t8,qdd_0*TACHI_DD3_FMA(t3,t5,0.38282*cos_q_1)),t2)-TACHI_DD3_FMA(t11,t61,-(t12*t62)),
+    t64 = 2.82528*t3,
+    t65 = TACHI_DD3_FMA(cos_q_2,0.1152*(qdd_2+(2.0 * qdd_1)),TACHI_DD3_FMA(13.2435,cos_q_1,TACHI_DD3_FMA(0.52548,qdd_1,TACHI_DD3_FMA(0.06608,qdd_2,t64)))),
+    t66 = TACHI_DD3_FMA(qd_0,qd_0*TACHI_DD3_FMA(cos_q_1,TACHI_DD3_FMA(t6,t5,0.38282*sin_q_1),-(sin_q_2*(0.1152+t0))),TACHI_DD3_FMA(-sin_q_2,0.1152*(qd_2*t7),t65)),
+    t67 = TACHI_DD3_FMA(M_8,t50,TACHI_DD3_FMA(M_7,t48,M_6*t38))+TACHI_DD3_FMA(B_8,t53,TACHI_DD3_FMA(B_7,t52,B_6*t51)),
+    t68 = t67+TACHI_DD3_FMA(K_8,t57,TACHI_DD3_FMA(K_7,t56,K_6*t55)),
+    t69 = (t66-TACHI_DD3_FMA(t10,t68,-TACHI_DD3_FMA(t29,t61,t26*t62)))+TACHI_DD3_FMA(0.5,(double)((qd_1 > 0.0) - (qd_1 < 0.0)),0.9*qd_1),
+    t70 = TACHI_DD3_FMA(qdd_1,TACHI_DD3_FMA(0.1152,cos_q_2,0.06608),TACHI_DD3_FMA(sin_q_2,qd_1*(0.1152*qd_1),TACHI_DD3_FMA(0.07008,qdd_2,t64))),
+    t71 = qd_0*(qd_0*TACHI_DD3_FMA(cos_q_1,TACHI_DD3_FMA(t6,0.1152+t4,-(0.06458*sin_q_1)),-(sin_q_2*t0))),
+    t72 = ((t70+t71)-TACHI_DD3_FMA(t9,t68,-TACHI_DD3_FMA(t30,t61,t27*t62)))+TACHI_DD3_FMA(0.3,(double)((qd_2 > 0.0) - (qd_2 < 0.0)),0.5*qd_2);
+    tau_out[0] = t63+TACHI_DD3_FMA(0.6,(double)((qd_0 > 0.0) - (qd_0 < 0.0)),1.2*qd_0);
+    tau_out[1] = t69;
+    tau_out[2] = t72;
 }
 
-/* force_estimate_cylindrical: 252 ops */
+/* force_estimate_cylindrical: 252 ops (in C composed of the functions it calls) */
 void tachi_dd3_force_estimate_cylindrical(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qdd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL tau[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL Fe_out[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL status_out[TACHI_DD3_AT_LEAST(2)])
 {
-    const TACHI_DD3_REAL q_0 = q[0];
-    const TACHI_DD3_REAL q_1 = q[1];
-    const TACHI_DD3_REAL q_2 = q[2];
-    const TACHI_DD3_REAL qd_0 = qd[0];
-    const TACHI_DD3_REAL qd_1 = qd[1];
-    const TACHI_DD3_REAL qd_2 = qd[2];
-    const TACHI_DD3_REAL qdd_0 = qdd[0];
-    const TACHI_DD3_REAL qdd_1 = qdd[1];
-    const TACHI_DD3_REAL qdd_2 = qdd[2];
-    const TACHI_DD3_REAL tau_0 = tau[0];
-    const TACHI_DD3_REAL tau_1 = tau[1];
-    const TACHI_DD3_REAL tau_2 = tau[2];
-    TACHI_DD3_REAL sin_q_0, cos_q_0;
-    tachi_dd3_sincos(q_0, &sin_q_0, &cos_q_0);
-    TACHI_DD3_REAL sin_q_1, cos_q_1;
-    tachi_dd3_sincos(q_1, &sin_q_1, &cos_q_1);
-    TACHI_DD3_REAL sin_q_2, cos_q_2;
-    tachi_dd3_sincos(q_2, &sin_q_2, &cos_q_2);
-    const TACHI_DD3_REAL t0 = TACHI_DD3_FMA(cos_q_1, cos_q_2, (-(sin_q_1 * sin_q_2)));
-    const TACHI_DD3_REAL t1 = (0.35 * t0);
-    const TACHI_DD3_REAL t2 = TACHI_DD3_FMA(0.4, cos_q_1, t1);
-    const TACHI_DD3_REAL t3 = (sin_q_0 * t2);
-    const TACHI_DD3_REAL t4 = (cos_q_0 * t2);
-    const TACHI_DD3_REAL t5 = (t4 * t4);
-    const TACHI_DD3_REAL t6 = (t3 * t3);
-    const TACHI_DD3_REAL t7 = sqrt((t5 + t6));
-    const TACHI_DD3_REAL t8 = (t3 / t7);
-    const TACHI_DD3_REAL t9 = (t4 / t7);
-    const TACHI_DD3_REAL t10 = TACHI_DD3_FMA(t8, t4, (-(t9 * t3)));
-    const TACHI_DD3_REAL t11 = (0.06458 * cos_q_2);
-    const TACHI_DD3_REAL t12 = (qd_2 + qd_1);
-    const TACHI_DD3_REAL t13 = TACHI_DD3_FMA(sin_q_2, (qd_0 * TACHI_DD3_FMA(cos_q_2, (0.12916 * t12), (0.2304 * qd_1))), (qdd_0 * TACHI_DD3_FMA((-cos_q_2), t11, 0.11208)));
-    const TACHI_DD3_REAL t14 = (0.12916 * cos_q_2);
-    const TACHI_DD3_REAL t15 = (0.2304 + t14);
-    const TACHI_DD3_REAL t16 = TACHI_DD3_FMA(cos_q_1, sin_q_2, (sin_q_1 * cos_q_2));
-    const TACHI_DD3_REAL t17 = (qd_2 + (2.0 * qd_1));
-    const TACHI_DD3_REAL t18 = TACHI_DD3_FMA(sin_q_1, TACHI_DD3_FMA(-0.76564, qd_1, (0.12916 * qd_2)), (-(t16 * TACHI_DD3_FMA(cos_q_2, (0.25832 * t12), (0.2304 * t17)))));
-    const TACHI_DD3_REAL t19 = TACHI_DD3_FMA(cos_q_1, TACHI_DD3_FMA(qd_0, t18, (qdd_0 * TACHI_DD3_FMA(t0, t15, (0.38282 * cos_q_1)))), t13);
-    const TACHI_DD3_REAL t20 = ((t19 + TACHI_DD3_FMA(0.6, ((double)((qd_0 > 0.0) - (qd_0 < 0.0))), (1.2 * qd_0))) - tau_0);
-    const TACHI_DD3_REAL t21 = (0.35 * t16);
-    const TACHI_DD3_REAL t22 = TACHI_DD3_FMA(0.4, sin_q_1, t21);
-    const TACHI_DD3_REAL t23 = (cos_q_0 * t22);
-    const TACHI_DD3_REAL t24 = (sin_q_0 * t22);
-    const TACHI_DD3_REAL t25 = TACHI_DD3_FMA(t8, t24, (t9 * t23));
-    const TACHI_DD3_REAL t26 = (2.82528 * t0);
-    const TACHI_DD3_REAL t27 = TACHI_DD3_FMA(13.2435, cos_q_1, TACHI_DD3_FMA(0.52548, qdd_1, TACHI_DD3_FMA(0.06608, qdd_2, t26)));
-    const TACHI_DD3_REAL t28 = TACHI_DD3_FMA((-sin_q_2), (0.1152 * (qd_2 * t17)), TACHI_DD3_FMA(cos_q_2, (0.1152 * (qdd_2 + (2.0 * qdd_1))), t27));
-    const TACHI_DD3_REAL t29 = TACHI_DD3_FMA(cos_q_1, TACHI_DD3_FMA(t16, t15, (0.38282 * sin_q_1)), (-(sin_q_2 * (0.1152 + t11))));
-    const TACHI_DD3_REAL t30 = (TACHI_DD3_FMA(qd_0, (qd_0 * t29), t28) + TACHI_DD3_FMA(0.5, ((double)((qd_1 > 0.0) - (qd_1 < 0.0))), (0.9 * qd_1)));
-    const TACHI_DD3_REAL t31 = (t30 - tau_1);
-    const TACHI_DD3_REAL t32 = (cos_q_0 * t21);
-    const TACHI_DD3_REAL t33 = (sin_q_0 * t21);
-    const TACHI_DD3_REAL t34 = TACHI_DD3_FMA(t8, t33, (t9 * t32));
-    const TACHI_DD3_REAL t35 = TACHI_DD3_FMA(qdd_1, TACHI_DD3_FMA(0.1152, cos_q_2, 0.06608), TACHI_DD3_FMA(sin_q_2, (qd_1 * (0.1152 * qd_1)), TACHI_DD3_FMA(0.07008, qdd_2, t26)));
-    const TACHI_DD3_REAL t36 = TACHI_DD3_FMA(cos_q_1, TACHI_DD3_FMA(t16, (0.1152 + t14), (-(0.06458 * sin_q_1))), (-(sin_q_2 * t11)));
-    const TACHI_DD3_REAL t37 = (TACHI_DD3_FMA(qd_0, (qd_0 * t36), t35) + TACHI_DD3_FMA(0.3, ((double)((qd_2 > 0.0) - (qd_2 < 0.0))), (0.5 * qd_2)));
-    const TACHI_DD3_REAL t38 = (t37 - tau_2);
-    const TACHI_DD3_REAL t39 = TACHI_DD3_FMA((-t34), t38, TACHI_DD3_FMA(t10, t20, (-(t25 * t31))));
-    const TACHI_DD3_REAL t40 = (((t10 * t10) + (t25 * t25)) + (t34 * t34));
-    const TACHI_DD3_REAL t41 = (t6 + t5);
-    const TACHI_DD3_REAL t42 = (t3 / t41);
-    const TACHI_DD3_REAL t43 = (t4 / t41);
-    const TACHI_DD3_REAL t44 = TACHI_DD3_FMA(t43, t4, (t42 * t3));
-    const TACHI_DD3_REAL t45 = TACHI_DD3_FMA(t42, t23, (-(t43 * t24)));
-    const TACHI_DD3_REAL t46 = TACHI_DD3_FMA(t42, t32, (-(t43 * t33)));
-    const TACHI_DD3_REAL t47 = (((t44 * t44) + (t45 * t45)) + (t46 * t46));
-    const TACHI_DD3_REAL t48 = ((t2 * t2) + (t1 * t1));
-    const TACHI_DD3_REAL t49 = TACHI_DD3_FMA(t46, t1, (t45 * t2));
-    const TACHI_DD3_REAL t50 = TACHI_DD3_FMA(t1, t46, (t2 * t45));
-    const TACHI_DD3_REAL t51 = TACHI_DD3_FMA((-t46), t34, TACHI_DD3_FMA(t44, t10, (-(t45 * t25))));
-    const TACHI_DD3_REAL t52 = TACHI_DD3_FMA(t1, t34, (t2 * t25));
-    const TACHI_DD3_REAL t53 = (TACHI_DD3_FMA((-t34), t46, TACHI_DD3_FMA(t10, t44, (-(t25 * t45)))) * TACHI_DD3_FMA(t49, t52, (t51 * t48)));
-    const TACHI_DD3_REAL t54 = TACHI_DD3_FMA((-TACHI_DD3_FMA(t34, t1, (t25 * t2))), TACHI_DD3_FMA(t47, t52, (t51 * t50)), TACHI_DD3_FMA(t40, TACHI_DD3_FMA(t47, t48, (-(t49 * t50))), (-t53)));
-    const TACHI_DD3_REAL t55 = sqrt(fmax(t54, 0.0));
-    const TACHI_DD3_REAL t56 = fmax(0.0, (1.0 - (t55 / 0.01)));
-    const TACHI_DD3_REAL t57 = (0.0025000000000000005 * (t56 * t56));
-    const TACHI_DD3_REAL t58 = (t40 + t57);
-    const TACHI_DD3_REAL t59 = (t51 / t58);
-    const TACHI_DD3_REAL t60 = TACHI_DD3_FMA((-t59), t39, TACHI_DD3_FMA(t46, t38, TACHI_DD3_FMA(t45, t31, (t44 * t20))));
-    const TACHI_DD3_REAL t61 = TACHI_DD3_FMA((-(t59 * t59)), t58, (t47 + t57));
-    const TACHI_DD3_REAL t62 = (t52 / t58);
-    const TACHI_DD3_REAL t63 = (TACHI_DD3_FMA((t62 * t59), t58, t50) / t61);
-    const TACHI_DD3_REAL t64 = ((TACHI_DD3_FMA(t1, t38, (t2 * t31)) - TACHI_DD3_FMA(t63, t60, (-(t62 * t39)))) / ((t48 + t57) - TACHI_DD3_FMA((t63 * t63), t61, ((t62 * t62) * t58))));
-    const TACHI_DD3_REAL t65 = TACHI_DD3_FMA((-t63), t64, (t60 / t61));
-    Fe_out[0] = ((t39 / t58) - TACHI_DD3_FMA(t59, t65, (-(t62 * t64))));
-    Fe_out[1] = t65;
-    Fe_out[2] = t64;
-    status_out[0] = ((t55 < 0.01) ? 1.0 : 0.0);
-    status_out[1] = t55;
+    TACHI_DD3_REAL J[9], text[3];
+    tachi_dd3_jacobian_cylindrical(q, J);
+    tachi_dd3_inverse_dynamics(q, qd, qdd, text);
+    text[0] -= tau[0];
+    text[1] -= tau[1];
+    text[2] -= tau[2];
+    tachi_dd3_damped_lsq_cylindrical(J, text, Fe_out, status_out);
 }
 
-/* forward_dynamics_cylindrical: 162 ops */
+/* forward_dynamics_cylindrical: 162 ops (in C composed of the functions it calls) */
 int tachi_dd3_forward_dynamics_cylindrical(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL tau[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL Fe[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL qdd_out[TACHI_DD3_AT_LEAST(3)])
 {
-    const TACHI_DD3_REAL q_0 = q[0];
-    const TACHI_DD3_REAL q_1 = q[1];
-    const TACHI_DD3_REAL q_2 = q[2];
-    const TACHI_DD3_REAL qd_0 = qd[0];
-    const TACHI_DD3_REAL qd_1 = qd[1];
-    const TACHI_DD3_REAL qd_2 = qd[2];
-    const TACHI_DD3_REAL tau_0 = tau[0];
-    const TACHI_DD3_REAL tau_1 = tau[1];
-    const TACHI_DD3_REAL tau_2 = tau[2];
-    const TACHI_DD3_REAL Fe_0 = Fe[0];
-    const TACHI_DD3_REAL Fe_1 = Fe[1];
-    const TACHI_DD3_REAL Fe_2 = Fe[2];
-    TACHI_DD3_REAL sin_q_0, cos_q_0;
-    tachi_dd3_sincos(q_0, &sin_q_0, &cos_q_0);
-    TACHI_DD3_REAL sin_q_1, cos_q_1;
-    tachi_dd3_sincos(q_1, &sin_q_1, &cos_q_1);
-    TACHI_DD3_REAL sin_q_2, cos_q_2;
-    tachi_dd3_sincos(q_2, &sin_q_2, &cos_q_2);
-    const TACHI_DD3_REAL t0 = TACHI_DD3_FMA(cos_q_1, cos_q_2, (-(sin_q_1 * sin_q_2)));
-    const TACHI_DD3_REAL t1 = (0.35 * t0);
-    const TACHI_DD3_REAL t2 = TACHI_DD3_FMA(0.4, cos_q_1, t1);
-    const TACHI_DD3_REAL t3 = (sin_q_0 * t2);
-    const TACHI_DD3_REAL t4 = (cos_q_0 * t2);
-    const TACHI_DD3_REAL t5 = (t4 * t4);
-    const TACHI_DD3_REAL t6 = (t3 * t3);
-    const TACHI_DD3_REAL t7 = sqrt((t5 + t6));
-    const TACHI_DD3_REAL t8 = (t3 / t7);
-    const TACHI_DD3_REAL t9 = (t4 / t7);
-    const TACHI_DD3_REAL t10 = (t6 + t5);
-    const TACHI_DD3_REAL t11 = (t3 / t10);
-    const TACHI_DD3_REAL t12 = (t4 / t10);
-    const TACHI_DD3_REAL t13 = TACHI_DD3_FMA(TACHI_DD3_FMA(t12, t4, (t11 * t3)), Fe_1, (TACHI_DD3_FMA(t8, t4, (-(t9 * t3))) * Fe_0));
-    const TACHI_DD3_REAL t14 = (qd_2 + qd_1);
-    const TACHI_DD3_REAL t15 = TACHI_DD3_FMA(cos_q_1, sin_q_2, (sin_q_1 * cos_q_2));
-    const TACHI_DD3_REAL t16 = (qd_2 + (2.0 * qd_1));
-    const TACHI_DD3_REAL t17 = TACHI_DD3_FMA(sin_q_1, TACHI_DD3_FMA(-0.76564, qd_1, (0.12916 * qd_2)), (-(t15 * TACHI_DD3_FMA(cos_q_2, (0.25832 * t14), (0.2304 * t16)))));
-    const TACHI_DD3_REAL t18 = TACHI_DD3_FMA(cos_q_1, t17, (sin_q_2 * TACHI_DD3_FMA(cos_q_2, (0.12916 * t14), (0.2304 * qd_1))));
-    const TACHI_DD3_REAL t19 = (TACHI_DD3_FMA((-1.2), qd_0, (tau_0 + t13)) - TACHI_DD3_FMA(0.6, ((double)((qd_0 > 0.0) - (qd_0 < 0.0))), (qd_0 * t18)));
-    const TACHI_DD3_REAL t20 = (0.06458 * cos_q_2);
-    const TACHI_DD3_REAL t21 = (0.12916 * cos_q_2);
-    const TACHI_DD3_REAL t22 = (0.2304 + t21);
-    const TACHI_DD3_REAL t23 = TACHI_DD3_FMA(cos_q_1, TACHI_DD3_FMA(t0, t22, (0.38282 * cos_q_1)), TACHI_DD3_FMA((-cos_q_2), t20, 0.11208));
-    const TACHI_DD3_REAL t24 = (0.35 * t15);
-    const TACHI_DD3_REAL t25 = TACHI_DD3_FMA(0.4, sin_q_1, t24);
-    const TACHI_DD3_REAL t26 = (cos_q_0 * t25);
-    const TACHI_DD3_REAL t27 = (sin_q_0 * t25);
-    const TACHI_DD3_REAL t28 = TACHI_DD3_FMA(TACHI_DD3_FMA(t11, t26, (-(t12 * t27))), Fe_1, (-(TACHI_DD3_FMA(t8, t27, (t9 * t26)) * Fe_0)));
-    const TACHI_DD3_REAL t29 = TACHI_DD3_FMA(cos_q_1, TACHI_DD3_FMA(t15, t22, (0.38282 * sin_q_1)), (-(sin_q_2 * (0.1152 + t20))));
-    const TACHI_DD3_REAL t30 = (2.82528 * t0);
-    const TACHI_DD3_REAL t31 = (TACHI_DD3_FMA(qd_0, (qd_0 * t29), (-(0.1152 * (sin_q_2 * (qd_2 * t16))))) + TACHI_DD3_FMA(13.2435, cos_q_1, t30));
-    const TACHI_DD3_REAL t32 = (TACHI_DD3_FMA((-0.9), qd_1, (tau_1 + TACHI_DD3_FMA(t2, Fe_2, t28))) - TACHI_DD3_FMA(0.5, ((double)((qd_1 > 0.0) - (qd_1 < 0.0))), t31));
-    const TACHI_DD3_REAL t33 = TACHI_DD3_FMA(0.2304, cos_q_2, 0.52548);
-    const TACHI_DD3_REAL t34 = (TACHI_DD3_FMA(0.1152, cos_q_2, 0.06608) / t33);
-    const TACHI_DD3_REAL t35 = (cos_q_0 * t24);
-    const TACHI_DD3_REAL t36 = (sin_q_0 * t24);
-    const TACHI_DD3_REAL t37 = TACHI_DD3_FMA(TACHI_DD3_FMA(t11, t35, (-(t12 * t36))), Fe_1, (-(TACHI_DD3_FMA(t8, t36, (t9 * t35)) * Fe_0)));
-    const TACHI_DD3_REAL t38 = TACHI_DD3_FMA(cos_q_1, TACHI_DD3_FMA(t15, (0.1152 + t21), (-(0.06458 * sin_q_1))), (-(sin_q_2 * t20)));
-    const TACHI_DD3_REAL t39 = TACHI_DD3_FMA(0.3, ((double)((qd_2 > 0.0) - (qd_2 < 0.0))), (TACHI_DD3_FMA(qd_0, (qd_0 * t38), (sin_q_2 * (qd_1 * (0.1152 * qd_1)))) + t30));
-    const TACHI_DD3_REAL t40 = TACHI_DD3_FMA((-t34), t32, (TACHI_DD3_FMA((-0.5), qd_2, (tau_2 + TACHI_DD3_FMA(t1, Fe_2, t37))) - t39));
-    const TACHI_DD3_REAL t41 = TACHI_DD3_FMA((-(t34 * t34)), t33, 0.07008);
-    const TACHI_DD3_REAL t42 = (t40 / t41);
-    qdd_out[0] = (t19 / t23);
-    qdd_out[1] = TACHI_DD3_FMA((-t34), t42, (t32 / t33));
-    qdd_out[2] = t42;
-    return (t7 > 0.0 && t10 > 0.0 && t23 > 0.0 && t33 > 0.0 && t41 > 0.0)
-        ? TACHI_DD3_FD_OK : TACHI_DD3_FD_NOT_POSITIVE;
+    TACHI_DD3_REAL J[9], t[3], X[3];
+    tachi_dd3_jacobian_cylindrical(q, J);
+    t[0] = tau[0] + (J[0] * Fe[0] + J[3] * Fe[1] + J[6] * Fe[2]);
+    t[1] = tau[1] + (J[1] * Fe[0] + J[4] * Fe[1] + J[7] * Fe[2]);
+    t[2] = tau[2] + (J[2] * Fe[0] + J[5] * Fe[1] + J[8] * Fe[2]);
+    tachi_dd3_fk_cylindrical(q, X);
+    return (X[0] > 0.0) ? tachi_dd3_forward_dynamics(q, qd, t, qdd_out) : TACHI_DD3_FD_NOT_POSITIVE;
 }
 
 /* regressor: 195 ops */
 void tachi_dd3_regressor(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qdd[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL Y_out[TACHI_DD3_AT_LEAST(117)])
 {
-    const TACHI_DD3_REAL q_1 = q[1];
-    const TACHI_DD3_REAL q_2 = q[2];
-    const TACHI_DD3_REAL qd_0 = qd[0];
-    const TACHI_DD3_REAL qd_1 = qd[1];
-    const TACHI_DD3_REAL qd_2 = qd[2];
-    const TACHI_DD3_REAL qdd_0 = qdd[0];
-    const TACHI_DD3_REAL qdd_1 = qdd[1];
-    const TACHI_DD3_REAL qdd_2 = qdd[2];
+    const TACHI_DD3_REAL q_1 = q[1], q_2 = q[2];
+    const TACHI_DD3_REAL qd_0 = qd[0], qd_1 = qd[1], qd_2 = qd[2];
+    const TACHI_DD3_REAL qdd_0 = qdd[0], qdd_1 = qdd[1], qdd_2 = qdd[2];
     TACHI_DD3_REAL sin_q_1, cos_q_1;
     tachi_dd3_sincos(q_1, &sin_q_1, &cos_q_1);
     TACHI_DD3_REAL sin_q_2, cos_q_2;
     tachi_dd3_sincos(q_2, &sin_q_2, &cos_q_2);
-    const TACHI_DD3_REAL t0 = (9.81 * cos_q_1);
-    const TACHI_DD3_REAL t1 = (9.81 * sin_q_1);
-    const TACHI_DD3_REAL t2 = (sin_q_1 * qd_0);
-    const TACHI_DD3_REAL t3 = (qd_1 * cos_q_1);
-    const TACHI_DD3_REAL t4 = (sin_q_1 * qdd_0);
-    const TACHI_DD3_REAL t5 = (cos_q_1 * qd_0);
-    const TACHI_DD3_REAL t6 = TACHI_DD3_FMA(t5, qd_1, t4);
-    const TACHI_DD3_REAL t7 = TACHI_DD3_FMA(t5, sin_q_1, (-(t2 * cos_q_1)));
-    const TACHI_DD3_REAL t8 = (qd_1 * sin_q_1);
-    const TACHI_DD3_REAL t9 = (cos_q_1 * qdd_0);
-    const TACHI_DD3_REAL t10 = TACHI_DD3_FMA((-t2), qd_1, t9);
-    const TACHI_DD3_REAL t11 = (0.4 * qd_1);
-    const TACHI_DD3_REAL t12 = TACHI_DD3_FMA(t2, t11, (-(0.4 * t10)));
-    const TACHI_DD3_REAL t13 = (0.4 * cos_q_1);
-    const TACHI_DD3_REAL t14 = TACHI_DD3_FMA(sin_q_2, t5, (cos_q_2 * t2));
-    const TACHI_DD3_REAL t15 = TACHI_DD3_FMA((-t14), qd_2, TACHI_DD3_FMA(cos_q_2, t10, (-(sin_q_2 * t6))));
-    const TACHI_DD3_REAL t16 = (qd_1 + qd_2);
-    const TACHI_DD3_REAL t17 = (t14 * t13);
-    const TACHI_DD3_REAL t18 = TACHI_DD3_FMA(cos_q_2, cos_q_1, (-(sin_q_2 * sin_q_1)));
-    const TACHI_DD3_REAL t19 = (0.4 * t5);
-    const TACHI_DD3_REAL t20 = (t0 + TACHI_DD3_FMA(t2, t19, (0.4 * qdd_1)));
-    const TACHI_DD3_REAL t21 = (t1 - TACHI_DD3_FMA(qd_1, t11, (t5 * t19)));
-    const TACHI_DD3_REAL t22 = TACHI_DD3_FMA(cos_q_2, t20, (-(sin_q_2 * t21)));
-    const TACHI_DD3_REAL t23 = TACHI_DD3_FMA(cos_q_2, sin_q_1, (sin_q_2 * cos_q_1));
-    const TACHI_DD3_REAL t24 = TACHI_DD3_FMA(cos_q_2, t5, (-(sin_q_2 * t2)));
-    const TACHI_DD3_REAL t25 = (t24 * t13);
-    const TACHI_DD3_REAL t26 = TACHI_DD3_FMA(sin_q_2, t20, (cos_q_2 * t21));
-    const TACHI_DD3_REAL t27 = TACHI_DD3_FMA(t24, qd_2, TACHI_DD3_FMA(sin_q_2, t10, (cos_q_2 * t6)));
-    const TACHI_DD3_REAL t28 = (t16 * t18);
-    const TACHI_DD3_REAL t29 = TACHI_DD3_FMA(t24, t23, (-(t14 * t18)));
-    const TACHI_DD3_REAL t30 = (qdd_1 + qdd_2);
-    const TACHI_DD3_REAL t31 = (t16 * t23);
-    const TACHI_DD3_REAL t32 = (0.4 * cos_q_2);
-    const TACHI_DD3_REAL t33 = (0.4 * sin_q_2);
-    const TACHI_DD3_REAL t34 = TACHI_DD3_FMA(t24, t33, (-(t14 * t32)));
-    const TACHI_DD3_REAL t35 = (t16 * t33);
-    const TACHI_DD3_REAL t36 = (t16 * t32);
-    const TACHI_DD3_REAL t37 = (-(t14 * t24));
-    const TACHI_DD3_REAL t38 = TACHI_DD3_FMA(t16, t24, (-t27));
-    const TACHI_DD3_REAL t39 = ((t14 * t14) - (t24 * t24));
-    const TACHI_DD3_REAL t40 = (-TACHI_DD3_FMA(t16, t14, t15));
-    const TACHI_DD3_REAL t41 = (t24 * t14);
+    const TACHI_DD3_REAL
+    t0 = 9.81*cos_q_1,
+    t1 = 9.81*sin_q_1,
+    t2 = sin_q_1*qd_0,
+    t3 = qd_1*cos_q_1,
+    t4 = sin_q_1*qdd_0,
+    t5 = cos_q_1*qd_0,
+    t6 = TACHI_DD3_FMA(t5,qd_1,t4),
+    t7 = TACHI_DD3_FMA(t5,sin_q_1,-(t2*cos_q_1)),
+    t8 = qd_1*sin_q_1,
+    t9 = cos_q_1*qdd_0,
+    t10 = TACHI_DD3_FMA(-t2,qd_1,t9),
+    t11 = 0.4*qd_1,
+    t12 = TACHI_DD3_FMA(t2,t11,-(0.4*t10)),
+    t13 = 0.4*cos_q_1,
+    t14 = TACHI_DD3_FMA(sin_q_2,t5,cos_q_2*t2),
+    t15 = TACHI_DD3_FMA(-t14,qd_2,TACHI_DD3_FMA(cos_q_2,t10,-(sin_q_2*t6))),
+    t16 = qd_1+qd_2,
+    t17 = t14*t13,
+    t18 = TACHI_DD3_FMA(cos_q_2,cos_q_1,-(sin_q_2*sin_q_1)),
+    t19 = 0.4*t5,
+    t20 = t0+TACHI_DD3_FMA(t2,t19,0.4*qdd_1),
+    t21 = t1-TACHI_DD3_FMA(qd_1,t11,t5*t19),
+    t22 = TACHI_DD3_FMA(cos_q_2,t20,-(sin_q_2*t21)),
+    t23 = TACHI_DD3_FMA(cos_q_2,sin_q_1,sin_q_2*cos_q_1),
+    t24 = TACHI_DD3_FMA(cos_q_2,t5,-(sin_q_2*t2)),
+    t25 = t24*t13,
+    t26 = TACHI_DD3_FMA(sin_q_2,t20,cos_q_2*t21),
+    t27 = TACHI_DD3_FMA(t24,qd_2,TACHI_DD3_FMA(sin_q_2,t10,cos_q_2*t6)),
+    t28 = t16*t18,
+    t29 = TACHI_DD3_FMA(t24,t23,-(t14*t18)),
+    t30 = qdd_1+qdd_2,
+    t31 = t16*t23,
+    t32 = 0.4*cos_q_2,
+    t33 = 0.4*sin_q_2,
+    t34 = TACHI_DD3_FMA(t24,t33,-(t14*t32)),
+    t35 = t16*t33,
+    t36 = t16*t32,
+    t37 = -(t14*t24),
+    t38 = TACHI_DD3_FMA(t16,t24,-t27),
+    t39 = (t14 * t14)-(t24 * t24),
+    t40 = -TACHI_DD3_FMA(t16,t14,t15),
+    t41 = t24*t14;
     Y_out[0] = 0.0;
     Y_out[1] = 0.0;
     Y_out[2] = 0.0;
@@ -1205,31 +986,31 @@ void tachi_dd3_regressor(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TA
     Y_out[8] = 0.0;
     Y_out[9] = qdd_0;
     Y_out[10] = qd_0;
-    Y_out[11] = ((double)((qd_0 > 0.0) - (qd_0 < 0.0)));
+    Y_out[11] = (double)((qd_0 > 0.0) - (qd_0 < 0.0));
     Y_out[12] = qdd_0;
     Y_out[13] = 0.0;
     Y_out[14] = 0.0;
-    Y_out[15] = TACHI_DD3_FMA(t0, sin_q_1, (-(t1 * cos_q_1)));
+    Y_out[15] = TACHI_DD3_FMA(t0,sin_q_1,-(t1*cos_q_1));
     Y_out[16] = 0.0;
-    Y_out[17] = TACHI_DD3_FMA(t6, sin_q_1, (t2 * t3));
-    Y_out[18] = (-TACHI_DD3_FMA(qdd_1, sin_q_1, TACHI_DD3_FMA(t2, t7, (qd_1 * t3))));
-    Y_out[19] = (qd_1 * t7);
-    Y_out[20] = TACHI_DD3_FMA(t10, sin_q_1, TACHI_DD3_FMA((-t2), t8, TACHI_DD3_FMA(t6, cos_q_1, (t5 * t3))));
-    Y_out[21] = TACHI_DD3_FMA((-t5), t7, TACHI_DD3_FMA(qd_1, t8, (-(qdd_1 * cos_q_1))));
-    Y_out[22] = TACHI_DD3_FMA(t10, cos_q_1, (-(t5 * t8)));
+    Y_out[17] = TACHI_DD3_FMA(t6,sin_q_1,t2*t3);
+    Y_out[18] = -TACHI_DD3_FMA(qdd_1,sin_q_1,TACHI_DD3_FMA(t2,t7,qd_1*t3));
+    Y_out[19] = qd_1*t7;
+    Y_out[20] = TACHI_DD3_FMA(t10,sin_q_1,TACHI_DD3_FMA(-t2,t8,TACHI_DD3_FMA(t6,cos_q_1,t5*t3)));
+    Y_out[21] = TACHI_DD3_FMA(-t5,t7,TACHI_DD3_FMA(qd_1,t8,-(qdd_1*cos_q_1)));
+    Y_out[22] = TACHI_DD3_FMA(t10,cos_q_1,-(t5*t8));
     Y_out[23] = 0.0;
     Y_out[24] = 0.0;
     Y_out[25] = 0.0;
-    Y_out[26] = (-(t12 * t13));
-    Y_out[27] = TACHI_DD3_FMA((-t12), t18, TACHI_DD3_FMA(t15, t13, (-(t16 * t17))));
-    Y_out[28] = TACHI_DD3_FMA(t22, t23, (-TACHI_DD3_FMA(t26, t18, TACHI_DD3_FMA(t14, t17, (t24 * t25)))));
-    Y_out[29] = TACHI_DD3_FMA(t12, t23, (-TACHI_DD3_FMA(t27, t13, (t16 * t25))));
-    Y_out[30] = TACHI_DD3_FMA(t27, t23, (t14 * t28));
-    Y_out[31] = (-TACHI_DD3_FMA(t30, t23, TACHI_DD3_FMA(t14, t29, (t16 * t28))));
-    Y_out[32] = (t16 * t29);
-    Y_out[33] = TACHI_DD3_FMA(t15, t23, TACHI_DD3_FMA((-t14), t31, TACHI_DD3_FMA(t27, t18, (t24 * t28))));
-    Y_out[34] = TACHI_DD3_FMA((-t24), t29, TACHI_DD3_FMA(t16, t31, (-(t30 * t18))));
-    Y_out[35] = TACHI_DD3_FMA(t15, t18, (-(t24 * t31)));
+    Y_out[26] = -(t12*t13);
+    Y_out[27] = TACHI_DD3_FMA(-t12,t18,TACHI_DD3_FMA(t15,t13,-(t16*t17)));
+    Y_out[28] = TACHI_DD3_FMA(t22,t23,-TACHI_DD3_FMA(t26,t18,TACHI_DD3_FMA(t14,t17,t24*t25)));
+    Y_out[29] = TACHI_DD3_FMA(t12,t23,-TACHI_DD3_FMA(t27,t13,t16*t25));
+    Y_out[30] = TACHI_DD3_FMA(t27,t23,t14*t28);
+    Y_out[31] = -TACHI_DD3_FMA(t30,t23,TACHI_DD3_FMA(t14,t29,t16*t28));
+    Y_out[32] = t16*t29;
+    Y_out[33] = TACHI_DD3_FMA(t15,t23,TACHI_DD3_FMA(-t14,t31,TACHI_DD3_FMA(t27,t18,t24*t28)));
+    Y_out[34] = TACHI_DD3_FMA(-t24,t29,TACHI_DD3_FMA(t16,t31,-(t30*t18)));
+    Y_out[35] = TACHI_DD3_FMA(t15,t18,-(t24*t31));
     Y_out[36] = 0.0;
     Y_out[37] = 0.0;
     Y_out[38] = 0.0;
@@ -1249,20 +1030,20 @@ void tachi_dd3_regressor(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TA
     Y_out[52] = 0.0;
     Y_out[53] = t0;
     Y_out[54] = 0.0;
-    Y_out[55] = (-t1);
-    Y_out[56] = (-(t2 * t5));
-    Y_out[57] = (-t4);
+    Y_out[55] = -t1;
+    Y_out[56] = -(t2*t5);
+    Y_out[57] = -t4;
     Y_out[58] = qdd_1;
-    Y_out[59] = ((t2 * t2) - (t5 * t5));
-    Y_out[60] = (-t9);
-    Y_out[61] = (t5 * t2);
+    Y_out[59] = (t2 * t2)-(t5 * t5);
+    Y_out[60] = -t9;
+    Y_out[61] = t5*t2;
     Y_out[62] = qd_1;
-    Y_out[63] = ((double)((qd_1 > 0.0) - (qd_1 < 0.0)));
+    Y_out[63] = (double)((qd_1 > 0.0) - (qd_1 < 0.0));
     Y_out[64] = qdd_1;
-    Y_out[65] = TACHI_DD3_FMA(t26, t33, (t22 * t32));
-    Y_out[66] = TACHI_DD3_FMA((-t16), t35, (TACHI_DD3_FMA(t30, t32, (-(t24 * t34))) + t22));
-    Y_out[67] = TACHI_DD3_FMA((-t14), t35, TACHI_DD3_FMA((-t24), t36, TACHI_DD3_FMA(t27, t32, (-(t15 * t33)))));
-    Y_out[68] = TACHI_DD3_FMA((-t16), t36, (TACHI_DD3_FMA(t14, t34, (-(t30 * t33))) - t26));
+    Y_out[65] = TACHI_DD3_FMA(t26,t33,t22*t32);
+    Y_out[66] = TACHI_DD3_FMA(-t16,t35,TACHI_DD3_FMA(t30,t32,-(t24*t34))+t22);
+    Y_out[67] = TACHI_DD3_FMA(-t14,t35,TACHI_DD3_FMA(-t24,t36,TACHI_DD3_FMA(t27,t32,-(t15*t33))));
+    Y_out[68] = TACHI_DD3_FMA(-t16,t36,TACHI_DD3_FMA(t14,t34,-(t30*t33))-t26);
     Y_out[69] = t37;
     Y_out[70] = t38;
     Y_out[71] = t30;
@@ -1301,7 +1082,7 @@ void tachi_dd3_regressor(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TA
     Y_out[104] = 0.0;
     Y_out[105] = t22;
     Y_out[106] = 0.0;
-    Y_out[107] = (-t26);
+    Y_out[107] = -t26;
     Y_out[108] = t37;
     Y_out[109] = t38;
     Y_out[110] = t30;
@@ -1309,7 +1090,7 @@ void tachi_dd3_regressor(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TA
     Y_out[112] = t40;
     Y_out[113] = t41;
     Y_out[114] = qd_2;
-    Y_out[115] = ((double)((qd_2 > 0.0) - (qd_2 < 0.0)));
+    Y_out[115] = (double)((qd_2 > 0.0) - (qd_2 < 0.0));
     Y_out[116] = qdd_2;
 }
 
