@@ -108,6 +108,11 @@ class CPrinter(Printer):
         if fast_trig and scalar == "double":      # the file's own kernels (source.c.j2)
             self.templates["atan2"] = f"{prefix}_atan2({{}}, {{}})"
         self.zero = c_literal(0.0, scalar)
+        # compact text (double builds): fewer bytes, and, as shorter texts inline more
+        # single-use values (MAX_INLINE), a different but equivalent straight-line program;
+        # float builds keep the spaced form, whose code for the Cortex-M4F is a few bytes
+        # smaller (make embedded's flash budget)
+        self.compact = scalar == "double"
 
     def fuse(self, nd, nodes, text, inlined):
         """a*b + c and a*b - c as PREFIX_FMA(a, b, c): fma() where the target has a fast
@@ -122,6 +127,8 @@ class CPrinter(Printer):
         macro = f"{self.prefix.upper()}_FMA"
 
         def fma(a, b, c):
+            if not self.compact:
+                return f"{macro}({a}, {b}, {c})"
             return f"{macro}({strip_outer(a)},{strip_outer(b)},{strip_outer(c)})"
         if nd.op == "add":
             if mul(y):
@@ -145,6 +152,8 @@ class CPrinter(Printer):
     def format_op(self, op: str, args: list) -> str:
         """Compact C: `(a*b)` for the four binary operators (a space only where `--` or `++`
         would form), and function arguments without redundant outer parentheses."""
+        if not self.compact:
+            return super().format_op(op, args)
         if op in _BINARY:
             a, b = args
             sym = _BINARY[op]
@@ -241,11 +250,13 @@ class CBackend(Backend):
         fn = prog.fn
         checked = fn.name.startswith("forward_dynamics")
         body = self.printer.body(prog, check_divisors=checked)
-        body.statements = [(nm, strip_outer(e)) for nm, e in body.statements]
-        body.outputs = [[strip_outer(e) for e in port] for port in body.outputs]
-        # the used input elements, six to a line: (port, [(name, index), ...] lines) or
-        # (port, None) for an unused port
-        body.unpack = [(port, [used[i:i + 6] for i in range(0, len(used), 6)] or None)
+        if self.printer.compact:
+            body.statements = [(nm, strip_outer(e)) for nm, e in body.statements]
+            body.outputs = [[strip_outer(e) for e in port] for port in body.outputs]
+        # the used input elements, six to a line (float builds: one, their text unchanged):
+        # (port, [(name, index), ...] lines) or (port, None) for an unused port
+        per = 6 if self.scalar == "double" else 1
+        body.unpack = [(port, [used[i:i + per] for i in range(0, len(used), per)] or None)
                        for port, names in body.unpack
                        for used in [[(nm, k) for k, nm in enumerate(names) if nm]]]
         return {"name": fn.name, "doc": fn.doc, "inputs": fn.inputs, "outputs": fn.outputs,
