@@ -107,15 +107,17 @@ def test_atan2_matches_libm_to_2ulp(kernel):
     assert worst <= 2.0, f"worst error {worst:.2f} ulp"
 
 
-@pytest.mark.parametrize("y, x", [(0.0, 0.0), (-0.0, 0.0), (0.0, -0.0), (-0.0, -0.0),
-                                  (0.0, -1.0), (-0.0, -1.0), (math.inf, 1.0),
-                                  (1.0, -math.inf), (math.inf, -math.inf), (math.nan, 1.0),
-                                  (1.0, math.nan)])
-def test_atan2_special_values_as_libm(kernel, y, x):
-    a, = _atan2(kernel, [(y, x)])
-    e = math.atan2(y, x)
-    assert (math.isnan(a) and math.isnan(e)) or (a == e and math.copysign(1, a) ==
-                                                  math.copysign(1, e)), (a, e)
+ATAN2_SPECIAL = [(0.0, 0.0), (-0.0, 0.0), (0.0, -0.0), (-0.0, -0.0), (0.0, -1.0), (-0.0, -1.0),
+                 (math.inf, 1.0), (1.0, -math.inf), (math.inf, -math.inf), (math.nan, 1.0),
+                 (1.0, math.nan)]
+
+
+def test_atan2_special_values_as_libm(kernel):
+    """Signed zeros, infinities and NaN: libm's results, bit for bit (one child process)."""
+    for (y, x), a in zip(ATAN2_SPECIAL, _atan2(kernel, ATAN2_SPECIAL)):
+        e = math.atan2(y, x)
+        assert (math.isnan(a) and math.isnan(e)) or (
+            a == e and math.copysign(1, a) == math.copysign(1, e)), (y, x, a, e)
 
 
 def test_matches_libm_to_2ulp(kernel):
@@ -137,13 +139,13 @@ def test_tiny_arguments_are_exact(kernel):
         assert s == x and c == 1.0
 
 
-@pytest.mark.parametrize("x", [math.nan, math.inf, -math.inf, 1e6, -3.5e7, 1e300])
-def test_out_of_range_defers_to_libm(kernel, x):
-    (s, c), = kernel([x])
-    if math.isfinite(x):
-        assert s == math.sin(x) and c == math.cos(x)
-    else:
-        assert math.isnan(s) and math.isnan(c)
+def test_out_of_range_defers_to_libm(kernel):
+    xs = [math.nan, math.inf, -math.inf, 1e6, -3.5e7, 1e300]      # one child process
+    for x, (s, c) in zip(xs, kernel(xs)):
+        if math.isfinite(x):
+            assert s == math.sin(x) and c == math.cos(x), x
+        else:
+            assert math.isnan(s) and math.isnan(c), x
 
 
 def _build(tmp, flags):
