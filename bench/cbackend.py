@@ -5,10 +5,11 @@
 Measured in one run, interleaved round by round (every implementation once per round, the
 order rotating), per call from Python; the median and the minimum over the rounds:
 
-* ctypes overhead: an empty C function with eq. 8's packed signature, called through the
-  same generated wrapper as eq. 8 (length checks, struct.pack_into, one foreign call, a new
-  output list); also the bare foreign call, and an empty C function with eq. 8's 10-pointer
-  signature called directly with ctypes arrays;
+* ctypes overhead: an empty C function with eq. 8's buffer layout, called through the
+  same generated wrapper as eq. 8 (runtime.cmodel.bind: length checks, struct.pack_into,
+  one foreign call without arguments, a new output list or out=); also the bare foreign
+  calls (no argument; one pointer, as a CModule.copy() calls), and an empty C function with
+  eq. 8's 10-pointer signature called directly with ctypes arrays;
 * every generated function of bench's list (bench/common.py PIN_FUNCS) via the C backend,
   the generated Python and Pinocchio-Python (bench/peers.py PinPython), UR5 and Panda, on
   the same random states (bench/common.py make_states);
@@ -27,7 +28,6 @@ import math
 import os
 import platform
 import statistics
-import struct
 import subprocess
 import sys
 import time
@@ -66,6 +66,12 @@ def panda_with_encoders():
     return res.out_dir
 
 
+def out_buffers(name, man) -> tuple:
+    """Preallocated output lists, one per output (passed positionally after the inputs:
+    out= / out_<name>= are the parameters after them)."""
+    return tuple([0.0] * o["size"] for o in man["functions"][name]["outputs"])
+
+
 def time_calls(fn, arglist, calls=CALLS):
     """Per-call time in us of fn(*args) cycling through arglist (gc off)."""
     import gc
@@ -102,8 +108,11 @@ def stat(samples):
 
 # ------------------------------------------------------------------ the ctypes overhead
 EMPTY_C = """
-void empty_packed(const double *x, double *y);
-void empty_packed(const double *x, double *y) { (void)x; (void)y; }
+double empty_io[NB];
+void empty_call(void);
+void empty_call(void) { }
+void empty_buf(double *b);
+void empty_buf(double *b) { (void)b; }
 void empty_eq8(const double *q, const double *qd, const double *qdd, const double *X0,
                const double *Xd0, const double *Xdd0, const double *M, const double *B,
                const double *K, double *tau);
@@ -116,29 +125,36 @@ void empty_eq8(const double *q, const double *qd, const double *qdd, const doubl
 
 
 def overhead_impls(man_fn: dict, py_module, states, n):
-    """The empty C function wrapped exactly as runtime.cmodel wraps eq. 8."""
+    """An empty C function with eq. 8's layout wrapped exactly as runtime.cmodel wraps
+    eq. 8 (runtime.cmodel.bind: the same generated wrapper and the same foreign call)."""
     from derive.backends.cflags import C_FLAGS
-    from runtime.cmodel import _seq, _wrapper_source
+    from runtime.cmodel import bind
+    nb = sum(p["size"] for p in (*man_fn["inputs"], *man_fn["outputs"]))
     src, so = WORK / "empty.c", WORK / "libempty.so"
-    src.write_text(EMPTY_C)
+    src.write_text(EMPTY_C.replace("NB", str(nb)).replace(
+        "double empty_io", "extern double empty_io[%d];\ndouble empty_io" % nb))
     subprocess.run(["gcc", *C_FLAGS, "-O2", "-fPIC", "-shared", "-o", str(so), str(src)],
                    check=True)
     lib = ctypes.PyDLL(str(so))
-    nx = sum(i["size"] for i in man_fn["inputs"])
-    ny = sum(o["size"] for o in man_fn["outputs"])
-    x, y = (ctypes.c_double * nx)(), (ctypes.c_double * ny)()
-    f = lib.empty_packed
-    f.argtypes, f.restype = [type(x), type(y)], None
-    ns = {"_call": functools.partial(f, x, y), "_x": x, "_y": y, "_seq": _seq,
-          "_python": py_module.impedance_torque_cartesian,
-          "_pack": struct.Struct(f"={nx}d").pack_into}
-    exec(compile(_wrapper_source("impedance_torque_cartesian", man_fn), "<empty>", "exec"), ns)
+    buf = (ctypes.c_double * nb).in_dll(lib, "empty_io")
+    call = lib.empty_call
+    call.argtypes, call.restype = [], None
+    wrapped = bind("impedance_torque_cartesian", man_fn, call, buf,
+                   py_module.impedance_torque_cartesian)
+    own = (ctypes.c_double * nb)()
+    one = lib.empty_buf
+    one.argtypes, one.restype = None, None
     arrays = [(ctypes.c_double * s)() for s in (n, n, n, 3, 3, 3, 9, 9, 9, n)]
     g = lib.empty_eq8
     g.argtypes, g.restype = [type(a) for a in arrays], None
     args = [tuple(s.py[k] for k in ARGS["impedance_torque_cartesian"]) for s in states]
-    return {"empty C, eq. 8 wrapper (as the backend calls it)": (ns["impedance_torque_cartesian"], args),
-            "empty C, bare foreign call (2 bound pointers)": (ns["_call"], [()]),
+    tau = [0.0] * n
+    return {"empty C, eq. 8 wrapper (as the backend calls it), new list": (wrapped, args),
+            "empty C, eq. 8 wrapper, out= list": (
+                lambda *a: wrapped(*a, out=tau), args),
+            "empty C, bare foreign call, no argument (the first object's)": (call, [()]),
+            "empty C, bare foreign call, one bound pointer (a copy()'s)": (
+                functools.partial(one, ctypes.byref(own)), [()]),
             "empty C, eq. 8 10-pointer signature, ctypes arrays": (
                 functools.partial(g, *arrays), [()])}
 
@@ -220,16 +236,20 @@ def main(argv=None) -> int:
             lines.append("")
             overhead_done = True
         lines += [f"## {key}: {arm.n} joints", "",
-                  "| function | C backend | generated Python | Pinocchio-Python | C vs Pinocchio (median) | C vs Pinocchio (min) |",
-                  "| --- | --- | --- | --- | --- | --- |"]
+                  "| function | C backend | C backend, out= | generated Python | Pinocchio-Python "
+                  "| C vs Pinocchio (median) | C vs Pinocchio (min) | C out= vs Pinocchio (median) |",
+                  "| --- | --- | --- | --- | --- | --- | --- | --- |"]
         for f in PIN_FUNCS:
             argl = [tuple(s.py[k] for k in ARGS[f]) for s in S]
-            impls = {"c": (getattr(c, f), argl), "py": (getattr(py, f), argl),
+            impls = {"c": (getattr(c, f), argl), "c_out": (getattr(c, f), [
+                         x + out_buffers(f, man) for x in argl]),
+                     "py": (getattr(py, f), argl),
                      "pin": (getattr(pp, f), [PinPython.args(f, s) for s in S])}
             res = interleaved(impls, a.rounds)
-            (cm, cn), (pm_, pn), (nm, nn) = stat(res["c"]), stat(res["py"]), stat(res["pin"])
-            lines.append(f"| {f} | {cm:.2f} ({cn:.2f}) | {pm_:.2f} ({pn:.2f}) | {nm:.2f} ({nn:.2f}) "
-                         f"| {nm / cm:.1f}x | {nn / cn:.1f}x |")
+            (cm, cn), (om, on), (pm_, pn), (nm, nn) = (stat(res[k]) for k in ("c", "c_out", "py",
+                                                                                "pin"))
+            lines.append(f"| {f} | {cm:.2f} ({cn:.2f}) | {om:.2f} ({on:.2f}) | {pm_:.2f} ({pn:.2f}) "
+                         f"| {nm:.2f} ({nn:.2f}) | {nm / cm:.1f}x | {nn / cn:.1f}x | {nm / om:.1f}x |")
             print(lines[-1], flush=True)
         lines.append("")
     lines += ["## Whole control step (ImpedanceController.step, 1 kHz readings, moving reference)",

@@ -12,8 +12,9 @@ belong to the sources beside it:
 * `open_library` compares them with the files on disk and raises ModelLoadError (one line)
   on the first difference, so a stale or foreign library is never called.
 
-The shim also has a packed entry point per function (all inputs in one array, all
-outputs in another), which is what runtime.cmodel calls.
+The shim also has the entry points runtime.cmodel and runtime.cstep call: per function
+one without arguments on a buffer in the library and one on a caller's buffer (inputs and
+outputs in one array), and the step with one argument (see shim_source).
 
 `c_sources` is the one list of the C files the library is built from (the builder and the
 loader's digest both read it).
@@ -28,8 +29,14 @@ import re
 import sys
 
 from .errors import ModelLoadError
+from .faults import INPUT_LIMIT
 
 BUILD_DIR = ".build"
+#: the version of the shim's entry points (shim_source); a library of another is refused
+SHIM_VERSION = 2
+#: what <module>_step_checked returns, before the step runs, for inputs Python must name
+STEP_FAST_PATH_REFUSED = -1
+
 _SUFFIX = ".dylib" if sys.platform == "darwin" else (".dll" if sys.platform == "win32" else ".so")
 
 
@@ -109,9 +116,11 @@ def header_identity(gen_dir: str, module: str) -> dict:
 def shim_source(module: str, arm: str, manifest_sha256: str, digest: str, has_step: bool,
                 functions: dict) -> str:
     """The build-time unit compiled into the library (C99, warning-free): the identity
-    functions <module>_lib_* and, per generated function, a packed entry point
-    <module>_<fn>_packed(x, y) taking all inputs in one array and writing all outputs into
-    another (two pointers per call from Python instead of one per port)."""
+    functions <module>_lib_*; per generated function one buffer <module>_<fn>_io (inputs,
+    then outputs) and two entry points, <module>_<fn>_call(void) on that buffer and
+    <module>_<fn>_buf(b) on another one laid out alike (runtime.cmodel: a foreign call
+    costs about 0.1 us per argument, so none or one instead of one per port); the packed
+    steps and <module>_step_checked(args), the step with its input ranges checked."""
     P = module.upper()
     R = f"{P}_REAL"
     lines = [f"/* Build-time shim of lib{module} (derive.cbuild; runtime.clib.shim_source). */",
@@ -126,7 +135,8 @@ def shim_source(module: str, arm: str, manifest_sha256: str, digest: str, has_st
            ("const char *", "arm_sha256", f"{P}_ARM_SHA256"),
            ("const char *", "generator_version", f"{P}_GENERATOR_VERSION"),
            ("const char *", "manifest_sha256", f'"{manifest_sha256}"'),
-           ("const char *", "sources_sha256", f'"{digest}"')]
+           ("const char *", "sources_sha256", f'"{digest}"'),
+           ("int ", "shim_version", str(SHIM_VERSION))]
     for ret, name, value in fns:
         lines.append(f"{ret}{module}_lib_{name}(void);")
         lines.append(f"{ret}{module}_lib_{name}(void) {{ return {value}; }}")
@@ -151,20 +161,54 @@ def shim_source(module: str, arm: str, manifest_sha256: str, digest: str, has_st
         lines.append(f"{sig}\n{{ return {module}_step_pose(s, r[0], k[0], k + 1, k + 1 + {N}, "
                      f"use_prev ? k + 1 + 2 * {N} : NULL, r + 1, r + 13, r + 19, out, "
                      f"out + {N}); }}\n#endif")
+    if has_step:
+        # the checked step: one pointer argument (runtime.cstep's StepArgs) instead of five;
+        # returns STEP_FAST_PATH_REFUSED before the step runs when t is not finite or a tick
+        # or count is outside +-INPUT_LIMIT, so that Python's input checks name the fault
+        A = f"{module}_step_args"
+        lines.append(f"typedef struct {{ {module}_step_state *s; const {R} *r; "
+                     f"const long long *k; {R} *out; int use_prev; int pose; }} {A};")
+        lines.append(f"size_t {module}_lib_step_args_size(void);")
+        lines.append(f"size_t {module}_lib_step_args_size(void) {{ return sizeof({A}); }}")
+        lines.append(f"int {module}_step_checked(const {A} *a);")
+        nk = f"(1 + (a->use_prev ? 3 : 2) * {N})"
+        call = (f"{module}_step(a->s, a->r[0], a->k[0], a->k + 1, a->k + 1 + {N}, "
+                f"a->use_prev ? a->k + 1 + 2 * {N} : NULL, a->r + 1, a->r + 4, a->r + 7, "
+                f"a->out, a->out + {N})")
+        if "impedance_torque_pose" in functions:
+            pose = (f"#if !defined({P}_STEP_NO_POSE)\n    if (a->pose) return {module}_step_pose("
+                    f"a->s, a->r[0], a->k[0], a->k + 1, a->k + 1 + {N}, a->use_prev ? "
+                    f"a->k + 1 + 2 * {N} : NULL, a->r + 1, a->r + 13, a->r + 19, a->out, "
+                    f"a->out + {N});\n#endif\n")
+        else:
+            pose = ""
+        lines.append(f"int {module}_step_checked(const {A} *a)\n{{\n    int i;\n"
+                     f"    if (!(a->r[0] - a->r[0] == 0)) return {STEP_FAST_PATH_REFUSED};\n"
+                     f"    for (i = 0; i < {nk}; i++)\n"
+                     f"        if (a->k[i] < -{INPUT_LIMIT}LL || a->k[i] > {INPUT_LIMIT}LL) "
+                     f"return {STEP_FAST_PATH_REFUSED};\n"
+                     f"{pose}    return {call};\n}}")
     for name, fn in functions.items():
-        args, off = [], 0
-        for i in fn["inputs"]:
-            args.append(f"x + {off}")
-            off += i["size"]
-        off = 0
-        for o in fn["outputs"]:
-            args.append(f"y + {off}")
-            off += o["size"]
+        nx = sum(i["size"] for i in fn["inputs"])
+        ny = sum(o["size"] for o in fn["outputs"])
         ret = "void" if fn["c_returns"] == "void" else "int"
-        sig = f"{ret} {module}_{name}_packed(const {R} *x, {R} *y)"
-        body = f"{module}_{name}({', '.join(args)});"
-        lines.append(f"{sig};")
-        lines.append(f"{sig} {{ {'' if ret == 'void' else 'return '}{body} }}")
+        rtn = "" if ret == "void" else "return "
+        io = f"{module}_{name}_io"
+
+        def args(b):
+            out, off = [], 0
+            for p in (*fn["inputs"], *fn["outputs"]):
+                out.append(f"{b} + {off}")
+                off += p["size"]
+            return ", ".join(out)
+        # one buffer: the inputs, then the outputs (one pointer per call from Python);
+        # <fn>_io is the buffer of <fn>_call (no argument at all), which one CModule per
+        # loaded library owns (runtime.cmodel)
+        lines.append(f"extern {R} {io}[{nx + ny}];\n{R} {io}[{nx + ny}];")
+        lines.append(f"{ret} {module}_{name}_call(void);")
+        lines.append(f"{ret} {module}_{name}_call(void) {{ {rtn}{module}_{name}({args(io)}); }}")
+        lines.append(f"{ret} {module}_{name}_buf({R} *b);")
+        lines.append(f"{ret} {module}_{name}_buf({R} *b) {{ {rtn}{module}_{name}({args('b')}); }}")
     return "\n".join(lines) + "\n"
 
 
@@ -209,6 +253,15 @@ def open_library(gen_dir: str, module: str, path: str | None = None):
     except AttributeError:
         raise ModelLoadError(f"{path}: not a library of arm {arm!r} (no {module}_lib_* "
                              f"identity); {rebuild}") from None
+    try:
+        shim = getattr(lib, f"{module}_lib_shim_version")
+        shim.restype, shim.argtypes = ctypes.c_int, []
+        shim = shim()
+    except AttributeError:
+        shim = 1
+    if shim != SHIM_VERSION:
+        raise ModelLoadError(f"{path}: refused, built by another runtime version (shim "
+                             f"version {shim} in the library, {SHIM_VERSION} here); {rebuild}")
     checks = (
         ("arm", got["arm"], arm, "built for another arm"),
         ("scalar type", "float" if got["real_is_float"] else "double",

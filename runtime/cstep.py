@@ -22,12 +22,14 @@ from __future__ import annotations
 
 import ctypes
 import os
+import struct
 
 from .clib import open_library
-from .controller import ImpedanceController
+from .controller import ImpedanceController, _short
 from .config_rules import CONFIG_CODES
 from .errors import ModelLoadError, RuntimeConfigError
-from .faults import FAULT_REFERENCE_NONFINITE
+from .cstep_call import STEP_FAST_PATH_REFUSED, StepCall, input_taker
+from .faults import FAULT_INPUT_RANGE, FAULT_REFERENCE_NONFINITE
 from .trajectory import Constant
 
 # The layouts of <arm>_step_config / _status / _unified: the same tables as
@@ -166,23 +168,21 @@ def make_class(base):
             self._c_obj_est = f("step_object", ctypes.c_int, [vp, ctypes.c_int, R * 4, R * 2])
             self._c_msg = f("step_config_message", ctypes.c_char_p, [ctypes.c_int])
             get = f("step_get", None, [vp, DN, DN, DN, vp])
-            # the packed step (runtime.clib.shim_source): three buffers and the state bound
-            # once, so a step is one foreign call without arguments
+            # the step: three buffers and the state bound once, one foreign call with one
+            # pre-built argument (runtime.cstep_call)
+            sc = StepCall(lib, module, R, self._state, n, 10, 3, self.needs_prev_edges, False)
+            self._sc, self._rb, self._kb = sc, sc.rb, sc.kb
             size = ctypes.sizeof(R)
-            rb, kb, ob = (R * 10)(), (ctypes.c_longlong * (1 + 3 * n))(), (R * (n + 3))()
-            self._rb, self._kb = rb, kb
-            self._cX0, self._cXd0, self._cXdd0 = (D3.from_buffer(rb, size * o) for o in (1, 4, 7))
-            self._ccounts, self._cedges, self._cprev = (LN.from_buffer(kb, 8 * o) for o in
+            self._cX0, self._cXd0, self._cXdd0 = (D3.from_buffer(sc.rb, size * o) for o in (1, 4, 7))
+            self._ccounts, self._cedges, self._cprev = (LN.from_buffer(sc.kb, 8 * o) for o in
                                                         (1, 1 + n, 1 + 2 * n))
-            self._ctau, self._cFe = DN.from_buffer(ob, 0), D3.from_buffer(ob, size * n)
+            self._ctau, self._cFe = DN.from_buffer(sc.ob, 0), D3.from_buffer(sc.ob, size * n)
             self._cq, self._cqd, self._cqdd = DN(), DN(), DN()
             import functools
             self._c_get = functools.partial(get, self._state, self._cq, self._cqd, self._cqdd,
                                             ctypes.byref(self._status))
-            step = f("step_packed", ctypes.c_int, [vp, type(rb), type(kb), ctypes.c_int,
-                                                   type(ob)])
-            self._c_step = functools.partial(step, self._state, rb, kb,
-                                             1 if self.needs_prev_edges else 0, ob)
+            self._c_step = sc.call
+            self._take_fast = input_taker(n, self.needs_prev_edges)
             # the configuration the Python constructor checked, into the C struct
             c, cfg = self._cfg, self.config
             for name, _, per_joint in CONFIG_LAYOUT:
@@ -220,7 +220,11 @@ def make_class(base):
         def _push_object(self):
             """The object of eq. 29 into C: once for a constant one, else every step."""
             traj = self.object_trajectory
-            traj.evaluate(0.0, self.X1, self.Xd1, self.Xdd1)
+            try:
+                traj.evaluate(0.0, self.X1, self.Xd1, self.Xdd1)
+            except Exception:         # the first step evaluates it again and latches the fault
+                self._obj_const = False
+                return
             self._obj_const = type(traj) is Constant
             D3, D9 = self._D3, self._D9
             self._c_object(self._state, D9(*self.object_M), D9(*self.object_B),
@@ -308,53 +312,52 @@ def make_class(base):
             """One control step in C; same arguments, returns and faults as the Python step."""
             if self.fault:
                 return self._result
-            n = self.n
-            taken = self._take_inputs(t, now_ticks, counts, edge_ticks, prev_edge_ticks)
-            if taken is None:
-                return self._result
-            t, now_ticks = taken
-            cb, eb = self._counts, self._edges
-            self._ccounts[:] = cb
-            self._cedges[:] = eb
-            if self.needs_prev_edges:
-                self._cprev[:] = self._prev_edges
+            sc = self._sc
+            if not self._take_fast(sc.kb, t, now_ticks, counts, edge_ticks, prev_edge_ticks):
+                # anything off the common path: the Python step's checks and faults
+                taken = self._take_inputs(t, now_ticks, counts, edge_ticks, prev_edge_ticks)
+                if taken is None:
+                    return self._result
+                t, now_ticks = taken
+                sc.pack_k(sc.kb, 0, now_ticks, *self._counts, *self._edges, *self._prev_edges)
             # the reference (and the hold-the-first-pose default, from the first estimate)
             hold = self._hold_from_first
             if hold:
-                est = self.estimator._py
-                q0 = [cb[i] * est.angle_per_count[i] + est.offsets[i] for i in range(n)]
+                est, kb = self.estimator._py, sc.kb
+                q0 = [kb[1 + i] * est.angle_per_count[i] + est.offsets[i] for i in range(self.n)]
                 traj = Constant(self._fk(q0))
             else:
                 traj = self.trajectory
             X0, Xd0, Xdd0 = self.X0, self.Xd0, self.Xdd0
-            traj.evaluate(t, X0, Xd0, Xdd0)
             try:
-                self._cX0[:] = X0
-                self._cXd0[:] = Xd0
-                self._cXdd0[:] = Xdd0
-            except TypeError:
+                traj.evaluate(t, X0, Xd0, Xdd0)
+            except Exception as e:        # a broken trajectory: zero torque, as in Python
+                self._trip_text(FAULT_REFERENCE_NONFINITE, "reference trajectory failed",
+                                f"trajectory.evaluate() raised {type(e).__name__}: "
+                                f"{_short(str(e), 200)}")
+                return self._result
+            try:
+                sc.pack_r(sc.rb, 0, t, *X0, *Xd0, *Xdd0)
+            except (TypeError, ValueError, struct.error):
                 self.trip(FAULT_REFERENCE_NONFINITE, -1, "the reference is not a number")
                 return self._result
             obj_bad = False
             if self.mode == "error_zeroing" and not self._obj_const:
-                X1, Xd1, Xdd1 = self.X1, self.Xd1, self.Xdd1
-                self.object_trajectory.evaluate(t, X1, Xd1, Xdd1)
-                if all(x - x == 0.0 for x in (*X1, *Xd1, *Xdd1)):
-                    D3 = self._D3
-                    self._c_object(self._state, self._D9(*self.object_M),
-                                   self._D9(*self.object_B), self._D9(*self.object_K),
-                                   D3(*X1), D3(*Xd1), D3(*Xdd1))
-                else:
-                    obj_bad = True
-            self._rb[0] = t
-            self._kb[0] = now_ticks
+                obj_bad = self._step_object(t)
+                if obj_bad is None:
+                    return self._result
             code = self._c_step()
             self._c_steps += 1
             if code:
+                if code == STEP_FAST_PATH_REFUSED:     # a range: the Python checks name it
+                    if self._take_inputs(t, now_ticks, counts, edge_ticks,
+                                         prev_edge_ticks) is not None:
+                        self.trip(FAULT_INPUT_RANGE, -1, "input out of range")
+                    return self._result
                 st = self._read()[3]
                 self.fault, self.fault_joint, self.fault_detail = code, st.fault_joint, ""
                 tau, Fe = self.tau, self.Fe
-                for i in range(n):
+                for i in range(self.n):
                     tau[i] = 0.0
                 Fe[0] = Fe[1] = Fe[2] = 0.0
                 return self._result
@@ -365,9 +368,27 @@ def make_class(base):
             if hold:
                 self.trajectory = traj
                 self._hold_from_first = False
-            self.tau[:] = self._ctau[:]      # [:] first: iterating a ctypes array is slow
-            self.Fe[:] = self._cFe[:]
+            self.tau[:] = sc.tau()
+            self.Fe[:] = sc.Fe()
             return self._result
+
+        def _step_object(self, t):
+            """The moving object of eq. 29 into C: False, True (non-finite: the fault
+            after the step, as before) or None (its evaluate raised: latched)."""
+            X1, Xd1, Xdd1 = self.X1, self.Xd1, self.Xdd1
+            try:
+                self.object_trajectory.evaluate(t, X1, Xd1, Xdd1)
+            except Exception as e:
+                self._trip_text(FAULT_REFERENCE_NONFINITE, "object trajectory failed",
+                                f"object_trajectory.evaluate() raised {type(e).__name__}: "
+                                f"{_short(str(e), 200)}")
+                return None
+            if all(x - x == 0.0 for x in (*X1, *Xd1, *Xdd1)):
+                D3 = self._D3
+                self._c_object(self._state, self._D9(*self.object_M), self._D9(*self.object_B),
+                               self._D9(*self.object_K), D3(*X1), D3(*Xd1), D3(*Xdd1))
+                return False
+            return True
 
     CStepController.__name__ = CStepController.__qualname__ = "CStepController"
     return CStepController

@@ -235,3 +235,37 @@ def test_lengths_are_checked_per_input_not_in_total(cmod):
     for m in (PY, cmod):
         with pytest.raises(ValueError, match="not enough values to unpack"):
             m.coriolis([0.1, 0.2], [0.1, 0.2, 0.3, 0.4])
+
+
+def test_a_copy_has_its_own_buffers_and_the_same_results(cmod):
+    """The first object calls the library's own buffers without arguments; a copy passes
+    its own buffer: both agree with the Python and do not disturb each other."""
+    other = cmod.copy()
+    assert cmod.SHARES_LIBRARY_BUFFERS and not other.SHARES_LIBRARY_BUFFERS
+    rng = random.Random(5)
+    for name in ("impedance_torque_cartesian", "force_estimate_cartesian", "inertia"):
+        fn = MAN["functions"][name]
+        a, b = random_args(fn, rng), random_args(fn, rng)
+        ra = as_tuple(getattr(cmod, name)(*a))
+        rb = as_tuple(getattr(other, name)(*b))
+        assert getattr(cmod, name).__globals__["_b"] is not getattr(other, name).__globals__["_b"]
+        for got, want in ((ra, as_tuple(getattr(PY, name)(*a))),
+                          (rb, as_tuple(getattr(PY, name)(*b)))):
+            for x, y in zip(got, want):
+                assert all(math.isclose(u, v, rel_tol=1e-10, abs_tol=1e-10)
+                           for u, v in zip(x, y)), name
+
+
+def test_a_library_of_another_shim_version_is_refused(cmod, monkeypatch):
+    from runtime import clib
+    monkeypatch.setattr(clib, "SHIM_VERSION", clib.SHIM_VERSION + 1)
+    with pytest.raises(ModelLoadError, match="another runtime version") as ei:
+        clib.open_library(cmod._gen_dir, cmod._module_name, cmod.LIBRARY)
+    assert "\n" not in str(ei.value)
+
+
+def test_the_shims_input_limit_is_the_runtimes():
+    from runtime import clib, faults
+    assert clib.INPUT_LIMIT == faults.INPUT_LIMIT
+    src = clib.shim_source("m", "m", "0", "0", True, {})
+    assert f"{faults.INPUT_LIMIT}LL" in src and f"return {clib.STEP_FAST_PATH_REFUSED};" in src

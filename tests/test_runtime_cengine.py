@@ -138,7 +138,13 @@ def test_c_engine_holds_the_first_pose_and_saturates_alike():
 BAD = [((0.0035, 3500, [1, 2, 3, 4], [-1, -1, -1]), faults.FAULT_INPUT_INVALID),
        ((0.0035, 3500, [1, 2 ** 63, 3], [-1, -1, -1]), faults.FAULT_INPUT_RANGE),
        ((math.nan, 3500, [1, 2, 3], [-1, -1, -1]), faults.FAULT_INPUT_NONFINITE),
-       ((0.0035, 3500, [1, "2", 3], [-1, -1, -1]), faults.FAULT_INPUT_INVALID)]
+       ((0.0035, 3500, [1, "2", 3], [-1, -1, -1]), faults.FAULT_INPUT_INVALID),
+       # within a C long long but beyond +-INPUT_LIMIT: refused by the C check before the
+       # step runs, named by the Python checks
+       ((0.0035, 2 ** 62, [1, 2, 3], [-1, -1, -1]), faults.FAULT_INPUT_RANGE),
+       ((0.0035, 3500, [1, 2, 3], [-1, -2 ** 62, -1]), faults.FAULT_INPUT_RANGE),
+       ((0.0035, 3500, [1, True, 3], [-1, -1, -1]), faults.FAULT_INPUT_INVALID),
+       ((0.0035, 3500, (c for c in [1, 2, 3]), [-1, -1, -1]), faults.FAULT_INPUT_INVALID)]
 
 
 @pytest.mark.parametrize("args,code", BAD)
@@ -150,6 +156,31 @@ def test_c_engine_bad_input_latches_the_pythons_fault_and_message(args, code):
         assert ctrl.fault == code and tau == [0.0] * 3 and Fe == [0.0] * 3
     assert c.fault_message == py.fault_message and c.fault_joint == py.fault_joint
     assert c.step(0.007, 7000, [1, 2, 3], [-1, -1, -1])[0] == [0.0] * 3    # latched
+
+
+def test_c_engine_takes_integral_floats_and_numpy_ints_as_python_does():
+    py, c = pair(trajectory=None)
+    for args in ((0.0, 0, [1, 2, 3], [-1, -1, -1]), (0.0035, 3500.0, [1, 2.0, 3], [-1, -1, -1]),
+                 (np.float64(0.007), np.int64(7000), np.array([2, 3, 4]), [6990, 6995, 6999])):
+        want = py.step(*args)
+        got = c.step(*args)
+        assert py.fault == c.fault == 0, (py.fault_message, c.fault_message)
+        np.testing.assert_allclose(got[0], want[0], rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.parametrize("obj", [False, True])
+def test_c_engine_a_raising_trajectory_latches_the_pythons_fault(obj):
+    class Boom:
+        def evaluate(self, t, X0, Xd0, Xdd0):
+            raise RuntimeError("generator crashed")
+    kw = (dict(mode="error_zeroing", object_impedance=(1.0, 10.0, 100.0), trajectory=None,
+               object_trajectory=Boom()) if obj else dict(trajectory=Boom()))
+    py, c = (ImpedanceController(PY, engine=e, M=1.0, K=300.0, period=0.0035, **kw)
+             for e in ("python", "c"))
+    for ctrl in (py, c):
+        tau, Fe = ctrl.step(0.0, 0, [1, 2, 3], [-1, -1, -1])      # never raises
+        assert ctrl.fault == faults.FAULT_REFERENCE_NONFINITE and tau == [0.0] * 3
+    assert c.fault_message == py.fault_message and "raised RuntimeError" in c.fault_message
 
 
 def test_c_engine_refuses_what_python_refuses_and_needs_a_library(tmp_path):
