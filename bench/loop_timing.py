@@ -3,14 +3,18 @@
 A replay driver feeds the controller pre-recorded encoder samples of a slow sinusoidal
 motion (so the driver itself costs next to nothing) and discards the torques. For each
 control period the loop runs for a fixed wall-clock duration and reports step-duration
-percentiles, release jitter and missed deadlines. Writes bench/loop_results.md.
+percentiles, release jitter and missed deadlines, for the pure-Python step
+(engine="python") and the generated C step behind the same API (engine="c", runtime.cstep);
+then the issue-22 run, 1 kHz over --long seconds (60) per engine, with the jitter
+percentiles (|release-to-release period - nominal|). Writes bench/loop_results.md.
 
-    python bench/loop_timing.py [--seconds 3] [--out bench/loop_results.md]
+    python bench/loop_timing.py [--seconds 3] [--long 60] [--engines python,c] [--out bench/loop_results.md]
 """
 from __future__ import annotations
 
 import argparse
 import math
+import os
 import platform
 import sys
 import time
@@ -57,7 +61,7 @@ class ReplayDriver:
         pass
 
 
-def run_period(model, period, seconds):
+def run_period(model, period, seconds, engine="python"):
     n = model.N_JOINTS
     cpr = model.ENCODER_COUNTS_PER_REV
     q0 = [0.2, 0.6, -1.2][:n] + [0.0] * max(0, n - 3)
@@ -69,44 +73,75 @@ def run_period(model, period, seconds):
         t, now, c, e, _ = edges_from_function(fn, cpr[i], period, 2.0, sub=4)
         samples.append((t[:-1], now[:-1], c[:-1], e[:-1]))
     X = model.fk_cartesian(q0)
-    ctrl = ImpedanceController(model, M=1.0, K=[300.0, 300.0, 300.0], X_hold=X, period=period,
-                               warn_passivity=False)
+    ctrl = ImpedanceController(model, engine=engine, M=1.0, K=[300.0, 300.0, 300.0], X_hold=X,
+                               period=period, warn_passivity=False)
+    assert getattr(ctrl, "engine", "python") == engine, engine
     drv = ReplayDriver(samples)
     steps = int(seconds / period)
     stats = LoopRunner(ctrl, drv).run(steps=steps)
     return stats
 
 
+def jitter_percentiles(stats, ps=(50, 99, 99.9, 100)) -> dict:
+    """Percentiles of |release-to-release period - nominal|, s."""
+    dev = sorted(abs(x - stats.period) for x in stats.periods[:max(stats.steps - 1, 0)])
+    if not dev:
+        return {p: 0.0 for p in ps}
+    return {p: dev[min(len(dev) - 1, int(round((len(dev) - 1) * p / 100.0)))] for p in ps}
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--seconds", type=float, default=3.0)
+    ap.add_argument("--long", type=float, default=60.0,
+                    help="seconds of the 1 kHz run per engine (0: none)")
+    ap.add_argument("--engines", default="python,c")
     ap.add_argument("--out", default=str(ROOT / "bench" / "loop_results.md"))
     args = ap.parse_args(argv)
-    model = load_generated("tachi_dd3", backend="python")    # the pure-Python loop
-    rows = []
+    engines = [e.strip() for e in args.engines.split(",") if e.strip()]
+    model = load_generated("tachi_dd3", backend="python")
+    with open("/proc/loadavg") as fh:
+        load0 = fh.read().split()[:3]
+    rows, long_rows = [], []
     for p in PERIODS:
-        print(f"loop: period {p * 1e3:.3g} ms for {args.seconds:g} s", flush=True)
-        s = run_period(model, p, args.seconds).summary()
-        rows.append((p, s))
+        for e in engines:       # the engines interleaved, period by period
+            print(f"loop: engine={e}, period {p * 1e3:.3g} ms for {args.seconds:g} s", flush=True)
+            rows.append((e, p, run_period(model, p, args.seconds, e)))
+    if args.long > 0:
+        for e in engines:
+            print(f"loop: engine={e}, 1 kHz for {args.long:g} s", flush=True)
+            long_rows.append((e, 1e-3, run_period(model, 1e-3, args.long, e)))
     with open("/proc/loadavg") as fh:
         load = fh.read().split()[:3]
-    lines = ["# Real-time loop timing (`runtime.loop.LoopRunner`, Python controller)", "",
-             f"Command: `python bench/loop_timing.py --seconds {args.seconds:g}` (part of "
-             "`make bench`). Wall clock (`time.perf_counter`), sleep then spin 0.2 ms before "
-             "each release; a replay driver (pre-recorded encoder edges, negligible cost); "
-             "the full Python control step of `tachi_dd3`. Not a real-time OS: the tails show "
-             "what a stock Linux scheduler does to a Python loop.", "",
-             f"Machine: {platform.machine()}, {platform.python_implementation()} "
-             f"{platform.python_version()}, load average {' '.join(load)} at the end.", "",
-             "| period | steps | step p50 | step p99 | step max | jitter rms | jitter max | "
-             "missed deadlines |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]
-    for p, s in rows:
-        us = lambda x: f"{x * 1e6:.1f} µs"  # noqa: E731
-        lines.append(f"| {p * 1e3:.3g} ms | {s['steps']} | {us(s['step_p50_s'])} | "
-                     f"{us(s['step_p99_s'])} | {us(s['step_max_s'])} | {us(s['jitter_rms_s'])} | "
-                     f"{us(s['jitter_max_s'])} | {s['missed_deadlines']} "
-                     f"({100.0 * s['missed_deadlines'] / s['steps']:.2f} %) |")
-    Path(args.out).write_text("\n".join(lines) + "\n")
+    us = lambda x: f"{x * 1e6:.1f} µs"  # noqa: E731
+    cmd = " ".join(["python bench/loop_timing.py", *(sys.argv[1:] if argv is None else argv)])
+    lines = ["# Real-time loop timing (`runtime.loop.LoopRunner`, engine=\"python\" and \"c\")", "",
+             f"Command: `{cmd}` (part of `make bench`). Wall clock (`time.perf_counter`), sleep "
+             "then spin 0.2 ms before each release; a replay driver (pre-recorded encoder edges, "
+             "negligible cost); the whole control step of `tachi_dd3` "
+             "(ImpedanceController.step): engine=\"python\" the pure-Python step, engine=\"c\" "
+             "the generated C step behind the same API (runtime.cstep). Not a real-time OS: the "
+             "tails show what a stock Linux scheduler does to a Python loop.", "",
+             f"Machine: {platform.machine()}, {os.cpu_count()} cores, "
+             f"{platform.python_implementation()} {platform.python_version()}, load average "
+             f"{' '.join(load0)} at the start, {' '.join(load)} at the end.", ""]
+
+    def table(title, rs):
+        out = [title, "", "| engine | period | steps | step p50 | step p99 | step max | jitter p50 | "
+               "jitter p99 | jitter p99.9 | jitter max | jitter rms | missed deadlines |",
+               "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+        for e, p, st in rs:
+            s, j = st.summary(), jitter_percentiles(st)
+            out.append(f"| {e} | {p * 1e3:.3g} ms | {s['steps']} | {us(s['step_p50_s'])} | "
+                       f"{us(s['step_p99_s'])} | {us(s['step_max_s'])} | {us(j[50])} | "
+                       f"{us(j[99])} | {us(j[99.9])} | {us(j[100])} | {us(s['jitter_rms_s'])} | "
+                       f"{s['missed_deadlines']} "
+                       f"({100.0 * s['missed_deadlines'] / max(s['steps'], 1):.2f} %) |")
+        return out + [""]
+    if long_rows:
+        lines += table(f"## 1 kHz over {args.long:g} s per engine (issue 22)", long_rows)
+    lines += table(f"## Periods, {args.seconds:g} s each", rows)
+    Path(args.out).write_text("\n".join(lines))
     print("\n".join(lines))
     return 0
 
