@@ -5,7 +5,8 @@ motion (so the driver itself costs next to nothing) and discards the torques. Fo
 control period the loop runs for a fixed wall-clock duration and reports step-duration
 percentiles, release jitter and missed deadlines, for the pure-Python step
 (engine="python") and the generated C step behind the same API (engine="c", runtime.cstep);
-then the issue-22 run, 1 kHz over --long seconds (60) per engine, with the jitter
+then the issue-22 run, 1 kHz over --long seconds (60) per engine (in --chunk 10 s pieces,
+the engines alternating, so both see the same load), with the jitter
 percentiles (|release-to-release period - nominal|). Writes bench/loop_results.md.
 
     python bench/loop_timing.py [--seconds 3] [--long 60] [--engines python,c] [--out bench/loop_results.md]
@@ -82,6 +83,18 @@ def run_period(model, period, seconds, engine="python"):
     return stats
 
 
+def merge(parts):
+    """One TimingStats of consecutive runs (the periods across their joins left out)."""
+    from runtime.loop import TimingStats
+    dur, per = [], []
+    for st in parts:
+        dur += st.durations[:st.steps]
+        per += st.periods[:max(st.steps - 1, 0)]
+    out = TimingStats(parts[0].period, dur, per, sum(st.missed for st in parts),
+                      sum(st.faults for st in parts), len(dur))
+    return out
+
+
 def jitter_percentiles(stats, ps=(50, 99, 99.9, 100)) -> dict:
     """Percentiles of |release-to-release period - nominal|, s."""
     dev = sorted(abs(x - stats.period) for x in stats.periods[:max(stats.steps - 1, 0)])
@@ -95,6 +108,8 @@ def main(argv=None):
     ap.add_argument("--seconds", type=float, default=3.0)
     ap.add_argument("--long", type=float, default=60.0,
                     help="seconds of the 1 kHz run per engine (0: none)")
+    ap.add_argument("--chunk", type=float, default=10.0,
+                    help="the 1 kHz run in chunks of this many seconds, engines alternating")
     ap.add_argument("--engines", default="python,c")
     ap.add_argument("--out", default=str(ROOT / "bench" / "loop_results.md"))
     args = ap.parse_args(argv)
@@ -108,9 +123,15 @@ def main(argv=None):
             print(f"loop: engine={e}, period {p * 1e3:.3g} ms for {args.seconds:g} s", flush=True)
             rows.append((e, p, run_period(model, p, args.seconds, e)))
     if args.long > 0:
-        for e in engines:
-            print(f"loop: engine={e}, 1 kHz for {args.long:g} s", flush=True)
-            long_rows.append((e, 1e-3, run_period(model, 1e-3, args.long, e)))
+        # in chunks, the engines alternating, so that both see the same (shared-machine) load
+        chunks = max(1, int(math.ceil(args.long / args.chunk)))
+        parts = {e: [] for e in engines}
+        for k in range(chunks):
+            for e in (engines if k % 2 == 0 else engines[::-1]):
+                print(f"loop: engine={e}, 1 kHz, chunk {k + 1}/{chunks} of "
+                      f"{args.long / chunks:g} s", flush=True)
+                parts[e].append(run_period(model, 1e-3, args.long / chunks, e))
+        long_rows = [(e, 1e-3, merge(parts[e])) for e in engines]
     with open("/proc/loadavg") as fh:
         load = fh.read().split()[:3]
     us = lambda x: f"{x * 1e6:.1f} µs"  # noqa: E731
@@ -139,7 +160,9 @@ def main(argv=None):
                        f"({100.0 * s['missed_deadlines'] / max(s['steps'], 1):.2f} %) |")
         return out + [""]
     if long_rows:
-        lines += table(f"## 1 kHz over {args.long:g} s per engine (issue 22)", long_rows)
+        lines += table(f"## 1 kHz over {args.long:g} s per engine (issue 22; in chunks of "
+                       f"{args.long / max(1, int(math.ceil(args.long / args.chunk))):g} s, the "
+                       "engines alternating)", long_rows)
     lines += table(f"## Periods, {args.seconds:g} s each", rows)
     Path(args.out).write_text("\n".join(lines))
     print("\n".join(lines))
