@@ -226,13 +226,43 @@ def _read_identity(lib, module: str) -> dict:
     return out
 
 
+_VERIFIED: dict = {}      # (library, gen_dir, module) -> (files' stat signature, library)
+
+
+def _signature(gen_dir: str, module: str, path: str):
+    """(mtime_ns, size, inode) of the library and of every file its check reads."""
+    out = []
+    for p in (path, os.path.join(gen_dir, "manifest.json"), *c_sources(gen_dir, module),
+              *c_headers(gen_dir, module)):
+        st = os.stat(p)
+        out.append((st.st_mtime_ns, st.st_size, st.st_ino))
+    return tuple(out)
+
+
 def open_library(gen_dir: str, module: str, path: str | None = None):
     """ctypes.PyDLL of the arm's library after checking it belongs to the sources in
     gen_dir. Raises FileNotFoundError when there is no library, ModelLoadError (one line,
-    naming the library and what differs) when it belongs to other sources."""
+    naming the library and what differs) when it belongs to other sources. A library
+    checked before is returned at once while none of the files the check read has changed
+    (mtime, size, inode): every controller with engine="c" opens it."""
     path = os.path.abspath(path or library_path(gen_dir, module))
     if not os.path.isfile(path):
         raise FileNotFoundError(path)
+    key = (path, os.path.abspath(gen_dir), module)
+    try:
+        sig = _signature(gen_dir, module, path)
+    except OSError:
+        sig = None
+    hit = _VERIFIED.get(key)
+    if hit is not None and sig is not None and hit[0] == sig:
+        return hit[1]
+    lib = _open_checked(gen_dir, module, path)
+    if sig is not None:
+        _VERIFIED[key] = (sig, lib)
+    return lib
+
+
+def _open_checked(gen_dir: str, module: str, path: str):
     rebuild = f"rebuild it with `make derive` (or python -m derive.cbuild {gen_dir})"
     try:
         with open(os.path.join(gen_dir, "manifest.json"), "rb") as fh:

@@ -21,6 +21,7 @@ fault_detail is empty for faults the C step latches (the Python names e.g. the e
 from __future__ import annotations
 
 import ctypes
+import functools
 import os
 import struct
 
@@ -61,6 +62,7 @@ def _ctypes(ctype, R):
             "unsigned long long": ctypes.c_ulonglong, "real4": R * 4}[ctype]
 
 
+@functools.lru_cache(maxsize=None)
 def structs(n: int, R):
     """(Config, Status, Unified) ctypes structures for an n-joint arm of scalar R."""
     cfg = type(f"StepConfig{n}", (ctypes.Structure,), {"_fields_": [
@@ -178,7 +180,6 @@ def make_class(base):
                                                         (1, 1 + n, 1 + 2 * n))
             self._ctau, self._cFe = DN.from_buffer(sc.ob, 0), D3.from_buffer(sc.ob, size * n)
             self._cq, self._cqd, self._cqdd = DN(), DN(), DN()
-            import functools
             self._c_get = functools.partial(get, self._state, self._cq, self._cqd, self._cqdd,
                                             ctypes.byref(self._status))
             self._c_step = sc.call

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import math
 import os
+from operator import mul
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -65,9 +66,12 @@ def load_arm_module(arm="tachi_dd3"):
 
 
 def _matvec(J, v):
-    """J v for a flat row-major 3 x n J."""
+    """J v for a flat row-major 3 x n J (sum(map(mul)): the same sums in the same order as
+    a generator expression, bit for bit, at half the cost; the plant calls it 5 times a
+    fine step)."""
     n = len(v)
-    return [sum(J[n * r + k] * v[k] for k in range(n)) for r in range(3)]
+    return [sum(map(mul, J[0:n], v)), sum(map(mul, J[n:2 * n], v)),
+            sum(map(mul, J[2 * n:3 * n], v))]
 
 
 @dataclass

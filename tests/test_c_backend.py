@@ -259,6 +259,7 @@ def test_a_copy_has_its_own_buffers_and_the_same_results(cmod):
 def test_a_library_of_another_shim_version_is_refused(cmod, monkeypatch):
     from runtime import clib
     monkeypatch.setattr(clib, "SHIM_VERSION", clib.SHIM_VERSION + 1)
+    monkeypatch.setattr(clib, "_VERIFIED", {})           # not the checked-before shortcut
     with pytest.raises(ModelLoadError, match="another runtime version") as ei:
         clib.open_library(cmod._gen_dir, cmod._module_name, cmod.LIBRARY)
     assert "\n" not in str(ei.value)
@@ -269,3 +270,17 @@ def test_the_shims_input_limit_is_the_runtimes():
     assert clib.INPUT_LIMIT == faults.INPUT_LIMIT
     src = clib.shim_source("m", "m", "0", "0", True, {})
     assert f"{faults.INPUT_LIMIT}LL" in src and f"return {clib.STEP_FAST_PATH_REFUSED};" in src
+
+
+def test_a_library_checked_before_is_checked_again_when_a_file_changes(cmod, tmp_path):
+    """open_library's shortcut (the files unchanged since the last check) never hides a
+    change: the manifest edited after a successful open is refused at the next."""
+    from runtime import clib
+    d = tmp_path / "tachi_dd3"
+    shutil.copytree(cmod._gen_dir, d)                 # with its .build: a new library path
+    lib = clib.open_library(str(d), "tachi_dd3")
+    assert clib.open_library(str(d), "tachi_dd3") is lib          # the shortcut
+    man = d / "manifest.json"
+    man.write_text(man.read_text() + " ")
+    with pytest.raises(ModelLoadError, match="stale: manifest.json changed"):
+        clib.open_library(str(d), "tachi_dd3")
