@@ -37,10 +37,12 @@ def _taker_source(n: int, prev: bool) -> str:
          f"        if len(counts) != {n} or len(edges) != {n}" +
          (f" or prev is None or len(prev) != {n}:" if prev else ":"),
          "            return False",
-         f"        {', '.join(c)}, = counts",
-         f"        {', '.join(e)}, = edges"]
+         # indexed, not iterated: what the Python step reads (a mapping with int keys 0..n-1
+         # passes both, one without them fails both)
+         f"        {', '.join(c)}, = " + ", ".join(f"counts[{i}]" for i in range(n)) + ",",
+         f"        {', '.join(e)}, = " + ", ".join(f"edges[{i}]" for i in range(n)) + ","]
     if prev:
-        L.append(f"        {', '.join(p)}, = prev")
+        L.append(f"        {', '.join(p)}, = " + ", ".join(f"prev[{i}]" for i in range(n)) + ",")
     L += [f"        if type(t) is float and t - t == 0.0 and {types}:",
           f"            _pack(kb, 0, now, {', '.join(c + e + p)})",
           "            return True",
