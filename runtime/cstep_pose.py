@@ -18,11 +18,13 @@ from __future__ import annotations
 
 import ctypes
 import functools
+import struct
 
 from .cstep import (CONFIG_LAYOUT, METHODS, MODES, SPACE_ENGINE_CLASSES, _EstimatesView, _lib_fn,
                     library_of, structs)
 from .errors import ModelLoadError, RuntimeConfigError
-from .faults import FAULT_REFERENCE_NONFINITE, FAULT_TORQUE_NONFINITE
+from .cstep_call import STEP_FAST_PATH_REFUSED, StepCall, input_taker
+from .faults import FAULT_INPUT_RANGE, FAULT_REFERENCE_NONFINITE, FAULT_TORQUE_NONFINITE
 from .pose import ConstantPose, PoseController
 
 
@@ -67,22 +69,21 @@ class CPoseController(PoseController):
         self._c_trip = f("step_pose_trip", None, [vp, ctypes.c_int])
         self._c_msg = f("step_config_message", ctypes.c_char_p, [ctypes.c_int])
         get = f("step_get", None, [vp, DN, DN, DN, vp])
+        # the step as one foreign call with one pre-built argument (runtime.cstep_call)
+        sc = StepCall(lib, module, R, self._state, n, 25, 6, self.needs_prev_edges, True)
+        self._sc, self._rb, self._kb = sc, sc.rb, sc.kb
         size = ctypes.sizeof(R)
-        rb, kb, ob = (R * 25)(), (ctypes.c_longlong * (1 + 3 * n))(), (R * (n + 6))()
-        self._rb, self._kb = rb, kb
-        self._cX0 = D12.from_buffer(rb, size)
-        self._cXd0, self._cXdd0 = ((R * 6).from_buffer(rb, size * o) for o in (13, 19))
+        self._cX0 = D12.from_buffer(sc.rb, size)
+        self._cXd0, self._cXdd0 = ((R * 6).from_buffer(sc.rb, size * o) for o in (13, 19))
         LN = ctypes.c_longlong * n
-        self._ccounts, self._cedges, self._cprev = (LN.from_buffer(kb, 8 * o) for o in
+        self._ccounts, self._cedges, self._cprev = (LN.from_buffer(sc.kb, 8 * o) for o in
                                                     (1, 1 + n, 1 + 2 * n))
-        self._ctau, self._cFe = DN.from_buffer(ob, 0), (R * 6).from_buffer(ob, size * n)
+        self._ctau, self._cFe = DN.from_buffer(sc.ob, 0), (R * 6).from_buffer(sc.ob, size * n)
         self._cq, self._cqd, self._cqdd = DN(), DN(), DN()
         self._c_get = functools.partial(get, self._state, self._cq, self._cqd, self._cqdd,
                                         ctypes.byref(self._status))
-        step = f("step_pose_packed", ctypes.c_int, [vp, type(rb), type(kb), ctypes.c_int,
-                                                    type(ob)])
-        self._c_step = functools.partial(step, self._state, rb, kb,
-                                         1 if self.needs_prev_edges else 0, ob)
+        self._c_step = sc.call
+        self._take_fast = input_taker(n, self.needs_prev_edges)
         c, cfg = self._cfg, self.config
         for name, _, per_joint in CONFIG_LAYOUT:
             if name in ("method", "mode", "space"):
@@ -172,27 +173,37 @@ class CPoseController(PoseController):
             self._c_steps += 1
 
     # ---------------------------------------------------------------- the step
+    def _inputs_checked(self, t, now_ticks, counts, edge_ticks, prev_edge_ticks):
+        """The Python pose step's input checks (PoseController._step: _check_inputs, then
+        trip with its detail): (t, now_ticks), or None after latching the fault."""
+        code, joint, detail, t, now = self._check_inputs(t, now_ticks, counts, edge_ticks,
+                                                         prev_edge_ticks)
+        if code:
+            self.trip(code, joint, detail)
+            return None
+        return t, now
+
     def step(self, t, now_ticks, counts, edge_ticks, prev_edge_ticks=None):
         """One control step in C; same arguments, returns and faults as the Python step."""
         if self.fault:
             self._zero_out()
             return self._result
         n = self.n
-        taken = self._take_inputs(t, now_ticks, counts, edge_ticks, prev_edge_ticks)
-        if taken is None:
-            return self._result
-        t, now_ticks = taken
-        cb = self._counts
-        self._ccounts[:] = cb
-        self._cedges[:] = self._edges
-        if self.needs_prev_edges:
-            self._cprev[:] = self._prev_edges
+        sc = self._sc
+        if not self._take_fast(sc.kb, t, now_ticks, counts, edge_ticks, prev_edge_ticks):
+            # anything off the common path: the Python pose step's checks and faults
+            taken = self._inputs_checked(t, now_ticks, counts, edge_ticks, prev_edge_ticks)
+            if taken is None:
+                return self._result
+            t, now_ticks = taken
+            sc.pack_k(sc.kb, 0, now_ticks, *self._counts, *self._edges, *self._prev_edges)
         hold = self._hold_from_first
         X0, Xd0, Xdd0 = self.X0, self.Xd0, self.Xdd0
         try:
             if hold:
                 est = self.estimator._py
-                traj = ConstantPose(self._fk([cb[i] * est.angle_per_count[i] + est.offsets[i]
+                kb = sc.kb
+                traj = ConstantPose(self._fk([kb[1 + i] * est.angle_per_count[i] + est.offsets[i]
                                               for i in range(n)]))
             else:
                 traj = self.trajectory
@@ -201,16 +212,17 @@ class CPoseController(PoseController):
             self.trip(FAULT_TORQUE_NONFINITE, -1, f"{type(e).__name__}: {e}")
             return self._result
         try:
-            self._cX0[:] = X0
-            self._cXd0[:] = Xd0
-            self._cXdd0[:] = Xdd0
-        except TypeError:
+            sc.pack_r(sc.rb, 0, t, *X0, *Xd0, *Xdd0)
+        except (TypeError, ValueError, struct.error):
             self.trip(FAULT_REFERENCE_NONFINITE, -1, "the reference is not a number")
             return self._result
-        self._rb[0] = t
-        self._kb[0] = now_ticks
         code = self._c_step()
         self._c_steps += 1
+        if code == STEP_FAST_PATH_REFUSED:      # a range: the Python checks name it
+            if self._inputs_checked(t, now_ticks, counts, edge_ticks,
+                                    prev_edge_ticks) is not None:
+                self.trip(FAULT_INPUT_RANGE, -1, "input out of range")
+            return self._result
         if code:
             st = self._read()[3]
             self.fault, self.fault_joint, self.fault_detail = code, st.fault_joint, ""
@@ -221,8 +233,8 @@ class CPoseController(PoseController):
         if hold:
             self.trajectory = traj
             self._hold_from_first = False
-        self.tau[:] = self._ctau[:]
-        self.Fe[:] = self._cFe[:]
+        self.tau[:] = sc.tau()
+        self.Fe[:] = sc.Fe()
         return self._result
 
 

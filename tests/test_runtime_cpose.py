@@ -261,3 +261,31 @@ def test_c_pose_torque_stays_finite_and_within_limits(arms, seed, scale, ref, ga
         assert all(math.isfinite(x) for x in Fe)
         if c.fault:
             assert tau == [0.0] * 7
+
+
+@pytest.mark.parametrize("bad", [
+    ("now", 2 ** 62),                      # a C long long beyond +-INPUT_LIMIT: the C check
+    ("count", -2 ** 62), ("count", 2 ** 63), ("count", True), ("count", "7"), ("t", math.inf)])
+def test_c_pose_step_bad_input_latches_the_pythons_fault_and_message(arms, bad):
+    """The C pose step's input path (runtime.cstep_call): the same fault, joint and message
+    as the Python pose step for inputs its fast path refuses or the C range check stops."""
+    from runtime import faults
+    mod = arms["ur5"]
+    py, c = _pair(mod)
+    n = mod.N_JOINTS
+    what, v = bad
+    t, now, counts, edges = 0.0035, 3500, [1] * n, [-1] * n
+    if what == "now":
+        now = v
+    elif what == "count":
+        counts = [1] * n
+        counts[2] = v
+    else:
+        t = v
+    for ctrl in (py, c):
+        assert ctrl.step(0.0, 0, [1] * n, [-1] * n)[0] != [0.0] * n
+        tau, Fe = ctrl.step(t, now, counts, edges)
+        assert ctrl.fault != 0 and tau == [0.0] * n
+    assert (c.fault, c.fault_joint, c.fault_message) == (py.fault, py.fault_joint, py.fault_message)
+    assert c.fault in (faults.FAULT_INPUT_RANGE, faults.FAULT_INPUT_INVALID,
+                       faults.FAULT_INPUT_NONFINITE)
