@@ -26,7 +26,8 @@ import os
 import struct
 
 from .clib import open_library
-from .controller import ImpedanceController, _short
+from .controller import ImpedanceController
+from .step_inputs import short_repr
 from .config_rules import CONFIG_CODES
 from .errors import ModelLoadError, RuntimeConfigError
 from .cstep_call import STEP_FAST_PATH_REFUSED, StepCall, input_taker
@@ -335,7 +336,7 @@ def make_class(base):
             except Exception as e:        # a broken trajectory: zero torque, as in Python
                 self._trip_text(FAULT_REFERENCE_NONFINITE, "reference trajectory failed",
                                 f"trajectory.evaluate() raised {type(e).__name__}: "
-                                f"{_short(str(e), 200)}")
+                                f"{short_repr(str(e), 200)}")
                 return self._result
             try:
                 sc.pack_r(sc.rb, 0, t, *X0, *Xd0, *Xdd0)
@@ -382,7 +383,7 @@ def make_class(base):
             except Exception as e:
                 self._trip_text(FAULT_REFERENCE_NONFINITE, "object trajectory failed",
                                 f"object_trajectory.evaluate() raised {type(e).__name__}: "
-                                f"{_short(str(e), 200)}")
+                                f"{short_repr(str(e), 200)}")
                 return None
             if all(x - x == 0.0 for x in (*X1, *Xd1, *Xdd1)):
                 D3 = self._D3

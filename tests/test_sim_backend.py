@@ -6,12 +6,12 @@ import pytest
 from runtime.model import backend_of
 from runtime_test_support import ensure_c_library
 from sim import simulator
-from sim.exp_collision import strike
+from sim.exp_collision import strike as collision_strike
 
 
-def strike(monkeypatch, backend):
+def strike_on(monkeypatch, backend):
     monkeypatch.setenv(simulator.BACKEND_ENV, backend)
-    out, r, _ = strike(0.4, True, fast=True, T_end=1.25)
+    out, r, _ = collision_strike(0.4, True, fast=True, T_end=1.25)
     return out, r
 
 
@@ -24,8 +24,8 @@ def test_one_short_experiment_is_the_same_on_c_and_on_python(monkeypatch):
     monkeypatch.setenv(simulator.BACKEND_ENV, "python")
     assert type(make_controller(true_arm())).__name__ == "ImpedanceController"
     assert backend_of(true_arm()) == "python"
-    fast, rc = strike(monkeypatch, "auto")
-    ref, rp = strike(monkeypatch, "python")
+    fast, rc = strike_on(monkeypatch, "auto")
+    ref, rp = strike_on(monkeypatch, "python")
     assert ref["peak_force_N"] > 1.0 and not ref["diverged"] and ref["fault"] == 0
     for k, v in ref.items():
         assert fast[k] == pytest.approx(v, rel=1e-9, abs=1e-9), k
