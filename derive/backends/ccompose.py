@@ -70,7 +70,9 @@ def composites(job, prefix: str, real: str) -> dict:
     def has(*names):
         return all(x in progs for x in names)
 
-    if has("inverse_dynamics", "nonlinear"):
+    # nonlinear = inverse dynamics at qdd = 0 minus Dv qd: Dv is the file's constant, so not
+    # where the parameters are runtime inputs (symbolic builds: Dv lives in p)
+    if has("inverse_dynamics", "nonlinear") and not job.symbolic:
         out["nonlinear"] = Composite(
             [("zero", n), ("tid", n)],
             [f"zero[{i}] = 0.0;" for i in range(n)]
