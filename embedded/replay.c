@@ -4,17 +4,29 @@
  *
  *   S <step> <fault> <tau[0..n-1]> <Fe[0..2]> <systick ticks of the step call>
  *
+ * With REPLAY_POSE 1 (embedded/replay_pose.c, which includes this file) it replays the pose
+ * trace (trace_pose.h, from embedded/pose_step.py) through the pose step instead, Fe[0..5].
+ *
  * plus one "C <ticks>" calibration line (a loop of a known instruction count) and an
  * "E <state bytes> <config bytes>" line. embedded/run.py compares the outputs with the
  * double-precision Python step and turns ticks into an instruction-count proxy.
  *
  * SysTick counts the processor clock, which under QEMU -icount is tied to the number of
  * executed instructions (not to cycles): the tick counts are a proxy, not a timing. */
+#ifndef REPLAY_POSE
+#define REPLAY_POSE 0
+#endif
 #include <stdint.h>
 #include <string.h>
 
 #include "semihost.h"
+#if REPLAY_POSE
+#include "trace_pose.h"
+#define FE_N 6
+#else
 #include "trace.h"
+#define FE_N 3
+#endif
 
 #define SYST_CSR (*(volatile uint32_t *)0xE000E010u)
 #define SYST_RVR (*(volatile uint32_t *)0xE000E014u)
@@ -60,15 +72,23 @@ static void calibration_loop(void)
 int main(void)
 {
     STEP_CONFIG cfg;
-    STEP_REAL tau[STEP_N], Fe[3];
-    char line[16 + 9 * (STEP_N + 6)];
+    STEP_REAL tau[STEP_N], Fe[FE_N];
+#if REPLAY_POSE
+    STEP_REAL Xd0[6] = {0}, Xdd0[6] = {0};
+#endif
+    char line[16 + 9 * (STEP_N + 2 * FE_N)];
     char *p;
     uint32_t t0, t1;
     int k, i, rc, code;
 
     STEP_CONFIG_DEFAULT(&cfg);
     cfg.period = TRACE_PERIOD;
+#if REPLAY_POSE
+    cfg.space = STEP_SPACE;
+    rc = STEP_POSE_INIT(&state, &cfg, trace_M0, trace_B0, trace_K0, NULL, NULL, NULL, 0);
+#else
     rc = STEP_INIT(&state, &cfg, trace_M0, trace_B0, trace_K0);
+#endif
     if (rc != 0) {
         semihost_write0("init failed: ");
         semihost_write0(STEP_CONFIG_MESSAGE(rc));
@@ -94,15 +114,24 @@ int main(void)
         if (trace_event[k] == TRACE_EVENT_RESET) {
             STEP_RESET(&state);
         } else if (trace_event[k] == TRACE_EVENT_GAINS) {
+#if REPLAY_POSE
+            rc = STEP_POSE_SET_IMPEDANCE(&state, trace_M1, trace_B1, trace_K1);
+#else
             rc = STEP_SET_IMPEDANCE(&state, trace_M1, trace_B1, trace_K1);
+#endif
             if (rc != 0) {
                 semihost_write0("set_impedance failed\n");
                 return 2;
             }
         }
         t0 = now();
+#if REPLAY_POSE
+        code = STEP_POSE(&state, trace_t[k], trace_now[k], trace_counts[k], trace_edges[k], NULL,
+                         trace_X0, Xd0, Xdd0, tau, Fe);
+#else
         code = STEP_STEP(&state, trace_t[k], trace_now[k], trace_counts[k], trace_edges[k], NULL,
                          &trace_ref[k][0], &trace_ref[k][3], &trace_ref[k][6], tau, Fe);
+#endif
         t1 = now();
         p = line;
         *p++ = 'S';
@@ -111,7 +140,7 @@ int main(void)
         for (i = 0; i < STEP_N; ++i) {
             p = put_hex(p, bits(tau[i]));
         }
-        for (i = 0; i < 3; ++i) {
+        for (i = 0; i < FE_N; ++i) {
             p = put_hex(p, bits(Fe[i]));
         }
         p = put_hex(p, elapsed(t0, t1));

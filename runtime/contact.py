@@ -7,7 +7,7 @@ estimate of a few N lasting a sample or two) and ends when |Fe_i| < ``contact_of
 (< contact_on) has held for ``release_time`` seconds. Times are rounded up to samples. The
 controller owns it and updates it before the unified strategy.
 Standard library only (control path); the C step core has the same state and operations
-(runtime/c/step_core.c).
+(runtime/c/step_core.c, the 3-D step).
 """
 from __future__ import annotations
 

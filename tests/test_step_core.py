@@ -1,16 +1,20 @@
-"""The hand-written C step core (runtime/c/step_core.{h,c}) on its own, and its copies.
+"""The hand-written C step core (runtime/c/: step_core.h and the parts of
+derive.backends.cstep.CORE_PARTS / POSE_PARTS) on its own, and its copies.
 
-* The core compiles alone, warning-free under -std=c99 -Wall -Wextra -pedantic -Werror, in
-  double and float and in every combination of its option macros.
+* Every part compiles alone, warning-free under -std=c99 -Wall -Wextra -pedantic -Werror,
+  in double and float and in every combination of its option macros; no part is over 500
+  lines.
 * Its example instance (step_core_example.h) uses the real fault and configuration codes.
-* The generated <arm>_step.h / .c carry it verbatim but for the STEP_LIT literals, and the
-  preprocessed token streams of source and copy are the same.
+* The generated <arm>_step.h / .c carry it verbatim but for the STEP_LIT literals, every
+  part in the fixed order and named with its sha256 in the header, and the preprocessed
+  token streams of source and copy are the same.
 * The hand-written config and status structs agree, field by field and offset by offset,
   with the ctypes layouts built from derive.backends.cstep.CONFIG_FIELDS / STATUS_FIELDS.
 * The core's parameters do not leak out of <arm>_step.h.
 """
 from __future__ import annotations
 
+import hashlib
 import itertools
 import re
 import subprocess
@@ -24,13 +28,14 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from cstep_binding import CONFIG_FIELDS, STATUS_FIELDS, step_config_struct, step_status_struct  # noqa: E402
-from derive.backends.cstep import core_sources, instantiate_core  # noqa: E402
+from derive.backends.cstep import CORE_PARTS, POSE_PARTS, core_sources, instantiate_core  # noqa: E402
 from runtime import config_rules, faults  # noqa: E402
 
 CORE = ROOT / "runtime" / "c"
 GEN = ROOT / "generated" / "tachi_dd3"
 STRICT = ["-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror"]
-OPTIONS = ("-DSTEP_NO_UNIFIED", "-DSTEP_NO_ERROR_ZEROING")
+OPTIONS = ("-DSTEP_NO_UNIFIED", "-DSTEP_NO_ERROR_ZEROING", "-DSTEP_NO_POSE")
+PARTS = [p for p in CORE_PARTS + POSE_PARTS if p.endswith(".c")]
 
 
 def _gcc(args, cwd, **kw):
@@ -39,24 +44,36 @@ def _gcc(args, cwd, **kw):
 
 
 @pytest.mark.parametrize("scalar", ["double", "float"])
-@pytest.mark.parametrize("opts", [c for k in range(3) for c in itertools.combinations(OPTIONS, k)],
+# every combination of the 3-D options, and the embedded step's (all three left out)
+@pytest.mark.parametrize("opts", [c for k in range(3) for c in itertools.combinations(OPTIONS[:2], k)]
+                         + [OPTIONS],
                          ids=lambda c: "+".join(o[7:] for o in c) or "all")
 def test_core_compiles_alone(tmp_path, scalar, opts):
+    """Each part on its own (one gcc call compiles them all, each to its own object)."""
     extra = ["-DSTEP_FLOAT=1", "-Wdouble-promotion", "-Wfloat-conversion"] if scalar == "float" else []
-    for opt in ("-O0", "-O2"):
-        r = _gcc([*STRICT, *extra, *opts, opt, "-c", str(CORE / "step_core.c"),
-                  "-o", str(tmp_path / "core.o")], CORE)
+    for opt in ("-O0", "-O2") if not opts else ("-O2",):
+        r = _gcc([*STRICT, *extra, *opts, opt, "-c", *(str(CORE / p) for p in PARTS)], tmp_path)
         assert r.returncode == 0, r.stderr
+        assert sorted(f.name for f in tmp_path.glob("*.o")) == sorted(p[:-2] + ".o" for p in PARTS)
+
+
+def test_core_parts_are_the_files_and_small():
+    """Every hand-written C file of runtime/c/ is a part (or step_core.h / the example), and
+    none is over 500 lines."""
+    files = {f.name for f in CORE.iterdir() if f.suffix in (".c", ".h")}
+    assert files == {"step_core.h", "step_core_example.h", *CORE_PARTS, *POSE_PARTS}
+    for name in files:
+        assert len((CORE / name).read_text().splitlines()) <= 500, name
 
 
 def test_core_refuses_an_undefined_code(tmp_path):
     """The compile check can fail: a fault code the example does not define is an error."""
-    src = (CORE / "step_core.c").read_text().replace("STEP_CODE(FAULT_ENCODER_JUMP)",
-                                                     "STEP_CODE(FAULT_NO_SUCH_CODE)", 1)
-    (tmp_path / "step_core.c").write_text(src)
-    for name in ("step_core.h", "step_core_example.h"):
+    src = (CORE / "step_estimate.c").read_text().replace("STEP_CODE(FAULT_ENCODER_JUMP)",
+                                                         "STEP_CODE(FAULT_NO_SUCH_CODE)", 1)
+    (tmp_path / "step_estimate.c").write_text(src)
+    for name in ("step_core.h", "step_core_example.h", "step_internal.h"):
         (tmp_path / name).write_text((CORE / name).read_text())
-    r = _gcc([*STRICT, "-c", "step_core.c", "-o", "core.o"], tmp_path)
+    r = _gcc([*STRICT, "-c", "step_estimate.c", "-o", "core.o"], tmp_path)
     assert r.returncode != 0 and "FAULT_NO_SUCH_CODE" in r.stderr
 
 
@@ -72,31 +89,43 @@ def test_example_codes_are_the_runtime_tables():
                                                                      else name[7:].replace("HOLD", "hold")]
             assert want == code, name
     # every code the core names is one the example defines (and so one of the tables')
-    used = set(re.findall(r"STEP_CODE\((\w+)\)", (CORE / "step_core.c").read_text()
-                          + (CORE / "step_pose.c").read_text()))
+    used = set(re.findall(r"STEP_CODE\((\w+)\)", "".join((CORE / p).read_text() for p in PARTS)))
     assert used - {"STEP_INPUT_LIMIT", "x"} <= set(found), used - set(found)
     assert f"{faults.INPUT_LIMIT}LL" in text
 
 
-@pytest.mark.parametrize("name, generated", [("step_core.h", "tachi_dd3_step.h"),
-                                             ("step_core.c", "tachi_dd3_step.c")])
-def test_generated_files_carry_the_core(name, generated):
-    core = instantiate_core(core_sources()[name], "double")
-    text = (GEN / generated).read_text()
+def _pasted(text, name):
     begin, end = f"/* ---- BEGIN {name} (runtime/c/{name}, verbatim) ---- */\n", \
         f"/* ---- END {name} ---- */"
-    assert text[text.index(begin) + len(begin):text.index(end)] == core
+    return text.index(begin), text[text.index(begin) + len(begin):text.index(end)]
+
+
+def test_generated_files_carry_the_core():
+    """<arm>_step.h carries step_core.h, <arm>_step.c every part of CORE_PARTS, verbatim (but
+    for the literals), in that order, each named with its source's sha256 in the header."""
+    core = core_sources()
+    assert _pasted((GEN / "tachi_dd3_step.h").read_text(), "step_core.h")[1] == \
+        instantiate_core(core["step_core.h"], "double")
+    text = (GEN / "tachi_dd3_step.c").read_text()
+    where = []
+    for name in CORE_PARTS:
+        at, body = _pasted(text, name)
+        assert body == instantiate_core(core[name], "double"), name
+        assert f" *   {name} {hashlib.sha256(core[name].encode()).hexdigest()}\n" in text, name
+        where.append(at)
+    assert where == sorted(where)
+    assert "BEGIN step_pose.c" not in text          # tachi_dd3 has no pose space
 
 
 @pytest.mark.parametrize("scalar", ["double", "float"])
 def test_literal_substitution_keeps_the_tokens(tmp_path, scalar):
     """instantiate_core only writes out STEP_LIT(x): gcc -E of both gives the same tokens."""
-    src = core_sources()["step_core.c"]
+    src = "".join(core_sources()[p] for p in CORE_PARTS + POSE_PARTS)
     (tmp_path / "a.c").write_text(src)
     (tmp_path / "b.c").write_text(instantiate_core(src, scalar))
     assert "STEP_LIT(1.0)" in src and "STEP_LIT(1.0)" not in (tmp_path / "b.c").read_text()
     lit = "x##f" if scalar == "float" else "x"
-    defs = ["-DSTEP_N=3", f"-DSTEP_FLOAT={int(scalar == 'float')}", f"-DSTEP_LIT(x)={lit}"]
+    defs = ["-DSTEP_N=3", "-DSTEP_POSE", f"-DSTEP_FLOAT={int(scalar == 'float')}", f"-DSTEP_LIT(x)={lit}"]
     out = []
     for f in ("a.c", "b.c"):
         r = _gcc(["-E", "-P", *defs, f], tmp_path)

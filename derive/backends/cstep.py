@@ -1,8 +1,9 @@
 """C backend of the control step: <module>_step.h / <module>_step.c from templates/runtime.
 
 The algorithms (encoder estimators, eq. 8, force estimate, saturation, rate limit, gain
-blending, fault latch, the unified strategy) are the hand-written C core runtime/c/step_core.{h,c},
-which this backend copies verbatim into the two files (docs/runtime.md, "The C step core");
+blending, fault latch, the unified strategy, the pose step) are the hand-written C core
+runtime/c/ (step_core.h and the parts CORE_PARTS, POSE_PARTS), which this backend copies
+verbatim into the two files (docs/runtime.md, "The C step core");
 the templates add only what depends on the arm: sizes, defaults, the model calls and the
 rows of the configuration rule table. The fault codes (runtime/faults.py) and the
 configuration rules (runtime/config_rules.py CONFIG_RULES) are read from those two data-only
@@ -105,12 +106,26 @@ def _contract():
 _LIT = re.compile(r"STEP_LIT\((\d+(?:\.\d*)?(?:e-?\d+)?)\)")
 
 
+# The hand-written step core's parts (runtime/c/), in the order the generated <arm>_step.c
+# pastes them, one translation unit (runtime/c/step_internal.h describes them); the pose
+# space's parts follow for an arm generated with it. step_core.h goes into <arm>_step.h.
+CORE_PARTS = ("step_internal.h", "step_filters.c", "step_gains.c", "step_state.c",
+              "step_unified.c", "step_estimate.c", "step_core.c")
+POSE_PARTS = ("step_posture.c", "step_pose.c")
+
+
 def core_sources() -> dict:
-    """The hand-written step core: {"step_core.h": text, "step_core.c": text,
-    "step_pose.c": text} (package data of the runtime package, runtime/c/)."""
+    """The hand-written step core: {file name: text} for step_core.h and every part of
+    CORE_PARTS and POSE_PARTS (package data of the runtime package, runtime/c/)."""
     base = resources.files("runtime").joinpath("c")
     return {name: base.joinpath(name).read_text(encoding="utf-8")
-            for name in ("step_core.h", "step_core.c", "step_pose.c")}
+            for name in ("step_core.h", *CORE_PARTS, *POSE_PARTS)}
+
+
+def _parts(core: dict, names, scalar: str) -> list:
+    """The parts as the template pastes them: name, instantiated text, sha256 of the source."""
+    return [{"name": name, "text": instantiate_core(core[name], scalar),
+             "sha256": hashlib.sha256(core[name].encode()).hexdigest()} for name in names]
 
 
 def instantiate_core(text: str, scalar: str) -> str:
@@ -164,7 +179,7 @@ def render_context(meta: StepMeta) -> dict:
     if [(r[1], r[2]) for r in schema.GAIN_RULES] != [
             ("M", "positive_definite"), ("K", "positive_definite"), ("B", "positive_semidefinite")]:
         raise StepRenderError("runtime/config_rules.py GAIN_RULES changed: the step core's "
-                              "check_gains (runtime/c/step_core.c) checks M, K, B in that order")
+                              "check_gains (runtime/c/step_gains.c) checks M, K, B in that order")
     pose = "pose" in meta.task_spaces
     pose_rules = [{"code": code, "name": name, "kind": kind, "rule": rule,
                    "macro": f"{PREFIX}_CONFIG_{name.upper()}",
@@ -184,12 +199,10 @@ def render_context(meta: StepMeta) -> dict:
             "config_fields": config_fields, "rules": rules,
             "config_rules": [r for r in rules if r["name"] not in gain_names],
             "core_h": instantiate_core(core["step_core.h"], scalar),
-            "core_c": instantiate_core(core["step_core.c"], scalar),
             "core_h_sha256": hashlib.sha256(core["step_core.h"].encode()).hexdigest(),
-            "core_c_sha256": hashlib.sha256(core["step_core.c"].encode()).hexdigest(),
+            "core_parts": _parts(core, CORE_PARTS, scalar),
             "pose": pose, "pose_rules": pose_rules,
-            "core_pose": instantiate_core(core["step_pose.c"], scalar) if pose else "",
-            "core_pose_sha256": hashlib.sha256(core["step_pose.c"].encode()).hexdigest(),
+            "pose_parts": _parts(core, POSE_PARTS, scalar) if pose else [],
             "rotation_tolerance": lit(ROTATION_TOLERANCE[scalar]),
             "input_limit": f"{faults.INPUT_LIMIT}LL",
             "period_min": lit(schema.PERIOD_MIN),

@@ -6,11 +6,18 @@
  * Regenerate with: make derive ARM=arms/tachi_dd3.toml
  * Scalar: TACHI_DD3_REAL = double (--c-scalar double; the typedef is in tachi_dd3.h).
  * Control step for arm tachi_dd3; see tachi_dd3_step.h. The algorithms are the
- * hand-written step core, copied below from runtime/c/step_core.c (sha256
- * d6a0293f5b6f8af4d7b62c6f8671da42cfd4de2fc52437b14cdc6a4c80612e3c),
- * verbatim but for its STEP_LIT(...) literals, written out in the scalar. This file adds what
- * depends on the arm: its sizes and defaults, the calls into its model functions and the
- * rows of the configuration rule table.
+ * hand-written step core, copied below from these files of runtime/c/ in this order,
+ * verbatim but for their STEP_LIT(...) literals, written out in the scalar (sha256 of each
+ * source file):
+ *   step_internal.h 8be7f86ad74f7b0403f20dc12b1a3b58db8091a1dc04f94a45eaafc428a75699
+ *   step_filters.c c8a41c65efb0388ad75b5a331993d10b0f64b901f078ff8de7a452a511b8879b
+ *   step_gains.c 1a0eceff39d2eda9c6fa6f375e412f78fb57623d5e84f8f0ad232484e3e2a8cb
+ *   step_state.c 7c0166d48212ca985d37d44491fd5ec81ce8f686c67eea4e3cdbce1f9993f2c9
+ *   step_unified.c 56ed3b5695ba9cb3b13753808231011cc6288d5dbcf6cc0af451a2916854af96
+ *   step_estimate.c f9b7058848f5dc9122351cdcf8709f674b35f89676adaec89a41d6787d8bdc7d
+ *   step_core.c e513a5dfdf08819c40d692f45d571642a0b8b818eea99655e39516338b7fdfb8
+ * This file adds what depends on the arm: its sizes and defaults, the calls into its model
+ * functions and the rows of the configuration rule table.
  */
 #define TACHI_DD3_STEP_IMPLEMENTATION      /* keep the core's parameters of tachi_dd3_step.h */
 #include "tachi_dd3_step.h"
@@ -22,13 +29,14 @@
 #error "tachi_dd3_step.c and tachi_dd3.h come from different generations: regenerate both (python -m derive)"
 #endif
 
-/* the step core's parameters (runtime/c/step_core.c); STEP_N, STEP_REAL and STEP_NAME are
+/* the step core's parameters (runtime/c/step_internal.h); STEP_N, STEP_REAL and STEP_NAME are
  * in tachi_dd3_step.h */
 #define STEP_FLOAT 0
 #define STEP_LIT(x) x
 #define STEP_MAIN tachi_dd3_step
 #define STEP_CODE(x) TACHI_DD3_##x
 #define STEP_GLUE static
+#define STEP_PRIVATE static
 #define STEP_PSD_TOL 1e-12
 
 #define PERIOD_MIN_ 1e-09
@@ -132,28 +140,36 @@ static void model_inertia(const TACHI_DD3_REAL q[STEP_N], TACHI_DD3_REAL I[STEP_
 }
 #endif
 
-/* ---- BEGIN step_core.c (runtime/c/step_core.c, verbatim) ---- */
-/* step_core.c -- the hand-written C control step core (C99).
+/* ---- BEGIN step_internal.h (runtime/c/step_internal.h, verbatim) ---- */
+/* step_internal.h -- what the parts of the hand-written C control step core share (C99).
  *
- * Encoder estimation (paper Appendix, eqs. A-1/A-2), two Butterworth low-passes, eq. 8
- * through the generated model, the sensorless force estimate, the contact detector,
- * eq. 29 and the unified strategy (RLS), gain blending, saturation, the torque-rate limit
- * and the fault latch: everything of the control step that does not depend on the arm.
+ * The core is split by job into these hand-written files (runtime/c/), which the generator
+ * pastes verbatim, in this order, into every generated <arm>_step.c, one translation unit
+ * (derive.backends.cstep.CORE_PARTS / POSE_PARTS; each between "BEGIN <file>" and
+ * "END <file>"; the file's header names each part with its sha256):
+ *   step_internal.h   this file: the scalar's libm, constants, the private functions' list
+ *   step_filters.c    Butterworth low-passes, the force-alignment filter, float helpers
+ *   step_gains.c      the gain checks (3x3, 6x6: Cholesky), setting and blending
+ *   step_state.c      init, reset, the fault latch, eq. 29's object, get
+ *   step_unified.c    the unified strategy (RLS; STEP_NO_UNIFIED compiles it out)
+ *   step_estimate.c   the input checks and the encoder estimators (eqs. A-1/A-2)
+ *   step_core.c       the 3-D step: eq. 8, the force estimate, contact, eq. 29, limits
+ *   step_posture.c    the pose space's null-space posture task (STEP_POSE only)
+ *   step_pose.c       the pose space's init, gains and step (STEP_POSE only)
  *
- * The Python runtime (runtime/controller.py, estimation.py, unified.py) is the normative
- * implementation; this file follows it operation for operation, and the parity tests
- * (tests/test_runtime_cstep.py, test_c_float.py, test_runtime_fuzz.py, ...) hold it to the
- * Python step to rounding, fault code for fault code.
+ * The Python runtime (runtime/controller.py, estimation.py, unified.py, pose.py) is the
+ * normative implementation; the core follows it operation for operation, and the parity
+ * tests (tests/test_runtime_cstep.py, test_runtime_cpose.py, test_c_float.py,
+ * test_runtime_fuzz.py, ...) hold it to the Python step to rounding, fault for fault.
  *
- * How it is built: the generator copies this file verbatim into every generated
- * <arm>_step.c (between "BEGIN step_core.c" and "END step_core.c"). Before it, the
- * generated file defines the parameters of runtime/c/step_core.h and these:
+ * Before the parts, the generated file defines the parameters of runtime/c/step_core.h and:
  *   STEP_FLOAT          1 for a float build (no tanf, float literals, float libm)
  *   STEP_LIT(x)         the literal x in STEP_REAL (x##f for float)
  *   STEP_MAIN           the name of the step function (<arm>_step)
  *   STEP_CODE(x)        the arm's macro <ARM>_##x: fault codes, configuration codes, ...
  *   STEP_PSD_TOL        tolerance of the semidefinite gain check
  *   STEP_GLUE           the storage class of the glue functions (static)
+ *   STEP_PRIVATE        the storage class of the functions the parts share (static)
  * and the glue functions, the only place the arm's model is reached (static, so the
  * compiler inlines them: no function pointers, the same code as a hand-expanded step):
  *   model_force_estimate(space, q, qd, qdd, tau, Fe, status)
@@ -161,16 +177,20 @@ static void model_inertia(const TACHI_DD3_REAL q[STEP_N], TACHI_DD3_REAL I[STEP_
  *   model_motion(space, q, qd, X, J, jdqd)     (fk, Jacobian, Jdot*qd; eq. 29 / unified)
  *   model_inertia(q, I)                         (the unified strategy)
  *   check_config(cfg)                           (the configuration rule table's rows)
- * After it, the generated file defines check_config, the defaults and the messages.
+ * After them, the generated file defines check_config, the defaults and the messages.
  *
  * Options (#if only): STEP_NO_UNIFIED, STEP_NO_ERROR_ZEROING (from <ARM>_STEP_NO_...);
  * a task space left out (<ARM>_STEP_NO_<SPACE>) is the glue's business.
  *
- * Compiled on its own (no STEP_N defined), it includes step_core_example.h, an example
- * instance: 3 joints, external model and rule functions, the real fault and configuration
- * codes, double or, with -DSTEP_FLOAT=1, float. tests/test_step_core.py compiles it so with
- * -std=c99 -Wall -Wextra -pedantic -Werror in every option combination.
+ * Compiled on its own (no STEP_N defined), every part includes this file, and this file
+ * step_core_example.h, an example instance: 3 joints, external model and rule functions,
+ * the real fault and configuration codes, the pose space, double or (-DSTEP_FLOAT=1)
+ * float; the shared functions then have external linkage (STEP_PRIVATE empty).
+ * tests/test_step_core.py compiles every part so, with -std=c99 -Wall -Wextra -pedantic
+ * -Werror, in every option combination.
  */
+#ifndef STEP_INTERNAL_H
+#define STEP_INTERNAL_H
 #ifndef STEP_N
 #include "step_core_example.h"   /* compiled on its own: the example instance (not copied) */
 #endif
@@ -187,7 +207,7 @@ typedef STEP_NAME(status) step_status;
 #define S_FABS fabsf
 #define S_EXP expf
 #define S_CEIL ceilf
-#define S_TAN tan_open         /* below: no tanf */
+#define S_TAN tan_open         /* step_filters.c: no tanf */
 #else
 #define S_SQRT sqrt
 #define S_FABS fabs
@@ -206,6 +226,68 @@ typedef STEP_NAME(status) step_status;
 
 /* the configuration rules (runtime/config_rules.py CONFIG_RULES, written by the generator) */
 STEP_GLUE int check_config(const step_config *cfg);
+
+/* One step's gains (3-D: 3x3, pose: 6x6, n entries each), the blend's start and target. */
+typedef struct {
+    STEP_REAL *M, *B, *K, *M_from, *B_from, *K_from, *M_to, *B_to, *K_to;
+    int n;
+} step_gains;
+
+/* public functions one part calls in another (declared by <arm>_step.h as well) */
+void STEP_NAME(reset)(step_state *s);
+int STEP_NAME(set_impedance)(step_state *s, const STEP_REAL M[9], const STEP_REAL B[9],
+                             const STEP_REAL K[9]);
+/* step_filters.c */
+STEP_PRIVATE long long ceil_count(STEP_REAL x);
+STEP_PRIVATE void butter2(STEP_REAL fc, STEP_REAL fs, STEP_REAL c[5]);
+STEP_PRIVATE const STEP_REAL *aligned_torque(step_state *s);
+/* step_gains.c */
+STEP_PRIVATE int check_gains(const STEP_REAL M[9], const STEP_REAL B[9], const STEP_REAL K[9]);
+#if !defined(STEP_NO_UNIFIED) || defined(STEP_POSE)
+STEP_PRIVATE int chol_in_place(STEP_REAL *A, int n);
+#endif
+#if defined(STEP_POSE)
+STEP_PRIVATE int check_gains6(const STEP_REAL M[36], const STEP_REAL B[36], const STEP_REAL K[36]);
+#endif
+STEP_PRIVATE void gains_set(step_state *s, const step_gains *g, const STEP_REAL *M,
+                            const STEP_REAL *B, const STEP_REAL *K);
+STEP_PRIVATE void gains_blend(step_state *s, const step_gains *g, STEP_REAL t);
+/* step_state.c */
+STEP_PRIVATE void latch(step_state *s, int code, int joint);
+STEP_PRIVATE void init_state(step_state *s, const step_config *cfg);
+STEP_PRIVATE int step_out(const step_state *s, STEP_REAL *tau_out, STEP_REAL *Fe_out,
+                          const STEP_REAL *Fe, int m);
+/* step_estimate.c */
+STEP_PRIVATE int check_inputs(step_state *s, STEP_REAL t, long long now_ticks,
+                              const long long counts[STEP_N], const long long edge_ticks[STEP_N],
+                              const long long prev_edge_ticks[STEP_N]);
+STEP_PRIVATE int estimate(step_state *s, long long now, const long long counts[STEP_N],
+                          const long long edges[STEP_N], const long long prev_edges[STEP_N]);
+/* step_core.c */
+STEP_PRIVATE int limit_torque(step_state *s, int *joint);
+#if !defined(STEP_NO_UNIFIED)
+/* step_unified.c */
+STEP_PRIVATE void u_reset(step_state *s);
+STEP_PRIVATE void u_gains(step_state *s);
+STEP_PRIVATE int u_step(step_state *s);
+#endif
+#if defined(STEP_POSE)
+/* step_posture.c */
+STEP_PRIVATE void posture_update(step_state *s);
+STEP_PRIVATE void posture_task_qdd(step_state *s);
+STEP_PRIVATE void posture_add_torque(step_state *s);
+#endif
+
+#endif /* STEP_INTERNAL_H */
+/* ---- END step_internal.h ---- */
+/* ---- BEGIN step_filters.c (runtime/c/step_filters.c, verbatim) ---- */
+/* step_filters.c -- the step's filters: the 2nd-order Butterworth low-passes of
+ * the estimators, the force-alignment filter of the applied torque, and the float helpers.
+ * Part of the hand-written C step core (C99); the parts, their order and their parameters:
+ * runtime/c/step_internal.h. */
+#ifndef STEP_INTERNAL_H
+#include "step_internal.h"   /* compiled on its own (not copied) */
+#endif
 
 /* 2nd-order Butterworth low-pass, as runtime.estimation.butter2_lowpass (the cut-off rules
  * 0 < fc < fs / 2 hold when this is called). */
@@ -226,7 +308,7 @@ static STEP_REAL tan_open(float x)
 
 /* ceil(x) for 0 <= x <= 2^53 as a long long without the soft-double conversion routines
  * libgcc uses for float -> 64-bit integer: two exact 32-bit conversions. */
-static long long ceil_count(float x)
+STEP_PRIVATE long long ceil_count(float x)
 {
     float hi;
     x = ceilf(x);
@@ -239,13 +321,13 @@ static long long ceil_count(float x)
 }
 #else
 /* ceil(x) for 0 <= x <= 2^53 as a long long */
-static long long ceil_count(STEP_REAL x)
+STEP_PRIVATE long long ceil_count(STEP_REAL x)
 {
     return (long long)S_CEIL(x);
 }
 #endif
 
-static void butter2(STEP_REAL fc, STEP_REAL fs, STEP_REAL c[5])
+STEP_PRIVATE void butter2(STEP_REAL fc, STEP_REAL fs, STEP_REAL c[5])
 {
     STEP_REAL k, r2, n, b0;
     k = S_TAN(PI_ * fc / fs);
@@ -259,29 +341,76 @@ static void butter2(STEP_REAL fc, STEP_REAL fs, STEP_REAL c[5])
     c[4] = (1.0 - r2 * k + k * k) / n;
 }
 
+/* The force estimate's torque (step 5 of both steps): the torque applied during the last
+ * period, aligned with the estimated acceleration (force_alignment) by the same filter,
+ * primed with the first applied torque; else the applied torque itself. */
+STEP_PRIVATE const STEP_REAL *aligned_torque(step_state *s)
+{
+    int i;
+    if (!s->force_alignment) {
+        return s->tau;
+    }
+    if (s->applied && !s->tau_primed) {
+        for (i = 0; i < STEP_N; ++i) {
+            s->zt1[i] = s->tau[i] * (1.0 - s->ba[0]);
+            s->zt2[i] = s->tau[i] * (s->ba[2] - s->ba[4]);
+        }
+        s->tau_primed = 1;
+    }
+    for (i = 0; i < STEP_N; ++i) {
+        STEP_REAL x = s->tau[i];
+        STEP_REAL y = s->ba[0] * x + s->zt1[i];
+        s->zt1[i] = s->ba[1] * x - s->ba[3] * y + s->zt2[i];
+        s->zt2[i] = s->ba[2] * x - s->ba[4] * y;
+        s->tau_f[i] = y;
+    }
+    return s->tau_f;
+}
+/* ---- END step_filters.c ---- */
+/* ---- BEGIN step_gains.c (runtime/c/step_gains.c, verbatim) ---- */
+/* step_gains.c -- the step's gains: the rules M, K positive definite and B
+ * semidefinite (3x3), setting new gains and blending to them (3-D and pose).
+ * Part of the hand-written C step core (C99); the parts, their order and their parameters:
+ * runtime/c/step_internal.h. */
+#ifndef STEP_INTERNAL_H
+#include "step_internal.h"   /* compiled on its own (not copied) */
+#endif
+
+/* The symmetric part S of the row-major n x n A, as the Python checks form it (halves:
+ * 0.5 A + 0.5 A^T, runtime.config.definite; else 0.5 (A + A^T), runtime.pose._definite6),
+ * and its largest |entry| (the scale); -1 if an entry of A is not finite. */
+static STEP_REAL sym_part(const STEP_REAL *A, int n, int halves, STEP_REAL *S)
+{
+    STEP_REAL scale = 0.0;
+    int r, c;
+    for (r = 0; r < n * n; ++r) {
+        if (!(A[r] - A[r] == 0.0)) {
+            return -1.0;
+        }
+    }
+    for (r = 0; r < n; ++r) {
+        for (c = 0; c < n; ++c) {
+            STEP_REAL x = halves ? 0.5 * A[n * r + c] + 0.5 * A[n * c + r]
+                                 : 0.5 * (A[n * r + c] + A[n * c + r]);
+            S[n * r + c] = x;
+            if (S_FABS(x) > scale) {
+                scale = S_FABS(x);
+            }
+        }
+    }
+    return scale;
+}
+
 /* Whether the symmetric part of the row-major 3x3 A is positive definite (strict) or
  * semidefinite: runtime.config.definite, operation for operation. Every entry must be
  * finite; the symmetric part is scaled by its largest |entry|; definite: the leading
  * principal minors are > 0; semidefinite: all seven principal minors are >= -STEP_PSD_TOL. */
-static int definite(const STEP_REAL A[9], int strict)
+static int definite(const STEP_REAL *A, int strict)
 {
-    STEP_REAL s[9], scale = 0.0, a, b, c, d, e, f, m_ad, det, tol;
-    int r, k;
-    for (k = 0; k < 9; ++k) {
-        if (!(A[k] - A[k] == 0.0)) {
-            return 0;
-        }
-    }
-    for (r = 0; r < 3; ++r) {
-        for (k = 0; k < 3; ++k) {
-            s[3 * r + k] = 0.5 * A[3 * r + k] + 0.5 * A[3 * k + r];
-        }
-    }
-    for (k = 0; k < 9; ++k) {
-        STEP_REAL ax = S_FABS(s[k]);
-        if (ax > scale) {
-            scale = ax;
-        }
+    STEP_REAL s[9], scale, a, b, c, d, e, f, m_ad, det, tol;
+    scale = sym_part(A, 3, 1, s);
+    if (scale < 0.0) {
+        return 0;
     }
     if (scale == 0.0) {
         return !strict;
@@ -302,27 +431,166 @@ static int definite(const STEP_REAL A[9], int strict)
         && d * f - e * e >= tol && det >= tol;
 }
 
-/* The gain rules of runtime/config_rules.py GAIN_RULES, in its order: M and K positive definite,
- * B positive semidefinite (derive.backends.cstep refuses a table that says otherwise). */
-static int check_gains(const STEP_REAL M[9], const STEP_REAL B[9], const STEP_REAL K[9])
+#if !defined(STEP_NO_UNIFIED) || defined(STEP_POSE)
+/* In-place Cholesky (lower triangle) of the row-major n x n A; 0 if not positive definite
+ * (runtime.linalg.cholesky_in_place). */
+STEP_PRIVATE int chol_in_place(STEP_REAL *A, int n)
 {
-    if (!definite(M, 1)) {
+    int j, k, r;
+    for (j = 0; j < n; ++j) {
+        STEP_REAL d = A[n * j + j];
+        for (k = 0; k < j; ++k) {
+            d -= A[n * j + k] * A[n * j + k];
+        }
+        if (!(d > 0.0) || !(d - d == 0.0)) {
+            return 0;
+        }
+        d = S_SQRT(d);
+        A[n * j + j] = d;
+        for (r = j + 1; r < n; ++r) {
+            STEP_REAL x = A[n * r + j];
+            for (k = 0; k < j; ++k) {
+                x -= A[n * r + k] * A[n * j + k];
+            }
+            A[n * r + j] = x / d;
+        }
+    }
+    return 1;
+}
+
+#endif
+
+#if defined(STEP_POSE)
+/* Whether the symmetric part of the row-major 6x6 A is positive definite (strict) or
+ * semidefinite (runtime.pose._definite6): finite entries, Cholesky of the part scaled by
+ * its largest |entry| (semidefinite: with 6 STEP_PSD_TOL added to the diagonal). */
+static int definite6(const STEP_REAL A[36], int strict)
+{
+    STEP_REAL S[36], scale;
+    int r;
+    scale = sym_part(A, 6, 0, S);
+    if (scale < 0.0) {
+        return 0;
+    }
+    if (scale == 0.0) {
+        return !strict;
+    }
+    for (r = 0; r < 36; ++r) {
+        S[r] = S[r] / scale;
+    }
+    if (!strict) {
+        for (r = 0; r < 6; ++r) {
+            S[7 * r] += 6.0 * STEP_PSD_TOL;
+        }
+    }
+    return chol_in_place(S, 6);
+}
+
+#endif
+
+/* The gain rules of runtime/config_rules.py GAIN_RULES, in its order: M and K positive definite,
+ * B positive semidefinite (derive.backends.cstep refuses a table that says otherwise), by
+ * the test `definite_n` of the gains' size. */
+static int check_gains_by(int (*definite_n)(const STEP_REAL *, int), const STEP_REAL *M,
+                          const STEP_REAL *B, const STEP_REAL *K)
+{
+    if (!definite_n(M, 1)) {
         return STEP_CODE(CONFIG_M);
     }
-    if (!definite(K, 1)) {
+    if (!definite_n(K, 1)) {
         return STEP_CODE(CONFIG_K);
     }
-    if (!definite(B, 0)) {
+    if (!definite_n(B, 0)) {
         return STEP_CODE(CONFIG_B);
     }
     return STEP_CODE(CONFIG_OK);
 }
 
-#if !defined(STEP_NO_UNIFIED)
-static void u_reset(step_state *s);
-static void u_gains(step_state *s);
+STEP_PRIVATE int check_gains(const STEP_REAL M[9], const STEP_REAL B[9], const STEP_REAL K[9])
+{
+    return check_gains_by(definite, M, B, K);
+}
+
+#if defined(STEP_POSE)
+STEP_PRIVATE int check_gains6(const STEP_REAL M[36], const STEP_REAL B[36], const STEP_REAL K[36])
+{
+    return check_gains_by(definite6, M, B, K);
+}
 #endif
 
+/* A new target for the gains g: at once (blend_time 0) or blended from the present gains
+ * over blend_time, starting at the next step (set_impedance, pose_set_impedance). */
+STEP_PRIVATE void gains_set(step_state *s, const step_gains *g, const STEP_REAL *M,
+                            const STEP_REAL *B, const STEP_REAL *K)
+{
+    int k;
+    for (k = 0; k < g->n; ++k) {
+        g->M_from[k] = g->M[k];
+        g->B_from[k] = g->B[k];
+        g->K_from[k] = g->K[k];
+        g->M_to[k] = M[k];
+        g->B_to[k] = B[k];
+        g->K_to[k] = K[k];
+    }
+    if (s->blend_time == 0.0) {
+        for (k = 0; k < g->n; ++k) {
+            g->M[k] = M[k];
+            g->B[k] = B[k];
+            g->K[k] = K[k];
+        }
+        s->blending = s->blend_pending = 0;
+    } else {
+        s->blend_pending = 1;
+    }
+}
+
+/* Gain blending (step 4 of both steps): linear from the gains at the blend's first step
+ * (time t0) to the target, reached at t0 + blend_time. */
+STEP_PRIVATE void gains_blend(step_state *s, const step_gains *g, STEP_REAL t)
+{
+    STEP_REAL a;
+    int k;
+    if (s->blend_pending) {
+        s->blend_pending = 0;
+        s->blending = 1;
+        s->blend_t0 = t;
+    }
+    if (!s->blending) {
+        return;
+    }
+    a = (t - s->blend_t0) / s->blend_time;
+    if (a >= 1.0) {
+        a = 1.0;
+        s->blending = 0;
+    } else if (a < 0.0) {
+        a = 0.0;
+    }
+    for (k = 0; k < g->n; ++k) {
+        g->M[k] = g->M_from[k] + a * (g->M_to[k] - g->M_from[k]);
+        g->B[k] = g->B_from[k] + a * (g->B_to[k] - g->B_from[k]);
+        g->K[k] = g->K_from[k] + a * (g->K_to[k] - g->K_from[k]);
+    }
+}
+
+int STEP_NAME(set_impedance)(step_state *s, const STEP_REAL M[9],
+                                    const STEP_REAL B[9], const STEP_REAL K[9])
+{
+    step_gains g = { s->M, s->B, s->K, s->M_from, s->B_from, s->K_from, s->M_to, s->B_to, s->K_to, 9 };
+    int rc = check_gains(M, B, K);
+    if (rc == STEP_CODE(CONFIG_OK)) {
+        gains_set(s, &g, M, B, K);
+    }
+    return rc;
+}
+/* ---- END step_gains.c ---- */
+/* ---- BEGIN step_state.c (runtime/c/step_state.c, verbatim) ---- */
+/* step_state.c -- the step's state: init and its derived constants, reset, the
+ * fault latch and trip, eq. 29's known object, and what _get and _contact report.
+ * Part of the hand-written C step core (C99); the parts, their order and their parameters:
+ * runtime/c/step_internal.h. */
+#ifndef STEP_INTERNAL_H
+#include "step_internal.h"   /* compiled on its own (not copied) */
+#endif
 
 void STEP_NAME(reset)(step_state *s)
 {
@@ -361,7 +629,7 @@ void STEP_NAME(reset)(step_state *s)
 #endif
 }
 
-static void latch(step_state *s, int code, int joint)
+STEP_PRIVATE void latch(step_state *s, int code, int joint)
 {
     int i;
     s->fault = code;
@@ -379,6 +647,21 @@ static void latch(step_state *s, int code, int joint)
     }
 }
 
+/* The outputs of a step (both steps): the applied torque and the force estimate Fe (m
+ * entries); returns the latched fault code (0: none). */
+STEP_PRIVATE int step_out(const step_state *s, STEP_REAL *tau_out, STEP_REAL *Fe_out,
+                          const STEP_REAL *Fe, int m)
+{
+    int i;
+    for (i = 0; i < STEP_N; ++i) {
+        tau_out[i] = s->tau[i];
+    }
+    for (i = 0; i < m; ++i) {
+        Fe_out[i] = Fe[i];
+    }
+    return s->fault;
+}
+
 void STEP_NAME(trip)(step_state *s, int code)
 {
     latch(s, code > 0 ? code : STEP_CODE(FAULT_EXTERNAL), -1);
@@ -386,7 +669,7 @@ void STEP_NAME(trip)(step_state *s, int code)
 
 /* The derived constants of a checked configuration (init and, in the pose space,
  * pose_init: runtime/c/step_pose.c); the caller sets the gains and resets. */
-static void init_state(step_state *s, const step_config *cfg)
+STEP_PRIVATE void init_state(step_state *s, const step_config *cfg)
 {
     int i;
     STEP_REAL T;
@@ -514,6 +797,39 @@ int STEP_NAME(set_object)(step_state *s, const STEP_REAL Mo[9], const STEP_REAL 
 #endif
 }
 
+int STEP_NAME(contact)(const step_state *s, int i)
+{
+    return i >= 0 && i < 3 ? s->contact[i] : 0;
+}
+
+void STEP_NAME(get)(const step_state *s, STEP_REAL q[STEP_N],
+                           STEP_REAL qd[STEP_N], STEP_REAL qdd[STEP_N],
+                           step_status *status)
+{
+    int i;
+    for (i = 0; i < STEP_N; ++i) {
+        q[i] = s->q[i];
+        qd[i] = s->qd[i];
+        qdd[i] = s->qdd[i];
+    }
+    status->fault = s->fault;
+    status->fault_joint = s->fault_joint;
+    status->damped = s->fe_damped;
+    status->manipulability = s->fe_manipulability;
+    status->saturated = s->saturated;
+    status->rate_limited = s->rate_limited;
+    status->steps = s->steps;
+}
+/* ---- END step_state.c ---- */
+/* ---- BEGIN step_unified.c (runtime/c/step_unified.c, verbatim) ---- */
+/* step_unified.c -- the unified strategy (runtime/unified.py, operation for
+ * operation): per task axis, RLS of the object's M, B, K and the retune of the gains.
+ * Part of the hand-written C step core (C99); the parts, their order and their parameters:
+ * runtime/c/step_internal.h. */
+#ifndef STEP_INTERNAL_H
+#include "step_internal.h"   /* compiled on its own (not copied) */
+#endif
+
 /* ---- the unified strategy (runtime/unified.py, operation for operation) ---- */
 #if !defined(STEP_NO_UNIFIED)
 static void u_start(step_state *s, int i, STEP_REAL Xc)
@@ -588,25 +904,10 @@ static STEP_REAL u_k_rel_sd(const step_state *s, int i)
 static STEP_REAL u_arm_mass(step_state *s, int i)
 {
     STEP_REAL *I = s->u_I, *Y = s->u_Y, acc = 0.0;
-    int j, k, r;
+    int k, r;
     model_inertia(s->q, I);
-    for (j = 0; j < STEP_N; ++j) {
-        STEP_REAL d = I[STEP_N * j + j];
-        for (k = 0; k < j; ++k) {
-            d -= I[STEP_N * j + k] * I[STEP_N * j + k];
-        }
-        if (!(d > 0.0)) {
-            return INFINITY;
-        }
-        d = S_SQRT(d);
-        I[STEP_N * j + j] = d;
-        for (r = j + 1; r < STEP_N; ++r) {
-            STEP_REAL x = I[STEP_N * r + j];
-            for (k = 0; k < j; ++k) {
-                x -= I[STEP_N * r + k] * I[STEP_N * j + k];
-            }
-            I[STEP_N * r + j] = x / d;
-        }
+    if (!chol_in_place(I, STEP_N)) {
+        return INFINITY;
     }
     for (r = 0; r < STEP_N; ++r) {
         STEP_REAL x = s->J[STEP_N * i + r];
@@ -638,7 +939,7 @@ static int u_retune_axis(STEP_REAL M_free, STEP_REAL K_free, STEP_REAL m_obj, ST
     return 0;
 }
 
-static void u_reset(step_state *s)
+STEP_PRIVATE void u_reset(step_state *s)
 {
     int i;
     for (i = 0; i < 3; ++i) {
@@ -653,7 +954,7 @@ static void u_reset(step_state *s)
     s->u_primed = 0;
 }
 
-static void u_gains(step_state *s)
+STEP_PRIVATE void u_gains(step_state *s)
 {
     int i;
     for (i = 0; i < 3; ++i) {
@@ -664,7 +965,7 @@ static void u_gains(step_state *s)
 }
 
 /* UnifiedStrategy.update: returns 1 when the gains change, -1 for a non-finite estimate. */
-static int u_step(step_state *s)
+STEP_PRIVATE int u_step(step_state *s)
 {
     int i, change = 0;
     if (!s->u_primed) {
@@ -824,43 +1125,47 @@ int STEP_NAME(object)(const step_state *s, int i, STEP_REAL theta[4], STEP_REAL 
     return s->u_retuned[i];
 #endif
 }
+/* ---- END step_unified.c ---- */
+/* ---- BEGIN step_estimate.c (runtime/c/step_estimate.c, verbatim) ---- */
+/* step_estimate.c -- the step's inputs and the encoder estimators (paper
+ * Appendix, eqs. A-1/A-2: pulse interval, difference, single interval) with the low-passes.
+ * Part of the hand-written C step core (C99); the parts, their order and their parameters:
+ * runtime/c/step_internal.h. */
+#ifndef STEP_INTERNAL_H
+#include "step_internal.h"   /* compiled on its own (not copied) */
+#endif
 
-int STEP_NAME(contact)(const step_state *s, int i)
+/* Step 1 of both steps: t finite; counts and ticks within +-LIM_, so that every difference
+ * the estimator forms fits a long long (no overflow whatever the caller passes). A fault
+ * code (and s->fault_joint, as estimate) or FAULT_NONE. */
+STEP_PRIVATE int check_inputs(step_state *s, STEP_REAL t, long long now_ticks,
+                              const long long counts[STEP_N], const long long edge_ticks[STEP_N],
+                              const long long prev_edge_ticks[STEP_N])
 {
-    return i >= 0 && i < 3 ? s->contact[i] : 0;
-}
-
-int STEP_NAME(set_impedance)(step_state *s, const STEP_REAL M[9],
-                                    const STEP_REAL B[9], const STEP_REAL K[9])
-{
-    int rc = check_gains(M, B, K);
-    int k;
-    if (rc != STEP_CODE(CONFIG_OK)) {
-        return rc;
+    int i;
+    s->fault_joint = -1;
+    if (!isfinite(t)) {
+        return STEP_CODE(FAULT_INPUT_NONFINITE);
     }
-    for (k = 0; k < 9; ++k) {
-        s->M_from[k] = s->M[k];
-        s->B_from[k] = s->B[k];
-        s->K_from[k] = s->K[k];
-        s->M_to[k] = M[k];
-        s->B_to[k] = B[k];
-        s->K_to[k] = K[k];
+    if (now_ticks > LIM_ || now_ticks < -LIM_) {
+        return STEP_CODE(FAULT_INPUT_RANGE);
     }
-    if (s->blend_time == 0.0) {
-        for (k = 0; k < 9; ++k) {
-            s->M[k] = M[k];
-            s->B[k] = B[k];
-            s->K[k] = K[k];
+    if (s->method == STEP_CODE(METHOD_SINGLE_INTERVAL) && prev_edge_ticks == NULL) {
+        return STEP_CODE(FAULT_INPUT_INVALID);
+    }
+    for (i = 0; i < STEP_N; ++i) {
+        if (counts[i] > LIM_ || counts[i] < -LIM_ || edge_ticks[i] > LIM_ || edge_ticks[i] < -LIM_
+            || (s->method == STEP_CODE(METHOD_SINGLE_INTERVAL)
+                && (prev_edge_ticks[i] > LIM_ || prev_edge_ticks[i] < -LIM_))) {
+            s->fault_joint = i;
+            return STEP_CODE(FAULT_INPUT_RANGE);
         }
-        s->blending = s->blend_pending = 0;
-    } else {
-        s->blend_pending = 1;
     }
-    return STEP_CODE(CONFIG_OK);
+    return STEP_CODE(FAULT_NONE);
 }
 
 /* Estimator update; returns a fault code and sets s->fault_joint. */
-static int estimate(step_state *s, long long now, const long long counts[STEP_N],
+STEP_PRIVATE int estimate(step_state *s, long long now, const long long counts[STEP_N],
                     const long long edges[STEP_N], const long long prev_edges[STEP_N])
 {
     int i;
@@ -1000,6 +1305,17 @@ static int estimate(step_state *s, long long now, const long long counts[STEP_N]
     }
     return STEP_CODE(FAULT_NONE);
 }
+/* ---- END step_estimate.c ---- */
+/* ---- BEGIN step_core.c (runtime/c/step_core.c, verbatim) ---- */
+/* step_core.c -- the 3-D control step (<arm>_step): inputs, estimation, gain blending, the
+ * sensorless force estimate, the contact detector, the unified strategy, eq. 8 through the
+ * generated model plus eq. 29's object term, saturation, the torque-rate limit and the
+ * fault latch. The Python runtime (runtime/controller.py) is the normative implementation.
+ * Part of the hand-written C step core (C99); the parts, their order and their parameters:
+ * runtime/c/step_internal.h. */
+#ifndef STEP_INTERNAL_H
+#include "step_internal.h"   /* compiled on its own (not copied) */
+#endif
 
 /* One more sample of a run (the contact detector's onset and release): 1 once it has
  * lasted `need` samples. */
@@ -1009,15 +1325,40 @@ static int run_reached(int *run, int need)
     return *run >= need;
 }
 
-static void out_copy(const step_state *s, STEP_REAL tau_out[STEP_N], STEP_REAL Fe_out[3])
+/* Step 7 of both steps: tau = tau_cmd saturated at the torque limits and rate limited to
+ * dmax per step (bits in s->saturated, s->rate_limited); FAULT_TORQUE_NONFINITE (*joint:
+ * the joint) for a non-finite command, else FAULT_NONE. */
+STEP_PRIVATE int limit_torque(step_state *s, int *joint)
 {
+    unsigned long long sat = 0, rl = 0;
     int i;
     for (i = 0; i < STEP_N; ++i) {
-        tau_out[i] = s->tau[i];
+        STEP_REAL x = s->tau_cmd[i], lim = s->torque_limits[i], p, d;
+        if (!isfinite(x)) {
+            *joint = i;
+            return STEP_CODE(FAULT_TORQUE_NONFINITE);
+        }
+        if (x > lim) {
+            x = lim;
+            sat |= BIT_(i);
+        } else if (x < -lim) {
+            x = -lim;
+            sat |= BIT_(i);
+        }
+        p = s->tau[i];
+        d = x - p;
+        if (d > s->dmax) {
+            x = p + s->dmax;
+            rl |= BIT_(i);
+        } else if (d < -s->dmax) {
+            x = p - s->dmax;
+            rl |= BIT_(i);
+        }
+        s->tau[i] = x;
     }
-    for (i = 0; i < 3; ++i) {
-        Fe_out[i] = s->Fe[i];
-    }
+    s->saturated = sat;
+    s->rate_limited = rl;
+    return STEP_CODE(FAULT_NONE);
 }
 
 int STEP_MAIN(step_state *s, STEP_REAL t, long long now_ticks,
@@ -1030,38 +1371,18 @@ int STEP_MAIN(step_state *s, STEP_REAL t, long long now_ticks,
 {
     static const STEP_REAL zeros[STEP_N] = { 0.0 };
     STEP_REAL fe_status[2] = { 0.0, 0.0 };
-    int i, code, joint = -1;   /* of a fault: goto fault */
-    unsigned long long sat = 0, rl = 0;
+    step_gains g = { s->M, s->B, s->K, s->M_from, s->B_from, s->K_from, s->M_to, s->B_to, s->K_to, 9 };
+    int i, code, bad, joint = -1;   /* of a fault: goto fault (a non-finite torque: no joint) */
     if (s->fault) {
-        out_copy(s, tau_out, Fe_out);
-        return s->fault;
+        return step_out(s, tau_out, Fe_out, s->Fe, 3);
     }
     s->steps += 1;
-    /* 1. inputs: t finite; counts and ticks within +-LIM_, so that every difference the
-     * estimator forms fits a long long (no overflow whatever the caller passes) */
-    if (!isfinite(t)) {
-        code = STEP_CODE(FAULT_INPUT_NONFINITE);
-        goto fault;
-    }
-    if (now_ticks > LIM_ || now_ticks < -LIM_) {
-        code = STEP_CODE(FAULT_INPUT_RANGE);
-        goto fault;
-    }
-    if (s->method == STEP_CODE(METHOD_SINGLE_INTERVAL) && prev_edge_ticks == NULL) {
-        code = STEP_CODE(FAULT_INPUT_INVALID);
-        goto fault;
-    }
-    for (i = 0; i < STEP_N; ++i) {
-        if (counts[i] > LIM_ || counts[i] < -LIM_ || edge_ticks[i] > LIM_ || edge_ticks[i] < -LIM_
-            || (s->method == STEP_CODE(METHOD_SINGLE_INTERVAL)
-                && (prev_edge_ticks[i] > LIM_ || prev_edge_ticks[i] < -LIM_))) {
-            code = STEP_CODE(FAULT_INPUT_RANGE);
-            joint = i;
-            goto fault;
-        }
-    }
+    /* 1. inputs */
+    code = check_inputs(s, t, now_ticks, counts, edge_ticks, prev_edge_ticks);
     /* 2. estimation */
-    code = estimate(s, now_ticks, counts, edge_ticks, prev_edge_ticks);
+    if (!code) {
+        code = estimate(s, now_ticks, counts, edge_ticks, prev_edge_ticks);
+    }
     if (code) {
         joint = s->fault_joint;
         goto fault;
@@ -1074,46 +1395,10 @@ int STEP_MAIN(step_state *s, STEP_REAL t, long long now_ticks,
         }
     }
     /* 4. gain blending */
-    if (s->blend_pending) {
-        s->blend_pending = 0;
-        s->blending = 1;
-        s->blend_t0 = t;
-    }
-    if (s->blending) {
-        STEP_REAL a = (t - s->blend_t0) / s->blend_time;
-        int k;
-        if (a >= 1.0) {
-            a = 1.0;
-            s->blending = 0;
-        } else if (a < 0.0) {
-            a = 0.0;
-        }
-        for (k = 0; k < 9; ++k) {
-            s->M[k] = s->M_from[k] + a * (s->M_to[k] - s->M_from[k]);
-            s->B[k] = s->B_from[k] + a * (s->B_to[k] - s->B_from[k]);
-            s->K[k] = s->K_from[k] + a * (s->K_to[k] - s->K_from[k]);
-        }
-    }
+    gains_blend(s, &g, t);
     /* 5. force estimate from the torque applied during the last period, aligned: through
      * the acceleration filter (force_alignment; primed with the first applied torque) */
-    if (s->force_alignment) {
-        if (s->applied && !s->tau_primed) {
-            for (i = 0; i < STEP_N; ++i) {
-                s->zt1[i] = s->tau[i] * (1.0 - s->ba[0]);
-                s->zt2[i] = s->tau[i] * (s->ba[2] - s->ba[4]);
-            }
-            s->tau_primed = 1;
-        }
-        for (i = 0; i < STEP_N; ++i) {
-            STEP_REAL x = s->tau[i];
-            STEP_REAL y = s->ba[0] * x + s->zt1[i];
-            s->zt1[i] = s->ba[1] * x - s->ba[3] * y + s->zt2[i];
-            s->zt2[i] = s->ba[2] * x - s->ba[4] * y;
-            s->tau_f[i] = y;
-        }
-    }
-    model_force_estimate(s->space, s->q, s->qd, s->qdd, s->force_alignment ? s->tau_f : s->tau,
-                         s->Fe, fe_status);
+    model_force_estimate(s->space, s->q, s->qd, s->qdd, aligned_torque(s), s->Fe, fe_status);
     s->fe_damped = fe_status[0] != 0.0;
     s->fe_manipulability = fe_status[1];
     if (!s->applied) {
@@ -1208,62 +1493,19 @@ int STEP_MAIN(step_state *s, STEP_REAL t, long long now_ticks,
     }
 #endif
     /* 7. saturation and rate limit, 8. finite check */
-    for (i = 0; i < STEP_N; ++i) {
-        STEP_REAL x = s->tau_cmd[i], lim = s->torque_limits[i], p, d;
-        if (!isfinite(x)) {
-            code = STEP_CODE(FAULT_TORQUE_NONFINITE);
-            goto fault;
-        }
-        if (x > lim) {
-            x = lim;
-            sat |= BIT_(i);
-        } else if (x < -lim) {
-            x = -lim;
-            sat |= BIT_(i);
-        }
-        p = s->tau[i];
-        d = x - p;
-        if (d > s->dmax) {
-            x = p + s->dmax;
-            rl |= BIT_(i);
-        } else if (d < -s->dmax) {
-            x = p - s->dmax;
-            rl |= BIT_(i);
-        }
-        s->tau[i] = x;
+    code = limit_torque(s, &bad);
+    if (code) {
+        goto fault;
     }
     if (!isfinite(s->Fe[0]) || !isfinite(s->Fe[1]) || !isfinite(s->Fe[2])) {
         code = STEP_CODE(FAULT_TORQUE_NONFINITE);
         goto fault;
     }
-    s->saturated = sat;
-    s->rate_limited = rl;
     s->applied = 1;
-    out_copy(s, tau_out, Fe_out);
-    return STEP_CODE(FAULT_NONE);
+    return step_out(s, tau_out, Fe_out, s->Fe, 3);
 fault:
     latch(s, code, joint);
-    out_copy(s, tau_out, Fe_out);
-    return s->fault;
-}
-
-void STEP_NAME(get)(const step_state *s, STEP_REAL q[STEP_N],
-                           STEP_REAL qd[STEP_N], STEP_REAL qdd[STEP_N],
-                           step_status *status)
-{
-    int i;
-    for (i = 0; i < STEP_N; ++i) {
-        q[i] = s->q[i];
-        qd[i] = s->qd[i];
-        qdd[i] = s->qdd[i];
-    }
-    status->fault = s->fault;
-    status->fault_joint = s->fault_joint;
-    status->damped = s->fe_damped;
-    status->manipulability = s->fe_manipulability;
-    status->saturated = s->saturated;
-    status->rate_limited = s->rate_limited;
-    status->steps = s->steps;
+    return step_out(s, tau_out, Fe_out, s->Fe, 3);
 }
 /* ---- END step_core.c ---- */
 

@@ -1,8 +1,9 @@
 /* step_core_example.h -- the example instance of the step core, for compiling
- * runtime/c/step_core.c on its own (lint, tests/test_step_core.py): 3 joints, double or
- * (-DSTEP_FLOAT=1) float, the model and the rule table as external functions, the real
- * fault and configuration codes. Not copied into generated files: a generated <arm>_step.c
- * defines these parameters from the arm instead (templates/runtime/step.c.j2).
+ * every part of the core (runtime/c/step_internal.h) on its own (lint, tests/test_step_core.py):
+ * 3 joints, double or (-DSTEP_FLOAT=1) float, the pose space (unless -DSTEP_NO_POSE), the
+ * model and the rule table as external functions, the real fault and configuration codes.
+ * Not copied into generated files: a generated <arm>_step.c defines these parameters from
+ * the arm instead (templates/runtime/step.c.j2).
  */
 #ifndef STEP_CORE_EXAMPLE_H
 #define STEP_CORE_EXAMPLE_H
@@ -22,6 +23,14 @@
 #define STEP_MAIN step_core_step
 #define STEP_CODE(x) STEP_CORE_##x
 #define STEP_GLUE extern
+#ifndef STEP_PRIVATE
+#define STEP_PRIVATE    /* the parts' shared functions: external when compiled alone */
+#endif
+#ifndef STEP_NO_POSE
+#define STEP_POSE                   /* the pose space (runtime/c/step_posture.c, step_pose.c) */
+#define STEP_SPACE_POSE 3
+#define STEP_ROT_TOL STEP_LIT(1e-6)
+#endif
 #define STEP_PSD_TOL STEP_LIT(1e-12)
 #define STEP_CORE_STEP_INPUT_LIMIT 4611686018427387903LL
 /* the codes of runtime/faults.py and runtime/config_rules.py (tests/test_step_core.py checks) */
@@ -52,5 +61,17 @@ extern void model_impedance_torque(int space, const STEP_REAL q[STEP_N], const S
 extern void model_motion(int space, const STEP_REAL q[STEP_N], const STEP_REAL qd[STEP_N],
                          STEP_REAL X[3], STEP_REAL J[3 * STEP_N], STEP_REAL jdqd[3]);
 extern void model_inertia(const STEP_REAL q[STEP_N], STEP_REAL I[STEP_N * STEP_N]);
+#if defined(STEP_POSE)
+extern void model_pose_force_estimate(const STEP_REAL q[STEP_N], const STEP_REAL qd[STEP_N],
+                                      const STEP_REAL qdd[STEP_N], const STEP_REAL tau[STEP_N],
+                                      STEP_REAL Fe[6], STEP_REAL status[2]);
+extern void model_pose_impedance_torque(const STEP_REAL q[STEP_N], const STEP_REAL qd[STEP_N],
+                                        const STEP_REAL qdd[STEP_N], const STEP_REAL X0[12],
+                                        const STEP_REAL Xd0[6], const STEP_REAL Xdd0[6],
+                                        const STEP_REAL M[36], const STEP_REAL B[36],
+                                        const STEP_REAL K[36], STEP_REAL tau[STEP_N]);
+extern void model_pose_jacobian(const STEP_REAL q[STEP_N], STEP_REAL J[6 * STEP_N]);
+extern void model_pose_inertia(const STEP_REAL q[STEP_N], STEP_REAL I[STEP_N * STEP_N]);
+#endif
 
 #endif /* STEP_CORE_EXAMPLE_H */

@@ -12,113 +12,20 @@
  * [v0, w0], Xdd0 = [a0, dw0]; the orientation error log(R R0^T) in base axes; M, B, K
  * row-major 6x6, translation first; Fe = [f (N), m (N*m)] in base axes.
  *
- * How it is built: the generator copies this file verbatim into <arm>_step.c right after
- * step_core.c, for an arm generated with the pose space; everything here is inside
- * #if defined(STEP_POSE), so <ARM>_STEP_NO_POSE (or an arm without the space) compiles it
- * out. It uses the core's estimator, latch and init_state, and these glue functions:
+ * How it is built: the generator copies this file verbatim into <arm>_step.c last, after
+ * the 3-D core and step_posture.c, for an arm generated with the pose space (the parts:
+ * runtime/c/step_internal.h); everything here is inside #if defined(STEP_POSE), so
+ * <ARM>_STEP_NO_POSE (or an arm without the space) compiles it out. It uses the core's inputs check, estimator, gains, latch and init_state, and this glue:
  *   model_pose_force_estimate(q, qd, qdd, tau, Fe[6], status[2])
  *   model_pose_impedance_torque(q, qd, qdd, X0[12], Xd0[6], Xdd0[6], M, B, K, tau)
  *   model_pose_jacobian(q, J[6 N]), model_pose_inertia(q, I[N N])
  * and the parameters STEP_SPACE_POSE (the space's index) and STEP_ROT_TOL (the tolerance
  * of a rotation: runtime.pose.ROTATION_TOLERANCE in double).
  */
+#ifndef STEP_INTERNAL_H
+#include "step_internal.h"   /* compiled on its own (not copied) */
+#endif
 #if defined(STEP_POSE)
-
-/* In-place Cholesky (lower triangle) of the row-major n x n A; 0 if not positive definite
- * (runtime.nullspace._chol). */
-static int pose_chol(STEP_REAL *A, int n)
-{
-    int j, k, r;
-    for (j = 0; j < n; ++j) {
-        STEP_REAL d = A[n * j + j];
-        for (k = 0; k < j; ++k) {
-            d -= A[n * j + k] * A[n * j + k];
-        }
-        if (!(d > STEP_LIT(0.0)) || !(d - d == STEP_LIT(0.0))) {
-            return 0;
-        }
-        d = S_SQRT(d);
-        A[n * j + j] = d;
-        for (r = j + 1; r < n; ++r) {
-            STEP_REAL x = A[n * r + j];
-            for (k = 0; k < j; ++k) {
-                x -= A[n * r + k] * A[n * j + k];
-            }
-            A[n * r + j] = x / d;
-        }
-    }
-    return 1;
-}
-
-/* out = (L L^T)^-1 b for a factor from pose_chol; b and out may be the same array
- * (runtime.nullspace._solve). */
-static void pose_solve(const STEP_REAL *L, int n, const STEP_REAL *b, STEP_REAL *out)
-{
-    int r, k;
-    for (r = 0; r < n; ++r) {
-        STEP_REAL x = b[r];
-        for (k = 0; k < r; ++k) {
-            x -= L[n * r + k] * out[k];
-        }
-        out[r] = x / L[n * r + r];
-    }
-    for (r = n - 1; r >= 0; --r) {
-        STEP_REAL x = out[r];
-        for (k = r + 1; k < n; ++k) {
-            x -= L[n * k + r] * out[k];
-        }
-        out[r] = x / L[n * r + r];
-    }
-}
-
-/* Whether the symmetric part of the row-major 6x6 A is positive definite (strict) or
- * semidefinite (runtime.pose._definite6): finite entries, Cholesky of the part scaled by
- * its largest |entry| (semidefinite: with 6 STEP_PSD_TOL added to the diagonal). */
-static int definite6(const STEP_REAL A[36], int strict)
-{
-    STEP_REAL S[36], scale = STEP_LIT(0.0);
-    int r, c;
-    for (r = 0; r < 36; ++r) {
-        if (!(A[r] - A[r] == STEP_LIT(0.0))) {
-            return 0;
-        }
-    }
-    for (r = 0; r < 6; ++r) {
-        for (c = 0; c < 6; ++c) {
-            STEP_REAL x = STEP_LIT(0.5) * (A[6 * r + c] + A[6 * c + r]);
-            S[6 * r + c] = x;
-            if (S_FABS(x) > scale) {
-                scale = S_FABS(x);
-            }
-        }
-    }
-    if (scale == STEP_LIT(0.0)) {
-        return !strict;
-    }
-    for (r = 0; r < 36; ++r) {
-        S[r] = S[r] / scale;
-    }
-    if (!strict) {
-        for (r = 0; r < 6; ++r) {
-            S[7 * r] += STEP_LIT(6.0) * STEP_PSD_TOL;
-        }
-    }
-    return pose_chol(S, 6);
-}
-
-static int check_gains6(const STEP_REAL M[36], const STEP_REAL B[36], const STEP_REAL K[36])
-{
-    if (!definite6(M, 1)) {
-        return STEP_CODE(CONFIG_M);
-    }
-    if (!definite6(K, 1)) {
-        return STEP_CODE(CONFIG_K);
-    }
-    if (!definite6(B, 0)) {
-        return STEP_CODE(CONFIG_B);
-    }
-    return STEP_CODE(CONFIG_OK);
-}
 
 /* 1 if the 9 row-major R are a rotation: finite, R^T R = 1 and det R = 1 to STEP_ROT_TOL
  * (runtime.pose.rotation_problem). */
@@ -255,30 +162,13 @@ int STEP_NAME(pose_init)(step_state *s, const step_config *cfg, const STEP_REAL 
 int STEP_NAME(pose_set_impedance)(step_state *s, const STEP_REAL M[36], const STEP_REAL B[36],
                                   const STEP_REAL K[36])
 {
+    step_gains g = { s->pM, s->pB, s->pK, s->pM_from, s->pB_from, s->pK_from, s->pM_to, s->pB_to,
+                     s->pK_to, 36 };
     int rc = check_gains6(M, B, K);
-    int k;
-    if (rc != STEP_CODE(CONFIG_OK)) {
-        return rc;
+    if (rc == STEP_CODE(CONFIG_OK)) {
+        gains_set(s, &g, M, B, K);
     }
-    for (k = 0; k < 36; ++k) {
-        s->pM_from[k] = s->pM[k];
-        s->pB_from[k] = s->pB[k];
-        s->pK_from[k] = s->pK[k];
-        s->pM_to[k] = M[k];
-        s->pB_to[k] = B[k];
-        s->pK_to[k] = K[k];
-    }
-    if (s->blend_time == STEP_LIT(0.0)) {
-        for (k = 0; k < 36; ++k) {
-            s->pM[k] = M[k];
-            s->pB[k] = B[k];
-            s->pK[k] = K[k];
-        }
-        s->blending = s->blend_pending = 0;
-    } else {
-        s->blend_pending = 1;
-    }
-    return STEP_CODE(CONFIG_OK);
+    return rc;
 }
 
 void STEP_NAME(pose_trip)(step_state *s, int code)
@@ -290,113 +180,6 @@ void STEP_NAME(pose_trip)(step_state *s, int code)
     }
 }
 
-/* Factorise I(q) and J I^-1 J^T (runtime.nullspace.Posture.update); sets posture_ok. */
-static void posture_update(step_state *s)
-{
-    const int n = STEP_N;
-    int k, c, r;
-    STEP_REAL tr = STEP_LIT(0.0);
-    s->posture_ok = 0;
-    model_pose_inertia(s->q, s->pI);
-    if (!pose_chol(s->pI, n)) {
-        return;
-    }
-    for (k = 0; k < 6; ++k) {
-        for (c = 0; c < n; ++c) {
-            s->pv[c] = s->pJ[n * k + c];
-        }
-        pose_solve(s->pI, n, s->pv, s->pv);
-        for (c = 0; c < n; ++c) {
-            s->pY[n * k + c] = s->pv[c];
-        }
-    }
-    for (r = 0; r < 6; ++r) {
-        for (k = 0; k <= r; ++k) {
-            STEP_REAL x = STEP_LIT(0.0);
-            for (c = 0; c < n; ++c) {
-                x += s->pJ[n * r + c] * s->pY[n * k + c];
-            }
-            s->pG[6 * r + k] = s->pG[6 * k + r] = x;
-        }
-        tr += s->pG[6 * r + r];
-    }
-    if (!(tr > STEP_LIT(0.0)) || !(tr - tr == STEP_LIT(0.0))) {
-        return;
-    }
-    s->posture_ok = pose_chol(s->pG, 6);
-}
-
-/* qdd_t = Jbar J qdd = I^-1 J^T Lambda J qdd (0 where the factorisation failed). */
-static void posture_task_qdd(step_state *s)
-{
-    const int n = STEP_N;
-    int r, c, k;
-    if (!s->posture_ok) {
-        for (c = 0; c < n; ++c) {
-            s->pqdd_t[c] = STEP_LIT(0.0);
-        }
-        return;
-    }
-    for (r = 0; r < 6; ++r) {
-        STEP_REAL x = STEP_LIT(0.0);
-        for (c = 0; c < n; ++c) {
-            x += s->pJ[n * r + c] * s->qdd[c];
-        }
-        s->pa[r] = x;
-    }
-    pose_solve(s->pG, 6, s->pa, s->pa);
-    for (c = 0; c < n; ++c) {
-        STEP_REAL x = STEP_LIT(0.0);
-        for (k = 0; k < 6; ++k) {
-            x += s->pY[n * k + c] * s->pa[k];
-        }
-        s->pqdd_t[c] = x;
-    }
-}
-
-/* tau += N^T tau_0, tau_0 = -K_n (q - q_null) - B_n qd (Posture.add_torque). */
-static void posture_add_torque(step_state *s)
-{
-    const int n = STEP_N;
-    int i, k, c;
-    if (!s->posture_ok || !s->q_null_set) {
-        return;
-    }
-    for (i = 0; i < n; ++i) {
-        s->pt0[i] = -s->nK[i] * (s->q[i] - s->q_null[i]) - s->nB[i] * s->qd[i];
-    }
-    for (k = 0; k < 6; ++k) {
-        STEP_REAL x = STEP_LIT(0.0);
-        for (c = 0; c < n; ++c) {
-            x += s->pY[n * k + c] * s->pt0[c];
-        }
-        s->pa[k] = x;
-    }
-    pose_solve(s->pG, 6, s->pa, s->pa);
-    for (c = 0; c < n; ++c) {
-        STEP_REAL x = STEP_LIT(0.0);
-        for (k = 0; k < 6; ++k) {
-            x += s->pJ[n * k + c] * s->pa[k];
-        }
-        s->pt0[c] -= x;
-    }
-    for (i = 0; i < n; ++i) {
-        s->tau_cmd[i] += s->pt0[i];
-    }
-}
-
-static int pose_out(const step_state *s, STEP_REAL tau_out[STEP_N], STEP_REAL Fe_out[6])
-{
-    int i;
-    for (i = 0; i < STEP_N; ++i) {
-        tau_out[i] = s->tau[i];
-    }
-    for (i = 0; i < 6; ++i) {
-        Fe_out[i] = s->pFe[i];
-    }
-    return s->fault;
-}
-
 int STEP_NAME(pose)(step_state *s, STEP_REAL t, long long now_ticks,
                     const long long counts[STEP_N], const long long edge_ticks[STEP_N],
                     const long long prev_edge_ticks[STEP_N], const STEP_REAL X0[12],
@@ -406,37 +189,20 @@ int STEP_NAME(pose)(step_state *s, STEP_REAL t, long long now_ticks,
     static const STEP_REAL zeros[STEP_N] = { STEP_LIT(0.0) };
     STEP_REAL fe_status[2] = { STEP_LIT(0.0), STEP_LIT(0.0) };
     const STEP_REAL *a;
+    step_gains g = { s->pM, s->pB, s->pK, s->pM_from, s->pB_from, s->pK_from, s->pM_to, s->pB_to,
+                     s->pK_to, 36 };
     int i, first, code, joint = -1;
-    unsigned long long sat = 0, rl = 0;
     if (s->fault) {
-        return pose_out(s, tau_out, Fe_out);
+        return step_out(s, tau_out, Fe_out, s->pFe, 6);
     }
     s->steps += 1;
     /* 1. inputs (as the 3-D step) */
-    if (!isfinite(t)) {
-        code = STEP_CODE(FAULT_INPUT_NONFINITE);
-        goto fault;
-    }
-    if (now_ticks > LIM_ || now_ticks < -LIM_) {
-        code = STEP_CODE(FAULT_INPUT_RANGE);
-        goto fault;
-    }
-    if (s->method == STEP_CODE(METHOD_SINGLE_INTERVAL) && prev_edge_ticks == NULL) {
-        code = STEP_CODE(FAULT_INPUT_INVALID);
-        goto fault;
-    }
-    for (i = 0; i < STEP_N; ++i) {
-        if (counts[i] > LIM_ || counts[i] < -LIM_ || edge_ticks[i] > LIM_ || edge_ticks[i] < -LIM_
-            || (s->method == STEP_CODE(METHOD_SINGLE_INTERVAL)
-                && (prev_edge_ticks[i] > LIM_ || prev_edge_ticks[i] < -LIM_))) {
-            code = STEP_CODE(FAULT_INPUT_RANGE);
-            joint = i;
-            goto fault;
-        }
-    }
+    code = check_inputs(s, t, now_ticks, counts, edge_ticks, prev_edge_ticks);
     /* 2. estimation; the posture defaults to the first measured one */
     first = !s->started;
-    code = estimate(s, now_ticks, counts, edge_ticks, prev_edge_ticks);
+    if (!code) {
+        code = estimate(s, now_ticks, counts, edge_ticks, prev_edge_ticks);
+    }
     if (code) {
         joint = s->fault_joint;
         goto fault;
@@ -459,45 +225,9 @@ int STEP_NAME(pose)(step_state *s, STEP_REAL t, long long now_ticks,
         goto fault;
     }
     /* 4. gain blending */
-    if (s->blend_pending) {
-        s->blend_pending = 0;
-        s->blending = 1;
-        s->blend_t0 = t;
-    }
-    if (s->blending) {
-        STEP_REAL b = (t - s->blend_t0) / s->blend_time;
-        int k;
-        if (b >= STEP_LIT(1.0)) {
-            b = STEP_LIT(1.0);
-            s->blending = 0;
-        } else if (b < STEP_LIT(0.0)) {
-            b = STEP_LIT(0.0);
-        }
-        for (k = 0; k < 36; ++k) {
-            s->pM[k] = s->pM_from[k] + b * (s->pM_to[k] - s->pM_from[k]);
-            s->pB[k] = s->pB_from[k] + b * (s->pB_to[k] - s->pB_from[k]);
-            s->pK[k] = s->pK_from[k] + b * (s->pK_to[k] - s->pK_from[k]);
-        }
-    }
+    gains_blend(s, &g, t);
     /* 5. the wrench estimate from the applied torque, aligned (as the 3-D step) */
-    if (s->force_alignment) {
-        if (s->applied && !s->tau_primed) {
-            for (i = 0; i < STEP_N; ++i) {
-                s->zt1[i] = s->tau[i] * (STEP_LIT(1.0) - s->ba[0]);
-                s->zt2[i] = s->tau[i] * (s->ba[2] - s->ba[4]);
-            }
-            s->tau_primed = 1;
-        }
-        for (i = 0; i < STEP_N; ++i) {
-            STEP_REAL x = s->tau[i];
-            STEP_REAL y = s->ba[0] * x + s->zt1[i];
-            s->zt1[i] = s->ba[1] * x - s->ba[3] * y + s->zt2[i];
-            s->zt2[i] = s->ba[2] * x - s->ba[4] * y;
-            s->tau_f[i] = y;
-        }
-    }
-    model_pose_force_estimate(s->q, s->qd, s->qdd, s->force_alignment ? s->tau_f : s->tau,
-                              s->pFe, fe_status);
+    model_pose_force_estimate(s->q, s->qd, s->qdd, aligned_torque(s), s->pFe, fe_status);
     s->fe_damped = fe_status[0] != STEP_LIT(0.0);
     s->fe_manipulability = fe_status[1];
     if (!s->applied) {
@@ -521,30 +251,9 @@ int STEP_NAME(pose)(step_state *s, STEP_REAL t, long long now_ticks,
         posture_add_torque(s);
     }
     /* 7. saturation and rate limit, 8. finite checks */
-    for (i = 0; i < STEP_N; ++i) {
-        STEP_REAL x = s->tau_cmd[i], lim = s->torque_limits[i], p, d;
-        if (!isfinite(x)) {
-            code = STEP_CODE(FAULT_TORQUE_NONFINITE);
-            joint = i;
-            goto fault;
-        }
-        if (x > lim) {
-            x = lim;
-            sat |= BIT_(i);
-        } else if (x < -lim) {
-            x = -lim;
-            sat |= BIT_(i);
-        }
-        p = s->tau[i];
-        d = x - p;
-        if (d > s->dmax) {
-            x = p + s->dmax;
-            rl |= BIT_(i);
-        } else if (d < -s->dmax) {
-            x = p - s->dmax;
-            rl |= BIT_(i);
-        }
-        s->tau[i] = x;
+    code = limit_torque(s, &joint);
+    if (code) {
+        goto fault;
     }
     for (i = 0; i < 6; ++i) {
         if (!isfinite(s->pFe[i])) {
@@ -552,16 +261,14 @@ int STEP_NAME(pose)(step_state *s, STEP_REAL t, long long now_ticks,
             goto fault;
         }
     }
-    s->saturated = sat;
-    s->rate_limited = rl;
     s->applied = 1;
-    return pose_out(s, tau_out, Fe_out);
+    return step_out(s, tau_out, Fe_out, s->pFe, 6);
 fault:
     latch(s, code, joint);
     for (i = 0; i < 6; ++i) {
         s->pFe[i] = STEP_LIT(0.0);
     }
-    return pose_out(s, tau_out, Fe_out);
+    return step_out(s, tau_out, Fe_out, s->pFe, 6);
 }
 
 #endif /* STEP_POSE */
