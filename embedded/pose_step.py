@@ -3,9 +3,9 @@
 Called by embedded/run.py after the paper's step. It generates the --c-scalar float build
 of embedded/ur5_pose.toml (the UR5 URDF of tests/data/robots with 131072 counts/rev),
 cross-compiles the pose step alone (<ARM>_STEP_NO_CARTESIAN, _NO_CYLINDRICAL, _NO_UNIFIED,
-_NO_ERROR_ZEROING), replays a trace of the double-precision Python PoseController through
-it on QEMU (embedded/replay_pose.c) and reports flash, state and the instruction-count
-proxy per step. No size target is set for it (issue 19); the agreement with the Python
+_NO_ERROR_ZEROING, _NO_FRICTION_LAWS), replays a trace of the double-precision Python
+PoseController through it on QEMU (embedded/replay_pose.c) and reports flash, state and
+the instruction-count proxy per step. No size target is set for it (issue 19); the agreement with the Python
 step is reported, not asserted beyond equal fault codes.
 
 The trace: 240 steps of 2 ms, the encoders random-walking around a non-singular posture,
@@ -159,7 +159,8 @@ def measure(build):
     trace = make_trace(load_generated(str(double.out_dir)))
     P = module.upper()
     defines = [f"-D{P}_STEP_NO_CARTESIAN", f"-D{P}_STEP_NO_CYLINDRICAL",
-               f"-D{P}_STEP_NO_UNIFIED", f"-D{P}_STEP_NO_ERROR_ZEROING"]
+               f"-D{P}_STEP_NO_UNIFIED", f"-D{P}_STEP_NO_ERROR_ZEROING",
+               f"-D{P}_STEP_NO_FRICTION_LAWS"]
     flags = C_FLAGS + C_FLOAT_FLAGS + CORTEX_M4F_FLAGS + ["-ffunction-sections",
                                                          "-fdata-sections"]
     objs = {}

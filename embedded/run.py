@@ -90,12 +90,14 @@ def cross_compile(gen_dir, module, build, spaces, used_space):
     """Objects of the model and of the step, the step twice: everything compiled in (every
     task space, the unified strategy, eq. 29), and the paper's step (eq. 8, the force
     estimate, the estimators) in `used_space` only (<ARM>_STEP_NO_<SPACE> for the others,
-    <ARM>_STEP_NO_UNIFIED, <ARM>_STEP_NO_ERROR_ZEROING)."""
+    <ARM>_STEP_NO_UNIFIED, <ARM>_STEP_NO_ERROR_ZEROING, <ARM>_STEP_NO_FRICTION_LAWS: the
+    generated model law)."""
     flags = C_FLAGS + C_FLOAT_FLAGS + CORTEX_M4F_FLAGS + ["-ffunction-sections",
                                                          "-fdata-sections"]
     P = module.upper()
     one = [f"-D{P}_STEP_NO_{sp.upper()}" for sp in spaces if sp != used_space] + \
-        [f"-D{P}_STEP_NO_UNIFIED", f"-D{P}_STEP_NO_ERROR_ZEROING"]
+        [f"-D{P}_STEP_NO_UNIFIED", f"-D{P}_STEP_NO_ERROR_ZEROING",
+         f"-D{P}_STEP_NO_FRICTION_LAWS"]
     objs = {}
     for key, name, extra in ((module, module, []), (f"{module}_step", f"{module}_step", []),
                              (f"{module}_step_{used_space}", f"{module}_step", one)):

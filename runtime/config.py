@@ -14,7 +14,8 @@ from __future__ import annotations
 import math
 import numbers
 
-from .config_rules import (CONFIG_CODES, CONFIG_RULES, COUNTS_PER_REV_MAX, GAIN_RULES,
+from .config_rules import (CONFIG_CODES, CONFIG_RULES, COUNTS_PER_REV_MAX, FRICTION_LAW_CODES,
+                           FRICTION_RULES, GAIN_RULES,
                            MAX_JUMP_COUNTS, PERIOD_MIN, PSD_TOLERANCE)
 from .errors import RuntimeConfigError
 
@@ -319,6 +320,27 @@ def check_gains(M, B, K):
     """The gain rules (M, K, B, in table order) alone: (M, B, K) as flat lists of floats."""
     cfg = check_config({"M": M, "B": B, "K": K}, n=0, spaces=(), rules=GAIN_RULES)
     return cfg["M"], cfg["B"], cfg["K"]
+
+
+def check_friction(law, velocity, ratio, n):
+    """The friction rules (runtime.config_rules.FRICTION_RULES, in table order, the codes the
+    C step returns): (law, velocity, ratio) with velocity None (every joint: 4 counts per
+    period) or one rate per joint in rad/s, None where it is 0 (that joint's default)."""
+    (c_law, n_law, _, r_law), (c_v, n_v, _, r_v), (c_r, n_r, _, r_r) = FRICTION_RULES
+    if not isinstance(law, str) or law not in FRICTION_LAW_CODES:
+        _fail(c_law, n_law, r_law, law)
+    if velocity is None:
+        v = None
+    else:
+        one = real(velocity)
+        vals = [one] * n if one is not None else velocity
+        ok = lambda x: None if real(x) is None else (   # noqa: E731
+            0.0 if real(x) == 0.0 else _finite_positive(x))
+        v = [None if x == 0.0 else x for x in _per_joint(c_v, n_v, r_v, vals, n, ok)]
+    r = real(ratio)
+    if r is None or not 0.0 < r <= 1.0:
+        _fail(c_r, n_r, r_r, ratio)
+    return law, v, r
 
 
 def rule_code(name):

@@ -85,14 +85,29 @@ POSE_RULES = (
      "a finite stiffness (N*m/rad) and damping (N*m*s/rad) >= 0 per joint"),
 )
 
+# The Coulomb-friction compensation (runtime/friction.py, the `friction=` setting, checked by
+# runtime.config.check_friction; in C the configuration's friction_law, friction_velocity and
+# friction_ratio, checked by check_config after CONFIG_RULES but the gains, in
+# <arm>_step_init and _pose_init). Same (code, name, kind, rule).
+FRICTION_RULES = (
+    (28, "friction", "friction_law",
+     "one of model (0), sign (1), none (2), deadband (3), tanh (4), hybrid (5)"),
+    (29, "friction_velocity", "friction_velocity",
+     "a finite rate in rad/s > 0 for every joint (scalar in Python), or 0 / None: "
+     "4 counts per period"),
+    (30, "friction_ratio", "friction_ratio", "a number in (0, 1]"),
+)
+FRICTION_LAW_CODES = {"model": 0, "sign": 1, "none": 2, "deadband": 3, "tanh": 4, "hybrid": 5}
+FRICTION_DEFAULTS = {"friction": "model", "friction_velocity": None, "friction_ratio": 0.1}
+
 CONFIG_OK = 0
-CONFIG_CODES = {name: code for code, name, _, _ in CONFIG_RULES + POSE_RULES}
+CONFIG_CODES = {name: code for code, name, _, _ in CONFIG_RULES + POSE_RULES + FRICTION_RULES}
 GAIN_RULES = tuple(r for r in CONFIG_RULES if r[1] in ("M", "K", "B"))   # M, K, B
 
 
 def config_rule_message(code: int) -> str:
     """'<name> must be <rule>' for a rule code ('' for 0)."""
-    for c, name, _, rule in CONFIG_RULES + POSE_RULES:
+    for c, name, _, rule in CONFIG_RULES + POSE_RULES + FRICTION_RULES:
         if c == code:
             return f"{name} must be {rule}"
     return "" if code == CONFIG_OK else f"unknown configuration error {code}"

@@ -21,11 +21,12 @@ fault_detail is empty for faults the C step latches (the Python names e.g. the e
 from __future__ import annotations
 
 import ctypes
+import functools
 import os
 
 from .clib import open_library
 from .controller import ImpedanceController
-from .config_rules import CONFIG_CODES
+from .config_rules import CONFIG_CODES, FRICTION_LAW_CODES
 from .errors import ModelLoadError, RuntimeConfigError
 from .faults import FAULT_REFERENCE_NONFINITE
 from .trajectory import Constant
@@ -43,7 +44,9 @@ CONFIG_LAYOUT = (
     ("force_alignment", "int", False), ("contact_on", "real", False),
     ("contact_off", "real", False), ("onset_time", "real", False),
     ("release_time", "real", False), ("mode", "int", False),
-    ("clock_min_advance", "real", False), ("clock_max_advance", "real", False))
+    ("clock_min_advance", "real", False), ("clock_max_advance", "real", False),
+    ("friction_law", "int", False), ("friction_velocity", "real", True),
+    ("friction_ratio", "real", False))
 STATUS_LAYOUT = (("fault", "int"), ("fault_joint", "int"), ("damped", "int"),
                  ("manipulability", "real"), ("saturated", "unsigned long long"),
                  ("rate_limited", "unsigned long long"), ("steps", "long long"))
@@ -100,6 +103,70 @@ def _lib_fn(lib, module, name, restype, argtypes):
     return f
 
 
+def sync_c(ctl, fn, *args):
+    """fn(ctl's C state, *args) once the C step is set up (trip, reset), and mark the state's
+    read-outs stale."""
+    if hasattr(ctl, "_c_step"):
+        fn(ctl._state, *args)
+        ctl._c_steps += 1
+
+
+def c_status_field(name):
+    """A read-only property of the C state's status (saturated, rate_limited, ...); writes
+    are ignored (the C state owns the value)."""
+    def get(self):
+        return getattr(self._read()[3], name) if hasattr(self, "_c_step") else 0
+    return property(get, lambda self, v: None)
+
+
+# fields fill_config sets from the controller itself, not from its config dict
+_SET_BY_CONTROLLER = ("method", "mode", "space", "friction_law", "friction_velocity",
+                      "friction_ratio")
+
+
+def fill_config(c, ctl):
+    """The configuration ctl's Python constructor checked (ctl.config, its space and its
+    friction law, runtime.friction), into the C struct c."""
+    cfg = ctl.config
+    for name, _, per_joint in CONFIG_LAYOUT:
+        if name in _SET_BY_CONTROLLER:
+            continue
+        v = cfg[name]
+        if per_joint:
+            getattr(c, name)[:] = list(v)
+        else:
+            setattr(c, name, v)
+    c.method, c.mode = METHODS[cfg["method"]], MODES[cfg["mode"]]
+    c.space = list(ctl.model.TASK_SPACES).index(ctl.space)
+    fc = ctl.friction
+    c.friction_law = FRICTION_LAW_CODES[fc.law]
+    c.friction_velocity[:] = list(fc.velocity)
+    c.friction_ratio = fc.ratio
+
+
+def bind_packed_step(ctl, f, R, n, name, ref, fe):
+    """The packed step <arm>_<name> (runtime.clib.shim_source): three buffers and the state
+    bound once, so a step is one foreign call without arguments. `ref`: the sizes of X0,
+    Xd0, Xdd0; `fe`: the force estimate's. Sets ctl's _rb, _kb, _cX0, _cXd0, _cXdd0, _ccounts,
+    _cedges, _cprev, _ctau, _cFe, _cq, _cqd, _cqdd, _c_get and _c_step."""
+    vp, size, DN = ctypes.c_void_p, ctypes.sizeof(R), R * n
+    rb, kb, ob = (R * (1 + sum(ref)))(), (ctypes.c_longlong * (1 + 3 * n))(), (R * (n + fe))()
+    ctl._rb, ctl._kb = rb, kb
+    ctl._cX0, ctl._cXd0, ctl._cXdd0 = ((R * k).from_buffer(rb, size * (1 + sum(ref[:j])))
+                                       for j, k in enumerate(ref))
+    LN = ctypes.c_longlong * n
+    ctl._ccounts, ctl._cedges, ctl._cprev = (LN.from_buffer(kb, 8 * o) for o in
+                                             (1, 1 + n, 1 + 2 * n))
+    ctl._ctau, ctl._cFe = DN.from_buffer(ob, 0), (R * fe).from_buffer(ob, size * n)
+    ctl._cq, ctl._cqd, ctl._cqdd = DN(), DN(), DN()
+    get = f("step_get", None, [vp, DN, DN, DN, vp])
+    ctl._c_get = functools.partial(get, ctl._state, ctl._cq, ctl._cqd, ctl._cqdd,
+                                   ctypes.byref(ctl._status))
+    step = f(name, ctypes.c_int, [vp, type(rb), type(kb), ctypes.c_int, type(ob)])
+    ctl._c_step = functools.partial(step, ctl._state, rb, kb, 1 if ctl.needs_prev_edges else 0,
+                                    ob)
+
+
 class _EstimatesView:
     """estimator.q / qd / qdd / v_raw of the C step (read when accessed)."""
 
@@ -130,10 +197,6 @@ def make_class(base):
         engine = "c"
 
         def __init__(self, arm="tachi_dd3", *, engine="c", **kw):
-            if kw.get("friction") not in (None, "model"):
-                raise RuntimeConfigError(f"engine='c': the C step has the friction law "
-                                         f"'model' only, not {kw['friction']!r}; use "
-                                         f"engine='python'")
             base.__init__(self, arm, engine="python", **kw)
             self._setup_c()
 
@@ -148,7 +211,7 @@ def make_class(base):
                 if size != ctypes.sizeof(S):
                     raise ModelLoadError(f"{module}: the C step's {name} struct is {size} bytes, "
                                          f"runtime.cstep's layout {ctypes.sizeof(S)}")
-            DN, D3, D9, LN = R * n, R * 3, R * 9, ctypes.c_longlong * n
+            D3, D9 = R * 3, R * 9
             vp = ctypes.c_void_p
             self._R, self._D3, self._D9 = R, D3, D9
             self._state = ctypes.create_string_buffer(
@@ -165,37 +228,9 @@ def make_class(base):
             self._c_unified = f("step_set_unified", ctypes.c_int, [vp, vp])
             self._c_obj_est = f("step_object", ctypes.c_int, [vp, ctypes.c_int, R * 4, R * 2])
             self._c_msg = f("step_config_message", ctypes.c_char_p, [ctypes.c_int])
-            get = f("step_get", None, [vp, DN, DN, DN, vp])
-            # the packed step (runtime.clib.shim_source): three buffers and the state bound
-            # once, so a step is one foreign call without arguments
-            size = ctypes.sizeof(R)
-            rb, kb, ob = (R * 10)(), (ctypes.c_longlong * (1 + 3 * n))(), (R * (n + 3))()
-            self._rb, self._kb = rb, kb
-            self._cX0, self._cXd0, self._cXdd0 = (D3.from_buffer(rb, size * o) for o in (1, 4, 7))
-            self._ccounts, self._cedges, self._cprev = (LN.from_buffer(kb, 8 * o) for o in
-                                                        (1, 1 + n, 1 + 2 * n))
-            self._ctau, self._cFe = DN.from_buffer(ob, 0), D3.from_buffer(ob, size * n)
-            self._cq, self._cqd, self._cqdd = DN(), DN(), DN()
-            import functools
-            self._c_get = functools.partial(get, self._state, self._cq, self._cqd, self._cqdd,
-                                            ctypes.byref(self._status))
-            step = f("step_packed", ctypes.c_int, [vp, type(rb), type(kb), ctypes.c_int,
-                                                   type(ob)])
-            self._c_step = functools.partial(step, self._state, rb, kb,
-                                             1 if self.needs_prev_edges else 0, ob)
-            # the configuration the Python constructor checked, into the C struct
-            c, cfg = self._cfg, self.config
-            for name, _, per_joint in CONFIG_LAYOUT:
-                if name in ("method", "mode", "space"):
-                    continue
-                v = cfg[name]
-                if per_joint:
-                    getattr(c, name)[:] = [x for x in v]
-                else:
-                    setattr(c, name, v)
-            c.method = METHODS[cfg["method"]]
-            c.mode = MODES[cfg["mode"]]
-            c.space = list(self.model.TASK_SPACES).index(self.space)
+            bind_packed_step(self, f, R, n, "step_packed", (3, 3, 3), 3)
+            c = self._cfg
+            fill_config(c, self)
             rc = self._c_init(self._state, ctypes.byref(c), D9(*self.M), D9(*self.B), D9(*self.K))
             if rc:
                 raise RuntimeConfigError("the C step refuses this configuration: "
@@ -234,29 +269,9 @@ def make_class(base):
                 self._read_token = self._c_steps
             return self._cq, self._cqd, self._cqdd, self._status
 
-        @property
-        def saturated(self):
-            return self._read()[3].saturated if hasattr(self, "_c_step") else 0
-
-        @saturated.setter
-        def saturated(self, v):
-            pass                      # owned by the C state
-
-        @property
-        def rate_limited(self):
-            return self._read()[3].rate_limited if hasattr(self, "_c_step") else 0
-
-        @rate_limited.setter
-        def rate_limited(self, v):
-            pass
-
-        @property
-        def steps(self):
-            return self._read()[3].steps if hasattr(self, "_c_step") else 0
-
-        @steps.setter
-        def steps(self, v):
-            pass
+        saturated = c_status_field("saturated")
+        rate_limited = c_status_field("rate_limited")
+        steps = c_status_field("steps")
 
         @property
         def contact(self):
@@ -291,15 +306,11 @@ def make_class(base):
         def trip(self, code=None, joint=-1, detail=None):
             from .faults import FAULT_EXTERNAL
             base.trip(self, FAULT_EXTERNAL if code is None else code, joint, detail)
-            if hasattr(self, "_c_step"):
-                self._c_trip(self._state, self.fault)
-                self._c_steps += 1
+            sync_c(self, self._c_trip, self.fault)
 
         def reset(self):
             base.reset(self)
-            if hasattr(self, "_c_step"):
-                self._c_reset(self._state)
-                self._c_steps += 1
+            sync_c(self, self._c_reset)
 
         # ------------------------------------------------------------ the step
         _c_steps = 0

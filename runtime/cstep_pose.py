@@ -10,7 +10,10 @@ tests/test_runtime_cpose.py holds it to the Python step to 1e-9.
 
 What stays in Python per step: the input checks (runtime.controller._take_inputs), the
 reference X0(t) and the hold-the-first-pose default; an exception of the trajectory latches
-FAULT_TORQUE_NONFINITE as in the Python step. The unified strategy and eq. 29 are refused
+FAULT_TORQUE_NONFINITE as in the Python step, and a reference C cannot take as it is (a
+rotation entry that is not a float, which the Python step refuses; a value ctypes does not
+convert) gets the Python step's verdict. Faults C latches carry the Python step's
+fault_detail (the reference's problem, "non-finite torque", ...). The unified strategy and eq. 29 are refused
 by PoseController before C is reached. A user's later `posture.set_q_null(...)` is not
 seen by C: use `set_q_null` of this class.
 """
@@ -19,11 +22,11 @@ from __future__ import annotations
 import ctypes
 import functools
 
-from .cstep import (CONFIG_LAYOUT, METHODS, MODES, SPACE_ENGINE_CLASSES, _EstimatesView, _lib_fn,
-                    library_of, structs)
+from .cstep import (SPACE_ENGINE_CLASSES, _EstimatesView, _lib_fn, bind_packed_step,
+                    c_status_field, fill_config, library_of, structs, sync_c)
 from .errors import ModelLoadError, RuntimeConfigError
 from .faults import FAULT_REFERENCE_NONFINITE, FAULT_TORQUE_NONFINITE
-from .pose import ConstantPose, PoseController
+from .pose import ConstantPose, PoseController, rotation_problem
 
 
 class CPoseController(PoseController):
@@ -33,9 +36,6 @@ class CPoseController(PoseController):
     _c_steps = 0
 
     def __init__(self, arm="tachi_dd3", *, engine="c", **kw):
-        if kw.get("friction") not in (None, "model"):
-            raise RuntimeConfigError(f"engine='c': the C step has the friction law 'model' "
-                                     f"only, not {kw['friction']!r}; use engine='python'")
         PoseController.__init__(self, arm, **kw)
         self._setup_c()
 
@@ -66,34 +66,9 @@ class CPoseController(PoseController):
         self._c_reset = f("step_reset", None, [vp])
         self._c_trip = f("step_pose_trip", None, [vp, ctypes.c_int])
         self._c_msg = f("step_config_message", ctypes.c_char_p, [ctypes.c_int])
-        get = f("step_get", None, [vp, DN, DN, DN, vp])
-        size = ctypes.sizeof(R)
-        rb, kb, ob = (R * 25)(), (ctypes.c_longlong * (1 + 3 * n))(), (R * (n + 6))()
-        self._rb, self._kb = rb, kb
-        self._cX0 = D12.from_buffer(rb, size)
-        self._cXd0, self._cXdd0 = ((R * 6).from_buffer(rb, size * o) for o in (13, 19))
-        LN = ctypes.c_longlong * n
-        self._ccounts, self._cedges, self._cprev = (LN.from_buffer(kb, 8 * o) for o in
-                                                    (1, 1 + n, 1 + 2 * n))
-        self._ctau, self._cFe = DN.from_buffer(ob, 0), (R * 6).from_buffer(ob, size * n)
-        self._cq, self._cqd, self._cqdd = DN(), DN(), DN()
-        self._c_get = functools.partial(get, self._state, self._cq, self._cqd, self._cqdd,
-                                        ctypes.byref(self._status))
-        step = f("step_pose_packed", ctypes.c_int, [vp, type(rb), type(kb), ctypes.c_int,
-                                                    type(ob)])
-        self._c_step = functools.partial(step, self._state, rb, kb,
-                                         1 if self.needs_prev_edges else 0, ob)
-        c, cfg = self._cfg, self.config
-        for name, _, per_joint in CONFIG_LAYOUT:
-            if name in ("method", "mode", "space"):
-                continue
-            v = cfg[name]
-            if per_joint:
-                getattr(c, name)[:] = list(v)
-            else:
-                setattr(c, name, v)
-        c.method, c.mode = METHODS[cfg["method"]], MODES[cfg["mode"]]
-        c.space = list(self.model.TASK_SPACES).index(self.space)
+        bind_packed_step(self, f, R, n, "step_pose_packed", (12, 6, 6), 6)
+        c = self._cfg
+        fill_config(c, self)
         post = self.posture
         args = [None, None, None, 0]
         if post is not None:
@@ -119,15 +94,19 @@ class CPoseController(PoseController):
             self._read_token = self._c_steps
         return self._cq, self._cqd, self._cqdd, self._status
 
-    def _c_field(name):            # noqa: N805 - a property factory used in the class body
-        def get(self):
-            return getattr(self._read()[3], name) if hasattr(self, "_c_step") else 0
-        return property(get, lambda self, v: None)
+    saturated = c_status_field("saturated")
+    rate_limited = c_status_field("rate_limited")
+    _py_steps = 0                  # steps that latched their fault before reaching C
 
-    saturated = _c_field("saturated")
-    rate_limited = _c_field("rate_limited")
-    steps = _c_field("steps")
-    del _c_field
+    @property
+    def steps(self):
+        """Steps since init, as the Python step counts them (C's, plus those that ended in
+        Python: an input or reference fault)."""
+        return (self._read()[3].steps if hasattr(self, "_c_step") else 0) + self._py_steps
+
+    @steps.setter
+    def steps(self, v):
+        pass
 
     @property
     def fe_status(self):
@@ -161,17 +140,37 @@ class CPoseController(PoseController):
 
     def trip(self, code=None, joint=-1, detail=None):
         PoseController.trip(self, code, joint, detail)
-        if hasattr(self, "_c_step"):
-            self._c_trip(self._state, self.fault)
-            self._c_steps += 1
+        sync_c(self, self._c_trip, self.fault)
 
     def reset(self):
         PoseController.reset(self)
-        if hasattr(self, "_c_step"):
-            self._c_reset(self._state)
-            self._c_steps += 1
+        sync_c(self, self._c_reset)
 
     # ---------------------------------------------------------------- the step
+    def _latch_input_fault(self, code, joint, detail):
+        self.trip(code, joint, detail)          # as PoseController._step (no range text)
+
+    def _python_reference_fault(self, X0, Xd0, Xdd0, why_not):
+        """The Python step's verdict on a reference C cannot take as it is (why_not: the
+        conversion's exception, or None); latches its fault."""
+        try:
+            if not all(x - x == 0.0 for x in X0 + Xd0 + Xdd0) or rotation_problem(X0[3:]):
+                why = rotation_problem(X0[3:]) or "a non-finite value"
+                self.trip(FAULT_REFERENCE_NONFINITE, -1, f"pose reference: the orientation {why}")
+                return
+        except Exception as e:          # as PoseController.step: the exception's fault
+            why_not = e
+        # accepted by the Python step's checks, not by its arithmetic (a huge int)
+        self.trip(FAULT_TORQUE_NONFINITE, -1, f"{type(why_not).__name__}: {why_not}")
+
+    def _c_fault_detail(self, code, joint, X0):
+        """The Python step's fault_detail of a fault C latched."""
+        if code == FAULT_REFERENCE_NONFINITE:
+            return f"pose reference: the orientation {rotation_problem(X0[3:]) or 'a non-finite value'}"
+        if code == FAULT_TORQUE_NONFINITE:
+            return "non-finite torque" if joint >= 0 else "non-finite wrench estimate"
+        return ""
+
     def step(self, t, now_ticks, counts, edge_ticks, prev_edge_ticks=None):
         """One control step in C; same arguments, returns and faults as the Python step."""
         if self.fault:
@@ -180,6 +179,7 @@ class CPoseController(PoseController):
         n = self.n
         taken = self._take_inputs(t, now_ticks, counts, edge_ticks, prev_edge_ticks)
         if taken is None:
+            self._py_steps += 1
             return self._result
         t, now_ticks = taken
         cb = self._counts
@@ -199,13 +199,18 @@ class CPoseController(PoseController):
             traj.evaluate(t, X0, Xd0, Xdd0)
         except Exception as e:          # a fault, never an exception out of step()
             self.trip(FAULT_TORQUE_NONFINITE, -1, f"{type(e).__name__}: {e}")
+            self._py_steps += 1
             return self._result
         try:
             self._cX0[:] = X0
             self._cXd0[:] = Xd0
             self._cXdd0[:] = Xdd0
-        except TypeError:
-            self.trip(FAULT_REFERENCE_NONFINITE, -1, "the reference is not a number")
+            bad = None if all(type(x) is float for x in X0[3:]) else True
+        except Exception as e:          # TypeError, OverflowError (a huge int)
+            bad = e
+        if bad is not None:
+            self._python_reference_fault(X0, Xd0, Xdd0, bad)
+            self._py_steps += 1
             return self._result
         self._rb[0] = t
         self._kb[0] = now_ticks
@@ -213,7 +218,8 @@ class CPoseController(PoseController):
         self._c_steps += 1
         if code:
             st = self._read()[3]
-            self.fault, self.fault_joint, self.fault_detail = code, st.fault_joint, ""
+            self.fault, self.fault_joint = code, st.fault_joint
+            self.fault_detail = self._c_fault_detail(code, st.fault_joint, X0)
             self._fault_text = None
             self._applied = False
             self._zero_out()

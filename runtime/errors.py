@@ -1,6 +1,6 @@
 """Exception types of the runtime. A RuntimeConfigError carries the code of the configuration
 rule it breaks (runtime/config_rules.py: the same number the C step returns)."""
-from .config_rules import CONFIG_RULES, POSE_RULES
+from .config_rules import CONFIG_RULES, FRICTION_RULES, POSE_RULES
 
 
 class RuntimeConfigError(ValueError):
@@ -13,7 +13,8 @@ class RuntimeConfigError(ValueError):
     def __init__(self, message, code=0):
         super().__init__(message)
         self.code = code
-        self.rule = next((name for c, name, _, _ in CONFIG_RULES + POSE_RULES if c == code),
+        self.rule = next((name for c, name, _, _ in CONFIG_RULES + POSE_RULES + FRICTION_RULES
+                          if c == code),
                          None)
 
 

@@ -42,10 +42,12 @@ from __future__ import annotations
 
 import math
 
+from .config import check_friction
+from .config_rules import FRICTION_DEFAULTS, FRICTION_LAW_CODES, FRICTION_RULES
 from .errors import RuntimeConfigError
 
-FRICTION_LAWS = ("model", "sign", "none", "deadband", "tanh", "hybrid")
-DEFAULT_RATIO = 0.1
+FRICTION_LAWS = tuple(FRICTION_LAW_CODES)      # model, sign, none, deadband, tanh, hybrid
+DEFAULT_RATIO = FRICTION_DEFAULTS["friction_ratio"]
 
 
 class FrictionCompensation:
@@ -55,28 +57,23 @@ class FrictionCompensation:
 
     def __init__(self, mod, law="model", velocity=None, ratio=DEFAULT_RATIO, period=None,
                  counts_per_rev=None):
-        if law not in FRICTION_LAWS:
-            raise RuntimeConfigError(f"friction must be one of {', '.join(FRICTION_LAWS)} (or a "
-                                     f"dict with 'law', 'velocity', 'ratio'), got {law!r}")
         n = mod.N_JOINTS
-        self.law, self.n = law, n
+        # the rules of runtime.config_rules.FRICTION_RULES (the C step's codes)
+        law, velocity, ratio = check_friction(law, velocity, ratio, n)
+        self.law, self.n, self.ratio = law, n, ratio
+        self.velocity = [0.0] * n      # the C step's friction_velocity (0: its default)
         self.comp = [0.0] * n          # the compensation in this step's torque (N*m)
         self.active = False
         if law == "model":             # the generated term as it is: nothing to set up
             return
         self.Cr = [float(c) for c in mod.COULOMB_FRICTION]
         self.Dv = [float(c) for c in mod.VISCOUS_FRICTION]
-        if velocity is None:
-            cpr = counts_per_rev or [None] * n
-            velocity = [4.0 * 2.0 * math.pi / (c or 131072) / (period or 0.002) for c in cpr]
-        v = [float(velocity)] * n if isinstance(velocity, (int, float)) else \
-            [float(x) for x in velocity]
-        if len(v) != n or not all(x > 0.0 and math.isfinite(x) for x in v):
-            raise RuntimeConfigError(f"friction velocity must be > 0 rad/s (scalar or one per "
-                                     f"joint), got {velocity!r}")
-        if not (isinstance(ratio, (int, float)) and 0.0 < ratio <= 1.0):
-            raise RuntimeConfigError(f"friction ratio must be in (0, 1], got {ratio!r}")
-        self.velocity, self.ratio = v, float(ratio)
+        # the default rate band: 4 counts per period (as the C step's friction_velocity 0)
+        cpr = counts_per_rev or [None] * n
+        v = [4.0 * 2.0 * math.pi / (c or 131072) / (period or 0.002)
+             if velocity is None or velocity[i] is None else velocity[i]
+             for i, c in enumerate(cpr)]
+        self.velocity = v
         self._nl, self._fric = mod.nonlinear, mod.friction
         self._buf, self._mbuf = [0.0] * n, [0.0] * n
         self.active = any(c > 0.0 for c in self.Cr)
@@ -152,7 +149,7 @@ def friction_setting(value):
         extra = set(value) - {"law", "velocity", "ratio"}
         if extra:
             raise RuntimeConfigError(f"friction: unknown key(s) {', '.join(sorted(extra))} "
-                                     f"(allowed: law, velocity, ratio)")
+                                     f"(allowed: law, velocity, ratio)", FRICTION_RULES[0][0])
         return value.get("law", "hybrid"), value.get("velocity"), value.get("ratio", DEFAULT_RATIO)
     raise RuntimeConfigError(f"friction must be one of {', '.join(FRICTION_LAWS)} or a dict, "
-                             f"got {value!r}")
+                             f"got {value!r}", FRICTION_RULES[0][0])

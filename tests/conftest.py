@@ -239,13 +239,14 @@ def gen_python() -> str:
 
 @pytest.fixture(scope="session")
 def gen_urdf_robots(tmp_path_factory):
-    """get(key) -> derive.generate.Result of the UR5 ("ur5", tip tool0) or the Panda
-    ("panda", tip panda_hand_tcp) from tests/data/robots, generated once per session
+    """get(key) -> derive.generate.Result of the UR5 ("ur5", tip tool0), the Panda
+    ("panda", tip panda_hand_tcp) or the Z1 ("z1", tip gripperStator) from tests/data/robots, generated once per session
     (formulation auto), shared by the test modules that need them. An overlay gives every
     joint encoder_counts_per_rev = 131072 (the URDFs have none), so they have a C step."""
     from derive.generate import generate
     root = tmp_path_factory.mktemp("urdf_robots")
-    robots = {"ur5": ("ur5_robot.urdf", "tool0"), "panda": ("panda.urdf", "panda_hand_tcp")}
+    robots = {"ur5": ("ur5_robot.urdf", "tool0"), "panda": ("panda.urdf", "panda_hand_tcp"),
+              "z1": ("z1.urdf", "gripperStator")}
     cache = {}
 
     def get(key):

@@ -104,10 +104,21 @@ def test_bad_friction_settings_are_one_line_errors(bad):
     assert "friction" in str(e.value) and "\n" not in str(e.value)
 
 
-def test_the_c_engine_refuses_a_law_it_does_not_have():
+def test_bad_friction_settings_carry_the_rule_codes():
+    """The rules of runtime.config_rules.FRICTION_RULES, the codes the C step returns."""
+    from runtime.config_rules import CONFIG_CODES
     from runtime.controller import ImpedanceController
-    with pytest.raises(RuntimeConfigError, match="engine='c'.*'model' only"):
-        ImpedanceController("tachi_dd3", engine="c", friction="sign")
+    for bad, name in (("coulomb", "friction"), ({"velocity": -1.0}, "friction_velocity"),
+                      ({"velocity": [1.0, math.nan, 1.0]}, "friction_velocity"),
+                      ({"ratio": 0.0}, "friction_ratio"), ({"ratio": 1.5}, "friction_ratio")):
+        with pytest.raises(RuntimeConfigError) as e:
+            ImpedanceController("tachi_dd3", friction=bad)
+        assert e.value.code == CONFIG_CODES[name], (bad, e.value)
+    # 0 is the default band (4 counts per period), per joint as in the C configuration
+    fc = ImpedanceController("tachi_dd3", period=0.002,
+                             friction={"law": "tanh", "velocity": [0.0, 0.5, 0]}).friction
+    default = 4.0 * 2.0 * math.pi / 163840 / 0.002
+    assert fc.velocity == pytest.approx([default, 0.5, default], rel=1e-12)
 
 
 

@@ -116,6 +116,18 @@ def test_c_engine_matches_python_through_faults_and_resets():
     assert ev["faults"] == 7
 
 
+@pytest.mark.parametrize("law", ["sign", "none", "deadband", "tanh", "hybrid"])
+def test_c_engine_matches_python_with_every_friction_law(law):
+    """Every friction law (runtime/friction.py, runtime/c/step_friction.c; tachi_dd3's Cr is
+    0.6, 0.5, 0.3 N*m) to 1e-9 through a gain blend, a fault and a reset; the default band
+    (4 counts per period) is crossed by the trajectory's rates."""
+    py, c = pair(friction={"law": law, "ratio": 0.3}, blend_time=0.05)
+    assert py.friction.active and c.friction.law == law
+    ev = run(py, c, steps=200, retune_at=40, trip_at=150)
+    assert ev["faults"] == 7 and ev["worst"] < 1e-9
+    assert (law == "none") == (py.friction.comp == [0.0] * 3)
+
+
 def test_c_engine_matches_python_in_eq29_mode_and_with_the_unified_strategy():
     X = PY.fk_cartesian(Q0)
     obj = ([0.2, 0.1, 0.3], [5.0, 2.0, 8.0], [200.0, 300.0, 400.0])

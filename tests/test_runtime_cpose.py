@@ -19,7 +19,7 @@ from runtime.controller import ImpedanceController
 from runtime.cstep_pose import CPoseController
 from runtime.config_rules import CONFIG_CODES
 from runtime.errors import RuntimeConfigError
-from runtime.faults import FAULT_ENCODER_JUMP, FAULT_REFERENCE_NONFINITE
+from runtime.faults import FAULT_ENCODER_JUMP, FAULT_REFERENCE_NONFINITE, FAULT_TORQUE_NONFINITE
 from runtime.pose import PoseController
 from runtime_test_support import require_gcc
 
@@ -74,6 +74,7 @@ def _compare(py, c, k):
     scale = max(1.0, max(abs(x) for x in a))
     assert max(abs(x - y) for x, y in zip(a, b)) <= 1e-9 * scale, (k, a, b)
     assert (py.fault, py.fault_joint) == (c.fault, c.fault_joint), k
+    assert (py.fault_detail, py.fault_message) == (c.fault_detail, c.fault_message), k
     assert (py.saturated, py.rate_limited, py.steps) == (c.saturated, c.rate_limited, c.steps), k
     if not py.fault:
         assert max(abs(x - y) for x, y in zip(py.estimator.q, c.estimator.q)) <= 1e-12
@@ -130,6 +131,72 @@ def test_c_pose_step_matches_python_through_blend_fault_reset(arms, key, kw):
     faults = _run(py, c, mod.N_JOINTS, 130, 7, {30: _blend, 70: _jump, 75: _reset})
     assert FAULT_ENCODER_JUMP in faults and py.fault == 0 and py.fault_joint == -1
     assert max(abs(x) for x in py.tau) > 0.01 and max(abs(x) for x in py.Fe) > 0.0
+
+
+@pytest.fixture(scope="module")
+def z1(gen_urdf_robots):
+    """The Z1 (6 joints) with its URDF's Coulomb friction (1-2 N*m), C library at -O0."""
+    require_gcc()
+    from derive import cbuild
+    from runtime.model import load_generated
+    flags, cbuild.OPT_FLAGS = cbuild.OPT_FLAGS, ["-O0", "-fPIC", "-shared"]
+    try:
+        res = gen_urdf_robots("z1")
+        cbuild.build(res.out_dir)
+        mod = load_generated(str(res.out_dir))
+    finally:
+        cbuild.OPT_FLAGS = flags
+    assert min(mod.COULOMB_FRICTION) > 0.0
+    return mod
+
+
+@pytest.mark.parametrize("law", ["sign", "none", "deadband", "tanh", "hybrid"])
+def test_c_pose_step_matches_python_with_every_friction_law(z1, law):
+    """Every friction law (runtime/friction.py, runtime/c/step_friction.c) in the pose step:
+    to 1e-9 through a gain blend, a fault and a reset; velocity 0.01 rad/s, so that the random
+    encoder rates fall on both sides of the band."""
+    py, c = _pair(z1, friction={"law": law, "velocity": 0.01, "ratio": 0.5},
+                  M=[3, 3, 3, 0.2, 0.2, 0.2])
+    assert py.friction.active and c.friction.law == law
+    seen = []
+    events = {k: lambda p, c_, n: seen.append(any(p.friction.comp)) for k in range(1, 70)}
+    events.update({20: _blend, 40: _jump, 43: _reset})
+    faults = _run(py, c, 6, 70, 11, events)
+    assert FAULT_ENCODER_JUMP in faults and py.fault == 0
+    assert (law == "none") == (not any(seen))
+
+
+class Reference:
+    """X0(t) = X, with X0[k:k + len(values)] = values from t_bad on."""
+
+    def __init__(self, X, k, values, t_bad):
+        self.X, self.k, self.values, self.t_bad = list(X), k, list(values), t_bad
+
+    def evaluate(self, t, X0, Xd0, Xdd0):
+        X0[:] = self.X
+        if t >= self.t_bad:
+            X0[self.k:self.k + len(self.values)] = self.values
+        for i in range(6):
+            Xd0[i] = Xdd0[i] = 0.0
+
+
+@pytest.mark.parametrize("k, values, fault", [
+    (3, [1, 0, 0, 0, 1, 0, 0, 0, 1], FAULT_REFERENCE_NONFINITE),   # an int rotation: refused
+    (0, [0, 0, 1], 0),                                  # int positions: taken
+    (0, [10 ** 400], FAULT_TORQUE_NONFINITE),           # taken, but no float: the arithmetic
+    (5, ["0"], FAULT_TORQUE_NONFINITE),                 # not a number
+    (1, [math.nan], FAULT_REFERENCE_NONFINITE),         # latched in C
+    (8, [math.inf], FAULT_REFERENCE_NONFINITE)])
+def test_c_pose_engine_takes_a_reference_as_the_python_step_does(arms, k, values, fault):
+    """The C engine latches the Python step's fault, joint and fault_detail whatever the
+    reference holds (ints, an int no float holds, a string, nan, inf; C-latched faults too)."""
+    mod = arms["ur5"]
+    X = mod.fk_pose([0.1, -1.2, 1.4, -0.6, 1.2, 0.3])
+    py, c = _pair(mod, trajectory=Reference(X, k, values, 5 * T))
+    _run(py, c, 6, 8, 3, {})
+    assert py.fault == fault
+    assert (c.fault, c.fault_joint, c.fault_detail) == (py.fault, py.fault_joint,
+                                                        py.fault_detail)
 
 
 def test_c_pose_step_faults_on_a_reference_that_is_not_a_rotation(arms):

@@ -26,7 +26,7 @@ from sweeps import examples  # noqa: E402  (make test: a fifth; make test-all: a
 
 from runtime import faults
 from runtime_test_support import ensure_c_library
-from runtime.config_rules import CONFIG_DEFAULTS
+from runtime.config_rules import CONFIG_DEFAULTS, FRICTION_DEFAULTS
 from runtime.config import gain_matrix
 from runtime.controller import ImpedanceController
 from cstep_binding import CONFIG_FIELDS, CStep, compile_shared, write_step
@@ -480,6 +480,12 @@ def trace_text(cmds):
                     vals.append("0")
                 elif f in ("torque_limits", "offsets", "counts_per_rev"):
                     vals += [_num(x) for x in p[f]]
+                elif f == "friction_law":
+                    vals.append("0")            # model (the Python default)
+                elif f == "friction_velocity":
+                    vals += ["0"] * N           # the default band
+                elif f == "friction_ratio":
+                    vals.append(_num(FRICTION_DEFAULTS["friction_ratio"]))
                 else:
                     vals.append(_num(float(p.get(f, CONFIG_DEFAULTS[f]))))
             vals += [_num(float(x)) for g in ("M", "B", "K") for x in p[g]]

@@ -171,3 +171,32 @@ def test_core_parameters_do_not_leak(tmp_path):
         "int main(void) { tachi_dd3_step_state s; (void)s; return STEP_N - 7; }\n")
     r = _gcc([*STRICT, "-o", "user", "user.c"], tmp_path)
     assert r.returncode == 0, r.stderr
+
+
+def test_friction_laws_compile_out(tmp_path):
+    """<ARM>_STEP_NO_FRICTION_LAWS (the paper's embedded step): init refuses every law but
+    model with the rule's code and the state is smaller than the library's (built with the
+    laws, which accepts them: tests/test_runtime_cengine.py). Only the step is compiled; the
+    model comes from the library."""
+    from runtime_test_support import ensure_c_library
+    lib = Path(ensure_c_library())
+    for f in ("tachi_dd3.h", "tachi_dd3_step.h", "tachi_dd3_step.c"):
+        (tmp_path / f).write_text((GEN / f).read_text())
+    (tmp_path / "main.c").write_text(
+        '#include <stdio.h>\n#include "tachi_dd3_step.h"\n'
+        "int main(void)\n{\n    static tachi_dd3_step_state s;\n    tachi_dd3_step_config c;\n"
+        "    double I[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};\n    int law;\n"
+        "    for (law = 0; law < 6; ++law) {\n        tachi_dd3_step_config_default(&c);\n"
+        "        c.friction_law = law;\n"
+        '        printf("%d ", tachi_dd3_step_init(&s, &c, I, I, I));\n    }\n'
+        '    printf("%lu\\n", (unsigned long)sizeof s);\n    return 0;\n}\n')
+    r = _gcc([*STRICT, "-O0", "-DTACHI_DD3_STEP_NO_FRICTION_LAWS", "-o", "m", "main.c",
+              "tachi_dd3_step.c", str(lib), f"-Wl,-rpath,{lib.parent}", "-lm"], tmp_path)
+    assert r.returncode == 0, r.stderr
+    out = subprocess.run(["./m"], cwd=tmp_path, capture_output=True, text=True,
+                         check=True).stdout.split()
+    assert out[:6] == ["0"] + [str(config_rules.CONFIG_CODES["friction"])] * 5
+    import ctypes
+    f = getattr(ctypes.CDLL(str(lib)), "tachi_dd3_step_state_size")
+    f.restype = ctypes.c_size_t
+    assert int(out[6]) < f()

@@ -52,6 +52,9 @@ CONFIG_FIELDS = (
     ("mode", "int", False, "MODE_IMPEDANCE (eq. 8) or MODE_ERROR_ZEROING (eq. 29)"),
     ("clock_min_advance", "real", False, "periods, [0, 1): least tick advance per step"),
     ("clock_max_advance", "real", False, "periods, > 1: largest tick advance per step"),
+    ("friction_law", "int", False, "FRICTION_MODEL (0) .. FRICTION_HYBRID (5): runtime/friction.py"),
+    ("friction_velocity", "real", True, "rad/s, > 0: the laws' rate band; 0: 4 counts per period"),
+    ("friction_ratio", "real", False, "(0, 1]: the hybrid law's share of the band"),
 )
 
 # (name, C type, the state field <arm>_step_get reports, comment)
@@ -68,7 +71,7 @@ STATUS_FIELDS = (
 C_RULE_KINDS = ("period", "finite_positive", "finite_nonnegative", "cutoff", "counts",
                 "max_speed", "rate", "limits", "offsets", "method", "space", "self_motion",
                 "below_contact_on", "mode", "clock_min", "clock_max", "positive_definite",
-                "positive_semidefinite")
+                "positive_semidefinite", "friction_law", "friction_velocity", "friction_ratio")
 METHOD_CODES = {"pulse_interval": 0, "difference": 1, "single_interval": 2}
 MODE_CODES = {"impedance": 0, "error_zeroing": 1}
 
@@ -110,7 +113,7 @@ _LIT = re.compile(r"STEP_LIT\((\d+(?:\.\d*)?(?:e-?\d+)?)\)")
 # pastes them, one translation unit (runtime/c/step_internal.h describes them); the pose
 # space's parts follow for an arm generated with it. step_core.h goes into <arm>_step.h.
 CORE_PARTS = ("step_internal.h", "step_filters.c", "step_gains.c", "step_state.c",
-              "step_unified.c", "step_estimate.c", "step_core.c")
+              "step_unified.c", "step_estimate.c", "step_friction.c", "step_core.c")
 POSE_PARTS = ("step_posture.c", "step_pose.c")
 
 
@@ -161,15 +164,17 @@ def render_context(meta: StepMeta) -> dict:
     defaults = dict(d, method=METHOD_CODES[d["method"]], mode=MODE_CODES[d["mode"]],
                     accel_feedback=int(d["accel_feedback"]),
                     force_alignment=int(d["force_alignment"]),
-                    allow_self_motion=int(d["allow_self_motion"]), space=0)
+                    allow_self_motion=int(d["allow_self_motion"]), space=0,
+                    friction_law=schema.FRICTION_LAW_CODES[schema.FRICTION_DEFAULTS["friction"]],
+                    friction_ratio=schema.FRICTION_DEFAULTS["friction_ratio"])
     per_joint_default = {"torque_limits": "default_limits[i]", "offsets": lit(0.0),
-                         "counts_per_rev": "default_counts[i]"}
+                         "counts_per_rev": "default_counts[i]", "friction_velocity": lit(0.0)}
     config_fields = [{"name": name, "per_joint": per_joint,
                       "default": (per_joint_default[name] if per_joint
                                   else _default_literal(ctype, defaults[name], scalar))}
                      for name, ctype, per_joint, _ in CONFIG_FIELDS]
     rules = []
-    for code, name, kind, rule in schema.CONFIG_RULES:
+    for code, name, kind, rule in schema.CONFIG_RULES + schema.FRICTION_RULES:
         if kind not in C_RULE_KINDS:
             raise StepRenderError(f"configuration rule {name}: kind {kind!r} has no C check")
         rules.append({"code": code, "name": name, "kind": kind, "rule": rule,
@@ -198,6 +203,7 @@ def render_context(meta: StepMeta) -> dict:
             "fault_messages": [(k, v, _c_string(faults.fault_message(v))) for k, v in fault_list],
             "config_fields": config_fields, "rules": rules,
             "config_rules": [r for r in rules if r["name"] not in gain_names],
+            "friction_laws": [(k.upper(), v) for k, v in schema.FRICTION_LAW_CODES.items()],
             "core_h": instantiate_core(core["step_core.h"], scalar),
             "core_h_sha256": hashlib.sha256(core["step_core.h"].encode()).hexdigest(),
             "core_parts": _parts(core, CORE_PARTS, scalar),

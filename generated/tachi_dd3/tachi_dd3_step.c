@@ -9,13 +9,14 @@
  * hand-written step core, copied below from these files of runtime/c/ in this order,
  * verbatim but for their STEP_LIT(...) literals, written out in the scalar (sha256 of each
  * source file):
- *   step_internal.h 8be7f86ad74f7b0403f20dc12b1a3b58db8091a1dc04f94a45eaafc428a75699
- *   step_filters.c c8a41c65efb0388ad75b5a331993d10b0f64b901f078ff8de7a452a511b8879b
+ *   step_internal.h 4665f1ca30bf8a39ffd02239aab40a3c74c7f73d572714e4df9f6be998b95d08
+ *   step_filters.c 82829ca3ef9f65c337bfd1b651e16b93d246e974df48d61a5a4b7dd006f15008
  *   step_gains.c 1a0eceff39d2eda9c6fa6f375e412f78fb57623d5e84f8f0ad232484e3e2a8cb
- *   step_state.c 7c0166d48212ca985d37d44491fd5ec81ce8f686c67eea4e3cdbce1f9993f2c9
+ *   step_state.c 6e9cbd98150e63292eb6f8d4262f27bb5914a2fae0dbc8fc333a244f0adaac64
  *   step_unified.c 56ed3b5695ba9cb3b13753808231011cc6288d5dbcf6cc0af451a2916854af96
  *   step_estimate.c f9b7058848f5dc9122351cdcf8709f674b35f89676adaec89a41d6787d8bdc7d
- *   step_core.c e513a5dfdf08819c40d692f45d571642a0b8b818eea99655e39516338b7fdfb8
+ *   step_friction.c 7e934a780ba5effea2e4937299ec33a132a4318401f2098abbd900be8362f36e
+ *   step_core.c 23bb443bb3bee21534a62369f5a4144cf5d070a937d29e763f2db79e427ecebe
  * This file adds what depends on the arm: its sizes and defaults, the calls into its model
  * functions and the rows of the configuration rule table.
  */
@@ -140,6 +141,26 @@ static void model_inertia(const TACHI_DD3_REAL q[STEP_N], TACHI_DD3_REAL I[STEP_
 }
 #endif
 
+#if !defined(TACHI_DD3_STEP_NO_FRICTION_LAWS)
+/* the friction laws' glue (runtime/c/step_friction.c): the model's Coulomb term
+ * friction(qd) - Dv qd, and c(q, qd) + g(q) */
+#define STEP_COULOMB tachi_dd3_coulomb_friction
+#define STEP_VISCOUS tachi_dd3_viscous_friction
+static void model_coulomb(const TACHI_DD3_REAL qd[STEP_N], TACHI_DD3_REAL m[STEP_N])
+{
+    int i;
+    tachi_dd3_friction(qd, m);
+    for (i = 0; i < STEP_N; ++i) {
+        m[i] = m[i] - STEP_VISCOUS[i] * qd[i];
+    }
+}
+
+static void model_nonlinear(const TACHI_DD3_REAL q[STEP_N], const TACHI_DD3_REAL qd[STEP_N], TACHI_DD3_REAL u[STEP_N])
+{
+    tachi_dd3_nonlinear(q, qd, u);
+}
+#endif
+
 /* ---- BEGIN step_internal.h (runtime/c/step_internal.h, verbatim) ---- */
 /* step_internal.h -- what the parts of the hand-written C control step core share (C99).
  *
@@ -153,6 +174,7 @@ static void model_inertia(const TACHI_DD3_REAL q[STEP_N], TACHI_DD3_REAL I[STEP_
  *   step_state.c      init, reset, the fault latch, eq. 29's object, get
  *   step_unified.c    the unified strategy (RLS; STEP_NO_UNIFIED compiles it out)
  *   step_estimate.c   the input checks and the encoder estimators (eqs. A-1/A-2)
+ *   step_friction.c   the Coulomb-friction compensation laws (runtime/friction.py)
  *   step_core.c       the 3-D step: eq. 8, the force estimate, contact, eq. 29, limits
  *   step_posture.c    the pose space's null-space posture task (STEP_POSE only)
  *   step_pose.c       the pose space's init, gains and step (STEP_POSE only)
@@ -179,7 +201,8 @@ static void model_inertia(const TACHI_DD3_REAL q[STEP_N], TACHI_DD3_REAL I[STEP_
  *   check_config(cfg)                           (the configuration rule table's rows)
  * After them, the generated file defines check_config, the defaults and the messages.
  *
- * Options (#if only): STEP_NO_UNIFIED, STEP_NO_ERROR_ZEROING (from <ARM>_STEP_NO_...);
+ * Options (#if only): STEP_NO_UNIFIED, STEP_NO_ERROR_ZEROING, STEP_NO_FRICTION_LAWS (from
+ * <ARM>_STEP_NO_...);
  * a task space left out (<ARM>_STEP_NO_<SPACE>) is the glue's business.
  *
  * Compiled on its own (no STEP_N defined), every part includes this file, and this file
@@ -208,12 +231,14 @@ typedef STEP_NAME(status) step_status;
 #define S_EXP expf
 #define S_CEIL ceilf
 #define S_TAN tan_open         /* step_filters.c: no tanf */
+#define S_TANH tanhf
 #else
 #define S_SQRT sqrt
 #define S_FABS fabs
 #define S_EXP exp
 #define S_CEIL ceil
 #define S_TAN tan
+#define S_TANH tanh
 #endif
 #define PI_ 3.141592653589793
 #define V_FLUSH_ 1e-12
@@ -240,7 +265,7 @@ int STEP_NAME(set_impedance)(step_state *s, const STEP_REAL M[9], const STEP_REA
 /* step_filters.c */
 STEP_PRIVATE long long ceil_count(STEP_REAL x);
 STEP_PRIVATE void butter2(STEP_REAL fc, STEP_REAL fs, STEP_REAL c[5]);
-STEP_PRIVATE const STEP_REAL *aligned_torque(step_state *s);
+STEP_PRIVATE const STEP_REAL *aligned_torque(step_state *s, const STEP_REAL *tau);
 /* step_gains.c */
 STEP_PRIVATE int check_gains(const STEP_REAL M[9], const STEP_REAL B[9], const STEP_REAL K[9]);
 #if !defined(STEP_NO_UNIFIED) || defined(STEP_POSE)
@@ -263,6 +288,15 @@ STEP_PRIVATE int check_inputs(step_state *s, STEP_REAL t, long long now_ticks,
                               const long long prev_edge_ticks[STEP_N]);
 STEP_PRIVATE int estimate(step_state *s, long long now, const long long counts[STEP_N],
                           const long long edges[STEP_N], const long long prev_edges[STEP_N]);
+/* step_friction.c: the force estimate's torque, the law in the command */
+#if !defined(STEP_NO_FRICTION_LAWS)
+STEP_PRIVATE void friction_init(step_state *s, const step_config *cfg);
+STEP_PRIVATE void friction_reset(step_state *s);
+STEP_PRIVATE const STEP_REAL *friction_torque(step_state *s);
+STEP_PRIVATE void friction_apply(step_state *s);
+#else
+#define friction_torque(s) aligned_torque((s), (s)->tau)
+#endif
 /* step_core.c */
 STEP_PRIVATE int limit_torque(step_state *s, int *joint);
 #if !defined(STEP_NO_UNIFIED)
@@ -341,24 +375,25 @@ STEP_PRIVATE void butter2(STEP_REAL fc, STEP_REAL fs, STEP_REAL c[5])
     c[4] = (1.0 - r2 * k + k * k) / n;
 }
 
-/* The force estimate's torque (step 5 of both steps): the torque applied during the last
- * period, aligned with the estimated acceleration (force_alignment) by the same filter,
- * primed with the first applied torque; else the applied torque itself. */
-STEP_PRIVATE const STEP_REAL *aligned_torque(step_state *s)
+/* The force estimate's torque (step 5 of both steps): tau, the torque applied during the
+ * last period (less a friction law's compensation: step_friction.c), aligned with the
+ * estimated acceleration (force_alignment) by the same filter, primed with the first
+ * applied torque; else tau itself. */
+STEP_PRIVATE const STEP_REAL *aligned_torque(step_state *s, const STEP_REAL *tau)
 {
     int i;
     if (!s->force_alignment) {
-        return s->tau;
+        return tau;
     }
     if (s->applied && !s->tau_primed) {
         for (i = 0; i < STEP_N; ++i) {
-            s->zt1[i] = s->tau[i] * (1.0 - s->ba[0]);
-            s->zt2[i] = s->tau[i] * (s->ba[2] - s->ba[4]);
+            s->zt1[i] = tau[i] * (1.0 - s->ba[0]);
+            s->zt2[i] = tau[i] * (s->ba[2] - s->ba[4]);
         }
         s->tau_primed = 1;
     }
     for (i = 0; i < STEP_N; ++i) {
-        STEP_REAL x = s->tau[i];
+        STEP_REAL x = tau[i];
         STEP_REAL y = s->ba[0] * x + s->zt1[i];
         s->zt1[i] = s->ba[1] * x - s->ba[3] * y + s->zt2[i];
         s->zt2[i] = s->ba[2] * x - s->ba[4] * y;
@@ -614,6 +649,9 @@ void STEP_NAME(reset)(step_state *s)
         s->contact[i] = s->above[i] = s->below[i] = 0;
     }
     s->started_bits = s->released_bits = 0;
+#if !defined(STEP_NO_FRICTION_LAWS)
+    friction_reset(s);
+#endif
 #if !defined(STEP_NO_UNIFIED)
     if (s->unified) {
         /* the free-space target, at once (no blending) */
@@ -674,6 +712,9 @@ STEP_PRIVATE void init_state(step_state *s, const step_config *cfg)
     int i;
     STEP_REAL T;
     T = cfg->period;
+#if !defined(STEP_NO_FRICTION_LAWS)
+    friction_init(s, cfg);
+#endif
     butter2(cfg->velocity_cutoff, 1.0 / T, s->bv);
     butter2(cfg->accel_cutoff, 1.0 / T, s->ba);
     s->T = T;
@@ -1306,6 +1347,118 @@ STEP_PRIVATE int estimate(step_state *s, long long now, const long long counts[S
     return STEP_CODE(FAULT_NONE);
 }
 /* ---- END step_estimate.c ---- */
+/* ---- BEGIN step_friction.c (runtime/c/step_friction.c, verbatim) ---- */
+/* step_friction.c -- the Coulomb-friction compensation laws of both steps (runtime/friction.py
+ * FrictionCompensation, operation for operation; the configuration's friction_law,
+ * friction_velocity, friction_ratio). "model" (0) is the generated eq. 8's and force
+ * estimate's Cr sgn(qd) (or tanh) as it is: nothing here runs. The others replace it:
+ *   sign      Cr sgn(qd), the force estimate made consistent with it
+ *   none      no compensation
+ *   deadband  Cr sgn(qd) where |qd| > velocity, else 0
+ *   tanh      Cr tanh(qd / velocity)
+ *   hybrid    Cr sgn(qd) where |qd| > velocity, within the band the commanded direction
+ *             Cr clip(u / (ratio Cr), -1, 1), u = tau_cmd - c(q, qd) - g(q) - Dv qd
+ * and the force estimate reads the applied torque less the compensation it held, plus the
+ * model's Coulomb term the generated estimate subtracts again. A law runs ("active") where
+ * some joint has Cr > 0. STEP_NO_FRICTION_LAWS compiles this out (the paper's embedded
+ * step: the law is "model", as check_config then requires).
+ *
+ * Glue (the generated file; the arm's model): model_coulomb(qd, m) = friction(qd) - Dv qd,
+ * model_nonlinear(q, qd, u) = c(q, qd) + g(q), STEP_COULOMB (Cr[N], N*m) and STEP_VISCOUS
+ * (Dv[N], N*m*s/rad).
+ * Part of the hand-written C step core (C99); the parts, their order and their parameters:
+ * runtime/c/step_internal.h. */
+#ifndef STEP_INTERNAL_H
+#include "step_internal.h"   /* compiled on its own (not copied) */
+#endif
+#if !defined(STEP_NO_FRICTION_LAWS)
+
+STEP_PRIVATE void friction_init(step_state *s, const step_config *cfg)
+{
+    int i;
+    s->fr_law = cfg->friction_law;
+    s->fr_ratio = cfg->friction_ratio;
+    s->fr_active = 0;
+    for (i = 0; i < STEP_N; ++i) {
+        STEP_REAL v = cfg->friction_velocity[i];
+        /* 0: 4 counts per period (runtime.friction's default) */
+        s->fr_v[i] = v != 0.0 ? v : 4.0 * 2.0 * PI_
+            / (STEP_REAL)cfg->counts_per_rev[i] / cfg->period;
+        if (s->fr_law != STEP_CODE(FRICTION_MODEL) && STEP_COULOMB[i] > 0.0) {
+            s->fr_active = 1;
+        }
+        s->fr_m[i] = s->fr_comp[i] = 0.0;
+    }
+}
+
+STEP_PRIVATE void friction_reset(step_state *s)
+{
+    int i;
+    for (i = 0; i < STEP_N; ++i) {
+        s->fr_comp[i] = 0.0;
+    }
+}
+
+/* The force estimate's torque (step 5 of both steps, FrictionCompensation.estimate_torque):
+ * the applied torque less the compensation it held, aligned (force_alignment), plus the
+ * model's Coulomb term at qd (kept in fr_m for friction_apply); without an active law the
+ * applied torque, aligned. */
+STEP_PRIVATE const STEP_REAL *friction_torque(step_state *s)
+{
+    STEP_REAL *out;
+    int i;
+    if (!s->fr_active) {
+        return aligned_torque(s, s->tau);
+    }
+    for (i = 0; i < STEP_N; ++i) {
+        s->fr_in[i] = s->tau[i] - s->fr_comp[i];
+    }
+    (void)aligned_torque(s, s->fr_in);
+    out = s->force_alignment ? s->tau_f : s->fr_in;
+    model_coulomb(s->qd, s->fr_m);
+    for (i = 0; i < STEP_N; ++i) {
+        out[i] += s->fr_m[i];
+    }
+    return out;
+}
+
+/* The law in the eq. 8 command tau_cmd (after the posture task and eq. 29, before the limits;
+ * FrictionCompensation.apply): the model's Coulomb term replaced by the law's. */
+STEP_PRIVATE void friction_apply(step_state *s)
+{
+    const STEP_REAL *Cr = STEP_COULOMB, *Dv = STEP_VISCOUS;
+    int i, law = s->fr_law;
+    if (!s->fr_active) {
+        return;
+    }
+    if (law == STEP_CODE(FRICTION_HYBRID)) {
+        model_nonlinear(s->q, s->qd, s->fr_u);
+    }
+    for (i = 0; i < STEP_N; ++i) {
+        STEP_REAL c = Cr[i], v = s->qd[i], vb = s->fr_v[i], f;
+        if (c == 0.0) {
+            s->fr_comp[i] = 0.0;
+            continue;
+        }
+        if (law == STEP_CODE(FRICTION_SIGN)) {
+            f = c * (STEP_REAL)((v > 0.0) - (v < 0.0));
+        } else if (law == STEP_CODE(FRICTION_NONE)) {
+            f = 0.0;
+        } else if (law == STEP_CODE(FRICTION_TANH)) {
+            f = c * S_TANH(v / vb);
+        } else if (law == STEP_CODE(FRICTION_DEADBAND) || S_FABS(v) > vb) {
+            f = c * (STEP_REAL)((v > vb) - (v < -vb));
+        } else {                    /* hybrid, within the band: the commanded direction */
+            f = (s->tau_cmd[i] - s->fr_u[i] - Dv[i] * v) / s->fr_ratio;
+            f = f > c ? c : (f < -c ? -c : f);
+        }
+        s->tau_cmd[i] += f - s->fr_m[i];
+        s->fr_comp[i] = f;
+    }
+}
+
+#endif /* STEP_NO_FRICTION_LAWS */
+/* ---- END step_friction.c ---- */
 /* ---- BEGIN step_core.c (runtime/c/step_core.c, verbatim) ---- */
 /* step_core.c -- the 3-D control step (<arm>_step): inputs, estimation, gain blending, the
  * sensorless force estimate, the contact detector, the unified strategy, eq. 8 through the
@@ -1325,13 +1478,17 @@ static int run_reached(int *run, int need)
     return *run >= need;
 }
 
-/* Step 7 of both steps: tau = tau_cmd saturated at the torque limits and rate limited to
- * dmax per step (bits in s->saturated, s->rate_limited); FAULT_TORQUE_NONFINITE (*joint:
- * the joint) for a non-finite command, else FAULT_NONE. */
+/* Step 7 of both steps: the friction law in tau_cmd (step_friction.c), then tau = tau_cmd
+ * saturated at the torque limits and rate limited to dmax per step (bits in s->saturated,
+ * s->rate_limited); FAULT_TORQUE_NONFINITE (*joint: the joint) for a non-finite command,
+ * else FAULT_NONE. */
 STEP_PRIVATE int limit_torque(step_state *s, int *joint)
 {
     unsigned long long sat = 0, rl = 0;
     int i;
+#if !defined(STEP_NO_FRICTION_LAWS)
+    friction_apply(s);          /* the friction law in place of the model's Coulomb term */
+#endif
     for (i = 0; i < STEP_N; ++i) {
         STEP_REAL x = s->tau_cmd[i], lim = s->torque_limits[i], p, d;
         if (!isfinite(x)) {
@@ -1398,7 +1555,7 @@ int STEP_MAIN(step_state *s, STEP_REAL t, long long now_ticks,
     gains_blend(s, &g, t);
     /* 5. force estimate from the torque applied during the last period, aligned: through
      * the acceleration filter (force_alignment; primed with the first applied torque) */
-    model_force_estimate(s->space, s->q, s->qd, s->qdd, aligned_torque(s), s->Fe, fe_status);
+    model_force_estimate(s->space, s->q, s->qd, s->qdd, friction_torque(s), s->Fe, fe_status);
     s->fe_damped = fe_status[0] != 0.0;
     s->fe_manipulability = fe_status[1];
     if (!s->applied) {
@@ -1492,7 +1649,7 @@ int STEP_MAIN(step_state *s, STEP_REAL t, long long now_ticks,
         }
     }
 #endif
-    /* 7. saturation and rate limit, 8. finite check */
+    /* 7. the friction law, saturation and rate limit, 8. finite check */
     code = limit_torque(s, &bad);
     if (code) {
         goto fault;
@@ -1510,8 +1667,9 @@ fault:
 /* ---- END step_core.c ---- */
 
 
-/* The configuration rules (runtime/config_rules.py CONFIG_RULES) in table order: the code of the
- * first one broken, or TACHI_DD3_CONFIG_OK. */
+/* The configuration rules (runtime/config_rules.py CONFIG_RULES but the gains, then
+ * FRICTION_RULES) in table order: the code of the first one broken, or TACHI_DD3_CONFIG_OK.
+ * (<ARM>_STEP_NO_FRICTION_LAWS: the law must be "model"; velocity and ratio are not read.) */
 static int check_config(const tachi_dd3_step_config *cfg)
 {
     int i;
@@ -1619,9 +1777,34 @@ static int check_config(const tachi_dd3_step_config *cfg)
     if (!(cfg->clock_max_advance > 1.0)) {
         return TACHI_DD3_CONFIG_CLOCK_MAX_ADVANCE;
     }
+    /* 28: friction must be one of model (0), sign (1), none (2), deadband (3), tanh (4), hybrid (5) */
+    if (!(cfg->friction_law >= TACHI_DD3_FRICTION_MODEL && cfg->friction_law <= TACHI_DD3_FRICTION_HYBRID)) {
+        return TACHI_DD3_CONFIG_FRICTION;
+    }
+#if defined(TACHI_DD3_STEP_NO_FRICTION_LAWS)
+    if (cfg->friction_law != TACHI_DD3_FRICTION_MODEL) {
+        return TACHI_DD3_CONFIG_FRICTION;     /* compiled out: "model" only */
+    }
+#endif
+    /* 29: friction_velocity must be a finite rate in rad/s > 0 for every joint (scalar in Python), or 0 / None: 4 counts per period */
+#if !defined(TACHI_DD3_STEP_NO_FRICTION_LAWS)
+    for (i = 0; i < STEP_N; ++i) {
+        if (!(isfinite(cfg->friction_velocity[i]) && cfg->friction_velocity[i] >= 0.0)) {
+            return TACHI_DD3_CONFIG_FRICTION_VELOCITY;
+        }
+    }
+#endif
+    /* 30: friction_ratio must be a number in (0, 1] */
+#if !defined(TACHI_DD3_STEP_NO_FRICTION_LAWS)
+    if (!(cfg->friction_ratio > 0.0 && cfg->friction_ratio <= 1.0)) {
+        return TACHI_DD3_CONFIG_FRICTION_RATIO;
+    }
+#endif
     (void)a;
     return TACHI_DD3_CONFIG_OK;
 }
+
+
 
 
 void tachi_dd3_step_config_default(tachi_dd3_step_config *cfg)
@@ -1647,10 +1830,13 @@ void tachi_dd3_step_config_default(tachi_dd3_step_config *cfg)
     cfg->mode = 0;
     cfg->clock_min_advance = 0.5;
     cfg->clock_max_advance = 100.0;
+    cfg->friction_law = 0;
+    cfg->friction_ratio = 0.1;
     for (i = 0; i < STEP_N; ++i) {
         cfg->torque_limits[i] = default_limits[i];
         cfg->offsets[i] = 0.0;
         cfg->counts_per_rev[i] = default_counts[i];
+        cfg->friction_velocity[i] = 0.0;
     }
     while (cfg->space < 1 && !space_built(cfg->space)) {
         ++cfg->space;       /* the first task space compiled in */
@@ -1726,6 +1912,21 @@ const char *tachi_dd3_step_config_message(int code)
         return "K must be finite, with a positive definite symmetric part";
     case TACHI_DD3_CONFIG_B:
         return "B must be finite, with a positive semidefinite symmetric part";
+#if !defined(TACHI_DD3_STEP_NO_FRICTION_LAWS)
+    case TACHI_DD3_CONFIG_FRICTION:
+        return "friction must be one of model (0), sign (1), none (2), deadband (3), tanh (4), hybrid (5)";
+#else
+    case TACHI_DD3_CONFIG_FRICTION:
+        return "friction must be model (0): laws compiled out";
+#endif
+#if !defined(TACHI_DD3_STEP_NO_FRICTION_LAWS)
+    case TACHI_DD3_CONFIG_FRICTION_VELOCITY:
+        return "friction_velocity must be a finite rate in rad/s > 0 for every joint (scalar in Python), or 0 / None: 4 counts per period";
+#endif
+#if !defined(TACHI_DD3_STEP_NO_FRICTION_LAWS)
+    case TACHI_DD3_CONFIG_FRICTION_RATIO:
+        return "friction_ratio must be a number in (0, 1]";
+#endif
     default:
         return "unknown configuration error";
     }

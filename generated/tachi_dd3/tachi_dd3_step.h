@@ -53,6 +53,14 @@ extern "C" {
 #define TACHI_DD3_METHOD_SINGLE_INTERVAL 2
 #define TACHI_DD3_MODE_IMPEDANCE 0
 #define TACHI_DD3_MODE_ERROR_ZEROING 1
+/* Friction laws (cfg->friction_law; runtime/friction.py). TACHI_DD3_STEP_NO_FRICTION_LAWS
+ * compiles all but MODEL out (less flash and state; it changes the state struct, as above). */
+#define TACHI_DD3_FRICTION_MODEL 0
+#define TACHI_DD3_FRICTION_SIGN 1
+#define TACHI_DD3_FRICTION_NONE 2
+#define TACHI_DD3_FRICTION_DEADBAND 3
+#define TACHI_DD3_FRICTION_TANH 4
+#define TACHI_DD3_FRICTION_HYBRID 5
 
 /* Fault codes (same numbers as runtime/faults.py). */
 #define TACHI_DD3_FAULT_NONE 0
@@ -103,6 +111,9 @@ extern "C" {
  *   22 TACHI_DD3_CONFIG_M: M must be finite, with a positive definite symmetric part
  *   23 TACHI_DD3_CONFIG_K: K must be finite, with a positive definite symmetric part
  *   24 TACHI_DD3_CONFIG_B: B must be finite, with a positive semidefinite symmetric part
+ *   28 TACHI_DD3_CONFIG_FRICTION: friction must be one of model (0), sign (1), none (2), deadband (3), tanh (4), hybrid (5)
+ *   29 TACHI_DD3_CONFIG_FRICTION_VELOCITY: friction_velocity must be a finite rate in rad/s > 0 for every joint (scalar in Python), or 0 / None: 4 counts per period
+ *   30 TACHI_DD3_CONFIG_FRICTION_RATIO: friction_ratio must be a number in (0, 1]
  */
 #define TACHI_DD3_CONFIG_OK 0
 #define TACHI_DD3_CONFIG_PERIOD 1
@@ -129,10 +140,13 @@ extern "C" {
 #define TACHI_DD3_CONFIG_M 22
 #define TACHI_DD3_CONFIG_K 23
 #define TACHI_DD3_CONFIG_B 24
+#define TACHI_DD3_CONFIG_FRICTION 28
+#define TACHI_DD3_CONFIG_FRICTION_VELOCITY 29
+#define TACHI_DD3_CONFIG_FRICTION_RATIO 30
 
 /* The parameters of the step core for this arm; its types (the configuration, the unified
  * strategy's settings, the status and the state) follow, copied verbatim from
- * runtime/c/step_core.h (sha256 23e3523616c16ae3b3e7664ef9c0825a432dafb839cc5b17ea9372fa15c625f6). */
+ * runtime/c/step_core.h (sha256 aebd18c1f2939c697472e705f85cafdb9e228c7773c85a70015195dd99474409). */
 #define STEP_N 3
 #define STEP_REAL TACHI_DD3_REAL
 #define STEP_NAME(x) tachi_dd3_step_##x
@@ -141,6 +155,9 @@ extern "C" {
 #endif
 #if defined(TACHI_DD3_STEP_NO_ERROR_ZEROING)
 #define STEP_NO_ERROR_ZEROING
+#endif
+#if defined(TACHI_DD3_STEP_NO_FRICTION_LAWS)
+#define STEP_NO_FRICTION_LAWS
 #endif
 
 /* ---- BEGIN step_core.h (runtime/c/step_core.h, verbatim) ---- */
@@ -156,9 +173,11 @@ extern "C" {
  *   STEP_NAME(x)           the public name of x: <arm>_step_##x (types and functions)
  *   STEP_NO_UNIFIED        defined: the unified strategy is compiled out (<ARM>_STEP_NO_UNIFIED)
  *   STEP_NO_ERROR_ZEROING  defined: eq. 29 is compiled out (<ARM>_STEP_NO_ERROR_ZEROING)
+ *   STEP_NO_FRICTION_LAWS  defined: the friction laws but "model" are compiled out
+ *                          (<ARM>_STEP_NO_FRICTION_LAWS; the paper's embedded step)
  *   STEP_POSE              defined: the pose space's state (runtime/c/step_pose.c), for an
  *                          arm generated with it, unless <ARM>_STEP_NO_POSE
- * Compiled on its own (tests/test_step_core.py), step_core.c sets example values first.
+ * Compiled on its own (tests/test_step_core.py), the parts set example values first.
  *
  * No include guard on purpose: this text is instantiated once per arm, inside that arm's
  * header guard. The config and status layouts are also described, field by field, by
@@ -191,6 +210,9 @@ typedef struct {
     int mode;                   /* MODE_IMPEDANCE (eq. 8) or MODE_ERROR_ZEROING (eq. 29) */
     STEP_REAL clock_min_advance; /* periods, [0, 1): least tick advance per step (0: none) */
     STEP_REAL clock_max_advance; /* periods, > 1: largest tick advance per step (inf: none) */
+    int friction_law;           /* FRICTION_MODEL (0), _SIGN, _NONE, _DEADBAND, _TANH, _HYBRID (5) */
+    STEP_REAL friction_velocity[STEP_N]; /* rad/s, > 0: the laws' rate band; 0: 4 counts per period */
+    STEP_REAL friction_ratio;   /* (0, 1]: the hybrid law's share of the band */
 } STEP_NAME(config);
 
 /* Settings of the unified strategy (runtime.config_rules.UNIFIED_DEFAULTS; <arm>_step_unified_default). */
@@ -280,6 +302,12 @@ typedef struct {
     STEP_REAL pv[STEP_N], pqdd_t[STEP_N], pt0[STEP_N], nK[STEP_N], nB[STEP_N], q_null[STEP_N];
     int posture, q_null_set, posture_ok;
 #endif
+#if !defined(STEP_NO_FRICTION_LAWS)
+    /* the friction law (runtime/friction.py; runtime/c/step_friction.c): settings, the model's
+     * Coulomb term at qd, the compensation in this step's torque, scratch */
+    int fr_law, fr_active;
+    STEP_REAL fr_ratio, fr_v[STEP_N], fr_m[STEP_N], fr_comp[STEP_N], fr_u[STEP_N], fr_in[STEP_N];
+#endif
     int fault, fault_joint;
     unsigned long long saturated, rate_limited;
     long long steps;
@@ -293,6 +321,7 @@ typedef struct {
 #undef STEP_NAME
 #undef STEP_NO_UNIFIED
 #undef STEP_NO_ERROR_ZEROING
+#undef STEP_NO_FRICTION_LAWS
 #undef STEP_POSE
 #undef STEP_SPACE_POSE
 #endif

@@ -16,13 +16,17 @@ static int run_reached(int *run, int need)
     return *run >= need;
 }
 
-/* Step 7 of both steps: tau = tau_cmd saturated at the torque limits and rate limited to
- * dmax per step (bits in s->saturated, s->rate_limited); FAULT_TORQUE_NONFINITE (*joint:
- * the joint) for a non-finite command, else FAULT_NONE. */
+/* Step 7 of both steps: the friction law in tau_cmd (step_friction.c), then tau = tau_cmd
+ * saturated at the torque limits and rate limited to dmax per step (bits in s->saturated,
+ * s->rate_limited); FAULT_TORQUE_NONFINITE (*joint: the joint) for a non-finite command,
+ * else FAULT_NONE. */
 STEP_PRIVATE int limit_torque(step_state *s, int *joint)
 {
     unsigned long long sat = 0, rl = 0;
     int i;
+#if !defined(STEP_NO_FRICTION_LAWS)
+    friction_apply(s);          /* the friction law in place of the model's Coulomb term */
+#endif
     for (i = 0; i < STEP_N; ++i) {
         STEP_REAL x = s->tau_cmd[i], lim = s->torque_limits[i], p, d;
         if (!isfinite(x)) {
@@ -89,7 +93,7 @@ int STEP_MAIN(step_state *s, STEP_REAL t, long long now_ticks,
     gains_blend(s, &g, t);
     /* 5. force estimate from the torque applied during the last period, aligned: through
      * the acceleration filter (force_alignment; primed with the first applied torque) */
-    model_force_estimate(s->space, s->q, s->qd, s->qdd, aligned_torque(s), s->Fe, fe_status);
+    model_force_estimate(s->space, s->q, s->qd, s->qdd, friction_torque(s), s->Fe, fe_status);
     s->fe_damped = fe_status[0] != STEP_LIT(0.0);
     s->fe_manipulability = fe_status[1];
     if (!s->applied) {
@@ -183,7 +187,7 @@ int STEP_MAIN(step_state *s, STEP_REAL t, long long now_ticks,
         }
     }
 #endif
-    /* 7. saturation and rate limit, 8. finite check */
+    /* 7. the friction law, saturation and rate limit, 8. finite check */
     code = limit_torque(s, &bad);
     if (code) {
         goto fault;

@@ -10,9 +10,11 @@
  *   STEP_NAME(x)           the public name of x: <arm>_step_##x (types and functions)
  *   STEP_NO_UNIFIED        defined: the unified strategy is compiled out (<ARM>_STEP_NO_UNIFIED)
  *   STEP_NO_ERROR_ZEROING  defined: eq. 29 is compiled out (<ARM>_STEP_NO_ERROR_ZEROING)
+ *   STEP_NO_FRICTION_LAWS  defined: the friction laws but "model" are compiled out
+ *                          (<ARM>_STEP_NO_FRICTION_LAWS; the paper's embedded step)
  *   STEP_POSE              defined: the pose space's state (runtime/c/step_pose.c), for an
  *                          arm generated with it, unless <ARM>_STEP_NO_POSE
- * Compiled on its own (tests/test_step_core.py), step_core.c sets example values first.
+ * Compiled on its own (tests/test_step_core.py), the parts set example values first.
  *
  * No include guard on purpose: this text is instantiated once per arm, inside that arm's
  * header guard. The config and status layouts are also described, field by field, by
@@ -45,6 +47,9 @@ typedef struct {
     int mode;                   /* MODE_IMPEDANCE (eq. 8) or MODE_ERROR_ZEROING (eq. 29) */
     STEP_REAL clock_min_advance; /* periods, [0, 1): least tick advance per step (0: none) */
     STEP_REAL clock_max_advance; /* periods, > 1: largest tick advance per step (inf: none) */
+    int friction_law;           /* FRICTION_MODEL (0), _SIGN, _NONE, _DEADBAND, _TANH, _HYBRID (5) */
+    STEP_REAL friction_velocity[STEP_N]; /* rad/s, > 0: the laws' rate band; 0: 4 counts per period */
+    STEP_REAL friction_ratio;   /* (0, 1]: the hybrid law's share of the band */
 } STEP_NAME(config);
 
 /* Settings of the unified strategy (runtime.config_rules.UNIFIED_DEFAULTS; <arm>_step_unified_default). */
@@ -133,6 +138,12 @@ typedef struct {
     STEP_REAL pJ[6 * STEP_N], pI[STEP_N * STEP_N], pY[6 * STEP_N], pG[36], pa[6];
     STEP_REAL pv[STEP_N], pqdd_t[STEP_N], pt0[STEP_N], nK[STEP_N], nB[STEP_N], q_null[STEP_N];
     int posture, q_null_set, posture_ok;
+#endif
+#if !defined(STEP_NO_FRICTION_LAWS)
+    /* the friction law (runtime/friction.py; runtime/c/step_friction.c): settings, the model's
+     * Coulomb term at qd, the compensation in this step's torque, scratch */
+    int fr_law, fr_active;
+    STEP_REAL fr_ratio, fr_v[STEP_N], fr_m[STEP_N], fr_comp[STEP_N], fr_u[STEP_N], fr_in[STEP_N];
 #endif
     int fault, fault_joint;
     unsigned long long saturated, rate_limited;

@@ -47,7 +47,10 @@ enum {
     STEP_CORE_CONFIG_X_HOLD = 25, STEP_CORE_CONFIG_Q_NULL = 26, STEP_CORE_CONFIG_NULLSPACE = 27,
     STEP_CORE_METHOD_PULSE_INTERVAL = 0, STEP_CORE_METHOD_DIFFERENCE = 1,
     STEP_CORE_METHOD_SINGLE_INTERVAL = 2, STEP_CORE_MODE_IMPEDANCE = 0,
-    STEP_CORE_MODE_ERROR_ZEROING = 1
+    STEP_CORE_MODE_ERROR_ZEROING = 1, STEP_CORE_CONFIG_FRICTION = 28,
+    STEP_CORE_CONFIG_FRICTION_VELOCITY = 29, STEP_CORE_CONFIG_FRICTION_RATIO = 30,
+    STEP_CORE_FRICTION_MODEL = 0, STEP_CORE_FRICTION_SIGN = 1, STEP_CORE_FRICTION_NONE = 2,
+    STEP_CORE_FRICTION_DEADBAND = 3, STEP_CORE_FRICTION_TANH = 4, STEP_CORE_FRICTION_HYBRID = 5
 };
 #include "step_core.h"
 extern void model_force_estimate(int space, const STEP_REAL q[STEP_N], const STEP_REAL qd[STEP_N],
@@ -61,6 +64,12 @@ extern void model_impedance_torque(int space, const STEP_REAL q[STEP_N], const S
 extern void model_motion(int space, const STEP_REAL q[STEP_N], const STEP_REAL qd[STEP_N],
                          STEP_REAL X[3], STEP_REAL J[3 * STEP_N], STEP_REAL jdqd[3]);
 extern void model_inertia(const STEP_REAL q[STEP_N], STEP_REAL I[STEP_N * STEP_N]);
+extern void model_coulomb(const STEP_REAL qd[STEP_N], STEP_REAL m[STEP_N]);
+extern void model_nonlinear(const STEP_REAL q[STEP_N], const STEP_REAL qd[STEP_N],
+                            STEP_REAL u[STEP_N]);
+extern const STEP_REAL step_core_coulomb[STEP_N], step_core_viscous[STEP_N];
+#define STEP_COULOMB step_core_coulomb
+#define STEP_VISCOUS step_core_viscous
 #if defined(STEP_POSE)
 extern void model_pose_force_estimate(const STEP_REAL q[STEP_N], const STEP_REAL qd[STEP_N],
                                       const STEP_REAL qdd[STEP_N], const STEP_REAL tau[STEP_N],

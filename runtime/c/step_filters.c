@@ -58,24 +58,25 @@ STEP_PRIVATE void butter2(STEP_REAL fc, STEP_REAL fs, STEP_REAL c[5])
     c[4] = (STEP_LIT(1.0) - r2 * k + k * k) / n;
 }
 
-/* The force estimate's torque (step 5 of both steps): the torque applied during the last
- * period, aligned with the estimated acceleration (force_alignment) by the same filter,
- * primed with the first applied torque; else the applied torque itself. */
-STEP_PRIVATE const STEP_REAL *aligned_torque(step_state *s)
+/* The force estimate's torque (step 5 of both steps): tau, the torque applied during the
+ * last period (less a friction law's compensation: step_friction.c), aligned with the
+ * estimated acceleration (force_alignment) by the same filter, primed with the first
+ * applied torque; else tau itself. */
+STEP_PRIVATE const STEP_REAL *aligned_torque(step_state *s, const STEP_REAL *tau)
 {
     int i;
     if (!s->force_alignment) {
-        return s->tau;
+        return tau;
     }
     if (s->applied && !s->tau_primed) {
         for (i = 0; i < STEP_N; ++i) {
-            s->zt1[i] = s->tau[i] * (STEP_LIT(1.0) - s->ba[0]);
-            s->zt2[i] = s->tau[i] * (s->ba[2] - s->ba[4]);
+            s->zt1[i] = tau[i] * (STEP_LIT(1.0) - s->ba[0]);
+            s->zt2[i] = tau[i] * (s->ba[2] - s->ba[4]);
         }
         s->tau_primed = 1;
     }
     for (i = 0; i < STEP_N; ++i) {
-        STEP_REAL x = s->tau[i];
+        STEP_REAL x = tau[i];
         STEP_REAL y = s->ba[0] * x + s->zt1[i];
         s->zt1[i] = s->ba[1] * x - s->ba[3] * y + s->zt2[i];
         s->zt2[i] = s->ba[2] * x - s->ba[4] * y;

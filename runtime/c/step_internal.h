@@ -10,6 +10,7 @@
  *   step_state.c      init, reset, the fault latch, eq. 29's object, get
  *   step_unified.c    the unified strategy (RLS; STEP_NO_UNIFIED compiles it out)
  *   step_estimate.c   the input checks and the encoder estimators (eqs. A-1/A-2)
+ *   step_friction.c   the Coulomb-friction compensation laws (runtime/friction.py)
  *   step_core.c       the 3-D step: eq. 8, the force estimate, contact, eq. 29, limits
  *   step_posture.c    the pose space's null-space posture task (STEP_POSE only)
  *   step_pose.c       the pose space's init, gains and step (STEP_POSE only)
@@ -36,7 +37,8 @@
  *   check_config(cfg)                           (the configuration rule table's rows)
  * After them, the generated file defines check_config, the defaults and the messages.
  *
- * Options (#if only): STEP_NO_UNIFIED, STEP_NO_ERROR_ZEROING (from <ARM>_STEP_NO_...);
+ * Options (#if only): STEP_NO_UNIFIED, STEP_NO_ERROR_ZEROING, STEP_NO_FRICTION_LAWS (from
+ * <ARM>_STEP_NO_...);
  * a task space left out (<ARM>_STEP_NO_<SPACE>) is the glue's business.
  *
  * Compiled on its own (no STEP_N defined), every part includes this file, and this file
@@ -65,12 +67,14 @@ typedef STEP_NAME(status) step_status;
 #define S_EXP expf
 #define S_CEIL ceilf
 #define S_TAN tan_open         /* step_filters.c: no tanf */
+#define S_TANH tanhf
 #else
 #define S_SQRT sqrt
 #define S_FABS fabs
 #define S_EXP exp
 #define S_CEIL ceil
 #define S_TAN tan
+#define S_TANH tanh
 #endif
 #define PI_ STEP_LIT(3.141592653589793)
 #define V_FLUSH_ STEP_LIT(1e-12)
@@ -97,7 +101,7 @@ int STEP_NAME(set_impedance)(step_state *s, const STEP_REAL M[9], const STEP_REA
 /* step_filters.c */
 STEP_PRIVATE long long ceil_count(STEP_REAL x);
 STEP_PRIVATE void butter2(STEP_REAL fc, STEP_REAL fs, STEP_REAL c[5]);
-STEP_PRIVATE const STEP_REAL *aligned_torque(step_state *s);
+STEP_PRIVATE const STEP_REAL *aligned_torque(step_state *s, const STEP_REAL *tau);
 /* step_gains.c */
 STEP_PRIVATE int check_gains(const STEP_REAL M[9], const STEP_REAL B[9], const STEP_REAL K[9]);
 #if !defined(STEP_NO_UNIFIED) || defined(STEP_POSE)
@@ -120,6 +124,15 @@ STEP_PRIVATE int check_inputs(step_state *s, STEP_REAL t, long long now_ticks,
                               const long long prev_edge_ticks[STEP_N]);
 STEP_PRIVATE int estimate(step_state *s, long long now, const long long counts[STEP_N],
                           const long long edges[STEP_N], const long long prev_edges[STEP_N]);
+/* step_friction.c: the force estimate's torque, the law in the command */
+#if !defined(STEP_NO_FRICTION_LAWS)
+STEP_PRIVATE void friction_init(step_state *s, const step_config *cfg);
+STEP_PRIVATE void friction_reset(step_state *s);
+STEP_PRIVATE const STEP_REAL *friction_torque(step_state *s);
+STEP_PRIVATE void friction_apply(step_state *s);
+#else
+#define friction_torque(s) aligned_torque((s), (s)->tau)
+#endif
 /* step_core.c */
 STEP_PRIVATE int limit_torque(step_state *s, int *joint);
 #if !defined(STEP_NO_UNIFIED)

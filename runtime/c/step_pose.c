@@ -227,7 +227,7 @@ int STEP_NAME(pose)(step_state *s, STEP_REAL t, long long now_ticks,
     /* 4. gain blending */
     gains_blend(s, &g, t);
     /* 5. the wrench estimate from the applied torque, aligned (as the 3-D step) */
-    model_pose_force_estimate(s->q, s->qd, s->qdd, aligned_torque(s), s->pFe, fe_status);
+    model_pose_force_estimate(s->q, s->qd, s->qdd, friction_torque(s), s->pFe, fe_status);
     s->fe_damped = fe_status[0] != STEP_LIT(0.0);
     s->fe_manipulability = fe_status[1];
     if (!s->applied) {
@@ -250,7 +250,7 @@ int STEP_NAME(pose)(step_state *s, STEP_REAL t, long long now_ticks,
     if (s->posture) {
         posture_add_torque(s);
     }
-    /* 7. saturation and rate limit, 8. finite checks */
+    /* 7. the friction law, saturation and rate limit, 8. finite checks */
     code = limit_torque(s, &joint);
     if (code) {
         goto fault;

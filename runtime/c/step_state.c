@@ -28,6 +28,9 @@ void STEP_NAME(reset)(step_state *s)
         s->contact[i] = s->above[i] = s->below[i] = 0;
     }
     s->started_bits = s->released_bits = 0;
+#if !defined(STEP_NO_FRICTION_LAWS)
+    friction_reset(s);
+#endif
 #if !defined(STEP_NO_UNIFIED)
     if (s->unified) {
         /* the free-space target, at once (no blending) */
@@ -88,6 +91,9 @@ STEP_PRIVATE void init_state(step_state *s, const step_config *cfg)
     int i;
     STEP_REAL T;
     T = cfg->period;
+#if !defined(STEP_NO_FRICTION_LAWS)
+    friction_init(s, cfg);
+#endif
     butter2(cfg->velocity_cutoff, STEP_LIT(1.0) / T, s->bv);
     butter2(cfg->accel_cutoff, STEP_LIT(1.0) / T, s->ba);
     s->T = T;
