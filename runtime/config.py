@@ -222,10 +222,17 @@ def _k_offsets(code, name, rule, v, cfg, ctx):
     return _per_joint(code, name, rule, v, ctx["n"], _finite)
 
 
-def _k_method(code, name, rule, v, cfg, ctx):
-    if v not in METHODS:
-        raise RuntimeConfigError(f"estimator method must be one of {METHODS}, got {v!r}", code)
-    return v
+def _k_choice(choices, label):
+    """A kind whose value must be one of `choices` (the message names it `label`)."""
+    def check(code, name, rule, v, cfg, ctx):
+        if v not in choices:
+            raise RuntimeConfigError(f"{label} must be one of {choices}, got {v!r}", code)
+        return v
+    return check
+
+
+_k_method = _k_choice(METHODS, "estimator method")
+_k_mode = _k_choice(MODES, "mode")
 
 
 def _k_clock_min(code, name, rule, v, cfg, ctx):
@@ -240,12 +247,6 @@ def _k_clock_max(code, name, rule, v, cfg, ctx):
     if x is None or not (x > 1.0):
         _fail(code, name, rule, v)
     return x
-
-
-def _k_mode(code, name, rule, v, cfg, ctx):
-    if v not in MODES:
-        raise RuntimeConfigError(f"mode must be one of {MODES}, got {v!r}", code)
-    return v
 
 
 def _k_below_on(code, name, rule, v, cfg, ctx):

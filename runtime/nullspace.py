@@ -66,7 +66,6 @@ class Posture:
         self._Y = [0.0] * (n * m)          # I^-1 J^T, column k at [k*n : (k+1)*n]
         self._G = [0.0] * (m * m)          # J I^-1 J^T, then its factor
         self._a = [0.0] * m
-        self._b = [0.0] * m
         self._v = [0.0] * n
         self._tau0 = [0.0] * n
         self._J = None
@@ -112,48 +111,45 @@ class Posture:
         self.ok = cholesky_in_place(G, m)
         return self.ok
 
-    def task_qdd(self, qdd, out):
-        """out = Jbar J qdd = I^-1 J^T Lambda J qdd (0 if the factorisation failed)."""
-        n, m, J, Y, a = self.n, self.m, self._J, self._Y, self._a
-        if not self.ok:
-            for i in range(n):
-                out[i] = 0.0
-            return out
+    def _project(self, A, B, v, out):
+        """out = B^T (J I^-1 J^T)^-1 A v for the m x n A and B (flat row-major), the product
+        task_qdd and add_torque share (runtime/c/step_posture.c posture_project)."""
+        n, m, a = self.n, self.m, self._a
         for r in range(m):
             x = 0.0
             for c in range(n):
-                x += J[n * r + c] * qdd[c]
+                x += A[n * r + c] * v[c]
             a[r] = x
         cholesky_solve(self._G, m, a, a)
         for c in range(n):
             x = 0.0
             for k in range(m):
-                x += Y[n * k + c] * a[k]
+                x += B[n * k + c] * a[k]
             out[c] = x
         return out
+
+    def task_qdd(self, qdd, out):
+        """out = Jbar J qdd = I^-1 J^T Lambda J qdd (0 if the factorisation failed)."""
+        if not self.ok:
+            for i in range(self.n):
+                out[i] = 0.0
+            return out
+        return self._project(self._J, self._Y, qdd, out)
 
     def add_torque(self, q, qd, tau, project=True):
         """tau += N^T tau_0 with tau_0 = -K_n (q - q_null) - B_n qd (nothing if the
         factorisation failed). N^T tau_0 = tau_0 - J^T Lambda (I^-1 J^T)^T tau_0."""
         if not self.ok or self.q_null is None:
             return tau
-        n, m, J, Y, b = self.n, self.m, self._J, self._Y, self._b
-        t0 = self._tau0
+        n, t0 = self.n, self._tau0
         qn, K, B = self.q_null, self.K, self.B
         for i in range(n):
             t0[i] = -K[i] * (q[i] - qn[i]) - B[i] * qd[i]
         if project:
-            for k in range(m):
-                x = 0.0
-                for c in range(n):
-                    x += Y[n * k + c] * t0[c]
-                b[k] = x
-            cholesky_solve(self._G, m, b, b)
-            for c in range(n):
-                x = 0.0
-                for k in range(m):
-                    x += J[n * k + c] * b[k]
-                t0[c] -= x
-        for i in range(n):
-            tau[i] += t0[i]
+            p = self._project(self._Y, self._J, t0, self._v)
+            for i in range(n):
+                tau[i] += t0[i] - p[i]
+        else:
+            for i in range(n):
+                tau[i] += t0[i]
         return tau
