@@ -111,6 +111,23 @@ def sync_c(ctl, fn, *args):
         ctl._c_steps += 1
 
 
+def read_c_state(self):
+    """(q, qd, qdd, status) of the C state, read once per step on demand (the engines'
+    _read)."""
+    if self._read_token != self._c_steps:
+        self._c_get()
+        self._read_token = self._c_steps
+    return self._cq, self._cqd, self._cqdd, self._status
+
+
+def set_c_gains(ctl, G):
+    """The gains ctl's Python set_impedance checked and set as its target (_M_to, _B_to, _K_to)
+    into the C step (G: the ctypes array type, 9 or 36 reals); the C code's refusal raises."""
+    rc = ctl._c_set(ctl._state, G(*ctl._M_to), G(*ctl._B_to), G(*ctl._K_to))
+    if rc:
+        raise RuntimeConfigError(f"invalid gains: {ctl._c_msg(rc).decode()}", rc)
+
+
 def c_status_field(name):
     """A read-only property of the C state's status (saturated, rate_limited, ...); writes
     are ignored (the C state owns the value)."""
@@ -262,12 +279,7 @@ def make_class(base):
                            D9(*self.object_K), D3(*self.X1), D3(*self.Xd1), D3(*self.Xdd1))
 
         # ------------------------------------------------------------ state read-outs
-        def _read(self):
-            """(q, qd, qdd, status) of the C state, read once per step on demand."""
-            if self._read_token != self._c_steps:
-                self._c_get()
-                self._read_token = self._c_steps
-            return self._cq, self._cqd, self._cqdd, self._status
+        _read = read_c_state
 
         saturated = c_status_field("saturated")
         rate_limited = c_status_field("rate_limited")
@@ -293,10 +305,7 @@ def make_class(base):
         # ------------------------------------------------------------ configuration
         def set_impedance(self, M=None, B=None, K=None):
             base.set_impedance(self, M, B, K)
-            D9 = self._D9
-            rc = self._c_set(self._state, D9(*self._M_to), D9(*self._B_to), D9(*self._K_to))
-            if rc:
-                raise RuntimeConfigError(f"invalid gains: {self._c_msg(rc).decode()}", rc)
+            set_c_gains(self, self._D9)
 
         def set_object(self, impedance, trajectory):
             base.set_object(self, impedance, trajectory)

@@ -23,7 +23,8 @@ import ctypes
 import functools
 
 from .cstep import (SPACE_ENGINE_CLASSES, _EstimatesView, _lib_fn, bind_packed_step,
-                    c_status_field, fill_config, library_of, structs, sync_c)
+                    c_status_field, fill_config, library_of, read_c_state, set_c_gains,
+                    structs, sync_c)
 from .errors import ModelLoadError, RuntimeConfigError
 from .faults import FAULT_REFERENCE_NONFINITE, FAULT_TORQUE_NONFINITE
 from .pose import ConstantPose, PoseController, rotation_problem
@@ -88,11 +89,7 @@ class CPoseController(PoseController):
         self._read_token = -1
 
     # ---------------------------------------------------------------- read-outs
-    def _read(self):
-        if self._read_token != self._c_steps:
-            self._c_get()
-            self._read_token = self._c_steps
-        return self._cq, self._cqd, self._cqdd, self._status
+    _read = read_c_state
 
     saturated = c_status_field("saturated")
     rate_limited = c_status_field("rate_limited")
@@ -123,10 +120,7 @@ class CPoseController(PoseController):
     # ---------------------------------------------------------------- configuration
     def set_impedance(self, M=None, B=None, K=None):
         PoseController.set_impedance(self, M, B, K)
-        D36 = self._D36
-        rc = self._c_set(self._state, D36(*self._M_to), D36(*self._B_to), D36(*self._K_to))
-        if rc:
-            raise RuntimeConfigError(f"invalid gains: {self._c_msg(rc).decode()}", rc)
+        set_c_gains(self, self._D36)
 
     def set_q_null(self, q_null):
         """A new posture (rad, one per joint) for the null-space task, in Python and C."""

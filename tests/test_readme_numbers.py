@@ -34,7 +34,7 @@ FIGURES = {
     "55.5 ns": ("bench/results.json", lambda: f"{_eq8_c('tachi_dd3', 'O2'):.1f} ns"),
     "16.4x": ("bench/results.json",
               lambda: f"{_eq8_c('tachi_dd3', 'pinocchio') / _eq8_c('tachi_dd3', 'O2'):.1f}x"),
-    "16,355 B": ("embedded/results.json", lambda: f"{EMBEDDED['flash_bytes']:,} B"),
+    "16,363 B": ("embedded/results.json", lambda: f"{EMBEDDED['flash_bytes']:,} B"),
 }
 FIGURES.update({q["text"]: ("docs/results.json", (lambda q=q: q["text"]))
                 for q in QUOTED.values() if "README.md" in q["docs"]})

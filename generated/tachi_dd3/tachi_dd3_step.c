@@ -9,14 +9,14 @@
  * hand-written step core, copied below from these files of runtime/c/ in this order,
  * verbatim but for their STEP_LIT(...) literals, written out in the scalar (sha256 of each
  * source file):
- *   step_internal.h 4665f1ca30bf8a39ffd02239aab40a3c74c7f73d572714e4df9f6be998b95d08
+ *   step_internal.h ded513166f21415a2eb354f09f5e1c4cbe3b8f09652f418314b492e5173c52a1
  *   step_filters.c 82829ca3ef9f65c337bfd1b651e16b93d246e974df48d61a5a4b7dd006f15008
  *   step_gains.c 1a0eceff39d2eda9c6fa6f375e412f78fb57623d5e84f8f0ad232484e3e2a8cb
- *   step_state.c 6e9cbd98150e63292eb6f8d4262f27bb5914a2fae0dbc8fc333a244f0adaac64
+ *   step_state.c dc3733b5d5606dd8a5cbcc2d3ecb592763fee308fa68ecefbe0e8e4526320536
  *   step_unified.c 56ed3b5695ba9cb3b13753808231011cc6288d5dbcf6cc0af451a2916854af96
  *   step_estimate.c f9b7058848f5dc9122351cdcf8709f674b35f89676adaec89a41d6787d8bdc7d
  *   step_friction.c 7e934a780ba5effea2e4937299ec33a132a4318401f2098abbd900be8362f36e
- *   step_core.c 23bb443bb3bee21534a62369f5a4144cf5d070a937d29e763f2db79e427ecebe
+ *   step_core.c 7d88026d7affc16938595e964f832a191a7ab3ef77c6277509e4723cab25f182
  * This file adds what depends on the arm: its sizes and defaults, the calls into its model
  * functions and the rows of the configuration rule table.
  */
@@ -298,7 +298,7 @@ STEP_PRIVATE void friction_apply(step_state *s);
 #define friction_torque(s) aligned_torque((s), (s)->tau)
 #endif
 /* step_core.c */
-STEP_PRIVATE int limit_torque(step_state *s, int *joint);
+STEP_PRIVATE int limit_torque(step_state *s, int *joint, const STEP_REAL *Fe, int m);
 #if !defined(STEP_NO_UNIFIED)
 /* step_unified.c */
 STEP_PRIVATE void u_reset(step_state *s);
@@ -683,6 +683,11 @@ STEP_PRIVATE void latch(step_state *s, int code, int joint)
     for (i = 0; i < 3; ++i) {
         s->Fe[i] = 0.0;
     }
+#if defined(STEP_POSE)
+    for (i = 0; i < 6; ++i) {
+        s->pFe[i] = 0.0;      /* the pose step's wrench */
+    }
+#endif
 }
 
 /* The outputs of a step (both steps): the applied torque and the force estimate Fe (m
@@ -1478,11 +1483,11 @@ static int run_reached(int *run, int need)
     return *run >= need;
 }
 
-/* Step 7 of both steps: the friction law in tau_cmd (step_friction.c), then tau = tau_cmd
+/* Steps 7-8 of both steps: the friction law in tau_cmd (step_friction.c), then tau = tau_cmd
  * saturated at the torque limits and rate limited to dmax per step (bits in s->saturated,
- * s->rate_limited); FAULT_TORQUE_NONFINITE (*joint: the joint) for a non-finite command,
- * else FAULT_NONE. */
-STEP_PRIVATE int limit_torque(step_state *s, int *joint)
+ * s->rate_limited), and the force estimate Fe[m] finite: FAULT_TORQUE_NONFINITE for a
+ * non-finite command (*joint: the joint) or estimate, else FAULT_NONE (a torque is applied). */
+STEP_PRIVATE int limit_torque(step_state *s, int *joint, const STEP_REAL *Fe, int m)
 {
     unsigned long long sat = 0, rl = 0;
     int i;
@@ -1513,8 +1518,14 @@ STEP_PRIVATE int limit_torque(step_state *s, int *joint)
         }
         s->tau[i] = x;
     }
+    for (i = 0; i < m; ++i) {
+        if (!isfinite(Fe[i])) {
+            return STEP_CODE(FAULT_TORQUE_NONFINITE);
+        }
+    }
     s->saturated = sat;
     s->rate_limited = rl;
+    s->applied = 1;
     return STEP_CODE(FAULT_NONE);
 }
 
@@ -1650,16 +1661,10 @@ int STEP_MAIN(step_state *s, STEP_REAL t, long long now_ticks,
     }
 #endif
     /* 7. the friction law, saturation and rate limit, 8. finite check */
-    code = limit_torque(s, &bad);
-    if (code) {
-        goto fault;
+    code = limit_torque(s, &bad, s->Fe, 3);
+    if (!code) {
+        return step_out(s, tau_out, Fe_out, s->Fe, 3);
     }
-    if (!isfinite(s->Fe[0]) || !isfinite(s->Fe[1]) || !isfinite(s->Fe[2])) {
-        code = STEP_CODE(FAULT_TORQUE_NONFINITE);
-        goto fault;
-    }
-    s->applied = 1;
-    return step_out(s, tau_out, Fe_out, s->Fe, 3);
 fault:
     latch(s, code, joint);
     return step_out(s, tau_out, Fe_out, s->Fe, 3);

@@ -16,11 +16,11 @@ static int run_reached(int *run, int need)
     return *run >= need;
 }
 
-/* Step 7 of both steps: the friction law in tau_cmd (step_friction.c), then tau = tau_cmd
+/* Steps 7-8 of both steps: the friction law in tau_cmd (step_friction.c), then tau = tau_cmd
  * saturated at the torque limits and rate limited to dmax per step (bits in s->saturated,
- * s->rate_limited); FAULT_TORQUE_NONFINITE (*joint: the joint) for a non-finite command,
- * else FAULT_NONE. */
-STEP_PRIVATE int limit_torque(step_state *s, int *joint)
+ * s->rate_limited), and the force estimate Fe[m] finite: FAULT_TORQUE_NONFINITE for a
+ * non-finite command (*joint: the joint) or estimate, else FAULT_NONE (a torque is applied). */
+STEP_PRIVATE int limit_torque(step_state *s, int *joint, const STEP_REAL *Fe, int m)
 {
     unsigned long long sat = 0, rl = 0;
     int i;
@@ -51,8 +51,14 @@ STEP_PRIVATE int limit_torque(step_state *s, int *joint)
         }
         s->tau[i] = x;
     }
+    for (i = 0; i < m; ++i) {
+        if (!isfinite(Fe[i])) {
+            return STEP_CODE(FAULT_TORQUE_NONFINITE);
+        }
+    }
     s->saturated = sat;
     s->rate_limited = rl;
+    s->applied = 1;
     return STEP_CODE(FAULT_NONE);
 }
 
@@ -188,16 +194,10 @@ int STEP_MAIN(step_state *s, STEP_REAL t, long long now_ticks,
     }
 #endif
     /* 7. the friction law, saturation and rate limit, 8. finite check */
-    code = limit_torque(s, &bad);
-    if (code) {
-        goto fault;
+    code = limit_torque(s, &bad, s->Fe, 3);
+    if (!code) {
+        return step_out(s, tau_out, Fe_out, s->Fe, 3);
     }
-    if (!isfinite(s->Fe[0]) || !isfinite(s->Fe[1]) || !isfinite(s->Fe[2])) {
-        code = STEP_CODE(FAULT_TORQUE_NONFINITE);
-        goto fault;
-    }
-    s->applied = 1;
-    return step_out(s, tau_out, Fe_out, s->Fe, 3);
 fault:
     latch(s, code, joint);
     return step_out(s, tau_out, Fe_out, s->Fe, 3);

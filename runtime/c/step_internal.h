@@ -134,7 +134,7 @@ STEP_PRIVATE void friction_apply(step_state *s);
 #define friction_torque(s) aligned_torque((s), (s)->tau)
 #endif
 /* step_core.c */
-STEP_PRIVATE int limit_torque(step_state *s, int *joint);
+STEP_PRIVATE int limit_torque(step_state *s, int *joint, const STEP_REAL *Fe, int m);
 #if !defined(STEP_NO_UNIFIED)
 /* step_unified.c */
 STEP_PRIVATE void u_reset(step_state *s);

@@ -173,11 +173,7 @@ int STEP_NAME(pose_set_impedance)(step_state *s, const STEP_REAL M[36], const ST
 
 void STEP_NAME(pose_trip)(step_state *s, int code)
 {
-    int i;
-    latch(s, code > 0 ? code : STEP_CODE(FAULT_EXTERNAL), -1);
-    for (i = 0; i < 6; ++i) {
-        s->pFe[i] = STEP_LIT(0.0);
-    }
+    latch(s, code > 0 ? code : STEP_CODE(FAULT_EXTERNAL), -1);    /* the wrench too */
 }
 
 int STEP_NAME(pose)(step_state *s, STEP_REAL t, long long now_ticks,
@@ -251,23 +247,12 @@ int STEP_NAME(pose)(step_state *s, STEP_REAL t, long long now_ticks,
         posture_add_torque(s);
     }
     /* 7. the friction law, saturation and rate limit, 8. finite checks */
-    code = limit_torque(s, &joint);
-    if (code) {
-        goto fault;
+    code = limit_torque(s, &joint, s->pFe, 6);
+    if (!code) {
+        return step_out(s, tau_out, Fe_out, s->pFe, 6);
     }
-    for (i = 0; i < 6; ++i) {
-        if (!isfinite(s->pFe[i])) {
-            code = STEP_CODE(FAULT_TORQUE_NONFINITE);
-            goto fault;
-        }
-    }
-    s->applied = 1;
-    return step_out(s, tau_out, Fe_out, s->pFe, 6);
 fault:
     latch(s, code, joint);
-    for (i = 0; i < 6; ++i) {
-        s->pFe[i] = STEP_LIT(0.0);
-    }
     return step_out(s, tau_out, Fe_out, s->pFe, 6);
 }
 

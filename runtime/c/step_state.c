@@ -62,6 +62,11 @@ STEP_PRIVATE void latch(step_state *s, int code, int joint)
     for (i = 0; i < 3; ++i) {
         s->Fe[i] = STEP_LIT(0.0);
     }
+#if defined(STEP_POSE)
+    for (i = 0; i < 6; ++i) {
+        s->pFe[i] = STEP_LIT(0.0);      /* the pose step's wrench */
+    }
+#endif
 }
 
 /* The outputs of a step (both steps): the applied torque and the force estimate Fe (m
