@@ -16,7 +16,8 @@ pose default, and copying tau and Fe into the lists step() returns.
 Fields: fault, fault_joint, fault_detail, fault_message, tau, Fe, X0/Xd0/Xdd0 as in
 Python; saturated, rate_limited, steps, contact and estimator.q/qd/qdd/v_raw are read from
 the C state when accessed. M, B, K are the targets last set (the C blends internally).
-fault_detail is empty for faults the C step latches (the Python names e.g. the exception).
+fault_detail is empty for faults the C step latches (the Python names e.g. the exception); a
+trajectory that raises latches the Python step's FAULT_REFERENCE_NONFINITE and message.
 """
 from __future__ import annotations
 
@@ -324,6 +325,13 @@ def make_class(base):
         # ------------------------------------------------------------ the step
         _c_steps = 0
 
+        def _reference_failed(self, e):
+            """The Python step's fault for a trajectory whose evaluate() raised."""
+            r = repr(str(e))
+            r = r if len(r) <= 200 else r[:197] + "..."
+            self._trip_text(FAULT_REFERENCE_NONFINITE, "reference trajectory failed",
+                            f"trajectory.evaluate() raised {type(e).__name__}: {r}")
+
         def step(self, t, now_ticks, counts, edge_ticks, prev_edge_ticks=None):
             """One control step in C; same arguments, returns and faults as the Python step."""
             if self.fault:
@@ -347,7 +355,11 @@ def make_class(base):
             else:
                 traj = self.trajectory
             X0, Xd0, Xdd0 = self.X0, self.Xd0, self.Xdd0
-            traj.evaluate(t, X0, Xd0, Xdd0)
+            try:
+                traj.evaluate(t, X0, Xd0, Xdd0)
+            except Exception as e:          # as the Python step: zero torque, not a raise
+                self._reference_failed(e)
+                return self._result
             try:
                 self._cX0[:] = X0
                 self._cXd0[:] = Xd0

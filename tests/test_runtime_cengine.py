@@ -116,6 +116,37 @@ def test_c_engine_matches_python_through_faults_and_resets():
     assert ev["faults"] == 7
 
 
+class Raises:
+    """A trajectory that holds X, then raises from t_bad on."""
+
+    def __init__(self, X, t_bad):
+        self.X, self.t_bad = list(X), t_bad
+
+    def evaluate(self, t, X0, Xd0, Xdd0):
+        if t >= self.t_bad:
+            raise ValueError("no reference " + "x" * 300)
+        X0[:] = self.X
+        Xd0[:] = Xdd0[:] = [0.0, 0.0, 0.0]
+
+
+def test_c_engine_latches_the_pythons_fault_for_a_raising_trajectory():
+    """A trajectory that raises is a fault with the Python step's code and message, never an
+    exception out of step() (engine="c" let it through)."""
+    py, c = pair(trajectory=Raises(PY.fk_cartesian(Q0), 0.05))
+    clk = VirtualClock()
+    sim = SimulatedArm(PY, Q0, period=0.0035, clock=clk)
+    rd = EncoderReading(3)
+    for k in range(20):
+        clk.advance(0.0035)
+        sim.read(rd)
+        out = [x.step(rd.t, rd.now_ticks, rd.counts, rd.edge_ticks) for x in (py, c)]
+        assert (c.fault, c.fault_message) == (py.fault, py.fault_message), k
+        np.testing.assert_allclose(out[1][0], out[0][0], rtol=1e-9, atol=1e-9)
+        sim.write(out[0][0])
+    assert py.fault == faults.FAULT_REFERENCE_NONFINITE and c.tau == [0.0] * 3
+    assert "raised ValueError" in c.fault_message
+
+
 @pytest.mark.parametrize("law", ["sign", "none", "deadband", "tanh", "hybrid"])
 def test_c_engine_matches_python_with_every_friction_law(law):
     """Every friction law (runtime/friction.py, runtime/c/step_friction.c; tachi_dd3's Cr is
