@@ -29,7 +29,7 @@ from .clib import open_library
 from .controller import ImpedanceController
 from .config_rules import CONFIG_CODES, FRICTION_LAW_CODES
 from .errors import ModelLoadError, RuntimeConfigError
-from .faults import FAULT_REFERENCE_NONFINITE
+from .faults import FAULT_REFERENCE_NONFINITE, FAULT_TORQUE_NONFINITE
 from .trajectory import Constant
 
 # The layouts of <arm>_step_config / _status / _unified: the same tables as
@@ -366,6 +366,9 @@ def make_class(base):
                 self._cXdd0[:] = Xdd0
             except TypeError:
                 self.trip(FAULT_REFERENCE_NONFINITE, -1, "the reference is not a number")
+                return self._result
+            except OverflowError as e:      # an int no float holds: the Python step's eq. 8
+                self.trip(FAULT_TORQUE_NONFINITE, -1, f"{type(e).__name__}: {e}")
                 return self._result
             obj_bad = False
             if self.mode == "error_zeroing" and not self._obj_const:

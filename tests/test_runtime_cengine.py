@@ -116,6 +116,20 @@ def test_c_engine_matches_python_through_faults_and_resets():
     assert ev["faults"] == 7
 
 
+def _faults_alike(py, c, steps=20):
+    """Both on the same readings: the same fault and message at every step, the same torque."""
+    clk = VirtualClock()
+    sim = SimulatedArm(PY, Q0, period=0.0035, clock=clk)
+    rd = EncoderReading(3)
+    for k in range(steps):
+        clk.advance(0.0035)
+        sim.read(rd)
+        out = [x.step(rd.t, rd.now_ticks, rd.counts, rd.edge_ticks) for x in (py, c)]
+        assert (c.fault, c.fault_message) == (py.fault, py.fault_message), k
+        np.testing.assert_allclose(out[1][0], out[0][0], rtol=1e-9, atol=1e-9)
+        sim.write(out[0][0])
+
+
 class Raises:
     """A trajectory that holds X, then raises from t_bad on."""
 
@@ -133,18 +147,26 @@ def test_c_engine_latches_the_pythons_fault_for_a_raising_trajectory():
     """A trajectory that raises is a fault with the Python step's code and message, never an
     exception out of step() (engine="c" let it through)."""
     py, c = pair(trajectory=Raises(PY.fk_cartesian(Q0), 0.05))
-    clk = VirtualClock()
-    sim = SimulatedArm(PY, Q0, period=0.0035, clock=clk)
-    rd = EncoderReading(3)
-    for k in range(20):
-        clk.advance(0.0035)
-        sim.read(rd)
-        out = [x.step(rd.t, rd.now_ticks, rd.counts, rd.edge_ticks) for x in (py, c)]
-        assert (c.fault, c.fault_message) == (py.fault, py.fault_message), k
-        np.testing.assert_allclose(out[1][0], out[0][0], rtol=1e-9, atol=1e-9)
-        sim.write(out[0][0])
+    _faults_alike(py, c)
     assert py.fault == faults.FAULT_REFERENCE_NONFINITE and c.tau == [0.0] * 3
     assert "raised ValueError" in c.fault_message
+
+
+class HugeInt:
+    """X0 holds an int no float holds from t_bad on (the Python step's eq. 8 overflows)."""
+
+    def __init__(self, X, t_bad):
+        self.X, self.t_bad = list(X), t_bad
+
+    def evaluate(self, t, X0, Xd0, Xdd0):
+        X0[:] = self.X if t < self.t_bad else [self.X[0], self.X[1], 10 ** 400]
+        Xd0[:] = Xdd0[:] = [0.0, 0.0, 0.0]
+
+
+def test_c_engine_latches_the_pythons_fault_for_a_huge_int_reference():
+    py, c = pair(trajectory=HugeInt(PY.fk_cartesian(Q0), 0.05))
+    _faults_alike(py, c)
+    assert py.fault == faults.FAULT_TORQUE_NONFINITE and "OverflowError" in c.fault_message
 
 
 @pytest.mark.parametrize("law", ["sign", "none", "deadband", "tanh", "hybrid"])
