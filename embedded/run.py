@@ -17,10 +17,9 @@ another arm is refused with one line (exit 2) before anything is built or writte
 4. compares every output with the Python step (tolerance below) and turns the SysTick
    counts into an instruction-count proxy per step (calibrated by a loop of known length);
 5. measures the float sincos kernel's error on the host (every float, sincosf_check.c);
-6. writes --out (default embedded/build/results.md, not committed) and results.json beside
-   it, each through a temporary file and a rename; `make embedded-results` writes the
-   committed embedded/results.{md,json}. Exits 1 if a target is missed, 2 if a tool is
-   missing (the Makefile installs them first) or the arm cannot run the golden trace.
+6. writes --out (default embedded/build/results.md; `make embedded-results`: the committed
+   embedded/results.{md,json}) and results.json beside it, atomically. Exits 1 if a target
+   is missed, 2 if a tool is missing or the arm cannot run the golden trace.
 
 Tolerance: the float step's torque may differ from the double Python step's by at most
 TORQUE_TOLERANCE (1e-4) of each joint's torque limit, at every step of the trace.
@@ -90,8 +89,7 @@ def cross_compile(gen_dir, module, build, spaces, used_space):
     """Objects of the model and of the step, the step twice: everything compiled in (every
     task space, the unified strategy, eq. 29), and the paper's step (eq. 8, the force
     estimate, the estimators) in `used_space` only (<ARM>_STEP_NO_<SPACE> for the others,
-    <ARM>_STEP_NO_UNIFIED, <ARM>_STEP_NO_ERROR_ZEROING, <ARM>_STEP_NO_FRICTION_LAWS: the
-    generated model law)."""
+    <ARM>_STEP_NO_UNIFIED, <ARM>_STEP_NO_ERROR_ZEROING, <ARM>_STEP_NO_FRICTION_LAWS)."""
     flags = C_FLAGS + C_FLOAT_FLAGS + CORTEX_M4F_FLAGS + ["-ffunction-sections",
                                                          "-fdata-sections"]
     P = module.upper()

@@ -24,12 +24,15 @@ from __future__ import annotations
 import ctypes
 import functools
 import os
+import struct
 
 from .clib import open_library
 from .controller import ImpedanceController
+from .step_inputs import short_repr
 from .config_rules import CONFIG_CODES, FRICTION_LAW_CODES
 from .errors import ModelLoadError, RuntimeConfigError
-from .faults import FAULT_REFERENCE_NONFINITE, FAULT_TORQUE_NONFINITE
+from .cstep_call import STEP_FAST_PATH_REFUSED, StepCall, input_taker
+from .faults import FAULT_INPUT_RANGE, FAULT_REFERENCE_NONFINITE, FAULT_TORQUE_NONFINITE
 from .trajectory import Constant
 
 # The layouts of <arm>_step_config / _status / _unified: the same tables as
@@ -63,6 +66,7 @@ def _ctypes(ctype, R):
             "unsigned long long": ctypes.c_ulonglong, "real4": R * 4}[ctype]
 
 
+@functools.lru_cache(maxsize=None)
 def structs(n: int, R):
     """(Config, Status, Unified) ctypes structures for an n-joint arm of scalar R."""
     cfg = type(f"StepConfig{n}", (ctypes.Structure,), {"_fields_": [
@@ -162,27 +166,17 @@ def fill_config(c, ctl):
     c.friction_ratio = fc.ratio
 
 
-def bind_packed_step(ctl, f, R, n, name, ref, fe):
-    """The packed step <arm>_<name> (runtime.clib.shim_source): three buffers and the state
-    bound once, so a step is one foreign call without arguments. `ref`: the sizes of X0,
-    Xd0, Xdd0; `fe`: the force estimate's. Sets ctl's _rb, _kb, _cX0, _cXd0, _cXdd0, _ccounts,
-    _cedges, _cprev, _ctau, _cFe, _cq, _cqd, _cqdd, _c_get and _c_step."""
-    vp, size, DN = ctypes.c_void_p, ctypes.sizeof(R), R * n
-    rb, kb, ob = (R * (1 + sum(ref)))(), (ctypes.c_longlong * (1 + 3 * n))(), (R * (n + fe))()
-    ctl._rb, ctl._kb = rb, kb
-    ctl._cX0, ctl._cXd0, ctl._cXdd0 = ((R * k).from_buffer(rb, size * (1 + sum(ref[:j])))
-                                       for j, k in enumerate(ref))
-    LN = ctypes.c_longlong * n
-    ctl._ccounts, ctl._cedges, ctl._cprev = (LN.from_buffer(kb, 8 * o) for o in
-                                             (1, 1 + n, 1 + 2 * n))
-    ctl._ctau, ctl._cFe = DN.from_buffer(ob, 0), (R * fe).from_buffer(ob, size * n)
-    ctl._cq, ctl._cqd, ctl._cqdd = DN(), DN(), DN()
-    get = f("step_get", None, [vp, DN, DN, DN, vp])
-    ctl._c_get = functools.partial(get, ctl._state, ctl._cq, ctl._cqd, ctl._cqdd,
-                                   ctypes.byref(ctl._status))
-    step = f(name, ctypes.c_int, [vp, type(rb), type(kb), ctypes.c_int, type(ob)])
-    ctl._c_step = functools.partial(step, ctl._state, rb, kb, 1 if ctl.needs_prev_edges else 0,
-                                    ob)
+def reference_overflow(*vectors):
+    """The OverflowError text of the first int in the reference no float holds, or None (the
+    Python step's eq. 8 raises it: FAULT_TORQUE_NONFINITE)."""
+    for v in vectors:
+        for x in v:
+            if isinstance(x, int):
+                try:
+                    float(x)
+                except OverflowError as e:
+                    return f"OverflowError: {e}"
+    return None
 
 
 class _EstimatesView:
@@ -229,7 +223,7 @@ def make_class(base):
                 if size != ctypes.sizeof(S):
                     raise ModelLoadError(f"{module}: the C step's {name} struct is {size} bytes, "
                                          f"runtime.cstep's layout {ctypes.sizeof(S)}")
-            D3, D9 = R * 3, R * 9
+            DN, D3, D9, LN = R * n, R * 3, R * 9, ctypes.c_longlong * n
             vp = ctypes.c_void_p
             self._R, self._D3, self._D9 = R, D3, D9
             self._state = ctypes.create_string_buffer(
@@ -246,7 +240,21 @@ def make_class(base):
             self._c_unified = f("step_set_unified", ctypes.c_int, [vp, vp])
             self._c_obj_est = f("step_object", ctypes.c_int, [vp, ctypes.c_int, R * 4, R * 2])
             self._c_msg = f("step_config_message", ctypes.c_char_p, [ctypes.c_int])
-            bind_packed_step(self, f, R, n, "step_packed", (3, 3, 3), 3)
+            get = f("step_get", None, [vp, DN, DN, DN, vp])
+            # the step: three buffers and the state bound once, one foreign call with one
+            # pre-built argument (runtime.cstep_call)
+            sc = StepCall(lib, module, R, self._state, n, 10, 3, self.needs_prev_edges, False)
+            self._sc, self._rb, self._kb = sc, sc.rb, sc.kb
+            size = ctypes.sizeof(R)
+            self._cX0, self._cXd0, self._cXdd0 = (D3.from_buffer(sc.rb, size * o) for o in (1, 4, 7))
+            self._ccounts, self._cedges, self._cprev = (LN.from_buffer(sc.kb, 8 * o) for o in
+                                                        (1, 1 + n, 1 + 2 * n))
+            self._ctau, self._cFe = DN.from_buffer(sc.ob, 0), D3.from_buffer(sc.ob, size * n)
+            self._cq, self._cqd, self._cqdd = DN(), DN(), DN()
+            self._c_get = functools.partial(get, self._state, self._cq, self._cqd, self._cqdd,
+                                            ctypes.byref(self._status))
+            self._c_step = sc.call
+            self._take_fast = input_taker(n, self.needs_prev_edges)
             c = self._cfg
             fill_config(c, self)
             rc = self._c_init(self._state, ctypes.byref(c), D9(*self.M), D9(*self.B), D9(*self.K))
@@ -273,7 +281,11 @@ def make_class(base):
         def _push_object(self):
             """The object of eq. 29 into C: once for a constant one, else every step."""
             traj = self.object_trajectory
-            traj.evaluate(0.0, self.X1, self.Xd1, self.Xdd1)
+            try:
+                traj.evaluate(0.0, self.X1, self.Xd1, self.Xdd1)
+            except Exception:         # the first step evaluates it again and latches the fault
+                self._obj_const = False
+                return
             self._obj_const = type(traj) is Constant
             D3, D9 = self._D3, self._D9
             self._c_object(self._state, D9(*self.object_M), D9(*self.object_B),
@@ -325,71 +337,60 @@ def make_class(base):
         # ------------------------------------------------------------ the step
         _c_steps = 0
 
-        def _reference_failed(self, e):
-            """The Python step's fault for a trajectory whose evaluate() raised."""
-            r = repr(str(e))
-            r = r if len(r) <= 200 else r[:197] + "..."
-            self._trip_text(FAULT_REFERENCE_NONFINITE, "reference trajectory failed",
-                            f"trajectory.evaluate() raised {type(e).__name__}: {r}")
-
         def step(self, t, now_ticks, counts, edge_ticks, prev_edge_ticks=None):
             """One control step in C; same arguments, returns and faults as the Python step."""
             if self.fault:
                 return self._result
-            n = self.n
-            taken = self._take_inputs(t, now_ticks, counts, edge_ticks, prev_edge_ticks)
-            if taken is None:
-                return self._result
-            t, now_ticks = taken
-            cb, eb = self._counts, self._edges
-            self._ccounts[:] = cb
-            self._cedges[:] = eb
-            if self.needs_prev_edges:
-                self._cprev[:] = self._prev_edges
+            sc = self._sc
+            if not self._take_fast(sc.kb, t, now_ticks, counts, edge_ticks, prev_edge_ticks):
+                # anything off the common path: the Python step's checks and faults
+                taken = self._take_inputs(t, now_ticks, counts, edge_ticks, prev_edge_ticks)
+                if taken is None:
+                    return self._result
+                t, now_ticks = taken
+                sc.pack_k(sc.kb, 0, now_ticks, *self._counts, *self._edges, *self._prev_edges)
             # the reference (and the hold-the-first-pose default, from the first estimate)
             hold = self._hold_from_first
             if hold:
-                est = self.estimator._py
-                q0 = [cb[i] * est.angle_per_count[i] + est.offsets[i] for i in range(n)]
+                est, kb = self.estimator._py, sc.kb
+                q0 = [kb[1 + i] * est.angle_per_count[i] + est.offsets[i] for i in range(self.n)]
                 traj = Constant(self._fk(q0))
             else:
                 traj = self.trajectory
             X0, Xd0, Xdd0 = self.X0, self.Xd0, self.Xdd0
             try:
                 traj.evaluate(t, X0, Xd0, Xdd0)
-            except Exception as e:          # as the Python step: zero torque, not a raise
-                self._reference_failed(e)
+            except Exception as e:        # a broken trajectory: zero torque, as in Python
+                self._trip_text(FAULT_REFERENCE_NONFINITE, "reference trajectory failed",
+                                f"trajectory.evaluate() raised {type(e).__name__}: "
+                                f"{short_repr(str(e), 200)}")
                 return self._result
             try:
-                self._cX0[:] = X0
-                self._cXd0[:] = Xd0
-                self._cXdd0[:] = Xdd0
-            except TypeError:
-                self.trip(FAULT_REFERENCE_NONFINITE, -1, "the reference is not a number")
-                return self._result
-            except OverflowError as e:      # an int no float holds: the Python step's eq. 8
-                self.trip(FAULT_TORQUE_NONFINITE, -1, f"{type(e).__name__}: {e}")
+                sc.pack_r(sc.rb, 0, t, *X0, *Xd0, *Xdd0)
+            except (TypeError, ValueError, OverflowError, struct.error):
+                over = reference_overflow(X0, Xd0, Xdd0)   # an int no float holds: as eq. 8
+                if over:
+                    self.trip(FAULT_TORQUE_NONFINITE, -1, over)
+                else:
+                    self.trip(FAULT_REFERENCE_NONFINITE, -1, "the reference is not a number")
                 return self._result
             obj_bad = False
             if self.mode == "error_zeroing" and not self._obj_const:
-                X1, Xd1, Xdd1 = self.X1, self.Xd1, self.Xdd1
-                self.object_trajectory.evaluate(t, X1, Xd1, Xdd1)
-                if all(x - x == 0.0 for x in (*X1, *Xd1, *Xdd1)):
-                    D3 = self._D3
-                    self._c_object(self._state, self._D9(*self.object_M),
-                                   self._D9(*self.object_B), self._D9(*self.object_K),
-                                   D3(*X1), D3(*Xd1), D3(*Xdd1))
-                else:
-                    obj_bad = True
-            self._rb[0] = t
-            self._kb[0] = now_ticks
+                obj_bad = self._step_object(t)
+                if obj_bad is None:
+                    return self._result
             code = self._c_step()
             self._c_steps += 1
             if code:
+                if code == STEP_FAST_PATH_REFUSED:     # a range: the Python checks name it
+                    if self._take_inputs(t, now_ticks, counts, edge_ticks,
+                                         prev_edge_ticks) is not None:
+                        self.trip(FAULT_INPUT_RANGE, -1, "input out of range")
+                    return self._result
                 st = self._read()[3]
                 self.fault, self.fault_joint, self.fault_detail = code, st.fault_joint, ""
                 tau, Fe = self.tau, self.Fe
-                for i in range(n):
+                for i in range(self.n):
                     tau[i] = 0.0
                 Fe[0] = Fe[1] = Fe[2] = 0.0
                 return self._result
@@ -400,9 +401,27 @@ def make_class(base):
             if hold:
                 self.trajectory = traj
                 self._hold_from_first = False
-            self.tau[:] = self._ctau[:]      # [:] first: iterating a ctypes array is slow
-            self.Fe[:] = self._cFe[:]
+            self.tau[:] = sc.tau()
+            self.Fe[:] = sc.Fe()
             return self._result
+
+        def _step_object(self, t):
+            """The moving object of eq. 29 into C: False, True (non-finite: the fault
+            after the step, as before) or None (its evaluate raised: latched)."""
+            X1, Xd1, Xdd1 = self.X1, self.Xd1, self.Xdd1
+            try:
+                self.object_trajectory.evaluate(t, X1, Xd1, Xdd1)
+            except Exception as e:
+                self._trip_text(FAULT_REFERENCE_NONFINITE, "object trajectory failed",
+                                f"object_trajectory.evaluate() raised {type(e).__name__}: "
+                                f"{short_repr(str(e), 200)}")
+                return None
+            if all(x - x == 0.0 for x in (*X1, *Xd1, *Xdd1)):
+                D3 = self._D3
+                self._c_object(self._state, self._D9(*self.object_M), self._D9(*self.object_B),
+                               self._D9(*self.object_K), D3(*X1), D3(*Xd1), D3(*Xdd1))
+                return False
+            return True
 
     CStepController.__name__ = CStepController.__qualname__ = "CStepController"
     return CStepController

@@ -21,12 +21,14 @@ from __future__ import annotations
 
 import ctypes
 import functools
+import struct
 
-from .cstep import (SPACE_ENGINE_CLASSES, _EstimatesView, _lib_fn, bind_packed_step,
-                    c_status_field, fill_config, library_of, read_c_state, set_c_gains,
-                    structs, sync_c)
+from .cstep import (SPACE_ENGINE_CLASSES, _EstimatesView, _lib_fn, c_status_field, fill_config,
+                    library_of, read_c_state, reference_overflow, set_c_gains, structs,
+                    sync_c)
 from .errors import ModelLoadError, RuntimeConfigError
-from .faults import FAULT_REFERENCE_NONFINITE, FAULT_TORQUE_NONFINITE
+from .cstep_call import STEP_FAST_PATH_REFUSED, StepCall, input_taker
+from .faults import FAULT_INPUT_RANGE, FAULT_REFERENCE_NONFINITE, FAULT_TORQUE_NONFINITE
 from .pose import ConstantPose, PoseController, rotation_problem
 
 
@@ -67,7 +69,22 @@ class CPoseController(PoseController):
         self._c_reset = f("step_reset", None, [vp])
         self._c_trip = f("step_pose_trip", None, [vp, ctypes.c_int])
         self._c_msg = f("step_config_message", ctypes.c_char_p, [ctypes.c_int])
-        bind_packed_step(self, f, R, n, "step_pose_packed", (12, 6, 6), 6)
+        get = f("step_get", None, [vp, DN, DN, DN, vp])
+        # the step as one foreign call with one pre-built argument (runtime.cstep_call)
+        sc = StepCall(lib, module, R, self._state, n, 25, 6, self.needs_prev_edges, True)
+        self._sc, self._rb, self._kb = sc, sc.rb, sc.kb
+        size = ctypes.sizeof(R)
+        self._cX0 = D12.from_buffer(sc.rb, size)
+        self._cXd0, self._cXdd0 = ((R * 6).from_buffer(sc.rb, size * o) for o in (13, 19))
+        LN = ctypes.c_longlong * n
+        self._ccounts, self._cedges, self._cprev = (LN.from_buffer(sc.kb, 8 * o) for o in
+                                                    (1, 1 + n, 1 + 2 * n))
+        self._ctau, self._cFe = DN.from_buffer(sc.ob, 0), (R * 6).from_buffer(sc.ob, size * n)
+        self._cq, self._cqd, self._cqdd = DN(), DN(), DN()
+        self._c_get = functools.partial(get, self._state, self._cq, self._cqd, self._cqdd,
+                                        ctypes.byref(self._status))
+        self._c_step = sc.call
+        self._take_fast = input_taker(n, self.needs_prev_edges)
         c = self._cfg
         fill_config(c, self)
         post = self.posture
@@ -141,9 +158,6 @@ class CPoseController(PoseController):
         sync_c(self, self._c_reset)
 
     # ---------------------------------------------------------------- the step
-    def _latch_input_fault(self, code, joint, detail):
-        self.trip(code, joint, detail)          # as PoseController._step (no range text)
-
     def _python_reference_fault(self, X0, Xd0, Xdd0, why_not):
         """The Python step's verdict on a reference C cannot take as it is (why_not: the
         conversion's exception, or None); latches its fault."""
@@ -155,7 +169,8 @@ class CPoseController(PoseController):
         except Exception as e:          # as PoseController.step: the exception's fault
             why_not = e
         # accepted by the Python step's checks, not by its arithmetic (a huge int)
-        self.trip(FAULT_TORQUE_NONFINITE, -1, f"{type(why_not).__name__}: {why_not}")
+        self.trip(FAULT_TORQUE_NONFINITE, -1, reference_overflow(X0, Xd0, Xdd0)
+                  or f"{type(why_not).__name__}: {why_not}")
 
     def _c_fault_detail(self, code, joint, X0):
         """The Python step's fault_detail of a fault C latched."""
@@ -165,28 +180,38 @@ class CPoseController(PoseController):
             return "non-finite torque" if joint >= 0 else "non-finite wrench estimate"
         return ""
 
+    def _inputs_checked(self, t, now_ticks, counts, edge_ticks, prev_edge_ticks):
+        """The Python pose step's input checks (PoseController._step: _check_inputs, then
+        trip with its detail): (t, now_ticks), or None after latching the fault."""
+        code, joint, detail, t, now = self._check_inputs(t, now_ticks, counts, edge_ticks,
+                                                         prev_edge_ticks)
+        if code:
+            self.trip(code, joint, detail)
+            return None
+        return t, now
+
     def step(self, t, now_ticks, counts, edge_ticks, prev_edge_ticks=None):
         """One control step in C; same arguments, returns and faults as the Python step."""
         if self.fault:
             self._zero_out()
             return self._result
         n = self.n
-        taken = self._take_inputs(t, now_ticks, counts, edge_ticks, prev_edge_ticks)
-        if taken is None:
-            self._py_steps += 1
-            return self._result
-        t, now_ticks = taken
-        cb = self._counts
-        self._ccounts[:] = cb
-        self._cedges[:] = self._edges
-        if self.needs_prev_edges:
-            self._cprev[:] = self._prev_edges
+        sc = self._sc
+        if not self._take_fast(sc.kb, t, now_ticks, counts, edge_ticks, prev_edge_ticks):
+            # anything off the common path: the Python pose step's checks and faults
+            taken = self._inputs_checked(t, now_ticks, counts, edge_ticks, prev_edge_ticks)
+            if taken is None:
+                self._py_steps += 1
+                return self._result
+            t, now_ticks = taken
+            sc.pack_k(sc.kb, 0, now_ticks, *self._counts, *self._edges, *self._prev_edges)
         hold = self._hold_from_first
         X0, Xd0, Xdd0 = self.X0, self.Xd0, self.Xdd0
         try:
             if hold:
                 est = self.estimator._py
-                traj = ConstantPose(self._fk([cb[i] * est.angle_per_count[i] + est.offsets[i]
+                kb = sc.kb
+                traj = ConstantPose(self._fk([kb[1 + i] * est.angle_per_count[i] + est.offsets[i]
                                               for i in range(n)]))
             else:
                 traj = self.trajectory
@@ -196,20 +221,22 @@ class CPoseController(PoseController):
             self._py_steps += 1
             return self._result
         try:
-            self._cX0[:] = X0
-            self._cXd0[:] = Xd0
-            self._cXdd0[:] = Xdd0
+            sc.pack_r(sc.rb, 0, t, *X0, *Xd0, *Xdd0)
             bad = None if all(type(x) is float for x in X0[3:]) else True
-        except Exception as e:          # TypeError, OverflowError (a huge int)
+        except (TypeError, ValueError, OverflowError, struct.error) as e:
             bad = e
         if bad is not None:
             self._python_reference_fault(X0, Xd0, Xdd0, bad)
             self._py_steps += 1
             return self._result
-        self._rb[0] = t
-        self._kb[0] = now_ticks
         code = self._c_step()
         self._c_steps += 1
+        if code == STEP_FAST_PATH_REFUSED:      # a range: the Python checks name it
+            if self._inputs_checked(t, now_ticks, counts, edge_ticks,
+                                    prev_edge_ticks) is not None:
+                self.trip(FAULT_INPUT_RANGE, -1, "input out of range")
+            self._py_steps += 1
+            return self._result
         if code:
             st = self._read()[3]
             self.fault, self.fault_joint = code, st.fault_joint
@@ -221,8 +248,8 @@ class CPoseController(PoseController):
         if hold:
             self.trajectory = traj
             self._hold_from_first = False
-        self.tau[:] = self._ctau[:]
-        self.Fe[:] = self._cFe[:]
+        self.tau[:] = sc.tau()
+        self.Fe[:] = sc.Fe()
         return self._result
 
 
