@@ -16,7 +16,8 @@ pose default, and copying tau and Fe into the lists step() returns.
 Fields: fault, fault_joint, fault_detail, fault_message, tau, Fe, X0/Xd0/Xdd0 as in
 Python; saturated, rate_limited, steps, contact and estimator.q/qd/qdd/v_raw are read from
 the C state when accessed. M, B, K are the targets last set (the C blends internally).
-fault_detail is empty for faults the C step latches (the Python names e.g. the exception).
+fault_detail is empty for faults the C step latches (the Python names e.g. the exception); a
+trajectory that raises latches the Python step's FAULT_REFERENCE_NONFINITE and message.
 """
 from __future__ import annotations
 
@@ -28,10 +29,10 @@ import struct
 from .clib import open_library
 from .controller import ImpedanceController
 from .step_inputs import short_repr
-from .config_rules import CONFIG_CODES
+from .config_rules import CONFIG_CODES, FRICTION_LAW_CODES
 from .errors import ModelLoadError, RuntimeConfigError
 from .cstep_call import STEP_FAST_PATH_REFUSED, StepCall, input_taker
-from .faults import FAULT_INPUT_RANGE, FAULT_REFERENCE_NONFINITE
+from .faults import FAULT_INPUT_RANGE, FAULT_REFERENCE_NONFINITE, FAULT_TORQUE_NONFINITE
 from .trajectory import Constant
 
 # The layouts of <arm>_step_config / _status / _unified: the same tables as
@@ -47,7 +48,9 @@ CONFIG_LAYOUT = (
     ("force_alignment", "int", False), ("contact_on", "real", False),
     ("contact_off", "real", False), ("onset_time", "real", False),
     ("release_time", "real", False), ("mode", "int", False),
-    ("clock_min_advance", "real", False), ("clock_max_advance", "real", False))
+    ("clock_min_advance", "real", False), ("clock_max_advance", "real", False),
+    ("friction_law", "int", False), ("friction_velocity", "real", True),
+    ("friction_ratio", "real", False))
 STATUS_LAYOUT = (("fault", "int"), ("fault_joint", "int"), ("damped", "int"),
                  ("manipulability", "real"), ("saturated", "unsigned long long"),
                  ("rate_limited", "unsigned long long"), ("steps", "long long"))
@@ -105,6 +108,77 @@ def _lib_fn(lib, module, name, restype, argtypes):
     return f
 
 
+def sync_c(ctl, fn, *args):
+    """fn(ctl's C state, *args) once the C step is set up (trip, reset), and mark the state's
+    read-outs stale."""
+    if hasattr(ctl, "_c_step"):
+        fn(ctl._state, *args)
+        ctl._c_steps += 1
+
+
+def read_c_state(self):
+    """(q, qd, qdd, status) of the C state, read once per step on demand (the engines'
+    _read)."""
+    if self._read_token != self._c_steps:
+        self._c_get()
+        self._read_token = self._c_steps
+    return self._cq, self._cqd, self._cqdd, self._status
+
+
+def set_c_gains(ctl, G):
+    """The gains ctl's Python set_impedance checked and set as its target (_M_to, _B_to, _K_to)
+    into the C step (G: the ctypes array type, 9 or 36 reals); the C code's refusal raises."""
+    rc = ctl._c_set(ctl._state, G(*ctl._M_to), G(*ctl._B_to), G(*ctl._K_to))
+    if rc:
+        raise RuntimeConfigError(f"invalid gains: {ctl._c_msg(rc).decode()}", rc)
+
+
+def c_status_field(name):
+    """A read-only property of the C state's status (saturated, rate_limited, ...); writes
+    are ignored (the C state owns the value)."""
+    def get(self):
+        return getattr(self._read()[3], name) if hasattr(self, "_c_step") else 0
+    return property(get, lambda self, v: None)
+
+
+# fields fill_config sets from the controller itself, not from its config dict
+_SET_BY_CONTROLLER = ("method", "mode", "space", "friction_law", "friction_velocity",
+                      "friction_ratio")
+
+
+def fill_config(c, ctl):
+    """The configuration ctl's Python constructor checked (ctl.config, its space and its
+    friction law, runtime.friction), into the C struct c."""
+    cfg = ctl.config
+    for name, _, per_joint in CONFIG_LAYOUT:
+        if name in _SET_BY_CONTROLLER:
+            continue
+        v = cfg[name]
+        if per_joint:
+            getattr(c, name)[:] = list(v)
+        else:
+            setattr(c, name, v)
+    c.method, c.mode = METHODS[cfg["method"]], MODES[cfg["mode"]]
+    c.space = list(ctl.model.TASK_SPACES).index(ctl.space)
+    fc = ctl.friction
+    c.friction_law = FRICTION_LAW_CODES[fc.law]
+    c.friction_velocity[:] = list(fc.velocity)
+    c.friction_ratio = fc.ratio
+
+
+def reference_overflow(*vectors):
+    """The OverflowError text of the first int in the reference no float holds, or None (the
+    Python step's eq. 8 raises it: FAULT_TORQUE_NONFINITE)."""
+    for v in vectors:
+        for x in v:
+            if isinstance(x, int):
+                try:
+                    float(x)
+                except OverflowError as e:
+                    return f"OverflowError: {e}"
+    return None
+
+
 class _EstimatesView:
     """estimator.q / qd / qdd / v_raw of the C step (read when accessed)."""
 
@@ -135,10 +209,6 @@ def make_class(base):
         engine = "c"
 
         def __init__(self, arm="tachi_dd3", *, engine="c", **kw):
-            if kw.get("friction") not in (None, "model"):
-                raise RuntimeConfigError(f"engine='c': the C step has the friction law "
-                                         f"'model' only, not {kw['friction']!r}; use "
-                                         f"engine='python'")
             base.__init__(self, arm, engine="python", **kw)
             self._setup_c()
 
@@ -185,19 +255,8 @@ def make_class(base):
                                             ctypes.byref(self._status))
             self._c_step = sc.call
             self._take_fast = input_taker(n, self.needs_prev_edges)
-            # the configuration the Python constructor checked, into the C struct
-            c, cfg = self._cfg, self.config
-            for name, _, per_joint in CONFIG_LAYOUT:
-                if name in ("method", "mode", "space"):
-                    continue
-                v = cfg[name]
-                if per_joint:
-                    getattr(c, name)[:] = [x for x in v]
-                else:
-                    setattr(c, name, v)
-            c.method = METHODS[cfg["method"]]
-            c.mode = MODES[cfg["mode"]]
-            c.space = list(self.model.TASK_SPACES).index(self.space)
+            c = self._cfg
+            fill_config(c, self)
             rc = self._c_init(self._state, ctypes.byref(c), D9(*self.M), D9(*self.B), D9(*self.K))
             if rc:
                 raise RuntimeConfigError("the C step refuses this configuration: "
@@ -233,36 +292,11 @@ def make_class(base):
                            D9(*self.object_K), D3(*self.X1), D3(*self.Xd1), D3(*self.Xdd1))
 
         # ------------------------------------------------------------ state read-outs
-        def _read(self):
-            """(q, qd, qdd, status) of the C state, read once per step on demand."""
-            if self._read_token != self._c_steps:
-                self._c_get()
-                self._read_token = self._c_steps
-            return self._cq, self._cqd, self._cqdd, self._status
+        _read = read_c_state
 
-        @property
-        def saturated(self):
-            return self._read()[3].saturated if hasattr(self, "_c_step") else 0
-
-        @saturated.setter
-        def saturated(self, v):
-            pass                      # owned by the C state
-
-        @property
-        def rate_limited(self):
-            return self._read()[3].rate_limited if hasattr(self, "_c_step") else 0
-
-        @rate_limited.setter
-        def rate_limited(self, v):
-            pass
-
-        @property
-        def steps(self):
-            return self._read()[3].steps if hasattr(self, "_c_step") else 0
-
-        @steps.setter
-        def steps(self, v):
-            pass
+        saturated = c_status_field("saturated")
+        rate_limited = c_status_field("rate_limited")
+        steps = c_status_field("steps")
 
         @property
         def contact(self):
@@ -284,10 +318,7 @@ def make_class(base):
         # ------------------------------------------------------------ configuration
         def set_impedance(self, M=None, B=None, K=None):
             base.set_impedance(self, M, B, K)
-            D9 = self._D9
-            rc = self._c_set(self._state, D9(*self._M_to), D9(*self._B_to), D9(*self._K_to))
-            if rc:
-                raise RuntimeConfigError(f"invalid gains: {self._c_msg(rc).decode()}", rc)
+            set_c_gains(self, self._D9)
 
         def set_object(self, impedance, trajectory):
             base.set_object(self, impedance, trajectory)
@@ -297,15 +328,11 @@ def make_class(base):
         def trip(self, code=None, joint=-1, detail=None):
             from .faults import FAULT_EXTERNAL
             base.trip(self, FAULT_EXTERNAL if code is None else code, joint, detail)
-            if hasattr(self, "_c_step"):
-                self._c_trip(self._state, self.fault)
-                self._c_steps += 1
+            sync_c(self, self._c_trip, self.fault)
 
         def reset(self):
             base.reset(self)
-            if hasattr(self, "_c_step"):
-                self._c_reset(self._state)
-                self._c_steps += 1
+            sync_c(self, self._c_reset)
 
         # ------------------------------------------------------------ the step
         _c_steps = 0
@@ -340,8 +367,12 @@ def make_class(base):
                 return self._result
             try:
                 sc.pack_r(sc.rb, 0, t, *X0, *Xd0, *Xdd0)
-            except (TypeError, ValueError, struct.error):
-                self.trip(FAULT_REFERENCE_NONFINITE, -1, "the reference is not a number")
+            except (TypeError, ValueError, OverflowError, struct.error):
+                over = reference_overflow(X0, Xd0, Xdd0)   # an int no float holds: as eq. 8
+                if over:
+                    self.trip(FAULT_TORQUE_NONFINITE, -1, over)
+                else:
+                    self.trip(FAULT_REFERENCE_NONFINITE, -1, "the reference is not a number")
                 return self._result
             obj_bad = False
             if self.mode == "error_zeroing" and not self._obj_const:

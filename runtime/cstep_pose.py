@@ -10,7 +10,10 @@ tests/test_runtime_cpose.py holds it to the Python step to 1e-9.
 
 What stays in Python per step: the input checks (runtime.controller._take_inputs), the
 reference X0(t) and the hold-the-first-pose default; an exception of the trajectory latches
-FAULT_TORQUE_NONFINITE as in the Python step. The unified strategy and eq. 29 are refused
+FAULT_TORQUE_NONFINITE as in the Python step, and a reference C cannot take as it is (a
+rotation entry that is not a float, which the Python step refuses; a value ctypes does not
+convert) gets the Python step's verdict. Faults C latches carry the Python step's
+fault_detail (the reference's problem, "non-finite torque", ...). The unified strategy and eq. 29 are refused
 by PoseController before C is reached. A user's later `posture.set_q_null(...)` is not
 seen by C: use `set_q_null` of this class.
 """
@@ -20,12 +23,13 @@ import ctypes
 import functools
 import struct
 
-from .cstep import (CONFIG_LAYOUT, METHODS, MODES, SPACE_ENGINE_CLASSES, _EstimatesView, _lib_fn,
-                    library_of, structs)
+from .cstep import (SPACE_ENGINE_CLASSES, _EstimatesView, _lib_fn, c_status_field, fill_config,
+                    library_of, read_c_state, reference_overflow, set_c_gains, structs,
+                    sync_c)
 from .errors import ModelLoadError, RuntimeConfigError
 from .cstep_call import STEP_FAST_PATH_REFUSED, StepCall, input_taker
 from .faults import FAULT_INPUT_RANGE, FAULT_REFERENCE_NONFINITE, FAULT_TORQUE_NONFINITE
-from .pose import ConstantPose, PoseController
+from .pose import ConstantPose, PoseController, rotation_problem
 
 
 class CPoseController(PoseController):
@@ -35,9 +39,6 @@ class CPoseController(PoseController):
     _c_steps = 0
 
     def __init__(self, arm="tachi_dd3", *, engine="c", **kw):
-        if kw.get("friction") not in (None, "model"):
-            raise RuntimeConfigError(f"engine='c': the C step has the friction law 'model' "
-                                     f"only, not {kw['friction']!r}; use engine='python'")
         PoseController.__init__(self, arm, **kw)
         self._setup_c()
 
@@ -84,17 +85,8 @@ class CPoseController(PoseController):
                                         ctypes.byref(self._status))
         self._c_step = sc.call
         self._take_fast = input_taker(n, self.needs_prev_edges)
-        c, cfg = self._cfg, self.config
-        for name, _, per_joint in CONFIG_LAYOUT:
-            if name in ("method", "mode", "space"):
-                continue
-            v = cfg[name]
-            if per_joint:
-                getattr(c, name)[:] = list(v)
-            else:
-                setattr(c, name, v)
-        c.method, c.mode = METHODS[cfg["method"]], MODES[cfg["mode"]]
-        c.space = list(self.model.TASK_SPACES).index(self.space)
+        c = self._cfg
+        fill_config(c, self)
         post = self.posture
         args = [None, None, None, 0]
         if post is not None:
@@ -114,21 +106,21 @@ class CPoseController(PoseController):
         self._read_token = -1
 
     # ---------------------------------------------------------------- read-outs
-    def _read(self):
-        if self._read_token != self._c_steps:
-            self._c_get()
-            self._read_token = self._c_steps
-        return self._cq, self._cqd, self._cqdd, self._status
+    _read = read_c_state
 
-    def _c_field(name):            # noqa: N805 - a property factory used in the class body
-        def get(self):
-            return getattr(self._read()[3], name) if hasattr(self, "_c_step") else 0
-        return property(get, lambda self, v: None)
+    saturated = c_status_field("saturated")
+    rate_limited = c_status_field("rate_limited")
+    _py_steps = 0                  # steps that latched their fault before reaching C
 
-    saturated = _c_field("saturated")
-    rate_limited = _c_field("rate_limited")
-    steps = _c_field("steps")
-    del _c_field
+    @property
+    def steps(self):
+        """Steps since init, as the Python step counts them (C's, plus those that ended in
+        Python: an input or reference fault)."""
+        return (self._read()[3].steps if hasattr(self, "_c_step") else 0) + self._py_steps
+
+    @steps.setter
+    def steps(self, v):
+        pass
 
     @property
     def fe_status(self):
@@ -145,10 +137,7 @@ class CPoseController(PoseController):
     # ---------------------------------------------------------------- configuration
     def set_impedance(self, M=None, B=None, K=None):
         PoseController.set_impedance(self, M, B, K)
-        D36 = self._D36
-        rc = self._c_set(self._state, D36(*self._M_to), D36(*self._B_to), D36(*self._K_to))
-        if rc:
-            raise RuntimeConfigError(f"invalid gains: {self._c_msg(rc).decode()}", rc)
+        set_c_gains(self, self._D36)
 
     def set_q_null(self, q_null):
         """A new posture (rad, one per joint) for the null-space task, in Python and C."""
@@ -162,17 +151,35 @@ class CPoseController(PoseController):
 
     def trip(self, code=None, joint=-1, detail=None):
         PoseController.trip(self, code, joint, detail)
-        if hasattr(self, "_c_step"):
-            self._c_trip(self._state, self.fault)
-            self._c_steps += 1
+        sync_c(self, self._c_trip, self.fault)
 
     def reset(self):
         PoseController.reset(self)
-        if hasattr(self, "_c_step"):
-            self._c_reset(self._state)
-            self._c_steps += 1
+        sync_c(self, self._c_reset)
 
     # ---------------------------------------------------------------- the step
+    def _python_reference_fault(self, X0, Xd0, Xdd0, why_not):
+        """The Python step's verdict on a reference C cannot take as it is (why_not: the
+        conversion's exception, or None); latches its fault."""
+        try:
+            if not all(x - x == 0.0 for x in X0 + Xd0 + Xdd0) or rotation_problem(X0[3:]):
+                why = rotation_problem(X0[3:]) or "a non-finite value"
+                self.trip(FAULT_REFERENCE_NONFINITE, -1, f"pose reference: the orientation {why}")
+                return
+        except Exception as e:          # as PoseController.step: the exception's fault
+            why_not = e
+        # accepted by the Python step's checks, not by its arithmetic (a huge int)
+        self.trip(FAULT_TORQUE_NONFINITE, -1, reference_overflow(X0, Xd0, Xdd0)
+                  or f"{type(why_not).__name__}: {why_not}")
+
+    def _c_fault_detail(self, code, joint, X0):
+        """The Python step's fault_detail of a fault C latched."""
+        if code == FAULT_REFERENCE_NONFINITE:
+            return f"pose reference: the orientation {rotation_problem(X0[3:]) or 'a non-finite value'}"
+        if code == FAULT_TORQUE_NONFINITE:
+            return "non-finite torque" if joint >= 0 else "non-finite wrench estimate"
+        return ""
+
     def _inputs_checked(self, t, now_ticks, counts, edge_ticks, prev_edge_ticks):
         """The Python pose step's input checks (PoseController._step: _check_inputs, then
         trip with its detail): (t, now_ticks), or None after latching the fault."""
@@ -194,6 +201,7 @@ class CPoseController(PoseController):
             # anything off the common path: the Python pose step's checks and faults
             taken = self._inputs_checked(t, now_ticks, counts, edge_ticks, prev_edge_ticks)
             if taken is None:
+                self._py_steps += 1
                 return self._result
             t, now_ticks = taken
             sc.pack_k(sc.kb, 0, now_ticks, *self._counts, *self._edges, *self._prev_edges)
@@ -210,11 +218,16 @@ class CPoseController(PoseController):
             traj.evaluate(t, X0, Xd0, Xdd0)
         except Exception as e:          # a fault, never an exception out of step()
             self.trip(FAULT_TORQUE_NONFINITE, -1, f"{type(e).__name__}: {e}")
+            self._py_steps += 1
             return self._result
         try:
             sc.pack_r(sc.rb, 0, t, *X0, *Xd0, *Xdd0)
-        except (TypeError, ValueError, struct.error):
-            self.trip(FAULT_REFERENCE_NONFINITE, -1, "the reference is not a number")
+            bad = None if all(type(x) is float for x in X0[3:]) else True
+        except (TypeError, ValueError, OverflowError, struct.error) as e:
+            bad = e
+        if bad is not None:
+            self._python_reference_fault(X0, Xd0, Xdd0, bad)
+            self._py_steps += 1
             return self._result
         code = self._c_step()
         self._c_steps += 1
@@ -222,10 +235,12 @@ class CPoseController(PoseController):
             if self._inputs_checked(t, now_ticks, counts, edge_ticks,
                                     prev_edge_ticks) is not None:
                 self.trip(FAULT_INPUT_RANGE, -1, "input out of range")
+            self._py_steps += 1
             return self._result
         if code:
             st = self._read()[3]
-            self.fault, self.fault_joint, self.fault_detail = code, st.fault_joint, ""
+            self.fault, self.fault_joint = code, st.fault_joint
+            self.fault_detail = self._c_fault_detail(code, st.fault_joint, X0)
             self._fault_text = None
             self._applied = False
             self._zero_out()

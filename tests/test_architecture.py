@@ -217,10 +217,6 @@ def test_the_cycle_check_sees_a_lazy_cycle(tmp_path):
 #: (templates/**, any *.j2), in lines (the developers' guide: one module, one job; issue 21)
 MAX_MODULE_LINES = 500
 MAX_TEMPLATE_LINES = 300
-#: TEMPORARY: the C step core is being split on another branch (issue 21). The lead removes
-#: this allow-list when that branch is merged; test_the_size_allow_list_is_still_needed
-#: fails as soon as one of these files is within the limit.
-C_SPLIT_IN_PROGRESS = frozenset({"runtime/c/step_core.c", "runtime/c/step_pose.c"})
 #: top-level folders outside the rule, and folders never read anywhere (tools, builds)
 SIZE_EXEMPT_TOP = {"generated", "tests", "out", "experiments_out"}
 SIZE_SKIP_DIRS = {".git", ".venv", "__pycache__", ".pytest_cache", "build", "node_modules"}
@@ -258,7 +254,7 @@ def sized_files(root: Path) -> dict[str, tuple[int, int]]:
     return out
 
 
-def oversized(root: Path, allow=C_SPLIT_IN_PROGRESS) -> list[str]:
+def oversized(root: Path, allow=frozenset()) -> list[str]:
     return [f"{rel}: {n} lines (limit {lim})" for rel, (n, lim) in sized_files(root).items()
             if n > lim and rel not in allow]
 
@@ -271,18 +267,9 @@ def test_no_module_or_template_is_too_long():
                      + "\n".join(bad))
 
 
-def test_the_size_allow_list_is_still_needed():
-    """Each allow-listed C file exists and is still too long; once one is split, the entry
-    goes (the lead removes the list at the merge of the C core's split)."""
-    sizes = sized_files(ROOT)
-    stale = [f for f in sorted(C_SPLIT_IN_PROGRESS)
-             if f not in sizes or sizes[f][0] <= sizes[f][1]]
-    assert not stale, f"remove from C_SPLIT_IN_PROGRESS (now within the limit or gone): {stale}"
-
-
 def test_the_size_check_sees_long_files(tmp_path):
     """The size rule itself can fail: a 501-line module, a 301-line template and a long C
-    file are reported; generated/, tests/ and the allow-list are not."""
+    file are reported; generated/, tests/ and an allow-list are not."""
     def write(rel, n):
         p = tmp_path / rel
         p.parent.mkdir(parents=True, exist_ok=True)
@@ -297,7 +284,7 @@ def test_the_size_check_sees_long_files(tmp_path):
     write("generated/arm/arm.c", 5000)
     write("tests/test_big.py", 5000)
     write("derive/notes.txt", 5000)
-    assert sorted(oversized(tmp_path)) == [
+    assert sorted(oversized(tmp_path, allow={"runtime/c/step_core.c"})) == [
         "bench/report.md.j2: 301 lines (limit 300)", "derive/big.py: 501 lines (limit 500)",
         "embedded/big.c: 501 lines (limit 500)", "templates/c/big.c.j2: 301 lines (limit 300)"]
-    assert "runtime/c/step_core.c: 900 lines (limit 500)" in oversized(tmp_path, allow=set())
+    assert "runtime/c/step_core.c: 900 lines (limit 500)" in oversized(tmp_path)

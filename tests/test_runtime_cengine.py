@@ -116,6 +116,71 @@ def test_c_engine_matches_python_through_faults_and_resets():
     assert ev["faults"] == 7
 
 
+def _faults_alike(py, c, steps=20):
+    """Both on the same readings: the same fault and message at every step, the same torque."""
+    clk = VirtualClock()
+    sim = SimulatedArm(PY, Q0, period=0.0035, clock=clk)
+    rd = EncoderReading(3)
+    for k in range(steps):
+        clk.advance(0.0035)
+        sim.read(rd)
+        out = [x.step(rd.t, rd.now_ticks, rd.counts, rd.edge_ticks) for x in (py, c)]
+        assert (c.fault, c.fault_message) == (py.fault, py.fault_message), k
+        np.testing.assert_allclose(out[1][0], out[0][0], rtol=1e-9, atol=1e-9)
+        sim.write(out[0][0])
+
+
+class Raises:
+    """A trajectory that holds X, then raises from t_bad on."""
+
+    def __init__(self, X, t_bad):
+        self.X, self.t_bad = list(X), t_bad
+
+    def evaluate(self, t, X0, Xd0, Xdd0):
+        if t >= self.t_bad:
+            raise ValueError("no reference " + "x" * 300)
+        X0[:] = self.X
+        Xd0[:] = Xdd0[:] = [0.0, 0.0, 0.0]
+
+
+def test_c_engine_latches_the_pythons_fault_for_a_raising_trajectory():
+    """A trajectory that raises is a fault with the Python step's code and message, never an
+    exception out of step() (engine="c" let it through)."""
+    py, c = pair(trajectory=Raises(PY.fk_cartesian(Q0), 0.05))
+    _faults_alike(py, c)
+    assert py.fault == faults.FAULT_REFERENCE_NONFINITE and c.tau == [0.0] * 3
+    assert "raised ValueError" in c.fault_message
+
+
+class HugeInt:
+    """X0 holds an int no float holds from t_bad on (the Python step's eq. 8 overflows)."""
+
+    def __init__(self, X, t_bad):
+        self.X, self.t_bad = list(X), t_bad
+
+    def evaluate(self, t, X0, Xd0, Xdd0):
+        X0[:] = self.X if t < self.t_bad else [self.X[0], self.X[1], 10 ** 400]
+        Xd0[:] = Xdd0[:] = [0.0, 0.0, 0.0]
+
+
+def test_c_engine_latches_the_pythons_fault_for_a_huge_int_reference():
+    py, c = pair(trajectory=HugeInt(PY.fk_cartesian(Q0), 0.05))
+    _faults_alike(py, c)
+    assert py.fault == faults.FAULT_TORQUE_NONFINITE and "OverflowError" in c.fault_message
+
+
+@pytest.mark.parametrize("law", ["sign", "none", "deadband", "tanh", "hybrid"])
+def test_c_engine_matches_python_with_every_friction_law(law):
+    """Every friction law (runtime/friction.py, runtime/c/step_friction.c; tachi_dd3's Cr is
+    0.6, 0.5, 0.3 N*m) to 1e-9 through a gain blend, a fault and a reset; the default band
+    (4 counts per period) is crossed by the trajectory's rates."""
+    py, c = pair(friction={"law": law, "ratio": 0.3}, blend_time=0.05)
+    assert py.friction.active and c.friction.law == law
+    ev = run(py, c, steps=200, retune_at=40, trip_at=150)
+    assert ev["faults"] == 7 and ev["worst"] < 1e-9
+    assert (law == "none") == (py.friction.comp == [0.0] * 3)
+
+
 def test_c_engine_matches_python_in_eq29_mode_and_with_the_unified_strategy():
     X = PY.fk_cartesian(Q0)
     obj = ([0.2, 0.1, 0.3], [5.0, 2.0, 8.0], [200.0, 300.0, 400.0])
