@@ -47,6 +47,8 @@ class GenFunction:
     outputs: list
     sx_in: list = field(repr=False)
     sx_out: list = field(repr=False)
+    #: lower() emits the program latency-first (derive/schedule.py): same values, new order
+    latency_first: bool = False
 
 
 def parameter_table(arm, symbolic: bool):
@@ -211,14 +213,14 @@ class ExpressionSet:
         self._extra = {}
         fns = []
 
-        def add(name, doc, ins, outs, params=True):
+        def add(name, doc, ins, outs, params=True, latency_first=False):
             sx_in, ports = self._ports_in(ins, params)
             space = function_space(name)
             ports = [Port(p.name, p.size, p.doc, port_unit(p.name, space)) for p in ports]
             fns.append(GenFunction(name, doc, ports,
                                    [Port(o[0], len(o[1]), o[2], port_unit(o[0], space))
                                     for o in outs],
-                                   sx_in, [vec(o[1]) for o in outs]))
+                                   sx_in, [vec(o[1]) for o in outs], latency_first))
 
         def extra(name, size, doc):
             self._extra[name] = (ca.SX.sym(name, size), size, doc)

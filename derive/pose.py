@@ -70,7 +70,7 @@ def pose_functions(es, add, extra, Imat, C, fric, tau_id):
     add("impedance_torque_pose", "Eq. 8 actuator torque Ta, N*m, for the 6-D target impedance "
         "of the tool frame (pose space; orientation error log(R R0^T) in base axes).",
         ["q", "qd", "qdd", "X0", "Xd0", "Xdd0", "M", "B", "K"],
-        [("tau", tau_imp, "actuator torques")])
+        [("tau", tau_imp, "actuator torques")], latency_first=True)
     # sensorless wrench: J^T Fe = tau_ext, damped least squares as in 3-D
     Fe_in, tau_t = es.add_force_estimate(
         add, extra, "force_estimate_pose",

@@ -2,7 +2,8 @@
 
 One CSE (casadi.cse) runs across all outputs of the function, then CasADi's
 SX algorithm is read instruction by instruction (with `live_variables`
-off, so every instruction writes its own value). The result is a list of
+off, so every instruction writes its own value); functions declared
+`latency_first` are then reordered by derive/schedule.py. The result is a list of
 `Node`s in SSA form that the language backends print, plus operation counts.
 """
 from __future__ import annotations
@@ -13,6 +14,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 
 from .expressions import GenFunction
+from .schedule import latency_order
 
 # op -> (name, arity, category) ; categories: add, mul, div, trig, sqrt, other
 OPS = {
@@ -112,7 +114,10 @@ def lower(fn: GenFunction) -> Program:
     for nz, row in enumerate(rows):
         pi, e = port_of[row]
         outputs[pi][e] = flat_out.get(nz)
-    return Program(fn=fn, nodes=nodes, outputs=outputs, ops=ops)
+    prog = Program(fn=fn, nodes=nodes, outputs=outputs, ops=ops)
+    if fn.latency_first:
+        prog = latency_order(prog)
+    return prog
 
 
 def op_summary(prog: Program) -> str:

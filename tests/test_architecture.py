@@ -28,6 +28,7 @@ LAYERS = {
               "derive.recursive", "derive.closedform", "derive.sxconvert", "derive.sxmath", "derive.regressor",
               "derive.sxfold", "derive.aba"],
     "expressions": ["derive.expressions", "derive.program", "derive.pose", "derive.ports",
+                    "derive.schedule",
                     "derive.impedance_terms"],
     "backends": ["derive.backends"],
     "generate": ["derive.generate", "derive.__main__", "derive.outdir", "derive.cbuild",
