@@ -1,5 +1,5 @@
-"""The generated C's own kernels: sincos and atan2 against libm, and the FMA build against the
-plain one.
+"""The generated C's own kernels: sincos and atan2 against libm, fmax/fmin as C99's, and the
+FMA build against the plain one.
 
 The sincos kernel is built with the plain flags and with the flags that break its
 rounding trick (reassociation: -ffast-math, -Ofast, -fassociative-math; excess precision:
@@ -62,7 +62,9 @@ def kernel(request, tmp_path_factory):
     src.write_text('#include "tachi_dd3.c"\n'
                    "void wrap_sincos(double x, double *s, double *c)"
                    " { tachi_dd3_sincos(x, s, c); }\n"
-                   "double wrap_atan2(double y, double x) { return tachi_dd3_atan2(y, x); }\n")
+                   "double wrap_atan2(double y, double x) { return tachi_dd3_atan2(y, x); }\n"
+                   "double wrap_fmax(double a, double b) { return tachi_dd3_fmax(a, b); }\n"
+                   "double wrap_fmin(double a, double b) { return tachi_dd3_fmin(a, b); }\n")
     lib = d / "libwrap.so"
     subprocess.run(["gcc", *C_FLAGS, *KERNEL_FLAGS[request.param], "-shared", "-fPIC",
                     f"-I{GEN}", str(src), "-o",
@@ -71,7 +73,7 @@ def kernel(request, tmp_path_factory):
     def f(xs):
         out = in_child(CHILD_SINCOS, lib, " ".join(float(x).hex() for x in xs))
         return [tuple(float.fromhex(v) for v in ln.split()) for ln in out.splitlines()]
-    f.lib = lib
+    f.lib, f.build = lib, request.param
     return f
 
 
@@ -110,6 +112,34 @@ def test_atan2_matches_libm_to_2ulp(kernel):
 ATAN2_SPECIAL = [(0.0, 0.0), (-0.0, 0.0), (0.0, -0.0), (-0.0, -0.0), (0.0, -1.0), (-0.0, -1.0),
                  (math.inf, 1.0), (1.0, -math.inf), (math.inf, -math.inf), (math.nan, 1.0),
                  (1.0, math.nan)]
+
+
+CHILD_FMAX = """
+import ctypes, sys
+so = ctypes.CDLL(sys.argv[1])
+for f in (so.wrap_fmax, so.wrap_fmin):
+    f.argtypes, f.restype = [ctypes.c_double, ctypes.c_double], ctypes.c_double
+v = [float.fromhex(h) for h in sys.stdin.read().split()]
+print("\\n".join(so.wrap_fmax(a, b).hex() + " " + so.wrap_fmin(a, b).hex()
+                 for a, b in zip(v[::2], v[1::2])))
+"""
+
+
+def test_fmax_fmin_as_c99(kernel):
+    """The file's fmax/fmin (compares, not libm calls): C99's values, a NaN argument giving
+    the other one (the builds that keep NaN semantics; -ffast-math drops them anyway)."""
+    if kernel.build not in ("O2", "x87"):
+        pytest.skip("-ffast-math and its relatives assume no NaN")
+    nan = math.nan
+    pairs = [(1.0, 2.0), (2.0, 1.0), (-1.0, 0.0), (0.0, -1.0), (1e-300, 0.0), (nan, 1e-300),
+             (1e-300, nan), (nan, -1.0), (-1.0, nan), (nan, nan), (math.inf, 1.0),
+             (-math.inf, 1.0), (3.0, 3.0)]
+    out = in_child(CHILD_FMAX, kernel.lib, " ".join(float(v).hex() for p in pairs for v in p))
+    for (a, b), ln in zip(pairs, out.splitlines()):
+        got = [float.fromhex(x) for x in ln.split()]
+        want = [a if math.isnan(b) else b if math.isnan(a) else f(a, b) for f in (max, min)]
+        assert all((math.isnan(g) and math.isnan(w)) or g == w for g, w in zip(got, want)), \
+            (a, b, got, want)
 
 
 def test_atan2_special_values_as_libm(kernel):

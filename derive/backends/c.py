@@ -83,6 +83,14 @@ def strip_outer(t: str) -> str:
 _BINARY = {"add": "+", "sub": "-", "mul": "*", "div": "/"}
 
 
+def _is_literal(t: str) -> bool:
+    try:
+        float(strip_outer(t).rstrip("f"))
+    except ValueError:
+        return False
+    return True
+
+
 def _neg(t: str) -> str:
     """The text of -t: a negative literal loses its sign ("--0.5" is not C), else (-t)."""
     if t.startswith("-"):
@@ -107,6 +115,8 @@ class CPrinter(Printer):
         self.templates = c_templates(scalar)
         if fast_trig and scalar == "double":      # the file's own kernels (source.c.j2)
             self.templates["atan2"] = f"{prefix}_atan2({{}}, {{}})"
+            self.templates["fmax"] = f"{prefix}_fmax({{}}, {{}})"     # compares, not calls
+            self.templates["fmin"] = f"{prefix}_fmin({{}}, {{}})"
         self.zero = c_literal(0.0, scalar)
         # compact text (double builds): fewer bytes, and, as shorter texts inline more
         # single-use values (MAX_INLINE), a different but equivalent straight-line program;
@@ -152,6 +162,9 @@ class CPrinter(Printer):
     def format_op(self, op: str, args: list) -> str:
         """Compact C: `(a*b)` for the four binary operators (a space only where `--` or `++`
         would form), and function arguments without redundant outer parentheses."""
+        if (op in ("fmax", "fmin") and self.templates[op].startswith(f"{self.prefix}_")
+                and _is_literal(args[0]) and not _is_literal(args[1])):
+            args = [args[1], args[0]]         # the file's fmax/fmin: a constant second
         if not self.compact:
             return super().format_op(op, args)
         if op in _BINARY:

@@ -105,6 +105,11 @@ static inline double tachi_dd3_atan2(double y, double x)
     }
 #endif
 }
+/* fmax and fmin as compares (libm's are calls at -O2, and a call in a long body spills
+ * every live register): a NaN argument gives the other one, as C99's; only the sign of a
+ * zero result may differ. The printer puts a constant argument second. Pure. */
+static inline double tachi_dd3_fmax(double a, double b) { return (a > b || b != b) ? a : b; }
+static inline double tachi_dd3_fmin(double a, double b) { return (a < b || b != b) ? a : b; }
 
 const TACHI_DD3_REAL tachi_dd3_torque_limits[3] = {80.0, 60.0, 30.0};
 const TACHI_DD3_REAL tachi_dd3_viscous_friction[3] = {1.2, 0.9, 0.5};
@@ -128,8 +133,8 @@ static void tachi_dd3_damped_lsq_cylindrical(const TACHI_DD3_REAL J[TACHI_DD3_AT
     t7 = TACHI_DD3_FMA(J_8,J_2,TACHI_DD3_FMA(J_7,J_1,J_6*J_0)),
     t8 = TACHI_DD3_FMA(t1,TACHI_DD3_FMA(t2,t3,-(t4*t5)),-(TACHI_DD3_FMA(J_2,J_5,TACHI_DD3_FMA(J_1,J_4,J_0*J_3))*TACHI_DD3_FMA(t6,t3,-(t4*t7)))),
     t9 = TACHI_DD3_FMA(TACHI_DD3_FMA(J_2,J_8,TACHI_DD3_FMA(J_1,J_7,J_0*J_6)),TACHI_DD3_FMA(t6,t5,-(t2*t7)),t8),
-    t10 = sqrt(fmax(t9,0.0)),
-    t11 = fmax(0.0,1.0-(t10/0.01)),
+    t10 = sqrt(tachi_dd3_fmax(t9,0.0)),
+    t11 = tachi_dd3_fmax(1.0-(t10/0.01),0.0),
     t12 = 0.0025000000000000005*(t11 * t11),
     t13 = t1+t12,
     t14 = t6/t13,
@@ -541,22 +546,23 @@ void tachi_dd3_force_estimate_cartesian(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAS
     t34 = TACHI_DD3_FMA(t29,t21,TACHI_DD3_FMA(t28,t16,-(t27*t3))),
     t35 = TACHI_DD3_FMA(t1,t21,t2*t16),
     t36 = TACHI_DD3_FMA(t26,TACHI_DD3_FMA(t30,t31,-(t32*t33)),-(TACHI_DD3_FMA(t21,t29,TACHI_DD3_FMA(t16,t28,-(t3*t27)))*TACHI_DD3_FMA(t34,t31,-(t32*t35)))),
-    t37 = sqrt(fmax(TACHI_DD3_FMA(-TACHI_DD3_FMA(t21,t1,t16*t2),TACHI_DD3_FMA(t30,t35,-(t34*t33)),t36),0.0)),
-    t38 = fmax(0.0,1.0-(t37/0.01)),
-    t39 = 0.0025000000000000005*(t38 * t38),
-    t40 = t26+t39,
-    t41 = t34/t40,
-    t42 = TACHI_DD3_FMA(t41,t25,TACHI_DD3_FMA(-t29,t24,TACHI_DD3_FMA(t27,t13,-(t28*t20)))),
-    t43 = TACHI_DD3_FMA(-(t41 * t41),t40,t30+t39),
-    t44 = t35/t40,
-    t45 = TACHI_DD3_FMA(t44*t41,t40,-t33)/t43,
-    t46 = (TACHI_DD3_FMA(t1,t24,t2*t20)-TACHI_DD3_FMA(t45,t42,t44*t25))/((t31+t39)-TACHI_DD3_FMA(t45 * t45,t43,(t44 * t44)*t40)),
-    t47 = TACHI_DD3_FMA(-t45,t46,t42/t43);
-    Fe_out[0] = -((t25/t40)+TACHI_DD3_FMA(t41,t47,-(t44*t46)));
-    Fe_out[1] = t47;
-    Fe_out[2] = t46;
-    status_out[0] = (t37 < 0.01) ? 1.0 : 0.0;
-    status_out[1] = t37;
+    t37 = tachi_dd3_fmax(TACHI_DD3_FMA(-TACHI_DD3_FMA(t21,t1,t16*t2),TACHI_DD3_FMA(t30,t35,-(t34*t33)),t36),0.0),
+    t38 = sqrt(t37),
+    t39 = tachi_dd3_fmax(1.0-(t38/0.01),0.0),
+    t40 = 0.0025000000000000005*(t39 * t39),
+    t41 = t26+t40,
+    t42 = t34/t41,
+    t43 = TACHI_DD3_FMA(t42,t25,TACHI_DD3_FMA(-t29,t24,TACHI_DD3_FMA(t27,t13,-(t28*t20)))),
+    t44 = TACHI_DD3_FMA(-(t42 * t42),t41,t30+t40),
+    t45 = t35/t41,
+    t46 = TACHI_DD3_FMA(t45*t42,t41,-t33)/t44,
+    t47 = (TACHI_DD3_FMA(t1,t24,t2*t20)-TACHI_DD3_FMA(t46,t43,t45*t25))/((t31+t40)-TACHI_DD3_FMA(t46 * t46,t44,(t45 * t45)*t41)),
+    t48 = TACHI_DD3_FMA(-t46,t47,t43/t44);
+    Fe_out[0] = -((t25/t41)+TACHI_DD3_FMA(t42,t48,-(t45*t47)));
+    Fe_out[1] = t48;
+    Fe_out[2] = t47;
+    status_out[0] = (t38 < 0.01) ? 1.0 : 0.0;
+    status_out[1] = t38;
 }
 
 /* forward_dynamics_cartesian: 135 ops */
