@@ -12,7 +12,8 @@ hundred instructions, so the order of the text decides what overlaps.
 `latency_order` is list scheduling on a simple machine model: every value has a height (its
 latency plus the longest path from it to an output), and in each cycle up to WIDTH ready
 values are emitted, tallest first. Only the order changes: every node keeps its operation
-and operands, so the printed code computes the same values bit for bit.
+and operands (the printers' inlining may name a value that was inlined before, which only a
+build with fused multiply-adds can round differently).
 """
 from __future__ import annotations
 
