@@ -102,7 +102,7 @@ def library_of(model):
     return lib, module, scalar
 
 
-def _lib_fn(lib, module, name, restype, argtypes):
+def lib_fn(lib, module, name, restype, argtypes):
     f = getattr(lib, f"{module}_{name}")
     f.restype, f.argtypes = restype, argtypes
     return f
@@ -179,7 +179,40 @@ def reference_overflow(*vectors):
     return None
 
 
-class _EstimatesView:
+def bind_step_call(ctl, lib, module, R, n, ref, fe, pose):
+    """The step as one foreign call with one pre-built argument (runtime.cstep_call.StepCall):
+    the state and three buffers bound once. `ref`: the sizes of X0, Xd0, Xdd0; `fe`: the force
+    estimate's. Sets ctl's _sc, _rb, _kb, _cX0, _cXd0, _cXdd0, _ccounts, _cedges, _cprev,
+    _ctau, _cFe, _cq, _cqd, _cqdd, _c_get, _c_step and _take_fast."""
+    sc = StepCall(lib, module, R, ctl._state, n, 1 + sum(ref), fe, ctl.needs_prev_edges, pose)
+    size, DN, LN = ctypes.sizeof(R), R * n, ctypes.c_longlong * n
+    ctl._sc, ctl._rb, ctl._kb = sc, sc.rb, sc.kb
+    offsets = (1, 1 + ref[0], 1 + ref[0] + ref[1])
+    ctl._cX0, ctl._cXd0, ctl._cXdd0 = ((R * k).from_buffer(sc.rb, size * o)
+                                       for k, o in zip(ref, offsets))
+    ctl._ccounts, ctl._cedges, ctl._cprev = (LN.from_buffer(sc.kb, 8 * o) for o in
+                                             (1, 1 + n, 1 + 2 * n))
+    ctl._ctau, ctl._cFe = DN.from_buffer(sc.ob, 0), (R * fe).from_buffer(sc.ob, size * n)
+    ctl._cq, ctl._cqd, ctl._cqdd = DN(), DN(), DN()
+    get = lib_fn(lib, module, "step_get", None, [ctypes.c_void_p, DN, DN, DN, ctypes.c_void_p])
+    ctl._c_get = functools.partial(get, ctl._state, ctl._cq, ctl._cqd, ctl._cqdd,
+                                   ctypes.byref(ctl._status))
+    ctl._c_step = sc.call
+    ctl._take_fast = input_taker(n, ctl.needs_prev_edges)
+
+
+def finish_c_step(ctl, hold, traj, sc):
+    """A step C ran without a fault: the held first pose becomes the trajectory, tau and Fe
+    are copied out of the output buffer; returns the step's result."""
+    if hold:
+        ctl.trajectory = traj
+        ctl._hold_from_first = False
+    ctl.tau[:] = sc.tau()
+    ctl.Fe[:] = sc.Fe()
+    return ctl._result
+
+
+class EstimatesView:
     """estimator.q / qd / qdd / v_raw of the C step (read when accessed)."""
 
     def __init__(self, owner, py_estimator):
@@ -219,17 +252,17 @@ def make_class(base):
             Config, Status, Unified = structs(n, R)
             for name, S in (("config", Config), ("status", Status), ("unified", Unified)):
                 fn = f"lib_{name}_size" if name == "unified" else f"step_{name}_size"
-                size = _lib_fn(lib, module, fn, ctypes.c_size_t, [])()
+                size = lib_fn(lib, module, fn, ctypes.c_size_t, [])()
                 if size != ctypes.sizeof(S):
                     raise ModelLoadError(f"{module}: the C step's {name} struct is {size} bytes, "
                                          f"runtime.cstep's layout {ctypes.sizeof(S)}")
-            DN, D3, D9, LN = R * n, R * 3, R * 9, ctypes.c_longlong * n
+            D3, D9 = R * 3, R * 9
             vp = ctypes.c_void_p
             self._R, self._D3, self._D9 = R, D3, D9
             self._state = ctypes.create_string_buffer(
-                _lib_fn(lib, module, "step_state_size", ctypes.c_size_t, [])())
+                lib_fn(lib, module, "step_state_size", ctypes.c_size_t, [])())
             self._cfg, self._status = Config(), Status()
-            f = lambda name, res, args: _lib_fn(lib, module, name, res, args)  # noqa: E731
+            f = lambda name, res, args: lib_fn(lib, module, name, res, args)  # noqa: E731
             f("step_config_default", None, [vp])(ctypes.byref(self._cfg))
             self._c_init = f("step_init", ctypes.c_int, [vp, vp, D9, D9, D9])
             self._c_set = f("step_set_impedance", ctypes.c_int, [vp, D9, D9, D9])
@@ -240,21 +273,7 @@ def make_class(base):
             self._c_unified = f("step_set_unified", ctypes.c_int, [vp, vp])
             self._c_obj_est = f("step_object", ctypes.c_int, [vp, ctypes.c_int, R * 4, R * 2])
             self._c_msg = f("step_config_message", ctypes.c_char_p, [ctypes.c_int])
-            get = f("step_get", None, [vp, DN, DN, DN, vp])
-            # the step: three buffers and the state bound once, one foreign call with one
-            # pre-built argument (runtime.cstep_call)
-            sc = StepCall(lib, module, R, self._state, n, 10, 3, self.needs_prev_edges, False)
-            self._sc, self._rb, self._kb = sc, sc.rb, sc.kb
-            size = ctypes.sizeof(R)
-            self._cX0, self._cXd0, self._cXdd0 = (D3.from_buffer(sc.rb, size * o) for o in (1, 4, 7))
-            self._ccounts, self._cedges, self._cprev = (LN.from_buffer(sc.kb, 8 * o) for o in
-                                                        (1, 1 + n, 1 + 2 * n))
-            self._ctau, self._cFe = DN.from_buffer(sc.ob, 0), D3.from_buffer(sc.ob, size * n)
-            self._cq, self._cqd, self._cqdd = DN(), DN(), DN()
-            self._c_get = functools.partial(get, self._state, self._cq, self._cqd, self._cqdd,
-                                            ctypes.byref(self._status))
-            self._c_step = sc.call
-            self._take_fast = input_taker(n, self.needs_prev_edges)
+            bind_step_call(self, lib, module, R, n, (3, 3, 3), 3, False)
             c = self._cfg
             fill_config(c, self)
             rc = self._c_init(self._state, ctypes.byref(c), D9(*self.M), D9(*self.B), D9(*self.K))
@@ -275,7 +294,7 @@ def make_class(base):
                 rc = self._c_unified(self._state, ctypes.byref(u))
                 if rc:
                     raise RuntimeConfigError(f"the C step refuses the unified settings (code {rc})")
-            self.estimator = _EstimatesView(self, self.estimator)
+            self.estimator = EstimatesView(self, self.estimator)
             self._read_token = -1
 
         def _push_object(self):
@@ -398,12 +417,7 @@ def make_class(base):
                 self.trip(FAULT_REFERENCE_NONFINITE, -1,
                           "the object trajectory X1(t) returned a non-finite value")
                 return self._result
-            if hold:
-                self.trajectory = traj
-                self._hold_from_first = False
-            self.tau[:] = sc.tau()
-            self.Fe[:] = sc.Fe()
-            return self._result
+            return finish_c_step(self, hold, traj, sc)
 
         def _step_object(self, t):
             """The moving object of eq. 29 into C: False, True (non-finite: the fault

@@ -23,11 +23,11 @@ import ctypes
 import functools
 import struct
 
-from .cstep import (SPACE_ENGINE_CLASSES, _EstimatesView, _lib_fn, c_status_field, fill_config,
-                    library_of, read_c_state, reference_overflow, set_c_gains, structs,
-                    sync_c)
+from .cstep import (SPACE_ENGINE_CLASSES, EstimatesView, bind_step_call, c_status_field,
+                    finish_c_step, fill_config, lib_fn, library_of, read_c_state, reference_overflow,
+                    set_c_gains, structs, sync_c)
 from .errors import ModelLoadError, RuntimeConfigError
-from .cstep_call import STEP_FAST_PATH_REFUSED, StepCall, input_taker
+from .cstep_call import STEP_FAST_PATH_REFUSED
 from .faults import FAULT_INPUT_RANGE, FAULT_REFERENCE_NONFINITE, FAULT_TORQUE_NONFINITE
 from .pose import ConstantPose, PoseController, rotation_problem
 
@@ -51,13 +51,13 @@ class CPoseController(PoseController):
         n = self.n
         Config, Status, _ = structs(n, R)
         for name, S in (("config", Config), ("status", Status)):
-            size = _lib_fn(lib, module, f"step_{name}_size", ctypes.c_size_t, [])()
+            size = lib_fn(lib, module, f"step_{name}_size", ctypes.c_size_t, [])()
             if size != ctypes.sizeof(S):
                 raise ModelLoadError(f"{module}: the C step's {name} struct is {size} bytes, "
                                      f"runtime.cstep's layout {ctypes.sizeof(S)}")
         vp, DN, D12, D36 = ctypes.c_void_p, R * n, R * 12, R * 36
         self._R, self._D36, self._DN = R, D36, DN
-        f = functools.partial(_lib_fn, lib, module)
+        f = functools.partial(lib_fn, lib, module)
         self._state = ctypes.create_string_buffer(f("step_state_size", ctypes.c_size_t, [])())
         self._cfg, self._status = Config(), Status()
         f("step_config_default", None, [vp])(ctypes.byref(self._cfg))
@@ -69,22 +69,8 @@ class CPoseController(PoseController):
         self._c_reset = f("step_reset", None, [vp])
         self._c_trip = f("step_pose_trip", None, [vp, ctypes.c_int])
         self._c_msg = f("step_config_message", ctypes.c_char_p, [ctypes.c_int])
-        get = f("step_get", None, [vp, DN, DN, DN, vp])
         # the step as one foreign call with one pre-built argument (runtime.cstep_call)
-        sc = StepCall(lib, module, R, self._state, n, 25, 6, self.needs_prev_edges, True)
-        self._sc, self._rb, self._kb = sc, sc.rb, sc.kb
-        size = ctypes.sizeof(R)
-        self._cX0 = D12.from_buffer(sc.rb, size)
-        self._cXd0, self._cXdd0 = ((R * 6).from_buffer(sc.rb, size * o) for o in (13, 19))
-        LN = ctypes.c_longlong * n
-        self._ccounts, self._cedges, self._cprev = (LN.from_buffer(sc.kb, 8 * o) for o in
-                                                    (1, 1 + n, 1 + 2 * n))
-        self._ctau, self._cFe = DN.from_buffer(sc.ob, 0), (R * 6).from_buffer(sc.ob, size * n)
-        self._cq, self._cqd, self._cqdd = DN(), DN(), DN()
-        self._c_get = functools.partial(get, self._state, self._cq, self._cqd, self._cqdd,
-                                        ctypes.byref(self._status))
-        self._c_step = sc.call
-        self._take_fast = input_taker(n, self.needs_prev_edges)
+        bind_step_call(self, lib, module, R, n, (12, 6, 6), 6, True)
         c = self._cfg
         fill_config(c, self)
         post = self.posture
@@ -102,7 +88,7 @@ class CPoseController(PoseController):
             rc = self._c_check_reference(D12(*self.trajectory.X))
             if rc:
                 raise RuntimeConfigError(f"X_hold: {self._c_msg(rc).decode()}", rc)
-        self.estimator = _EstimatesView(self, self.estimator)
+        self.estimator = EstimatesView(self, self.estimator)
         self._read_token = -1
 
     # ---------------------------------------------------------------- read-outs
@@ -180,15 +166,10 @@ class CPoseController(PoseController):
             return "non-finite torque" if joint >= 0 else "non-finite wrench estimate"
         return ""
 
-    def _inputs_checked(self, t, now_ticks, counts, edge_ticks, prev_edge_ticks):
-        """The Python pose step's input checks (PoseController._step: _check_inputs, then
-        trip with its detail): (t, now_ticks), or None after latching the fault."""
-        code, joint, detail, t, now = self._check_inputs(t, now_ticks, counts, edge_ticks,
-                                                         prev_edge_ticks)
-        if code:
-            self.trip(code, joint, detail)
-            return None
-        return t, now
+    def _latch_input_fault(self, code, joint, detail):
+        """As PoseController._step: the fault with its detail (no range text); used by the
+        input checks' slow path (_inputs_checked)."""
+        self.trip(code, joint, detail)
 
     def step(self, t, now_ticks, counts, edge_ticks, prev_edge_ticks=None):
         """One control step in C; same arguments, returns and faults as the Python step."""
@@ -245,12 +226,7 @@ class CPoseController(PoseController):
             self._applied = False
             self._zero_out()
             return self._result
-        if hold:
-            self.trajectory = traj
-            self._hold_from_first = False
-        self.tau[:] = sc.tau()
-        self.Fe[:] = sc.Fe()
-        return self._result
+        return finish_c_step(self, hold, traj, sc)
 
 
 SPACE_ENGINE_CLASSES["pose"] = CPoseController

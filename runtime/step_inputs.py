@@ -62,11 +62,17 @@ class InputChecks:
             except Exception:
                 ok = False
         if not ok:
-            code, joint, detail, t, now_ticks = self._check_inputs(t, now_ticks, counts, edge_ticks,
-                                                                   prev_edge_ticks)
-            if code:
-                self._latch_input_fault(code, joint, detail)
-                return None
+            return self._inputs_checked(t, now_ticks, counts, edge_ticks, prev_edge_ticks)
+        return t, now_ticks
+
+    def _inputs_checked(self, t, now_ticks, counts, edge_ticks, prev_edge_ticks):
+        """The slow path alone: _check_inputs, then _latch_input_fault; (t, now_ticks), or None
+        after latching the fault."""
+        code, joint, detail, t, now_ticks = self._check_inputs(t, now_ticks, counts, edge_ticks,
+                                                               prev_edge_ticks)
+        if code:
+            self._latch_input_fault(code, joint, detail)
+            return None
         return t, now_ticks
 
     def _latch_input_fault(self, code, joint, detail):
