@@ -70,15 +70,6 @@ class Printer:
                         divisors.add(d)
         inlined: set = set()
         uses = [0] * len(nodes)
-        for nd in nodes:
-            if nd.kind == "op":
-                k = 2 if nd.op in self.twice_args else 1
-                for a in nd.args:
-                    uses[a] += k
-        for port in prog.outputs:
-            for nid in port:
-                if nid is not None:
-                    uses[nid] += 1
         text: dict[int, str] = {}
         statements = []
         used_inputs = {}
@@ -93,12 +84,22 @@ class Printer:
 
         pre, prelude = self.pretreat(prog, input_text)
         for nd in nodes:
+            if nd.kind == "op" and nd.id not in pre:   # a pretreated value's args: its own
+                k = 2 if nd.op in self.twice_args else 1
+                for a in nd.args:
+                    uses[a] += k
+        for port in prog.outputs:
+            for nid in port:
+                if nid is not None:
+                    uses[nid] += 1
+        for nd in nodes:
             if nd.id in pre:
                 text[nd.id] = pre[nd.id]
             elif nd.kind == "input":
                 port = prog.fn.inputs[nd.arg].name
                 name = self.input_name(port, nd.index)
-                used_inputs.setdefault(nd.arg, set()).add(nd.index)
+                if uses[nd.id]:
+                    used_inputs.setdefault(nd.arg, set()).add(nd.index)
                 text[nd.id] = name
             elif nd.kind == "const":
                 text[nd.id] = self.literal(nd.value)

@@ -14,6 +14,7 @@ and exactly a*b + c otherwise, so a plain -O2 build is unchanged.
 from __future__ import annotations
 
 import math
+import re
 import struct
 
 import hashlib
@@ -21,7 +22,8 @@ import json
 
 from ..program import Program
 from .base import NonFiniteConstant, Printer
-from .ccompose import composites
+from ..expressions import Port
+from .ccompose import INLINE_KERNELS, composites
 from .job import Backend, RenderJob
 from .ops import c_suffix, c_templates
 from .preamble import preamble
@@ -113,6 +115,7 @@ class CPrinter(Printer):
         # float builds keep the spaced form, whose code for the Cortex-M4F is a few bytes
         # smaller (make embedded's flash budget)
         self.compact = scalar == "double"
+        self.kernel_mode = False
 
     def fuse(self, nd, nodes, text, inlined):
         """a*b + c and a*b - c as PREFIX_FMA(a, b, c): fma() where the target has a fast
@@ -165,7 +168,18 @@ class CPrinter(Printer):
         return form.format(*args)
 
     def pretreat(self, prog: Program, input_text):
-        """sin/cos of an input become one call of the file's own sincos kernel."""
+        """sin/cos of an input become one call of the file's own sincos kernel (in a trig
+        kernel, `kernel_mode`: read from sc[2i], sc[2i + 1]; ccompose.py)."""
+        if self.kernel_mode:
+            pre, names = {}, []
+            for nd in prog.nodes:
+                if nd.kind == "op" and nd.op in ("sin", "cos") \
+                        and prog.nodes[nd.args[0]].kind == "input":
+                    i = 2 * prog.nodes[nd.args[0]].index + (nd.op == "cos")
+                    pre[nd.id] = f"sc_{i}"
+                    names.append(i)
+            return pre, [f"{self.prefix.upper()}_REAL const " + ", ".join(
+                f"sc_{i} = sc[{i}]" for i in sorted(set(names))) + ";"] if names else []
         if not self.fast_trig:
             return {}, []
         by_arg: dict = {}
@@ -181,6 +195,58 @@ class CPrinter(Printer):
             lines.append(f"{self.prefix.upper()}_REAL {sn}, {cs};")
             lines.append(f"{self.prefix}_sincos({x}, &{sn}, &{cs});")
         return pre, lines
+
+
+_LITERAL = re.compile(r"(?<![\w.])\d+\.\d+(?:e-?\d+)?(?![\w.])")
+
+
+def name_constants(contexts: list, min_uses: int = 2, min_len: int = 6) -> list:
+    """Every literal of at least `min_len` characters that the bodies use `min_uses` times
+    or more becomes a file-scope `static const` k1, k2, ... (numbered by first use), and the
+    bodies' texts use the name: fewer bytes, the same value (a static const scalar folds into
+    the code as the literal did at -O1 and above). Returns [(name, literal), ...]."""
+    def texts(f):
+        b = f["body"]
+        yield from (e for _, e in b.statements)
+        yield from (e for port in b.outputs for e in port)
+        yield from b.checks
+    count: dict = {}
+    for f in contexts:
+        for t in texts(f):
+            for lit in _LITERAL.findall(t):
+                count[lit] = count.get(lit, 0) + 1
+    names = {}
+    for lit, k in count.items():               # dicts keep the order of first use
+        if k >= min_uses and len(lit) >= min_len:
+            names[lit] = f"k{len(names) + 1}"
+    if not names:
+        return []
+
+    def sub(t):
+        return _LITERAL.sub(lambda m: names.get(m.group(0), m.group(0)), t)
+    for f in contexts:
+        b = f["body"]
+        b.statements = [(nm, sub(e)) for nm, e in b.statements]
+        b.outputs = [[sub(e) for e in port] for port in b.outputs]
+        b.checks = [sub(e) for e in b.checks]
+    return [(nm, lit) for lit, nm in names.items()]
+
+
+def output_lines(name: str, exprs: list, zero: str, compact: bool) -> list:
+    """The assignments of one output port; in compact text a run of four or more zeros
+    is one loop."""
+    lines, i = [], 0
+    while i < len(exprs):
+        j = i
+        while compact and j < len(exprs) and exprs[j] == zero:
+            j += 1
+        if j - i >= 4:
+            lines.append(f"for (int i = {i}; i < {j}; ++i) {name}_out[i] = {zero};")
+            i = j
+        else:
+            lines.append(f"{name}_out[{i}] = {exprs[i]};")
+            i += 1
+    return lines
 
 
 class CBackend(Backend):
@@ -206,11 +272,18 @@ class CBackend(Backend):
 
     def context(self, job: RenderJob, files: dict) -> dict:
         m = job.module
-        comps = composites(job, m, f"{m.upper()}_REAL") if job.c_route != "casadi" else {}
-        helpers = [dict(self.function_context(c.helper), static=True)
-                   for c in comps.values() if c.helper is not None]
-        return dict(job.common(), helpers=helpers, functions=[
-                        self.function_context(p, comps.get(p.fn.name)) for p in job.programs],
+        comps = (composites(job, m, f"{m.upper()}_REAL", self.fast_trig)
+                 if job.c_route != "casadi" else {})
+        helpers, seen = [], set()
+        for c in comps.values():
+            for prog, is_kernel in c.helpers:
+                if (prog.fn.name, is_kernel) not in seen:
+                    seen.add((prog.fn.name, is_kernel))
+                    helpers.append(self.kernel_context(prog) if is_kernel else
+                                   dict(self.function_context(prog), static=True))
+        functions = [self.function_context(p, comps.get(p.fn.name)) for p in job.programs]
+        constants = name_constants(helpers + functions) if self.printer.compact else []
+        return dict(job.common(), helpers=helpers, functions=functions, constants=constants,
                     prefix=m, PREFIX=m.upper(), fast_trig=self.fast_trig,
                     scalar=self.scalar, c_route=job.c_route, guard=f"{m.upper()}_H",
                     preamble=preamble(job, "c", table=True, name_prefix=m + "_"),
@@ -232,6 +305,7 @@ class CBackend(Backend):
     def render(self, env, job: RenderJob, files: dict) -> dict:
         cenv = env.overlay()
         cenv.filters["c_lit"] = self.literal
+        cenv.globals["output_lines"] = output_lines
         ctx = self.context(job, files)
         (ht, hname), (st, sname) = self.templates_to_render(job)
         header = cenv.get_template(ht).render(**ctx)
@@ -242,6 +316,20 @@ class CBackend(Backend):
         else:
             source = cenv.get_template(st).render(**ctx)
         return {hname: header.replace("@ABI@", ctx["abi"]), sname: source}
+
+    def kernel_context(self, prog: Program) -> dict:
+        """The static trig kernel <name>_k of a program (ccompose.py): its inputs, then sc
+        (sin and cos of q[i] at 2i, 2i + 1), then its outputs; INLINE_KERNELS are forced
+        inline where the compiler allows it."""
+        self.printer.kernel_mode = True
+        try:
+            ctx = self.function_context(prog)
+        finally:
+            self.printer.kernel_mode = False
+        sc = Port("sc", 2 * next(p.size for p in prog.fn.inputs if p.name == "q"),
+                  "sin and cos of q")
+        return dict(ctx, name=prog.fn.name + "_k", inputs=list(prog.fn.inputs) + [sc],
+                    static=True, kernel=True, inline=prog.fn.name in INLINE_KERNELS)
 
     def function_context(self, prog: Program, composite=None) -> dict:
         """Template context of one function. The forward dynamics return an error code:
@@ -260,7 +348,7 @@ class CBackend(Backend):
                        for port, names in body.unpack
                        for used in [[(nm, k) for k, nm in enumerate(names) if nm]]]
         return {"name": fn.name, "doc": fn.doc, "inputs": fn.inputs, "outputs": fn.outputs,
-                "static": False, "composite": composite,
+                "static": False, "composite": composite, "kernel": False, "inline": False,
                 "returns_code": checked, "checks": body.checks or [],
                 "body": body, "ops": prog.ops, "n_ops": prog.n_ops,
                 "formulation": prog.formulation, "alternatives": prog.alternatives}

@@ -3,37 +3,64 @@
 Most of a generated .c is a handful of large functions that repeat another function's work
 in full: the Coriolis and nonlinear torques are the inverse dynamics at qdd = 0, the forward
 dynamics in a task space are the joint-space forward dynamics of tau + J^T Fe, the force
-estimates are inverse dynamics, a Jacobian and one damped least-squares solve. Where the
-function is not on a benchmarked hot path, its C body calls those functions instead of
-repeating their straight-line code (their CSE stays inside each callee; a small static
-helper holds the damped least-squares solve). The generated Python keeps every function
-standalone; both compute the same values to rounding (the C tests hold them to 1e-9).
+estimates are inverse dynamics, a Jacobian and one damped least-squares solve. Their C
+bodies call those functions instead of repeating their straight-line code (each callee keeps
+its own CSE; the generated Python keeps every function standalone; both compute the same
+values to rounding, which the C tests hold to 1e-9).
 
-Not composed, as their own programs are the fast ones: eq. 8 in every space, the inertia,
-the kinematics, the inverse and joint-space forward dynamics, and the cartesian force
-estimate and forward dynamics (bench/run.py times them); and nothing in a float build (a
-microcontroller links single functions: a call would pull in its callee's code). The
-cylindrical forward dynamics stays standalone too: its radius check (the return code) is
-not the joint-space function's.
+Kernels keep the shared trigonometry: a function whose body another one reuses on a timed
+path (the cartesian and pose Jacobians, the inverse and the forward dynamics) is printed
+once as a static kernel `PREFIX_<name>_k(inputs..., sc, outputs)` that reads sin and cos of
+the joint angles from sc[2i], sc[2i + 1] instead of computing them; the public function
+computes the sines and cosines its kernel reads and calls it, and a composed function
+computes the union of its kernels' once (the forward dynamics and force estimates in the
+cartesian and pose spaces). The Jacobian kernels are always inlined (GCC/Clang), so the
+public Jacobians' code is what it was; the damped least-squares solve of each task
+dimension (3, 6) is one static helper. Op counts stay the programs' (the header's count of
+a composed function is that of its standalone program).
+
+Not composed, as their own programs are the fast ones: eq. 8 in every space (the inertia,
+J, J-dot q-dot and the bias share their rotations there), the inertia, the kinematics and
+J-dot q-dot; and nothing in a float build (a microcontroller links single functions: a call
+would pull in its callee's code). The cylindrical functions call the public functions
+(its forward dynamics checks the radius, the return code of the cylindrical J).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import casadi as ca
 
 from ..expressions import GenFunction, Port
-from ..program import lower
+from ..program import Program, lower
 from ..sxmath import det, mv, solve_spd
+
+#: functions printed as trig-taking kernels; INLINE_KERNELS are small enough to inline
+KERNELS = ("jacobian_cartesian", "jacobian_pose", "inverse_dynamics", "forward_dynamics")
+INLINE_KERNELS = ("jacobian_cartesian", "jacobian_pose")
 
 
 @dataclass
 class Composite:
     """One composed C body: `locals` (name, size) arrays, `lines` of C (the calls and the
-    loops written out), `helper` a static function (Program) it calls, or None."""
+    loops written out), `helpers` the static functions (Program, kernel?) it calls."""
     locals: list
     lines: list
-    helper: object = None
+    helpers: list = field(default_factory=list)
+
+
+def trig_joints(prog: Program) -> list:
+    """Sorted indices i of the joint angles q[i] whose sin or cos the program takes
+    (the trigonometry a kernel reads from sc); raises ValueError for sin/cos of an input
+    other than q (no kernel then)."""
+    nodes, out = prog.nodes, set()
+    for nd in nodes:
+        if nd.kind == "op" and nd.op in ("sin", "cos") and nodes[nd.args[0]].kind == "input":
+            x = nodes[nd.args[0]]
+            if prog.fn.inputs[x.arg].name != "q":
+                raise ValueError(f"{prog.fn.name}: sin/cos of {prog.fn.inputs[x.arg].name}")
+            out.add(x.index)
+    return sorted(out)
 
 
 def damped_lsq_program(arm, n: int, d: int, name: str):
@@ -58,7 +85,7 @@ def damped_lsq_program(arm, n: int, d: int, name: str):
     return lower(fn)
 
 
-def composites(job, prefix: str, real: str) -> dict:
+def composites(job, prefix: str, real: str, fast_trig: bool = True) -> dict:
     """{function name: Composite} for the functions of `job` composed in C."""
     if job.c_scalar != "double":
         return {}
@@ -70,6 +97,33 @@ def composites(job, prefix: str, real: str) -> dict:
     def has(*names):
         return all(x in progs for x in names)
 
+    trig = {}
+    for k in KERNELS:
+        if k in progs:
+            try:
+                trig[k] = trig_joints(progs[k])
+            except ValueError:
+                pass
+
+    def sincos(joints):
+        if fast_trig:
+            return [f"{prefix}_sincos(q[{i}], &sc[{2 * i}], &sc[{2 * i + 1}]);" for i in joints]
+        return [f"sc[{2 * i}] = sin(q[{i}]); sc[{2 * i + 1}] = cos(q[{i}]);" for i in joints]
+
+    def kcall(name, args: dict, outs: list) -> str:
+        """The call of kernel `name`: its inputs by port name (default: the same name)."""
+        ins = [args.get(p.name, p.name) for p in progs[name].fn.inputs]
+        return f"{prefix}_{name}_k({', '.join(ins + ['sc'] + outs)})"
+
+    def kernel(name):
+        return (progs[name], True)
+
+    for name, joints in trig.items():          # the public functions of the kernels
+        prog = progs[name]
+        call = kcall(name, {}, [f"{o.name}_out" for o in prog.fn.outputs])
+        ret = "return " if name.startswith("forward_dynamics") else ""
+        out[name] = Composite([("sc", 2 * n)], sincos(joints) + [f"{ret}{call};"],
+                              [kernel(name)])
     if has("inverse_dynamics", "nonlinear"):
         out["nonlinear"] = Composite(
             [("zero", n), ("tid", n)],
@@ -84,29 +138,54 @@ def composites(job, prefix: str, real: str) -> dict:
             + [f"{prefix}_inverse_dynamics(q, qd, zero{p_arg}, tid);",
                f"{prefix}_friction(qd{p_arg}, fr);", f"{prefix}_gravity(q{p_arg}, g);"]
             + [f"c_out[{i}] = (tid[{i}] - fr[{i}]) - g[{i}];" for i in range(n)])
-    for space, d in (("cylindrical", 3), ("pose", 6)):
+
+    def jt_fe(d):
+        lines = []
+        for i in range(n):
+            terms = " + ".join(f"J[{r * n + i}] * Fe[{r}]" for r in range(d))
+            lines.append(f"t[{i}] = tau[{i}] + ({terms});")
+        return lines
+
+    for space, d in (("cartesian", 3), ("cylindrical", 3), ("pose", 6)):
         fd, jac = f"forward_dynamics_{space}", f"jacobian_{space}"
-        if has(fd, jac, "forward_dynamics", f"fk_{space}"):
-            lines = [f"{prefix}_{jac}(q{p_arg}, J);"]
-            for i in range(n):
-                terms = " + ".join(f"J[{r * n + i}] * Fe[{r}]" for r in range(d))
-                lines.append(f"t[{i}] = tau[{i}] + ({terms});")
+        if fd not in progs:
+            continue
+        if jac in trig and "forward_dynamics" in trig:      # one sincos for both kernels
+            joints = sorted(set(trig[jac]) | set(trig["forward_dynamics"]))
+            out[fd] = Composite(
+                [("sc", 2 * n), ("J", d * n), ("t", n)],
+                sincos(joints) + [f"{kcall(jac, {}, ['J'])};"] + jt_fe(d)
+                + [f"return {kcall('forward_dynamics', {'tau': 't'}, ['qdd_out'])};"],
+                [kernel(jac), kernel("forward_dynamics")])
+        elif space == "cylindrical" and has(jac, "forward_dynamics", "fk_cylindrical"):
+            # J divides by the radius r: its check as well
             call = f"{prefix}_forward_dynamics(q, qd, t{p_arg}, qdd_out)"
-            if space == "cylindrical":     # J divides by the radius r: its check as well
-                lines += [f"{prefix}_fk_cylindrical(q{p_arg}, X);",
-                          f"return (X[0] > 0.0) ? {call} : {prefix.upper()}_FD_NOT_POSITIVE;"]
-                out[fd] = Composite([("J", d * n), ("t", n), ("X", 3)], lines)
-            else:
-                out[fd] = Composite([("J", d * n), ("t", n)], lines + [f"return {call};"])
-    # the pose estimate stays standalone: its 6 x 6 determinant (by cofactors) is most of
-    # it, and the C pose step calls it every period
-    for space, d in (("cylindrical", 3),):
+            out[fd] = Composite(
+                [("J", d * n), ("t", n), ("X", 3)],
+                [f"{prefix}_{jac}(q{p_arg}, J);"] + jt_fe(d)
+                + [f"{prefix}_fk_cylindrical(q{p_arg}, X);",
+                   f"return (X[0] > 0.0) ? {call} : {prefix.upper()}_FD_NOT_POSITIVE;"])
+    # the force estimates: one damped least-squares helper per task dimension
+    dls = {}
+    for space, d in (("cartesian", 3), ("cylindrical", 3), ("pose", 6)):
         fe, jac = f"force_estimate_{space}", f"jacobian_{space}"
-        if has(fe, jac, "inverse_dynamics") and n >= d:
-            helper = damped_lsq_program(job.arm, n, d, f"damped_lsq_{space}")
-            lines = [f"{prefix}_{jac}(q{p_arg}, J);",
-                     f"{prefix}_inverse_dynamics(q, qd, qdd{p_arg}, text);"]
-            lines += [f"text[{i}] -= tau[{i}];" for i in range(n)]
-            lines.append(f"{prefix}_damped_lsq_{space}(J, text, Fe_out, status_out);")
-            out[fe] = Composite([("J", d * n), ("text", n)], lines, helper)
+        if not has(fe, jac, "inverse_dynamics") or n < d:
+            continue
+        if d not in dls:
+            dls[d] = damped_lsq_program(job.arm, n, d, f"damped_lsq_{d}")
+        tail = [f"text[{i}] -= tau[{i}];" for i in range(n)] + [
+            f"{prefix}_damped_lsq_{d}(J, text, Fe_out, status_out);"]
+        if jac in trig and "inverse_dynamics" in trig:
+            joints = sorted(set(trig[jac]) | set(trig["inverse_dynamics"]))
+            out[fe] = Composite(
+                [("sc", 2 * n), ("J", d * n), ("text", n)],
+                sincos(joints) + [f"{kcall(jac, {}, ['J'])};",
+                                  f"{kcall('inverse_dynamics', {}, ['text'])};"] + tail,
+                [kernel(jac), kernel("inverse_dynamics"), (dls[d], False)])
+        else:
+            out[fe] = Composite(
+                [("J", d * n), ("text", n)],
+                [f"{prefix}_{jac}(q{p_arg}, J);",
+                 f"{prefix}_inverse_dynamics(q, qd, qdd{p_arg}, text);"] + tail,
+                [(dls[d], False)])
     return out

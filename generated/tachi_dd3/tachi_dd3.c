@@ -106,13 +106,117 @@ static inline double tachi_dd3_atan2(double y, double x)
 #endif
 }
 
+/* The small kernels (ccompose.py) inlined into every caller, as their standalone code was. */
+#if defined(__GNUC__)
+#define TACHI_DD3_INLINE static inline __attribute__((always_inline))
+#else
+#define TACHI_DD3_INLINE static inline
+#endif
 const TACHI_DD3_REAL tachi_dd3_torque_limits[3] = {80.0, 60.0, 30.0};
 const TACHI_DD3_REAL tachi_dd3_viscous_friction[3] = {1.2, 0.9, 0.5};
 const TACHI_DD3_REAL tachi_dd3_coulomb_friction[3] = {0.6, 0.5, 0.3};
 const TACHI_DD3_REAL tachi_dd3_rotor_inertia[3] = {0.012, 0.008, 0.004};
+/* Constants of the model used more than once below. */
+static const TACHI_DD3_REAL k1 = 0.06458;
+static const TACHI_DD3_REAL k2 = 0.12916;
+static const TACHI_DD3_REAL k3 = 0.2304;
+static const TACHI_DD3_REAL k4 = 0.11208;
+static const TACHI_DD3_REAL k5 = 0.76564;
+static const TACHI_DD3_REAL k6 = 0.25832;
+static const TACHI_DD3_REAL k7 = 0.38282;
+static const TACHI_DD3_REAL k8 = 2.82528;
+static const TACHI_DD3_REAL k9 = 0.1152;
+static const TACHI_DD3_REAL k10 = 13.2435;
+static const TACHI_DD3_REAL k11 = 0.52548;
+static const TACHI_DD3_REAL k12 = 0.06608;
+static const TACHI_DD3_REAL k13 = 0.07008;
+static const TACHI_DD3_REAL k14 = 0.0025000000000000005;
 
-/* damped_lsq_cylindrical: 115 ops (a helper of the force estimates) */
-static void tachi_dd3_damped_lsq_cylindrical(const TACHI_DD3_REAL J[TACHI_DD3_AT_LEAST(9)], const TACHI_DD3_REAL text[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL Fe_out[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL status_out[TACHI_DD3_AT_LEAST(2)])
+/* jacobian_cartesian_k: 29 ops (a kernel: sin and cos of q from sc) */
+TACHI_DD3_INLINE void tachi_dd3_jacobian_cartesian_k(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL sc[TACHI_DD3_AT_LEAST(6)], TACHI_DD3_REAL J_out[TACHI_DD3_AT_LEAST(9)])
+{
+    (void)q;
+    TACHI_DD3_REAL const sc_0 = sc[0], sc_1 = sc[1], sc_2 = sc[2], sc_3 = sc[3], sc_4 = sc[4], sc_5 = sc[5];
+    const TACHI_DD3_REAL
+    t0 = 0.35*TACHI_DD3_FMA(sc_3,sc_5,-(sc_2*sc_4)),
+    t1 = TACHI_DD3_FMA(0.4,sc_3,t0),
+    t2 = 0.35*TACHI_DD3_FMA(sc_3,sc_4,sc_2*sc_5),
+    t3 = TACHI_DD3_FMA(0.4,sc_2,t2);
+    J_out[0] = -(sc_0*t1);
+    J_out[1] = -(sc_1*t3);
+    J_out[2] = -(sc_1*t2);
+    J_out[3] = sc_1*t1;
+    J_out[4] = -(sc_0*t3);
+    J_out[5] = -(sc_0*t2);
+    J_out[6] = 0.0;
+    J_out[7] = t1;
+    J_out[8] = t0;
+}
+
+/* inverse_dynamics_k: 105 ops (a kernel: sin and cos of q from sc) */
+static void tachi_dd3_inverse_dynamics_k(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qdd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL sc[TACHI_DD3_AT_LEAST(6)], TACHI_DD3_REAL tau_out[TACHI_DD3_AT_LEAST(3)])
+{
+    (void)q;
+    const TACHI_DD3_REAL qd_0 = qd[0], qd_1 = qd[1], qd_2 = qd[2];
+    const TACHI_DD3_REAL qdd_0 = qdd[0], qdd_1 = qdd[1], qdd_2 = qdd[2];
+    TACHI_DD3_REAL const sc_2 = sc[2], sc_3 = sc[3], sc_4 = sc[4], sc_5 = sc[5];
+    const TACHI_DD3_REAL
+    t0 = k1*sc_5,
+    t1 = qd_2+qd_1,
+    t2 = TACHI_DD3_FMA(sc_4,qd_0*TACHI_DD3_FMA(sc_5,k2*t1,k3*qd_1),qdd_0*TACHI_DD3_FMA(-sc_5,t0,k4)),
+    t3 = TACHI_DD3_FMA(sc_3,sc_5,-(sc_2*sc_4)),
+    t4 = k2*sc_5,
+    t5 = k3+t4,
+    t6 = TACHI_DD3_FMA(sc_3,sc_4,sc_2*sc_5),
+    t7 = qd_2+(2.0 * qd_1),
+    t8 = TACHI_DD3_FMA(sc_2,TACHI_DD3_FMA(-k5,qd_1,k2*qd_2),-(t6*TACHI_DD3_FMA(sc_5,k6*t1,k3*t7))),
+    t9 = TACHI_DD3_FMA(sc_3,TACHI_DD3_FMA(qd_0,t8,qdd_0*TACHI_DD3_FMA(t3,t5,k7*sc_3)),t2)+TACHI_DD3_FMA(0.6,(double)((qd_0 > 0.0) - (qd_0 < 0.0)),1.2*qd_0),
+    t10 = k8*t3,
+    t11 = TACHI_DD3_FMA(sc_5,k9*(qdd_2+(2.0 * qdd_1)),TACHI_DD3_FMA(k10,sc_3,TACHI_DD3_FMA(k11,qdd_1,TACHI_DD3_FMA(k12,qdd_2,t10)))),
+    t12 = TACHI_DD3_FMA(qd_0,qd_0*TACHI_DD3_FMA(sc_3,TACHI_DD3_FMA(t6,t5,k7*sc_2),-(sc_4*(k9+t0))),TACHI_DD3_FMA(-sc_4,k9*(qd_2*t7),t11)),
+    t13 = TACHI_DD3_FMA(qdd_1,TACHI_DD3_FMA(k9,sc_5,k12),TACHI_DD3_FMA(sc_4,qd_1*(k9*qd_1),TACHI_DD3_FMA(k13,qdd_2,t10))),
+    t14 = TACHI_DD3_FMA(qd_0,qd_0*TACHI_DD3_FMA(sc_3,TACHI_DD3_FMA(t6,k9+t4,-(k1*sc_2)),-(sc_4*t0)),t13);
+    tau_out[0] = t9;
+    tau_out[1] = t12+TACHI_DD3_FMA(0.5,(double)((qd_1 > 0.0) - (qd_1 < 0.0)),0.9*qd_1);
+    tau_out[2] = t14+TACHI_DD3_FMA(0.3,(double)((qd_2 > 0.0) - (qd_2 < 0.0)),0.5*qd_2);
+}
+
+/* forward_dynamics_k: 105 ops (a kernel: sin and cos of q from sc) */
+static int tachi_dd3_forward_dynamics_k(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL tau[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL sc[TACHI_DD3_AT_LEAST(6)], TACHI_DD3_REAL qdd_out[TACHI_DD3_AT_LEAST(3)])
+{
+    (void)q;
+    const TACHI_DD3_REAL qd_0 = qd[0], qd_1 = qd[1], qd_2 = qd[2];
+    const TACHI_DD3_REAL tau_0 = tau[0], tau_1 = tau[1], tau_2 = tau[2];
+    TACHI_DD3_REAL const sc_2 = sc[2], sc_3 = sc[3], sc_4 = sc[4], sc_5 = sc[5];
+    const TACHI_DD3_REAL
+    t0 = qd_2+qd_1,
+    t1 = TACHI_DD3_FMA(sc_3,sc_4,sc_2*sc_5),
+    t2 = qd_2+(2.0 * qd_1),
+    t3 = TACHI_DD3_FMA(sc_2,TACHI_DD3_FMA(-k5,qd_1,k2*qd_2),-(t1*TACHI_DD3_FMA(sc_5,k6*t0,k3*t2))),
+    t4 = TACHI_DD3_FMA(0.6,(double)((qd_0 > 0.0) - (qd_0 < 0.0)),qd_0*TACHI_DD3_FMA(sc_3,t3,sc_4*TACHI_DD3_FMA(sc_5,k2*t0,k3*qd_1))),
+    t5 = k1*sc_5,
+    t6 = TACHI_DD3_FMA(sc_3,sc_5,-(sc_2*sc_4)),
+    t7 = k2*sc_5,
+    t8 = k3+t7,
+    t9 = TACHI_DD3_FMA(sc_3,TACHI_DD3_FMA(t6,t8,k7*sc_3),TACHI_DD3_FMA(-sc_5,t5,k4)),
+    t10 = TACHI_DD3_FMA(qd_0,qd_0*TACHI_DD3_FMA(sc_3,TACHI_DD3_FMA(t1,t8,k7*sc_2),-(sc_4*(k9+t5))),-(k9*(sc_4*(qd_2*t2)))),
+    t11 = k8*t6,
+    t12 = TACHI_DD3_FMA(-0.9,qd_1,tau_1)-TACHI_DD3_FMA(0.5,(double)((qd_1 > 0.0) - (qd_1 < 0.0)),t10+TACHI_DD3_FMA(k10,sc_3,t11)),
+    t13 = TACHI_DD3_FMA(k3,sc_5,k11),
+    t14 = TACHI_DD3_FMA(k9,sc_5,k12)/t13,
+    t15 = TACHI_DD3_FMA(qd_0,qd_0*TACHI_DD3_FMA(sc_3,TACHI_DD3_FMA(t1,k9+t7,-(k1*sc_2)),-(sc_4*t5)),sc_4*(qd_1*(k9*qd_1))),
+    t16 = TACHI_DD3_FMA(-0.5,qd_2,tau_2)-TACHI_DD3_FMA(0.3,(double)((qd_2 > 0.0) - (qd_2 < 0.0)),t15+t11),
+    t17 = TACHI_DD3_FMA(-(t14 * t14),t13,k13),
+    t18 = TACHI_DD3_FMA(-t14,t12,t16)/t17;
+    qdd_out[0] = (TACHI_DD3_FMA(-1.2,qd_0,tau_0)-t4)/t9;
+    qdd_out[1] = TACHI_DD3_FMA(-t14,t18,t12/t13);
+    qdd_out[2] = t18;
+    return (t9 > 0.0 && t13 > 0.0 && t17 > 0.0)
+        ? TACHI_DD3_FD_OK : TACHI_DD3_FD_NOT_POSITIVE;
+}
+
+/* damped_lsq_3: 115 ops (a helper of the force estimates) */
+static void tachi_dd3_damped_lsq_3(const TACHI_DD3_REAL J[TACHI_DD3_AT_LEAST(9)], const TACHI_DD3_REAL text[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL Fe_out[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL status_out[TACHI_DD3_AT_LEAST(2)])
 {
     const TACHI_DD3_REAL J_0 = J[0], J_1 = J[1], J_2 = J[2], J_3 = J[3], J_4 = J[4], J_5 = J[5];
     const TACHI_DD3_REAL J_6 = J[6], J_7 = J[7], J_8 = J[8];
@@ -130,7 +234,7 @@ static void tachi_dd3_damped_lsq_cylindrical(const TACHI_DD3_REAL J[TACHI_DD3_AT
     t9 = TACHI_DD3_FMA(TACHI_DD3_FMA(J_2,J_8,TACHI_DD3_FMA(J_1,J_7,J_0*J_6)),TACHI_DD3_FMA(t6,t5,-(t2*t7)),t8),
     t10 = sqrt(fmax(t9,0.0)),
     t11 = fmax(0.0,1.0-(t10/0.01)),
-    t12 = 0.0025000000000000005*(t11 * t11),
+    t12 = k14*(t11 * t11),
     t13 = t1+t12,
     t14 = t6/t13,
     t15 = TACHI_DD3_FMA(-t14,t0,TACHI_DD3_FMA(J_5,text_2,TACHI_DD3_FMA(J_4,text_1,J_3*text_0))),
@@ -155,17 +259,17 @@ void tachi_dd3_inertia(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_
     TACHI_DD3_REAL sin_q_1, cos_q_1;
     tachi_dd3_sincos(q_1, &sin_q_1, &cos_q_1);
     const TACHI_DD3_REAL
-    t0 = TACHI_DD3_FMA(TACHI_DD3_FMA(cos_q_1,cos_q_2,-(sin_q_1*sin_q_2)),TACHI_DD3_FMA(0.12916,cos_q_2,0.2304),0.38282*cos_q_1),
-    t1 = TACHI_DD3_FMA(0.1152,cos_q_2,0.06608);
-    I_out[0] = TACHI_DD3_FMA(cos_q_1,t0,TACHI_DD3_FMA(-cos_q_2,0.06458*cos_q_2,0.11208));
+    t0 = TACHI_DD3_FMA(TACHI_DD3_FMA(cos_q_1,cos_q_2,-(sin_q_1*sin_q_2)),TACHI_DD3_FMA(k2,cos_q_2,k3),k7*cos_q_1),
+    t1 = TACHI_DD3_FMA(k9,cos_q_2,k12);
+    I_out[0] = TACHI_DD3_FMA(cos_q_1,t0,TACHI_DD3_FMA(-cos_q_2,k1*cos_q_2,k4));
     I_out[1] = 0.0;
     I_out[2] = 0.0;
     I_out[3] = 0.0;
-    I_out[4] = TACHI_DD3_FMA(0.2304,cos_q_2,0.52548);
+    I_out[4] = TACHI_DD3_FMA(k3,cos_q_2,k11);
     I_out[5] = t1;
     I_out[6] = 0.0;
     I_out[7] = t1;
-    I_out[8] = 0.07008;
+    I_out[8] = k13;
 }
 
 /* coriolis: 57 ops (in C composed of the functions it calls) */
@@ -192,9 +296,9 @@ void tachi_dd3_gravity(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_
     TACHI_DD3_REAL sin_q_2, cos_q_2;
     tachi_dd3_sincos(q_2, &sin_q_2, &cos_q_2);
     const TACHI_DD3_REAL
-    t0 = 2.82528*TACHI_DD3_FMA(cos_q_1,cos_q_2,-(sin_q_1*sin_q_2));
+    t0 = k8*TACHI_DD3_FMA(cos_q_1,cos_q_2,-(sin_q_1*sin_q_2));
     g_out[0] = 0.0;
-    g_out[1] = TACHI_DD3_FMA(13.2435,cos_q_1,t0);
+    g_out[1] = TACHI_DD3_FMA(k10,cos_q_1,t0);
     g_out[2] = t0;
 }
 
@@ -220,72 +324,22 @@ void tachi_dd3_nonlinear(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TA
     C_out[2] = tid[2] - tachi_dd3_viscous_friction[2] * qd[2];
 }
 
-/* inverse_dynamics: 105 ops */
+/* inverse_dynamics: 105 ops (in C composed of the functions it calls) */
 void tachi_dd3_inverse_dynamics(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qdd[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL tau_out[TACHI_DD3_AT_LEAST(3)])
 {
-    const TACHI_DD3_REAL q_1 = q[1], q_2 = q[2];
-    const TACHI_DD3_REAL qd_0 = qd[0], qd_1 = qd[1], qd_2 = qd[2];
-    const TACHI_DD3_REAL qdd_0 = qdd[0], qdd_1 = qdd[1], qdd_2 = qdd[2];
-    TACHI_DD3_REAL sin_q_2, cos_q_2;
-    tachi_dd3_sincos(q_2, &sin_q_2, &cos_q_2);
-    TACHI_DD3_REAL sin_q_1, cos_q_1;
-    tachi_dd3_sincos(q_1, &sin_q_1, &cos_q_1);
-    const TACHI_DD3_REAL
-    t0 = 0.06458*cos_q_2,
-    t1 = qd_2+qd_1,
-    t2 = TACHI_DD3_FMA(sin_q_2,qd_0*TACHI_DD3_FMA(cos_q_2,0.12916*t1,0.2304*qd_1),qdd_0*TACHI_DD3_FMA(-cos_q_2,t0,0.11208)),
-    t3 = TACHI_DD3_FMA(cos_q_1,cos_q_2,-(sin_q_1*sin_q_2)),
-    t4 = 0.12916*cos_q_2,
-    t5 = 0.2304+t4,
-    t6 = TACHI_DD3_FMA(cos_q_1,sin_q_2,sin_q_1*cos_q_2),
-    t7 = qd_2+(2.0 * qd_1),
-    t8 = TACHI_DD3_FMA(sin_q_1,TACHI_DD3_FMA(-0.76564,qd_1,0.12916*qd_2),-(t6*TACHI_DD3_FMA(cos_q_2,0.25832*t1,0.2304*t7))),
-    t9 = TACHI_DD3_FMA(cos_q_1,TACHI_DD3_FMA(qd_0,t8,qdd_0*TACHI_DD3_FMA(t3,t5,0.38282*cos_q_1)),t2)+TACHI_DD3_FMA(0.6,(double)((qd_0 > 0.0) - (qd_0 < 0.0)),1.2*qd_0),
-    t10 = 2.82528*t3,
-    t11 = TACHI_DD3_FMA(cos_q_2,0.1152*(qdd_2+(2.0 * qdd_1)),TACHI_DD3_FMA(13.2435,cos_q_1,TACHI_DD3_FMA(0.52548,qdd_1,TACHI_DD3_FMA(0.06608,qdd_2,t10)))),
-    t12 = TACHI_DD3_FMA(qd_0,qd_0*TACHI_DD3_FMA(cos_q_1,TACHI_DD3_FMA(t6,t5,0.38282*sin_q_1),-(sin_q_2*(0.1152+t0))),TACHI_DD3_FMA(-sin_q_2,0.1152*(qd_2*t7),t11)),
-    t13 = TACHI_DD3_FMA(qdd_1,TACHI_DD3_FMA(0.1152,cos_q_2,0.06608),TACHI_DD3_FMA(sin_q_2,qd_1*(0.1152*qd_1),TACHI_DD3_FMA(0.07008,qdd_2,t10))),
-    t14 = qd_0*(qd_0*TACHI_DD3_FMA(cos_q_1,TACHI_DD3_FMA(t6,0.1152+t4,-(0.06458*sin_q_1)),-(sin_q_2*t0)));
-    tau_out[0] = t9;
-    tau_out[1] = t12+TACHI_DD3_FMA(0.5,(double)((qd_1 > 0.0) - (qd_1 < 0.0)),0.9*qd_1);
-    tau_out[2] = (t13+t14)+TACHI_DD3_FMA(0.3,(double)((qd_2 > 0.0) - (qd_2 < 0.0)),0.5*qd_2);
+    TACHI_DD3_REAL sc[6];
+    tachi_dd3_sincos(q[1], &sc[2], &sc[3]);
+    tachi_dd3_sincos(q[2], &sc[4], &sc[5]);
+    tachi_dd3_inverse_dynamics_k(q, qd, qdd, sc, tau_out);
 }
 
-/* forward_dynamics: 105 ops */
+/* forward_dynamics: 105 ops (in C composed of the functions it calls) */
 int tachi_dd3_forward_dynamics(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL tau[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL qdd_out[TACHI_DD3_AT_LEAST(3)])
 {
-    const TACHI_DD3_REAL q_1 = q[1], q_2 = q[2];
-    const TACHI_DD3_REAL qd_0 = qd[0], qd_1 = qd[1], qd_2 = qd[2];
-    const TACHI_DD3_REAL tau_0 = tau[0], tau_1 = tau[1], tau_2 = tau[2];
-    TACHI_DD3_REAL sin_q_2, cos_q_2;
-    tachi_dd3_sincos(q_2, &sin_q_2, &cos_q_2);
-    TACHI_DD3_REAL sin_q_1, cos_q_1;
-    tachi_dd3_sincos(q_1, &sin_q_1, &cos_q_1);
-    const TACHI_DD3_REAL
-    t0 = qd_2+qd_1,
-    t1 = TACHI_DD3_FMA(cos_q_1,sin_q_2,sin_q_1*cos_q_2),
-    t2 = qd_2+(2.0 * qd_1),
-    t3 = TACHI_DD3_FMA(sin_q_1,TACHI_DD3_FMA(-0.76564,qd_1,0.12916*qd_2),-(t1*TACHI_DD3_FMA(cos_q_2,0.25832*t0,0.2304*t2))),
-    t4 = TACHI_DD3_FMA(0.6,(double)((qd_0 > 0.0) - (qd_0 < 0.0)),qd_0*TACHI_DD3_FMA(cos_q_1,t3,sin_q_2*TACHI_DD3_FMA(cos_q_2,0.12916*t0,0.2304*qd_1))),
-    t5 = 0.06458*cos_q_2,
-    t6 = TACHI_DD3_FMA(cos_q_1,cos_q_2,-(sin_q_1*sin_q_2)),
-    t7 = 0.12916*cos_q_2,
-    t8 = 0.2304+t7,
-    t9 = TACHI_DD3_FMA(cos_q_1,TACHI_DD3_FMA(t6,t8,0.38282*cos_q_1),TACHI_DD3_FMA(-cos_q_2,t5,0.11208)),
-    t10 = TACHI_DD3_FMA(qd_0,qd_0*TACHI_DD3_FMA(cos_q_1,TACHI_DD3_FMA(t1,t8,0.38282*sin_q_1),-(sin_q_2*(0.1152+t5))),-(0.1152*(sin_q_2*(qd_2*t2)))),
-    t11 = 2.82528*t6,
-    t12 = TACHI_DD3_FMA(-0.9,qd_1,tau_1)-TACHI_DD3_FMA(0.5,(double)((qd_1 > 0.0) - (qd_1 < 0.0)),t10+TACHI_DD3_FMA(13.2435,cos_q_1,t11)),
-    t13 = TACHI_DD3_FMA(0.2304,cos_q_2,0.52548),
-    t14 = TACHI_DD3_FMA(0.1152,cos_q_2,0.06608)/t13,
-    t15 = qd_0*(qd_0*TACHI_DD3_FMA(cos_q_1,TACHI_DD3_FMA(t1,0.1152+t7,-(0.06458*sin_q_1)),-(sin_q_2*t5))),
-    t16 = TACHI_DD3_FMA(0.3,(double)((qd_2 > 0.0) - (qd_2 < 0.0)),TACHI_DD3_FMA(sin_q_2,qd_1*(0.1152*qd_1),t15)+t11),
-    t17 = TACHI_DD3_FMA(-(t14 * t14),t13,0.07008),
-    t18 = TACHI_DD3_FMA(-t14,t12,TACHI_DD3_FMA(-0.5,qd_2,tau_2)-t16)/t17;
-    qdd_out[0] = (TACHI_DD3_FMA(-1.2,qd_0,tau_0)-t4)/t9;
-    qdd_out[1] = TACHI_DD3_FMA(-t14,t18,t12/t13);
-    qdd_out[2] = t18;
-    return (t9 > 0.0 && t13 > 0.0 && t17 > 0.0)
-        ? TACHI_DD3_FD_OK : TACHI_DD3_FD_NOT_POSITIVE;
+    TACHI_DD3_REAL sc[6];
+    tachi_dd3_sincos(q[1], &sc[2], &sc[3]);
+    tachi_dd3_sincos(q[2], &sc[4], &sc[5]);
+    return tachi_dd3_forward_dynamics_k(q, qd, tau, sc, qdd_out);
 }
 
 /* energy: 38 ops */
@@ -298,10 +352,10 @@ void tachi_dd3_energy(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI
     TACHI_DD3_REAL sin_q_1, cos_q_1;
     tachi_dd3_sincos(q_1, &sin_q_1, &cos_q_1);
     const TACHI_DD3_REAL
-    t0 = TACHI_DD3_FMA(qd_1,TACHI_DD3_FMA(cos_q_2,0.1152*(qd_2+qd_1),TACHI_DD3_FMA(0.26274,qd_1,0.06608*qd_2)),qd_2*(0.03504*qd_2)),
-    t1 = TACHI_DD3_FMA(TACHI_DD3_FMA(cos_q_1,cos_q_2,-(sin_q_1*sin_q_2)),TACHI_DD3_FMA(0.06458,cos_q_2,0.1152),0.19141*cos_q_1),
+    t0 = TACHI_DD3_FMA(qd_1,TACHI_DD3_FMA(cos_q_2,k9*(qd_2+qd_1),TACHI_DD3_FMA(0.26274,qd_1,k12*qd_2)),qd_2*(0.03504*qd_2)),
+    t1 = TACHI_DD3_FMA(TACHI_DD3_FMA(cos_q_1,cos_q_2,-(sin_q_1*sin_q_2)),TACHI_DD3_FMA(k1,cos_q_2,k9),0.19141*cos_q_1),
     t2 = TACHI_DD3_FMA(qd_0,qd_0*TACHI_DD3_FMA(cos_q_1,t1,TACHI_DD3_FMA(-cos_q_2,0.03229*cos_q_2,0.05604)),t0),
-    t3 = TACHI_DD3_FMA(13.2435,sin_q_1,TACHI_DD3_FMA(2.82528,TACHI_DD3_FMA(cos_q_1,sin_q_2,sin_q_1*cos_q_2),27.3699));
+    t3 = TACHI_DD3_FMA(k10,sin_q_1,TACHI_DD3_FMA(k8,TACHI_DD3_FMA(cos_q_1,sin_q_2,sin_q_1*cos_q_2),27.3699));
     E_out[0] = t2;
     E_out[1] = t3;
 }
@@ -325,30 +379,14 @@ void tachi_dd3_fk_cartesian(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], TACHI
     X_out[2] = TACHI_DD3_FMA(cos_q_1,t1,sin_q_1*t0)+0.3;
 }
 
-/* jacobian_cartesian: 29 ops */
+/* jacobian_cartesian: 29 ops (in C composed of the functions it calls) */
 void tachi_dd3_jacobian_cartesian(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL J_out[TACHI_DD3_AT_LEAST(9)])
 {
-    const TACHI_DD3_REAL q_0 = q[0], q_1 = q[1], q_2 = q[2];
-    TACHI_DD3_REAL sin_q_0, cos_q_0;
-    tachi_dd3_sincos(q_0, &sin_q_0, &cos_q_0);
-    TACHI_DD3_REAL sin_q_1, cos_q_1;
-    tachi_dd3_sincos(q_1, &sin_q_1, &cos_q_1);
-    TACHI_DD3_REAL sin_q_2, cos_q_2;
-    tachi_dd3_sincos(q_2, &sin_q_2, &cos_q_2);
-    const TACHI_DD3_REAL
-    t0 = 0.35*TACHI_DD3_FMA(cos_q_1,cos_q_2,-(sin_q_1*sin_q_2)),
-    t1 = TACHI_DD3_FMA(0.4,cos_q_1,t0),
-    t2 = 0.35*TACHI_DD3_FMA(cos_q_1,sin_q_2,sin_q_1*cos_q_2),
-    t3 = TACHI_DD3_FMA(0.4,sin_q_1,t2);
-    J_out[0] = -(sin_q_0*t1);
-    J_out[1] = -(cos_q_0*t3);
-    J_out[2] = -(cos_q_0*t2);
-    J_out[3] = cos_q_0*t1;
-    J_out[4] = -(sin_q_0*t3);
-    J_out[5] = -(sin_q_0*t2);
-    J_out[6] = 0.0;
-    J_out[7] = t1;
-    J_out[8] = t0;
+    TACHI_DD3_REAL sc[6];
+    tachi_dd3_sincos(q[0], &sc[0], &sc[1]);
+    tachi_dd3_sincos(q[1], &sc[2], &sc[3]);
+    tachi_dd3_sincos(q[2], &sc[4], &sc[5]);
+    tachi_dd3_jacobian_cartesian_k(q, sc, J_out);
 }
 
 /* jdot_cartesian: 56 ops */
@@ -434,15 +472,15 @@ void tachi_dd3_impedance_torque_cartesian(const TACHI_DD3_REAL q[TACHI_DD3_AT_LE
     TACHI_DD3_REAL sin_q_0, cos_q_0;
     tachi_dd3_sincos(q_0, &sin_q_0, &cos_q_0);
     const TACHI_DD3_REAL
-    t0 = 0.06458*cos_q_2,
+    t0 = k1*cos_q_2,
     t1 = qd_2+qd_1,
-    t2 = TACHI_DD3_FMA(sin_q_2,qd_0*TACHI_DD3_FMA(cos_q_2,0.12916*t1,0.2304*qd_1),qdd_0*TACHI_DD3_FMA(-cos_q_2,t0,0.11208)),
+    t2 = TACHI_DD3_FMA(sin_q_2,qd_0*TACHI_DD3_FMA(cos_q_2,k2*t1,k3*qd_1),qdd_0*TACHI_DD3_FMA(-cos_q_2,t0,k4)),
     t3 = TACHI_DD3_FMA(cos_q_1,cos_q_2,-(sin_q_1*sin_q_2)),
-    t4 = 0.12916*cos_q_2,
-    t5 = 0.2304+t4,
+    t4 = k2*cos_q_2,
+    t5 = k3+t4,
     t6 = TACHI_DD3_FMA(cos_q_1,sin_q_2,sin_q_1*cos_q_2),
     t7 = qd_2+(2.0 * qd_1),
-    t8 = TACHI_DD3_FMA(sin_q_1,TACHI_DD3_FMA(-0.76564,qd_1,0.12916*qd_2),-(t6*TACHI_DD3_FMA(cos_q_2,0.25832*t1,0.2304*t7))),
+    t8 = TACHI_DD3_FMA(sin_q_1,TACHI_DD3_FMA(-k5,qd_1,k2*qd_2),-(t6*TACHI_DD3_FMA(cos_q_2,k6*t1,k3*t7))),
     t9 = 0.35*t3,
     t10 = TACHI_DD3_FMA(0.4,cos_q_1,t9),
     t11 = cos_q_0*t10,
@@ -475,135 +513,48 @@ void tachi_dd3_impedance_torque_cartesian(const TACHI_DD3_REAL q[TACHI_DD3_AT_LE
     t38 = t34+TACHI_DD3_FMA(K_5,t37,TACHI_DD3_FMA(K_4,t36,K_3*t35)),
     t39 = TACHI_DD3_FMA(M_2,t30,TACHI_DD3_FMA(M_1,t28,M_0*t24))+TACHI_DD3_FMA(B_2,t33,TACHI_DD3_FMA(B_1,t31,-(B_0*t32))),
     t40 = t39+TACHI_DD3_FMA(K_2,t37,TACHI_DD3_FMA(K_1,t36,K_0*t35)),
-    t41 = TACHI_DD3_FMA(cos_q_1,TACHI_DD3_FMA(qd_0,t8,qdd_0*TACHI_DD3_FMA(t3,t5,0.38282*cos_q_1)),t2)-TACHI_DD3_FMA(t11,t38,-(t17*t40)),
-    t42 = 2.82528*t3,
-    t43 = TACHI_DD3_FMA(cos_q_2,0.1152*(qdd_2+(2.0 * qdd_1)),TACHI_DD3_FMA(13.2435,cos_q_1,TACHI_DD3_FMA(0.52548,qdd_1,TACHI_DD3_FMA(0.06608,qdd_2,t42)))),
-    t44 = TACHI_DD3_FMA(qd_0,qd_0*TACHI_DD3_FMA(cos_q_1,TACHI_DD3_FMA(t6,t5,0.38282*sin_q_1),-(sin_q_2*(0.1152+t0))),TACHI_DD3_FMA(-sin_q_2,0.1152*(qd_2*t7),t43)),
+    t41 = TACHI_DD3_FMA(cos_q_1,TACHI_DD3_FMA(qd_0,t8,qdd_0*TACHI_DD3_FMA(t3,t5,k7*cos_q_1)),t2)-TACHI_DD3_FMA(t11,t38,-(t17*t40)),
+    t42 = k8*t3,
+    t43 = TACHI_DD3_FMA(cos_q_2,k9*(qdd_2+(2.0 * qdd_1)),TACHI_DD3_FMA(k10,cos_q_1,TACHI_DD3_FMA(k11,qdd_1,TACHI_DD3_FMA(k12,qdd_2,t42)))),
+    t44 = TACHI_DD3_FMA(qd_0,qd_0*TACHI_DD3_FMA(cos_q_1,TACHI_DD3_FMA(t6,t5,k7*sin_q_1),-(sin_q_2*(k9+t0))),TACHI_DD3_FMA(-sin_q_2,k9*(qd_2*t7),t43)),
     t45 = TACHI_DD3_FMA(M_8,t30,TACHI_DD3_FMA(M_7,t28,M_6*t24))+TACHI_DD3_FMA(B_8,t33,TACHI_DD3_FMA(B_7,t31,-(B_6*t32))),
     t46 = t45+TACHI_DD3_FMA(K_8,t37,TACHI_DD3_FMA(K_7,t36,K_6*t35)),
     t47 = (t44-TACHI_DD3_FMA(t10,t46,-TACHI_DD3_FMA(t25,t38,t21*t40)))+TACHI_DD3_FMA(0.5,(double)((qd_1 > 0.0) - (qd_1 < 0.0)),0.9*qd_1),
-    t48 = TACHI_DD3_FMA(qdd_1,TACHI_DD3_FMA(0.1152,cos_q_2,0.06608),TACHI_DD3_FMA(sin_q_2,qd_1*(0.1152*qd_1),TACHI_DD3_FMA(0.07008,qdd_2,t42))),
-    t49 = qd_0*(qd_0*TACHI_DD3_FMA(cos_q_1,TACHI_DD3_FMA(t6,0.1152+t4,-(0.06458*sin_q_1)),-(sin_q_2*t0))),
+    t48 = TACHI_DD3_FMA(qdd_1,TACHI_DD3_FMA(k9,cos_q_2,k12),TACHI_DD3_FMA(sin_q_2,qd_1*(k9*qd_1),TACHI_DD3_FMA(k13,qdd_2,t42))),
+    t49 = qd_0*(qd_0*TACHI_DD3_FMA(cos_q_1,TACHI_DD3_FMA(t6,k9+t4,-(k1*sin_q_1)),-(sin_q_2*t0))),
     t50 = ((t48+t49)-TACHI_DD3_FMA(t9,t46,-TACHI_DD3_FMA(t26,t38,t22*t40)))+TACHI_DD3_FMA(0.3,(double)((qd_2 > 0.0) - (qd_2 < 0.0)),0.5*qd_2);
     tau_out[0] = t41+TACHI_DD3_FMA(0.6,(double)((qd_0 > 0.0) - (qd_0 < 0.0)),1.2*qd_0);
     tau_out[1] = t47;
     tau_out[2] = t50;
 }
 
-/* force_estimate_cartesian: 226 ops */
+/* force_estimate_cartesian: 226 ops (in C composed of the functions it calls) */
 void tachi_dd3_force_estimate_cartesian(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qdd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL tau[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL Fe_out[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL status_out[TACHI_DD3_AT_LEAST(2)])
 {
-    const TACHI_DD3_REAL q_0 = q[0], q_1 = q[1], q_2 = q[2];
-    const TACHI_DD3_REAL qd_0 = qd[0], qd_1 = qd[1], qd_2 = qd[2];
-    const TACHI_DD3_REAL qdd_0 = qdd[0], qdd_1 = qdd[1], qdd_2 = qdd[2];
-    const TACHI_DD3_REAL tau_0 = tau[0], tau_1 = tau[1], tau_2 = tau[2];
-    TACHI_DD3_REAL sin_q_0, cos_q_0;
-    tachi_dd3_sincos(q_0, &sin_q_0, &cos_q_0);
-    TACHI_DD3_REAL sin_q_1, cos_q_1;
-    tachi_dd3_sincos(q_1, &sin_q_1, &cos_q_1);
-    TACHI_DD3_REAL sin_q_2, cos_q_2;
-    tachi_dd3_sincos(q_2, &sin_q_2, &cos_q_2);
-    const TACHI_DD3_REAL
-    t0 = TACHI_DD3_FMA(cos_q_1,cos_q_2,-(sin_q_1*sin_q_2)),
-    t1 = 0.35*t0,
-    t2 = TACHI_DD3_FMA(0.4,cos_q_1,t1),
-    t3 = sin_q_0*t2,
-    t4 = 0.06458*cos_q_2,
-    t5 = qd_2+qd_1,
-    t6 = TACHI_DD3_FMA(sin_q_2,qd_0*TACHI_DD3_FMA(cos_q_2,0.12916*t5,0.2304*qd_1),qdd_0*TACHI_DD3_FMA(-cos_q_2,t4,0.11208)),
-    t7 = 0.12916*cos_q_2,
-    t8 = 0.2304+t7,
-    t9 = TACHI_DD3_FMA(cos_q_1,sin_q_2,sin_q_1*cos_q_2),
-    t10 = qd_2+(2.0 * qd_1),
-    t11 = TACHI_DD3_FMA(sin_q_1,TACHI_DD3_FMA(-0.76564,qd_1,0.12916*qd_2),-(t9*TACHI_DD3_FMA(cos_q_2,0.25832*t5,0.2304*t10))),
-    t12 = TACHI_DD3_FMA(cos_q_1,TACHI_DD3_FMA(qd_0,t11,qdd_0*TACHI_DD3_FMA(t0,t8,0.38282*cos_q_1)),t6)+TACHI_DD3_FMA(0.6,(double)((qd_0 > 0.0) - (qd_0 < 0.0)),1.2*qd_0),
-    t13 = t12-tau_0,
-    t14 = 0.35*t9,
-    t15 = TACHI_DD3_FMA(0.4,sin_q_1,t14),
-    t16 = cos_q_0*t15,
-    t17 = 2.82528*t0,
-    t18 = TACHI_DD3_FMA(cos_q_2,0.1152*(qdd_2+(2.0 * qdd_1)),TACHI_DD3_FMA(13.2435,cos_q_1,TACHI_DD3_FMA(0.52548,qdd_1,TACHI_DD3_FMA(0.06608,qdd_2,t17)))),
-    t19 = TACHI_DD3_FMA(qd_0,qd_0*TACHI_DD3_FMA(cos_q_1,TACHI_DD3_FMA(t9,t8,0.38282*sin_q_1),-(sin_q_2*(0.1152+t4))),TACHI_DD3_FMA(-sin_q_2,0.1152*(qd_2*t10),t18)),
-    t20 = (t19+TACHI_DD3_FMA(0.5,(double)((qd_1 > 0.0) - (qd_1 < 0.0)),0.9*qd_1))-tau_1,
-    t21 = cos_q_0*t14,
-    t22 = TACHI_DD3_FMA(qdd_1,TACHI_DD3_FMA(0.1152,cos_q_2,0.06608),TACHI_DD3_FMA(sin_q_2,qd_1*(0.1152*qd_1),TACHI_DD3_FMA(0.07008,qdd_2,t17))),
-    t23 = qd_0*(qd_0*TACHI_DD3_FMA(cos_q_1,TACHI_DD3_FMA(t9,0.1152+t7,-(0.06458*sin_q_1)),-(sin_q_2*t4))),
-    t24 = ((t22+t23)+TACHI_DD3_FMA(0.3,(double)((qd_2 > 0.0) - (qd_2 < 0.0)),0.5*qd_2))-tau_2,
-    t25 = TACHI_DD3_FMA(t21,t24,TACHI_DD3_FMA(t16,t20,t3*t13)),
-    t26 = ((t3 * t3)+(t16 * t16))+(t21 * t21),
-    t27 = cos_q_0*t2,
-    t28 = sin_q_0*t15,
-    t29 = sin_q_0*t14,
-    t30 = ((t27 * t27)+(t28 * t28))+(t29 * t29),
-    t31 = (t2 * t2)+(t1 * t1),
-    t32 = TACHI_DD3_FMA(t29,t1,t28*t2),
-    t33 = TACHI_DD3_FMA(t1,t29,t2*t28),
-    t34 = TACHI_DD3_FMA(t29,t21,TACHI_DD3_FMA(t28,t16,-(t27*t3))),
-    t35 = TACHI_DD3_FMA(t1,t21,t2*t16),
-    t36 = TACHI_DD3_FMA(t26,TACHI_DD3_FMA(t30,t31,-(t32*t33)),-(TACHI_DD3_FMA(t21,t29,TACHI_DD3_FMA(t16,t28,-(t3*t27)))*TACHI_DD3_FMA(t34,t31,-(t32*t35)))),
-    t37 = sqrt(fmax(TACHI_DD3_FMA(-TACHI_DD3_FMA(t21,t1,t16*t2),TACHI_DD3_FMA(t30,t35,-(t34*t33)),t36),0.0)),
-    t38 = fmax(0.0,1.0-(t37/0.01)),
-    t39 = 0.0025000000000000005*(t38 * t38),
-    t40 = t26+t39,
-    t41 = t34/t40,
-    t42 = TACHI_DD3_FMA(t41,t25,TACHI_DD3_FMA(-t29,t24,TACHI_DD3_FMA(t27,t13,-(t28*t20)))),
-    t43 = TACHI_DD3_FMA(-(t41 * t41),t40,t30+t39),
-    t44 = t35/t40,
-    t45 = TACHI_DD3_FMA(t44*t41,t40,-t33)/t43,
-    t46 = (TACHI_DD3_FMA(t1,t24,t2*t20)-TACHI_DD3_FMA(t45,t42,t44*t25))/((t31+t39)-TACHI_DD3_FMA(t45 * t45,t43,(t44 * t44)*t40)),
-    t47 = TACHI_DD3_FMA(-t45,t46,t42/t43);
-    Fe_out[0] = -((t25/t40)+TACHI_DD3_FMA(t41,t47,-(t44*t46)));
-    Fe_out[1] = t47;
-    Fe_out[2] = t46;
-    status_out[0] = (t37 < 0.01) ? 1.0 : 0.0;
-    status_out[1] = t37;
+    TACHI_DD3_REAL sc[6], J[9], text[3];
+    tachi_dd3_sincos(q[0], &sc[0], &sc[1]);
+    tachi_dd3_sincos(q[1], &sc[2], &sc[3]);
+    tachi_dd3_sincos(q[2], &sc[4], &sc[5]);
+    tachi_dd3_jacobian_cartesian_k(q, sc, J);
+    tachi_dd3_inverse_dynamics_k(q, qd, qdd, sc, text);
+    text[0] -= tau[0];
+    text[1] -= tau[1];
+    text[2] -= tau[2];
+    tachi_dd3_damped_lsq_3(J, text, Fe_out, status_out);
 }
 
-/* forward_dynamics_cartesian: 135 ops */
+/* forward_dynamics_cartesian: 135 ops (in C composed of the functions it calls) */
 int tachi_dd3_forward_dynamics_cartesian(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL tau[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL Fe[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL qdd_out[TACHI_DD3_AT_LEAST(3)])
 {
-    const TACHI_DD3_REAL q_0 = q[0], q_1 = q[1], q_2 = q[2];
-    const TACHI_DD3_REAL qd_0 = qd[0], qd_1 = qd[1], qd_2 = qd[2];
-    const TACHI_DD3_REAL tau_0 = tau[0], tau_1 = tau[1], tau_2 = tau[2];
-    const TACHI_DD3_REAL Fe_0 = Fe[0], Fe_1 = Fe[1], Fe_2 = Fe[2];
-    TACHI_DD3_REAL sin_q_0, cos_q_0;
-    tachi_dd3_sincos(q_0, &sin_q_0, &cos_q_0);
-    TACHI_DD3_REAL sin_q_1, cos_q_1;
-    tachi_dd3_sincos(q_1, &sin_q_1, &cos_q_1);
-    TACHI_DD3_REAL sin_q_2, cos_q_2;
-    tachi_dd3_sincos(q_2, &sin_q_2, &cos_q_2);
-    const TACHI_DD3_REAL
-    t0 = TACHI_DD3_FMA(cos_q_1,cos_q_2,-(sin_q_1*sin_q_2)),
-    t1 = 0.35*t0,
-    t2 = TACHI_DD3_FMA(0.4,cos_q_1,t1),
-    t3 = qd_2+qd_1,
-    t4 = TACHI_DD3_FMA(cos_q_1,sin_q_2,sin_q_1*cos_q_2),
-    t5 = qd_2+(2.0 * qd_1),
-    t6 = TACHI_DD3_FMA(sin_q_1,TACHI_DD3_FMA(-0.76564,qd_1,0.12916*qd_2),-(t4*TACHI_DD3_FMA(cos_q_2,0.25832*t3,0.2304*t5))),
-    t7 = TACHI_DD3_FMA(0.6,(double)((qd_0 > 0.0) - (qd_0 < 0.0)),qd_0*TACHI_DD3_FMA(cos_q_1,t6,sin_q_2*TACHI_DD3_FMA(cos_q_2,0.12916*t3,0.2304*qd_1))),
-    t8 = 0.06458*cos_q_2,
-    t9 = 0.12916*cos_q_2,
-    t10 = 0.2304+t9,
-    t11 = TACHI_DD3_FMA(cos_q_1,TACHI_DD3_FMA(t0,t10,0.38282*cos_q_1),TACHI_DD3_FMA(-cos_q_2,t8,0.11208)),
-    t12 = 0.35*t4,
-    t13 = TACHI_DD3_FMA(0.4,sin_q_1,t12),
-    t14 = TACHI_DD3_FMA(-0.9,qd_1,tau_1+TACHI_DD3_FMA(t2,Fe_2,-TACHI_DD3_FMA(sin_q_0*t13,Fe_1,(cos_q_0*t13)*Fe_0))),
-    t15 = qd_0*(qd_0*TACHI_DD3_FMA(cos_q_1,TACHI_DD3_FMA(t4,t10,0.38282*sin_q_1),-(sin_q_2*(0.1152+t8)))),
-    t16 = 2.82528*t0,
-    t17 = TACHI_DD3_FMA(0.5,(double)((qd_1 > 0.0) - (qd_1 < 0.0)),TACHI_DD3_FMA(-0.1152,sin_q_2*(qd_2*t5),t15)+TACHI_DD3_FMA(13.2435,cos_q_1,t16)),
-    t18 = t14-t17,
-    t19 = TACHI_DD3_FMA(0.2304,cos_q_2,0.52548),
-    t20 = TACHI_DD3_FMA(0.1152,cos_q_2,0.06608)/t19,
-    t21 = TACHI_DD3_FMA(-0.5,qd_2,tau_2+TACHI_DD3_FMA(t1,Fe_2,-TACHI_DD3_FMA(sin_q_0*t12,Fe_1,(cos_q_0*t12)*Fe_0))),
-    t22 = qd_0*(qd_0*TACHI_DD3_FMA(cos_q_1,TACHI_DD3_FMA(t4,0.1152+t9,-(0.06458*sin_q_1)),-(sin_q_2*t8))),
-    t23 = TACHI_DD3_FMA(0.3,(double)((qd_2 > 0.0) - (qd_2 < 0.0)),TACHI_DD3_FMA(sin_q_2,qd_1*(0.1152*qd_1),t22)+t16),
-    t24 = TACHI_DD3_FMA(-(t20 * t20),t19,0.07008),
-    t25 = TACHI_DD3_FMA(-t20,t18,t21-t23)/t24;
-    qdd_out[0] = (TACHI_DD3_FMA(-1.2,qd_0,tau_0+TACHI_DD3_FMA(cos_q_0*t2,Fe_1,-((sin_q_0*t2)*Fe_0)))-t7)/t11;
-    qdd_out[1] = TACHI_DD3_FMA(-t20,t25,t18/t19);
-    qdd_out[2] = t25;
-    return (t11 > 0.0 && t19 > 0.0 && t24 > 0.0)
-        ? TACHI_DD3_FD_OK : TACHI_DD3_FD_NOT_POSITIVE;
+    TACHI_DD3_REAL sc[6], J[9], t[3];
+    tachi_dd3_sincos(q[0], &sc[0], &sc[1]);
+    tachi_dd3_sincos(q[1], &sc[2], &sc[3]);
+    tachi_dd3_sincos(q[2], &sc[4], &sc[5]);
+    tachi_dd3_jacobian_cartesian_k(q, sc, J);
+    t[0] = tau[0] + (J[0] * Fe[0] + J[3] * Fe[1] + J[6] * Fe[2]);
+    t[1] = tau[1] + (J[1] * Fe[0] + J[4] * Fe[1] + J[7] * Fe[2]);
+    t[2] = tau[2] + (J[2] * Fe[0] + J[5] * Fe[1] + J[8] * Fe[2]);
+    return tachi_dd3_forward_dynamics_k(q, qd, t, sc, qdd_out);
 }
 
 /* fk_cylindrical: 23 ops */
@@ -820,15 +771,15 @@ void tachi_dd3_impedance_torque_cylindrical(const TACHI_DD3_REAL q[TACHI_DD3_AT_
     TACHI_DD3_REAL sin_q_0, cos_q_0;
     tachi_dd3_sincos(q_0, &sin_q_0, &cos_q_0);
     const TACHI_DD3_REAL
-    t0 = 0.06458*cos_q_2,
+    t0 = k1*cos_q_2,
     t1 = qd_2+qd_1,
-    t2 = TACHI_DD3_FMA(sin_q_2,qd_0*TACHI_DD3_FMA(cos_q_2,0.12916*t1,0.2304*qd_1),qdd_0*TACHI_DD3_FMA(-cos_q_2,t0,0.11208)),
+    t2 = TACHI_DD3_FMA(sin_q_2,qd_0*TACHI_DD3_FMA(cos_q_2,k2*t1,k3*qd_1),qdd_0*TACHI_DD3_FMA(-cos_q_2,t0,k4)),
     t3 = TACHI_DD3_FMA(cos_q_1,cos_q_2,-(sin_q_1*sin_q_2)),
-    t4 = 0.12916*cos_q_2,
-    t5 = 0.2304+t4,
+    t4 = k2*cos_q_2,
+    t5 = k3+t4,
     t6 = TACHI_DD3_FMA(cos_q_1,sin_q_2,sin_q_1*cos_q_2),
     t7 = qd_2+(2.0 * qd_1),
-    t8 = TACHI_DD3_FMA(sin_q_1,TACHI_DD3_FMA(-0.76564,qd_1,0.12916*qd_2),-(t6*TACHI_DD3_FMA(cos_q_2,0.25832*t1,0.2304*t7))),
+    t8 = TACHI_DD3_FMA(sin_q_1,TACHI_DD3_FMA(-k5,qd_1,k2*qd_2),-(t6*TACHI_DD3_FMA(cos_q_2,k6*t1,k3*t7))),
     t9 = 0.35*t3,
     t10 = TACHI_DD3_FMA(0.4,cos_q_1,t9),
     t11 = cos_q_0*t10,
@@ -883,15 +834,15 @@ void tachi_dd3_impedance_torque_cylindrical(const TACHI_DD3_REAL q[TACHI_DD3_AT_
     t60 = t59+TACHI_DD3_FMA(K_5,t57,TACHI_DD3_FMA(K_4,t56,K_3*t55)),
     t61 = TACHI_DD3_FMA(t40,t60,t16*t58),
     t62 = TACHI_DD3_FMA(t17,t58,-(t41*t60)),
-    t63 = TACHI_DD3_FMA(cos_q_1,TACHI_DD3_FMA(qd_0,t8,qdd_0*TACHI_DD3_FMA(t3,t5,0.38282*cos_q_1)),t2)-TACHI_DD3_FMA(t11,t61,-(t12*t62)),
-    t64 = 2.82528*t3,
-    t65 = TACHI_DD3_FMA(cos_q_2,0.1152*(qdd_2+(2.0 * qdd_1)),TACHI_DD3_FMA(13.2435,cos_q_1,TACHI_DD3_FMA(0.52548,qdd_1,TACHI_DD3_FMA(0.06608,qdd_2,t64)))),
-    t66 = TACHI_DD3_FMA(qd_0,qd_0*TACHI_DD3_FMA(cos_q_1,TACHI_DD3_FMA(t6,t5,0.38282*sin_q_1),-(sin_q_2*(0.1152+t0))),TACHI_DD3_FMA(-sin_q_2,0.1152*(qd_2*t7),t65)),
+    t63 = TACHI_DD3_FMA(cos_q_1,TACHI_DD3_FMA(qd_0,t8,qdd_0*TACHI_DD3_FMA(t3,t5,k7*cos_q_1)),t2)-TACHI_DD3_FMA(t11,t61,-(t12*t62)),
+    t64 = k8*t3,
+    t65 = TACHI_DD3_FMA(cos_q_2,k9*(qdd_2+(2.0 * qdd_1)),TACHI_DD3_FMA(k10,cos_q_1,TACHI_DD3_FMA(k11,qdd_1,TACHI_DD3_FMA(k12,qdd_2,t64)))),
+    t66 = TACHI_DD3_FMA(qd_0,qd_0*TACHI_DD3_FMA(cos_q_1,TACHI_DD3_FMA(t6,t5,k7*sin_q_1),-(sin_q_2*(k9+t0))),TACHI_DD3_FMA(-sin_q_2,k9*(qd_2*t7),t65)),
     t67 = TACHI_DD3_FMA(M_8,t50,TACHI_DD3_FMA(M_7,t48,M_6*t38))+TACHI_DD3_FMA(B_8,t53,TACHI_DD3_FMA(B_7,t52,B_6*t51)),
     t68 = t67+TACHI_DD3_FMA(K_8,t57,TACHI_DD3_FMA(K_7,t56,K_6*t55)),
     t69 = (t66-TACHI_DD3_FMA(t10,t68,-TACHI_DD3_FMA(t29,t61,t26*t62)))+TACHI_DD3_FMA(0.5,(double)((qd_1 > 0.0) - (qd_1 < 0.0)),0.9*qd_1),
-    t70 = TACHI_DD3_FMA(qdd_1,TACHI_DD3_FMA(0.1152,cos_q_2,0.06608),TACHI_DD3_FMA(sin_q_2,qd_1*(0.1152*qd_1),TACHI_DD3_FMA(0.07008,qdd_2,t64))),
-    t71 = qd_0*(qd_0*TACHI_DD3_FMA(cos_q_1,TACHI_DD3_FMA(t6,0.1152+t4,-(0.06458*sin_q_1)),-(sin_q_2*t0))),
+    t70 = TACHI_DD3_FMA(qdd_1,TACHI_DD3_FMA(k9,cos_q_2,k12),TACHI_DD3_FMA(sin_q_2,qd_1*(k9*qd_1),TACHI_DD3_FMA(k13,qdd_2,t64))),
+    t71 = qd_0*(qd_0*TACHI_DD3_FMA(cos_q_1,TACHI_DD3_FMA(t6,k9+t4,-(k1*sin_q_1)),-(sin_q_2*t0))),
     t72 = ((t70+t71)-TACHI_DD3_FMA(t9,t68,-TACHI_DD3_FMA(t30,t61,t27*t62)))+TACHI_DD3_FMA(0.3,(double)((qd_2 > 0.0) - (qd_2 < 0.0)),0.5*qd_2);
     tau_out[0] = t63+TACHI_DD3_FMA(0.6,(double)((qd_0 > 0.0) - (qd_0 < 0.0)),1.2*qd_0);
     tau_out[1] = t69;
@@ -907,7 +858,7 @@ void tachi_dd3_force_estimate_cylindrical(const TACHI_DD3_REAL q[TACHI_DD3_AT_LE
     text[0] -= tau[0];
     text[1] -= tau[1];
     text[2] -= tau[2];
-    tachi_dd3_damped_lsq_cylindrical(J, text, Fe_out, status_out);
+    tachi_dd3_damped_lsq_3(J, text, Fe_out, status_out);
 }
 
 /* forward_dynamics_cylindrical: 162 ops (in C composed of the functions it calls) */
@@ -975,15 +926,7 @@ void tachi_dd3_regressor(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TA
     t39 = (t14 * t14)-(t24 * t24),
     t40 = -TACHI_DD3_FMA(t16,t14,t15),
     t41 = t24*t14;
-    Y_out[0] = 0.0;
-    Y_out[1] = 0.0;
-    Y_out[2] = 0.0;
-    Y_out[3] = 0.0;
-    Y_out[4] = 0.0;
-    Y_out[5] = 0.0;
-    Y_out[6] = 0.0;
-    Y_out[7] = 0.0;
-    Y_out[8] = 0.0;
+    for (int i = 0; i < 9; ++i) Y_out[i] = 0.0;
     Y_out[9] = qdd_0;
     Y_out[10] = qd_0;
     Y_out[11] = (double)((qd_0 > 0.0) - (qd_0 < 0.0));
@@ -1011,23 +954,7 @@ void tachi_dd3_regressor(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TA
     Y_out[33] = TACHI_DD3_FMA(t15,t23,TACHI_DD3_FMA(-t14,t31,TACHI_DD3_FMA(t27,t18,t24*t28)));
     Y_out[34] = TACHI_DD3_FMA(-t24,t29,TACHI_DD3_FMA(t16,t31,-(t30*t18)));
     Y_out[35] = TACHI_DD3_FMA(t15,t18,-(t24*t31));
-    Y_out[36] = 0.0;
-    Y_out[37] = 0.0;
-    Y_out[38] = 0.0;
-    Y_out[39] = 0.0;
-    Y_out[40] = 0.0;
-    Y_out[41] = 0.0;
-    Y_out[42] = 0.0;
-    Y_out[43] = 0.0;
-    Y_out[44] = 0.0;
-    Y_out[45] = 0.0;
-    Y_out[46] = 0.0;
-    Y_out[47] = 0.0;
-    Y_out[48] = 0.0;
-    Y_out[49] = 0.0;
-    Y_out[50] = 0.0;
-    Y_out[51] = 0.0;
-    Y_out[52] = 0.0;
+    for (int i = 36; i < 53; ++i) Y_out[i] = 0.0;
     Y_out[53] = t0;
     Y_out[54] = 0.0;
     Y_out[55] = -t1;
@@ -1050,36 +977,7 @@ void tachi_dd3_regressor(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TA
     Y_out[72] = t39;
     Y_out[73] = t40;
     Y_out[74] = t41;
-    Y_out[75] = 0.0;
-    Y_out[76] = 0.0;
-    Y_out[77] = 0.0;
-    Y_out[78] = 0.0;
-    Y_out[79] = 0.0;
-    Y_out[80] = 0.0;
-    Y_out[81] = 0.0;
-    Y_out[82] = 0.0;
-    Y_out[83] = 0.0;
-    Y_out[84] = 0.0;
-    Y_out[85] = 0.0;
-    Y_out[86] = 0.0;
-    Y_out[87] = 0.0;
-    Y_out[88] = 0.0;
-    Y_out[89] = 0.0;
-    Y_out[90] = 0.0;
-    Y_out[91] = 0.0;
-    Y_out[92] = 0.0;
-    Y_out[93] = 0.0;
-    Y_out[94] = 0.0;
-    Y_out[95] = 0.0;
-    Y_out[96] = 0.0;
-    Y_out[97] = 0.0;
-    Y_out[98] = 0.0;
-    Y_out[99] = 0.0;
-    Y_out[100] = 0.0;
-    Y_out[101] = 0.0;
-    Y_out[102] = 0.0;
-    Y_out[103] = 0.0;
-    Y_out[104] = 0.0;
+    for (int i = 75; i < 105; ++i) Y_out[i] = 0.0;
     Y_out[105] = t22;
     Y_out[106] = 0.0;
     Y_out[107] = -t26;
