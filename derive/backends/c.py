@@ -9,7 +9,9 @@ sincos kernel (Cody-Waite reduction by pi/2 and minimax polynomials; about
 1 ulp, falls back to libm for |x| > 1e5 or NaN); `fast_trig=False` calls libm.
 Products feeding a sum are written PREFIX_FMA(a, b, c), which is fma() when
 <math.h> defines FP_FAST_FMA (a target with hardware FMA, e.g. -march=native)
-and exactly a*b + c otherwise, so a plain -O2 build is unchanged.
+and exactly a*b + c otherwise, so a plain -O2 build is unchanged. Double builds
+write it through the file-local short names FMA(a, b, c) and FMS(a, b, c, d) =
+PREFIX_FMA(a, b, -(c*d)) (#undef at the end of the file).
 """
 from __future__ import annotations
 
@@ -127,7 +129,7 @@ class CPrinter(Printer):
         def mul(i):
             n = nodes[i]
             return n.args if (n.kind == "op" and n.op == "mul" and i in inlined) else None
-        macro = f"{self.prefix.upper()}_FMA"
+        macro = "FMA" if self.compact else f"{self.prefix.upper()}_FMA"   # FMA: file-local
 
         def fma(a, b, c):
             if not self.compact:
@@ -143,6 +145,11 @@ class CPrinter(Printer):
         else:
             if mul(x):
                 a, b = mul(x)
+                if self.compact and mul(y):    # a*b - c*d: FMS(a, b, c, d)
+                    c, d = mul(y)
+                    return (f"FMS({strip_outer(text[a])},"
+                            f"{strip_outer(text[b])},{strip_outer(text[c])},"
+                            f"{strip_outer(text[d])})")
                 return fma(text[a], text[b], _neg(text[y]))
             if mul(y):
                 a, b = mul(y)
@@ -171,15 +178,14 @@ class CPrinter(Printer):
         """sin/cos of an input become one call of the file's own sincos kernel (in a trig
         kernel, `kernel_mode`: read from sc[2i], sc[2i + 1]; ccompose.py)."""
         if self.kernel_mode:
-            pre, names = {}, []
+            pre, names = {}, {}
             for nd in prog.nodes:
-                if nd.kind == "op" and nd.op in ("sin", "cos") \
-                        and prog.nodes[nd.args[0]].kind == "input":
-                    i = 2 * prog.nodes[nd.args[0]].index + (nd.op == "cos")
-                    pre[nd.id] = f"sc_{i}"
-                    names.append(i)
-            return pre, [f"{self.prefix.upper()}_REAL const " + ", ".join(
-                f"sc_{i} = sc[{i}]" for i in sorted(set(names))) + ";"] if names else []
+                x = prog.nodes[nd.args[0]] if nd.kind == "op" and nd.args else None
+                if nd.op in ("sin", "cos") and x is not None and x.kind == "input":
+                    i = 2 * x.index + (nd.op == "cos")
+                    pre[nd.id] = names[i] = f"{nd.op[0]}q_{x.index}"
+            return pre, [f"const {self.prefix.upper()}_REAL " + ", ".join(
+                f"{names[i]} = sc[{i}]" for i in sorted(names)) + ";"] if names else []
         if not self.fast_trig:
             return {}, []
         by_arg: dict = {}
@@ -189,7 +195,7 @@ class CPrinter(Printer):
         pre, lines = {}, []
         for arg in sorted(by_arg):
             x = input_text(arg)
-            sn, cs = f"sin_{x}", f"cos_{x}"
+            sn, cs = (f"s{x}", f"c{x}") if self.compact else (f"sin_{x}", f"cos_{x}")
             for op, nid in by_arg[arg].items():
                 pre[nid] = sn if op == "sin" else cs
             lines.append(f"{self.prefix.upper()}_REAL {sn}, {cs};")

@@ -18,6 +18,20 @@
 #else
 #define TACHI_DD3_FMA(a, b, c) ((a) * (b) + (c))
 #endif
+/* The short file-local names the bodies below use (#undef at the end of this file):
+ * FMA(a, b, c) and FMS(a, b, c, d), a*b - c*d as exactly TACHI_DD3_FMA(a, b, -(c*d)). */
+#undef FMA
+#undef FMS
+#define FMA(a, b, c) TACHI_DD3_FMA(a, b, c)
+#define FMS(a, b, c, d) TACHI_DD3_FMA((a), (b), -((c) * (d)))
+/* Inlined into every caller (GCC and Clang force it: in a file this large their size
+ * heuristics would otherwise call the sincos kernel out of line): sincos and the small
+ * kernels of ccompose.py, whose callers' code is then what their standalone code was. */
+#if defined(__GNUC__)
+#define TACHI_DD3_INLINE static inline __attribute__((always_inline))
+#else
+#define TACHI_DD3_INLINE static inline
+#endif
 /* sin and cos of x in one call. x = k*pi/2 + r, with pi/2 split into a 33-bit and
  * a 53-bit part (Cody-Waite) so r is exact to ~1e-21 for |x| <= 1e5, |r| <= pi/4;
  * then minimax polynomials on [-pi/4, pi/4] (the coefficients published with
@@ -36,7 +50,7 @@
 #else
 #define TACHI_DD3_ROUND(x) (((x) + 0x1.8p52) - 0x1.8p52)
 #endif
-static inline void tachi_dd3_sincos(double x, double *s, double *c)
+TACHI_DD3_INLINE void tachi_dd3_sincos(double x, double *s, double *c)
 {
 #if defined(TACHI_DD3_SINCOS_LIBM)
     *s = sin(x);
@@ -106,12 +120,6 @@ static inline double tachi_dd3_atan2(double y, double x)
 #endif
 }
 
-/* The small kernels (ccompose.py) inlined into every caller, as their standalone code was. */
-#if defined(__GNUC__)
-#define TACHI_DD3_INLINE static inline __attribute__((always_inline))
-#else
-#define TACHI_DD3_INLINE static inline
-#endif
 const TACHI_DD3_REAL tachi_dd3_torque_limits[3] = {80.0, 60.0, 30.0};
 const TACHI_DD3_REAL tachi_dd3_viscous_friction[3] = {1.2, 0.9, 0.5};
 const TACHI_DD3_REAL tachi_dd3_coulomb_friction[3] = {0.6, 0.5, 0.3};
@@ -120,10 +128,10 @@ const TACHI_DD3_REAL tachi_dd3_rotor_inertia[3] = {0.012, 0.008, 0.004};
 static const TACHI_DD3_REAL k1 = 0.06458;
 static const TACHI_DD3_REAL k2 = 0.12916;
 static const TACHI_DD3_REAL k3 = 0.2304;
-static const TACHI_DD3_REAL k4 = 0.11208;
-static const TACHI_DD3_REAL k5 = 0.76564;
-static const TACHI_DD3_REAL k6 = 0.25832;
-static const TACHI_DD3_REAL k7 = 0.38282;
+static const TACHI_DD3_REAL k4 = 0.76564;
+static const TACHI_DD3_REAL k5 = 0.25832;
+static const TACHI_DD3_REAL k6 = 0.38282;
+static const TACHI_DD3_REAL k7 = 0.11208;
 static const TACHI_DD3_REAL k8 = 2.82528;
 static const TACHI_DD3_REAL k9 = 0.1152;
 static const TACHI_DD3_REAL k10 = 13.2435;
@@ -136,18 +144,18 @@ static const TACHI_DD3_REAL k14 = 0.0025000000000000005;
 TACHI_DD3_INLINE void tachi_dd3_jacobian_cartesian_k(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL sc[TACHI_DD3_AT_LEAST(6)], TACHI_DD3_REAL J_out[TACHI_DD3_AT_LEAST(9)])
 {
     (void)q;
-    TACHI_DD3_REAL const sc_0 = sc[0], sc_1 = sc[1], sc_2 = sc[2], sc_3 = sc[3], sc_4 = sc[4], sc_5 = sc[5];
+    const TACHI_DD3_REAL sq_0 = sc[0], cq_0 = sc[1], sq_1 = sc[2], cq_1 = sc[3], sq_2 = sc[4], cq_2 = sc[5];
     const TACHI_DD3_REAL
-    t0 = 0.35*TACHI_DD3_FMA(sc_3,sc_5,-(sc_2*sc_4)),
-    t1 = TACHI_DD3_FMA(0.4,sc_3,t0),
-    t2 = 0.35*TACHI_DD3_FMA(sc_3,sc_4,sc_2*sc_5),
-    t3 = TACHI_DD3_FMA(0.4,sc_2,t2);
-    J_out[0] = -(sc_0*t1);
-    J_out[1] = -(sc_1*t3);
-    J_out[2] = -(sc_1*t2);
-    J_out[3] = sc_1*t1;
-    J_out[4] = -(sc_0*t3);
-    J_out[5] = -(sc_0*t2);
+    t0 = 0.35*FMS(cq_1,cq_2,sq_1,sq_2),
+    t1 = FMA(0.4,cq_1,t0),
+    t2 = 0.35*FMA(cq_1,sq_2,sq_1*cq_2),
+    t3 = FMA(0.4,sq_1,t2);
+    J_out[0] = -(sq_0*t1);
+    J_out[1] = -(cq_0*t3);
+    J_out[2] = -(cq_0*t2);
+    J_out[3] = cq_0*t1;
+    J_out[4] = -(sq_0*t3);
+    J_out[5] = -(sq_0*t2);
     J_out[6] = 0.0;
     J_out[7] = t1;
     J_out[8] = t0;
@@ -159,26 +167,24 @@ static void tachi_dd3_inverse_dynamics_k(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEA
     (void)q;
     const TACHI_DD3_REAL qd_0 = qd[0], qd_1 = qd[1], qd_2 = qd[2];
     const TACHI_DD3_REAL qdd_0 = qdd[0], qdd_1 = qdd[1], qdd_2 = qdd[2];
-    TACHI_DD3_REAL const sc_2 = sc[2], sc_3 = sc[3], sc_4 = sc[4], sc_5 = sc[5];
+    const TACHI_DD3_REAL sq_1 = sc[2], cq_1 = sc[3], sq_2 = sc[4], cq_2 = sc[5];
     const TACHI_DD3_REAL
-    t0 = k1*sc_5,
+    t0 = k1*cq_2,
     t1 = qd_2+qd_1,
-    t2 = TACHI_DD3_FMA(sc_4,qd_0*TACHI_DD3_FMA(sc_5,k2*t1,k3*qd_1),qdd_0*TACHI_DD3_FMA(-sc_5,t0,k4)),
-    t3 = TACHI_DD3_FMA(sc_3,sc_5,-(sc_2*sc_4)),
-    t4 = k2*sc_5,
-    t5 = k3+t4,
-    t6 = TACHI_DD3_FMA(sc_3,sc_4,sc_2*sc_5),
-    t7 = qd_2+(2.0 * qd_1),
-    t8 = TACHI_DD3_FMA(sc_2,TACHI_DD3_FMA(-k5,qd_1,k2*qd_2),-(t6*TACHI_DD3_FMA(sc_5,k6*t1,k3*t7))),
-    t9 = TACHI_DD3_FMA(sc_3,TACHI_DD3_FMA(qd_0,t8,qdd_0*TACHI_DD3_FMA(t3,t5,k7*sc_3)),t2)+TACHI_DD3_FMA(0.6,(double)((qd_0 > 0.0) - (qd_0 < 0.0)),1.2*qd_0),
-    t10 = k8*t3,
-    t11 = TACHI_DD3_FMA(sc_5,k9*(qdd_2+(2.0 * qdd_1)),TACHI_DD3_FMA(k10,sc_3,TACHI_DD3_FMA(k11,qdd_1,TACHI_DD3_FMA(k12,qdd_2,t10)))),
-    t12 = TACHI_DD3_FMA(qd_0,qd_0*TACHI_DD3_FMA(sc_3,TACHI_DD3_FMA(t6,t5,k7*sc_2),-(sc_4*(k9+t0))),TACHI_DD3_FMA(-sc_4,k9*(qd_2*t7),t11)),
-    t13 = TACHI_DD3_FMA(qdd_1,TACHI_DD3_FMA(k9,sc_5,k12),TACHI_DD3_FMA(sc_4,qd_1*(k9*qd_1),TACHI_DD3_FMA(k13,qdd_2,t10))),
-    t14 = TACHI_DD3_FMA(qd_0,qd_0*TACHI_DD3_FMA(sc_3,TACHI_DD3_FMA(t6,k9+t4,-(k1*sc_2)),-(sc_4*t0)),t13);
-    tau_out[0] = t9;
-    tau_out[1] = t12+TACHI_DD3_FMA(0.5,(double)((qd_1 > 0.0) - (qd_1 < 0.0)),0.9*qd_1);
-    tau_out[2] = t14+TACHI_DD3_FMA(0.3,(double)((qd_2 > 0.0) - (qd_2 < 0.0)),0.5*qd_2);
+    t2 = FMS(cq_1,cq_2,sq_1,sq_2),
+    t3 = k2*cq_2,
+    t4 = k3+t3,
+    t5 = FMA(cq_1,sq_2,sq_1*cq_2),
+    t6 = qd_2+(2.0 * qd_1),
+    t7 = FMA(qd_0,FMS(sq_1,FMA(-k4,qd_1,k2*qd_2),t5,FMA(cq_2,k5*t1,k3*t6)),qdd_0*FMA(t2,t4,k6*cq_1)),
+    t8 = FMA(cq_1,t7,FMA(sq_2,qd_0*FMA(cq_2,k2*t1,k3*qd_1),qdd_0*FMA(-cq_2,t0,k7)))+FMA(0.6,(double)((qd_0 > 0.0) - (qd_0 < 0.0)),1.2*qd_0),
+    t9 = k8*t2,
+    t10 = FMA(cq_2,k9*(qdd_2+(2.0 * qdd_1)),FMA(k10,cq_1,FMA(k11,qdd_1,FMA(k12,qdd_2,t9)))),
+    t11 = FMA(qd_0,qd_0*FMS(cq_1,FMA(t5,t4,k6*sq_1),sq_2,k9+t0),FMA(-sq_2,k9*(qd_2*t6),t10))+FMA(0.5,(double)((qd_1 > 0.0) - (qd_1 < 0.0)),0.9*qd_1),
+    t12 = FMA(qd_0,qd_0*FMS(cq_1,FMS(t5,k9+t3,k1,sq_1),sq_2,t0),FMA(qdd_1,FMA(k9,cq_2,k12),FMA(sq_2,qd_1*(k9*qd_1),FMA(k13,qdd_2,t9))));
+    tau_out[0] = t8;
+    tau_out[1] = t11;
+    tau_out[2] = t12+FMA(0.3,(double)((qd_2 > 0.0) - (qd_2 < 0.0)),0.5*qd_2);
 }
 
 /* forward_dynamics_k: 105 ops (a kernel: sin and cos of q from sc) */
@@ -187,31 +193,29 @@ static int tachi_dd3_forward_dynamics_k(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAS
     (void)q;
     const TACHI_DD3_REAL qd_0 = qd[0], qd_1 = qd[1], qd_2 = qd[2];
     const TACHI_DD3_REAL tau_0 = tau[0], tau_1 = tau[1], tau_2 = tau[2];
-    TACHI_DD3_REAL const sc_2 = sc[2], sc_3 = sc[3], sc_4 = sc[4], sc_5 = sc[5];
+    const TACHI_DD3_REAL sq_1 = sc[2], cq_1 = sc[3], sq_2 = sc[4], cq_2 = sc[5];
     const TACHI_DD3_REAL
     t0 = qd_2+qd_1,
-    t1 = TACHI_DD3_FMA(sc_3,sc_4,sc_2*sc_5),
+    t1 = FMA(cq_1,sq_2,sq_1*cq_2),
     t2 = qd_2+(2.0 * qd_1),
-    t3 = TACHI_DD3_FMA(sc_2,TACHI_DD3_FMA(-k5,qd_1,k2*qd_2),-(t1*TACHI_DD3_FMA(sc_5,k6*t0,k3*t2))),
-    t4 = TACHI_DD3_FMA(0.6,(double)((qd_0 > 0.0) - (qd_0 < 0.0)),qd_0*TACHI_DD3_FMA(sc_3,t3,sc_4*TACHI_DD3_FMA(sc_5,k2*t0,k3*qd_1))),
-    t5 = k1*sc_5,
-    t6 = TACHI_DD3_FMA(sc_3,sc_5,-(sc_2*sc_4)),
-    t7 = k2*sc_5,
-    t8 = k3+t7,
-    t9 = TACHI_DD3_FMA(sc_3,TACHI_DD3_FMA(t6,t8,k7*sc_3),TACHI_DD3_FMA(-sc_5,t5,k4)),
-    t10 = TACHI_DD3_FMA(qd_0,qd_0*TACHI_DD3_FMA(sc_3,TACHI_DD3_FMA(t1,t8,k7*sc_2),-(sc_4*(k9+t5))),-(k9*(sc_4*(qd_2*t2)))),
-    t11 = k8*t6,
-    t12 = TACHI_DD3_FMA(-0.9,qd_1,tau_1)-TACHI_DD3_FMA(0.5,(double)((qd_1 > 0.0) - (qd_1 < 0.0)),t10+TACHI_DD3_FMA(k10,sc_3,t11)),
-    t13 = TACHI_DD3_FMA(k3,sc_5,k11),
-    t14 = TACHI_DD3_FMA(k9,sc_5,k12)/t13,
-    t15 = TACHI_DD3_FMA(qd_0,qd_0*TACHI_DD3_FMA(sc_3,TACHI_DD3_FMA(t1,k9+t7,-(k1*sc_2)),-(sc_4*t5)),sc_4*(qd_1*(k9*qd_1))),
-    t16 = TACHI_DD3_FMA(-0.5,qd_2,tau_2)-TACHI_DD3_FMA(0.3,(double)((qd_2 > 0.0) - (qd_2 < 0.0)),t15+t11),
-    t17 = TACHI_DD3_FMA(-(t14 * t14),t13,k13),
-    t18 = TACHI_DD3_FMA(-t14,t12,t16)/t17;
-    qdd_out[0] = (TACHI_DD3_FMA(-1.2,qd_0,tau_0)-t4)/t9;
-    qdd_out[1] = TACHI_DD3_FMA(-t14,t18,t12/t13);
-    qdd_out[2] = t18;
-    return (t9 > 0.0 && t13 > 0.0 && t17 > 0.0)
+    t3 = FMA(cq_1,FMS(sq_1,FMA(-k4,qd_1,k2*qd_2),t1,FMA(cq_2,k5*t0,k3*t2)),sq_2*FMA(cq_2,k2*t0,k3*qd_1)),
+    t4 = k1*cq_2,
+    t5 = FMS(cq_1,cq_2,sq_1,sq_2),
+    t6 = k2*cq_2,
+    t7 = k3+t6,
+    t8 = FMA(cq_1,FMA(t5,t7,k6*cq_1),FMA(-cq_2,t4,k7)),
+    t9 = k8*t5,
+    t10 = FMS(qd_0,qd_0*FMS(cq_1,FMA(t1,t7,k6*sq_1),sq_2,k9+t4),k9,sq_2*(qd_2*t2))+FMA(k10,cq_1,t9),
+    t11 = FMA(-0.9,qd_1,tau_1)-FMA(0.5,(double)((qd_1 > 0.0) - (qd_1 < 0.0)),t10),
+    t12 = FMA(k3,cq_2,k11),
+    t13 = FMA(k9,cq_2,k12)/t12,
+    t14 = FMA(0.3,(double)((qd_2 > 0.0) - (qd_2 < 0.0)),FMA(qd_0,qd_0*FMS(cq_1,FMS(t1,k9+t6,k1,sq_1),sq_2,t4),sq_2*(qd_1*(k9*qd_1)))+t9),
+    t15 = FMA(-(t13 * t13),t12,k13),
+    t16 = FMA(-t13,t11,FMA(-0.5,qd_2,tau_2)-t14)/t15;
+    qdd_out[0] = (FMA(-1.2,qd_0,tau_0)-FMA(0.6,(double)((qd_0 > 0.0) - (qd_0 < 0.0)),qd_0*t3))/t8;
+    qdd_out[1] = FMA(-t13,t16,t11/t12);
+    qdd_out[2] = t16;
+    return (t8 > 0.0 && t12 > 0.0 && t15 > 0.0)
         ? TACHI_DD3_FD_OK : TACHI_DD3_FD_NOT_POSITIVE;
 }
 
@@ -222,50 +226,49 @@ static void tachi_dd3_damped_lsq_3(const TACHI_DD3_REAL J[TACHI_DD3_AT_LEAST(9)]
     const TACHI_DD3_REAL J_6 = J[6], J_7 = J[7], J_8 = J[8];
     const TACHI_DD3_REAL text_0 = text[0], text_1 = text[1], text_2 = text[2];
     const TACHI_DD3_REAL
-    t0 = TACHI_DD3_FMA(J_2,text_2,TACHI_DD3_FMA(J_1,text_1,J_0*text_0)),
+    t0 = FMA(J_2,text_2,FMA(J_1,text_1,J_0*text_0)),
     t1 = ((J_0 * J_0)+(J_1 * J_1))+(J_2 * J_2),
     t2 = ((J_3 * J_3)+(J_4 * J_4))+(J_5 * J_5),
     t3 = ((J_6 * J_6)+(J_7 * J_7))+(J_8 * J_8),
-    t4 = TACHI_DD3_FMA(J_5,J_8,TACHI_DD3_FMA(J_4,J_7,J_3*J_6)),
-    t5 = TACHI_DD3_FMA(J_8,J_5,TACHI_DD3_FMA(J_7,J_4,J_6*J_3)),
-    t6 = TACHI_DD3_FMA(J_5,J_2,TACHI_DD3_FMA(J_4,J_1,J_3*J_0)),
-    t7 = TACHI_DD3_FMA(J_8,J_2,TACHI_DD3_FMA(J_7,J_1,J_6*J_0)),
-    t8 = TACHI_DD3_FMA(t1,TACHI_DD3_FMA(t2,t3,-(t4*t5)),-(TACHI_DD3_FMA(J_2,J_5,TACHI_DD3_FMA(J_1,J_4,J_0*J_3))*TACHI_DD3_FMA(t6,t3,-(t4*t7)))),
-    t9 = TACHI_DD3_FMA(TACHI_DD3_FMA(J_2,J_8,TACHI_DD3_FMA(J_1,J_7,J_0*J_6)),TACHI_DD3_FMA(t6,t5,-(t2*t7)),t8),
-    t10 = sqrt(fmax(t9,0.0)),
-    t11 = fmax(0.0,1.0-(t10/0.01)),
-    t12 = k14*(t11 * t11),
-    t13 = t1+t12,
-    t14 = t6/t13,
-    t15 = TACHI_DD3_FMA(-t14,t0,TACHI_DD3_FMA(J_5,text_2,TACHI_DD3_FMA(J_4,text_1,J_3*text_0))),
-    t16 = TACHI_DD3_FMA(-(t14 * t14),t13,t2+t12),
-    t17 = t7/t13,
-    t18 = TACHI_DD3_FMA(-(t17*t14),t13,t5)/t16,
-    t19 = (TACHI_DD3_FMA(J_8,text_2,TACHI_DD3_FMA(J_7,text_1,J_6*text_0))-TACHI_DD3_FMA(t18,t15,t17*t0))/((t3+t12)-TACHI_DD3_FMA(t18 * t18,t16,(t17 * t17)*t13)),
-    t20 = TACHI_DD3_FMA(-t18,t19,t15/t16);
-    Fe_out[0] = (t0/t13)-TACHI_DD3_FMA(t17,t19,t14*t20);
-    Fe_out[1] = t20;
-    Fe_out[2] = t19;
-    status_out[0] = (t10 < 0.01) ? 1.0 : 0.0;
-    status_out[1] = t10;
+    t4 = FMA(J_5,J_8,FMA(J_4,J_7,J_3*J_6)),
+    t5 = FMA(J_8,J_5,FMA(J_7,J_4,J_6*J_3)),
+    t6 = FMA(J_5,J_2,FMA(J_4,J_1,J_3*J_0)),
+    t7 = FMA(J_8,J_2,FMA(J_7,J_1,J_6*J_0)),
+    t8 = FMA(FMA(J_2,J_8,FMA(J_1,J_7,J_0*J_6)),FMS(t6,t5,t2,t7),FMS(t1,FMS(t2,t3,t4,t5),FMA(J_2,J_5,FMA(J_1,J_4,J_0*J_3)),FMS(t6,t3,t4,t7))),
+    t9 = sqrt(fmax(t8,0.0)),
+    t10 = fmax(0.0,1.0-(t9/0.01)),
+    t11 = k14*(t10 * t10),
+    t12 = t1+t11,
+    t13 = t6/t12,
+    t14 = FMA(-t13,t0,FMA(J_5,text_2,FMA(J_4,text_1,J_3*text_0))),
+    t15 = FMA(-(t13 * t13),t12,t2+t11),
+    t16 = t7/t12,
+    t17 = FMA(-(t16*t13),t12,t5)/t15,
+    t18 = (FMA(J_8,text_2,FMA(J_7,text_1,J_6*text_0))-FMA(t17,t14,t16*t0))/((t3+t11)-FMA(t17 * t17,t15,(t16 * t16)*t12)),
+    t19 = FMA(-t17,t18,t14/t15);
+    Fe_out[0] = (t0/t12)-FMA(t16,t18,t13*t19);
+    Fe_out[1] = t19;
+    Fe_out[2] = t18;
+    status_out[0] = (t9 < 0.01) ? 1.0 : 0.0;
+    status_out[1] = t9;
 }
 
 /* inertia: 21 ops */
 void tachi_dd3_inertia(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL I_out[TACHI_DD3_AT_LEAST(9)])
 {
     const TACHI_DD3_REAL q_1 = q[1], q_2 = q[2];
-    TACHI_DD3_REAL sin_q_2, cos_q_2;
-    tachi_dd3_sincos(q_2, &sin_q_2, &cos_q_2);
-    TACHI_DD3_REAL sin_q_1, cos_q_1;
-    tachi_dd3_sincos(q_1, &sin_q_1, &cos_q_1);
+    TACHI_DD3_REAL sq_2, cq_2;
+    tachi_dd3_sincos(q_2, &sq_2, &cq_2);
+    TACHI_DD3_REAL sq_1, cq_1;
+    tachi_dd3_sincos(q_1, &sq_1, &cq_1);
     const TACHI_DD3_REAL
-    t0 = TACHI_DD3_FMA(TACHI_DD3_FMA(cos_q_1,cos_q_2,-(sin_q_1*sin_q_2)),TACHI_DD3_FMA(k2,cos_q_2,k3),k7*cos_q_1),
-    t1 = TACHI_DD3_FMA(k9,cos_q_2,k12);
-    I_out[0] = TACHI_DD3_FMA(cos_q_1,t0,TACHI_DD3_FMA(-cos_q_2,k1*cos_q_2,k4));
+    t0 = FMA(cq_1,FMA(FMS(cq_1,cq_2,sq_1,sq_2),FMA(k2,cq_2,k3),k6*cq_1),FMA(-cq_2,k1*cq_2,k7)),
+    t1 = FMA(k9,cq_2,k12);
+    I_out[0] = t0;
     I_out[1] = 0.0;
     I_out[2] = 0.0;
     I_out[3] = 0.0;
-    I_out[4] = TACHI_DD3_FMA(k3,cos_q_2,k11);
+    I_out[4] = FMA(k3,cq_2,k11);
     I_out[5] = t1;
     I_out[6] = 0.0;
     I_out[7] = t1;
@@ -291,14 +294,14 @@ void tachi_dd3_coriolis(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TAC
 void tachi_dd3_gravity(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL g_out[TACHI_DD3_AT_LEAST(3)])
 {
     const TACHI_DD3_REAL q_1 = q[1], q_2 = q[2];
-    TACHI_DD3_REAL sin_q_1, cos_q_1;
-    tachi_dd3_sincos(q_1, &sin_q_1, &cos_q_1);
-    TACHI_DD3_REAL sin_q_2, cos_q_2;
-    tachi_dd3_sincos(q_2, &sin_q_2, &cos_q_2);
+    TACHI_DD3_REAL sq_1, cq_1;
+    tachi_dd3_sincos(q_1, &sq_1, &cq_1);
+    TACHI_DD3_REAL sq_2, cq_2;
+    tachi_dd3_sincos(q_2, &sq_2, &cq_2);
     const TACHI_DD3_REAL
-    t0 = k8*TACHI_DD3_FMA(cos_q_1,cos_q_2,-(sin_q_1*sin_q_2));
+    t0 = k8*FMS(cq_1,cq_2,sq_1,sq_2);
     g_out[0] = 0.0;
-    g_out[1] = TACHI_DD3_FMA(k10,cos_q_1,t0);
+    g_out[1] = FMA(k10,cq_1,t0);
     g_out[2] = t0;
 }
 
@@ -306,9 +309,9 @@ void tachi_dd3_gravity(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_
 void tachi_dd3_friction(const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL f_out[TACHI_DD3_AT_LEAST(3)])
 {
     const TACHI_DD3_REAL qd_0 = qd[0], qd_1 = qd[1], qd_2 = qd[2];
-    f_out[0] = TACHI_DD3_FMA(0.6,(double)((qd_0 > 0.0) - (qd_0 < 0.0)),1.2*qd_0);
-    f_out[1] = TACHI_DD3_FMA(0.5,(double)((qd_1 > 0.0) - (qd_1 < 0.0)),0.9*qd_1);
-    f_out[2] = TACHI_DD3_FMA(0.3,(double)((qd_2 > 0.0) - (qd_2 < 0.0)),0.5*qd_2);
+    f_out[0] = FMA(0.6,(double)((qd_0 > 0.0) - (qd_0 < 0.0)),1.2*qd_0);
+    f_out[1] = FMA(0.5,(double)((qd_1 > 0.0) - (qd_1 < 0.0)),0.9*qd_1);
+    f_out[2] = FMA(0.3,(double)((qd_2 > 0.0) - (qd_2 < 0.0)),0.5*qd_2);
 }
 
 /* nonlinear: 74 ops (in C composed of the functions it calls) */
@@ -347,36 +350,34 @@ void tachi_dd3_energy(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI
 {
     const TACHI_DD3_REAL q_1 = q[1], q_2 = q[2];
     const TACHI_DD3_REAL qd_0 = qd[0], qd_1 = qd[1], qd_2 = qd[2];
-    TACHI_DD3_REAL sin_q_2, cos_q_2;
-    tachi_dd3_sincos(q_2, &sin_q_2, &cos_q_2);
-    TACHI_DD3_REAL sin_q_1, cos_q_1;
-    tachi_dd3_sincos(q_1, &sin_q_1, &cos_q_1);
+    TACHI_DD3_REAL sq_2, cq_2;
+    tachi_dd3_sincos(q_2, &sq_2, &cq_2);
+    TACHI_DD3_REAL sq_1, cq_1;
+    tachi_dd3_sincos(q_1, &sq_1, &cq_1);
     const TACHI_DD3_REAL
-    t0 = TACHI_DD3_FMA(qd_1,TACHI_DD3_FMA(cos_q_2,k9*(qd_2+qd_1),TACHI_DD3_FMA(0.26274,qd_1,k12*qd_2)),qd_2*(0.03504*qd_2)),
-    t1 = TACHI_DD3_FMA(TACHI_DD3_FMA(cos_q_1,cos_q_2,-(sin_q_1*sin_q_2)),TACHI_DD3_FMA(k1,cos_q_2,k9),0.19141*cos_q_1),
-    t2 = TACHI_DD3_FMA(qd_0,qd_0*TACHI_DD3_FMA(cos_q_1,t1,TACHI_DD3_FMA(-cos_q_2,0.03229*cos_q_2,0.05604)),t0),
-    t3 = TACHI_DD3_FMA(k10,sin_q_1,TACHI_DD3_FMA(k8,TACHI_DD3_FMA(cos_q_1,sin_q_2,sin_q_1*cos_q_2),27.3699));
-    E_out[0] = t2;
-    E_out[1] = t3;
+    t0 = FMA(cq_1,FMA(FMS(cq_1,cq_2,sq_1,sq_2),FMA(k1,cq_2,k9),0.19141*cq_1),FMA(-cq_2,0.03229*cq_2,0.05604)),
+    t1 = FMA(qd_0,qd_0*t0,FMA(qd_1,FMA(cq_2,k9*(qd_2+qd_1),FMA(0.26274,qd_1,k12*qd_2)),qd_2*(0.03504*qd_2)));
+    E_out[0] = t1;
+    E_out[1] = FMA(k10,sq_1,FMA(k8,FMA(cq_1,sq_2,sq_1*cq_2),27.3699));
 }
 
 /* fk_cartesian: 18 ops */
 void tachi_dd3_fk_cartesian(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL X_out[TACHI_DD3_AT_LEAST(3)])
 {
     const TACHI_DD3_REAL q_0 = q[0], q_1 = q[1], q_2 = q[2];
-    TACHI_DD3_REAL sin_q_0, cos_q_0;
-    tachi_dd3_sincos(q_0, &sin_q_0, &cos_q_0);
-    TACHI_DD3_REAL sin_q_1, cos_q_1;
-    tachi_dd3_sincos(q_1, &sin_q_1, &cos_q_1);
-    TACHI_DD3_REAL sin_q_2, cos_q_2;
-    tachi_dd3_sincos(q_2, &sin_q_2, &cos_q_2);
+    TACHI_DD3_REAL sq_0, cq_0;
+    tachi_dd3_sincos(q_0, &sq_0, &cq_0);
+    TACHI_DD3_REAL sq_1, cq_1;
+    tachi_dd3_sincos(q_1, &sq_1, &cq_1);
+    TACHI_DD3_REAL sq_2, cq_2;
+    tachi_dd3_sincos(q_2, &sq_2, &cq_2);
     const TACHI_DD3_REAL
-    t0 = TACHI_DD3_FMA(0.35,cos_q_2,0.4),
-    t1 = 0.35*sin_q_2,
-    t2 = TACHI_DD3_FMA(cos_q_1,t0,-(sin_q_1*t1));
-    X_out[0] = cos_q_0*t2;
-    X_out[1] = sin_q_0*t2;
-    X_out[2] = TACHI_DD3_FMA(cos_q_1,t1,sin_q_1*t0)+0.3;
+    t0 = FMA(0.35,cq_2,0.4),
+    t1 = 0.35*sq_2,
+    t2 = FMS(cq_1,t0,sq_1,t1);
+    X_out[0] = cq_0*t2;
+    X_out[1] = sq_0*t2;
+    X_out[2] = FMA(cq_1,t1,sq_1*t0)+0.3;
 }
 
 /* jacobian_cartesian: 29 ops (in C composed of the functions it calls) */
@@ -394,32 +395,32 @@ void tachi_dd3_jdot_cartesian(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], con
 {
     const TACHI_DD3_REAL q_0 = q[0], q_1 = q[1], q_2 = q[2];
     const TACHI_DD3_REAL qd_0 = qd[0], qd_1 = qd[1], qd_2 = qd[2];
-    TACHI_DD3_REAL sin_q_0, cos_q_0;
-    tachi_dd3_sincos(q_0, &sin_q_0, &cos_q_0);
-    TACHI_DD3_REAL sin_q_1, cos_q_1;
-    tachi_dd3_sincos(q_1, &sin_q_1, &cos_q_1);
-    TACHI_DD3_REAL sin_q_2, cos_q_2;
-    tachi_dd3_sincos(q_2, &sin_q_2, &cos_q_2);
+    TACHI_DD3_REAL sq_0, cq_0;
+    tachi_dd3_sincos(q_0, &sq_0, &cq_0);
+    TACHI_DD3_REAL sq_1, cq_1;
+    tachi_dd3_sincos(q_1, &sq_1, &cq_1);
+    TACHI_DD3_REAL sq_2, cq_2;
+    tachi_dd3_sincos(q_2, &sq_2, &cq_2);
     const TACHI_DD3_REAL
-    t0 = TACHI_DD3_FMA(cos_q_1,sin_q_2,sin_q_1*cos_q_2),
+    t0 = FMA(cq_1,sq_2,sq_1*cq_2),
     t1 = 0.35*t0,
-    t2 = TACHI_DD3_FMA(0.4,sin_q_1,t1),
-    t3 = TACHI_DD3_FMA(qd_1,t2,qd_2*t1),
-    t4 = TACHI_DD3_FMA(cos_q_1,cos_q_2,-(sin_q_1*sin_q_2)),
+    t2 = FMA(0.4,sq_1,t1),
+    t3 = FMA(qd_1,t2,qd_2*t1),
+    t4 = FMS(cq_1,cq_2,sq_1,sq_2),
     t5 = 0.35*t4,
-    t6 = TACHI_DD3_FMA(0.4,cos_q_1,t5),
+    t6 = FMA(0.4,cq_1,t5),
     t7 = qd_0*t6,
     t8 = qd_0*t2,
-    t9 = TACHI_DD3_FMA(qd_1,t6,qd_2*t5),
+    t9 = FMA(qd_1,t6,qd_2*t5),
     t10 = qd_0*t0,
     t11 = qd_2+qd_1,
     t12 = t4*t11;
-    Jdot_out[0] = TACHI_DD3_FMA(sin_q_0,t3,-(cos_q_0*t7));
-    Jdot_out[1] = TACHI_DD3_FMA(sin_q_0,t8,-(cos_q_0*t9));
-    Jdot_out[2] = 0.35*TACHI_DD3_FMA(sin_q_0,t10,-(cos_q_0*t12));
-    Jdot_out[3] = -TACHI_DD3_FMA(cos_q_0,t3,sin_q_0*t7);
-    Jdot_out[4] = -TACHI_DD3_FMA(sin_q_0,t9,cos_q_0*t8);
-    Jdot_out[5] = -(0.35*TACHI_DD3_FMA(sin_q_0,t12,cos_q_0*t10));
+    Jdot_out[0] = FMS(sq_0,t3,cq_0,t7);
+    Jdot_out[1] = FMS(sq_0,t8,cq_0,t9);
+    Jdot_out[2] = 0.35*FMS(sq_0,t10,cq_0,t12);
+    Jdot_out[3] = -FMA(cq_0,t3,sq_0*t7);
+    Jdot_out[4] = -FMA(sq_0,t9,cq_0*t8);
+    Jdot_out[5] = -(0.35*FMA(sq_0,t12,cq_0*t10));
     Jdot_out[6] = 0.0;
     Jdot_out[7] = -t3;
     Jdot_out[8] = -(0.35*(t0*t11));
@@ -430,24 +431,23 @@ void tachi_dd3_jdot_qd_cartesian(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], 
 {
     const TACHI_DD3_REAL q_0 = q[0], q_1 = q[1], q_2 = q[2];
     const TACHI_DD3_REAL qd_0 = qd[0], qd_1 = qd[1], qd_2 = qd[2];
-    TACHI_DD3_REAL sin_q_0, cos_q_0;
-    tachi_dd3_sincos(q_0, &sin_q_0, &cos_q_0);
-    TACHI_DD3_REAL sin_q_1, cos_q_1;
-    tachi_dd3_sincos(q_1, &sin_q_1, &cos_q_1);
-    TACHI_DD3_REAL sin_q_2, cos_q_2;
-    tachi_dd3_sincos(q_2, &sin_q_2, &cos_q_2);
+    TACHI_DD3_REAL sq_0, cq_0;
+    tachi_dd3_sincos(q_0, &sq_0, &cq_0);
+    TACHI_DD3_REAL sq_1, cq_1;
+    tachi_dd3_sincos(q_1, &sq_1, &cq_1);
+    TACHI_DD3_REAL sq_2, cq_2;
+    tachi_dd3_sincos(q_2, &sq_2, &cq_2);
     const TACHI_DD3_REAL
-    t0 = TACHI_DD3_FMA(cos_q_1,sin_q_2,sin_q_1*cos_q_2),
+    t0 = FMA(cq_1,sq_2,sq_1*cq_2),
     t1 = 0.7*t0,
     t2 = qd_2*t1,
-    t3 = qd_0*TACHI_DD3_FMA(qd_1,TACHI_DD3_FMA(0.8,sin_q_1,t1),t2),
+    t3 = qd_0*FMA(qd_1,FMA(0.8,sq_1,t1),t2),
     t4 = qd_0 * qd_0,
-    t5 = TACHI_DD3_FMA(cos_q_1,cos_q_2,-(sin_q_1*sin_q_2))*(0.35*TACHI_DD3_FMA(qd_1,(2.0 * qd_2)+qd_1,(qd_2 * qd_2)+t4)),
-    t6 = TACHI_DD3_FMA(0.4,cos_q_1*((qd_1 * qd_1)+t4),t5),
-    t7 = 0.35*t0;
-    a_out[0] = TACHI_DD3_FMA(sin_q_0,t3,-(cos_q_0*t6));
-    a_out[1] = -TACHI_DD3_FMA(sin_q_0,t6,cos_q_0*t3);
-    a_out[2] = -TACHI_DD3_FMA(qd_1,TACHI_DD3_FMA(qd_1,TACHI_DD3_FMA(0.4,sin_q_1,t7),t2),qd_2*(qd_2*t7));
+    t5 = FMA(FMS(cq_1,cq_2,sq_1,sq_2),0.35*FMA(qd_1,(2.0 * qd_2)+qd_1,(qd_2 * qd_2)+t4),0.4*(cq_1*((qd_1 * qd_1)+t4))),
+    t6 = 0.35*t0;
+    a_out[0] = FMS(sq_0,t3,cq_0,t5);
+    a_out[1] = -FMA(sq_0,t5,cq_0*t3);
+    a_out[2] = -FMA(qd_1,FMA(qd_1,FMA(0.4,sq_1,t6),t2),qd_2*(qd_2*t6));
 }
 
 /* impedance_torque_cartesian: 259 ops */
@@ -465,67 +465,58 @@ void tachi_dd3_impedance_torque_cartesian(const TACHI_DD3_REAL q[TACHI_DD3_AT_LE
     const TACHI_DD3_REAL B_6 = B[6], B_7 = B[7], B_8 = B[8];
     const TACHI_DD3_REAL K_0 = K[0], K_1 = K[1], K_2 = K[2], K_3 = K[3], K_4 = K[4], K_5 = K[5];
     const TACHI_DD3_REAL K_6 = K[6], K_7 = K[7], K_8 = K[8];
-    TACHI_DD3_REAL sin_q_2, cos_q_2;
-    tachi_dd3_sincos(q_2, &sin_q_2, &cos_q_2);
-    TACHI_DD3_REAL sin_q_1, cos_q_1;
-    tachi_dd3_sincos(q_1, &sin_q_1, &cos_q_1);
-    TACHI_DD3_REAL sin_q_0, cos_q_0;
-    tachi_dd3_sincos(q_0, &sin_q_0, &cos_q_0);
+    TACHI_DD3_REAL sq_2, cq_2;
+    tachi_dd3_sincos(q_2, &sq_2, &cq_2);
+    TACHI_DD3_REAL sq_1, cq_1;
+    tachi_dd3_sincos(q_1, &sq_1, &cq_1);
+    TACHI_DD3_REAL sq_0, cq_0;
+    tachi_dd3_sincos(q_0, &sq_0, &cq_0);
     const TACHI_DD3_REAL
-    t0 = k1*cos_q_2,
+    t0 = k1*cq_2,
     t1 = qd_2+qd_1,
-    t2 = TACHI_DD3_FMA(sin_q_2,qd_0*TACHI_DD3_FMA(cos_q_2,k2*t1,k3*qd_1),qdd_0*TACHI_DD3_FMA(-cos_q_2,t0,k4)),
-    t3 = TACHI_DD3_FMA(cos_q_1,cos_q_2,-(sin_q_1*sin_q_2)),
-    t4 = k2*cos_q_2,
-    t5 = k3+t4,
-    t6 = TACHI_DD3_FMA(cos_q_1,sin_q_2,sin_q_1*cos_q_2),
-    t7 = qd_2+(2.0 * qd_1),
-    t8 = TACHI_DD3_FMA(sin_q_1,TACHI_DD3_FMA(-k5,qd_1,k2*qd_2),-(t6*TACHI_DD3_FMA(cos_q_2,k6*t1,k3*t7))),
-    t9 = 0.35*t3,
-    t10 = TACHI_DD3_FMA(0.4,cos_q_1,t9),
-    t11 = cos_q_0*t10,
-    t12 = 0.7*t6,
-    t13 = qd_2*t12,
-    t14 = qd_0*TACHI_DD3_FMA(qd_1,TACHI_DD3_FMA(0.8,sin_q_1,t12),t13),
-    t15 = qd_0 * qd_0,
-    t16 = TACHI_DD3_FMA(t3,0.35*TACHI_DD3_FMA(qd_1,(2.0 * qd_2)+qd_1,(qd_2 * qd_2)+t15),0.4*(cos_q_1*((qd_1 * qd_1)+t15))),
-    t17 = sin_q_0*t10,
-    t18 = 0.35*t6,
-    t19 = 0.4*sin_q_1,
-    t20 = t18+t19,
-    t21 = cos_q_0*t20,
-    t22 = cos_q_0*t18,
-    t23 = TACHI_DD3_FMA(sin_q_0,t14,-(cos_q_0*t16))-TACHI_DD3_FMA(t22,qdd_2,TACHI_DD3_FMA(t21,qdd_1,t17*qdd_0)),
-    t24 = t23-Xdd0_0,
-    t25 = sin_q_0*t20,
-    t26 = sin_q_0*t18,
-    t27 = TACHI_DD3_FMA(-t26,qdd_2,TACHI_DD3_FMA(t11,qdd_0,-(t25*qdd_1)))-TACHI_DD3_FMA(sin_q_0,t16,cos_q_0*t14),
-    t28 = t27-Xdd0_1,
-    t29 = TACHI_DD3_FMA(t9,qdd_2,t10*qdd_1)-TACHI_DD3_FMA(qd_1,TACHI_DD3_FMA(qd_1,t20,t13),qd_2*(qd_2*t18)),
-    t30 = t29-Xdd0_2,
-    t31 = TACHI_DD3_FMA(-t26,qd_2,TACHI_DD3_FMA(t11,qd_0,-(t25*qd_1)))-Xd0_1,
-    t32 = TACHI_DD3_FMA(t22,qd_2,TACHI_DD3_FMA(t21,qd_1,t17*qd_0))+Xd0_0,
-    t33 = TACHI_DD3_FMA(t9,qd_2,t10*qd_1)-Xd0_2,
-    t34 = TACHI_DD3_FMA(M_5,t30,TACHI_DD3_FMA(M_4,t28,M_3*t24))+TACHI_DD3_FMA(B_5,t33,TACHI_DD3_FMA(B_4,t31,-(B_3*t32))),
-    t35 = t11-X0_0,
-    t36 = t17-X0_1,
-    t37 = ((0.3+t18)+t19)-X0_2,
-    t38 = t34+TACHI_DD3_FMA(K_5,t37,TACHI_DD3_FMA(K_4,t36,K_3*t35)),
-    t39 = TACHI_DD3_FMA(M_2,t30,TACHI_DD3_FMA(M_1,t28,M_0*t24))+TACHI_DD3_FMA(B_2,t33,TACHI_DD3_FMA(B_1,t31,-(B_0*t32))),
-    t40 = t39+TACHI_DD3_FMA(K_2,t37,TACHI_DD3_FMA(K_1,t36,K_0*t35)),
-    t41 = TACHI_DD3_FMA(cos_q_1,TACHI_DD3_FMA(qd_0,t8,qdd_0*TACHI_DD3_FMA(t3,t5,k7*cos_q_1)),t2)-TACHI_DD3_FMA(t11,t38,-(t17*t40)),
-    t42 = k8*t3,
-    t43 = TACHI_DD3_FMA(cos_q_2,k9*(qdd_2+(2.0 * qdd_1)),TACHI_DD3_FMA(k10,cos_q_1,TACHI_DD3_FMA(k11,qdd_1,TACHI_DD3_FMA(k12,qdd_2,t42)))),
-    t44 = TACHI_DD3_FMA(qd_0,qd_0*TACHI_DD3_FMA(cos_q_1,TACHI_DD3_FMA(t6,t5,k7*sin_q_1),-(sin_q_2*(k9+t0))),TACHI_DD3_FMA(-sin_q_2,k9*(qd_2*t7),t43)),
-    t45 = TACHI_DD3_FMA(M_8,t30,TACHI_DD3_FMA(M_7,t28,M_6*t24))+TACHI_DD3_FMA(B_8,t33,TACHI_DD3_FMA(B_7,t31,-(B_6*t32))),
-    t46 = t45+TACHI_DD3_FMA(K_8,t37,TACHI_DD3_FMA(K_7,t36,K_6*t35)),
-    t47 = (t44-TACHI_DD3_FMA(t10,t46,-TACHI_DD3_FMA(t25,t38,t21*t40)))+TACHI_DD3_FMA(0.5,(double)((qd_1 > 0.0) - (qd_1 < 0.0)),0.9*qd_1),
-    t48 = TACHI_DD3_FMA(qdd_1,TACHI_DD3_FMA(k9,cos_q_2,k12),TACHI_DD3_FMA(sin_q_2,qd_1*(k9*qd_1),TACHI_DD3_FMA(k13,qdd_2,t42))),
-    t49 = qd_0*(qd_0*TACHI_DD3_FMA(cos_q_1,TACHI_DD3_FMA(t6,k9+t4,-(k1*sin_q_1)),-(sin_q_2*t0))),
-    t50 = ((t48+t49)-TACHI_DD3_FMA(t9,t46,-TACHI_DD3_FMA(t26,t38,t22*t40)))+TACHI_DD3_FMA(0.3,(double)((qd_2 > 0.0) - (qd_2 < 0.0)),0.5*qd_2);
-    tau_out[0] = t41+TACHI_DD3_FMA(0.6,(double)((qd_0 > 0.0) - (qd_0 < 0.0)),1.2*qd_0);
-    tau_out[1] = t47;
-    tau_out[2] = t50;
+    t2 = FMS(cq_1,cq_2,sq_1,sq_2),
+    t3 = k2*cq_2,
+    t4 = k3+t3,
+    t5 = FMA(cq_1,sq_2,sq_1*cq_2),
+    t6 = qd_2+(2.0 * qd_1),
+    t7 = FMA(qd_0,FMS(sq_1,FMA(-k4,qd_1,k2*qd_2),t5,FMA(cq_2,k5*t1,k3*t6)),qdd_0*FMA(t2,t4,k6*cq_1)),
+    t8 = 0.35*t2,
+    t9 = FMA(0.4,cq_1,t8),
+    t10 = cq_0*t9,
+    t11 = 0.7*t5,
+    t12 = qd_2*t11,
+    t13 = qd_0*FMA(qd_1,FMA(0.8,sq_1,t11),t12),
+    t14 = qd_0 * qd_0,
+    t15 = FMA(t2,0.35*FMA(qd_1,(2.0 * qd_2)+qd_1,(qd_2 * qd_2)+t14),0.4*(cq_1*((qd_1 * qd_1)+t14))),
+    t16 = sq_0*t9,
+    t17 = 0.35*t5,
+    t18 = 0.4*sq_1,
+    t19 = t17+t18,
+    t20 = cq_0*t19,
+    t21 = cq_0*t17,
+    t22 = (FMS(sq_0,t13,cq_0,t15)-FMA(t21,qdd_2,FMA(t20,qdd_1,t16*qdd_0)))-Xdd0_0,
+    t23 = sq_0*t19,
+    t24 = sq_0*t17,
+    t25 = (FMA(-t24,qdd_2,FMS(t10,qdd_0,t23,qdd_1))-FMA(sq_0,t15,cq_0*t13))-Xdd0_1,
+    t26 = (FMA(t8,qdd_2,t9*qdd_1)-FMA(qd_1,FMA(qd_1,t19,t12),qd_2*(qd_2*t17)))-Xdd0_2,
+    t27 = FMA(-t24,qd_2,FMS(t10,qd_0,t23,qd_1))-Xd0_1,
+    t28 = FMA(t21,qd_2,FMA(t20,qd_1,t16*qd_0))+Xd0_0,
+    t29 = FMA(t8,qd_2,t9*qd_1)-Xd0_2,
+    t30 = t10-X0_0,
+    t31 = t16-X0_1,
+    t32 = ((0.3+t17)+t18)-X0_2,
+    t33 = (FMA(M_5,t26,FMA(M_4,t25,M_3*t22))+FMA(B_5,t29,FMS(B_4,t27,B_3,t28)))+FMA(K_5,t32,FMA(K_4,t31,K_3*t30)),
+    t34 = (FMA(M_2,t26,FMA(M_1,t25,M_0*t22))+FMA(B_2,t29,FMS(B_1,t27,B_0,t28)))+FMA(K_2,t32,FMA(K_1,t31,K_0*t30)),
+    t35 = FMA(cq_1,t7,FMA(sq_2,qd_0*FMA(cq_2,k2*t1,k3*qd_1),qdd_0*FMA(-cq_2,t0,k7)))-FMS(t10,t33,t16,t34),
+    t36 = k8*t2,
+    t37 = FMA(cq_2,k9*(qdd_2+(2.0 * qdd_1)),FMA(k10,cq_1,FMA(k11,qdd_1,FMA(k12,qdd_2,t36)))),
+    t38 = (FMA(M_8,t26,FMA(M_7,t25,M_6*t22))+FMA(B_8,t29,FMS(B_7,t27,B_6,t28)))+FMA(K_8,t32,FMA(K_7,t31,K_6*t30)),
+    t39 = FMA(qd_0,qd_0*FMS(cq_1,FMA(t5,t4,k6*sq_1),sq_2,k9+t0),FMA(-sq_2,k9*(qd_2*t6),t37))-FMA(t9,t38,-FMA(t23,t33,t20*t34)),
+    t40 = FMA(qd_0,qd_0*FMS(cq_1,FMS(t5,k9+t3,k1,sq_1),sq_2,t0),FMA(qdd_1,FMA(k9,cq_2,k12),FMA(sq_2,qd_1*(k9*qd_1),FMA(k13,qdd_2,t36)))),
+    t41 = (t40-FMA(t8,t38,-FMA(t24,t33,t21*t34)))+FMA(0.3,(double)((qd_2 > 0.0) - (qd_2 < 0.0)),0.5*qd_2);
+    tau_out[0] = t35+FMA(0.6,(double)((qd_0 > 0.0) - (qd_0 < 0.0)),1.2*qd_0);
+    tau_out[1] = t39+FMA(0.5,(double)((qd_1 > 0.0) - (qd_1 < 0.0)),0.9*qd_1);
+    tau_out[2] = t41;
 }
 
 /* force_estimate_cartesian: 226 ops (in C composed of the functions it calls) */
@@ -561,58 +552,58 @@ int tachi_dd3_forward_dynamics_cartesian(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEA
 void tachi_dd3_fk_cylindrical(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL X_out[TACHI_DD3_AT_LEAST(3)])
 {
     const TACHI_DD3_REAL q_0 = q[0], q_1 = q[1], q_2 = q[2];
-    TACHI_DD3_REAL sin_q_0, cos_q_0;
-    tachi_dd3_sincos(q_0, &sin_q_0, &cos_q_0);
-    TACHI_DD3_REAL sin_q_1, cos_q_1;
-    tachi_dd3_sincos(q_1, &sin_q_1, &cos_q_1);
-    TACHI_DD3_REAL sin_q_2, cos_q_2;
-    tachi_dd3_sincos(q_2, &sin_q_2, &cos_q_2);
+    TACHI_DD3_REAL sq_0, cq_0;
+    tachi_dd3_sincos(q_0, &sq_0, &cq_0);
+    TACHI_DD3_REAL sq_1, cq_1;
+    tachi_dd3_sincos(q_1, &sq_1, &cq_1);
+    TACHI_DD3_REAL sq_2, cq_2;
+    tachi_dd3_sincos(q_2, &sq_2, &cq_2);
     const TACHI_DD3_REAL
-    t0 = TACHI_DD3_FMA(0.35,cos_q_2,0.4),
-    t1 = 0.35*sin_q_2,
-    t2 = TACHI_DD3_FMA(cos_q_1,t0,-(sin_q_1*t1)),
-    t3 = cos_q_0*t2,
-    t4 = sin_q_0*t2;
+    t0 = FMA(0.35,cq_2,0.4),
+    t1 = 0.35*sq_2,
+    t2 = FMS(cq_1,t0,sq_1,t1),
+    t3 = cq_0*t2,
+    t4 = sq_0*t2;
     X_out[0] = sqrt((t3 * t3)+(t4 * t4));
     X_out[1] = tachi_dd3_atan2(t4,t3);
-    X_out[2] = TACHI_DD3_FMA(cos_q_1,t1,sin_q_1*t0)+0.3;
+    X_out[2] = FMA(cq_1,t1,sq_1*t0)+0.3;
 }
 
 /* jacobian_cylindrical: 53 ops */
 void tachi_dd3_jacobian_cylindrical(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL J_out[TACHI_DD3_AT_LEAST(9)])
 {
     const TACHI_DD3_REAL q_0 = q[0], q_1 = q[1], q_2 = q[2];
-    TACHI_DD3_REAL sin_q_0, cos_q_0;
-    tachi_dd3_sincos(q_0, &sin_q_0, &cos_q_0);
-    TACHI_DD3_REAL sin_q_1, cos_q_1;
-    tachi_dd3_sincos(q_1, &sin_q_1, &cos_q_1);
-    TACHI_DD3_REAL sin_q_2, cos_q_2;
-    tachi_dd3_sincos(q_2, &sin_q_2, &cos_q_2);
+    TACHI_DD3_REAL sq_0, cq_0;
+    tachi_dd3_sincos(q_0, &sq_0, &cq_0);
+    TACHI_DD3_REAL sq_1, cq_1;
+    tachi_dd3_sincos(q_1, &sq_1, &cq_1);
+    TACHI_DD3_REAL sq_2, cq_2;
+    tachi_dd3_sincos(q_2, &sq_2, &cq_2);
     const TACHI_DD3_REAL
-    t0 = 0.35*TACHI_DD3_FMA(cos_q_1,cos_q_2,-(sin_q_1*sin_q_2)),
-    t1 = TACHI_DD3_FMA(0.4,cos_q_1,t0),
-    t2 = sin_q_0*t1,
-    t3 = cos_q_0*t1,
+    t0 = 0.35*FMS(cq_1,cq_2,sq_1,sq_2),
+    t1 = FMA(0.4,cq_1,t0),
+    t2 = sq_0*t1,
+    t3 = cq_0*t1,
     t4 = t3 * t3,
     t5 = t2 * t2,
     t6 = sqrt(t4+t5),
     t7 = t2/t6,
     t8 = t3/t6,
-    t9 = 0.35*TACHI_DD3_FMA(cos_q_1,sin_q_2,sin_q_1*cos_q_2),
-    t10 = TACHI_DD3_FMA(0.4,sin_q_1,t9),
-    t11 = cos_q_0*t10,
-    t12 = sin_q_0*t10,
-    t13 = cos_q_0*t9,
-    t14 = sin_q_0*t9,
+    t9 = 0.35*FMA(cq_1,sq_2,sq_1*cq_2),
+    t10 = FMA(0.4,sq_1,t9),
+    t11 = cq_0*t10,
+    t12 = sq_0*t10,
+    t13 = cq_0*t9,
+    t14 = sq_0*t9,
     t15 = t5+t4,
     t16 = t2/t15,
     t17 = t3/t15;
-    J_out[0] = TACHI_DD3_FMA(t7,t3,-(t8*t2));
-    J_out[1] = -TACHI_DD3_FMA(t7,t12,t8*t11);
-    J_out[2] = -TACHI_DD3_FMA(t7,t14,t8*t13);
-    J_out[3] = TACHI_DD3_FMA(t17,t3,t16*t2);
-    J_out[4] = TACHI_DD3_FMA(t16,t11,-(t17*t12));
-    J_out[5] = TACHI_DD3_FMA(t16,t13,-(t17*t14));
+    J_out[0] = FMS(t7,t3,t8,t2);
+    J_out[1] = -FMA(t7,t12,t8*t11);
+    J_out[2] = -FMA(t7,t14,t8*t13);
+    J_out[3] = FMA(t17,t3,t16*t2);
+    J_out[4] = FMS(t16,t11,t17,t12);
+    J_out[5] = FMS(t16,t13,t17,t14);
     J_out[6] = 0.0;
     J_out[7] = t1;
     J_out[8] = t0;
@@ -623,79 +614,73 @@ void tachi_dd3_jdot_cylindrical(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], c
 {
     const TACHI_DD3_REAL q_0 = q[0], q_1 = q[1], q_2 = q[2];
     const TACHI_DD3_REAL qd_0 = qd[0], qd_1 = qd[1], qd_2 = qd[2];
-    TACHI_DD3_REAL sin_q_0, cos_q_0;
-    tachi_dd3_sincos(q_0, &sin_q_0, &cos_q_0);
-    TACHI_DD3_REAL sin_q_1, cos_q_1;
-    tachi_dd3_sincos(q_1, &sin_q_1, &cos_q_1);
-    TACHI_DD3_REAL sin_q_2, cos_q_2;
-    tachi_dd3_sincos(q_2, &sin_q_2, &cos_q_2);
+    TACHI_DD3_REAL sq_0, cq_0;
+    tachi_dd3_sincos(q_0, &sq_0, &cq_0);
+    TACHI_DD3_REAL sq_1, cq_1;
+    tachi_dd3_sincos(q_1, &sq_1, &cq_1);
+    TACHI_DD3_REAL sq_2, cq_2;
+    tachi_dd3_sincos(q_2, &sq_2, &cq_2);
     const TACHI_DD3_REAL
-    t0 = TACHI_DD3_FMA(cos_q_1,cos_q_2,-(sin_q_1*sin_q_2)),
+    t0 = FMS(cq_1,cq_2,sq_1,sq_2),
     t1 = 0.35*t0,
-    t2 = TACHI_DD3_FMA(0.4,cos_q_1,t1),
-    t3 = cos_q_0*t2,
+    t2 = FMA(0.4,cq_1,t1),
+    t3 = cq_0*t2,
     t4 = t3 * t3,
-    t5 = sin_q_0*t2,
+    t5 = sq_0*t2,
     t6 = t5 * t5,
     t7 = sqrt(t4+t6),
     t8 = t3/t7,
-    t9 = TACHI_DD3_FMA(cos_q_1,sin_q_2,sin_q_1*cos_q_2),
+    t9 = FMA(cq_1,sq_2,sq_1*cq_2),
     t10 = 0.35*t9,
-    t11 = TACHI_DD3_FMA(0.4,sin_q_1,t10),
-    t12 = TACHI_DD3_FMA(qd_1,t11,qd_2*t10),
+    t11 = FMA(0.4,sq_1,t10),
+    t12 = FMA(qd_1,t11,qd_2*t10),
     t13 = qd_0*t2,
-    t14 = TACHI_DD3_FMA(sin_q_0,t12,-(cos_q_0*t13)),
+    t14 = FMS(sq_0,t12,cq_0,t13),
     t15 = t5/t7,
-    t16 = TACHI_DD3_FMA(cos_q_0,t12,sin_q_0*t13),
+    t16 = FMA(cq_0,t12,sq_0*t13),
     t17 = 1.0 / t7,
     t18 = t15/t7,
-    t19 = TACHI_DD3_FMA(-t18,t15,t17),
+    t19 = FMA(-t18,t15,t17),
     t20 = t8/t7,
     t21 = t20*t15,
-    t22 = sin_q_0*t11,
-    t23 = sin_q_0*t10,
-    t24 = TACHI_DD3_FMA(-t23,qd_2,TACHI_DD3_FMA(t3,qd_0,-(t22*qd_1))),
-    t25 = TACHI_DD3_FMA(-t20,t8,t17),
+    t22 = sq_0*t11,
+    t23 = sq_0*t10,
+    t24 = FMA(-t23,qd_2,FMS(t3,qd_0,t22,qd_1)),
+    t25 = FMA(-t20,t8,t17),
     t26 = t18*t8,
-    t27 = cos_q_0*t11,
-    t28 = cos_q_0*t10,
-    t29 = TACHI_DD3_FMA(t28,qd_2,TACHI_DD3_FMA(t27,qd_1,t5*qd_0)),
-    t30 = TACHI_DD3_FMA(t8,t14,-(t15*t16))+TACHI_DD3_FMA(TACHI_DD3_FMA(t3,t26,t5*t25),t29,TACHI_DD3_FMA(t5,t21,t3*t19)*t24),
-    t31 = qd_0*t11,
-    t32 = TACHI_DD3_FMA(qd_1,t2,qd_2*t1),
-    t33 = TACHI_DD3_FMA(sin_q_0,t31,-(cos_q_0*t32)),
-    t34 = TACHI_DD3_FMA(sin_q_0,t32,cos_q_0*t31),
-    t35 = TACHI_DD3_FMA(t8,t33,-(t15*t34))+TACHI_DD3_FMA(TACHI_DD3_FMA(t27,t21,-(t22*t19)),t24,-(TACHI_DD3_FMA(t22,t26,-(t27*t25))*t29)),
-    t36 = qd_0*t9,
-    t37 = qd_2+qd_1,
-    t38 = t0*t37,
-    t39 = 0.35*TACHI_DD3_FMA(sin_q_0,t36,-(cos_q_0*t38)),
-    t40 = 0.35*TACHI_DD3_FMA(sin_q_0,t38,cos_q_0*t36),
-    t41 = TACHI_DD3_FMA(t8,t39,-(t15*t40))+TACHI_DD3_FMA(TACHI_DD3_FMA(t28,t21,-(t23*t19)),t24,-(TACHI_DD3_FMA(t23,t26,-(t28*t25))*t29)),
-    t42 = t6+t4,
-    t43 = t5/t42,
-    t44 = t3/t42,
-    t45 = 1.0 / t42,
-    t46 = t44/t42,
-    t47 = 2.0 * t3,
-    t48 = TACHI_DD3_FMA(-t46,t47,t45),
-    t49 = t43/t42,
-    t50 = t49*t47,
-    t51 = 2.0 * t5,
-    t52 = t46*t51,
-    t53 = TACHI_DD3_FMA(-t49,t51,t45),
-    t54 = TACHI_DD3_FMA(t44,t16,t43*t14)+TACHI_DD3_FMA(TACHI_DD3_FMA(t3,t52,-(t5*t53)),t24,TACHI_DD3_FMA(t3,t48,-(t5*t50))*t29),
-    t55 = TACHI_DD3_FMA(TACHI_DD3_FMA(t27,t53,t22*t52),t24,TACHI_DD3_FMA(t27,t50,t22*t48)*t29)-TACHI_DD3_FMA(t44,t34,t43*t33),
-    t56 = TACHI_DD3_FMA(TACHI_DD3_FMA(t28,t53,t23*t52),t24,TACHI_DD3_FMA(t28,t50,t23*t48)*t29)-TACHI_DD3_FMA(t44,t40,t43*t39);
-    Jdot_out[0] = t30;
-    Jdot_out[1] = t35;
-    Jdot_out[2] = t41;
-    Jdot_out[3] = -t54;
-    Jdot_out[4] = t55;
-    Jdot_out[5] = t56;
+    t27 = cq_0*t11,
+    t28 = cq_0*t10,
+    t29 = FMA(t28,qd_2,FMA(t27,qd_1,t5*qd_0)),
+    t30 = qd_0*t11,
+    t31 = FMA(qd_1,t2,qd_2*t1),
+    t32 = FMS(sq_0,t30,cq_0,t31),
+    t33 = FMA(sq_0,t31,cq_0*t30),
+    t34 = qd_0*t9,
+    t35 = qd_2+qd_1,
+    t36 = t0*t35,
+    t37 = 0.35*FMS(sq_0,t34,cq_0,t36),
+    t38 = 0.35*FMA(sq_0,t36,cq_0*t34),
+    t39 = t6+t4,
+    t40 = t5/t39,
+    t41 = t3/t39,
+    t42 = 1.0 / t39,
+    t43 = t41/t39,
+    t44 = 2.0 * t3,
+    t45 = FMA(-t43,t44,t42),
+    t46 = t40/t39,
+    t47 = t46*t44,
+    t48 = 2.0 * t5,
+    t49 = t43*t48,
+    t50 = FMA(-t46,t48,t42);
+    Jdot_out[0] = FMS(t8,t14,t15,t16)+FMA(FMA(t3,t26,t5*t25),t29,FMA(t5,t21,t3*t19)*t24);
+    Jdot_out[1] = FMS(t8,t32,t15,t33)+FMS(FMS(t27,t21,t22,t19),t24,FMS(t22,t26,t27,t25),t29);
+    Jdot_out[2] = FMS(t8,t37,t15,t38)+FMS(FMS(t28,t21,t23,t19),t24,FMS(t23,t26,t28,t25),t29);
+    Jdot_out[3] = -(FMA(t41,t16,t40*t14)+FMA(FMS(t3,t49,t5,t50),t24,FMS(t3,t45,t5,t47)*t29));
+    Jdot_out[4] = FMA(FMA(t27,t50,t22*t49),t24,FMA(t27,t47,t22*t45)*t29)-FMA(t41,t33,t40*t32);
+    Jdot_out[5] = FMA(FMA(t28,t50,t23*t49),t24,FMA(t28,t47,t23*t45)*t29)-FMA(t41,t38,t40*t37);
     Jdot_out[6] = 0.0;
     Jdot_out[7] = -t12;
-    Jdot_out[8] = -(0.35*(t9*t37));
+    Jdot_out[8] = -(0.35*(t9*t35));
 }
 
 /* jdot_qd_cylindrical: 124 ops */
@@ -703,38 +688,38 @@ void tachi_dd3_jdot_qd_cylindrical(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)]
 {
     const TACHI_DD3_REAL q_0 = q[0], q_1 = q[1], q_2 = q[2];
     const TACHI_DD3_REAL qd_0 = qd[0], qd_1 = qd[1], qd_2 = qd[2];
-    TACHI_DD3_REAL sin_q_0, cos_q_0;
-    tachi_dd3_sincos(q_0, &sin_q_0, &cos_q_0);
-    TACHI_DD3_REAL sin_q_1, cos_q_1;
-    tachi_dd3_sincos(q_1, &sin_q_1, &cos_q_1);
-    TACHI_DD3_REAL sin_q_2, cos_q_2;
-    tachi_dd3_sincos(q_2, &sin_q_2, &cos_q_2);
+    TACHI_DD3_REAL sq_0, cq_0;
+    tachi_dd3_sincos(q_0, &sq_0, &cq_0);
+    TACHI_DD3_REAL sq_1, cq_1;
+    tachi_dd3_sincos(q_1, &sq_1, &cq_1);
+    TACHI_DD3_REAL sq_2, cq_2;
+    tachi_dd3_sincos(q_2, &sq_2, &cq_2);
     const TACHI_DD3_REAL
-    t0 = TACHI_DD3_FMA(cos_q_1,cos_q_2,-(sin_q_1*sin_q_2)),
-    t1 = TACHI_DD3_FMA(0.4,cos_q_1,0.35*t0),
-    t2 = cos_q_0*t1,
+    t0 = FMS(cq_1,cq_2,sq_1,sq_2),
+    t1 = FMA(0.4,cq_1,0.35*t0),
+    t2 = cq_0*t1,
     t3 = t2 * t2,
-    t4 = sin_q_0*t1,
+    t4 = sq_0*t1,
     t5 = t4 * t4,
     t6 = sqrt(t3+t5),
     t7 = t2/t6,
-    t8 = TACHI_DD3_FMA(cos_q_1,sin_q_2,sin_q_1*cos_q_2),
+    t8 = FMA(cq_1,sq_2,sq_1*cq_2),
     t9 = 0.7*t8,
     t10 = qd_2*t9,
-    t11 = qd_0*TACHI_DD3_FMA(qd_1,TACHI_DD3_FMA(0.8,sin_q_1,t9),t10),
+    t11 = qd_0*FMA(qd_1,FMA(0.8,sq_1,t9),t10),
     t12 = qd_0 * qd_0,
-    t13 = TACHI_DD3_FMA(t0,0.35*TACHI_DD3_FMA(qd_1,(2.0 * qd_2)+qd_1,(qd_2 * qd_2)+t12),0.4*(cos_q_1*((qd_1 * qd_1)+t12))),
-    t14 = TACHI_DD3_FMA(sin_q_0,t11,-(cos_q_0*t13)),
+    t13 = FMA(t0,0.35*FMA(qd_1,(2.0 * qd_2)+qd_1,(qd_2 * qd_2)+t12),0.4*(cq_1*((qd_1 * qd_1)+t12))),
+    t14 = FMS(sq_0,t11,cq_0,t13),
     t15 = t4/t6,
-    t16 = TACHI_DD3_FMA(sin_q_0,t13,cos_q_0*t11),
+    t16 = FMA(sq_0,t13,cq_0*t11),
     t17 = 0.35*t8,
-    t18 = TACHI_DD3_FMA(0.4,sin_q_1,t17),
-    t19 = TACHI_DD3_FMA(-(sin_q_0*t17),qd_2,TACHI_DD3_FMA(t2,qd_0,-((sin_q_0*t18)*qd_1))),
+    t18 = FMA(0.4,sq_1,t17),
+    t19 = FMA(-(sq_0*t17),qd_2,FMS(t2,qd_0,sq_0*t18,qd_1)),
     t20 = 1.0 / t6,
     t21 = t15/t6,
-    t22 = TACHI_DD3_FMA(cos_q_0*t17,qd_2,TACHI_DD3_FMA(cos_q_0*t18,qd_1,t4*qd_0)),
+    t22 = FMA(cq_0*t17,qd_2,FMA(cq_0*t18,qd_1,t4*qd_0)),
     t23 = t7/t6,
-    t24 = TACHI_DD3_FMA(TACHI_DD3_FMA(t19,t21*t7,t22*TACHI_DD3_FMA(-t23,t7,t20)),t22,TACHI_DD3_FMA(t22,t23*t15,t19*TACHI_DD3_FMA(-t21,t15,t20))*t19),
+    t24 = FMS(t7,t14,t15,t16)+FMA(FMA(t19,t21*t7,t22*FMA(-t23,t7,t20)),t22,FMA(t22,t23*t15,t19*FMA(-t21,t15,t20))*t19),
     t25 = t5+t3,
     t26 = t4/t25,
     t27 = t2/t25,
@@ -743,10 +728,10 @@ void tachi_dd3_jdot_qd_cylindrical(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)]
     t30 = 2.0 * t2,
     t31 = t26/t25,
     t32 = 2.0 * t4,
-    t33 = TACHI_DD3_FMA(TACHI_DD3_FMA(t19,t29*t32,-(t22*TACHI_DD3_FMA(-t31,t32,t28))),t19,TACHI_DD3_FMA(t19,TACHI_DD3_FMA(-t29,t30,t28),-(t22*(t31*t30)))*t22);
-    a_out[0] = TACHI_DD3_FMA(t7,t14,-(t15*t16))+t24;
-    a_out[1] = -(TACHI_DD3_FMA(t27,t16,t26*t14)+t33);
-    a_out[2] = -TACHI_DD3_FMA(qd_1,TACHI_DD3_FMA(qd_1,t18,t10),qd_2*(qd_2*t17));
+    t33 = FMA(t27,t16,t26*t14)+FMA(FMS(t19,t29*t32,t22,FMA(-t31,t32,t28)),t19,FMS(t19,FMA(-t29,t30,t28),t22,t31*t30)*t22);
+    a_out[0] = t24;
+    a_out[1] = -t33;
+    a_out[2] = -FMA(qd_1,FMA(qd_1,t18,t10),qd_2*(qd_2*t17));
 }
 
 /* impedance_torque_cylindrical: 328 ops */
@@ -764,89 +749,82 @@ void tachi_dd3_impedance_torque_cylindrical(const TACHI_DD3_REAL q[TACHI_DD3_AT_
     const TACHI_DD3_REAL B_6 = B[6], B_7 = B[7], B_8 = B[8];
     const TACHI_DD3_REAL K_0 = K[0], K_1 = K[1], K_2 = K[2], K_3 = K[3], K_4 = K[4], K_5 = K[5];
     const TACHI_DD3_REAL K_6 = K[6], K_7 = K[7], K_8 = K[8];
-    TACHI_DD3_REAL sin_q_2, cos_q_2;
-    tachi_dd3_sincos(q_2, &sin_q_2, &cos_q_2);
-    TACHI_DD3_REAL sin_q_1, cos_q_1;
-    tachi_dd3_sincos(q_1, &sin_q_1, &cos_q_1);
-    TACHI_DD3_REAL sin_q_0, cos_q_0;
-    tachi_dd3_sincos(q_0, &sin_q_0, &cos_q_0);
+    TACHI_DD3_REAL sq_2, cq_2;
+    tachi_dd3_sincos(q_2, &sq_2, &cq_2);
+    TACHI_DD3_REAL sq_1, cq_1;
+    tachi_dd3_sincos(q_1, &sq_1, &cq_1);
+    TACHI_DD3_REAL sq_0, cq_0;
+    tachi_dd3_sincos(q_0, &sq_0, &cq_0);
     const TACHI_DD3_REAL
-    t0 = k1*cos_q_2,
+    t0 = k1*cq_2,
     t1 = qd_2+qd_1,
-    t2 = TACHI_DD3_FMA(sin_q_2,qd_0*TACHI_DD3_FMA(cos_q_2,k2*t1,k3*qd_1),qdd_0*TACHI_DD3_FMA(-cos_q_2,t0,k4)),
-    t3 = TACHI_DD3_FMA(cos_q_1,cos_q_2,-(sin_q_1*sin_q_2)),
-    t4 = k2*cos_q_2,
-    t5 = k3+t4,
-    t6 = TACHI_DD3_FMA(cos_q_1,sin_q_2,sin_q_1*cos_q_2),
-    t7 = qd_2+(2.0 * qd_1),
-    t8 = TACHI_DD3_FMA(sin_q_1,TACHI_DD3_FMA(-k5,qd_1,k2*qd_2),-(t6*TACHI_DD3_FMA(cos_q_2,k6*t1,k3*t7))),
-    t9 = 0.35*t3,
-    t10 = TACHI_DD3_FMA(0.4,cos_q_1,t9),
-    t11 = cos_q_0*t10,
-    t12 = sin_q_0*t10,
+    t2 = FMS(cq_1,cq_2,sq_1,sq_2),
+    t3 = k2*cq_2,
+    t4 = k3+t3,
+    t5 = FMA(cq_1,sq_2,sq_1*cq_2),
+    t6 = qd_2+(2.0 * qd_1),
+    t7 = FMA(qd_0,FMS(sq_1,FMA(-k4,qd_1,k2*qd_2),t5,FMA(cq_2,k5*t1,k3*t6)),qdd_0*FMA(t2,t4,k6*cq_1)),
+    t8 = 0.35*t2,
+    t9 = FMA(0.4,cq_1,t8),
+    t10 = cq_0*t9,
+    t11 = sq_0*t9,
+    t12 = t10 * t10,
     t13 = t11 * t11,
-    t14 = t12 * t12,
-    t15 = sqrt(t13+t14),
-    t16 = t12/t15,
-    t17 = t11/t15,
-    t18 = 0.7*t6,
-    t19 = qd_2*t18,
-    t20 = qd_0*TACHI_DD3_FMA(qd_1,TACHI_DD3_FMA(0.8,sin_q_1,t18),t19),
-    t21 = qd_0 * qd_0,
-    t22 = TACHI_DD3_FMA(t3,0.35*TACHI_DD3_FMA(qd_1,(2.0 * qd_2)+qd_1,(qd_2 * qd_2)+t21),0.4*(cos_q_1*((qd_1 * qd_1)+t21))),
-    t23 = 0.35*t6,
-    t24 = 0.4*sin_q_1,
-    t25 = t23+t24,
-    t26 = cos_q_0*t25,
-    t27 = cos_q_0*t23,
-    t28 = TACHI_DD3_FMA(sin_q_0,t20,-(cos_q_0*t22))-TACHI_DD3_FMA(t27,qdd_2,TACHI_DD3_FMA(t26,qdd_1,t12*qdd_0)),
-    t29 = sin_q_0*t25,
-    t30 = sin_q_0*t23,
-    t31 = TACHI_DD3_FMA(-t30,qdd_2,TACHI_DD3_FMA(t11,qdd_0,-(t29*qdd_1)))-TACHI_DD3_FMA(sin_q_0,t22,cos_q_0*t20),
-    t32 = TACHI_DD3_FMA(-t30,qd_2,TACHI_DD3_FMA(t11,qd_0,-(t29*qd_1))),
-    t33 = 1.0 / t15,
-    t34 = t16/t15,
-    t35 = TACHI_DD3_FMA(t27,qd_2,TACHI_DD3_FMA(t26,qd_1,t12*qd_0)),
-    t36 = t17/t15,
-    t37 = TACHI_DD3_FMA(TACHI_DD3_FMA(t32,t34*t17,t35*TACHI_DD3_FMA(-t36,t17,t33)),t35,TACHI_DD3_FMA(t35,t36*t16,t32*TACHI_DD3_FMA(-t34,t16,t33))*t32),
-    t38 = (TACHI_DD3_FMA(t16,t31,t17*t28)+t37)-Xdd0_0,
-    t39 = t14+t13,
-    t40 = t11/t39,
-    t41 = t12/t39,
-    t42 = 1.0 / t39,
-    t43 = t40/t39,
-    t44 = 2.0 * t11,
-    t45 = t41/t39,
-    t46 = 2.0 * t12,
-    t47 = TACHI_DD3_FMA(TACHI_DD3_FMA(t32,t43*t46,-(t35*TACHI_DD3_FMA(-t45,t46,t42))),t32,TACHI_DD3_FMA(t32,TACHI_DD3_FMA(-t43,t44,t42),-(t35*(t45*t44)))*t35),
-    t48 = (TACHI_DD3_FMA(t40,t31,-(t41*t28))-t47)-Xdd0_1,
-    t49 = TACHI_DD3_FMA(t9,qdd_2,t10*qdd_1)-TACHI_DD3_FMA(qd_1,TACHI_DD3_FMA(qd_1,t25,t19),qd_2*(qd_2*t23)),
-    t50 = t49-Xdd0_2,
-    t51 = TACHI_DD3_FMA(t16,t32,-(t17*t35))-Xd0_0,
-    t52 = TACHI_DD3_FMA(t40,t32,t41*t35)-Xd0_1,
-    t53 = TACHI_DD3_FMA(t9,qd_2,t10*qd_1)-Xd0_2,
-    t54 = TACHI_DD3_FMA(M_2,t50,TACHI_DD3_FMA(M_1,t48,M_0*t38))+TACHI_DD3_FMA(B_2,t53,TACHI_DD3_FMA(B_1,t52,B_0*t51)),
-    t55 = t15-X0_0,
-    t56 = remainder(tachi_dd3_atan2(t12,t11)-X0_1,6.283185307179586),
-    t57 = ((0.3+t23)+t24)-X0_2,
-    t58 = t54+TACHI_DD3_FMA(K_2,t57,TACHI_DD3_FMA(K_1,t56,K_0*t55)),
-    t59 = TACHI_DD3_FMA(M_5,t50,TACHI_DD3_FMA(M_4,t48,M_3*t38))+TACHI_DD3_FMA(B_5,t53,TACHI_DD3_FMA(B_4,t52,B_3*t51)),
-    t60 = t59+TACHI_DD3_FMA(K_5,t57,TACHI_DD3_FMA(K_4,t56,K_3*t55)),
-    t61 = TACHI_DD3_FMA(t40,t60,t16*t58),
-    t62 = TACHI_DD3_FMA(t17,t58,-(t41*t60)),
-    t63 = TACHI_DD3_FMA(cos_q_1,TACHI_DD3_FMA(qd_0,t8,qdd_0*TACHI_DD3_FMA(t3,t5,k7*cos_q_1)),t2)-TACHI_DD3_FMA(t11,t61,-(t12*t62)),
-    t64 = k8*t3,
-    t65 = TACHI_DD3_FMA(cos_q_2,k9*(qdd_2+(2.0 * qdd_1)),TACHI_DD3_FMA(k10,cos_q_1,TACHI_DD3_FMA(k11,qdd_1,TACHI_DD3_FMA(k12,qdd_2,t64)))),
-    t66 = TACHI_DD3_FMA(qd_0,qd_0*TACHI_DD3_FMA(cos_q_1,TACHI_DD3_FMA(t6,t5,k7*sin_q_1),-(sin_q_2*(k9+t0))),TACHI_DD3_FMA(-sin_q_2,k9*(qd_2*t7),t65)),
-    t67 = TACHI_DD3_FMA(M_8,t50,TACHI_DD3_FMA(M_7,t48,M_6*t38))+TACHI_DD3_FMA(B_8,t53,TACHI_DD3_FMA(B_7,t52,B_6*t51)),
-    t68 = t67+TACHI_DD3_FMA(K_8,t57,TACHI_DD3_FMA(K_7,t56,K_6*t55)),
-    t69 = (t66-TACHI_DD3_FMA(t10,t68,-TACHI_DD3_FMA(t29,t61,t26*t62)))+TACHI_DD3_FMA(0.5,(double)((qd_1 > 0.0) - (qd_1 < 0.0)),0.9*qd_1),
-    t70 = TACHI_DD3_FMA(qdd_1,TACHI_DD3_FMA(k9,cos_q_2,k12),TACHI_DD3_FMA(sin_q_2,qd_1*(k9*qd_1),TACHI_DD3_FMA(k13,qdd_2,t64))),
-    t71 = qd_0*(qd_0*TACHI_DD3_FMA(cos_q_1,TACHI_DD3_FMA(t6,k9+t4,-(k1*sin_q_1)),-(sin_q_2*t0))),
-    t72 = ((t70+t71)-TACHI_DD3_FMA(t9,t68,-TACHI_DD3_FMA(t30,t61,t27*t62)))+TACHI_DD3_FMA(0.3,(double)((qd_2 > 0.0) - (qd_2 < 0.0)),0.5*qd_2);
-    tau_out[0] = t63+TACHI_DD3_FMA(0.6,(double)((qd_0 > 0.0) - (qd_0 < 0.0)),1.2*qd_0);
-    tau_out[1] = t69;
-    tau_out[2] = t72;
+    t14 = sqrt(t12+t13),
+    t15 = t11/t14,
+    t16 = t10/t14,
+    t17 = 0.7*t5,
+    t18 = qd_2*t17,
+    t19 = qd_0*FMA(qd_1,FMA(0.8,sq_1,t17),t18),
+    t20 = qd_0 * qd_0,
+    t21 = FMA(t2,0.35*FMA(qd_1,(2.0 * qd_2)+qd_1,(qd_2 * qd_2)+t20),0.4*(cq_1*((qd_1 * qd_1)+t20))),
+    t22 = 0.35*t5,
+    t23 = 0.4*sq_1,
+    t24 = t22+t23,
+    t25 = cq_0*t24,
+    t26 = cq_0*t22,
+    t27 = FMS(sq_0,t19,cq_0,t21)-FMA(t26,qdd_2,FMA(t25,qdd_1,t11*qdd_0)),
+    t28 = sq_0*t24,
+    t29 = sq_0*t22,
+    t30 = FMA(-t29,qdd_2,FMS(t10,qdd_0,t28,qdd_1))-FMA(sq_0,t21,cq_0*t19),
+    t31 = FMA(-t29,qd_2,FMS(t10,qd_0,t28,qd_1)),
+    t32 = 1.0 / t14,
+    t33 = t15/t14,
+    t34 = FMA(t26,qd_2,FMA(t25,qd_1,t11*qd_0)),
+    t35 = t16/t14,
+    t36 = FMA(t15,t30,t16*t27)+FMA(FMA(t31,t33*t16,t34*FMA(-t35,t16,t32)),t34,FMA(t34,t35*t15,t31*FMA(-t33,t15,t32))*t31),
+    t37 = t36-Xdd0_0,
+    t38 = t13+t12,
+    t39 = t10/t38,
+    t40 = t11/t38,
+    t41 = 1.0 / t38,
+    t42 = t39/t38,
+    t43 = 2.0 * t10,
+    t44 = t40/t38,
+    t45 = 2.0 * t11,
+    t46 = FMS(t39,t30,t40,t27)-FMA(FMS(t31,t42*t45,t34,FMA(-t44,t45,t41)),t31,FMS(t31,FMA(-t42,t43,t41),t34,t44*t43)*t34),
+    t47 = t46-Xdd0_1,
+    t48 = (FMA(t8,qdd_2,t9*qdd_1)-FMA(qd_1,FMA(qd_1,t24,t18),qd_2*(qd_2*t22)))-Xdd0_2,
+    t49 = FMS(t15,t31,t16,t34)-Xd0_0,
+    t50 = FMA(t39,t31,t40*t34)-Xd0_1,
+    t51 = FMA(t8,qd_2,t9*qd_1)-Xd0_2,
+    t52 = t14-X0_0,
+    t53 = remainder(tachi_dd3_atan2(t11,t10)-X0_1,6.283185307179586),
+    t54 = ((0.3+t22)+t23)-X0_2,
+    t55 = (FMA(M_2,t48,FMA(M_1,t47,M_0*t37))+FMA(B_2,t51,FMA(B_1,t50,B_0*t49)))+FMA(K_2,t54,FMA(K_1,t53,K_0*t52)),
+    t56 = (FMA(M_5,t48,FMA(M_4,t47,M_3*t37))+FMA(B_5,t51,FMA(B_4,t50,B_3*t49)))+FMA(K_5,t54,FMA(K_4,t53,K_3*t52)),
+    t57 = FMA(t39,t56,t15*t55),
+    t58 = FMS(t16,t55,t40,t56),
+    t59 = FMA(cq_1,t7,FMA(sq_2,qd_0*FMA(cq_2,k2*t1,k3*qd_1),qdd_0*FMA(-cq_2,t0,k7)))-FMS(t10,t57,t11,t58),
+    t60 = k8*t2,
+    t61 = FMA(cq_2,k9*(qdd_2+(2.0 * qdd_1)),FMA(k10,cq_1,FMA(k11,qdd_1,FMA(k12,qdd_2,t60)))),
+    t62 = (FMA(M_8,t48,FMA(M_7,t47,M_6*t37))+FMA(B_8,t51,FMA(B_7,t50,B_6*t49)))+FMA(K_8,t54,FMA(K_7,t53,K_6*t52)),
+    t63 = FMA(qd_0,qd_0*FMS(cq_1,FMA(t5,t4,k6*sq_1),sq_2,k9+t0),FMA(-sq_2,k9*(qd_2*t6),t61))-FMA(t9,t62,-FMA(t28,t57,t25*t58)),
+    t64 = FMA(qd_0,qd_0*FMS(cq_1,FMS(t5,k9+t3,k1,sq_1),sq_2,t0),FMA(qdd_1,FMA(k9,cq_2,k12),FMA(sq_2,qd_1*(k9*qd_1),FMA(k13,qdd_2,t60)))),
+    t65 = (t64-FMA(t8,t62,-FMA(t29,t57,t26*t58)))+FMA(0.3,(double)((qd_2 > 0.0) - (qd_2 < 0.0)),0.5*qd_2);
+    tau_out[0] = t59+FMA(0.6,(double)((qd_0 > 0.0) - (qd_0 < 0.0)),1.2*qd_0);
+    tau_out[1] = t63+FMA(0.5,(double)((qd_1 > 0.0) - (qd_1 < 0.0)),0.9*qd_1);
+    tau_out[2] = t65;
 }
 
 /* force_estimate_cylindrical: 252 ops (in C composed of the functions it calls) */
@@ -879,52 +857,52 @@ void tachi_dd3_regressor(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TA
     const TACHI_DD3_REAL q_1 = q[1], q_2 = q[2];
     const TACHI_DD3_REAL qd_0 = qd[0], qd_1 = qd[1], qd_2 = qd[2];
     const TACHI_DD3_REAL qdd_0 = qdd[0], qdd_1 = qdd[1], qdd_2 = qdd[2];
-    TACHI_DD3_REAL sin_q_1, cos_q_1;
-    tachi_dd3_sincos(q_1, &sin_q_1, &cos_q_1);
-    TACHI_DD3_REAL sin_q_2, cos_q_2;
-    tachi_dd3_sincos(q_2, &sin_q_2, &cos_q_2);
+    TACHI_DD3_REAL sq_1, cq_1;
+    tachi_dd3_sincos(q_1, &sq_1, &cq_1);
+    TACHI_DD3_REAL sq_2, cq_2;
+    tachi_dd3_sincos(q_2, &sq_2, &cq_2);
     const TACHI_DD3_REAL
-    t0 = 9.81*cos_q_1,
-    t1 = 9.81*sin_q_1,
-    t2 = sin_q_1*qd_0,
-    t3 = qd_1*cos_q_1,
-    t4 = sin_q_1*qdd_0,
-    t5 = cos_q_1*qd_0,
-    t6 = TACHI_DD3_FMA(t5,qd_1,t4),
-    t7 = TACHI_DD3_FMA(t5,sin_q_1,-(t2*cos_q_1)),
-    t8 = qd_1*sin_q_1,
-    t9 = cos_q_1*qdd_0,
-    t10 = TACHI_DD3_FMA(-t2,qd_1,t9),
+    t0 = 9.81*cq_1,
+    t1 = 9.81*sq_1,
+    t2 = sq_1*qd_0,
+    t3 = qd_1*cq_1,
+    t4 = sq_1*qdd_0,
+    t5 = cq_1*qd_0,
+    t6 = FMA(t5,qd_1,t4),
+    t7 = FMS(t5,sq_1,t2,cq_1),
+    t8 = qd_1*sq_1,
+    t9 = cq_1*qdd_0,
+    t10 = FMA(-t2,qd_1,t9),
     t11 = 0.4*qd_1,
-    t12 = TACHI_DD3_FMA(t2,t11,-(0.4*t10)),
-    t13 = 0.4*cos_q_1,
-    t14 = TACHI_DD3_FMA(sin_q_2,t5,cos_q_2*t2),
-    t15 = TACHI_DD3_FMA(-t14,qd_2,TACHI_DD3_FMA(cos_q_2,t10,-(sin_q_2*t6))),
+    t12 = FMS(t2,t11,0.4,t10),
+    t13 = 0.4*cq_1,
+    t14 = FMA(sq_2,t5,cq_2*t2),
+    t15 = FMA(-t14,qd_2,FMS(cq_2,t10,sq_2,t6)),
     t16 = qd_1+qd_2,
     t17 = t14*t13,
-    t18 = TACHI_DD3_FMA(cos_q_2,cos_q_1,-(sin_q_2*sin_q_1)),
+    t18 = FMS(cq_2,cq_1,sq_2,sq_1),
     t19 = 0.4*t5,
-    t20 = t0+TACHI_DD3_FMA(t2,t19,0.4*qdd_1),
-    t21 = t1-TACHI_DD3_FMA(qd_1,t11,t5*t19),
-    t22 = TACHI_DD3_FMA(cos_q_2,t20,-(sin_q_2*t21)),
-    t23 = TACHI_DD3_FMA(cos_q_2,sin_q_1,sin_q_2*cos_q_1),
-    t24 = TACHI_DD3_FMA(cos_q_2,t5,-(sin_q_2*t2)),
+    t20 = t0+FMA(t2,t19,0.4*qdd_1),
+    t21 = t1-FMA(qd_1,t11,t5*t19),
+    t22 = FMS(cq_2,t20,sq_2,t21),
+    t23 = FMA(cq_2,sq_1,sq_2*cq_1),
+    t24 = FMS(cq_2,t5,sq_2,t2),
     t25 = t24*t13,
-    t26 = TACHI_DD3_FMA(sin_q_2,t20,cos_q_2*t21),
-    t27 = TACHI_DD3_FMA(t24,qd_2,TACHI_DD3_FMA(sin_q_2,t10,cos_q_2*t6)),
+    t26 = FMA(sq_2,t20,cq_2*t21),
+    t27 = FMA(t24,qd_2,FMA(sq_2,t10,cq_2*t6)),
     t28 = t16*t18,
-    t29 = TACHI_DD3_FMA(t24,t23,-(t14*t18)),
+    t29 = FMS(t24,t23,t14,t18),
     t30 = qdd_1+qdd_2,
     t31 = t16*t23,
-    t32 = 0.4*cos_q_2,
-    t33 = 0.4*sin_q_2,
-    t34 = TACHI_DD3_FMA(t24,t33,-(t14*t32)),
+    t32 = 0.4*cq_2,
+    t33 = 0.4*sq_2,
+    t34 = FMS(t24,t33,t14,t32),
     t35 = t16*t33,
     t36 = t16*t32,
     t37 = -(t14*t24),
-    t38 = TACHI_DD3_FMA(t16,t24,-t27),
+    t38 = FMA(t16,t24,-t27),
     t39 = (t14 * t14)-(t24 * t24),
-    t40 = -TACHI_DD3_FMA(t16,t14,t15),
+    t40 = -FMA(t16,t14,t15),
     t41 = t24*t14;
     for (int i = 0; i < 9; ++i) Y_out[i] = 0.0;
     Y_out[9] = qdd_0;
@@ -933,27 +911,27 @@ void tachi_dd3_regressor(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TA
     Y_out[12] = qdd_0;
     Y_out[13] = 0.0;
     Y_out[14] = 0.0;
-    Y_out[15] = TACHI_DD3_FMA(t0,sin_q_1,-(t1*cos_q_1));
+    Y_out[15] = FMS(t0,sq_1,t1,cq_1);
     Y_out[16] = 0.0;
-    Y_out[17] = TACHI_DD3_FMA(t6,sin_q_1,t2*t3);
-    Y_out[18] = -TACHI_DD3_FMA(qdd_1,sin_q_1,TACHI_DD3_FMA(t2,t7,qd_1*t3));
+    Y_out[17] = FMA(t6,sq_1,t2*t3);
+    Y_out[18] = -FMA(qdd_1,sq_1,FMA(t2,t7,qd_1*t3));
     Y_out[19] = qd_1*t7;
-    Y_out[20] = TACHI_DD3_FMA(t10,sin_q_1,TACHI_DD3_FMA(-t2,t8,TACHI_DD3_FMA(t6,cos_q_1,t5*t3)));
-    Y_out[21] = TACHI_DD3_FMA(-t5,t7,TACHI_DD3_FMA(qd_1,t8,-(qdd_1*cos_q_1)));
-    Y_out[22] = TACHI_DD3_FMA(t10,cos_q_1,-(t5*t8));
+    Y_out[20] = FMA(t10,sq_1,FMA(-t2,t8,FMA(t6,cq_1,t5*t3)));
+    Y_out[21] = FMA(-t5,t7,FMS(qd_1,t8,qdd_1,cq_1));
+    Y_out[22] = FMS(t10,cq_1,t5,t8);
     Y_out[23] = 0.0;
     Y_out[24] = 0.0;
     Y_out[25] = 0.0;
     Y_out[26] = -(t12*t13);
-    Y_out[27] = TACHI_DD3_FMA(-t12,t18,TACHI_DD3_FMA(t15,t13,-(t16*t17)));
-    Y_out[28] = TACHI_DD3_FMA(t22,t23,-TACHI_DD3_FMA(t26,t18,TACHI_DD3_FMA(t14,t17,t24*t25)));
-    Y_out[29] = TACHI_DD3_FMA(t12,t23,-TACHI_DD3_FMA(t27,t13,t16*t25));
-    Y_out[30] = TACHI_DD3_FMA(t27,t23,t14*t28);
-    Y_out[31] = -TACHI_DD3_FMA(t30,t23,TACHI_DD3_FMA(t14,t29,t16*t28));
+    Y_out[27] = FMA(-t12,t18,FMS(t15,t13,t16,t17));
+    Y_out[28] = FMA(t22,t23,-FMA(t26,t18,FMA(t14,t17,t24*t25)));
+    Y_out[29] = FMA(t12,t23,-FMA(t27,t13,t16*t25));
+    Y_out[30] = FMA(t27,t23,t14*t28);
+    Y_out[31] = -FMA(t30,t23,FMA(t14,t29,t16*t28));
     Y_out[32] = t16*t29;
-    Y_out[33] = TACHI_DD3_FMA(t15,t23,TACHI_DD3_FMA(-t14,t31,TACHI_DD3_FMA(t27,t18,t24*t28)));
-    Y_out[34] = TACHI_DD3_FMA(-t24,t29,TACHI_DD3_FMA(t16,t31,-(t30*t18)));
-    Y_out[35] = TACHI_DD3_FMA(t15,t18,-(t24*t31));
+    Y_out[33] = FMA(t15,t23,FMA(-t14,t31,FMA(t27,t18,t24*t28)));
+    Y_out[34] = FMA(-t24,t29,FMS(t16,t31,t30,t18));
+    Y_out[35] = FMS(t15,t18,t24,t31);
     for (int i = 36; i < 53; ++i) Y_out[i] = 0.0;
     Y_out[53] = t0;
     Y_out[54] = 0.0;
@@ -967,10 +945,10 @@ void tachi_dd3_regressor(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TA
     Y_out[62] = qd_1;
     Y_out[63] = (double)((qd_1 > 0.0) - (qd_1 < 0.0));
     Y_out[64] = qdd_1;
-    Y_out[65] = TACHI_DD3_FMA(t26,t33,t22*t32);
-    Y_out[66] = TACHI_DD3_FMA(-t16,t35,TACHI_DD3_FMA(t30,t32,-(t24*t34))+t22);
-    Y_out[67] = TACHI_DD3_FMA(-t14,t35,TACHI_DD3_FMA(-t24,t36,TACHI_DD3_FMA(t27,t32,-(t15*t33))));
-    Y_out[68] = TACHI_DD3_FMA(-t16,t36,TACHI_DD3_FMA(t14,t34,-(t30*t33))-t26);
+    Y_out[65] = FMA(t26,t33,t22*t32);
+    Y_out[66] = FMA(-t16,t35,FMS(t30,t32,t24,t34)+t22);
+    Y_out[67] = FMA(-t14,t35,FMA(-t24,t36,FMS(t27,t32,t15,t33)));
+    Y_out[68] = FMA(-t16,t36,FMS(t14,t34,t30,t33)-t26);
     Y_out[69] = t37;
     Y_out[70] = t38;
     Y_out[71] = t30;
@@ -992,3 +970,5 @@ void tachi_dd3_regressor(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TA
     Y_out[116] = qdd_2;
 }
 
+#undef FMA
+#undef FMS
