@@ -27,6 +27,9 @@ T = 0.002
 GAINS = {"M": [3, 3, 3, 0.05, 0.05, 0.05], "K": [500, 500, 500, 20, 20, 20]}
 
 
+_ARM_DIRS: list = []     # the generated folders of the `arms` fixture
+
+
 @pytest.fixture(scope="module")
 def arms(gen_urdf_robots):
     """The UR5 and the Panda (with encoders) and their C libraries, built at -O0 (the
@@ -39,6 +42,7 @@ def arms(gen_urdf_robots):
     try:
         for key in ("ur5", "panda"):
             res = gen_urdf_robots(key)
+            _ARM_DIRS.append(res.out_dir)
             cbuild.build(res.out_dir)
             out[key] = load_generated(str(res.out_dir))
     finally:
@@ -289,3 +293,33 @@ def test_c_pose_step_bad_input_latches_the_pythons_fault_and_message(arms, bad):
     assert (c.fault, c.fault_joint, c.fault_message) == (py.fault, py.fault_joint, py.fault_message)
     assert c.fault in (faults.FAULT_INPUT_RANGE, faults.FAULT_INPUT_INVALID,
                        faults.FAULT_INPUT_NONFINITE)
+
+
+@pytest.mark.parametrize("key", ["ur5", "panda"])
+def test_every_model_function_in_c_matches_the_generated_python(arms, key):
+    """The C library the pose step links against, function by function, against the
+    generated Python (1e-9): on 6- and 7-joint arms the double build composes the pose
+    force estimate and forward dynamics of the trig kernels (jacobian_pose_k,
+    inverse_dynamics_k, forward_dynamics_k) and the 6-D damped least squares
+    (derive/backends/ccompose.py), which the default arm's C tests cannot reach."""
+    import json
+    from runtime.model import load_generated
+    mod = arms[key]
+    out_dir = next(p for p in _ARM_DIRS if p.name == key)
+    py = load_generated(str(out_dir), backend="python")
+    fns = json.loads((out_dir / "manifest.json").read_text())["functions"]
+    rng = random.Random(key)
+    for name, fn in sorted(fns.items()):
+        args = []
+        for port in fn["inputs"]:
+            m = int(round(port["size"] ** 0.5))
+            args.append([rng.uniform(0.5, 3.0) if k % (m + 1) == 0 else 0.0
+                         for k in range(port["size"])] if port["name"] in ("M", "B", "K")
+                        else [rng.uniform(-2.0, 2.0) for _ in range(port["size"])])
+        a, b = getattr(py, name)(*args), getattr(mod, name)(*args)
+        a, b = (a if isinstance(a, tuple) else (a,)), (b if isinstance(b, tuple) else (b,))
+        for x, y in zip(a, b):
+            x, y = (x if isinstance(x, list) else [x]), (y if isinstance(y, list) else [y])
+            assert len(x) == len(y)
+            for u, v in zip(x, y):
+                assert abs(u - v) <= 1e-9 * (1.0 + abs(u)), (key, name, u, v)
