@@ -97,16 +97,19 @@ def analysis(R: dict) -> list[str]:
                 share = o["total"] / nops * 100
                 paras.append(
                     f"**{key}: generated .c {x['measured']} ({x['target']}).** The file holds all "
-                    f"{tot.get('functions', '?')} functions, {nops:,} operations in all, each "
-                    "function a standalone straight-line program (its own sincos calls and "
-                    "CSE; nothing shared between functions), printed one `const double tK = "
-                    f"...;` line per operation: {a['c_bytes'] / nops:.0f} bytes per operation. "
-                    f"Eq. 8 is {share:.0f} % of it; the largest are "
+                    f"{tot.get('functions', '?')} functions, {nops:,} operations in all "
+                    f"({a['c_bytes'] / nops:.0f} bytes per operation). A double build composes "
+                    "the functions that repeat another one's program (derive/backends/ccompose.py: "
+                    "Coriolis and the nonlinear torques call the inverse dynamics, the task-space "
+                    "forward dynamics and force estimates the Jacobian and the joint-space "
+                    "dynamics, in the cartesian and pose spaces as trig kernels that share one "
+                    "sincos); every other function is a standalone straight-line program with "
+                    f"its own CSE. Eq. 8 is {share:.0f} % of the operations; the largest are "
                     + ", ".join(f"{f} ({n:,})" for f, n in big)
                     + f". The target needs about {RECURSIVE_TARGETS[key]['c_kb'] * 1024 / nops:.0f} bytes "
                       "per operation at this op count, or fewer operations in the file (fewer "
                       "generated functions, or sub-programs such as the forward pass shared "
-                      "between them).")
+                      "between eq. 8 and the kinematics).")
             elif ck == "gcc_s":
                 paras.append(f"**{key}: gcc -O2 -c {x['measured']} ({x['target']}).** It grows "
                              "with the .c size above.")
