@@ -334,8 +334,11 @@ class CBackend(Backend):
             self.printer.kernel_mode = False
         sc = Port("sc", 2 * next(p.size for p in prog.fn.inputs if p.name == "q"),
                   "sin and cos of q")
+        trig = sum(nd.kind == "op" and nd.op in ("sin", "cos")
+                   and prog.nodes[nd.args[0]].kind == "input" for nd in prog.nodes)
         return dict(ctx, name=prog.fn.name + "_k", inputs=list(prog.fn.inputs) + [sc],
-                    static=True, kernel=True, inline=prog.fn.name in INLINE_KERNELS)
+                    static=True, kernel=True, inline=prog.fn.name in INLINE_KERNELS,
+                    n_ops=prog.n_ops - trig)      # the sines and cosines are the caller's
 
     def function_context(self, prog: Program, composite=None) -> dict:
         """Template context of one function. The forward dynamics return an error code:

@@ -140,7 +140,7 @@ static const TACHI_DD3_REAL k12 = 0.06608;
 static const TACHI_DD3_REAL k13 = 0.07008;
 static const TACHI_DD3_REAL k14 = 0.0025000000000000005;
 
-/* jacobian_cartesian_k: 29 ops (a kernel: sin and cos of q from sc) */
+/* jacobian_cartesian_k: 23 ops (a kernel: sin and cos of q from sc, computed by its callers) */
 TACHI_DD3_INLINE void tachi_dd3_jacobian_cartesian_k(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL sc[TACHI_DD3_AT_LEAST(6)], TACHI_DD3_REAL J_out[TACHI_DD3_AT_LEAST(9)])
 {
     (void)q;
@@ -161,7 +161,7 @@ TACHI_DD3_INLINE void tachi_dd3_jacobian_cartesian_k(const TACHI_DD3_REAL q[TACH
     J_out[8] = t0;
 }
 
-/* inverse_dynamics_k: 105 ops (a kernel: sin and cos of q from sc) */
+/* inverse_dynamics_k: 101 ops (a kernel: sin and cos of q from sc, computed by its callers) */
 static void tachi_dd3_inverse_dynamics_k(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qdd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL sc[TACHI_DD3_AT_LEAST(6)], TACHI_DD3_REAL tau_out[TACHI_DD3_AT_LEAST(3)])
 {
     (void)q;
@@ -187,7 +187,7 @@ static void tachi_dd3_inverse_dynamics_k(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEA
     tau_out[2] = t12+FMA(0.3,(double)((qd_2 > 0.0) - (qd_2 < 0.0)),0.5*qd_2);
 }
 
-/* forward_dynamics_k: 105 ops (a kernel: sin and cos of q from sc) */
+/* forward_dynamics_k: 101 ops (a kernel: sin and cos of q from sc, computed by its callers) */
 static int tachi_dd3_forward_dynamics_k(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL tau[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL sc[TACHI_DD3_AT_LEAST(6)], TACHI_DD3_REAL qdd_out[TACHI_DD3_AT_LEAST(3)])
 {
     (void)q;
@@ -275,7 +275,7 @@ void tachi_dd3_inertia(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_
     I_out[8] = k13;
 }
 
-/* coriolis: 57 ops (in C composed of the functions it calls) */
+/* coriolis: 57 ops as one program (in C composed of the functions it calls) */
 void tachi_dd3_coriolis(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL c_out[TACHI_DD3_AT_LEAST(3)])
 {
     TACHI_DD3_REAL zero[3], tid[3], fr[3], g[3];
@@ -314,7 +314,7 @@ void tachi_dd3_friction(const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], TACHI_DD
     f_out[2] = FMA(0.3,(double)((qd_2 > 0.0) - (qd_2 < 0.0)),0.5*qd_2);
 }
 
-/* nonlinear: 74 ops (in C composed of the functions it calls) */
+/* nonlinear: 74 ops as one program (in C composed of the functions it calls) */
 void tachi_dd3_nonlinear(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL C_out[TACHI_DD3_AT_LEAST(3)])
 {
     TACHI_DD3_REAL zero[3], tid[3];
@@ -327,7 +327,7 @@ void tachi_dd3_nonlinear(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TA
     C_out[2] = tid[2] - tachi_dd3_viscous_friction[2] * qd[2];
 }
 
-/* inverse_dynamics: 105 ops (in C composed of the functions it calls) */
+/* inverse_dynamics: 105 ops as one program (in C composed of the functions it calls) */
 void tachi_dd3_inverse_dynamics(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qdd[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL tau_out[TACHI_DD3_AT_LEAST(3)])
 {
     TACHI_DD3_REAL sc[6];
@@ -336,7 +336,7 @@ void tachi_dd3_inverse_dynamics(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], c
     tachi_dd3_inverse_dynamics_k(q, qd, qdd, sc, tau_out);
 }
 
-/* forward_dynamics: 105 ops (in C composed of the functions it calls) */
+/* forward_dynamics: 105 ops as one program (in C composed of the functions it calls) */
 int tachi_dd3_forward_dynamics(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL tau[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL qdd_out[TACHI_DD3_AT_LEAST(3)])
 {
     TACHI_DD3_REAL sc[6];
@@ -380,7 +380,7 @@ void tachi_dd3_fk_cartesian(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], TACHI
     X_out[2] = FMA(cq_1,t1,sq_1*t0)+0.3;
 }
 
-/* jacobian_cartesian: 29 ops (in C composed of the functions it calls) */
+/* jacobian_cartesian: 29 ops as one program (in C composed of the functions it calls) */
 void tachi_dd3_jacobian_cartesian(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL J_out[TACHI_DD3_AT_LEAST(9)])
 {
     TACHI_DD3_REAL sc[6];
@@ -519,7 +519,7 @@ void tachi_dd3_impedance_torque_cartesian(const TACHI_DD3_REAL q[TACHI_DD3_AT_LE
     tau_out[2] = t41;
 }
 
-/* force_estimate_cartesian: 226 ops (in C composed of the functions it calls) */
+/* force_estimate_cartesian: 226 ops as one program (in C composed of the functions it calls) */
 void tachi_dd3_force_estimate_cartesian(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qdd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL tau[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL Fe_out[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL status_out[TACHI_DD3_AT_LEAST(2)])
 {
     TACHI_DD3_REAL sc[6], J[9], text[3];
@@ -534,7 +534,7 @@ void tachi_dd3_force_estimate_cartesian(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAS
     tachi_dd3_damped_lsq_3(J, text, Fe_out, status_out);
 }
 
-/* forward_dynamics_cartesian: 135 ops (in C composed of the functions it calls) */
+/* forward_dynamics_cartesian: 135 ops as one program (in C composed of the functions it calls) */
 int tachi_dd3_forward_dynamics_cartesian(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL tau[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL Fe[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL qdd_out[TACHI_DD3_AT_LEAST(3)])
 {
     TACHI_DD3_REAL sc[6], J[9], t[3];
@@ -827,7 +827,7 @@ void tachi_dd3_impedance_torque_cylindrical(const TACHI_DD3_REAL q[TACHI_DD3_AT_
     tau_out[2] = t65;
 }
 
-/* force_estimate_cylindrical: 252 ops (in C composed of the functions it calls) */
+/* force_estimate_cylindrical: 252 ops as one program (in C composed of the functions it calls) */
 void tachi_dd3_force_estimate_cylindrical(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qdd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL tau[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL Fe_out[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL status_out[TACHI_DD3_AT_LEAST(2)])
 {
     TACHI_DD3_REAL J[9], text[3];
@@ -839,7 +839,7 @@ void tachi_dd3_force_estimate_cylindrical(const TACHI_DD3_REAL q[TACHI_DD3_AT_LE
     tachi_dd3_damped_lsq_3(J, text, Fe_out, status_out);
 }
 
-/* forward_dynamics_cylindrical: 162 ops (in C composed of the functions it calls) */
+/* forward_dynamics_cylindrical: 162 ops as one program (in C composed of the functions it calls) */
 int tachi_dd3_forward_dynamics_cylindrical(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL qd[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL tau[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL Fe[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL qdd_out[TACHI_DD3_AT_LEAST(3)])
 {
     TACHI_DD3_REAL J[9], t[3], X[3];
