@@ -286,7 +286,8 @@ class CBackend(Backend):
                 if (prog.fn.name, is_kernel) not in seen:
                     seen.add((prog.fn.name, is_kernel))
                     helpers.append(self.kernel_context(prog) if is_kernel else
-                                   dict(self.function_context(prog), static=True))
+                                   dict(self.function_context(prog), static=True,
+                                        inline=True))   # the damped least squares
         functions = [self.function_context(p, comps.get(p.fn.name)) for p in job.programs]
         constants = name_constants(helpers + functions) if self.printer.compact else []
         return dict(job.common(), helpers=helpers, functions=functions, constants=constants,

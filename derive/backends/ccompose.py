@@ -16,7 +16,8 @@ computes the sines and cosines its kernel reads and calls it, and a composed fun
 computes the union of its kernels' once (the forward dynamics and force estimates in the
 cartesian and pose spaces). The Jacobian kernels are always inlined (GCC/Clang), so the
 public Jacobians' code is what it was; the damped least-squares solve of each task
-dimension (3, 6) is one static helper. Op counts stay the programs' (the header's count of
+dimension (3, 6) is one static helper, inlined too (called out of line it cost the Panda's
+cartesian estimate 2 % more instructions). Op counts stay the programs' (the header's count of
 a composed function is that of its standalone program).
 
 Not composed, as their own programs are the fast ones: eq. 8 in every space (the inertia,

@@ -220,7 +220,7 @@ static int tachi_dd3_forward_dynamics_k(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAS
 }
 
 /* damped_lsq_3: 115 ops (a helper of the force estimates) */
-static void tachi_dd3_damped_lsq_3(const TACHI_DD3_REAL J[TACHI_DD3_AT_LEAST(9)], const TACHI_DD3_REAL text[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL Fe_out[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL status_out[TACHI_DD3_AT_LEAST(2)])
+TACHI_DD3_INLINE void tachi_dd3_damped_lsq_3(const TACHI_DD3_REAL J[TACHI_DD3_AT_LEAST(9)], const TACHI_DD3_REAL text[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL Fe_out[TACHI_DD3_AT_LEAST(3)], TACHI_DD3_REAL status_out[TACHI_DD3_AT_LEAST(2)])
 {
     const TACHI_DD3_REAL J_0 = J[0], J_1 = J[1], J_2 = J[2], J_3 = J[3], J_4 = J[4], J_5 = J[5];
     const TACHI_DD3_REAL J_6 = J[6], J_7 = J[7], J_8 = J[8];
