@@ -1,5 +1,5 @@
 """The compact text of the double-build C (derive/backends/c.py): repeated literals become
-file-scope constants, runs of zero outputs become loops; float builds keep their text."""
+file-local constants, runs of zero outputs become loops; float builds keep their text."""
 
 from derive.backends.base import Body
 from derive.backends.c import name_constants, output_lines
@@ -40,3 +40,22 @@ def test_runs_of_four_zeros_or_more_are_one_loop_and_shorter_runs_stay():
         "J_out[6] = 0.0;", "J_out[7] = 0.0;", "J_out[8] = t2;",
         "for (int i = 9; i < 14; ++i) J_out[i] = 0.0;"]
     assert output_lines("J", ex, "0.0", False) == [f"J_out[{i}] = {e};" for i, e in enumerate(ex)]
+
+
+def test_the_file_local_names_end_with_the_default_arms_c(tmp_path):
+    """FMA, FMS and the constants k1, k2, ... are #undef at the end of the .c, so another
+    arm's .c can follow it in one translation unit (every other name carries the prefix)."""
+    import re
+    import subprocess
+    from pathlib import Path
+    gen = Path(__file__).resolve().parent.parent / "generated" / "tachi_dd3"
+    text = (gen / "tachi_dd3.c").read_text()
+    local = sorted({m for m in re.findall(r"^#define (\w+)", text, re.M)
+                    if not m.startswith("TACHI_DD3_")})
+    assert "FMA" in local and "k1" in local, local
+    unit = tmp_path / "unit.c"
+    unit.write_text('#include "tachi_dd3.c"\n' + "".join(
+        f"#ifdef {m}\n#error {m} is still defined\n#endif\n" for m in local))
+    r = subprocess.run(["gcc", "-std=c99", "-fsyntax-only", f"-I{gen}", str(unit)],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr

@@ -208,9 +208,9 @@ _LITERAL = re.compile(r"(?<![\w.])\d+\.\d+(?:e-?\d+)?(?![\w.])")
 
 def name_constants(contexts: list, min_uses: int = 2, min_len: int = 6) -> list:
     """Every literal of at least `min_len` characters that the bodies use `min_uses` times
-    or more becomes a file-scope `static const` k1, k2, ... (numbered by first use), and the
-    bodies' texts use the name: fewer bytes, the same value (a static const scalar folds into
-    the code as the literal did at -O1 and above). Returns [(name, literal), ...]."""
+    or more becomes a file-local macro k1, k2, ... (numbered by first use; the template
+    #undefs them at the end of the file), and the bodies' texts use the name: fewer bytes,
+    the same tokens after preprocessing. Returns [(name, literal), ...]."""
     def texts(f):
         b = f["body"]
         yield from (e for _, e in b.statements)

@@ -124,21 +124,22 @@ const TACHI_DD3_REAL tachi_dd3_torque_limits[3] = {80.0, 60.0, 30.0};
 const TACHI_DD3_REAL tachi_dd3_viscous_friction[3] = {1.2, 0.9, 0.5};
 const TACHI_DD3_REAL tachi_dd3_coulomb_friction[3] = {0.6, 0.5, 0.3};
 const TACHI_DD3_REAL tachi_dd3_rotor_inertia[3] = {0.012, 0.008, 0.004};
-/* Constants of the model used more than once below. */
-static const TACHI_DD3_REAL k1 = 0.06458;
-static const TACHI_DD3_REAL k2 = 0.12916;
-static const TACHI_DD3_REAL k3 = 0.2304;
-static const TACHI_DD3_REAL k4 = 0.76564;
-static const TACHI_DD3_REAL k5 = 0.25832;
-static const TACHI_DD3_REAL k6 = 0.38282;
-static const TACHI_DD3_REAL k7 = 0.11208;
-static const TACHI_DD3_REAL k8 = 2.82528;
-static const TACHI_DD3_REAL k9 = 0.1152;
-static const TACHI_DD3_REAL k10 = 13.2435;
-static const TACHI_DD3_REAL k11 = 0.52548;
-static const TACHI_DD3_REAL k12 = 0.06608;
-static const TACHI_DD3_REAL k13 = 0.07008;
-static const TACHI_DD3_REAL k14 = 0.0025000000000000005;
+/* Constants of the model used more than once below: file-local names (#undef at the end
+ * of this file, so another arm's .c can follow in one translation unit). */
+#define k1 0.06458
+#define k2 0.12916
+#define k3 0.2304
+#define k4 0.76564
+#define k5 0.25832
+#define k6 0.38282
+#define k7 0.11208
+#define k8 2.82528
+#define k9 0.1152
+#define k10 13.2435
+#define k11 0.52548
+#define k12 0.06608
+#define k13 0.07008
+#define k14 0.0025000000000000005
 
 /* jacobian_cartesian_k: 23 ops (a kernel: sin and cos of q from sc, computed by its callers) */
 TACHI_DD3_INLINE void tachi_dd3_jacobian_cartesian_k(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TACHI_DD3_REAL sc[TACHI_DD3_AT_LEAST(6)], TACHI_DD3_REAL J_out[TACHI_DD3_AT_LEAST(9)])
@@ -972,3 +973,17 @@ void tachi_dd3_regressor(const TACHI_DD3_REAL q[TACHI_DD3_AT_LEAST(3)], const TA
 
 #undef FMA
 #undef FMS
+#undef k1
+#undef k2
+#undef k3
+#undef k4
+#undef k5
+#undef k6
+#undef k7
+#undef k8
+#undef k9
+#undef k10
+#undef k11
+#undef k12
+#undef k13
+#undef k14
