@@ -102,9 +102,11 @@ def composites(job, prefix: str, real: str, fast_trig: bool = True) -> dict:
     for k in KERNELS:
         if k in progs:
             try:
-                trig[k] = trig_joints(progs[k])
+                joints = trig_joints(progs[k])
             except ValueError:
-                pass
+                continue
+            if joints:          # no kernel for a program without trigonometry (sc unused)
+                trig[k] = joints
 
     def sincos(joints):
         if fast_trig:
