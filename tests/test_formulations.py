@@ -161,6 +161,7 @@ def _close(got, want, what, scale=None):
 #: form on 6 joints is ur5c): make test-all
 #: only (the `exhaustive` marker), to keep make test within its budget
 NEIGHBOUR_CASES = {"recursive_general_2", "recursive_general_4", "recursive_general_5",
+                   "recursive_general_7",     # 7 joints, recursive: the Panda and n = 6 cover it
                    "closed_general_1", "closed_right_4", "closed_right_5"}
 
 

@@ -135,7 +135,10 @@ def reference(key, arm=None):
 
 
 # ---------------------------------------------------------------- the model
-@pytest.mark.parametrize("key", list(ROBOTS))
+#: the Panda's imported model only in make test-all: its generated code meets Pinocchio in
+#: tests/test_formulations.py[panda], every function, at every state
+@pytest.mark.parametrize("key", [pytest.param(k, marks=pytest.mark.exhaustive) if k == "panda"
+                                 else k for k in ROBOTS])
 def test_imported_model_matches_pinocchio(key):
     arm = imported(key)
     ref = reference(key)
