@@ -110,6 +110,8 @@ class Reference:
                 v = sum(e2[i] * d[i] for i in range(3))
                 w = sum(a[i] * d[i] for i in range(3))
                 L = sp.Matrix([sp.sqrt(u ** 2 + v ** 2), sp.atan2(v, u), w])
+            elif name == "pose":    # 6-D: checked against Pinocchio (tests/test_pose*.py)
+                continue
             else:  # pragma: no cover
                 raise ValueError(name)
             J = L.jacobian(q)
