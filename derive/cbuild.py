@@ -73,10 +73,15 @@ def _check_sources(gen_dir: Path, module: str) -> dict:
 
 
 def build(gen_dir, cc: str | None = None, force: bool = False, arm_override: str | None = None,
-          check_sources: bool = True) -> Path:
+          check_sources: bool = True, extra_sources=(), defines=(), library=None) -> Path:
     """Build (or find up to date) the library of a generated folder; returns its path.
     Raises BuildError. `arm_override` and check_sources=False exist for the refusal tests
-    (a library that claims another arm; sources edited after generation)."""
+    (a library that claims another arm; sources edited after generation).
+
+    extra_sources, defines, library: a library of the same sources (and shim, so
+    runtime.clib.open_library checks it alike) plus hand-written C files compiled with
+    -D`defines`, written to `library` instead of the default path (sim/cplant.py: the
+    simulator's plant); the stamp then covers those files and defines too."""
     gen_dir = Path(gen_dir).resolve()
     module = gen_dir.name
     if not (gen_dir / f"{module}.c").is_file():
@@ -95,12 +100,16 @@ def build(gen_dir, cc: str | None = None, force: bool = False, arm_override: str
     digest = sources_digest(str(gen_dir), module)
     man_sha = hashlib.sha256((gen_dir / "manifest.json").read_bytes()).hexdigest()
     arm = arm_override or man.get("arm", module)
-    out = Path(library_path(str(gen_dir), module))
+    out = Path(library) if library is not None else Path(library_path(str(gen_dir), module))
+    extra = [str(Path(x).resolve()) for x in extra_sources]
     shim = shim_source(module, arm, man_sha, digest, any(s.endswith("_step.c") for s in srcs),
                        man["functions"])
     stamp_text = json.dumps({"digest": digest, "cc": cc, "flags": flags, "arm": arm,
                              "shim": hashlib.sha256(shim.encode()).hexdigest(),
-                             "sources": [os.path.basename(s) for s in srcs]}, sort_keys=True)
+                             "sources": [os.path.basename(s) for s in srcs],
+                             **({"extra": [[x, hashlib.sha256(Path(x).read_bytes()).hexdigest()]
+                                           for x in extra], "defines": list(defines)}
+                                if extra or defines else {})}, sort_keys=True)
     stamp = out.with_suffix(".stamp")
     if not force and out.is_file() and _kept(stamp, stamp_text, opt):
         return out
@@ -109,8 +118,10 @@ def build(gen_dir, cc: str | None = None, force: bool = False, arm_override: str
     ident.write_text(shim)
     fd, tmp = tempfile.mkstemp(prefix=f".lib{module}-", suffix=out.suffix, dir=out.parent)
     os.close(fd)
-    incs = [f"-I{d}" for d in c_include_dirs(str(gen_dir), module)]
-    cmd = [cc, *flags, opt, *incs, "-o", tmp, *srcs, str(ident), "-lm"]
+    incs = [f"-I{d}" for d in dict.fromkeys([*c_include_dirs(str(gen_dir), module),
+                                             *(os.path.dirname(x) for x in extra)])]
+    cmd = [cc, *flags, opt, *incs, *(f"-D{d}" for d in defines), "-o", tmp, *srcs, str(ident),
+           *extra, "-lm"]
     try:
         r = subprocess.run(cmd, capture_output=True, text=True)
         if r.returncode != 0:

@@ -37,6 +37,7 @@ import numpy as np
 
 from runtime.fake_hardware import EncoderModel, rk4_step
 
+from . import cplant
 from .progress import Progress
 
 
@@ -44,6 +45,10 @@ from .progress import Progress
 #: the C control step where the arm's library is built, else Python) or "python" (the pure
 #: Python reference everywhere). The environment variable reaches the worker processes too.
 BACKEND_ENV = "TACHI_SIM_BACKEND"
+
+
+#: the default of Simulator(plant=): "auto" (C where sim.cplant can), "python" or "c"
+PLANT_ENV = "TACHI_SIM_PLANT"
 
 
 def sim_backend() -> str:
@@ -138,14 +143,23 @@ class Simulator:
         torque, then released (real arms' start-up; SimResult.info gets brake_release_s,
         brake_residual_Nm and brakes_settled). The environment's states move on meanwhile
         (their force on the locked arm goes to the brakes too). Needs qd0 = 0.
+    plant: "auto" (default; $TACHI_SIM_PLANT sets another): the integration runs in C (sim.cplant: one call per control
+        period, the same numbers) wherever sim.cplant.python_reason finds nothing it lacks,
+        else in Python; "python": always the Python plant (the reference); "c": C or a
+        ValueError naming what is missing. SimResult.info["plant"] says which one ran and
+        info["plant_why"] why not C.
     """
 
     def __init__(self, arm, controller, environment=None, encoder=None, dt=1e-4,
                  q0=None, qd0=None, torque_limits="arm",
                  compute_delay="one_sample", record_every=1, divergence_speed=100.0,
                  coulomb="smooth", coulomb_velocity=5e-3, stiction_ratio=1.0,
-                 disturbances=(), brakes=None):
+                 disturbances=(), brakes=None, plant=None):
         self.arm = load_arm_module(arm)
+        plant = os.environ.get(PLANT_ENV, "auto") if plant is None else plant
+        if plant not in ("auto", "python", "c"):
+            raise ValueError(f"plant must be 'auto', 'python' or 'c', got {plant!r}")
+        self.plant = plant
         self.ctrl = controller
         self.env = environment
         self.n = self.arm.N_JOINTS
@@ -258,6 +272,9 @@ class Simulator:
             progress = Progress(f"sim: {getattr(self.arm, 'ARM_NAME', 'arm')}", t_end)
         elif progress is False:
             progress = None
+        why = cplant.python_reason(self)
+        if why is None:
+            return cplant.run(self, t_end, progress, stop_on_divergence)
         n = self.n
         q, qd = list(self.q0), list(self.qd0)
         s = list(self.env.initial_state()) if self.env is not None else []
@@ -277,7 +294,6 @@ class Simulator:
         tau_now = [0.0] * n                  # torque acting on the arm
         pending = []                         # (fine step index, torque) waiting for the delay
         est = getattr(self.ctrl, "estimator", None)
-        nan3 = [math.nan] * 3
         diverged = False
         t = 0.0
         k_fine = 0
@@ -299,26 +315,7 @@ class Simulator:
 
         for k in range(nsteps):
             t = k * self.period
-            # --- control instant: sample the encoders, run the controller
-            readings = self.enc.read(t)
-            now = readings[0].sample_tick
-            counts = [r.count for r in readings]
-            edges = [r.last_edge_tick if r.last_edge_tick is not None else -1 for r in readings]
-            if getattr(self.ctrl, "needs_prev_edges", False):    # the single_interval estimator
-                prev = [r.prev_edge_tick if r.prev_edge_tick is not None else -1 for r in readings]
-                out_tau, out_Fe = self.ctrl.step(t, now, counts, edges, prev)
-            else:
-                out_tau, out_Fe = self.ctrl.step(t, now, counts, edges)
-            cmd = [max(-self.tlim[i], min(self.tlim[i], float(out_tau[i]))) for i in range(n)]
-            crec["tc"].append(t)
-            crec["tau"].append(list(out_tau))
-            crec["Fe"].append(list(out_Fe))
-            X0 = getattr(self.ctrl, "X0", None)
-            crec["X0"].append(list(X0) if X0 is not None else nan3)
-            if est is not None:
-                crec["qe"].append(list(est.q))
-                crec["qde"].append(list(est.qd))
-                crec["qdde"].append(list(est.qdd))
+            cmd = self._control_instant(t, crec, est)
             if brakes is not None and brakes.engaged:
                 braked = brakes.update(t, cmd)
                 released = not braked
@@ -366,17 +363,49 @@ class Simulator:
             record(t, q, qd, s, tau_now)
         A = lambda key, w=None: (np.asarray(rec[key], dtype=float) if rec[key]
                                  else np.zeros((0, w or 3)))
+        fine = {k: A(k) for k in ("q", "qd", "qdd", "x", "v", "F", "ta")}
+        fine.update(t=np.asarray(rec["t"]), E=np.asarray(rec["E"]),
+                    s=np.asarray(rec["s"], dtype=float).reshape(len(rec["t"]), ns))
+        return self._result(fine, crec, diverged, {"plant": "python", "plant_why": why})
+
+    def _control_instant(self, t, crec, est):
+        """Sample the encoders at t, run the controller, record its outputs in crec; returns
+        the command after the amplifier's clipping."""
+        readings = self.enc.read(t)
+        now = readings[0].sample_tick
+        counts = [r.count for r in readings]
+        edges = [r.last_edge_tick if r.last_edge_tick is not None else -1 for r in readings]
+        if getattr(self.ctrl, "needs_prev_edges", False):    # the single_interval estimator
+            prev = [r.prev_edge_tick if r.prev_edge_tick is not None else -1 for r in readings]
+            out_tau, out_Fe = self.ctrl.step(t, now, counts, edges, prev)
+        else:
+            out_tau, out_Fe = self.ctrl.step(t, now, counts, edges)
+        cmd = [max(-self.tlim[i], min(self.tlim[i], float(out_tau[i]))) for i in range(self.n)]
+        crec["tc"].append(t)
+        crec["tau"].append(list(out_tau))
+        crec["Fe"].append(list(out_Fe))
+        X0 = getattr(self.ctrl, "X0", None)
+        crec["X0"].append(list(X0) if X0 is not None else [math.nan] * 3)
+        if est is not None:
+            crec["qe"].append(list(est.q))
+            crec["qde"].append(list(est.qd))
+            crec["qdde"].append(list(est.qdd))
+        return cmd
+
+    def _result(self, fine, crec, diverged, info) -> SimResult:
+        """The SimResult of a run: `fine` the fine-grid arrays (t, q, qd, qdd, x, v, F, s, E,
+        ta), crec the control-instant lists."""
         K = len(crec["tc"])
         C = lambda key: (np.asarray(crec[key], dtype=float) if crec[key]
                          else np.full((K, 3), np.nan))
-        S = np.asarray(rec["s"], dtype=float).reshape(len(rec["t"]), ns)
-        info = {"dt": self.dt, "period": self.period, "compute_delay": self.compute_delay}
+        info = {"dt": self.dt, "period": self.period, "compute_delay": self.compute_delay, **info}
+        brakes = self.brakes
         if brakes is not None:
             info.update(brake_release_s=brakes.release_time, brakes_settled=brakes.settled,
                         brake_residual_Nm=brakes.residual)
-        return SimResult(t=np.asarray(rec["t"]), q=A("q"), qd=A("qd"), qdd=A("qdd"), x=A("x"),
-                         v=A("v"), F=A("F"), s=S, energy=np.asarray(rec["E"]),
-                         tau_applied=A("ta"), tc=np.asarray(crec["tc"]), tau=C("tau"),
+        return SimResult(t=fine["t"], q=fine["q"], qd=fine["qd"], qdd=fine["qdd"], x=fine["x"],
+                         v=fine["v"], F=fine["F"], s=fine["s"], energy=fine["E"],
+                         tau_applied=fine["ta"], tc=np.asarray(crec["tc"]), tau=C("tau"),
                          Fe_est=C("Fe"), X0=C("X0"), q_est=C("qe"), qd_est=C("qde"),
                          qdd_est=C("qdde"), fault=int(getattr(self.ctrl, "fault", 0) or 0),
                          diverged=diverged, info=info)
