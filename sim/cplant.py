@@ -1,9 +1,10 @@
 """The simulator's plant in C: Simulator.run's integration, one foreign call per control period.
 
-sim/c/plant.c is sim.simulator's RK4 (runtime.fake_hardware.rk4_step) over the arm's generated
-forward dynamics and sim.environments' forces, written in the same order of operations, so
-that on the C backend (runtime.cmodel: the same generated C functions) a run gives the Python
-plant's numbers bit for bit (tests/test_sim_cplant.py); it records the same fine samples
+sim/c/plant.c (and sim/c/plant_env.c, the environments) is sim.simulator's RK4
+(runtime.fake_hardware.rk4_step) over the arm's generated forward dynamics and
+sim.environments' forces, written in the same order of operations, so that on the C
+backend (runtime.cmodel: the same generated C functions) a run gives the Python plant's
+numbers bit for bit (tests/test_sim_cplant.py); it records the same fine samples
 (t, q, qd, qdd, x, v, F, s, E, torque) into one array and flags the steps where an encoder
 count changes, so that Python advances the encoder model (runtime.fake_hardware.EncoderModel,
 its noise included) only there. The control instants (encoders, the controller, brakes,
@@ -14,8 +15,9 @@ THE RULE (python_reason): the plant runs in C when the arm is the C backend (dou
 scalars), coulomb is "smooth" or "sign", there are no disturbances and no external_torque,
 and the environment is None or one of Free, PlanarSurface (Wall), CylinderWall, Ball,
 Pendulum, Striker, Push, Hand, ForceSignal, or a Combined of them (exact classes: a
-subclass may change the formulas; Hand's path and ForceSignal's f are Python callables of t
-alone, sampled in Python at the RK4 stage times before each call), and the library builds;
+subclass may change the formulas; a Hand's RaisedCosinePath is evaluated in C, any other
+path and ForceSignal's f are Python callables of t alone, sampled in Python at the RK4
+stage times before each call), and the library builds;
 anything else (stick-slip friction, disturbances, external_torque, subclasses, a nested
 Combined, a float arm, no C compiler) runs the Python plant for the whole run, with
 SimResult.info["plant_why"] saying why. Periods with the start-up brakes closed run the
@@ -39,7 +41,9 @@ from . import environments as E
 
 C_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "c")
 PLANT_C = os.path.join(C_DIR, "plant.c")
+PLANT_ENV_C = os.path.join(C_DIR, "plant_env.c")
 PLANT_H = os.path.join(C_DIR, "plant.h")
+SOURCES = (PLANT_C, PLANT_ENV_C, PLANT_H)
 MAX_ENV, NPAR, MAX_S, MAX_X = 8, 24, 16, 64          # plant.h
 FREE, PLANE, CYLINDER, BALL, PENDULUM, STRIKER, PUSH, HAND, SIGNAL = range(9)
 FD_FAILED, RECORD_FULL = 1, 2
@@ -56,9 +60,10 @@ class Unsupported(Exception):
 
 
 def source_sha256() -> str:
-    """sha256 of plant.c and plant.h (compiled into the library, compared at load)."""
+    """sha256 of plant.c, plant_env.c and plant.h (compiled into the library, compared at
+    load)."""
     h = hashlib.sha256()
-    for p in (PLANT_C, PLANT_H):
+    for p in SOURCES:
         with open(p, "rb") as fh:
             h.update(hashlib.sha256(fh.read()).hexdigest().encode())
     return h.hexdigest()
@@ -68,12 +73,15 @@ def source_sha256() -> str:
 def _hand(e):
     full = e.bilateral or e.u is None
     path = e.path
+    par = [e.k, e.b, 1.0 if full else 0.0, *(e.u if not full else (0.0, 0.0, 0.0))]
+    if type(path) is E.RaisedCosinePath:            # evaluated in C
+        return HAND, par + [1.0, *path.start, *path.u, path.t_on, path.Tp, path.amp,
+                            path.gap], None
 
     def sample(t):
         hp, hv = path(t)
         return (hp[0], hp[1], hp[2], hv[0], hv[1], hv[2])
-    return HAND, [e.k, e.b, 1.0 if full else 0.0, *(e.u if not full else (0.0, 0.0, 0.0))], \
-        (6, sample)
+    return HAND, par + [0.0], (6, sample)
 
 
 def _signal(e):
@@ -167,7 +175,7 @@ def library(arm):
     module = os.path.basename(gen_dir)
     try:
         key = (gen_dir, os.stat(os.path.join(gen_dir, "manifest.json")).st_mtime_ns,
-               os.stat(PLANT_C).st_mtime_ns, os.stat(PLANT_H).st_mtime_ns)
+               *(os.stat(p).st_mtime_ns for p in SOURCES))
     except OSError as e:
         raise Unsupported(f"{gen_dir}: {e}") from None
     hit = _LIBS.get(key)
@@ -197,7 +205,7 @@ def _load(gen_dir, module, n):
         os.makedirs(os.path.dirname(out), exist_ok=True)
         lock = _lock(out + ".lock")
         try:
-            lib_path = build(gen_dir, extra_sources=[PLANT_C], defines=defines, library=out)
+            lib_path = build(gen_dir, extra_sources=SOURCES[:2], defines=defines, library=out)
         finally:
             if lock is not None:
                 lock.close()
@@ -211,7 +219,7 @@ def _load(gen_dir, module, n):
     lib.plant_sizes.argtypes = [ctypes.c_void_p]
     lib.plant_sizes(sizes)
     if fn().decode() != sha or list(sizes) != [ctypes.sizeof(Model), ctypes.sizeof(Args)]:
-        raise Unsupported(f"{lib_path}: refused, built from another sim/c/plant.c")
+        raise Unsupported(f"{lib_path}: refused, built from other sim/c/plant sources")
     for name in ("plant_segment", "plant_record"):
         f = getattr(lib, name)
         f.argtypes, f.restype = [ctypes.POINTER(Model), ctypes.POINTER(Args)], ctypes.c_int

@@ -342,6 +342,30 @@ class Hand:
         return 0.0          # the hand is an active energy source; not counted
 
 
+class RaisedCosinePath:
+    """A path for Hand: ``path(t) -> (position, velocity)``, world, m and m/s. At
+    start + s(t) u with s = -gap, except over t_on < t < t_on + Tp, where the hand goes out
+    along u and back, s = -gap + amp (1 - cos(2 pi (t - t_on) / Tp)) / 2 (the compliance
+    experiment's push). A path the C plant evaluates as well (sim.cplant); any other
+    callable is sampled in Python."""
+
+    def __init__(self, start, u, t_on, Tp, amp, gap):
+        self.start = [float(c) for c in start]
+        self.u = [float(c) for c in u]
+        self.t_on, self.Tp, self.amp, self.gap = float(t_on), float(Tp), float(amp), float(gap)
+
+    def __call__(self, t):
+        x = t - self.t_on
+        if 0.0 < x < self.Tp:
+            w = 2.0 * math.pi / self.Tp
+            s = -self.gap + self.amp * 0.5 * (1.0 - math.cos(w * x))
+            sd = self.amp * 0.5 * w * math.sin(w * x)
+        else:
+            s, sd = -self.gap, 0.0
+        X0, u = self.start, self.u
+        return [X0[i] + s * u[i] for i in range(3)], [sd * u[i] for i in range(3)]
+
+
 class Combined:
     """Several environments acting at once (forces add, states are concatenated)."""
 

@@ -2,8 +2,6 @@
 along z, and the force/displacement slope is compared with the commanded K."""
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from . import environments as envs
@@ -36,19 +34,8 @@ def exp_compliance(out, fast=False, mismatch_pct=0.0, coulomb="smooth", Tp=None,
     pushes = [("horizontal", 0, (-1.0, 0.0, 0.0), 0.3),
               ("vertical", 2, (0.0, 0.0, -1.0), 0.3 + Tp + 0.3)]
 
-    def hand_path(u, t_on, Kax):
-        amp = gap + d_max * (Kax + k_hand) / k_hand
-
-        def path(t):
-            x = t - t_on
-            if 0.0 < x < Tp:
-                w = 2.0 * math.pi / Tp
-                s = -gap + amp * 0.5 * (1.0 - math.cos(w * x))
-                sd = amp * 0.5 * w * math.sin(w * x)
-            else:
-                s, sd = -gap, 0.0
-            return [X0[i] + s * u[i] for i in range(3)], [sd * u[i] for i in range(3)]
-        return path
+    def hand_path(u, t_on, Kax):        # out along u by amp and back over Tp
+        return envs.RaisedCosinePath(X0, u, t_on, Tp, gap + d_max * (Kax + k_hand) / k_hand, gap)
 
     hands = [envs.Hand(hand_path(u, t_on, K[ax]), k=k_hand, b=b_hand, direction=u)
              for _, ax, u, t_on in pushes]

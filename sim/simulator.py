@@ -143,9 +143,9 @@ class Simulator:
         torque, then released (real arms' start-up; SimResult.info gets brake_release_s,
         brake_residual_Nm and brakes_settled). The environment's states move on meanwhile
         (their force on the locked arm goes to the brakes too). Needs qd0 = 0.
-    plant: "auto" (default; $TACHI_SIM_PLANT sets another): the integration runs in C (sim.cplant: one call per control
-        period, the same numbers) wherever sim.cplant.python_reason finds nothing it lacks,
-        else in Python; "python": always the Python plant (the reference); "c": C or a
+    plant: "auto" (default; $TACHI_SIM_PLANT sets another): the integration runs in C
+        (sim.cplant: one call per control period, the same numbers) wherever
+        sim.cplant.python_reason finds nothing it lacks, else in Python; "python": always the Python plant (the reference); "c": C or a
         ValueError naming what is missing. SimResult.info["plant"] says which one ran and
         info["plant_why"] why not C.
     """

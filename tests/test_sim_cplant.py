@@ -71,8 +71,10 @@ def environments():
     hand = envs.Hand(hand_path, k=2000.0, b=5.0, direction=[1.0, 0.0, 0.0])
     grip = envs.Hand(hand_path, k=500.0, b=2.0, bilateral=True)
     sig = envs.ForceSignal(lambda t: 2.0 * math.sin(40.0 * t), (0.0, 0.6, 0.8))
+    push_in = envs.Hand(envs.RaisedCosinePath([0.553, 0.0, 0.30], (1.0, 0.0, 0.0), 0.005, 0.05,
+                                              0.006, 0.002), k=3000.0, b=5.0, direction=(1, 0, 0))
     single = [envs.Free(), plane, plane_hc, cyl, cyl_hc, ball, ball_hc, pend, strike, push,
-              step, hand, grip, sig]
+              step, hand, grip, sig, push_in]
     return single + [envs.Combined(cyl, ball), envs.Combined(plane, pend, strike, hand),
                      envs.Combined(push, sig, grip)]
 
@@ -83,7 +85,7 @@ def model_for(arm, env):
     return lib, cplant.model_struct(sim, Model, cplant.env_program(env))
 
 
-@pytest.mark.parametrize("k", range(17))
+@pytest.mark.parametrize("k", range(18))
 def test_every_c_environment_is_its_python_twin(arm, k):
     env = environments()[k]
     lib, M = model_for(arm, env)
@@ -143,14 +145,14 @@ def run_pair(arm, env=None, T=0.06, **kw):
     return py, c
 
 
-@pytest.mark.parametrize("k", [0, 2, 4, 7, 8, 11, 14, 15])
+@pytest.mark.parametrize("k", [0, 2, 4, 7, 8, 11, 14, 15, 16, 17])
 def test_a_closed_loop_run_in_c_is_the_python_plant_exactly(arm, k):
     run_pair(arm, environments()[k])
 
 
 def test_delay_inside_a_period_record_every_sign_coulomb(arm):
     """A compute delay of 0.4 periods splits every period into two C calls."""
-    run_pair(arm, environments()[15], compute_delay=0.0014, record_every=3, coulomb="sign")
+    run_pair(arm, environments()[16], compute_delay=0.0014, record_every=3, coulomb="sign")
 
 
 def test_the_impedance_controller_in_the_loop_with_brakes(arm):

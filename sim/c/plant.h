@@ -1,9 +1,9 @@
 /* The simulator's plant in C: sim/simulator.py's RK4 over the generated forward dynamics
  * and sim/environments.py's forces, formula for formula (sim/cplant.py builds and calls it).
  *
- * Compiled once per generated arm together with the arm's generated C (runtime.clib's
- * sources and shim, derive.cbuild) and -DPLANT_ARM=<module> -DPLANT_N=<joints>
- * -DPLANT_HEADER="<module>.h" -DPLANT_SOURCE_SHA256="<sha256 of plant.c and plant.h>".
+ * plant.c and plant_env.c are compiled once per generated arm together with the arm's
+ * generated C (runtime.clib's sources and shim, derive.cbuild) and -DPLANT_ARM=<module>
+ * -DPLANT_N=<joints> -DPLANT_HEADER="<module>.h" -DPLANT_SOURCE_SHA256="<their digest>".
  * C99, no allocation, no hidden state: everything lives in the caller's plant_model. */
 #ifndef SIM_PLANT_H
 #define SIM_PLANT_H
