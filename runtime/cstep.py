@@ -11,7 +11,9 @@ reference (tests/test_runtime_cengine.py holds the two together to 1e-9).
 
 What stays in Python per step: the input checks of the Python step (same faults and
 fault messages), the reference X0(t) (and X1(t) of a moving object), the hold-the-first-
-pose default, and copying tau and Fe into the lists step() returns.
+pose default, and copying tau and Fe into the lists step() returns. A controller's `step`
+is its common path compiled per joint count (runtime.cstep_call.hot_step, bound to the
+instance); the class's `step` is the general path it falls back to.
 
 Fields: fault, fault_joint, fault_detail, fault_message, tau, Fe, X0/Xd0/Xdd0 as in
 Python; saturated, rate_limited, steps, contact and estimator.q/qd/qdd/v_raw are read from
@@ -31,7 +33,8 @@ from .controller import ImpedanceController
 from .step_inputs import short_repr
 from .config_rules import CONFIG_CODES, FRICTION_LAW_CODES
 from .errors import ModelLoadError, RuntimeConfigError
-from .cstep_call import STEP_FAST_PATH_REFUSED, StepCall, input_taker
+from .cstep_call import (STEP_FAST_PATH_REFUSED, bind_step_call, finish_c_step, lib_fn,
+                         reference_overflow, refresh_hot)
 from .faults import FAULT_INPUT_RANGE, FAULT_REFERENCE_NONFINITE, FAULT_TORQUE_NONFINITE
 from .trajectory import Constant
 
@@ -102,12 +105,6 @@ def library_of(model):
     return lib, module, scalar
 
 
-def lib_fn(lib, module, name, restype, argtypes):
-    f = getattr(lib, f"{module}_{name}")
-    f.restype, f.argtypes = restype, argtypes
-    return f
-
-
 def sync_c(ctl, fn, *args):
     """fn(ctl's C state, *args) once the C step is set up (trip, reset), and mark the state's
     read-outs stale."""
@@ -164,52 +161,6 @@ def fill_config(c, ctl):
     c.friction_law = FRICTION_LAW_CODES[fc.law]
     c.friction_velocity[:] = list(fc.velocity)
     c.friction_ratio = fc.ratio
-
-
-def reference_overflow(*vectors):
-    """The OverflowError text of the first int in the reference no float holds, or None (the
-    Python step's eq. 8 raises it: FAULT_TORQUE_NONFINITE)."""
-    for v in vectors:
-        for x in v:
-            if isinstance(x, int):
-                try:
-                    float(x)
-                except OverflowError as e:
-                    return f"OverflowError: {e}"
-    return None
-
-
-def bind_step_call(ctl, lib, module, R, n, ref, fe, pose):
-    """The step as one foreign call with one pre-built argument (runtime.cstep_call.StepCall):
-    the state and three buffers bound once. `ref`: the sizes of X0, Xd0, Xdd0; `fe`: the force
-    estimate's. Sets ctl's _sc, _rb, _kb, _cX0, _cXd0, _cXdd0, _ccounts, _cedges, _cprev,
-    _ctau, _cFe, _cq, _cqd, _cqdd, _c_get, _c_step and _take_fast."""
-    sc = StepCall(lib, module, R, ctl._state, n, 1 + sum(ref), fe, ctl.needs_prev_edges, pose)
-    size, DN, LN = ctypes.sizeof(R), R * n, ctypes.c_longlong * n
-    ctl._sc, ctl._rb, ctl._kb = sc, sc.rb, sc.kb
-    offsets = (1, 1 + ref[0], 1 + ref[0] + ref[1])
-    ctl._cX0, ctl._cXd0, ctl._cXdd0 = ((R * k).from_buffer(sc.rb, size * o)
-                                       for k, o in zip(ref, offsets))
-    ctl._ccounts, ctl._cedges, ctl._cprev = (LN.from_buffer(sc.kb, 8 * o) for o in
-                                             (1, 1 + n, 1 + 2 * n))
-    ctl._ctau, ctl._cFe = DN.from_buffer(sc.ob, 0), (R * fe).from_buffer(sc.ob, size * n)
-    ctl._cq, ctl._cqd, ctl._cqdd = DN(), DN(), DN()
-    get = lib_fn(lib, module, "step_get", None, [ctypes.c_void_p, DN, DN, DN, ctypes.c_void_p])
-    ctl._c_get = functools.partial(get, ctl._state, ctl._cq, ctl._cqd, ctl._cqdd,
-                                   ctypes.byref(ctl._status))
-    ctl._c_step = sc.call
-    ctl._take_fast = input_taker(n, ctl.needs_prev_edges)
-
-
-def finish_c_step(ctl, hold, traj, sc):
-    """A step C ran without a fault: the held first pose becomes the trajectory, tau and Fe
-    are copied out of the output buffer; returns the step's result."""
-    if hold:
-        ctl.trajectory = traj
-        ctl._hold_from_first = False
-    ctl.tau[:] = sc.tau()
-    ctl.Fe[:] = sc.Fe()
-    return ctl._result
 
 
 class EstimatesView:
@@ -296,6 +247,11 @@ def make_class(base):
                     raise RuntimeConfigError(f"the C step refuses the unified settings (code {rc})")
             self.estimator = EstimatesView(self, self.estimator)
             self._read_token = -1
+            self._refresh_hot()
+
+        def _refresh_hot(self):
+            refresh_hot(self, not self._hold_from_first and not (
+                self.mode == "error_zeroing" and not self._obj_const))
 
         def _push_object(self):
             """The object of eq. 29 into C: once for a constant one, else every step."""
@@ -304,8 +260,12 @@ def make_class(base):
                 traj.evaluate(0.0, self.X1, self.Xd1, self.Xdd1)
             except Exception:         # the first step evaluates it again and latches the fault
                 self._obj_const = False
+                if hasattr(self, "_hot"):
+                    self._refresh_hot()
                 return
             self._obj_const = type(traj) is Constant
+            if hasattr(self, "_hot"):
+                self._refresh_hot()
             D3, D9 = self._D3, self._D9
             self._c_object(self._state, D9(*self.object_M), D9(*self.object_B),
                            D9(*self.object_K), D3(*self.X1), D3(*self.Xd1), D3(*self.Xdd1))
@@ -380,19 +340,11 @@ def make_class(base):
             try:
                 traj.evaluate(t, X0, Xd0, Xdd0)
             except Exception as e:        # a broken trajectory: zero torque, as in Python
-                self._trip_text(FAULT_REFERENCE_NONFINITE, "reference trajectory failed",
-                                f"trajectory.evaluate() raised {type(e).__name__}: "
-                                f"{short_repr(str(e), 200)}")
-                return self._result
+                return self._reference_raised(e)
             try:
                 sc.pack_r(sc.rb, 0, t, *X0, *Xd0, *Xdd0)
-            except (TypeError, ValueError, OverflowError, struct.error):
-                over = reference_overflow(X0, Xd0, Xdd0)   # an int no float holds: as eq. 8
-                if over:
-                    self.trip(FAULT_TORQUE_NONFINITE, -1, over)
-                else:
-                    self.trip(FAULT_REFERENCE_NONFINITE, -1, "the reference is not a number")
-                return self._result
+            except (TypeError, ValueError, OverflowError, struct.error) as e:
+                return self._reference_refused(e)
             obj_bad = False
             if self.mode == "error_zeroing" and not self._obj_const:
                 obj_bad = self._step_object(t)
@@ -401,23 +353,45 @@ def make_class(base):
             code = self._c_step()
             self._c_steps += 1
             if code:
-                if code == STEP_FAST_PATH_REFUSED:     # a range: the Python checks name it
-                    if self._take_inputs(t, now_ticks, counts, edge_ticks,
-                                         prev_edge_ticks) is not None:
-                        self.trip(FAULT_INPUT_RANGE, -1, "input out of range")
-                    return self._result
-                st = self._read()[3]
-                self.fault, self.fault_joint, self.fault_detail = code, st.fault_joint, ""
-                tau, Fe = self.tau, self.Fe
-                for i in range(self.n):
-                    tau[i] = 0.0
-                Fe[0] = Fe[1] = Fe[2] = 0.0
-                return self._result
+                return self._c_code(code, t, now_ticks, counts, edge_ticks, prev_edge_ticks)
             if obj_bad:
                 self.trip(FAULT_REFERENCE_NONFINITE, -1,
                           "the object trajectory X1(t) returned a non-finite value")
                 return self._result
             return finish_c_step(self, hold, traj, sc)
+
+        _step_general = step
+
+        # the step's outcomes other than a clean step (both paths)
+        def _reference_raised(self, e):
+            self._trip_text(FAULT_REFERENCE_NONFINITE, "reference trajectory failed",
+                            f"trajectory.evaluate() raised {type(e).__name__}: "
+                            f"{short_repr(str(e), 200)}")
+            return self._result
+
+        def _reference_refused(self, why):
+            over = reference_overflow(self.X0, self.Xd0, self.Xdd0)  # an int no float holds
+            if over:
+                self.trip(FAULT_TORQUE_NONFINITE, -1, over)
+            else:
+                self.trip(FAULT_REFERENCE_NONFINITE, -1, "the reference is not a number")
+            return self._result
+
+        def _c_code(self, code, t, now_ticks, counts, edge_ticks, prev_edge_ticks):
+            """The C step returned `code` (non-zero): a fault it latched (zero torque), or
+            STEP_FAST_PATH_REFUSED (a range: the Python checks name it)."""
+            if code == STEP_FAST_PATH_REFUSED:
+                if self._take_inputs(t, now_ticks, counts, edge_ticks,
+                                     prev_edge_ticks) is not None:
+                    self.trip(FAULT_INPUT_RANGE, -1, "input out of range")
+                return self._result
+            st = self._read()[3]
+            self.fault, self.fault_joint, self.fault_detail = code, st.fault_joint, ""
+            tau, Fe = self.tau, self.Fe
+            for i in range(self.n):
+                tau[i] = 0.0
+            Fe[0] = Fe[1] = Fe[2] = 0.0
+            return self._result
 
         def _step_object(self, t):
             """The moving object of eq. 29 into C: False, True (non-finite: the fault

@@ -23,11 +23,11 @@ import ctypes
 import functools
 import struct
 
-from .cstep import (SPACE_ENGINE_CLASSES, EstimatesView, bind_step_call, c_status_field,
-                    finish_c_step, fill_config, lib_fn, library_of, read_c_state, reference_overflow,
-                    set_c_gains, structs, sync_c)
+from .cstep import (SPACE_ENGINE_CLASSES, EstimatesView, c_status_field, fill_config,
+                    library_of, read_c_state, set_c_gains, structs, sync_c)
 from .errors import ModelLoadError, RuntimeConfigError
-from .cstep_call import STEP_FAST_PATH_REFUSED
+from .cstep_call import (STEP_FAST_PATH_REFUSED, bind_step_call, finish_c_step, lib_fn,
+                         reference_overflow, refresh_hot)
 from .faults import FAULT_INPUT_RANGE, FAULT_REFERENCE_NONFINITE, FAULT_TORQUE_NONFINITE
 from .pose import ConstantPose, PoseController, rotation_problem
 
@@ -90,6 +90,10 @@ class CPoseController(PoseController):
                 raise RuntimeConfigError(f"X_hold: {self._c_msg(rc).decode()}", rc)
         self.estimator = EstimatesView(self, self.estimator)
         self._read_token = -1
+        self._refresh_hot()
+
+    def _refresh_hot(self):
+        refresh_hot(self, not self._hold_from_first)
 
     # ---------------------------------------------------------------- read-outs
     _read = read_c_state
@@ -198,35 +202,49 @@ class CPoseController(PoseController):
                 traj = self.trajectory
             traj.evaluate(t, X0, Xd0, Xdd0)
         except Exception as e:          # a fault, never an exception out of step()
-            self.trip(FAULT_TORQUE_NONFINITE, -1, f"{type(e).__name__}: {e}")
-            self._py_steps += 1
-            return self._result
+            return self._reference_raised(e)
         try:
             sc.pack_r(sc.rb, 0, t, *X0, *Xd0, *Xdd0)
             bad = None if all(type(x) is float for x in X0[3:]) else True
         except (TypeError, ValueError, OverflowError, struct.error) as e:
             bad = e
         if bad is not None:
-            self._python_reference_fault(X0, Xd0, Xdd0, bad)
-            self._py_steps += 1
-            return self._result
+            return self._reference_refused(bad)
         code = self._c_step()
         self._c_steps += 1
-        if code == STEP_FAST_PATH_REFUSED:      # a range: the Python checks name it
+        if code:
+            return self._c_code(code, t, now_ticks, counts, edge_ticks, prev_edge_ticks)
+        return finish_c_step(self, hold, traj, sc)
+
+    _step_general = step
+
+    # the step's outcomes other than a clean step (both paths)
+    def _reference_raised(self, e):
+        self.trip(FAULT_TORQUE_NONFINITE, -1, f"{type(e).__name__}: {e}")
+        self._py_steps += 1
+        return self._result
+
+    def _reference_refused(self, why_not):
+        self._python_reference_fault(self.X0, self.Xd0, self.Xdd0, why_not)
+        self._py_steps += 1
+        return self._result
+
+    def _c_code(self, code, t, now_ticks, counts, edge_ticks, prev_edge_ticks):
+        """The C step returned `code` (non-zero): STEP_FAST_PATH_REFUSED (a range: the
+        Python checks name it) or a fault it latched (zero torque)."""
+        if code == STEP_FAST_PATH_REFUSED:
             if self._inputs_checked(t, now_ticks, counts, edge_ticks,
                                     prev_edge_ticks) is not None:
                 self.trip(FAULT_INPUT_RANGE, -1, "input out of range")
             self._py_steps += 1
             return self._result
-        if code:
-            st = self._read()[3]
-            self.fault, self.fault_joint = code, st.fault_joint
-            self.fault_detail = self._c_fault_detail(code, st.fault_joint, X0)
-            self._fault_text = None
-            self._applied = False
-            self._zero_out()
-            return self._result
-        return finish_c_step(self, hold, traj, sc)
+        st = self._read()[3]
+        self.fault, self.fault_joint = code, st.fault_joint
+        self.fault_detail = self._c_fault_detail(code, st.fault_joint, self.X0)
+        self._fault_text = None
+        self._applied = False
+        self._zero_out()
+        return self._result
 
 
 SPACE_ENGINE_CLASSES["pose"] = CPoseController

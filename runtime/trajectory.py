@@ -24,10 +24,11 @@ class Constant:
         self.X = _vec("X", X)
 
     def evaluate(self, t, X0, Xd0, Xdd0):
-        for i in range(3):
-            X0[i] = self.X[i]
-            Xd0[i] = 0.0
-            Xdd0[i] = 0.0
+        X = self.X                 # unrolled: this runs every control step
+        X0[0] = X[0]
+        X0[1] = X[1]
+        X0[2] = X[2]
+        Xd0[0] = Xd0[1] = Xd0[2] = Xdd0[0] = Xdd0[1] = Xdd0[2] = 0.0
 
 
 class MinimumJerk:
@@ -53,11 +54,22 @@ class MinimumJerk:
             p = s2 * s * (10.0 - 15.0 * s + 6.0 * s2)
             v = s2 * (30.0 - 60.0 * s + 30.0 * s2) / D
             a = s * (60.0 - 180.0 * s + 120.0 * s2) / (D * D)
-        for i in range(3):
-            d = self.end[i] - self.start[i]
-            X0[i] = self.start[i] + d * p
-            Xd0[i] = d * v
-            Xdd0[i] = d * a
+        X, Y = self.start, self.end   # unrolled (every control step); the same arithmetic
+        x = X[0]
+        d = Y[0] - x
+        X0[0] = x + d * p
+        Xd0[0] = d * v
+        Xdd0[0] = d * a
+        x = X[1]
+        d = Y[1] - x
+        X0[1] = x + d * p
+        Xd0[1] = d * v
+        Xdd0[1] = d * a
+        x = X[2]
+        d = Y[2] - x
+        X0[2] = x + d * p
+        Xd0[2] = d * v
+        Xdd0[2] = d * a
 
 
 class Sine:
