@@ -82,7 +82,9 @@ def _hot_source(n: int, prev: bool, pose: bool) -> str:
     p = [f"p{i}" for i in range(n)] if prev else []
     args = "t, now_ticks, counts, edge_ticks, prev_edge_ticks"
     general = f"return self._step_general({args})"
-    types = " and ".join(f"type({v}) is int" for v in ["now_ticks", *c, *e, *p])
+    types = " is ".join(f"type({v})" for v in ["now_ticks", *c, *e, *p]) + " is _int"
+    seqs = " and ".join(f"type({v}) in _SEQ" for v in
+                        ["counts", "edge_ticks", *(["prev_edge_ticks"] if prev else [])])
     lens = f"len(counts) == {n} and len(edge_ticks) == {n}" + (
         f" and prev_edge_ticks is not None and len(prev_edge_ticks) == {n}" if prev else "")
     outs = ", ".join([f"tau[{i}]" for i in range(n)] + [f"Fe[{i}]" for i in range(6 if pose else 3)])
@@ -93,19 +95,27 @@ def _hot_source(n: int, prev: bool, pose: bool) -> str:
          "    if hot is None:",
          f"        {general}",
          "    kb, rb, pack_k, pack_r, call, out, X0, Xd0, Xdd0, tau, Fe, result = hot",
+         "    ok = False",
          "    try:",
-         f"        if {lens}:",
-         # indexed, not iterated, as the Python step reads them (see _taker_source)
-         f"            {', '.join(c)}, = " + ", ".join(f"counts[{i}]" for i in range(n)) + ",",
-         f"            {', '.join(e)}, = " + ", ".join(f"edge_ticks[{i}]" for i in range(n)) + ","]
+         # a list or tuple unpacked (a wrong length raises: the general step names it)
+         f"        if {seqs}:",
+         f"            {', '.join(c)}, = counts",
+         f"            {', '.join(e)}, = edge_ticks"]
+    if prev:
+        L.append(f"            {', '.join(p)}, = prev_edge_ticks")
+    # any other sequence indexed, not iterated, as the Python step reads it (_taker_source)
+    L += ["            ok = True",
+          f"        elif {lens}:",
+          f"            {', '.join(c)}, = " + ", ".join(f"counts[{i}]" for i in range(n)) + ",",
+          f"            {', '.join(e)}, = " + ", ".join(f"edge_ticks[{i}]" for i in range(n)) + ","]
     if prev:
         L.append(f"            {', '.join(p)}, = " +
                  ", ".join(f"prev_edge_ticks[{i}]" for i in range(n)) + ",")
-    L += [f"            ok = type(t) is float and t - t == 0.0 and {types}",
+    L += ["            ok = True",
+          "        if ok:",
+          f"            ok = type(t) is float and t - t == 0.0 and {types}",
           "            if ok:",
           f"                pack_k(kb, 0, now_ticks, {', '.join(c + e + p)})",
-          "        else:",
-          "            ok = False",
           "    except Exception:",
           "        ok = False",
           "    if not ok:",
@@ -119,7 +129,8 @@ def _hot_source(n: int, prev: bool, pose: bool) -> str:
           "    except (TypeError, ValueError, OverflowError, _struct_error) as x:",
           "        return self._reference_refused(x)"]
     if pose:      # a rotation entry that is not a float: the Python pose step refuses it
-        L += ["    if not all(type(x) is float for x in X0[3:]):",
+        rot = " and ".join(f"type(X0[{k}]) is float" for k in range(3, 12))
+        L += [f"    if not (len(X0) == 12 and {rot}) and not all(type(x) is float for x in X0[3:]):",
               "        return self._reference_refused(True)"]
     L += ["    code = call()",
           "    self._c_steps += 1",
@@ -141,7 +152,7 @@ def hot_step(n: int, prev: bool, pose: bool):
     key = (n, prev, pose)
     f = _HOT.get(key)
     if f is None:
-        ns = {"_struct_error": struct.error}
+        ns = {"_struct_error": struct.error, "_int": int, "_SEQ": frozenset((list, tuple))}
         exec(compile(_hot_source(n, prev, pose), f"<C step, {n} joints>", "exec"), ns)
         f = _HOT[key] = ns["step"]
     return f
