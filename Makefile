@@ -60,6 +60,7 @@ bench: $(STAMP)
 	$(PY) bench/pose_eq8.py  # + the 6-D eq. 8 row (pose space) in bench/results.md / .json
 	$(PY) bench/runtime_step.py
 	$(PY) bench/cbackend.py  # bench/cbackend_results.md: the C backend from Python vs Pinocchio-Python
+	$(PY) bench/cstep_timing.py  # bench/cstep_results.md: the engine="c" step against its foreign-call floor
 	$(PY) bench/loop_timing.py
 
 # Every URDF of the example-robot-data 6.0.0 wheel (pip download into ~/.cache/tachi-erd),
