@@ -135,3 +135,15 @@ def test_the_unrolled_references_are_the_loops_and_differentiate():
             (xp, vp, _), (xm, vm, _), (_, v, a) = ev(mj, t + h), ev(mj, t - h), ev(mj, t)
             np.testing.assert_allclose([(p - m) / (2 * h) for p, m in zip(xp, xm)], v, atol=1e-7)
             np.testing.assert_allclose([(p - m) / (2 * h) for p, m in zip(vp, vm)], a, atol=1e-6)
+
+
+def test_the_step_timing_results_have_both_arms_and_every_row():
+    """bench/cstep_timing.py's committed run (bench/cstep_results.md): both arms, every row."""
+    from pathlib import Path
+    text = (Path(__file__).resolve().parent.parent / "bench" / "cstep_results.md").read_text()
+    assert "bench/cstep_timing.py" in text.splitlines()[0]
+    for arm in ("## tachi_dd3, 3 joints", "## Panda (19-bit encoders), 7 joints"):
+        block = text.split(arm)[1].split("\n## ")[0]
+        for row in ("bare foreign call of the C step", "step, compiled path, MinimumJerk",
+                    "step, general path (before), MinimumJerk", "step, compiled path, Constant"):
+            assert f"| {row} | " in block, (arm, row)
