@@ -16,9 +16,10 @@ A foreign call through ctypes costs about 0.1 us per argument and a Python state
   edges; out = tau, Fe) and the step as one foreign call with one pre-built argument.
 * `hot_step(n, prev, pose)`: the whole common step as one function, compiled once per
   (joints, estimator, space) and bound to each controller as its `step`: the input take
-  above inlined, the reference evaluated and packed, the foreign call, tau and Fe unpacked
-  from one `tolist()`; the per-controller objects come from one tuple (`ctl._hot`), so a
-  step reads three attributes (fault, _hot, trajectory) and writes one (_c_steps). Every
+  above inlined (a list or tuple unpacked, the types checked in one chained `is`), the
+  reference evaluated and packed, the foreign call, tau and Fe unpacked from one
+  `tolist()`; the per-controller objects come from one tuple (`ctl._hot`), so a step reads
+  four attributes (fault, _hot, trajectory, _c_steps) and writes one (_c_steps). Every
   other case -- a latched fault, inputs off the common path, the hold-the-first-pose step,
   a moving object of eq. 29 (`_hot` is None) -- goes to the class's general step
   (`_step_general`), and every outcome but a clean step to the controller's own handlers
