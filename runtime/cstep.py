@@ -319,6 +319,7 @@ def make_class(base):
         def step(self, t, now_ticks, counts, edge_ticks, prev_edge_ticks=None):
             """One control step in C; same arguments, returns and faults as the Python step."""
             if self.fault:
+                self._zero_out()          # zeros, whatever the caller did to the lists
                 return self._result
             sc = self._sc
             if not self._take_fast(sc.kb, t, now_ticks, counts, edge_ticks, prev_edge_ticks):

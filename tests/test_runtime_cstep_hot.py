@@ -147,3 +147,15 @@ def test_the_step_timing_results_have_both_arms_and_every_row():
         for row in ("bare foreign call of the C step", "step, compiled path, MinimumJerk",
                     "step, general path (before), MinimumJerk", "step, compiled path, Constant"):
             assert f"| {row} | " in block, (arm, row)
+
+
+def test_a_latched_fault_returns_zeros_whatever_the_caller_did_to_the_lists():
+    """As the Python step: every step after a fault writes zeros into the returned lists."""
+    for engine in ("python", "c"):
+        c = ImpedanceController(PY, engine=engine, M=1.0, K=300.0, period=0.001,
+                                warn_passivity=False)
+        c.step(*good(1, False)[:4])
+        c.trip()
+        tau, Fe = c.step(*good(2, False)[:4])
+        tau[0], Fe[2] = 5.0, -3.0                      # the caller's own use of the lists
+        assert c.step(*good(3, False)[:4]) == ([0.0] * 3, [0.0] * 3), engine
