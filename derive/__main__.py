@@ -128,8 +128,9 @@ def _main(argv=None) -> int:
 
 
 def _build_library(out_dir, quiet: bool) -> int:
-    """The C backend's shared library (derive.cbuild): without a compiler one note, and
-    the runtime uses the generated Python."""
+    """The C backend's shared library (derive.cbuild) and CPython extension
+    (derive.cextbuild): without a compiler one note, and the runtime uses the generated
+    Python; without Python's headers one note, and the runtime calls the C through ctypes."""
     from .cbuild import BuildError, build, find_compiler
     if not find_compiler():
         print("derive: note: no C compiler found (CC, gcc or cc on PATH): the C backend "
@@ -142,6 +143,16 @@ def _build_library(out_dir, quiet: bool) -> int:
         return 3
     if not quiet:
         print(f"derive: C backend library {lib} (not committed)")
+    from .cextbuild import NO_HEADERS, build_extension
+    try:
+        ext = build_extension(out_dir)
+    except BuildError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 3
+    if ext is None:
+        print(f"derive: note: {NO_HEADERS}", file=sys.stderr)
+    elif not quiet:
+        print(f"derive: C extension {ext} (not committed)")
     return 0
 
 

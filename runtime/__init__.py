@@ -6,8 +6,9 @@ Python standard library and the generated arm module (loaded by path with
 
 Modules:
     model       load_generated(): import generated/<arm>/<arm>.py by path (backend="auto":
-                the generated C through ctypes where `make derive` built its library)
+                the generated C where `make derive` built it: extension, else ctypes)
     clib        the compiled library of an arm: its sources, its identity, the refusal check
+    cext        the generated module's API over the arm's generated CPython extension
     cmodel      the generated module's API over the C library (ctypes)
     cstep       ImpedanceController(engine="c"): the generated C control step, same API
     cstep_pose  the same in space="pose" (the C pose step behind PoseController's API)

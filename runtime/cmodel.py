@@ -1,4 +1,5 @@
-"""The generated C behind the generated module's Python API (ctypes, standard library only).
+"""The generated C behind the generated module's Python API (ctypes, standard library only;
+load_generated uses the arm's CPython extension instead where it is built: runtime.cext).
 
     >>> from runtime.model import load_generated
     >>> arm = load_generated("tachi_dd3", backend="c")
@@ -124,6 +125,7 @@ class CModule:
     """The C library of one arm with the generated module's API (see the module doc)."""
 
     BACKEND = "c"
+    C_PATH = "ctypes"           # runtime.cext's CExtModule: "extension"
 
     def __init__(self, py_module, gen_dir: str, module: str, lib_path: str | None = None):
         self._py, self._gen_dir, self._module_name = py_module, gen_dir, module

@@ -8,10 +8,12 @@
 The module is imported with importlib under the private name
 `_runtime_generated_<arm>` and cached per resolved file path.
 
-backend: "python" (the generated module), "c" (the generated C through ctypes, see
-runtime.cmodel: same functions, signatures, buffers and constants) or "auto" (the default:
-C where `make derive` built generated/<arm>/.build/lib<arm>.so, else Python with one
-notice). `backend_of(mod)` says which one an object is.
+backend: "python" (the generated module), "c" (the generated C: same functions,
+signatures, buffers and constants) or "auto" (the default: C where `make derive` built it
+into generated/<arm>/.build/, else Python with one notice). The C comes through the arm's
+CPython extension where it is built and current (runtime.cext, the fast path), else through
+ctypes (runtime.cmodel; an extension that is there but refused gives one notice).
+`backend_of(mod)` says which backend an object is, `c_path_of(mod)` which C path.
 """
 from __future__ import annotations
 
@@ -72,6 +74,12 @@ def backend_of(mod) -> str:
     return getattr(mod, "BACKEND", "python")
 
 
+def c_path_of(mod) -> str | None:
+    """"extension" (runtime.cext) or "ctypes" (runtime.cmodel) for a C backend object, None
+    for the generated module."""
+    return getattr(mod, "C_PATH", None) if backend_of(mod) == "c" else None
+
+
 def load_generated(arm_name_or_dir, backend="auto"):
     """The generated model of an arm (see the module doc for `backend`). Raises
     ModelLoadError (one line): no module, a broken one, backend="c" without a usable
@@ -86,22 +94,31 @@ def load_generated(arm_name_or_dir, backend="auto"):
     hit = _c_cache.get(path)
     if hit is not None:
         return hit
+    from .cext import load_extension
     from .clib import library_path
     from .cmodel import CModule
     gen_dir, module = os.path.dirname(path), os.path.splitext(os.path.basename(path))[0]
     lib = library_path(gen_dir, module)
     try:
-        if not os.path.isfile(lib):
-            raise ModelLoadError(f"{lib}: no compiled C library for arm {module!r} (`make "
-                                 "derive` builds it when a C compiler is on PATH)")
-        cmod = CModule(mod, gen_dir, module, lib)
+        cmod, ext_refused = load_extension(mod, gen_dir, module), None
     except ModelLoadError as e:
-        if backend == "c":
-            raise
-        if path not in _noticed:
-            _noticed.add(path)
-            warnings.warn(f"{e}; using the generated Python", BackendNotice, stacklevel=2)
-        return mod
+        cmod, ext_refused = None, e
+    if cmod is None:
+        try:
+            if not os.path.isfile(lib):
+                raise ModelLoadError(f"{lib}: no compiled C library for arm {module!r} (`make "
+                                     "derive` builds it when a C compiler is on PATH)")
+            cmod = CModule(mod, gen_dir, module, lib)
+        except ModelLoadError as e:
+            if backend == "c":
+                raise
+            if path not in _noticed:
+                _noticed.add(path)
+                warnings.warn(f"{e}; using the generated Python", BackendNotice, stacklevel=2)
+            return mod
+        if ext_refused is not None:
+            warnings.warn(f"{ext_refused}; calling the C through ctypes instead", BackendNotice,
+                          stacklevel=2)
     _c_cache[path] = cmod
     return cmod
 

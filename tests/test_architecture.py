@@ -32,6 +32,7 @@ LAYERS = {
                     "derive.impedance_terms"],
     "backends": ["derive.backends"],
     "generate": ["derive.generate", "derive.__main__", "derive.outdir", "derive.cbuild",
+                 "derive.cextbuild",
                  "derive.selection", "derive.render", "derive.manifest"],
     "identification": ["derive.identification"],
     "runtime": ["runtime"],
@@ -61,6 +62,10 @@ CONTRACTS = {
         "the C step uses the runtime's fault codes, number for number",
     ("derive.cbuild", "runtime.clib"):
         "the builder and the runtime's loader share one list of C sources and one identity unit",
+    ("derive.cextbuild", "runtime.clib"):
+        "the extension is built from the library's sources and carries its sources digest",
+    ("derive.cextbuild", "runtime.cext"):
+        "the builder and the runtime's loader share the extension's path and wrapper version",
     ("derive.backends.cstep", "runtime"):
         "the package of the two tables above (from runtime import config_rules, faults)",
 }

@@ -263,3 +263,24 @@ def test_papers_step_with_the_unified_strategy_and_eq29_compiled_out(float_build
     with pytest.raises(RuntimeConfigError) as e:
         paper.configure(eye, eye, eye, mode="error_zeroing")
     assert e.value.code == CONFIG_CODES["mode"]
+
+
+def test_the_c_extension_of_a_float_build(float_build, tmp_path):
+    """The CPython extension of a float arm (derive.cextbuild adds -Wdouble-promotion): the
+    float C runs (every output a float32 value) and agrees with the double Python to float
+    precision; the identity says float."""
+    import shutil
+    from derive import cextbuild
+    from runtime.model import c_path_of, load_generated
+    d = tmp_path / "tachi_dd3"
+    shutil.copytree(float_build, d, ignore=shutil.ignore_patterns(".*"))
+    if cextbuild.build_extension(d) is None:
+        pytest.fail("no Python.h for this interpreter: the extension cannot be tested")
+    m, py = load_generated(str(d), backend="c"), load_generated(str(d), backend="python")
+    assert c_path_of(m) == "extension" and m._ext.REAL_SIZE == 4 and m._ext.REAL_IS_FLOAT == 1
+    q, qd = [0.3, -0.5, 0.8], [0.2, 0.1, -0.3]
+    for name, args in (("inertia", (q,)), ("coriolis", (q, qd)), ("fk_cartesian", (q,)),
+                       ("jacobian_cartesian", (q,)), ("jdot_qd_cartesian", (q, qd))):
+        want, got = getattr(py, name)(*args), getattr(m, name)(*args)
+        assert all(abs(a - b) <= 1e-5 * (1.0 + abs(a)) for a, b in zip(want, got)), name
+        assert all(struct.unpack("f", struct.pack("f", v))[0] == v for v in got), name
