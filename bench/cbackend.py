@@ -1,4 +1,4 @@
-"""Benchmark of the C backend from Python (runtime.cmodel, engine="c") against Pinocchio-Python.
+"""Benchmark of the C backend from Python (runtime.cext, runtime.cmodel, engine="c") against Pinocchio-Python.
 
     .venv/bin/python bench/cbackend.py [--rounds 7] [--out bench/cbackend_results.md]
 
@@ -10,9 +10,11 @@ order rotating), per call from Python; the median and the minimum over the round
   one foreign call without arguments, a new output list or out=); also the bare foreign
   calls (no argument; one pointer, as a CModule.copy() calls), and an empty C function with
   eq. 8's 10-pointer signature called directly with ctypes arrays;
-* every generated function of bench's list (bench/common.py PIN_FUNCS) via the C backend,
-  the generated Python and Pinocchio-Python (bench/peers.py PinPython), UR5 and Panda, on
-  the same random states (bench/common.py make_states);
+* every generated function of bench's list (bench/common.py PIN_FUNCS) via both C paths of
+  the C backend (the generated CPython extension, runtime.cext, what load_generated gives
+  where it is built; and the ctypes CModule, runtime.cmodel), the generated Python and
+  Pinocchio-Python (bench/peers.py PinPython), UR5 and Panda, on the same random states
+  (bench/common.py make_states);
 * the whole control step, ImpedanceController.step with engine="c" and engine="python", on
   the paper's 3-joint arm and on the Panda (its URDF with 19-bit encoders on every joint,
   so it has a C step), varying encoder readings.
@@ -37,18 +39,24 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from bench.common import ARGS, PIN_FUNCS, SPECS as ARMS, State, make_states  # noqa: E402
-from derive import cbuild  # noqa: E402
+from derive import cbuild, cextbuild  # noqa: E402
 from derive.generate import generate  # noqa: E402
 from runtime.model import load_generated  # noqa: E402
 
 WORK = ROOT / "bench" / "build" / "cbackend"
 CALLS = 4000          # calls per implementation per round (cycling through the states)
+#: the clock of every timing: "wall" (time.perf_counter) or "cpu" (time.process_time: this
+#: process's CPU time, which a shared machine's other processes do not add to; --timer)
+TIMER = {"wall": time.perf_counter, "cpu": time.process_time}
+clock = time.perf_counter
 
 
 def gen_arm(key):
     spec = ARMS[key]
     res = generate(spec.path, out_root=WORK / "gen", tip=spec.tip)
     cbuild.build(res.out_dir)
+    if cextbuild.build_extension(res.out_dir) is None:
+        raise SystemExit(f"bench/cbackend.py: {cextbuild.NO_HEADERS}")
     return res.out_dir, res.module
 
 
@@ -78,11 +86,11 @@ def time_calls(fn, arglist, calls=CALLS):
     laps = max(1, calls // len(arglist))
     gc.disable()
     try:
-        t = time.perf_counter()
+        t = clock()
         for _ in range(laps):
             for a in arglist:
                 fn(*a)
-        return (time.perf_counter() - t) / (laps * len(arglist)) * 1e6
+        return (clock() - t) / (laps * len(arglist)) * 1e6
     finally:
         gc.enable()
 
@@ -184,10 +192,10 @@ def step_impls(gen_dir: Path, nsteps=600):
             c = ImpedanceController(mod, engine=engine, trajectory=MinimumJerk(
                 X, [X[0] - 0.05, X[1] + 0.05, X[2] + 0.03], 1e3), **kw)
             step = c.step
-            t0 = time.perf_counter()
+            t0 = clock()
             for t, now, counts, edges in data:
                 step(t, now, counts, edges)
-            dt = (time.perf_counter() - t0) / len(data) * 1e6
+            dt = (clock() - t0) / len(data) * 1e6
             assert c.fault == 0, c.fault_message
             return dt
         return run_all
@@ -199,7 +207,11 @@ def main(argv=None) -> int:
     ap.add_argument("--rounds", type=int, default=7)
     ap.add_argument("--states", type=int, default=64)
     ap.add_argument("--out", default=str(ROOT / "bench" / "cbackend_results.md"))
+    ap.add_argument("--timer", choices=sorted(TIMER), default="wall",
+                    help="wall: time.perf_counter; cpu: time.process_time (a loaded machine)")
     a = ap.parse_args(argv)
+    global clock
+    clock = TIMER[a.timer]
     import pinocchio as pin
     from bench.peers import PinPython, pin_model
     from derive.armload import load_arm
@@ -208,9 +220,12 @@ def main(argv=None) -> int:
              "",
              f"{time.strftime('%Y-%m-%d %H:%M')}; {platform.processor() or platform.machine()}, "
              f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} at the start "
-             f"(shared machine: figures are noisy; rounds interleaved); Python "
+             f"(shared machine: a run under load, other sessions working beside it, is noisy: "
+             f"compare the ratios of one table; rounds interleaved); Python "
              f"{platform.python_version()}, Pinocchio {pin.__version__}; {a.rounds} rounds of "
-             f"{CALLS} calls over {a.states} random states. us per call: median (min).", ""]
+             f"{CALLS} calls over {a.states} random states, timed by "
+             f"{'time.process_time (CPU time of this process)' if a.timer == 'cpu' else 'time.perf_counter (wall clock)'}. "
+             "us per call: median (min).", ""]
     import json
     overhead_done = False
     for key in ("ur5", "panda"):
@@ -219,6 +234,10 @@ def main(argv=None) -> int:
         arm = load_arm(spec.path, tip=spec.tip)
         py = load_generated(str(gen_dir), backend="python")
         c = load_generated(str(gen_dir), backend="c")
+        assert c.C_PATH == "extension", c
+        from runtime.clib import library_path
+        from runtime.cmodel import CModule
+        ct = CModule(py, str(gen_dir), module, library_path(str(gen_dir), module))
         states_np = make_states(arm, py, a.states)
         S = [State(row, arm.n) for row in states_np]
         pmodel, fid, _ = pin_model(pin, spec, arm, gen_dir, module)
@@ -236,20 +255,24 @@ def main(argv=None) -> int:
             lines.append("")
             overhead_done = True
         lines += [f"## {key}: {arm.n} joints", "",
-                  "| function | C backend | C backend, out= | generated Python | Pinocchio-Python "
-                  "| C vs Pinocchio (median) | C vs Pinocchio (min) | C out= vs Pinocchio (median) |",
-                  "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+                  "| function | C extension | C extension, out= | C ctypes | C ctypes, out= "
+                  "| generated Python | Pinocchio-Python | extension vs Pinocchio (median) "
+                  "| extension vs Pinocchio (min) | extension out= vs Pinocchio (median) "
+                  "| ctypes vs Pinocchio (median) |",
+                  "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
         for f in PIN_FUNCS:
             argl = [tuple(s.py[k] for k in ARGS[f]) for s in S]
-            impls = {"c": (getattr(c, f), argl), "c_out": (getattr(c, f), [
-                         x + out_buffers(f, man) for x in argl]),
+            outs = [x + out_buffers(f, man) for x in argl]
+            impls = {"c": (getattr(c, f), argl), "c_out": (getattr(c, f), outs),
+                     "ct": (getattr(ct, f), argl), "ct_out": (getattr(ct, f), outs),
                      "py": (getattr(py, f), argl),
                      "pin": (getattr(pp, f), [PinPython.args(f, s) for s in S])}
             res = interleaved(impls, a.rounds)
-            (cm, cn), (om, on), (pm_, pn), (nm, nn) = (stat(res[k]) for k in ("c", "c_out", "py",
-                                                                                "pin"))
-            lines.append(f"| {f} | {cm:.2f} ({cn:.2f}) | {om:.2f} ({on:.2f}) | {pm_:.2f} ({pn:.2f}) "
-                         f"| {nm:.2f} ({nn:.2f}) | {nm / cm:.1f}x | {nn / cn:.1f}x | {nm / om:.1f}x |")
+            (cm, cn), (om, on), (tm, tn), (um, un), (pm_, pn), (nm, nn) = (
+                stat(res[k]) for k in ("c", "c_out", "ct", "ct_out", "py", "pin"))
+            lines.append(f"| {f} | {cm:.2f} ({cn:.2f}) | {om:.2f} ({on:.2f}) | {tm:.2f} ({tn:.2f}) "
+                         f"| {um:.2f} ({un:.2f}) | {pm_:.2f} ({pn:.2f}) | {nm:.2f} ({nn:.2f}) "
+                         f"| {nm / cm:.1f}x | {nn / cn:.1f}x | {nm / om:.1f}x | {nm / tm:.1f}x |")
             print(lines[-1], flush=True)
         lines.append("")
     lines += ["## Whole control step (ImpedanceController.step, 1 kHz readings, moving reference)",

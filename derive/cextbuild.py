@@ -11,9 +11,9 @@ invisible to `--check`. An extension of an older manifest is deleted when the ne
 place. Python's headers are where sysconfig says (get_paths()["include"]/Python.h); without
 them nothing is built (None: the runtime calls the C through ctypes).
 
-Flags: derive.backends.cflags.C_FLAGS (-std=c99 -Wall -Wextra -pedantic -Werror; Python.h
-compiles clean under them, the Python headers included with -I, not -isystem, so a warning
-in them would fail the build) plus -Wdouble-promotion for a float arm, the optimisation
+Flags: derive.backends.cflags.C_FLAGS (-std=c99 -Wall -Wextra -pedantic -Werror; the
+headers of CPython 3.11, 3.12 and 3.13 compile clean under them, included with -I, not
+-isystem, so a warning in them would fail the build) plus -Wdouble-promotion for a float arm, the optimisation
 level of derive.cbuild (TACHI_CBUILD_OPT), -fPIC -shared -fvisibility=hidden (only
 PyInit_<arm>_pyext is exported). Written under a temporary name and renamed into place; a
 stamp (sources digest, compiler, flags, the wrapper's sha256) skips a rebuild that would
@@ -45,7 +45,10 @@ EXT_FLAGS = ["-fPIC", "-shared", "-fvisibility=hidden"] + (
 
 
 def python_include() -> str | None:
-    """The folder of this interpreter's Python.h, or None when it has none (no -dev package)."""
+    """The folder of this interpreter's Python.h, or None when it has none (no -dev package;
+    on Windows, where an extension links against pythonXY.lib, none is built)."""
+    if sys.platform == "win32":
+        return None
     inc = sysconfig.get_paths().get("include")
     return inc if inc and os.path.isfile(os.path.join(inc, "Python.h")) else None
 
@@ -134,8 +137,9 @@ def main(argv=None) -> int:
     return 0
 
 
-NO_HEADERS = ("no Python headers (Python.h in sysconfig's include folder): the C extension is "
-              "not built; backend=\"c\" calls the C through ctypes")
+NO_HEADERS = ("no Python headers for this interpreter (Python.h in sysconfig's include folder; "
+              "none on Windows): the C extension is not built; backend=\"c\" calls the C "
+              "through ctypes")
 
 __all__ = ["build_extension", "python_include", "wrapper_text", "main", "BUILD_DIR"]
 

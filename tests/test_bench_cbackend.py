@@ -32,9 +32,11 @@ def test_cbackend_results_have_every_function_the_overhead_and_the_step():
         section = text.split(f"## {arm}:")[1].split("\n## ")[0]
         for f in PIN_FUNCS:
             (row,) = _rows(section, f + " ")
-            # C, C out=, Python, Pinocchio: "median (min)", then three ratios
-            assert all(re.fullmatch(r"[\d.]+ \([\d.]+\)", c) for c in row[1:5]), row
-            assert all(re.fullmatch(r"[\d.]+x", c) for c in row[5:8]), row
+            # extension, extension out=, ctypes, ctypes out=, Python, Pinocchio: "median
+            # (min)", then four ratios
+            assert len(row) == 11, row
+            assert all(re.fullmatch(r"[\d.]+ \([\d.]+\)", c) for c in row[1:7]), row
+            assert all(re.fullmatch(r"[\d.]+x", c) for c in row[7:11]), row
     for call in ("eq. 8 wrapper (as the backend calls it)", "bare foreign call, no argument",
                  "bare foreign call, one bound pointer"):
         assert f"empty C, {call}" in text, call
