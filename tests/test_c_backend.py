@@ -138,6 +138,14 @@ def test_auto_is_c_where_a_library_exists_and_python_with_one_notice_elsewhere(t
         load_generated(str(d), backend="fortran")
 
 
+def copy_built(tmp_path, cmod):
+    """A copy of the `cmod` fixture's folder with its current library (no build: the
+    refusal tests below that only change the files beside it)."""
+    d = tmp_path / "built" / "tachi_dd3"
+    shutil.copytree(cmod._gen_dir, d)
+    return d
+
+
 def _refused(d, match):
     with pytest.raises(ModelLoadError, match=match) as ei:
         load_generated(str(d), backend="c")
@@ -149,19 +157,15 @@ def _refused(d, match):
     assert any(match.split()[0] in str(x.message) for x in w)
 
 
-def test_a_library_of_a_stale_manifest_is_refused(tmp_path):
-    require_gcc()
-    d = copy_arm(tmp_path)
-    cbuild.build(d)
+def test_a_library_of_a_stale_manifest_is_refused(tmp_path, cmod):
+    d = copy_built(tmp_path, cmod)
     man = d / "manifest.json"
     man.write_text(man.read_text() + "\n")
     _refused(d, "stale: manifest.json changed")
 
 
-def test_a_library_of_edited_sources_is_refused(tmp_path):
-    require_gcc()
-    d = copy_arm(tmp_path)
-    cbuild.build(d)
+def test_a_library_of_edited_sources_is_refused(tmp_path, cmod):
+    d = copy_built(tmp_path, cmod)
     src = d / "tachi_dd3.c"
     src.write_text(src.read_text() + "/* edited */\n")
     _refused(d, "stale: the C sources changed")
@@ -186,10 +190,8 @@ def test_a_library_of_another_generation_is_refused(tmp_path):
     _refused(d, "another generation")
 
 
-def test_a_library_of_another_scalar_type_is_refused(tmp_path):
-    require_gcc()
-    d = copy_arm(tmp_path)
-    cbuild.build(d)                      # a double library ...
+def test_a_library_of_another_scalar_type_is_refused(tmp_path, cmod):
+    d = copy_built(tmp_path, cmod)       # a double library ...
     man = d / "manifest.json"            # ... beside sources that say float
     man.write_text(man.read_text().replace('"c_scalar": "double"', '"c_scalar": "float"'))
     _refused(d, "another scalar type")

@@ -239,7 +239,8 @@ def _one_line_refusal(fn, match):
     return msg
 
 
-def test_a_stale_extension_is_refused_by_its_name_and_never_loaded(tmp_path, ext_dir, monkeypatch):
+def test_a_stale_extension_is_refused_by_its_name_never_loaded_and_replaced_by_a_rebuild(
+        tmp_path, ext_dir, monkeypatch):
     d = copy_arm(tmp_path, ext_dir, build=True)
     old = cext.find_extension(str(d), "tachi_dd3")
     man = d / "manifest.json"
@@ -250,9 +251,11 @@ def test_a_stale_extension_is_refused_by_its_name_and_never_loaded(tmp_path, ext
                       "stale: built from another manifest.json")
     assert loaded == []
     monkeypatch.undo()
-    new = cextbuild.build_extension(d)                    # a rebuild replaces it
+    # a rebuild (here one that claims another arm) takes the new manifest's name, the old
+    # one goes; the claim is refused after the import, before any function runs
+    new = cextbuild.build_extension(d, arm_override="ur5")
     assert new.is_file() and not Path(old).exists()
-    assert c_path_of(load_generated(str(d), backend="c")) == "extension"
+    _one_line_refusal(lambda: cext.load_extension(PY, str(d), "tachi_dd3"), "built for another arm")
 
 
 def test_an_extension_of_other_sources_or_scalar_type_or_version_is_refused(tmp_path, ext_dir,
@@ -278,16 +281,19 @@ def test_an_extension_of_other_sources_or_scalar_type_or_version_is_refused(tmp_
                       "another scalar type")
 
 
-def test_an_extension_of_another_arm_is_refused_and_ctypes_used_with_one_notice(tmp_path,
-                                                                                 ext_dir):
+def test_a_refused_extension_gives_one_notice_and_the_ctypes_path(tmp_path, ext_dir, monkeypatch):
     d = copy_arm(tmp_path, ext_dir, build=True)          # with the library, which is current
-    cextbuild.build_extension(d, arm_override="ur5")
+    why = f"{d}/.build/x.so: refused, built for another arm (arm ur5 in the extension, ...)"
+
+    def refuse(*a):
+        raise ModelLoadError(why)
+    monkeypatch.setattr(cext, "import_extension", refuse)
     with warnings.catch_warnings(record=True) as w:
         warnings.simplefilter("always")
         m = load_generated(str(d), backend="c")
     assert c_path_of(m) == "ctypes" and m.C_PATH == "ctypes"
     notes = [str(x.message) for x in w if issubclass(x.category, BackendNotice)]
-    assert len(notes) == 1 and "built for another arm" in notes[0] and "\n" not in notes[0]
+    assert len(notes) == 1 and notes[0].startswith(why) and "ctypes" in notes[0]
     assert close(m.inertia([0.1, 0.2, 0.3]), PY.inertia([0.1, 0.2, 0.3]))
 
 
