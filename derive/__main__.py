@@ -11,6 +11,7 @@ left half-written: generated/<arm>/ is only ever replaced whole).
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -143,7 +144,9 @@ def _build_library(out_dir, quiet: bool) -> int:
         return 3
     if not quiet:
         print(f"derive: C backend library {lib} (not committed)")
-    from .cextbuild import NO_HEADERS, build_extension
+    from .cextbuild import EXT_ENV, NO_HEADERS, build_extension
+    if os.environ.get(EXT_ENV, "").strip() == "0":      # the library only (the test suite)
+        return 0
     try:
         ext = build_extension(out_dir)
     except BuildError as e:

@@ -40,6 +40,9 @@ from .backends.cflags import C_FLAGS, C_FLOAT_FLAGS
 from .backends.pyext import ExtJob, render_extension
 from .cbuild import BuildError, _check_sources, _kept, find_compiler, opt_level
 
+#: TACHI_CBUILD_EXT=0: `python -m derive` builds the ctypes library only (the test suite's
+#: CLI runs: their throw-away arms take the ctypes path; build_extension itself ignores it)
+EXT_ENV = "TACHI_CBUILD_EXT"
 EXT_FLAGS = ["-fPIC", "-shared", "-fvisibility=hidden"] + (
     ["-undefined", "dynamic_lookup"] if sys.platform == "darwin" else [])
 

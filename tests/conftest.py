@@ -46,6 +46,9 @@ GEN_VARIANTS = {"tachi_dd3": ("tachi_dd3", False), "offset_dd3": ("offset_dd3", 
 # (derive/cbuild.py keeps a library built at a higher level), and the bench measures -O2.
 TEST_OPT = "-O0"
 os.environ.setdefault("TACHI_CBUILD_OPT", TEST_OPT)    # also for the CLIs the tests run
+# The derive CLI runs of the tests build the ctypes library, not the CPython extension too
+# (derive.cextbuild.EXT_ENV; tests/test_c_extension.py builds and tests it).
+os.environ.setdefault("TACHI_CBUILD_EXT", "0")
 GEN_CFLAGS = [*C_FLAGS, TEST_OPT]   # the one definition of the warnings: derive/backends/cflags.py
 
 _SIG_RE = re.compile(r"^(?:void|int) (\w+)\((.*)\);$", re.M)

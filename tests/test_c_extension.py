@@ -303,6 +303,7 @@ def test_without_python_headers_derive_notes_it_and_the_c_comes_through_ctypes(t
     for p in (d / ".build").glob("*_pyext*"):
         p.unlink()
     monkeypatch.setattr(cextbuild, "python_include", lambda: None)
+    monkeypatch.setenv(cextbuild.EXT_ENV, "1")            # what `make derive` does
     from derive.__main__ import _build_library
     assert _build_library(d, quiet=True) == 0
     err = capsys.readouterr().err
