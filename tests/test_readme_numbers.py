@@ -31,8 +31,8 @@ def _eq8_c(arm, impl):
 FIGURES = {
     "259 operations": ("bench/results.json",
                        lambda: f"{BENCH['arms']['tachi_dd3']['ops']['impedance_torque_cartesian']['total']} operations"),
-    "55.5 ns": ("bench/results.json", lambda: f"{_eq8_c('tachi_dd3', 'O2'):.1f} ns"),
-    "16.4x": ("bench/results.json",
+    "91.2 ns": ("bench/results.json", lambda: f"{_eq8_c('tachi_dd3', 'O2'):.1f} ns"),
+    "17.6x": ("bench/results.json",
               lambda: f"{_eq8_c('tachi_dd3', 'pinocchio') / _eq8_c('tachi_dd3', 'O2'):.1f}x"),
     "16,363 B": ("embedded/results.json", lambda: f"{EMBEDDED['flash_bytes']:,} B"),
 }
