@@ -94,16 +94,25 @@ def check_files(files: dict, module: str, timings: dict, c_scalar: str = "double
     cc = shutil.which(os.environ.get("CC", "gcc")) or shutil.which("cc")
     if not cc:
         return False
+    flags = C_FLAGS + (C_FLOAT_FLAGS if c_scalar == "float" else [])
     with tempfile.TemporaryDirectory() as d:
         for name, text in files.items():
             if name.endswith((".h", ".c")):
                 Path(d, name).write_text(text)
-        for src in sorted(n for n in files if n.endswith(".c")):
-            flags = C_FLAGS + (C_FLOAT_FLAGS if c_scalar == "float" else [])
-            r = subprocess.run([cc, *flags, "-c", src, "-o", src[:-2] + ".o"],
-                               cwd=d, capture_output=True, text=True)
-            if r.returncode != 0:
-                raise RuntimeError(f"generated {src} does not compile cleanly:\n{r.stderr}")
+        # every translation unit at once (the model and the step take similar times), the
+        # first failure in file-name order reported
+        procs = [(src, subprocess.Popen([cc, *flags, "-c", src, "-o", src[:-2] + ".o"], cwd=d,
+                                        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                        text=True))
+                 for src in sorted(n for n in files if n.endswith(".c"))]
+        failed = []
+        for src, p in procs:
+            err = p.communicate()[1]
+            if p.returncode != 0:
+                failed.append((src, err))
+        if failed:
+            src, err = failed[0]
+            raise RuntimeError(f"generated {src} does not compile cleanly:\n{err}")
     return True
 
 
