@@ -120,7 +120,7 @@ def test_time_not_monotonic(tmp_path):
     cols["t"][100], cols["t"][101] = cols["t"][101], cols["t"][100]
     _rewrite(tmp_path, "good", cols)
     meta["scale"] = SCALE
-    expect_fail(tmp_path, [meta], "good.csv", "time is not strictly increasing")
+    expect_fail(tmp_path, [meta], "good.csv", "time does not increase")
 
 
 def test_missing_column(tmp_path):
@@ -231,7 +231,7 @@ def test_real_process_bad_log_exit_2(tmp_path):
     man = manifest(tmp_path, [meta])
     r = run_process("--logs", man, "--arm", pendulum_file(tmp_path), "--out", tmp_path / "o.toml")
     assert r.returncode == 2 and "Traceback" not in r.stderr
-    assert "good.csv: time is not strictly increasing" in r.stderr
+    assert "good.csv: column t, row " in r.stderr and "time does not increase" in r.stderr
     assert not (tmp_path / "o.toml").exists()
 
 

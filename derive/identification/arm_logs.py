@@ -31,6 +31,7 @@ import numpy as np
 
 from ..armfile import Arm, short
 from .logs import KINDS as SWING_KINDS
+from .csvlog import time_problem
 from .logs import LogError, read_csv
 
 LOG_KEYS = ("name", "file", "kind", "units", "counts_per_rev", "zero_counts", "sample_rate",
@@ -165,12 +166,11 @@ def load_log(arm: Arm, csv: Path, e: dict, where: str, problems: list) -> Excita
             problems.append(f"{src}: column {c}, row {bad[0] + 1}: not a finite number")
             return None
     t = X["t"]
-    dt = np.diff(t)
-    bad = np.flatnonzero(dt <= 0)
-    if bad.size:
-        problems.append(f"{src}: column t, row {bad[0] + 2}: time does not increase "
-                        f"({t[bad[0]]:.9g} then {t[bad[0] + 1]:.9g})")
+    bad_t = time_problem(src, t)
+    if bad_t:
+        problems.append(bad_t)
         return None
+    dt = np.diff(t)
     rate = e.get("sample_rate")
     if rate is not None:
         if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not rate > 0:

@@ -26,6 +26,17 @@ def columns_text(cols) -> str:
     return f"{len(cols)} field(s) that are not column names (is this a log file?)"
 
 
+def time_problem(src: str, t):
+    """The one message for a time column t (s) that does not strictly increase, or None:
+    the first offending row (1 = the first data row), both times and how many such steps."""
+    bad = np.flatnonzero(np.diff(t) <= 0)
+    if not bad.size:
+        return None
+    k = int(bad[0])
+    return (f"{src}: column t, row {k + 2}: time does not increase ({t[k]:.9g} then "
+            f"{t[k + 1]:.9g} s; {bad.size} such step(s))")
+
+
 def _number(x: str):
     """float(x) for an ASCII decimal number (float() alone also takes '1_5' and other
     scripts' digits); None otherwise."""

@@ -20,7 +20,7 @@ import numpy as np
 
 from ..armfile import Arm, short, one_line
 from ..safe_io import read_bytes
-from .csvlog import columns_text, read_csv  # noqa: F401  (read_csv: part of this module's API)
+from .csvlog import columns_text, read_csv, time_problem  # noqa: F401  (read_csv: API)
 from .model import joint_has_gravity
 
 KINDS = ("free", "spring", "coast_down")
@@ -340,12 +340,11 @@ def _check_samples(t, raw, meta, src, own) -> bool:
         own.append(f"{src}: NaN or infinite value in {bad.size} row(s), first at data row "
                    f"{bad[0] + 1} (t = {float(t[bad[0]])!r})")
         return False
-    dt = np.diff(t)
-    nm = np.where(dt <= 0)[0]
-    if nm.size:
-        own.append(f"{src}: time is not strictly increasing: t goes from {t[nm[0]]:g} to "
-                   f"{t[nm[0] + 1]:g} s at data row {nm[0] + 2} ({nm.size} such steps)")
+    bad_t = time_problem(src, t)
+    if bad_t:
+        own.append(bad_t)
         return False
+    dt = np.diff(t)
     sr = meta.get("sample_rate")
     if sr is not None:
         if not _num(sr) or sr <= 0:
