@@ -9,9 +9,12 @@ ARM    ?= arms/tachi_dd3.toml
 DEFAULT_ARM := arms/tachi_dd3.toml
 # Test workers (pytest-xdist): both cores of the reference machine. --dist loadscope keeps
 # a module's tests on one worker, so its module-scoped fixtures (generated and compiled
-# arms) are built once, not once per worker.
+# arms) are built once, not once per worker; --no-loadscope-reorder keeps the order of
+# tests/conftest.py LONG_MODULES (the longest modules first). Arms and C libraries that
+# several modules or both workers need are derived and built once per run
+# (tests/gencache.py).
 JOBS   ?= 2
-XDIST  := -n $(JOBS) --dist loadscope
+XDIST  := -n $(JOBS) --dist loadscope --no-loadscope-reorder
 
 # ARM, TIP, NAME, GENERATED, LOGS and OUT reach the commands through the environment ("$$ARM"),
 # never pasted into a shell line: a value with ", $, ` or ; is a file name, not a command.

@@ -34,6 +34,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from derive.backends.cflags import C_FLAGS  # noqa: E402  (the one definition)
+import gencache  # noqa: E402  (tests/gencache.py: derive and compile once per run)
 
 GEN_ARMS = {"tachi_dd3": ROOT / "arms" / "tachi_dd3.toml",
             "offset_dd3": ROOT / "arms" / "offset_dd3.toml"}
@@ -92,11 +93,15 @@ def parse_header(text: str, prefix: str) -> dict:
 
 
 def compile_shared(c_file: Path, out: Path, extra=()) -> subprocess.CompletedProcess:
+    """Compile one generated .c (and the headers beside it) into the shared library `out`
+    with the strict flags; built once per run for the same bytes (tests/gencache.py)."""
     cc = shutil.which("gcc") or shutil.which("cc")
     if cc is None:      # gcc is a prerequisite (README): its absence is a failure
         pytest.fail("no C compiler (gcc) on PATH: the generated C cannot be checked")
-    return subprocess.run([cc, *GEN_CFLAGS, "-shared", "-fPIC", *extra, "-o", str(out),
-                           str(c_file), "-lm"], capture_output=True, text=True)
+    c_file = Path(c_file)
+    inputs = [c_file, *sorted(c_file.parent.glob("*.h"))]
+    return gencache.compile_so([cc, *GEN_CFLAGS, "-shared", "-fPIC", *extra, "-o", str(out),
+                                str(c_file), "-lm"], inputs, out)
 
 
 class CFunction:
@@ -190,11 +195,10 @@ class GenBuilds:
         return self._cache[variant]
 
     def _build(self, variant: str) -> GenBuild:
-        from derive.generate import generate
         arm_key, symbolic = GEN_VARIANTS[variant]
         arm_path = GEN_ARMS[arm_key]
         out_root = self.root / "out"
-        res = generate(arm_path, out_root=out_root, symbolic=symbolic, force=True)
+        res = gencache.generate(arm_path, out_root=out_root, symbolic=symbolic, force=True)
         module = res.module
         out_dir = Path(res.out_dir)
         py = import_by_path(f"_gen_{module}", out_dir / f"{module}.py")
@@ -209,6 +213,35 @@ class GenBuilds:
         b = GenBuild(variant, arm_path, symbolic, module, out_dir, res, py, lib, sigs)
         b.c = {name: CFunction(lib, module, sig) for name, sig in sigs.items()}
         return b
+
+
+#: The test modules that take longest (set-up included), longest first: `make test` runs
+#: them first (--dist loadscope --no-loadscope-reorder keeps this order, one module per
+#: worker at a time), so that no long module starts last while the other worker idles.
+#: (Ranked from the --durations of whole runs; modules not named keep their order.)
+LONG_MODULES = ("test_urdf_import", "test_formulations", "test_sim_experiments",
+                "test_hostile_inputs", "test_runtime_unified", "test_safety_inputs",
+                "test_redundant_arm", "test_identification_robust", "test_bench_smoke",
+                "test_doc_snippets", "test_codegen", "test_install", "test_runtime_fuzz",
+                "test_identification_campaign", "test_safety_runtime", "test_c_backend",
+                "test_claims_map", "test_c_kernels", "test_runtime_cpose", "test_physics",
+                "test_runtime_cstep", "test_cli_errors")
+
+
+def pytest_collection_modifyitems(session, config, items):
+    rank = {m: i for i, m in enumerate(LONG_MODULES)}
+    key = {id(it): rank.get(Path(str(it.fspath)).stem, len(rank)) for it in items}
+    items.sort(key=lambda it: key[id(it)])          # stable: the rest keep their order
+
+
+@pytest.fixture(scope="session", autouse=True)
+def gen_cache(tmp_path_factory) -> Path:
+    """The run's generation and build cache (tests/gencache.py), shared by the xdist
+    workers: in the run's base temporary folder, beside the workers' own folders."""
+    base = tmp_path_factory.getbasetemp()
+    root = (base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base) / "gencache"
+    gencache.set_root(root)
+    return root
 
 
 @pytest.fixture(scope="session")
@@ -243,7 +276,6 @@ def gen_urdf_robots(tmp_path_factory):
     ("panda", tip panda_hand_tcp) or the Z1 ("z1", tip gripperStator) from tests/data/robots, generated once per session
     (formulation auto), shared by the test modules that need them. An overlay gives every
     joint encoder_counts_per_rev = 131072 (the URDFs have none), so they have a C step."""
-    from derive.generate import generate
     root = tmp_path_factory.mktemp("urdf_robots")
     robots = {"ur5": ("ur5_robot.urdf", "tool0"), "panda": ("panda.urdf", "panda_hand_tcp"),
               "z1": ("z1.urdf", "gripperStator")}
@@ -256,7 +288,7 @@ def gen_urdf_robots(tmp_path_factory):
             overlay.write_text(f'[arm]\nurdf = "{ROOT / "tests" / "data" / "robots" / urdf}"\n'
                                f'tip = "{tip}"\nname = "{key}"\n\n[joint_defaults]\n'
                                'encoder_counts_per_rev = 131072\n')
-            cache[key] = generate(overlay, out_root=root / "out", force=True)
+            cache[key] = gencache.generate(overlay, out_root=root / "out", force=True)
         return cache[key]
     return get
 

@@ -16,7 +16,6 @@ import ctypes
 import json
 import os
 import shutil
-import subprocess
 import sys
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -27,6 +26,8 @@ from derive.backends.cflags import C_FLAGS, C_FLOAT_FLAGS  # noqa: E402
 from derive.backends.cstep import CONFIG_FIELDS, STATUS_FIELDS  # noqa: E402,F401
 from runtime.errors import RuntimeConfigError  # noqa: E402
 from runtime.model import resolve_module_path  # noqa: E402
+
+import gencache  # noqa: E402  (tests/gencache.py; uncached outside the test session)
 
 _CTYPES = {"long long": ctypes.c_longlong, "int": ctypes.c_int,
            "unsigned long long": ctypes.c_ulonglong}
@@ -75,7 +76,8 @@ def write_step(arm_module_dir, out_dir):
 def compile_shared(arm_module_dir, out_dir, opt="-O2", cc=None):
     """Copy the step and the model into out_dir and compile them into
     out_dir/lib<module>_step.so (warnings are errors; a float build also with
-    -Wdouble-promotion). Raises RuntimeError with the compiler's message."""
+    -Wdouble-promotion), once per test run for the same bytes and flags (tests/gencache.py).
+    Raises RuntimeError with the compiler's message."""
     hp, cp = write_step(arm_module_dir, out_dir)
     name = os.path.basename(cp)[:-len("_step.c")]
     flags = C_FLAGS + (C_FLOAT_FLAGS if c_scalar(arm_module_dir) == "float" else [])
@@ -83,7 +85,9 @@ def compile_shared(arm_module_dir, out_dir, opt="-O2", cc=None):
     so = os.path.join(out_dir, f"lib{name}_step.so")
     cmd = [cc, *flags, opt, "-fPIC", "-shared", "-o", so, cp,
            os.path.join(out_dir, name + ".c"), "-lm"]
-    r = subprocess.run(cmd, cwd=out_dir, capture_output=True, text=True)
+    inputs = [os.path.join(out_dir, f) for f in (f"{name}.h", f"{name}.c", f"{name}_step.h",
+                                                  f"{name}_step.c")]
+    r = gencache.compile_so(cmd, inputs, so, cwd=out_dir)      # once per run per bytes+flags
     if r.returncode != 0:
         raise RuntimeError(f"C step does not compile cleanly ({' '.join(cmd)}):\n{r.stderr}")
     return so

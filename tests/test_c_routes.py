@@ -7,7 +7,8 @@ import subprocess
 
 import pytest
 
-from derive.generate import ROOT, generate
+import gencache
+from derive.generate import ROOT
 from derive.backends.cflags import C_FLAGS  # the one definition of the warning flags
 
 if shutil.which("gcc") is None:      # a prerequisite (README): fail, never skip
@@ -27,7 +28,8 @@ def routes(tmp_path_factory):
     out = {}
     for route in ("printer", "casadi"):
         d = tmp_path_factory.mktemp(route)
-        res = generate(ROOT / "arms" / "offset_dd3.toml", out_root=d, force=True, c_route=route)
+        res = gencache.generate(ROOT / "arms" / "offset_dd3.toml", out_root=d, force=True,
+                                c_route=route)        # printer: conftest's offset_dd3
         out[route] = (_lib(res.out_dir, "offset_dd3"), res.out_dir)
     return out
 

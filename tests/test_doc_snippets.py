@@ -62,8 +62,8 @@ def workdir(tmp_path_factory):
                     ignore=shutil.ignore_patterns(".*"))
     shutil.copytree(ROOT / "arms", d / "arms")
     shutil.copytree(ROOT / "tests" / "data", d / "tests" / "data")
-    from derive.generate import generate
-    generate(ROOT / "tests" / "data" / "panda_arm.toml", d / "generated")
+    import gencache          # the Panda test_redundant_arm.py derives too: once per run
+    gencache.generate(ROOT / "tests" / "data" / "panda_arm.toml", d / "generated")
     return d
 
 

@@ -19,6 +19,7 @@ import pytest
 from derive.generate import ROOT, generate
 from runtime.controller import ImpedanceController
 from cstep_binding import CStep, compile_shared
+import gencache
 from runtime.loop import EncoderReading, VirtualClock
 from runtime.model import load_generated
 from runtime.fake_hardware import SimulatedArm
@@ -35,7 +36,7 @@ PUSH = np.array([12.0, -6.0, 0.0])                              # N, from t = 1.
 @pytest.fixture(scope="module")
 def panda(tmp_path_factory):
     out = tmp_path_factory.mktemp("panda")
-    res = generate(ARM_FILE, out_root=out, force=True)
+    res = gencache.generate(ARM_FILE, out_root=out, force=True)     # shared with the docs' Panda
     assert f"{res.module}_step.c" in res.files, "the 7-joint arm must get a C control step"
     return load_generated(str(res.out_dir)), res
 

@@ -21,6 +21,7 @@ from runtime.config_rules import CONFIG_CODES
 from runtime.errors import RuntimeConfigError
 from runtime.faults import FAULT_ENCODER_JUMP, FAULT_REFERENCE_NONFINITE, FAULT_TORQUE_NONFINITE
 from runtime.pose import PoseController
+import gencache
 from runtime_test_support import require_gcc
 
 T = 0.002
@@ -43,7 +44,7 @@ def arms(gen_urdf_robots):
         for key in ("ur5", "panda"):
             res = gen_urdf_robots(key)
             _ARM_DIRS.append(res.out_dir)
-            cbuild.build(res.out_dir)
+            gencache.cbuild(res.out_dir)     # built once per run (tests/gencache.py)
             out[key] = load_generated(str(res.out_dir))
     finally:
         cbuild.OPT_FLAGS = flags
@@ -146,7 +147,7 @@ def z1(gen_urdf_robots):
     flags, cbuild.OPT_FLAGS = cbuild.OPT_FLAGS, ["-O0", "-fPIC", "-shared"]
     try:
         res = gen_urdf_robots("z1")
-        cbuild.build(res.out_dir)
+        gencache.cbuild(res.out_dir)
         mod = load_generated(str(res.out_dir))
     finally:
         cbuild.OPT_FLAGS = flags

@@ -36,6 +36,7 @@ from derive.generate import ROOT, generate
 from derive.backends.urdf import UrdfBackend
 from derive.urdf_import import (arm_identifier, identifier, import_urdf, matrix_rpy,
                                 rpy_matrix, urdf_to_arm_data)
+import gencache
 from numpy_model import NumpyArm
 
 DATA = ROOT / "tests" / "data"
@@ -271,7 +272,7 @@ def generated(tmp_path_factory):
     out = {}
     for key in GENERATED:
         path, tip = ROBOTS[key]
-        res = generate(path, out_root=root, write=True, force=True, tip=tip)
+        res = gencache.generate(path, out_root=root, write=True, force=True, tip=tip)
         out[key] = (res, _import(res.out_dir / f"{res.module}.py", f"_urdf_gen_{res.module}"))
     return out
 
