@@ -44,6 +44,8 @@ ROOT: Path | None = None
 #: how often each kind of entry was derived here and reused (the test of the cache reads it)
 STATS = {"generate": 0, "generate_hit": 0, "compile": 0, "compile_hit": 0}
 
+_HERE: set = set()          # manifest.json texts of the generations run in this process
+
 _GENERATE_KW = ("symbolic", "c_route", "formulation", "c_scalar", "tip", "name", "inertia")
 
 
@@ -111,6 +113,7 @@ def generate(arm_path, out_root, force: bool = False, write: bool = True, **kw):
             if res is None:
                 return plain()
             STATS["generate"] += 1
+            _HERE.add(res.files.get("manifest.json"))
         else:
             STATS["generate_hit"] += 1
     res = pickle.loads((entry / "result.pickle").read_bytes())
@@ -121,6 +124,11 @@ def generate(arm_path, out_root, force: bool = False, write: bool = True, **kw):
     return dataclasses.replace(res["result"], out_dir=target,
                                notes=[fix(n) for n in res["result"].notes],
                                warnings=tuple(fix(w) for w in res["result"].warnings))
+
+
+def derived_here(result) -> bool:
+    """True when this process ran the generation behind `result` (not another worker)."""
+    return result.files.get("manifest.json") in _HERE
 
 
 def _derive(G, load_arm, arm, arm_path, shown, entry, module, opts, kw):

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pytest
 
+import gencache
 from derive import GENERATOR_VERSION
 from derive.generate import generate
 from derive.backends.cflags import C_FLAGS  # the one definition of the warning flags
@@ -30,9 +31,12 @@ def tree_bytes(d: Path) -> dict:
 
 def test_generate_twice_in_process_is_identical(gen_builds):
     b = gen_builds.get("offset_dd3")
+    # the fixture's generation may have run in the other xdist worker (tests/gencache.py)
+    first = b.result if gencache.derived_here(b.result) else \
+        generate(b.arm_path, out_root=b.out_dir.parent, force=True, write=False)
     again = generate(b.arm_path, out_root=b.out_dir.parent, symbolic=False, force=True,
                      write=False)
-    assert again.files == b.result.files
+    assert again.files == first.files == b.result.files
     assert {k: v.encode() for k, v in again.files.items()} == tree_bytes(b.out_dir)
 
 
