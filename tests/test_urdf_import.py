@@ -454,28 +454,33 @@ def test_overlay_with_a_missing_urdf(tmp_path):
 
 
 def test_fingerprint_follows_the_urdf_bytes(tmp_path):
+    # an overlay over a 2-joint URDF (derived twice here; the UR5 takes seconds each time)
     d = tmp_path / "src"
     (d / "robots").mkdir(parents=True)
-    shutil.copy(OVERLAY, d / "ur5_arm.toml")
-    urdf = d / "robots" / "ur5_robot.urdf"
-    shutil.copy(ROBOTS["ur5"][0], urdf)
-    res = generate(d / "ur5_arm.toml", out_root=tmp_path / "gen", write=True, force=True)
-    arm = load_arm(d / "ur5_arm.toml")
-    assert res.files["manifest.json"].count(arm.sha256) == 1
-    assert generate(d / "ur5_arm.toml", out_root=tmp_path / "gen").skipped
-    urdf.write_bytes(urdf.read_bytes().replace(b'<mass value="3.7"/>', b'<mass value="3.8"/>'))
-    arm2 = load_arm(d / "ur5_arm.toml")
-    assert arm2.sha256 != arm.sha256 and arm2.joints[0].link.mass == 3.8
-    res2 = generate(d / "ur5_arm.toml", out_root=tmp_path / "gen")
+    (d / "arm.toml").write_text('[arm]\nname = "fp2"\nurdf = "robots/two.urdf"  # relative\n'
+                                'tip = "tool"\n')
+    urdf = d / "robots" / "two.urdf"
+    text = (DATA / "urdf_good" / "mimic_on_chain.urdf").read_text()
+    urdf.write_text(re.sub(r"\s*<mimic [^>]*/>", "", text))
+    res = generate(d / "arm.toml", out_root=tmp_path / "gen", write=True, force=True)
+    arm = load_arm(d / "arm.toml")
+    assert arm.n == 2 and res.files["manifest.json"].count(arm.sha256) == 1
+    assert generate(d / "arm.toml", out_root=tmp_path / "gen").skipped
+    upper = '<link name="upper">\n    <inertial>\n      <origin xyz="0 0 0.1"/>\n      <mass value="1.0"/>'
+    assert urdf.read_text().count(upper) == 1
+    urdf.write_text(urdf.read_text().replace(upper, upper.replace('"1.0"', '"1.5"')))
+    arm2 = load_arm(d / "arm.toml")
+    assert arm2.sha256 != arm.sha256 and arm2.joints[0].link.mass == 1.5
+    res2 = generate(d / "arm.toml", out_root=tmp_path / "gen")
     assert not res2.skipped and res2.files["manifest.json"].count(arm2.sha256) == 1
-    assert generate(d / "ur5_arm.toml", out_root=tmp_path / "gen").skipped
+    assert generate(d / "arm.toml", out_root=tmp_path / "gen").skipped
     urdf.write_bytes(urdf.read_bytes() + b"<!-- a comment changes the bytes -->\n")
-    assert load_arm(d / "ur5_arm.toml").sha256 != arm2.sha256
+    assert load_arm(d / "arm.toml").sha256 != arm2.sha256
     # a URDF used directly: the tip and the name are part of the fingerprint
-    a = load_arm(urdf, tip="tool0")
-    assert load_arm(urdf, tip="ee_link").sha256 != a.sha256
-    assert load_arm(urdf, tip="tool0", name="other").sha256 != a.sha256
-    assert load_arm(urdf, tip="tool0").sha256 == a.sha256
+    a = load_arm(urdf, tip="tool")
+    assert load_arm(urdf, tip="fore").sha256 != a.sha256
+    assert load_arm(urdf, tip="tool", name="other").sha256 != a.sha256
+    assert load_arm(urdf, tip="tool").sha256 == a.sha256
 
 
 def _same_model(a, b):
