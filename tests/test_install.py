@@ -55,8 +55,9 @@ def run(installed, cwd, argv, run="runpy.run_module(sys.argv[0], run_name='__mai
 
 def test_wheel_carries_templates_and_entry_points(installed):
     tpl = installed / "derive" / "templates"
-    assert sorted(p.name for p in tpl.iterdir()) == ["c", "python", "runtime", "urdf"]
+    assert sorted(p.name for p in tpl.iterdir()) == ["c", "pyext", "python", "runtime", "urdf"]
     assert (tpl / "runtime" / "step.c.j2").is_file() and not tpl.is_symlink()
+    assert (tpl / "pyext" / "module.c.j2").is_file()     # the CPython extension's wrapper
     for script in ("tachi-derive", "tachi-identify"):
         assert (installed / "bin" / script).is_file(), script
 
