@@ -105,7 +105,7 @@ def harness_object(build: Path) -> Path:
     if prefix is None or eig is None:
         raise BenchError("Pinocchio's C++ headers or Eigen not found (make bench installs them)")
     h = hashlib.sha256()
-    for f in ("bench_pose.cpp", "bench_pinocchio.cpp", "state.h"):
+    for f in ("bench_pose.cpp", "pose_peer.h", "bench_pinocchio.cpp", "state.h"):
         h.update((HARNESS / f).read_bytes())
     h.update(" ".join(PIN_FLAGS).encode() + str(prefix).encode())
     obj = build / f"bench_pose_{h.hexdigest()[:16]}.o"

@@ -6,8 +6,8 @@
 //       "ours|pinocchio repeat ns_per_call" lines, the two interleaved per repeat
 //
 // MODEL.txt and the Peer (the Pinocchio model with armature, friction and the tool frame)
-// are bench_pinocchio.cpp's, included below with its main renamed. The peer composes eq. 8
-// in 6-D as a Pinocchio user would (issue 19):
+// are bench_pinocchio.cpp's, included below with its main renamed; the 6-D peer is
+// pose_peer.h's PosePeer. It composes eq. 8 in 6-D as a Pinocchio user would (issue 19):
 //   tau_id = rnea(q, qd, qdd) + Dv qd + Cr sgn(qd)
 //   forwardKinematics(q, qd, qdd); updateFramePlacement; getFrameVelocity and
 //   getFrameClassicalAcceleration (LOCAL_WORLD_ALIGNED) -> p, R, [v; w], [a; dw]
@@ -21,7 +21,7 @@
 #include "bench_pinocchio.cpp"
 #undef main
 
-#include <pinocchio/spatial.hpp>      // log3
+#include "pose_peer.h"          // PosePeer: the 6-D peer
 
 // ours: <arm>_impedance_torque_pose behind this name, in a per-arm C shim compiled with
 // the generated C (bench/pose_eq8.py), so this file is compiled once for every arm
@@ -29,45 +29,6 @@ extern "C" void bench_pose_ours(const double *q, const double *qd, const double 
                                 const double *X0, const double *Xd0, const double *Xdd0,
                                 const double *M, const double *B, const double *K, double *tau);
 #define OURS bench_pose_ours
-
-using Mat6 = Eigen::Matrix<double, 6, 6, Eigen::RowMajor>;
-using Vec6 = Eigen::Matrix<double, 6, 1>;
-
-struct PosePeer {
-    Peer &p;
-    long len;
-    explicit PosePeer(Peer &peer) : p(peer), len(3 * peer.n + 138) {}
-    void eq8(const double *s, double *out)
-    {
-        const int n = p.n;
-        p.q = Eigen::Map<const Vec>(s, n);
-        p.qd = Eigen::Map<const Vec>(s + n, n);
-        p.qdd = Eigen::Map<const Vec>(s + 2 * n, n);
-        const double *x = s + 3 * n;
-        const Eigen::Map<const Vec3> p0(x);
-        const Eigen::Map<const RowMat3> R0(x + 3);
-        const Eigen::Map<const Vec6> Xd0(x + 12), Xdd0(x + 18);
-        const Eigen::Map<const Mat6> M(x + 24), B(x + 60), K(x + 96);
-        pin::rnea(p.model, p.data, p.q, p.qd, p.qdd);
-        p.tau = p.data.tau + p.friction();
-        pin::forwardKinematics(p.model, p.data, p.q, p.qd, p.qdd);
-        pin::updateFramePlacement(p.model, p.data, p.fid);
-        const pin::SE3 &oMf = p.data.oMf[p.fid];
-        const pin::Motion v = pin::getFrameVelocity(p.model, p.data, p.fid, pin::LOCAL_WORLD_ALIGNED);
-        const pin::Motion a = pin::getFrameClassicalAcceleration(p.model, p.data, p.fid,
-                                                                 pin::LOCAL_WORLD_ALIGNED);
-        pin::computeFrameJacobian(p.model, p.data, p.q, p.fid, pin::LOCAL_WORLD_ALIGNED, p.J6);
-        Vec6 e, xd, xdd;
-        e.head<3>() = oMf.translation() - p0;
-        e.tail<3>() = pin::log3(Mat3(oMf.rotation() * R0.transpose()));
-        xd << v.linear(), v.angular();
-        xdd << a.linear(), a.angular();
-        const Vec6 f = M * (xdd - Xdd0) + B * (xd - Xd0) + K * e;
-        p.tau.noalias() -= p.J6.transpose() * f;
-        Eigen::Map<Vec> o(out, n);
-        o = p.tau;
-    }
-};
 
 static void ours(const double *s, int n, double *out)
 {
