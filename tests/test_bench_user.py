@@ -43,9 +43,9 @@ def test_report_renders_each_row_with_median_minimum_and_both_ratios():
     row = {"arm": "ur5", "n": 6, "space": "pose", "layout": "scattered", "ops": 1070,
            "ours_ns": {"median": 301.25, "min": 290.0},
            "pinocchio_ns": {"median": 3300.0, "min": 3200.0}, "ratio": 10.96,
-           "ratio_of_minima": 11.03, "target": 10.0}
+           "ratio_of_minima": 11.53, "target": 10.0}
     data = {"command": "python bench/user_eq8.py", "date": "d", "loadavg": [1.0, 2.0, 3.0],
             "cores": 2, "calls": 100, "repeats": 3, "cflags": "-O2", "rows": [row]}
     (r,) = _rows(user_eq8.report(data))
     assert r == ["ur5", "pose", "scattered", "1070", "301.2 (290.0)", "3300 (3200)",
-                 "**11.0x**", "11.0x", ">= 10x"]
+                 "**11.0x**", "11.5x", ">= 10x"]
