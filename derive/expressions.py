@@ -47,7 +47,8 @@ class GenFunction:
     outputs: list
     sx_in: list = field(repr=False)
     sx_out: list = field(repr=False)
-    #: lower() emits the program latency-first (derive/schedule.py): same values, new order
+    #: lower() emits the program latency-first (derive/schedule.py) from
+    #: program.LATENCY_FIRST_MIN_OPS operations on: same values, new order
     latency_first: bool = False
 
 
@@ -284,7 +285,7 @@ class ExpressionSet:
             add(f"impedance_torque_{sname}",
                 f"Eq. 8 actuator torque Ta, N*m, for the target impedance in {sname} coordinates.",
                 ["q", "qd", "qdd", "X0", "Xd0", "Xdd0", "M", "B", "K"],
-                [("tau", tau_imp, "actuator torques")])
+                [("tau", tau_imp, "actuator torques")], latency_first=True)
             # force estimate: tau_ext = I qdd + Dv qd + C - Ta = J^T Fe
             Fe_in, tau_t = self.add_force_estimate(
                 add, extra, f"force_estimate_{sname}",

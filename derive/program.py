@@ -3,7 +3,8 @@
 One CSE (casadi.cse) runs across all outputs of the function, then CasADi's
 SX algorithm is read instruction by instruction (with `live_variables`
 off, so every instruction writes its own value); functions declared
-`latency_first` are then reordered by derive/schedule.py. The result is a list of
+`latency_first` (every space's eq. 8) of at least LATENCY_FIRST_MIN_OPS operations are then
+reordered by derive/schedule.py. The result is a list of
 `Node`s in SSA form that the language backends print, plus operation counts.
 """
 from __future__ import annotations
@@ -15,6 +16,13 @@ import casadi as ca
 
 from .expressions import GenFunction
 from .schedule import latency_order
+
+#: `latency_first` functions are reordered only from this many operations on: a body much
+#: longer than an out-of-order core's window (a few hundred instructions), where the text's
+#: order decides what overlaps. Measured (gcc -O2, interleaved, docs/performance.md): the 3-D
+#: eq. 8 of the UR5 (735 ops) -9 %, of the Panda (1,109) -7 %; the default arm's (259 ops,
+#: ~600 instructions) gained nothing (+3 % instructions), so it keeps CasADi's order.
+LATENCY_FIRST_MIN_OPS = 400
 
 # op -> (name, arity, category) ; categories: add, mul, div, trig, sqrt, other
 OPS = {
@@ -115,7 +123,7 @@ def lower(fn: GenFunction) -> Program:
         pi, e = port_of[row]
         outputs[pi][e] = flat_out.get(nz)
     prog = Program(fn=fn, nodes=nodes, outputs=outputs, ops=ops)
-    if fn.latency_first:
+    if fn.latency_first and prog.n_ops >= LATENCY_FIRST_MIN_OPS:
         prog = latency_order(prog)
     return prog
 

@@ -9,6 +9,10 @@ source order of a long straight-line body (x86-64 GCC schedules only after regis
 allocation, within basic blocks), and an out-of-order core sees only a window of some
 hundred instructions, so the order of the text decides what overlaps.
 
+The 3-D eq. 8 of a 6- or 7-joint arm gains too (the bias's backward pass waits for the
+task force there as well): -9 % (UR5) and -7 % (Panda) per call at gcc -O2; bodies below
+program.LATENCY_FIRST_MIN_OPS keep CasADi's order.
+
 `latency_order` is list scheduling on a simple machine model: every value has a height (its
 latency plus the longest path from it to an output), and in each cycle up to WIDTH ready
 values are emitted, tallest first. Only the order changes: every node keeps its operation

@@ -10,6 +10,7 @@ import random
 import casadi as ca
 
 from derive.expressions import GenFunction, Port
+from derive import program as program_mod
 from derive.program import lower
 from derive.schedule import latency_order
 
@@ -31,9 +32,10 @@ def run(prog, args):
     return [[val[i] for i in port] for port in prog.outputs]
 
 
-def program(latency_first):
+def program(latency_first, min_ops=0):
     """Cheap chains (x) beside a long one (a sqrt, an atan2, a division on y): the
-    pose eq. 8's shape, where the orientation error waits behind the forward pass."""
+    pose eq. 8's shape, where the orientation error waits behind the forward pass.
+    min_ops: program.LATENCY_FIRST_MIN_OPS for this lowering (0: any size is reordered)."""
     x, y = ca.SX.sym("x", 3), ca.SX.sym("y", 3)
     chains = [x[0] * (k + 2.0) for k in range(8)]     # more ready values than WIDTH
     for _ in range(4):
@@ -44,7 +46,12 @@ def program(latency_first):
     outs = [cheap + long_, cheap * long_]
     fn = GenFunction("f", "test", [Port("x", 3, ""), Port("y", 3, "")],
                      [Port("o", 2, "")], [x, y], [ca.vertcat(*outs)], latency_first)
-    return lower(fn)
+    saved = program_mod.LATENCY_FIRST_MIN_OPS
+    program_mod.LATENCY_FIRST_MIN_OPS = min_ops
+    try:
+        return lower(fn)
+    finally:
+        program_mod.LATENCY_FIRST_MIN_OPS = saved
 
 
 def test_same_values_bit_for_bit_and_a_valid_order():
@@ -70,3 +77,12 @@ def test_the_long_chain_starts_first():
 def test_pure_function_of_the_program():
     a, b = latency_order(program(False)), latency_order(program(False))
     assert [(n.op, n.args) for n in a.nodes] == [(n.op, n.args) for n in b.nodes]
+
+
+def test_short_bodies_keep_casadis_order():
+    """Below LATENCY_FIRST_MIN_OPS a latency_first function is not reordered (the default
+    arm's 3-D eq. 8, 259 ops, keeps its order and its embedded flash); the 3-D and 6-D eq. 8
+    of the 6- and 7-joint arms (735 ops and up) are."""
+    small = program(True, min_ops=10 ** 6)
+    assert [(n.op, n.args) for n in small.nodes] == [(n.op, n.args) for n in program(False).nodes]
+    assert program_mod.LATENCY_FIRST_MIN_OPS <= 735
