@@ -127,13 +127,13 @@ print("\\n".join(so.wrap_fmax(a, b).hex() + " " + so.wrap_fmin(a, b).hex()
 
 def test_fmax_fmin_as_c99(kernel):
     """The file's fmax/fmin (compares, not libm calls): C99's values, a NaN argument giving
-    the other one (the builds that keep NaN semantics; -ffast-math drops them anyway)."""
-    if kernel.build not in ("O2", "x87"):
-        pytest.skip("-ffast-math and its relatives assume no NaN")
+    the other one (the NaN pairs only in the builds that keep NaN semantics: -ffast-math and
+    its relatives assume no NaN, so they are held to the finite and infinite pairs)."""
     nan = math.nan
-    pairs = [(1.0, 2.0), (2.0, 1.0), (-1.0, 0.0), (0.0, -1.0), (1e-300, 0.0), (nan, 1e-300),
-             (1e-300, nan), (nan, -1.0), (-1.0, nan), (nan, nan), (math.inf, 1.0),
-             (-math.inf, 1.0), (3.0, 3.0)]
+    pairs = [(1.0, 2.0), (2.0, 1.0), (-1.0, 0.0), (0.0, -1.0), (1e-300, 0.0), (math.inf, 1.0),
+             (-math.inf, 1.0), (3.0, 3.0), (-2.5, -7.0), (1e300, -1e300)]
+    if kernel.build in ("O2", "x87"):
+        pairs += [(nan, 1e-300), (1e-300, nan), (nan, -1.0), (-1.0, nan), (nan, nan)]
     out = in_child(CHILD_FMAX, kernel.lib, " ".join(float(v).hex() for p in pairs for v in p))
     for (a, b), ln in zip(pairs, out.splitlines()):
         got = [float.fromhex(x) for x in ln.split()]
