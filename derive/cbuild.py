@@ -116,12 +116,20 @@ def build(gen_dir, cc: str | None = None, force: bool = False, arm_override: str
     out.parent.mkdir(exist_ok=True)
     ident = out.parent / f"{module}_shim.c"
     ident.write_text(shim)
-    fd, tmp = tempfile.mkstemp(prefix=f".lib{module}-", suffix=out.suffix, dir=out.parent)
-    os.close(fd)
     incs = [f"-I{d}" for d in dict.fromkeys([*c_include_dirs(str(gen_dir), module),
                                              *(os.path.dirname(x) for x in extra)])]
-    cmd = [cc, *flags, opt, *incs, *(f"-D{d}" for d in defines), "-o", tmp, *srcs, str(ident),
-           *extra, "-lm"]
+    return compile_into(out, [cc, *flags, opt, *incs, *(f"-D{d}" for d in defines)],
+                        [*srcs, str(ident), *extra, "-lm"], stamp, f"{opt}\n{stamp_text}")
+
+
+def compile_into(out: Path, head: list, tail: list, stamp: Path, stamp_text: str) -> Path:
+    """Run `head -o TMP tail` with TMP a temporary file beside `out`, renamed onto `out` only
+    when the compiler succeeds (a failed or interrupted build never leaves a half-written
+    library under the real name), then write the stamp. Raises BuildError with the
+    compiler's words."""
+    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}-", suffix=".tmp", dir=out.parent)
+    os.close(fd)
+    cmd = [*head, "-o", tmp, *tail]
     try:
         r = subprocess.run(cmd, capture_output=True, text=True)
         if r.returncode != 0:
@@ -131,7 +139,7 @@ def build(gen_dir, cc: str | None = None, force: bool = False, arm_override: str
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
-    stamp.write_text(f"{opt}\n{stamp_text}")
+    stamp.write_text(stamp_text)
     return out
 
 

@@ -27,10 +27,8 @@ import glob
 import hashlib
 import json
 import os
-import subprocess
 import sys
 import sysconfig
-import tempfile
 from pathlib import Path
 
 from runtime.cext import EXT_VERSION, SUFFIX, extension_path, extension_stem
@@ -38,7 +36,7 @@ from runtime.clib import BUILD_DIR, header_identity, sources_digest
 
 from .backends.cflags import C_FLAGS, C_FLOAT_FLAGS
 from .backends.pyext import ExtJob, render_extension
-from .cbuild import BuildError, _check_sources, _kept, find_compiler, opt_level
+from .cbuild import BuildError, _check_sources, _kept, compile_into, find_compiler, opt_level
 
 #: TACHI_CBUILD_EXT=0: `python -m derive` builds the ctypes library only (the test suite's
 #: CLI runs: their throw-away arms take the ctypes path; build_extension itself ignores it)
@@ -102,20 +100,8 @@ def build_extension(gen_dir, cc: str | None = None, force: bool = False,
     out.parent.mkdir(exist_ok=True)
     src = out.parent / name
     src.write_text(text)
-    fd, tmp = tempfile.mkstemp(prefix=f".{module}_pyext-", suffix=SUFFIX, dir=out.parent)
-    os.close(fd)
-    cmd = [cc, *flags, opt, f"-I{inc}", f"-I{gen_dir}", "-o", tmp, str(gen_dir / f"{module}.c"),
-           str(src), "-lm"]
-    try:
-        r = subprocess.run(cmd, capture_output=True, text=True)
-        if r.returncode != 0:
-            raise BuildError(f"building {out} failed ({' '.join(cmd)}):\n{r.stderr}")
-        os.chmod(tmp, 0o755)
-        os.replace(tmp, out)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    stamp.write_text(f"{opt}\n{stamp_text}")
+    compile_into(out, [cc, *flags, opt, f"-I{inc}", f"-I{gen_dir}"],
+                 [str(gen_dir / f"{module}.c"), str(src), "-lm"], stamp, f"{opt}\n{stamp_text}")
     for old in glob.glob(os.path.join(glob.escape(str(out.parent)),
                                       f"{extension_stem(module)}*{SUFFIX}")):
         if os.path.basename(old) != out.name:     # another manifest's: refused anyway
