@@ -210,6 +210,21 @@ PIN_FLAGS = ["-std=c++17", "-O3", "-DNDEBUG",
              "-DBOOST_MPL_LIMIT_VECTOR_SIZE=30", "-DBOOST_MPL_CFG_NO_PREPROCESSED_HEADERS"]
 
 
+def harness_key(sources) -> tuple[Path, Path, str]:
+    """(the pin wheel's cmeel prefix, Eigen's include folder, a 16-hex cache key) for a C++
+    harness in bench/harness built against Pinocchio: the key hashes the harness files named
+    in `sources`, PIN_FLAGS and the prefix. Raises BenchError without the headers."""
+    prefix = cmeel_prefix()
+    eig = eigen_include(prefix) if prefix else None
+    if prefix is None or eig is None:
+        raise BenchError("Pinocchio's C++ headers or Eigen not found (make bench installs them)")
+    h = hashlib.sha256()
+    for f in sources:
+        h.update((HARNESS / f).read_bytes())
+    h.update(" ".join(PIN_FLAGS).encode() + str(prefix).encode())
+    return prefix, eig, h.hexdigest()[:16]
+
+
 class PinBuild:
     """The Pinocchio C++ harness: one cached executable for every joint count, or a
     compile running in the background (it takes a minute or two; untimed work overlaps

@@ -34,7 +34,7 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from bench.build import PIN_FLAGS, cmeel_prefix, eigen_include  # noqa: E402
+from bench.build import PIN_FLAGS, cmeel_prefix, harness_key  # noqa: E402
 from bench.common import BENCH, HARNESS, SPECS, TOL, BenchError, log  # noqa: E402
 from bench.report import write_report  # noqa: E402
 from bench.peers import pin_model, pin_model_text, time_python  # noqa: E402
@@ -99,16 +99,9 @@ def peer_python(pin, model, data, fid, Dv, Cr, coulomb, vt, rot_sign=1.0):
 
 def harness_object(build: Path) -> Path:
     """bench_pose.cpp compiled once (arm-independent; cached by its hash in bench/build)."""
-    import hashlib
-    prefix = cmeel_prefix()
-    eig = eigen_include(prefix) if prefix else None
-    if prefix is None or eig is None:
-        raise BenchError("Pinocchio's C++ headers or Eigen not found (make bench installs them)")
-    h = hashlib.sha256()
-    for f in ("bench_pose.cpp", "pose_peer.h", "bench_pinocchio.cpp", "state.h"):
-        h.update((HARNESS / f).read_bytes())
-    h.update(" ".join(PIN_FLAGS).encode() + str(prefix).encode())
-    obj = build / f"bench_pose_{h.hexdigest()[:16]}.o"
+    prefix, eig, key = harness_key(("bench_pose.cpp", "pose_peer.h", "bench_pinocchio.cpp",
+                                    "state.h"))
+    obj = build / f"bench_pose_{key}.o"
     if not obj.exists():
         log("compiling bench/harness/bench_pose.cpp (once; cached in bench/build)")
         cmd = ["g++", *PIN_FLAGS, f"-I{prefix / 'include'}", f"-I{eig}", f"-I{HARNESS}", "-c",

@@ -20,7 +20,6 @@ Writes bench/user_results.md (and .json) with the command and the load average.
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import os
 import shlex
@@ -37,7 +36,7 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from bench.build import PIN_FLAGS, cmeel_prefix, eigen_include  # noqa: E402
+from bench.build import PIN_FLAGS, harness_key  # noqa: E402
 from bench.common import BENCH, HARNESS, SPECS, TOL, BenchError, log, make_states  # noqa: E402
 from bench import pose_eq8  # noqa: E402
 from bench.peers import pin_model, pin_model_text  # noqa: E402
@@ -51,15 +50,9 @@ USER_CFLAGS = "-O2"
 
 def harness_exe(build: Path) -> Path:
     """bench_user.cpp compiled and linked once (arm-independent; cached by its hash)."""
-    prefix = cmeel_prefix()
-    eig = eigen_include(prefix) if prefix else None
-    if prefix is None or eig is None:
-        raise BenchError("Pinocchio's C++ headers or Eigen not found (make bench installs them)")
-    h = hashlib.sha256()
-    for f in ("bench_user.cpp", "pose_peer.h", "bench_pinocchio.cpp", "state.h"):
-        h.update((HARNESS / f).read_bytes())
-    h.update(" ".join(PIN_FLAGS).encode() + str(prefix).encode())
-    exe = build / f"bench_user_{h.hexdigest()[:16]}"
+    prefix, eig, key = harness_key(("bench_user.cpp", "pose_peer.h", "bench_pinocchio.cpp",
+                                    "state.h"))
+    exe = build / f"bench_user_{key}"
     if not exe.exists():
         log("compiling bench/harness/bench_user.cpp (once; cached in bench/build)")
         lib = prefix / "lib"
